@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Installs whatever posebench needs and is missing; does nothing when all is there (idempotent).
+#   Debian packages (apt-get, as root or via sudo) and a project virtualenv (.venv) for the report tools.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+
+packages=(
+  build-essential cmake ninja-build pkg-config git xz-utils
+  libeigen3-dev libflann-dev liblz4-dev libnanoflann-dev libbenchmark-dev libgtest-dev libode-dev
+  libann-dev libfaiss-dev libhnswlib-dev libopenblas-dev libhdf5-dev
+  nlohmann-json3-dev libcli11-dev
+  python3 python3-venv chromium
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "install-deps: installing ${missing[*]}"
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+venv="$here/.venv"
+req="$here/reports/requirements.txt"
+stamp="$venv/.requirements.sha256"
+want="$(sha256sum "$req" | cut -d' ' -f1)"
+if [ ! -x "$venv/bin/python" ]; then
+  echo "install-deps: creating $venv"
+  python3 -m venv "$venv"
+fi
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  echo "install-deps: installing Python packages from reports/requirements.txt"
+  "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
+  echo "$want" > "$stamp"
+fi

@@ -1,0 +1,41 @@
+# The two quick-start commands are `make bench` and `make test`; both install what is missing first.
+BUILD   ?= build/release
+PRESET  ?= release
+PY      := .venv/bin/python
+RESULTS ?= results/default
+CONFIG  ?= bench/configs/default.json
+
+.PHONY: deps build bench test test-asan gate clean
+
+deps:
+	@bash .ci/install-deps.sh
+
+build: deps
+	cmake --preset $(PRESET) >/dev/null
+	cmake --build --preset $(PRESET) -j2
+
+# Main job: the default benchmark on real data, ending in the generated report.
+bench: build
+	./$(BUILD)/posebench run --config $(CONFIG) --out $(RESULTS)
+	./$(BUILD)/posebench transitions --config bench/configs/transitions.json --out $(RESULTS)/transitions
+	$(PY) -m reports $(RESULTS) --out reports/out
+	@echo "report: reports/out/index.html"
+
+# Every test: the C++ suites under CTest, then the report's pytest suite.
+test: build
+	ctest --preset $(PRESET) -j2
+	$(PY) -m pytest -q reports/tests
+
+# The same C++ suites under AddressSanitizer + UndefinedBehaviorSanitizer.
+test-asan: deps
+	cmake --preset asan >/dev/null
+	cmake --build --preset asan -j2
+	ctest --preset asan -j2
+
+# The CI performance gate: a small benchmark compared against the committed baseline.
+gate: build
+	./$(BUILD)/posebench run --config bench/configs/gate.json --out results/gate
+	./$(BUILD)/posebench gate --baseline bench/baselines/gate.json --results results/gate
+
+clean:
+	rm -rf build

@@ -1,0 +1,34 @@
+// Subcommand registration for the `posebench` executable. Each bench/cli/<name>.cpp adds its own
+// subcommands with one POSEBENCH_REGISTER_COMMAND line, so main.cpp never changes when one is added.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace posebench::cli {
+
+/// Options every subcommand can read; filled by main before any callback runs.
+struct GlobalOptions {
+  std::string data_dir;  ///< --data DIR; empty: POSEBENCH_DATA, then ../shared/mocap (see datasets_tools/data_dir.h)
+  bool quiet = false;    ///< --quiet: no progress lines
+};
+
+GlobalOptions& global_options();
+
+/// `setup` adds one subcommand (app.add_subcommand) with its options and callback. Callbacks report
+/// errors by throwing; main prints "posebench: error: <what>" and exits 1.
+using CommandSetup = std::function<void(CLI::App& app)>;
+struct CommandRegistrar {
+  CommandRegistrar(int order, CommandSetup setup);
+};
+std::vector<std::pair<int, CommandSetup>>& command_setups();
+
+}  // namespace posebench::cli
+
+#define POSEBENCH_CLI_CONCAT_INNER(a, b) a##b
+#define POSEBENCH_CLI_CONCAT(a, b) POSEBENCH_CLI_CONCAT_INNER(a, b)
+/// `order` sorts subcommands in --help (data 10, search 20, run 30, gate 40, transitions 50, report 60).
+#define POSEBENCH_REGISTER_COMMAND(order, setup_fn) \
+  static ::posebench::cli::CommandRegistrar POSEBENCH_CLI_CONCAT(posebench_cmd_, __LINE__)(order, setup_fn)

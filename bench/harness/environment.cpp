@@ -1,0 +1,75 @@
+#include "bench/harness/environment.h"
+
+#include <unistd.h>
+
+#include <Eigen/Core>
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <fstream>
+#include <string>
+#include <thread>
+
+namespace posebench::bench {
+namespace {
+
+std::string run_command(const std::string& cmd) {
+  std::array<char, 256> buf{};
+  std::string out;
+  FILE* pipe = popen(cmd.c_str(), "r");
+  if (!pipe) return "";
+  while (fgets(buf.data(), buf.size(), pipe)) out += buf.data();
+  pclose(pipe);
+  while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
+  return out;
+}
+
+std::string cpu_model() {
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown";
+}
+
+// Debian package versions are the honest version numbers of the peers we link against.
+std::string deb_version(const std::string& package) {
+  std::string v = run_command("dpkg-query -W -f='${Version}' " + package + " 2>/dev/null");
+  return v.empty() ? "unknown" : v;
+}
+
+}  // namespace
+
+nlohmann::json environment_json() {
+  static const nlohmann::json env = [] {
+    nlohmann::json e;
+    e["cpu_model"] = cpu_model();
+    e["cores"] = std::thread::hardware_concurrency();
+    e["compiler"] = POSEBENCH_CXX_COMPILER;
+    e["build_type"] = POSEBENCH_BUILD_TYPE;
+    e["native_tuned"] = static_cast<bool>(POSEBENCH_NATIVE_TUNED);
+    e["sanitized"] = static_cast<bool>(POSEBENCH_SANITIZED);
+    const std::string src = POSEBENCH_SOURCE_DIR;
+    e["git_commit"] = run_command("git -C '" + src + "' rev-parse HEAD 2>/dev/null");
+    e["git_dirty"] = !run_command("git -C '" + src + "' status --porcelain --untracked-files=no 2>/dev/null").empty();
+    e["libraries"] = {
+        {"eigen", std::to_string(EIGEN_WORLD_VERSION) + "." + std::to_string(EIGEN_MAJOR_VERSION) + "." +
+                      std::to_string(EIGEN_MINOR_VERSION)},
+        {"flann", deb_version("libflann-dev")},   {"nanoflann", deb_version("libnanoflann-dev")},
+        {"ann", deb_version("libann-dev")},       {"faiss", deb_version("libfaiss-dev")},
+        {"hnswlib", deb_version("libhnswlib-dev")}, {"ode", deb_version("libode-dev")},
+        {"openblas", deb_version("libopenblas-dev")}};
+    char host[256] = {};
+    gethostname(host, sizeof host - 1);
+    e["hostname"] = host;
+    const std::time_t now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+    char stamp[32];
+    std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
+    e["started_utc"] = stamp;
+    return e;
+  }();
+  return env;
+}
+
+}  // namespace posebench::bench

@@ -1,0 +1,99 @@
+// The one interface every pose-search method implements (ours and, through adapters in bench/peers,
+// the peer libraries'). Modelled on faiss::Index: batch search over row-major matrices, per-call query
+// parameters in a small subclass, results padded with id -1 and +inf distance.
+//
+// Shapes: a matrix is row-major, rows × cols float32; component j of row i is data[i * cols + j].
+// Units: pose features are metres (or metre-weighted). Distances returned by search() are TRUE
+//        Euclidean distances, never squared. A method may use squared distances inside (say so there).
+// Lifetime: build() keeps a non-owning view of the base; the caller keeps the base alive and
+//           unchanged for as long as the index is used.
+// Threads: build() is not thread-safe. search() is const and may be called from several threads at
+//          once on one built index; all per-call state lives on the stack or in the caller's buffers.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <map>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+namespace posebench::search {
+
+/// A non-owning row-major view of an n × d float32 matrix.
+struct MatrixView {
+  const float* data = nullptr;
+  std::int64_t rows = 0;
+  std::int64_t cols = 0;
+
+  const float* row(std::int64_t i) const { return data + i * cols; }
+};
+
+/// Per-call counters, summed over the batch. Passed as an out-parameter so indexes stay const.
+struct SearchStats {
+  std::uint64_t dist_evals = 0;     ///< full-dimensional (or sub-space, for composites) distance evaluations
+  std::uint64_t nodes_visited = 0;  ///< tree nodes / hash buckets / graph nodes touched
+  std::uint64_t candidates = 0;     ///< candidates re-ranked (LSH, composites)
+  double combine_seconds = 0.0;     ///< composites only: wall time of the combine step, timed apart
+
+  SearchStats& operator+=(const SearchStats& o) {
+    dist_evals += o.dist_evals;
+    nodes_visited += o.nodes_visited;
+    candidates += o.candidates;
+    combine_seconds += o.combine_seconds;
+    return *this;
+  }
+};
+
+/// Key/value parameters parsed from a spec string such as "lsh(tables=16,bits=12)".
+using ParamMap = std::map<std::string, std::string>;
+
+/// Base of every method's query-time knobs (e.g. bbd's eps, lsh's probes). Built once, validated,
+/// by Index::make_query_params, then passed to any number of search() calls: no string parsing on the
+/// hot path. nullptr passed to search() means the method's defaults.
+struct QueryParams {
+  virtual ~QueryParams() = default;
+};
+
+/// Thrown for every bad input (NaN, wrong dimensions, k <= 0, unknown spec or parameter...).
+/// The message names the problem and where it was found.
+class SearchError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+constexpr std::int64_t kNoId = -1;
+constexpr float kNoDistance = std::numeric_limits<float>::infinity();
+
+class Index {
+ public:
+  virtual ~Index() = default;
+
+  /// Canonical spec of this index with its build parameters, e.g. "kdtree(leaf=8)".
+  virtual std::string spec() const = 0;
+
+  /// Builds over `base` (see Lifetime above). Throws SearchError on an empty base, NaN/inf values.
+  virtual void build(MatrixView base) = 0;
+
+  /// Batch k-NN search. For each of the m = queries.rows queries writes k ids (into ids[q * k ...])
+  /// and k true Euclidean distances (dists[q * k ...]) in ascending order of distance; when k exceeds
+  /// the number of points, the tail is padded with kNoId and kNoDistance.
+  /// `params` comes from this index's make_query_params (nullptr: defaults); `stats` may be nullptr.
+  /// Throws SearchError if queries.cols differs from the base, k <= 0, or a query holds NaN/inf.
+  virtual void search(MatrixView queries, int k, std::int64_t* ids, float* dists,
+                      const QueryParams* params = nullptr, SearchStats* stats = nullptr) const = 0;
+
+  /// Validates query-time parameters (unknown names are an error listing the valid ones).
+  /// Methods without query knobs accept only an empty map.
+  virtual std::unique_ptr<QueryParams> make_query_params(const ParamMap& params) const;
+
+  /// Bytes the index holds beyond the database itself (measured from its containers' capacities).
+  virtual std::size_t memory_bytes() const = 0;
+
+  /// Number of points built over, and their dimension.
+  virtual std::int64_t size() const = 0;
+  virtual std::int64_t dim() const = 0;
+};
+
+}  // namespace posebench::search

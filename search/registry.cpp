@@ -1,0 +1,134 @@
+#include "search/registry.h"
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <sstream>
+
+namespace posebench::search {
+namespace {
+
+std::vector<MethodInfo>& methods() {
+  static std::vector<MethodInfo> all;
+  return all;
+}
+
+std::string trim(const std::string& s) {
+  std::size_t b = 0, e = s.size();
+  while (b < e && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
+  while (e > b && std::isspace(static_cast<unsigned char>(s[e - 1]))) --e;
+  return s.substr(b, e - b);
+}
+
+std::string valid_names_of(const MethodInfo& m) {
+  if (m.params.empty()) return "(none)";
+  std::string out;
+  for (const auto& p : m.params) out += (out.empty() ? "" : ", ") + p.name + "=" + p.default_value;
+  return out;
+}
+
+}  // namespace
+
+std::unique_ptr<QueryParams> Index::make_query_params(const ParamMap& params) const {
+  if (!params.empty())
+    throw SearchError("index '" + spec() + "' takes no query parameters, got '" + params.begin()->first + "'");
+  return nullptr;
+}
+
+void register_method(MethodInfo info) {
+  auto& all = methods();
+  auto it = std::find_if(all.begin(), all.end(), [&](const MethodInfo& m) { return m.name == info.name; });
+  if (it != all.end()) throw SearchError("search method '" + info.name + "' registered twice");
+  all.push_back(std::move(info));
+  std::sort(all.begin(), all.end(), [](const MethodInfo& a, const MethodInfo& b) { return a.name < b.name; });
+}
+
+const std::vector<MethodInfo>& registered_methods() { return methods(); }
+
+const MethodInfo& method_info(const std::string& name) {
+  for (const auto& m : methods())
+    if (m.name == name) return m;
+  std::string names;
+  for (const auto& m : methods()) names += (names.empty() ? "" : ", ") + m.name;
+  throw SearchError("unknown search method '" + name + "'; valid methods: " + names);
+}
+
+ParsedSpec parse_spec(const std::string& spec_text) {
+  const std::string spec = trim(spec_text);
+  ParsedSpec out;
+  const auto open = spec.find('(');
+  std::string body;
+  if (open == std::string::npos) {
+    out.method = spec;
+  } else {
+    if (spec.back() != ')')
+      throw SearchError("malformed spec '" + spec + "': expected ')' at the end (position " +
+                        std::to_string(spec.size()) + ")");
+    out.method = trim(spec.substr(0, open));
+    body = spec.substr(open + 1, spec.size() - open - 2);
+  }
+  if (out.method.empty()) throw SearchError("malformed spec '" + spec + "': no method name");
+  const MethodInfo& info = method_info(out.method);
+
+  ParamMap given;
+  std::stringstream ss(body);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    item = trim(item);
+    if (item.empty()) continue;
+    const auto eq = item.find('=');
+    if (eq == std::string::npos)
+      throw SearchError("malformed parameter '" + item + "' in spec '" + spec + "': expected name=value");
+    const std::string key = trim(item.substr(0, eq));
+    const std::string value = trim(item.substr(eq + 1));
+    const bool known = std::any_of(info.params.begin(), info.params.end(),
+                                   [&](const ParamInfo& p) { return p.name == key; });
+    if (!known)
+      throw SearchError("unknown parameter '" + key + "' for method '" + info.name +
+                        "'; valid parameters: " + valid_names_of(info));
+    if (given.count(key)) throw SearchError("parameter '" + key + "' given twice in spec '" + spec + "'");
+    given[key] = value;
+  }
+  for (const auto& p : info.params) {
+    auto it = given.find(p.name);
+    const std::string value = it == given.end() ? p.default_value : it->second;
+    (p.kind == ParamInfo::Kind::Build ? out.build : out.query)[p.name] = value;
+  }
+  return out;
+}
+
+std::unique_ptr<Index> make_index(const std::string& spec) {
+  const ParsedSpec parsed = parse_spec(spec);
+  return method_info(parsed.method).factory(parsed.build);
+}
+
+std::string param_string(const ParamMap& p, const std::string& name) {
+  auto it = p.find(name);
+  if (it == p.end()) throw SearchError("missing parameter '" + name + "'");
+  return it->second;
+}
+
+int param_int(const ParamMap& p, const std::string& name) {
+  const std::string s = param_string(p, name);
+  int v = 0;
+  auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+  if (ec != std::errc() || ptr != s.data() + s.size())
+    throw SearchError("parameter '" + name + "' must be an integer, got '" + s + "'");
+  return v;
+}
+
+double param_double(const ParamMap& p, const std::string& name) {
+  const std::string s = param_string(p, name);
+  std::size_t used = 0;
+  double v = 0;
+  try {
+    v = std::stod(s, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != s.size() || s.empty())
+    throw SearchError("parameter '" + name + "' must be a number, got '" + s + "'");
+  return v;
+}
+
+}  // namespace posebench::search
