@@ -1,0 +1,127 @@
+// The pose database on disk and in memory, and building one from the source mocap.
+//
+// Folder layout (schema_version 1; numpy loads every .npy as it is):
+//   features.npy   float32, C order, n × d: one row per base pose (see features.h for the columns)
+//   frames.npy     int32, n × 2: (clip index into manifest "sources", source frame in that file)
+//   manifest.json  schema_version, dataset, joints (16 names), feature layout by block, dim, rate_hz,
+//                  units, options (the DatabaseSpec), sources [{path, sha256, bytes, frames, family,
+//                  role: "base"|"heldout", rate_hz, frames_used, frames_kept}], features_sha256,
+//                  keyframes {tau, kept, total, max_error}, skipped [{path, error}], build_seconds
+//   queries/<set>/queries.npy  float32 m × d
+//   queries/<set>/frames.npy   int32 m × 2 (clip, source frame); -1 where a query has none
+//   queries/<set>/gt_ids.npy   int64 m × 100, exact neighbours in the base (row indices), ascending
+//                              distance, padded -1 when n < 100
+//   queries/<set>/gt_dists.npy float32 m × 100, TRUE Euclidean distances (+inf padding)
+//   queries/<set>/meta.json    {set, m, k, seed, sigma (perturbed), description}
+// Sets: "heldout" (frames of held-out clips: every eighth clip in path order, never in the base) and
+//       "perturbed" (base poses plus Gaussian noise of sigma metres on the position columns, seeded).
+// Source frame: the index in the original file of the source frame nearest the resampled time
+//       (time = frame * that file's frame time); the database's own frame times are rate_hz.
+// Atomicity: write_database writes into "<path>.tmp-<pid>" beside the target and renames it in
+//       place, so a database folder is complete or absent.
+// Threads: load/write/build are not meant to run concurrently on the same path; a PoseDatabase is
+//       immutable after loading and may be read from many threads.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "datasets_tools/features.h"
+#include "datasets_tools/npy.h"
+#include "search/index.h"
+
+namespace posebench::data {
+
+constexpr int kDatabaseSchemaVersion = 1;
+constexpr int kGroundTruthK = 100;
+
+/// Everything that decides a database's content. Two equal specs give byte-identical features.
+struct DatabaseSpec {
+  std::string name = "tiny";     ///< cmu | deepmimic | bandai | tiny | all
+  double rate_hz = 30.0;         ///< database frame rate; every clip is resampled to it
+  double position_weight = 1.0;
+  double velocity_weight = 0.0;  ///< > 0 appends the velocity block (features.h)
+  double keyframe_tau = 0.0;     ///< metres in feature space; 0 keeps every resampled frame
+  int holdout_every = 8;         ///< one clip in this many (path order) goes to the heldout set; 0: none
+  double perturb_sigma = 0.05;   ///< metres, per position component
+  int heldout_queries = 1000;    ///< at most this many heldout frames (seeded subsample)
+  int perturbed_queries = 1000;
+  std::uint64_t seed = 1;
+
+  FeatureOptions features() const { return {position_weight, velocity_weight}; }
+  nlohmann::json to_json() const;
+  /// 16 hex digits over every field above and the schema version: the cache folder's suffix.
+  std::string hash() const;
+};
+
+struct QuerySet {
+  std::string name;
+  Array2D<float> queries;        ///< m × d
+  Array2D<std::int32_t> frames;  ///< m × 2
+  Array2D<std::int64_t> gt_ids;  ///< m × kGroundTruthK
+  Array2D<float> gt_dists;       ///< m × kGroundTruthK
+  nlohmann::json meta;
+
+  search::MatrixView view() const { return {queries.data.data(), queries.rows, queries.cols}; }
+};
+
+struct PoseDatabase {
+  std::string path;                  ///< folder it was loaded from ("" if built in memory only)
+  nlohmann::json manifest;
+  Array2D<float> features;           ///< n × d
+  Array2D<std::int32_t> frames;      ///< n × 2
+  std::map<std::string, QuerySet> query_sets;
+
+  std::int64_t size() const { return features.rows; }
+  std::int64_t dim() const { return features.cols; }
+  /// Non-owning view for Index::build; valid while this database lives and is not modified.
+  search::MatrixView view() const { return {features.data.data(), features.rows, features.cols}; }
+  /// Throws DataError listing the sets present.
+  const QuerySet& query_set(const std::string& name) const;
+  /// manifest sources[clip].path
+  std::string clip_path(int clip) const;
+};
+
+/// Loads a database folder (every query set under queries/ too unless with_queries is false).
+/// Validates shapes against each other and the manifest; throws DataError naming the file.
+PoseDatabase load_database(const std::string& path, bool with_queries = true);
+
+/// Writes `db` to `path` atomically (see above). Fills manifest "features_sha256", "dim", "n".
+/// An existing folder at `path` is replaced.
+void write_database(const std::string& path, const PoseDatabase& db);
+
+/// Progress callback: one human-readable line per call (no newline). nullptr: quiet.
+using Progress = std::function<void(const std::string& line)>;
+
+struct BuildSummary {
+  std::string path;
+  int clips_total = 0, clips_base = 0, clips_heldout = 0, clips_skipped = 0;
+  std::int64_t source_frames = 0;  ///< frames read from the files
+  std::int64_t resampled_frames = 0;
+  std::int64_t base_rows = 0;      ///< after keyframe extraction
+  double keyframe_max_error = 0.0;
+  int dim = 0;
+  double seconds = 0.0;
+  std::vector<std::string> skipped;  ///< "path: error"
+};
+
+/// Builds the database `spec` from `data_dir` into `out_path` (atomically). Bad clips are reported
+/// through `progress` and skipped; a build with no usable clip throws DataError.
+BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_dir,
+                            const std::string& out_path, const Progress& progress = nullptr);
+
+/// cache_dir()/db/<name>-<spec.hash()>
+std::string database_cache_path(const DatabaseSpec& spec);
+
+/// Returns the path of an up-to-date database for `spec`, building it into database_cache_path(spec)
+/// only when it is missing, unreadable, or a source file changed (size or mtime differ from the
+/// manifest and its sha256 then differs too). Cheap when it exists: one manifest read and a stat per
+/// source file. Throws MissingDataError when the data is missing.
+std::string ensure_database(const DatabaseSpec& spec, const std::string& data_dir,
+                            const Progress& progress = nullptr);
+
+}  // namespace posebench::data
