@@ -1,0 +1,93 @@
+// brute: exact linear scan, the oracle every other method is tested against and the ground-truth
+// engine of the data tools.
+//
+// Why it is fast: the squared distance is the SIMD kernel of common.h (AVX-512, masked tail for any d),
+// computed directly as sum((q - x)^2) rather than |q|^2 - 2 q.x + |x|^2, which would be quicker in a
+// GEMM but loses digits through cancellation and would make near-ties order differently from the
+// tree methods. A batch is cut into tiles of kTile queries that walk the base together, so each base
+// row is read from memory once per tile instead of once per query (the base of a 20k-frame database is
+// 3.8 MB, larger than L2). Tiles are spread over OpenMP threads.
+#include <algorithm>
+#include <array>
+
+#include "search/common.h"
+#include "search/registry.h"
+
+namespace posebench::search {
+namespace {
+
+constexpr int kTile = 8;
+
+struct BruteQueryParams final : QueryParams {
+  int threads = 0;  // 0: OpenMP default
+};
+
+class BruteIndex final : public Index {
+ public:
+  std::string spec() const override { return "brute"; }
+
+  void build(MatrixView base) override {
+    detail::validate_base(base, "brute");
+    base_ = base;
+  }
+
+  void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
+              SearchStats* stats) const override {
+    detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "brute");
+    int threads = 0;
+    if (params) {
+      const auto* p = dynamic_cast<const BruteQueryParams*>(params);
+      if (!p) throw SearchError("brute: query parameters were made by another index");
+      threads = p->threads;
+    }
+    const std::int64_t m = queries.rows, n = base_.rows, d = base_.cols;
+    const std::int64_t tiles = (m + kTile - 1) / kTile;
+    detail::for_each_query(tiles, threads, stats, [&](std::int64_t t, SearchStats& local) {
+      const std::int64_t q0 = t * kTile, q1 = std::min(m, q0 + kTile);
+      const int nq = static_cast<int>(q1 - q0);
+      std::array<detail::TopK, kTile> tops{detail::TopK(k), detail::TopK(k), detail::TopK(k), detail::TopK(k),
+                                           detail::TopK(k), detail::TopK(k), detail::TopK(k), detail::TopK(k)};
+      std::array<float, kTile> worst;
+      worst.fill(kNoDistance);
+      for (std::int64_t i = 0; i < n; ++i) {
+        const float* x = base_.row(i);
+        for (int j = 0; j < nq; ++j) {
+          const float d2 = detail::l2sq(queries.row(q0 + j), x, d);
+          if (d2 < worst[j]) {  // rows come in ascending id, so an equal distance never displaces
+            tops[j].push(d2, i);
+            worst[j] = tops[j].worst();
+          }
+        }
+      }
+      for (int j = 0; j < nq; ++j) tops[j].write(ids + (q0 + j) * k, dists + (q0 + j) * k);
+      local.dist_evals += static_cast<std::uint64_t>(n) * nq;
+      local.nodes_visited += static_cast<std::uint64_t>(n) * nq;
+    });
+  }
+
+  std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
+    const ParamMap p = detail::query_params_with_defaults("brute", given);
+    auto out = std::make_unique<BruteQueryParams>();
+    out->threads = param_int(p, "threads");
+    if (out->threads < 0) throw SearchError("brute: threads must be >= 0 (0 = OpenMP default)");
+    return out;
+  }
+
+  std::size_t memory_bytes() const override { return 0; }  // nothing beyond the base itself
+  std::int64_t size() const override { return base_.rows; }
+  std::int64_t dim() const override { return base_.cols; }
+
+ private:
+  MatrixView base_;
+};
+
+}  // namespace
+
+POSEBENCH_REGISTER_INDEX(MethodInfo{
+    "brute", "posebench",
+    "exact linear scan (AVX-512/AVX2 squared-distance kernel, query tiles, OpenMP over tiles); the oracle",
+    {ParamInfo{"threads", "0", ParamInfo::Kind::Query,
+               "OpenMP threads for a batch (0: OpenMP default, i.e. OMP_NUM_THREADS)"}},
+    [](const ParamMap&) -> std::unique_ptr<Index> { return std::make_unique<BruteIndex>(); }});
+
+}  // namespace posebench::search

@@ -1,0 +1,136 @@
+// Helpers shared by tests/test_search_*.cpp: seeded random matrices, a double-precision reference
+// k-NN (independent of the SIMD kernel under test), result comparison by distance (ids may differ on
+// ties), recall, and a loader for a real pose-feature slice.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <random>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "search/index.h"
+#include "search/registry.h"
+
+namespace posebench::search::testing {
+
+struct Matrix {
+  std::vector<float> values;
+  std::int64_t rows = 0, cols = 0;
+  MatrixView view() const { return {values.data(), rows, cols}; }
+};
+
+/// Gaussian n × d matrix with a fixed seed.
+inline Matrix random_matrix(std::int64_t n, std::int64_t d, std::uint32_t seed, float scale = 1.f) {
+  Matrix m{std::vector<float>(static_cast<std::size_t>(n * d)), n, d};
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.f, scale);
+  for (auto& v : m.values) v = g(rng);
+  return m;
+}
+
+/// Integer-grid matrix: many exact duplicates and equal distances (ties).
+inline Matrix grid_matrix(std::int64_t n, std::int64_t d, std::uint32_t seed, int levels = 3) {
+  Matrix m{std::vector<float>(static_cast<std::size_t>(n * d)), n, d};
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<int> u(0, levels - 1);
+  for (auto& v : m.values) v = static_cast<float>(u(rng));
+  return m;
+}
+
+struct Result {
+  std::vector<std::int64_t> ids;
+  std::vector<float> dists;
+  int k = 0;
+};
+
+/// Double-precision reference: the k smallest true distances per query, ascending (+inf padding).
+inline std::vector<double> reference_dists(const Matrix& base, const Matrix& q, int k) {
+  std::vector<double> out(static_cast<std::size_t>(q.rows * k), INFINITY);
+  std::vector<double> all(static_cast<std::size_t>(base.rows));
+  for (std::int64_t i = 0; i < q.rows; ++i) {
+    for (std::int64_t j = 0; j < base.rows; ++j) {
+      double s = 0;
+      for (std::int64_t c = 0; c < base.cols; ++c) {
+        const double x = double(q.values[i * q.cols + c]) - base.values[j * base.cols + c];
+        s += x * x;
+      }
+      all[j] = std::sqrt(s);
+    }
+    std::sort(all.begin(), all.end());
+    for (int t = 0; t < k && t < base.rows; ++t) out[i * k + t] = all[t];
+  }
+  return out;
+}
+
+inline Result run(const Index& index, const Matrix& q, int k, const QueryParams* params = nullptr,
+                  SearchStats* stats = nullptr) {
+  Result r{std::vector<std::int64_t>(static_cast<std::size_t>(q.rows * k)),
+           std::vector<float>(static_cast<std::size_t>(q.rows * k)), k};
+  index.search(q.view(), k, r.ids.data(), r.dists.data(), params, stats);
+  return r;
+}
+
+/// Checks r against reference distances (relative tolerance for float rounding), that each returned
+/// distance is the true distance of the returned id, ascending order, distinct ids, and -1/+inf padding.
+inline void expect_exact(const Result& r, const std::vector<double>& ref, const Matrix& base, const Matrix& q,
+                         const std::string& label) {
+  const int k = r.k;
+  for (std::int64_t i = 0; i < q.rows; ++i) {
+    std::set<std::int64_t> seen;
+    for (int t = 0; t < k; ++t) {
+      const std::size_t at = static_cast<std::size_t>(i * k + t);
+      const double want = ref[at];
+      if (std::isinf(want)) {
+        EXPECT_EQ(r.ids[at], kNoId) << label << " query " << i << " slot " << t;
+        EXPECT_TRUE(std::isinf(r.dists[at])) << label << " query " << i << " slot " << t;
+        continue;
+      }
+      ASSERT_GE(r.ids[at], 0) << label << " query " << i << " slot " << t;
+      ASSERT_LT(r.ids[at], base.rows) << label;
+      EXPECT_TRUE(seen.insert(r.ids[at]).second) << label << " duplicate id, query " << i;
+      EXPECT_NEAR(r.dists[at], want, 1e-5 + 1e-5 * want) << label << " query " << i << " slot " << t;
+      double s = 0;
+      for (std::int64_t c = 0; c < base.cols; ++c) {
+        const double x = double(q.values[i * q.cols + c]) - base.values[r.ids[at] * base.cols + c];
+        s += x * x;
+      }
+      EXPECT_NEAR(r.dists[at], std::sqrt(s), 1e-5 + 1e-5 * want) << label << " dist of id, query " << i;
+      if (t > 0) {
+        EXPECT_LE(r.dists[at - 1], r.dists[at]) << label << " not ascending, query " << i;
+      }
+    }
+  }
+}
+
+/// Tie-tolerant recall@k: fraction of returned ids whose distance is within the true k-th distance.
+inline double recall(const Result& r, const std::vector<double>& ref) {
+  const int k = r.k;
+  const std::size_t m = r.ids.size() / static_cast<std::size_t>(k);
+  std::size_t hit = 0, total = 0;
+  for (std::size_t i = 0; i < m; ++i) {
+    const double kth = ref[i * k + k - 1];
+    for (int t = 0; t < k; ++t) {
+      if (std::isinf(ref[i * k + t])) continue;
+      ++total;
+      if (r.ids[i * k + t] >= 0 && r.dists[i * k + t] <= kth * (1 + 1e-6) + 1e-7) ++hit;
+    }
+  }
+  return total ? double(hit) / double(total) : 1.0;
+}
+
+/// Rows [0, rows) of `m` and every `stride`-th row after, for building query sets out of a base.
+inline Matrix take_rows(const Matrix& m, std::int64_t first, std::int64_t count, std::int64_t stride) {
+  Matrix out{{}, 0, m.cols};
+  for (std::int64_t i = first; i < m.rows && out.rows < count; i += stride) {
+    out.values.insert(out.values.end(), m.values.begin() + i * m.cols, m.values.begin() + (i + 1) * m.cols);
+    ++out.rows;
+  }
+  return out;
+}
+
+}  // namespace posebench::search::testing
