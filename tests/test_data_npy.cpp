@@ -1,0 +1,128 @@
+// npy round trips (the three dtypes) and every malformed-file class, each naming the file.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "datasets_tools/npy.h"
+
+using namespace posebench::data;
+namespace fs = std::filesystem;
+
+namespace {
+std::string tmp(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("posebench_test_npy_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  return (dir / name).string();
+}
+void write_raw(const std::string& path, const std::string& bytes) {
+  std::ofstream(path, std::ios::binary) << bytes;
+}
+std::string npy_bytes(const std::string& dict, const std::string& data) {
+  std::string h = "\x93NUMPY";
+  h += '\x01';
+  h += '\x00';
+  h += static_cast<char>(dict.size() & 0xff);
+  h += static_cast<char>(dict.size() >> 8);
+  return h + dict + data;
+}
+template <class F>
+std::string error_of(F&& f) {
+  try { f(); } catch (const DataError& e) { return e.what(); }
+  return "(no error)";
+}
+}  // namespace
+
+TEST(Npy, RoundTripFloat32) {
+  Array2D<float> a(3, 4);
+  for (int i = 0; i < 12; ++i) a.data[i] = 0.5f * i - 2.f;
+  const auto p = tmp("f.npy");
+  write_npy(p, a);
+  const auto b = read_npy<float>(p);
+  EXPECT_EQ(b.rows, 3);
+  EXPECT_EQ(b.cols, 4);
+  EXPECT_EQ(b.data, a.data);
+  // numpy pads the header so the data starts at a multiple of 64 bytes.
+  EXPECT_EQ(read_npy_header(p).data_offset % 64, 0u);
+}
+
+TEST(Npy, RoundTripInt32AndInt64) {
+  Array2D<std::int32_t> a(2, 2);
+  a.data = {1, -2, 2147483647, -7};
+  Array2D<std::int64_t> b(1, 3);
+  b.data = {-1, 1LL << 40, 5};
+  write_npy(tmp("i4.npy"), a);
+  write_npy(tmp("i8.npy"), b);
+  EXPECT_EQ(read_npy<std::int32_t>(tmp("i4.npy")).data, a.data);
+  EXPECT_EQ(read_npy<std::int64_t>(tmp("i8.npy")).data, b.data);
+}
+
+TEST(Npy, EmptyArrayRoundTrips) {
+  Array2D<float> a(0, 48);
+  write_npy(tmp("empty.npy"), a);
+  const auto b = read_npy<float>(tmp("empty.npy"));
+  EXPECT_EQ(b.rows, 0);
+  EXPECT_EQ(b.cols, 48);
+}
+
+TEST(Npy, OneDimensionalReadsAsColumn) {
+  const std::string data(12, '\0');
+  write_raw(tmp("1d.npy"), npy_bytes("{'descr': '<i4', 'fortran_order': False, 'shape': (3,), }\n", data));
+  const auto a = read_npy<std::int32_t>(tmp("1d.npy"));
+  EXPECT_EQ(a.rows, 3);
+  EXPECT_EQ(a.cols, 1);
+}
+
+TEST(Npy, WrongDtypeNamesBothAndTheFile) {
+  Array2D<float> a(2, 2);
+  write_npy(tmp("dtype.npy"), a);
+  const std::string e = error_of([&] { read_npy<std::int64_t>(tmp("dtype.npy")); });
+  EXPECT_NE(e.find("dtype.npy"), std::string::npos) << e;
+  EXPECT_NE(e.find("<f4"), std::string::npos) << e;
+  EXPECT_NE(e.find("<i8"), std::string::npos) << e;
+}
+
+TEST(Npy, FortranOrderIsRejected) {
+  write_raw(tmp("fortran.npy"),
+            npy_bytes("{'descr': '<f4', 'fortran_order': True, 'shape': (2, 2), }\n", std::string(16, '\0')));
+  EXPECT_NE(error_of([&] { read_npy<float>(tmp("fortran.npy")); }).find("Fortran"), std::string::npos);
+}
+
+TEST(Npy, TruncatedDataIsRejected) {
+  write_raw(tmp("short.npy"),
+            npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 2), }\n", std::string(15, '\0')));
+  const std::string e = error_of([&] { read_npy<float>(tmp("short.npy")); });
+  EXPECT_NE(e.find("truncated"), std::string::npos) << e;
+  EXPECT_NE(e.find("short.npy"), std::string::npos) << e;
+}
+
+TEST(Npy, TrailingBytesAreRejected) {
+  write_raw(tmp("long.npy"),
+            npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1, 1), }\n", std::string(8, '\0')));
+  EXPECT_NE(error_of([&] { read_npy<float>(tmp("long.npy")); }).find("trailing"), std::string::npos);
+}
+
+TEST(Npy, MalformedHeadersAreRejected) {
+  write_raw(tmp("magic.npy"), "NOTNUMPYATALL");
+  EXPECT_NE(error_of([&] { read_npy<float>(tmp("magic.npy")); }).find("magic"), std::string::npos);
+  write_raw(tmp("tiny.npy"), "\x93NU");
+  EXPECT_NE(error_of([&] { read_npy<float>(tmp("tiny.npy")); }).find("truncated"), std::string::npos);
+  // header length beyond the end of the file
+  std::string h = npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1, 1), }\n", "");
+  h[8] = '\xff';
+  write_raw(tmp("hlen.npy"), h);
+  EXPECT_NE(error_of([&] { read_npy<float>(tmp("hlen.npy")); }).find("truncated .npy header"), std::string::npos);
+  write_raw(tmp("dict.npy"), npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1, x), }\n", "    "));
+  EXPECT_NE(error_of([&] { read_npy<float>(tmp("dict.npy")); }).find("malformed"), std::string::npos);
+  write_raw(tmp("nokey.npy"), npy_bytes("{'descr': '<f4', 'shape': (1, 1), }\n", "    "));
+  EXPECT_NE(error_of([&] { read_npy<float>(tmp("nokey.npy")); }).find("fortran_order"), std::string::npos);
+  write_raw(tmp("3d.npy"), npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1, 1, 1), }\n", "    "));
+  EXPECT_NE(error_of([&] { read_npy<float>(tmp("3d.npy")); }).find("3 dimensions"), std::string::npos);
+}
+
+TEST(Npy, MissingFileNamesIt) {
+  const std::string e = error_of([&] { read_npy<float>("/nonexistent/x.npy"); });
+  EXPECT_NE(e.find("/nonexistent/x.npy"), std::string::npos) << e;
+}
