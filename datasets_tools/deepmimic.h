@@ -41,13 +41,15 @@
 #include <string>
 #include <vector>
 
+#include "datasets_tools/errors.h"
 #include "datasets_tools/skeleton.h"
 
 namespace posebench::data::deepmimic {
 
-class DeepMimicError : public std::runtime_error {
+/// A DataError, so database builds that skip bad clips catch it like any reader's error.
+class DeepMimicError : public DataError {
  public:
-  using std::runtime_error::runtime_error;
+  using DataError::DataError;
 };
 
 enum class JointType { Root, Spherical, Revolute, Fixed };  ///< Root = the file's "none" (free root)
