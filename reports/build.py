@@ -1,0 +1,149 @@
+"""Builds the report: reads a results folder, draws every figure, writes index.html, report.md and
+figures.json (the series behind every figure) into the output folder. Returns the document and figures.
+
+Nothing is invented: a section whose input is absent says "not run: ..." and names what was missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+from . import fig_accuracy, fig_filmstrip, fig_scaling, fig_tradeoff, fig_transitions, metrics, tables
+from .load import Results, load_results
+from .plotting import Styles
+from .writers import render_html, render_markdown
+
+
+def _fig_block(f):
+    return {"type": "figure", "file": f["file"], "title": f["title"], "caption": f["caption"]}
+
+
+def _tab_block(t):
+    return {"type": "table", **t}
+
+
+def _missing(text):
+    return {"type": "missing", "text": f"not run: {text}"}
+
+
+def build_report(results_dir: str, out_dir: str, baseline_dir: str | None = None, log=print):
+    """Reads `results_dir` (and `baseline_dir`), writes the report into `out_dir` (created).
+    Returns {"doc": document, "figures": [FigureInfo], "not_run": [text], "results": Results}."""
+    res = load_results(results_dir)
+    base = load_results(baseline_dir) if baseline_dir else None
+    os.makedirs(out_dir, exist_ok=True)
+    for name in os.listdir(out_dir):      # stale pictures of an earlier build would be misleading
+        if name.endswith((".png", ".gif")) and not name.startswith("screenshot"):
+            os.remove(os.path.join(out_dir, name))
+    ok = res.ok_records()
+    summary = res.transitions
+    styles = Styles([metrics.series_key(r) for r in res.records] +
+                    [str(m["method"]) for m in (summary or {}).get("methods", [])])
+    figures, sections, not_run = [], [], list(res.missing)
+
+    def add(sec_id, title, blocks):
+        sections.append({"id": sec_id, "title": title, "blocks": blocks})
+
+    # Accuracy vs latency.
+    log("report: accuracy figures")
+    acc = fig_accuracy.accuracy_figures(ok, out_dir, styles)
+    figures += acc
+    blocks = [_fig_block(f) for f in acc] or [_missing("search runs (no ok search records)")]
+    add("accuracy", "Accuracy vs latency", blocks)
+    best = tables.best_at_recall_tables(ok)
+    add("best", "Best setting per method at recall targets",
+        [_tab_block(t) for t in best] or [_missing("search runs (no ok search records)")])
+
+    # The seed's trade-off.
+    log("report: trade-off figures")
+    trade, notes = fig_tradeoff.tradeoff_figures(ok, out_dir)
+    figures += trade
+    blocks = []
+    for f in trade:
+        blocks += [_fig_block(f), _tab_block(tables.tradeoff_table(f))]
+    blocks += [_missing(n) for n in notes]
+    not_run += notes
+    add("tradeoff", "The seed's trade-off: decoupled and paired-joint search vs exact kd-tree", blocks)
+
+    # Scaling.
+    log("report: scaling figures")
+    scal = fig_scaling.scaling_figures(ok, out_dir, styles)
+    figures += scal
+    blocks = []
+    for f in scal:
+        blocks += [_fig_block(f), _tab_block(tables.scaling_table(f))]
+    if not scal:
+        note = "scaling (no search records with scale_of)"
+        not_run.append(note)
+        blocks.append(_missing(note))
+    add("scaling", "Scaling with database size", blocks)
+
+    # Transitions.
+    blocks = []
+    if summary is not None and (summary.get("methods") or summary.get("scenarios")):
+        log("report: transition figures")
+        tq = [fig_transitions.quality_vs_latency(summary, out_dir, styles),
+              fig_transitions.distributions(summary, out_dir)]
+        figures += tq
+        blocks += [_fig_block(tq[0]), _tab_block(tables.transitions_table(summary)), _fig_block(tq[1]),
+                   _tab_block(tables.failures_table(fig_transitions.failure_counts(summary)))]
+    else:
+        note = "transitions (no summary.json with methods)" if summary is not None else None
+        if note:
+            not_run.append(note)
+        blocks.append(_missing(note or next(m for m in res.missing if m.startswith("transitions"))))
+    add("transitions", "Transition quality vs search latency", blocks)
+
+    blocks = []
+    if res.traces:
+        log("report: transition pictures")
+        pics, notes = fig_filmstrip.transition_pictures(res.traces, summary, out_dir)
+        figures += pics
+        blocks += [_fig_block(f) for f in pics] + [_missing(n) for n in notes if "not drawn" in n]
+        blocks += [{"type": "text", "text": n} for n in notes if "not drawn" not in n]
+    else:
+        blocks.append(_missing(next(m for m in res.missing if m.startswith("transition traces"))))
+    add("pictures", "Pictures of transitions", blocks)
+
+    # Baseline.
+    if base is not None:
+        bt = tables.baseline_tables(ok, base.ok_records(), base.root)
+        add("baseline", "Against the baseline: what got faster or slower", [_tab_block(t) for t in bt])
+
+    # Failed runs, skipped files, environment.
+    failed = res.failed_records()
+    blocks = [_tab_block(tables.failed_runs_table(failed))] if failed else [
+        {"type": "text", "text": "No failed runs."}]
+    if res.skipped:
+        blocks.append({"type": "text", "text": "Skipped input (named so nothing disappears silently):"})
+        blocks.append({"type": "list", "items": res.skipped})
+    add("failures", "Failed runs and skipped input", blocks)
+    env = tables.environment_tables(res)
+    add("environment", "Environment and datasets", [_tab_block(t) for t in env] or [
+        _missing("environment (no result file carried one)")])
+
+    intro = [{"type": "text", "text": (
+        f"Results folder: {res.root} — {len(res.run_files)} run file(s), {len(ok)} ok and {len(failed)} failed "
+        f"search record(s), datasets: {', '.join(sorted({str(r['dataset']) for r in res.records})) or 'none'}; "
+        f"transitions: {'yes' if summary else 'no'}; traces: {len(res.traces)}.")}]
+    if not_run:
+        intro += [{"type": "text", "text": "Not run (these parts of the report are empty):"},
+                  {"type": "list", "items": [f"not run: {n}" for n in not_run]}]
+    sections.insert(0, {"id": "summary", "title": "Summary", "blocks": intro})
+
+    commit = next((e.get("git_commit") for e in res.environments if e.get("git_commit")), None)
+    doc = {"title": "posebench report",
+           "generated": f"Built by `python -m reports` from {res.root}" + (f" (commit {commit})" if commit else "")
+           + (f", baseline {base.root}" if base else "") + ".",
+           "sections": sections}
+    with open(os.path.join(out_dir, "index.html"), "w", encoding="utf-8") as f:
+        f.write(render_html(doc))
+    with open(os.path.join(out_dir, "report.md"), "w", encoding="utf-8") as f:
+        f.write(render_markdown(doc))
+    with open(os.path.join(out_dir, "figures.json"), "w", encoding="utf-8") as f:
+        json.dump({"figures": figures, "not_run": not_run}, f, indent=1, default=str, allow_nan=False)
+    return {"doc": doc, "figures": figures, "not_run": not_run, "results": res}
+
+
+__all__ = ["build_report", "Results"]

@@ -1,0 +1,67 @@
+"""Scaling: build time (s), index memory (bytes) and single-query latency (µs) against database size n
+(log-log), one figure per (base dataset, query set, k) of the scaling runs (records with `scale_of`).
+
+Each line is one built configuration (method + build params; latency lines also fix the query params);
+the legend gives its fitted growth exponent b in y ~ c·n^b (least-squares slope in log-log). Repeated
+runs of one configuration at one n are reduced to their median.
+"""
+
+from __future__ import annotations
+
+import statistics
+
+from . import metrics
+from .plotting import Styles, clean, plt, save, slug
+
+PANELS = (("build_s", "build time (s)", metrics.build_label),
+          ("index_bytes", "index memory (bytes)", metrics.build_label),
+          ("latency_us_mean", "single-query latency, mean (µs)", metrics.setting_label))
+
+
+def scaling_figures(records, out_dir, styles: Styles):
+    scaled = [r for r in records if r.get("scale_of")]
+    groups = metrics.group_by(scaled, "scale_of", "query_set", "k")
+    figs = []
+    for (base, query_set, k), recs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        figs.append(_one(base, query_set, k, recs, out_dir, styles))
+    return figs
+
+
+def curve(recs, field, label_fn):
+    """{label: (ns, ys)} with ys the median of `field` per distinct n_base, ns ascending."""
+    per = {}
+    for r in recs:
+        if metrics.finite(r.get("n_base"), r.get(field)):
+            per.setdefault(label_fn(r), {}).setdefault(r["n_base"], []).append(r[field])
+    out = {}
+    for label, by_n in per.items():
+        ns = sorted(by_n)
+        out[label] = (ns, [statistics.median(by_n[n]) for n in ns])
+    return out
+
+
+def _one(base, query_set, k, recs, out_dir, styles):
+    fig, axes = plt.subplots(1, 3, layout='constrained', figsize=(14, 4.2))
+    series = {}
+    for ax, (field, ylabel, label_fn) in zip(axes, PANELS):
+        panel = {}
+        for label, (ns, ys) in sorted(curve(recs, field, label_fn).items()):
+            key = metrics.series_key(next(r for r in recs if label_fn(r) == label))
+            b = metrics.growth_exponent(ns, ys)
+            ax.plot(ns, ys, "-", marker=styles.marker(key), color=styles.color(key), ms=4,
+                    label=f"{label}  b={b:.2f}" if b == b else f"{label}  (one size)")
+            panel[label] = {"n": clean(ns), "y": clean(ys), "exponent": None if b != b else b}
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("database size n (frames, log)")
+        ax.set_ylabel(ylabel + ", log")
+        ax.legend(loc="upper left", fontsize=6)
+        series[field] = panel
+    fig.suptitle(f"Scaling on {base} ({query_set} queries): growth exponent b in y ~ n^b")
+    kt = f"k{int(k)}" if k == k else ""
+    name = save(fig, out_dir, f"scaling_{slug(base, query_set, kt)}.png")
+    return {"id": f"scaling:{base}:{query_set}", "file": name, "kind": "scaling", "dataset": base,
+            "query_set": query_set, "k": k, "title": f"Scaling — {base}, {query_set} queries",
+            "caption": ("Build time, measured index memory and mean single-query latency against database "
+                        "size, log-log. b is the least-squares slope of log y on log n (1 = linear)."),
+            "series": series}

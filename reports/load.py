@@ -1,0 +1,211 @@
+"""Reading posebench result folders.
+
+Contract (team notes, schema_version 1): readers ignore fields they do not know; a file whose
+schema_version is not 1 is a hard error (SchemaError naming the file). A file that is not valid JSON, or a
+record without the fields the report needs, is skipped and named in ``Results.skipped`` so the report can
+say so (a batch job reports and skips a bad item rather than crashing).
+
+Units as written by the harness: latency in microseconds, build time in seconds, index size in bytes,
+distances in the pose-feature space (metres), transition residuals and skate in centimetres.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+
+from . import SCHEMA_VERSION
+
+
+class SchemaError(RuntimeError):
+    """A result file from an unknown schema version (or of the wrong kind where a kind is required)."""
+
+
+class ResultsError(RuntimeError):
+    """The results folder itself is unusable (does not exist, is not a folder)."""
+
+
+# Fields a search record must have for the report to place it on a plot; others are optional.
+REQUIRED_RUN_FIELDS = ("dataset", "query_set", "method")
+NUMERIC_RUN_FIELDS = (
+    "k", "n_base", "n_query", "dim", "threads", "recall_at_1", "recall_at_k", "mean_dist_ratio",
+    "max_dist_ratio", "latency_us_mean", "latency_us_p50", "latency_us_p99", "qps", "qps_all_threads",
+    "build_s", "index_bytes", "dist_evals_mean", "exact_nn_rate",
+)
+
+
+@dataclass
+class Results:
+    """Everything read from one results folder. Records are plain dicts (unknown fields kept, unused)."""
+
+    root: str
+    run_files: list[str] = field(default_factory=list)       # paths of search-run files read
+    records: list[dict] = field(default_factory=list)        # every search record (ok and failed)
+    environments: list[dict] = field(default_factory=list)   # one per run file, in file order
+    datasets: dict[str, dict] = field(default_factory=dict)  # dataset name -> "dataset" block of a run file
+    transitions: dict | None = None                          # summary.json contents, or None
+    transitions_file: str | None = None
+    traces: list[dict] = field(default_factory=list)         # trace dicts, each with "_file"
+    skipped: list[str] = field(default_factory=list)         # human-readable notes: file/record + reason
+    missing: list[str] = field(default_factory=list)         # inputs that were not there at all
+
+    def ok_records(self) -> list[dict]:
+        return [r for r in self.records if r.get("status", "ok") == "ok"]
+
+    def failed_records(self) -> list[dict]:
+        return [r for r in self.records if r.get("status", "ok") != "ok"]
+
+
+def _read_json(path: str) -> object:
+    with open(path, "r", encoding="utf-8") as f:
+        return json.load(f)
+
+
+def check_schema(doc: object, path: str, kind: str | None = None) -> dict:
+    """Returns ``doc`` if it is a dict with schema_version 1 (and the given kind); raises SchemaError."""
+    if not isinstance(doc, dict):
+        raise SchemaError(f"{path}: expected a JSON object at top level, got {type(doc).__name__}")
+    version = doc.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise SchemaError(
+            f"{path}: unknown schema_version {version!r} (this report reads schema_version "
+            f"{SCHEMA_VERSION}); rebuild the results with a matching posebench or update reports/")
+    if kind is not None and doc.get("kind") not in (None, kind):
+        raise SchemaError(f"{path}: kind is {doc.get('kind')!r}, expected {kind!r}")
+    return doc
+
+
+def _number(value: object) -> float:
+    """JSON number (or numeric string, as ParamMap values may be) -> float; null/absent/bad -> NaN."""
+    if isinstance(value, bool):
+        return float(value)
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return math.nan
+    return math.nan
+
+
+def normalise_record(rec: dict) -> dict:
+    """Copy of a search record with numeric fields as floats (NaN when absent) and params as dicts."""
+    out = dict(rec)
+    for name in NUMERIC_RUN_FIELDS:
+        out[name] = _number(rec.get(name))
+    for name in ("build_params", "query_params"):
+        p = rec.get(name)
+        out[name] = dict(p) if isinstance(p, dict) else {}
+    out["status"] = rec.get("status") or "ok"
+    out["library"] = rec.get("library") or "posebench"
+    if "query_set" not in rec and "queries" in rec:   # tolerated alias, see README
+        out["query_set"] = rec["queries"]
+    return out
+
+
+def load_runs(res: Results) -> None:
+    runs_dir = os.path.join(res.root, "runs")
+    if not os.path.isdir(runs_dir):
+        res.missing.append(f"search runs (no folder {runs_dir})")
+        return
+    names = sorted(n for n in os.listdir(runs_dir) if n.endswith(".json"))
+    if not names:
+        res.missing.append(f"search runs (no *.json in {runs_dir})")
+        return
+    for name in names:
+        path = os.path.join(runs_dir, name)
+        try:
+            doc = _read_json(path)
+        except (OSError, ValueError) as e:
+            res.skipped.append(f"{path}: not readable JSON ({e}); skipped")
+            continue
+        doc = check_schema(doc, path)
+        if doc.get("kind") not in (None, "search-run"):
+            res.skipped.append(f"{path}: kind {doc.get('kind')!r} is not a search-run; skipped")
+            continue
+        records = doc.get("records")
+        if not isinstance(records, list):
+            res.skipped.append(f"{path}: no 'records' list; skipped")
+            continue
+        res.run_files.append(path)
+        env = doc.get("environment") if isinstance(doc.get("environment"), dict) else {}
+        res.environments.append({"_file": path, **env})
+        ds = doc.get("dataset")
+        if isinstance(ds, dict) and ds.get("name"):
+            res.datasets.setdefault(str(ds["name"]), ds)
+        for i, rec in enumerate(records):
+            if not isinstance(rec, dict):
+                res.skipped.append(f"{path}: record {i} is not an object; skipped")
+                continue
+            rec = normalise_record(rec)
+            lacking = [f for f in REQUIRED_RUN_FIELDS if not rec.get(f)]
+            if lacking:
+                res.skipped.append(f"{path}: record {i} lacks {', '.join(lacking)}; skipped")
+                continue
+            rec["_file"] = path
+            res.records.append(rec)
+
+
+def load_transitions(res: Results) -> None:
+    tdir = os.path.join(res.root, "transitions")
+    path = os.path.join(tdir, "summary.json")
+    if not os.path.isfile(path):
+        res.missing.append(f"transitions (no {path})")
+    else:
+        try:
+            doc = _read_json(path)
+        except (OSError, ValueError) as e:
+            res.skipped.append(f"{path}: not readable JSON ({e}); transitions not shown")
+            doc = None
+        if doc is not None:
+            doc = check_schema(doc, path, kind="transitions")
+            doc["methods"] = [m for m in doc.get("methods") or [] if isinstance(m, dict) and m.get("method")]
+            doc["scenarios"] = [s for s in doc.get("scenarios") or [] if isinstance(s, dict) and s.get("method")]
+            res.transitions, res.transitions_file = doc, path
+    traces_dir = os.path.join(tdir, "traces")
+    names = sorted(n for n in os.listdir(traces_dir) if n.endswith(".json")) if os.path.isdir(traces_dir) else []
+    if not names:
+        res.missing.append(f"transition traces (no *.json in {traces_dir})")
+    for name in names:
+        tpath = os.path.join(traces_dir, name)
+        try:
+            doc = _read_json(tpath)
+        except (OSError, ValueError) as e:
+            res.skipped.append(f"{tpath}: not readable JSON ({e}); skipped")
+            continue
+        doc = check_schema(doc, tpath, kind="transition-trace")
+        problem = _trace_problem(doc)
+        if problem:
+            res.skipped.append(f"{tpath}: {problem}; skipped")
+            continue
+        doc["_file"] = tpath
+        res.traces.append(doc)
+
+
+def _trace_problem(doc: dict) -> str | None:
+    """Why a trace cannot be drawn, or None. Frames must be [[x,y,z] * len(joints)]."""
+    joints, frames = doc.get("joints"), doc.get("frames")
+    if not doc.get("method") or not doc.get("scenario_id"):
+        return "lacks method or scenario_id"
+    if not isinstance(joints, list) or not joints:
+        return "no joints list"
+    if not isinstance(frames, list) or not frames:
+        return "no frames"
+    for i, fr in enumerate(frames):
+        if not isinstance(fr, list) or len(fr) != len(joints) or any(
+                not isinstance(p, list) or len(p) != 3 for p in fr):
+            return f"frame {i} is not {len(joints)} [x,y,z] positions"
+    return None
+
+
+def load_results(root: str) -> Results:
+    """Reads a results folder. Raises ResultsError if it does not exist, SchemaError on a wrong version."""
+    if not os.path.isdir(root):
+        raise ResultsError(f"results folder {root!r} does not exist or is not a folder")
+    res = Results(root=os.path.abspath(root))
+    load_runs(res)
+    load_transitions(res)
+    return res

@@ -1,0 +1,147 @@
+"""Derived numbers: Pareto frontiers, best setting at a recall target, growth exponents, baseline ratios.
+
+All functions are pure (lists/dicts in, lists/dicts out) so tests can check them on hand-made cases.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+RECALL_TARGETS = (0.9, 0.99, 1.0)
+EXACT_TOL = 1e-9          # recall >= 1 - EXACT_TOL counts as exact (recall is a mean of 0/1 hits)
+SAME_BAND = 1.10          # baseline ratio within [1/1.1, 1.1] counts as "about the same"
+
+
+def finite(*xs: float) -> bool:
+    return all(isinstance(x, (int, float)) and math.isfinite(x) for x in xs)
+
+
+def pareto_frontier(points, maximize_y: bool = True):
+    """Pareto frontier of (x, y) points where smaller x is better (latency) and y is better when larger
+    (recall; maximize_y=True) or smaller (distance ratio; maximize_y=False).
+
+    Returns the non-dominated points sorted by increasing x; non-finite points are ignored; of several
+    points with equal x only the best y is kept; a point that only ties the best y so far is dominated.
+    """
+    pts = [(float(x), float(y)) for x, y in points if finite(x, y)]
+    sign = -1.0 if maximize_y else 1.0           # sort so the best y comes first within equal x
+    pts.sort(key=lambda p: (p[0], sign * p[1]))
+    frontier, best = [], None
+    for x, y in pts:
+        if best is None or (y > best if maximize_y else y < best):
+            frontier.append((x, y))
+            best = y
+    return frontier
+
+
+def param_text(params: dict) -> str:
+    return ",".join(f"{k}={params[k]}" for k in sorted(params))
+
+
+def series_key(rec: dict) -> str:
+    """The name a method is plotted under: the registry name, prefixed by the peer library when the
+    name does not already say it (e.g. faiss 'hnsw' -> 'faiss/hnsw'; 'flann_kdtree' stays)."""
+    method, lib = str(rec.get("method")), str(rec.get("library") or "posebench")
+    if lib in ("posebench", "") or method.lower().startswith(lib.lower()):
+        return method
+    return f"{lib}/{method}"
+
+
+def build_label(rec: dict) -> str:
+    """Method plus build parameters: identifies one built index."""
+    b = param_text(rec.get("build_params") or {})
+    return f"{series_key(rec)}({b})" if b else series_key(rec)
+
+
+def setting_label(rec: dict) -> str:
+    """Method, build and query parameters: identifies one point of a sweep."""
+    b, q = param_text(rec.get("build_params") or {}), param_text(rec.get("query_params") or {})
+    if b and q:
+        return f"{series_key(rec)}({b}; {q})"
+    return f"{series_key(rec)}({b or q})" if (b or q) else series_key(rec)
+
+
+def is_peer(rec: dict) -> bool:
+    return str(rec.get("library") or "posebench") != "posebench"
+
+
+def group_by(records, *keys):
+    """dict: tuple of record[key] for keys -> list of records (insertion order kept)."""
+    out = defaultdict(list)
+    for r in records:
+        out[tuple(r.get(k) for k in keys)].append(r)
+    return dict(out)
+
+
+def meets(recall: float, target: float) -> bool:
+    return finite(recall) and recall >= target - (EXACT_TOL if target >= 1.0 else 0.0)
+
+
+def best_at_recall(records, target: float, recall_field: str = "recall_at_k",
+                   latency_field: str = "latency_us_mean"):
+    """Per series key: the record with the lowest latency among those with recall >= target (exact target
+    1.0 allows EXACT_TOL). Returns {series: record or None}; None when the method never reaches it."""
+    out = {}
+    for r in records:
+        key = series_key(r)
+        out.setdefault(key, None)
+        if not meets(r.get(recall_field, math.nan), target) or not finite(r.get(latency_field, math.nan)):
+            continue
+        cur = out[key]
+        if cur is None or r[latency_field] < cur[latency_field]:
+            out[key] = r
+    return out
+
+
+def growth_exponent(ns, ys):
+    """Least-squares slope of log(y) against log(n): y ~ c * n^slope. Needs >= 2 distinct positive n with
+    positive finite y; returns NaN otherwise."""
+    pairs = [(math.log(n), math.log(y)) for n, y in zip(ns, ys) if finite(n, y) and n > 0 and y > 0]
+    if len({p[0] for p in pairs}) < 2:
+        return math.nan
+    mx = sum(p[0] for p in pairs) / len(pairs)
+    my = sum(p[1] for p in pairs) / len(pairs)
+    sxx = sum((p[0] - mx) ** 2 for p in pairs)
+    sxy = sum((p[0] - mx) * (p[1] - my) for p in pairs)
+    return sxy / sxx
+
+
+def comparison_key(rec: dict):
+    """What makes a run the 'same' run across two result folders."""
+    return (rec.get("dataset"), rec.get("query_set"), rec.get("k"), series_key(rec),
+            param_text(rec.get("build_params") or {}), param_text(rec.get("query_params") or {}),
+            rec.get("threads"), rec.get("scale_of"))
+
+
+def compare_to_baseline(current, baseline, field: str = "latency_us_mean"):
+    """Matches ok records by comparison_key. Returns (rows, only_current, only_baseline) where each row is
+    {key, setting, dataset, query_set, base, cur, ratio (= base/cur: > 1 means faster now), verdict,
+    recall_base, recall_cur}. Rows are sorted fastest-gain first."""
+    cur = {comparison_key(r): r for r in current if r.get("status", "ok") == "ok"}
+    base = {comparison_key(r): r for r in baseline if r.get("status", "ok") == "ok"}
+    rows = []
+    for key in cur.keys() & base.keys():
+        c, b = cur[key], base[key]
+        if not finite(c.get(field), b.get(field)) or c[field] <= 0:
+            continue
+        ratio = b[field] / c[field]
+        verdict = "faster" if ratio >= SAME_BAND else "slower" if ratio <= 1 / SAME_BAND else "same"
+        rows.append({"key": key, "setting": setting_label(c), "dataset": c.get("dataset"),
+                     "query_set": c.get("query_set"), "base": b[field], "cur": c[field], "ratio": ratio,
+                     "verdict": verdict, "recall_base": b.get("recall_at_k"), "recall_cur": c.get("recall_at_k")})
+    rows.sort(key=lambda r: (-r["ratio"], str(r["setting"])))
+    return rows, len(cur.keys() - base.keys()), len(base.keys() - cur.keys())
+
+
+def geometric_mean(xs):
+    xs = [x for x in xs if finite(x) and x > 0]
+    return math.exp(sum(math.log(x) for x in xs) / len(xs)) if xs else math.nan
+
+
+def by_series(records):
+    """dict: series key -> its records (insertion order kept)."""
+    out = {}
+    for r in records:
+        out.setdefault(series_key(r), []).append(r)
+    return out

@@ -1,0 +1,166 @@
+"""Tables for the report. Each function returns Table dicts {"title", "headers", "rows", "caption"} with
+cells already formatted as text (writers only lay them out)."""
+
+from __future__ import annotations
+
+import math
+
+from . import metrics
+from .load import _number
+
+
+def fmt(x, digits: int = 3) -> str:
+    """Number -> short text; NaN/None -> '—'."""
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, (int, float)):
+        if not math.isfinite(float(x)):
+            return "—"
+        if float(x).is_integer() and abs(x) < 1e15:
+            return f"{int(x)}"
+        return f"{x:.{digits}g}"
+    return str(x)
+
+
+def table(title, headers, rows, caption=""):
+    return {"title": title, "headers": list(headers), "rows": [[str(c) for c in r] for r in rows],
+            "caption": caption}
+
+
+def best_at_recall_tables(records):
+    """One table per (dataset, query set, k): rows = methods, columns = recall targets; each cell the
+    fastest setting reaching that recall@k (latency mean µs, setting), or 'not reached (best r)'."""
+    out = []
+    plain = [r for r in records if not r.get("scale_of")]
+    for (ds, qs, k), recs in sorted(metrics.group_by(plain, "dataset", "query_set", "k").items(),
+                                    key=lambda kv: tuple(map(str, kv[0]))):
+        best = {t: metrics.best_at_recall(recs, t) for t in metrics.RECALL_TARGETS}
+        top = {}
+        for r in recs:
+            key = metrics.series_key(r)
+            if metrics.finite(r["recall_at_k"]):
+                top[key] = max(top.get(key, -1.0), r["recall_at_k"])
+        rows = []
+        for key in sorted(best[metrics.RECALL_TARGETS[0]]):
+            row = [key]
+            for t in metrics.RECALL_TARGETS:
+                b = best[t][key]
+                if b is None:
+                    row.append(f"not reached (best {fmt(top.get(key))})")
+                else:
+                    row.append(f"{fmt(b['latency_us_mean'])} µs, r={fmt(b['recall_at_k'], 4)}, "
+                               f"{metrics.setting_label(b)}")
+            rows.append(row)
+        kt = fmt(k)
+        heads = ["method"] + [("exact (1.0)" if t >= 1 else f"recall@{kt} ≥ {t}") for t in metrics.RECALL_TARGETS]
+        out.append(table(f"Best setting per method — {ds}, {qs} queries, k = {kt}", heads, rows,
+                         "Fastest setting (mean single-query latency) reaching each recall@k target."))
+    return out
+
+
+def tradeoff_table(fig):
+    s = fig["series"]
+    rows = [[lab, fmt(g), fmt(lat), fmt(sp), fmt(r1, 4), fmt(ex, 4), fmt(dr, 4)]
+            for lab, g, lat, sp, r1, ex, dr in zip(s["labels"], s["group_size"], s["latency_us"], s["speedup"],
+                                                   s["recall_at_1"], s["exact_nn_rate"], s["mean_dist_ratio"])]
+    return table(f"Trade-off numbers — {fig['dataset']}, {fig['query_set']}",
+                 ["setting", "joints/group", "latency µs", "speed-up ×", "recall@1", "exact-NN rate",
+                  "mean dist ratio"], rows)
+
+
+def scaling_table(fig):
+    rows = []
+    for field, panel in fig["series"].items():
+        for label, d in sorted(panel.items()):
+            ns = [n for n in d["n"] if n is not None]
+            rows.append([field, label, f"{fmt(min(ns))}–{fmt(max(ns))}" if ns else "—", fmt(len(ns)),
+                         fmt(d["exponent"])])
+    return table(f"Growth exponents — {fig['dataset']}, {fig['query_set']}",
+                 ["quantity", "configuration", "n range", "sizes", "exponent b"], rows,
+                 "b from a least-squares fit of log y on log n; '—' when only one size was run.")
+
+
+def transitions_table(summary):
+    cols = ("n", "success_rate", "latency_us_mean", "search_s_total", "match_dist_mean", "match_ratio_mean",
+            "settle_residual_cm_mean", "blend_discontinuity_mean", "foot_skate_cm_mean", "penetration_cm_max",
+            "time_to_mocap_s_mean")
+    rows = [[str(m["method"])] + [fmt(_number(m.get(c))) for c in cols] for m in summary.get("methods") or []]
+    return table("Transition scores per method", ["method"] + list(cols), rows,
+                 "Means over scenarios (units: µs, s, feature-space metres, cm); match_ratio is the match "
+                 "distance over the exact best match's.")
+
+
+def failures_table(counts):
+    rows = [[m, str(sum(d.values())), ", ".join(f"{r}: {n}" for r, n in sorted(d.items())) or "—"]
+            for m, d in counts.items()]
+    return table("Failed transitions by reason", ["method", "failed scenarios", "reasons"], rows)
+
+
+def failed_runs_table(records):
+    rows = [[r.get("dataset"), r.get("query_set"), metrics.setting_label(r), str(r.get("error") or "—"),
+             r["_file"].rsplit("/", 1)[-1]] for r in records]
+    return table("Failed search runs", ["dataset", "query set", "setting", "error", "file"], rows,
+                 "Runs the harness recorded as failed (crash or time budget); the sweep went on without them.")
+
+
+def _flatten(d, prefix=""):
+    for k in sorted(d):
+        v = d[k]
+        if k.startswith("_"):
+            continue
+        if isinstance(v, dict):
+            yield from _flatten(v, f"{prefix}{k}.")
+        elif isinstance(v, list):
+            yield f"{prefix}{k}", ", ".join(map(str, v))
+        else:
+            yield f"{prefix}{k}", fmt(v)
+
+
+def environment_tables(results):
+    """The environment of the first run file (and of transitions), and a note when files differ."""
+    out = []
+    envs = list(results.environments)
+    if results.transitions and isinstance(results.transitions.get("environment"), dict):
+        envs.append({"_file": results.transitions_file, **results.transitions["environment"]})
+    if envs:
+        first = envs[0]
+        distinct = {(e.get("cpu_model"), e.get("compiler"), e.get("git_commit")) for e in envs}
+        caption = f"From {first['_file']}."
+        if len(distinct) > 1:
+            caption += (f" Note: the {len(envs)} result files come from {len(distinct)} different "
+                        "(CPU, compiler, commit) combinations: " +
+                        "; ".join(" / ".join(map(str, d)) for d in sorted(distinct, key=str)))
+        out.append(table("Environment", ["field", "value"], list(_flatten(first)), caption))
+    if results.datasets:
+        rows = []
+        for name, ds in sorted(results.datasets.items()):
+            src = ds.get("sources_sha256")
+            if isinstance(src, dict):
+                src = "; ".join(f"{k}: {v}" for k, v in sorted(src.items()))
+            elif isinstance(src, list):
+                src = "; ".join(map(str, src))
+            rows.append([name, fmt(_number(ds.get("n_base"))), fmt(_number(ds.get("dim"))),
+                         str(ds.get("features_sha256") or "—"), str(src or "—")])
+        out.append(table("Datasets", ["dataset", "n_base", "dim", "features_sha256", "sources_sha256"], rows))
+    return out
+
+
+def baseline_tables(current, baseline, baseline_root):
+    rows, only_cur, only_base = metrics.compare_to_baseline(current, baseline)
+    detail = [[r["dataset"], r["query_set"], r["setting"], fmt(r["base"]), fmt(r["cur"]), f"{r['ratio']:.2f}×",
+               r["verdict"], f"{fmt(r['recall_base'], 4)} → {fmt(r['recall_cur'], 4)}"] for r in rows]
+    per = {}
+    for r in rows:
+        per.setdefault(r["setting"].split("(")[0], []).append(r["ratio"])
+    summary = [[m, str(len(v)), f"{metrics.geometric_mean(v):.2f}×", f"{min(v):.2f}×", f"{max(v):.2f}×",
+                str(sum(x >= metrics.SAME_BAND for x in v)), str(sum(x <= 1 / metrics.SAME_BAND for x in v))]
+               for m, v in sorted(per.items())]
+    cap = (f"Ratio = baseline latency / current latency (mean single-query µs): > 1 is faster now. "
+           f"'same' = within ×{metrics.SAME_BAND}. Baseline: {baseline_root}. {only_cur} setting(s) only in "
+           f"the current results, {only_base} only in the baseline.")
+    return [table("Per method against the baseline", ["method", "settings", "geo-mean ratio", "min", "max",
+                                                       "faster", "slower"], summary, cap),
+            table("Per setting against the baseline", ["dataset", "query set", "setting", "baseline µs",
+                                                        "current µs", "ratio", "verdict", "recall@k"], detail)]

@@ -1,0 +1,108 @@
+"""HTML and Markdown renderers for the report document.
+
+Document model (built by build.py): {"title", "generated", "sections": [{"id", "title", "blocks": [...]}]}
+with blocks {"type": "text", "text"}, {"type": "missing", "text"} (an input that was not run),
+{"type": "list", "items"}, {"type": "figure", "file", "title", "caption"}, {"type": "table", ...Table}.
+The HTML is one static file with inline CSS; images are referenced by relative name (they sit beside
+it); no external URL anywhere. A few lines of inline script mark images that failed to load (a banner,
+and data-broken-images on <body>, which the headless-browser test reads).
+"""
+
+from __future__ import annotations
+
+import html
+
+CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;max-width:1200px;
+padding:1em 2em;color:#222;line-height:1.4}
+h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
+nav ul{columns:2;font-size:.9em}
+figure{margin:1em 0}figure img{max-width:100%;border:1px solid #eee}
+figcaption{font-size:.85em;color:#555}
+table{border-collapse:collapse;font-size:.8em;margin:.5em 0 1.5em}
+th,td{border:1px solid #ddd;padding:.2em .5em;text-align:left;vertical-align:top}
+th{background:#f4f4f4}td{word-break:break-word;max-width:40em}
+.missing{background:#fff6e0;border-left:4px solid #e0a000;padding:.3em .8em}
+.tcap{font-size:.85em;color:#555;margin:0}
+#broken{display:none;background:#fde;border:1px solid #c00;padding:.5em}
+"""
+
+SCRIPT = """
+window.addEventListener('load',function(){
+  var bad=[];document.querySelectorAll('img').forEach(function(i){
+    if(!(i.complete&&i.naturalWidth>0))bad.push(i.getAttribute('src'));});
+  document.body.setAttribute('data-broken-images',String(bad.length));
+  document.body.setAttribute('data-images',String(document.images.length));
+  if(bad.length){var b=document.getElementById('broken');b.style.display='block';
+    b.textContent='Missing images (keep them beside index.html): '+bad.join(', ');}
+});
+"""
+
+
+def _e(text) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def render_html(doc) -> str:
+    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+           '<meta name="viewport" content="width=device-width, initial-scale=1">',
+           f"<title>{_e(doc['title'])}</title><style>{CSS}</style></head><body>",
+           '<div id="broken"></div>', f"<h1>{_e(doc['title'])}</h1>", f"<p>{_e(doc['generated'])}</p>",
+           "<nav><ul>"]
+    out += [f'<li><a href="#{_e(s["id"])}">{_e(s["title"])}</a></li>' for s in doc["sections"]]
+    out.append("</ul></nav>")
+    for s in doc["sections"]:
+        out.append(f'<section id="{_e(s["id"])}"><h2>{_e(s["title"])}</h2>')
+        for b in s["blocks"]:
+            out.append(_html_block(b))
+        out.append("</section>")
+    out.append(f"<script>{SCRIPT}</script></body></html>")
+    return "\n".join(out) + "\n"
+
+
+def _html_block(b) -> str:
+    t = b["type"]
+    if t == "text":
+        return f"<p>{_e(b['text'])}</p>"
+    if t == "missing":
+        return f'<p class="missing">{_e(b["text"])}</p>'
+    if t == "list":
+        return "<ul>" + "".join(f"<li>{_e(i)}</li>" for i in b["items"]) + "</ul>"
+    if t == "figure":
+        return (f'<figure><img src="{_e(b["file"])}" alt="{_e(b["title"])}" loading="eager">'
+                f'<figcaption><b>{_e(b["title"])}.</b> {_e(b["caption"])}</figcaption></figure>')
+    if t == "table":
+        head = "".join(f"<th>{_e(h)}</th>" for h in b["headers"])
+        body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in r) + "</tr>" for r in b["rows"])
+        cap = f'<p class="tcap">{_e(b["caption"])}</p>' if b.get("caption") else ""
+        return f"<h3>{_e(b['title'])}</h3>{cap}<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    raise ValueError(f"unknown block type {t!r}")
+
+
+def _md(text) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def render_markdown(doc) -> str:
+    out = [f"# {doc['title']}", "", doc["generated"], ""]
+    for s in doc["sections"]:
+        out += [f"## {s['title']}", ""]
+        for b in s["blocks"]:
+            t = b["type"]
+            if t == "text":
+                out += [b["text"], ""]
+            elif t == "missing":
+                out += [f"> **{b['text']}**", ""]
+            elif t == "list":
+                out += [f"- {i}" for i in b["items"]] + [""]
+            elif t == "figure":
+                out += [f"![{_md(b['title'])}]({b['file']})", "", f"*{b['title']}.* {b['caption']}", ""]
+            elif t == "table":
+                out += [f"### {b['title']}", ""]
+                if b.get("caption"):
+                    out += [b["caption"], ""]
+                out.append("| " + " | ".join(_md(h) for h in b["headers"]) + " |")
+                out.append("|" + "---|" * len(b["headers"]))
+                out += ["| " + " | ".join(_md(c) for c in r) + " |" for r in b["rows"]]
+                out.append("")
+    return "\n".join(out) + "\n"
