@@ -67,6 +67,14 @@ inline std::vector<double> reference_dists(const Matrix& base, const Matrix& q, 
   return out;
 }
 
+/// The first k columns of a reference computed for kmax >= k (saves recomputing it per k).
+inline std::vector<double> prefix(const std::vector<double>& ref, int kmax, int k) {
+  std::vector<double> out;
+  for (std::size_t i = 0; i < ref.size() / static_cast<std::size_t>(kmax); ++i)
+    out.insert(out.end(), ref.begin() + i * kmax, ref.begin() + i * kmax + k);
+  return out;
+}
+
 inline Result run(const Index& index, const Matrix& q, int k, const QueryParams* params = nullptr,
                   SearchStats* stats = nullptr) {
   Result r{std::vector<std::int64_t>(static_cast<std::size_t>(q.rows * k)),

@@ -1,0 +1,132 @@
+#include "search/projection.h"
+
+// GCC 12's own AVX-512 intrinsic headers (_mm512_extractf64x4_pd etc., as Eigen's packet math inlines
+// them under -march=native) raise false -Wmaybe-uninitialized warnings on their `__Y = __Y`
+// placeholders; only that warning is silenced, only in this file.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <Eigen/Dense>
+#include <algorithm>
+#include <numeric>
+
+namespace posebench::search::detail {
+
+Projection Projection::fit(MatrixView base, int p, bool pca) {
+  Projection out;
+  out.d = base.cols;
+  out.p = static_cast<int>(std::clamp<std::int64_t>(p, 1, base.cols));
+  const std::int64_t n = base.rows, d = base.cols;
+  Eigen::VectorXd mean = Eigen::VectorXd::Zero(d);
+  for (std::int64_t i = 0; i < n; ++i)
+    for (std::int64_t j = 0; j < d; ++j) mean[j] += base.row(i)[j];
+  mean /= static_cast<double>(n);
+  // Covariance accumulated in double over row blocks (n can be ~400k).
+  Eigen::MatrixXd cov = Eigen::MatrixXd::Zero(d, d);
+  constexpr std::int64_t kChunk = 4096;
+  Eigen::MatrixXd chunk(kChunk, d);
+  for (std::int64_t i0 = 0; i0 < n; i0 += kChunk) {
+    const std::int64_t rows = std::min(kChunk, n - i0);
+    for (std::int64_t i = 0; i < rows; ++i)
+      for (std::int64_t j = 0; j < d; ++j) chunk(i, j) = base.row(i0 + i)[j] - mean[j];
+    cov.selfadjointView<Eigen::Lower>().rankUpdate(chunk.topRows(rows).transpose());
+  }
+  cov = cov.selfadjointView<Eigen::Lower>();
+  cov /= static_cast<double>(std::max<std::int64_t>(1, n));
+
+  out.mean.assign(static_cast<std::size_t>(d), 0.f);
+  for (std::int64_t j = 0; j < d; ++j) out.mean[j] = static_cast<float>(mean[j]);
+  out.axes.assign(static_cast<std::size_t>(out.p * d), 0.f);
+  out.variance.assign(static_cast<std::size_t>(d), 0.0);
+  if (!pca) {
+    for (int r = 0; r < out.p; ++r) out.axes[r * d + r] = 1.f;
+    std::vector<double> v(d);
+    for (std::int64_t j = 0; j < d; ++j) v[j] = cov(j, j);
+    out.variance = v;  // per original axis, in column order (not sorted: these are the axes used)
+    return out;
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(cov);
+  // Eigen sorts eigenvalues ascending: take them from the end.
+  for (std::int64_t r = 0; r < d; ++r) out.variance[r] = std::max(0.0, eig.eigenvalues()[d - 1 - r]);
+  for (int r = 0; r < out.p; ++r)
+    for (std::int64_t j = 0; j < d; ++j) out.axes[r * d + j] = static_cast<float>(eig.eigenvectors()(j, d - 1 - r));
+  return out;
+}
+
+void Projection::apply(const float* x, float* outp) const {
+  // Centre first (in float, like the stored copy) so query and base are rounded the same way.
+  float centred[512];
+  std::vector<float> heap;
+  float* c = centred;
+  if (d > 512) {
+    heap.resize(static_cast<std::size_t>(d));
+    c = heap.data();
+  }
+  for (std::int64_t j = 0; j < d; ++j) c[j] = x[j] - mean[j];
+  for (int r = 0; r < p; ++r) {
+    const float* a = axes.data() + r * d;
+    float s = 0.f;
+#pragma omp simd reduction(+ : s)
+    for (std::int64_t j = 0; j < d; ++j) s += a[j] * c[j];
+    outp[r] = s;
+  }
+}
+
+double Projection::kept_variance() const {
+  const double total = std::accumulate(variance.begin(), variance.end(), 0.0);
+  double kept = 0;
+  for (int r = 0; r < p && r < static_cast<int>(variance.size()); ++r) kept += variance[r];
+  return total > 0 ? kept / total : 1.0;
+}
+
+std::int32_t BlockStore::append_leaf(const Projection& proj, MatrixView base, const std::int32_t* order,
+                                     std::int64_t count, std::vector<float>& scratch) {
+  const std::int32_t first = static_cast<std::int32_t>(blocks());
+  const std::int64_t nblocks = (count + kLanes - 1) / kLanes;
+  values.resize(values.size() + static_cast<std::size_t>(nblocks * p * kLanes), kPad);
+  ids.resize(ids.size() + static_cast<std::size_t>(nblocks * kLanes), -1);
+  scratch.resize(static_cast<std::size_t>(p));
+  for (std::int64_t i = 0; i < count; ++i) {
+    const std::int64_t b = first + i / kLanes, lane = i % kLanes;
+    proj.apply(base.row(order[i]), scratch.data());
+    for (int j = 0; j < p; ++j) values[static_cast<std::size_t>((b * p + j) * kLanes + lane)] = scratch[j];
+    ids[static_cast<std::size_t>(b * kLanes + lane)] = order[i];
+  }
+  return first;
+}
+
+void BlockStore::partial16(std::int64_t b, const float* qr, float* out) const {
+  const float* blk = values.data() + b * p * kLanes;
+#if defined(__AVX512F__)
+  __m512 acc = _mm512_setzero_ps();
+  for (int j = 0; j < p; ++j) {
+    const __m512 t = _mm512_sub_ps(_mm512_loadu_ps(blk + j * kLanes), _mm512_set1_ps(qr[j]));
+    acc = _mm512_fmadd_ps(t, t, acc);
+  }
+  _mm512_storeu_ps(out, acc);
+#else
+  for (int l = 0; l < kLanes; ++l) out[l] = 0.f;
+  for (int j = 0; j < p; ++j)
+#pragma omp simd
+    for (int l = 0; l < kLanes; ++l) {
+      const float t = blk[j * kLanes + l] - qr[j];
+      out[l] += t * t;
+    }
+#endif
+}
+
+void BlockStore::scan(std::int64_t b0, std::int64_t b1, const float* qr, const float* q, MatrixView base,
+                      TopK& top, SearchStats& stats) const {
+  alignas(64) float part[kLanes];
+  for (std::int64_t b = b0; b < b1; ++b) {
+    partial16(b, qr, part);
+    const std::int32_t* bid = ids.data() + b * kLanes;
+    for (int l = 0; l < kLanes; ++l) {
+      // Re-read the bound per point: it tightens as candidates are accepted.
+      if (part[l] > top.worst() * kPruneSlack || bid[l] < 0) continue;
+      const float d2 = l2sq(q, base.row(bid[l]), base.cols);
+      ++stats.dist_evals;
+      top.push(d2, bid[l]);
+    }
+  }
+}
+
+}  // namespace posebench::search::detail

@@ -1,0 +1,155 @@
+// Every exact method (and every exact configuration of an approximate one) against the double-precision
+// reference over sweeps of n, d (including d not a multiple of 8 or 16), k, duplicates and ties, plus
+// k > n padding, one-point bases, threads and concurrent callers. Distances are compared, not ids
+// (ties may be broken differently), except where a method promises brute force's exact tie order.
+#include <thread>
+
+#include "tests/search_testing.h"
+
+using namespace posebench::search;
+using namespace posebench::search::testing;
+
+namespace {
+
+struct ExactCase {
+  std::string spec;
+  std::string query;  // query params "k=v" or empty
+};
+
+ParamMap query_map(const std::string& s) {
+  ParamMap m;
+  if (s.empty()) return m;
+  const auto eq = s.find('=');
+  m[s.substr(0, eq)] = s.substr(eq + 1);
+  return m;
+}
+
+class ExactMethod : public ::testing::TestWithParam<ExactCase> {};
+
+TEST_P(ExactMethod, MatchesReferenceOverSweeps) {
+  for (std::int64_t n : {1, 2, 15, 16, 17, 300, 2500})
+    for (std::int64_t d : {1, 3, 7, 16, 20, 48}) {
+      const Matrix base = random_matrix(n, d, std::uint32_t(1000 * n + d));
+      const Matrix q = random_matrix(20, d, std::uint32_t(7 * n + d));
+      auto index = make_index(GetParam().spec);
+      index->build(base.view());
+      const auto qp = index->make_query_params(query_map(GetParam().query));
+      const auto ref = reference_dists(base, q, 33);
+      for (int k : {1, 4, 10, 33}) {
+        const std::string label = GetParam().spec + " n=" + std::to_string(n) + " d=" + std::to_string(d) +
+                                  " k=" + std::to_string(k);
+        expect_exact(run(*index, q, k, qp.get()), prefix(ref, 33, k), base, q, label);
+      }
+    }
+}
+
+TEST_P(ExactMethod, LowIntrinsicDimensionPoseLikeData) {
+  // 48 columns driven by 6 latent coordinates: the structure the PCA-rotated trees exploit.
+  const Matrix latent = random_matrix(3000, 6, 5);
+  const Matrix mix = random_matrix(6, 48, 6);
+  Matrix base{std::vector<float>(3000 * 48), 3000, 48};
+  for (int i = 0; i < 3000; ++i)
+    for (int j = 0; j < 48; ++j) {
+      float s = 0;
+      for (int l = 0; l < 6; ++l) s += latent.values[i * 6 + l] * mix.values[l * 48 + j];
+      base.values[i * 48 + j] = std::tanh(s) + 0.01f * mix.values[(i + j) % 288];
+    }
+  const Matrix q = take_rows(base, 3, 40, 71);
+  auto index = make_index(GetParam().spec);
+  index->build(base.view());
+  const auto qp = index->make_query_params(query_map(GetParam().query));
+  expect_exact(run(*index, q, 10, qp.get()), reference_dists(base, q, 10), base, q, GetParam().spec + " pose-like");
+}
+
+TEST_P(ExactMethod, DuplicatesAndTies) {
+  for (std::int64_t d : {2, 5, 48}) {
+    const Matrix base = grid_matrix(700, d, std::uint32_t(d), 2);
+    const Matrix q = grid_matrix(25, d, std::uint32_t(d + 50), 3);
+    auto index = make_index(GetParam().spec);
+    index->build(base.view());
+    const auto qp = index->make_query_params(query_map(GetParam().query));
+    const auto ref = reference_dists(base, q, 64);
+    for (int k : {1, 10, 64})
+      expect_exact(run(*index, q, k, qp.get()), prefix(ref, 64, k), base, q,
+                   GetParam().spec + " grid d=" + std::to_string(d) + " k=" + std::to_string(k));
+  }
+  // Every point identical.
+  Matrix same{std::vector<float>(200 * 9, 0.25f), 200, 9};
+  auto index = make_index(GetParam().spec);
+  index->build(same.view());
+  const Matrix q = random_matrix(3, 9, 1);
+  expect_exact(run(*index, q, 12, index->make_query_params(query_map(GetParam().query)).get()),
+               reference_dists(same, q, 12), same, q, GetParam().spec + " all equal");
+}
+
+TEST_P(ExactMethod, PadsWhenKExceedsNAndHandlesOnePoint) {
+  for (std::int64_t n : {1, 5}) {
+    const Matrix base = random_matrix(n, 48, std::uint32_t(n)), q = random_matrix(6, 48, 99);
+    auto index = make_index(GetParam().spec);
+    index->build(base.view());
+    const Result r = run(*index, q, 9, index->make_query_params(query_map(GetParam().query)).get());
+    expect_exact(r, reference_dists(base, q, 9), base, q, GetParam().spec + " k>n");
+    for (int i = 0; i < 6; ++i)
+      for (int t = int(n); t < 9; ++t) {
+        EXPECT_EQ(r.ids[i * 9 + t], kNoId);
+        EXPECT_EQ(r.dists[i * 9 + t], kNoDistance);
+      }
+  }
+}
+
+TEST_P(ExactMethod, ConcurrentCallersAndBatchesAgreeWithSerial) {
+  const Matrix base = random_matrix(4000, 21, 17), q = random_matrix(150, 21, 18);
+  auto index = make_index(GetParam().spec);
+  index->build(base.view());
+  const auto qp = index->make_query_params(query_map(GetParam().query));
+  Result serial{std::vector<std::int64_t>(150 * 7), std::vector<float>(150 * 7), 7};
+  for (int i = 0; i < 150; ++i) {
+    const Matrix one = take_rows(q, i, 1, 1);
+    index->search(one.view(), 7, serial.ids.data() + i * 7, serial.dists.data() + i * 7, qp.get());
+  }
+  std::vector<Result> got(4);
+  std::vector<std::thread> pool;
+  for (int t = 0; t < 4; ++t) pool.emplace_back([&, t] { got[t] = run(*index, q, 7, qp.get()); });
+  for (auto& th : pool) th.join();
+  for (const auto& g : got) {
+    EXPECT_EQ(g.ids, serial.ids);
+    EXPECT_EQ(g.dists, serial.dists);
+  }
+}
+
+TEST_P(ExactMethod, RejectsBadInput) {
+  Matrix base = random_matrix(40, 6, 3);
+  auto index = make_index(GetParam().spec);
+  std::int64_t ids[8];
+  float dists[8];
+  const Matrix q = random_matrix(1, 6, 4);
+  EXPECT_THROW(index->search(q.view(), 2, ids, dists), SearchError) << "search before build";
+  EXPECT_THROW(index->build(MatrixView{base.values.data(), 0, 6}), SearchError) << "empty base";
+  base.values[17] = NAN;
+  EXPECT_THROW(index->build(base.view()), SearchError) << "NaN base";
+  base.values[17] = 0;
+  index->build(base.view());
+  EXPECT_THROW(index->search(q.view(), 0, ids, dists), SearchError) << "k = 0";
+  const Matrix q7 = random_matrix(1, 7, 4);
+  EXPECT_THROW(index->search(q7.view(), 2, ids, dists), SearchError) << "dimension mismatch";
+  Matrix qn = q;
+  qn.values[2] = -INFINITY;
+  EXPECT_THROW(index->search(qn.view(), 2, ids, dists), SearchError) << "inf query";
+  EXPECT_THROW(index->make_query_params({{"no_such_knob", "1"}}), SearchError);
+}
+
+std::string case_name(const ::testing::TestParamInfo<ExactCase>& info) {
+  std::string s = info.param.spec + "_" + info.param.query;
+  for (auto& c : s)
+    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+  return s;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Search, ExactMethod,
+    ::testing::Values(ExactCase{"brute", ""}, ExactCase{"kdtree", ""}, ExactCase{"kdtree(leaf=1)", ""},
+                      ExactCase{"kdtree(leaf=40,pcs=3)", ""}, ExactCase{"kdtree(rotate=none,split=midpoint)", ""},
+                      ExactCase{"kdtree(pcs=64)", ""}),
+    case_name);
+
+}  // namespace
