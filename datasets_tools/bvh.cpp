@@ -1,0 +1,293 @@
+#include "datasets_tools/bvh.h"
+
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "datasets_tools/joint_map.h"
+
+namespace posebench::data {
+namespace {
+
+enum class Channel { Xpos, Ypos, Zpos, Xrot, Yrot, Zrot };
+
+struct ParsedJoint {
+  std::vector<Channel> channels;
+};
+
+bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v'; }
+
+// Cursor over the text with line numbers. The hierarchy is read token by token; the motion block line by line.
+class Reader {
+ public:
+  Reader(std::string_view text, const std::string& source) : s_(text), source_(source) {}
+
+  [[noreturn]] void fail(const std::string& what, int line = -1) const {
+    throw DataError(source_ + ":" + std::to_string(line < 0 ? line_ : line) + ": " + what);
+  }
+  int line() const { return line_; }
+  bool at_end() const { return i_ >= s_.size(); }
+
+  // Next whitespace-separated token; '{' and '}' are tokens of their own. Empty at EOF.
+  std::string_view token() {
+    skip_ws();
+    if (at_end()) return {};
+    const std::size_t start = i_;
+    if (s_[i_] == '{' || s_[i_] == '}') return s_.substr(i_++, 1);
+    while (i_ < s_.size() && !is_space(s_[i_]) && s_[i_] != '\n' && s_[i_] != '{' && s_[i_] != '}') ++i_;
+    return s_.substr(start, i_ - start);
+  }
+  std::string_view expect_token(const std::string& what) {
+    const std::string_view t = token();
+    if (t.empty()) fail("truncated hierarchy: end of file where " + what + " was expected");
+    return t;
+  }
+  double number(const char* what) {
+    const std::string_view t = expect_token(what);
+    return parse_number(t, what);
+  }
+  double parse_number(std::string_view t, const char* what) const {
+    double v = 0.0;
+    const char* b = t.data();
+    const char* e = b + t.size();
+    if (b != e && *b == '+') ++b;
+    const auto r = std::from_chars(b, e, v);
+    if (r.ec != std::errc() || r.ptr != e) fail(std::string("expected a number for ") + what + ", got '" + std::string(t) + "'");
+    if (!std::isfinite(v)) fail(std::string("non-finite value '") + std::string(t) + "' for " + what);
+    return v;
+  }
+  // The rest of the current line (from the cursor), advancing past its newline.
+  std::string_view rest_of_line() {
+    const std::size_t start = i_;
+    while (i_ < s_.size() && s_[i_] != '\n') ++i_;
+    std::string_view l = s_.substr(start, i_ - start);
+    if (i_ < s_.size()) { ++i_; ++line_; }
+    return l;
+  }
+  // Skips to the start of the next line (after a keyword such as MOTION).
+  void next_line() { rest_of_line(); }
+
+ private:
+  void skip_ws() {
+    while (i_ < s_.size() && (is_space(s_[i_]) || s_[i_] == '\n')) {
+      if (s_[i_] == '\n') ++line_;
+      ++i_;
+    }
+  }
+  std::string_view s_;
+  std::size_t i_ = 0;
+  int line_ = 1;
+  const std::string& source_;
+};
+
+Channel parse_channel(Reader& r, std::string_view t) {
+  if (t == "Xposition") return Channel::Xpos;
+  if (t == "Yposition") return Channel::Ypos;
+  if (t == "Zposition") return Channel::Zpos;
+  if (t == "Xrotation") return Channel::Xrot;
+  if (t == "Yrotation") return Channel::Yrot;
+  if (t == "Zrotation") return Channel::Zrot;
+  r.fail("unknown channel name '" + std::string(t) +
+         "' (expected Xposition Yposition Zposition Xrotation Yrotation Zrotation)");
+}
+
+// Parses the body of a joint after its name: { OFFSET .. CHANNELS .. children } recursively.
+void parse_joint(Reader& r, Skeleton& sk, std::vector<ParsedJoint>& pj, const std::string& name, int parent,
+                 bool end_site, int depth) {
+  if (depth > 256) r.fail("hierarchy nested more than 256 levels deep");
+  const int index = sk.size();
+  sk.joints.push_back(Joint{name, parent, Eigen::Vector3d::Zero(), end_site});
+  pj.emplace_back();
+  if (r.expect_token("'{'") != "{") r.fail("expected '{' after joint '" + name + "'");
+  bool have_offset = false;
+  for (;;) {
+    const std::string_view t = r.expect_token("'}' closing joint '" + name + "'");
+    if (t == "}") break;
+    if (t == "OFFSET") {
+      Eigen::Vector3d o;
+      for (int c = 0; c < 3; ++c) o[c] = r.number("OFFSET");
+      sk.joints[index].offset = o;
+      have_offset = true;
+    } else if (t == "CHANNELS") {
+      if (end_site) r.fail("End Site of '" + sk.joints[parent].name + "' has CHANNELS");
+      const int line = r.line();
+      const double n = r.number("CHANNELS count");
+      if (n < 0 || n > 6 || n != std::floor(n))
+        r.fail("CHANNELS count " + std::to_string(n) + " for joint '" + name + "' (expected 0..6)");
+      for (int c = 0; c < static_cast<int>(n); ++c) {
+        const std::string_view ct = r.expect_token("a channel name");
+        if (r.line() != line) r.fail("CHANNELS of '" + name + "' lists fewer than " + std::to_string(int(n)) + " names", line);
+        pj[index].channels.push_back(parse_channel(r, ct));
+      }
+    } else if (t == "JOINT") {
+      if (end_site) r.fail("End Site cannot have child joints");
+      const std::string child(r.expect_token("a joint name"));
+      parse_joint(r, sk, pj, child, index, false, depth + 1);
+    } else if (t == "End") {
+      if (r.expect_token("'Site'") != "Site") r.fail("expected 'End Site'");
+      parse_joint(r, sk, pj, name + "_end", index, true, depth + 1);
+    } else {
+      r.fail("unexpected '" + std::string(t) + "' in joint '" + name + "' (expected OFFSET, CHANNELS, JOINT, End Site or '}')");
+    }
+  }
+  if (!have_offset) r.fail("joint '" + name + "' has no OFFSET");
+}
+
+// "Frames: 264" / "Frame Time:\t0.0083" -> the text after the colon.
+std::string_view after_colon(Reader& r, std::string_view line, const char* key) {
+  std::size_t k = 0;
+  while (k < line.size() && is_space(line[k])) ++k;
+  line.remove_prefix(k);
+  const std::string_view kv(key);
+  if (line.substr(0, kv.size()) != kv) r.fail(std::string("truncated motion block: expected '") + key + "'", r.line() - 1);
+  line.remove_prefix(kv.size());
+  while (!line.empty() && (is_space(line.front()))) line.remove_prefix(1);
+  while (!line.empty() && (is_space(line.back()))) line.remove_suffix(1);
+  return line;
+}
+
+}  // namespace
+
+std::string read_file_bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw DataError(path + ": cannot open file (missing or unreadable)");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) throw DataError(path + ": read error");
+  return std::move(ss).str();
+}
+
+Clip read_bvh(const std::string& path, const BvhOptions& options, std::vector<std::string>* warnings) {
+  const std::string text = read_file_bytes(path);
+  return parse_bvh(text, path, options, warnings);
+}
+
+Clip parse_bvh(std::string_view text, const std::string& source, const BvhOptions& options,
+               std::vector<std::string>* warnings) {
+  Reader r(text, source);
+  {
+    std::size_t k = 0;
+    while (k < text.size() && (is_space(text[k]) || text[k] == '\n')) ++k;
+    if (k == text.size()) r.fail("empty file", 1);
+  }
+  if (r.token() != "HIERARCHY") r.fail("not a BVH file: expected 'HIERARCHY'");
+  Clip clip;
+  clip.source = source;
+  std::vector<ParsedJoint> pj;
+  {
+    const std::string_view t = r.token();
+    if (t != "ROOT") r.fail(t.empty() ? "truncated hierarchy: no ROOT" : "expected 'ROOT', got '" + std::string(t) + "'");
+    const std::string name(r.expect_token("the root's name"));
+    parse_joint(r, clip.skeleton, pj, name, -1, false, 0);
+  }
+  {
+    const std::string_view t = r.token();
+    if (t.empty()) r.fail("truncated file: hierarchy ends without a MOTION block");
+    if (t != "MOTION") r.fail("expected 'MOTION' after the hierarchy, got '" + std::string(t) + "' (only one ROOT is supported)");
+  }
+  r.next_line();
+
+  // Channel layout: per joint its first column in a row.
+  const int nj = clip.skeleton.size();
+  std::vector<int> first_col(nj);
+  int columns = 0;
+  for (int j = 0; j < nj; ++j) {
+    first_col[j] = columns;
+    columns += static_cast<int>(pj[j].channels.size());
+  }
+  if (r.at_end()) r.fail("truncated motion block: missing 'Frames:'");
+  const int frames_line = r.line();
+  const std::string_view fl = after_colon(r, r.rest_of_line(), "Frames:");
+  const double header_frames = r.parse_number(fl, "Frames:");
+  if (header_frames < 0 || header_frames != std::floor(header_frames)) r.fail("'Frames:' is not a count", frames_line);
+  if (r.at_end()) r.fail("truncated motion block: missing 'Frame Time:'");
+  const int ft_line = r.line();
+  const std::string_view ftl = after_colon(r, r.rest_of_line(), "Frame Time:");
+  const double frame_time = r.parse_number(ftl, "Frame Time:");
+  if (!(frame_time > 0.0)) r.fail("frame time " + std::string(ftl) + " is not positive", ft_line);
+  clip.frame_time = frame_time;
+
+  // Rows: numbers parsed in place with from_chars (no streams: this is the hot loop of a build).
+  std::vector<double> values;
+  values.reserve(static_cast<std::size_t>(header_frames > 0 ? header_frames : 1) * columns);
+  int rows = 0;
+  while (!r.at_end()) {
+    const int line = r.line();
+    const std::string_view l = r.rest_of_line();
+    const char* p = l.data();
+    const char* e = p + l.size();
+    while (p < e && is_space(*p)) ++p;
+    if (p == e) continue;  // blank line (trailing newlines, CRLF)
+    int n = 0;
+    while (p < e) {
+      double v;
+      const char* q = (*p == '+') ? p + 1 : p;
+      const auto res = std::from_chars(q, e, v);
+      if (res.ec != std::errc() || (res.ptr < e && !is_space(*res.ptr))) {
+        const char* end = p;
+        while (end < e && !is_space(*end)) ++end;
+        r.fail("value " + std::to_string(n + 1) + " of frame " + std::to_string(rows) + " is not a number: '" +
+                   std::string(p, end) + "'", line);
+      }
+      if (!std::isfinite(v))
+        r.fail("value " + std::to_string(n + 1) + " of frame " + std::to_string(rows) + " is not finite (" +
+                   std::string(p, res.ptr) + ")", line);
+      if (n < columns) values.push_back(v);
+      ++n;
+      p = res.ptr;
+      while (p < e && is_space(*p)) ++p;
+    }
+    if (n != columns) {
+      if (n < columns) values.resize(values.size() - n);
+      r.fail("frame " + std::to_string(rows) + " has " + std::to_string(n) + " values, the hierarchy has " +
+                 std::to_string(columns) + " channels", line);
+    }
+    ++rows;
+  }
+  if (rows == 0) r.fail("truncated motion block: no frame rows after 'Frame Time:'");
+  if (rows != static_cast<int>(header_frames) && warnings)
+    warnings->push_back(source + ":" + std::to_string(frames_line) + ": header says " +
+                        std::to_string(static_cast<long long>(header_frames)) + " frames, the file has " +
+                        std::to_string(rows) + " rows; using the rows");
+
+  // Units.
+  double scale = options.metres_per_unit;
+  const SkeletonFamily* family = try_detect_family(clip.skeleton);
+  if (scale <= 0.0) {
+    family = &detect_family(clip.skeleton, source);
+    scale = family->metres_per_unit;
+  }
+  if (family) clip.family = family->name;
+  for (auto& j : clip.skeleton.joints) j.offset *= scale;
+
+  clip.frames = rows;
+  clip.local_rotation.resize(static_cast<std::size_t>(rows) * nj);
+  clip.local_translation.resize(static_cast<std::size_t>(rows) * nj);
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  for (int f = 0; f < rows; ++f) {
+    const double* row = values.data() + static_cast<std::size_t>(f) * columns;
+    for (int j = 0; j < nj; ++j) {
+      Eigen::Vector3d t = clip.skeleton.joints[j].offset;
+      Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+      const double* v = row + first_col[j];
+      for (std::size_t c = 0; c < pj[j].channels.size(); ++c) {
+        switch (pj[j].channels[c]) {
+          case Channel::Xpos: t.x() = v[c] * scale; break;
+          case Channel::Ypos: t.y() = v[c] * scale; break;
+          case Channel::Zpos: t.z() = v[c] * scale; break;
+          case Channel::Xrot: q = q * Eigen::Quaterniond(Eigen::AngleAxisd(v[c] * kDeg, Eigen::Vector3d::UnitX())); break;
+          case Channel::Yrot: q = q * Eigen::Quaterniond(Eigen::AngleAxisd(v[c] * kDeg, Eigen::Vector3d::UnitY())); break;
+          case Channel::Zrot: q = q * Eigen::Quaterniond(Eigen::AngleAxisd(v[c] * kDeg, Eigen::Vector3d::UnitZ())); break;
+        }
+      }
+      const std::size_t k = static_cast<std::size_t>(f) * nj + j;
+      clip.local_rotation[k] = q.normalized();
+      clip.local_translation[k] = t;
+    }
+  }
+  return clip;
+}
+
+}  // namespace posebench::data
