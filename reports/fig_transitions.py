@@ -71,7 +71,7 @@ def distributions(summary, out_dir):
                     if math.isfinite(v)] for m in order}
         shown = [m for m in order if data[m]]
         if shown:
-            ax.boxplot([data[m] for m in shown], positions=[order.index(m) for m in shown], vert=False,
+            ax.boxplot([data[m] for m in shown], positions=[order.index(m) for m in shown], orientation="horizontal",
                        widths=0.6, showfliers=True, flierprops={"markersize": 2})
         ax.set_yticks(range(len(order)), order)
         ax.set_xlabel(xlabel)

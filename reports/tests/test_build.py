@@ -1,0 +1,173 @@
+"""The report built from the committed fixture: every figure exists and is drawn from the expected series
+(figures.json), missing inputs are named, a baseline gives ratios. Expected numbers come from the values
+written out in fixtures/make_fixture.py."""
+
+import json
+import shutil
+
+import pytest
+from PIL import Image
+
+from reports.build import build_report
+
+APPROX = pytest.approx
+
+
+def test_every_figure_file_exists_and_is_an_image(built):
+    figs = built["figures"]
+    assert len(figs) == 13
+    for f in figs.values():
+        path = built["out"] / f["file"]
+        assert path.is_file(), f["file"]
+        with Image.open(path) as im:
+            assert im.size[0] > 200 and im.size[1] > 100
+    html = (built["out"] / "index.html").read_text()
+    md = (built["out"] / "report.md").read_text()
+    for f in figs.values():
+        assert f'src="{f["file"]}"' in html and f"]({f['file']})" in md
+
+
+def test_accuracy_figures_one_per_dataset_and_query_set(built):
+    ids = sorted(i for i in built["figures"] if i.startswith("accuracy:"))
+    assert ids == ["accuracy:bandai:heldout:k10", "accuracy:bandai:perturbed:k10",
+                   "accuracy:cmu:heldout:k10", "accuracy:cmu:perturbed:k10"]
+
+
+def test_accuracy_series_cmu_heldout(built):
+    s = built["figures"]["accuracy:cmu:heldout:k10"]["series"]
+    # every method and peer, the failed flann_autotuned run absent
+    assert sorted(s) == ["bbd", "brute", "decoupled", "faiss/hnsw", "flann_kdtree_random", "hnswlib", "kdtree",
+                         "lsh", "nanoflann", "paired"]
+    assert s["hnswlib"]["peer"] is True and s["kdtree"]["peer"] is False
+    lsh = s["lsh"]
+    assert lsh["latency_us"] == [30.0, 60.0, 90.0, 140.0] and lsh["recall_at_k"] == [0.62, 0.85, 0.84, 0.95]
+    # probes=8 (90 µs, 0.84) is dominated by probes=4 (60 µs, 0.85): not on the frontier
+    assert lsh["frontier_recall"] == [[30.0, 0.62], [60.0, 0.85], [140.0, 0.95]]
+    assert lsh["frontier_dist_ratio"] == [[30.0, 1.09], [60.0, 1.03], [140.0, 1.01]]
+    assert s["kdtree"]["frontier_recall"] == [[50.0, 0.91], [90.0, 0.97], [180.0, 1.0]]
+    assert s["hnswlib"]["frontier_recall"] == [[15.0, 0.9], [35.0, 0.99], [110.0, 1.0]]
+    assert s["paired"]["settings"] == ["paired(group=2)", "paired(group=4)", "paired(group=8)"]
+
+
+def test_perturbed_series_differ_from_heldout(built):
+    h = built["figures"]["accuracy:cmu:heldout:k10"]["series"]["lsh"]["latency_us"]
+    p = built["figures"]["accuracy:cmu:perturbed:k10"]["series"]["lsh"]["latency_us"]
+    assert p == APPROX([0.9 * x for x in h])     # fixture: perturbed latency = 0.9 × heldout
+
+
+def test_tradeoff_series(built):
+    f = built["figures"]["tradeoff:cmu:heldout"]
+    s = f["series"]
+    assert f["reference"] == "kdtree(leaf=8; eps=0)"
+    assert s["labels"] == ["kdtree(leaf=8; eps=0)", "decoupled", "paired(group=2)", "paired(group=4)",
+                           "paired(group=8)"]
+    assert s["group_size"] == [None, 1.0, 2.0, 4.0, 8.0]
+    # speed-up = 180 µs / latency
+    assert s["speedup"] == APPROX([1.0, 180 / 25, 180 / 35, 180 / 60, 180 / 110])
+    assert s["exact_nn_rate"] == [1.0, 0.38, 0.55, 0.71, 0.88]
+    assert s["recall_at_1"] == [1.0, 0.41, 0.57, 0.73, 0.89]
+    # bandai has paired groups but no decoupled run
+    assert built["figures"]["tradeoff:bandai:heldout"]["series"]["labels"][1:] == [
+        "paired(group=2)", "paired(group=4)", "paired(group=8)"]
+
+
+def test_scaling_series_and_exponents(built):
+    s = built["figures"]["scaling:cmu:heldout"]["series"]
+    lat = s["latency_us_mean"]
+    assert sorted(lat) == ["brute", "hnswlib(M=16; ef=50)", "kdtree(leaf=8; eps=0)"]
+    assert lat["brute"]["n"] == [10000.0, 30000.0, 100000.0]
+    assert lat["brute"]["y"] == APPROX([200.0, 600.0, 2000.0])
+    assert lat["brute"]["exponent"] == APPROX(1.0)
+    assert lat["kdtree(leaf=8; eps=0)"]["exponent"] == APPROX(0.5)
+    assert lat["hnswlib(M=16; ef=50)"]["exponent"] == APPROX(0.2)
+    # build time and memory are per built index (method + build params), linear in n in the fixture
+    assert sorted(s["build_s"]) == ["brute", "hnswlib(M=16)", "kdtree(leaf=8)"]
+    assert s["index_bytes"]["kdtree(leaf=8)"]["y"] == [2e6, 6e6, 2e7]
+    assert s["index_bytes"]["kdtree(leaf=8)"]["exponent"] == APPROX(1.0)
+
+
+def test_transition_series(built):
+    s = built["figures"]["transitions:vs-latency"]["series"]
+    assert s["success_rate"]["methods"] == ["brute", "kdtree", "lsh(tables=16,bits=12,probes=4)", "decoupled"]
+    assert s["success_rate"]["value"] == [1.0, 1.0, 0.9, 0.8]
+    assert s["settle_residual_cm_mean"]["value"][0] == APPROX(2.18)   # mean of brute's ten residuals
+    d = built["figures"]["transitions:distributions"]["series"]
+    assert list(d["settle_residual_cm"]) == ["decoupled", "lsh(tables=16,bits=12,probes=4)", "kdtree", "brute"]
+    assert d["settle_residual_cm"]["brute"] == [2.1, 1.8, 3.0, 2.5, 1.2, 2.2, 2.9, 1.7, 2.0, 2.4]
+    assert len(d["foot_skate_cm"]["decoupled"]) == 10
+
+
+def test_filmstrip_and_gif(built):
+    fs = built["figures"]["filmstrip:s003"]["series"]["rows"]
+    assert [r["method"] for r in fs] == ["brute", "lsh(tables=16,bits=12,probes=4)"]
+    assert [r["exact"] for r in fs] == [True, False]
+    assert fs[0]["phases"] == ["mocap", "impact", "ragdoll", "settle", "blend", "mocap"]
+    # middle frame of each phase: starts 0,20,24,50,62,80 and 90 frames in all
+    assert fs[0]["frames"] == [9, 21, 36, 55, 70, 84]
+    gif = built["figures"]["animation:s003"]
+    assert gif["series"]["stride"] == 1 and len(gif["series"]["frames"]) == 90
+    with Image.open(built["out"] / gif["file"]) as im:
+        assert im.format == "GIF" and im.n_frames == 90
+
+
+def test_tables_in_report(built):
+    md = (built["out"] / "report.md").read_text()
+    # best setting at recall targets, cmu/heldout: 0.9 -> hnswlib ef=10 (15 µs); exact -> kdtree eps=0 (180 µs)
+    row = next(l for l in md.splitlines() if l.startswith("| hnswlib |") and "15 µs" in l)
+    assert "hnswlib(M=16; ef=10)" in row and "35 µs, r=0.99, hnswlib(M=16; ef=50)" in row
+    assert "not reached (best 0.95)" in next(l for l in md.splitlines() if l.startswith("| lsh |"))
+    assert "180 µs, r=1, kdtree(leaf=8; eps=0)" in md
+    # environment, dataset checksums, the failed run with its error
+    assert "Fixture CPU 2.0GHz" in md and "libraries.faiss | 1.9.0-1" in md and "c" * 64 in md
+    assert "time budget of 120 s exceeded while autotuning" in md
+    assert "not run" not in md
+
+
+def test_missing_inputs_are_named(fixture_copy, tmp_path):
+    shutil.rmtree(fixture_copy / "transitions")
+    (fixture_copy / "runs" / "scaling__cmu.json").unlink()
+    for f in (fixture_copy / "runs").glob("*paired*"):
+        f.unlink()
+    (fixture_copy / "runs" / "cmu__decoupled.json").unlink()
+    out = tmp_path / "out"
+    result = build_report(str(fixture_copy), str(out), log=lambda *a: None)
+    text = " | ".join(result["not_run"])
+    assert "transitions (no " in text and "transition traces (no *.json" in text
+    assert "scaling (no search records with scale_of)" in text
+    assert "trade-off: no decoupled or paired runs" in text
+    html = (out / "index.html").read_text()
+    for needle in ("not run: transitions", "not run: transition traces", "not run: scaling"):
+        assert needle in html
+    ids = [f["id"] for f in json.loads((out / "figures.json").read_text())["figures"]]
+    assert all(i.startswith("accuracy:") for i in ids) and len(ids) == 4
+
+
+def test_empty_results_folder_still_builds(tmp_path):
+    (tmp_path / "empty").mkdir()
+    result = build_report(str(tmp_path / "empty"), str(tmp_path / "out"), log=lambda *a: None)
+    assert result["figures"] == []
+    assert any(n.startswith("search runs (no folder") for n in result["not_run"])
+    assert "not run: search runs" in (tmp_path / "out" / "index.html").read_text()
+
+
+def test_baseline_comparison(fixture_copy, tmp_path):
+    # A "current" run where cmu kdtree got 2x faster and lsh 2x slower than the fixture (the baseline).
+    for name, factor in (("cmu__kdtree_leaf8.json", 0.5), ("cmu__lsh_tables16_bits12.json", 2.0)):
+        p = fixture_copy / "runs" / name
+        doc = json.loads(p.read_text())
+        for r in doc["records"]:
+            r["latency_us_mean"] *= factor
+        p.write_text(json.dumps(doc))
+    from reports.tests.conftest import FIXTURE
+    out = tmp_path / "out"
+    build_report(str(fixture_copy), str(out), baseline_dir=FIXTURE, log=lambda *a: None)
+    md = (out / "report.md").read_text()
+    assert "Against the baseline" in md
+    lines = md.splitlines()
+    kd = next(l for l in lines if l.startswith("| cmu | heldout | kdtree(leaf=8; eps=0) |"))
+    assert "| 180 | 90 | 2.00× | faster |" in kd
+    lsh = next(l for l in lines if l.startswith("| cmu | heldout | lsh(bits=12,tables=16; probes=4) |"))
+    assert "| 60 | 120 | 0.50× | slower |" in lsh
+    per_method = lines[lines.index("### Per method against the baseline"):]
+    assert next(l for l in per_method if l.startswith("| kdtree |")).endswith("| 6 | 0 |")  # 6 cmu kdtree settings
+    assert next(l for l in per_method if l.startswith("| brute |")).endswith("| 0 | 0 |")

@@ -1,0 +1,69 @@
+"""metrics.py on hand-made cases (expected values worked out by hand in the comments)."""
+
+import math
+
+import pytest
+
+from reports import metrics
+
+
+def test_pareto_frontier_recall_hand_case():
+    # (latency, recall). (3, 0.5) is dominated by (2, 0.6); (4, 0.6) only ties 0.6 -> dominated;
+    # (1, 0.2) and (1, 0.1) share x: only the better is kept; NaN is ignored.
+    pts = [(5, 0.9), (3, 0.5), (2, 0.6), (1, 0.1), (1, 0.2), (4, 0.6), (6, 0.95), (float("nan"), 1.0), (7, 0.7)]
+    assert metrics.pareto_frontier(pts, maximize_y=True) == [(1, 0.2), (2, 0.6), (5, 0.9), (6, 0.95)]
+
+
+def test_pareto_frontier_minimize_hand_case():
+    # (latency, distance ratio): smaller is better on both.
+    pts = [(10, 1.5), (20, 1.2), (15, 1.6), (30, 1.2), (40, 1.0), (5, 2.0)]
+    assert metrics.pareto_frontier(pts, maximize_y=False) == [(5, 2.0), (10, 1.5), (20, 1.2), (40, 1.0)]
+
+
+def test_pareto_frontier_empty_and_single():
+    assert metrics.pareto_frontier([]) == []
+    assert metrics.pareto_frontier([(1.0, 0.5)]) == [(1.0, 0.5)]
+
+
+def test_growth_exponent():
+    ns = [1e4, 3e4, 1e5]
+    assert metrics.growth_exponent(ns, [2 * n for n in ns]) == pytest.approx(1.0)
+    assert metrics.growth_exponent(ns, [5 * n ** 0.5 for n in ns]) == pytest.approx(0.5)
+    # y = n log n between 1e4 and 1e5: log-log slope ~ 1.1 (d ln(n ln n)/d ln n = 1 + 1/ln n ~ 1.1)
+    assert metrics.growth_exponent(ns, [n * math.log(n) for n in ns]) == pytest.approx(1.1, abs=0.01)
+    assert math.isnan(metrics.growth_exponent([1e4, 1e4], [1, 2]))     # one distinct size
+    assert math.isnan(metrics.growth_exponent([1e4, 3e4], [0, 1]))     # log of 0 dropped -> one point
+
+
+def rec(method, lat, recall, **kw):
+    return {"method": method, "library": kw.pop("library", "posebench"), "latency_us_mean": lat,
+            "recall_at_k": recall, "build_params": kw.pop("build", {}), "query_params": kw.pop("query", {}),
+            "dataset": "d", "query_set": "q", "k": 10.0, "threads": 1.0, **kw}
+
+
+def test_best_at_recall_picks_fastest_meeting_target():
+    rs = [rec("kdtree", 100, 1.0, query={"eps": 0}), rec("kdtree", 40, 0.95, query={"eps": 0.5}),
+          rec("kdtree", 20, 0.89, query={"eps": 1}), rec("lsh", 10, 0.5), rec("brute", 900, 0.9999999999)]
+    b = metrics.best_at_recall(rs, 0.9)
+    assert b["kdtree"]["latency_us_mean"] == 40 and b["lsh"] is None
+    exact = metrics.best_at_recall(rs, 1.0)
+    assert exact["kdtree"]["latency_us_mean"] == 100
+    assert exact["brute"]["latency_us_mean"] == 900     # within EXACT_TOL of 1
+
+
+def test_series_key_prefixes_peer_library_only_when_needed():
+    assert metrics.series_key({"method": "hnsw", "library": "faiss"}) == "faiss/hnsw"
+    assert metrics.series_key({"method": "flann_kdtree", "library": "flann"}) == "flann_kdtree"
+    assert metrics.series_key({"method": "kdtree", "library": "posebench"}) == "kdtree"
+
+
+def test_compare_to_baseline_ratios():
+    cur = [rec("kdtree", 50, 1.0), rec("lsh", 30, 0.9), rec("bbd", 10, 1.0), rec("new", 5, 1.0)]
+    base = [rec("kdtree", 100, 1.0), rec("lsh", 30, 0.9), rec("bbd", 5, 1.0), rec("gone", 5, 1.0)]
+    rows, only_cur, only_base = metrics.compare_to_baseline(cur, base)
+    by = {r["setting"]: r for r in rows}
+    assert by["kdtree"]["ratio"] == pytest.approx(2.0) and by["kdtree"]["verdict"] == "faster"
+    assert by["lsh"]["ratio"] == pytest.approx(1.0) and by["lsh"]["verdict"] == "same"
+    assert by["bbd"]["ratio"] == pytest.approx(0.5) and by["bbd"]["verdict"] == "slower"
+    assert [r["setting"] for r in rows] == ["kdtree", "lsh", "bbd"]
+    assert (only_cur, only_base) == (1, 1)
