@@ -106,22 +106,45 @@ def normalise_record(rec: dict) -> dict:
     return out
 
 
-def load_runs(res: Results) -> None:
+MARKER = "posebench-results.json"   # RESULTS/posebench-results.json: {"schema_version": 1, "kind": "results-folder"}
+
+
+def _run_file_paths(res: Results) -> list[str]:
+    """RESULTS/runs/*.json, or RESULTS/*.json when there is no runs/ folder (as posebench gate reads)."""
     runs_dir = os.path.join(res.root, "runs")
-    if not os.path.isdir(runs_dir):
-        res.missing.append(f"search runs (no folder {runs_dir})")
-        return
-    names = sorted(n for n in os.listdir(runs_dir) if n.endswith(".json"))
+    folder = runs_dir if os.path.isdir(runs_dir) else res.root
+    names = sorted(n for n in os.listdir(folder) if n.endswith(".json") and n != MARKER)
+    partial = sorted(n for n in os.listdir(folder) if n.endswith(".partial"))
+    for n in partial:
+        phase = ""
+        try:
+            phase = f" (last phase: {_read_json(os.path.join(folder, n)).get('phase')})"
+        except (OSError, ValueError, AttributeError):
+            pass
+        res.skipped.append(f"{os.path.join(folder, n)}: a run that was still going or was killed{phase}; "
+                           "not shown")
     if not names:
-        res.missing.append(f"search runs (no *.json in {runs_dir})")
-        return
-    for name in names:
-        path = os.path.join(runs_dir, name)
+        res.missing.append(f"search runs (no folder {runs_dir})" if folder == res.root and not os.path.isdir(runs_dir)
+                           else f"search runs (no *.json in {folder})")
+    return [os.path.join(folder, n) for n in names]
+
+
+def load_runs(res: Results) -> None:
+    marker = os.path.join(res.root, MARKER)
+    if os.path.isfile(marker):
+        try:
+            check_schema(_read_json(marker), marker)
+        except ValueError as e:
+            res.skipped.append(f"{marker}: not readable JSON ({e})")
+    for path in _run_file_paths(res):
         try:
             doc = _read_json(path)
         except (OSError, ValueError) as e:
             res.skipped.append(f"{path}: not readable JSON ({e}); skipped")
             continue
+        if isinstance(doc, dict) and "schema_version" not in doc and "records" not in doc and \
+                not os.path.isdir(os.path.join(res.root, "runs")):
+            continue    # some other JSON file at the top of a folder without runs/: not ours
         doc = check_schema(doc, path)
         if doc.get("kind") not in (None, "search-run"):
             res.skipped.append(f"{path}: kind {doc.get('kind')!r} is not a search-run; skipped")
@@ -130,6 +153,8 @@ def load_runs(res: Results) -> None:
         if not isinstance(records, list):
             res.skipped.append(f"{path}: no 'records' list; skipped")
             continue
+        if doc.get("complete") is False:
+            res.skipped.append(f"{path}: marked incomplete; its ok records are shown")
         res.run_files.append(path)
         env = doc.get("environment") if isinstance(doc.get("environment"), dict) else {}
         res.environments.append({"_file": path, **env})

@@ -68,3 +68,25 @@ def test_bad_trace_frame_is_skipped(fixture_copy):
 def test_missing_results_folder(tmp_path):
     with pytest.raises(ResultsError, match="does not exist"):
         load_results(str(tmp_path / "nope"))
+
+
+def test_results_marker_with_other_schema_is_an_error(fixture_copy):
+    (fixture_copy / "posebench-results.json").write_text('{"schema_version": 3, "kind": "results-folder"}')
+    with pytest.raises(SchemaError, match=r"posebench-results\.json: unknown schema_version 3"):
+        load_results(str(fixture_copy))
+
+
+def test_partial_run_is_named_and_flat_folder_is_read(fixture_copy, tmp_path):
+    runs = fixture_copy / "runs"
+    (runs / "cmu__x.json.partial").write_text('{"phase": "building", "records": []}')
+    res = load_results(str(fixture_copy))
+    assert any("cmu__x.json.partial: a run that was still going or was killed (last phase: building)" in s
+               for s in res.skipped)
+    # a folder holding run files directly (no runs/), as `posebench gate --results DIR` also accepts
+    flat = tmp_path / "flat"
+    flat.mkdir()
+    for name in ("cmu__brute.json", "cmu__kdtree_leaf8.json"):
+        (flat / name).write_text((runs / name).read_text())
+    (flat / "posebench-results.json").write_text('{"schema_version": 1, "kind": "results-folder"}')
+    res = load_results(str(flat))
+    assert len(res.run_files) == 2 and len(res.ok_records()) == 8
