@@ -1,0 +1,62 @@
+// `posebench run`: the benchmark sweep (bench/harness/runner.h).
+#include <iostream>
+
+#include "bench/cli/command.h"
+#include "bench/harness/config.h"
+#include "bench/harness/runner.h"
+
+namespace {
+
+struct RunArgs {
+  std::string config = "bench/configs/default.json";
+  std::string out = "results/default";
+  std::string shard = "0/1";
+  std::string only;
+  bool resume = false;
+  bool retry_failed = false;
+  bool list = false;
+};
+
+}  // namespace
+
+POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
+  auto args = std::make_shared<RunArgs>();
+  auto* c = app.add_subcommand(
+      "run",
+      "Run a benchmark config: every (dataset, method, build params) builds once in its own process, then\n"
+      "sweeps its query parameters over each query set; one result file per run in OUT/runs/, raw results\n"
+      "(ids, distances, per-query latencies) in OUT/raw/.\n"
+      "Split a sweep across processes or machines with --shard and merge by copying the runs/ folders:\n"
+      "  parallel posebench run --config C --out R --shard {}/4 ::: 0 1 2 3     (GNU parallel)\n"
+      "  posebench run --config C --out R --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\n"
+      "Runs on one machine share its cores: shard across machines for timing figures you will compare.");
+  c->add_option("--config", args->config, "benchmark config (JSON)")->capture_default_str();
+  c->add_option("--out", args->out, "results folder")->capture_default_str();
+  c->add_option("--shard", args->shard, "run only shard I of N (0-based): runs whose index % N == I")
+      ->capture_default_str();
+  c->add_flag("--resume", args->resume, "skip runs whose result file is complete (ok or failed) for the same work");
+  c->add_flag("--retry-failed", args->retry_failed, "with --resume: run failed runs again");
+  c->add_option("--only", args->only, "run only runs whose id '<dataset>__<spec>' matches this regex");
+  c->add_flag("--list", args->list, "print the selected runs (index, id) and exit");
+  c->callback([args] {
+    using namespace posebench::bench;
+    const Config config = load_config(args->config);
+    RunOptions o;
+    o.out_dir = args->out;
+    std::tie(o.shard_index, o.shard_count) = parse_shard(args->shard);
+    o.resume = args->resume;
+    o.retry_failed = args->retry_failed;
+    o.only = args->only;
+    o.list_only = args->list;
+    o.data_dir = posebench::cli::global_options().data_dir;
+    o.quiet = posebench::cli::global_options().quiet;
+    const RunSummary s = run_benchmarks(config, o);
+    if (!o.list_only && s.failed > 0) {
+      std::cerr << "posebench run: " << s.failed << " run(s) failed:";
+      for (const auto& f : s.failed_stems) std::cerr << " " << f;
+      std::cerr << "\n";
+      // Failed runs are results too (recorded with their error); exit 2 so scripts can notice.
+      throw CLI::RuntimeError(2);
+    }
+  });
+});

@@ -1,0 +1,318 @@
+#include "bench/harness/config.h"
+
+#include "bench/harness/data_access.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <thread>
+
+namespace posebench::bench {
+namespace {
+
+using nlohmann::json;
+
+[[noreturn]] void fail(const std::string& where, const std::string& what) {
+  throw ConfigError(where + ": " + what);
+}
+
+void check_keys(const json& j, const std::string& where, const std::set<std::string>& allowed) {
+  if (!j.is_object()) fail(where, "expected a JSON object, got " + std::string(j.type_name()));
+  for (const auto& [key, value] : j.items()) {
+    if (!allowed.count(key)) {
+      std::string names;
+      for (const auto& a : allowed) names += (names.empty() ? "" : ", ") + a;
+      fail(where, "unknown key '" + key + "'; valid keys: " + names);
+    }
+  }
+}
+
+std::string get_string(const json& j, const std::string& key, const std::string& where) {
+  if (!j.contains(key)) fail(where, "missing '" + key + "'");
+  if (!j[key].is_string()) fail(where + "." + key, "expected a string");
+  return j[key].get<std::string>();
+}
+
+std::int64_t get_int(const json& j, const std::string& key, const std::string& where, std::int64_t lo,
+                     std::int64_t hi, std::int64_t fallback) {
+  if (!j.contains(key)) return fallback;
+  const json& v = j[key];
+  if (!v.is_number_integer()) fail(where + "." + key, "expected an integer, got " + v.dump());
+  const auto x = v.get<std::int64_t>();
+  if (x < lo || x > hi)
+    fail(where + "." + key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " +
+                                std::to_string(x));
+  return x;
+}
+
+std::vector<std::string> get_string_list(const json& j, const std::string& key, const std::string& where) {
+  std::vector<std::string> out;
+  if (!j.contains(key)) return out;
+  if (!j[key].is_array()) fail(where + "." + key, "expected a list of strings");
+  for (std::size_t i = 0; i < j[key].size(); ++i) {
+    if (!j[key][i].is_string()) fail(where + "." + key + "[" + std::to_string(i) + "]", "expected a string");
+    out.push_back(j[key][i].get<std::string>());
+  }
+  return out;
+}
+
+// A parameter value as the registry expects it: text. Numbers keep their shortest JSON spelling.
+std::string value_text(const json& v, const std::string& where) {
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_number() || v.is_boolean()) return v.dump();
+  fail(where, "a parameter value must be a string, number or boolean, got " + v.dump());
+}
+
+bool looks_numeric(const std::string& s) {
+  if (s.empty()) return false;
+  char* end = nullptr;
+  std::strtod(s.c_str(), &end);
+  return end == s.c_str() + s.size();
+}
+
+const search::ParamInfo* find_param(const search::MethodInfo& info, const std::string& name) {
+  for (const auto& p : info.params)
+    if (p.name == name) return &p;
+  return nullptr;
+}
+
+std::string param_list(const search::MethodInfo& info, search::ParamInfo::Kind kind) {
+  std::string out;
+  for (const auto& p : info.params)
+    if (p.kind == kind) out += (out.empty() ? "" : ", ") + p.name + "=" + p.default_value;
+  return out.empty() ? "(none)" : out;
+}
+
+// A value whose default is numeric must itself be numeric: catches "eps": "fast" before any work.
+void check_value_type(const search::ParamInfo& p, const std::string& value, const std::string& where) {
+  if (looks_numeric(p.default_value) && !looks_numeric(value))
+    fail(where, "parameter '" + p.name + "' must be a number (default " + p.default_value + "), got '" +
+                    value + "'");
+}
+
+std::vector<int> default_threads() {
+  const int cores = std::max(1u, std::thread::hardware_concurrency());
+  return cores > 1 ? std::vector<int>{1, cores} : std::vector<int>{1};
+}
+
+DatasetConfig parse_dataset(const json& j, const std::string& where, const std::vector<std::string>& known,
+                            const std::vector<std::string>& default_sets, std::int64_t default_max) {
+  DatasetConfig d;
+  if (j.is_string()) {
+    d.name = j.get<std::string>();
+  } else {
+    check_keys(j, where, {"name", "build", "path", "query_sets", "max_queries"});
+    d.name = get_string(j, "name", where);
+    if (j.contains("build")) {
+      if (!j["build"].is_object()) fail(where + ".build", "expected an object of build options");
+      d.build = j["build"];
+    }
+    if (j.contains("path")) d.path = get_string(j, "path", where);
+    d.query_sets = get_string_list(j, "query_sets", where);
+    d.max_queries = get_int(j, "max_queries", where, 0, 100000000, default_max);
+  }
+  if (d.query_sets.empty()) d.query_sets = default_sets;
+  if (j.is_string()) d.max_queries = default_max;
+  if (d.name.empty()) fail(where + ".name", "empty dataset name");
+  if (d.name.find_first_of("/\\ ") != std::string::npos || d.name.find("__") != std::string::npos)
+    fail(where + ".name", "dataset names may not contain '/', spaces or '__' (they name result files)");
+  if (d.path.empty() && std::find(known.begin(), known.end(), d.name) == known.end()) {
+    std::string names;
+    for (const auto& k : known) names += (names.empty() ? "" : ", ") + k;
+    fail(where + ".name", "unknown dataset '" + d.name + "'; known datasets: " + names +
+                              " (or give \"path\" to a prebuilt database folder)");
+  }
+  if (d.query_sets.empty()) fail(where, "no query sets (give \"query_sets\" here or at the top level)");
+  (void)database_spec(d.name, d.build, where + ".build");  // unknown or mistyped build options
+  for (const auto& s : d.query_sets)
+    if (s.empty() || s.find_first_of("/\\ ") != std::string::npos) fail(where, "bad query set name '" + s + "'");
+  return d;
+}
+
+std::vector<MethodConfig> parse_methods(const json& j, const std::string& where) {
+  if (!j.is_array() || j.empty()) fail(where, "expected a non-empty list of methods");
+  std::vector<MethodConfig> out;
+  std::set<std::string> seen;
+  for (std::size_t i = 0; i < j.size(); ++i) {
+    const std::string w = where + "[" + std::to_string(i) + "]";
+    MethodConfig m = parse_method(j[i], w);
+    const std::string id = m.canonical_build_spec();
+    if (!seen.insert(id).second)
+      fail(w, "method '" + id + "' listed twice with the same build parameters; merge their query sweeps");
+    out.push_back(std::move(m));
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string MethodConfig::canonical_build_spec() const {
+  std::string out = method;
+  if (build.empty()) return out;
+  out += "(";
+  bool first = true;
+  for (const auto& [k, v] : build) {
+    out += (first ? "" : ",") + k + "=" + v;
+    first = false;
+  }
+  return out + ")";
+}
+
+MethodConfig parse_method(const json& j, const std::string& where) {
+  MethodConfig m;
+  json entry = j.is_string() ? json{{"spec", j}} : j;
+  check_keys(entry, where, {"spec", "query", "datasets"});
+  m.spec = get_string(entry, "spec", where);
+  search::ParsedSpec parsed;
+  try {
+    parsed = search::parse_spec(m.spec);
+  } catch (const std::exception& e) {
+    fail(where + ".spec", e.what());
+  }
+  const search::MethodInfo& info = search::method_info(parsed.method);
+  m.method = parsed.method;
+  m.library = info.library;
+  m.build = parsed.build;
+
+  // Query parameters written inside the spec are the base every sweep point starts from.
+  search::ParamMap spec_query;
+  {
+    const auto open = m.spec.find('(');
+    if (open != std::string::npos) {
+      for (const auto& p : info.params)
+        if (p.kind == search::ParamInfo::Kind::Query && m.spec.find(p.name + "=", open) != std::string::npos)
+          spec_query[p.name] = parsed.query.at(p.name);
+    }
+  }
+  for (const auto& [k, v] : m.build) check_value_type(*find_param(info, k), v, where + ".spec");
+
+  if (entry.contains("query")) {
+    const json& q = entry["query"];
+    if (!q.is_array() || q.empty()) fail(where + ".query", "expected a non-empty list of parameter objects");
+    for (std::size_t i = 0; i < q.size(); ++i) {
+      const std::string w = where + ".query[" + std::to_string(i) + "]";
+      if (!q[i].is_object()) fail(w, "expected an object such as {\"eps\": 0.2}");
+      search::ParamMap point = spec_query;
+      for (const auto& [key, value] : q[i].items()) {
+        const search::ParamInfo* p = find_param(info, key);
+        if (!p)
+          fail(w, "unknown query parameter '" + key + "' for method '" + m.method +
+                      "'; its query parameters: " + param_list(info, search::ParamInfo::Kind::Query));
+        if (p->kind != search::ParamInfo::Kind::Query)
+          fail(w, "'" + key + "' is a build parameter of '" + m.method +
+                      "': put it in the spec (one method entry per build); its query parameters: " +
+                      param_list(info, search::ParamInfo::Kind::Query));
+        point[key] = value_text(value, w + "." + key);
+        check_value_type(*p, point[key], w);
+      }
+      if (std::find(m.query_sweep.begin(), m.query_sweep.end(), point) != m.query_sweep.end())
+        fail(w, "duplicate query point");
+      m.query_sweep.push_back(point);
+    }
+  } else {
+    m.query_sweep.push_back(spec_query);
+  }
+  // Build values are checked by constructing the (unbuilt) index: a bad value fails here, not
+  // minutes later in a child process.
+  try {
+    (void)info.factory(m.build);
+  } catch (const std::exception& e) {
+    fail(where + ".spec", std::string("bad build parameters for '") + m.canonical_build_spec() + "': " + e.what());
+  }
+  m.only_datasets = get_string_list(entry, "datasets", where);
+  return m;
+}
+
+Config parse_config(const json& j, const std::string& file, const std::vector<std::string>& known_datasets) {
+  Config c;
+  c.file = file;
+  c.raw = j;
+  const std::string w = file;
+  check_keys(j, w, {"name", "description", "k", "time_budget_s", "threads", "max_queries", "query_sets",
+                    "datasets", "methods", "scaling"});
+  if (j.contains("name")) c.name = get_string(j, "name", w);
+  c.k = static_cast<int>(get_int(j, "k", w, 1, 100, 10));  // query sets store 100 true neighbours
+  if (j.contains("time_budget_s")) {
+    if (!j["time_budget_s"].is_number() || !(j["time_budget_s"].get<double>() > 0))
+      fail(w + ".time_budget_s", "expected a positive number of seconds");
+    c.time_budget_s = j["time_budget_s"].get<double>();
+  }
+  if (j.contains("threads")) {
+    if (!j["threads"].is_array() || j["threads"].empty()) fail(w + ".threads", "expected a list such as [1, 2]");
+    for (const auto& t : j["threads"]) {
+      if (!t.is_number_integer() || t.get<int>() < 1 || t.get<int>() > 1024)
+        fail(w + ".threads", "thread counts must be integers in [1, 1024], got " + t.dump());
+      c.threads.push_back(t.get<int>());
+    }
+    if (std::find(c.threads.begin(), c.threads.end(), 1) == c.threads.end())
+      fail(w + ".threads", "must include 1 (single-thread throughput is always measured)");
+    std::sort(c.threads.begin(), c.threads.end());
+    c.threads.erase(std::unique(c.threads.begin(), c.threads.end()), c.threads.end());
+  } else {
+    c.threads = default_threads();
+  }
+  c.max_queries = get_int(j, "max_queries", w, 0, 100000000, 1000);
+  std::vector<std::string> default_sets = get_string_list(j, "query_sets", w);
+  if (!j.contains("query_sets")) default_sets = {"heldout"};
+
+  if (!j.contains("methods")) fail(w, "missing 'methods'");
+  c.methods = parse_methods(j["methods"], w + ".methods");
+
+  if (j.contains("datasets")) {
+    if (!j["datasets"].is_array()) fail(w + ".datasets", "expected a list");
+    std::set<std::string> names;
+    for (std::size_t i = 0; i < j["datasets"].size(); ++i) {
+      const std::string wi = w + ".datasets[" + std::to_string(i) + "]";
+      c.datasets.push_back(parse_dataset(j["datasets"][i], wi, known_datasets, default_sets, c.max_queries));
+      if (!names.insert(c.datasets.back().name).second) fail(wi, "dataset '" + c.datasets.back().name + "' listed twice");
+    }
+  }
+  for (std::size_t i = 0; i < c.methods.size(); ++i)
+    for (const auto& d : c.methods[i].only_datasets)
+      if (std::none_of(c.datasets.begin(), c.datasets.end(), [&](const DatasetConfig& x) { return x.name == d; }))
+        fail(w + ".methods[" + std::to_string(i) + "].datasets", "names dataset '" + d + "' that is not in 'datasets'");
+
+  if (j.contains("scaling")) {
+    const std::string ws = w + ".scaling";
+    const json& s = j["scaling"];
+    check_keys(s, ws, {"enabled", "dataset", "build", "path", "sizes", "query_set", "max_queries", "seed", "methods"});
+    ScalingConfig& sc = c.scaling;
+    sc.enabled = s.value("enabled", true);
+    sc.dataset = get_string(s, "dataset", ws);
+    if (s.contains("build")) {
+      if (!s["build"].is_object()) fail(ws + ".build", "expected an object of build options");
+      sc.build = s["build"];
+    }
+    if (s.contains("path")) sc.path = get_string(s, "path", ws);
+    (void)database_spec(sc.dataset, sc.build, ws + ".build");
+    if (sc.path.empty() && std::find(known_datasets.begin(), known_datasets.end(), sc.dataset) == known_datasets.end())
+      fail(ws + ".dataset", "unknown dataset '" + sc.dataset + "'");
+    if (!s.contains("sizes") || !s["sizes"].is_array() || s["sizes"].empty())
+      fail(ws + ".sizes", "expected a non-empty list of database sizes");
+    for (const auto& n : s["sizes"]) {
+      if (!n.is_number_integer() || n.get<std::int64_t>() < 1) fail(ws + ".sizes", "sizes must be positive integers");
+      sc.sizes.push_back(n.get<std::int64_t>());
+    }
+    if (s.contains("query_set")) sc.query_set = get_string(s, "query_set", ws);
+    sc.max_queries = get_int(s, "max_queries", ws, 1, 100000000, 200);
+    sc.seed = static_cast<std::uint64_t>(get_int(s, "seed", ws, 0, INT64_MAX, 1));
+    sc.methods = s.contains("methods") ? parse_methods(s["methods"], ws + ".methods") : c.methods;
+  }
+  if (c.datasets.empty() && !c.scaling.enabled) fail(w, "no datasets and no scaling section: nothing to run");
+  return c;
+}
+
+Config load_config(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError(path + ": cannot open config file");
+  json j;
+  try {
+    j = json::parse(in, nullptr, true, /*ignore_comments=*/true);
+  } catch (const json::parse_error& e) {
+    throw ConfigError(path + ": not valid JSON: " + e.what());
+  }
+  return parse_config(j, path, known_datasets());
+}
+
+}  // namespace posebench::bench

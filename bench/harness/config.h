@@ -1,0 +1,80 @@
+// The benchmark configuration read by `posebench run` (JSON; see bench/configs/*.json and the README's
+// "Running benchmarks" section for every field). Parsing validates everything before any work starts:
+// unknown keys, unknown datasets, unknown methods or parameters (through search::parse_spec, whose
+// errors list the valid names), query parameters that are really build parameters, bad numbers.
+// Every error names the config file and the JSON path of the offending entry.
+// Threads: plain values; parse once, read from anywhere.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "search/registry.h"
+
+namespace posebench::bench {
+
+/// Thrown for a bad config; the message starts with "<file>: <json path>: ".
+class ConfigError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct DatasetConfig {
+  std::string name;                     ///< catalogue name (cmu, bandai, deepmimic, all, tiny) or a label
+  nlohmann::json build = nlohmann::json::object();  ///< database build options (rate_hz, velocities, ...)
+  std::string path;                     ///< optional: use this prebuilt database folder instead of the cache
+  std::vector<std::string> query_sets;  ///< e.g. {"heldout", "perturbed"}
+  std::int64_t max_queries = 0;         ///< first N queries of each set (0 = all)
+};
+
+struct MethodConfig {
+  std::string spec;                            ///< as written in the config, e.g. "kdtree(leaf=8)"
+  std::string method;                          ///< registry name
+  std::string library;                         ///< "posebench" or the peer library
+  search::ParamMap build;                      ///< every build parameter, defaults filled in
+  std::vector<search::ParamMap> query_sweep;   ///< explicit query parameters per sweep point (>= 1 point)
+  std::vector<std::string> only_datasets;      ///< empty: every dataset of its section
+
+  /// "name(k=v,...)" with every build parameter, sorted: identifies the built index.
+  std::string canonical_build_spec() const;
+};
+
+struct ScalingConfig {
+  bool enabled = false;
+  std::string dataset;                 ///< the base dataset the subsets are drawn from (e.g. "all")
+  nlohmann::json build = nlohmann::json::object();
+  std::string path;
+  std::vector<std::int64_t> sizes;     ///< database sizes; above the dataset's size, mirrored copies are added
+  std::string query_set = "heldout";
+  std::int64_t max_queries = 200;
+  std::uint64_t seed = 1;              ///< the subset of each size is a seeded random sample (sorted)
+  std::vector<MethodConfig> methods;   ///< default: the top-level methods
+};
+
+struct Config {
+  std::string file;                    ///< where it was read from (for messages)
+  std::string name = "unnamed";
+  int k = 10;
+  double time_budget_s = 600;          ///< per run (one build + its whole query sweep)
+  std::vector<int> threads;            ///< batch-throughput thread counts; default {1, hardware cores}
+  std::int64_t max_queries = 1000;
+  std::vector<DatasetConfig> datasets;
+  std::vector<MethodConfig> methods;
+  ScalingConfig scaling;
+  nlohmann::json raw;                  ///< the file as read, stored in every result file
+};
+
+/// Reads and validates a config file. Throws ConfigError.
+Config load_config(const std::string& path);
+
+/// Validates a config given as JSON; `file` is used in messages only. Throws ConfigError.
+/// `known_datasets` lists the catalogue; a dataset with a "path" need not be in it.
+Config parse_config(const nlohmann::json& j, const std::string& file,
+                    const std::vector<std::string>& known_datasets);
+
+/// Parses one method entry ({"spec": ..., "query": [...], "datasets": [...]}); exposed for tests.
+MethodConfig parse_method(const nlohmann::json& j, const std::string& where);
+
+}  // namespace posebench::bench
