@@ -127,6 +127,12 @@ def build_report(results_dir: str, out_dir: str, baseline_dir: str | None = None
         f"Results folder: {res.root} — {len(res.run_files)} run file(s), {len(ok)} ok and {len(failed)} failed "
         f"search record(s), datasets: {', '.join(sorted({str(r['dataset']) for r in res.records})) or 'none'}; "
         f"transitions: {'yes' if summary else 'no'}; traces: {len(res.traces)}.")}]
+    intro.append({"type": "text", "text": (
+        "How to read: latency is the mean single-query search time in µs (log axes); recall@k is "
+        "tie-tolerant (a neighbour counts if it is within the true k-th distance plus a small tolerance); "
+        "distance ratio is returned over true neighbour distance (1 = exact). Lines join each method's Pareto "
+        "frontier over its settings; peers (other libraries) are dashed. figures.json beside this page holds "
+        "the numbers behind every figure.")})
     if not_run:
         intro += [{"type": "text", "text": "Not run (these parts of the report are empty):"},
                   {"type": "list", "items": [f"not run: {n}" for n in not_run]}]
