@@ -1,0 +1,44 @@
+"""Choosing which traces to draw, and the skeleton's bones."""
+
+import numpy as np
+import pytest
+
+from reports import fig_filmstrip, skeleton
+
+
+def t(method, scenario="s1"):
+    return {"method": method, "scenario_id": scenario, "frames": [], "joints": list(skeleton.JOINTS)}
+
+
+def test_is_exact():
+    assert fig_filmstrip.is_exact("brute") and fig_filmstrip.is_exact("kdtree(leaf=8)")
+    assert fig_filmstrip.is_exact("kdtree(eps=0)")
+    assert not fig_filmstrip.is_exact("kdtree(leaf=8,eps=0.5)")
+    assert not fig_filmstrip.is_exact("lsh(tables=8)") and not fig_filmstrip.is_exact("bbd(eps=0)")
+
+
+def test_choose_pairs_exact_beside_fastest_approximate():
+    summary = {"methods": [{"method": "lsh(tables=8)", "latency_us_mean": 40.0},
+                           {"method": "decoupled", "latency_us_mean": 20.0},
+                           {"method": "kdtree", "latency_us_mean": 150.0}]}
+    traces = [t("lsh(tables=8)"), t("kdtree"), t("decoupled"), t("lsh(tables=8)", "s2")]
+    pairs = fig_filmstrip.choose_pairs(traces, summary)
+    assert [(scn, [x["method"] for x in ts]) for scn, ts in pairs] == [
+        ("s1", ["kdtree", "decoupled"]),   # decoupled is the fastest approximate method traced for s1
+        ("s2", ["lsh(tables=8)"])]         # no exact trace for s2: drawn alone, after the pairs
+
+
+def test_edges_cover_all_16_joints_as_a_tree():
+    edges = skeleton.edge_indices(skeleton.JOINTS)
+    assert len(skeleton.JOINTS) == 16 and len(edges) == 15
+    assert {i for e in edges for i in e} == set(range(16))
+    with pytest.raises(ValueError, match="lacks canonical joints"):
+        skeleton.edge_indices(skeleton.JOINTS[:-1])
+
+
+def test_view_axis_follows_the_root_path():
+    frames = np.zeros((10, 16, 3))
+    frames[:, 0, 2] = np.linspace(0, 2, 10)          # root walks along +z
+    assert skeleton.view_axis(frames, 0) == pytest.approx([0.0, 1.0], abs=1e-9)
+    p = skeleton.project(frames, np.array([0.0, 1.0]))
+    assert p[-1, 0] == pytest.approx([2.0, 0.0])     # horizontal = distance along z, height kept
