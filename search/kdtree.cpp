@@ -31,9 +31,9 @@ namespace {
 struct Node {
   float lo_max = 0.f;    // internal: largest cut coordinate among the left child's points
   float hi_min = 0.f;    // internal: smallest cut coordinate among the right child's points
-  std::int32_t a = 0;    // internal: index of the right child (left child is this + 1); leaf: first block
+  std::int32_t a = 0;    // internal: index of the right child (left child is this + 1); leaf: first slot
   std::int16_t dim = -1; // internal: cut coordinate (projected space); leaf: -1
-  std::uint16_t nblocks = 0;
+  std::uint16_t count = 0;  // leaf: number of points (<= leaf <= 4096)
 };
 static_assert(sizeof(Node) == 16);
 
@@ -102,10 +102,8 @@ class KdTree final : public Index {
     const std::int32_t me = static_cast<std::int32_t>(nodes_.size());
     nodes_.emplace_back();
     if (count <= leaf_) {
-      std::vector<std::int32_t> scratch_ids(order_.begin() + lo, order_.begin() + hi);
-      const std::int32_t first = store_.append_leaf(proj_, base_, scratch_ids.data(), count, scratch_);
-      nodes_[me].a = first;
-      nodes_[me].nblocks = static_cast<std::uint16_t>((count + detail::kLanes - 1) / detail::kLanes);
+      nodes_[me].a = static_cast<std::int32_t>(store_.append(proj_, base_, order_.data() + lo, count, scratch_));
+      nodes_[me].count = static_cast<std::uint16_t>(count);
       return;
     }
     // Widest projected coordinate of this node's points.
@@ -164,7 +162,7 @@ class KdTree final : public Index {
     const Node& nd = nodes_[ni];
     ++ctx.stats->nodes_visited;
     if (nd.dim < 0) {
-      store_.scan(nd.a, nd.a + nd.nblocks, ctx.buf.data(), ctx.q, base_, ctx.top, *ctx.stats);
+      store_.scan(nd.a, nd.count, ctx.buf.data(), ctx.q, base_, ctx.top, *ctx.stats);
       return;
     }
     const float qv = ctx.buf[nd.dim];

@@ -77,18 +77,19 @@ double Projection::kept_variance() const {
   return total > 0 ? kept / total : 1.0;
 }
 
-std::int32_t BlockStore::append_leaf(const Projection& proj, MatrixView base, const std::int32_t* order,
-                                     std::int64_t count, std::vector<float>& scratch) {
-  const std::int32_t first = static_cast<std::int32_t>(blocks());
-  const std::int64_t nblocks = (count + kLanes - 1) / kLanes;
-  values.resize(values.size() + static_cast<std::size_t>(nblocks * p * kLanes), kPad);
-  ids.resize(ids.size() + static_cast<std::size_t>(nblocks * kLanes), -1);
+std::int64_t BlockStore::append(const Projection& proj, MatrixView base, const std::int32_t* order,
+                                std::int64_t count, std::vector<float>& scratch) {
+  const std::int64_t first = slots;
+  slots += count;
+  const std::int64_t nblocks = (slots + kLanes - 1) / kLanes;
+  values.resize(static_cast<std::size_t>(nblocks * p * kLanes), kPad);
+  ids.resize(static_cast<std::size_t>(nblocks * kLanes), -1);
   scratch.resize(static_cast<std::size_t>(p));
   for (std::int64_t i = 0; i < count; ++i) {
-    const std::int64_t b = first + i / kLanes, lane = i % kLanes;
+    const std::int64_t s = first + i, b = s / kLanes, lane = s % kLanes;
     proj.apply(base.row(order[i]), scratch.data());
     for (int j = 0; j < p; ++j) values[static_cast<std::size_t>((b * p + j) * kLanes + lane)] = scratch[j];
-    ids[static_cast<std::size_t>(b * kLanes + lane)] = order[i];
+    ids[static_cast<std::size_t>(s)] = order[i];
   }
   return first;
 }
@@ -113,15 +114,18 @@ void BlockStore::partial16(std::int64_t b, const float* qr, float* out) const {
 #endif
 }
 
-void BlockStore::scan(std::int64_t b0, std::int64_t b1, const float* qr, const float* q, MatrixView base,
-                      TopK& top, SearchStats& stats) const {
+void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, const float* q, MatrixView base,
+                      TopK& top, SearchStats& stats, float factor) const {
   alignas(64) float part[kLanes];
-  for (std::int64_t b = b0; b < b1; ++b) {
+  const std::int64_t end = start + count;
+  for (std::int64_t b = start / kLanes; b * kLanes < end; ++b) {
     partial16(b, qr, part);
+    const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
+    const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
     const std::int32_t* bid = ids.data() + b * kLanes;
-    for (int l = 0; l < kLanes; ++l) {
+    for (int l = l0; l < l1; ++l) {
       // Re-read the bound per point: it tightens as candidates are accepted.
-      if (part[l] > top.worst() * kPruneSlack || bid[l] < 0) continue;
+      if (part[l] * factor > top.worst() * kPruneSlack) continue;
       const float d2 = l2sq(q, base.row(bid[l]), base.cols);
       ++stats.dist_evals;
       top.push(d2, bid[l]);

@@ -47,28 +47,32 @@ struct Projection {
   std::size_t memory_bytes() const { return bytes_of(mean) + bytes_of(axes) + bytes_of(variance); }
 };
 
-/// The projected base, permuted into leaves, each leaf starting at a new block of kLanes points.
-/// Block b holds values[(b * p + j) * kLanes + lane] = coordinate j of point ids[b * kLanes + lane];
-/// padding lanes have id -1 and coordinates kPad, so their partial distance is huge and never passes.
+/// The projected base in tree (leaf) order, packed in SoA blocks of kLanes points: slot s (the s-th
+/// point appended) has coordinate j at values[((s / kLanes) * p + j) * kLanes + s % kLanes] and id
+/// ids[s]. A leaf is a slot range [start, start + count); leaves need not start on a block boundary
+/// (the kd-tree's leaf-aligned splits make them do so, the bbd-tree's do not), so no memory is spent
+/// on padding except in the last block. Padding slots hold id -1 and coordinates kPad.
 struct BlockStore {
   static constexpr float kPad = 1e18f;
   int p = 0;
+  std::int64_t slots = 0;
   std::vector<float> values;
   std::vector<std::int32_t> ids;
 
-  /// Appends the points order[begin, end) as one leaf; returns its first block.
-  std::int32_t append_leaf(const Projection& proj, MatrixView base, const std::int32_t* order, std::int64_t count,
-                           std::vector<float>& scratch);
-  std::int64_t blocks() const { return static_cast<std::int64_t>(ids.size()) / kLanes; }
+  /// Appends the points order[0, count) (ids into `base`); returns the slot of the first one.
+  std::int64_t append(const Projection& proj, MatrixView base, const std::int32_t* order, std::int64_t count,
+                      std::vector<float>& scratch);
   std::size_t memory_bytes() const { return bytes_of(values) + bytes_of(ids); }
 
-  /// Partial squared distances of the 16 points of block b to the projected query qr, in out[16].
+  /// Partial squared distances of the 16 slots of block b to the projected query qr, in out[16].
   void partial16(std::int64_t b, const float* qr, float* out) const;
 
-  /// Scans blocks [b0, b1): every point whose partial distance is below worst*kPruneSlack is measured
-  /// exactly on the original base (q is the unprojected query) and offered to `top`.
-  void scan(std::int64_t b0, std::int64_t b1, const float* qr, const float* q, MatrixView base, TopK& top,
-            SearchStats& stats) const;
+  /// Scans slots [start, start + count): every point whose partial distance times `factor` is below
+  /// worst*kPruneSlack is measured exactly on the original base (q is the unprojected query) and
+  /// offered to `top`. factor = 1 is exact; factor = (1+eps)^2 skips points that cannot be closer than
+  /// worst/(1+eps) in true distance (the bbd guarantee, see bbd.cpp).
+  void scan(std::int64_t start, std::int64_t count, const float* qr, const float* q, MatrixView base, TopK& top,
+            SearchStats& stats, float factor = 1.f) const;
 };
 
 }  // namespace posebench::search::detail

@@ -149,7 +149,8 @@ INSTANTIATE_TEST_SUITE_P(
     Search, ExactMethod,
     ::testing::Values(ExactCase{"brute", ""}, ExactCase{"kdtree", ""}, ExactCase{"kdtree(leaf=1)", ""},
                       ExactCase{"kdtree(leaf=40,pcs=3)", ""}, ExactCase{"kdtree(rotate=none,split=midpoint)", ""},
-                      ExactCase{"kdtree(pcs=64)", ""}),
+                      ExactCase{"kdtree(pcs=64)", ""}, ExactCase{"bbd", ""}, ExactCase{"bbd(leaf=1,pcs=2)", "eps=0"},
+                      ExactCase{"bbd(leaf=24,pcs=48)", ""}),
     case_name);
 
 }  // namespace
