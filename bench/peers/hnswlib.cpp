@@ -1,0 +1,154 @@
+// Peer adapter: hnswlib 0.6.2 (header-only, Debian libhnswlib-dev), HierarchicalNSW<float> on L2Space.
+//
+// Spec: hnswlib(M=16, ef_construction=200, seed=100 ; ef=128, threads).
+// Distances: hnswlib's L2Space returns SQUARED L2 (SIMD when built with -march=native); results leave
+//       as true distances. ef below k is raised to k by hnswlib itself.
+// Data: hnswlib stores its own copy of every vector inside its level-0 block; memory_bytes() counts it.
+// Build: points are added one by one on one thread, in id order, so the graph is the same every run.
+// Threads: hnswlib 0.6.2 keeps ef in the index (setEf), so a search cannot carry its own ef. Searches
+//       with the index's current ef run concurrently under a shared lock (hnswlib's search is safe for
+//       that: its visited lists come from a locked pool); a search asking for another ef takes the lock
+//       exclusively to change it. A sweep (one ef at a time) therefore runs fully in parallel.
+// Memory: computed from hnswlib's own allocation sizes (its public members): the level-0 block
+//       (max_elements * size_data_per_element), the upper-level link lists (element_levels *
+//       size_links_per_element each), the per-element pointer, level and lock arrays, the label map and
+//       one visited list (n * 2 bytes) per concurrent searcher (one counted).
+// Stats: dist_evals from hnswlib's metric_distance_computations counter (one per index), reported only
+//       when no other search overlapped the call (SoleCallProbe), else 0; nodes_visited from metric_hops.
+#include <hnswlib/hnswlib.h>  // defines non-inline helpers: include in exactly one translation unit
+
+#include <shared_mutex>
+
+#include "bench/peers/peer_common.h"
+
+namespace posebench::peers {
+namespace {
+
+struct HnswQueryParams final : QueryParams {
+  int ef = 128;
+  int threads = 0;
+};
+
+class HnswIndex final : public search::Index {
+ public:
+  explicit HnswIndex(const ParamMap& p)
+      : M_(positive_int(p, "M", "hnswlib")),
+        ef_construction_(positive_int(p, "ef_construction", "hnswlib")),
+        seed_(search::param_int(p, "seed")) {}
+
+  std::string spec() const override {
+    return "hnswlib(M=" + std::to_string(M_) + ",ef_construction=" + std::to_string(ef_construction_) +
+           ",seed=" + std::to_string(seed_) + ")";
+  }
+
+  void build(MatrixView base) override {
+    search::detail::validate_base(base, "hnswlib");
+    if (base.rows > INT32_MAX) throw SearchError("hnswlib: more than 2^31 points");
+    hnsw_.reset();
+    space_ = std::make_unique<hnswlib::L2Space>(static_cast<std::size_t>(base.cols));
+    try {
+      hnsw_ = std::make_unique<hnswlib::HierarchicalNSW<float>>(space_.get(), static_cast<std::size_t>(base.rows),
+                                                                static_cast<std::size_t>(M_),
+                                                                static_cast<std::size_t>(ef_construction_),
+                                                                static_cast<std::size_t>(seed_));
+      for (std::int64_t i = 0; i < base.rows; ++i) hnsw_->addPoint(base.row(i), static_cast<hnswlib::labeltype>(i));
+    } catch (const std::exception& e) {
+      hnsw_.reset();
+      throw SearchError(std::string("hnswlib: build failed: ") + e.what());
+    }
+    n_ = base.rows;
+    d_ = base.cols;
+    current_ef_ = 10;  // hnswlib's default
+    hnsw_->setEf(current_ef_);
+  }
+
+  void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
+              SearchStats* stats) const override {
+    search::detail::validate_queries(queries, size(), dim(), k, ids, dists, "hnswlib");
+    const auto& p = params_or(params, defaults_, "hnswlib");
+    const int kk = static_cast<int>(std::min<std::int64_t>(k, n_));
+    std::shared_lock<std::shared_mutex> shared(ef_mutex_, std::defer_lock);
+    for (;;) {  // hold the lock shared with the wanted ef in place
+      shared.lock();
+      if (current_ef_ == static_cast<std::size_t>(p.ef)) break;
+      shared.unlock();
+      std::unique_lock<std::shared_mutex> exclusive(ef_mutex_);
+      current_ef_ = static_cast<std::size_t>(p.ef);
+      hnsw_->setEf(current_ef_);
+    }
+    const SoleCallProbe::Ticket ticket = probe_.enter();
+    const long evals_before = hnsw_->metric_distance_computations.load();
+    const long hops_before = hnsw_->metric_hops.load();
+    struct Leave {  // the probe must be left on every path, exceptions included
+      SoleCallProbe& probe;
+      SoleCallProbe::Ticket ticket;
+      bool done = false;
+      bool leave() { done = true; return probe.leave(ticket); }
+      ~Leave() { if (!done) probe.leave(ticket); }
+    } leave_guard{probe_, ticket};
+    search::detail::for_each_query(queries.rows, p.threads, nullptr, [&](std::int64_t q, SearchStats&) {
+      auto heap = hnsw_->searchKnn(queries.row(q), static_cast<std::size_t>(kk));  // farthest on top
+      std::vector<std::int64_t> lab(heap.size());
+      std::vector<float> d2(heap.size());
+      for (std::size_t i = heap.size(); i-- > 0;) {
+        d2[i] = heap.top().first;
+        lab[i] = static_cast<std::int64_t>(heap.top().second);
+        heap.pop();
+      }
+      write_squared(k, static_cast<int>(lab.size()), lab.data(), d2.data(), ids + q * k, dists + q * k);
+    });
+    const long evals_after = hnsw_->metric_distance_computations.load();
+    const long hops_after = hnsw_->metric_hops.load();
+    if (leave_guard.leave() && stats) {
+      stats->dist_evals += static_cast<std::uint64_t>(evals_after - evals_before);
+      stats->nodes_visited += static_cast<std::uint64_t>(hops_after - hops_before);
+    }
+  }
+
+  std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
+    const ParamMap p = search::detail::query_params_with_defaults("hnswlib", given);
+    auto out = std::make_unique<HnswQueryParams>();
+    out->ef = positive_int(p, "ef", "hnswlib");
+    out->threads = parse_threads(p, "hnswlib");
+    return out;
+  }
+
+  std::size_t memory_bytes() const override {
+    if (!hnsw_) return 0;
+    const auto& h = *hnsw_;
+    std::size_t upper = 0;
+    for (int level : h.element_levels_) upper += static_cast<std::size_t>(level) * h.size_links_per_element_;
+    const std::size_t per_element = sizeof(void*) /* linkLists_ */ + sizeof(std::mutex) /* link_list_locks_ */;
+    const std::size_t label_map =
+        h.label_lookup_.bucket_count() * sizeof(void*) +
+        h.label_lookup_.size() * (sizeof(std::pair<const hnswlib::labeltype, hnswlib::tableint>) + sizeof(void*));
+    return h.max_elements_ * h.size_data_per_element_ + upper + h.max_elements_ * per_element +
+           h.element_levels_.capacity() * sizeof(int) + h.link_list_update_locks_.size() * sizeof(std::mutex) +
+           label_map + h.max_elements_ * sizeof(hnswlib::vl_type);
+  }
+  std::int64_t size() const override { return hnsw_ ? n_ : 0; }
+  std::int64_t dim() const override { return d_; }
+
+ private:
+  int M_, ef_construction_, seed_;
+  std::int64_t n_ = 0, d_ = 0;
+  std::unique_ptr<hnswlib::L2Space> space_;  // must outlive hnsw_ (declared first, destroyed last)
+  std::unique_ptr<hnswlib::HierarchicalNSW<float>> hnsw_;
+  mutable std::shared_mutex ef_mutex_;
+  mutable std::size_t current_ef_ = 10;
+  mutable SoleCallProbe probe_;
+  HnswQueryParams defaults_;
+};
+
+}  // namespace
+
+POSEBENCH_REGISTER_INDEX(search::MethodInfo{
+    "hnswlib", "hnswlib", "hnswlib HierarchicalNSW (L2Space, SIMD), approximate, ef-bounded",
+    {ParamInfo{"M", "16", ParamInfo::Kind::Build, "graph neighbours per node (2M on layer 0)"},
+     ParamInfo{"ef_construction", "200", ParamInfo::Kind::Build, "candidate list size while building"},
+     ParamInfo{"seed", "100", ParamInfo::Kind::Build, "level-assignment seed (hnswlib's default 100)"},
+     ParamInfo{"ef", "128", ParamInfo::Kind::Query, "candidate list size while searching (raised to k if smaller)"},
+     threads_param()},
+    [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<HnswIndex>(p); }});
+
+}  // namespace posebench::peers
