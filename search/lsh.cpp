@@ -1,0 +1,297 @@
+// lsh: p-stable locality-sensitive hashing for L2 (Datar, Immorlica, Indyk & Mirrokni, "Locality-
+// sensitive hashing scheme based on p-stable distributions", SoCG 2004) with query-directed multi-probe
+// (Lv, Josephson, Wang, Charikar & Li, "Multi-probe LSH", VLDB 2007) and exact re-ranking.
+//
+// Each of `tables` tables hashes a point x by `bits` functions h_i(x) = floor((a_i . x + b_i) / w),
+// a_i ~ N(0, I_d), b_i ~ U[0, w); the bucket key is a linear 64-bit mix of the bits integers (a
+// collision of two different tuples only adds candidates). w is in the feature space's units (metres):
+// two points at distance r collide in one function with probability that falls with r / w.
+// Multi-probe: besides the query's own bucket, each table probes the `probes` neighbouring buckets with
+// the smallest query-directed score sum(distance to the crossed slab boundary)^2, generated in score
+// order with the shift/expand heap of Lv et al. (a perturbation set never moves one function both ways).
+// Candidates from all tables are deduplicated, then re-ranked by their exact distance on the base, so
+// reported distances are true distances and recall is the only approximation.
+// Storage: per table, the n ids sorted by bucket key (int32) and an open-addressing hash table from key
+// to (first, count). Seeded (build param seed): equal seeds give identical tables.
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <random>
+
+#include "search/common.h"
+#include "search/registry.h"
+
+namespace posebench::search {
+namespace {
+
+struct LshQueryParams final : QueryParams {
+  int probes = 0;
+};
+
+struct Slot {
+  std::uint64_t key = 0;
+  std::uint32_t first = 0;
+  std::uint32_t count = 0;  // 0: empty slot
+};
+
+class LshIndex final : public Index {
+ public:
+  LshIndex(int tables, int bits, double w, std::uint64_t seed) : L_(tables), M_(bits), w_(w), seed_(seed) {
+    // search(..., params = nullptr) uses the registered default of `probes`.
+    default_probes_ = param_int(detail::query_params_with_defaults("lsh", {}), "probes");
+  }
+
+  std::string spec() const override {
+    char wbuf[32];
+    std::snprintf(wbuf, sizeof wbuf, "%g", w_);
+    return "lsh(tables=" + std::to_string(L_) + ",bits=" + std::to_string(M_) + ",w=" + wbuf +
+           ",seed=" + std::to_string(seed_) + ")";
+  }
+
+  void build(MatrixView base) override {
+    detail::validate_base(base, "lsh");
+    if (base.rows > std::numeric_limits<std::int32_t>::max())
+      throw SearchError("lsh: at most 2^31-1 points, got " + std::to_string(base.rows));
+    base_ = base;
+    const std::int64_t n = base.rows, d = base.cols;
+    const int H = L_ * M_;
+    std::mt19937_64 rng(seed_);
+    std::normal_distribution<float> gauss(0.f, 1.f);
+    std::uniform_real_distribution<float> unif(0.f, static_cast<float>(w_));
+    // Projections pre-divided by w so a hash is floor(a' . x + b').
+    proj_.resize(static_cast<std::size_t>(H * d));
+    offs_.resize(static_cast<std::size_t>(H));
+    mult_.resize(static_cast<std::size_t>(H));
+    for (int h = 0; h < H; ++h) {
+      for (std::int64_t j = 0; j < d; ++j) proj_[h * d + j] = gauss(rng) / static_cast<float>(w_);
+      offs_[h] = unif(rng) / static_cast<float>(w_);
+      mult_[h] = rng() | 1ull;
+    }
+    ids_.assign(static_cast<std::size_t>(L_ * n), 0);
+    tables_.assign(static_cast<std::size_t>(L_), {});
+    std::vector<std::uint64_t> keys(static_cast<std::size_t>(n));
+    std::vector<float> f(static_cast<std::size_t>(H));
+    std::vector<std::uint64_t> all_keys(static_cast<std::size_t>(L_ * n));
+    for (std::int64_t i = 0; i < n; ++i) {
+      project(base.row(i), f.data());
+      for (int t = 0; t < L_; ++t) all_keys[t * n + i] = key_of(f.data(), t);
+    }
+    std::vector<std::int32_t> order(static_cast<std::size_t>(n));
+    for (int t = 0; t < L_; ++t) {
+      const std::uint64_t* k = all_keys.data() + t * n;
+      std::iota(order.begin(), order.end(), 0);
+      std::stable_sort(order.begin(), order.end(), [&](std::int32_t a, std::int32_t b) { return k[a] < k[b]; });
+      std::int32_t* out = ids_.data() + t * n;
+      std::copy(order.begin(), order.end(), out);
+      std::int64_t buckets = 0;
+      for (std::int64_t i = 0; i < n; ++i) buckets += (i == 0 || k[order[i]] != k[order[i - 1]]);
+      std::size_t cap = 16;
+      while (cap < static_cast<std::size_t>(2 * buckets)) cap <<= 1;
+      auto& table = tables_[t];
+      table.assign(cap, Slot{});
+      for (std::int64_t i = 0; i < n;) {
+        std::int64_t j = i;
+        while (j < n && k[order[j]] == k[order[i]]) ++j;
+        insert(table, k[order[i]], static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(j - i));
+        i = j;
+      }
+    }
+  }
+
+  void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
+              SearchStats* stats) const override {
+    detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "lsh");
+    int probes = default_probes_;
+    if (params) {
+      const auto* lp = dynamic_cast<const LshQueryParams*>(params);
+      if (!lp) throw SearchError("lsh: query parameters were made by another index");
+      probes = lp->probes;
+    }
+    const std::int64_t n = base_.rows;
+    detail::for_each_query(queries.rows, 0, stats, [&](std::int64_t qi, SearchStats& local) {
+      const float* q = queries.row(qi);
+      std::vector<float> f(static_cast<std::size_t>(L_ * M_));
+      project(q, f.data());
+      std::vector<std::uint64_t> seen(static_cast<std::size_t>((n + 63) / 64), 0);
+      std::vector<std::int32_t> cand;
+      cand.reserve(1024);
+      std::vector<std::uint64_t> probe_keys;
+      for (int t = 0; t < L_; ++t) {
+        probe_keys.clear();
+        probe_sequence(f.data() + t * M_, t, probes, probe_keys);
+        for (std::uint64_t key : probe_keys) {
+          ++local.nodes_visited;
+          const Slot* s = find(tables_[t], key);
+          if (!s) continue;
+          const std::int32_t* bucket = ids_.data() + t * n + s->first;
+          for (std::uint32_t c = 0; c < s->count; ++c) {
+            const std::int32_t id = bucket[c];
+            std::uint64_t& word = seen[id >> 6];
+            const std::uint64_t bit = 1ull << (id & 63);
+            if (!(word & bit)) {
+              word |= bit;
+              cand.push_back(id);
+            }
+          }
+        }
+      }
+      detail::TopK top(k);
+      for (std::int32_t id : cand) top.push(detail::l2sq(q, base_.row(id), base_.cols), id);
+      local.candidates += cand.size();
+      local.dist_evals += cand.size();
+      top.write(ids + qi * k, dists + qi * k);
+    });
+  }
+
+  std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
+    const ParamMap p = detail::query_params_with_defaults("lsh", given);
+    auto out = std::make_unique<LshQueryParams>();
+    out->probes = param_int(p, "probes");
+    if (out->probes < 0 || out->probes > 4096)
+      throw SearchError("lsh: probes must be in [0, 4096], got " + std::to_string(out->probes));
+    return out;
+  }
+
+  std::size_t memory_bytes() const override {
+    std::size_t b = detail::bytes_of(proj_) + detail::bytes_of(offs_) + detail::bytes_of(mult_) + detail::bytes_of(ids_);
+    for (const auto& t : tables_) b += detail::bytes_of(t);
+    return b + detail::bytes_of(tables_);
+  }
+  std::int64_t size() const override { return base_.rows; }
+  std::int64_t dim() const override { return base_.cols; }
+
+ private:
+  void project(const float* x, float* f) const {
+    const std::int64_t d = base_.cols;
+    for (int h = 0; h < L_ * M_; ++h) {
+      const float* a = proj_.data() + h * d;
+      float s = 0.f;
+#pragma omp simd reduction(+ : s)
+      for (std::int64_t j = 0; j < d; ++j) s += a[j] * x[j];
+      f[h] = s + offs_[h];
+    }
+  }
+
+  std::uint64_t key_of(const float* f, int t) const {
+    std::uint64_t key = 0;
+    for (int i = 0; i < M_; ++i)
+      key += static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(f[t * M_ + i]))) * mult_[t * M_ + i];
+    return key;
+  }
+
+  static std::size_t slot_of(std::uint64_t key, std::size_t mask) {
+    std::uint64_t x = key ^ (key >> 31);
+    x *= 0x9E3779B97F4A7C15ull;
+    return static_cast<std::size_t>(x >> 17) & mask;
+  }
+  static void insert(std::vector<Slot>& table, std::uint64_t key, std::uint32_t first, std::uint32_t count) {
+    const std::size_t mask = table.size() - 1;
+    std::size_t s = slot_of(key, mask);
+    while (table[s].count != 0) s = (s + 1) & mask;
+    table[s] = Slot{key, first, count};
+  }
+  static const Slot* find(const std::vector<Slot>& table, std::uint64_t key) {
+    const std::size_t mask = table.size() - 1;
+    for (std::size_t s = slot_of(key, mask);; s = (s + 1) & mask) {
+      if (table[s].count == 0) return nullptr;
+      if (table[s].key == key) return &table[s];
+    }
+  }
+
+  // Keys of the home bucket and the `probes` best-scoring perturbations for table t (f: that table's
+  // M projections, already offset and divided by w).
+  void probe_sequence(const float* f, int t, int probes, std::vector<std::uint64_t>& out) const {
+    std::uint64_t home = 0;
+    for (int i = 0; i < M_; ++i)
+      home += static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(f[i]))) * mult_[t * M_ + i];
+    out.push_back(home);
+    if (probes == 0) return;
+    // 2M candidate single moves: (function i, direction), scored by the squared distance (in units of
+    // w) from the query's projection to the slab boundary it crosses.
+    struct Move {
+      float z2;
+      int fn;
+      int dir;
+    };
+    Move moves[64];
+    const int nm = 2 * M_;
+    for (int i = 0; i < M_; ++i) {
+      const float frac = f[i] - std::floor(f[i]);
+      moves[2 * i] = {frac * frac, i, -1};
+      moves[2 * i + 1] = {(1.f - frac) * (1.f - frac), i, +1};
+    }
+    std::sort(moves, moves + nm, [](const Move& a, const Move& b) { return a.z2 < b.z2; });
+    // Perturbation sets as bitmasks over the sorted moves; min-heap on score (Lv et al., Fig. 5).
+    using Set = std::pair<float, std::uint64_t>;
+    std::vector<Set> heap;
+    auto cmp = [](const Set& a, const Set& b) { return a.first > b.first; };
+    heap.emplace_back(moves[0].z2, 1ull);
+    auto highest = [](std::uint64_t s) { return 63 - __builtin_clzll(s); };
+    auto valid = [&](std::uint64_t s) {
+      std::uint64_t fns = 0;
+      for (std::uint64_t r = s; r; r &= r - 1) {
+        const std::uint64_t b = 1ull << moves[__builtin_ctzll(r)].fn;
+        if (fns & b) return false;  // the same function moved both ways
+        fns |= b;
+      }
+      return true;
+    };
+    int produced = 0;
+    while (produced < probes && !heap.empty()) {
+      std::pop_heap(heap.begin(), heap.end(), cmp);
+      const auto [score, set] = heap.back();
+      heap.pop_back();
+      const int m = highest(set);
+      if (m + 1 < nm) {
+        const std::uint64_t next = 1ull << (m + 1);
+        heap.emplace_back(score - moves[m].z2 + moves[m + 1].z2, (set & ~(1ull << m)) | next);  // shift
+        std::push_heap(heap.begin(), heap.end(), cmp);
+        heap.emplace_back(score + moves[m + 1].z2, set | next);  // expand
+        std::push_heap(heap.begin(), heap.end(), cmp);
+      }
+      if (!valid(set)) continue;
+      std::uint64_t key = home;
+      for (std::uint64_t r = set; r; r &= r - 1) {
+        const Move& mv = moves[__builtin_ctzll(r)];
+        key += static_cast<std::uint64_t>(static_cast<std::int64_t>(mv.dir)) * mult_[t * M_ + mv.fn];
+      }
+      out.push_back(key);
+      ++produced;
+    }
+  }
+
+  int L_, M_;
+  int default_probes_ = 0;
+  double w_;
+  std::uint64_t seed_;
+  MatrixView base_;
+  std::vector<float> proj_, offs_;
+  std::vector<std::uint64_t> mult_;
+  std::vector<std::int32_t> ids_;          // L × n, per table sorted by key
+  std::vector<std::vector<Slot>> tables_;  // per table: key -> [first, first + count) of ids_
+};
+
+std::unique_ptr<Index> make_lsh(const ParamMap& p) {
+  const int tables = param_int(p, "tables"), bits = param_int(p, "bits");
+  const double w = param_double(p, "w");
+  const int seed = param_int(p, "seed");
+  if (tables < 1 || tables > 1024) throw SearchError("lsh: tables must be in [1, 1024], got " + std::to_string(tables));
+  if (bits < 1 || bits > 32) throw SearchError("lsh: bits must be in [1, 32], got " + std::to_string(bits));
+  if (!(w > 0) || !std::isfinite(w)) throw SearchError("lsh: w must be a positive number, got " + p.at("w"));
+  if (seed < 0) throw SearchError("lsh: seed must be >= 0");
+  return std::make_unique<LshIndex>(tables, bits, w, static_cast<std::uint64_t>(seed));
+}
+
+}  // namespace
+
+POSEBENCH_REGISTER_INDEX(MethodInfo{
+    "lsh", "posebench",
+    "p-stable LSH (Datar et al. 2004), query-directed multi-probe, exact re-rank of the candidates",
+    {ParamInfo{"tables", "16", ParamInfo::Kind::Build, "number of hash tables L"},
+     ParamInfo{"bits", "12", ParamInfo::Kind::Build, "projections concatenated per table M (<= 32)"},
+     ParamInfo{"w", "0.5", ParamInfo::Kind::Build, "bucket width in feature units (metres)"},
+     ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the projections"},
+     ParamInfo{"probes", "4", ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
+    make_lsh});
+
+}  // namespace posebench::search

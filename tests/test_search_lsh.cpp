@@ -1,0 +1,98 @@
+// lsh: recall floors on clustered low-dimensional data (observed values beside each floor), determinism
+// under a fixed seed, more probes never losing candidates, exact distances for what it returns, and
+// parameter validation.
+#include <cmath>
+
+#include "tests/search_testing.h"
+
+using namespace posebench::search;
+using namespace posebench::search::testing;
+
+namespace {
+
+// Points along 40 smooth random trajectories in 48-D (like frames of clips); queries are points of the
+// same trajectories shifted by half a step, so their neighbours are the adjacent frames.
+Matrix trajectories(int clips, int frames, float shift, std::uint32_t seed) {
+  const Matrix dirs = random_matrix(clips * 3, 48, seed, 0.04f);
+  const Matrix starts = random_matrix(clips, 48, seed + 1, 0.5f);
+  Matrix m{std::vector<float>(static_cast<std::size_t>(clips * frames * 48)), clips * frames, 48};
+  for (int c = 0; c < clips; ++c)
+    for (int f = 0; f < frames; ++f)
+      for (int j = 0; j < 48; ++j) {
+        const float t = (f + shift) * 0.05f;
+        m.values[(c * frames + f) * 48 + j] = starts.values[c * 48 + j] + dirs.values[(c * 3) * 48 + j] * std::sin(t) * 8 +
+                                               dirs.values[(c * 3 + 1) * 48 + j] * std::cos(1.7f * t) * 8 +
+                                               dirs.values[(c * 3 + 2) * 48 + j] * t;
+      }
+  return m;
+}
+
+TEST(SearchLsh, RecallFloorsOnTrajectoryData) {
+  const Matrix base = trajectories(40, 250, 0.f, 3);
+  const Matrix q = take_rows(trajectories(40, 250, 0.5f, 3), 7, 200, 49);
+  const auto ref = reference_dists(base, q, 10);
+  auto index = make_index("lsh(tables=16,bits=10,w=4)");
+  index->build(base.view());
+  SearchStats s0, s8;
+  const Result r0 = run(*index, q, 10, index->make_query_params({{"probes", "0"}}).get(), &s0);
+  const Result r8 = run(*index, q, 10, index->make_query_params({{"probes", "8"}}).get(), &s8);
+  const double rec0 = recall(r0, ref), rec8 = recall(r8, ref);
+  EXPECT_GE(rec0, 0.80) << "observed 0.864 (kth distance ~0.63, w=2)";  // classic LSH, 16 tables
+  EXPECT_GE(rec8, 0.95) << "observed 0.980";  // multi-probe, 8 extra buckets per table
+  EXPECT_GE(rec8, rec0);
+  EXPECT_GE(s8.candidates, s0.candidates);  // probing adds buckets, never removes any
+  EXPECT_LT(s8.candidates, std::uint64_t(base.rows * q.rows) / 4) << "should not degenerate into brute force";
+  // Whatever it returns carries its exact distance and comes sorted.
+  for (std::size_t i = 0; i < r8.ids.size(); ++i) {
+    if (r8.ids[i] < 0) continue;
+    const std::int64_t qi = static_cast<std::int64_t>(i) / 10;
+    double s = 0;
+    for (int c = 0; c < 48; ++c) {
+      const double x = double(q.values[qi * 48 + c]) - base.values[r8.ids[i] * 48 + c];
+      s += x * x;
+    }
+    EXPECT_NEAR(r8.dists[i], std::sqrt(s), 1e-5);
+    if (i % 10) EXPECT_LE(r8.dists[i - 1], r8.dists[i]);
+  }
+}
+
+TEST(SearchLsh, SeededAndDeterministic) {
+  const Matrix base = trajectories(10, 100, 0.f, 5), q = trajectories(2, 30, 0.3f, 5);
+  auto a = make_index("lsh(seed=7)"), b = make_index("lsh(seed=7)"), c = make_index("lsh(seed=8,w=0.2)");
+  a->build(base.view());
+  b->build(base.view());
+  c->build(base.view());
+  const Result ra = run(*a, q, 5), rb = run(*b, q, 5), rc = run(*c, q, 5);
+  EXPECT_EQ(ra.ids, rb.ids);
+  EXPECT_EQ(ra.dists, rb.dists);
+  EXPECT_EQ(a->memory_bytes(), b->memory_bytes());
+  EXPECT_GT(a->memory_bytes(), 0u);
+}
+
+TEST(SearchLsh, PadsWhenFewCandidatesAndQueryOfABasePointFindsItself) {
+  const Matrix base = random_matrix(500, 16, 1);
+  auto index = make_index("lsh(tables=2,bits=20,w=0.01)");  // tiny buckets: almost every point alone
+  index->build(base.view());
+  const Matrix q = take_rows(base, 10, 5, 97);
+  const Result r = run(*index, q, 4, index->make_query_params({{"probes", "0"}}).get());
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_EQ(r.ids[i * 4], 10 + 97 * i);  // its own bucket holds it
+    EXPECT_EQ(r.dists[i * 4], 0.f);
+    EXPECT_EQ(r.ids[i * 4 + 3], kNoId);  // nothing else collides: padded
+    EXPECT_EQ(r.dists[i * 4 + 3], kNoDistance);
+  }
+}
+
+TEST(SearchLsh, RejectsBadParameters) {
+  EXPECT_THROW(make_index("lsh(tables=0)"), SearchError);
+  EXPECT_THROW(make_index("lsh(bits=40)"), SearchError);
+  EXPECT_THROW(make_index("lsh(w=0)"), SearchError);
+  EXPECT_THROW(make_index("lsh(w=-1)"), SearchError);
+  EXPECT_THROW(make_index("lsh(radius=1)"), SearchError);
+  auto index = make_index("lsh");
+  index->build(random_matrix(20, 3, 1).view());
+  EXPECT_THROW(index->make_query_params({{"probes", "-1"}}), SearchError);
+  EXPECT_THROW(index->make_query_params({{"tables", "3"}}), SearchError);
+}
+
+}  // namespace
