@@ -8,7 +8,7 @@
 #include <stdexcept>
 
 #include "bench/harness/config.h"
-#include "bench/harness/sha256.h"
+#include "datasets_tools/sha256.h"
 #include "datasets_tools/data_dir.h"
 
 namespace posebench::bench {
@@ -81,7 +81,7 @@ nlohmann::json dataset_fingerprint(const data::PoseDatabase& db, const std::stri
       ++n_sources;
     }
   }
-  f["sources_sha256"] = sha256_hex(lines);
+  f["sources_sha256"] = data::sha256_hex(lines);
   f["n_sources"] = n_sources;
   return f;
 }

@@ -1,0 +1,148 @@
+// Config validation: every bad entry is an error naming the file, the JSON path and the valid choices,
+// raised before any work; a good config expands into the expected runs and shards.
+#include <gtest/gtest.h>
+
+#include <set>
+
+#include "bench/harness/config.h"
+#include "bench/harness/runner.h"
+#include "harness_test_methods.h"
+
+namespace pb = posebench::bench;
+using nlohmann::json;
+
+namespace {
+
+const std::vector<std::string> kKnown = {"cmu", "bandai", "tiny"};
+
+json good() {
+  return json::parse(R"J({
+    "name": "t", "k": 5, "threads": [1, 2], "time_budget_s": 30, "query_sets": ["heldout", "perturbed"],
+    "datasets": [{"name": "cmu", "build": {"rate_hz": 30}}, "tiny"],
+    "methods": [
+      {"spec": "harness_test_exact(leaf=4)", "query": [{"eps": 0}, {"eps": 0.5}]},
+      "harness_test_exact",
+      {"spec": "harness_test_crash", "datasets": ["tiny"]}
+    ]})J");
+}
+
+std::string error_of(const json& j) {
+  try {
+    pb::parse_config(j, "cfg.json", kKnown);
+  } catch (const pb::ConfigError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+}  // namespace
+
+TEST(HarnessConfig, GoodConfigParses) {
+  const pb::Config c = pb::parse_config(good(), "cfg.json", kKnown);
+  EXPECT_EQ(c.k, 5);
+  ASSERT_EQ(c.datasets.size(), 2u);
+  EXPECT_EQ(c.datasets[0].query_sets, (std::vector<std::string>{"heldout", "perturbed"}));
+  ASSERT_EQ(c.methods.size(), 3u);
+  EXPECT_EQ(c.methods[0].canonical_build_spec(), "harness_test_exact(leaf=4)");
+  EXPECT_EQ(c.methods[1].canonical_build_spec(), "harness_test_exact(leaf=8)");  // default filled in
+  ASSERT_EQ(c.methods[0].query_sweep.size(), 2u);
+  EXPECT_EQ(c.methods[0].query_sweep[1].at("eps"), "0.5");
+  EXPECT_EQ(c.methods[1].query_sweep.size(), 1u);  // defaults: one point
+  // cmu x 2 methods + tiny x 3 methods (the crash method only on tiny)
+  const auto runs = pb::plan_runs(c);
+  ASSERT_EQ(runs.size(), 5u);
+  EXPECT_EQ(runs[0].stem, "cmu__harness_test_exact_leaf-4");
+  EXPECT_EQ(runs[4].stem, "tiny__harness_test_crash_leaf-8");
+}
+
+TEST(HarnessConfig, ErrorsNameTheProblemAndTheChoices) {
+  json j = good();
+  j["datasets"][0]["name"] = "cmuu";
+  std::string e = error_of(j);
+  EXPECT_NE(e.find("cfg.json.datasets[0].name: unknown dataset 'cmuu'"), std::string::npos) << e;
+  EXPECT_NE(e.find("known datasets: cmu, bandai, tiny"), std::string::npos) << e;
+
+  j = good();
+  j["methods"][1] = "kdtreee(leaf=8)";
+  e = error_of(j);
+  EXPECT_NE(e.find("cfg.json.methods[1].spec"), std::string::npos) << e;
+  EXPECT_NE(e.find("unknown search method 'kdtreee'"), std::string::npos) << e;
+  EXPECT_NE(e.find("harness_test_exact"), std::string::npos) << e;  // the list of valid methods
+
+  j = good();
+  j["methods"][0]["spec"] = "harness_test_exact(leef=4)";
+  e = error_of(j);
+  EXPECT_NE(e.find("unknown parameter 'leef'"), std::string::npos) << e;
+  EXPECT_NE(e.find("leaf=8"), std::string::npos) << e;
+
+  j = good();
+  j["methods"][0]["query"][0] = {{"probes", 3}};
+  e = error_of(j);
+  EXPECT_NE(e.find("methods[0].query[0]: unknown query parameter 'probes'"), std::string::npos) << e;
+  EXPECT_NE(e.find("eps=0"), std::string::npos) << e;
+
+  j = good();
+  j["methods"][0]["query"][0] = {{"leaf", 3}};
+  e = error_of(j);
+  EXPECT_NE(e.find("'leaf' is a build parameter"), std::string::npos) << e;
+
+  j = good();
+  j["methods"][0]["query"][0] = {{"eps", "fast"}};
+  e = error_of(j);
+  EXPECT_NE(e.find("must be a number"), std::string::npos) << e;
+
+  j = good();
+  j["methods"][0]["spec"] = "harness_test_exact(leaf=0)";  // rejected by the method's factory
+  e = error_of(j);
+  EXPECT_NE(e.find("bad build parameters"), std::string::npos) << e;
+  EXPECT_NE(e.find("leaf must be >= 1"), std::string::npos) << e;
+
+  j = good();
+  j["dataset"] = json::array();
+  e = error_of(j);
+  EXPECT_NE(e.find("unknown key 'dataset'"), std::string::npos) << e;
+
+  j = good();
+  j["datasets"][0]["build"] = {{"rate", 30}};
+  e = error_of(j);
+  EXPECT_NE(e.find("unknown database build option 'rate'"), std::string::npos) << e;
+  EXPECT_NE(e.find("rate_hz"), std::string::npos) << e;
+
+  j = good();
+  j["threads"] = {2};
+  EXPECT_NE(error_of(j).find("must include 1"), std::string::npos);
+
+  j = good();
+  j["k"] = 101;
+  EXPECT_NE(error_of(j).find("cfg.json.k: must be in [1, 100]"), std::string::npos) << error_of(j);
+
+  j = good();
+  j["methods"].push_back("harness_test_exact(leaf=8)");
+  EXPECT_NE(error_of(j).find("listed twice"), std::string::npos);
+
+  j = good();
+  j["methods"][2]["datasets"] = {"bandai"};
+  EXPECT_NE(error_of(j).find("not in 'datasets'"), std::string::npos);
+
+  EXPECT_THROW(pb::load_config("/nonexistent/config.json"), pb::ConfigError);
+}
+
+TEST(HarnessConfig, ShardsCoverEveryRunExactlyOnce) {
+  json j = good();
+  j["datasets"].push_back({{"name", "bandai"}});
+  const pb::Config c = pb::parse_config(j, "cfg.json", kKnown);
+  const auto runs = pb::plan_runs(c);
+  ASSERT_EQ(runs.size(), 7u);
+  for (int n : {1, 2, 3, 7, 10}) {
+    std::multiset<int> seen;
+    for (int i = 0; i < n; ++i)
+      for (const auto& r : pb::select_shard(runs, i, n)) seen.insert(r.index);
+    ASSERT_EQ(seen.size(), runs.size()) << "N = " << n;
+    for (const auto& r : runs) EXPECT_EQ(seen.count(r.index), 1u) << "N = " << n << ", run " << r.index;
+  }
+  EXPECT_EQ(pb::parse_shard("2/5"), std::make_pair(2, 5));
+  EXPECT_THROW(pb::parse_shard("5/5"), std::invalid_argument);
+  EXPECT_THROW(pb::parse_shard("1-4"), std::invalid_argument);
+  EXPECT_THROW(pb::parse_shard("a/4"), std::invalid_argument);
+  EXPECT_THROW(pb::select_shard(runs, 0, 0), std::invalid_argument);
+}

@@ -1,0 +1,144 @@
+// The CI gate passes on an undoctored result folder and fails, naming the metric, on doctored copies:
+// a slower method (speed-up over brute down > 35%), lower recall, higher distance ratio, a broken bbd
+// guarantee, a failed or missing run. Goes through files, as `posebench gate` does.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "bench/harness/gate.h"
+#include "bench/harness/results.h"
+
+namespace fs = std::filesystem;
+namespace pb = posebench::bench;
+using nlohmann::json;
+
+namespace {
+
+json record(const std::string& method, const std::string& spec, double qps, double recall, double ratio) {
+  return {{"dataset", "cmu"}, {"query_set", "heldout"}, {"method", method}, {"spec", spec}, {"status", "ok"},
+          {"qps", qps}, {"recall_at_k", recall}, {"mean_dist_ratio", ratio}, {"k", 10}};
+}
+
+json run_file(json records) {
+  return {{"schema_version", 1}, {"kind", "search-run"}, {"complete", true}, {"records", std::move(records)}};
+}
+
+class HarnessGate : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("posebench_harness_gate_" + std::to_string(::getpid()));
+    fs::remove_all(dir_);
+    write("good", original());
+    baseline_ = pb::make_baseline(pb::load_records((dir_ / "good").string()), pb::GateTolerances{});
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  static std::vector<json> original() {
+    json bbd = record("bbd", "bbd(eps=0.2,leaf=8)", 4000, 0.97, 1.01);
+    bbd["bbd_guarantee_held"] = true;
+    return {run_file({record("brute", "brute", 1000, 1.0, 1.0)}),
+            run_file({record("kdtree", "kdtree(leaf=8)", 8000, 1.0, 1.0)}), run_file({bbd})};
+  }
+  void write(const std::string& name, const std::vector<json>& files) {
+    for (std::size_t i = 0; i < files.size(); ++i)
+      pb::write_json_atomic((dir_ / name / "runs" / ("run" + std::to_string(i) + ".json")).string(), files[i]);
+  }
+  pb::GateResult gate(const std::string& name) {
+    return pb::compare_with_baseline(baseline_, pb::load_records((dir_ / name).string()));
+  }
+  static bool regressed(const pb::GateResult& r, const std::string& metric) {
+    for (const auto& row : r.rows)
+      if (row.metric == metric && !row.ok) return true;
+    return false;
+  }
+  fs::path dir_;
+  json baseline_;
+};
+
+}  // namespace
+
+TEST_F(HarnessGate, BaselineHoldsSpeedupsAndTolerances) {
+  ASSERT_EQ(baseline_["entries"].size(), 3u);
+  EXPECT_DOUBLE_EQ(baseline_["entries"][1]["speedup_vs_brute"].get<double>(), 8.0);
+  EXPECT_DOUBLE_EQ(baseline_["tolerances"]["speedup_rel_drop"].get<double>(), 0.35);
+}
+
+TEST_F(HarnessGate, PassesOnTheUndoctoredResults) {
+  const pb::GateResult r = gate("good");
+  EXPECT_TRUE(r.passed()) << pb::format_gate_table(r);
+  const std::string table = pb::format_gate_table(r);
+  EXPECT_NE(table.find("gate PASSED"), std::string::npos);
+  // Aligned columns: the entry column is as wide as the longest entry.
+  EXPECT_NE(table.find("cmu/heldout kdtree(leaf=8)       speedup_vs_brute  8.00x"), std::string::npos) << table;
+}
+
+TEST_F(HarnessGate, MachineSpeedCancelsOut) {
+  // Everything twice as slow (a loaded machine): speed-ups unchanged, the gate passes.
+  auto files = original();
+  for (auto& f : files) f["records"][0]["qps"] = f["records"][0]["qps"].get<double>() / 2;
+  write("slow", files);
+  EXPECT_TRUE(gate("slow").passed());
+}
+
+TEST_F(HarnessGate, FailsOnDoctoredResults) {
+  auto files = original();
+  files[1]["records"][0]["qps"] = 8000 * 0.6;  // speed-up 8x -> 4.8x: a 40% drop, over the 35% allowed
+  write("slower", files);
+  pb::GateResult r = gate("slower");
+  EXPECT_FALSE(r.passed());
+  EXPECT_TRUE(regressed(r, "speedup_vs_brute"));
+  EXPECT_NE(pb::format_gate_table(r).find("REGRESSED"), std::string::npos);
+
+  files = original();
+  files[1]["records"][0]["qps"] = 8000 * 0.7;  // a 30% drop is within tolerance
+  write("bit-slower", files);
+  EXPECT_TRUE(gate("bit-slower").passed());
+
+  files = original();
+  files[2]["records"][0]["recall_at_k"] = 0.95;  // -0.02 > 0.01
+  write("recall", files);
+  r = gate("recall");
+  EXPECT_TRUE(regressed(r, "recall_at_k"));
+  EXPECT_EQ(r.regressions, 1);
+
+  files = original();
+  files[2]["records"][0]["mean_dist_ratio"] = 1.03;
+  write("ratio", files);
+  EXPECT_TRUE(regressed(gate("ratio"), "mean_dist_ratio"));
+
+  files = original();
+  files[2]["records"][0]["bbd_guarantee_held"] = false;
+  write("guarantee", files);
+  EXPECT_TRUE(regressed(gate("guarantee"), "bbd_guarantee"));
+
+  files = original();
+  files[1]["records"][0]["status"] = "failed";
+  write("failed", files);
+  EXPECT_TRUE(regressed(gate("failed"), "status"));
+
+  files = original();
+  files.pop_back();  // the bbd run is missing
+  write("missing", files);
+  EXPECT_TRUE(regressed(gate("missing"), "status"));
+
+  files = original();
+  files[0]["records"][0]["qps"] = 2000;  // brute got 2x faster: every speed-up halves
+  write("brute-faster", files);
+  EXPECT_TRUE(regressed(gate("brute-faster"), "speedup_vs_brute"));
+}
+
+TEST_F(HarnessGate, NewResultsAreListedNotFailed) {
+  auto files = original();
+  files.push_back(run_file({record("lsh", "lsh(bits=12)", 20000, 0.9, 1.05)}));
+  write("more", files);
+  const pb::GateResult r = gate("more");
+  EXPECT_TRUE(r.passed());
+  EXPECT_NE(pb::format_gate_table(r).find("not in baseline"), std::string::npos);
+}
+
+TEST_F(HarnessGate, RejectsOtherSchemaVersions) {
+  auto files = original();
+  files[0]["schema_version"] = 2;
+  write("v2", files);
+  EXPECT_THROW(pb::load_records((dir_ / "v2").string()), std::runtime_error);
+}
