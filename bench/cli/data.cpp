@@ -1,0 +1,226 @@
+// `posebench data list` and `posebench data build NAME ...`: what mocap is there, and turning it into
+// pose databases (datasets_tools/database.h describes the folder format).
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "bench/cli/command.h"
+#include "datasets_tools/data_dir.h"
+#include "datasets_tools/database.h"
+
+namespace fs = std::filesystem;
+using namespace posebench;
+
+namespace {
+
+struct Counts {
+  int clips = 0;
+  long long frames = 0;
+  std::uintmax_t bytes = 0;
+};
+
+// Frames of a BVH from its header ("Frames: N"), without parsing the motion block.
+long long bvh_header_frames(const fs::path& p) {
+  std::ifstream in(p);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto k = line.find("Frames:");
+    if (k != std::string::npos) return std::atoll(line.c_str() + k + 7);
+  }
+  return 0;
+}
+
+// DeepMimic motion files hold one frame per line: "[dt, ...]," lines.
+long long deepmimic_frames(const fs::path& p) {
+  std::ifstream in(p);
+  std::string line;
+  long long n = 0;
+  while (std::getline(in, line)) {
+    std::size_t i = line.find_first_not_of(" \t");
+    if (i == std::string::npos || line[i] != '[') continue;
+    i = line.find_first_not_of(" \t", i + 1);
+    if (i != std::string::npos && (std::isdigit(static_cast<unsigned char>(line[i])) || line[i] == '-' || line[i] == '.')) ++n;
+  }
+  return n;
+}
+
+Counts scan_folder(const fs::path& dir) {
+  Counts c;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (!e.is_regular_file()) continue;
+    c.bytes += e.file_size();
+    const std::string name = e.path().filename().string();
+    if (e.path().extension() == ".bvh") {
+      ++c.clips;
+      c.frames += bvh_header_frames(e.path());
+    } else if (e.path().extension() == ".txt" && name.find("humanoid3d_") != std::string::npos &&
+               name.rfind("character_", 0) != 0 && name.find("_ctrl") == std::string::npos) {
+      ++c.clips;
+      c.frames += deepmimic_frames(e.path());
+    }
+  }
+  return c;
+}
+
+std::uintmax_t folder_bytes(const fs::path& dir) {
+  std::uintmax_t b = 0;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.is_regular_file()) b += e.file_size();
+  return b;
+}
+
+std::string mb(std::uintmax_t bytes) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.1f MB", bytes / 1e6);
+  return buf;
+}
+
+void list_command() {
+  const std::string data_dir = data::resolve_data_dir(cli::global_options().data_dir);
+  std::printf("data directory: %s\n\n", data_dir.c_str());
+  std::printf("%-10s %-7s %6s %9s %10s  %s\n", "dataset", "status", "clips", "frames", "size", "source / licence");
+  for (const auto& d : data::dataset_catalogue()) {
+    const fs::path p = fs::path(data_dir) / d.paths.front();
+    std::string status = "missing", clips = "-", frames = "-", size = "-";
+    if (fs::exists(p)) {
+      status = "found";
+      if (fs::is_directory(p)) {
+        const Counts c = scan_folder(p);
+        clips = std::to_string(c.clips);
+        frames = std::to_string(c.frames);
+        size = mb(c.bytes);
+      } else if (p.extension() == ".bvh") {
+        clips = "1";
+        frames = std::to_string(bvh_header_frames(p));
+        size = mb(fs::file_size(p));
+      } else {  // the Bandai archive: count what the one-time unpack in the cache holds
+        size = mb(fs::file_size(p)) + " xz";
+        const fs::path unpacked = fs::path(data::cache_dir()) / "bandai_namco_2";
+        if (fs::exists(unpacked / ".unpacked.json")) {
+          const Counts c = scan_folder(unpacked);
+          clips = std::to_string(c.clips);
+          frames = std::to_string(c.frames);
+          status = "unpacked";
+        } else {
+          status = "packed";  // unpacked on the first `data build bandai`
+        }
+      }
+    }
+    std::printf("%-10s %-7s %6s %9s %10s  %s; %s\n", d.name.c_str(), status.c_str(), clips.c_str(), frames.c_str(),
+                size.c_str(), d.source.c_str(), d.licence.c_str());
+  }
+  const fs::path db_dir = fs::path(data::cache_dir()) / "db";
+  std::printf("\nbuilt databases in %s:\n", db_dir.c_str());
+  int found = 0;
+  if (fs::is_directory(db_dir)) {
+    std::vector<fs::path> dirs;
+    for (const auto& e : fs::directory_iterator(db_dir))
+      if (e.is_directory() && fs::exists(e.path() / "manifest.json")) dirs.push_back(e.path());
+    std::sort(dirs.begin(), dirs.end());
+    for (const auto& p : dirs) {
+      try {
+        std::ifstream in(p / "manifest.json");
+        const auto m = nlohmann::json::parse(in);
+        const auto& o = m.at("options");
+        std::printf("  %-28s n=%-8lld d=%-3lld %4.0f Hz vel=%g tau=%g %9s  (%d clips, %d skipped)\n",
+                    p.filename().c_str(), m.at("n").get<long long>(), m.at("dim").get<long long>(),
+                    m.at("rate_hz").get<double>(), o.at("velocity_weight").get<double>(), o.at("keyframe_tau").get<double>(),
+                    mb(folder_bytes(p)).c_str(), static_cast<int>(m.at("sources").size()),
+                    static_cast<int>(m.at("skipped").size()));
+        ++found;
+      } catch (const std::exception& e) {
+        std::printf("  %-28s unreadable manifest: %s\n", p.filename().c_str(), e.what());
+      }
+    }
+  }
+  if (!found) std::printf("  (none yet: `posebench data build tiny`)\n");
+}
+
+struct BuildArgs {
+  std::string name;
+  std::string out;
+  bool force = false;
+  data::DatabaseSpec spec;
+};
+
+void build_command(const BuildArgs& a) {
+  data::DatabaseSpec spec = a.spec;
+  spec.name = a.name;
+  const std::string data_dir = data::resolve_data_dir(cli::global_options().data_dir);
+  const bool quiet = cli::global_options().quiet;
+  data::Progress progress = nullptr;
+  if (!quiet) progress = [](const std::string& line) { std::fprintf(stderr, "[data] %s\n", line.c_str()); };
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string path;
+  if (!a.out.empty()) {
+    data::build_database(spec, data_dir, a.out, progress);
+    path = a.out;
+  } else if (a.force) {
+    path = data::database_cache_path(spec);
+    data::build_database(spec, data_dir, path, progress);
+  } else {
+    path = data::ensure_database(spec, data_dir, progress);
+  }
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const data::PoseDatabase db = data::load_database(path, false);
+  const auto& m = db.manifest;
+  const auto& st = m.at("stats");
+  std::printf("%s: %lld rows x %lld (rate %g Hz) from %d clips (%d base, %d heldout, %d skipped); %lld source frames, "
+              "%lld resampled; keyframes tau=%g max error %.4g; %.2f s\n",
+              path.c_str(), static_cast<long long>(db.size()), static_cast<long long>(db.dim()), m.at("rate_hz").get<double>(),
+              st.at("clips_total").get<int>(), st.at("clips_base").get<int>(), st.at("clips_heldout").get<int>(),
+              st.at("clips_skipped").get<int>(), st.at("source_frames").get<long long>(),
+              st.at("resampled_frames").get<long long>(), m.at("keyframes").at("tau").get<double>(),
+              m.at("keyframes").at("max_error").get<double>(), s);
+  for (const auto& k : m.at("skipped"))
+    std::printf("  skipped %s: %s\n", k.at("path").get<std::string>().c_str(), k.at("error").get<std::string>().c_str());
+}
+
+}  // namespace
+
+POSEBENCH_REGISTER_COMMAND(10, [](CLI::App& app) {
+  auto* data_cmd = app.add_subcommand("data", "list the mocap datasets and build pose databases from them");
+  data_cmd->require_subcommand(1);
+
+  auto* list = data_cmd->add_subcommand(
+      "list", "datasets found in the data directory (clips, frames, size, source, licence) and databases built in the cache");
+  list->callback([] { list_command(); });
+
+  auto args = std::make_shared<BuildArgs>();
+  std::string names;
+  for (const auto& n : data::database_names()) names += (names.empty() ? "" : ", ") + n;
+  auto* build = data_cmd->add_subcommand(
+      "build",
+      "build a pose database: parse every clip, map it to the 16 canonical joints, resample, compute features, "
+      "keep keyframes, make the heldout/perturbed query sets with exact k=100 ground truth, write atomically.\n"
+      "Without --out it goes to the cache ($POSEBENCH_CACHE or ~/.cache/posebench)/db/<name>-<options hash> and is "
+      "only rebuilt when missing or a source changed (use --force to rebuild anyway).");
+  build->add_option("name", args->name, "database: " + names + " (all = cmu + deepmimic + bandai)")
+      ->required()
+      ->check(CLI::IsMember(data::database_names()));
+  build->add_option("--out", args->out, "write the database folder here instead of the cache");
+  build->add_option("--rate", args->spec.rate_hz, "database frame rate in Hz; every clip is resampled to it")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  build->add_option("--velocities", args->spec.velocity_weight,
+                    "weight of the joint-velocity block (m/s); 0 = positions only (d = 48), > 0 adds 48 columns")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  build->add_option("--position-weight", args->spec.position_weight, "weight of the joint-position block")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  build->add_option("--keyframes", args->spec.keyframe_tau,
+                    "keyframe threshold tau (feature-space metres): keep a frame only when it moved more than tau from the "
+                    "last kept one; 0 keeps every frame")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  build->add_option("--seed", args->spec.seed, "seed of the query sets and of which clips are held out")->capture_default_str();
+  build->add_option("--perturb-sigma", args->spec.perturb_sigma, "noise of the perturbed query set, metres per coordinate")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  build->add_option("--holdout", args->spec.holdout_every, "hold out one clip in this many (0: no heldout set)")
+      ->capture_default_str();
+  build->add_option("--heldout-queries", args->spec.heldout_queries, "at most this many heldout queries")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  build->add_option("--perturbed-queries", args->spec.perturbed_queries, "number of perturbed queries")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  build->add_flag("--force", args->force, "rebuild even if an up-to-date database is in the cache");
+  build->callback([args] { build_command(*args); });
+});

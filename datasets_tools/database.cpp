@@ -1,0 +1,617 @@
+#include "datasets_tools/database.h"
+
+#include <omp.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+
+#include "datasets_tools/bvh.h"
+#include "datasets_tools/data_dir.h"
+#include "datasets_tools/deepmimic.h"
+#include "datasets_tools/joint_map.h"
+#include "datasets_tools/pose_track.h"
+#include "datasets_tools/sha256.h"
+#include "search/registry.h"
+
+namespace posebench::data {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Bump when the rows a spec produces change (feature formula, resampling, maps): it is part of the
+// cache key, so stale caches are rebuilt rather than silently reused.
+constexpr int kFeatureVersion = 1;
+
+// ---- deterministic random numbers (splitmix64; Box-Muller), identical on every platform ----
+struct Rng {
+  std::uint64_t s;
+  explicit Rng(std::uint64_t seed) : s(seed) {}
+  std::uint64_t next() {
+    std::uint64_t z = (s += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  }
+  double uniform() { return (next() >> 11) * (1.0 / 9007199254740992.0); }  // [0, 1)
+  std::uint64_t below(std::uint64_t n) { return static_cast<std::uint64_t>(uniform() * n); }
+  double normal() {
+    double u1 = uniform();
+    while (u1 <= 0.0) u1 = uniform();
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * 3.14159265358979323846 * uniform());
+  }
+};
+
+// k distinct indices of [0, n) (all of them if k >= n), ascending.
+std::vector<std::int64_t> sample_without_replacement(std::int64_t n, std::int64_t k, Rng& rng) {
+  std::vector<std::int64_t> idx(static_cast<std::size_t>(n));
+  for (std::int64_t i = 0; i < n; ++i) idx[i] = i;
+  k = std::min(k, n);
+  for (std::int64_t i = 0; i < k; ++i) std::swap(idx[i], idx[i + rng.below(static_cast<std::uint64_t>(n - i))]);
+  idx.resize(static_cast<std::size_t>(k));
+  std::sort(idx.begin(), idx.end());
+  return idx;
+}
+
+std::int64_t mtime_ns(const fs::path& p) {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(fs::last_write_time(p).time_since_epoch()).count();
+}
+
+void write_text(const fs::path& p, const std::string& text) {
+  std::ofstream out(p, std::ios::binary);
+  out << text;
+  if (!out.flush()) throw DataError(p.string() + ": write failed");
+}
+
+json read_json(const fs::path& p) {
+  std::ifstream in(p);
+  if (!in) throw DataError(p.string() + ": cannot open");
+  try {
+    return json::parse(in);
+  } catch (const json::exception& e) {
+    throw DataError(p.string() + ": malformed JSON: " + e.what());
+  }
+}
+
+std::string shell_quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += (c == '\'') ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// ---- sources ----
+struct SourceClip {
+  std::string rel;         // shown and stored in the manifest
+  std::string file;        // absolute path read
+  bool deepmimic = false;
+  const deepmimic::Character* character = nullptr;
+};
+
+struct Inputs {
+  std::vector<SourceClip> clips;
+  json inputs = json::array();  // files whose change means a rebuild: data-dir relative, bytes, mtime, sha256
+  std::vector<std::unique_ptr<deepmimic::Character>> characters;
+};
+
+json input_entry(const std::string& rel, const fs::path& file) {
+  return json{{"path", rel}, {"bytes", fs::file_size(file)}, {"mtime_ns", mtime_ns(file)}, {"sha256", sha256_file(file.string())}};
+}
+
+std::vector<fs::path> files_with_extension(const fs::path& dir, const std::string& ext) {
+  std::vector<fs::path> out;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.is_regular_file() && e.path().extension() == ext) out.push_back(e.path());
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+void add_bvh_folder(Inputs& in, const std::string& data_dir, const std::string& dataset, const std::string& rel_dir) {
+  const fs::path dir = require_dataset_path(data_dir, dataset, rel_dir);
+  for (const auto& p : files_with_extension(dir, ".bvh"))
+    in.clips.push_back({fs::relative(p, data_dir).generic_string(), p.string(), false, nullptr});
+}
+
+void add_deepmimic_folder(Inputs& in, const std::string& data_dir, const std::string& dataset, const std::string& rel_dir) {
+  const fs::path dir = require_dataset_path(data_dir, dataset, rel_dir);
+  const std::string cpath = deepmimic::character_path(dir.string());
+  in.characters.push_back(std::make_unique<deepmimic::Character>(deepmimic::read_character(cpath)));
+  in.inputs.push_back(input_entry(fs::relative(cpath, data_dir).generic_string(), cpath));
+  for (const auto& p : deepmimic::motion_files(dir.string()))
+    in.clips.push_back({fs::relative(p, data_dir).generic_string(), p, true, in.characters.back().get()});
+}
+
+// Unpacks the Bandai archive once into cache_dir()/bandai_namco_2 (through a temporary folder renamed
+// into place, so an interrupted unpack leaves nothing that looks complete). Returns the folder.
+fs::path unpack_bandai(const fs::path& archive, const Progress& progress) {
+  const fs::path target = fs::path(cache_dir()) / "bandai_namco_2";
+  const fs::path marker = target / ".unpacked.json";
+  const auto bytes = fs::file_size(archive);
+  const auto mtime = mtime_ns(archive);
+  if (fs::exists(marker)) {
+    try {
+      const json m = read_json(marker);
+      if (m.at("bytes").get<std::uintmax_t>() == bytes && m.at("mtime_ns").get<std::int64_t>() == mtime) return target;
+    } catch (const std::exception&) {
+    }
+  }
+  fs::create_directories(target.parent_path());
+  const fs::path tmp = target.string() + ".tmp-" + std::to_string(::getpid());
+  fs::remove_all(tmp);
+  fs::create_directories(tmp);
+  if (progress) progress("unpacking " + archive.string() + " into " + target.string() + " (one time, ~550 MB)");
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string cmd = "tar -xJf " + shell_quote(archive.string()) + " -C " + shell_quote(tmp.string());
+  const int rc = std::system(cmd.c_str());
+  if (rc != 0) {
+    fs::remove_all(tmp);
+    throw DataError("unpacking " + archive.string() + " failed (`" + cmd + "` exited with status " + std::to_string(rc) +
+                    "; needs tar and xz-utils, and ~550 MB free in " + target.parent_path().string() + ")");
+  }
+  write_text(tmp / ".unpacked.json", json{{"archive", archive.string()}, {"bytes", bytes}, {"mtime_ns", mtime}}.dump(2));
+  fs::remove_all(target);
+  fs::rename(tmp, target);
+  if (progress) {
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "unpacked in %.1f s", s);
+    progress(buf);
+  }
+  return target;
+}
+
+void add_bandai(Inputs& in, const std::string& data_dir, const Progress& progress) {
+  const std::string rel = "bandai_namco_2.tar.xz";
+  const fs::path archive = require_dataset_path(data_dir, "bandai", rel);
+  in.inputs.push_back(input_entry(rel, archive));
+  const fs::path root = unpack_bandai(archive, progress);
+  for (const auto& p : files_with_extension(root, ".bvh"))
+    in.clips.push_back({rel + "/" + fs::relative(p, root).generic_string(), p.string(), false, nullptr});
+}
+
+Inputs collect_inputs(const DatabaseSpec& spec, const std::string& data_dir, const Progress& progress) {
+  Inputs in;
+  const std::string& n = spec.name;
+  if (n == "cmu" || n == "all") add_bvh_folder(in, data_dir, "cmu", "cmu");
+  if (n == "deepmimic" || n == "all") add_deepmimic_folder(in, data_dir, "deepmimic", "deepmimic");
+  if (n == "bandai" || n == "all") add_bandai(in, data_dir, progress);
+  if (n == "tiny") {
+    add_bvh_folder(in, data_dir, "tiny", "tiny/cmu");
+    add_bvh_folder(in, data_dir, "tiny", "tiny/bandai_namco");
+    add_deepmimic_folder(in, data_dir, "tiny", "tiny/deepmimic");
+  }
+  if (in.clips.empty()) {
+    std::string valid;
+    for (const auto& v : database_names()) valid += (valid.empty() ? "" : ", ") + v;
+    if (std::find(database_names().begin(), database_names().end(), n) == database_names().end())
+      throw DataError("unknown database '" + n + "' (known: " + valid + ")");
+    throw MissingDataError("database '" + n + "': no clips found in " + data_dir);
+  }
+  return in;
+}
+
+// ---- one clip -> rows ----
+struct ClipResult {
+  bool ok = false;
+  std::string error;
+  std::vector<std::string> warnings;
+  std::string sha256;
+  std::uint64_t bytes = 0;
+  std::int64_t mtime = 0;
+  std::string family;
+  int source_frames = 0;
+  double source_rate = 0.0;
+  int skipped_lead_in = 0;
+  Array2D<float> features;            // resampled rows (all)
+  std::vector<int> source_frame;      // per resampled row
+  std::vector<int> kept;              // keyframes (base clips); all rows (heldout clips)
+  double max_error = 0.0;
+};
+
+ClipResult process_clip(const SourceClip& src, const DatabaseSpec& spec, bool heldout) {
+  ClipResult r;
+  try {
+    const std::string text = read_file_bytes(src.file);
+    r.sha256 = sha256_hex(text);
+    r.bytes = text.size();
+    r.mtime = mtime_ns(src.file);
+    Clip clip = src.deepmimic ? deepmimic::parse_motion(text, src.file, *src.character)
+                              : parse_bvh(text, src.file, {}, &r.warnings);
+    const JointMap map = make_joint_map(clip.skeleton, "", src.file);
+    const SkeletonFamily& family = skeleton_family(map.family);
+    r.family = map.family;
+    r.source_frames = clip.frames;
+    r.source_rate = clip.rate_hz();
+    r.skipped_lead_in = std::min(family.tpose_frames, clip.frames);
+    const PoseTrack track = resample_track(clip, map, spec.rate_hz, r.skipped_lead_in);
+    r.features = track_features(track, spec.features());
+    for (float v : r.features.data)
+      if (!std::isfinite(v)) throw DataError(src.file + ": non-finite feature value after forward kinematics");
+    r.source_frame = track.source_frame;
+    if (heldout) {
+      const KeyframeResult all = extract_keyframes(r.features.data.data(), r.features.rows, r.features.cols, 0.0);
+      r.kept = all.kept;
+    } else {
+      const KeyframeResult k = extract_keyframes(r.features.data.data(), r.features.rows, r.features.cols, spec.keyframe_tau);
+      r.kept = k.kept;
+      r.max_error = k.max_error;
+    }
+    r.ok = true;
+  } catch (const std::exception& e) {
+    r.ok = false;
+    r.error = e.what();
+  }
+  return r;
+}
+
+std::string fmt(const char* f, double a, double b = 0, double c = 0, double d = 0) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, f, a, b, c, d);
+  return buf;
+}
+
+QuerySet make_query_set(const std::string& name, Array2D<float> queries, Array2D<std::int32_t> frames,
+                        const search::Index& index, json meta) {
+  QuerySet q;
+  q.name = name;
+  q.queries = std::move(queries);
+  q.frames = std::move(frames);
+  const std::int64_t m = q.queries.rows;
+  q.gt_ids = Array2D<std::int64_t>(m, kGroundTruthK);
+  q.gt_dists = Array2D<float>(m, kGroundTruthK);
+  if (m > 0) index.search(q.view(), kGroundTruthK, q.gt_ids.data.data(), q.gt_dists.data.data());
+  meta["set"] = name;
+  meta["m"] = m;
+  meta["k"] = kGroundTruthK;
+  meta["ground_truth"] = "exact: search core 'brute', true Euclidean distances, ascending; padded -1/inf when n < k";
+  q.meta = std::move(meta);
+  return q;
+}
+
+}  // namespace
+
+// ---- DatabaseSpec ----
+json DatabaseSpec::to_json() const {
+  return json{{"name", name},
+              {"rate_hz", rate_hz},
+              {"position_weight", position_weight},
+              {"velocity_weight", velocity_weight},
+              {"keyframe_tau", keyframe_tau},
+              {"holdout_every", holdout_every},
+              {"perturb_sigma", perturb_sigma},
+              {"heldout_queries", heldout_queries},
+              {"perturbed_queries", perturbed_queries},
+              {"seed", seed}};
+}
+
+std::string DatabaseSpec::hash() const {
+  json j = to_json();
+  j["schema_version"] = kDatabaseSchemaVersion;
+  j["feature_version"] = kFeatureVersion;
+  return sha256_hex(j.dump()).substr(0, 16);
+}
+
+// ---- PoseDatabase ----
+const QuerySet& PoseDatabase::query_set(const std::string& name) const {
+  const auto it = query_sets.find(name);
+  if (it != query_sets.end()) return it->second;
+  std::string have;
+  for (const auto& [k, v] : query_sets) have += (have.empty() ? "" : ", ") + k;
+  throw DataError((path.empty() ? std::string("database") : path) + ": no query set '" + name + "' (has: " +
+                  (have.empty() ? "none" : have) + ")");
+}
+
+std::string PoseDatabase::clip_path(int clip) const {
+  const auto& s = manifest.at("sources");
+  if (clip < 0 || clip >= static_cast<int>(s.size()))
+    throw DataError(path + ": clip index " + std::to_string(clip) + " out of range (" + std::to_string(s.size()) + " sources)");
+  return s[clip].at("path").get<std::string>();
+}
+
+PoseDatabase load_database(const std::string& path, bool with_queries) {
+  const fs::path dir(path);
+  if (!fs::is_directory(dir)) throw MissingDataError(path + ": no pose database here (not a folder)");
+  if (!fs::exists(dir / "manifest.json")) throw DataError(path + ": not a pose database (no manifest.json)");
+  PoseDatabase db;
+  db.path = path;
+  db.manifest = read_json(dir / "manifest.json");
+  const auto& m = db.manifest;
+  if (!m.contains("schema_version") || m["schema_version"] != kDatabaseSchemaVersion)
+    throw DataError(path + "/manifest.json: schema_version is " + (m.contains("schema_version") ? m["schema_version"].dump() : "missing") +
+                    ", this build reads " + std::to_string(kDatabaseSchemaVersion) + " (rebuild with `posebench data build`)");
+  db.features = read_npy<float>((dir / "features.npy").string());
+  db.frames = read_npy<std::int32_t>((dir / "frames.npy").string());
+  const std::int64_t n = db.features.rows, d = db.features.cols;
+  if (m.value("n", std::int64_t(-1)) != n || m.value("dim", std::int64_t(-1)) != d)
+    throw DataError(path + ": features.npy is " + std::to_string(n) + " x " + std::to_string(d) + " but manifest.json says " +
+                    m.value("n", json()).dump() + " x " + m.value("dim", json()).dump());
+  if (db.frames.rows != n || db.frames.cols != 2)
+    throw DataError(path + "/frames.npy: shape " + std::to_string(db.frames.rows) + " x " + std::to_string(db.frames.cols) +
+                    ", expected " + std::to_string(n) + " x 2");
+  if (!with_queries || !fs::is_directory(dir / "queries")) return db;
+  for (const auto& e : fs::directory_iterator(dir / "queries")) {
+    if (!e.is_directory()) continue;
+    const fs::path q = e.path();
+    QuerySet s;
+    s.name = q.filename().string();
+    s.queries = read_npy<float>((q / "queries.npy").string());
+    s.frames = read_npy<std::int32_t>((q / "frames.npy").string());
+    s.gt_ids = read_npy<std::int64_t>((q / "gt_ids.npy").string());
+    s.gt_dists = read_npy<float>((q / "gt_dists.npy").string());
+    s.meta = read_json(q / "meta.json");
+    const std::int64_t mq = s.queries.rows;
+    auto bad = [&](const std::string& what) { throw DataError(q.string() + ": " + what); };
+    if (s.queries.cols != d) bad("queries.npy has " + std::to_string(s.queries.cols) + " columns, the base has " + std::to_string(d));
+    if (s.frames.rows != mq || s.frames.cols != 2) bad("frames.npy shape does not match queries.npy (m x 2)");
+    if (s.gt_ids.rows != mq || s.gt_dists.rows != mq || s.gt_ids.cols != s.gt_dists.cols)
+      bad("gt_ids.npy / gt_dists.npy shapes do not match queries.npy");
+    for (std::int64_t id : s.gt_ids.data)
+      if (id < -1 || id >= n) bad("gt_ids.npy holds id " + std::to_string(id) + " outside the base (n = " + std::to_string(n) + ")");
+    db.query_sets.emplace(s.name, std::move(s));
+  }
+  return db;
+}
+
+void write_database(const std::string& path, const PoseDatabase& db) {
+  const fs::path target = fs::absolute(path);
+  if (db.frames.rows != db.features.rows || db.frames.cols != 2)
+    throw DataError("write_database " + path + ": frames must be n x 2 for n = features rows");
+  fs::create_directories(target.parent_path());
+  const fs::path tmp = target.string() + ".tmp-" + std::to_string(::getpid());
+  fs::remove_all(tmp);
+  fs::create_directories(tmp);
+  try {
+    write_npy((tmp / "features.npy").string(), db.features);
+    write_npy((tmp / "frames.npy").string(), db.frames);
+    for (const auto& [name, q] : db.query_sets) {
+      const fs::path qd = tmp / "queries" / name;
+      fs::create_directories(qd);
+      write_npy((qd / "queries.npy").string(), q.queries);
+      write_npy((qd / "frames.npy").string(), q.frames);
+      write_npy((qd / "gt_ids.npy").string(), q.gt_ids);
+      write_npy((qd / "gt_dists.npy").string(), q.gt_dists);
+      write_text(qd / "meta.json", q.meta.dump(2) + "\n");
+    }
+    json m = db.manifest;
+    m["schema_version"] = kDatabaseSchemaVersion;
+    m["n"] = db.features.rows;
+    m["dim"] = db.features.cols;
+    m["features_sha256"] = sha256_file((tmp / "features.npy").string());
+    write_text(tmp / "manifest.json", m.dump(2) + "\n");
+    // Swap in: a folder cannot be renamed over a non-empty one, so move the old one aside first.
+    if (fs::exists(target)) {
+      const fs::path old = target.string() + ".old-" + std::to_string(::getpid());
+      fs::remove_all(old);
+      fs::rename(target, old);
+      fs::rename(tmp, target);
+      fs::remove_all(old);
+    } else {
+      fs::rename(tmp, target);
+    }
+  } catch (const fs::filesystem_error& e) {
+    fs::remove_all(tmp);
+    throw DataError("writing database " + path + ": " + e.what());
+  } catch (...) {
+    fs::remove_all(tmp);
+    throw;
+  }
+}
+
+std::string database_cache_path(const DatabaseSpec& spec) {
+  return (fs::path(cache_dir()) / "db" / (spec.name + "-" + spec.hash())).string();
+}
+
+BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_dir, const std::string& out_path,
+                            const Progress& progress) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  if (!(spec.rate_hz > 0.0) || !std::isfinite(spec.rate_hz)) throw DataError("database rate must be positive (got " + std::to_string(spec.rate_hz) + " Hz)");
+  if (spec.keyframe_tau < 0.0 || spec.perturb_sigma < 0.0 || spec.velocity_weight < 0.0 || !(spec.position_weight > 0.0))
+    throw DataError("database options: keyframe tau, perturb sigma and velocity weight must be >= 0, position weight > 0");
+  if (spec.holdout_every < 0 || spec.holdout_every == 1) throw DataError("holdout_every must be 0 (none) or >= 2");
+
+  Inputs in = collect_inputs(spec, data_dir, progress);
+  const int nclips = static_cast<int>(in.clips.size());
+  const int holdout_phase = spec.holdout_every > 0 ? static_cast<int>(spec.seed % spec.holdout_every) : -1;
+  auto is_heldout = [&](int i) { return spec.holdout_every > 0 && i % spec.holdout_every == holdout_phase; };
+  if (progress) progress("building '" + spec.name + "' from " + std::to_string(nclips) + " clips in " + data_dir);
+
+  std::vector<ClipResult> results(nclips);
+  std::atomic<int> done{0};
+  std::atomic<std::int64_t> frames_done{0};
+  std::mutex progress_mutex;
+  double last_report = 0.0;
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int i = 0; i < nclips; ++i) {
+    results[i] = process_clip(in.clips[i], spec, is_heldout(i));
+    const int nd = ++done;
+    frames_done += results[i].source_frames;
+    if (progress) {
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      const double t = elapsed();
+      if (!results[i].ok) progress("skipping " + in.clips[i].rel + ": " + results[i].error);
+      for (const auto& w : results[i].warnings) progress("warning: " + w);
+      if (t - last_report > 1.0 || nd == nclips) {
+        last_report = t;
+        progress(fmt("%.0f/%.0f clips, %.0f source frames, %.1f s", nd, nclips, double(frames_done.load()), t));
+      }
+    }
+  }
+
+  // Assemble the base and the heldout pool in path order.
+  BuildSummary sum;
+  sum.path = out_path;
+  const FeatureOptions fo = spec.features();
+  const int d = feature_dim(fo);
+  sum.dim = d;
+  PoseDatabase db;
+  json sources = json::array(), skipped = json::array();
+  std::int64_t base_rows = 0, pool_rows = 0;
+  for (int i = 0; i < nclips; ++i) {
+    if (!results[i].ok) continue;
+    (is_heldout(i) ? pool_rows : base_rows) += static_cast<std::int64_t>(results[i].kept.size());
+  }
+  db.features = Array2D<float>(base_rows, d);
+  db.frames = Array2D<std::int32_t>(base_rows, 2);
+  Array2D<float> pool(pool_rows, d);
+  Array2D<std::int32_t> pool_frames(pool_rows, 2);
+  std::int64_t bi = 0, pi = 0;
+  for (int i = 0; i < nclips; ++i) {
+    const ClipResult& r = results[i];
+    sum.clips_total++;
+    if (!r.ok) {
+      sum.clips_skipped++;
+      sum.skipped.push_back(in.clips[i].rel + ": " + r.error);
+      skipped.push_back({{"path", in.clips[i].rel}, {"error", r.error}});
+      // A bad clip that gets fixed must trigger a rebuild too.
+      if (!r.sha256.empty() && !in.clips[i].rel.starts_with("bandai_namco_2.tar.xz/"))
+        in.inputs.push_back({{"path", in.clips[i].rel}, {"bytes", r.bytes}, {"mtime_ns", r.mtime}, {"sha256", r.sha256}});
+      continue;
+    }
+    const bool held = is_heldout(i);
+    (held ? sum.clips_heldout : sum.clips_base)++;
+    const int clip_index = static_cast<int>(sources.size());
+    sources.push_back({{"path", in.clips[i].rel}, {"sha256", r.sha256}, {"bytes", r.bytes}, {"family", r.family},
+                       {"role", held ? "heldout" : "base"}, {"frames", r.source_frames}, {"rate_hz", r.source_rate},
+                       {"lead_in_skipped", r.skipped_lead_in}, {"frames_resampled", r.features.rows},
+                       {"frames_kept", r.kept.size()}, {"keyframe_max_error", r.max_error}});
+    if (!in.clips[i].rel.starts_with("bandai_namco_2.tar.xz/"))
+      in.inputs.push_back({{"path", in.clips[i].rel}, {"bytes", r.bytes}, {"mtime_ns", r.mtime}, {"sha256", r.sha256}});
+    sum.source_frames += r.source_frames;
+    sum.resampled_frames += r.features.rows;
+    sum.keyframe_max_error = std::max(sum.keyframe_max_error, r.max_error);
+    Array2D<float>& dst = held ? pool : db.features;
+    Array2D<std::int32_t>& dst_frames = held ? pool_frames : db.frames;
+    std::int64_t& at = held ? pi : bi;
+    for (int k : r.kept) {
+      std::copy(r.features.row(k), r.features.row(k) + d, dst.row(at));
+      dst_frames(at, 0) = clip_index;
+      dst_frames(at, 1) = r.source_frame[k];
+      ++at;
+    }
+  }
+  sum.base_rows = base_rows;
+  if (base_rows == 0)
+    throw DataError("database '" + spec.name + "': no usable base clip (" + std::to_string(sum.clips_skipped) + " of " +
+                    std::to_string(nclips) + " skipped" + (sum.skipped.empty() ? "" : "; first: " + sum.skipped.front()) + ")");
+
+  // Query sets with exact ground truth from the search core's brute force.
+  if (progress) progress(fmt("base %.0f rows x %.0f; computing exact ground truth (k = 100)", double(base_rows), d));
+  auto brute = search::make_index("brute");
+  brute->build(db.view());
+  {
+    Rng rng(spec.seed ^ 0x68656c646f7574ULL);  // "heldout"
+    const auto pick = sample_without_replacement(pool_rows, spec.heldout_queries, rng);
+    Array2D<float> q(static_cast<std::int64_t>(pick.size()), d);
+    Array2D<std::int32_t> f(static_cast<std::int64_t>(pick.size()), 2);
+    for (std::size_t i = 0; i < pick.size(); ++i) {
+      std::copy(pool.row(pick[i]), pool.row(pick[i]) + d, q.row(i));
+      f(i, 0) = pool_frames(pick[i], 0);
+      f(i, 1) = pool_frames(pick[i], 1);
+    }
+    db.query_sets.emplace("heldout", make_query_set("heldout", std::move(q), std::move(f), *brute,
+        {{"seed", spec.seed}, {"pool_rows", pool_rows}, {"holdout_every", spec.holdout_every},
+         {"description", "frames of held-out clips (every " + std::to_string(spec.holdout_every) +
+                         "th clip in path order, never in the base), seeded subsample"}}));
+  }
+  {
+    Rng rng(spec.seed ^ 0x7065727475726bULL);  // "perturb"
+    const std::int64_t m = spec.perturbed_queries;
+    Array2D<float> q(m, d);
+    Array2D<std::int32_t> f(m, 2);
+    const double sigma = spec.perturb_sigma * spec.position_weight;  // metres, in the weighted feature units
+    for (std::int64_t i = 0; i < m; ++i) {
+      const std::int64_t src = static_cast<std::int64_t>(rng.below(static_cast<std::uint64_t>(base_rows)));
+      std::copy(db.features.row(src), db.features.row(src) + d, q.row(i));
+      for (int c = 0; c < kPositionDims; ++c) q(i, c) += static_cast<float>(sigma * rng.normal());
+      f(i, 0) = db.frames(src, 0);
+      f(i, 1) = db.frames(src, 1);
+    }
+    db.query_sets.emplace("perturbed", make_query_set("perturbed", std::move(q), std::move(f), *brute,
+        {{"seed", spec.seed}, {"sigma", spec.perturb_sigma},
+         {"description", "base poses plus Gaussian noise of sigma metres on each position column (velocity columns "
+                         "unchanged); frames.npy names the base pose perturbed"}}));
+  }
+
+  // Manifest.
+  const FeatureLayout layout = feature_layout(fo);
+  json blocks = json::array();
+  for (const auto& b : layout.blocks)
+    blocks.push_back({{"name", b.name}, {"offset", b.offset}, {"size", b.size}, {"weight", b.weight}, {"units", b.units}});
+  json joints = json::array();
+  for (auto j : canonical_joint_names()) joints.push_back(std::string(j));
+  db.manifest = {{"schema_version", kDatabaseSchemaVersion},
+                 {"kind", "pose-database"},
+                 {"dataset", spec.name},
+                 {"joints", joints},
+                 {"feature_layout", blocks},
+                 {"feature_version", kFeatureVersion},
+                 {"feature",
+                  "16 canonical joint positions (then velocities) relative to the root's ground-plane position, rotated "
+                  "about +y so the body faces +Z (datasets_tools/features.h)"},
+                 {"rate_hz", spec.rate_hz},
+                 {"units", {{"positions", "m"}, {"velocities", "m/s"}, {"time", "s"}, {"up", "+y"}}},
+                 {"options", spec.to_json()},
+                 {"options_hash", spec.hash()},
+                 {"resampling", "slerp of local joint rotations, lerp of local translations, then forward kinematics"},
+                 {"frames_columns", {"clip index into sources", "nearest source frame in that file"}},
+                 {"data_dir", data_dir},
+                 {"sources", sources},
+                 {"inputs", in.inputs},
+                 {"skipped", skipped},
+                 {"keyframes",
+                  {{"tau", spec.keyframe_tau}, {"kept", base_rows}, {"total_base_resampled", 0}, {"max_error", sum.keyframe_max_error}}},
+                 {"stats",
+                  {{"clips_total", sum.clips_total}, {"clips_base", sum.clips_base}, {"clips_heldout", sum.clips_heldout},
+                   {"clips_skipped", sum.clips_skipped}, {"source_frames", sum.source_frames},
+                   {"resampled_frames", sum.resampled_frames}}}};
+  std::int64_t base_resampled = 0;
+  for (const auto& s : sources)
+    if (s["role"] == "base") base_resampled += s["frames_resampled"].get<std::int64_t>();
+  db.manifest["keyframes"]["total_base_resampled"] = base_resampled;
+  sum.seconds = elapsed();
+  db.manifest["build_seconds"] = sum.seconds;
+  write_database(out_path, db);
+  sum.seconds = elapsed();
+  if (progress)
+    progress(fmt("wrote %.0f x %.0f rows in %.1f s", double(base_rows), d, sum.seconds) + " to " + out_path +
+             (sum.clips_skipped ? " (" + std::to_string(sum.clips_skipped) + " clips skipped)" : ""));
+  return sum;
+}
+
+std::string ensure_database(const DatabaseSpec& spec, const std::string& data_dir, const Progress& progress) {
+  const std::string path = database_cache_path(spec);
+  const fs::path dir(path);
+  std::string why = "missing";
+  if (fs::exists(dir / "manifest.json") && fs::exists(dir / "features.npy")) {
+    try {
+      const json m = read_json(dir / "manifest.json");
+      why.clear();
+      if (m.value("schema_version", 0) != kDatabaseSchemaVersion || m.value("options_hash", "") != spec.hash())
+        why = "built with other options";
+      for (const auto& e : m.at("inputs")) {
+        if (!why.empty()) break;
+        const fs::path f = fs::path(data_dir) / e.at("path").get<std::string>();
+        if (!fs::exists(f)) { why = "source " + f.string() + " is gone"; break; }
+        if (fs::file_size(f) == e.at("bytes").get<std::uintmax_t>() && mtime_ns(f) == e.at("mtime_ns").get<std::int64_t>())
+          continue;
+        if (sha256_file(f.string()) != e.at("sha256").get<std::string>()) why = "source " + f.string() + " changed";
+      }
+    } catch (const std::exception& e) {
+      why = std::string("unreadable manifest (") + e.what() + ")";
+    }
+  }
+  if (why.empty()) return path;
+  if (progress) progress("database " + path + ": " + why + "; building");
+  build_database(spec, data_dir, path, progress);
+  return path;
+}
+
+}  // namespace posebench::data
