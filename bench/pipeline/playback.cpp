@@ -1,0 +1,102 @@
+#include "bench/pipeline/playback.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace posebench::pipeline {
+
+using Eigen::Quaterniond;
+using Eigen::Vector3d;
+
+namespace {
+
+// Heading (rotation about y) of a root orientation: the yaw that takes the root's x axis (DeepMimic's
+// forward) to its ground-plane projection.
+double heading_of(const Quaterniond& q) {
+  const Vector3d f = q * Vector3d::UnitX();
+  return std::atan2(-f.z(), f.x());
+}
+
+}  // namespace
+
+Placement Placement::matching(const data::AlignFrame& from, const data::AlignFrame& to) {
+  Placement p;
+  p.yaw = to.yaw - from.yaw;
+  p.translation = to.origin - p.rotation() * from.origin;
+  p.translation.y() = 0.0;
+  return p;
+}
+
+data::WorldPose forward_kinematics(const data::Skeleton& skeleton, const LocalPose& pose) {
+  const int n = skeleton.size();
+  data::WorldPose w;
+  w.position.resize(n);
+  w.orientation.resize(n);
+  for (int j = 0; j < n; ++j) {
+    const auto& jt = skeleton.joints[j];
+    const Quaterniond& r = pose.rotation[j];
+    if (jt.parent < 0) {
+      w.position[j] = pose.root_position;
+      w.orientation[j] = r;
+    } else {
+      w.position[j] = w.position[jt.parent] + w.orientation[jt.parent] * jt.offset;
+      w.orientation[j] = w.orientation[jt.parent] * r;
+    }
+  }
+  return w;
+}
+
+ClipPlayer::ClipPlayer(data::Clip clip, bool loop_wrap) : clip_(std::move(clip)), wrap_(loop_wrap) {
+  if (clip_.frames < 2 || !(clip_.frame_time > 0))
+    throw std::runtime_error("playback: clip " + clip_.source + " needs >= 2 frames and frame_time > 0");
+  if (wrap_) {
+    // One cycle moves the root from frame 0 to the last frame: heading change and ground translation.
+    const Quaterniond q0 = clip_.rotation(0, 0), q1 = clip_.rotation(clip_.frames - 1, 0);
+    cycle_.yaw = heading_of(q1) - heading_of(q0);
+    const Vector3d p0 = clip_.translation(0, 0), p1 = clip_.translation(clip_.frames - 1, 0);
+    cycle_.translation = p1 - cycle_.rotation() * p0;
+    cycle_.translation.y() = 0.0;
+  }
+}
+
+LocalPose ClipPlayer::local_pose(double t) const {
+  const int n = clip_.skeleton.size();
+  const int last = clip_.frames - 1;
+  t = std::max(0.0, t);
+  int cycles = 0;
+  double u = t / clip_.frame_time;
+  if (wrap_) {
+    cycles = static_cast<int>(std::floor(u / last));
+    u -= static_cast<double>(cycles) * last;
+  } else {
+    u = std::min(u, static_cast<double>(last));
+  }
+  int f0 = std::min(static_cast<int>(std::floor(u)), last);
+  int f1 = std::min(f0 + 1, last);
+  const double a = std::clamp(u - f0, 0.0, 1.0);
+  LocalPose p;
+  p.rotation.resize(n);
+  for (int j = 0; j < n; ++j) p.rotation[j] = clip_.rotation(f0, j).slerp(a, clip_.rotation(f1, j)).normalized();
+  p.root_position = (1 - a) * clip_.translation(f0, 0) + a * clip_.translation(f1, 0);
+  for (int c = 0; c < cycles; ++c) {
+    p.root_position = cycle_.apply(p.root_position);
+    p.rotation[0] = cycle_.apply(p.rotation[0]).normalized();
+  }
+  return p;
+}
+
+data::WorldPose ClipPlayer::world_pose(double t, const Placement& placement) const {
+  LocalPose p = local_pose(t);
+  p.root_position = placement.apply(p.root_position);
+  p.rotation[0] = placement.apply(p.rotation[0]).normalized();
+  return forward_kinematics(clip_.skeleton, p);
+}
+
+std::array<Vector3d, data::kCanonicalJoints> canonical(const data::WorldPose& pose, const data::JointMap& map) {
+  std::array<Vector3d, data::kCanonicalJoints> out;
+  data::canonical_positions(pose, map, out.data());
+  return out;
+}
+
+}  // namespace posebench::pipeline

@@ -1,0 +1,70 @@
+// Kinematic playback of a DeepMimic clip on the ragdoll's skeleton, and placing a clip somewhere else on
+// the ground (at the ragdoll's root position and heading) for the sim -> mocap transition.
+//
+// Time: playback time t in seconds from the clip's frame 0; between frames root position is lerped and
+// every joint rotation slerped. Past the end a "wrap" clip repeats its cycle, each repeat moved by the
+// root displacement and heading change of one cycle (DeepMimic's loop convention: the last frame equals
+// the first frame of the next cycle); a "none" clip holds its last frame.
+// Placement: Placement maps clip world coordinates to scene coordinates by a rotation about y and a
+// ground-plane translation (heights are never changed).
+// Threads: const methods are safe to call concurrently; the player keeps its own copy of the clip.
+#pragma once
+
+#include <Eigen/Geometry>
+#include <array>
+#include <vector>
+
+#include "datasets_tools/deepmimic.h"
+#include "datasets_tools/features.h"
+#include "datasets_tools/joint_map.h"
+#include "datasets_tools/skeleton.h"
+
+namespace posebench::pipeline {
+
+/// scene = R_y(yaw) * clip + translation (translation.y() is 0).
+struct Placement {
+  double yaw = 0.0;
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
+
+  Eigen::Quaterniond rotation() const { return Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY())); }
+  Eigen::Vector3d apply(const Eigen::Vector3d& p) const { return rotation() * p + translation; }
+  Eigen::Quaterniond apply(const Eigen::Quaterniond& q) const { return rotation() * q; }
+  /// The placement that moves a pose with alignment frame `from` onto alignment frame `to`
+  /// (data::align_frame: root ground position and facing), i.e. the same root x,z and heading.
+  static Placement matching(const data::AlignFrame& from, const data::AlignFrame& to);
+};
+
+/// A local pose in the clip's layout: per skeleton joint a local rotation, plus the root translation.
+struct LocalPose {
+  Eigen::Vector3d root_position = Eigen::Vector3d::Zero();
+  std::vector<Eigen::Quaterniond> rotation;  ///< per Clip skeleton joint (head: identity)
+};
+
+/// FK of a LocalPose on `skeleton` (offsets from the skeleton, root from the pose).
+data::WorldPose forward_kinematics(const data::Skeleton& skeleton, const LocalPose& pose);
+
+class ClipPlayer {
+ public:
+  ClipPlayer(data::Clip clip, bool loop_wrap);
+
+  const data::Clip& clip() const { return clip_; }
+  double duration() const { return (clip_.frames - 1) * clip_.frame_time; }
+  bool loops() const { return wrap_; }
+
+  /// Local pose at time t (>= 0; see the file comment for t past the end), before placement.
+  LocalPose local_pose(double t) const;
+  /// World pose at time t after `placement`.
+  data::WorldPose world_pose(double t, const Placement& placement = {}) const;
+
+ private:
+  data::Clip clip_;
+  bool wrap_ = false;
+  Placement cycle_;  // one cycle's root motion (wrap clips)
+};
+
+/// 16 canonical world positions of a WorldPose through the DeepMimic joint map (the same map the
+/// database builder uses).
+std::array<Eigen::Vector3d, data::kCanonicalJoints> canonical(const data::WorldPose& pose,
+                                                               const data::JointMap& map);
+
+}  // namespace posebench::pipeline
