@@ -1,0 +1,184 @@
+// Pose features: root alignment invariance, facing convention, layout, velocities, keyframe error bound,
+// resampling (slerp keeps bone lengths; identity rate reproduces the source frames).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "datasets_tools/features.h"
+#include "datasets_tools/joint_map.h"
+#include "datasets_tools/pose_track.h"
+
+using namespace posebench::data;
+using Pose = std::array<Eigen::Vector3d, kCanonicalJoints>;
+
+namespace {
+// A plausible standing pose facing +Z (left side at +x), metres.
+Pose standing() {
+  Pose p;
+  p[kRoot] = {0, 1.0, 0};         p[kChest] = {0, 1.3, 0};      p[kNeck] = {0, 1.5, 0};     p[kHead] = {0, 1.65, 0.02};
+  p[kLShoulder] = {0.18, 1.45, 0}; p[kLElbow] = {0.2, 1.17, 0}; p[kLWrist] = {0.22, 0.92, 0.1};
+  p[kRShoulder] = {-0.18, 1.45, 0}; p[kRElbow] = {-0.2, 1.17, 0}; p[kRWrist] = {-0.22, 0.92, 0.05};
+  p[kLHip] = {0.09, 0.95, 0};     p[kLKnee] = {0.1, 0.5, 0.05}; p[kLAnkle] = {0.1, 0.08, 0};
+  p[kRHip] = {-0.09, 0.95, 0};    p[kRKnee] = {-0.1, 0.5, 0.0}; p[kRAnkle] = {-0.1, 0.08, -0.05};
+  return p;
+}
+Pose transform(const Pose& p, double yaw, const Eigen::Vector3d& t) {
+  const Eigen::Matrix3d r = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  Pose q;
+  for (int j = 0; j < kCanonicalJoints; ++j) q[j] = r * p[j] + t;
+  return q;
+}
+}  // namespace
+
+TEST(Features, CanonicalNamesAndLayout) {
+  EXPECT_EQ(canonical_joint_names().size(), 16u);
+  EXPECT_EQ(canonical_joint_names()[kRoot], "root");
+  EXPECT_EQ(canonical_joint_names()[kRAnkle], "r_ankle");
+  EXPECT_EQ(canonical_joint_index("l_wrist"), kLWrist);
+  EXPECT_EQ(canonical_joint_index("tail"), -1);
+  EXPECT_EQ(feature_dim({}), 48);
+  const FeatureLayout l = feature_layout({1.0, 0.5});
+  ASSERT_EQ(l.blocks.size(), 2u);
+  EXPECT_EQ(l.dim, 96);
+  EXPECT_EQ(l.blocks[1].offset, 48);
+  EXPECT_EQ(l.blocks[1].units, "m/s");
+}
+
+TEST(Features, AlreadyAlignedPoseIsOnlyRecentred) {
+  Pose p = transform(standing(), 0.0, {2.0, 0.0, -3.0});
+  const auto f = pose_features(p);
+  const Pose base = standing();
+  for (int j = 0; j < kCanonicalJoints; ++j)
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(f[3 * j + c], base[j][c], 1e-6) << j << "," << c;
+}
+
+TEST(Features, RotatedAndTranslatedCopyGivesTheSameFeatures) {
+  const auto f0 = pose_features(standing());
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> yaw(-M_PI, M_PI), t(-50.0, 50.0);
+  for (int trial = 0; trial < 50; ++trial) {
+    const Pose q = transform(standing(), yaw(rng), {t(rng), 0.0, t(rng)});  // height kept: only ground-plane moves
+    const auto f = pose_features(q);
+    for (int i = 0; i < 48; ++i) EXPECT_NEAR(f[i], f0[i], 2e-5) << "trial " << trial << " column " << i;
+  }
+}
+
+TEST(Features, HeightIsKeptAndFacingIsPlusZ) {
+  // Facing +x (yaw +90 deg): after alignment the left hip must again be at +x, the root at (0, h, 0).
+  const Pose q = transform(standing(), M_PI / 2, {1, 0.25, 1});
+  const AlignFrame a = align_frame(q.data());
+  EXPECT_NEAR(a.yaw, M_PI / 2, 1e-12);
+  const auto f = pose_features(q);
+  EXPECT_NEAR(f[0], 0.0, 1e-6);
+  EXPECT_NEAR(f[1], 1.25, 1e-6);  // root height kept (raised 0.25 m)
+  EXPECT_NEAR(f[2], 0.0, 1e-6);
+  EXPECT_GT(f[3 * kLHip], 0.05f);
+  EXPECT_LT(f[3 * kRHip], -0.05f);
+  // to_world inverts to_local
+  const Eigen::Vector3d w = q[kLWrist];
+  EXPECT_NEAR((a.to_world(a.to_local(w)) - w).norm(), 0.0, 1e-12);
+}
+
+TEST(Features, VelocitiesAreFrameInvariantFiniteDifferences) {
+  const double dt = 1.0 / 30.0;
+  Pose p0 = standing(), p1 = standing();
+  for (auto& v : p1) v += Eigen::Vector3d(0.0, 0.0, 0.05);  // 5 cm forward in one frame: 1.5 m/s
+  const FeatureOptions o{1.0, 0.5};
+  std::vector<float> a(96), b(96);
+  pose_features(p1.data(), p0.data(), dt, o, a.data());
+  for (int j = 0; j < kCanonicalJoints; ++j) {
+    EXPECT_NEAR(a[48 + 3 * j + 0], 0.0, 1e-5);
+    EXPECT_NEAR(a[48 + 3 * j + 2], 0.5 * 1.5, 1e-5);  // weight 0.5 x 1.5 m/s
+  }
+  const Pose q0 = transform(p0, 1.1, {3, 0, 4}), q1 = transform(p1, 1.1, {3, 0, 4});
+  pose_features(q1.data(), q0.data(), dt, o, b.data());
+  for (int i = 0; i < 96; ++i) EXPECT_NEAR(a[i], b[i], 2e-5) << i;
+  EXPECT_THROW(pose_features(p1.data(), nullptr, dt, o, a.data()), DataError);
+}
+
+TEST(Keyframes, EveryDroppedRowIsWithinTauOfAKeptRow) {
+  // A random walk in 48-d; check the bound directly against the kept rows.
+  std::mt19937 rng(3);
+  std::normal_distribution<float> step(0.0f, 0.01f);
+  const int n = 2000, d = 48;
+  std::vector<float> rows(n * d, 0.0f);
+  for (int i = 1; i < n; ++i)
+    for (int c = 0; c < d; ++c) rows[i * d + c] = rows[(i - 1) * d + c] + step(rng);
+  for (double tau : {0.1, 0.3, 0.6}) {  // steps are ~0.07 (0.01 x sqrt(48))
+    const KeyframeResult k = extract_keyframes(rows.data(), n, d, tau);
+    ASSERT_FALSE(k.kept.empty());
+    EXPECT_EQ(k.kept.front(), 0);
+    EXPECT_LT(k.kept.size(), static_cast<std::size_t>(n));
+    EXPECT_LE(k.max_error, tau);
+    double worst = 0.0;
+    std::size_t ki = 0;
+    for (int i = 0; i < n; ++i) {
+      while (ki + 1 < k.kept.size() && k.kept[ki + 1] <= i) ++ki;
+      double s = 0.0;
+      for (int c = 0; c < d; ++c) s += std::pow(rows[i * d + c] - rows[k.kept[ki] * d + c], 2);
+      worst = std::max(worst, std::sqrt(s));
+    }
+    EXPECT_LE(worst, tau + 1e-6);
+    EXPECT_NEAR(worst, k.max_error, 1e-6);  // the reported error is the true worst case
+  }
+  EXPECT_EQ(extract_keyframes(rows.data(), n, d, 0.0).kept.size(), static_cast<std::size_t>(n));
+}
+
+namespace {
+// A 16-joint chain-free skeleton: canonical joints hang off the root at fixed offsets; joint l_elbow
+// swings about z so resampling between frames can be checked.
+Clip swing_clip(int frames, double frame_time) {
+  Clip c;
+  c.source = "swing";
+  const Pose p = standing();
+  for (int j = 0; j < kCanonicalJoints; ++j) {
+    Joint jt;
+    jt.name = std::string(canonical_joint_names()[j]);
+    jt.parent = j == 0 ? -1 : (j == kLWrist ? kLElbow : 0);
+    jt.offset = j == 0 ? p[0] : (j == kLWrist ? Eigen::Vector3d(0, -0.3, 0) : Eigen::Vector3d(p[j] - p[0]));
+    c.skeleton.joints.push_back(jt);
+  }
+  c.frame_time = frame_time;
+  c.frames = frames;
+  for (int f = 0; f < frames; ++f)
+    for (int j = 0; j < kCanonicalJoints; ++j) {
+      const double angle = j == kLElbow ? f * 0.5 : 0.0;  // 0.5 rad per source frame
+      c.local_rotation.push_back(Eigen::Quaterniond(Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitZ())));
+      c.local_translation.push_back(c.skeleton.joints[j].offset);
+    }
+  return c;
+}
+JointMap identity_map() {
+  JointMap m;
+  m.family = "test";
+  for (int j = 0; j < kCanonicalJoints; ++j) m.entries[j].joint = j;
+  return m;
+}
+}  // namespace
+
+TEST(Resample, SameRateReproducesSourceFramesAndSkipsLeadIn) {
+  const Clip c = swing_clip(10, 0.1);
+  const PoseTrack t = resample_track(c, identity_map(), 10.0, 2);
+  ASSERT_EQ(t.size(), 8);
+  for (int k = 0; k < t.size(); ++k) {
+    EXPECT_EQ(t.source_frame[k], k + 2);
+    const WorldPose w = forward_kinematics(c, k + 2);
+    for (int j = 0; j < kCanonicalJoints; ++j) EXPECT_NEAR((t.positions[k][j] - w.position[j]).norm(), 0, 1e-12);
+  }
+}
+
+TEST(Resample, UpsamplingSlerpsAndKeepsBoneLengths) {
+  const Clip c = swing_clip(5, 0.1);             // 10 Hz
+  const PoseTrack t = resample_track(c, identity_map(), 40.0, 0);  // 40 Hz: 3 new frames between each pair
+  ASSERT_EQ(t.size(), 17);
+  for (int k = 0; k < t.size(); ++k) {
+    const double bone = (t.positions[k][kLWrist] - t.positions[k][kLElbow]).norm();
+    EXPECT_NEAR(bone, 0.3, 1e-12) << k;  // a lerp of positions would shorten it mid-swing
+    // Frame k is at source frame k/4: the elbow angle is 0.5 * k / 4 rad.
+    const double angle = 0.5 * k / 4.0;
+    const Eigen::Vector3d want = t.positions[k][kLElbow] + Eigen::Vector3d(0.3 * std::sin(angle), -0.3 * std::cos(angle), 0);
+    EXPECT_NEAR((t.positions[k][kLWrist] - want).norm(), 0, 1e-12) << k;
+  }
+  EXPECT_THROW(resample_track(c, identity_map(), 40.0, 4), DataError);  // one frame left after the skip
+}
