@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
-#include <sstream>
 
 namespace posebench::search {
 namespace {
@@ -70,10 +69,29 @@ ParsedSpec parse_spec(const std::string& spec_text) {
   if (out.method.empty()) throw SearchError("malformed spec '" + spec + "': no method name");
   const MethodInfo& info = method_info(out.method);
 
+  // Split the body on commas outside parentheses, so a parameter's value may itself be a spec with
+  // several parameters: "decoupled(kj=8,sub=kdtree(leaf=8,pcs=3))".
+  std::vector<std::string> items;
+  {
+    int depth = 0;
+    std::string cur;
+    for (std::size_t i = 0; i < body.size(); ++i) {
+      const char c = body[i];
+      if (c == '(') ++depth;
+      if (c == ')' && --depth < 0)
+        throw SearchError("malformed spec '" + spec + "': unbalanced ')' at position " + std::to_string(open + 1 + i));
+      if (c == ',' && depth == 0) {
+        items.push_back(cur);
+        cur.clear();
+      } else {
+        cur += c;
+      }
+    }
+    if (depth != 0) throw SearchError("malformed spec '" + spec + "': unbalanced '('");
+    items.push_back(cur);
+  }
   ParamMap given;
-  std::stringstream ss(body);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
+  for (std::string item : items) {
     item = trim(item);
     if (item.empty()) continue;
     const auto eq = item.find('=');

@@ -1,0 +1,26 @@
+// paired: the composite of composite.h over groups of joints - explicit ("0+5;1+7;...") or automatic
+// (auto:G, groups of G least-correlated joints). Group size is the accuracy/speed knob between
+// `decoupled` (G = 1) and the plain sub-index (one group of every joint, which answers exactly as the
+// sub-index alone when kj >= k).
+#include "search/composite.h"
+#include "search/registry.h"
+
+namespace posebench::search {
+
+POSEBENCH_REGISTER_INDEX(MethodInfo{
+    "paired", "posebench",
+    "joint-group composite: one index per group of joints (auto: least-correlated joints together), union, re-rank",
+    {ParamInfo{"groups", "auto:2", ParamInfo::Kind::Build,
+               "auto:G (greedy groups of G least-correlated joints) or explicit joint lists '0+5;1+7;...'"},
+     ParamInfo{"sub", "kdtree", ParamInfo::Kind::Build, "sub-index spec per group, e.g. kdtree(leaf=8), brute"},
+     ParamInfo{"joints", "auto", ParamInfo::Kind::Build,
+               "joints J in the layout d = blocks x J x 3 (auto: 16 if d is a multiple of 48, else d/3)"},
+     ParamInfo{"kj", "32", ParamInfo::Kind::Query, "candidates taken from each group's index"},
+     ParamInfo{"combine", "rerank", ParamInfo::Kind::Query,
+               "rerank: exact full-pose distance of the union; vote: Borda count over the groups' lists"}},
+    [](const ParamMap& p) -> std::unique_ptr<Index> {
+      return std::make_unique<detail::GroupComposite>("paired", param_string(p, "groups"), param_string(p, "joints"),
+                                                      param_string(p, "sub"));
+    }});
+
+}  // namespace posebench::search
