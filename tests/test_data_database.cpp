@@ -1,0 +1,337 @@
+// Pose database: sha256 vectors, write/load round trip, atomic replace, load validation, and real builds
+// of the `tiny` database (../shared/mocap/tiny): shapes, exact ground truth, determinism, options, a bad
+// clip reported and skipped, the cache rebuilt only when a source changes, and missing-data errors.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+#include "datasets_tools/bvh.h"
+#include "datasets_tools/data_dir.h"
+#include "datasets_tools/database.h"
+#include "datasets_tools/deepmimic.h"
+#include "datasets_tools/joint_map.h"
+#include "datasets_tools/sha256.h"
+
+using namespace posebench::data;
+namespace fs = std::filesystem;
+
+namespace {
+fs::path scratch(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("posebench_test_db_" + std::to_string(::getpid())) / name;
+  fs::remove_all(p);
+  fs::create_directories(p.parent_path());
+  return p;
+}
+std::string data_dir() {
+  if (const char* e = std::getenv("POSEBENCH_DATA"); e && *e) return e;
+  return std::string(POSEBENCH_SOURCE_DIR) + "/../shared/mocap";
+}
+template <class F>
+std::string error_of(F&& f) {
+  try { f(); } catch (const std::exception& e) { return e.what(); }
+  return "(no error)";
+}
+PoseDatabase small_db() {
+  PoseDatabase db;
+  db.features = Array2D<float>(5, 48);
+  for (std::size_t i = 0; i < db.features.data.size(); ++i) db.features.data[i] = 0.01f * static_cast<float>(i);
+  db.frames = Array2D<std::int32_t>(5, 2);
+  for (int i = 0; i < 5; ++i) { db.frames(i, 0) = 0; db.frames(i, 1) = 3 * i; }
+  db.manifest = {{"dataset", "unit"}, {"sources", {{{"path", "x.bvh"}}}}};
+  QuerySet q;
+  q.name = "heldout";
+  q.queries = Array2D<float>(2, 48, 0.5f);
+  q.frames = Array2D<std::int32_t>(2, 2, -1);
+  q.gt_ids = Array2D<std::int64_t>(2, kGroundTruthK, -1);
+  q.gt_dists = Array2D<float>(2, kGroundTruthK, 1.0f);
+  q.gt_ids(0, 0) = 4;
+  q.meta = {{"set", "heldout"}};
+  db.query_sets.emplace("heldout", q);
+  return db;
+}
+// Exact k-NN by a plain double-precision scan, independent of the search core.
+std::vector<std::pair<double, std::int64_t>> scan(const PoseDatabase& db, const float* q) {
+  std::vector<std::pair<double, std::int64_t>> out;
+  for (std::int64_t i = 0; i < db.size(); ++i) {
+    double s = 0;
+    for (std::int64_t c = 0; c < db.dim(); ++c) s += std::pow(double(db.features(i, c)) - q[c], 2);
+    out.emplace_back(std::sqrt(s), i);
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+}  // namespace
+
+TEST(Sha256, KnownVectors) {
+  EXPECT_EQ(sha256_hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  EXPECT_EQ(sha256_hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  EXPECT_EQ(sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"),
+            "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+  Sha256 s;  // a million 'a', fed in uneven pieces
+  const std::string chunk(999, 'a');
+  std::size_t left = 1000000;
+  while (left) { const std::size_t n = std::min(left, chunk.size()); s.update(chunk.data(), n); left -= n; }
+  EXPECT_EQ(s.hex(), "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+}
+
+TEST(Database, WriteLoadRoundTrip) {
+  const fs::path p = scratch("roundtrip");
+  const PoseDatabase db = small_db();
+  write_database(p.string(), db);
+  const PoseDatabase back = load_database(p.string());
+  EXPECT_EQ(back.features.data, db.features.data);
+  EXPECT_EQ(back.frames.data, db.frames.data);
+  EXPECT_EQ(back.manifest["n"], 5);
+  EXPECT_EQ(back.manifest["dim"], 48);
+  EXPECT_EQ(back.manifest["schema_version"], kDatabaseSchemaVersion);
+  EXPECT_EQ(back.manifest["features_sha256"], sha256_file((p / "features.npy").string()));
+  const QuerySet& q = back.query_set("heldout");
+  EXPECT_EQ(q.gt_ids(0, 0), 4);
+  EXPECT_EQ(q.queries.data, db.query_sets.at("heldout").queries.data);
+  EXPECT_EQ(back.clip_path(0), "x.bvh");
+  EXPECT_NE(error_of([&] { back.query_set("nope"); }).find("has: heldout"), std::string::npos);
+  const PoseDatabase no_q = load_database(p.string(), false);
+  EXPECT_TRUE(no_q.query_sets.empty());
+}
+
+TEST(Database, ReplaceIsAtomicAndLeavesNoTemporaries) {
+  const fs::path p = scratch("replace");
+  PoseDatabase db = small_db();
+  write_database(p.string(), db);
+  db.features.data[0] = 42.0f;
+  write_database(p.string(), db);
+  EXPECT_EQ(load_database(p.string()).features.data[0], 42.0f);
+  for (const auto& e : fs::directory_iterator(p.parent_path()))
+    EXPECT_EQ(e.path().filename().string().find("replace."), std::string::npos) << e.path();
+}
+
+TEST(Database, FailedWriteLeavesNothing) {
+  PoseDatabase db = small_db();
+  db.frames = Array2D<std::int32_t>(4, 2);  // wrong row count
+  const fs::path p = scratch("bad_write");
+  EXPECT_THROW(write_database(p.string(), db), DataError);
+  EXPECT_FALSE(fs::exists(p));
+  // A parent that is a file: cannot be created; nothing appears.
+  const fs::path file = scratch("iamafile");
+  std::ofstream(file) << "x";
+  EXPECT_THROW(write_database((file / "db").string(), small_db()), std::exception);
+  EXPECT_FALSE(fs::exists(file / "db"));
+}
+
+TEST(Database, LoadValidatesFolderAndShapes) {
+  EXPECT_NE(error_of([] { load_database("/nonexistent/db"); }).find("/nonexistent/db"), std::string::npos);
+  const fs::path empty = scratch("empty_db");
+  fs::create_directories(empty);
+  EXPECT_NE(error_of([&] { load_database(empty.string()); }).find("no manifest.json"), std::string::npos);
+  const fs::path p = scratch("tampered");
+  write_database(p.string(), small_db());
+  {  // manifest says 6 rows
+    std::ifstream in(p / "manifest.json");
+    auto m = nlohmann::json::parse(in);
+    m["n"] = 6;
+    std::ofstream(p / "manifest.json") << m.dump();
+  }
+  EXPECT_NE(error_of([&] { load_database(p.string()); }).find("manifest.json says 6"), std::string::npos);
+  const fs::path p2 = scratch("bad_gt");
+  PoseDatabase db = small_db();
+  db.query_sets.at("heldout").gt_ids(1, 0) = 99;
+  write_database(p2.string(), db);
+  EXPECT_NE(error_of([&] { load_database(p2.string()); }).find("id 99 outside the base"), std::string::npos);
+}
+
+TEST(Database, SpecHashDependsOnEveryOption) {
+  DatabaseSpec a;
+  std::set<std::string> hashes{a.hash()};
+  DatabaseSpec b = a; b.rate_hz = 60; hashes.insert(b.hash());
+  b = a; b.velocity_weight = 0.1; hashes.insert(b.hash());
+  b = a; b.keyframe_tau = 0.05; hashes.insert(b.hash());
+  b = a; b.seed = 2; hashes.insert(b.hash());
+  b = a; b.perturb_sigma = 0.02; hashes.insert(b.hash());
+  b = a; b.name = "cmu"; hashes.insert(b.hash());
+  EXPECT_EQ(hashes.size(), 7u);
+  EXPECT_EQ(a.hash().size(), 16u);
+}
+
+// ---- real data: the tiny database ----
+
+TEST(TinyDatabase, BuildsWithExactGroundTruthAndHeldoutClipsOutsideTheBase) {
+  const fs::path p = scratch("tiny");
+  DatabaseSpec spec;
+  spec.name = "tiny";
+  const BuildSummary s = build_database(spec, data_dir(), p.string());
+  EXPECT_EQ(s.clips_total, 7);
+  EXPECT_EQ(s.clips_skipped, 0);
+  EXPECT_EQ(s.clips_heldout, 1);  // one in eight of 7 clips (phase = seed % 8 = 1)
+  EXPECT_EQ(s.source_frames, 1342);
+  EXPECT_EQ(s.dim, 48);
+  const PoseDatabase db = load_database(p.string());
+  EXPECT_EQ(db.size(), s.base_rows);
+  EXPECT_GT(db.size(), 800);  // observed 876 at 30 Hz
+  const auto& sources = db.manifest["sources"];
+  ASSERT_EQ(sources.size(), 7u);
+  std::set<std::string> families;
+  for (const auto& src : sources) {
+    families.insert(src["family"].get<std::string>());
+    EXPECT_EQ(src["sha256"], sha256_file(data_dir() + "/" + src["path"].get<std::string>()));
+  }
+  EXPECT_EQ(families, (std::set<std::string>{"cmu-daz", "cmu-asf", "bandai", "deepmimic"}));
+  // Base rows never come from the heldout clip; heldout queries only do.
+  std::set<int> heldout_clips;
+  for (int i = 0; i < static_cast<int>(sources.size()); ++i)
+    if (sources[i]["role"] == "heldout") heldout_clips.insert(i);
+  for (std::int64_t i = 0; i < db.size(); ++i) EXPECT_EQ(heldout_clips.count(db.frames(i, 0)), 0u);
+  const QuerySet& h = db.query_set("heldout");
+  ASSERT_GT(h.queries.rows, 0);
+  for (std::int64_t i = 0; i < h.frames.rows; ++i) EXPECT_EQ(heldout_clips.count(h.frames(i, 0)), 1u);
+  // Ground truth equals an independent double-precision scan (ids by distance; ties tolerated).
+  for (const char* set : {"heldout", "perturbed"}) {
+    const QuerySet& q = db.query_set(set);
+    EXPECT_EQ(q.gt_ids.cols, 100);
+    for (std::int64_t i = 0; i < q.queries.rows; i += 7) {
+      const auto ref = scan(db, q.queries.row(i));
+      for (int k = 0; k < 100; ++k) {
+        EXPECT_NEAR(q.gt_dists(i, k), ref[k].first, 1e-4) << set << " q" << i << " k" << k;
+        const std::int64_t id = q.gt_ids(i, k);
+        double s = 0;
+        for (std::int64_t c = 0; c < db.dim(); ++c) s += std::pow(double(db.features(id, c)) - q.queries(i, c), 2);
+        EXPECT_NEAR(std::sqrt(s), ref[k].first, 1e-4);
+      }
+    }
+  }
+  // Perturbed queries are their base pose plus noise of about sigma per position column.
+  const QuerySet& pq = db.query_set("perturbed");
+  EXPECT_EQ(pq.queries.rows, 1000);
+  double ss = 0;
+  std::int64_t cnt = 0;
+  for (std::int64_t i = 0; i < pq.queries.rows; ++i) {
+    std::int64_t base = -1;
+    for (std::int64_t r = 0; r < db.size() && base < 0; ++r)
+      if (db.frames(r, 0) == pq.frames(i, 0) && db.frames(r, 1) == pq.frames(i, 1)) base = r;
+    ASSERT_GE(base, 0);
+    for (int c = 0; c < 48; ++c, ++cnt) ss += std::pow(pq.queries(i, c) - db.features(base, c), 2);
+  }
+  EXPECT_NEAR(std::sqrt(ss / cnt), spec.perturb_sigma, 0.002);  // 48k samples: sd of the estimate ~0.0002
+}
+
+TEST(TinyDatabase, DeterministicAndOptionsChangeTheRows) {
+  DatabaseSpec spec;
+  spec.name = "tiny";
+  const fs::path a = scratch("det_a"), b = scratch("det_b");
+  build_database(spec, data_dir(), a.string());
+  build_database(spec, data_dir(), b.string());
+  const PoseDatabase da = load_database(a.string()), dbb = load_database(b.string());
+  EXPECT_EQ(da.manifest["features_sha256"], dbb.manifest["features_sha256"]);
+  EXPECT_EQ(da.query_set("perturbed").queries.data, dbb.query_set("perturbed").queries.data);
+  EXPECT_EQ(da.query_set("perturbed").gt_ids.data, dbb.query_set("perturbed").gt_ids.data);
+
+  DatabaseSpec v = spec;
+  v.velocity_weight = 0.1;
+  v.keyframe_tau = 0.05;
+  v.rate_hz = 60;
+  const fs::path c = scratch("opts");
+  const BuildSummary s = build_database(v, data_dir(), c.string());
+  const PoseDatabase dc = load_database(c.string());
+  EXPECT_EQ(dc.dim(), 96);
+  EXPECT_EQ(dc.manifest["feature_layout"].size(), 2u);
+  EXPECT_LE(s.keyframe_max_error, 0.05);
+  EXPECT_GT(s.keyframe_max_error, 0.0);
+  const std::int64_t resampled = dc.manifest["keyframes"]["total_base_resampled"];
+  EXPECT_LT(dc.size(), resampled);  // keyframes dropped rows
+  EXPECT_GT(resampled, 2 * da.size() - 50);  // 60 Hz has about twice the 30 Hz rows
+}
+
+TEST(TinyDatabase, DeepMimicClipsMapWithAHeadAboveTheNeck) {
+  const std::string dir = data_dir() + "/tiny/deepmimic";
+  const auto character = deepmimic::read_character(deepmimic::character_path(dir));
+  const Clip clip = deepmimic::read_motion(dir + "/humanoid3d_walk.txt", character);
+  const JointMap m = make_joint_map(clip.skeleton);
+  EXPECT_EQ(m.family, "deepmimic");
+  Eigen::Vector3d p[kCanonicalJoints];
+  canonical_positions(forward_kinematics(clip, 0), m, p);
+  EXPECT_GT(p[kHead].y() - p[kNeck].y(), 0.1);   // the head point is the neck body's centre, 0.175 m up
+  EXPECT_NEAR((p[kHead] - p[kNeck]).norm(), 0.175, 1e-6);
+  const double h = p[kHead].y() - std::min(p[kLAnkle].y(), p[kRAnkle].y());
+  EXPECT_GT(h, 1.2);  // observed ~1.4 m
+  EXPECT_LT(h, 1.7);
+}
+
+namespace {
+// A private copy of tiny/ so the test can break and change files.
+fs::path copy_tiny(const std::string& name) {
+  const fs::path root = scratch(name);
+  fs::create_directories(root / "tiny");
+  fs::copy(fs::path(data_dir()) / "tiny", root / "tiny", fs::copy_options::recursive);
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    fs::permissions(e.path(), fs::perms::owner_write, fs::perm_options::add);
+  fs::permissions(root / "tiny", fs::perms::owner_all, fs::perm_options::add);
+  return root;
+}
+}  // namespace
+
+TEST(TinyDatabase, BadClipIsReportedAndSkipped) {
+  const fs::path root = copy_tiny("skipdata");
+  {
+    const std::string text = read_file_bytes((root / "tiny/cmu/09_01.bvh").string());
+    std::ofstream((root / "tiny/cmu/09_01.bvh").string(), std::ios::binary) << text.substr(0, text.size() / 2) << "1 2 x\n";
+  }
+  std::vector<std::string> lines;
+  DatabaseSpec spec;
+  spec.name = "tiny";
+  const fs::path out = scratch("skipdb");
+  const BuildSummary s = build_database(spec, root.string(), out.string(), [&](const std::string& l) { lines.push_back(l); });
+  EXPECT_EQ(s.clips_skipped, 1);
+  EXPECT_EQ(s.clips_total, 7);
+  ASSERT_EQ(s.skipped.size(), 1u);
+  EXPECT_NE(s.skipped[0].find("09_01.bvh:"), std::string::npos) << s.skipped[0];  // file and line
+  bool reported = false;
+  for (const auto& l : lines) reported |= l.find("skipping tiny/cmu/09_01.bvh") != std::string::npos;
+  EXPECT_TRUE(reported);
+  const PoseDatabase db = load_database(out.string());
+  EXPECT_EQ(db.manifest["skipped"].size(), 1u);
+  EXPECT_EQ(db.manifest["sources"].size(), 6u);
+}
+
+TEST(TinyDatabase, EnsureBuildsOnceAndRebuildsWhenASourceChanges) {
+  const fs::path root = copy_tiny("ensuredata");
+  const fs::path cache = scratch("cache");
+  ::setenv("POSEBENCH_CACHE", cache.c_str(), 1);
+  DatabaseSpec spec;
+  spec.name = "tiny";
+  int builds = 0;
+  auto progress = [&](const std::string& l) { builds += l.rfind("building '", 0) == 0; };
+  const std::string p = ensure_database(spec, root.string(), progress);
+  EXPECT_EQ(p, database_cache_path(spec));
+  EXPECT_EQ(p.rfind(cache.string(), 0), 0u);
+  EXPECT_EQ(builds, 1);
+  ensure_database(spec, root.string(), progress);
+  EXPECT_EQ(builds, 1);  // up to date: not rebuilt
+  // Same bytes, new mtime: re-hashed, still up to date.
+  const fs::path walk = root / "tiny/deepmimic/humanoid3d_walk.txt";
+  fs::last_write_time(walk, fs::last_write_time(walk) + std::chrono::seconds(5));
+  ensure_database(spec, root.string(), progress);
+  EXPECT_EQ(builds, 1);
+  // Changed bytes: rebuilt.
+  std::ofstream(walk, std::ios::app) << "\n";
+  ensure_database(spec, root.string(), progress);
+  EXPECT_EQ(builds, 2);
+  ::unsetenv("POSEBENCH_CACHE");
+}
+
+TEST(DataDir, MissingDataNamesDatasetPathAndSource) {
+  const fs::path empty = scratch("nodata");
+  fs::create_directories(empty);
+  DatabaseSpec spec;
+  spec.name = "cmu";
+  const std::string e = error_of([&] { build_database(spec, empty.string(), scratch("x").string()); });
+  EXPECT_NE(e.find("dataset 'cmu' not found"), std::string::npos) << e;
+  EXPECT_NE(e.find((empty / "cmu").string()), std::string::npos) << e;
+  EXPECT_NE(e.find("mocap.cs.cmu.edu"), std::string::npos) << e;
+  const std::string f = error_of([] { resolve_data_dir("/nonexistent/mocap"); });
+  EXPECT_NE(f.find("/nonexistent/mocap"), std::string::npos) << f;
+  spec.name = "nope";
+  EXPECT_NE(error_of([&] { build_database(spec, data_dir(), scratch("y").string()); }).find("unknown database 'nope'"),
+            std::string::npos);
+}
