@@ -21,16 +21,33 @@ def is_composite(rec) -> bool:
     return str(rec.get("method", "")).startswith(COMPOSITES) and not metrics.is_peer(rec)
 
 
+def parse_group_size(value) -> float:
+    """Joints per group from a `groups` build parameter: "auto:G" -> G; explicit joint lists
+    "0+5;1+7;2" -> mean group size (5 joints / 3 groups); a plain number -> itself; else NaN."""
+    text = str(value).strip()
+    if text.startswith("auto:"):
+        text = text[5:]
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    groups = [g for g in text.split(";") if g.strip()]
+    if groups and all(p.strip().isdigit() for g in groups for p in g.split("+")):
+        return sum(len(g.split("+")) for g in groups) / len(groups)
+    return math.nan
+
+
 def group_size(rec) -> float:
-    """Joints per group from a build parameter whose name mentions 'group' (decoupled: 1 by definition
-    when it has no such parameter); NaN when unknown."""
+    """Joints per group from a build parameter whose name mentions 'group' (paired: groups=auto:G);
+    decoupled is 1 by definition (one joint per index); NaN when unknown."""
+    if str(rec.get("method", "")).startswith("decoupled"):
+        return 1.0
     for key, value in sorted((rec.get("build_params") or {}).items()):
         if "group" in key.lower():
-            try:
-                return float(value)
-            except (TypeError, ValueError):
-                pass
-    return 1.0 if str(rec.get("method", "")).startswith("decoupled") else math.nan
+            g = parse_group_size(value)
+            if g == g:
+                return g
+    return math.nan
 
 
 def reference(recs):

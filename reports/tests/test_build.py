@@ -36,7 +36,7 @@ def test_accuracy_figures_one_per_dataset_and_query_set(built):
 def test_accuracy_series_cmu_heldout(built):
     s = built["figures"]["accuracy:cmu:heldout:k10"]["series"]
     # every method and peer, the failed flann_autotuned run absent
-    assert sorted(s) == ["bbd", "brute", "decoupled", "faiss/hnsw", "flann_kdtree_random", "hnswlib", "kdtree",
+    assert sorted(s) == ["bbd", "brute", "decoupled", "faiss-hnsw", "flann-randkd", "hnswlib", "kdtree",
                          "lsh", "nanoflann", "paired"]
     assert s["hnswlib"]["peer"] is True and s["kdtree"]["peer"] is False
     lsh = s["lsh"]
@@ -46,7 +46,8 @@ def test_accuracy_series_cmu_heldout(built):
     assert lsh["frontier_dist_ratio"] == [[30.0, 1.09], [60.0, 1.03], [140.0, 1.01]]
     assert s["kdtree"]["frontier_recall"] == [[50.0, 0.91], [90.0, 0.97], [180.0, 1.0]]
     assert s["hnswlib"]["frontier_recall"] == [[15.0, 0.9], [35.0, 0.99], [110.0, 1.0]]
-    assert s["paired"]["settings"] == ["paired(group=2)", "paired(group=4)", "paired(group=8)"]
+    assert s["paired"]["settings"] == ["paired(groups=auto:2,sub=kdtree)", "paired(groups=auto:4,sub=kdtree)",
+                                       "paired(groups=auto:8,sub=kdtree)"]
 
 
 def test_perturbed_series_differ_from_heldout(built):
@@ -59,8 +60,8 @@ def test_tradeoff_series(built):
     f = built["figures"]["tradeoff:cmu:heldout"]
     s = f["series"]
     assert f["reference"] == "kdtree(leaf=8; eps=0)"
-    assert s["labels"] == ["kdtree(leaf=8; eps=0)", "decoupled", "paired(group=2)", "paired(group=4)",
-                           "paired(group=8)"]
+    assert s["labels"] == ["kdtree(leaf=8; eps=0)", "decoupled(sub=kdtree; kj=32)", "paired(groups=auto:2,sub=kdtree)",
+                           "paired(groups=auto:4,sub=kdtree)", "paired(groups=auto:8,sub=kdtree)"]
     assert s["group_size"] == [None, 1.0, 2.0, 4.0, 8.0]
     # speed-up = 180 µs / latency
     assert s["speedup"] == APPROX([1.0, 180 / 25, 180 / 35, 180 / 60, 180 / 110])
@@ -68,7 +69,7 @@ def test_tradeoff_series(built):
     assert s["recall_at_1"] == [1.0, 0.41, 0.57, 0.73, 0.89]
     # bandai has paired groups but no decoupled run
     assert built["figures"]["tradeoff:bandai:heldout"]["series"]["labels"][1:] == [
-        "paired(group=2)", "paired(group=4)", "paired(group=8)"]
+        "paired(groups=auto:2,sub=kdtree)", "paired(groups=auto:4,sub=kdtree)", "paired(groups=auto:8,sub=kdtree)"]
 
 
 def test_scaling_series_and_exponents(built):
@@ -128,7 +129,7 @@ def test_missing_inputs_are_named(fixture_copy, tmp_path):
     (fixture_copy / "runs" / "scaling__cmu.json").unlink()
     for f in (fixture_copy / "runs").glob("*paired*"):
         f.unlink()
-    (fixture_copy / "runs" / "cmu__decoupled.json").unlink()
+    (fixture_copy / "runs" / "cmu__decoupled_sub-kdtree.json").unlink()
     out = tmp_path / "out"
     result = build_report(str(fixture_copy), str(out), log=lambda *a: None)
     text = " | ".join(result["not_run"])
@@ -152,7 +153,7 @@ def test_empty_results_folder_still_builds(tmp_path):
 
 def test_baseline_comparison(fixture_copy, tmp_path):
     # A "current" run where cmu kdtree got 2x faster and lsh 2x slower than the fixture (the baseline).
-    for name, factor in (("cmu__kdtree_leaf8.json", 0.5), ("cmu__lsh_tables16_bits12.json", 2.0)):
+    for name, factor in (("cmu__kdtree_leaf-8.json", 0.5), ("cmu__lsh_tables-16_bits-12.json", 2.0)):
         p = fixture_copy / "runs" / name
         doc = json.loads(p.read_text())
         for r in doc["records"]:

@@ -42,3 +42,12 @@ def test_view_axis_follows_the_root_path():
     assert skeleton.view_axis(frames, 0) == pytest.approx([0.0, 1.0], abs=1e-9)
     p = skeleton.project(frames, np.array([0.0, 1.0]))
     assert p[-1, 0] == pytest.approx([2.0, 0.0])     # horizontal = distance along z, height kept
+
+
+def test_group_size_from_paired_groups_parameter():
+    from reports.fig_tradeoff import group_size, parse_group_size
+    assert parse_group_size("auto:4") == 4.0 and parse_group_size("3") == 3.0
+    assert parse_group_size("0+5;1+7;2") == pytest.approx(5 / 3)
+    assert parse_group_size("nonsense") != parse_group_size("nonsense")      # NaN
+    assert group_size({"method": "decoupled", "build_params": {"sub": "kdtree"}}) == 1.0
+    assert group_size({"method": "paired", "build_params": {"groups": "auto:2", "sub": "kdtree"}}) == 2.0

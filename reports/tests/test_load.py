@@ -15,7 +15,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 def test_fixture_loads_everything(fixture_dir):
     res = load_results(fixture_dir)
     assert len(res.run_files) == 21   # 12 cmu + failed + scaling + 7 bandai
-    assert len(res.failed_records()) == 1 and res.failed_records()[0]["method"] == "flann_autotuned"
+    assert len(res.failed_records()) == 1 and res.failed_records()[0]["method"] == "flann-auto"
     assert res.transitions is not None and len(res.transitions["scenarios"]) == 40
     assert sorted(t["method"] for t in res.traces) == ["brute", "lsh(tables=16,bits=12,probes=4)"]
     assert res.skipped == [] and res.missing == []
@@ -25,17 +25,17 @@ def test_fixture_loads_everything(fixture_dir):
 
 
 def test_unknown_schema_version_names_the_file(fixture_copy):
-    path = fixture_copy / "runs" / "cmu__kdtree_leaf8.json"
+    path = fixture_copy / "runs" / "cmu__kdtree_leaf-8.json"
     doc = json.loads(path.read_text())
     doc["schema_version"] = 2
     path.write_text(json.dumps(doc))
-    with pytest.raises(SchemaError, match=r"cmu__kdtree_leaf8\.json: unknown schema_version 2"):
+    with pytest.raises(SchemaError, match=r"cmu__kdtree_leaf-8\.json: unknown schema_version 2"):
         load_results(str(fixture_copy))
     # The command line turns it into a one-line error and exit status 2, not a traceback.
     p = subprocess.run([sys.executable, "-m", "reports", str(fixture_copy), "--out", str(fixture_copy / "o")],
                        cwd=REPO, capture_output=True, text=True)
     assert p.returncode == 2
-    assert "cmu__kdtree_leaf8.json: unknown schema_version 2" in p.stderr and "Traceback" not in p.stderr
+    assert "cmu__kdtree_leaf-8.json: unknown schema_version 2" in p.stderr and "Traceback" not in p.stderr
 
 
 def test_unknown_schema_in_transitions_and_traces(fixture_copy):
@@ -48,11 +48,11 @@ def test_unknown_schema_in_transitions_and_traces(fixture_copy):
 
 
 def test_truncated_file_is_skipped_and_named(fixture_copy):
-    path = fixture_copy / "runs" / "cmu__lsh_tables16_bits12.json"
+    path = fixture_copy / "runs" / "cmu__lsh_tables-16_bits-12.json"
     path.write_text(path.read_text()[:200])
     res = load_results(str(fixture_copy))
     assert len(res.run_files) == 20
-    assert any("cmu__lsh_tables16_bits12.json: not readable JSON" in s for s in res.skipped)
+    assert any("cmu__lsh_tables-16_bits-12.json: not readable JSON" in s for s in res.skipped)
 
 
 def test_bad_trace_frame_is_skipped(fixture_copy):
@@ -85,7 +85,7 @@ def test_partial_run_is_named_and_flat_folder_is_read(fixture_copy, tmp_path):
     # a folder holding run files directly (no runs/), as `posebench gate --results DIR` also accepts
     flat = tmp_path / "flat"
     flat.mkdir()
-    for name in ("cmu__brute.json", "cmu__kdtree_leaf8.json"):
+    for name in ("cmu__brute.json", "cmu__kdtree_leaf-8.json"):
         (flat / name).write_text((runs / name).read_text())
     (flat / "posebench-results.json").write_text('{"schema_version": 1, "kind": "results-folder"}')
     res = load_results(str(flat))
