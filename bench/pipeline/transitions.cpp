@@ -1,0 +1,524 @@
+#include "bench/pipeline/transitions.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <random>
+#include <stdexcept>
+
+#include "search/registry.h"
+
+namespace posebench::pipeline {
+
+namespace fs = std::filesystem;
+namespace dm = data::deepmimic;
+using Eigen::Quaterniond;
+using Eigen::Vector3d;
+using Canon = std::array<Vector3d, data::kCanonicalJoints>;
+
+namespace {
+
+std::string fmt_id(int i, const std::string& clip, double t, double d, double m, const std::string& body) {
+  std::string name = fs::path(clip).stem().string();
+  const std::string pre = "humanoid3d_";
+  if (name.rfind(pre, 0) == 0) name = name.substr(pre.size());
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "s%03d_%s_t%.2f_d%03d_m%.0f_%s", i, name.c_str(), t, static_cast<int>(d), m, body.c_str());
+  return buf;
+}
+
+double mean_aligned_distance_cm(const Canon& a, const Canon& b) {
+  const data::AlignFrame fa = data::align_frame(a.data()), fb = data::align_frame(b.data());
+  double s = 0;
+  for (int j = 0; j < data::kCanonicalJoints; ++j) s += (fa.to_local(a[j]) - fb.to_local(b[j])).norm();
+  return 100.0 * s / data::kCanonicalJoints;
+}
+
+double max_accel(const std::vector<Canon>& f, int from, int to, double fps) {
+  double best = 0;
+  for (int k = std::max(1, from); k <= to && k + 1 < static_cast<int>(f.size()); ++k)
+    for (int j = 0; j < data::kCanonicalJoints; ++j)
+      best = std::max(best, ((f[k + 1][j] - 2 * f[k][j] + f[k - 1][j]) * fps * fps).norm());
+  return best;
+}
+
+Quaterniond body_heading(const Canon& c) {
+  const data::AlignFrame a = data::align_frame(c.data());
+  return Quaterniond(Eigen::AngleAxisd(a.yaw, Vector3d::UnitY()));
+}
+
+// Local pose (clip layout) of a world pose: parent-relative rotations, root translation.
+LocalPose local_of(const data::Skeleton& sk, const data::WorldPose& w) {
+  LocalPose p;
+  p.root_position = w.position[0];
+  p.rotation.resize(sk.size());
+  for (int j = 0; j < sk.size(); ++j) {
+    const int par = sk.joints[j].parent;
+    p.rotation[j] = par < 0 ? w.orientation[j] : (w.orientation[par].conjugate() * w.orientation[j]).normalized();
+  }
+  return p;
+}
+
+double json_num(double v) { return v; }
+nlohmann::json num_or_null(double v) { return std::isfinite(v) ? nlohmann::json(json_num(v)) : nlohmann::json(nullptr); }
+
+}  // namespace
+
+const std::vector<std::string>& default_scenario_clips() {
+  static const std::vector<std::string> clips = {
+      "deepmimic/humanoid3d_walk.txt",         "deepmimic/humanoid3d_run.txt",
+      "deepmimic/humanoid3d_jog.txt",          "deepmimic/humanoid3d_stealthy_walk.txt",
+      "deepmimic/humanoid3d_zombie_walk.txt",  "deepmimic/humanoid3d_punch.txt",
+      "deepmimic/humanoid3d_kick.txt"};
+  return clips;
+}
+
+std::vector<Scenario> make_scenarios(const std::vector<std::string>& clips, int n, std::uint64_t seed) {
+  const double times[] = {0.2, 0.5, 0.8};
+  const double mags[] = {15, 40, 80};
+  const char* bodies[] = {"chest", "head", "pelvis"};
+  std::vector<Scenario> grid;
+  for (const auto& c : clips)
+    for (double t : times)
+      for (int d = 0; d < 8; ++d)
+        for (double m : mags)
+          for (const char* b : bodies) grid.push_back({"", c, t, b, 45.0 * d, m});
+  std::mt19937_64 rng(seed);
+  for (std::size_t i = grid.size(); i > 1; --i) {  // Fisher-Yates with our own draw: portable order
+    const std::size_t j = static_cast<std::size_t>(rng() % i);
+    std::swap(grid[i - 1], grid[j]);
+  }
+  if (n > 0 && static_cast<std::size_t>(n) < grid.size()) grid.resize(static_cast<std::size_t>(n));
+  for (std::size_t i = 0; i < grid.size(); ++i)
+    grid[i].id = fmt_id(static_cast<int>(i), grid[i].clip, grid[i].impact_time_s, grid[i].direction_deg,
+                        grid[i].magnitude_ns, grid[i].impact_body);
+  return grid;
+}
+
+TransitionRunner::TransitionRunner(const data::PoseDatabase& db, const std::string& data_dir, TransitionConfig config)
+    : db_(db), data_dir_(data_dir), config_(config) {
+  character_ = dm::read_character(dm::character_path((fs::path(data_dir) / "deepmimic").string()));
+  map_ = data::make_joint_map(character_.skeleton(), "deepmimic", character_.source);
+  const auto& m = db.manifest;
+  if (m.contains("options")) {
+    const auto& o = m["options"];
+    features_.position_weight = o.value("position_weight", 1.0);
+    features_.velocity_weight = o.value("velocity_weight", 0.0);
+  }
+  db_rate_ = m.value("rate_hz", 30.0);
+  dim_ = static_cast<int>(db.dim());
+  if (dim_ != data::feature_dim(features_))
+    throw std::runtime_error("transitions: database " + db.path + " has dim " + std::to_string(dim_) +
+                             ", its options give " + std::to_string(data::feature_dim(features_)));
+  const auto& sources = m.at("sources");
+  clip_paths_.resize(sources.size());
+  clip_player_.assign(sources.size(), -1);
+  for (std::size_t i = 0; i < sources.size(); ++i) {
+    clip_paths_[i] = sources[i].at("path").get<std::string>();
+    if (sources[i].value("family", "") == "deepmimic") clip_player_[i] = 0;
+  }
+  for (std::int64_t r = 0; r < db.size(); ++r) {
+    const int clip = db.frames(r, 0);
+    if (clip < 0 || clip >= static_cast<int>(sources.size()) || clip_player_[clip] < 0) continue;
+    row_db_.push_back(r);
+    rows_.insert(rows_.end(), db.features.data.begin() + r * dim_, db.features.data.begin() + (r + 1) * dim_);
+  }
+  if (row_db_.empty())
+    throw std::runtime_error("transitions: database " + db.path + " has no DeepMimic rows (the ragdoll can only play back DeepMimic clips)");
+}
+
+const ClipPlayer& TransitionRunner::player_for(const std::string& rel) const {
+  for (std::size_t i = 0; i < player_paths_.size(); ++i)
+    if (player_paths_[i] == rel) return *players_[i];
+  dm::MotionInfo info;
+  data::Clip clip = dm::read_motion((fs::path(data_dir_) / rel).string(), character_, &info);
+  players_.push_back(std::make_unique<ClipPlayer>(std::move(clip), info.loop_wrap));
+  player_paths_.push_back(rel);
+  return *players_.back();
+}
+
+std::pair<int, int> TransitionRunner::row_source(std::int64_t row) const {
+  const std::int64_t r = row_db_.at(static_cast<std::size_t>(row));
+  return {db_.frames(r, 0), db_.frames(r, 1)};
+}
+
+Canon TransitionRunner::canonical_of(const Ragdoll& r) const { return canonical(r.joint_pose(), map_); }
+
+std::vector<float> TransitionRunner::features_of(const Ragdoll& r) const {
+  const data::WorldPose pose = r.joint_pose();
+  const Canon now = canonical(pose, map_);
+  std::vector<float> out(static_cast<std::size_t>(dim_));
+  if (features_.velocities()) {
+    // Previous positions one database frame ago, from the rigid-body point velocities.
+    const std::vector<Vector3d> v = r.joint_velocities();
+    data::WorldPose prev = pose;
+    const double dt = 1.0 / db_rate_;
+    for (std::size_t j = 0; j < prev.position.size(); ++j) prev.position[j] -= v[j] * dt;
+    const Canon before = canonical(prev, map_);
+    data::pose_features(now.data(), before.data(), dt, features_, out.data());
+  } else {
+    data::pose_features(now.data(), nullptr, 0.0, features_, out.data());
+  }
+  return out;
+}
+
+double TransitionRunner::exact_best(const std::vector<float>& q) const {
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t r = 0; r < row_db_.size(); ++r) {
+    const float* p = rows_.data() + r * dim_;
+    double s = 0;
+    for (int c = 0; c < dim_; ++c) {
+      const double d = static_cast<double>(p[c]) - q[c];
+      s += d * d;
+    }
+    best = std::min(best, s);
+  }
+  return std::sqrt(best);
+}
+
+MethodUnderTest TransitionRunner::make_method(const std::string& spec) const {
+  MethodUnderTest m;
+  m.spec = spec;
+  const search::ParsedSpec parsed = search::parse_spec(spec);
+  m.index = search::make_index(spec);
+  const auto t0 = std::chrono::steady_clock::now();
+  m.index->build(rows());
+  m.build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  m.params = m.index->make_query_params(parsed.query);
+  return m;
+}
+
+TransitionRunner::Handoff TransitionRunner::handoff_from_mocap(const std::string& clip, double time) const {
+  const ClipPlayer& player = player_for(clip);
+  Ragdoll r(character_, config_.ragdoll);
+  const double h = player.clip().frame_time;
+  const data::WorldPose pose = player.world_pose(time), before = player.world_pose(std::max(0.0, time - h)),
+                        after = player.world_pose(time + h);
+  r.set_link_states(r.states_from_poses(pose, time >= h ? &before : nullptr, &after, h));
+  Handoff out;
+  out.state = r.link_states();
+  out.query = features_of(r);
+  out.exact_dist = exact_best(out.query);
+  out.penetration = std::min(0.0, r.lowest_point());
+  out.trace.phase("mocap");
+  out.trace.frames.push_back(canonical(pose, map_));
+  return out;
+}
+
+TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& s) const {
+  Handoff out;
+  const ClipPlayer& player = player_for(s.clip);
+  const double fps = config_.fps;
+  // Lead-in mocap for the trace.
+  out.trace.phase("mocap");
+  const int lead = static_cast<int>(std::round(config_.lead_in * fps));
+  double lowest = std::numeric_limits<double>::infinity();
+  Ragdoll r(character_, config_.ragdoll);
+  for (int k = lead; k > 0; --k) {
+    const data::WorldPose w = player.world_pose(std::max(0.0, s.impact_time_s - k / fps));
+    out.trace.frames.push_back(canonical(w, map_));
+    r.set_link_states(r.states_from_poses(w, nullptr, nullptr, 0));
+    lowest = std::min(lowest, r.lowest_point());
+  }
+  // Place on the impact frame with velocities.
+  const double h = player.clip().frame_time, t0 = s.impact_time_s;
+  const data::WorldPose pose = player.world_pose(t0), before = player.world_pose(std::max(0.0, t0 - h)),
+                        after = player.world_pose(t0 + h);
+  r.set_link_states(r.states_from_poses(pose, t0 >= h ? &before : nullptr, &after, h));
+  const Canon start = canonical(pose, map_);
+  // Impulse: horizontal, relative to the character's facing.
+  const Vector3d facing = body_heading(start) * Vector3d::UnitZ();
+  const Vector3d dir = Quaterniond(Eigen::AngleAxisd(s.direction_deg * M_PI / 180.0, Vector3d::UnitY())) * facing;
+  int body_joint = 0;
+  if (s.impact_body == "chest") body_joint = character_.find("chest");
+  else if (s.impact_body == "head") body_joint = character_.find("neck");
+  else if (s.impact_body == "pelvis") body_joint = 0;
+  else throw std::runtime_error("transitions: unknown impact body '" + s.impact_body + "' (chest, head, pelvis)");
+  const int body_link = r.link_of_joint(body_joint);
+  const double dt = config_.ragdoll.time_step;
+
+  PdController pd(r, config_.pd);
+  out.trace.phase("simulation");
+  const int per_frame = std::max(1, static_cast<int>(std::round(1.0 / (fps * dt))));
+  bool fell = false;
+  double rest_for = 0;
+  const int chest = character_.find("chest");
+  for (long long step = 0;; ++step) {
+    const double t = step * dt;
+    if (step % per_frame == 0) out.trace.frames.push_back(canonical_of(r));
+    // Fall detection: torso tilt, or the COM well outside the feet.
+    const SupportState sup = support_state(r);
+    const Quaterniond chest_q = r.joint_pose().orientation[chest];
+    const double tilt = std::acos(std::clamp((chest_q * Vector3d::UnitY()).y(), -1.0, 1.0));
+    if (!fell && (tilt > config_.fall_tilt || sup.com_outside > 0.15 || (sup.feet_down == 0 && r.com().y() < 0.6)))
+      fell = true;
+    // Transition request.
+    double max_speed = 0;
+    for (const auto& v : r.joint_velocities()) max_speed = std::max(max_speed, v.norm());
+    rest_for = max_speed < config_.rest_speed ? rest_for + dt : 0.0;
+    const bool asap = !fell && t >= config_.reaction_time;
+    const bool rested = fell && rest_for >= config_.rest_hold;
+    if (asap || rested || t >= config_.max_fall_time) break;
+
+    PoseTarget target;
+    target.state = dm::joint_state(player.clip(), 0, character_);
+    {
+      const LocalPose lp = player.local_pose(t0 + t);
+      for (int j = 1; j < character_.size(); ++j) {
+        target.state.rotation[j] = (character_.joints[j].attach_rotation.conjugate() * lp.rotation[j]).normalized();
+        const Quaterniond& q = target.state.rotation[j];
+        target.state.angle[j] = 2.0 * std::atan2(q.z(), q.w());
+        if (target.state.angle[j] > M_PI) target.state.angle[j] -= 2 * M_PI;
+      }
+    }
+    if (fell) {
+      const FallReaction fr = fall_reaction(r, target, config_.fall);
+      pd.apply(r, target, fr.scale);
+    } else {
+      pd.apply(r, target, std::vector<double>(character_.size(), config_.tracking_scale));
+      apply_balance(r, pd, config_.balance);
+    }
+    if (step == 0 && s.magnitude_ns > 0) r.add_link_force_at_com(body_link, dir * (s.magnitude_ns / dt));
+    r.step();
+    lowest = std::min(lowest, r.lowest_point());
+    if (step % 10 == 9) {
+      const std::string bad = r.check_state();
+      if (!bad.empty()) {
+        out.failure = bad + " at " + std::to_string(t) + " s after impact";
+        break;
+      }
+    }
+  }
+  out.fell = fell;
+  out.time_since_impact = r.time();
+  out.sim_seconds = r.time();
+  out.penetration = std::min(0.0, lowest);
+  if (!out.failure.empty()) return out;
+  out.state = r.link_states();
+  out.query = features_of(r);
+  for (float v : out.query)
+    if (!std::isfinite(v)) {
+      out.failure = "non-finite query features";
+      return out;
+    }
+  out.exact_dist = exact_best(out.query);
+  return out;
+}
+
+ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const {
+  ScenarioResult res;
+  res.method = m.spec;
+  res.scenario = s;
+  res.trace = h.trace;
+  const double fps = config_.fps, dt = config_.ragdoll.time_step;
+  double lowest = h.penetration;
+  if (!h.failure.empty()) {
+    res.failure_reason = h.failure;
+    res.penetration_cm = -100.0 * lowest;
+    return res;
+  }
+  // --- Search ---------------------------------------------------------------------------------
+  const search::MatrixView q{h.query.data(), 1, dim_};
+  std::int64_t id = -1;
+  float dist = 0;
+  const int reps = std::max(1, config_.latency_repeats);
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < reps; ++i) m.index->search(q, 1, &id, &dist, m.params.get(), nullptr);
+  res.search_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  res.latency_us = 1e6 * res.search_s / reps;
+  if (id < 0) {
+    res.failure_reason = "search returned no result";
+    return res;
+  }
+  res.match_dist = dist;
+  res.match_ratio = (dist + 1e-6) / (h.exact_dist + 1e-6);
+  const auto [clip, frame] = row_source(id);
+  res.matched_clip = clip_paths_[clip];
+  res.matched_frame = frame;
+  const ClipPlayer& target_player = player_for(res.matched_clip);
+  const int tf = std::clamp(frame, 0, target_player.clip().frames - 1);
+  const double t_match = tf * target_player.clip().frame_time;
+  PoseTarget target;
+  target.state = dm::joint_state(target_player.clip(), tf, character_);
+  const Canon target_canon = canonical(data::forward_kinematics(target_player.clip(), tf), map_);
+
+  // --- Settle ---------------------------------------------------------------------------------
+  Ragdoll r(character_, config_.ragdoll);
+  r.set_link_states(h.state);
+  PdController pd(r, config_.pd);
+  res.trace.phase("settle");
+  const int per_frame = std::max(1, static_cast<int>(std::round(1.0 / (fps * dt))));
+  const bool upright_target = target.state.root_position.y() > 0.6;
+  const long long max_steps = static_cast<long long>(std::round(config_.settle_time / dt));
+  double residual = mean_aligned_distance_cm(canonical_of(r), target_canon);
+  for (long long step = 0; step < max_steps && residual > config_.settle_tolerance_cm; ++step) {
+    if (config_.docking) {
+      // Docking toward the target frame placed at the ragdoll's root position and heading.
+      const Placement pl = Placement::matching(data::align_frame(target_canon.data()), data::align_frame(canonical_of(r).data()));
+      const data::WorldPose tw = target_player.world_pose(t_match, pl);
+      apply_docking(r, r.states_from_poses(tw, nullptr, nullptr, 0), config_.docking_gains);
+    }
+    pd.apply(r, target);
+    if (upright_target) apply_balance(r, pd, config_.balance);
+    r.step();
+    lowest = std::min(lowest, r.lowest_point());
+    if (step % per_frame == 0) {
+      const Canon c = canonical_of(r);
+      res.trace.frames.push_back(c);
+      residual = mean_aligned_distance_cm(c, target_canon);
+    }
+    if (step % 10 == 9) {
+      const std::string bad = r.check_state();
+      if (!bad.empty()) {
+        res.failure_reason = bad + " while settling";
+        res.penetration_cm = -100.0 * lowest;
+        res.sim_seconds = r.time();
+        return res;
+      }
+    }
+  }
+  res.sim_seconds = r.time();
+  const Canon end_canon = canonical_of(r);
+  residual = mean_aligned_distance_cm(end_canon, target_canon);
+  res.settle_residual_cm = residual;
+  res.settled = residual <= config_.settle_tolerance_cm;
+
+  // --- Blend into placed mocap, then playback ---------------------------------------------------
+  const Placement pl = Placement::matching(data::align_frame(target_canon.data()), data::align_frame(end_canon.data()));
+  const data::Skeleton& sk = target_player.clip().skeleton;
+  const LocalPose sim_pose = local_of(sk, r.joint_pose());
+  Ragdoll probe(character_, config_.ragdoll);  // kinematic penetration probe
+  const int blend_frames = std::max(1, static_cast<int>(std::round(config_.blend_time * fps)));
+  const int after_frames = static_cast<int>(std::round(config_.playback_after * fps));
+  const int blend_start = static_cast<int>(res.trace.frames.size());
+  res.trace.phase("blend");
+  std::vector<Canon> reference;  // the placed clip alone over the same frames
+  reference.push_back(canonical(target_player.world_pose(t_match, pl), map_));
+  double skate = 0;
+  Canon prev = end_canon;
+  for (int k = 1; k <= blend_frames + after_frames; ++k) {
+    if (k == blend_frames + 1) res.trace.phase("mocap");
+    const double tm = t_match + k / fps;
+    LocalPose mp = target_player.local_pose(tm);
+    mp.root_position = pl.apply(mp.root_position);
+    mp.rotation[0] = pl.apply(mp.rotation[0]).normalized();
+    data::WorldPose w;
+    if (k <= blend_frames) {
+      const double u = static_cast<double>(k) / blend_frames, a = u * u * (3 - 2 * u);  // smoothstep
+      LocalPose b = mp;
+      b.root_position = (1 - a) * sim_pose.root_position + a * mp.root_position;
+      for (std::size_t j = 0; j < b.rotation.size(); ++j)
+        b.rotation[j] = sim_pose.rotation[j].slerp(a, mp.rotation[j]).normalized();
+      w = forward_kinematics(sk, b);
+    } else {
+      w = forward_kinematics(sk, mp);
+    }
+    const Canon c = canonical(w, map_);
+    res.trace.frames.push_back(c);
+    reference.push_back(canonical(forward_kinematics(sk, mp), map_));
+    probe.set_link_states(probe.states_from_poses(w, nullptr, nullptr, 0));
+    lowest = std::min(lowest, probe.lowest_point());
+    if (k <= blend_frames) {
+      for (int foot : {data::kLAnkle, data::kRAnkle})
+        if (c[foot].y() < 0.12 && prev[foot].y() < 0.12)
+          skate += Eigen::Vector2d(c[foot].x() - prev[foot].x(), c[foot].z() - prev[foot].z()).norm();
+    }
+    prev = c;
+  }
+  const std::vector<Canon> blended(res.trace.frames.begin() + blend_start - 1, res.trace.frames.end());
+  const double a_blend = max_accel(blended, 1, blend_frames, fps);
+  std::vector<Canon> ref = reference;
+  ref.insert(ref.begin(), reference.front());
+  const double a_ref = max_accel(reference, 1, blend_frames, fps);
+  res.blend_discontinuity = a_blend / std::max(a_ref, 1.0);
+  res.foot_skate_cm = 100.0 * skate;
+  res.penetration_cm = std::max(0.0, -100.0 * lowest);
+  res.time_to_mocap_s = h.time_since_impact + r.time() + config_.blend_time;
+  // --- Success ----------------------------------------------------------------------------------
+  if (res.time_to_mocap_s > config_.max_time_to_mocap_s)
+    res.failure_reason = "not back on mocap within " + std::to_string(config_.max_time_to_mocap_s) + " s";
+  else if (res.settle_residual_cm > config_.success_residual_cm)
+    res.failure_reason = "settle residual " + std::to_string(res.settle_residual_cm) + " cm over " +
+                         std::to_string(config_.success_residual_cm) + " cm";
+  else if (res.penetration_cm > config_.max_penetration_cm)
+    res.failure_reason = "ground penetration " + std::to_string(res.penetration_cm) + " cm";
+  res.success = res.failure_reason.empty();
+  return res;
+}
+
+nlohmann::json ScenarioResult::to_json() const {
+  return {{"method", method},
+          {"scenario_id", scenario.id},
+          {"clip", scenario.clip},
+          {"impact_time_s", scenario.impact_time_s},
+          {"impact_body", scenario.impact_body},
+          {"direction_deg", scenario.direction_deg},
+          {"magnitude_ns", scenario.magnitude_ns},
+          {"latency_us", num_or_null(latency_us)},
+          {"match_dist", num_or_null(match_dist)},
+          {"match_ratio", num_or_null(match_ratio)},
+          {"matched_clip", matched_clip},
+          {"matched_frame", matched_frame},
+          {"settle_residual_cm", num_or_null(settle_residual_cm)},
+          {"blend_discontinuity", num_or_null(blend_discontinuity)},
+          {"foot_skate_cm", num_or_null(foot_skate_cm)},
+          {"penetration_cm", num_or_null(penetration_cm)},
+          {"time_to_mocap_s", num_or_null(time_to_mocap_s)},
+          {"settled", settled},
+          {"success", success},
+          {"failure_reason", failure_reason},
+          {"sim_seconds", sim_seconds}};
+}
+
+nlohmann::json summarise(const std::string& method, const std::vector<ScenarioResult>& results) {
+  auto mean = [&](auto field) {
+    double s = 0;
+    int n = 0;
+    for (const auto& r : results) {
+      const double v = field(r);
+      if (std::isfinite(v)) { s += v; ++n; }
+    }
+    return n ? s / n : NAN;
+  };
+  int ok = 0;
+  double search_total = 0, pen_max = NAN;
+  for (const auto& r : results) {
+    ok += r.success;
+    search_total += r.search_s;
+    if (std::isfinite(r.penetration_cm)) pen_max = std::isfinite(pen_max) ? std::max(pen_max, r.penetration_cm) : r.penetration_cm;
+  }
+  const double n = static_cast<double>(results.size());
+  return {{"method", method},
+          {"n", results.size()},
+          {"success_rate", n > 0 ? ok / n : 0.0},
+          {"latency_us_mean", num_or_null(mean([](const ScenarioResult& r) { return r.latency_us; }))},
+          {"search_s_total", search_total},
+          {"match_dist_mean", num_or_null(mean([](const ScenarioResult& r) { return r.match_dist; }))},
+          {"match_ratio_mean", num_or_null(mean([](const ScenarioResult& r) { return r.match_ratio; }))},
+          {"settle_residual_cm_mean", num_or_null(mean([](const ScenarioResult& r) { return r.settle_residual_cm; }))},
+          {"blend_discontinuity_mean", num_or_null(mean([](const ScenarioResult& r) { return r.blend_discontinuity; }))},
+          {"foot_skate_cm_mean", num_or_null(mean([](const ScenarioResult& r) { return r.foot_skate_cm; }))},
+          {"penetration_cm_max", num_or_null(pen_max)},
+          {"time_to_mocap_s_mean", num_or_null(mean([](const ScenarioResult& r) { return r.time_to_mocap_s; }))},
+          {"settled_rate", n > 0 ? mean([](const ScenarioResult& r) { return r.settled ? 1.0 : 0.0; }) : 0.0}};
+}
+
+nlohmann::json trace_json(const ScenarioResult& r, double fps) {
+  nlohmann::json joints = nlohmann::json::array();
+  for (auto n : data::canonical_joint_names()) joints.push_back(std::string(n));
+  nlohmann::json phases = nlohmann::json::array();
+  for (const auto& [name, start] : r.trace.phases) phases.push_back({{"name", name}, {"start_frame", start}});
+  nlohmann::json frames = nlohmann::json::array();
+  for (const auto& f : r.trace.frames) {
+    nlohmann::json row = nlohmann::json::array();
+    for (const auto& p : f) row.push_back({std::round(p.x() * 1e4) / 1e4, std::round(p.y() * 1e4) / 1e4, std::round(p.z() * 1e4) / 1e4});
+    frames.push_back(std::move(row));
+  }
+  return {{"schema_version", 1}, {"kind", "transition-trace"}, {"method", r.method}, {"scenario_id", r.scenario.id},
+          {"fps", fps},          {"joints", joints},             {"phases", phases},  {"frames", frames}};
+}
+
+}  // namespace posebench::pipeline

@@ -1,0 +1,186 @@
+// Mocap -> simulation -> mocap transitions (the seed talk's hybrid system) and their scores, per search
+// method. Depends only on the search interface (search/index.h, any registry spec) and the pose
+// database (datasets_tools/database.h).
+//
+// One scenario: play DeepMimic clip C to the impact time, place the ragdoll on that frame with its
+// velocities (central differences), apply an impulse (body, horizontal direction relative to the
+// character's facing, magnitude N·s) over one step, then simulate: tracking the clip (PD, lowered
+// gains) with standing balance while the feet support the body; the fall controller once balance is
+// lost. The transition back to mocap is requested "as soon as possible" (reaction_time after impact, if
+// the body is still balanced) or once the fall has come to rest (or at max_fall_time). That state is
+// shared by every method. Per method: the ragdoll's 16 canonical joint positions (and velocities, if the
+// database has them) go through data::pose_features — the database's own feature function — and the
+// method finds the nearest frame (k = 1); the settle controller (PD pose mode toward the matched frame's
+// joint angles) runs until the pose is within settle_tolerance_cm or settle_time passes (then it blends
+// anyway and records settled = false); the pose blends over blend_time into mocap playback from the
+// matched frame, the clip placed at the ragdoll's root position and heading; playback continues.
+//
+// Scores (per method, scenario): search latency (µs, mean of `latency_repeats` timed runs of the one
+// query), match distance and its ratio to the exact best (brute force over the same rows), settle
+// residual (mean distance of the 16 root-aligned joint positions to the matched frame's, cm), blend
+// discontinuity (largest joint acceleration during the blend / the largest in the clip's own playback
+// over the same span, floored at 1 m/s²), foot skate (horizontal ankle travel while below 0.12 m during
+// the blend, both feet, cm), penetration (deepest point of any collision shape below the ground over the
+// whole scenario, kinematic phases included, cm), time from impact back to mocap (s), success and a
+// failure reason (non-finite or exploding state, not back within max_time_to_mocap_s, settle residual
+// over success_residual_cm, penetration over max_penetration_cm).
+// Determinism: scenarios come from a seed (std::mt19937_64); the simulation reads no clock; only the
+// latency fields vary between runs.
+// Threads: a TransitionRunner is not thread-safe (it owns per-run ragdolls); indexes are used const.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "bench/pipeline/controllers.h"
+#include "bench/pipeline/playback.h"
+#include "bench/pipeline/ragdoll.h"
+#include "datasets_tools/database.h"
+#include "datasets_tools/deepmimic.h"
+#include "datasets_tools/joint_map.h"
+#include "search/index.h"
+
+namespace posebench::pipeline {
+
+struct TransitionConfig {
+  RagdollOptions ragdoll;
+  PdGains pd;
+  BalanceGains balance;
+  FallOptions fall;
+  bool docking = false;  ///< Zordan et al. 2004 docking forces during settling
+  DockingGains docking_gains;
+  double tracking_scale = 0.6;   ///< PD gain scale while tracking the clip after the impact
+  double reaction_time = 0.4;    ///< s after impact before an "as soon as possible" transition
+  double max_fall_time = 3.0;    ///< s after impact: transition even if not at rest
+  double rest_speed = 0.3;       ///< m/s: every joint slower than this (for rest_hold s) = at rest
+  double rest_hold = 0.2;
+  double fall_tilt = 0.8;        ///< rad of torso tilt from vertical that counts as a fall
+  double settle_time = 1.0;      ///< s budget for the settle controller
+  double settle_tolerance_cm = 4.0;
+  double blend_time = 0.3;       ///< s
+  double playback_after = 0.5;   ///< s of mocap after the blend (scored for skate, shown in traces)
+  double lead_in = 0.3;          ///< s of mocap before the impact in traces
+  double fps = 60.0;             ///< trace / scoring frame rate
+  int latency_repeats = 5;
+  double success_residual_cm = 10.0;
+  double max_time_to_mocap_s = 6.0;
+  double max_penetration_cm = 5.0;
+};
+
+struct Scenario {
+  std::string id;            ///< e.g. "s017_walk_t0.50_d090_m40_chest"
+  std::string clip;          ///< motion file path relative to the data directory
+  double impact_time_s = 0;
+  std::string impact_body;   ///< "chest", "head" or "pelvis"
+  double direction_deg = 0;  ///< impulse direction in the ground plane: 0 = the way the character faces, 90 = its left
+  double magnitude_ns = 0;   ///< N·s
+};
+
+/// The default scenario grid: clips × impact times × 8 directions × magnitudes × bodies, shuffled by
+/// `seed` and cut to `n` (n <= 0: the whole grid). Clip paths relative to the data directory.
+std::vector<Scenario> make_scenarios(const std::vector<std::string>& clips, int n, std::uint64_t seed);
+/// The clips the default grid uses (walk, run, jog, stealthy walk, zombie walk, punch, kick).
+const std::vector<std::string>& default_scenario_clips();
+
+/// One search method under test: an index built over the runner's rows, and its query parameters.
+struct MethodUnderTest {
+  std::string spec;
+  std::unique_ptr<search::Index> index;
+  std::unique_ptr<search::QueryParams> params;
+  double build_s = 0;
+};
+
+/// Per-frame canonical joint positions with the phases they belong to (for traces and scoring).
+struct Trace {
+  std::vector<std::array<Eigen::Vector3d, data::kCanonicalJoints>> frames;
+  std::vector<std::pair<std::string, int>> phases;  ///< (name, start frame)
+  void phase(const std::string& name) { phases.emplace_back(name, static_cast<int>(frames.size())); }
+};
+
+struct ScenarioResult {
+  std::string method;
+  Scenario scenario;
+  double latency_us = NAN, match_dist = NAN, match_ratio = NAN;
+  std::string matched_clip;
+  int matched_frame = -1;
+  double settle_residual_cm = NAN, blend_discontinuity = NAN, foot_skate_cm = NAN, penetration_cm = NAN;
+  double time_to_mocap_s = NAN;
+  bool settled = false, success = false;
+  std::string failure_reason;
+  double search_s = 0;       ///< wall time of the timed queries
+  double sim_seconds = 0;    ///< simulated seconds (this method's part)
+  Trace trace;
+
+  nlohmann::json to_json() const;
+};
+
+class TransitionRunner {
+ public:
+  /// `db`: a pose database (kept by reference; must outlive the runner). Only rows whose source is a
+  /// DeepMimic clip are searched (those are the clips the ragdoll can play back); they are loaded from
+  /// `data_dir`. Throws if there are none.
+  TransitionRunner(const data::PoseDatabase& db, const std::string& data_dir, TransitionConfig config = {});
+
+  const TransitionConfig& config() const { return config_; }
+  const data::deepmimic::Character& character() const { return character_; }
+  /// The rows searched: n × d float32, row-major (a copy of the database's DeepMimic rows).
+  search::MatrixView rows() const { return {rows_.data(), static_cast<std::int64_t>(row_db_.size()), dim_}; }
+  std::int64_t row_count() const { return static_cast<std::int64_t>(row_db_.size()); }
+
+  /// Builds `spec` over rows(); unknown specs throw search::SearchError before any work.
+  MethodUnderTest make_method(const std::string& spec) const;
+
+  /// The state handed to every method: simulated from impact to the transition request.
+  struct Handoff {
+    std::string failure;  ///< non-empty: the scenario failed before the search (every method records it)
+    std::vector<LinkState> state;
+    double time_since_impact = 0;
+    std::vector<float> query;  ///< feature row
+    double exact_dist = NAN;
+    double penetration = 0;    ///< m, deepest so far
+    bool fell = false;
+    Trace trace;               ///< lead-in mocap + simulation
+    double sim_seconds = 0;
+  };
+  Handoff simulate_to_handoff(const Scenario& s) const;
+  /// Handoff from an exact mocap state (no impulse, no simulation): the "no impact" check.
+  Handoff handoff_from_mocap(const std::string& clip, double time) const;
+
+  ScenarioResult finish(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const;
+
+  /// Clip + frame of a searched row.
+  std::pair<int, int> row_source(std::int64_t row) const;
+  const std::string& clip_path(int clip) const { return clip_paths_[clip]; }
+
+ private:
+  const ClipPlayer& player_for(const std::string& rel_path) const;
+  std::vector<float> features_of(const Ragdoll& r) const;
+  std::array<Eigen::Vector3d, data::kCanonicalJoints> canonical_of(const Ragdoll& r) const;
+  double exact_best(const std::vector<float>& q) const;
+
+  const data::PoseDatabase& db_;
+  std::string data_dir_;
+  TransitionConfig config_;
+  data::deepmimic::Character character_;
+  data::JointMap map_;
+  data::FeatureOptions features_;
+  double db_rate_ = 30;
+  int dim_ = 0;
+  std::vector<float> rows_;
+  std::vector<std::int64_t> row_db_;          // searched row -> database row
+  std::vector<std::string> clip_paths_;        // database clip index -> relative path
+  std::vector<int> clip_player_;               // database clip index -> players_ index (-1: not DeepMimic)
+  mutable std::vector<std::unique_ptr<ClipPlayer>> players_;
+  mutable std::vector<std::string> player_paths_;
+};
+
+/// Per-method summary over results (schema of RESULTS/transitions/summary.json "methods" entries).
+nlohmann::json summarise(const std::string& method, const std::vector<ScenarioResult>& results);
+
+/// Trace file content (schema "transition-trace").
+nlohmann::json trace_json(const ScenarioResult& r, double fps);
+
+}  // namespace posebench::pipeline
