@@ -21,16 +21,16 @@
 //       OpenMP loops, with OpenMP's thread count set to `threads` for the call (0: leave it).
 //       Note: the FAISS reference figure is IndexFlatL2 answering one query per call (m = 1).
 // Stats: faiss-flat and faiss-lsh count their scans exactly (n per query; LSH: n Hamming codes scanned
-//       as nodes_visited, re-ranked candidates as dist_evals). faiss-hnsw / faiss-ivf read FAISS's
-//       process-wide hnsw_stats.ndis / indexIVF_stats.ndis before and after the call; those figures are
-//       reported only when no other search of the same adapter overlapped (SoleCallProbe), else 0.
+//       as nodes_visited, re-ranked candidates as dist_evals). faiss-ivf reads FAISS's process-wide
+//       indexIVF_stats.ndis before and after the call, reported only when no other search of the same
+//       adapter overlapped (SoleCallProbe), else 0. faiss-hnsw: FAISS 1.7.3 leaves hnsw_stats.ndis at 0
+//       in IndexHNSW::search (checked), so no distance count is available (0).
 #include <faiss/IndexFlat.h>
 #include <faiss/IndexHNSW.h>
 #include <faiss/IndexIVF.h>
 #include <faiss/IndexIVFFlat.h>
 #include <faiss/IndexLSH.h>
 #include <faiss/impl/FaissException.h>
-#include <faiss/impl/HNSW.h>
 #include <faiss/invlists/InvertedLists.h>
 
 #include <mutex>
@@ -143,7 +143,7 @@ class FaissIndex final : public search::Index {
     std::vector<float> d2(static_cast<std::size_t>(m * kc));
 
     const SoleCallProbe::Ticket ticket = probe_.enter();
-    const std::size_t ndis_before = kind_ == Kind::Hnsw ? faiss::hnsw_stats.ndis : faiss::indexIVF_stats.ndis;
+    const std::size_t ndis_before = faiss::indexIVF_stats.ndis;
     try {
       with_omp_threads(p.threads, [&] {
         if (kind_ == Kind::Hnsw) {
@@ -162,7 +162,7 @@ class FaissIndex final : public search::Index {
       probe_.leave(ticket);
       throw SearchError(name_ + ": FAISS search failed: " + e.what());
     }
-    const std::size_t ndis_after = kind_ == Kind::Hnsw ? faiss::hnsw_stats.ndis : faiss::indexIVF_stats.ndis;
+    const std::size_t ndis_after = faiss::indexIVF_stats.ndis;
     const bool sole = probe_.leave(ticket);
 
     SearchStats local;
@@ -181,7 +181,7 @@ class FaissIndex final : public search::Index {
     } else {
       for (std::int64_t q = 0; q < m; ++q)
         write_squared(k, kc, lab.data() + q * kc, d2.data() + q * kc, ids + q * k, dists + q * k);
-      if (sole && ndis_after >= ndis_before) local.dist_evals = ndis_after - ndis_before;
+      if (kind_ == Kind::Ivf && sole && ndis_after >= ndis_before) local.dist_evals = ndis_after - ndis_before;
     }
     if (stats) *stats += local;
   }
