@@ -48,8 +48,10 @@ def _one(base, query_set, k, recs, out_dir, styles):
         for label, (ns, ys) in sorted(curve(recs, field, label_fn).items()):
             key = metrics.series_key(next(r for r in recs if label_fn(r) == label))
             b = metrics.growth_exponent(ns, ys)
-            ax.plot(ns, ys, "-", marker=styles.marker(key), color=styles.color(key), ms=4,
-                    label=f"{label}  b={b:.2f}" if b == b else f"{label}  (one size)")
+            positive = sum(1 for y in ys if y > 0)
+            note = (f"b={b:.2f}" if b == b else "(one size)" if positive == 1 else
+                    "(no positive values: not on a log axis)" if positive == 0 else "(one size)")
+            ax.plot(ns, ys, "-", marker=styles.marker(key), color=styles.color(key), ms=4, label=f"{label}  {note}")
             panel[label] = {"n": clean(ns), "y": clean(ys), "exponent": None if b != b else b}
         ax.set_xscale("log")
         ax.set_yscale("log")

@@ -21,7 +21,8 @@ plt.rcParams.update({
     "legend.fontsize": 7, "axes.titlesize": 10, "svg.hashsalt": "posebench",
 })
 
-_PALETTE = plt.get_cmap("tab20").colors + plt.get_cmap("tab20b").colors
+# Distinct hues first (tab10), then two more qualitative sets: neighbours in the list never look alike.
+_PALETTE = plt.get_cmap("tab10").colors + plt.get_cmap("Dark2").colors + plt.get_cmap("Set1").colors
 
 
 class Styles:
