@@ -1,0 +1,211 @@
+// `posebench transitions`: the hybrid ragdoll <-> mocap pipeline (bench/pipeline/transitions.h), scored
+// per search method. Writes OUT/summary.json (per-method summaries + per-scenario records) and
+// OUT/traces/<method>__<scenario>.json for the first --traces scenarios.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "bench/cli/command.h"
+#include "bench/harness/environment.h"
+#include "bench/pipeline/transitions.h"
+#include "datasets_tools/data_dir.h"
+#include "datasets_tools/database.h"
+#include "search/registry.h"
+
+namespace posebench::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct TransitionArgs {
+  std::string dataset = "deepmimic";
+  std::string methods;
+  int scenarios = 200;
+  std::uint64_t seed = 1;
+  std::string out = "RESULTS/transitions";
+  int traces = 3;
+  bool docking = false;
+  double rate = 30.0;
+};
+
+std::vector<std::string> split_specs(const std::string& s) {
+  // Commas inside parentheses belong to a spec: "bbd(eps=0.2),lsh(tables=8,bits=10)".
+  std::vector<std::string> out;
+  std::string cur;
+  int depth = 0;
+  for (char c : s) {
+    if (c == '(') ++depth;
+    if (c == ')') --depth;
+    if (c == ',' && depth == 0) {
+      if (!cur.empty()) out.push_back(cur);
+      cur.clear();
+    } else if (c != ' ') {
+      cur += c;
+    }
+  }
+  if (!cur.empty()) out.push_back(cur);
+  return out;
+}
+
+std::string default_methods() {
+  std::string out;
+  for (const char* m : {"brute", "kdtree", "bbd(eps=0.2)", "decoupled", "lsh"}) {
+    const std::string spec = m;
+    const std::string name = spec.substr(0, spec.find('('));
+    bool known = false;
+    for (const auto& info : search::registered_methods()) known = known || info.name == name;
+    if (known) out += (out.empty() ? "" : ",") + spec;
+  }
+  return out;
+}
+
+std::string file_safe(const std::string& s) {
+  std::string o;
+  for (char c : s) o += (std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '_') ? c : '_';
+  return o;
+}
+
+void write_json(const fs::path& p, const nlohmann::json& j) {
+  const fs::path tmp = p.string() + ".tmp";
+  {
+    std::ofstream f(tmp);
+    if (!f) throw std::runtime_error("transitions: cannot write " + tmp.string());
+    f << j.dump(1) << "\n";
+  }
+  fs::rename(tmp, p);
+}
+
+void run(const TransitionArgs& a) {
+  const bool quiet = global_options().quiet;
+  // Methods first: an unknown spec is an error before any work.
+  const std::vector<std::string> specs = split_specs(a.methods.empty() ? default_methods() : a.methods);
+  if (specs.empty()) throw std::runtime_error("transitions: no methods (give --methods SPEC[,SPEC...])");
+  for (const auto& s : specs) search::parse_spec(s);
+
+  const std::string data_dir = data::resolve_data_dir(global_options().data_dir);
+  data::DatabaseSpec spec;
+  spec.name = a.dataset;
+  spec.rate_hz = a.rate;
+  spec.holdout_every = 0;  // every clip in the base: the getup clips must be findable
+  data::Progress progress = nullptr;
+  if (!quiet) progress = [](const std::string& line) { std::fprintf(stderr, "[transitions] %s\n", line.c_str()); };
+  const std::string db_path = data::ensure_database(spec, data_dir, progress);
+  const data::PoseDatabase db = data::load_database(db_path, false);
+
+  pipeline::TransitionConfig cfg;
+  cfg.docking = a.docking;
+  pipeline::TransitionRunner runner(db, data_dir, cfg);
+  if (!quiet)
+    std::fprintf(stderr, "[transitions] database %s: %lld DeepMimic rows of %lld, d = %lld\n", db_path.c_str(),
+                 static_cast<long long>(runner.row_count()), static_cast<long long>(db.size()),
+                 static_cast<long long>(db.dim()));
+  std::vector<pipeline::MethodUnderTest> methods;
+  for (const auto& s : specs) {
+    methods.push_back(runner.make_method(s));
+    if (!quiet) std::fprintf(stderr, "[transitions] built %s in %.3f s\n", s.c_str(), methods.back().build_s);
+  }
+  const std::vector<pipeline::Scenario> scenarios =
+      pipeline::make_scenarios(pipeline::default_scenario_clips(), a.scenarios, a.seed);
+
+  fs::create_directories(fs::path(a.out) / "traces");
+  std::vector<std::vector<pipeline::ScenarioResult>> results(methods.size());
+  nlohmann::json records = nlohmann::json::array();
+  const auto t0 = std::chrono::steady_clock::now();
+  double sim_seconds = 0, sim_wall = 0;
+  for (std::size_t i = 0; i < scenarios.size(); ++i) {
+    const auto& sc = scenarios[i];
+    pipeline::TransitionRunner::Handoff h;
+    const auto ts = std::chrono::steady_clock::now();
+    try {
+      h = runner.simulate_to_handoff(sc);
+    } catch (const std::exception& e) {
+      h.failure = std::string("scenario error: ") + e.what();
+    }
+    sim_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+    sim_seconds += h.sim_seconds;
+    for (std::size_t m = 0; m < methods.size(); ++m) {
+      pipeline::ScenarioResult r;
+      const auto tm = std::chrono::steady_clock::now();
+      try {
+        r = runner.finish(sc, h, methods[m]);
+      } catch (const std::exception& e) {
+        r.method = methods[m].spec;
+        r.scenario = sc;
+        r.failure_reason = std::string("error: ") + e.what();
+      }
+      sim_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - tm).count() - r.search_s;
+      sim_seconds += r.sim_seconds;
+      if (static_cast<int>(i) < a.traces)
+        write_json(fs::path(a.out) / "traces" / (file_safe(methods[m].spec) + "__" + sc.id + ".json"),
+                   pipeline::trace_json(r, cfg.fps));
+      records.push_back(r.to_json());
+      r.trace = {};
+      results[m].push_back(std::move(r));
+    }
+    if (!quiet) {
+      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      int ok = 0;
+      for (auto& v : results) ok += v.back().success;
+      std::fprintf(stderr, "[transitions] %zu/%zu %s: %s%s, %d/%zu methods ok, %.1f s elapsed\n", i + 1, scenarios.size(),
+                   sc.id.c_str(), h.fell ? "fell" : "stood", h.failure.empty() ? "" : (" FAILED: " + h.failure).c_str(), ok,
+                   methods.size(), el);
+    }
+  }
+  nlohmann::json summaries = nlohmann::json::array();
+  for (std::size_t m = 0; m < methods.size(); ++m) {
+    nlohmann::json s = pipeline::summarise(methods[m].spec, results[m]);
+    s["build_s"] = methods[m].build_s;
+    summaries.push_back(s);
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  nlohmann::json doc = {{"schema_version", 1},
+                        {"kind", "transitions"},
+                        {"environment", posebench::bench::environment_json()},
+                        {"dataset", {{"name", a.dataset}, {"path", db_path}, {"n_base", db.size()},
+                                     {"rows_searched", runner.row_count()}, {"dim", db.dim()},
+                                     {"features_sha256", db.manifest.value("features_sha256", "")}}},
+                        {"config", {{"seed", a.seed}, {"scenarios", scenarios.size()}, {"time_step", cfg.ragdoll.time_step},
+                                    {"docking", cfg.docking}, {"settle_time", cfg.settle_time},
+                                    {"blend_time", cfg.blend_time}, {"fps", cfg.fps}}},
+                        {"timing", {{"wall_s", wall}, {"simulated_s", sim_seconds}, {"simulation_wall_s", sim_wall},
+                                    {"realtime_factor", sim_wall > 0 ? sim_seconds / sim_wall : 0.0}}},
+                        {"methods", summaries},
+                        {"scenarios", records}};
+  write_json(fs::path(a.out) / "summary.json", doc);
+  for (const auto& s : summaries)
+    std::printf("%-28s n=%d success %.1f%%  latency %.1f us  match %.4f (ratio %.3f)  settle %.2f cm  t_back %.2f s\n",
+                s["method"].get<std::string>().c_str(), s["n"].get<int>(), 100 * s["success_rate"].get<double>(),
+                s["latency_us_mean"].is_null() ? NAN : s["latency_us_mean"].get<double>(),
+                s["match_dist_mean"].is_null() ? NAN : s["match_dist_mean"].get<double>(),
+                s["match_ratio_mean"].is_null() ? NAN : s["match_ratio_mean"].get<double>(),
+                s["settle_residual_cm_mean"].is_null() ? NAN : s["settle_residual_cm_mean"].get<double>(),
+                s["time_to_mocap_s_mean"].is_null() ? NAN : s["time_to_mocap_s_mean"].get<double>());
+  std::printf("simulated %.1f s in %.1f s of simulation wall time (%.1fx real time); total %.1f s; wrote %s\n", sim_seconds,
+              sim_wall, sim_wall > 0 ? sim_seconds / sim_wall : 0.0, wall, (fs::path(a.out) / "summary.json").c_str());
+}
+
+}  // namespace
+
+POSEBENCH_REGISTER_COMMAND(50, [](CLI::App& app) {
+  auto args = std::make_shared<TransitionArgs>();
+  auto* c = app.add_subcommand(
+      "transitions",
+      "Score search methods by the ragdoll -> mocap transitions they produce: impacts knock the DeepMimic\n"
+      "ragdoll out of mocap, the simulated pose is searched in the pose database, the settle controller\n"
+      "drives toward the match and the motion blends back into mocap. Writes OUT/summary.json and traces.");
+  c->add_option("--dataset", args->dataset, "pose database to search (its DeepMimic rows are used)")->capture_default_str();
+  c->add_option("--methods", args->methods,
+                "comma-separated search specs, e.g. brute,kdtree,bbd(eps=0.2) (default: brute,kdtree,bbd(eps=0.2),decoupled,lsh "
+                "as far as registered)");
+  c->add_option("--scenarios", args->scenarios, "number of scenarios drawn from the grid (<= 0: the whole grid)")->capture_default_str();
+  c->add_option("--seed", args->seed, "scenario seed")->capture_default_str();
+  c->add_option("--out", args->out, "output folder")->capture_default_str();
+  c->add_option("--traces", args->traces, "write per-frame traces of the first N scenarios")->capture_default_str();
+  c->add_option("--rate", args->rate, "database frame rate (Hz)")->capture_default_str();
+  c->add_flag("--docking", args->docking, "add Zordan et al. 2004 docking forces while settling");
+  c->callback([args] { run(*args); });
+});
+
+}  // namespace posebench::cli
