@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <fstream>
 #include <string>
 
 #include "datasets_tools/bvh.h"
@@ -254,4 +255,24 @@ TEST(BvhRealData, SkeletonJointCountsPerFamily) {
   EXPECT_EQ(real_joints(ban), 22);
   // Bandai: joint_Root stays at the origin, Hips carries the translation -> the canonical root is Hips.
   EXPECT_EQ(make_joint_map(ban.skeleton).entries[kRoot].joint, ban.skeleton.find("Hips"));
+}
+
+TEST(BvhRealData, FamiliesOutsideTiny) {
+  // One clip of each family that tiny/ lacks (skipped when the full data set is not there).
+  struct Case { const char* file; const char* family; int rows; };
+  const Case cases[] = {{"cmu/01/01_01.bvh", "cmu-mb", 2752}, {"cmu/131/131_01.bvh", "cmu-131", 994},
+                        {"misc/Boxing_Toes.bvh", "boxing", 3070}};
+  for (const Case& k : cases) {
+    const std::string path = data_dir() + "/" + k.file;
+    if (!std::ifstream(path)) GTEST_SKIP() << path << " not present";
+    std::vector<std::string> warnings;
+    const Clip c = read_bvh(path, {}, &warnings);
+    EXPECT_EQ(c.family, k.family) << k.file;
+    EXPECT_EQ(c.frames, k.rows) << k.file;  // Boxing: the header says 3069, the rows win
+    if (std::string(k.family) == "boxing") EXPECT_EQ(warnings.size(), 1u);
+    double h = 0.0;
+    for (int f = skeleton_family(c.family).tpose_frames; f < c.frames; f += 25) h = std::max(h, head_over_ankle(c, f));
+    EXPECT_GT(h, 1.2) << k.file;  // observed: mb 1.34, 131 1.28, boxing 1.47
+    EXPECT_LT(h, 1.6) << k.file;
+  }
 }

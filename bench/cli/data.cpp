@@ -21,15 +21,21 @@ struct Counts {
   std::uintmax_t bytes = 0;
 };
 
-// Frames of a BVH from its header ("Frames: N"), without parsing the motion block.
-long long bvh_header_frames(const fs::path& p) {
+// Frames of a BVH: its data rows (non-blank lines after "Frame Time:"), which is what the reader uses
+// even when the "Frames:" header disagrees (misc/Boxing_Toes.bvh says 3,069 and has 3,070 rows).
+long long bvh_frames(const fs::path& p) {
   std::ifstream in(p);
   std::string line;
+  bool motion = false;
+  long long n = 0;
   while (std::getline(in, line)) {
-    const auto k = line.find("Frames:");
-    if (k != std::string::npos) return std::atoll(line.c_str() + k + 7);
+    if (!motion) {
+      motion = line.find("Frame Time:") != std::string::npos;
+      continue;
+    }
+    if (line.find_first_not_of(" \t\r") != std::string::npos) ++n;
   }
-  return 0;
+  return n;
 }
 
 // DeepMimic motion files hold one frame per line: "[dt, ...]," lines.
@@ -54,7 +60,7 @@ Counts scan_folder(const fs::path& dir) {
     const std::string name = e.path().filename().string();
     if (e.path().extension() == ".bvh") {
       ++c.clips;
-      c.frames += bvh_header_frames(e.path());
+      c.frames += bvh_frames(e.path());
     } else if (e.path().extension() == ".txt" && name.find("humanoid3d_") != std::string::npos &&
                name.rfind("character_", 0) != 0 && name.find("_ctrl") == std::string::npos) {
       ++c.clips;
@@ -93,7 +99,7 @@ void list_command() {
         size = mb(c.bytes);
       } else if (p.extension() == ".bvh") {
         clips = "1";
-        frames = std::to_string(bvh_header_frames(p));
+        frames = std::to_string(bvh_frames(p));
         size = mb(fs::file_size(p));
       } else {  // the Bandai archive: count what the one-time unpack in the cache holds
         size = mb(fs::file_size(p)) + " xz";
