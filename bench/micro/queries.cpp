@@ -1,0 +1,173 @@
+// Micro-benchmarks of single queries through the search registry, on real pose data
+// (bench/micro/pose_data.h), one thread (OpenMP set to 1), heldout queries cycled one per iteration.
+//   BM_Query/spec:S/k:10     one k-NN query of method spec S: our kd-tree and bbd-tree, LSH, the
+//                            decoupled / paired composites, brute force, and the peers side by side.
+//                            Counters: recall@k (tie-tolerant, over the whole heldout set, from the
+//                            database's exact ground truth), dist_evals and nodes_visited per query (0
+//                            where a peer exposes no counter), index_bytes, build_s.
+//   BM_Combine/spec:S/k:10   the composites' combine step alone (re-rank or vote of the union of per-joint
+//                            candidates), timed by the composite itself (SearchStats::combine_seconds)
+//                            and reported as manual time; counter combine_share = combine / whole query.
+// Specs are registry strings, so a method appears here as soon as it is registered; a spec whose method
+// is not registered skips with a message. Builds happen once per spec, outside the timed loop.
+#include <benchmark/benchmark.h>
+#include <omp.h>
+
+#include <chrono>
+#include <map>
+#include <memory>
+#include <vector>
+
+#include "bench/micro/pose_data.h"
+#include "search/registry.h"
+
+namespace {
+
+using posebench::micro::pose_data;
+namespace ps = posebench::search;
+
+constexpr int kK = 10;
+
+const std::vector<std::string> kQuerySpecs = {
+    "brute",        "kdtree",          "bbd",        "bbd(eps=0.2)",    "lsh",          "decoupled",
+    "paired",       "flann-kdtree",    "nanoflann",  "ann-kd",          "ann-bd",       "ann-bd(eps=0.2)",
+    "faiss-flat",   "faiss-hnsw",      "hnswlib"};
+const std::vector<std::string> kCombineSpecs = {"decoupled", "decoupled(combine=vote)", "paired"};
+
+struct Built {
+  std::unique_ptr<ps::Index> index;
+  std::unique_ptr<ps::QueryParams> params;
+  double build_s = 0.0;
+  double recall = 0.0;
+  std::string error;
+};
+
+double recall_at_k(const std::vector<std::int64_t>& ids, const std::vector<float>& dists,
+                   const posebench::data::QuerySet& qs, int k) {
+  std::int64_t hits = 0;
+  for (std::int64_t q = 0; q < qs.queries.rows; ++q) {
+    const float kth = qs.gt_dists(q, k - 1);
+    const float tol = 1e-5f * (1.f + kth);
+    for (int i = 0; i < k; ++i) {
+      const auto s = static_cast<std::size_t>(q * k + i);
+      if (ids[s] >= 0 && dists[s] <= kth + tol) ++hits;
+    }
+  }
+  return static_cast<double>(hits) / static_cast<double>(qs.queries.rows * k);
+}
+
+// One built index per spec (build params part of the spec); query params from the spec too.
+Built& built(const std::string& spec) {
+  static std::map<std::string, Built> cache;
+  auto it = cache.find(spec);
+  if (it != cache.end()) return it->second;
+  Built& b = cache[spec];
+  try {
+    const ps::ParsedSpec parsed = ps::parse_spec(spec);
+    const auto& pd = pose_data();
+    b.index = ps::make_index(spec);
+    const auto t0 = std::chrono::steady_clock::now();
+    b.index->build(pd.db->view());
+    b.build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    b.params = b.index->make_query_params(parsed.query);
+    const auto& qs = *pd.heldout;
+    std::vector<std::int64_t> ids(static_cast<std::size_t>(qs.queries.rows * kK));
+    std::vector<float> d(ids.size());
+    b.index->search(qs.view(), kK, ids.data(), d.data(), b.params.get());
+    b.recall = recall_at_k(ids, d, qs, kK);
+  } catch (const std::exception& e) {
+    b.index.reset();
+    b.error = "spec '" + spec + "': " + e.what();
+  }
+  return b;
+}
+
+void BM_Query(benchmark::State& state, const std::string& spec) {
+  omp_set_num_threads(1);
+  const auto& pd = pose_data();
+  if (!pd.db) {
+    state.SkipWithError(pd.label.c_str());
+    return;
+  }
+  Built& b = built(spec);
+  if (!b.index) {
+    state.SkipWithError(b.error.c_str());
+    return;
+  }
+  const int k = static_cast<int>(state.range(0));
+  const auto queries = pd.heldout->view();
+  std::vector<std::int64_t> ids(static_cast<std::size_t>(k));
+  std::vector<float> d(static_cast<std::size_t>(k));
+  ps::SearchStats stats;
+  std::int64_t q = 0;
+  for (auto _ : state) {
+    b.index->search(ps::MatrixView{queries.row(q), 1, queries.cols}, k, ids.data(), d.data(), b.params.get(), &stats);
+    benchmark::DoNotOptimize(ids.data());
+    q = (q + 1) % queries.rows;
+  }
+  const double it = static_cast<double>(state.iterations());
+  state.counters["recall@10"] = b.recall;
+  state.counters["dist_evals"] = static_cast<double>(stats.dist_evals) / it;
+  state.counters["nodes_visited"] = static_cast<double>(stats.nodes_visited) / it;
+  state.counters["index_bytes"] = static_cast<double>(b.index->memory_bytes());
+  state.counters["build_s"] = b.build_s;
+  state.SetLabel(pd.label);
+}
+
+void BM_Combine(benchmark::State& state, const std::string& spec) {
+  omp_set_num_threads(1);
+  const auto& pd = pose_data();
+  if (!pd.db) {
+    state.SkipWithError(pd.label.c_str());
+    return;
+  }
+  Built& b = built(spec);
+  if (!b.index) {
+    state.SkipWithError(b.error.c_str());
+    return;
+  }
+  const int k = static_cast<int>(state.range(0));
+  const auto queries = pd.heldout->view();
+  std::vector<std::int64_t> ids(static_cast<std::size_t>(k));
+  std::vector<float> d(static_cast<std::size_t>(k));
+  {  // manual time of 0 would make the benchmark loop forever: a non-composite is refused up front
+    ps::SearchStats probe;
+    b.index->search(ps::MatrixView{queries.row(0), 1, queries.cols}, k, ids.data(), d.data(), b.params.get(), &probe);
+    if (!(probe.combine_seconds > 0.0)) {
+      state.SkipWithError(("spec '" + spec + "' reports no combine_seconds (not a composite?)").c_str());
+      return;
+    }
+  }
+  double combine_total = 0.0, whole_total = 0.0;
+  std::int64_t q = 0;
+  for (auto _ : state) {
+    ps::SearchStats stats;
+    const auto t0 = std::chrono::steady_clock::now();
+    b.index->search(ps::MatrixView{queries.row(q), 1, queries.cols}, k, ids.data(), d.data(), b.params.get(), &stats);
+    whole_total += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    combine_total += stats.combine_seconds;
+    state.SetIterationTime(stats.combine_seconds);
+    q = (q + 1) % queries.rows;
+  }
+  state.counters["combine_share"] = whole_total > 0 ? combine_total / whole_total : 0.0;
+  state.counters["recall@10"] = b.recall;
+  state.SetLabel(pd.label);
+}
+
+// Registered from code so the spec lists above are the one place to add a method.
+const bool registered = [] {
+  for (const auto& spec : kQuerySpecs)
+    benchmark::RegisterBenchmark(("BM_Query/spec:" + spec).c_str(), BM_Query, spec)
+        ->ArgName("k")
+        ->Arg(kK)
+        ->Unit(benchmark::kMicrosecond);
+  for (const auto& spec : kCombineSpecs)
+    benchmark::RegisterBenchmark(("BM_Combine/spec:" + spec).c_str(), BM_Combine, spec)
+        ->ArgName("k")
+        ->Arg(kK)
+        ->UseManualTime()
+        ->Unit(benchmark::kMicrosecond);
+  return true;
+}();
+
+}  // namespace
