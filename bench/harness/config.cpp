@@ -162,7 +162,7 @@ std::string MethodConfig::canonical_build_spec() const {
 MethodConfig parse_method(const json& j, const std::string& where) {
   MethodConfig m;
   json entry = j.is_string() ? json{{"spec", j}} : j;
-  check_keys(entry, where, {"spec", "query", "datasets"});
+  check_keys(entry, where, {"spec", "query", "datasets", "max_queries"});
   m.spec = get_string(entry, "spec", where);
   search::ParsedSpec parsed;
   try {
@@ -221,6 +221,15 @@ MethodConfig parse_method(const json& j, const std::string& where) {
     fail(where + ".spec", std::string("bad build parameters for '") + m.canonical_build_spec() + "': " + e.what());
   }
   m.only_datasets = get_string_list(entry, "datasets", where);
+  if (entry.contains("max_queries") && entry["max_queries"].is_object()) {
+    for (const auto& [ds, v] : entry["max_queries"].items()) {
+      if (!v.is_number_integer() || v.get<std::int64_t>() < 1)
+        fail(where + ".max_queries." + ds, "expected a positive integer, got " + v.dump());
+      m.max_queries_by_dataset[ds] = v.get<std::int64_t>();
+    }
+  } else {
+    m.max_queries = get_int(entry, "max_queries", where, 0, 100000000, 0);
+  }
   return m;
 }
 
@@ -268,6 +277,10 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
       if (!names.insert(c.datasets.back().name).second) fail(wi, "dataset '" + c.datasets.back().name + "' listed twice");
     }
   }
+  for (std::size_t i = 0; i < c.methods.size(); ++i)
+    for (const auto& [d, cap] : c.methods[i].max_queries_by_dataset)
+      if (std::none_of(c.datasets.begin(), c.datasets.end(), [&](const DatasetConfig& x) { return x.name == d; }))
+        fail(w + ".methods[" + std::to_string(i) + "].max_queries", "names dataset '" + d + "' that is not in 'datasets'");
   for (std::size_t i = 0; i < c.methods.size(); ++i)
     for (const auto& d : c.methods[i].only_datasets)
       if (std::none_of(c.datasets.begin(), c.datasets.end(), [&](const DatasetConfig& x) { return x.name == d; }))

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -36,6 +37,14 @@ struct MethodConfig {
   search::ParamMap build;                      ///< every build parameter, defaults filled in
   std::vector<search::ParamMap> query_sweep;   ///< explicit query parameters per sweep point (>= 1 point)
   std::vector<std::string> only_datasets;      ///< empty: every dataset of its section
+  std::int64_t max_queries = 0;                ///< > 0: caps every query set for this method (slow peers)
+  std::map<std::string, std::int64_t> max_queries_by_dataset;  ///< {"bandai": 200}: caps on one dataset
+
+  /// The cap for `dataset` (0 = none).
+  std::int64_t query_cap(const std::string& dataset) const {
+    auto it = max_queries_by_dataset.find(dataset);
+    return it != max_queries_by_dataset.end() ? it->second : max_queries;
+  }
 
   /// "name(k=v,...)" with every build parameter, sorted: identifies the built index.
   std::string canonical_build_spec() const;

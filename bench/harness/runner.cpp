@@ -3,6 +3,7 @@
 #include <omp.h>
 #include <signal.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -46,6 +47,12 @@ std::string hms(double s) {
   else
     std::snprintf(buf, sizeof buf, "%lds", t);
   return buf;
+}
+
+double thread_cpu_s() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 std::int64_t rss_bytes() {
@@ -241,12 +248,13 @@ double timed_batch(const search::Index& index, const search::MatrixView& q, int 
 
 // Repeats a batch pass until it has taken min_total_s (at most max_reps) and keeps the fastest: the
 // best-of figure is the least disturbed by other processes on a shared machine.
+// `already_s` > 0: a pass already timed (it counts as the first repetition).
 double best_batch_s(const search::Index& index, const search::MatrixView& q, int k, const search::QueryParams* qp,
-                    int threads, double min_total_s, int max_reps) {
+                    int threads, double min_total_s, int max_reps, double already_s = 0) {
   std::vector<std::int64_t> ids(static_cast<std::size_t>(q.rows * k));
   std::vector<float> dists(ids.size());
-  double best = 1e300, total = 0;
-  for (int rep = 0; rep < max_reps && (rep == 0 || total < min_total_s); ++rep) {
+  double best = already_s > 0 ? already_s : 1e300, total = std::max(0.0, already_s);
+  for (int rep = already_s > 0 ? 1 : 0; rep < max_reps && (rep == 0 || total < min_total_s); ++rep) {
     const double s = timed_batch(index, q, k, qp, threads, ids.data(), dists.data(), nullptr);
     best = std::min(best, s);
     total += s;
@@ -254,14 +262,17 @@ double best_batch_s(const search::Index& index, const search::MatrixView& q, int
   return best;
 }
 
+// The child's progress on disk, so the parent can keep finished records and name the phase a
+// crashed or killed run died in.
 class Partial {
  public:
-  Partial(std::string path) : path_(std::move(path)) {}
+  Partial(std::string path, const json* dataset) : path_(std::move(path)), dataset_(dataset) {}
   void update(const std::string& phase, const json& records) {
-    write_json_atomic(path_, {{"phase", phase}, {"records", records}});
+    write_json_atomic(path_, {{"phase", phase}, {"records", records}, {"dataset", *dataset_}});
   }
  private:
   std::string path_;
+  const json* dataset_;
 };
 
 }  // namespace
@@ -296,6 +307,8 @@ std::vector<PlannedRun> plan_runs(const Config& c) {
       r.path = d.path;
       r.query_sets = d.query_sets;
       r.max_queries = d.max_queries;
+      if (const std::int64_t cap = m.query_cap(d.name); cap > 0)
+        r.max_queries = r.max_queries > 0 ? std::min(r.max_queries, cap) : cap;
       r.method = m;
       runs.push_back(std::move(r));
     }
@@ -315,6 +328,7 @@ std::vector<PlannedRun> plan_runs(const Config& c) {
         r.path = c.scaling.path;
         r.query_sets = {c.scaling.query_set};
         r.max_queries = c.scaling.max_queries;
+        if (const std::int64_t cap = m.query_cap(r.dataset); cap > 0) r.max_queries = std::min(r.max_queries, cap);
         r.method = m;
         runs.push_back(std::move(r));
       }
@@ -360,9 +374,9 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
                  const std::string& prefix, bool quiet) {
   const auto t_run = Clock::now();
   const std::string result_path = (fs::path(out_dir) / "runs" / (r.stem + ".json")).string();
-  Partial partial(result_path + ".partial");
   json records = json::array();
   json dataset = {{"name", r.dataset}};
+  Partial partial(result_path + ".partial", &dataset);
   auto say = [&](const std::string& what) {
     if (!quiet) std::cerr << prefix << " " << r.dataset << " " << r.method.canonical_build_spec() << ": " << what << "\n";
   };
@@ -456,18 +470,23 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         std::vector<float> one_d(k);
         std::int64_t mismatches = 0;
         omp_set_num_threads(1);
+        const double cpu0 = thread_cpu_s();
+        const auto wall0 = Clock::now();
         for (std::int64_t i = 0; i < qv.rows; ++i) {
           const auto t0 = Clock::now();
           index->search({qv.row(i), 1, qv.cols}, k, one_ids.data(), one_d.data(), qp.get(), nullptr);
           lat[static_cast<std::size_t>(i)] = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
           if (!std::equal(one_ids.begin(), one_ids.end(), ids.begin() + i * k)) ++mismatches;
         }
+        // CPU time of the whole single-query pass: unlike wall-clock latency it excludes time the
+        // process spent descheduled, which on a shared machine can dominate the mean.
+        const double single_cpu_s = thread_cpu_s() - cpu0;
+        const double single_wall_s = seconds_since(wall0);
         // 3. throughput: best of repeated batches at every configured thread count.
         json qps_by = json::object();
         double qps1 = 0, qps_all = 0;
         for (int t : c.threads) {
-          double s = best_batch_s(*index, qv, k, qp.get(), t, 0.25, 5);
-          if (t == 1) s = std::min(s, first_batch_s);
+          const double s = best_batch_s(*index, qv, k, qp.get(), t, 0.25, 5, t == 1 ? first_batch_s : 0.0);
           const double qps = static_cast<double>(qv.rows) / s;
           qps_by[std::to_string(t)] = qps;
           if (t == 1) qps1 = qps;
@@ -496,11 +515,17 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         rec["latency_us_p50"] = percentile(lat, 50);
         rec["latency_us_p99"] = percentile(lat, 99);
         rec["latency_us_max"] = percentile(lat, 100);
+        rec["latency_cpu_us_mean"] = single_cpu_s * 1e6 / static_cast<double>(std::max<std::int64_t>(1, qv.rows));
+        rec["single_pass_cpu_share"] = single_wall_s > 0 ? single_cpu_s / single_wall_s : 1.0;
         rec["qps"] = qps1;
         rec["qps_all_threads"] = qps_all;
         rec["qps_by_threads"] = qps_by;
         const double m = static_cast<double>(std::max<std::int64_t>(1, qv.rows));
-        rec["dist_evals_mean"] = static_cast<double>(stats.dist_evals) / m;
+        // A method that found neighbours evaluated distances; zero means it does not count them
+        // (some peer libraries): null, not a misleading 0.
+        rec["dist_evals_mean"] = stats.dist_evals > 0 || base.rows == 0
+                                     ? json(static_cast<double>(stats.dist_evals) / m)
+                                     : json(nullptr);
         rec["nodes_visited_mean"] = static_cast<double>(stats.nodes_visited) / m;
         rec["candidates_mean"] = static_cast<double>(stats.candidates) / m;
         rec["combine_us_mean"] = stats.combine_seconds * 1e6 / m;
@@ -697,12 +722,14 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
     const bool child_ok = !timed_out && WIFEXITED(status) && WEXITSTATUS(status) == 0 && fs::exists(result_path);
     if (!child_ok) {
       json done = json::array();
+      json dataset = {{"name", r.dataset}, {"path", folder}};
       std::string phase = "start";
       try {
         if (fs::exists(partial_path)) {
           const json p = read_json(partial_path);
           done = p.value("records", json::array());
           phase = p.value("phase", phase);
+          if (p.contains("dataset") && p["dataset"].is_object()) dataset = p["dataset"];
         }
       } catch (const std::exception&) {
       }
@@ -714,8 +741,7 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
       else
         err << "the run's process " << describe_status(status) << " during: " << phase;
       fs::remove(result_path);
-      write_json_atomic(result_path, run_file(r, c, json{{"name", r.dataset}, {"path", folder}},
-                                              failed_records(r, c, err.str(), done), run_s));
+      write_json_atomic(result_path, run_file(r, c, dataset, failed_records(r, c, err.str(), done), run_s));
       fs::remove(partial_path);
       if (!o.quiet) std::cerr << prefix << " " << r.stem << ": FAILED: " << err.str() << "\n";
     }
