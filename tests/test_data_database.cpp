@@ -335,3 +335,13 @@ TEST(DataDir, MissingDataNamesDatasetPathAndSource) {
   EXPECT_NE(error_of([&] { build_database(spec, data_dir(), scratch("y").string()); }).find("unknown database 'nope'"),
             std::string::npos);
 }
+
+namespace {
+// Removes this process's scratch folder when the test binary exits.
+struct ScratchCleanup {
+  ~ScratchCleanup() {
+    std::error_code ec;
+    fs::remove_all(fs::temp_directory_path() / ("posebench_test_db_" + std::to_string(::getpid())), ec);
+  }
+} scratch_cleanup;
+}  // namespace

@@ -126,3 +126,12 @@ TEST(Npy, MissingFileNamesIt) {
   const std::string e = error_of([&] { read_npy<float>("/nonexistent/x.npy"); });
   EXPECT_NE(e.find("/nonexistent/x.npy"), std::string::npos) << e;
 }
+
+namespace {
+struct ScratchCleanup {
+  ~ScratchCleanup() {
+    std::error_code ec;
+    fs::remove_all(fs::temp_directory_path() / ("posebench_test_npy_" + std::to_string(::getpid())), ec);
+  }
+} scratch_cleanup;
+}  // namespace

@@ -174,11 +174,12 @@ void build_command(const BuildArgs& a) {
   const auto& m = db.manifest;
   const auto& st = m.at("stats");
   std::printf("%s: %lld rows x %lld (rate %g Hz) from %d clips (%d base, %d heldout, %d skipped); %lld source frames, "
-              "%lld resampled; keyframes tau=%g max error %.4g; %.2f s\n",
+              "%lld resampled; keyframes tau=%g kept %lld of %lld, max error %.4g; %.2f s\n",
               path.c_str(), static_cast<long long>(db.size()), static_cast<long long>(db.dim()), m.at("rate_hz").get<double>(),
               st.at("clips_total").get<int>(), st.at("clips_base").get<int>(), st.at("clips_heldout").get<int>(),
               st.at("clips_skipped").get<int>(), st.at("source_frames").get<long long>(),
               st.at("resampled_frames").get<long long>(), m.at("keyframes").at("tau").get<double>(),
+              m.at("keyframes").at("kept").get<long long>(), m.at("keyframes").at("total_base_resampled").get<long long>(),
               m.at("keyframes").at("max_error").get<double>(), s);
   for (const auto& k : m.at("skipped"))
     std::printf("  skipped %s: %s\n", k.at("path").get<std::string>().c_str(), k.at("error").get<std::string>().c_str());
