@@ -34,6 +34,7 @@ test-asan: deps
 
 # The CI performance gate: a small benchmark compared against the committed baseline.
 gate: build
+	rm -rf results/gate
 	./$(BUILD)/posebench run --config bench/configs/gate.json --out results/gate
 	./$(BUILD)/posebench gate --baseline bench/baselines/gate.json --results results/gate
 
