@@ -4,8 +4,9 @@ animated GIF of the same pair.
 
 Input: traces {method, scenario_id, fps, joints[16], phases[{name, start_frame}], frames[T][16][3]} in
 metres, y up. Side view: horizontal = the ground direction the root travels most, vertical = height.
-Pair choice per scenario: "exact" = a kdtree/brute trace (no eps > 0); "approximate" = the other traced
-method with the lowest mean search latency in summary.json (alphabetical when there is no summary).
+Pair choice per scenario: "exact" = a kdtree (else brute, bbd, ...) trace without eps > 0; "approximate" = the other traced
+method with the lowest mean search latency in summary.json whose scenario did not fail (if all failed,
+the one whose trace shows most phases; alphabetical when there is no summary).
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from . import skeleton
 from .load import _number
 from .plotting import plt, save, slug
 
-EXACT_HEADS = ("kdtree", "brute")
+# Methods that are exact at their defaults (eps = 0), most preferred first: the seed compares with a kd-tree.
+EXACT_HEADS = ("kdtree", "brute", "bbd", "nanoflann", "flann-kdtree", "faiss-flat")
 _LEFT_EDGES = {i for i, (a, b) in enumerate(skeleton.EDGES) if b in skeleton.LEFT}
 MAX_GIF_FRAMES = 120
 MAX_SCENARIOS = 3
@@ -31,7 +33,7 @@ def head(method: str) -> str:
 
 
 def is_exact(method: str) -> bool:
-    """kdtree/brute without a positive eps parameter (an eps > 0 kd-tree is approximate)."""
+    """One of EXACT_HEADS without a positive eps parameter (an eps > 0 kd-tree or bbd-tree is approximate)."""
     m = str(method)
     if head(m) not in EXACT_HEADS:
         return False
@@ -44,7 +46,9 @@ def is_exact(method: str) -> bool:
 
 def choose_pairs(traces, summary):
     """[(scenario_id, [exact_trace, approx_trace])], or single traces [(id, [trace])] when a scenario has
-    no exact/approximate pair. Pairs first; at most MAX_SCENARIOS scenarios."""
+    no exact/approximate pair. The approximate trace is the fastest one whose scenario did not fail
+    (when all failed: the one showing most phases, then the fastest). Pairs first; at most
+    MAX_SCENARIOS scenarios."""
     latency = {}
     for m in (summary or {}).get("methods") or []:
         latency[str(m["method"])] = _number(m.get("latency_us_mean"))
@@ -54,12 +58,16 @@ def choose_pairs(traces, summary):
     pairs, singles = [], []
     for scn in sorted(by_scn):
         ts = sorted(by_scn[scn], key=lambda t: str(t["method"]))
-        exact = [t for t in ts if is_exact(t["method"])]
+        exact = sorted((t for t in ts if is_exact(t["method"])), key=lambda t: EXACT_HEADS.index(head(t["method"])))
         approx = [t for t in ts if not is_exact(t["method"])]
         if exact and approx:
-            lat = lambda t: (latency.get(str(t["method"]), math.inf)  # noqa: E731
-                             if math.isfinite(latency.get(str(t["method"]), math.inf)) else math.inf)
-            pairs.append((scn, [exact[0], min(approx, key=lambda t: (lat(t), str(t["method"])))]))
+            def rank(t):
+                lat = latency.get(str(t["method"]), math.inf)
+                ok = _outcome(summary, t["method"], scn).get("success") is not False
+                # a failed scenario's trace may stop early: prefer traces that show more phases
+                return (not ok, -len(t.get("phases") or []), lat if math.isfinite(lat) else math.inf,
+                        str(t["method"]))
+            pairs.append((scn, [exact[0], min(approx, key=rank)]))
         else:
             singles.append((scn, ts[:2]))
     return (pairs + singles)[:MAX_SCENARIOS]
@@ -77,17 +85,33 @@ def phase_at(trace, frame: int) -> str:
     return name
 
 
+SIM_PHASES = ("ragdoll", "simulation", "sim", "physics")
+
+
 def key_frames(trace):
-    """[(phase name, frame index)] — the middle frame of each phase, in phase order."""
+    """[(label, frame index)]: the middle frame of each phase, in phase order. When the trace has no
+    'impact' phase, the first frame of its simulation phase is added as 'impact' (the pipeline may call
+    the whole simulated stretch 'simulation')."""
     T = len(trace["frames"])
     phases = sorted(trace.get("phases") or [], key=lambda p: _number(p.get("start_frame")))
+    names = [str(p.get("name")) for p in phases]
     out = []
     for i, p in enumerate(phases):
         start = int(_number(p.get("start_frame")))
         end = int(_number(phases[i + 1]["start_frame"])) if i + 1 < len(phases) else T
         start, end = max(0, min(start, T - 1)), max(1, min(end, T))
-        out.append((str(p.get("name")), min(T - 1, start + max(0, end - start - 1) // 2)))
+        if names[i] in SIM_PHASES and "impact" not in names:
+            out.append(("impact", start))
+        out.append((names[i], min(T - 1, start + max(0, end - start - 1) // 2)))
     return out or [("all", T // 2)]
+
+
+def _outcome(summary, method, scenario):
+    """The scenario record of summary.json for (method, scenario), or {}."""
+    for s in (summary or {}).get("scenarios") or []:
+        if str(s.get("method")) == str(method) and str(s.get("scenario_id")) == str(scenario):
+            return s
+    return {}
 
 
 def _draw(ax, pose2d, edges, color):
@@ -113,7 +137,7 @@ def _setup(traces):
     return prepared, (lo, hi)
 
 
-def filmstrip(scenario, traces, out_dir):
+def filmstrip(scenario, traces, out_dir, summary=None):
     prepared, (lo, hi) = _setup(traces)
     half = 0.6 * (hi - lo)
     cols = max(len(key_frames(t)) for t in traces)
@@ -122,7 +146,10 @@ def filmstrip(scenario, traces, out_dir):
     for r, (t, (p2, edges, root)) in enumerate(zip(traces, prepared)):
         kf = key_frames(t)
         fps = _number(t.get("fps"))
-        label = textwrap.fill(f"{t['method']}" + (" (exact)" if is_exact(t["method"]) else " (approximate)"), 24)
+        outcome = _outcome(summary, t["method"], scenario)
+        failed = outcome.get("success") is False
+        label = textwrap.fill(f"{t['method']}" + (" (exact)" if is_exact(t["method"]) else " (approximate)")
+                              + (" FAILED" if failed else ""), 24)
         for c in range(cols):
             ax = axes[r][c]
             ax.set_aspect("equal")
@@ -141,13 +168,16 @@ def filmstrip(scenario, traces, out_dir):
             if c == 0:
                 ax.set_ylabel(label, fontsize=7)
         rows.append({"method": str(t["method"]), "exact": is_exact(t["method"]), "file": t["_file"],
-                     "phases": [k[0] for k in kf], "frames": [k[1] for k in kf]})
-    fig.suptitle(f"Scenario {scenario}: stick figures at the middle of each phase", fontsize=9)
+                     "phases": [k[0] for k in kf], "frames": [k[1] for k in kf],
+                     "success": outcome.get("success"), "failure_reason": outcome.get("failure_reason") or None})
+    fig.suptitle(f"Scenario {scenario}: stick figures at impact and at the middle of each phase", fontsize=9)
     name = save(fig, out_dir, f"filmstrip_{slug(scenario)}.png")
     return {"id": f"filmstrip:{scenario}", "file": name, "kind": "filmstrip", "scenario": scenario,
             "title": f"Transition filmstrip — scenario {scenario}",
-            "caption": ("Side view (horizontal: the direction the character travels most; vertical: height, "
-                        "ground at 0). Rows: " + "; ".join(x["method"] for x in rows) + "."),
+            "caption": ("Oblique side view (horizontal: the direction the character travels most; vertical: "
+                        "height, ground at 0; left limbs lighter). Rows: " + "; ".join(
+                            x["method"] + (f" — failed: {x['failure_reason']}" if x["success"] is False else
+                                           " — succeeded" if x["success"] else "") for x in rows) + "."),
             "series": {"rows": rows}}
 
 
@@ -205,7 +235,7 @@ def transition_pictures(traces, summary, out_dir):
             notes.append(f"scenario {scenario}: traces only for {', '.join(str(t['method']) for t in ts)}, "
                          "no exact/approximate pair; drawn as traced")
         try:
-            figs.append(filmstrip(scenario, ts, out_dir))
+            figs.append(filmstrip(scenario, ts, out_dir, summary))
             figs.append(animation(scenario, ts, out_dir))
         except ValueError as e:
             notes.append(f"scenario {scenario}: {e}; not drawn")

@@ -14,17 +14,18 @@ def test_is_exact():
     assert fig_filmstrip.is_exact("brute") and fig_filmstrip.is_exact("kdtree(leaf=8)")
     assert fig_filmstrip.is_exact("kdtree(eps=0)")
     assert not fig_filmstrip.is_exact("kdtree(leaf=8,eps=0.5)")
-    assert not fig_filmstrip.is_exact("lsh(tables=8)") and not fig_filmstrip.is_exact("bbd(eps=0)")
+    assert fig_filmstrip.is_exact("bbd(eps=0)") and not fig_filmstrip.is_exact("bbd(eps=0.2)")
+    assert not fig_filmstrip.is_exact("lsh(tables=8)") and not fig_filmstrip.is_exact("decoupled")
 
 
 def test_choose_pairs_exact_beside_fastest_approximate():
     summary = {"methods": [{"method": "lsh(tables=8)", "latency_us_mean": 40.0},
                            {"method": "decoupled", "latency_us_mean": 20.0},
                            {"method": "kdtree", "latency_us_mean": 150.0}]}
-    traces = [t("lsh(tables=8)"), t("kdtree"), t("decoupled"), t("lsh(tables=8)", "s2")]
+    traces = [t("lsh(tables=8)"), t("brute"), t("kdtree"), t("decoupled"), t("lsh(tables=8)", "s2")]
     pairs = fig_filmstrip.choose_pairs(traces, summary)
     assert [(scn, [x["method"] for x in ts]) for scn, ts in pairs] == [
-        ("s1", ["kdtree", "decoupled"]),   # decoupled is the fastest approximate method traced for s1
+        ("s1", ["kdtree", "decoupled"]),   # kdtree preferred over brute; decoupled the fastest approximate
         ("s2", ["lsh(tables=8)"])]         # no exact trace for s2: drawn alone, after the pairs
 
 
@@ -51,3 +52,23 @@ def test_group_size_from_paired_groups_parameter():
     assert parse_group_size("nonsense") != parse_group_size("nonsense")      # NaN
     assert group_size({"method": "decoupled", "build_params": {"sub": "kdtree"}}) == 1.0
     assert group_size({"method": "paired", "build_params": {"groups": "auto:2", "sub": "kdtree"}}) == 2.0
+
+
+def test_key_frames_add_impact_when_the_pipeline_says_simulation():
+    trace = {"frames": [[]] * 100, "phases": [{"name": "mocap", "start_frame": 0},
+                                              {"name": "simulation", "start_frame": 20},
+                                              {"name": "settle", "start_frame": 60},
+                                              {"name": "blend", "start_frame": 80},
+                                              {"name": "mocap", "start_frame": 90}]}
+    # middles: (0+19)//2=9, 20+39//2=39, 60+19//2=69, 80+9//2=84, 90+9//2=94; impact = simulation's start
+    assert fig_filmstrip.key_frames(trace) == [("mocap", 9), ("impact", 20), ("simulation", 39),
+                                               ("settle", 69), ("blend", 84), ("mocap", 94)]
+
+
+def test_choose_pairs_prefers_an_approximate_transition_that_did_not_fail():
+    summary = {"methods": [{"method": "lsh", "latency_us_mean": 10.0}, {"method": "bbd(eps=0.2)",
+                                                                         "latency_us_mean": 30.0}],
+               "scenarios": [{"method": "lsh", "scenario_id": "s1", "success": False},
+                             {"method": "bbd(eps=0.2)", "scenario_id": "s1", "success": True}]}
+    pairs = fig_filmstrip.choose_pairs([t("kdtree"), t("lsh"), t("bbd(eps=0.2)")], summary)
+    assert [x["method"] for x in pairs[0][1]] == ["kdtree", "bbd(eps=0.2)"]
