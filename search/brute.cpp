@@ -1,10 +1,11 @@
 // brute: exact linear scan, the oracle every other method is tested against and the ground-truth
 // engine of the data tools.
 //
-// Why it is fast: the squared distance is the SIMD kernel of common.h (AVX-512, masked tail for any d),
-// computed directly as sum((q - x)^2) rather than |q|^2 - 2 q.x + |x|^2, which would be quicker in a
-// GEMM but loses digits through cancellation and would make near-ties order differently from the
-// tree methods. A batch is cut into tiles of kTile queries that walk the base together, so each base
+// Why it is fast: squared distances come 16 rows at a time from common.h's l2sq_rows16 (AVX-512, masked
+// tail for any d, one transpose-reduce per 16 rows instead of a horizontal sum per row), computed
+// directly as sum((x - q)^2) rather than |q|^2 - 2 q.x + |x|^2, which would be quicker in a GEMM but
+// loses digits through cancellation; the values are bit-identical to l2sq's, so every exact method
+// reports exactly brute force's distances. A batch is cut into tiles of kTile queries that walk the base together, so each base
 // row is read from memory once per tile instead of once per query (the base of a 20k-frame database is
 // 3.8 MB, larger than L2). Tiles are spread over OpenMP threads.
 #include <algorithm>
@@ -49,11 +50,24 @@ class BruteIndex final : public Index {
                                            detail::TopK(k), detail::TopK(k), detail::TopK(k), detail::TopK(k)};
       std::array<float, kTile> worst;
       worst.fill(kNoDistance);
-      for (std::int64_t i = 0; i < n; ++i) {
+      alignas(64) float d16[16];
+      std::int64_t i = 0;
+      for (; i + 16 <= n; i += 16) {  // 16 rows at a time: one transpose-reduce per 16 distances
+        const float* x = base_.row(i);
+        for (int j = 0; j < nq; ++j) {
+          detail::l2sq_rows16(queries.row(q0 + j), x, d, d, d16);
+          for (int r = 0; r < 16; ++r)
+            if (d16[r] < worst[j]) {  // rows come in ascending id, so an equal distance never displaces
+              tops[j].push(d16[r], i + r);
+              worst[j] = tops[j].worst();
+            }
+        }
+      }
+      for (; i < n; ++i) {
         const float* x = base_.row(i);
         for (int j = 0; j < nq; ++j) {
           const float d2 = detail::l2sq(queries.row(q0 + j), x, d);
-          if (d2 < worst[j]) {  // rows come in ascending id, so an equal distance never displaces
+          if (d2 < worst[j]) {
             tops[j].push(d2, i);
             worst[j] = tops[j].worst();
           }

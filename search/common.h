@@ -87,39 +87,34 @@ inline ParamMap query_params_with_defaults(const std::string& method, const Para
 // machine (avx512f), AVX2+FMA otherwise, scalar as the portable fallback. Any d, no alignment needed.
 
 #if defined(__AVX512F__)
-/// Horizontal sum of 16 floats. Written with lane shuffles instead of _mm512_reduce_add_ps, whose
-/// GCC 12 expansion (like the unmasked shuffles) trips -Wmaybe-uninitialized; the all-ones masked
-/// form is the same instruction.
+/// Horizontal sum of 16 floats, in exactly the order l2sq_rows16's transpose-reduce uses (pairs within
+/// each 128-bit lane, then the lanes as (L0+L1)+(L2+L3)), so l2sq and l2sq_rows16 return bit-identical
+/// values and every exact method reports the same distances as brute force. (Built from permutes and
+/// masked shuffles: GCC 12's _mm512_reduce_add_ps and unmasked shuffles trip -Wmaybe-uninitialized.)
 inline float hsum512(__m512 v) {
-  __m512 s = _mm512_add_ps(v, _mm512_maskz_shuffle_f32x4(0xFFFF, v, v, _MM_SHUFFLE(1, 0, 3, 2)));
-  s = _mm512_add_ps(s, _mm512_maskz_shuffle_f32x4(0xFFFF, s, s, _MM_SHUFFLE(2, 3, 0, 1)));
-  __m128 h = _mm512_maskz_extractf32x4_ps(0xF, s, 0);
-  h = _mm_add_ps(h, _mm_movehl_ps(h, h));
-  h = _mm_add_ss(h, _mm_movehdup_ps(h));
-  return _mm_cvtss_f32(h);
+  const __m512 t = _mm512_add_ps(v, _mm512_maskz_permute_ps(0xFFFF, v, _MM_SHUFFLE(1, 0, 3, 2)));
+  const __m512 u = _mm512_add_ps(t, _mm512_maskz_permute_ps(0xFFFF, t, _MM_SHUFFLE(2, 3, 0, 1)));
+  const __m512 w = _mm512_add_ps(u, _mm512_maskz_shuffle_f32x4(0xFFFF, u, u, _MM_SHUFFLE(2, 3, 0, 1)));
+  const __m512 z = _mm512_add_ps(w, _mm512_maskz_shuffle_f32x4(0xFFFF, w, w, _MM_SHUFFLE(1, 0, 3, 2)));
+  return _mm_cvtss_f32(_mm512_maskz_extractf32x4_ps(0xF, z, 0));
 }
 #endif
 
 inline float l2sq(const float* a, const float* b, std::int64_t d) {
 #if defined(__AVX512F__)
-  __m512 acc0 = _mm512_setzero_ps(), acc1 = _mm512_setzero_ps();
+  // One accumulator, chunks in column order, (b - a)^2: the same operations per lane as l2sq_rows16.
+  __m512 acc = _mm512_setzero_ps();
   std::int64_t j = 0;
-  for (; j + 32 <= d; j += 32) {
-    const __m512 x0 = _mm512_sub_ps(_mm512_loadu_ps(a + j), _mm512_loadu_ps(b + j));
-    const __m512 x1 = _mm512_sub_ps(_mm512_loadu_ps(a + j + 16), _mm512_loadu_ps(b + j + 16));
-    acc0 = _mm512_fmadd_ps(x0, x0, acc0);
-    acc1 = _mm512_fmadd_ps(x1, x1, acc1);
-  }
   for (; j + 16 <= d; j += 16) {
-    const __m512 x = _mm512_sub_ps(_mm512_loadu_ps(a + j), _mm512_loadu_ps(b + j));
-    acc0 = _mm512_fmadd_ps(x, x, acc0);
+    const __m512 x = _mm512_sub_ps(_mm512_loadu_ps(b + j), _mm512_loadu_ps(a + j));
+    acc = _mm512_fmadd_ps(x, x, acc);
   }
   if (j < d) {
     const __mmask16 m = static_cast<__mmask16>((1u << (d - j)) - 1u);
-    const __m512 x = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, a + j), _mm512_maskz_loadu_ps(m, b + j));
-    acc1 = _mm512_fmadd_ps(x, x, acc1);
+    const __m512 x = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, b + j), _mm512_maskz_loadu_ps(m, a + j));
+    acc = _mm512_fmadd_ps(x, x, acc);
   }
-  return hsum512(_mm512_add_ps(acc0, acc1));
+  return hsum512(acc);
 #elif defined(__AVX2__) && defined(__FMA__)
   __m256 acc0 = _mm256_setzero_ps(), acc1 = _mm256_setzero_ps();
   std::int64_t j = 0;
@@ -153,26 +148,46 @@ inline float l2sq(const float* a, const float* b, std::int64_t d) {
 #endif
 }
 
-/// Squared distance with early abandon: stops (returning a value > bound) once the partial sum
-/// exceeds `bound`. Checked every 16 columns, so it only pays off for d well above 16.
-inline float l2sq_bounded(const float* a, const float* b, std::int64_t d, float bound) {
+/// Squared distances from q to 16 rows (row r at rows + r * stride), into out[16], bit-identical to 16
+/// calls of l2sq(q, row, d). The 16 per-row accumulators are reduced together by one transpose (about 3
+/// instructions per row instead of a horizontal sum each), which is what makes brute force's scan fast.
+inline void l2sq_rows16(const float* q, const float* rows, std::int64_t stride, std::int64_t d, float* out) {
 #if defined(__AVX512F__)
-  float sum = 0.f;
+  __m512 acc[16];
+  for (int r = 0; r < 16; ++r) acc[r] = _mm512_setzero_ps();
   std::int64_t j = 0;
   for (; j + 16 <= d; j += 16) {
-    const __m512 x = _mm512_sub_ps(_mm512_loadu_ps(a + j), _mm512_loadu_ps(b + j));
-    sum += hsum512(_mm512_mul_ps(x, x));
-    if (sum > bound) return sum;
+    const __m512 qv = _mm512_loadu_ps(q + j);
+    for (int r = 0; r < 16; ++r) {
+      const __m512 x = _mm512_sub_ps(_mm512_loadu_ps(rows + r * stride + j), qv);
+      acc[r] = _mm512_fmadd_ps(x, x, acc[r]);
+    }
   }
   if (j < d) {
     const __mmask16 m = static_cast<__mmask16>((1u << (d - j)) - 1u);
-    const __m512 x = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, a + j), _mm512_maskz_loadu_ps(m, b + j));
-    sum += hsum512(_mm512_mul_ps(x, x));
+    const __m512 qv = _mm512_maskz_loadu_ps(m, q + j);
+    for (int r = 0; r < 16; ++r) {
+      const __m512 x = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, rows + r * stride + j), qv);
+      acc[r] = _mm512_fmadd_ps(x, x, acc[r]);
+    }
   }
-  return sum;
+  // Transpose-reduce: 16 vectors -> one vector of their 16 sums.
+  __m512 w[8];
+  for (int i = 0; i < 8; ++i)
+    w[i] = _mm512_add_ps(_mm512_maskz_unpacklo_ps(0xFFFF, acc[2 * i], acc[2 * i + 1]), _mm512_maskz_unpackhi_ps(0xFFFF, acc[2 * i], acc[2 * i + 1]));
+  __m512 x4[4];
+  for (int i = 0; i < 4; ++i) {
+    const __m512d a = _mm512_castps_pd(w[2 * i]), b = _mm512_castps_pd(w[2 * i + 1]);
+    x4[i] = _mm512_add_ps(_mm512_castpd_ps(_mm512_maskz_unpacklo_pd(0xFF, a, b)), _mm512_castpd_ps(_mm512_maskz_unpackhi_pd(0xFF, a, b)));
+  }
+  const __m512 s01 = _mm512_add_ps(_mm512_maskz_shuffle_f32x4(0xFFFF, x4[0], x4[1], 0x88),
+                                   _mm512_maskz_shuffle_f32x4(0xFFFF, x4[0], x4[1], 0xDD));
+  const __m512 s23 = _mm512_add_ps(_mm512_maskz_shuffle_f32x4(0xFFFF, x4[2], x4[3], 0x88),
+                                   _mm512_maskz_shuffle_f32x4(0xFFFF, x4[2], x4[3], 0xDD));
+  _mm512_storeu_ps(out, _mm512_add_ps(_mm512_maskz_shuffle_f32x4(0xFFFF, s01, s23, 0x88),
+                                      _mm512_maskz_shuffle_f32x4(0xFFFF, s01, s23, 0xDD)));
 #else
-  (void)bound;
-  return l2sq(a, b, d);
+  for (int r = 0; r < 16; ++r) out[r] = l2sq(q, rows + r * stride, d);
 #endif
 }
 

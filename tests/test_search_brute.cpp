@@ -18,6 +18,18 @@ TEST(SearchBrute, KernelMatchesScalarForEveryTailLength) {
   }
 }
 
+TEST(SearchBrute, SixteenRowKernelIsBitIdenticalToSingleRowKernel) {
+  // Every exact method measures candidates with l2sq while brute uses l2sq_rows16; equal bits mean
+  // equal distances and equal tie order everywhere.
+  for (int d = 1; d <= 70; ++d) {
+    const Matrix rows = random_matrix(16, d, 3 + d), q = random_matrix(1, d, 300 + d);
+    float out[16];
+    detail::l2sq_rows16(q.values.data(), rows.values.data(), d, d, out);
+    for (int r = 0; r < 16; ++r)
+      EXPECT_EQ(out[r], detail::l2sq(q.values.data(), rows.values.data() + r * d, d)) << "d=" << d << " row " << r;
+  }
+}
+
 TEST(SearchBrute, MatchesReferenceOverSweeps) {
   for (std::int64_t n : {1, 7, 100, 1000})
     for (std::int64_t d : {1, 3, 5, 16, 17, 48, 51})

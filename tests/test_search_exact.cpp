@@ -82,6 +82,22 @@ TEST_P(ExactMethod, DuplicatesAndTies) {
                reference_dists(same, q, 12), same, q, GetParam().spec + " all equal");
 }
 
+TEST_P(ExactMethod, BitIdenticalToBruteIncludingTieOrder) {
+  // Every exact method measures candidates with the same kernel as brute force and breaks ties by the
+  // smaller id, so ids and distances match brute force exactly, not just within a tolerance.
+  for (const Matrix& base : {random_matrix(3000, 48, 21), grid_matrix(1500, 6, 22, 3)}) {
+    const Matrix q = base.cols == 48 ? random_matrix(50, 48, 23) : grid_matrix(50, 6, 24, 3);
+    auto brute = make_index("brute");
+    brute->build(base.view());
+    auto index = make_index(GetParam().spec);
+    index->build(base.view());
+    const Result want = run(*brute, q, 20);
+    const Result got = run(*index, q, 20, index->make_query_params(query_map(GetParam().query)).get());
+    EXPECT_EQ(got.ids, want.ids) << GetParam().spec << " d=" << base.cols;
+    EXPECT_EQ(got.dists, want.dists) << GetParam().spec << " d=" << base.cols;
+  }
+}
+
 TEST_P(ExactMethod, PadsWhenKExceedsNAndHandlesOnePoint) {
   for (std::int64_t n : {1, 5}) {
     const Matrix base = random_matrix(n, 48, std::uint32_t(n)), q = random_matrix(6, 48, 99);

@@ -1,0 +1,189 @@
+// `posebench search`: build one index over a feature matrix, answer a query matrix, write the answers
+// and their timing. `posebench search --list` prints every registered method (ours and the peers').
+//
+// Timing: build_s is the wall time of Index::build. Latency is per query: each query is answered by its
+// own single-query search() call (after an untimed warm-up pass over up to 100 queries), so the figures
+// are what one game-frame lookup costs. With --threads N > 1 a batch call over all queries on N OpenMP
+// threads is timed too (batch_s, qps_batch); the single-query latencies always run one at a time.
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "bench/cli/command.h"
+#include "datasets_tools/npy.h"
+#include "search/registry.h"
+
+namespace {
+
+struct SearchArgs {
+  std::string spec;
+  std::string base;
+  std::string queries;
+  std::string out;
+  int k = 10;
+  int threads = 1;
+  bool list = false;
+};
+
+const char* kind_name(posebench::search::ParamInfo::Kind k) {
+  return k == posebench::search::ParamInfo::Kind::Build ? "build" : "query";
+}
+
+void print_methods() {
+  using namespace posebench::search;
+  for (const MethodInfo& m : registered_methods()) {
+    std::printf("%s  [%s]\n    %s\n", m.name.c_str(), m.library.c_str(), m.description.c_str());
+    if (m.params.empty()) std::printf("    (no parameters)\n");
+    for (const ParamInfo& p : m.params)
+      std::printf("    %-10s %-6s default %-10s %s\n", p.name.c_str(), kind_name(p.kind), p.default_value.c_str(),
+                  p.help.c_str());
+  }
+  std::printf("\nSpec syntax: name(param=value,...), e.g. kdtree(leaf=16), bbd(eps=0.2), "
+              "decoupled(kj=8,sub=kdtree(leaf=8)).\nQuery parameters can be given in the spec; "
+              "distances are true Euclidean distances.\n");
+}
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = p * double(v.size() - 1);
+  const std::size_t i = static_cast<std::size_t>(pos);
+  const double f = pos - double(i);
+  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+
+void run_search(const SearchArgs& a) {
+  using namespace posebench;
+  using clock = std::chrono::steady_clock;
+  const bool quiet = cli::global_options().quiet;
+  if (a.spec.empty()) throw std::runtime_error("posebench search: --index SPEC is required (see --list)");
+  if (a.base.empty() || a.queries.empty() || a.out.empty())
+    throw std::runtime_error("posebench search: --base, --queries and --out are required");
+  if (a.k <= 0) throw std::runtime_error("posebench search: --k must be at least 1, got " + std::to_string(a.k));
+  if (a.threads <= 0) throw std::runtime_error("posebench search: --threads must be at least 1");
+
+  const search::ParsedSpec parsed = search::parse_spec(a.spec);
+  const auto base = data::read_npy<float>(a.base);
+  const auto queries = data::read_npy<float>(a.queries);
+  if (base.rows == 0) throw std::runtime_error("posebench search: " + a.base + " holds no rows");
+  if (queries.cols != base.cols)
+    throw std::runtime_error("posebench search: queries " + a.queries + " have " + std::to_string(queries.cols) +
+                             " columns, the base " + a.base + " has " + std::to_string(base.cols));
+  omp_set_num_threads(a.threads);
+
+  const search::MatrixView bv{base.data.data(), base.rows, base.cols};
+  const search::MatrixView qv{queries.data.data(), queries.rows, queries.cols};
+  auto index = search::make_index(a.spec);
+  const auto t0 = clock::now();
+  index->build(bv);
+  const double build_s = std::chrono::duration<double>(clock::now() - t0).count();
+  const auto qparams = index->make_query_params(parsed.query);
+  if (!quiet)
+    std::fprintf(stderr, "posebench search: built %s over %lld x %lld in %.3f s (%.2f MB beyond the base)\n",
+                 index->spec().c_str(), static_cast<long long>(base.rows), static_cast<long long>(base.cols), build_s,
+                 index->memory_bytes() / 1e6);
+
+  const std::int64_t m = queries.rows;
+  const int k = a.k;
+  std::vector<std::int64_t> ids(static_cast<std::size_t>(m * k));
+  std::vector<float> dists(static_cast<std::size_t>(m * k));
+  // Warm-up (untimed): caches, page faults, thread-local scratch.
+  for (std::int64_t q = 0; q < std::min<std::int64_t>(m, 100); ++q)
+    index->search({qv.row(q), 1, qv.cols}, k, ids.data() + q * k, dists.data() + q * k, qparams.get(), nullptr);
+  std::vector<double> lat_us(static_cast<std::size_t>(m));
+  search::SearchStats stats;
+  auto last_report = clock::now();
+  for (std::int64_t q = 0; q < m; ++q) {
+    const auto s = clock::now();
+    index->search({qv.row(q), 1, qv.cols}, k, ids.data() + q * k, dists.data() + q * k, qparams.get(), &stats);
+    lat_us[q] = std::chrono::duration<double, std::micro>(clock::now() - s).count();
+    if (!quiet && std::chrono::duration<double>(clock::now() - last_report).count() > 5.0) {
+      std::fprintf(stderr, "posebench search: %lld / %lld queries\n", static_cast<long long>(q + 1),
+                   static_cast<long long>(m));
+      last_report = clock::now();
+    }
+  }
+  double batch_s = 0.0;
+  if (a.threads > 1 && m > 0) {
+    std::vector<std::int64_t> bids(ids.size());
+    std::vector<float> bd(dists.size());
+    const auto b0 = clock::now();
+    index->search(qv, k, bids.data(), bd.data(), qparams.get(), nullptr);
+    batch_s = std::chrono::duration<double>(clock::now() - b0).count();
+  }
+
+  std::filesystem::create_directories(a.out);
+  data::write_npy(a.out + "/ids.npy", ids.data(), m, k);
+  data::write_npy(a.out + "/dists.npy", dists.data(), m, k);
+  double mean = 0;
+  for (double v : lat_us) mean += v;
+  mean = m ? mean / double(m) : 0.0;
+  const double md = m ? double(m) : 1.0;
+  nlohmann::json t = {
+      {"spec", a.spec},
+      {"index_spec", index->spec()},
+      {"query_params", parsed.query},
+      {"n_base", base.rows},
+      {"n_queries", m},
+      {"dim", base.cols},
+      {"k", k},
+      {"threads", a.threads},
+      {"build_s", build_s},
+      {"us_per_query_mean", mean},
+      {"us_per_query_p50", percentile(lat_us, 0.50)},
+      {"us_per_query_p99", percentile(lat_us, 0.99)},
+      {"index_bytes", index->memory_bytes()},
+      {"dist_evals_mean", double(stats.dist_evals) / md},
+      {"nodes_visited_mean", double(stats.nodes_visited) / md},
+      {"candidates_mean", double(stats.candidates) / md},
+      {"combine_us_mean", stats.combine_seconds * 1e6 / md},
+  };
+  if (batch_s > 0) {
+    t["batch_s"] = batch_s;
+    t["qps_batch"] = double(m) / batch_s;
+  }
+  std::ofstream f(a.out + "/timing.json");
+  if (!f) throw std::runtime_error("posebench search: cannot write " + a.out + "/timing.json");
+  f << t.dump(2) << "\n";
+  if (!f) throw std::runtime_error("posebench search: failed writing " + a.out + "/timing.json");
+  if (!quiet)
+    std::fprintf(stderr, "posebench search: %lld queries, k=%d: %.1f us/query mean (p50 %.1f, p99 %.1f), %.0f distance "
+                 "evaluations/query -> %s\n",
+                 static_cast<long long>(m), k, mean, percentile(lat_us, 0.5), percentile(lat_us, 0.99),
+                 double(stats.dist_evals) / md, a.out.c_str());
+}
+
+}  // namespace
+
+POSEBENCH_REGISTER_COMMAND(20, [](CLI::App& app) {
+  auto args = std::make_shared<SearchArgs>();
+  auto* c = app.add_subcommand(
+      "search",
+      "Build one index over a feature matrix and answer a query matrix:\n"
+      "  posebench search --index 'kdtree(leaf=16)' --base DB/features.npy --queries DB/queries/heldout/queries.npy \\\n"
+      "                   --k 10 --out OUT\n"
+      "writes OUT/ids.npy (int64 m x k, -1 padding), OUT/dists.npy (float32 m x k, true Euclidean distances,\n"
+      "+inf padding) and OUT/timing.json (build_s, us_per_query_mean/p50/p99 from single-query calls, threads,\n"
+      "index_bytes beyond the base, dist_evals_mean, ...). `posebench search --list` prints every method.");
+  c->add_option("--index", args->spec, "index spec, e.g. kdtree, bbd(eps=0.2), lsh(tables=16,probes=4)");
+  c->add_option("--base", args->base, "base features (.npy, float32 n x d, C order)");
+  c->add_option("--queries", args->queries, "queries (.npy, float32 m x d)");
+  c->add_option("--k", args->k, "neighbours per query")->capture_default_str();
+  c->add_option("--out", args->out, "output folder (created)");
+  c->add_option("--threads", args->threads, "OpenMP threads for batch calls (latency is single-query, one at a time)")
+      ->capture_default_str();
+  c->add_flag("--list", args->list, "list every registered method with its parameters, defaults, kind and help");
+  c->callback([args] {
+    if (args->list) {
+      print_methods();
+      return;
+    }
+    run_search(*args);
+  });
+});
