@@ -7,12 +7,24 @@ Nothing is invented: a section whose input is absent says "not run: ..." and nam
 from __future__ import annotations
 
 import json
+import math
 import os
 
 from . import fig_accuracy, fig_filmstrip, fig_scaling, fig_tradeoff, fig_transitions, metrics, tables
 from .load import Results, load_results
 from .plotting import Styles
 from .writers import render_html, render_markdown
+
+
+def _json_safe(x):
+    """NaN/inf -> None everywhere (figures.json must stay strict JSON); tuples -> lists."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
 
 
 def _fig_block(f):
@@ -148,7 +160,7 @@ def build_report(results_dir: str, out_dir: str, baseline_dir: str | None = None
     with open(os.path.join(out_dir, "report.md"), "w", encoding="utf-8") as f:
         f.write(render_markdown(doc))
     with open(os.path.join(out_dir, "figures.json"), "w", encoding="utf-8") as f:
-        json.dump({"figures": figures, "not_run": not_run}, f, indent=1, default=str, allow_nan=False)
+        json.dump(_json_safe({"figures": figures, "not_run": not_run}), f, indent=1, default=str, allow_nan=False)
     return {"doc": doc, "figures": figures, "not_run": not_run, "results": res}
 
 

@@ -22,7 +22,7 @@ def accuracy_figures(records, out_dir, styles: Styles):
 
 
 def _one(dataset, query_set, k, recs, out_dir, styles):
-    k_text = f"{int(k)}" if k == k else "?"
+    k_text = metrics.k_text(k)
     fig, (ax_r, ax_d) = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
     series = {}
     for key, mrecs in sorted(metrics.by_series(recs).items()):

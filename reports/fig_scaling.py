@@ -60,7 +60,7 @@ def _one(base, query_set, k, recs, out_dir, styles):
         ax.legend(loc="upper left", fontsize=6)
         series[field] = panel
     fig.suptitle(f"Scaling on {base} ({query_set} queries): growth exponent b in y ~ n^b")
-    kt = f"k{int(k)}" if k == k else ""
+    kt = "k" + metrics.k_text(k)
     name = save(fig, out_dir, f"scaling_{slug(base, query_set, kt)}.png")
     return {"id": f"scaling:{base}:{query_set}", "file": name, "kind": "scaling", "dataset": base,
             "query_set": query_set, "k": k, "title": f"Scaling — {base}, {query_set} queries",

@@ -108,7 +108,7 @@ def _one(dataset, query_set, k, ref, ref_text, comps, out_dir):
     a3.set_xlim(left=min([1.0] + [v for v in ratio if v == v]) * 0.995)
     a3.set_xlabel("mean distance ratio (returned / true)")
     fig.suptitle(f"{dataset} / {query_set}: decoupled & paired-joint search vs {ref_text}")
-    name = save(fig, out_dir, f"tradeoff_{slug(dataset, query_set, 'k' + str(int(k)) if k == k else '')}.png")
+    name = save(fig, out_dir, f"tradeoff_{slug(dataset, query_set, 'k' + metrics.k_text(k))}.png")
     return {
         "id": f"tradeoff:{dataset}:{query_set}", "file": name, "kind": "tradeoff",
         "dataset": dataset, "query_set": query_set, "k": k, "reference": metrics.setting_label(ref),

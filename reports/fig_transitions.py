@@ -73,6 +73,10 @@ def distributions(summary, out_dir):
         if shown:
             ax.boxplot([data[m] for m in shown], positions=[order.index(m) for m in shown], orientation="horizontal",
                        widths=0.6, showfliers=True, flierprops={"markersize": 2})
+        for m in order:
+            if not data[m]:    # say so rather than leave a silent gap
+                ax.text(0.02, order.index(m), "no values", transform=ax.get_yaxis_transform(), va="center",
+                        fontsize=7, color="#888888", style="italic")
         ax.set_yticks(range(len(order)), order)
         ax.set_xlabel(xlabel)
         if field == "latency_us":

@@ -66,12 +66,21 @@ def is_peer(rec: dict) -> bool:
     return str(rec.get("library") or "posebench") != "posebench"
 
 
+def _key_value(v):
+    return None if isinstance(v, float) and not math.isfinite(v) else v   # NaN != NaN would split groups
+
+
 def group_by(records, *keys):
-    """dict: tuple of record[key] for keys -> list of records (insertion order kept)."""
+    """dict: tuple of record[key] for keys (NaN/absent -> None) -> list of records (insertion order kept)."""
     out = defaultdict(list)
     for r in records:
-        out[tuple(r.get(k) for k in keys)].append(r)
+        out[tuple(_key_value(r.get(k)) for k in keys)].append(r)
     return dict(out)
+
+
+def k_text(k) -> str:
+    """k as text for titles and file names; '?' when the records do not say."""
+    return str(int(k)) if finite(k) else "?"
 
 
 def meets(recall: float, target: float) -> bool:
@@ -109,9 +118,9 @@ def growth_exponent(ns, ys):
 
 def comparison_key(rec: dict):
     """What makes a run the 'same' run across two result folders."""
-    return (rec.get("dataset"), rec.get("query_set"), rec.get("k"), series_key(rec),
+    return (rec.get("dataset"), rec.get("query_set"), _key_value(rec.get("k")), series_key(rec),
             param_text(rec.get("build_params") or {}), param_text(rec.get("query_params") or {}),
-            rec.get("threads"), rec.get("scale_of"))
+            _key_value(rec.get("threads")), rec.get("scale_of"))
 
 
 def compare_to_baseline(current, baseline, field: str = "latency_us_mean"):

@@ -53,7 +53,7 @@ def best_at_recall_tables(records):
                     row.append(f"{fmt(b['latency_us_mean'])} µs, r={fmt(b['recall_at_k'], 4)}, "
                                f"{metrics.setting_label(b)}")
             rows.append(row)
-        kt = fmt(k)
+        kt = metrics.k_text(k)
         heads = ["method"] + [("exact (1.0)" if t >= 1 else f"recall@{kt} ≥ {t}") for t in metrics.RECALL_TARGETS]
         out.append(table(f"Best setting per method — {ds}, {qs} queries, k = {kt}", heads, rows,
                          "Fastest setting (mean single-query latency) reaching each recall@k target."))

@@ -172,3 +172,17 @@ def test_baseline_comparison(fixture_copy, tmp_path):
     per_method = lines[lines.index("### Per method against the baseline"):]
     assert next(l for l in per_method if l.startswith("| kdtree |")).endswith("| 6 | 0 |")  # 6 cmu kdtree settings
     assert next(l for l in per_method if l.startswith("| brute |")).endswith("| 0 | 0 |")
+
+
+def test_records_without_k_or_latency_do_not_break_the_build(fixture_copy, tmp_path):
+    p = fixture_copy / "runs" / "cmu__brute.json"
+    doc = json.loads(p.read_text())
+    for r in doc["records"]:
+        del r["k"]
+        r["latency_us_mean"] = None
+    p.write_text(json.dumps(doc))
+    result = build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
+    figs = json.loads((tmp_path / "out" / "figures.json").read_text())["figures"]   # strict JSON parses
+    assert any(f["id"] == "accuracy:cmu:heldout:k?" for f in figs)
+    assert len(result["figures"]) == 15    # the 13 of the full fixture + brute's k-less group on 2 sets
+    assert (tmp_path / "out" / "accuracy_cmu_heldout_k-.png").is_file()
