@@ -191,6 +191,17 @@ inline void l2sq_rows16(const float* q, const float* rows, std::int64_t stride, 
 #endif
 }
 
+/// Asks for the cache lines of a d-float row ahead of use. Candidate rows (tree leaves, LSH buckets,
+/// composite unions) sit at random places in a base larger than L2, so measuring them one after the
+/// other waits on one L3/DRAM miss at a time; prefetching a batch first overlaps those misses.
+inline void prefetch_row(const float* row, std::int64_t d) {
+  const char* p = reinterpret_cast<const char*>(row);
+  const char* end = reinterpret_cast<const char*>(row + d);
+  for (; p < end; p += 64) _mm_prefetch(p, _MM_HINT_T0);
+  _mm_prefetch(end - 1, _MM_HINT_T0);
+}
+
+
 // ---------------------------------------------------------------------------------------------
 // Bounded k-selection.
 
@@ -248,6 +259,19 @@ class TopK {
   int k_;
   std::vector<Entry> heap_;
 };
+
+/// Exact squared distances of candidate ids (distinct) to q, offered to `top`: prefetched in chunks of
+/// 16 rows, then measured. Counts one distance evaluation per candidate in stats.
+template <class Id>
+void rerank(const float* q, MatrixView base, const Id* cand, std::size_t count, TopK& top, SearchStats& stats) {
+  constexpr std::size_t kAhead = 16;
+  for (std::size_t i = 0; i < std::min(count, kAhead); ++i) prefetch_row(base.row(cand[i]), base.cols);
+  for (std::size_t i = 0; i < count; ++i) {
+    if (i + kAhead < count) prefetch_row(base.row(cand[i + kAhead]), base.cols);
+    top.push(l2sq(q, base.row(cand[i]), base.cols), static_cast<std::int64_t>(cand[i]));
+  }
+  stats.dist_evals += count;
+}
 
 // ---------------------------------------------------------------------------------------------
 // Batch loop.

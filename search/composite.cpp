@@ -229,8 +229,7 @@ void GroupComposite::search(MatrixView queries, int k, std::int64_t* ids, float*
     const auto t0 = std::chrono::steady_clock::now();
     TopK top(k);
     if (combine == Combine::Rerank) {
-      for (std::int32_t id : cand) top.push(l2sq(q, base_.row(id), d), id);
-      local.dist_evals += cand.size();
+      rerank(q, base_, cand.data(), cand.size(), top, local);
     } else {
       // Best k by votes (ties: smaller id), then their exact distances.
       const std::size_t keep = std::min<std::size_t>(static_cast<std::size_t>(k), cand.size());

@@ -136,9 +136,8 @@ class LshIndex final : public Index {
         }
       }
       detail::TopK top(k);
-      for (std::int32_t id : cand) top.push(detail::l2sq(q, base_.row(id), base_.cols), id);
+      detail::rerank(q, base_, cand.data(), cand.size(), top, local);
       local.candidates += cand.size();
-      local.dist_evals += cand.size();
       top.write(ids + qi * k, dists + qi * k);
     });
   }

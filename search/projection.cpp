@@ -123,12 +123,21 @@ void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, c
     const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
     const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
     const std::int32_t* bid = ids.data() + b * kLanes;
-    for (int l = l0; l < l1; ++l) {
-      // Re-read the bound per point: it tightens as candidates are accepted.
+    // Lanes under the bound first, their base rows prefetched together, then measured (the bound is
+    // re-read per point: it tightens as candidates are accepted).
+    int pass[kLanes];
+    int np = 0;
+    const float bound = top.worst() * kPruneSlack;
+    for (int l = l0; l < l1; ++l)
+      if (part[l] * factor <= bound) {
+        pass[np++] = l;
+        prefetch_row(base.row(bid[l]), base.cols);
+      }
+    for (int i = 0; i < np; ++i) {
+      const int l = pass[i];
       if (part[l] * factor > top.worst() * kPruneSlack) continue;
-      const float d2 = l2sq(q, base.row(bid[l]), base.cols);
+      top.push(l2sq(q, base.row(bid[l]), base.cols), bid[l]);
       ++stats.dist_evals;
-      top.push(d2, bid[l]);
     }
   }
 }
