@@ -96,14 +96,23 @@ def _one(dataset, query_set, k, ref, ref_text, comps, out_dir):
     colors = ["#555555"] + ["#1f77b4" if str(r["method"]).startswith("decoupled") else "#ff7f0e" for r in comps]
     a1.barh(y, clean(speedup), color=colors)
     a1.axvline(1.0, color="k", lw=0.8)
-    a1.set_xlabel("speed-up over the exact reference (×)")
+    good = [v for v in speedup if v == v and v > 0]
+    if good and max(good) / min(good) > 10:      # speed-ups of 0.1× and 5× both readable
+        a1.set_xscale("log")
+        a1.set_xlim(min(good) / 1.5, max(max(good), 1.0) * 2.0)
+    elif good:
+        a1.set_xlim(0, max(max(good), 1.0) * 1.18)   # room for the value labels
+    for yi, v in zip(y, speedup):
+        if v == v:
+            a1.annotate(f"{v:.2g}×", (v, yi), xytext=(3, 0), textcoords="offset points", va="center", fontsize=7)
+    a1.set_xlabel("speed-up over the exact reference (×; < 1 = slower)")
     a1.set_yticks(y, labels)
     a1.invert_yaxis()
     a2.barh([v - 0.2 for v in y], clean(r1), height=0.4, label="recall@1", color="#2ca02c")
     a2.barh([v + 0.2 for v in y], clean(exact), height=0.4, label="exact-NN rate", color="#9467bd")
     a2.set_xlim(0, 1.05)
     a2.set_xlabel("accuracy (fraction of queries)")
-    a2.legend(loc="lower right")
+    a2.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, frameon=False)
     a3.barh(y, clean(ratio), color="#8c564b")
     a3.set_xlim(left=min([1.0] + [v for v in ratio if v == v]) * 0.995)
     a3.set_xlabel("mean distance ratio (returned / true)")

@@ -20,6 +20,8 @@ def fmt(x, digits: int = 3) -> str:
             return "—"
         if float(x).is_integer() and abs(x) < 1e15:
             return f"{int(x)}"
+        if abs(x) >= 10 ** digits:      # 1712.4 -> "1712", not "1.71e+03"
+            return f"{x:.0f}"
         return f"{x:.{digits}g}"
     return str(x)
 
