@@ -86,7 +86,7 @@ std::string mb(std::uintmax_t bytes) {
 void list_command() {
   const std::string data_dir = data::resolve_data_dir(cli::global_options().data_dir);
   std::printf("data directory: %s\n\n", data_dir.c_str());
-  std::printf("%-10s %-7s %6s %9s %10s  %s\n", "dataset", "status", "clips", "frames", "size", "source / licence");
+  std::printf("%-10s %-8s %6s %9s %13s  %s\n", "dataset", "status", "clips", "frames", "size", "source / licence");
   for (const auto& d : data::dataset_catalogue()) {
     const fs::path p = fs::path(data_dir) / d.paths.front();
     std::string status = "missing", clips = "-", frames = "-", size = "-";
@@ -114,7 +114,7 @@ void list_command() {
         }
       }
     }
-    std::printf("%-10s %-7s %6s %9s %10s  %s; %s\n", d.name.c_str(), status.c_str(), clips.c_str(), frames.c_str(),
+    std::printf("%-10s %-8s %6s %9s %13s  %s; %s\n", d.name.c_str(), status.c_str(), clips.c_str(), frames.c_str(),
                 size.c_str(), d.source.c_str(), d.licence.c_str());
   }
   const fs::path db_dir = fs::path(data::cache_dir()) / "db";
