@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 
 namespace posebench::pipeline {
 
@@ -134,8 +133,7 @@ Vector3d PdController::joint_torque(const Ragdoll& r, int j, const PoseTarget& t
                                     int stance_feet) const {
   const auto& jd = r.character().joints[j];
   if (jd.type != JointType::Spherical && jd.type != JointType::Revolute) return Vector3d::Zero();
-  static const double stance_scale = std::getenv("PB_SS") ? std::atof(std::getenv("PB_SS")) : 1.0;
-  const double share = stance ? stance_scale / std::max(1, stance_feet) : 1.0;
+  const double share = stance ? 1.0 / std::max(1, stance_feet) : 1.0;
   const double I = share * (stance ? inertia_.inboard[j] : inertia_.outboard[j]);
   const double ks = gains_.ks * scale * I, kd = gains_.kd * scale * I;
   const Quaterniond pf = r.joint_parent_frame(j);

@@ -119,7 +119,7 @@ Eigen::Vector3d apply_balance(Ragdoll& ragdoll, const PdController& pd, const Ba
 /// shoulder's position and velocity). Modifies `target` (arm joints) and returns per-joint gain scales.
 struct FallOptions {
   double body_scale = 0.3;  ///< gain scale for every joint but the reaching arms
-  double arm_scale = 1.0;
+  double arm_scale = 0.3;
   double elbow_bend = 0.3;  ///< radians, slightly bent reaching arms
 };
 struct FallReaction {

@@ -24,6 +24,8 @@ void ensure_ode() {
 
 namespace {
 
+constexpr double kMaxMiddle = 1.35;  // rad, see the Euler-motor stops below
+
 Vector3d to_vec(const dReal* v) { return {v[0], v[1], v[2]}; }
 Quaterniond to_quat(const dReal* q) { return Quaterniond(q[0], q[1], q[2], q[3]); }
 void set_quat(dBodyID b, const Quaterniond& q) {
@@ -129,6 +131,8 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
     total_mass_ += l.mass;
     l.body = dBodyCreate(world_.get());
     dBodySetMass(l.body, &m);
+    // A physical cap far above human joint speeds (~30 rad/s): keeps one bad solve from blowing up.
+    dBodySetMaxAngularSpeed(l.body, options_.max_angular_speed);
     const Vector3d p = rest_pos[l.joint] + rest_rot[l.joint] * l.com;
     dBodySetPosition(l.body, p.x(), p.y(), p.z());
     set_quat(l.body, rest_rot[l.joint]);
@@ -185,8 +189,11 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
       const int lo[3] = {dParamLoStop, dParamLoStop2, dParamLoStop3};
       const int hi[3] = {dParamHiStop, dParamHiStop2, dParamHiStop3};
       for (int k = 0; k < 3; ++k) {
-        dJointSetAMotorParam(l.motor_id, lo[k], -jd.lim_high[k]);
-        dJointSetAMotorParam(l.motor_id, hi[k], -jd.lim_low[k]);
+        // Euler mode degenerates as the middle angle nears ±π/2 (gimbal lock), so its stops are kept
+        // within ±kMaxMiddle (the shoulders' file limits of ±1.5 are tightened to that).
+        const double cap = k == 1 ? kMaxMiddle : M_PI;
+        dJointSetAMotorParam(l.motor_id, lo[k], std::max(-cap, -jd.lim_high[k]));
+        dJointSetAMotorParam(l.motor_id, hi[k], std::min(cap, -jd.lim_low[k]));
       }
       const int fmax[3] = {dParamFMax, dParamFMax2, dParamFMax3};
       for (int k = 0; k < 3; ++k) dJointSetAMotorParam(l.motor_id, fmax[k], 0.0);

@@ -6,7 +6,7 @@
 // capsule along the body's y axis, box), inertia from ODE's dMass routines. Spherical joints are ODE ball
 // joints plus an angular motor in Euler mode whose stops enforce the file's per-axis limits (intrinsic
 // x-y-z angles of the child relative to the parent joint frame; the file's middle-axis limits are all
-// within ±π/2 as Euler mode needs); revolute joints are hinges about the joint frame's z axis with the
+// within ±π/2 as Euler mode needs; they are tightened to ±1.35 rad to stay clear of gimbal lock); revolute joints are hinges about the joint frame's z axis with the
 // file's stops. Motors are off: torques come from the controllers (controllers.h) through
 // add_joint_torque, clamped there to the file's TorqueLim. Gravity -9.81 m/s² along y, a ground plane
 // y = 0 with Coulomb friction; bodies that a joint connects never collide, other body pairs do.
@@ -33,14 +33,15 @@ namespace posebench::pipeline {
 struct RagdollOptions {
   double time_step = 1.0 / 600.0;  ///< seconds per step; stable for the PD gains in controllers.h
   int solver_iterations = 30;      ///< dWorldQuickStep iterations
-  bool exact_solver = false;       ///< dWorldStep (direct LCP) instead of dWorldQuickStep: slower
+  bool exact_solver = false;      ///< dWorldStep (direct LCP) instead of dWorldQuickStep: slower
   double gravity = -9.81;          ///< m/s², along y
   double ground_friction = 1.0;    ///< Coulomb mu, body vs ground
   double self_friction = 0.3;      ///< body vs body
   bool self_collision = true;      ///< non-jointed body pairs collide
   double contact_erp = 0.2;
   double contact_cfm = 1e-5;
-  double max_correcting_velocity = 2.0;  ///< m/s, limits how hard ODE pushes penetrating bodies out
+  double max_correcting_velocity = 2.0;
+  double max_angular_speed = 60.0;  ///< rad/s per body (dBodySetMaxAngularSpeed)  ///< m/s, limits how hard ODE pushes penetrating bodies out
 };
 
 /// State of one link's ODE body: centre of mass and joint-frame orientation, world frame, SI units.

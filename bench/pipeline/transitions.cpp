@@ -248,20 +248,22 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   const int chest = character_.find("chest");
   for (long long step = 0;; ++step) {
     const double t = step * dt;
-    if (step % per_frame == 0) out.trace.frames.push_back(canonical_of(r));
-    // Fall detection: torso tilt, or the COM well outside the feet.
-    const SupportState sup = support_state(r);
-    const Quaterniond chest_q = r.joint_pose().orientation[chest];
-    const double tilt = std::acos(std::clamp((chest_q * Vector3d::UnitY()).y(), -1.0, 1.0));
-    if (!fell && (tilt > config_.fall_tilt || sup.com_outside > 0.15 || (sup.feet_down == 0 && r.com().y() < 0.6)))
-      fell = true;
-    // Transition request.
-    double max_speed = 0;
-    for (const auto& v : r.joint_velocities()) max_speed = std::max(max_speed, v.norm());
-    rest_for = max_speed < config_.rest_speed ? rest_for + dt : 0.0;
-    const bool asap = !fell && t >= config_.reaction_time;
-    const bool rested = fell && rest_for >= config_.rest_hold;
-    if (asap || rested || t >= config_.max_fall_time) break;
+    if (step % per_frame == 0) {
+      out.trace.frames.push_back(canonical_of(r));
+      // Fall detection and the transition request, once per trace frame (cheap enough, and the
+      // decisions need no finer timing): torso tilt, or the COM well outside the feet.
+      const SupportState sup = support_state(r);
+      const Quaterniond chest_q = r.joint_pose().orientation[chest];
+      const double tilt = std::acos(std::clamp((chest_q * Vector3d::UnitY()).y(), -1.0, 1.0));
+      if (!fell && (tilt > config_.fall_tilt || sup.com_outside > 0.15 || (sup.feet_down == 0 && r.com().y() < 0.6)))
+        fell = true;
+      double max_speed = 0;
+      for (const auto& v : r.joint_velocities()) max_speed = std::max(max_speed, v.norm());
+      rest_for = max_speed < config_.rest_speed ? rest_for + per_frame * dt : 0.0;
+      const bool asap = !fell && t >= config_.reaction_time;
+      const bool rested = fell && rest_for >= config_.rest_hold;
+      if (asap || rested || t >= config_.max_fall_time) break;
+    }
 
     PoseTarget target;
     target.state = dm::joint_state(player.clip(), 0, character_);

@@ -1,0 +1,140 @@
+// The DeepMimic reader (datasets_tools/deepmimic.h) against the real humanoid3d files and hand-made
+// bad input.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <string>
+
+#include "bench/pipeline/ragdoll.h"
+#include "datasets_tools/deepmimic.h"
+
+using namespace posebench;
+namespace dm = posebench::data::deepmimic;
+
+namespace {
+
+std::string mocap_dir() {
+  if (const char* e = std::getenv("POSEBENCH_DATA")) return e;
+  return POSEBENCH_SOURCE_DIR "/../shared/mocap";
+}
+std::string tiny(const std::string& f) { return mocap_dir() + "/tiny/deepmimic/" + f; }
+
+const dm::Character& character() {
+  static const dm::Character c = dm::read_character(tiny("character_humanoid3d.txt"));
+  return c;
+}
+
+std::string message_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const dm::DeepMimicError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+}  // namespace
+
+TEST(PipelineDeepMimic, CharacterFileHasTheHumanoid3dSkeleton) {
+  const dm::Character& c = character();
+  ASSERT_EQ(c.size(), 15);
+  EXPECT_EQ(c.joints[0].type, dm::JointType::Root);
+  EXPECT_EQ(c.joints[c.find("right_knee")].type, dm::JointType::Revolute);
+  EXPECT_EQ(c.joints[c.find("left_wrist")].type, dm::JointType::Fixed);
+  EXPECT_EQ(c.joints[c.find("chest")].type, dm::JointType::Spherical);
+  // Values straight from the file.
+  EXPECT_DOUBLE_EQ(c.joints[c.find("chest")].attach.y(), 0.236151);
+  EXPECT_DOUBLE_EQ(c.joints[c.find("right_knee")].lim_low[0], -3.14);
+  EXPECT_DOUBLE_EQ(c.joints[c.find("right_hip")].torque_limit, 200);
+  EXPECT_EQ(c.bodies[c.find("right_ankle")].shape, dm::Shape::Box);
+  EXPECT_DOUBLE_EQ(c.bodies[c.find("neck")].attach.y(), 0.175);
+  EXPECT_DOUBLE_EQ(c.bodies[c.find("chest")].mass, 14.0);
+  EXPECT_EQ(c.motion_row_length(), 44);  // 1 + 7 + 8 spherical×4 + 4 revolute×1... = 44
+  const data::Skeleton sk = c.skeleton();
+  ASSERT_EQ(sk.size(), 16);
+  EXPECT_EQ(sk.joints[15].name, "head");
+  EXPECT_EQ(sk.joints[15].parent, c.find("neck"));
+}
+
+TEST(PipelineDeepMimic, WalkClipDecodesRowsAndFeet) {
+  dm::MotionInfo info;
+  const data::Clip clip = dm::read_motion(tiny("humanoid3d_walk.txt"), character(), &info);
+  EXPECT_EQ(clip.family, "deepmimic");
+  EXPECT_EQ(clip.frames, 39);
+  EXPECT_NEAR(clip.frame_time, 0.033332, 1e-9);
+  EXPECT_TRUE(info.loop_wrap);
+  EXPECT_FALSE(info.resampled);
+  // Frame 0 root position and quaternion (w x y z) from the file's first row.
+  EXPECT_NEAR(clip.translation(0, 0).y(), 0.847532, 1e-9);
+  EXPECT_NEAR(clip.rotation(0, 0).w(), 0.998678, 1e-6);
+  EXPECT_NEAR(clip.rotation(0, 0).z(), -0.049423, 1e-6);
+  // Revolute knee: one angle about z, so the local rotation has no x/y part.
+  const auto& knee = clip.rotation(0, character().find("right_knee"));
+  EXPECT_NEAR(knee.x(), 0.0, 1e-12);
+  EXPECT_NEAR(knee.y(), 0.0, 1e-12);
+  // The feet are near the ground and the head above the neck.
+  const data::WorldPose p = data::forward_kinematics(clip, 0);
+  EXPECT_LT(std::min(p.position[5].y(), p.position[11].y()), 0.12);
+  EXPECT_NEAR((p.position[15] - p.position[2]).norm(), 0.175, 1e-9);
+  // joint_state inverts the reader.
+  const dm::JointState js = dm::joint_state(clip, 0, character());
+  EXPECT_NEAR(std::cos(js.angle[4] / 2), knee.w(), 1e-9);
+}
+
+TEST(PipelineDeepMimic, VariableDtIsResampledToTheCommonRate) {
+  const std::string text = R"({"Loop":"none","Frames":[
+    [0.1, 0,1,0, 1,0,0,0, 1,0,0,0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0],
+    [0.2, 1,1,0, 1,0,0,0, 1,0,0,0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0],
+    [0.1, 3,1,0, 1,0,0,0, 1,0,0,0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0],
+    [0,   4,1,0, 1,0,0,0, 1,0,0,0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0]]})";
+  dm::MotionInfo info;
+  const data::Clip clip = dm::parse_motion(text, "var.txt", character(), &info);
+  EXPECT_TRUE(info.resampled);
+  EXPECT_NEAR(clip.frame_time, 0.1, 1e-12);
+  ASSERT_EQ(clip.frames, 5);  // 0.4 s at 0.1 s
+  EXPECT_NEAR(clip.translation(2, 0).x(), 2.0, 1e-12);  // halfway through the long frame
+  EXPECT_NEAR(clip.translation(4, 0).x(), 4.0, 1e-12);
+}
+
+TEST(PipelineDeepMimic, BadInputGetsClearErrors) {
+  const dm::Character& c = character();
+  EXPECT_NE(message_of([] { dm::read_character("/nonexistent/character.txt"); }).find("/nonexistent/character.txt"),
+            std::string::npos);
+  EXPECT_NE(message_of([] { dm::parse_character("{\"Skeleton\": [", "broken.txt"); }).find("broken.txt: malformed JSON"),
+            std::string::npos);
+  EXPECT_NE(message_of([] { dm::parse_character(R"({"Skeleton":{"Joints":[{"ID":0,"Name":"root","Type":"hinge","Parent":-1}]},"BodyDefs":[]})", "c.txt"); })
+                .find("unknown joint type \"hinge\""),
+            std::string::npos);
+  EXPECT_NE(message_of([] { dm::parse_character(R"({"Skeleton":{"Joints":[{"ID":0,"Name":"root","Type":"none","Parent":-1,"AttachX":0,"AttachY":0,"AttachZ":0}]},"BodyDefs":[]})", "c.txt"); })
+                .find("0 BodyDefs for 1 joints"),
+            std::string::npos);
+  // A row of the wrong length names the frame and the expected count.
+  const std::string short_row = R"({"Frames":[[0.1, 0,1,0, 1,0,0,0],[0, 0,1,0, 1,0,0,0]]})";
+  const std::string m = message_of([&] { dm::parse_motion(short_row, "short.txt", c); });
+  EXPECT_NE(m.find("short.txt: frame 0: 8 values"), std::string::npos) << m;
+  EXPECT_NE(m.find("needs 44"), std::string::npos) << m;
+  const std::string good = "1,0,0,0, 1,0,0,0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0, 1,0,0,0, 0.0, 1,0,0,0, 1,0,0,0, 0.0";
+  const std::string zero_dt = "{\"Frames\":[[0.1, 0,1,0, " + good + "],[0.0, 0,1,0, " + good + "],[0, 0,1,0, " + good + "]]}";
+  EXPECT_NE(message_of([&] { dm::parse_motion(zero_dt, "dt.txt", c); }).find("dt.txt: frame 1: dt = 0"), std::string::npos);
+  const std::string zero_q = "{\"Frames\":[[0.1, 0,1,0, 0,0,0,0, " + good.substr(8) + "],[0, 0,1,0, " + good + "]]}";
+  EXPECT_NE(message_of([&] { dm::parse_motion(zero_q, "q.txt", c); }).find("frame 0: joint root: zero-length quaternion"),
+            std::string::npos);
+  EXPECT_NE(message_of([&] { dm::parse_motion("{\"Frames\":[[0.1, 0,1,0, " + good + "],[0, 0,1,0, " + good + ", \"x\"]]}", "s.txt", c); })
+                .find("s.txt: frame 1"),
+            std::string::npos);
+  EXPECT_NE(message_of([&] { dm::parse_motion("[1,2]", "arr.txt", c); }).find("missing \"Frames\""), std::string::npos);
+}
+
+TEST(PipelineDeepMimic, ClipThatDoesNotFitTheCharacterIsRejected) {
+  // A pose from some other skeleton (3 joints) cannot place the 15-joint ragdoll.
+  pipeline::Ragdoll r(character());
+  data::WorldPose small;
+  small.position.assign(3, Eigen::Vector3d::Zero());
+  small.orientation.assign(3, Eigen::Quaterniond::Identity());
+  EXPECT_THROW(r.states_from_poses(small, nullptr, nullptr, 0), std::runtime_error);
+  // joint_state of a clip read against a different character names both.
+  data::Clip clip = dm::read_motion(tiny("humanoid3d_walk.txt"), character());
+  clip.skeleton.joints.pop_back();
+  EXPECT_NE(message_of([&] { dm::joint_state(clip, 0, character()); }).find("needs 16"), std::string::npos);
+}
