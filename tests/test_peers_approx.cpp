@@ -209,7 +209,7 @@ TEST(PeersRealData, ExactPeersMatchBruteOnTinyPoseDatabase) {
   auto brute = make_index("brute");
   brute->build(db.view());
   const Answer truth = run(*brute, qs.view(), k, "brute");
-  for (const std::string s : {"flann-kdtree", "nanoflann", "ann-kd", "ann-bd(bucket=4)", "faiss-flat"}) {
+  for (const std::string s : {"flann-kdtree", "nanoflann", "ann-kd", "ann-bd", "faiss-flat"}) {
     auto index = make_index(s);
     index->build(db.view());
     const Answer a = run(*index, qs.view(), k, s);

@@ -100,14 +100,17 @@ TEST(PeersExact, DuplicatesAndTiesGiveTheOracleDistances) {
   for (int k : {1, 6, 20}) {
     const Answer want = run(*oracle, queries, d, k, "brute");
     for (const auto& spec : kExact) {
-      if (spec == "ann-bd") continue;  // bucket 1 < 6 copies: refused, see below
       expect_same_distances(run(*built(spec, base, d), queries, d, k, spec), want, spec);
     }
   }
   // ANN's bd-tree would recurse forever on 6 identical points with bucket=1 (it did: a stack overflow in
-  // rbd_tree); the adapter refuses with an error naming the row and the bucket size that works.
+  // rbd_tree). bucket=auto (the default) raises the bucket to 6; an explicit bucket=1 is refused with an
+  // error naming the row and the bucket size that works.
+  auto autob = built("ann-bd", base, d);
+  EXPECT_EQ(autob->spec(), "ann-bd(bucket=6)");
+  expect_same_distances(run(*autob, queries, d, 6, "ann-bd"), run(*oracle, queries, d, 6, "brute"), "ann-bd(auto)");
   try {
-    built("ann-bd", base, d);
+    built("ann-bd(bucket=1)", base, d);
     FAIL() << "ann-bd accepted points repeated beyond its bucket";
   } catch (const SearchError& e) {
     EXPECT_NE(std::string(e.what()).find("bucket=6"), std::string::npos) << e.what();

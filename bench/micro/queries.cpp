@@ -28,10 +28,12 @@ namespace ps = posebench::search;
 
 constexpr int kK = 10;
 
+// flann-auto is left out: FLANN's autotuning takes about a minute per build (its timing loops).
 const std::vector<std::string> kQuerySpecs = {
-    "brute",        "kdtree",          "bbd",        "bbd(eps=0.2)",    "lsh",          "decoupled",
-    "paired",       "flann-kdtree",    "nanoflann",  "ann-kd",          "ann-bd",       "ann-bd(eps=0.2)",
-    "faiss-flat",   "faiss-hnsw",      "hnswlib"};
+    "brute",        "kdtree",       "bbd",          "bbd(eps=0.2)", "lsh",          "decoupled",
+    "paired",       "flann-kdtree", "flann-randkd", "flann-kmeans", "nanoflann",    "ann-kd",
+    "ann-kd(eps=0.2)", "ann-bd",    "ann-bd(eps=0.2)", "faiss-flat", "faiss-hnsw",  "faiss-ivf",
+    "faiss-lsh",    "hnswlib"};
 const std::vector<std::string> kCombineSpecs = {"decoupled", "decoupled(combine=vote)", "paired"};
 
 struct Built {

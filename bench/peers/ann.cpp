@@ -1,15 +1,18 @@
 // Peer adapters: ANN 1.1.2 (Mount & Arya; Debian libann-dev): ANNkd_tree and ANNbd_tree.
 //
 // Specs (build ; query):
-//   ann-kd(bucket=1 ; eps, threads)   kd-tree, ANN's suggested split rule (sliding midpoint)
-//   ann-bd(bucket=1 ; eps, threads)   box-decomposition tree, suggested split and shrink rules
+//   ann-kd(bucket=1 ; eps, threads)      kd-tree, ANN's suggested split rule (sliding midpoint)
+//   ann-bd(bucket=auto ; eps, threads)   box-decomposition tree, suggested split and shrink rules
 // eps:  ANN prunes on (1 + eps)^2 against squared distances, so every returned i-th neighbour is within
 //       (1 + eps) of the true i-th neighbour's TRUE distance -- the same guarantee as our bbd, unlike
 //       FLANN and nanoflann, which apply (1 + eps) to squared distances. eps = 0 is exact.
 // Data: ANN works on ANNpointArray (double**), so build() makes a double copy of the base plus the row
 //       pointer array; both are counted in memory_bytes().
 // Duplicates: ANN's bd-tree overflows the stack when a point occurs more than `bucket` times (no
-//       split or shrink separates identical points); build() checks and refuses with a clear error.
+//       split or shrink separates identical points). Pose databases do repeat rows (cmu at 120 Hz has a
+//       frame 4 times: held poses resampled), so ann-bd's default bucket=auto uses the smallest bucket
+//       ANN can build on: ANN's default 1, raised to the largest multiplicity of a row; spec() then
+//       names the bucket used. An explicit bucket below the multiplicity is refused with a clear error.
 // Threads: ANN's search keeps its state in process-wide globals (query point, result heap, eps,
 //       visit counter), so annkSearch is NOT thread-safe, across all ANN trees. Every search holds one
 //       process-wide mutex; concurrent calls are correct but serialised, and the `threads` parameter is
@@ -45,14 +48,19 @@ struct AnnQueryParams final : QueryParams {
 class AnnIndex final : public search::Index {
  public:
   AnnIndex(bool bd, const ParamMap& p)
-      : bd_(bd), name_(bd ? "ann-bd" : "ann-kd"), bucket_(positive_int(p, "bucket", name_)) {}
+      : bd_(bd), name_(bd ? "ann-bd" : "ann-kd") {
+    auto_bucket_ = bd && search::param_string(p, "bucket") == "auto";
+    bucket_ = auto_bucket_ ? 1 : positive_int(p, "bucket", name_);
+  }
 
   ~AnnIndex() override {
     std::lock_guard<std::mutex> lock(ann_mutex());
     tree_.reset();
   }
 
-  std::string spec() const override { return name_ + "(bucket=" + std::to_string(bucket_) + ")"; }
+  std::string spec() const override {
+    return name_ + "(bucket=" + (auto_bucket_ && !tree_ ? std::string("auto") : std::to_string(bucket_)) + ")";
+  }
 
   void build(MatrixView base) override {
     search::detail::validate_base(base, name_);
@@ -61,6 +69,7 @@ class AnnIndex final : public search::Index {
       // ANN's bd-tree recurses without end (a stack overflow, found by the duplicates test) when one point
       // occurs more often than the bucket holds: no split or shrink can separate identical points.
       const auto [times, row] = max_multiplicity(base);
+      if (auto_bucket_) bucket_ = times;
       if (times > bucket_)
         throw SearchError(name_ + ": base row " + std::to_string(row) + " occurs " + std::to_string(times) +
                           " times, more than bucket=" + std::to_string(bucket_) +
@@ -157,7 +166,8 @@ class AnnIndex final : public search::Index {
 
   bool bd_;
   std::string name_;
-  int bucket_;
+  int bucket_ = 1;
+  bool auto_bucket_ = false;  // ann-bd(bucket=auto): bucket_ is resolved by build()
   std::int64_t n_ = 0, d_ = 0;
   std::vector<double> coords_;
   std::vector<ANNpoint> points_;
@@ -167,6 +177,9 @@ class AnnIndex final : public search::Index {
 };
 
 const ParamInfo kBucket{"bucket", "1", ParamInfo::Kind::Build, "points per leaf (ANN's bucket size; ANN default 1)"};
+const ParamInfo kBdBucket{"bucket", "auto", ParamInfo::Kind::Build,
+                          "points per leaf; auto: 1, raised to the largest number of identical rows (ANN's bd-tree "
+                          "cannot build with fewer)"};
 const ParamInfo kEps{"eps", "0", ParamInfo::Kind::Query,
                      "approximation on TRUE distances: i-th result within (1+eps) of the true i-th; 0 = exact"};
 
@@ -179,7 +192,7 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "ann-bd", "ann", "ANN bd-tree (splits + shrinks, Arya et al. 1998); searches serialised (ANN global state)",
-    {kBucket, kEps, threads_param()},
+    {kBdBucket, kEps, threads_param()},
     [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<AnnIndex>(true, p); }});
 
 }  // namespace posebench::peers
