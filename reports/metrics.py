@@ -126,9 +126,11 @@ def comparison_key(rec: dict):
 def compare_to_baseline(current, baseline, field: str = "latency_us_mean"):
     """Matches ok records by comparison_key. Returns (rows, only_current, only_baseline) where each row is
     {key, setting, dataset, query_set, base, cur, ratio (= base/cur: > 1 means faster now), verdict,
+    ratio_vs_brute (ratio divided by brute force's own ratio in the same runs; NaN without brute),
     recall_base, recall_cur}. Rows are sorted fastest-gain first."""
     cur = {comparison_key(r): r for r in current if r.get("status", "ok") == "ok"}
     base = {comparison_key(r): r for r in baseline if r.get("status", "ok") == "ok"}
+    brute_cur, brute_base = _brute_latency(current, field), _brute_latency(baseline, field)
     rows = []
     for key in cur.keys() & base.keys():
         c, b = cur[key], base[key]
@@ -136,11 +138,31 @@ def compare_to_baseline(current, baseline, field: str = "latency_us_mean"):
             continue
         ratio = b[field] / c[field]
         verdict = "faster" if ratio >= SAME_BAND else "slower" if ratio <= 1 / SAME_BAND else "same"
+        # The same ratio after dividing out brute force's own change in the same runs: machine load
+        # (other jobs on shared cores) slows every method alike, and cancels here.
+        where = _where(c)
+        bc, bb = brute_cur.get(where), brute_base.get(where)
+        norm = ratio * bc / bb if bc and bb and finite(bc, bb) else math.nan
         rows.append({"key": key, "setting": setting_label(c), "dataset": c.get("dataset"),
                      "query_set": c.get("query_set"), "base": b[field], "cur": c[field], "ratio": ratio,
-                     "verdict": verdict, "recall_base": b.get("recall_at_k"), "recall_cur": c.get("recall_at_k")})
+                     "verdict": verdict, "ratio_vs_brute": norm,
+                     "recall_base": b.get("recall_at_k"), "recall_cur": c.get("recall_at_k")})
     rows.sort(key=lambda r: (-r["ratio"], str(r["setting"])))
     return rows, len(cur.keys() - base.keys()), len(base.keys() - cur.keys())
+
+
+def _where(rec):
+    return (rec.get("dataset"), rec.get("query_set"), _key_value(rec.get("k")), rec.get("scale_of"))
+
+
+def _brute_latency(records, field):
+    """(dataset, query set, k, scale_of) -> the fastest ok `brute` latency there."""
+    out = {}
+    for r in records:
+        if r.get("method") == "brute" and r.get("status", "ok") == "ok" and finite(r.get(field)) and r[field] > 0:
+            w = _where(r)
+            out[w] = min(out.get(w, math.inf), r[field])
+    return out
 
 
 def geometric_mean(xs):

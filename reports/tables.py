@@ -151,18 +151,28 @@ def environment_tables(results):
 
 def baseline_tables(current, baseline, baseline_root):
     rows, only_cur, only_base = metrics.compare_to_baseline(current, baseline)
-    detail = [[r["dataset"], r["query_set"], r["setting"], fmt(r["base"]), fmt(r["cur"]), f"{r['ratio']:.2f}×",
-               r["verdict"], f"{fmt(r['recall_base'], 4)} → {fmt(r['recall_cur'], 4)}"] for r in rows]
+    def x(v):
+        return f"{v:.2f}×" if metrics.finite(v) else "—"
+
+    detail = [[r["dataset"], r["query_set"], r["setting"], fmt(r["base"]), fmt(r["cur"]), x(r["ratio"]),
+               r["verdict"], x(r["ratio_vs_brute"]), f"{fmt(r['recall_base'], 4)} → {fmt(r['recall_cur'], 4)}"]
+              for r in rows]
     per = {}
     for r in rows:
-        per.setdefault(r["setting"].split("(")[0], []).append(r["ratio"])
-    summary = [[m, str(len(v)), f"{metrics.geometric_mean(v):.2f}×", f"{min(v):.2f}×", f"{max(v):.2f}×",
-                str(sum(x >= metrics.SAME_BAND for x in v)), str(sum(x <= 1 / metrics.SAME_BAND for x in v))]
-               for m, v in sorted(per.items())]
+        per.setdefault(r["setting"].split("(")[0], []).append(r)
+    summary = []
+    for m, rs in sorted(per.items()):
+        v = [r["ratio"] for r in rs]
+        summary.append([m, str(len(v)), x(metrics.geometric_mean(v)), x(min(v)), x(max(v)),
+                        str(sum(r >= metrics.SAME_BAND for r in v)), str(sum(r <= 1 / metrics.SAME_BAND for r in v)),
+                        x(metrics.geometric_mean([r["ratio_vs_brute"] for r in rs]))])
     cap = (f"Ratio = baseline latency / current latency (mean single-query µs): > 1 is faster now. "
-           f"'same' = within ×{metrics.SAME_BAND}. Baseline: {baseline_root}. {only_cur} setting(s) only in "
+           f"'same' = within ×{metrics.SAME_BAND}. 'vs brute' divides out brute force's own change in the same "
+           "runs, which cancels load from other jobs on a shared machine (the raw ratio of two identical runs on "
+           f"a busy 2-core machine can be off by 2×). Baseline: {baseline_root}. {only_cur} setting(s) only in "
            f"the current results, {only_base} only in the baseline.")
     return [table("Per method against the baseline", ["method", "settings", "geo-mean ratio", "min", "max",
-                                                       "faster", "slower"], summary, cap),
+                                                       "faster", "slower", "geo-mean vs brute"], summary, cap),
             table("Per setting against the baseline", ["dataset", "query set", "setting", "baseline µs",
-                                                        "current µs", "ratio", "verdict", "recall@k"], detail)]
+                                                        "current µs", "ratio", "verdict", "vs brute", "recall@k"],
+                  detail)]

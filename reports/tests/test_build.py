@@ -166,12 +166,13 @@ def test_baseline_comparison(fixture_copy, tmp_path):
     assert "Against the baseline" in md
     lines = md.splitlines()
     kd = next(l for l in lines if l.startswith("| cmu | heldout | kdtree(leaf=8; eps=0) |"))
-    assert "| 180 | 90 | 2.00× | faster |" in kd
+    assert "| 180 | 90 | 2.00× | faster | 2.00× |" in kd      # brute unchanged: vs-brute ratio equal
     lsh = next(l for l in lines if l.startswith("| cmu | heldout | lsh(bits=12,tables=16; probes=4) |"))
-    assert "| 60 | 120 | 0.50× | slower |" in lsh
+    assert "| 60 | 120 | 0.50× | slower | 0.50× |" in lsh
     per_method = lines[lines.index("### Per method against the baseline"):]
-    assert next(l for l in per_method if l.startswith("| kdtree |")).endswith("| 6 | 0 |")  # 6 cmu kdtree settings
-    assert next(l for l in per_method if l.startswith("| brute |")).endswith("| 0 | 0 |")
+    # 15 kdtree settings (cmu 6, bandai 6, scaling 3), 6 of them 2x faster: geo-mean 2^(6/15) = 1.32
+    assert next(l for l in per_method if l.startswith("| kdtree |")) == "| kdtree | 15 | 1.32× | 1.00× | 2.00× | 6 | 0 | 1.32× |"
+    assert next(l for l in per_method if l.startswith("| brute |")).endswith("| 0 | 0 | 1.00× |")
 
 
 def test_records_without_k_or_latency_do_not_break_the_build(fixture_copy, tmp_path):

@@ -67,3 +67,13 @@ def test_compare_to_baseline_ratios():
     assert by["bbd"]["ratio"] == pytest.approx(0.5) and by["bbd"]["verdict"] == "slower"
     assert [r["setting"] for r in rows] == ["kdtree", "lsh", "bbd"]
     assert (only_cur, only_base) == (1, 1)
+
+
+def test_ratio_vs_brute_cancels_machine_load():
+    # Everything 2x slower now (a busy machine), kdtree additionally unchanged relative to brute.
+    cur = [rec("brute", 2000, 1.0), rec("kdtree", 100, 1.0), rec("lsh", 40, 0.9)]
+    base = [rec("brute", 1000, 1.0), rec("kdtree", 50, 1.0), rec("lsh", 40, 0.9)]
+    rows, _, _ = metrics.compare_to_baseline(cur, base)
+    by = {r["setting"]: r for r in rows}
+    assert by["kdtree"]["ratio"] == pytest.approx(0.5) and by["kdtree"]["ratio_vs_brute"] == pytest.approx(1.0)
+    assert by["lsh"]["ratio"] == pytest.approx(1.0) and by["lsh"]["ratio_vs_brute"] == pytest.approx(2.0)
