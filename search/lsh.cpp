@@ -13,6 +13,9 @@
 // reported distances are true distances and recall is the only approximation.
 // Storage: per table, the n ids sorted by bucket key (int32) and an open-addressing hash table from key
 // to (first, count). Seeded (build param seed): equal seeds give identical tables.
+// Defaults (tables=8, bits=12, w=0.3, probes=4) suit dense pose databases whose nearest neighbours lie
+// ~0.04 m away (bandai at 30 Hz: recall@10 0.92 at 37 us/query against brute force's 13.9 ms); a
+// sparse base (cmu 120 Hz heldout: nearest neighbour ~0.45 m) needs w ~ 2 and many more candidates.
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -286,9 +289,10 @@ std::unique_ptr<Index> make_lsh(const ParamMap& p) {
 POSEBENCH_REGISTER_INDEX(MethodInfo{
     "lsh", "posebench",
     "p-stable LSH (Datar et al. 2004), query-directed multi-probe, exact re-rank of the candidates",
-    {ParamInfo{"tables", "16", ParamInfo::Kind::Build, "number of hash tables L"},
+    {ParamInfo{"tables", "8", ParamInfo::Kind::Build, "number of hash tables L"},
      ParamInfo{"bits", "12", ParamInfo::Kind::Build, "projections concatenated per table M (<= 32)"},
-     ParamInfo{"w", "0.5", ParamInfo::Kind::Build, "bucket width in feature units (metres)"},
+     ParamInfo{"w", "0.3", ParamInfo::Kind::Build,
+               "bucket width in feature units (metres); about 5-8x the typical nearest-neighbour distance"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the projections"},
      ParamInfo{"probes", "4", ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
     make_lsh});
