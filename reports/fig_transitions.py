@@ -9,6 +9,7 @@ to the clip's own), foot_skate_cm_mean (cm), each against latency_us_mean (µs, 
 from __future__ import annotations
 
 import math
+import re
 
 from .load import _number
 from .plotting import Styles, clean, plt, save
@@ -93,12 +94,22 @@ def distributions(summary, out_dir):
             "series": series}
 
 
+def reason_kind(reason: str) -> str:
+    """A failure reason without its particulars, so equal causes count together:
+    'exploding: joint left_elbow separated by 0.11 m ...' -> 'exploding';
+    'settle residual 17.6 cm over 10 cm' -> 'settle residual # cm over # cm'."""
+    text = str(reason or "unknown").strip()
+    if ":" in text:
+        text = text.split(":", 1)[0]
+    return re.sub(r"\s+", " ", re.sub(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?", "#", text)).strip() or "unknown"
+
+
 def failure_counts(summary):
-    """{method: {reason: count}} over scenarios with success false (reason 'unknown' when not given)."""
+    """{method: {reason kind: count}} over scenarios with success false (see reason_kind)."""
     out = {m: {} for m in method_order(summary)}
     for s in summary.get("scenarios") or []:
         if s.get("success") is False:
-            reason = s.get("failure_reason") or "unknown"
+            reason = reason_kind(s.get("failure_reason"))
             d = out.setdefault(s["method"], {})
             d[reason] = d.get(reason, 0) + 1
     return out

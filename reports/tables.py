@@ -97,7 +97,9 @@ def transitions_table(summary):
 def failures_table(counts):
     rows = [[m, str(sum(d.values())), ", ".join(f"{r}: {n}" for r, n in sorted(d.items())) or "—"]
             for m, d in counts.items()]
-    return table("Failed transitions by reason", ["method", "failed scenarios", "reasons"], rows)
+    return table("Failed transitions by reason", ["method", "failed scenarios", "reasons"], rows,
+                 "Kinds of failure reason (numbers replaced by #, text after ':' dropped); each scenario's full "
+                 "reason is in summary.json.")
 
 
 def failed_runs_table(records):

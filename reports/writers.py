@@ -20,8 +20,9 @@ nav ul{columns:2;font-size:.9em}
 figure{margin:1em 0}figure img{max-width:100%;border:1px solid #eee}
 figcaption{font-size:.85em;color:#555}
 table{border-collapse:collapse;font-size:.8em;margin:.5em 0 1.5em}
-th,td{border:1px solid #ddd;padding:.2em .5em;text-align:left;vertical-align:top}
-th{background:#f4f4f4}td{word-break:break-word;max-width:40em}
+th,td{border:1px solid #ddd;padding:.2em .5em;text-align:left;vertical-align:top;white-space:nowrap}
+th{background:#f4f4f4}td.long{white-space:normal;overflow-wrap:anywhere;min-width:20em;max-width:40em}
+.tablewrap{overflow-x:auto}
 .missing{background:#fff6e0;border-left:4px solid #e0a000;padding:.3em .8em}
 .tcap{font-size:.85em;color:#555;margin:0}
 #broken{display:none;background:#fde;border:1px solid #c00;padding:.5em}
@@ -73,10 +74,16 @@ def _html_block(b) -> str:
                 f'<figcaption><b>{_e(b["title"])}.</b> {_e(b["caption"])}</figcaption></figure>')
     if t == "table":
         head = "".join(f"<th>{_e(h)}</th>" for h in b["headers"])
-        body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in r) + "</tr>" for r in b["rows"])
+        body = "".join("<tr>" + "".join(_td(c) for c in r) + "</tr>" for r in b["rows"])
         cap = f'<p class="tcap">{_e(b["caption"])}</p>' if b.get("caption") else ""
-        return f"<h3>{_e(b['title'])}</h3>{cap}<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+        return (f"<h3>{_e(b['title'])}</h3>{cap}<div class=\"tablewrap\"><table><thead><tr>{head}</tr></thead>"
+                f"<tbody>{body}</tbody></table></div>")
     raise ValueError(f"unknown block type {t!r}")
+
+
+def _td(cell) -> str:
+    """Short cells stay on one line (numbers never wrap); long text wraps."""
+    return f'<td class="long">{_e(cell)}</td>' if len(str(cell)) > 40 else f"<td>{_e(cell)}</td>"
 
 
 def _md(text) -> str:

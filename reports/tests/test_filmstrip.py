@@ -72,3 +72,15 @@ def test_choose_pairs_prefers_an_approximate_transition_that_did_not_fail():
                              {"method": "bbd(eps=0.2)", "scenario_id": "s1", "success": True}]}
     pairs = fig_filmstrip.choose_pairs([t("kdtree"), t("lsh"), t("bbd(eps=0.2)")], summary)
     assert [x["method"] for x in pairs[0][1]] == ["kdtree", "bbd(eps=0.2)"]
+
+
+def test_failure_reasons_are_grouped_by_kind():
+    from reports.fig_transitions import failure_counts, reason_kind
+    assert reason_kind("exploding: joint left_elbow separated by 0.117619 m at 0.58 s") == "exploding"
+    assert reason_kind("settle residual 17.597006 cm over 10.000000 cm") == "settle residual # cm over # cm"
+    assert reason_kind("") == "unknown" and reason_kind(None) == "unknown"
+    summary = {"methods": [{"method": "kdtree", "latency_us_mean": 5}],
+               "scenarios": [{"method": "kdtree", "success": False, "failure_reason": "ground penetration 5.3 cm"},
+                             {"method": "kdtree", "success": False, "failure_reason": "ground penetration 6.1 cm"},
+                             {"method": "kdtree", "success": True, "failure_reason": ""}]}
+    assert failure_counts(summary) == {"kdtree": {"ground penetration # cm": 2}}
