@@ -133,7 +133,7 @@ Vector3d PdController::joint_torque(const Ragdoll& r, int j, const PoseTarget& t
                                     int stance_feet) const {
   const auto& jd = r.character().joints[j];
   if (jd.type != JointType::Spherical && jd.type != JointType::Revolute) return Vector3d::Zero();
-  const double share = stance ? 1.0 / std::max(1, stance_feet) : 1.0;
+  const double share = stance ? gains_.stance_fraction / std::max(1, stance_feet) : 1.0;
   const double I = share * (stance ? inertia_.inboard[j] : inertia_.outboard[j]);
   const double ks = gains_.ks * scale * I, kd = gains_.kd * scale * I;
   const Quaterniond pf = r.joint_parent_frame(j);
@@ -182,7 +182,7 @@ double PdController::apply(Ragdoll& r, const PoseTarget& target, const std::vect
     const double s = scale.empty() ? 1.0 : scale[j];
     if (s <= 0) continue;
     bool stance = false;
-    if (!leg_[j].empty()) stance = (leg_[j][0] == l_ankle_) ? l_down : r_down;
+    if (!leg_[j].empty() && gains_.stance_fraction > 0) stance = (leg_[j][0] == l_ankle_) ? l_down : r_down;
     const Vector3d t = joint_torque(r, j, target, s, stance, feet);
     r.add_joint_torque(j, t);
     total += t.norm();

@@ -59,6 +59,7 @@ struct PoseTarget {
 struct PdGains {
   double ks = 900.0;  ///< 1/s², natural frequency 30 rad/s for a single body
   double kd = 60.0;   ///< 1/s, critical damping for that frequency
+  double stance_fraction = 0.05; ///< stance legs use this fraction of the inboard inertia (0: outboard; tuned: 0.03 and 0.1 fall)
 };
 
 /// Per-step PD joint control. Applies torques through Ragdoll::add_joint_torque.
