@@ -15,7 +15,9 @@ def main(argv=None) -> int:
         description=("Build the posebench report (index.html, report.md, figures.json and images) from a "
                      "results folder written by `posebench run` (RESULTS/runs/*.json) and `posebench "
                      "transitions` (RESULTS/transitions/). Missing parts are named in the report."))
-    ap.add_argument("results", metavar="RESULTS_DIR", help="results folder (e.g. results/default)")
+    ap.add_argument("results", metavar="RESULTS_DIR", nargs="+",
+                    help="results folder(s), e.g. results/default (several are read as one: results/default "
+                         "results/scaling)")
     ap.add_argument("--out", default="reports/out", help="output folder (default: reports/out)")
     ap.add_argument("--baseline", metavar="RESULTS_DIR2",
                     help="an earlier results folder: adds a table of what got faster or slower")

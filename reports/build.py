@@ -11,7 +11,7 @@ import math
 import os
 
 from . import fig_accuracy, fig_filmstrip, fig_scaling, fig_tradeoff, fig_transitions, metrics, tables
-from .load import Results, load_results
+from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles
 from .writers import render_html, render_markdown
 
@@ -39,10 +39,11 @@ def _missing(text):
     return {"type": "missing", "text": f"not run: {text}"}
 
 
-def build_report(results_dir: str, out_dir: str, baseline_dir: str | None = None, log=print):
-    """Reads `results_dir` (and `baseline_dir`), writes the report into `out_dir` (created).
+def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log=print):
+    """Reads `results_dir` (a folder, or a list of folders read as one) and `baseline_dir`, writes the
+    report into `out_dir` (created).
     Returns {"doc": document, "figures": [FigureInfo], "not_run": [text], "results": Results}."""
-    res = load_results(results_dir)
+    res = load_many([results_dir] if isinstance(results_dir, str) else list(results_dir))
     base = load_results(baseline_dir) if baseline_dir else None
     os.makedirs(out_dir, exist_ok=True)
     for name in os.listdir(out_dir):      # stale pictures of an earlier build would be misleading
@@ -101,10 +102,12 @@ def build_report(results_dir: str, out_dir: str, baseline_dir: str | None = None
         blocks += [_fig_block(tq[0]), _tab_block(tables.transitions_table(summary)), _fig_block(tq[1]),
                    _tab_block(tables.failures_table(fig_transitions.failure_counts(summary)))]
     else:
-        note = "transitions (no summary.json with methods)" if summary is not None else None
-        if note:
+        note = ("transitions (no summary.json with methods)" if summary is not None else
+                next((m for m in res.missing if m.startswith("transitions")),
+                     "transitions (summary.json unreadable; see skipped input)"))
+        if note not in not_run:
             not_run.append(note)
-        blocks.append(_missing(note or next(m for m in res.missing if m.startswith("transitions"))))
+        blocks.append(_missing(note))
     add("transitions", "Transition quality vs search latency", blocks)
 
     blocks = []
@@ -115,7 +118,11 @@ def build_report(results_dir: str, out_dir: str, baseline_dir: str | None = None
         blocks += [_fig_block(f) for f in pics] + [_missing(n) for n in notes if "not drawn" in n]
         blocks += [{"type": "text", "text": n} for n in notes if "not drawn" not in n]
     else:
-        blocks.append(_missing(next(m for m in res.missing if m.startswith("transition traces"))))
+        note = next((m for m in res.missing if m.startswith("transition traces")),
+                    "transition traces (every trace file was skipped; see skipped input)")
+        if note not in not_run:
+            not_run.append(note)
+        blocks.append(_missing(note))
     add("pictures", "Pictures of transitions", blocks)
 
     # Baseline.

@@ -101,8 +101,6 @@ def normalise_record(rec: dict) -> dict:
         out[name] = dict(p) if isinstance(p, dict) else {}
     out["status"] = rec.get("status") or "ok"
     out["library"] = rec.get("library") or "posebench"
-    if "query_set" not in rec and "queries" in rec:   # tolerated alias, see README
-        out["query_set"] = rec["queries"]
     return out
 
 
@@ -234,3 +232,35 @@ def load_results(root: str) -> Results:
     load_runs(res)
     load_transitions(res)
     return res
+
+
+def load_many(roots) -> Results:
+    """Reads several results folders as one (e.g. results/default and results/scaling): run records
+    are concatenated; transitions come from the first folder that has them (others are named in
+    `skipped`); a 'missing' note is kept only if no folder had that input."""
+    parts = [load_results(r) for r in roots]
+    if len(parts) == 1:
+        return parts[0]
+    out = Results(root=", ".join(p.root for p in parts))
+    for p in parts:
+        out.run_files += p.run_files
+        out.records += p.records
+        out.environments += p.environments
+        for name, ds in p.datasets.items():
+            out.datasets.setdefault(name, ds)
+        out.skipped += p.skipped
+        if p.transitions is not None:
+            if out.transitions is None:
+                out.transitions, out.transitions_file, out.traces = p.transitions, p.transitions_file, p.traces
+            else:
+                out.skipped.append(f"{p.transitions_file}: transitions already read from "
+                                   f"{out.transitions_file}; not shown")
+        elif p.traces and not out.traces:
+            out.traces = p.traces
+    def kind(note):           # "transitions (no .../summary.json)" -> "transitions"
+        return note.split(" (", 1)[0]
+    for k in dict.fromkeys(kind(m) for p in parts for m in p.missing):
+        notes = [[m for m in p.missing if kind(m) == k] for p in parts]
+        if all(notes):        # missing everywhere: name it once (the first folder's note)
+            out.missing.append(notes[0][0])
+    return out

@@ -187,3 +187,15 @@ def test_records_without_k_or_latency_do_not_break_the_build(fixture_copy, tmp_p
     assert any(f["id"] == "accuracy:cmu:heldout:k?" for f in figs)
     assert len(result["figures"]) == 15    # the 13 of the full fixture + brute's k-less group on 2 sets
     assert (tmp_path / "out" / "accuracy_cmu_heldout_k-.png").is_file()
+
+
+def test_unreadable_transitions_and_traces_are_named(fixture_copy, tmp_path):
+    (fixture_copy / "transitions" / "summary.json").write_text('{"schema_version": 1, "kind": "transi')
+    for f in (fixture_copy / "transitions" / "traces").glob("*.json"):
+        f.write_text('{"schema_version": 1, "kind": "transition-trace", "method": "x", "scenario_id": "s",'
+                     ' "joints": ["root"], "frames": []}')
+    result = build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
+    assert "transitions (summary.json unreadable; see skipped input)" in result["not_run"]
+    assert "transition traces (every trace file was skipped; see skipped input)" in result["not_run"]
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "summary.json: not readable JSON" in md and "brute__s003.json: no frames; skipped" in md

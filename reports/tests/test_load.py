@@ -90,3 +90,16 @@ def test_partial_run_is_named_and_flat_folder_is_read(fixture_copy, tmp_path):
     (flat / "posebench-results.json").write_text('{"schema_version": 1, "kind": "results-folder"}')
     res = load_results(str(flat))
     assert len(res.run_files) == 2 and len(res.ok_records()) == 8
+
+
+def test_several_folders_read_as_one(fixture_copy, tmp_path):
+    from reports.load import load_many
+    scaling = tmp_path / "scaling" / "runs"
+    scaling.mkdir(parents=True)
+    (fixture_copy / "runs" / "scaling__cmu.json").rename(scaling / "scaling__cmu.json")
+    res = load_many([str(fixture_copy), str(tmp_path / "scaling")])
+    assert len(res.run_files) == 21 and sum(1 for r in res.records if r.get("scale_of")) == 9
+    assert res.transitions is not None and len(res.traces) == 2
+    assert res.missing == []          # the second folder lacks transitions, the first has them
+    res = load_many([str(tmp_path / "scaling"), str(tmp_path / "scaling")])
+    assert [m.split(" (")[0] for m in res.missing] == ["transitions", "transition traces"]
