@@ -153,6 +153,7 @@ def test_empty_results_folder_still_builds(tmp_path):
 
 def test_baseline_comparison(fixture_copy, tmp_path):
     # A "current" run where cmu kdtree got 2x faster and lsh 2x slower than the fixture (the baseline).
+    shutil.rmtree(fixture_copy / "transitions")       # not needed here; keeps the test quick
     for name, factor in (("cmu__kdtree_leaf-8.json", 0.5), ("cmu__lsh_tables-16_bits-12.json", 2.0)):
         p = fixture_copy / "runs" / name
         doc = json.loads(p.read_text())
@@ -176,6 +177,7 @@ def test_baseline_comparison(fixture_copy, tmp_path):
 
 
 def test_records_without_k_or_latency_do_not_break_the_build(fixture_copy, tmp_path):
+    shutil.rmtree(fixture_copy / "transitions")       # not needed here; keeps the test quick
     p = fixture_copy / "runs" / "cmu__brute.json"
     doc = json.loads(p.read_text())
     for r in doc["records"]:
@@ -185,7 +187,7 @@ def test_records_without_k_or_latency_do_not_break_the_build(fixture_copy, tmp_p
     result = build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
     figs = json.loads((tmp_path / "out" / "figures.json").read_text())["figures"]   # strict JSON parses
     assert any(f["id"] == "accuracy:cmu:heldout:k?" for f in figs)
-    assert len(result["figures"]) == 15    # the 13 of the full fixture + brute's k-less group on 2 sets
+    assert len(result["figures"]) == 11    # the 9 search figures of the fixture + brute's k-less group on 2 sets
     assert (tmp_path / "out" / "accuracy_cmu_heldout_k-.png").is_file()
 
 
