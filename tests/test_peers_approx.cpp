@@ -145,9 +145,13 @@ TEST_F(PeersApprox, EpsApproximateTreesStayAccurate) {
 }
 
 TEST_F(PeersApprox, FaissHnswHonoursEfSearch) {
-  const auto r = recalls("faiss-hnsw(M=16)", {"faiss-hnsw(ef_search=4)", "faiss-hnsw(ef_search=128)"});
-  EXPECT_GE(r[1], 0.95);        // observed 0.9850
-  EXPECT_GT(r[1], r[0] + 0.02);  // ef_search is passed through (observed 0.8547 at ef_search=4)
+  // FAISS 1.7.3 caps the per-call efSearch at the index's own (default 16); the adapter sets the index's.
+  // M=4: a sparse graph, so that ef_search 16 -> 128 still matters on this data.
+  const auto r = recalls("faiss-hnsw(M=4)", {"faiss-hnsw(ef_search=4)", "faiss-hnsw(ef_search=16)",
+                                             "faiss-hnsw(ef_search=128)"});
+  EXPECT_GE(r[2], 0.95);         // observed 0.9977
+  EXPECT_GT(r[2], r[1] + 0.05);  // ef_search above 16 takes effect (observed 0.8000 at 16; 0.80 at 128 when capped)
+  EXPECT_GT(r[1], r[0]);         // observed 0.5977 at ef_search=4
 }
 
 TEST_F(PeersApprox, FaissIvfHonoursNprobeAndIsExactWhenProbingAll) {

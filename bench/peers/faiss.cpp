@@ -17,6 +17,10 @@
 // Memory: measured from FAISS's own containers: codes vectors (IndexFlatCodes::codes), HNSW neighbour /
 //       level / offset tables, the IVF inverted lists (codes + ids per list) and quantizer centroids, the
 //       LSH rotation matrix and thresholds. Capacities, in bytes.
+// efSearch: FAISS 1.7.3 caps a per-call SearchParametersHNSW::efSearch at the index's own hnsw.efSearch
+//       (checked on random data: params ef 128 and 512 give exactly the recall of the default 16). So the
+//       adapter sets hnsw.efSearch itself, as hnswlib's adapter sets ef: searches with the index's current
+//       efSearch share a lock; a search asking for another one takes it exclusively to change it.
 // Threads: FAISS CPU indexes support concurrent searches; each batch is parallelised by FAISS's own
 //       OpenMP loops, with OpenMP's thread count set to `threads` for the call (0: leave it).
 //       Note: the FAISS reference figure is IndexFlatL2 answering one query per call (m = 1).
@@ -34,6 +38,7 @@
 #include <faiss/invlists/InvertedLists.h>
 
 #include <mutex>
+#include <shared_mutex>
 
 #include "bench/peers/peer_common.h"
 
@@ -142,6 +147,17 @@ class FaissIndex final : public search::Index {
     std::vector<faiss::Index::idx_t> lab(static_cast<std::size_t>(m * kc));
     std::vector<float> d2(static_cast<std::size_t>(m * kc));
 
+    std::shared_lock<std::shared_mutex> ef_lock(ef_mutex_, std::defer_lock);
+    if (kind_ == Kind::Hnsw) {
+      auto* h = static_cast<faiss::IndexHNSW*>(index_.get());
+      for (;;) {  // hold the lock shared with the wanted efSearch in place (see efSearch above)
+        ef_lock.lock();
+        if (h->hnsw.efSearch == p.ef_search) break;
+        ef_lock.unlock();
+        std::unique_lock<std::shared_mutex> exclusive(ef_mutex_);
+        h->hnsw.efSearch = p.ef_search;
+      }
+    }
     const SoleCallProbe::Ticket ticket = probe_.enter();
     const std::size_t ndis_before = faiss::indexIVF_stats.ndis;
     try {
@@ -238,6 +254,7 @@ class FaissIndex final : public search::Index {
   std::unique_ptr<faiss::Index> quantizer_;  // IVF's coarse quantizer; declared first, destroyed last
   std::unique_ptr<faiss::Index> index_;
   mutable SoleCallProbe probe_;
+  mutable std::shared_mutex ef_mutex_;  // guards hnsw.efSearch (faiss-hnsw only)
   FaissQueryParams defaults_;
 };
 
