@@ -150,7 +150,7 @@ TEST_F(PeersApprox, FaissHnswHonoursEfSearch) {
   const auto r = recalls("faiss-hnsw(M=4)", {"faiss-hnsw(ef_search=4)", "faiss-hnsw(ef_search=16)",
                                              "faiss-hnsw(ef_search=128)"});
   EXPECT_GE(r[2], 0.95);         // observed 0.9977
-  EXPECT_GT(r[2], r[1] + 0.05);  // ef_search above 16 takes effect (observed 0.8000 at 16; 0.80 at 128 when capped)
+  EXPECT_GT(r[2], r[1] + 0.05);  // ef_search above 16 takes effect (observed 0.8000 at 16; capped, 128 scored as 16 did)
   EXPECT_GT(r[1], r[0]);         // observed 0.5977 at ef_search=4
 }
 
