@@ -20,8 +20,19 @@ std::string fmt(double v, int prec) {
   return buf;
 }
 
+// Entries are named by the spec as the config wrote it plus the query point, not by the canonical
+// spec: a changed default (say kdtree's leaf size) is then compared against the old default's
+// figures, which is what a CI gate is for.
 std::string entry_key(const json& e) {
-  return e.value("dataset", "?") + "/" + e.value("query_set", "?") + " " + e.value("spec", "?");
+  std::string key = e.value("dataset", "?") + "/" + e.value("query_set", "?") + " " + e.value("entry", e.value("spec", "?"));
+  return key;
+}
+
+std::string entry_name(const json& r) {
+  const std::string spec = r.contains("config_spec") && r["config_spec"].is_string() ? r["config_spec"].get<std::string>()
+                                                                                      : r.value("spec", "?");
+  const std::string label = r.value("query_label", "default");
+  return label == "default" ? spec : spec + " [" + label + "]";
 }
 
 double number_or(const json& j, const char* key, double fallback) {
@@ -55,6 +66,7 @@ json gate_figures(const std::vector<json>& records) {
     json e;
     e["dataset"] = r.value("dataset", "");
     e["query_set"] = r.value("query_set", "");
+    e["entry"] = entry_name(r);
     e["spec"] = r.value("spec", "");
     e["method"] = r.value("method", "");
     e["status"] = r.value("status", "failed");

@@ -7,8 +7,9 @@
 //   mean_dist_ratio   OK if now <= baseline + dist_ratio_abs_rise.
 //   bbd_guarantee     OK if held now whenever it held in the baseline.
 //   status            a failed (or missing) record is a regression.
-// Records are matched by (dataset, query_set, spec); results absent from the baseline are listed as
-// "new" and do not fail the gate.
+// Records are matched by (dataset, query_set, entry), entry = the spec as the config wrote it plus the
+// query point ("bbd [eps=0.2]"); results absent from the baseline are listed as "new" and do not fail
+// the gate.
 // Threads: pure functions.
 #pragma once
 
@@ -42,7 +43,7 @@ struct GateResult {
   bool passed() const { return regressions == 0; }
 };
 
-/// The gated figures of every record: [{dataset, query_set, spec, method, status, speedup_vs_brute,
+/// The gated figures of every record: [{dataset, query_set, entry, spec, method, status, speedup_vs_brute,
 /// recall_at_k, mean_dist_ratio, bbd_guarantee_held?}]. speedup_vs_brute is null when the results
 /// hold no ok `brute` record for that dataset and query set.
 nlohmann::json gate_figures(const std::vector<nlohmann::json>& records);

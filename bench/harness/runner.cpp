@@ -159,6 +159,7 @@ json base_record(const PlannedRun& r, const Config& c, const std::string& query_
   rec["method"] = r.method.method;
   rec["library"] = r.method.library;
   rec["spec"] = full_spec(r.method, q);
+  rec["config_spec"] = r.method.spec;
   rec["build_spec"] = r.method.canonical_build_spec();
   rec["build_params"] = params_json(r.method.build);
   rec["query_params"] = params_json(q);
@@ -486,7 +487,7 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         json qps_by = json::object();
         double qps1 = 0, qps_all = 0;
         for (int t : c.threads) {
-          const double s = best_batch_s(*index, qv, k, qp.get(), t, 0.25, 5, t == 1 ? first_batch_s : 0.0);
+          const double s = best_batch_s(*index, qv, k, qp.get(), t, 0.25, 20, t == 1 ? first_batch_s : 0.0);
           const double qps = static_cast<double>(qv.rows) / s;
           qps_by[std::to_string(t)] = qps;
           if (t == 1) qps1 = qps;
@@ -631,6 +632,10 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
   for (const auto& r : select_shard(all, o.shard_index, o.shard_count))
     if (o.only.empty() || std::regex_search(r.stem, only)) runs.push_back(r);
   sum.selected = static_cast<int>(runs.size());
+  if (o.list_only) {
+    for (const auto& r : runs) std::cout << r.index << "\t" << r.stem << "\n";
+    return sum;
+  }
   prepare_results_folder(o.out_dir);
   (void)environment_json();  // computed once here (git, dpkg queries) and inherited by every child
 
@@ -642,10 +647,6 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
       continue;
     }
     todo.push_back(r);
-  }
-  if (o.list_only) {
-    for (const auto& r : runs) std::cout << r.index << "\t" << r.stem << "\n";
-    return sum;
   }
   if (!o.quiet)
     std::cerr << "posebench run: " << c.name << ": " << sum.planned << " runs planned, " << sum.selected
