@@ -113,7 +113,7 @@ void run(const TransitionArgs& a) {
   std::vector<std::vector<pipeline::ScenarioResult>> results(methods.size());
   nlohmann::json records = nlohmann::json::array();
   const auto t0 = std::chrono::steady_clock::now();
-  double sim_seconds = 0, sim_wall = 0;
+  double sim_seconds = 0, sim_wall = 0, sim_cpu = 0;
   for (std::size_t i = 0; i < scenarios.size(); ++i) {
     const auto& sc = scenarios[i];
     pipeline::TransitionRunner::Handoff h;
@@ -125,6 +125,7 @@ void run(const TransitionArgs& a) {
     }
     sim_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
     sim_seconds += h.sim_seconds;
+    sim_cpu += h.cpu_s;
     for (std::size_t m = 0; m < methods.size(); ++m) {
       pipeline::ScenarioResult r;
       const auto tm = std::chrono::steady_clock::now();
@@ -137,6 +138,7 @@ void run(const TransitionArgs& a) {
       }
       sim_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - tm).count() - r.search_s;
       sim_seconds += r.sim_seconds;
+      sim_cpu += r.cpu_s;
       if (static_cast<int>(i) < a.traces)
         write_json(fs::path(a.out) / "traces" / (file_safe(methods[m].spec) + "__" + sc.id + ".json"),
                    pipeline::trace_json(r, cfg.fps));
@@ -170,7 +172,9 @@ void run(const TransitionArgs& a) {
                                     {"docking", cfg.docking}, {"settle_time", cfg.settle_time},
                                     {"blend_time", cfg.blend_time}, {"fps", cfg.fps}}},
                         {"timing", {{"wall_s", wall}, {"simulated_s", sim_seconds}, {"simulation_wall_s", sim_wall},
-                                    {"realtime_factor", sim_wall > 0 ? sim_seconds / sim_wall : 0.0}}},
+                                    {"simulation_cpu_s", sim_cpu},
+                                    {"realtime_factor", sim_wall > 0 ? sim_seconds / sim_wall : 0.0},
+                                    {"realtime_factor_cpu", sim_cpu > 0 ? sim_seconds / sim_cpu : 0.0}}},
                         {"methods", summaries},
                         {"scenarios", records}};
   write_json(fs::path(a.out) / "summary.json", doc);
@@ -182,8 +186,10 @@ void run(const TransitionArgs& a) {
                 s["match_ratio_mean"].is_null() ? NAN : s["match_ratio_mean"].get<double>(),
                 s["settle_residual_cm_mean"].is_null() ? NAN : s["settle_residual_cm_mean"].get<double>(),
                 s["time_to_mocap_s_mean"].is_null() ? NAN : s["time_to_mocap_s_mean"].get<double>());
-  std::printf("simulated %.1f s in %.1f s of simulation wall time (%.1fx real time); total %.1f s; wrote %s\n", sim_seconds,
-              sim_wall, sim_wall > 0 ? sim_seconds / sim_wall : 0.0, wall, (fs::path(a.out) / "summary.json").c_str());
+  std::printf("simulated %.1f s: %.1f s wall (%.1fx real time), %.1f s CPU (%.1fx real time on one core); total %.1f s; "
+              "wrote %s\n",
+              sim_seconds, sim_wall, sim_wall > 0 ? sim_seconds / sim_wall : 0.0, sim_cpu,
+              sim_cpu > 0 ? sim_seconds / sim_cpu : 0.0, wall, (fs::path(a.out) / "summary.json").c_str());
 }
 
 }  // namespace

@@ -25,6 +25,9 @@ void ensure_ode() {
 namespace {
 
 constexpr double kMaxMiddle = 1.35;  // rad, see the Euler-motor stops below
+// ODE's hinge and Euler angles wrap at ±π: a joint folding past π would jump to the opposite stop and
+// be thrown back violently, so every stop is kept this far inside ±π (the file's ±3.14 become ±2.8).
+constexpr double kMaxAngle = 2.8;
 
 Vector3d to_vec(const dReal* v) { return {v[0], v[1], v[2]}; }
 Quaterniond to_quat(const dReal* q) { return Quaterniond(q[0], q[1], q[2], q[3]); }
@@ -191,7 +194,7 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
       for (int k = 0; k < 3; ++k) {
         // Euler mode degenerates as the middle angle nears ±π/2 (gimbal lock), so its stops are kept
         // within ±kMaxMiddle (the shoulders' file limits of ±1.5 are tightened to that).
-        const double cap = k == 1 ? kMaxMiddle : M_PI;
+        const double cap = k == 1 ? kMaxMiddle : kMaxAngle;
         dJointSetAMotorParam(l.motor_id, lo[k], std::max(-cap, -jd.lim_high[k]));
         dJointSetAMotorParam(l.motor_id, hi[k], std::min(cap, -jd.lim_low[k]));
       }
@@ -205,8 +208,8 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
       // angle equal DeepMimic's.
       const Vector3d z = -(rest_rot[l.joint] * Vector3d::UnitZ());
       dJointSetHingeAxis(l.joint_id, z.x(), z.y(), z.z());
-      dJointSetHingeParam(l.joint_id, dParamLoStop, jd.lim_low[0]);
-      dJointSetHingeParam(l.joint_id, dParamHiStop, jd.lim_high[0]);
+      dJointSetHingeParam(l.joint_id, dParamLoStop, std::max(-kMaxAngle, jd.lim_low[0]));
+      dJointSetHingeParam(l.joint_id, dParamHiStop, std::min(kMaxAngle, jd.lim_high[0]));
     }
   }
 }

@@ -6,7 +6,8 @@
 // capsule along the body's y axis, box), inertia from ODE's dMass routines. Spherical joints are ODE ball
 // joints plus an angular motor in Euler mode whose stops enforce the file's per-axis limits (intrinsic
 // x-y-z angles of the child relative to the parent joint frame; the file's middle-axis limits are all
-// within ±π/2 as Euler mode needs; they are tightened to ±1.35 rad to stay clear of gimbal lock); revolute joints are hinges about the joint frame's z axis with the
+// within ±π/2 as Euler mode needs; they are tightened to ±1.35 rad to stay clear of gimbal lock, and every stop to ±2.8 rad because
+// ODE's angles wrap at ±π); revolute joints are hinges about the joint frame's z axis with the
 // file's stops. Motors are off: torques come from the controllers (controllers.h) through
 // add_joint_torque, clamped there to the file's TorqueLim. Gravity -9.81 m/s² along y, a ground plane
 // y = 0 with Coulomb friction; bodies that a joint connects never collide, other body pairs do.

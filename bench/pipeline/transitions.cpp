@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <limits>
 #include <random>
@@ -238,6 +239,8 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   else if (s.impact_body == "pelvis") body_joint = 0;
   else throw std::runtime_error("transitions: unknown impact body '" + s.impact_body + "' (chest, head, pelvis)");
   const int body_link = r.link_of_joint(body_joint);
+  const std::clock_t cpu0 = std::clock();
+  double lowest_sim = std::numeric_limits<double>::infinity();
   const double dt = config_.ragdoll.time_step;
 
   PdController pd(r, config_.pd);
@@ -285,7 +288,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
     }
     if (step == 0 && s.magnitude_ns > 0) r.add_link_force_at_com(body_link, dir * (s.magnitude_ns / dt));
     r.step();
-    lowest = std::min(lowest, r.lowest_point());
+    lowest_sim = std::min(lowest_sim, r.lowest_point());
     if (step % 10 == 9) {
       const std::string bad = r.check_state();
       if (!bad.empty()) {
@@ -297,7 +300,9 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   out.fell = fell;
   out.time_since_impact = r.time();
   out.sim_seconds = r.time();
-  out.penetration = std::min(0.0, lowest);
+  out.penetration = std::min({0.0, lowest, lowest_sim});
+  out.sim_penetration = std::min(0.0, lowest_sim);
+  out.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
   if (!out.failure.empty()) return out;
   out.state = r.link_states();
   out.query = features_of(r);
@@ -316,10 +321,11 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   res.scenario = s;
   res.trace = h.trace;
   const double fps = config_.fps, dt = config_.ragdoll.time_step;
-  double lowest = h.penetration;
+  double lowest = h.penetration, lowest_sim = h.sim_penetration;
   if (!h.failure.empty()) {
     res.failure_reason = h.failure;
     res.penetration_cm = -100.0 * lowest;
+    res.sim_penetration_cm = -100.0 * lowest_sim;
     return res;
   }
   // --- Search ---------------------------------------------------------------------------------
@@ -332,7 +338,7 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   res.search_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   res.latency_us = 1e6 * res.search_s / reps;
   if (id < 0) {
-    res.failure_reason = "search returned no result";
+    res.failure_reason = "search returned no result (the method found no candidate)";
     return res;
   }
   res.match_dist = dist;
@@ -348,6 +354,7 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   const Canon target_canon = canonical(data::forward_kinematics(target_player.clip(), tf), map_);
 
   // --- Settle ---------------------------------------------------------------------------------
+  const std::clock_t cpu0 = std::clock();
   Ragdoll r(character_, config_.ragdoll);
   r.set_link_states(h.state);
   PdController pd(r, config_.pd);
@@ -366,7 +373,7 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
     pd.apply(r, target);
     if (upright_target) apply_balance(r, pd, config_.balance);
     r.step();
-    lowest = std::min(lowest, r.lowest_point());
+    lowest_sim = std::min(lowest_sim, r.lowest_point());
     if (step % per_frame == 0) {
       const Canon c = canonical_of(r);
       res.trace.frames.push_back(c);
@@ -376,7 +383,9 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
       const std::string bad = r.check_state();
       if (!bad.empty()) {
         res.failure_reason = bad + " while settling";
-        res.penetration_cm = -100.0 * lowest;
+        res.penetration_cm = -100.0 * std::min(lowest, lowest_sim);
+        res.sim_penetration_cm = -100.0 * lowest_sim;
+        res.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
         res.sim_seconds = r.time();
         return res;
       }
@@ -437,7 +446,9 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   const double a_ref = max_accel(reference, 1, blend_frames, fps);
   res.blend_discontinuity = a_blend / std::max(a_ref, 1.0);
   res.foot_skate_cm = 100.0 * skate;
-  res.penetration_cm = std::max(0.0, -100.0 * lowest);
+  res.penetration_cm = std::max(0.0, -100.0 * std::min(lowest, lowest_sim));
+  res.sim_penetration_cm = std::max(0.0, -100.0 * lowest_sim);
+  res.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
   res.time_to_mocap_s = h.time_since_impact + r.time() + config_.blend_time;
   // --- Success ----------------------------------------------------------------------------------
   if (res.time_to_mocap_s > config_.max_time_to_mocap_s)
@@ -445,8 +456,8 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   else if (res.settle_residual_cm > config_.success_residual_cm)
     res.failure_reason = "settle residual " + std::to_string(res.settle_residual_cm) + " cm over " +
                          std::to_string(config_.success_residual_cm) + " cm";
-  else if (res.penetration_cm > config_.max_penetration_cm)
-    res.failure_reason = "ground penetration " + std::to_string(res.penetration_cm) + " cm";
+  else if (res.sim_penetration_cm > config_.max_penetration_cm)
+    res.failure_reason = "simulated ground penetration " + std::to_string(res.sim_penetration_cm) + " cm";
   res.success = res.failure_reason.empty();
   return res;
 }
@@ -468,6 +479,7 @@ nlohmann::json ScenarioResult::to_json() const {
           {"blend_discontinuity", num_or_null(blend_discontinuity)},
           {"foot_skate_cm", num_or_null(foot_skate_cm)},
           {"penetration_cm", num_or_null(penetration_cm)},
+          {"sim_penetration_cm", num_or_null(sim_penetration_cm)},
           {"time_to_mocap_s", num_or_null(time_to_mocap_s)},
           {"settled", settled},
           {"success", success},

@@ -23,7 +23,8 @@
 // the blend, both feet, cm), penetration (deepest point of any collision shape below the ground over the
 // whole scenario, kinematic phases included, cm), time from impact back to mocap (s), success and a
 // failure reason (non-finite or exploding state, not back within max_time_to_mocap_s, settle residual
-// over success_residual_cm, penetration over max_penetration_cm).
+// over success_residual_cm, penetration of the SIMULATED phases over max_penetration_cm: the getup
+// clips themselves sink a few cm into the ground, which is the data's, not the method's, fault).
 // Determinism: scenarios come from a seed (std::mt19937_64); the simulation reads no clock; only the
 // latency fields vary between runs.
 // Threads: a TransitionRunner is not thread-safe (it owns per-run ragdolls); indexes are used const.
@@ -107,11 +108,13 @@ struct ScenarioResult {
   std::string matched_clip;
   int matched_frame = -1;
   double settle_residual_cm = NAN, blend_discontinuity = NAN, foot_skate_cm = NAN, penetration_cm = NAN;
+  double sim_penetration_cm = NAN;  ///< deepest penetration in the simulated phases only (the success test)
   double time_to_mocap_s = NAN;
   bool settled = false, success = false;
   std::string failure_reason;
   double search_s = 0;       ///< wall time of the timed queries
   double sim_seconds = 0;    ///< simulated seconds (this method's part)
+  double cpu_s = 0;          ///< process CPU time of this method's part (settle, blend), search excluded
   Trace trace;
 
   nlohmann::json to_json() const;
@@ -140,10 +143,12 @@ class TransitionRunner {
     double time_since_impact = 0;
     std::vector<float> query;  ///< feature row
     double exact_dist = NAN;
-    double penetration = 0;    ///< m, deepest so far
+    double penetration = 0;    ///< m, deepest so far (<= 0), kinematic lead-in included
+    double sim_penetration = 0;  ///< m, simulated phase only
     bool fell = false;
     Trace trace;               ///< lead-in mocap + simulation
     double sim_seconds = 0;
+    double cpu_s = 0;          ///< process CPU seconds spent simulating (std::clock)
   };
   Handoff simulate_to_handoff(const Scenario& s) const;
   /// Handoff from an exact mocap state (no impulse, no simulation): the "no impact" check.
