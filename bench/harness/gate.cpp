@@ -57,10 +57,16 @@ GateTolerances GateTolerances::from_json(const json& j) {
 }
 
 json gate_figures(const std::vector<json>& records) {
-  std::map<std::string, double> brute_qps;  // dataset/query_set -> qps of brute
+  // Speed is compared in CPU-time throughput (qps_cpu) when the records have it: it leaves out the time
+  // the process spent descheduled, which on a loaded machine differs from one run to the next.
+  auto speed = [](const json& r) {
+    if (r.contains("qps_cpu") && r["qps_cpu"].is_number()) return r["qps_cpu"].get<double>();
+    return r.contains("qps") && r["qps"].is_number() ? r["qps"].get<double>() : 0.0;
+  };
+  std::map<std::string, double> brute_qps;  // dataset/query_set -> speed of brute
   for (const auto& r : records)
-    if (r.value("method", "") == "brute" && r.value("status", "") == "ok" && r.contains("qps"))
-      brute_qps[r.value("dataset", "") + "/" + r.value("query_set", "")] = r["qps"].get<double>();
+    if (r.value("method", "") == "brute" && r.value("status", "") == "ok" && speed(r) > 0)
+      brute_qps[r.value("dataset", "") + "/" + r.value("query_set", "")] = speed(r);
   json out = json::array();
   for (const auto& r : records) {
     json e;
@@ -72,9 +78,7 @@ json gate_figures(const std::vector<json>& records) {
     e["status"] = r.value("status", "failed");
     const bool ok = e["status"] == "ok";
     auto it = brute_qps.find(r.value("dataset", "") + "/" + r.value("query_set", ""));
-    e["speedup_vs_brute"] = ok && it != brute_qps.end() && r.contains("qps")
-                                ? json(r["qps"].get<double>() / it->second)
-                                : json(nullptr);
+    e["speedup_vs_brute"] = ok && it != brute_qps.end() && speed(r) > 0 ? json(speed(r) / it->second) : json(nullptr);
     e["recall_at_k"] = ok ? json(r.value("recall_at_k", 0.0)) : json(nullptr);
     e["mean_dist_ratio"] = ok ? json(r.value("mean_dist_ratio", 0.0)) : json(nullptr);
     if (r.contains("bbd_guarantee_held")) e["bbd_guarantee_held"] = r["bbd_guarantee_held"];

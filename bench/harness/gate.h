@@ -1,7 +1,9 @@
 // The CI performance gate: compares the figures of a results folder that are stable on a noisy,
 // shared machine against a committed baseline, with stated tolerances.
-//   speedup_vs_brute  = qps / qps of `brute` on the same dataset and query set IN THE SAME RESULTS
-//                       (both 1 thread, best-of batches): machine speed and load cancel out.
+//   speedup_vs_brute  = qps_cpu / qps_cpu of `brute` on the same dataset and query set IN THE SAME
+//                       RESULTS (1-thread batches, best of repetitions, CPU time of the searching
+//                       thread; qps when a record has no qps_cpu): machine speed cancels out, and CPU
+//                       time leaves out time spent descheduled by other processes.
 //                       OK if now >= baseline * (1 - speedup_rel_drop).
 //   recall_at_k       OK if now >= baseline - recall_abs_drop.
 //   mean_dist_ratio   OK if now <= baseline + dist_ratio_abs_rise.

@@ -218,15 +218,23 @@ json run_file(const PlannedRun& r, const Config& c, const json& dataset, const j
   return f;
 }
 
+struct BatchTime {
+  double wall_s = 0;
+  double cpu_s = 0;  ///< CPU time of the calling thread; meaningful for 1-thread batches only
+};
+
 // Batch search of `q` split over `threads` std::threads, each with OpenMP limited to one thread so a
 // method's own OpenMP batch path cannot oversubscribe: every method gets the same parallelism.
-double timed_batch(const search::Index& index, const search::MatrixView& q, int k, const search::QueryParams* qp,
-                   int threads, std::int64_t* ids, float* dists, search::SearchStats* stats) {
+// On one thread the whole search runs on the calling thread, so its CPU time is the search's CPU time.
+BatchTime timed_batch(const search::Index& index, const search::MatrixView& q, int k, const search::QueryParams* qp,
+                      int threads, std::int64_t* ids, float* dists, search::SearchStats* stats) {
   const auto t0 = Clock::now();
   if (threads <= 1) {
     omp_set_num_threads(1);
+    const double c0 = thread_cpu_s();
     index.search(q, k, ids, dists, qp, stats);
-    return seconds_since(t0);
+    const double cpu = thread_cpu_s() - c0;
+    return {seconds_since(t0), cpu};
   }
   std::vector<std::thread> pool;
   std::vector<std::exception_ptr> errors(threads);
@@ -244,21 +252,23 @@ double timed_batch(const search::Index& index, const search::MatrixView& q, int 
   for (auto& th : pool) th.join();
   for (auto& e : errors)
     if (e) std::rethrow_exception(e);
-  return seconds_since(t0);
+  return {seconds_since(t0), NAN};
 }
 
-// Repeats a batch pass until it has taken min_total_s (at most max_reps) and keeps the fastest: the
-// best-of figure is the least disturbed by other processes on a shared machine.
-// `already_s` > 0: a pass already timed (it counts as the first repetition).
-double best_batch_s(const search::Index& index, const search::MatrixView& q, int k, const search::QueryParams* qp,
-                    int threads, double min_total_s, int max_reps, double already_s = 0) {
+// Repeats a batch pass until it has taken min_total_s (at most max_reps) and keeps the fastest wall
+// and CPU times: the best-of figures are the least disturbed by other processes on a shared machine.
+// `already` (wall_s > 0): a pass already timed, counted as the first repetition.
+BatchTime best_batch(const search::Index& index, const search::MatrixView& q, int k, const search::QueryParams* qp,
+                     int threads, double min_total_s, int max_reps, BatchTime already = {}) {
   std::vector<std::int64_t> ids(static_cast<std::size_t>(q.rows * k));
   std::vector<float> dists(ids.size());
-  double best = already_s > 0 ? already_s : 1e300, total = std::max(0.0, already_s);
-  for (int rep = already_s > 0 ? 1 : 0; rep < max_reps && (rep == 0 || total < min_total_s); ++rep) {
-    const double s = timed_batch(index, q, k, qp, threads, ids.data(), dists.data(), nullptr);
-    best = std::min(best, s);
-    total += s;
+  BatchTime best = already.wall_s > 0 ? already : BatchTime{1e300, 1e300};
+  double total = std::max(0.0, already.wall_s);
+  for (int rep = already.wall_s > 0 ? 1 : 0; rep < max_reps && (rep == 0 || total < min_total_s); ++rep) {
+    const BatchTime t = timed_batch(index, q, k, qp, threads, ids.data(), dists.data(), nullptr);
+    best.wall_s = std::min(best.wall_s, t.wall_s);
+    best.cpu_s = std::isnan(t.cpu_s) ? NAN : std::min(best.cpu_s, t.cpu_s);
+    total += t.wall_s;
   }
   return best;
 }
@@ -464,7 +474,7 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         std::vector<float> dists(mk);
         search::SearchStats stats;
         // 1. one batch on one thread: the raw results and the per-query statistics.
-        const double first_batch_s = timed_batch(*index, qv, k, qp.get(), 1, ids.data(), dists.data(), &stats);
+        const BatchTime first_batch = timed_batch(*index, qv, k, qp.get(), 1, ids.data(), dists.data(), &stats);
         // 2. single-query calls on one thread: latency per query.
         std::vector<double> lat(static_cast<std::size_t>(qv.rows));
         std::vector<std::int64_t> one_ids(k);
@@ -485,12 +495,15 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         const double single_wall_s = seconds_since(wall0);
         // 3. throughput: best of repeated batches at every configured thread count.
         json qps_by = json::object();
-        double qps1 = 0, qps_all = 0;
+        double qps1 = 0, qps_all = 0, qps_cpu = 0;
         for (int t : c.threads) {
-          const double s = best_batch_s(*index, qv, k, qp.get(), t, 0.25, 20, t == 1 ? first_batch_s : 0.0);
-          const double qps = static_cast<double>(qv.rows) / s;
+          const BatchTime b = best_batch(*index, qv, k, qp.get(), t, 0.25, 20, t == 1 ? first_batch : BatchTime{});
+          const double qps = static_cast<double>(qv.rows) / b.wall_s;
           qps_by[std::to_string(t)] = qps;
-          if (t == 1) qps1 = qps;
+          if (t == 1) {
+            qps1 = qps;
+            qps_cpu = b.cpu_s > 0 ? static_cast<double>(qv.rows) / b.cpu_s : qps;
+          }
           qps_all = qps;  // threads are sorted: the last is the largest
         }
         // 4. raw results, then metrics from them.
@@ -519,6 +532,7 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         rec["latency_cpu_us_mean"] = single_cpu_s * 1e6 / static_cast<double>(std::max<std::int64_t>(1, qv.rows));
         rec["single_pass_cpu_share"] = single_wall_s > 0 ? single_cpu_s / single_wall_s : 1.0;
         rec["qps"] = qps1;
+        rec["qps_cpu"] = qps_cpu;
         rec["qps_all_threads"] = qps_all;
         rec["qps_by_threads"] = qps_by;
         const double m = static_cast<double>(std::max<std::int64_t>(1, qv.rows));
