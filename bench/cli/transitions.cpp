@@ -1,6 +1,7 @@
 // `posebench transitions`: the hybrid ragdoll <-> mocap pipeline (bench/pipeline/transitions.h), scored
 // per search method. Writes OUT/summary.json (per-method summaries + per-scenario records) and
 // OUT/traces/<method>__<scenario>.json for the first --traces scenarios.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -20,6 +21,7 @@ namespace {
 namespace fs = std::filesystem;
 
 struct TransitionArgs {
+  std::string config;
   std::string dataset = "deepmimic";
   std::string methods;
   int scenarios = 200;
@@ -51,7 +53,9 @@ std::vector<std::string> split_specs(const std::string& s) {
 
 std::string default_methods() {
   std::string out;
-  for (const char* m : {"brute", "kdtree", "bbd(eps=0.2)", "decoupled", "lsh"}) {
+  // lsh's default bucket width (0.3 m) suits database-to-database queries; a simulated pose lies ~0.9 m
+  // (feature units) from its nearest frame, where w = 0.3 finds no candidate at all, so w = 4.
+  for (const char* m : {"brute", "kdtree", "bbd(eps=0.2)", "decoupled", "lsh(w=4)"}) {
     const std::string spec = m;
     const std::string name = spec.substr(0, spec.find('('));
     bool known = false;
@@ -75,6 +79,39 @@ void write_json(const fs::path& p, const nlohmann::json& j) {
     f << j.dump(1) << "\n";
   }
   fs::rename(tmp, p);
+}
+
+// bench/configs/transitions.json style: {"dataset", "methods": [...], "scenarios", "seed", "traces",
+// "docking", "rate"}; options given on the command line win.
+void apply_config(TransitionArgs& a, const CLI::App& app) {
+  if (a.config.empty()) return;
+  std::ifstream f(a.config);
+  if (!f) throw std::runtime_error("transitions: cannot open config " + a.config);
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(f);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("transitions: " + a.config + ": malformed JSON: " + e.what());
+  }
+  const std::vector<std::string> known = {"dataset", "methods", "scenarios", "seed", "traces", "docking", "rate", "description"};
+  for (const auto& [k, v] : j.items())
+    if (std::find(known.begin(), known.end(), k) == known.end())
+      throw std::runtime_error("transitions: " + a.config + ": unknown key \"" + k + "\"");
+  auto given = [&](const char* opt) { return app.count(opt) > 0; };
+  try {
+    if (j.contains("dataset") && !given("--dataset")) a.dataset = j["dataset"].get<std::string>();
+    if (j.contains("methods") && !given("--methods")) {
+      a.methods.clear();
+      for (const auto& m : j["methods"]) a.methods += (a.methods.empty() ? "" : ",") + m.get<std::string>();
+    }
+    if (j.contains("scenarios") && !given("--scenarios")) a.scenarios = j["scenarios"].get<int>();
+    if (j.contains("seed") && !given("--seed")) a.seed = j["seed"].get<std::uint64_t>();
+    if (j.contains("traces") && !given("--traces")) a.traces = j["traces"].get<int>();
+    if (j.contains("docking") && !given("--docking")) a.docking = j["docking"].get<bool>();
+    if (j.contains("rate") && !given("--rate")) a.rate = j["rate"].get<double>();
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error("transitions: " + a.config + ": " + e.what());
+  }
 }
 
 void run(const TransitionArgs& a) {
@@ -211,7 +248,11 @@ POSEBENCH_REGISTER_COMMAND(50, [](CLI::App& app) {
   c->add_option("--traces", args->traces, "write per-frame traces of the first N scenarios")->capture_default_str();
   c->add_option("--rate", args->rate, "database frame rate (Hz)")->capture_default_str();
   c->add_flag("--docking", args->docking, "add Zordan et al. 2004 docking forces while settling");
-  c->callback([args] { run(*args); });
+  c->add_option("--config", args->config, "JSON config (e.g. bench/configs/transitions.json); command-line options win");
+  c->callback([args, c] {
+    apply_config(*args, *c);
+    run(*args);
+  });
 });
 
 }  // namespace posebench::cli
