@@ -13,9 +13,10 @@
 // reported distances are true distances and recall is the only approximation.
 // Storage: per table, the n ids sorted by bucket key (int32) and an open-addressing hash table from key
 // to (first, count). Seeded (build param seed): equal seeds give identical tables.
-// Defaults (tables=8, bits=12, w=0.3, probes=4) suit dense pose databases whose nearest neighbours lie
-// ~0.04 m away (bandai at 30 Hz: recall@10 0.92 at 37 us/query against brute force's 13.9 ms); a
-// sparse base (cmu 120 Hz heldout: nearest neighbour ~0.45 m) needs w ~ 2 and many more candidates.
+// Defaults (tables=8, bits=12, w=0.3, probes=16) suit dense pose databases whose nearest neighbours lie
+// ~0.04 m away (bandai at 30 Hz, 334k frames, heldout queries: recall@10 0.93 at 54 us/query p50 against
+// brute force's 8.5 ms; probes=4: 0.87 at 30 us; probes=0: 0.65 at 11 us); a sparse base (cmu 120 Hz
+// heldout: nearest neighbour ~0.45 m) needs w ~ 2 and many more candidates.
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -294,7 +295,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"w", "0.3", ParamInfo::Kind::Build,
                "bucket width in feature units (metres); about 5-8x the typical nearest-neighbour distance"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the projections"},
-     ParamInfo{"probes", "4", ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
+     ParamInfo{"probes", "16", ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
     make_lsh});
 
 }  // namespace posebench::search
