@@ -174,8 +174,9 @@ TEST_F(PeersApprox, HnswlibHonoursEf) {
   EXPECT_GE(r[1], r[0]);
 }
 
-TEST_F(PeersApprox, GraphIndexesReportDistanceEvaluations) {
-  for (const std::string spec : {"hnswlib", "faiss-ivf", "faiss-flat", "faiss-lsh", "ann-kd"}) {
+TEST_F(PeersApprox, PeersReportDistanceEvaluations) {
+  for (const std::string spec : {"hnswlib", "faiss-ivf", "faiss-flat", "faiss-lsh", "ann-kd", "ann-bd", "nanoflann",
+                                  "flann-kdtree", "flann-randkd", "flann-kmeans"}) {
     auto index = make_index(spec);
     index->build(base());
     posebench::search::SearchStats st;

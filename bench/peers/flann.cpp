@@ -1,4 +1,4 @@
-// Peer adapters: FLANN 1.9.2 (Debian libflann-dev), flann::Index<flann::L2<float>>.
+// Peer adapters: FLANN 1.9.2 (Debian libflann-dev), flann::Index<CountingL2>.
 //
 // Specs (build ; query):
 //   flann-kdtree(leaf=10 ; eps, threads)          KDTreeSingleIndex, exact at eps = 0
@@ -15,15 +15,31 @@
 //       flann-kdtree plus the reordered data copy (n*d*4 bytes), which usedMemory() does not count.
 // Randomness: FLANN draws from the C library's rand(); build() seeds it with `seed` (flann::seed_random)
 //       so builds are repeatable. Building is therefore not thread-safe (nor is it by the Index contract).
-// Stats: FLANN exposes no counters; dist_evals / nodes_visited stay 0 (not available).
-// Threads: flann::Index::knnSearch is const with per-call result sets; the batch is split over
-//       `threads` by FLANN's own OpenMP loop (SearchParams::cores).
+// Stats: dist_evals counts FLANN's full-dimensional distance evaluations, through a subclass of its L2
+//       functor that bumps a thread_local counter; nodes_visited is not exposed (0).
+// Threads: flann::Index::knnSearch is const with per-call result sets. The batch is spread over
+//       `threads` by the search core's OpenMP loop, one FLANN knnSearch (cores = 1) per query, so the
+//       per-thread distance count of each query is exact.
+// checks=-1 (unlimited) with several randomized trees makes FLANN print a warning per query and search
+//       one tree exhaustively; the adapter passes checks = n instead, which is just as exact, silently.
 #include <flann/flann.hpp>
 
 #include "bench/peers/peer_common.h"
 
 namespace posebench::peers {
 namespace {
+
+thread_local std::uint64_t tl_dist_evals = 0;
+
+// FLANN's squared L2, counting full distance evaluations (FLANN calls the functor by its static type;
+// accum_dist, the per-dimension bound update, is inherited and not counted).
+struct CountingL2 : flann::L2<float> {
+  template <typename Iterator1, typename Iterator2>
+  ResultType operator()(Iterator1 a, Iterator2 b, std::size_t size, ResultType worst_dist = -1) const {
+    ++tl_dist_evals;
+    return flann::L2<float>::operator()(a, b, size, worst_dist);
+  }
+};
 
 enum class Kind { KdTree, RandKd, KMeans, Auto };
 
@@ -97,40 +113,42 @@ class FlannIndex final : public search::Index {
     flann::seed_random(static_cast<unsigned>(seed_));
     const flann::Matrix<float> data(const_cast<float*>(base.data), static_cast<std::size_t>(base.rows),
                                     static_cast<std::size_t>(base.cols));
-    index_ = std::make_unique<flann::Index<flann::L2<float>>>(data, params_);
+    index_ = std::make_unique<flann::Index<CountingL2>>(data, params_);
     index_->buildIndex();
     memory_ = static_cast<std::size_t>(index_->usedMemory());
     if (kind_ == Kind::KdTree) memory_ += static_cast<std::size_t>(base.rows * base.cols) * sizeof(float);
   }
 
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
-              SearchStats*) const override {
+              SearchStats* stats) const override {
     search::detail::validate_queries(queries, size(), dim(), k, ids, dists, name_);
     const auto& p = params_or(params, defaults_, name_);
     const std::int64_t m = queries.rows;
     if (m == 0) return;
     const int kk = static_cast<int>(std::min<std::int64_t>(k, size()));
     flann::SearchParams sp(kind_ == Kind::Auto ? flann::FLANN_CHECKS_AUTOTUNED : p.checks, p.eps, true);
-    if (kind_ == Kind::KdTree) sp.checks = flann::FLANN_CHECKS_UNLIMITED;
-    sp.cores = search::detail::batch_threads(m, p.threads);
-    std::vector<std::size_t> idx(static_cast<std::size_t>(m * kk));
-    std::vector<float> d2(static_cast<std::size_t>(m * kk));
-    const flann::Matrix<float> qm(const_cast<float*>(queries.data), static_cast<std::size_t>(m),
-                                  static_cast<std::size_t>(queries.cols));
-    flann::Matrix<std::size_t> im(idx.data(), static_cast<std::size_t>(m), static_cast<std::size_t>(kk));
-    flann::Matrix<float> dm(d2.data(), static_cast<std::size_t>(m), static_cast<std::size_t>(kk));
-    index_->knnSearch(qm, im, dm, static_cast<std::size_t>(kk), sp);
-    // FLANN fills every slot it could not find with an id beyond the base: treat those as "no result".
-    std::vector<std::int64_t> row_ids(static_cast<std::size_t>(kk));
-    for (std::int64_t q = 0; q < m; ++q) {
+    if (kind_ == Kind::KdTree) sp.checks = flann::FLANN_CHECKS_UNLIMITED;  // ignored by the single tree
+    if (kind_ == Kind::RandKd && sp.checks == flann::FLANN_CHECKS_UNLIMITED) sp.checks = static_cast<int>(size());
+    sp.cores = 1;
+    search::detail::for_each_query(m, p.threads, stats, [&](std::int64_t q, SearchStats& local) {
+      std::vector<std::size_t> idx(static_cast<std::size_t>(kk));
+      std::vector<float> d2(static_cast<std::size_t>(kk));
+      std::vector<std::int64_t> row_ids(static_cast<std::size_t>(kk));
+      const flann::Matrix<float> qm(const_cast<float*>(queries.row(q)), 1, static_cast<std::size_t>(queries.cols));
+      flann::Matrix<std::size_t> im(idx.data(), 1, static_cast<std::size_t>(kk));
+      flann::Matrix<float> dm(d2.data(), 1, static_cast<std::size_t>(kk));
+      const std::uint64_t evals_before = tl_dist_evals;
+      index_->knnSearch(qm, im, dm, static_cast<std::size_t>(kk), sp);
+      local.dist_evals += tl_dist_evals - evals_before;
+      // FLANN leaves slots it could not fill with an id beyond the base: those are "no result".
       int found = 0;
       for (; found < kk; ++found) {
-        const std::size_t id = idx[static_cast<std::size_t>(q * kk + found)];
+        const std::size_t id = idx[static_cast<std::size_t>(found)];
         if (id >= static_cast<std::size_t>(size())) break;
-        row_ids[found] = static_cast<std::int64_t>(id);
+        row_ids[static_cast<std::size_t>(found)] = static_cast<std::int64_t>(id);
       }
-      write_squared(k, found, row_ids.data(), d2.data() + q * kk, ids + q * k, dists + q * k);
-    }
+      write_squared(k, found, row_ids.data(), d2.data(), ids + q * k, dists + q * k);
+    });
   }
 
   std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
@@ -157,7 +175,7 @@ class FlannIndex final : public search::Index {
   int seed_ = 1;
   flann::IndexParams params_;
   MatrixView base_;
-  std::unique_ptr<flann::Index<flann::L2<float>>> index_;
+  std::unique_ptr<flann::Index<CountingL2>> index_;
   std::size_t memory_ = 0;
   FlannQueryParams defaults_;
 };

@@ -10,7 +10,9 @@
 // Metric: nanoflann's L2_Adaptor (squared L2, unrolled by 4, early abandon against the worst distance);
 //       results leave as true distances.
 // Memory: measured by nanoflann's own usedMemory() (node pool, used + wasted, plus the index vector).
-// Stats: nanoflann exposes no counters; dist_evals / nodes_visited stay 0 (not available).
+// Stats: dist_evals counts nanoflann's full-dimensional distance evaluations (leaf scans), through a
+//       subclass of its L2_Adaptor whose evalMetric bumps a thread_local counter (one increment per
+//       48-d distance: no measurable cost); nodes_visited is not exposed (0).
 // Threads: findNeighbors is const and keeps its state on the stack, so concurrent searches are safe; a
 //       batch is spread over OpenMP threads by the search core's for_each_query.
 #include <nanoflann.hpp>
@@ -33,8 +35,20 @@ struct ViewAdaptor {
   }
 };
 
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Adaptor<float, ViewAdaptor>, ViewAdaptor, -1,
-                                                 std::uint32_t>;
+thread_local std::uint64_t tl_dist_evals = 0;
+
+// nanoflann's L2 metric, counting leaf distance evaluations (the tree calls Distance::evalMetric by its
+// static type, so this hides the base's).
+struct CountingL2 : nanoflann::L2_Adaptor<float, ViewAdaptor> {
+  using Base = nanoflann::L2_Adaptor<float, ViewAdaptor>;
+  using Base::Base;
+  float evalMetric(const float* a, const std::uint32_t b_idx, std::size_t size, float worst_dist = -1) const {
+    ++tl_dist_evals;
+    return Base::evalMetric(a, b_idx, size, worst_dist);
+  }
+};
+
+using Tree = nanoflann::KDTreeSingleIndexAdaptor<CountingL2, ViewAdaptor, -1, std::uint32_t>;
 
 struct NanoflannQueryParams final : QueryParams {
   float eps = 0.f;
@@ -63,12 +77,14 @@ class NanoflannIndex final : public search::Index {
     const auto& p = params_or(params, defaults_, "nanoflann");
     const int kk = static_cast<int>(std::min<std::int64_t>(k, size()));
     const nanoflann::SearchParams sp(32, p.eps, true);
-    search::detail::for_each_query(queries.rows, p.threads, stats, [&](std::int64_t q, SearchStats&) {
+    search::detail::for_each_query(queries.rows, p.threads, stats, [&](std::int64_t q, SearchStats& local) {
+      const std::uint64_t evals_before = tl_dist_evals;  // per worker thread, so the difference is exact
       std::vector<std::uint32_t> idx(static_cast<std::size_t>(kk));
       std::vector<float> d2(static_cast<std::size_t>(kk));
       nanoflann::KNNResultSet<float, std::uint32_t> rs(static_cast<std::size_t>(kk));
       rs.init(idx.data(), d2.data());
       tree_->findNeighbors(rs, queries.row(q), sp);
+      local.dist_evals += tl_dist_evals - evals_before;
       write_squared(k, static_cast<int>(rs.size()), idx.data(), d2.data(), ids + q * k, dists + q * k);
     });
   }
