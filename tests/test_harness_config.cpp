@@ -5,6 +5,7 @@
 #include <set>
 
 #include "bench/harness/config.h"
+#include "bench/harness/results.h"
 #include "bench/harness/runner.h"
 #include "harness_test_methods.h"
 
@@ -145,4 +146,26 @@ TEST(HarnessConfig, ShardsCoverEveryRunExactlyOnce) {
   EXPECT_THROW(pb::parse_shard("1-4"), std::invalid_argument);
   EXPECT_THROW(pb::parse_shard("a/4"), std::invalid_argument);
   EXPECT_THROW(pb::select_shard(runs, 0, 0), std::invalid_argument);
+}
+
+TEST(HarnessConfig, CommittedConfigsAndBaselineAreValid) {
+  // The configs in bench/configs name real datasets, methods and parameters of this build; a renamed
+  // method or parameter must fail here, not minutes into `make bench`.
+  for (const char* name : {"default.json", "gate.json", "scaling.json"}) {
+    const std::string path = std::string(POSEBENCH_SOURCE_DIR) + "/bench/configs/" + name;
+    EXPECT_NO_THROW({
+      const pb::Config c = pb::load_config(path);
+      EXPECT_FALSE(pb::plan_runs(c).empty()) << path;
+    }) << path;
+  }
+  const json b = pb::read_json(std::string(POSEBENCH_SOURCE_DIR) + "/bench/baselines/gate.json");
+  EXPECT_EQ(b["kind"], "gate-baseline");
+  EXPECT_EQ(b["schema_version"], 1);
+  ASSERT_FALSE(b["entries"].empty());
+  bool has_brute = false;
+  for (const auto& e : b["entries"]) {
+    has_brute = has_brute || e["method"] == "brute";
+    EXPECT_NO_THROW(posebench::search::method_info(e["method"].get<std::string>())) << e.dump();
+  }
+  EXPECT_TRUE(has_brute);
 }
