@@ -209,6 +209,17 @@ void GroupComposite::search(MatrixView queries, int k, std::int64_t* ids, float*
     std::vector<std::int32_t> cand;
     cand.reserve(subs_.size() * static_cast<std::size_t>(kj));
     if (combine == Combine::Vote && votes.size() < static_cast<std::size_t>(n)) votes.assign(static_cast<std::size_t>(n), 0.f);
+    // Restores the all-zero invariant of the scratch on every exit, exceptions included.
+    struct Clear {
+      std::vector<std::int32_t>& cand;
+      bool vote;
+      ~Clear() {
+        for (std::int32_t id : cand) {
+          seen[id >> 6] = 0;
+          if (vote) votes[id] = 0.f;
+        }
+      }
+    } clear{cand, combine == Combine::Vote};
     for (const Group& g : subs_) {
       const std::int64_t c = static_cast<std::int64_t>(g.columns.size());
       for (std::int64_t j = 0; j < c; ++j) sub_q[j] = q[g.columns[j]];
@@ -237,10 +248,8 @@ void GroupComposite::search(MatrixView queries, int k, std::int64_t* ids, float*
                         [&](std::int32_t a, std::int32_t b) { return votes[a] != votes[b] ? votes[a] > votes[b] : a < b; });
       for (std::size_t i = 0; i < keep; ++i) top.push(l2sq(q, base_.row(cand[i]), d), cand[i]);
       local.dist_evals += keep;
-      for (std::int32_t id : cand) votes[id] = 0.f;
     }
     top.write(ids + qi * k, dists + qi * k);
-    for (std::int32_t id : cand) seen[id >> 6] = 0;
     local.candidates += cand.size();
     local.combine_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   });

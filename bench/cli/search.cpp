@@ -41,7 +41,7 @@ void print_methods() {
     std::printf("%s  [%s]\n    %s\n", m.name.c_str(), m.library.c_str(), m.description.c_str());
     if (m.params.empty()) std::printf("    (no parameters)\n");
     for (const ParamInfo& p : m.params)
-      std::printf("    %-10s %-6s default %-10s %s\n", p.name.c_str(), kind_name(p.kind), p.default_value.c_str(),
+      std::printf("    %-16s %-6s default %-10s %s\n", p.name.c_str(), kind_name(p.kind), p.default_value.c_str(),
                   p.help.c_str());
   }
   std::printf("\nSpec syntax: name(param=value,...), e.g. kdtree(leaf=16), bbd(eps=0.2), "
