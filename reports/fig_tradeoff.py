@@ -82,7 +82,7 @@ def tradeoff_figures(records, out_dir):
 
 def _one(dataset, query_set, k, ref, ref_text, comps, out_dir):
     comps = sorted(comps, key=lambda r: (group_size(r) if group_size(r) == group_size(r) else 1e9,
-                                         metrics.setting_label(r)))
+                                         metrics.natural_key(metrics.setting_label(r))))
     rows = [ref] + comps
     labels = [metrics.setting_label(r) for r in rows]
     speedup = [ref["latency_us_mean"] / r["latency_us_mean"] if r["latency_us_mean"] > 0 else math.nan

@@ -6,6 +6,7 @@ All functions are pure (lists/dicts in, lists/dicts out) so tests can check them
 from __future__ import annotations
 
 import math
+import re
 from collections import defaultdict
 
 RECALL_TARGETS = (0.9, 0.99, 1.0)
@@ -68,6 +69,12 @@ def is_peer(rec: dict) -> bool:
 
 def _key_value(v):
     return None if isinstance(v, float) and not math.isfinite(v) else v   # NaN != NaN would split groups
+
+
+def natural_key(text: str):
+    """Sort key that orders numbers inside text by value: 'kj=8' < 'kj=32' < 'kj=128'."""
+    return [(0, float(t), "") if t[:1].isdigit() else (1, 0.0, t)
+            for t in re.findall(r"\d+(?:\.\d+)?|\D+", str(text))]
 
 
 def group_by(records, *keys):

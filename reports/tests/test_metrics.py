@@ -77,3 +77,9 @@ def test_ratio_vs_brute_cancels_machine_load():
     by = {r["setting"]: r for r in rows}
     assert by["kdtree"]["ratio"] == pytest.approx(0.5) and by["kdtree"]["ratio_vs_brute"] == pytest.approx(1.0)
     assert by["lsh"]["ratio"] == pytest.approx(1.0) and by["lsh"]["ratio_vs_brute"] == pytest.approx(2.0)
+
+
+def test_natural_key_orders_numbers_by_value():
+    labels = ["paired(kj=128)", "paired(kj=8)", "paired(kj=32)", "paired(combine=vote,kj=32)"]
+    assert sorted(labels, key=metrics.natural_key) == ["paired(combine=vote,kj=32)", "paired(kj=8)",
+                                                       "paired(kj=32)", "paired(kj=128)"]
