@@ -50,7 +50,7 @@ def best_at_recall_tables(records):
             for t in metrics.RECALL_TARGETS:
                 b = best[t][key]
                 if b is None:
-                    row.append(f"not reached (best {fmt(top.get(key))})")
+                    row.append(f"not reached (best {fmt(top.get(key), 4)})")
                 else:
                     row.append(f"{fmt(b['latency_us_mean'])} µs, r={fmt(b['recall_at_k'], 4)}, "
                                f"{metrics.setting_label(b)}")
