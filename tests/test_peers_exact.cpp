@@ -107,7 +107,7 @@ TEST(PeersExact, DuplicatesAndTiesGiveTheOracleDistances) {
   // rbd_tree). bucket=auto (the default) raises the bucket to 6; an explicit bucket=1 is refused with an
   // error naming the row and the bucket size that works.
   auto autob = built("ann-bd", base, d);
-  EXPECT_EQ(autob->spec(), "ann-bd(bucket=6)");
+  EXPECT_EQ(autob->spec(), "ann-bd(bucket=6,split=suggest,shrink=suggest)");
   expect_same_distances(run(*autob, queries, d, 6, "ann-bd"), run(*oracle, queries, d, 6, "brute"), "ann-bd(auto)");
   try {
     built("ann-bd(bucket=1)", base, d);

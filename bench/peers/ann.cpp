@@ -13,6 +13,10 @@
 //       frame 4 times: held poses resampled), so ann-bd's default bucket=auto uses the smallest bucket
 //       ANN can build on: ANN's default 1, raised to the largest multiplicity of a row; spec() then
 //       names the bucket used. An explicit bucket below the multiplicity is refused with a clear error.
+// Rules: split (kd and bd) and shrink (bd) pick ANN's construction rules; the defaults are ANN's own
+//       suggestions (sliding midpoint; simple shrink). On cmu at 120 Hz the simple shrink is slow:
+//       single-query p50 1955 us against 582 us with shrink=centroid and 468 us with shrink=none
+//       (a plain kd-tree), under a loaded machine; so a fair side-by-side also runs shrink=centroid.
 // Threads: ANN's search keeps its state in process-wide globals (query point, result heap, eps,
 //       visit counter), so annkSearch is NOT thread-safe, across all ANN trees. Every search holds one
 //       process-wide mutex; concurrent calls are correct but serialised, and the `threads` parameter is
@@ -28,6 +32,7 @@
 #include <ANN/ANNx.h>
 #include <malloc.h>
 
+#include <map>
 #include <mutex>
 
 #include "bench/peers/peer_common.h"
@@ -51,6 +56,21 @@ class AnnIndex final : public search::Index {
       : bd_(bd), name_(bd ? "ann-bd" : "ann-kd") {
     auto_bucket_ = bd && search::param_string(p, "bucket") == "auto";
     bucket_ = auto_bucket_ ? 1 : positive_int(p, "bucket", name_);
+    split_name_ = search::param_string(p, "split");
+    const std::map<std::string, ANNsplitRule> splits = {{"suggest", ANN_KD_SUGGEST}, {"std", ANN_KD_STD},
+                                                        {"midpt", ANN_KD_MIDPT}, {"fair", ANN_KD_FAIR},
+                                                        {"sl_midpt", ANN_KD_SL_MIDPT}, {"sl_fair", ANN_KD_SL_FAIR}};
+    if (!splits.count(split_name_))
+      throw SearchError(name_ + ": unknown split '" + split_name_ + "'; valid: suggest, std, midpt, fair, sl_midpt, sl_fair");
+    split_ = splits.at(split_name_);
+    if (bd) {
+      shrink_name_ = search::param_string(p, "shrink");
+      const std::map<std::string, ANNshrinkRule> shrinks = {
+          {"suggest", ANN_BD_SUGGEST}, {"none", ANN_BD_NONE}, {"simple", ANN_BD_SIMPLE}, {"centroid", ANN_BD_CENTROID}};
+      if (!shrinks.count(shrink_name_))
+        throw SearchError(name_ + ": unknown shrink '" + shrink_name_ + "'; valid: suggest, none, simple, centroid");
+      shrink_ = shrinks.at(shrink_name_);
+    }
   }
 
   ~AnnIndex() override {
@@ -59,7 +79,8 @@ class AnnIndex final : public search::Index {
   }
 
   std::string spec() const override {
-    return name_ + "(bucket=" + (auto_bucket_ && !tree_ ? std::string("auto") : std::to_string(bucket_)) + ")";
+    return name_ + "(bucket=" + (auto_bucket_ && !tree_ ? std::string("auto") : std::to_string(bucket_)) +
+           ",split=" + split_name_ + (bd_ ? ",shrink=" + shrink_name_ : std::string()) + ")";
   }
 
   void build(MatrixView base) override {
@@ -88,10 +109,10 @@ class AnnIndex final : public search::Index {
     const auto before = mallinfo2().uordblks;
     if (bd_)
       tree_ = std::make_unique<ANNbd_tree>(points_.data(), static_cast<int>(n_), static_cast<int>(d_), bucket_,
-                                           ANN_KD_SUGGEST, ANN_BD_SUGGEST);
+                                           split_, shrink_);
     else
       tree_ = std::make_unique<ANNkd_tree>(points_.data(), static_cast<int>(n_), static_cast<int>(d_), bucket_,
-                                           ANN_KD_SUGGEST);
+                                           split_);
     const auto after = mallinfo2().uordblks;
     tree_bytes_ = after > before ? after - before : estimate_tree_bytes();
   }
@@ -168,6 +189,9 @@ class AnnIndex final : public search::Index {
   std::string name_;
   int bucket_ = 1;
   bool auto_bucket_ = false;  // ann-bd(bucket=auto): bucket_ is resolved by build()
+  std::string split_name_, shrink_name_;
+  ANNsplitRule split_ = ANN_KD_SUGGEST;
+  ANNshrinkRule shrink_ = ANN_BD_SUGGEST;
   std::int64_t n_ = 0, d_ = 0;
   std::vector<double> coords_;
   std::vector<ANNpoint> points_;
@@ -180,6 +204,10 @@ const ParamInfo kBucket{"bucket", "1", ParamInfo::Kind::Build, "points per leaf 
 const ParamInfo kBdBucket{"bucket", "auto", ParamInfo::Kind::Build,
                           "points per leaf; auto: 1, raised to the largest number of identical rows (ANN's bd-tree "
                           "cannot build with fewer)"};
+const ParamInfo kSplit{"split", "suggest", ParamInfo::Kind::Build,
+                       "ANN split rule: suggest (= sl_midpt), std, midpt, fair, sl_midpt, sl_fair"};
+const ParamInfo kShrink{"shrink", "suggest", ParamInfo::Kind::Build,
+                        "ANN bd-tree shrink rule: suggest, none, simple, centroid"};
 const ParamInfo kEps{"eps", "0", ParamInfo::Kind::Query,
                      "approximation on TRUE distances: i-th result within (1+eps) of the true i-th; 0 = exact"};
 
@@ -187,12 +215,12 @@ const ParamInfo kEps{"eps", "0", ParamInfo::Kind::Query,
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "ann-kd", "ann", "ANN kd-tree (sliding-midpoint splits); searches serialised (ANN uses global state)",
-    {kBucket, kEps, threads_param()},
+    {kBucket, kSplit, kEps, threads_param()},
     [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<AnnIndex>(false, p); }});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "ann-bd", "ann", "ANN bd-tree (splits + shrinks, Arya et al. 1998); searches serialised (ANN global state)",
-    {kBdBucket, kEps, threads_param()},
+    {kBdBucket, kSplit, kShrink, kEps, threads_param()},
     [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<AnnIndex>(true, p); }});
 
 }  // namespace posebench::peers
