@@ -32,7 +32,8 @@ constexpr int kK = 10;
 const std::vector<std::string> kQuerySpecs = {
     "brute",        "kdtree",       "bbd",          "bbd(eps=0.2)", "lsh",          "decoupled",
     "paired",       "flann-kdtree", "flann-randkd", "flann-kmeans", "nanoflann",    "ann-kd",
-    "ann-kd(eps=0.2)", "ann-bd",    "ann-bd(eps=0.2)", "faiss-flat", "faiss-hnsw",  "faiss-ivf",
+    "ann-kd(eps=0.2)", "ann-bd",    "ann-bd(eps=0.2)", "ann-bd(shrink=centroid)", "ann-bd(shrink=centroid,eps=0.2)",
+    "faiss-flat",   "faiss-hnsw",   "faiss-ivf",
     "faiss-lsh",    "hnswlib"};
 const std::vector<std::string> kCombineSpecs = {"decoupled", "decoupled(combine=vote)", "paired"};
 
