@@ -262,7 +262,10 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
         fell = true;
       double max_speed = 0;
       for (const auto& v : r.joint_velocities()) max_speed = std::max(max_speed, v.norm());
-      rest_for = max_speed < config_.rest_speed ? rest_for + per_frame * dt : 0.0;
+      // At rest: the body as a whole has stopped and no limb is still swinging fast (contact jitter
+      // and the reaching arms keep single joints from ever reaching zero).
+      const bool still = r.com_velocity().norm() < config_.rest_speed && max_speed < config_.rest_joint_speed;
+      rest_for = still ? rest_for + per_frame * dt : 0.0;
       const bool asap = !fell && t >= config_.reaction_time;
       const bool rested = fell && rest_for >= config_.rest_hold;
       if (asap || rested || t >= config_.max_fall_time) break;
@@ -320,6 +323,8 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   res.method = m.spec;
   res.scenario = s;
   res.trace = h.trace;
+  res.fell = h.fell;
+  res.time_to_search_s = h.time_since_impact;
   const double fps = config_.fps, dt = config_.ragdoll.time_step;
   double lowest = h.penetration, lowest_sim = h.sim_penetration;
   if (!h.failure.empty()) {
@@ -482,6 +487,8 @@ nlohmann::json ScenarioResult::to_json() const {
           {"sim_penetration_cm", num_or_null(sim_penetration_cm)},
           {"time_to_mocap_s", num_or_null(time_to_mocap_s)},
           {"settled", settled},
+          {"fell", fell},
+          {"time_to_search_s", num_or_null(time_to_search_s)},
           {"success", success},
           {"failure_reason", failure_reason},
           {"sim_seconds", sim_seconds}};

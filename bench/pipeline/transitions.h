@@ -56,7 +56,8 @@ struct TransitionConfig {
   double tracking_scale = 0.6;   ///< PD gain scale while tracking the clip after the impact
   double reaction_time = 0.4;    ///< s after impact before an "as soon as possible" transition
   double max_fall_time = 3.0;    ///< s after impact: transition even if not at rest
-  double rest_speed = 0.3;       ///< m/s: every joint slower than this (for rest_hold s) = at rest
+  double rest_speed = 0.15;      ///< m/s: COM slower than this, and every joint slower than
+  double rest_joint_speed = 1.0; ///< m/s, for rest_hold s = the fall has come to rest
   double rest_hold = 0.2;
   double fall_tilt = 0.8;        ///< rad of torso tilt from vertical that counts as a fall
   double settle_time = 1.0;      ///< s budget for the settle controller
@@ -111,6 +112,8 @@ struct ScenarioResult {
   double sim_penetration_cm = NAN;  ///< deepest penetration in the simulated phases only (the success test)
   double time_to_mocap_s = NAN;
   bool settled = false, success = false;
+  bool fell = false;              ///< balance was lost before the transition request
+  double time_to_search_s = NAN;  ///< impact -> transition request (shared by every method)
   std::string failure_reason;
   double search_s = 0;       ///< wall time of the timed queries
   double sim_seconds = 0;    ///< simulated seconds (this method's part)
