@@ -12,7 +12,7 @@ foreach(src ${POSEBENCH_TEST_SOURCES})
   if(area STREQUAL "data")
     set(libs posebench_data)
   elseif(area STREQUAL "search")
-    set(libs "$<LINK_LIBRARY:WHOLE_ARCHIVE,posebench_search>" posebench_data)
+    set(libs posebench_data)  # posebench_data already links the search core whole
   elseif(area STREQUAL "peers")
     set(libs "$<LINK_LIBRARY:WHOLE_ARCHIVE,posebench_peers>" posebench_data)
   elseif(area STREQUAL "harness")
