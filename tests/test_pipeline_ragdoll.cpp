@@ -153,36 +153,21 @@ TEST(PipelineRagdoll, EffectiveInertiaOfAKnownChainMatchesHandComputedValues) {
 }
 
 TEST(PipelineRagdoll, PdDrivenHingeReachesItsTarget) {
-  // Fix the root in the air (no gravity) and drive the right elbow to 1.2 rad from the rest pose.
+  // The ragdoll floating without gravity; every joint held at rest, the right elbow driven to 1.2 rad.
   RagdollOptions o;
   o.gravity = 0;
-  if (std::getenv("PB_ITER")) o.solver_iterations = std::atoi(std::getenv("PB_ITER"));
-  if (std::getenv("PB_EXACT")) o.exact_solver = true;
-  if (std::getenv("PB_DT")) o.time_step = std::atof(std::getenv("PB_DT"));
   Ragdoll r(character(), o);
   std::vector<LinkState> s = standing(r);
   for (auto& l : s) l.position.y() += 1.0;
   r.set_link_states(s);
-  PdGains gains;
-  if (std::getenv("PB_KS")) gains.ks = std::atof(std::getenv("PB_KS"));
-  if (std::getenv("PB_KD")) gains.kd = std::atof(std::getenv("PB_KD"));
-  PdController pd(r, gains);
+  PdController pd(r);
   PoseTarget t = rest_target(character());
   const int elbow = character().find("right_elbow");
   t.state.angle[elbow] = 1.2;
-  std::vector<double> sc(character().size(), 1.0);
-  if (std::getenv("PB_ONLY")) { sc.assign(character().size(), 0.0); sc[elbow] = 1; }
   for (int i = 0; i < 1200; ++i) {  // 2 s
-    pd.apply(r, t, sc);
+    pd.apply(r, t);
     r.step();
-    if (std::getenv("PB_DEBUG") && (i % 50 == 0 || (i > 1000 && i < 1016)))
-      printf("%d elbow %.4f w %.3f axis %.3f shoulder %.4f\n", i, r.hinge_angle(elbow), r.relative_angular_velocity(elbow).norm(),
-             (r.joint_parent_frame(elbow) * Vector3d::UnitZ()).dot(r.relative_angular_velocity(elbow)),
-             r.local_rotation(elbow - 1).angularDistance(Quaterniond::Identity()));
   }
-  if (std::getenv("PB_DEBUG"))
-    for (int j = 1; j < character().size(); ++j)
-      printf("%s %.3f\n", character().joints[j].name.c_str(), r.relative_angular_velocity(j).norm());
   EXPECT_NEAR(r.hinge_angle(elbow), 1.2, 0.01);
   EXPECT_LT(r.relative_angular_velocity(elbow).norm(), 0.05);
   EXPECT_EQ(r.check_state(), "");
@@ -191,29 +176,22 @@ TEST(PipelineRagdoll, PdDrivenHingeReachesItsTarget) {
 TEST(PipelineRagdoll, BalanceKeepsAStandingRagdollUpForFiveSeconds) {
   Ragdoll r(character());
   r.set_link_states(standing(r));
-  PdGains g;
-  if (std::getenv("PB_SF")) g.stance_fraction = std::atof(std::getenv("PB_SF"));
-  if (std::getenv("PB_KS")) g.ks = std::atof(std::getenv("PB_KS"));
-  if (std::getenv("PB_KD")) g.kd = std::atof(std::getenv("PB_KD"));
-  PdController pd(r, g);
+  PdController pd(r);
   const PoseTarget t = rest_target(character());
   const double h0 = r.com().y();
   double lowest_com = h0;
   const int steps = static_cast<int>(5.0 / r.options().time_step);
   for (int i = 0; i < steps; ++i) {
     pd.apply(r, t);
-    if (!std::getenv("PB_NOBAL")) apply_balance(r, pd);
+    apply_balance(r, pd);
     r.step();
     lowest_com = std::min(lowest_com, r.com().y());
-    if (std::getenv("PB_DEBUG") && i % 100 == 0) {
-      const SupportState s = support_state(r);
-      printf("%d com %.3f %.3f %.3f feet %d outside %.3f\n", i, r.com().x(), r.com().y(), r.com().z(), s.feet_down, s.com_outside);
-    }
   }
   ASSERT_EQ(r.check_state(), "");
   // Up: the centre of mass never drops below 0.75 m (standing: 0.89 m; lying: ~0.1 m), the head ends
   // above 1.4 m and both feet are down. Observed: lowest COM 0.83 m; the body sways (COM up to ~15 cm
-  // from the start) and ends ~7 cm outside the support polygon, i.e. the balance is marginal.
+  // from the start) and ends ~7 cm outside the support polygon, i.e. the balance is marginal: in the
+  // Debug + sanitizer build (different rounding, no FMA) the same start falls after ~2 s.
   EXPECT_GT(lowest_com, 0.75) << "standing COM height " << h0;
   EXPECT_GT(r.joint_pose().position.back().y(), 1.4);
   const SupportState s = support_state(r);
