@@ -125,7 +125,8 @@ struct Queries {
 
 // Ground truth of a scaling database, computed with the exact `brute` method and cached under
 // RESULTS/gt/<dataset@n>/<set>/ (folder written under a temporary name, then renamed).
-void scaling_ground_truth(Queries& q, const search::MatrixView& base, const std::string& out_dir,
+// Returns false when the cached ground truth was used.
+bool scaling_ground_truth(Queries& q, const search::MatrixView& base, const std::string& out_dir,
                           const std::string& dataset, std::uint64_t seed) {
   const fs::path dir = fs::path(out_dir) / "gt" / sanitize(dataset + "-seed" + std::to_string(seed)) / q.name;
   const int g = static_cast<int>(std::min<std::int64_t>(data::kGroundTruthK, base.rows));
@@ -135,7 +136,7 @@ void scaling_ground_truth(Queries& q, const search::MatrixView& base, const std:
     if (ids.rows == q.queries.rows && dists.rows == q.queries.rows && ids.cols == g) {
       q.gt_ids = std::move(ids);
       q.gt_dists = std::move(dists);
-      return;
+      return false;
     }
   }
   auto brute = search::make_index("brute");
@@ -150,6 +151,7 @@ void scaling_ground_truth(Queries& q, const search::MatrixView& base, const std:
   std::error_code ec;
   fs::rename(tmp, dir, ec);  // another shard may have won the race: same content, keep theirs
   if (ec) fs::remove_all(tmp);
+  return true;
 }
 
 json base_record(const PlannedRun& r, const Config& c, const std::string& query_set, const search::ParamMap& q) {
@@ -418,8 +420,10 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
       dataset["n_base"] = scaled.rows;
       dataset["mirrored_rows"] = std::max<std::int64_t>(0, scaled.rows - db.size());
       dataset["scale_seed"] = r.scale_seed;
-      say("ground truth for " + std::to_string(scaled.rows) + " rows");
-      for (auto& q : sets) scaling_ground_truth(q, base, out_dir, r.dataset, r.scale_seed);
+      for (auto& q : sets)
+        if (scaling_ground_truth(q, base, out_dir, r.dataset, r.scale_seed))
+          say("computed exact ground truth of '" + q.name + "' over " + std::to_string(scaled.rows) + " rows (cached in " +
+              out_dir + "/gt)");
     } else {
       base = db.view();
     }
