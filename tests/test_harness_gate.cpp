@@ -142,3 +142,40 @@ TEST_F(HarnessGate, RejectsOtherSchemaVersions) {
   write("v2", files);
   EXPECT_THROW(pb::load_records((dir_ / "v2").string()), std::runtime_error);
 }
+
+TEST(HarnessGateBaseline, CommittedBaselinePassesItsOwnFiguresAndFailsDoctoredOnes) {
+  // Result files rebuilt from the committed baseline's figures (brute at 1000 CPU-qps, every other entry
+  // at speed-up x 1000) pass; halving one method's speed fails the gate on that entry's speed-up.
+  const json b = pb::read_json(std::string(POSEBENCH_SOURCE_DIR) + "/bench/baselines/gate.json");
+  const fs::path dir = fs::temp_directory_path() / ("posebench_harness_gate_real_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  auto write = [&](const std::string& name, const std::string& doctor_entry) {
+    json records = json::array();
+    for (const auto& e : b["entries"]) {
+      const double speedup = e["method"] == "brute" ? 1.0 : e["speedup_vs_brute"].get<double>();
+      json r = {{"dataset", e["dataset"]}, {"query_set", e["query_set"]}, {"method", e["method"]},
+                {"spec", e["spec"]}, {"status", "ok"}, {"recall_at_k", e["recall_at_k"]},
+                {"mean_dist_ratio", e["mean_dist_ratio"]}, {"qps_cpu", 1000.0 * speedup}, {"qps", 1.0}};
+      // The entry name is the config spec plus the query point: give the record exactly that.
+      r["config_spec"] = e["entry"];
+      r["query_label"] = "default";
+      if (e.contains("bbd_guarantee_held")) r["bbd_guarantee_held"] = e["bbd_guarantee_held"];
+      if (e["entry"] == doctor_entry && e["query_set"] == "heldout") r["qps_cpu"] = 1000.0 * speedup * 0.5;
+      records.push_back(r);
+    }
+    pb::write_json_atomic((dir / name / "runs" / "all.json").string(),
+                          {{"schema_version", 1}, {"kind", "search-run"}, {"records", records}});
+  };
+  write("same", "");
+  const pb::GateResult same = pb::compare_with_baseline(b, pb::load_records((dir / "same").string()));
+  EXPECT_TRUE(same.passed()) << pb::format_gate_table(same);
+  write("doctored", "kdtree");
+  const pb::GateResult doctored = pb::compare_with_baseline(b, pb::load_records((dir / "doctored").string()));
+  EXPECT_EQ(doctored.regressions, 1) << pb::format_gate_table(doctored);
+  for (const auto& row : doctored.rows)
+    if (!row.ok) {
+      EXPECT_EQ(row.metric, "speedup_vs_brute");
+      EXPECT_NE(row.entry.find("heldout kdtree"), std::string::npos);
+    }
+  fs::remove_all(dir);
+}
