@@ -98,7 +98,10 @@ TEST_F(HarnessRunner, CrashAndTimeoutAreRecordedAndTheSweepGoesOn) {
   EXPECT_EQ(crash["status"], "failed");
   ASSERT_EQ(crash["records"].size(), 1u);
   const std::string crash_error = crash["records"][0]["error"].get<std::string>();
-  EXPECT_NE(crash_error.find("signal 11"), std::string::npos) << crash_error;
+  // Plain builds report the signal; under AddressSanitizer its SEGV handler turns it into exit code 1.
+  EXPECT_TRUE(crash_error.find("signal 11") != std::string::npos ||
+              crash_error.find("exited with code") != std::string::npos)
+      << crash_error;
   EXPECT_NE(crash_error.find("query heldout"), std::string::npos) << crash_error;  // the phase it died in
 
   const json sleep = run_file("a", "synth__harness_test_sleep_leaf-8");
