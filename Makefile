@@ -17,7 +17,7 @@ build: deps
 # Main job: the default benchmark on real data, ending in the generated report.
 bench: build
 	./$(BUILD)/posebench run --config $(CONFIG) --out $(RESULTS)
-	./$(BUILD)/posebench transitions --out $(RESULTS)/transitions
+	./$(BUILD)/posebench transitions --config bench/configs/transitions.json --out $(RESULTS)/transitions
 	$(PY) -m reports $(RESULTS) --out reports/out
 	@echo "report: reports/out/index.html"
 
