@@ -15,3 +15,8 @@ target_compile_definitions(posebench_flags INTERFACE
   POSEBENCH_CXX_COMPILER="${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER_VERSION}"
   POSEBENCH_NATIVE_TUNED=$<BOOL:${POSEBENCH_NATIVE}>
   POSEBENCH_SANITIZED=$<BOOL:${POSEBENCH_SANITIZE}>)
+# GCC 12 reports two known false positives on correct code: -Wrestrict inside std::string concatenation
+# (GCC PR 105329) and -Wmaybe-uninitialized inside the AVX-512 intrinsics Eigen uses (GCC PR 105593).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  target_compile_options(posebench_flags INTERFACE -Wno-restrict -Wno-maybe-uninitialized)
+endif()

@@ -269,7 +269,9 @@ TEST(BvhRealData, FamiliesOutsideTiny) {
     const Clip c = read_bvh(path, {}, &warnings);
     EXPECT_EQ(c.family, k.family) << k.file;
     EXPECT_EQ(c.frames, k.rows) << k.file;  // Boxing: the header says 3069, the rows win
-    if (std::string(k.family) == "boxing") EXPECT_EQ(warnings.size(), 1u);
+    if (std::string(k.family) == "boxing") {
+      EXPECT_EQ(warnings.size(), 1u);
+    }
     double h = 0.0;
     for (int f = skeleton_family(c.family).tpose_frames; f < c.frames; f += 25) h = std::max(h, head_over_ankle(c, f));
     EXPECT_GT(h, 1.2) << k.file;  // observed: mb 1.34, 131 1.28, boxing 1.47

@@ -132,7 +132,9 @@ TEST(PeersExact, KLargerThanNIsPaddedForEveryPeer) {
       for (int i = 0; i < 3; ++i) {
         EXPECT_GE(a.ids[q * 7 + i], 0) << m.name;
         EXPECT_TRUE(std::isfinite(a.dists[q * 7 + i])) << m.name;
-        if (i > 0) EXPECT_LE(a.dists[q * 7 + i - 1], a.dists[q * 7 + i]) << m.name;
+        if (i > 0) {
+          EXPECT_LE(a.dists[q * 7 + i - 1], a.dists[q * 7 + i]) << m.name;
+        }
       }
       for (int i = 3; i < 7; ++i) {
         EXPECT_EQ(a.ids[q * 7 + i], kNoId) << m.name;
@@ -183,7 +185,9 @@ TEST(PeersExact, BadInputIsAClearError) {
       EXPECT_NE(std::string(e.what()).find("threads"), std::string::npos) << "error lists the valid ones: " << e.what();
     }
     // flann-auto may pick FLANN's linear index on so few points: nothing beyond the data, 0 bytes.
-    if (m.name != "flann-auto") EXPECT_GT(index->memory_bytes(), 0u) << "memory figure for " << spec;
+    if (m.name != "flann-auto") {
+      EXPECT_GT(index->memory_bytes(), 0u) << "memory figure for " << spec;
+    }
   }
   EXPECT_THROW(make_index("flann-kdtree(leaf=0)"), SearchError);
   EXPECT_THROW(make_index("hnswlib(M=x)"), SearchError);

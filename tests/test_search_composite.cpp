@@ -42,7 +42,7 @@ TEST(SearchComposite, OneGroupOfAllJointsIsThePlainIndexExactly) {
     auto plain = make_index(sub);
     plain->build(base.view());
     const Result want = run(*plain, q, 10);
-    for (const std::string spec : {"paired(groups=" + all + ",sub=" + sub + ")", "paired(groups=auto:16,sub=" + sub + ")"}) {
+    for (const std::string& spec : {"paired(groups=" + all + ",sub=" + sub + ")", "paired(groups=auto:16,sub=" + sub + ")"}) {
       auto index = make_index(spec);
       index->build(base.view());
       const Result got = run(*index, q, 10, index->make_query_params({{"kj", "10"}}).get());
@@ -56,7 +56,7 @@ TEST(SearchComposite, ExhaustiveCandidatesAreExact) {
   // kj = n: every point is a candidate, so the re-rank is brute force over the base.
   for (bool velocity : {false, true}) {
     const Matrix base = pose_clips(4, 50, 0.f, 2, velocity), q = pose_clips(2, 10, 0.3f, 9, velocity);
-    for (const std::string spec : {"decoupled(sub=brute)", "paired(groups=auto:3,sub=kdtree)", "paired(groups=0+5;2)"}) {
+    for (const std::string& spec : {"decoupled(sub=brute)", "paired(groups=auto:3,sub=kdtree)", "paired(groups=0+5;2)"}) {
       auto index = make_index(spec);
       index->build(base.view());
       const Result r = run(*index, q, 7, index->make_query_params({{"kj", "200"}}).get());
@@ -103,7 +103,9 @@ TEST(SearchComposite, VoteReturnsTrueDistancesAscending) {
       double s = 0;
       for (int c = 0; c < 48; ++c) s += std::pow(double(q.values[i * 48 + c]) - base.values[id * 48 + c], 2);
       EXPECT_NEAR(r.dists[i * 5 + t], std::sqrt(s), 1e-5);
-      if (t) EXPECT_LE(r.dists[i * 5 + t - 1], r.dists[i * 5 + t]);
+      if (t) {
+        EXPECT_LE(r.dists[i * 5 + t - 1], r.dists[i * 5 + t]);
+      }
     }
 }
 

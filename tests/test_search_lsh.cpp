@@ -52,7 +52,9 @@ TEST(SearchLsh, RecallFloorsOnTrajectoryData) {
       s += x * x;
     }
     EXPECT_NEAR(r8.dists[i], std::sqrt(s), 1e-5);
-    if (i % 10) EXPECT_LE(r8.dists[i - 1], r8.dists[i]);
+    if (i % 10) {
+      EXPECT_LE(r8.dists[i - 1], r8.dists[i]);
+    }
   }
 }
 

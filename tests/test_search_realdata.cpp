@@ -79,7 +79,7 @@ TEST_F(RealData, ExactMethodsEqualBruteBitForBit) {
     for (const std::string set : {"heldout", "perturbed"}) {
       const Matrix q = matrix(db->query_set(set).queries);
       const Result want = run(*brute, q, 10);
-      for (const std::string spec : std::vector<std::string>{"kdtree", "kdtree(leaf=32,pcs=24)", "kdtree(rotate=none,split=midpoint)",
+      for (const std::string& spec : std::vector<std::string>{"kdtree", "kdtree(leaf=32,pcs=24)", "kdtree(rotate=none,split=midpoint)",
                                                              "bbd", "bbd(leaf=4,pcs=10)", "paired(groups=" + all + ",kj=10)"}) {
         auto index = make_index(spec);
         index->build(base.view());
