@@ -173,3 +173,36 @@ TEST_F(HarnessRunner, MissingQuerySetIsAnErrorBeforeWork) {
   }
   EXPECT_FALSE(fs::exists(root_ / "d" / "runs" / "synth__harness_test_exact_leaf-8.json"));
 }
+
+TEST_F(HarnessRunner, QueryFilesGetExactGroundTruth) {
+  // A query set from a .npy file (as ragdoll poses would be): ground truth is computed with brute,
+  // cached, and an exact method scores recall 1 on it.
+  const fs::path file = root_ / "extra_queries.npy";
+  posebench::data::Array2D<float> q(12, 6);
+  for (std::int64_t i = 0; i < q.rows; ++i)
+    for (std::int64_t j = 0; j < q.cols; ++j) q(i, j) = 0.1f * static_cast<float>((i * 7 + j * 3) % 11) - 0.5f;
+  posebench::data::write_npy(file.string(), q);
+  json j = {{"k", 4}, {"threads", {1}},
+            {"datasets", {{{"name", "synth"}, {"path", (root_ / "db").string()}, {"query_sets", {"heldout"}},
+                           {"query_files", {{"simulated", file.string()}}}}}},
+            {"methods", {"harness_test_exact"}}};
+  const pb::Config c = pb::parse_config(j, "f.json", {});
+  EXPECT_EQ(c.datasets[0].query_sets, (std::vector<std::string>{"heldout", "simulated"}));
+  const auto s = pb::run_benchmarks(c, options("e"));
+  EXPECT_EQ(s.ok, 1);
+  const json f = run_file("e", "synth__harness_test_exact_leaf-8");
+  ASSERT_EQ(f["records"].size(), 2u);
+  EXPECT_EQ(f["records"][1]["query_set"], "simulated");
+  EXPECT_EQ(f["records"][1]["n_query"], 12);
+  EXPECT_DOUBLE_EQ(f["records"][1]["recall_at_k"].get<double>(), 1.0);
+  EXPECT_TRUE(fs::exists(root_ / "e" / "gt" / "synth"));
+
+  j["datasets"][0]["query_files"]["simulated"] = (root_ / "missing.npy").string();
+  try {
+    pb::run_benchmarks(pb::parse_config(j, "f.json", {}), options("f"));
+    FAIL() << "expected an error";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("missing.npy' of set 'simulated' does not exist"), std::string::npos)
+        << e.what();
+  }
+}

@@ -102,7 +102,7 @@ DatasetConfig parse_dataset(const json& j, const std::string& where, const std::
   if (j.is_string()) {
     d.name = j.get<std::string>();
   } else {
-    check_keys(j, where, {"name", "build", "path", "query_sets", "max_queries"});
+    check_keys(j, where, {"name", "build", "path", "query_sets", "query_files", "max_queries"});
     d.name = get_string(j, "name", where);
     if (j.contains("build")) {
       if (!j["build"].is_object()) fail(where + ".build", "expected an object of build options");
@@ -110,9 +110,18 @@ DatasetConfig parse_dataset(const json& j, const std::string& where, const std::
     }
     if (j.contains("path")) d.path = get_string(j, "path", where);
     d.query_sets = get_string_list(j, "query_sets", where);
+    if (j.contains("query_files")) {
+      if (!j["query_files"].is_object()) fail(where + ".query_files", "expected {\"name\": \"file.npy\", ...}");
+      for (const auto& [name, file] : j["query_files"].items()) {
+        if (!file.is_string()) fail(where + ".query_files." + name, "expected the path of a .npy file");
+        d.query_files[name] = file.get<std::string>();
+      }
+    }
     d.max_queries = get_int(j, "max_queries", where, 0, 100000000, default_max);
   }
   if (d.query_sets.empty()) d.query_sets = default_sets;
+  for (const auto& [name, file] : d.query_files)
+    if (std::find(d.query_sets.begin(), d.query_sets.end(), name) == d.query_sets.end()) d.query_sets.push_back(name);
   if (j.is_string()) d.max_queries = default_max;
   if (d.name.empty()) fail(where + ".name", "empty dataset name");
   if (d.name.find_first_of("/\\ ") != std::string::npos || d.name.find("__") != std::string::npos)

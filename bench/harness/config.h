@@ -27,6 +27,10 @@ struct DatasetConfig {
   nlohmann::json build = nlohmann::json::object();  ///< database build options (rate_hz, velocities, ...)
   std::string path;                     ///< optional: use this prebuilt database folder instead of the cache
   std::vector<std::string> query_sets;  ///< e.g. {"heldout", "perturbed"}
+  /// Extra query sets from .npy files (m × d float32), e.g. poses recorded from ragdoll simulations:
+  /// {"simulated": "/path/queries.npy"}. Their exact ground truth is computed with `brute` over the
+  /// base and cached under RESULTS/gt/. Their names are added to query_sets.
+  std::map<std::string, std::string> query_files;
   std::int64_t max_queries = 0;         ///< first N queries of each set (0 = all)
 };
 

@@ -25,6 +25,7 @@
 #include "bench/harness/results.h"
 #include "datasets_tools/database.h"
 #include "datasets_tools/npy.h"
+#include "datasets_tools/sha256.h"
 #include "search/registry.h"
 
 namespace fs = std::filesystem;
@@ -93,7 +94,7 @@ std::string full_spec(const MethodConfig& m, const search::ParamMap& query) {
 json signature_json(const PlannedRun& r, const Config& c) {
   json sweep = json::array();
   for (const auto& q : r.method.query_sweep) sweep.push_back(params_json(q));
-  return {{"dataset", r.dataset},     {"build", r.build},           {"path", r.path},
+  return {{"dataset", r.dataset},     {"build", r.build},           {"path", r.path}, {"query_files", r.query_files},
           {"spec", r.method.canonical_build_spec()}, {"query_sets", r.query_sets},
           {"max_queries", r.max_queries}, {"sweep", sweep},         {"k", c.k},
           {"threads", c.threads},     {"scale_size", r.scale_size}, {"scale_seed", r.scale_seed}};
@@ -123,12 +124,11 @@ struct Queries {
   search::MatrixView view() const { return {queries.data.data(), queries.rows, queries.cols}; }
 };
 
-// Ground truth of a scaling database, computed with the exact `brute` method and cached under
-// RESULTS/gt/<dataset@n>/<set>/ (folder written under a temporary name, then renamed).
+// Exact ground truth of `q` over `base`, computed with the `brute` method and cached in `dir`
+// (written under a temporary name, then renamed). Used for scaling databases (RESULTS/gt/<dataset@n>-
+// seed<s>/<set>/) and query files (RESULTS/gt/<dataset>/<set>-<file sha256 prefix>/).
 // Returns false when the cached ground truth was used.
-bool scaling_ground_truth(Queries& q, const search::MatrixView& base, const std::string& out_dir,
-                          const std::string& dataset, std::uint64_t seed) {
-  const fs::path dir = fs::path(out_dir) / "gt" / sanitize(dataset + "-seed" + std::to_string(seed)) / q.name;
+bool cached_ground_truth(Queries& q, const search::MatrixView& base, const fs::path& dir) {
   const int g = static_cast<int>(std::min<std::int64_t>(data::kGroundTruthK, base.rows));
   if (fs::exists(dir / "gt_dists.npy")) {
     auto ids = data::read_npy<std::int64_t>((dir / "gt_ids.npy").string());
@@ -319,6 +319,7 @@ std::vector<PlannedRun> plan_runs(const Config& c) {
       r.build = d.build;
       r.path = d.path;
       r.query_sets = d.query_sets;
+      r.query_files = d.query_files;
       r.max_queries = d.max_queries;
       if (const std::int64_t cap = m.query_cap(d.name); cap > 0)
         r.max_queries = r.max_queries > 0 ? std::min(r.max_queries, cap) : cap;
@@ -405,11 +406,23 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
     partial.update("loading database", records);
     db = data::load_database(db_folder, /*with_queries=*/true);
     dataset = dataset_fingerprint(db, r.dataset);
+    std::vector<bool> from_file;
     for (const auto& name : r.query_sets) {
+      auto file = r.query_files.find(name);
+      if (file != r.query_files.end()) {
+        const auto all = data::read_npy<float>(file->second);
+        if (all.cols != db.dim())
+          throw std::runtime_error("query file '" + file->second + "' has " + std::to_string(all.cols) +
+                                   " columns, the database has " + std::to_string(db.dim()));
+        sets.push_back({name, take_rows(all, query_rows(all.rows, r.max_queries)), {}, {}});
+        from_file.push_back(true);
+        continue;
+      }
       const data::QuerySet& qs = db.query_set(name);
       const auto rows = query_rows(qs.queries.rows, r.max_queries);
       Queries q{name, take_rows(qs.queries, rows), take_rows(qs.gt_ids, rows), take_rows(qs.gt_dists, rows)};
       sets.push_back(std::move(q));
+      from_file.push_back(false);
     }
     if (r.scale_size > 0) {
       partial.update("making the scaling database", records);
@@ -420,12 +433,22 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
       dataset["n_base"] = scaled.rows;
       dataset["mirrored_rows"] = std::max<std::int64_t>(0, scaled.rows - db.size());
       dataset["scale_seed"] = r.scale_seed;
+      const fs::path gt = fs::path(out_dir) / "gt" / sanitize(r.dataset + "-seed" + std::to_string(r.scale_seed));
       for (auto& q : sets)
-        if (scaling_ground_truth(q, base, out_dir, r.dataset, r.scale_seed))
+        if (cached_ground_truth(q, base, gt / q.name))
           say("computed exact ground truth of '" + q.name + "' over " + std::to_string(scaled.rows) + " rows (cached in " +
               out_dir + "/gt)");
     } else {
       base = db.view();
+      for (std::size_t i = 0; i < sets.size(); ++i) {
+        if (!from_file[i]) continue;
+        const std::string file = r.query_files.at(sets[i].name);
+        const fs::path gt = fs::path(out_dir) / "gt" / sanitize(r.dataset) /
+                            (sanitize(sets[i].name) + "-" + data::sha256_file(file).substr(0, 16) + "-" +
+                             std::to_string(sets[i].queries.rows));
+        if (cached_ground_truth(sets[i], base, gt))
+          say("computed exact ground truth of query file '" + file + "' (cached in " + gt.string() + ")");
+      }
     }
     for (const auto& q : sets)
       if (c.k > q.gt_ids.cols)
@@ -680,8 +703,12 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
     if (folders.count(key)) continue;
     if (!o.quiet) std::cerr << "preparing dataset '" << r.source_dataset << "'\n";
     const std::string folder = locate_in_child(r, o);
+    for (const auto& [name, file] : r.query_files)
+      if (!fs::exists(file))
+        throw std::runtime_error("dataset '" + r.source_dataset + "': query file '" + file + "' of set '" + name +
+                                 "' does not exist");
     for (const auto& qs : r.query_sets)
-      if (!fs::exists(fs::path(folder) / "queries" / qs / "queries.npy"))
+      if (!r.query_files.count(qs) && !fs::exists(fs::path(folder) / "queries" / qs / "queries.npy"))
         throw std::runtime_error("dataset '" + r.source_dataset + "' (" + folder + ") has no query set '" + qs +
                                  "' (queries/" + qs + "/queries.npy)");
     if (r.scale_size > 0) {

@@ -19,6 +19,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -51,6 +52,7 @@ struct PlannedRun {
   nlohmann::json build = nlohmann::json::object();  ///< database build options
   std::string path;            ///< prebuilt database folder, if the config gave one
   std::vector<std::string> query_sets;
+  std::map<std::string, std::string> query_files;  ///< sets read from .npy files (DatasetConfig)
   std::int64_t max_queries = 0;
   MethodConfig method;
   std::string signature;       ///< what resume compares
