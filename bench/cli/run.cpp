@@ -15,6 +15,7 @@ struct RunArgs {
   bool resume = false;
   bool retry_failed = false;
   bool list = false;
+  bool strict = false;
 };
 
 }  // namespace
@@ -38,6 +39,7 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
   c->add_flag("--retry-failed", args->retry_failed, "with --resume: run failed runs again");
   c->add_option("--only", args->only, "run only runs whose id '<dataset>__<spec>' matches this regex");
   c->add_flag("--list", args->list, "print the selected runs (index, id) and exit");
+  c->add_flag("--strict", args->strict, "exit with status 2 when any run failed (default: report and exit 0)");
   c->callback([args] {
     using namespace posebench::bench;
     const Config config = load_config(args->config);
@@ -55,8 +57,9 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
       std::cerr << "posebench run: " << s.failed << " run(s) failed:";
       for (const auto& f : s.failed_stems) std::cerr << " " << f;
       std::cerr << "\n";
-      // Failed runs are results too (recorded with their error); exit 2 so scripts can notice.
-      throw CLI::RuntimeError(2);
+      // Failed runs are results too (recorded with their error, shown by the report and failing the
+      // gate), so by default the sweep's caller (make bench) goes on; --strict makes them fatal.
+      if (args->strict) throw CLI::RuntimeError(2);
     }
   });
 });
