@@ -38,7 +38,7 @@ TEST(SearchComposite, OneGroupOfAllJointsIsThePlainIndexExactly) {
   const Matrix base = pose_clips(20, 150, 0.f, 1), q = take_rows(pose_clips(20, 150, 0.5f, 1), 3, 60, 47);
   std::string all;
   for (int j = 0; j < 16; ++j) all += (j ? "+" : "") + std::to_string(j);
-  for (const std::string sub : {"kdtree", "bbd", "brute"}) {
+  for (const char* sub : {"kdtree", "bbd", "brute"}) {
     auto plain = make_index(sub);
     plain->build(base.view());
     const Result want = run(*plain, q, 10);
@@ -56,11 +56,11 @@ TEST(SearchComposite, ExhaustiveCandidatesAreExact) {
   // kj = n: every point is a candidate, so the re-rank is brute force over the base.
   for (bool velocity : {false, true}) {
     const Matrix base = pose_clips(4, 50, 0.f, 2, velocity), q = pose_clips(2, 10, 0.3f, 9, velocity);
-    for (const std::string& spec : {"decoupled(sub=brute)", "paired(groups=auto:3,sub=kdtree)", "paired(groups=0+5;2)"}) {
+    for (const char* spec : {"decoupled(sub=brute)", "paired(groups=auto:3,sub=kdtree)", "paired(groups=0+5;2)"}) {
       auto index = make_index(spec);
       index->build(base.view());
       const Result r = run(*index, q, 7, index->make_query_params({{"kj", "200"}}).get());
-      expect_exact(r, reference_dists(base, q, 7), base, q, spec + (velocity ? " d=96" : " d=48"));
+      expect_exact(r, reference_dists(base, q, 7), base, q, std::string(spec) + (velocity ? " d=96" : " d=48"));
     }
   }
 }
