@@ -42,7 +42,7 @@ TEST(SearchComposite, OneGroupOfAllJointsIsThePlainIndexExactly) {
     auto plain = make_index(sub);
     plain->build(base.view());
     const Result want = run(*plain, q, 10);
-    for (const std::string& spec : {"paired(groups=" + all + ",sub=" + sub + ")", "paired(groups=auto:16,sub=" + sub + ")"}) {
+    for (const std::string& spec : {"paired(groups=" + all + ",sub=" + sub + ")", "paired(groups=auto:16,sub=" + std::string(sub) + ")"}) {
       auto index = make_index(spec);
       index->build(base.view());
       const Result got = run(*index, q, 10, index->make_query_params({{"kj", "10"}}).get());
