@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench test test-asan gate clean
+.PHONY: deps build bench scaling test test-asan gate clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -18,8 +18,14 @@ build: deps
 bench: build
 	./$(BUILD)/posebench run --config $(CONFIG) --out $(RESULTS)
 	./$(BUILD)/posebench transitions --config bench/configs/transitions.json --out $(RESULTS)/transitions
+	./$(BUILD)/posebench run --config bench/configs/simulated.json --out $(RESULTS)
 	$(PY) -m reports $(RESULTS) --out reports/out
 	@echo "report: reports/out/index.html"
+
+# The scaling sweep (10k .. 1M frames of `all`); not part of `bench`, which must fit in 15 minutes.
+scaling: build
+	./$(BUILD)/posebench run --config bench/configs/scaling.json --out results/scaling
+	$(PY) -m reports $(RESULTS) results/scaling --out reports/out
 
 # Every test: the C++ suites under CTest, then the report's pytest suite.
 test: build

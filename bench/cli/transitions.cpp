@@ -13,6 +13,7 @@
 #include "bench/pipeline/transitions.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
+#include "datasets_tools/npy.h"
 #include "search/registry.h"
 
 namespace posebench::cli {
@@ -151,6 +152,7 @@ void run(const TransitionArgs& a) {
   nlohmann::json records = nlohmann::json::array();
   const auto t0 = std::chrono::steady_clock::now();
   double sim_seconds = 0, sim_wall = 0, sim_cpu = 0;
+  std::vector<float> simulated_queries;  // handoff poses, row-major, d = db.dim()
   for (std::size_t i = 0; i < scenarios.size(); ++i) {
     const auto& sc = scenarios[i];
     pipeline::TransitionRunner::Handoff h;
@@ -161,6 +163,10 @@ void run(const TransitionArgs& a) {
       h.failure = std::string("scenario error: ") + e.what();
     }
     sim_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+    // The pose each method is asked to match: what the seed method really queries with. Saved so the
+    // benchmark harness can run every method on these poses too (config "query_files").
+    if (h.failure.empty() && static_cast<std::int64_t>(h.query.size()) == db.dim())
+      simulated_queries.insert(simulated_queries.end(), h.query.begin(), h.query.end());
     sim_seconds += h.sim_seconds;
     sim_cpu += h.cpu_s;
     for (std::size_t m = 0; m < methods.size(); ++m) {
@@ -215,6 +221,9 @@ void run(const TransitionArgs& a) {
                         {"methods", summaries},
                         {"scenarios", records}};
   write_json(fs::path(a.out) / "summary.json", doc);
+  if (!simulated_queries.empty())
+    data::write_npy((fs::path(a.out) / "simulated_queries.npy").string(), simulated_queries.data(),
+                    static_cast<std::int64_t>(simulated_queries.size()) / db.dim(), db.dim());
   for (const auto& s : summaries)
     std::printf("%-28s n=%d success %.1f%%  latency %.1f us  match %.4f (ratio %.3f)  settle %.2f cm  t_back %.2f s\n",
                 s["method"].get<std::string>().c_str(), s["n"].get<int>(), 100 * s["success_rate"].get<double>(),
