@@ -15,6 +15,12 @@
 //       one visited list (n * 2 bytes) per concurrent searcher (one counted).
 // Stats: dist_evals from hnswlib's metric_distance_computations counter (one per index), reported only
 //       when no other search overlapped the call (SoleCallProbe), else 0; nodes_visited from metric_hops.
+#if POSEBENCH_SANITIZED
+// hnswlib 0.6.2's SSE prefetches read one element past the end of a neighbour list (hnswalg.h:214,
+// `*(datal + j + 1)` on the last j). Harmless on real hardware, but AddressSanitizer stops there, so the
+// sanitizer build compiles hnswlib without its manual vectorisation (timings never come from that build).
+#define NO_MANUAL_VECTORIZATION
+#endif
 #include <hnswlib/hnswlib.h>  // defines non-inline helpers: include in exactly one translation unit
 
 #include <shared_mutex>
