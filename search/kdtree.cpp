@@ -56,17 +56,13 @@ class KdTree final : public Index {
   }
 
   void build(MatrixView base) override {
-    detail::validate_base(base, "kdtree");
-    if (base.rows > std::numeric_limits<std::int32_t>::max())
-      throw SearchError("kdtree: at most 2^31-1 points, got " + std::to_string(base.rows));
+    detail::ProjectedBase projected = detail::project_base(base, pcs_, pca_, "kdtree");
     base_ = base;
-    proj_ = detail::Projection::fit(base, pcs_, pca_);
+    proj_ = std::move(projected.proj);
     p_ = proj_.p;
     const std::int64_t n = base.rows;
-    coords_.assign(static_cast<std::size_t>(n * p_), 0.f);
-    for (std::int64_t i = 0; i < n; ++i) proj_.apply(base.row(i), coords_.data() + i * p_);
-    order_.resize(static_cast<std::size_t>(n));
-    std::iota(order_.begin(), order_.end(), 0);
+    coords_ = std::move(projected.coords);
+    order_ = std::move(projected.order);
     nodes_.clear();
     store_ = detail::BlockStore{};
     store_.p = p_;

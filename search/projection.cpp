@@ -6,7 +6,9 @@
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <Eigen/Dense>
 #include <algorithm>
+#include <limits>
 #include <numeric>
+#include <string>
 
 namespace posebench::search::detail {
 
@@ -140,6 +142,20 @@ void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, c
       ++stats.dist_evals;
     }
   }
+}
+
+ProjectedBase project_base(MatrixView base, int pcs, bool pca, const char* method) {
+  validate_base(base, method);
+  if (base.rows > std::numeric_limits<std::int32_t>::max())
+    throw SearchError(std::string(method) + ": at most 2^31-1 points, got " + std::to_string(base.rows));
+  ProjectedBase out;
+  out.proj = Projection::fit(base, pcs, pca);
+  const int p = out.proj.p;
+  out.coords.assign(static_cast<std::size_t>(base.rows * p), 0.f);
+  for (std::int64_t i = 0; i < base.rows; ++i) out.proj.apply(base.row(i), out.coords.data() + i * p);
+  out.order.resize(static_cast<std::size_t>(base.rows));
+  std::iota(out.order.begin(), out.order.end(), 0);
+  return out;
 }
 
 }  // namespace posebench::search::detail

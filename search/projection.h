@@ -75,4 +75,13 @@ struct BlockStore {
             SearchStats& stats, float factor = 1.f) const;
 };
 
+/// What a tree build in the principal-axis frame starts from: the base validated (errors name `method`),
+/// the fitted projection, every row projected (n × p, build-time scratch) and the identity order.
+struct ProjectedBase {
+  Projection proj;
+  std::vector<float> coords;         ///< n × proj.p, row i = proj.apply(base.row(i))
+  std::vector<std::int32_t> order;   ///< 0 .. n-1, permuted by the tree build
+};
+ProjectedBase project_base(MatrixView base, int pcs, bool pca, const char* method);
+
 }  // namespace posebench::search::detail
