@@ -85,18 +85,28 @@ Built& built(const std::string& spec) {
   return b;
 }
 
-void BM_Query(benchmark::State& state, const std::string& spec) {
+// Common set-up of the single-query benchmarks: one thread, the database and the built index, or a skip
+// with the reason (no database, a spec that does not build); nullptr when skipped.
+Built* prepare(benchmark::State& state, const std::string& spec) {
   omp_set_num_threads(1);
   const auto& pd = pose_data();
   if (!pd.db) {
     state.SkipWithError(pd.label.c_str());
-    return;
+    return nullptr;
   }
   Built& b = built(spec);
   if (!b.index) {
     state.SkipWithError(b.error.c_str());
-    return;
+    return nullptr;
   }
+  return &b;
+}
+
+void BM_Query(benchmark::State& state, const std::string& spec) {
+  Built* prepared = prepare(state, spec);
+  if (!prepared) return;
+  Built& b = *prepared;
+  const auto& pd = pose_data();
   const int k = static_cast<int>(state.range(0));
   const auto queries = pd.heldout->view();
   std::vector<std::int64_t> ids(static_cast<std::size_t>(k));
@@ -118,17 +128,10 @@ void BM_Query(benchmark::State& state, const std::string& spec) {
 }
 
 void BM_Combine(benchmark::State& state, const std::string& spec) {
-  omp_set_num_threads(1);
+  Built* prepared = prepare(state, spec);
+  if (!prepared) return;
+  Built& b = *prepared;
   const auto& pd = pose_data();
-  if (!pd.db) {
-    state.SkipWithError(pd.label.c_str());
-    return;
-  }
-  Built& b = built(spec);
-  if (!b.index) {
-    state.SkipWithError(b.error.c_str());
-    return;
-  }
   const int k = static_cast<int>(state.range(0));
   const auto queries = pd.heldout->view();
   std::vector<std::int64_t> ids(static_cast<std::size_t>(k));
