@@ -7,6 +7,7 @@
 #include <fstream>
 #include <string>
 
+#include "datasets_tools/data_dir.h"
 #include "datasets_tools/bvh.h"
 #include "datasets_tools/joint_map.h"
 
@@ -201,10 +202,7 @@ TEST(BvhErrors, UnknownSkeletonNamesUnmappedJoints) {
 
 // ---- real data: ../shared/mocap/tiny (or $POSEBENCH_DATA/tiny) ----
 namespace {
-std::string data_dir() {
-  if (const char* e = std::getenv("POSEBENCH_DATA"); e && *e) return e;
-  return std::string(POSEBENCH_SOURCE_DIR) + "/../shared/mocap";
-}
+std::string data_dir() { return posebench::data::resolve_data_dir(); }
 // Head-joint height above the lower ankle. The head joint sits at the skull base and the ankle ~8 cm
 // above the floor, so for standing adults (statures 1.5-1.9 m) this is about 1.2-1.6 m.
 double head_over_ankle(const Clip& c, int frame) {

@@ -25,10 +25,7 @@ fs::path scratch(const std::string& name) {
   fs::create_directories(p.parent_path());
   return p;
 }
-std::string data_dir() {
-  if (const char* e = std::getenv("POSEBENCH_DATA"); e && *e) return e;
-  return std::string(POSEBENCH_SOURCE_DIR) + "/../shared/mocap";
-}
+std::string data_dir() { return posebench::data::resolve_data_dir(); }
 template <class F>
 std::string error_of(F&& f) {
   try { f(); } catch (const std::exception& e) { return e.what(); }

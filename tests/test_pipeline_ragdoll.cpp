@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "datasets_tools/data_dir.h"
 #include "bench/pipeline/controllers.h"
 #include "bench/pipeline/playback.h"
 #include "bench/pipeline/ragdoll.h"
@@ -18,10 +19,7 @@ using Eigen::Vector3d;
 
 namespace {
 
-std::string mocap_dir() {
-  if (const char* e = std::getenv("POSEBENCH_DATA")) return e;
-  return POSEBENCH_SOURCE_DIR "/../shared/mocap";
-}
+std::string mocap_dir() { return posebench::data::resolve_data_dir(); }
 std::string tiny(const std::string& f) { return mocap_dir() + "/tiny/deepmimic/" + f; }
 
 const dm::Character& character() {

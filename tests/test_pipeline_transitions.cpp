@@ -7,6 +7,7 @@
 #include <string>
 #include <unistd.h>
 
+#include "datasets_tools/data_dir.h"
 #include "bench/pipeline/transitions.h"
 #include "datasets_tools/database.h"
 #include "search/index.h"
@@ -16,10 +17,7 @@ using namespace posebench::pipeline;
 
 namespace {
 
-std::string mocap_dir() {
-  if (const char* e = std::getenv("POSEBENCH_DATA")) return e;
-  return POSEBENCH_SOURCE_DIR "/../shared/mocap";
-}
+std::string mocap_dir() { return posebench::data::resolve_data_dir(); }
 
 // The tiny database, every clip in the base, built once into a temp folder.
 const data::PoseDatabase& tiny_db() {
