@@ -2,7 +2,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 #include <cstdlib>
+#include <random>
 #include <string>
 
 #include "datasets_tools/data_dir.h"
@@ -150,6 +152,106 @@ TEST(PipelineRagdoll, EffectiveInertiaOfAKnownChainMatchesHandComputedValues) {
   EXPECT_NEAR(ei.inboard[2], (box + root) / 3.0, 1e-6);
 }
 
+namespace {
+
+// A near-immovable root (10 t) with two 1 kg children: a hinge about z and a ball joint, each pinned at
+// its joint, so each child is a single body rotating about a fixed point with a known inertia.
+const dm::Character& pendulums() {
+  static const dm::Character c = dm::parse_character(R"({"Skeleton": {"Joints": [
+    {"ID":0,"Name":"root","Type":"none","Parent":-1,"AttachX":0,"AttachY":0,"AttachZ":0},
+    {"ID":1,"Name":"a","Type":"revolute","Parent":0,"AttachX":0,"AttachY":-0.5,"AttachZ":0,"LimLow0":-3,"LimHigh0":3,"TorqueLim":1000},
+    {"ID":2,"Name":"b","Type":"spherical","Parent":0,"AttachX":0.6,"AttachY":0,"AttachZ":0,
+     "LimLow0":-2,"LimHigh0":2,"LimLow1":-1,"LimHigh1":1,"LimLow2":-2,"LimHigh2":2,"TorqueLim":1000}]},
+   "BodyDefs": [
+    {"ID":0,"Name":"root","Shape":"sphere","Mass":10000,"AttachX":0,"AttachY":0,"AttachZ":0,"Param0":0.3},
+    {"ID":1,"Name":"a","Shape":"box","Mass":1,"AttachX":0,"AttachY":-0.2,"AttachZ":0,"Param0":0.1,"Param1":0.4,"Param2":0.1},
+    {"ID":2,"Name":"b","Shape":"sphere","Mass":1,"AttachX":0,"AttachY":-0.2,"AttachZ":0,"Param0":0.1}]})",
+                                                     "pendulums.json");
+  return c;
+}
+
+// The exact implicit-PD response of one body of inertia I about a fixed axis, θ(0) = ω(0) = 0, target θ*:
+// I(ω' − ω)/h = kp(θ* − θ − hω') − kd·ω', θ' = θ + hω' (ODE's semi-implicit position update).
+std::vector<double> implicit_response(double I, double kp, double kd, double h, double target, int steps) {
+  std::vector<double> th;
+  double t = 0, w = 0;
+  for (int i = 0; i < steps; ++i) {
+    w = (I * w + h * kp * (target - t)) / (I + h * kd + h * h * kp);
+    t += h * w;
+    th.push_back(t);
+  }
+  return th;
+}
+
+}  // namespace
+
+TEST(PipelineRagdoll, ImplicitPdStepResponsesMatchTheAnalyticImplicitResponse) {
+  RagdollOptions o;
+  o.gravity = 0;
+  o.exact_solver = true;  // the direct LCP: the test is about the controller, not quickstep's convergence
+  o.self_collision = false;
+  const dm::Character& c = pendulums();
+  Ragdoll r(c, o);
+  const double kp = 1000, kd = 100, h = o.time_step;  // DeepMimic's chest gains
+  PdGains opts;
+  opts.inertia_scaling = false;
+  PdController pd(r, opts, {{0, 0}, {kp, kd}, {kp, kd}});
+  // Inertias about the pivots: box about z: m(x² + y²)/12 + m·0.2²; sphere about x: 2/5·m·r² + m·0.2².
+  const double Ia = (0.01 + 0.16) / 12 + 0.04, Ib = 0.4 * 0.05 * 0.05 + 0.04;
+  // These gains are the regime where explicit PD fails: its damping alone exceeds the stability bound
+  // h·kd/I < 2 for both bodies.
+  ASSERT_GT(h * kd / Ia, 2.0);
+  ASSERT_GT(h * kd / Ib, 2.0);
+  PoseTarget t = rest_target(c);
+  t.state.angle[1] = 0.5;
+  t.state.rotation[2] = Quaterniond(Eigen::AngleAxisd(0.5, Vector3d::UnitX()));
+  const int steps = 300;  // 0.5 s
+  const auto want_a = implicit_response(Ia, kp, kd, h, 0.5, steps), want_b = implicit_response(Ib, kp, kd, h, 0.5, steps);
+  double worst_a = 0, worst_b = 0;
+  for (int i = 0; i < steps; ++i) {
+    pd.apply(r, t);
+    r.step();
+    const Quaterniond qb = r.local_rotation(2);
+    worst_a = std::max(worst_a, std::abs(r.hinge_angle(1) - want_a[i]));
+    worst_b = std::max(worst_b, std::abs(2 * std::atan2(qb.x(), qb.w()) - want_b[i]));
+  }
+  // Within 5% of the step at every instant (observed: well under 1%).
+  EXPECT_LT(worst_a, 0.05 * 0.5);
+  EXPECT_LT(worst_b, 0.05 * 0.5);
+  EXPECT_NEAR(r.hinge_angle(1), 0.5, 0.01);
+  EXPECT_EQ(r.check_state(), "");
+}
+
+TEST(PipelineRagdoll, DriveCommandsLastOneStep) {
+  // A drive is a per-step command, like a force: without a new command the joint is passive again.
+  RagdollOptions o;
+  o.gravity = 0;
+  Ragdoll r(pendulums(), o);
+  PdGains opts;
+  opts.inertia_scaling = false;
+  PdController pd(r, opts, {{0, 0}, {500, 50}, {500, 50}});
+  PoseTarget t = rest_target(pendulums());
+  t.state.angle[1] = 0.5;
+  pd.apply(r, t);
+  r.step();
+  const double w1 = r.relative_angular_velocity(1).norm();
+  EXPECT_GT(w1, 0.1);
+  for (int i = 0; i < 10; ++i) r.step();  // passive: the body coasts at (almost) the same speed
+  EXPECT_NEAR(r.relative_angular_velocity(1).norm(), w1, 0.05 * w1);
+}
+
+TEST(PipelineRagdoll, GainTableIsDeepMimicsControllerFile) {
+  const std::string ctrl = mocap_dir() + "/deepmimic/humanoid3d_ctrl.txt";
+  if (!std::filesystem::exists(ctrl)) GTEST_SKIP() << "no " << ctrl;
+  const auto table = deepmimic_gains(character()), file = deepmimic_gains(character(), ctrl);
+  ASSERT_EQ(table.size(), file.size());
+  for (std::size_t j = 0; j < table.size(); ++j) {
+    EXPECT_EQ(table[j].kp, file[j].kp) << character().joints[j].name;
+    EXPECT_EQ(table[j].kd, file[j].kd) << character().joints[j].name;
+  }
+  EXPECT_EQ(table[character().find("left_hip")].kp, 500);
+}
+
 TEST(PipelineRagdoll, PdDrivenHingeReachesItsTarget) {
   // The ragdoll floating without gravity; every joint held at rest, the right elbow driven to 1.2 rad.
   RagdollOptions o;
@@ -171,30 +273,108 @@ TEST(PipelineRagdoll, PdDrivenHingeReachesItsTarget) {
   EXPECT_EQ(r.check_state(), "");
 }
 
-TEST(PipelineRagdoll, BalanceKeepsAStandingRagdollUpForFiveSeconds) {
+namespace {
+
+// Standing with PD + balance from `start` for `seconds`, pushed at the chest by `impulse` (world N·s)
+// after 0.5 s. Returns whether it stayed up: the COM never below 0.75 m (standing ~0.9, lying ~0.1),
+// the head above 1.3 m at the end, and balance never declared lost.
+struct StandResult {
+  bool up = true;
+  double lowest_com = 1e9;
+  std::string why;
+};
+BalanceGains sweep_gains() {
+  BalanceGains g;
+  if (const char* e = std::getenv("BKP")) g.kp = std::atof(e);
+  if (const char* e = std::getenv("BKD")) g.kd = std::atof(e);
+  if (const char* e = std::getenv("BMF")) g.max_force_fraction = std::atof(e);
+  if (const char* e = std::getenv("BTH")) g.torso_through_stance_hip = std::atoi(e);
+  return g;
+}
+StandResult stand(const std::vector<LinkState>& start, double seconds, const Vector3d& impulse = Vector3d::Zero()) {
   Ragdoll r(character());
-  r.set_link_states(standing(r));
+  r.set_link_states(start);
   PdController pd(r);
-  const PoseTarget t = rest_target(character());
-  const double h0 = r.com().y();
-  double lowest_com = h0;
-  const int steps = static_cast<int>(5.0 / r.options().time_step);
+  const data::WorldPose ref_pose = r.joint_pose();
+  const BalanceReference ref = balance_reference(r, ref_pose, nullptr, nullptr, 0);
+  const int push_at = static_cast<int>(0.5 / r.options().time_step);
+  const int chest = r.link_of_joint(character().find("chest"));
+  StandResult out;
+  const int steps = static_cast<int>(seconds / r.options().time_step);
   for (int i = 0; i < steps; ++i) {
+    PoseTarget t = rest_target(character());
+    const BalanceState b = apply_balance(r, pd, ref, t, sweep_gains());
+    if (b.lost && out.why.empty()) out.why = b.why;
     pd.apply(r, t);
-    apply_balance(r, pd);
+    if (i == push_at && impulse.norm() > 0) r.add_link_force_at_com(chest, impulse / r.options().time_step);
     r.step();
-    lowest_com = std::min(lowest_com, r.com().y());
+    out.lowest_com = std::min(out.lowest_com, r.com().y());
   }
-  ASSERT_EQ(r.check_state(), "");
-  // Up: the centre of mass never drops below 0.75 m (standing: 0.89 m; lying: ~0.1 m), the head ends
-  // above 1.4 m and both feet are down. Observed: lowest COM 0.83 m; the body sways (COM up to ~15 cm
-  // from the start) and ends ~7 cm outside the support polygon, i.e. the balance is marginal: in the
-  // Debug + sanitizer build (different rounding, no FMA) the same start falls after ~2 s.
-  EXPECT_GT(lowest_com, 0.75) << "standing COM height " << h0;
-  EXPECT_GT(r.joint_pose().position.back().y(), 1.4);
-  const SupportState s = support_state(r);
-  EXPECT_EQ(s.feet_down, 2);
-  EXPECT_LT(s.com_outside, 0.15);
+  out.up = r.check_state().empty() && out.lowest_com > 0.75 && r.joint_pose().position.back().y() > 1.3 && out.why.empty();
+  return out;
+}
+
+// `n` standing starts, each link moved by a seeded uniform offset of up to `um` micrometres per
+// coordinate (own draw from mt19937_64's raw output: the same on every standard library).
+std::vector<std::vector<LinkState>> perturbed_starts(int n, double um) {
+  Ragdoll r(character());
+  const std::vector<LinkState> base = standing(r);
+  std::vector<std::vector<LinkState>> out;
+  std::mt19937_64 rng(2026);
+  for (int i = 0; i < n; ++i) {
+    std::vector<LinkState> s = base;
+    for (auto& l : s)
+      for (int k = 0; k < 3; ++k)
+        l.position[k] += um * 1e-6 * (2.0 * static_cast<double>(rng() >> 11) / 9007199254740992.0 - 1.0);
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(PipelineRagdoll, StandingSurvivesTenSecondsFromPerturbedStarts) {
+  // Standing is a property of the controller, not of one trajectory: count survivors over 20 starts
+  // perturbed by up to 2 µm (the previous, explicit controller fell from 20 of 20 such starts).
+  int up = 0;
+  std::string report;
+  for (const auto& start : perturbed_starts(20, 2.0)) {
+    const StandResult s = stand(start, 10.0);
+    up += s.up;
+    report += " " + std::to_string(s.lowest_com).substr(0, 5) + (s.why.empty() ? "" : "(" + s.why + ")");
+  }
+  EXPECT_GE(up, 19) << "lowest COM per start:" << report;
+}
+
+TEST(PipelineRagdoll, StandingRecoversFromModeratePushesAndFallsFromHardOnes) {
+  // Forward (the character faces +x here), sideways and backward chest pushes, each over 10 perturbed
+  // starts: moderate pushes are survived by (almost) all, a 60 N·s push topples all of them.
+  const auto starts = perturbed_starts(10, 2.0);
+  auto survivors = [&](const Vector3d& impulse) {
+    int up = 0;
+    for (const auto& s : starts) up += stand(s, 3.0, impulse).up;
+    return up;
+  };
+  EXPECT_GE(survivors(Vector3d(12, 0, 0)), 9) << "12 N·s forward";
+  EXPECT_GE(survivors(Vector3d(0, 0, 8)), 9) << "8 N·s sideways";
+  EXPECT_GE(survivors(Vector3d(-4, 0, 0)), 9) << "4 N·s backward";
+  EXPECT_EQ(survivors(Vector3d(60, 0, 0)), 0) << "60 N·s forward";
+}
+
+TEST(PipelineRagdoll, DISABLED_PushSweep) {
+  const auto starts = perturbed_starts(1, 2.0);
+  for (Vector3d dir : {Vector3d(1, 0, 0), Vector3d(0, 0, 1), Vector3d(-1, 0, 0)}) {
+    for (double m : {4.0, 6.0, 8.0, 10.0, 15.0, 20.0}) {
+      int up = 0;
+      std::string why;
+      for (const auto& s : starts) {
+        const StandResult r = stand(s, 3.0, m * dir);
+        up += r.up;
+        why += " " + std::to_string(r.lowest_com).substr(0, 4) + "/" + r.why;
+      }
+      std::printf("dir (%g,%g,%g) %5.1f Ns: %d up %s\n", dir.x(), dir.y(), dir.z(), m, up, why.c_str());
+    }
+  }
 }
 
 TEST(PipelineRagdoll, IdenticalRunsAreBitIdentical) {

@@ -4,6 +4,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <unistd.h>
 
@@ -47,7 +48,7 @@ TEST(PipelineTransitions, NoImpactFromAnExactMocapStateFindsThatFrame) {
   const TransitionRunner::Handoff h = runner.handoff_from_mocap(kWalk, t);
   ASSERT_TRUE(h.failure.empty());
   EXPECT_LT(h.exact_dist, 2e-3);  // the ragdoll's pose features equal the database row's
-  Scenario s{"no_impact", kWalk, t, "chest", 0, 0};
+  Scenario s{"no_impact", kWalk, t, "chest", 0, 0, "", false};
   const ScenarioResult r = runner.finish(s, h, brute);
   EXPECT_EQ(r.matched_clip, kWalk);
   EXPECT_EQ(r.matched_frame, 12);
@@ -64,7 +65,8 @@ TEST(PipelineTransitions, TwoRunsWithOneSeedGiveIdenticalScores) {
     TransitionRunner runner(tiny_db(), mocap_dir());
     MethodUnderTest m = runner.make_method("brute");
     std::vector<nlohmann::json> out;
-    for (const auto& s : make_scenarios({kWalk}, 3, 7)) {
+    ScenarioKind k{"walk-hit", "", {kWalk}, {0.2, 0.5}, false, 8, {10, 40}, {"chest"}};
+    for (const auto& s : make_scenarios({k}, 3, 7)) {
       const auto h = runner.simulate_to_handoff(s);
       nlohmann::json j = runner.finish(s, h, m).to_json();
       j.erase("latency_us");  // the only wall-clock field
@@ -77,13 +79,33 @@ TEST(PipelineTransitions, TwoRunsWithOneSeedGiveIdenticalScores) {
   for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].dump(), b[i].dump());
 }
 
-TEST(PipelineTransitions, ScenarioGridIsSeededAndCoversTheFactors) {
-  const auto a = make_scenarios(default_scenario_clips(), 200, 1), b = make_scenarios(default_scenario_clips(), 200, 1);
+TEST(PipelineTransitions, ScenarioGridIsSeededAndSharedEquallyAcrossKinds) {
+  const auto& kinds = scenario_kinds();
+  const auto a = make_scenarios(kinds, 200, 1), b = make_scenarios(kinds, 200, 1);
   ASSERT_EQ(a.size(), 200u);
   for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].id, b[i].id);
-  const auto all = make_scenarios(default_scenario_clips(), 0, 1);
-  EXPECT_EQ(all.size(), 7u * 3 * 8 * 3 * 3);
-  EXPECT_NE(make_scenarios(default_scenario_clips(), 200, 2)[0].id, a[0].id);
+  std::map<std::string, int> per_kind;
+  for (const auto& s : a) ++per_kind[s.kind];
+  ASSERT_EQ(per_kind.size(), kinds.size());
+  for (const auto& [k, n] : per_kind) EXPECT_EQ(n, 50) << k;
+  std::size_t grid = 0;
+  for (const auto& k : kinds) grid += k.clips.size() * k.times.size() * k.directions * k.magnitudes.size() * k.bodies.size();
+  EXPECT_EQ(make_scenarios(kinds, 0, 1).size(), grid);
+  EXPECT_NE(make_scenarios(kinds, 200, 2)[0].id, a[0].id);
+  // stand-push holds an idle frame, 5-30 N·s at the chest or pelvis.
+  for (const auto& s : make_scenarios(scenario_kinds({"stand-push"}), 0, 1)) {
+    EXPECT_TRUE(s.hold);
+    EXPECT_GE(s.magnitude_ns, 5);
+    EXPECT_LE(s.magnitude_ns, 30);
+    EXPECT_TRUE(s.impact_body == "chest" || s.impact_body == "pelvis") << s.impact_body;
+  }
+  try {
+    scenario_kinds({"walk-hit", "moonwalk"});
+    FAIL() << "expected an error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("moonwalk"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("stand-push"), std::string::npos) << e.what();
+  }
 }
 
 TEST(PipelineTransitions, UnknownMethodSpecIsAClearError) {

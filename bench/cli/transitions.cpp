@@ -3,6 +3,7 @@
 // OUT/traces/<method>__<scenario>.json for the first --traces scenarios.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -31,6 +32,9 @@ struct TransitionArgs {
   int traces = 3;
   bool docking = false;
   double rate = 30.0;
+  std::string kinds;        // comma-separated ScenarioKind names; empty: all
+  double push_scale = 1.0;
+  bool no_assist = false;
 };
 
 std::vector<std::string> split_specs(const std::string& s) {
@@ -94,7 +98,8 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
   } catch (const std::exception& e) {
     throw std::runtime_error("transitions: " + a.config + ": malformed JSON: " + e.what());
   }
-  const std::vector<std::string> known = {"dataset", "methods", "scenarios", "seed", "traces", "docking", "rate", "description"};
+  const std::vector<std::string> known = {"dataset", "methods", "scenarios", "seed", "traces", "docking", "rate",
+                                          "kinds", "push_scale", "assist", "description"};
   for (const auto& [k, v] : j.items())
     if (std::find(known.begin(), known.end(), k) == known.end())
       throw std::runtime_error("transitions: " + a.config + ": unknown key \"" + k + "\"");
@@ -110,6 +115,12 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
     if (j.contains("traces") && !given("--traces")) a.traces = j["traces"].get<int>();
     if (j.contains("docking") && !given("--docking")) a.docking = j["docking"].get<bool>();
     if (j.contains("rate") && !given("--rate")) a.rate = j["rate"].get<double>();
+    if (j.contains("kinds") && !given("--kinds")) {
+      a.kinds.clear();
+      for (const auto& k : j["kinds"]) a.kinds += (a.kinds.empty() ? "" : ",") + k.get<std::string>();
+    }
+    if (j.contains("push_scale") && !given("--push-scale")) a.push_scale = j["push_scale"].get<double>();
+    if (j.contains("assist") && !given("--no-assist")) a.no_assist = !j["assist"].get<bool>();
   } catch (const nlohmann::json::exception& e) {
     throw std::runtime_error("transitions: " + a.config + ": " + e.what());
   }
@@ -121,6 +132,12 @@ void run(const TransitionArgs& a) {
   const std::vector<std::string> specs = split_specs(a.methods.empty() ? default_methods() : a.methods);
   if (specs.empty()) throw std::runtime_error("transitions: no methods (give --methods SPEC[,SPEC...])");
   for (const auto& s : specs) search::parse_spec(s);
+  std::vector<std::string> kind_names = split_specs(a.kinds);
+  if (kind_names.empty())
+    for (const auto& k : pipeline::scenario_kinds()) kind_names.push_back(k.name);
+  const std::vector<pipeline::ScenarioKind> kinds = pipeline::scenario_kinds(kind_names);  // unknown: error now
+  if (!(a.push_scale >= 0) || !std::isfinite(a.push_scale))
+    throw std::runtime_error("transitions: --push-scale must be a finite number >= 0 (got " + std::to_string(a.push_scale) + ")");
 
   const std::string data_dir = data::resolve_data_dir(global_options().data_dir);
   data::DatabaseSpec spec;
@@ -134,6 +151,8 @@ void run(const TransitionArgs& a) {
 
   pipeline::TransitionConfig cfg;
   cfg.docking = a.docking;
+  cfg.push_scale = a.push_scale;
+  cfg.assist = !a.no_assist;
   pipeline::TransitionRunner runner(db, data_dir, cfg);
   if (!quiet)
     std::fprintf(stderr, "[transitions] database %s: %lld DeepMimic rows of %lld, d = %lld\n", db_path.c_str(),
@@ -145,7 +164,7 @@ void run(const TransitionArgs& a) {
     if (!quiet) std::fprintf(stderr, "[transitions] built %s in %.3f s\n", s.c_str(), methods.back().build_s);
   }
   const std::vector<pipeline::Scenario> scenarios =
-      pipeline::make_scenarios(pipeline::default_scenario_clips(), a.scenarios, a.seed);
+      pipeline::make_scenarios(kinds, a.scenarios, a.seed);
 
   fs::create_directories(fs::path(a.out) / "traces");
   std::vector<std::vector<pipeline::ScenarioResult>> results(methods.size());
@@ -202,6 +221,14 @@ void run(const TransitionArgs& a) {
   for (std::size_t m = 0; m < methods.size(); ++m) {
     nlohmann::json s = pipeline::summarise(methods[m].spec, results[m]);
     s["build_s"] = methods[m].build_s;
+    nlohmann::json by_kind = nlohmann::json::object();
+    for (const auto& k : kinds) {
+      std::vector<pipeline::ScenarioResult> of_kind;
+      for (const auto& r : results[m])
+        if (r.scenario.kind == k.name) of_kind.push_back(r);
+      if (!of_kind.empty()) by_kind[k.name] = pipeline::summarise(methods[m].spec, of_kind);
+    }
+    s["by_kind"] = by_kind;
     summaries.push_back(s);
   }
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -213,6 +240,8 @@ void run(const TransitionArgs& a) {
                                      {"features_sha256", db.manifest.value("features_sha256", "")}}},
                         {"config", {{"seed", a.seed}, {"scenarios", scenarios.size()}, {"time_step", cfg.ragdoll.time_step},
                                     {"docking", cfg.docking}, {"settle_time", cfg.settle_time},
+                                    {"kinds", kind_names}, {"push_scale", cfg.push_scale}, {"assist", cfg.assist},
+                                    {"assist_max_n", cfg.assist_max_fraction * 9.81 * runner.body_mass()},
                                     {"blend_time", cfg.blend_time}, {"fps", cfg.fps}}},
                         {"timing", {{"wall_s", wall}, {"simulated_s", sim_seconds}, {"simulation_wall_s", sim_wall},
                                     {"simulation_cpu_s", sim_cpu},
@@ -257,6 +286,10 @@ POSEBENCH_REGISTER_COMMAND(50, [](CLI::App& app) {
   c->add_option("--traces", args->traces, "write per-frame traces of the first N scenarios")->capture_default_str();
   c->add_option("--rate", args->rate, "database frame rate (Hz)")->capture_default_str();
   c->add_flag("--docking", args->docking, "add Zordan et al. 2004 docking forces while settling");
+  c->add_option("--kinds", args->kinds,
+                "comma-separated scenario kinds: stand-push, walk-hit, action-hit, fall (default: all, equal shares)");
+  c->add_option("--push-scale", args->push_scale, "multiplies every impulse; 0 = no push at all")->capture_default_str();
+  c->add_flag("--no-assist", args->no_assist, "no capped root assistance while tracking (pure PD tracking + balance)");
   c->add_option("--config", args->config, "JSON config (e.g. bench/configs/transitions.json); command-line options win");
   c->callback([args, c] {
     apply_config(*args, *c);

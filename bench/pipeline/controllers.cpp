@@ -2,6 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
 
 namespace posebench::pipeline {
 
@@ -53,12 +57,37 @@ double segment_distance(const Vector2d& p, const Vector2d& a, const Vector2d& b)
 }  // namespace
 
 bool foot_down(const Ragdoll& r, int link) {
-  // Geometric rather than the solver's contact flag: contacts flicker on and off between steps, and
-  // switching a leg's gains between swing and stance every step makes the feet hop.
+  // Geometric rather than the solver's contact flag: contacts flicker on and off between steps.
   double lowest = std::numeric_limits<double>::infinity();
   for (const auto& p : r.box_corners(link)) lowest = std::min(lowest, p.y());
   return lowest < 0.02;
 }
+
+namespace {
+
+// Composite inertia tensor (world axes, about `about`) of the links outboard of character joint j, for
+// link poses given by `pos_of(l)` (centre of mass) and `rot_of(l)` (orientation).
+template <class Pos, class Rot>
+Matrix3d outboard_tensor(const Ragdoll& ragdoll, int j, const Vector3d& about, Pos pos_of, Rot rot_of, Matrix3d* inboard) {
+  const auto& c = ragdoll.character();
+  Matrix3d out_I = Matrix3d::Zero(), in_I = Matrix3d::Zero();
+  for (int l = 0; l < ragdoll.link_count(); ++l) {
+    const Matrix3d R = rot_of(l);
+    const Vector3d r = pos_of(l) - about;
+    const double m = ragdoll.link_mass(l);
+    const Matrix3d I = R * ragdoll.link_inertia(l) * R.transpose() +
+                       m * (r.squaredNorm() * Matrix3d::Identity() - r * r.transpose());
+    (descends(c, ragdoll.joint_of_link(l), j) ? out_I : in_I) += I;
+  }
+  if (inboard) *inboard = in_I;
+  return out_I;
+}
+
+double scalar_inertia(const data::deepmimic::JointDef& jd, const Matrix3d& I, const Vector3d& hinge_axis) {
+  return jd.type == JointType::Spherical ? I.trace() / 3.0 : hinge_axis.dot(I * hinge_axis);
+}
+
+}  // namespace
 
 EffectiveInertia effective_inertia(const Ragdoll& ragdoll) {
   const auto& c = ragdoll.character();
@@ -76,118 +105,129 @@ EffectiveInertia effective_inertia(const Ragdoll& ragdoll) {
       rot[j] = rot[jd.parent] * jd.attach_rotation;
     }
   }
+  auto link_rot = [&](int l) { return rot[ragdoll.joint_of_link(l)].toRotationMatrix(); };
+  auto link_pos = [&](int l) {
+    const int lj = ragdoll.joint_of_link(l);
+    return Vector3d(pos[lj] + rot[lj] * ragdoll.link_com_offset(l));
+  };
   EffectiveInertia out;
   out.outboard.assign(nj, 0.0);
   out.inboard.assign(nj, 0.0);
-  out.outboard_tensor.assign(nj, Matrix3d::Zero());
-  out.inboard_tensor.assign(nj, Matrix3d::Zero());
-  out.adjacent.assign(nj, 0.0);
   for (int j = 0; j < nj; ++j) {
     const auto& jd = c.joints[j];
     if (jd.type != JointType::Spherical && jd.type != JointType::Revolute) continue;
-    Matrix3d out_I = Matrix3d::Zero(), in_I = Matrix3d::Zero(), child_I = Matrix3d::Zero(),
-             parent_I = Matrix3d::Zero();
-    const int child_link = ragdoll.link_of_joint(j), parent_link = ragdoll.link_of_joint(jd.parent);
-    for (int l = 0; l < ragdoll.link_count(); ++l) {
-      const int lj = ragdoll.joint_of_link(l);
-      const Matrix3d R = rot[lj].toRotationMatrix();
-      const Vector3d r = pos[lj] + R * ragdoll.link_com_offset(l) - pos[j];
-      const double m = ragdoll.link_mass(l);
-      const Matrix3d I = R * ragdoll.link_inertia(l) * R.transpose() +
-                         m * (r.squaredNorm() * Matrix3d::Identity() - r * r.transpose());
-      (descends(c, lj, j) ? out_I : in_I) += I;
-      if (l == child_link) child_I = I;
-      if (l == parent_link) parent_I = I;
-    }
-    const double ic = Eigen::SelfAdjointEigenSolver<Matrix3d>(child_I).eigenvalues().minCoeff();
-    const double ip = Eigen::SelfAdjointEigenSolver<Matrix3d>(parent_I).eigenvalues().minCoeff();
-    out.adjacent[j] = (ic > 0 && ip > 0) ? ic * ip / (ic + ip) : std::max(ic, ip);
-    const Matrix3d Rj = rot[j].toRotationMatrix();
-    out.outboard_tensor[j] = Rj.transpose() * out_I * Rj;
-    out.inboard_tensor[j] = Rj.transpose() * in_I * Rj;
-    if (jd.type == JointType::Spherical) {
-      out.outboard[j] = out_I.trace() / 3.0;
-      out.inboard[j] = in_I.trace() / 3.0;
-    } else {
-      const Vector3d a = rot[j] * Vector3d::UnitZ();
-      out.outboard[j] = a.dot(out_I * a);
-      out.inboard[j] = a.dot(in_I * a);
-    }
+    Matrix3d in_I;
+    const Matrix3d out_I = outboard_tensor(ragdoll, j, pos[j], link_pos, link_rot, &in_I);
+    const Vector3d a = rot[j] * Vector3d::UnitZ();
+    out.outboard[j] = scalar_inertia(jd, out_I, a);
+    out.inboard[j] = scalar_inertia(jd, in_I, a);
   }
   return out;
 }
 
-PdController::PdController(const Ragdoll& ragdoll, PdGains gains)
-    : gains_(gains), inertia_(effective_inertia(ragdoll)) {
+double outboard_inertia_now(const Ragdoll& r, int j) {
+  const auto& jd = r.character().joints[j];
+  if (jd.type != JointType::Spherical && jd.type != JointType::Revolute) return 0.0;
+  const std::vector<LinkState> s = r.link_states();
+  const data::WorldPose pose = r.joint_pose();
+  const Matrix3d I = outboard_tensor(
+      r, j, pose.position[j], [&](int l) { return s[l].position; },
+      [&](int l) { return s[l].orientation.toRotationMatrix(); }, nullptr);
+  return scalar_inertia(jd, I, pose.orientation[j] * Vector3d::UnitZ());
+}
+
+std::vector<JointGains> deepmimic_gains(const data::deepmimic::Character& c, const std::string& ctrl_path) {
+  std::vector<JointGains> out(c.size());
+  if (!ctrl_path.empty()) {
+    std::ifstream f(ctrl_path);
+    if (!f) throw std::runtime_error("pd gains: cannot open " + ctrl_path);
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(f);
+      for (const auto& pd : j.at("PDControllers")) {
+        const int id = c.find(pd.at("Name").get<std::string>());
+        if (id >= 0) out[id] = {pd.at("Kp").get<double>(), pd.at("Kd").get<double>()};
+      }
+    } catch (const std::exception& e) {
+      throw std::runtime_error("pd gains: " + ctrl_path + ": " + e.what());
+    }
+    return out;
+  }
+  // DeepMimic's humanoid3d_ctrl.txt (the same character), kept here because the tests' tiny/ copy of
+  // the data has no controller file; test_pipeline_ragdoll checks this table against the real file.
+  const std::pair<const char*, JointGains> table[] = {
+      {"chest", {1000, 100}}, {"neck", {100, 10}},     {"hip", {500, 50}},
+      {"knee", {500, 50}},    {"ankle", {400, 40}},    {"shoulder", {400, 40}}, {"elbow", {300, 30}}};
+  for (int j = 0; j < c.size(); ++j) {
+    const auto& jd = c.joints[j];
+    if (jd.type != JointType::Spherical && jd.type != JointType::Revolute) continue;
+    std::string part = jd.name;
+    for (const char* side : {"left_", "right_"})
+      if (part.rfind(side, 0) == 0) part = part.substr(std::string(side).size());
+    for (const auto& [name, g] : table)
+      if (part == name) out[j] = g;
+  }
+  return out;
+}
+
+PdController::PdController(const Ragdoll& ragdoll, PdGains options, std::vector<JointGains> gains)
+    : options_(options), gains_(std::move(gains)), inertia_(effective_inertia(ragdoll)) {
   const auto& c = ragdoll.character();
-  leg_.assign(c.size(), {});
+  if (gains_.empty()) gains_ = deepmimic_gains(c);
+  if (static_cast<int>(gains_.size()) != c.size())
+    throw std::runtime_error("pd: " + std::to_string(gains_.size()) + " gains for " + std::to_string(c.size()) +
+                             " joints of " + c.source);
   l_ankle_ = c.find("left_ankle");
   r_ankle_ = c.find("right_ankle");
-  for (int ankle : {l_ankle_, r_ankle_}) {
-    if (ankle < 0) continue;
-    for (int j = ankle; j > 0; j = c.joints[j].parent) leg_[j] = {ankle};
-  }
+  l_hip_ = c.find("left_hip");
+  r_hip_ = c.find("right_hip");
 }
 
-Vector3d PdController::joint_torque(const Ragdoll& r, int j, const PoseTarget& target, double scale, bool stance,
-                                    int stance_feet) const {
-  const auto& jd = r.character().joints[j];
-  if (jd.type != JointType::Spherical && jd.type != JointType::Revolute) return Vector3d::Zero();
-  const double share = stance ? gains_.stance_fraction / std::max(1, stance_feet) : 1.0;
-  const double I = share * (stance ? inertia_.inboard[j] : inertia_.outboard[j]);
-  const double ks = gains_.ks * scale * I, kd = gains_.kd * scale * I;
-  const Quaterniond pf = r.joint_parent_frame(j);
-  Vector3d w = r.relative_angular_velocity(j);
-  if (!target.velocity.empty()) w -= target.velocity[j];
-  Vector3d tau;
-  if (jd.type == JointType::Spherical) {
-    Quaterniond d = target.state.rotation[j] * r.local_rotation(j).conjugate();
-    if (d.w() < 0) d.coeffs() = -d.coeffs();
-    const Eigen::AngleAxisd aa(d.normalized());
-    const Vector3d e = pf * (aa.axis() * aa.angle());
-    // Tensor gains: the rest-pose tensor in the child joint frame, rotated to world.
-    const Eigen::Matrix3d R = (pf * r.local_rotation(j)).toRotationMatrix();
-    const Eigen::Matrix3d Iw =
-        share * R * (stance ? inertia_.inboard_tensor[j] : inertia_.outboard_tensor[j]) * R.transpose();
-    tau = scale * (Iw * (gains_.ks * e - gains_.kd * w));
-  } else {
-    const Vector3d a = pf * Vector3d::UnitZ();
-    double e = target.state.angle[j] - r.hinge_angle(j);
-    tau = (ks * e - kd * a.dot(w)) * a;
-  }
-  // Stable-PD style attenuation for joints whose gains are large for their lightest mode.
-  const double imax = jd.type == JointType::Spherical
-                          ? share * Eigen::SelfAdjointEigenSolver<Matrix3d>(
-                                        stance ? inertia_.inboard_tensor[j] : inertia_.outboard_tensor[j])
-                                        .eigenvalues()
-                                        .maxCoeff()
-                          : I;
-  // A stance leg's foot is held by the ground, so its mode is the body above it, not the foot.
-  const double ia = std::max(stance ? I : inertia_.adjacent[j], 1e-6), dt = r.options().time_step;
-  tau /= 1.0 + dt * gains_.kd * scale * imax / ia + dt * dt * gains_.ks * scale * imax / ia;
-  // Torque limit per joint-frame axis.
-  Vector3d local = pf.conjugate() * tau;
-  const double lim = jd.torque_limit;
-  for (int k = 0; k < 3; ++k) local[k] = std::clamp(local[k], -lim, lim);
-  return pf * local;
+JointGains PdController::gains_now(const Ragdoll& r, int j) const {
+  JointGains g = gains_[j];
+  double m = options_.scale;
+  if (options_.inertia_scaling && inertia_.outboard[j] > 0)
+    m *= std::clamp(outboard_inertia_now(r, j) / inertia_.outboard[j], options_.inertia_scale_min,
+                    options_.inertia_scale_max);
+  g.kp *= m;
+  g.kd *= m;
+  return g;
 }
 
-double PdController::apply(Ragdoll& r, const PoseTarget& target, const std::vector<double>& scale) const {
+void PdController::apply(Ragdoll& r, const PoseTarget& target, const std::vector<double>& scale) const {
   const auto& c = r.character();
-  const bool l_down = l_ankle_ >= 0 && foot_down(r, r.link_of_joint(l_ankle_));
-  const bool r_down = r_ankle_ >= 0 && foot_down(r, r.link_of_joint(r_ankle_));
-  const int feet = static_cast<int>(l_down) + static_cast<int>(r_down);
-  double total = 0;
+  const double h = r.options().time_step;
   for (int j = 1; j < c.size(); ++j) {
+    const auto& jd = c.joints[j];
+    if (jd.type != JointType::Spherical && jd.type != JointType::Revolute) continue;
     const double s = scale.empty() ? 1.0 : scale[j];
-    if (s <= 0) continue;
-    bool stance = false;
-    if (!leg_[j].empty() && gains_.stance_fraction > 0) stance = (leg_[j][0] == l_ankle_) ? l_down : r_down;
-    const Vector3d t = joint_torque(r, j, target, s, stance, feet);
-    r.add_joint_torque(j, t);
-    total += t.norm();
+    if (!(s > 0)) continue;
+    const JointGains g = gains_now(r, j);
+    const double kp = s * g.kp, kd = s * g.kd;
+    const double denom = kd + h * kp;
+    if (!(denom > 0)) continue;
+    const Quaterniond pf = r.joint_parent_frame(j);
+    Vector3d e;
+    if (jd.type == JointType::Spherical) {
+      Quaterniond d = target.state.rotation[j] * r.local_rotation(j).conjugate();
+      if (d.w() < 0) d.coeffs() = -d.coeffs();
+      const Eigen::AngleAxisd aa(d.normalized());
+      e = pf * (aa.axis() * aa.angle());
+    } else {
+      double de = target.state.angle[j] - r.hinge_angle(j);
+      de = std::remainder(de, 2 * M_PI);  // the short way round
+      e = de * (pf * Vector3d::UnitZ());
+    }
+    Vector3d num = kp * e;
+    if (!target.velocity.empty()) num += kd * target.velocity[j];
+    if (!target.torque.empty()) num += target.torque[j];
+    r.drive_joint(j, num / denom, 1.0 / denom, jd.torque_limit);
   }
-  return total;
+}
+
+Vector2d capture_point(const Vector3d& com, const Vector3d& v, double g) {
+  const double w0 = std::sqrt(std::abs(g) / std::max(com.y(), 0.05));
+  return Vector2d(com.x() + v.x() / w0, com.z() + v.z() / w0);
 }
 
 SupportState support_state(const Ragdoll& r) {
@@ -200,49 +240,172 @@ SupportState support_state(const Ragdoll& r) {
     const int l = r.link_of_joint(j);
     if (!foot_down(r, l)) continue;
     ++s.feet_down;
+    (name[0] == 'l' ? s.left_down : s.right_down) = true;
     for (const auto& p : r.box_corners(l)) pts.emplace_back(p.x(), p.z());
   }
   const Vector3d com = r.com();
   s.com = Vector2d(com.x(), com.z());
-  if (pts.empty()) return s;
+  s.capture_point = capture_point(com, r.com_velocity(), r.options().gravity);
+  if (pts.empty()) {
+    s.cp_outside = std::numeric_limits<double>::infinity();
+    return s;
+  }
   s.polygon = convex_hull(pts);
   Vector2d centre = Vector2d::Zero();
   for (const auto& p : s.polygon) centre += p;
   s.centre = centre / static_cast<double>(s.polygon.size());
-  bool inside = s.polygon.size() >= 3;
-  for (std::size_t i = 0; inside && i < s.polygon.size(); ++i)
-    if (cross2(s.polygon[i], s.polygon[(i + 1) % s.polygon.size()], s.com) < 0) inside = false;
-  if (!inside) {
+  auto outside = [&](const Vector2d& x) {
+    bool inside = s.polygon.size() >= 3;
+    for (std::size_t i = 0; inside && i < s.polygon.size(); ++i)
+      if (cross2(s.polygon[i], s.polygon[(i + 1) % s.polygon.size()], x) < 0) inside = false;
+    if (inside) return 0.0;
     double d = std::numeric_limits<double>::infinity();
     for (std::size_t i = 0; i < s.polygon.size(); ++i)
-      d = std::min(d, segment_distance(s.com, s.polygon[i], s.polygon[(i + 1) % s.polygon.size()]));
-    s.com_outside = d;
-  }
+      d = std::min(d, segment_distance(x, s.polygon[i], s.polygon[(i + 1) % s.polygon.size()]));
+    return d;
+  };
+  s.com_outside = outside(s.com);
+  s.cp_outside = outside(s.capture_point);
   return s;
 }
 
-Vector3d apply_balance(Ragdoll& r, const PdController& pd, const BalanceGains& g) {
-  const SupportState s = support_state(r);
-  if (s.feet_down == 0) return Vector3d::Zero();
-  const double m = r.total_mass();
-  const Vector3d v = r.com_velocity();
-  const Vector2d err = s.centre - s.com;
-  const Vector2d f2 = m * (g.kr * err - g.br * Vector2d(v.x(), v.z()));
-  const Vector3d F(f2.x(), 0.0, f2.y());
+namespace {
+
+double tilt_of(const Quaterniond& q) { return std::acos(std::clamp((q * Vector3d::UnitY()).y(), -1.0, 1.0)); }
+
+Vector3d com_of(const Ragdoll& r, const std::vector<LinkState>& s, bool velocity) {
+  Vector3d c = Vector3d::Zero();
+  for (int l = 0; l < r.link_count(); ++l) c += r.link_mass(l) * (velocity ? s[l].linear_velocity : s[l].position);
+  return c / r.total_mass();
+}
+
+// Yaw-free part of an orientation: the rotation that takes the heading (the frame's x axis, the
+// character's facing, projected on the ground) to world x, applied to it.
+Quaterniond yaw_of(const Quaterniond& q) {
+  const Vector3d f = q * Vector3d::UnitX();
+  return Quaterniond(Eigen::AngleAxisd(std::atan2(-f.z(), f.x()), Vector3d::UnitY()));
+}
+
+}  // namespace
+
+BalanceReference balance_reference(const Ragdoll& r, const data::WorldPose& pose, const data::WorldPose* before,
+                                   const data::WorldPose* after, double dt) {
   const auto& c = r.character();
+  const std::vector<LinkState> s = r.states_from_poses(pose, before, after, dt);
+  BalanceReference ref;
+  ref.pelvis = pose.orientation[0];
+  ref.com = com_of(r, s, false);
+  ref.com_velocity = com_of(r, s, true);
+  const int la = c.find("left_ankle"), ra = c.find("right_ankle"), chest = c.find("chest");
+  if (la >= 0) ref.left_ankle = pose.position[la];
+  if (ra >= 0) ref.right_ankle = pose.position[ra];
+  ref.torso_tilt = tilt_of(pose.orientation[chest >= 0 ? chest : 0]);
+  return ref;
+}
+
+BalanceState apply_balance(const Ragdoll& r, const PdController& pd, const BalanceReference& ref, PoseTarget& target,
+                           const BalanceGains& g) {
+  const auto& c = r.character();
+  BalanceState out;
+  out.support = support_state(r);
+  const SupportState& sup = out.support;
   const data::WorldPose pose = r.joint_pose();
-  for (int ankle : {pd.left_ankle(), pd.right_ankle()}) {
-    if (ankle < 0 || !foot_down(r, r.link_of_joint(ankle))) continue;
-    int hip = ankle;
-    while (c.joints[hip].parent > 0) hip = c.joints[hip].parent;
-    const Vector3d X = pose.position[ankle] - pose.position[hip];  // X(hip -> ankle)
-    Vector3d M = (F / s.feet_down).cross(X);                        // torque on the shank about the ankle
-    const double lim = c.joints[ankle].torque_limit;
-    if (M.norm() > lim) M *= lim / M.norm();
-    // add_joint_torque puts -t on the parent (the shank): t = -M puts +M on the shank.
-    r.add_joint_torque(ankle, -M);
+  const Vector3d com = r.com(), v = r.com_velocity();
+  const int chest = c.find("chest");
+  const double tilt = tilt_of(pose.orientation[chest >= 0 ? chest : 0]);
+  if (tilt > ref.torso_tilt + g.tilt_margin) {
+    out.lost = true;
+    out.why = "torso tilt";
+  } else if (com.y() < ref.com.y() - g.sink_margin) {
+    out.lost = true;
+    out.why = "sinking";
   }
-  return F;
+  if (sup.feet_down == 0) return out;  // flight (running): nothing to push against
+
+  // The reference's COM relative to ITS stance ankles, carried over to ours: pose and COM targets agree.
+  Vector3d ours = Vector3d::Zero(), theirs = Vector3d::Zero();
+  const int la = pd.left_ankle(), ra = pd.right_ankle();
+  if (sup.left_down) { ours += pose.position[la]; theirs += ref.left_ankle; }
+  if (sup.right_down) { ours += pose.position[ra]; theirs += ref.right_ankle; }
+  ours /= sup.feet_down;
+  theirs /= sup.feet_down;
+  const Vector3d com_des = ours + (ref.com - theirs);
+  const Vector2d cp_des = capture_point(Vector3d(com_des.x(), ref.com.y(), com_des.z()), ref.com_velocity,
+                                        r.options().gravity);
+  out.cp_error = cp_des - sup.capture_point;
+  if (sup.cp_outside > g.cp_margin && out.cp_error.norm() > g.cp_deviation && !out.lost) {
+    out.lost = true;
+    out.why = "capture point";
+  }
+
+  // Virtual force on the COM from the capture-point error (horizontal), capped.
+  const double m = r.total_mass(), weight = m * std::abs(r.options().gravity);
+  Vector3d F(out.cp_error.x(), 0, out.cp_error.y());
+  F = m * g.kp * F;
+  F.x() += m * g.kd * (ref.com_velocity.x() - v.x());
+  F.z() += m * g.kd * (ref.com_velocity.z() - v.z());
+  if (F.norm() > g.max_force_fraction * weight) F *= g.max_force_fraction * weight / F.norm();
+  out.force = F;
+  if (target.torque.empty()) target.torque.assign(c.size(), Vector3d::Zero());
+  const Vector3d F_leg = F / sup.feet_down;
+  const double load = weight / sup.feet_down;  // normal force under each stance foot
+  const Quaterniond pelvis_des = yaw_of(pose.orientation[0]) * (yaw_of(ref.pelvis).conjugate() * ref.pelvis);
+  for (int ankle : {la, ra}) {
+    if (ankle < 0 || !(ankle == la ? sup.left_down : sup.right_down)) continue;
+    // Jacobian transpose: each joint of the stance chain, foot upward, exerts (p_com − p_j) × F on the
+    // body above it (the joint's parent; add_joint_torque puts −t there).
+    for (int j = ankle; j > 0; j = c.joints[j].parent) {
+      Vector3d M = (com - pose.position[j]).cross(F_leg);
+      if (j == ankle) {
+        // The ground can hold the foot only while the centre of pressure stays under it: the torque
+        // on the foot (−M) is limited by the load times the foot's extent in front of / behind and
+        // beside the ankle (the foot box's corners, foot frame).
+        const Quaterniond qf = pose.orientation[ankle];
+        Vector3d lo = Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+        for (const auto& p : r.box_corners(r.link_of_joint(ankle))) {
+          const Vector3d l = qf.conjugate() * (p - pose.position[ankle]);
+          lo = lo.cwiseMin(l);
+          hi = hi.cwiseMax(l);
+        }
+        Vector3d foot = qf.conjugate() * (-M);  // torque on the foot, foot frame: (pz·N, ·, −px·N)
+        foot.x() = std::clamp(foot.x(), lo.z() * load, hi.z() * load);
+        foot.z() = std::clamp(foot.z(), -hi.x() * load, -lo.x() * load);
+        M = -(qf * foot);
+      }
+      target.torque[j] -= M;
+      if (c.joints[j].parent == 0) {
+        // SIMBICON: the stance hip holds the pelvis at the reference's tilt (our own heading), i.e.
+        // its target is the hip rotation that puts the pelvis there with the thigh where it is.
+        // Only in single stance: with both feet down the legs already fix the pelvis, and a second
+        // world-frame hold makes the hips fight each other in sideways pushes.
+        if (g.torso_through_stance_hip && sup.feet_down == 1)
+          target.state.rotation[j] = ((pelvis_des * c.joints[j].attach_rotation).conjugate() * pose.orientation[j]).normalized();
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+void protective_pose(const data::deepmimic::Character& c, PoseTarget& target, double u) {
+  u = std::clamp(u, 0.0, 1.0);
+  auto bend = [&](const char* name, double angle) {
+    const int j = c.find(name);
+    if (j < 0) return;
+    if (c.joints[j].type == JointType::Revolute) {
+      target.state.angle[j] += u * (angle - target.state.angle[j]);
+    } else {
+      const Quaterniond want(Eigen::AngleAxisd(angle, Vector3d::UnitZ()));
+      target.state.rotation[j] = target.state.rotation[j].slerp(u, want).normalized();
+    }
+  };
+  // Flexed hips and knees lower the COM and land the body on its thighs rather than its head; a
+  // tucked neck and chest keep the head off the ground (rotations about the joints' z axes, which
+  // flex forward on this character).
+  for (const char* h : {"left_hip", "right_hip"}) bend(h, 0.8);
+  for (const char* k : {"left_knee", "right_knee"}) bend(k, -1.2);
+  bend("chest", 0.3);
+  bend("neck", 0.4);
 }
 
 FallReaction fall_reaction(const Ragdoll& r, PoseTarget& target, const FallOptions& o) {
@@ -288,13 +451,28 @@ FallReaction fall_reaction(const Ragdoll& r, PoseTarget& target, const FallOptio
   return fr;
 }
 
-void apply_docking(Ragdoll& r, const std::vector<LinkState>& target, const DockingGains& g) {
+double apply_docking(Ragdoll& r, const std::vector<LinkState>& target, const DockingGains& g, double max_total_n,
+                     double* power) {
   const std::vector<LinkState> now = r.link_states();
-  for (int l = 0; l < r.link_count() && l < static_cast<int>(target.size()); ++l) {
+  const int n = std::min(r.link_count(), static_cast<int>(target.size()));
+  std::vector<Vector3d> F(n);
+  double total = 0;
+  for (int l = 0; l < n; ++l) {
     const double m = r.link_mass(l);
-    const Vector3d F = m * (-g.kf * (now[l].position - target[l].position) - g.bf * now[l].linear_velocity);
-    r.add_link_force_at_com(l, F);
+    F[l] = m * (-g.kf * (now[l].position - target[l].position) -
+                g.bf * (now[l].linear_velocity - target[l].linear_velocity));
+    total += F[l].norm();
   }
+  // The cap scales every link's force alike, so the assistance keeps its shape and only its size is
+  // limited: the seed's docking forces as a bounded "hand of god".
+  const double k = (max_total_n > 0 && total > max_total_n) ? max_total_n / total : 1.0;
+  double p = 0;
+  for (int l = 0; l < n; ++l) {
+    r.add_link_force_at_com(l, k * F[l]);
+    p += k * F[l].dot(now[l].linear_velocity);
+  }
+  if (power) *power = p;
+  return k * total;
 }
 
 }  // namespace posebench::pipeline

@@ -1,28 +1,28 @@
 // The seed talk's controllers for the ragdoll (ragdoll.h): PD joint control with inertia-scaled gains,
-// standing balance, the fall reaction, the settle controller and Zordan et al.'s docking forces.
+// standing balance, the fall reaction, the settle controller's pose tracking and Zordan et al.'s docking
+// and root-assistance forces.
 //
-// PD: τ = I_eff · (k_s·e − k_d·ω_rel) (I_eff the tensor for 3-DOF joints, see EffectiveInertia), e = θ_des − θ for hinges, the rotation vector of
-//   q_des·q⁻¹ (shortest way, parent frame, mapped to world) for 3-DOF joints, ω_rel the child's angular
-//   velocity relative to the parent. One (k_s, k_d) pair for the whole body, scaled per joint by the
-//   effective inertia I_eff of the chain of bodies the joint moves (Zordan & Hodgins 2002), so k_s is a
-//   squared natural frequency (1/s²) and k_d a rate (1/s). Torques are clamped per joint-frame axis to
-//   the character's TorqueLim.
-// Effective inertia (EffectiveInertia): in the character's rest pose (all joint rotations identity),
-//   the composite inertia tensor about the joint's position of every body outboard of it,
-//   I = Σ_i [ I_cm,i + m_i (|r_i|² 𝟙 − r_i r_iᵀ) ], r_i = body centre of mass − joint position; the scalar
-//   is ⅓·trace(I) for a 3-DOF joint and a·I·a (a = hinge axis) for a hinge. A leg joint whose foot is on
-//   the ground moves the rest of the body instead (the chain is then rooted at the foot), so the
-//   "inboard" value (every body NOT outboard of the joint, about the joint) is used for stance legs,
-//   shared between the stance feet.
-// Stability: an explicit damper c = k_d·I_eff is unstable when c·dt exceeds about twice the inertia of
-//   the mode it acts on, and the lightest mode (the two adjacent links moving against each other) can
-//   be far lighter than I_eff. Each joint's torque is therefore multiplied by
-//   1 / (1 + dt·c/I_adj + dt²·k/I_adj) (the scalar form of Tan et al.'s stable PD), I_adj = the
-//   adjacent links' reduced inertia; this leaves well-conditioned joints almost unchanged.
-// Units: SI throughout (N·m, rad, s, kg·m²). Threads: controllers hold no shared state; one per ragdoll.
+// PD (PdController): implicit ("stable") PD through ODE's joint motors (Ragdoll::drive_joint), so that
+//   τ = kp·(e − h·ω_next) + kd·(ω_des − ω_next) + τ_ff is evaluated at the END of the step: stable for any
+//   gain at 600 Hz, where explicit PD at DeepMimic's gains diverges (Tan, Liu & Turk 2011; ODE manual,
+//   "Soft constraint and constraint force mixing"). e = θ_des − θ for hinges, the rotation vector of
+//   q_des·q⁻¹ (parent frame, mapped to world) for 3-DOF joints; ω the child's angular velocity relative
+//   to its parent. Per-joint (kp, kd) start from DeepMimic's humanoid3d_ctrl.txt (N·m/rad, N·m·s/rad)
+//   and are multiplied by the seed's inertia scaling: the outboard chain's current inertia about the
+//   joint divided by its rest-pose value (Zordan & Hodgins 2002), clamped, so a folded limb is driven
+//   more softly than a stretched one. No gain depends on foot contact, so contact changes cause no
+//   gain jumps. Motor force limit = the character's TorqueLim per joint-frame axis.
+// Balance (BalanceController): capture-point feedback (x_cp = x_com + v_com/ω₀, ω₀ = √(g/h_com)) realised
+//   as a virtual force on the centre of mass through the stance legs' joints (Jacobian transpose: ankle
+//   strategy at the ankles, hip strategy at the hips), the ankle part limited by the foot's
+//   centre-of-pressure range; the pelvis's world orientation held through the stance hip(s)
+//   (SIMBICON); the COM target taken from the reference pose itself (its COM relative to its feet), so
+//   pose and COM targets agree. Loss of balance = the capture point leaving the support polygon (by a
+//   margin) while deviating from the reference's own capture point, or the torso tilting or sinking well
+//   past the reference's: normal gait, whose capture point routinely leaves the polygon, is not a fall.
+// Units: SI throughout (N, N·m, rad, s, kg·m²). Threads: controllers hold no shared state; one per ragdoll.
 #pragma once
 
-#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <string>
 #include <vector>
@@ -35,85 +35,119 @@ namespace posebench::pipeline {
 struct EffectiveInertia {
   std::vector<double> outboard;  ///< per character joint, kg·m² (0 for the root and fixed joints)
   std::vector<double> inboard;   ///< per character joint, kg·m²
-  /// The full composite tensors (rest pose, about the joint, in the joint's own frame). 3-DOF joints
-  /// scale their gains by these rather than the scalar: a limb's twist about its long axis has a tiny
-  /// inertia, and a scalar gain that suits its swing makes the explicit damper unstable in twist.
-  std::vector<Eigen::Matrix3d> outboard_tensor;
-  std::vector<Eigen::Matrix3d> inboard_tensor;
-  /// Reduced inertia of the two links the joint directly connects (smallest principal values, about
-  /// the joint): the lightest mode a joint's torque excites. Used to keep the explicit PD stable.
-  std::vector<double> adjacent;
 };
 
-/// Effective inertias of every joint in the rest pose (see the file comment). Pure function of the
-/// character's bodies; `ragdoll` supplies the merged link masses and inertias.
+/// Effective inertias of every joint in the rest pose: the composite inertia about the joint position
+/// of every body outboard of it (I = Σ I_cm + m(|r|²𝟙 − r rᵀ)); ⅓·trace for a 3-DOF joint, a·I·a for a
+/// hinge about a; "inboard" sums the bodies that are NOT outboard. Pure function of the character.
 EffectiveInertia effective_inertia(const Ragdoll& ragdoll);
+/// The same outboard value for joint j in the ragdoll's current pose.
+double outboard_inertia_now(const Ragdoll& ragdoll, int joint);
 
 /// Target joint angles: deepmimic::JointState layout (rotation per joint for 3-DOF joints, angle per
-/// joint for hinges; root ignored). Optional desired relative angular velocity per joint (world axes).
+/// joint for hinges; root ignored), optional desired relative angular velocities and feed-forward
+/// joint torques (world axes, per character joint; empty: zero).
 struct PoseTarget {
   data::deepmimic::JointState state;
-  std::vector<Eigen::Vector3d> velocity;  ///< empty: zero
+  std::vector<Eigen::Vector3d> velocity;  ///< rad/s
+  std::vector<Eigen::Vector3d> torque;    ///< N·m, on the child (−torque on the parent)
 };
+
+/// kp (N·m/rad) and kd (N·m·s/rad) of one joint.
+struct JointGains {
+  double kp = 0, kd = 0;
+};
+/// DeepMimic's humanoid3d PD gains (humanoid3d_ctrl.txt) per character joint, by joint name; 0 for the
+/// root, fixed and unknown joints. Read from `ctrl_path` when it is given (errors name the file).
+std::vector<JointGains> deepmimic_gains(const data::deepmimic::Character& character, const std::string& ctrl_path = "");
 
 struct PdGains {
-  double ks = 900.0;  ///< 1/s², natural frequency 30 rad/s for a single body
-  double kd = 60.0;   ///< 1/s, critical damping for that frequency
-  double stance_fraction = 0.05; ///< stance legs use this fraction of the inboard inertia (0: outboard; tuned: 0.03 and 0.1 fall)
+  double scale = 1.0;             ///< multiplies every joint's kp and kd
+  bool inertia_scaling = true;    ///< multiply by current / rest-pose outboard inertia
+  double inertia_scale_min = 0.5, inertia_scale_max = 2.0;
 };
 
-/// Per-step PD joint control. Applies torques through Ragdoll::add_joint_torque.
+/// Per-step implicit PD joint control through Ragdoll::drive_joint.
 class PdController {
  public:
-  PdController(const Ragdoll& ragdoll, PdGains gains = {});
+  /// `gains` empty: deepmimic_gains(character).
+  PdController(const Ragdoll& ragdoll, PdGains options = {}, std::vector<JointGains> gains = {});
   const EffectiveInertia& inertia() const { return inertia_; }
-  const PdGains& gains() const { return gains_; }
+  const PdGains& options() const { return options_; }
+  /// The gains joint j is driven with now (options.scale and inertia scaling applied, `scale` not).
+  JointGains gains_now(const Ragdoll& ragdoll, int joint) const;
 
-  /// Drives every actuated joint toward `target`. `scale` multiplies both gains per character joint
-  /// (empty: 1). Stance legs (foot link touching the ground) use the inboard inertia. Returns the
-  /// sum of |τ| applied (N·m), for diagnostics.
-  double apply(Ragdoll& ragdoll, const PoseTarget& target, const std::vector<double>& scale = {}) const;
+  /// Drives every actuated joint toward `target` for the next step. `scale` multiplies both gains per
+  /// character joint (empty: 1; <= 0: the joint is left passive).
+  void apply(Ragdoll& ragdoll, const PoseTarget& target, const std::vector<double>& scale = {}) const;
 
-  /// Torque (world) this controller would apply at `joint` for `target` and gain `scale`, clamped.
-  Eigen::Vector3d joint_torque(const Ragdoll& ragdoll, int joint, const PoseTarget& target, double scale,
-                               bool stance, int stance_feet) const;
-
-  /// Character joints of the leg ending at `ankle` (hip, knee, ankle indices); used for stance logic.
-  const std::vector<int>& leg_of(int joint) const { return leg_[joint]; }
   int left_ankle() const { return l_ankle_; }
   int right_ankle() const { return r_ankle_; }
+  int left_hip() const { return l_hip_; }
+  int right_hip() const { return r_hip_; }
 
  private:
-  PdGains gains_;
+  PdGains options_;
+  std::vector<JointGains> gains_;
   EffectiveInertia inertia_;
-  std::vector<std::vector<int>> leg_;  // per joint: {ankle} if it belongs to that leg, else empty
-  int l_ankle_ = -1, r_ankle_ = -1;
+  int l_ankle_ = -1, r_ankle_ = -1, l_hip_ = -1, r_hip_ = -1;
 };
 
 /// Whether a foot link is on the ground: its lowest box corner within 2 cm of it.
 bool foot_down(const Ragdoll& ragdoll, int link);
 
-/// The feet's support polygon on the ground (convex hull of the foot boxes' corners of the feet
-/// that are down (foot_down)) and the centre of mass relative to it.
+/// The feet's support polygon on the ground (convex hull of the foot boxes' corners of the feet that
+/// are down (foot_down)) and the centre of mass and capture point relative to it.
 struct SupportState {
   int feet_down = 0;
+  bool left_down = false, right_down = false;
   std::vector<Eigen::Vector2d> polygon;  ///< (x, z), counter-clockwise; empty when no foot is down
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();
   Eigen::Vector2d com = Eigen::Vector2d::Zero();
+  Eigen::Vector2d capture_point = Eigen::Vector2d::Zero();  ///< x_com + v_com / ω₀, ground plane
   double com_outside = 0.0;  ///< m the COM's ground projection lies outside the polygon (0 inside)
+  double cp_outside = 0.0;   ///< m the capture point lies outside the polygon (0 inside; +inf: no foot down)
 };
 SupportState support_state(const Ragdoll& ragdoll);
+/// Capture point of a COM at `com` moving at `velocity` (m, m/s): ground-plane (x, z).
+Eigen::Vector2d capture_point(const Eigen::Vector3d& com, const Eigen::Vector3d& velocity, double gravity = 9.81);
 
-/// Standing balance (seed talk; Mandel 2004): a virtual force on the centre of mass toward the
-/// support polygon's centre, F = k_r·(x_des − x_com) − b_r·ẋ_com (ground plane), realised by the stance
-/// ankles as M = F × X(hip→ankle) (the torque about the ankle that a force F at the hip produces),
-/// shared between the stance feet.
-struct BalanceGains {
-  double kr = 16.0;  ///< 1/s² per kg of body mass (natural frequency 4 rad/s)
-  double br = 8.0;   ///< 1/s per kg
+/// What balance aims for, from the reference (mocap) pose at this instant.
+struct BalanceReference {
+  Eigen::Quaterniond pelvis = Eigen::Quaterniond::Identity();  ///< world orientation of the root
+  Eigen::Vector3d com = Eigen::Vector3d::Zero();          ///< the reference pose's COM (world)
+  Eigen::Vector3d com_velocity = Eigen::Vector3d::Zero();
+  Eigen::Vector3d left_ankle = Eigen::Vector3d::Zero(), right_ankle = Eigen::Vector3d::Zero();
+  double torso_tilt = 0;  ///< rad, the reference chest's tilt from vertical
 };
-/// Applies the balance torques; returns the force F (world, N; y = 0). No foot down: does nothing.
-Eigen::Vector3d apply_balance(Ragdoll& ragdoll, const PdController& pd, const BalanceGains& gains = {});
+/// The reference quantities of a kinematic pose (world FK of a clip frame) with its velocities.
+BalanceReference balance_reference(const Ragdoll& ragdoll, const data::WorldPose& pose,
+                                   const data::WorldPose* before, const data::WorldPose* after, double dt);
+
+struct BalanceGains {
+  double kp = 10.0;   ///< 1/s² per kg: capture-point error → virtual COM force
+  double kd = 2.0;    ///< 1/s per kg: COM velocity error → force
+  double max_force_fraction = 0.5;  ///< the virtual force is capped at this × body weight
+  double hip_share = 0.5;   ///< part of the virtual force's moment realised at the hips (hip strategy)
+  bool torso_through_stance_hip = true;  ///< SIMBICON: stance hips hold the pelvis's world orientation
+  double cp_margin = 0.03;        ///< m: capture point this far outside the support polygon ...
+  double cp_deviation = 0.12;     ///< m: ... and this far from the reference's capture point = lost
+  double tilt_margin = 0.6;       ///< rad of chest tilt beyond the reference's = lost
+  double sink_margin = 0.25;      ///< m of COM height below the reference's = lost
+};
+
+struct BalanceState {
+  SupportState support;
+  Eigen::Vector2d cp_error = Eigen::Vector2d::Zero();  ///< reference capture point − ours
+  Eigen::Vector3d force = Eigen::Vector3d::Zero();     ///< virtual COM force applied (world, N)
+  bool lost = false;
+  std::string why;  ///< which test declared the loss
+};
+
+/// Balance for one step: modifies `target` (stance hip targets, feed-forward torques on the stance
+/// legs) before PdController::apply, and judges whether balance is lost.
+BalanceState apply_balance(const Ragdoll& ragdoll, const PdController& pd, const BalanceReference& ref,
+                           PoseTarget& target, const BalanceGains& gains = {});
 
 /// Fall reaction (seed talk): lowered gains for the body, and the arms on the side the body falls
 /// toward reach for the predicted landing points of their shoulders (ballistic prediction from the
@@ -122,6 +156,7 @@ struct FallOptions {
   double body_scale = 0.3;  ///< gain scale for every joint but the reaching arms
   double arm_scale = 0.3;
   double elbow_bend = 0.3;  ///< radians, slightly bent reaching arms
+  double protective_blend_s = 0.3;  ///< s to blend the frozen onset pose toward the protective crouch
 };
 struct FallReaction {
   std::vector<double> scale;  ///< per character joint
@@ -129,13 +164,19 @@ struct FallReaction {
   Eigen::Vector3d left_landing = Eigen::Vector3d::Zero(), right_landing = Eigen::Vector3d::Zero();
 };
 FallReaction fall_reaction(const Ragdoll& ragdoll, PoseTarget& target, const FallOptions& options = {});
+/// The protective pose a falling body's targets blend toward: the onset pose with knees and hips
+/// flexed and the neck tucked; `u` in [0, 1] the blend.
+void protective_pose(const data::deepmimic::Character& character, PoseTarget& target, double u);
 
 /// Docking (Zordan et al. 2004): external springs pulling every link's centre of mass toward the same
-/// link in a target pose, F = −k_f·X_err − b_f·V_body, k_f and b_f per kg of link mass.
+/// link in a target pose, F = −k_f·X_err − b_f·V_err, k_f and b_f per kg of link mass. The total
+/// (Σ|F| over links) is capped at `max_total_n` (<= 0: no cap). Returns Σ|F| applied and, through
+/// `power`, Σ F·v (W) of the applied forces.
 struct DockingGains {
   double kf = 100.0;  ///< 1/s²
   double bf = 20.0;   ///< 1/s
 };
-void apply_docking(Ragdoll& ragdoll, const std::vector<LinkState>& target, const DockingGains& gains = {});
+double apply_docking(Ragdoll& ragdoll, const std::vector<LinkState>& target, const DockingGains& gains = {},
+                     double max_total_n = 0, double* power = nullptr);
 
 }  // namespace posebench::pipeline

@@ -200,6 +200,18 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
       }
       const int fmax[3] = {dParamFMax, dParamFMax2, dParamFMax3};
       for (int k = 0; k < 3; ++k) dJointSetAMotorParam(l.motor_id, fmax[k], 0.0);
+      // The PD drive: a second motor, in user mode with world axes reset every step, so that its three
+      // rows are the orthogonal joint-frame axes (the Euler motor's axes are not orthogonal). Attached
+      // child first so that its rows measure omega_child - omega_parent.
+      l.drive_id = dJointCreateAMotor(world_.get(), nullptr);
+      dJointAttach(l.drive_id, l.body, pb);
+      dJointSetAMotorMode(l.drive_id, dAMotorUser);
+      dJointSetAMotorNumAxes(l.drive_id, 3);
+      for (int k = 0; k < 3; ++k) {
+        const Vector3d ax = rest_rot[l.joint] * Vector3d::Unit(k);
+        dJointSetAMotorAxis(l.drive_id, k, 0, ax.x(), ax.y(), ax.z());
+        dJointSetAMotorParam(l.drive_id, fmax[k], 0.0);
+      }
     } else if (jd.type == JointType::Revolute) {
       l.joint_id = dJointCreateHinge(world_.get(), nullptr);
       dJointAttach(l.joint_id, pb, l.body);
@@ -381,6 +393,46 @@ void Ragdoll::add_joint_torque(int joint, const Vector3d& t) {
   dBodyAddTorque(links_[link_of_joint_[jd.parent]].body, -t.x(), -t.y(), -t.z());
 }
 
+void Ragdoll::drive_joint(int joint, const Vector3d& velocity, double cfm, double max_torque) {
+  const auto& jd = character_.joints[joint];
+  if (jd.parent < 0 || jd.type == JointType::Fixed) return;
+  Link& l = links_[link_of_joint_[joint]];
+  const double fmax = std::max(0.0, max_torque);
+  if (jd.type == JointType::Revolute) {
+    // The hinge's rate is axis·(ω_parent − ω_child) with axis = −z (see the constructor): z·ω.
+    const Vector3d z = joint_orientation_world(joint) * Vector3d::UnitZ();
+    dJointSetHingeParam(l.joint_id, dParamVel, z.dot(velocity));
+    dJointSetHingeParam(l.joint_id, dParamCFM, cfm);
+    dJointSetHingeParam(l.joint_id, dParamFMax, fmax);
+    return;
+  }
+  if (!l.drive_id) return;
+  const Quaterniond pf = joint_parent_frame(joint);
+  const int vel[3] = {dParamVel, dParamVel2, dParamVel3};
+  const int cf[3] = {dParamCFM, dParamCFM2, dParamCFM3};
+  const int fm[3] = {dParamFMax, dParamFMax2, dParamFMax3};
+  for (int k = 0; k < 3; ++k) {
+    const Vector3d ax = pf * Vector3d::Unit(k);
+    dJointSetAMotorAxis(l.drive_id, k, 0, ax.x(), ax.y(), ax.z());
+    dJointSetAMotorParam(l.drive_id, vel[k], ax.dot(velocity));
+    dJointSetAMotorParam(l.drive_id, cf[k], cfm);
+    dJointSetAMotorParam(l.drive_id, fm[k], fmax);
+  }
+}
+
+void Ragdoll::release_drives() {
+  for (auto& l : links_) {
+    if (!l.joint_id) continue;
+    if (l.drive_id) {
+      dJointSetAMotorParam(l.drive_id, dParamFMax, 0.0);
+      dJointSetAMotorParam(l.drive_id, dParamFMax2, 0.0);
+      dJointSetAMotorParam(l.drive_id, dParamFMax3, 0.0);
+    } else if (character_.joints[l.joint].type == JointType::Revolute) {
+      dJointSetHingeParam(l.joint_id, dParamFMax, 0.0);
+    }
+  }
+}
+
 void Ragdoll::add_link_force(int link, const Vector3d& f, const Vector3d& p) {
   dBodyAddForceAtPos(links_[link].body, f.x(), f.y(), f.z(), p.x(), p.y(), p.z());
 }
@@ -430,6 +482,7 @@ void Ragdoll::step() {
   else
     dWorldQuickStep(world_.get(), options_.time_step);
   dJointGroupEmpty(contacts_.get());
+  release_drives();  // a drive command, like a force, lasts one step
   ++steps_;
 }
 

@@ -8,8 +8,10 @@
 // x-y-z angles of the child relative to the parent joint frame; the file's middle-axis limits are all
 // within ±π/2 as Euler mode needs; they are tightened to ±1.35 rad to stay clear of gimbal lock, and every stop to ±2.8 rad because
 // ODE's angles wrap at ±π); revolute joints are hinges about the joint frame's z axis with the
-// file's stops. Motors are off: torques come from the controllers (controllers.h) through
-// add_joint_torque, clamped there to the file's TorqueLim. Gravity -9.81 m/s² along y, a ground plane
+// file's stops. Each actuated joint also has a velocity motor (the hinge's own, a user-mode angular
+// motor for ball joints) that the implicit PD controller (controllers.h) commands through drive_joint;
+// like forces, a drive command lasts one step. Explicit torques (balance, tests) go through
+// add_joint_torque. Gravity -9.81 m/s² along y, a ground plane
 // y = 0 with Coulomb friction; bodies that a joint connects never collide, other body pairs do.
 //
 // Frames: a link's ODE body sits at the link's centre of mass, oriented like its joint frame (the frame
@@ -112,6 +114,15 @@ class Ragdoll {
   void add_link_force(int link, const Eigen::Vector3d& world_force, const Eigen::Vector3d& world_point);
   void add_link_force_at_com(int link, const Eigen::Vector3d& world_force);
 
+  /// Implicit (stable) PD through ODE's joint motors, for the next step only: the joint's relative
+  /// angular velocity ω = ω_child − ω_parent is constrained toward `velocity` (world axes, rad/s) with
+  /// softness `cfm` (rad/s per N·m) and at most `max_torque` N·m per joint-frame axis, i.e. the motor
+  /// applies τ = (velocity − ω_next)/cfm. With velocity = (kp·e + kd·ω_des)/(kd + h·kp) and
+  /// cfm = 1/(kd + h·kp) this is τ = kp·(e − h·ω_next) + kd·(ω_des − ω_next): PD evaluated at the end of
+  /// the step, unconditionally stable for any gains (ODE manual, "Soft constraint and constraint force
+  /// mixing"). A hinge uses the component of `velocity` along its axis. Root and fixed joints: ignored.
+  void drive_joint(int joint, const Eigen::Vector3d& velocity, double cfm, double max_torque);
+
   // --- Stepping ----------------------------------------------------------------------------------
   /// One fixed step: collisions, contact joints, dWorldQuickStep, then contact bookkeeping.
   void step();
@@ -145,12 +156,14 @@ class Ragdoll {
     Eigen::Vector3d com = Eigen::Vector3d::Zero();
     std::vector<Geom> geoms;
     dJointID joint_id = nullptr;  // ball or hinge
-    dJointID motor_id = nullptr;  // euler amotor (spherical)
+    dJointID motor_id = nullptr;  // euler amotor (spherical): the joint limits
+    dJointID drive_id = nullptr;  // user amotor (spherical) for drive_joint; hinges use their own motor
     bool ground_contact = false;
   };
 
   static void near_callback(void* data, dGeomID a, dGeomID b);
   void collide(dGeomID a, dGeomID b);
+  void release_drives();
   Eigen::Vector3d joint_position_world(int joint) const;
   Eigen::Quaterniond joint_orientation_world(int joint) const;
 

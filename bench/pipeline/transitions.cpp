@@ -27,7 +27,10 @@ std::string fmt_id(int i, const std::string& clip, double t, double d, double m,
   const std::string pre = "humanoid3d_";
   if (name.rfind(pre, 0) == 0) name = name.substr(pre.size());
   char buf[160];
-  std::snprintf(buf, sizeof buf, "s%03d_%s_t%.2f_d%03d_m%.0f_%s", i, name.c_str(), t, static_cast<int>(d), m, body.c_str());
+  char tb[16];
+  if (t >= 1e6) std::snprintf(tb, sizeof tb, "end");  // the clip's last frame
+  else std::snprintf(tb, sizeof tb, "%.2f", t);
+  std::snprintf(buf, sizeof buf, "s%03d_%s_t%s_d%03d_m%.0f_%s", i, name.c_str(), tb, static_cast<int>(d), m, body.c_str());
   return buf;
 }
 
@@ -68,35 +71,72 @@ nlohmann::json num_or_null(double v) { return std::isfinite(v) ? nlohmann::json(
 
 }  // namespace
 
-const std::vector<std::string>& default_scenario_clips() {
-  static const std::vector<std::string> clips = {
-      "deepmimic/humanoid3d_walk.txt",         "deepmimic/humanoid3d_run.txt",
-      "deepmimic/humanoid3d_jog.txt",          "deepmimic/humanoid3d_stealthy_walk.txt",
-      "deepmimic/humanoid3d_zombie_walk.txt",  "deepmimic/humanoid3d_punch.txt",
-      "deepmimic/humanoid3d_kick.txt"};
-  return clips;
+const std::vector<ScenarioKind>& scenario_kinds() {
+  static const std::vector<ScenarioKind> kinds = [] {
+    const std::string d = "deepmimic/humanoid3d_";
+    std::vector<ScenarioKind> k;
+    // DeepMimic has no idle clip; the getup clips end standing still, so their last frame, held, is
+    // the idle pose.
+    k.push_back({"stand-push", "idle standing (the getups' last frame, held), chest or pelvis push",
+                 {d + "getup_faceup.txt", d + "getup_facedown.txt"}, {1e9}, true, 8, {5, 10, 15, 20, 30},
+                 {"chest", "pelvis"}});
+    k.push_back({"walk-hit", "walking clips, light / medium / heavy impacts",
+                 {d + "walk.txt", d + "stealthy_walk.txt", d + "zombie_walk.txt"}, {0.2, 0.5, 0.8}, false, 8,
+                 {10, 25, 50}, {"chest", "head", "pelvis"}});
+    k.push_back({"action-hit", "run, jog, kick and punch clips",
+                 {d + "run.txt", d + "jog.txt", d + "kick.txt", d + "punch.txt"}, {0.2, 0.5, 0.8}, false, 8,
+                 {15, 40}, {"chest", "head", "pelvis"}});
+    k.push_back({"fall", "impacts strong enough that a fall is expected",
+                 {d + "walk.txt", d + "jog.txt", d + "getup_faceup.txt"}, {0.3, 0.6, 1e9}, false, 8, {100, 150},
+                 {"chest", "head"}});
+    return k;
+  }();
+  return kinds;
 }
 
-std::vector<Scenario> make_scenarios(const std::vector<std::string>& clips, int n, std::uint64_t seed) {
-  const double times[] = {0.2, 0.5, 0.8};
-  const double mags[] = {15, 40, 80};
-  const char* bodies[] = {"chest", "head", "pelvis"};
-  std::vector<Scenario> grid;
-  for (const auto& c : clips)
-    for (double t : times)
-      for (int d = 0; d < 8; ++d)
-        for (double m : mags)
-          for (const char* b : bodies) grid.push_back({"", c, t, b, 45.0 * d, m});
-  std::mt19937_64 rng(seed);
-  for (std::size_t i = grid.size(); i > 1; --i) {  // Fisher-Yates with our own draw: portable order
-    const std::size_t j = static_cast<std::size_t>(rng() % i);
-    std::swap(grid[i - 1], grid[j]);
+std::vector<ScenarioKind> scenario_kinds(const std::vector<std::string>& names) {
+  std::vector<ScenarioKind> out;
+  for (const auto& n : names) {
+    bool found = false;
+    for (const auto& k : scenario_kinds())
+      if (k.name == n) { out.push_back(k); found = true; }
+    if (!found) {
+      std::string valid;
+      for (const auto& k : scenario_kinds()) valid += (valid.empty() ? "" : ", ") + k.name;
+      throw std::runtime_error("transitions: unknown scenario kind '" + n + "' (valid: " + valid + ")");
+    }
   }
-  if (n > 0 && static_cast<std::size_t>(n) < grid.size()) grid.resize(static_cast<std::size_t>(n));
-  for (std::size_t i = 0; i < grid.size(); ++i)
-    grid[i].id = fmt_id(static_cast<int>(i), grid[i].clip, grid[i].impact_time_s, grid[i].direction_deg,
-                        grid[i].magnitude_ns, grid[i].impact_body);
-  return grid;
+  return out;
+}
+
+std::vector<Scenario> make_scenarios(const std::vector<ScenarioKind>& kinds, int n, std::uint64_t seed) {
+  std::vector<std::vector<Scenario>> grids;
+  std::mt19937_64 rng(seed);
+  for (const auto& k : kinds) {
+    std::vector<Scenario> grid;
+    for (const auto& c : k.clips)
+      for (double t : k.times)
+        for (int d = 0; d < k.directions; ++d)
+          for (double m : k.magnitudes)
+            for (const auto& b : k.bodies) grid.push_back({"", c, t, b, 360.0 * d / k.directions, m, k.name, k.hold});
+    for (std::size_t i = grid.size(); i > 1; --i) {  // Fisher-Yates with our own draw: portable order
+      const std::size_t j = static_cast<std::size_t>(rng() % i);
+      std::swap(grid[i - 1], grid[j]);
+    }
+    grids.push_back(std::move(grid));
+  }
+  std::vector<Scenario> out;
+  const std::size_t want = n > 0 ? static_cast<std::size_t>(n) : std::numeric_limits<std::size_t>::max();
+  for (std::size_t round = 0; out.size() < want; ++round) {
+    bool any = false;
+    for (const auto& g : grids)
+      if (round < g.size() && out.size() < want) { out.push_back(g[round]); any = true; }
+    if (!any) break;
+  }
+  for (std::size_t i = 0; i < out.size(); ++i)
+    out[i].id = fmt_id(static_cast<int>(i), out[i].clip, out[i].impact_time_s, out[i].direction_deg,
+                       out[i].magnitude_ns, out[i].impact_body);
+  return out;
 }
 
 TransitionRunner::TransitionRunner(const data::PoseDatabase& db, const std::string& data_dir, TransitionConfig config)
@@ -180,6 +220,12 @@ double TransitionRunner::exact_best(const std::vector<float>& q) const {
   return std::sqrt(best);
 }
 
+double TransitionRunner::body_mass() const {
+  double m = 0;
+  for (const auto& b : character_.bodies) m += b.mass;
+  return m;
+}
+
 MethodUnderTest TransitionRunner::make_method(const std::string& spec) const {
   MethodUnderTest m;
   m.spec = spec;
@@ -213,22 +259,28 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   Handoff out;
   const ClipPlayer& player = player_for(s.clip);
   const double fps = config_.fps;
+  const double t0 = std::clamp(s.impact_time_s, 0.0, player.duration());
+  // The reference the ragdoll tracks: the clip played on from the impact, or held there (idle).
+  auto ref_time = [&](double t) { return s.hold ? t0 : t0 + t; };
   // Lead-in mocap for the trace.
   out.trace.phase("mocap");
   const int lead = static_cast<int>(std::round(config_.lead_in * fps));
   double lowest = std::numeric_limits<double>::infinity();
   Ragdoll r(character_, config_.ragdoll);
   for (int k = lead; k > 0; --k) {
-    const data::WorldPose w = player.world_pose(std::max(0.0, s.impact_time_s - k / fps));
+    const data::WorldPose w = player.world_pose(s.hold ? t0 : std::max(0.0, t0 - k / fps));
     out.trace.frames.push_back(canonical(w, map_));
     r.set_link_states(r.states_from_poses(w, nullptr, nullptr, 0));
     lowest = std::min(lowest, r.lowest_point());
   }
-  // Place on the impact frame with velocities.
-  const double h = player.clip().frame_time, t0 = s.impact_time_s;
+  // Place on the impact frame with velocities (none when held).
+  const double h = player.clip().frame_time;
   const data::WorldPose pose = player.world_pose(t0), before = player.world_pose(std::max(0.0, t0 - h)),
                         after = player.world_pose(t0 + h);
-  r.set_link_states(r.states_from_poses(pose, t0 >= h ? &before : nullptr, &after, h));
+  if (s.hold)
+    r.set_link_states(r.states_from_poses(pose, nullptr, nullptr, 0));
+  else
+    r.set_link_states(r.states_from_poses(pose, t0 >= h ? &before : nullptr, &after, h));
   const Canon start = canonical(pose, map_);
   // Impulse: horizontal, relative to the character's facing.
   const Vector3d facing = body_heading(start) * Vector3d::UnitZ();
@@ -239,42 +291,28 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   else if (s.impact_body == "pelvis") body_joint = 0;
   else throw std::runtime_error("transitions: unknown impact body '" + s.impact_body + "' (chest, head, pelvis)");
   const int body_link = r.link_of_joint(body_joint);
+  const double impulse = s.magnitude_ns * config_.push_scale;
   const std::clock_t cpu0 = std::clock();
   double lowest_sim = std::numeric_limits<double>::infinity();
   const double dt = config_.ragdoll.time_step;
+  const double weight = r.total_mass() * std::abs(config_.ragdoll.gravity);
 
   PdController pd(r, config_.pd);
   out.trace.phase("simulation");
   const int per_frame = std::max(1, static_cast<int>(std::round(1.0 / (fps * dt))));
   bool fell = false;
-  double rest_for = 0;
-  const int chest = character_.find("chest");
+  double fall_at = 0, rest_for = 0;
+  PoseTarget frozen;  // the targets at fall onset
   for (long long step = 0;; ++step) {
     const double t = step * dt;
-    if (step % per_frame == 0) {
-      out.trace.frames.push_back(canonical_of(r));
-      // Fall detection and the transition request, once per trace frame (cheap enough, and the
-      // decisions need no finer timing): torso tilt, or the COM well outside the feet.
-      const SupportState sup = support_state(r);
-      const Quaterniond chest_q = r.joint_pose().orientation[chest];
-      const double tilt = std::acos(std::clamp((chest_q * Vector3d::UnitY()).y(), -1.0, 1.0));
-      if (!fell && (tilt > config_.fall_tilt || sup.com_outside > 0.15 || (sup.feet_down == 0 && r.com().y() < 0.6)))
-        fell = true;
-      double max_speed = 0;
-      for (const auto& v : r.joint_velocities()) max_speed = std::max(max_speed, v.norm());
-      // At rest: the body as a whole has stopped and no limb is still swinging fast (contact jitter
-      // and the reaching arms keep single joints from ever reaching zero).
-      const bool still = r.com_velocity().norm() < config_.rest_speed && max_speed < config_.rest_joint_speed;
-      rest_for = still ? rest_for + per_frame * dt : 0.0;
-      const bool asap = !fell && t >= config_.reaction_time;
-      const bool rested = fell && rest_for >= config_.rest_hold;
-      if (asap || rested || t >= config_.max_fall_time) break;
-    }
-
+    const double tr = ref_time(t);
+    const data::WorldPose ref_pose = player.world_pose(tr);
+    const data::WorldPose ref_before = player.world_pose(std::max(0.0, tr - h)), ref_after = player.world_pose(tr + h);
+    const bool moving = !s.hold;
     PoseTarget target;
     target.state = dm::joint_state(player.clip(), 0, character_);
     {
-      const LocalPose lp = player.local_pose(t0 + t);
+      const LocalPose lp = player.local_pose(tr);
       for (int j = 1; j < character_.size(); ++j) {
         target.state.rotation[j] = (character_.joints[j].attach_rotation.conjugate() * lp.rotation[j]).normalized();
         const Quaterniond& q = target.state.rotation[j];
@@ -282,14 +320,46 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
         if (target.state.angle[j] > M_PI) target.state.angle[j] -= 2 * M_PI;
       }
     }
+    BalanceState bal;
+    if (!fell) {
+      const BalanceReference ref = balance_reference(r, ref_pose, moving ? &ref_before : nullptr,
+                                                     moving ? &ref_after : nullptr, h);
+      bal = apply_balance(r, pd, ref, target, config_.balance);
+    }
+    if (step % per_frame == 0) {
+      out.trace.frames.push_back(canonical_of(r));
+      // Decisions once per trace frame: loss of balance (BalanceController's tests), rest, and the
+      // transition request.
+      if (!fell && bal.lost) {
+        fell = true;
+        fall_at = t;
+        out.fall_reason = bal.why;
+        frozen = target;
+        frozen.torque.clear();
+      }
+      rest_for = r.kinetic_energy() < config_.rest_energy_j ? rest_for + per_frame * dt : 0.0;
+      const bool asap = !fell && t >= config_.reaction_time;
+      const bool rested = fell && rest_for >= config_.rest_hold;
+      out.rest_detected = rested;
+      if (asap || rested || t >= config_.max_fall_time) break;
+    }
     if (fell) {
-      const FallReaction fr = fall_reaction(r, target, config_.fall);
-      pd.apply(r, target, fr.scale);
+      // Targets frozen at the onset, blending into a protective crouch; the arms reach for the ground.
+      PoseTarget ft = frozen;
+      protective_pose(character_, ft, (t - fall_at) / std::max(config_.fall.protective_blend_s, 1e-6));
+      const FallReaction fr = fall_reaction(r, ft, config_.fall);
+      pd.apply(r, ft, fr.scale);
     } else {
       pd.apply(r, target, std::vector<double>(character_.size(), config_.tracking_scale));
-      apply_balance(r, pd, config_.balance);
+      if (config_.assist && moving) {
+        double power = 0;
+        const double f = apply_docking(r, r.states_from_poses(ref_pose, &ref_before, &ref_after, h),
+                                       config_.assist_gains, config_.assist_max_fraction * weight, &power);
+        out.assist_peak_n = std::max(out.assist_peak_n, f);
+        out.assist_work_j += std::abs(power) * dt;
+      }
     }
-    if (step == 0 && s.magnitude_ns > 0) r.add_link_force_at_com(body_link, dir * (s.magnitude_ns / dt));
+    if (step == 0 && impulse > 0) r.add_link_force_at_com(body_link, dir * (impulse / dt));
     r.step();
     lowest_sim = std::min(lowest_sim, r.lowest_point());
     if (step % 10 == 9) {
@@ -301,6 +371,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
     }
   }
   out.fell = fell;
+  out.fall_time = fell ? fall_at : NAN;
   out.time_since_impact = r.time();
   out.sim_seconds = r.time();
   out.penetration = std::min({0.0, lowest, lowest_sim});
@@ -324,6 +395,11 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   res.scenario = s;
   res.trace = h.trace;
   res.fell = h.fell;
+  res.rest_detected = h.rest_detected;
+  res.fall_time_s = h.fall_time;
+  res.fall_reason = h.fall_reason;
+  res.assist_peak_n = h.assist_peak_n;
+  res.assist_work_j = h.assist_work_j;
   res.time_to_search_s = h.time_since_impact;
   const double fps = config_.fps, dt = config_.ragdoll.time_step;
   double lowest = h.penetration, lowest_sim = h.sim_penetration;
@@ -369,14 +445,14 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   const long long max_steps = static_cast<long long>(std::round(config_.settle_time / dt));
   double residual = mean_aligned_distance_cm(canonical_of(r), target_canon);
   for (long long step = 0; step < max_steps && residual > config_.settle_tolerance_cm; ++step) {
-    if (config_.docking) {
-      // Docking toward the target frame placed at the ragdoll's root position and heading.
-      const Placement pl = Placement::matching(data::align_frame(target_canon.data()), data::align_frame(canonical_of(r).data()));
-      const data::WorldPose tw = target_player.world_pose(t_match, pl);
-      apply_docking(r, r.states_from_poses(tw, nullptr, nullptr, 0), config_.docking_gains);
-    }
-    pd.apply(r, target);
-    if (upright_target) apply_balance(r, pd, config_.balance);
+    // The target frame placed at the ragdoll's root position and heading: what docking pulls toward and
+    // where balance takes its COM target from.
+    const Placement pl = Placement::matching(data::align_frame(target_canon.data()), data::align_frame(canonical_of(r).data()));
+    const data::WorldPose tw = target_player.world_pose(t_match, pl);
+    if (config_.docking) apply_docking(r, r.states_from_poses(tw, nullptr, nullptr, 0), config_.docking_gains);
+    PoseTarget goal = target;
+    if (upright_target) apply_balance(r, pd, balance_reference(r, tw, nullptr, nullptr, 0), goal, config_.balance);
+    pd.apply(r, goal);
     r.step();
     lowest_sim = std::min(lowest_sim, r.lowest_point());
     if (step % per_frame == 0) {
@@ -487,7 +563,14 @@ nlohmann::json ScenarioResult::to_json() const {
           {"sim_penetration_cm", num_or_null(sim_penetration_cm)},
           {"time_to_mocap_s", num_or_null(time_to_mocap_s)},
           {"settled", settled},
+          {"kind", scenario.kind},
+          {"hold", scenario.hold},
           {"fell", fell},
+          {"fall_time_s", num_or_null(fall_time_s)},
+          {"fall_reason", fall_reason},
+          {"rest_detected", rest_detected},
+          {"assist_peak_n", assist_peak_n},
+          {"assist_work_j", assist_work_j},
           {"time_to_search_s", num_or_null(time_to_search_s)},
           {"success", success},
           {"failure_reason", failure_reason},
@@ -504,10 +587,21 @@ nlohmann::json summarise(const std::string& method, const std::vector<ScenarioRe
     }
     return n ? s / n : NAN;
   };
-  int ok = 0;
-  double search_total = 0, pen_max = NAN;
+  auto median = [&](auto field) {
+    std::vector<double> v;
+    for (const auto& r : results)
+      if (const double x = field(r); std::isfinite(x)) v.push_back(x);
+    if (v.empty()) return static_cast<double>(NAN);
+    std::sort(v.begin(), v.end());
+    return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+  };
+  int ok = 0, fell = 0, rested = 0;
+  double search_total = 0, pen_max = NAN, assist_max = 0;
   for (const auto& r : results) {
     ok += r.success;
+    fell += r.fell;
+    rested += r.fell && r.rest_detected;
+    assist_max = std::max(assist_max, r.assist_peak_n);
     search_total += r.search_s;
     if (std::isfinite(r.penetration_cm)) pen_max = std::isfinite(pen_max) ? std::max(pen_max, r.penetration_cm) : r.penetration_cm;
   }
@@ -524,7 +618,14 @@ nlohmann::json summarise(const std::string& method, const std::vector<ScenarioRe
           {"foot_skate_cm_mean", num_or_null(mean([](const ScenarioResult& r) { return r.foot_skate_cm; }))},
           {"penetration_cm_max", num_or_null(pen_max)},
           {"time_to_mocap_s_mean", num_or_null(mean([](const ScenarioResult& r) { return r.time_to_mocap_s; }))},
-          {"settled_rate", n > 0 ? mean([](const ScenarioResult& r) { return r.settled ? 1.0 : 0.0; }) : 0.0}};
+          {"settled_rate", n > 0 ? mean([](const ScenarioResult& r) { return r.settled ? 1.0 : 0.0; }) : 0.0},
+          {"fell_rate", n > 0 ? fell / n : 0.0},
+          {"rest_detected_rate", fell > 0 ? nlohmann::json(static_cast<double>(rested) / fell) : nlohmann::json(nullptr)},
+          {"fall_time_s_median", num_or_null(median([](const ScenarioResult& r) { return r.fell ? r.fall_time_s : NAN; }))},
+          {"time_to_search_s_median_fallen",
+           num_or_null(median([](const ScenarioResult& r) { return r.fell ? r.time_to_search_s : NAN; }))},
+          {"assist_peak_n_max", assist_max},
+          {"assist_work_j_mean", num_or_null(mean([](const ScenarioResult& r) { return r.assist_work_j; }))}};
 }
 
 nlohmann::json trace_json(const ScenarioResult& r, double fps) {

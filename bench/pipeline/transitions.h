@@ -53,13 +53,17 @@ struct TransitionConfig {
   FallOptions fall;
   bool docking = false;  ///< Zordan et al. 2004 docking forces during settling
   DockingGains docking_gains;
-  double tracking_scale = 0.6;   ///< PD gain scale while tracking the clip after the impact
+  double push_scale = 1.0;       ///< multiplies every scenario's impulse (0: no push at all)
+  double tracking_scale = 1.0;   ///< PD gain scale while tracking the clip after the impact
+  /// Root assistance while tracking (the seed's docking forces toward the clip, Zordan et al. 2004),
+  /// Σ|F| over links capped at assist_max_fraction × body weight; off: pure tracking + balance.
+  bool assist = true;
+  double assist_max_fraction = 0.1;
+  DockingGains assist_gains{60.0, 15.0};
   double reaction_time = 0.4;    ///< s after impact before an "as soon as possible" transition
   double max_fall_time = 3.0;    ///< s after impact: transition even if not at rest
-  double rest_speed = 0.15;      ///< m/s: COM slower than this, and every joint slower than
-  double rest_joint_speed = 1.0; ///< m/s, for rest_hold s = the fall has come to rest
-  double rest_hold = 0.2;
-  double fall_tilt = 0.8;        ///< rad of torso tilt from vertical that counts as a fall
+  double rest_energy_j = 1.0;    ///< kinetic energy below this ...
+  double rest_hold = 0.2;        ///< ... for this long (s) = the fall has come to rest
   double settle_time = 1.0;      ///< s budget for the settle controller
   double settle_tolerance_cm = 4.0;
   double blend_time = 0.3;       ///< s
@@ -75,17 +79,32 @@ struct TransitionConfig {
 struct Scenario {
   std::string id;            ///< e.g. "s017_walk_t0.50_d090_m40_chest"
   std::string clip;          ///< motion file path relative to the data directory
-  double impact_time_s = 0;
+  double impact_time_s = 0;  ///< clip time of the impact (clamped to the clip's end)
   std::string impact_body;   ///< "chest", "head" or "pelvis"
   double direction_deg = 0;  ///< impulse direction in the ground plane: 0 = the way the character faces, 90 = its left
-  double magnitude_ns = 0;   ///< N·s
+  double magnitude_ns = 0;   ///< N·s, before TransitionConfig::push_scale
+  std::string kind;          ///< the ScenarioKind it was drawn from ("" for hand-made scenarios)
+  bool hold = false;         ///< the clip is frozen at impact_time_s (idle standing), not played on
 };
 
-/// The default scenario grid: clips × impact times × 8 directions × magnitudes × bodies, shuffled by
-/// `seed` and cut to `n` (n <= 0: the whole grid). Clip paths relative to the data directory.
-std::vector<Scenario> make_scenarios(const std::vector<std::string>& clips, int n, std::uint64_t seed);
-/// The clips the default grid uses (walk, run, jog, stealthy walk, zombie walk, punch, kick).
-const std::vector<std::string>& default_scenario_clips();
+/// A family of scenarios: clips × impact times × directions × magnitudes × bodies.
+struct ScenarioKind {
+  std::string name;
+  std::string description;
+  std::vector<std::string> clips;  ///< relative to the data directory
+  std::vector<double> times;       ///< s (clamped to the clip's end: a large value = its last frame)
+  bool hold = false;
+  int directions = 8;              ///< evenly spaced, 0 = facing direction
+  std::vector<double> magnitudes;  ///< N·s
+  std::vector<std::string> bodies;
+};
+/// The built-in kinds: stand-push, walk-hit, action-hit, fall (docs/transitions.md).
+const std::vector<ScenarioKind>& scenario_kinds();
+/// Built-in kinds by name; an unknown name is an error listing the valid ones.
+std::vector<ScenarioKind> scenario_kinds(const std::vector<std::string>& names);
+/// Every kind's grid shuffled by `seed` (std::mt19937_64, own Fisher-Yates: portable), then taken
+/// round-robin across kinds until `n` scenarios (n <= 0: all), so each kind gets an equal share.
+std::vector<Scenario> make_scenarios(const std::vector<ScenarioKind>& kinds, int n, std::uint64_t seed);
 
 /// One search method under test: an index built over the runner's rows, and its query parameters.
 struct MethodUnderTest {
@@ -113,6 +132,11 @@ struct ScenarioResult {
   double time_to_mocap_s = NAN;
   bool settled = false, success = false;
   bool fell = false;              ///< balance was lost before the transition request
+  bool rest_detected = false;     ///< a fall ended at rest (not at the time cap)
+  double fall_time_s = NAN;       ///< impact -> loss of balance
+  std::string fall_reason;        ///< which balance test fired
+  double assist_peak_n = 0;       ///< largest Σ|F| of root assistance (N)
+  double assist_work_j = 0;       ///< ∫|Σ F·v| dt of root assistance (J)
   double time_to_search_s = NAN;  ///< impact -> transition request (shared by every method)
   std::string failure_reason;
   double search_s = 0;       ///< wall time of the timed queries
@@ -135,6 +159,8 @@ class TransitionRunner {
   /// The rows searched: n × d float32, row-major (a copy of the database's DeepMimic rows).
   search::MatrixView rows() const { return {rows_.data(), static_cast<std::int64_t>(row_db_.size()), dim_}; }
   std::int64_t row_count() const { return static_cast<std::int64_t>(row_db_.size()); }
+  /// The ragdoll's total mass (kg).
+  double body_mass() const;
 
   /// Builds `spec` over rows(); unknown specs throw search::SearchError before any work.
   MethodUnderTest make_method(const std::string& spec) const;
@@ -149,6 +175,10 @@ class TransitionRunner {
     double penetration = 0;    ///< m, deepest so far (<= 0), kinematic lead-in included
     double sim_penetration = 0;  ///< m, simulated phase only
     bool fell = false;
+    bool rest_detected = false;
+    double fall_time = NAN;
+    std::string fall_reason;
+    double assist_peak_n = 0, assist_work_j = 0;
     Trace trace;               ///< lead-in mocap + simulation
     double sim_seconds = 0;
     double cpu_s = 0;          ///< process CPU seconds spent simulating (std::clock)
