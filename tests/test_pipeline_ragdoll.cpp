@@ -283,14 +283,6 @@ struct StandResult {
   double lowest_com = 1e9;
   std::string why;
 };
-BalanceGains sweep_gains() {
-  BalanceGains g;
-  if (const char* e = std::getenv("BKP")) g.kp = std::atof(e);
-  if (const char* e = std::getenv("BKD")) g.kd = std::atof(e);
-  if (const char* e = std::getenv("BMF")) g.max_force_fraction = std::atof(e);
-  if (const char* e = std::getenv("BTH")) g.torso_through_stance_hip = std::atoi(e);
-  return g;
-}
 StandResult stand(const std::vector<LinkState>& start, double seconds, const Vector3d& impulse = Vector3d::Zero()) {
   Ragdoll r(character());
   r.set_link_states(start);
@@ -303,7 +295,7 @@ StandResult stand(const std::vector<LinkState>& start, double seconds, const Vec
   const int steps = static_cast<int>(seconds / r.options().time_step);
   for (int i = 0; i < steps; ++i) {
     PoseTarget t = rest_target(character());
-    const BalanceState b = apply_balance(r, pd, ref, t, sweep_gains());
+    const BalanceState b = apply_balance(r, pd, ref, t);
     if (b.lost && out.why.empty()) out.why = b.why;
     pd.apply(r, t);
     if (i == push_at && impulse.norm() > 0) r.add_link_force_at_com(chest, impulse / r.options().time_step);
@@ -359,22 +351,6 @@ TEST(PipelineRagdoll, StandingRecoversFromModeratePushesAndFallsFromHardOnes) {
   EXPECT_GE(survivors(Vector3d(0, 0, 8)), 9) << "8 N·s sideways";
   EXPECT_GE(survivors(Vector3d(-4, 0, 0)), 9) << "4 N·s backward";
   EXPECT_EQ(survivors(Vector3d(60, 0, 0)), 0) << "60 N·s forward";
-}
-
-TEST(PipelineRagdoll, DISABLED_PushSweep) {
-  const auto starts = perturbed_starts(1, 2.0);
-  for (Vector3d dir : {Vector3d(1, 0, 0), Vector3d(0, 0, 1), Vector3d(-1, 0, 0)}) {
-    for (double m : {4.0, 6.0, 8.0, 10.0, 15.0, 20.0}) {
-      int up = 0;
-      std::string why;
-      for (const auto& s : starts) {
-        const StandResult r = stand(s, 3.0, m * dir);
-        up += r.up;
-        why += " " + std::to_string(r.lowest_com).substr(0, 4) + "/" + r.why;
-      }
-      std::printf("dir (%g,%g,%g) %5.1f Ns: %d up %s\n", dir.x(), dir.y(), dir.z(), m, up, why.c_str());
-    }
-  }
 }
 
 TEST(PipelineRagdoll, IdenticalRunsAreBitIdentical) {

@@ -333,7 +333,7 @@ BalanceState apply_balance(const Ragdoll& r, const PdController& pd, const Balan
   const Vector2d cp_des = capture_point(Vector3d(com_des.x(), ref.com.y(), com_des.z()), ref.com_velocity,
                                         r.options().gravity);
   out.cp_error = cp_des - sup.capture_point;
-  if (sup.cp_outside > g.cp_margin && out.cp_error.norm() > g.cp_deviation && !out.lost) {
+  if (g.capture_point_test && sup.cp_outside > g.cp_margin && out.cp_error.norm() > g.cp_deviation && !out.lost) {
     out.lost = true;
     out.why = "capture point";
   }

@@ -130,6 +130,7 @@ struct BalanceGains {
   double max_force_fraction = 0.5;  ///< the virtual force is capped at this × body weight
   double hip_share = 0.5;   ///< part of the virtual force's moment realised at the hips (hip strategy)
   bool torso_through_stance_hip = true;  ///< SIMBICON: stance hips hold the pelvis's world orientation
+  bool capture_point_test = true; ///< judge loss of balance by the capture point (standing poses)
   double cp_margin = 0.03;        ///< m: capture point this far outside the support polygon ...
   double cp_deviation = 0.12;     ///< m: ... and this far from the reference's capture point = lost
   double tilt_margin = 0.6;       ///< rad of chest tilt beyond the reference's = lost

@@ -87,8 +87,8 @@ const std::vector<ScenarioKind>& scenario_kinds() {
                  {d + "run.txt", d + "jog.txt", d + "kick.txt", d + "punch.txt"}, {0.2, 0.5, 0.8}, false, 8,
                  {15, 40}, {"chest", "head", "pelvis"}});
     k.push_back({"fall", "impacts strong enough that a fall is expected",
-                 {d + "walk.txt", d + "jog.txt", d + "getup_faceup.txt"}, {0.3, 0.6, 1e9}, false, 8, {100, 150},
-                 {"chest", "head"}});
+                 {d + "walk.txt", d + "jog.txt", d + "getup_faceup.txt"}, {0.3, 0.6, 1e9}, false, 8, {60, 90},
+                 {"chest", "pelvis"}});
     return k;
   }();
   return kinds;
@@ -300,7 +300,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   PdController pd(r, config_.pd);
   out.trace.phase("simulation");
   const int per_frame = std::max(1, static_cast<int>(std::round(1.0 / (fps * dt))));
-  bool fell = false;
+  bool fell = false, landed = false;
   double fall_at = 0, rest_for = 0;
   PoseTarget frozen;  // the targets at fall onset
   for (long long step = 0;; ++step) {
@@ -324,7 +324,11 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
     if (!fell) {
       const BalanceReference ref = balance_reference(r, ref_pose, moving ? &ref_before : nullptr,
                                                      moving ? &ref_after : nullptr, h);
-      bal = apply_balance(r, pd, ref, target, config_.balance);
+      BalanceGains bg = config_.balance;
+      // In gait the capture point leaves the support polygon every step and the lagging ragdoll's
+      // differs from the clip's by tens of cm, so for moving clips only a gross deviation counts.
+      if (moving) bg.cp_deviation = config_.moving_cp_deviation;
+      bal = apply_balance(r, pd, ref, target, bg);
     }
     if (step % per_frame == 0) {
       out.trace.frames.push_back(canonical_of(r));
@@ -345,10 +349,25 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
     }
     if (fell) {
       // Targets frozen at the onset, blending into a protective crouch; the arms reach for the ground.
+      if (!landed && (r.com().y() < config_.landed_com_height || t - fall_at > config_.max_reach_time)) {
+        // Down (or long enough): stop reaching and hold whatever pose the body landed in, so the PD
+        // acts as a damper and the body comes to rest instead of jittering under the reaching arms.
+        landed = true;
+        frozen = PoseTarget{};
+        frozen.state = dm::joint_state(player.clip(), 0, character_);
+        for (int j = 1; j < character_.size(); ++j) {
+          frozen.state.rotation[j] = r.local_rotation(j);
+          frozen.state.angle[j] = character_.joints[j].type == dm::JointType::Revolute ? r.hinge_angle(j) : 0.0;
+        }
+      }
       PoseTarget ft = frozen;
-      protective_pose(character_, ft, (t - fall_at) / std::max(config_.fall.protective_blend_s, 1e-6));
-      const FallReaction fr = fall_reaction(r, ft, config_.fall);
-      pd.apply(r, ft, fr.scale);
+      if (landed) {
+        pd.apply(r, ft, std::vector<double>(character_.size(), config_.fall.body_scale));
+      } else {
+        protective_pose(character_, ft, (t - fall_at) / std::max(config_.fall.protective_blend_s, 1e-6));
+        const FallReaction fr = fall_reaction(r, ft, config_.fall);
+        pd.apply(r, ft, fr.scale);
+      }
     } else {
       pd.apply(r, target, std::vector<double>(character_.size(), config_.tracking_scale));
       if (config_.assist && moving) {

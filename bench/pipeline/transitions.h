@@ -60,8 +60,11 @@ struct TransitionConfig {
   bool assist = true;
   double assist_max_fraction = 0.1;
   DockingGains assist_gains{60.0, 15.0};
+  double moving_cp_deviation = 0.8;  ///< m: capture-point deviation from a moving clip's that is a fall
   double reaction_time = 0.4;    ///< s after impact before an "as soon as possible" transition
   double max_fall_time = 3.0;    ///< s after impact: transition even if not at rest
+  double landed_com_height = 0.45;  ///< m: a falling body this low has landed (stops reaching) ...
+  double max_reach_time = 1.0;      ///< ... as has one falling for this long (s)
   double rest_energy_j = 1.0;    ///< kinetic energy below this ...
   double rest_hold = 0.2;        ///< ... for this long (s) = the fall has come to rest
   double settle_time = 1.0;      ///< s budget for the settle controller
