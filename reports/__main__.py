@@ -29,6 +29,9 @@ def main(argv=None) -> int:
     except (ResultsError, SchemaError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a write that failed (e.g. a full disk): the message names the path
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     for n in out["not_run"]:
         log(f"report: not run: {n}")
     log(f"report: {len(out['figures'])} figures; open {args.out}/index.html")

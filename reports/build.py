@@ -10,7 +10,7 @@ import json
 import math
 import os
 
-from . import fig_accuracy, fig_filmstrip, fig_scaling, fig_tradeoff, fig_transitions, metrics, tables
+from . import durable, fig_accuracy, fig_filmstrip, fig_scaling, fig_tradeoff, fig_transitions, metrics, tables
 from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles
 from .writers import render_html, render_markdown
@@ -46,8 +46,12 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     res = load_many([results_dir] if isinstance(results_dir, str) else list(results_dir))
     base = load_results(baseline_dir) if baseline_dir else None
     os.makedirs(out_dir, exist_ok=True)
+    durable.remove_stale_temporaries(out_dir)  # left by a killed build
+    # index.html is written last and marks a finished build: a build killed half-way leaves no page
+    # that points at pictures of another build.
     for name in os.listdir(out_dir):      # stale pictures of an earlier build would be misleading
-        if name.endswith((".png", ".gif")) and not name.startswith("screenshot"):
+        if (name.endswith((".png", ".gif")) and not name.startswith("screenshot")) or \
+                name in ("index.html", "report.md", "figures.json"):
             os.remove(os.path.join(out_dir, name))
     ok = res.ok_records()
     summary = res.transitions
@@ -162,12 +166,10 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
            "generated": f"Built by `python -m reports` from {res.root}" + (f" (commit {commit})" if commit else "")
            + (f", baseline {base.root}" if base else "") + ".",
            "sections": sections}
-    with open(os.path.join(out_dir, "index.html"), "w", encoding="utf-8") as f:
-        f.write(render_html(doc))
-    with open(os.path.join(out_dir, "report.md"), "w", encoding="utf-8") as f:
-        f.write(render_markdown(doc))
-    with open(os.path.join(out_dir, "figures.json"), "w", encoding="utf-8") as f:
-        json.dump(_json_safe({"figures": figures, "not_run": not_run}), f, indent=1, default=str, allow_nan=False)
+    durable.write_text(os.path.join(out_dir, "figures.json"), json.dumps(
+        _json_safe({"figures": figures, "not_run": not_run}), indent=1, default=str, allow_nan=False))
+    durable.write_text(os.path.join(out_dir, "report.md"), render_markdown(doc))
+    durable.write_text(os.path.join(out_dir, "index.html"), render_html(doc))
     return {"doc": doc, "figures": figures, "not_run": not_run, "results": res}
 
 

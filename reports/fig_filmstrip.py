@@ -12,12 +12,13 @@ the one whose trace shows most phases; alphabetical when there is no summary).
 from __future__ import annotations
 
 import math
+import os
 import textwrap
 
 import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 
-from . import skeleton
+from . import durable, skeleton
 from .load import _number
 from .plotting import plt, save, slug
 
@@ -218,8 +219,17 @@ def animation(scenario, traces, out_dir):
 
     anim = FuncAnimation(fig, update, frames=len(frame_ids), blit=False)
     name = f"transition_{slug(scenario)}.gif"
-    anim.save(f"{out_dir}/{name}", writer=PillowWriter(fps=fps))
-    plt.close(fig)
+    path = f"{out_dir}/{name}"
+    tmp = durable.temp_path(path)
+    try:
+        anim.save(tmp, writer=PillowWriter(fps=fps))
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    finally:
+        plt.close(fig)
+    durable.commit(tmp, path)
     return {"id": f"animation:{scenario}", "file": name, "kind": "animation", "scenario": scenario,
             "title": f"Transition animation — scenario {scenario}",
             "caption": f"Same pair as the filmstrip, every {stride} frame(s) at {fps:.3g} frames/s.",

@@ -13,6 +13,8 @@ import os
 
 import matplotlib
 
+from . import durable
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
@@ -42,8 +44,16 @@ class Styles:
 
 def save(fig, out_dir: str, name: str) -> str:
     path = os.path.join(out_dir, name)
-    fig.savefig(path, bbox_inches="tight", metadata={"Software": None})
-    plt.close(fig)
+    tmp = durable.temp_path(path)
+    try:
+        fig.savefig(tmp, bbox_inches="tight", metadata={"Software": None})
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    finally:
+        plt.close(fig)
+    durable.commit(tmp, path)
     return name
 
 
