@@ -1,5 +1,7 @@
 #include "datasets_tools/npy.h"
 
+#include "datasets_tools/durable.h"
+
 #include <cctype>
 #include <cstdio>
 #include <cstring>
@@ -168,16 +170,13 @@ void write_npy(const std::string& path, const T* data, std::int64_t rows, std::i
   const std::size_t unpadded = 10 + dict.size() + 1;
   dict.append((64 - unpadded % 64) % 64, ' ');
   dict.push_back('\n');
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(std::fopen(path.c_str(), "wb"), &std::fclose);
-  if (!f) fail(path, "cannot create .npy file");
-  const unsigned char head[10] = {0x93, 'N', 'U', 'M', 'P', 'Y', 1, 0,
-                                  static_cast<unsigned char>(dict.size() & 0xff),
-                                  static_cast<unsigned char>(dict.size() >> 8)};
+  const char head[10] = {'\x93', 'N', 'U', 'M', 'P', 'Y', 1, 0, static_cast<char>(dict.size() & 0xff),
+                         static_cast<char>(dict.size() >> 8)};
   const std::size_t n = static_cast<std::size_t>(rows * cols);
-  if (std::fwrite(head, 1, 10, f.get()) != 10 || std::fwrite(dict.data(), 1, dict.size(), f.get()) != dict.size() ||
-      (n && std::fwrite(data, sizeof(T), n, f.get()) != n))
-    fail(path, "write failed (disk full?)");
-  if (std::fflush(f.get()) != 0) fail(path, "write failed (disk full?)");
+  // Through the durable writer: temporary + fsync + rename, so a full disk or a kill never leaves a
+  // truncated .npy under its real name (and the fault hooks count it).
+  write_file_atomic(path, {std::string_view(head, 10), dict,
+                           std::string_view(reinterpret_cast<const char*>(data), n * sizeof(T))});
 }
 
 template Array2D<float> read_npy<float>(const std::string&);

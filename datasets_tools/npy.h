@@ -54,7 +54,7 @@ template <class T>
 Array2D<T> read_npy(const std::string& path);
 
 /// Writes rows × cols values (row-major) as a C-order .npy. Throws DataError if the file cannot be
-/// written. Not atomic by itself: write_database writes into a temporary folder and renames it.
+/// written (naming the path and the errno text). Atomic per file (datasets_tools/durable.h).
 template <class T>
 void write_npy(const std::string& path, const T* data, std::int64_t rows, std::int64_t cols);
 
