@@ -1,6 +1,10 @@
 #include "datasets_tools/database.h"
 
+#include <fcntl.h>
 #include <omp.h>
+#include <stdio.h>
+#include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -8,14 +12,17 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <set>
 #include <sstream>
 
 #include "datasets_tools/bvh.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/deepmimic.h"
+#include "datasets_tools/durable.h"
 #include "datasets_tools/joint_map.h"
 #include "datasets_tools/pose_track.h"
 #include "datasets_tools/sha256.h"
@@ -65,11 +72,7 @@ std::int64_t mtime_ns(const fs::path& p) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(fs::last_write_time(p).time_since_epoch()).count();
 }
 
-void write_text(const fs::path& p, const std::string& text) {
-  std::ofstream out(p, std::ios::binary);
-  out << text;
-  if (!out.flush()) throw DataError(p.string() + ": write failed");
-}
+void write_text(const fs::path& p, const std::string& text) { write_file_atomic(p.string(), text); }
 
 json read_json(const fs::path& p) {
   std::ifstream in(p);
@@ -143,6 +146,7 @@ fs::path unpack_bandai(const fs::path& archive, const Progress& progress) {
     }
   }
   fs::create_directories(target.parent_path());
+  remove_stale_temporaries(target.parent_path(), target.filename().string());
   const fs::path tmp = target.string() + ".tmp-" + std::to_string(::getpid());
   fs::remove_all(tmp);
   fs::create_directories(tmp);
@@ -315,6 +319,48 @@ std::string PoseDatabase::clip_path(int clip) const {
   return s[clip].at("path").get<std::string>();
 }
 
+namespace {
+
+// Databases whose features.npy was hashed in this process (or in the parent before fork), keyed by
+// file identity and change time, so a file rewritten since is hashed again.
+struct VerifiedKey {
+  dev_t dev;
+  ino_t ino;
+  off_t size;
+  std::int64_t mtime_ns, ctime_ns;
+  auto operator<=>(const VerifiedKey&) const = default;
+};
+std::mutex verified_mutex;
+std::set<VerifiedKey> verified;
+
+}  // namespace
+
+void verify_database_features(const std::string& path, const json& manifest) {
+  const std::string file = (fs::path(path) / "features.npy").string();
+  const std::string want = manifest.value("features_sha256", "");
+  if (want.empty()) throw DataError("database " + path + ": manifest.json has no features_sha256 (rebuild with `posebench data build`)");
+  struct stat st{};
+  if (::stat(file.c_str(), &st) != 0) throw DataError("database " + path + ": cannot stat " + file + ": " + std::strerror(errno));
+  const VerifiedKey key{st.st_dev, st.st_ino, st.st_size,
+                        std::int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec,
+                        std::int64_t(st.st_ctim.tv_sec) * 1000000000 + st.st_ctim.tv_nsec};
+  {
+    std::lock_guard<std::mutex> lock(verified_mutex);
+    if (verified.count(key)) return;
+  }
+  const std::string got = sha256_file(file);
+  if (got != want)
+    throw DataError("database " + path + ": features.npy does not match the manifest's features_sha256 (file " + got.substr(0, 16) +
+                    "..., manifest.json says " + want.substr(0, 16) + "...): the file was changed or damaged after the "
+                    "build; rebuild it with `posebench data build --force`");
+  std::lock_guard<std::mutex> lock(verified_mutex);
+  verified.insert(key);
+}
+
+void verify_database_features(const std::string& path) {
+  verify_database_features(path, read_json(fs::path(path) / "manifest.json"));
+}
+
 PoseDatabase load_database(const std::string& path, bool with_queries) {
   const fs::path dir(path);
   if (!fs::is_directory(dir)) throw MissingDataError(path + ": no pose database here (not a folder)");
@@ -327,6 +373,7 @@ PoseDatabase load_database(const std::string& path, bool with_queries) {
     throw DataError(path + "/manifest.json: schema_version is " + (m.contains("schema_version") ? m["schema_version"].dump() : "missing") +
                     ", this build reads " + std::to_string(kDatabaseSchemaVersion) + " (rebuild with `posebench data build`)");
   db.features = read_npy<float>((dir / "features.npy").string());
+  verify_database_features(path, m);
   db.frames = read_npy<std::int32_t>((dir / "frames.npy").string());
   const std::int64_t n = db.features.rows, d = db.features.cols;
   if (m.value("n", std::int64_t(-1)) != n || m.value("dim", std::int64_t(-1)) != d)
@@ -364,6 +411,8 @@ void write_database(const std::string& path, const PoseDatabase& db) {
   if (db.frames.rows != db.features.rows || db.frames.cols != 2)
     throw DataError("write_database " + path + ": frames must be n x 2 for n = features rows");
   fs::create_directories(target.parent_path());
+  remove_stale_temporaries(target.parent_path(), target.filename().string());  // left by killed writers
+  const bool replacing = fs::exists(target);
   const fs::path tmp = target.string() + ".tmp-" + std::to_string(::getpid());
   fs::remove_all(tmp);
   fs::create_directories(tmp);
@@ -385,15 +434,33 @@ void write_database(const std::string& path, const PoseDatabase& db) {
     m["dim"] = db.features.cols;
     m["features_sha256"] = sha256_file((tmp / "features.npy").string());
     write_text(tmp / "manifest.json", m.dump(2) + "\n");
-    // Swap in: a folder cannot be renamed over a non-empty one, so move the old one aside first.
-    if (fs::exists(target)) {
+    durable_point("committing database " + target.string());
+    if (!replacing && ::rename(tmp.c_str(), target.c_str()) == 0) {
+      sync_folder(target.parent_path());
+      return;
+    }
+    if (!replacing && fs::exists(target / "manifest.json")) {
+      // Another writer finished the same folder while we built ours: folders are only renamed in
+      // once complete, so theirs is whole. Keep it if it holds the same data, else replace it.
+      const json theirs = read_json(target / "manifest.json");
+      if (theirs.value("features_sha256", "") == m["features_sha256"].get<std::string>() &&
+          theirs.value("options_hash", "") == m.value("options_hash", "")) {
+        fs::remove_all(tmp);
+        return;
+      }
+    }
+    // Replace: swap the two folders in one step, so `path` is never missing or half there.
+    if (::renameat2(AT_FDCWD, tmp.c_str(), AT_FDCWD, target.c_str(), RENAME_EXCHANGE) == 0) {
+      sync_folder(target.parent_path());
+      fs::remove_all(tmp);  // now holds the old database
+    } else {
+      // No RENAME_EXCHANGE on this file system: move the old one aside first.
       const fs::path old = target.string() + ".old-" + std::to_string(::getpid());
       fs::remove_all(old);
-      fs::rename(target, old);
+      if (fs::exists(target)) fs::rename(target, old);
       fs::rename(tmp, target);
+      sync_folder(target.parent_path());
       fs::remove_all(old);
-    } else {
-      fs::rename(tmp, target);
     }
   } catch (const fs::filesystem_error& e) {
     fs::remove_all(tmp);
@@ -417,6 +484,11 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
     throw DataError("database options: keyframe tau, perturb sigma and velocity weight must be >= 0, position weight > 0");
   if (spec.holdout_every < 0 || spec.holdout_every == 1) throw DataError("holdout_every must be 0 (none) or >= 2");
 
+  {
+    const fs::path target = fs::absolute(out_path);
+    for (const auto& p : remove_stale_temporaries(target.parent_path(), target.filename().string()))
+      if (progress) progress("removed " + p + " (left by a build that was killed)");
+  }
   Inputs in = collect_inputs(spec, data_dir, progress);
   const int nclips = static_cast<int>(in.clips.size());
   const int holdout_phase = spec.holdout_every > 0 ? static_cast<int>(spec.seed % spec.holdout_every) : -1;
@@ -586,8 +658,10 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
   return sum;
 }
 
-std::string ensure_database(const DatabaseSpec& spec, const std::string& data_dir, const Progress& progress) {
-  const std::string path = database_cache_path(spec);
+namespace {
+
+// "" when the folder at `path` is a complete database of `spec` whose sources are unchanged, else why not.
+std::string database_up_to_date(const DatabaseSpec& spec, const std::string& data_dir, const std::string& path) {
   const fs::path dir(path);
   std::string why = "missing";
   if (fs::exists(dir / "manifest.json") && fs::exists(dir / "features.npy")) {
@@ -608,7 +682,33 @@ std::string ensure_database(const DatabaseSpec& spec, const std::string& data_di
       why = std::string("unreadable manifest (") + e.what() + ")";
     }
   }
+  return why;
+}
+
+}  // namespace
+
+std::string ensure_database(const DatabaseSpec& spec, const std::string& data_dir, const Progress& progress) {
+  const std::string path = database_cache_path(spec);
+  const fs::path dir(path);
+  const std::string why = database_up_to_date(spec, data_dir, path);
   if (why.empty()) return path;
+  // One builder per cache entry: a second process waits here, then finds the entry complete and uses
+  // it. flock is released when its holder dies, so a killed build never blocks the next one.
+  fs::create_directories(dir.parent_path());
+  const std::string lock_path = path + ".lock";
+  const int lock = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock >= 0 && ::flock(lock, LOCK_EX | LOCK_NB) != 0) {
+    if (progress) progress("database " + path + ": another process is building it; waiting");
+    ::flock(lock, LOCK_EX);
+  }
+  struct Unlock {
+    int fd;
+    ~Unlock() { if (fd >= 0) ::close(fd); }
+  } unlock{lock};
+  if (lock >= 0 && database_up_to_date(spec, data_dir, path).empty()) {
+    if (progress) progress("database " + path + ": built meanwhile by another process; using it");
+    return path;
+  }
   if (progress) progress("database " + path + ": " + why + "; building");
   build_database(spec, data_dir, path, progress);
   return path;

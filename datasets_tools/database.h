@@ -18,7 +18,9 @@
 // Source frame: the index in the original file of the source frame nearest the resampled time
 //       (time = frame * that file's frame time); the database's own frame times are rate_hz.
 // Atomicity: write_database writes into "<path>.tmp-<pid>" beside the target and renames it in
-//       place, so a database folder is complete or absent.
+//       place, so a database folder is complete or absent; load_database checks features_sha256.
+//       ensure_database holds "<path>.lock" (flock) while building, so concurrent builders of one
+//       cache entry build it once.
 // Threads: load/write/build are not meant to run concurrently on the same path; a PoseDatabase is
 //       immutable after loading and may be read from many threads.
 #pragma once
@@ -90,8 +92,18 @@ struct PoseDatabase {
 /// Validates shapes against each other and the manifest; throws DataError naming the file.
 PoseDatabase load_database(const std::string& path, bool with_queries = true);
 
+/// Checks that `path`/features.npy hashes to the manifest's features_sha256; throws DataError naming
+/// the database on a mismatch. Each file is hashed once per process: the result is remembered by
+/// (device, inode, size, mtime, ctime), and forked children inherit it, so `posebench run` hashes a
+/// database once in the parent instead of once per run. load_database calls it.
+void verify_database_features(const std::string& path, const nlohmann::json& manifest);
+void verify_database_features(const std::string& path);
+
 /// Writes `db` to `path` atomically (see above). Fills manifest "features_sha256", "dim", "n".
-/// An existing folder at `path` is replaced.
+/// An existing folder at `path` is replaced (the two swapped in one rename). When `path` appears while
+/// this writer builds (a concurrent writer of the same database won), the finished folder is kept
+/// if it holds the same features, else replaced. Stale "<path>.tmp-<pid>" folders of dead writers
+/// are removed first. Every file goes through datasets_tools/durable.h.
 void write_database(const std::string& path, const PoseDatabase& db);
 
 /// Progress callback: one human-readable line per call (no newline). nullptr: quiet.
