@@ -1,11 +1,14 @@
 #include "bench/harness/results.h"
 
+#include "datasets_tools/durable.h"
+
 #include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <stdexcept>
 
 namespace fs = std::filesystem;
@@ -50,14 +53,7 @@ nlohmann::json params_json(const search::ParamMap& params) {
 void write_json_atomic(const std::string& path, const nlohmann::json& j) {
   const fs::path p(path);
   if (p.has_parent_path()) fs::create_directories(p.parent_path());
-  const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp);
-    if (!out) throw std::runtime_error("cannot write '" + tmp + "'");
-    out << j.dump(1) << "\n";
-    if (!out.flush()) throw std::runtime_error("cannot write '" + tmp + "' (disk full?)");
-  }
-  fs::rename(tmp, path);
+  data::write_file_atomic(path, j.dump(1) + "\n");
 }
 
 nlohmann::json read_json(const std::string& path) {
@@ -97,8 +93,23 @@ void prepare_results_folder(const std::string& out_dir) {
   const fs::path root(out_dir);
   const fs::path marker = root / "posebench-results.json";
   if (fs::exists(marker)) check_version(read_json(marker.string()), marker.string());
-  for (const auto& f : json_files(root / "runs")) check_version(read_json(f.string()), f.string());
+  for (const auto& f : json_files(root / "runs")) {
+    nlohmann::json j;
+    try {
+      j = read_json(f.string());
+    } catch (const std::exception& e) {
+      // A run file cut short (a kill or a full disk from before atomic writes): it records nothing
+      // usable, so its run counts as not done and is redone; a readable file of another schema still
+      // stops everything below.
+      std::cerr << "posebench run: warning: " << e.what() << "; that run will be redone\n";
+      continue;
+    }
+    check_version(j, f.string());
+  }
   fs::create_directories(root / "runs");
+  for (const fs::path& d : {root, root / "runs"})
+    for (const auto& p : data::remove_stale_temporaries(d))
+      std::cerr << "posebench run: removed " << p << " (left by a process that was killed)\n";
   if (!fs::exists(marker))
     write_json_atomic(marker.string(), {{"schema_version", kResultSchemaVersion}, {"kind", "results-folder"}});
 }

@@ -34,14 +34,17 @@ std::string query_label(const search::ParamMap& params);
 /// JSON object of a parameter map, values kept as text.
 nlohmann::json params_json(const search::ParamMap& params);
 
-/// Writes `j` (indented) to `path` via "<path>.tmp-<pid>" + rename. Creates parent folders.
+/// Writes `j` (indented) to `path` through datasets_tools/durable.h (temporary, fsync, rename).
+/// Creates parent folders. Throws naming the path and the errno text.
 void write_json_atomic(const std::string& path, const nlohmann::json& j);
 
 /// Reads a JSON file; throws std::runtime_error naming the file when missing or malformed.
 nlohmann::json read_json(const std::string& path);
 
 /// Before any work: creates RESULTS and its marker, or checks that an existing folder (its marker and
-/// every runs/*.json) has schema_version 1. Throws std::runtime_error naming the offending file.
+/// every readable runs/*.json) has schema_version 1. Throws std::runtime_error naming the offending
+/// file. A run file that does not parse is named on stderr and left for its run to redo; temporaries
+/// of dead writers ("*.tmp-<pid>") are removed.
 void prepare_results_folder(const std::string& out_dir);
 
 /// Every run file under `dir` (dir/runs/*.json if that exists, else dir/*.json), sorted by name, each

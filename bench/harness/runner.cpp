@@ -2,6 +2,7 @@
 
 #include <omp.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
@@ -24,6 +25,7 @@
 #include "bench/harness/metrics.h"
 #include "bench/harness/results.h"
 #include "datasets_tools/database.h"
+#include "datasets_tools/durable.h"
 #include "datasets_tools/npy.h"
 #include "datasets_tools/sha256.h"
 #include "search/registry.h"
@@ -194,6 +196,28 @@ json failed_records(const PlannedRun& r, const Config& c, const std::string& err
   return records;
 }
 
+// sha256 of each raw file of one sweep point: resume checks them, so a raw folder that was deleted
+// or damaged makes its run count as not done.
+constexpr const char* kRawFiles[] = {"ids.npy", "dists.npy", "latency_us.npy"};
+
+json raw_checksums(const fs::path& raw) {
+  json sums = json::object();
+  for (const char* f : kRawFiles) sums[f] = data::sha256_file((raw / f).string());
+  return sums;
+}
+
+// The (query set, query label) pairs a run's records must cover, from its signature.
+std::set<std::pair<std::string, std::string>> expected_points(const json& signature) {
+  std::set<std::pair<std::string, std::string>> out;
+  for (const auto& qs : signature.at("query_sets"))
+    for (const auto& q : signature.at("sweep")) {
+      search::ParamMap m;
+      for (const auto& [k, v] : q.items()) m[k] = v.get<std::string>();
+      out.insert({qs.get<std::string>(), query_label(m)});
+    }
+  return out;
+}
+
 json run_file(const PlannedRun& r, const Config& c, const json& dataset, const json& records, double wall_s) {
   bool ok = !records.empty();
   for (const auto& rec : records) ok = ok && rec.value("status", "") == "ok";
@@ -216,6 +240,7 @@ json run_file(const PlannedRun& r, const Config& c, const json& dataset, const j
               {"wall_s", wall_s}};
   f["environment"] = environment_json();
   f["dataset"] = dataset;
+  f["n_records"] = records.size();
   f["records"] = records;
   return f;
 }
@@ -372,16 +397,43 @@ std::vector<PlannedRun> select_shard(const std::vector<PlannedRun>& runs, int sh
   return out;
 }
 
-bool run_file_complete(const std::string& file, const std::string& signature, bool allow_failed) {
-  if (!fs::exists(file)) return false;
+std::string run_file_incomplete(const std::string& file, const std::string& signature, bool allow_failed) {
+  if (!fs::exists(file)) return "no result file";
   try {
     const json j = read_json(file);
-    if (j.value("schema_version", -1) != kResultSchemaVersion || j.value("kind", "") != "search-run") return false;
-    if (!j.value("complete", false) || j.value("signature", "") != signature) return false;
-    return allow_failed || j.value("status", "") == "ok";
-  } catch (const std::exception&) {
-    return false;  // unreadable: run it again
+    if (j.value("schema_version", -1) != kResultSchemaVersion || j.value("kind", "") != "search-run")
+      return "not a search-run file of schema_version 1";
+    if (!j.value("complete", false)) return "not marked complete";
+    if (j.value("signature", "") != signature) return "the config changed";
+    if (!allow_failed && j.value("status", "") != "ok") return "failed (--retry-failed)";
+    // Every planned sweep point once, and every ok record's raw files as they were written.
+    const json& records = j.at("records");
+    if (!j.contains("n_records") || j["n_records"] != records.size())
+      return "holds " + std::to_string(records.size()) + " records, the file says " + j.value("n_records", json()).dump();
+    std::set<std::pair<std::string, std::string>> want = expected_points(json::parse(signature)), have;
+    for (const auto& rec : records) {
+      const std::pair<std::string, std::string> point{rec.value("query_set", ""), rec.value("query_label", "")};
+      if (!want.count(point)) return "unexpected record " + point.first + " " + point.second;
+      if (!have.insert(point).second) return "duplicate record " + point.first + " " + point.second;
+      if (rec.value("status", "") != "ok") continue;
+      if (!rec.contains("raw") || !rec.contains("raw_sha256")) return "record " + point.first + " " + point.second + " has no raw checksums";
+      const fs::path raw = fs::path(file).parent_path().parent_path() / rec["raw"].get<std::string>();
+      for (const char* f : kRawFiles) {
+        const fs::path p = raw / f;
+        if (!fs::exists(p)) return "raw file " + p.string() + " is missing";
+        if (data::sha256_file(p.string()) != rec["raw_sha256"].value(f, "")) return "raw file " + p.string() + " changed";
+      }
+    }
+    if (have.size() != want.size())
+      return std::to_string(want.size() - have.size()) + " of " + std::to_string(want.size()) + " records missing";
+    return "";
+  } catch (const std::exception& e) {
+    return std::string("unreadable: ") + e.what();
   }
+}
+
+bool run_file_complete(const std::string& file, const std::string& signature, bool allow_failed) {
+  return run_file_incomplete(file, signature, allow_failed).empty();
 }
 
 void execute_run(const PlannedRun& r, const Config& c, const std::string& db_folder, const std::string& out_dir,
@@ -536,11 +588,13 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         // 4. raw results, then metrics from them.
         const fs::path raw = fs::path(out_dir) / "raw" / r.stem / sanitize(q.name) / sanitize(query_label(qp_map));
         fs::create_directories(raw);
+        data::remove_stale_temporaries(raw);
         data::write_npy((raw / "ids.npy").string(), ids.data(), qv.rows, k);
         data::write_npy((raw / "dists.npy").string(), dists.data(), qv.rows, k);
         std::vector<float> lat_f(lat.begin(), lat.end());
         data::write_npy((raw / "latency_us.npy").string(), lat_f.data(), qv.rows, 1);
         rec["raw"] = fs::relative(raw, out_dir).string();
+        rec["raw_sha256"] = raw_checksums(raw);
 
         const AccuracyMetrics a = accuracy_metrics(base, qv, ids.data(), dists.data(), k, q.gt_ids.data.data(),
                                                    q.gt_dists.data.data(), static_cast<int>(q.gt_ids.cols));
@@ -601,8 +655,16 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
 
 namespace {
 
+// A child of `posebench run` dies with it: when the command is killed, an orphaned run must not go
+// on writing into the results folder beside the run a --resume starts.
+void die_with_parent(pid_t parent) {
+  prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (getppid() != parent) _exit(1);  // the parent died before prctl took effect
+}
+
 // Locates (building if needed) a database in a forked child; the path comes back through a pipe.
 std::string locate_in_child(const PlannedRun& r, const RunOptions& o) {
+  const pid_t parent = getpid();
   int fds[2];
   if (pipe(fds) != 0) throw std::runtime_error("pipe() failed");
   std::cout.flush();
@@ -610,6 +672,7 @@ std::string locate_in_child(const PlannedRun& r, const RunOptions& o) {
   const pid_t pid = fork();
   if (pid < 0) throw std::runtime_error("fork() failed: " + std::string(std::strerror(errno)));
   if (pid == 0) {
+    die_with_parent(parent);
     close(fds[0]);
     std::string msg;
     int code = 0;
@@ -683,9 +746,13 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
   std::vector<PlannedRun> todo;
   for (const auto& r : runs) {
     const std::string file = (fs::path(o.out_dir) / "runs" / (r.stem + ".json")).string();
-    if (o.resume && run_file_complete(file, r.signature, !o.retry_failed)) {
-      ++sum.skipped;
-      continue;
+    if (o.resume) {
+      const std::string why = run_file_incomplete(file, r.signature, !o.retry_failed);
+      if (why.empty()) {
+        ++sum.skipped;
+        continue;
+      }
+      if (fs::exists(file)) std::cerr << "posebench run: --resume: redoing " << r.stem << ": " << why << "\n";
     }
     todo.push_back(r);
   }
@@ -719,6 +786,8 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
                           r.source_dataset + "' (" + std::to_string(n) + " rows, with mirrored copies at most " +
                           std::to_string(2 * n) + ")");
     }
+    // Hashed once here: the run children fork from this process and inherit the result.
+    data::verify_database_features(folder);
     folders[key] = folder;
   }
 
@@ -736,9 +805,11 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
     const auto t_run = Clock::now();
     std::cout.flush();
     std::cerr.flush();
+    const pid_t parent = getpid();
     const pid_t pid = fork();
     if (pid < 0) throw std::runtime_error("fork() failed: " + std::string(std::strerror(errno)));
     if (pid == 0) {
+      die_with_parent(parent);
       int code = 0;
       try {
         execute_run(r, c, folder, o.out_dir, prefix, o.quiet);

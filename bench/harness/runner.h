@@ -14,7 +14,11 @@
 //   covers every run exactly once and spreads big datasets across shards.
 // Resume: a run is skipped when RESULTS/runs/<stem>.json exists, parses, has schema_version 1,
 //   "complete": true and the same "signature" (the run's dataset, build spec, query sets, sweep, k,
-//   threads); failed runs are skipped too unless retry_failed.
+//   threads), one record per planned sweep point ("n_records" of them) and, for each ok record, raw
+//   files matching their stored "raw_sha256"; failed runs are skipped too unless retry_failed.
+//   Anything else is redone, and named on stderr.
+// Crashes of the command: children die with the parent (PR_SET_PDEATHSIG), every file goes through
+//   datasets_tools/durable.h, so a killed `posebench run` leaves only whole files (docs/faults.md).
 // Threads: run_benchmarks is single-threaded in the parent; measurement threads live in the child.
 #pragma once
 
@@ -71,6 +75,11 @@ std::pair<int, int> parse_shard(const std::string& text);
 /// True when `file` is a finished result (see Resume above). `allow_failed` false: failed ones count
 /// as not done.
 bool run_file_complete(const std::string& file, const std::string& signature, bool allow_failed);
+
+/// "" when run_file_complete, else why not: missing, unreadable, other signature, failed, a record
+/// count that disagrees with "n_records", a planned (query set, query params) point without its
+/// record, or an ok record whose raw files are missing or differ from their stored sha256.
+std::string run_file_incomplete(const std::string& file, const std::string& signature, bool allow_failed);
 
 struct RunSummary {
   int planned = 0, selected = 0, skipped = 0, ok = 0, failed = 0;
