@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench/cli/command.h"
+#include "datasets_tools/durable.h"
 #include "datasets_tools/npy.h"
 #include "search/registry.h"
 
@@ -118,9 +119,11 @@ void run_search(const SearchArgs& a) {
     batch_s = std::chrono::duration<double>(clock::now() - b0).count();
   }
 
+  // timing.json is written last and marks a complete output. The old outputs go first, so a failure
+  // can never leave new ids beside an old timing.json; on failure this call's files are removed.
   std::filesystem::create_directories(a.out);
-  data::write_npy(a.out + "/ids.npy", ids.data(), m, k);
-  data::write_npy(a.out + "/dists.npy", dists.data(), m, k);
+  const std::string outputs[] = {a.out + "/timing.json", a.out + "/ids.npy", a.out + "/dists.npy"};
+  for (const auto& f : outputs) std::filesystem::remove(f);
   double mean = 0;
   for (double v : lat_us) mean += v;
   mean = m ? mean / double(m) : 0.0;
@@ -148,10 +151,14 @@ void run_search(const SearchArgs& a) {
     t["batch_s"] = batch_s;
     t["qps_batch"] = double(m) / batch_s;
   }
-  std::ofstream f(a.out + "/timing.json");
-  if (!f) throw std::runtime_error("posebench search: cannot write " + a.out + "/timing.json");
-  f << t.dump(2) << "\n";
-  if (!f) throw std::runtime_error("posebench search: failed writing " + a.out + "/timing.json");
+  try {
+    data::write_npy(a.out + "/ids.npy", ids.data(), m, k);
+    data::write_npy(a.out + "/dists.npy", dists.data(), m, k);
+    data::write_file_atomic(a.out + "/timing.json", t.dump(2) + "\n");
+  } catch (const std::exception& e) {
+    for (const auto& f : outputs) std::filesystem::remove(f);
+    throw std::runtime_error(std::string("posebench search: ") + e.what());
+  }
   if (!quiet)
     std::fprintf(stderr, "posebench search: %lld queries, k=%d: %.1f us/query mean (p50 %.1f, p99 %.1f), %.0f distance "
                  "evaluations/query -> %s\n",

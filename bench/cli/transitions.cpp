@@ -13,7 +13,9 @@
 #include "bench/pipeline/transitions.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
+#include "datasets_tools/durable.h"
 #include "datasets_tools/npy.h"
+#include "datasets_tools/sha256.h"
 #include "search/registry.h"
 
 namespace posebench::cli {
@@ -72,15 +74,9 @@ std::string file_safe(const std::string& s) {
   return o;
 }
 
-void write_json(const fs::path& p, const nlohmann::json& j) {
-  const fs::path tmp = p.string() + ".tmp";
-  {
-    std::ofstream f(tmp);
-    if (!f) throw std::runtime_error("transitions: cannot write " + tmp.string());
-    f << j.dump(1) << "\n";
-  }
-  fs::rename(tmp, p);
-}
+// Through the durable writer (temporary, fsync, rename): a kill or a full disk never leaves half a
+// trace or summary under its real name.
+void write_json(const fs::path& p, const nlohmann::json& j) { data::write_file_atomic(p.string(), j.dump(1) + "\n"); }
 
 // bench/configs/transitions.json style: {"dataset", "methods": [...], "scenarios", "seed", "traces",
 // "docking", "rate"}; options given on the command line win.
@@ -148,6 +144,9 @@ void run(const TransitionArgs& a) {
       pipeline::make_scenarios(pipeline::default_scenario_clips(), a.scenarios, a.seed);
 
   fs::create_directories(fs::path(a.out) / "traces");
+  for (const fs::path& d : {fs::path(a.out), fs::path(a.out) / "traces"})
+    for (const auto& p : data::remove_stale_temporaries(d))
+      if (!quiet) std::fprintf(stderr, "[transitions] removed %s (left by a run that was killed)\n", p.c_str());
   std::vector<std::vector<pipeline::ScenarioResult>> results(methods.size());
   nlohmann::json records = nlohmann::json::array();
   const auto t0 = std::chrono::steady_clock::now();
@@ -220,10 +219,17 @@ void run(const TransitionArgs& a) {
                                     {"realtime_factor_cpu", sim_cpu > 0 ? sim_seconds / sim_cpu : 0.0}}},
                         {"methods", summaries},
                         {"scenarios", records}};
+  // summary.json last: it marks a finished run, and names the simulated queries it goes with (a
+  // killed later run may have replaced them).
+  if (!simulated_queries.empty()) {
+    const std::string sq = (fs::path(a.out) / "simulated_queries.npy").string();
+    data::write_npy(sq, simulated_queries.data(), static_cast<std::int64_t>(simulated_queries.size()) / db.dim(),
+                    db.dim());
+    doc["simulated_queries"] = {{"file", "simulated_queries.npy"},
+                                {"rows", static_cast<std::int64_t>(simulated_queries.size()) / db.dim()},
+                                {"sha256", data::sha256_file(sq)}};
+  }
   write_json(fs::path(a.out) / "summary.json", doc);
-  if (!simulated_queries.empty())
-    data::write_npy((fs::path(a.out) / "simulated_queries.npy").string(), simulated_queries.data(),
-                    static_cast<std::int64_t>(simulated_queries.size()) / db.dim(), db.dim());
   for (const auto& s : summaries)
     std::printf("%-28s n=%d success %.1f%%  latency %.1f us  match %.4f (ratio %.3f)  settle %.2f cm  t_back %.2f s\n",
                 s["method"].get<std::string>().c_str(), s["n"].get<int>(), 100 * s["success_rate"].get<double>(),
