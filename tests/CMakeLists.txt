@@ -25,5 +25,20 @@ foreach(src ${POSEBENCH_TEST_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE ${libs} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE POSEBENCH_TEST_FIXTURES="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+  if(name STREQUAL "test_cli_faults")
+    # Kills the real binary: it must be built first. Label "faults": `ctest -L faults` runs them alone.
+    add_dependencies(${name} posebench)
+    target_compile_definitions(${name} PRIVATE POSEBENCH_BINARY="$<TARGET_FILE:posebench>")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 LABELS faults)
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+  endif()
 endforeach()
+
+# The report's fault tests (killed and full-disk `python -m reports`), with the project virtualenv.
+set(POSEBENCH_VENV_PYTHON ${CMAKE_SOURCE_DIR}/.venv/bin/python)
+if(EXISTS ${POSEBENCH_VENV_PYTHON})
+  add_test(NAME report_faults COMMAND ${POSEBENCH_VENV_PYTHON} -m pytest -q -p no:cacheprovider
+           reports/tests/test_faults.py WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+  set_tests_properties(report_faults PROPERTIES LABELS faults TIMEOUT 600)
+endif()

@@ -107,7 +107,7 @@ def test_killed_at_seeded_times(small):
     kills = 0
     # One folder for all of them: each build starts from what the last kill left.
     for _ in range(13):
-        delay = rng.uniform(0.3, max(0.6, small["seconds"]))
+        delay = rng.uniform(0.2, max(0.4, 0.8 * small["seconds"]))  # most land before the end
         code, _ = report(small["results"], out, kill_after=delay)
         kills += code == -signal.SIGKILL
         check_in_place(out)
