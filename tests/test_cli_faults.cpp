@@ -391,7 +391,9 @@ class RunFaults : public Faults {
     std::ofstream(config_) << tiny_config().dump(1);
     ASSERT_TRUE(posebench({"data", "build", "tiny"}, env(cache_)).ok());  // runs alone are killed below
     const fs::path ref = root_ / "ref";
+    const auto t0 = std::chrono::steady_clock::now();
     ASSERT_TRUE(posebench({"run", "--config", config_.string(), "--out", ref.string()}, env(cache_)).ok());
+    run_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     want_ = run_records(ref);
     ASSERT_EQ(want_.size(), 8u);  // brute 2 + kdtree 2 + bbd 4
     for (const auto& r : pb::plan_runs(pb::load_config(config_.string()))) signatures_[r.stem + ".json"] = r.signature;
@@ -430,6 +432,7 @@ class RunFaults : public Faults {
     }
   }
   fs::path cache_, config_;
+  double run_s_ = 1;
   std::map<std::string, std::string> want_;
   std::map<std::string, std::string> signatures_;
 };
@@ -439,7 +442,7 @@ TEST_F(RunFaults, KilledAtSeededWritesAndTimesThenResumed) {
   // one progress file and three raw files, and the run file.
   std::mt19937 rng(1010);
   std::set<long> points = {1, 2, 3};  // the marker, the first partial, the first raw file
-  while (points.size() < 16) points.insert(std::uniform_int_distribution<long>(4, 42)(rng));
+  while (points.size() < 17) points.insert(std::uniform_int_distribution<long>(4, 42)(rng));
   int kills = 0;
   for (long n : points) {
     SCOPED_TRACE("crash at write " + std::to_string(n));
@@ -453,7 +456,7 @@ TEST_F(RunFaults, KilledAtSeededWritesAndTimesThenResumed) {
     check_resume(out);
     if (HasFatalFailure()) return;
   }
-  std::uniform_real_distribution<double> delay(0.1, 2.5);
+  std::uniform_real_distribution<double> delay(0.05, std::max(0.1, 0.9 * run_s_));  // most land mid-run
   for (int i = 0; i < 6; ++i) {
     const double d = delay(rng);
     SCOPED_TRACE("timed kill after " + std::to_string(d) + " s");
