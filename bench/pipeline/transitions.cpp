@@ -294,6 +294,10 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   const double impulse = s.magnitude_ns * config_.push_scale;
   const std::clock_t cpu0 = std::clock();
   double lowest_sim = std::numeric_limits<double>::infinity();
+  // The mocap frame the ragdoll starts from may already sink into the ground (DeepMimic's feet do, by a
+  // few cm); the solver pushes that out within a few steps. Penetration the simulation adds is what
+  // counts against it, so depths up to the placement's own are not charged to the simulation.
+  const double placed = std::min(0.0, r.lowest_point());
   const double dt = config_.ragdoll.time_step;
   const double weight = r.total_mass() * std::abs(config_.ragdoll.gravity);
 
@@ -394,7 +398,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   out.time_since_impact = r.time();
   out.sim_seconds = r.time();
   out.penetration = std::min({0.0, lowest, lowest_sim});
-  out.sim_penetration = std::min(0.0, lowest_sim);
+  out.sim_penetration = lowest_sim < placed - 0.005 ? std::min(0.0, lowest_sim) : 0.0;
   out.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
   if (!out.failure.empty()) return out;
   out.state = r.link_states();
@@ -463,7 +467,14 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   const bool upright_target = target.state.root_position.y() > 0.6;
   const long long max_steps = static_cast<long long>(std::round(config_.settle_time / dt));
   double residual = mean_aligned_distance_cm(canonical_of(r), target_canon);
-  for (long long step = 0; step < max_steps && residual > config_.settle_tolerance_cm; ++step) {
+  // Settling ends when the pose is within tolerance, when the time budget is spent, or when it has
+  // stopped getting closer (no new best for settle_patience s): holding a frame that is not statically
+  // balanced (a walking frame, say) only drifts further away, so blending from the closest pose wins.
+  double best = residual;
+  long long best_step = 0;
+  const long long patience = static_cast<long long>(std::round(config_.settle_patience / dt));
+  for (long long step = 0; step < max_steps && residual > config_.settle_tolerance_cm && step - best_step <= patience;
+       ++step) {
     // The target frame placed at the ragdoll's root position and heading: what docking pulls toward and
     // where balance takes its COM target from.
     const Placement pl = Placement::matching(data::align_frame(target_canon.data()), data::align_frame(canonical_of(r).data()));
@@ -478,6 +489,10 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
       const Canon c = canonical_of(r);
       res.trace.frames.push_back(c);
       residual = mean_aligned_distance_cm(c, target_canon);
+      if (residual < best - 0.05) {
+        best = residual;
+        best_step = step;
+      }
     }
     if (step % 10 == 9) {
       const std::string bad = r.check_state();

@@ -69,6 +69,7 @@ struct TransitionConfig {
   double rest_hold = 0.2;        ///< ... for this long (s) = the fall has come to rest
   double settle_time = 1.0;      ///< s budget for the settle controller
   double settle_tolerance_cm = 4.0;
+  double settle_patience = 0.15; ///< s without getting closer that end settling early
   double blend_time = 0.3;       ///< s
   double playback_after = 0.5;   ///< s of mocap after the blend (scored for skate, shown in traces)
   double lead_in = 0.3;          ///< s of mocap before the impact in traces
