@@ -8,6 +8,8 @@
 #include <sstream>
 #include <string_view>
 
+#include "datasets_tools/limits.h"
+
 namespace posebench::data {
 namespace {
 
@@ -148,12 +150,23 @@ Array2D<T> read_npy(const std::string& path) {
   Array2D<T> a;
   a.rows = h.shape[0];
   a.cols = h.shape.size() == 2 ? h.shape[1] : 1;
-  const std::uint64_t bytes = static_cast<std::uint64_t>(a.rows) * a.cols * sizeof(T);
-  if (h.data_offset + bytes != size)
-    fail(path, "data is " + std::to_string(size - h.data_offset) + " bytes, the shape (" + std::to_string(a.rows) +
-                   ", " + std::to_string(a.cols) + ") needs " + std::to_string(bytes) +
-                   (h.data_offset + bytes > size ? " (truncated)" : " (trailing bytes)"));
-  a.data.resize(static_cast<std::size_t>(a.rows * a.cols));
+  const std::string shape = "(" + std::to_string(a.rows) + ", " + std::to_string(a.cols) + ")";
+  for (const std::int64_t dim : {a.rows, a.cols})
+    if (dim > limits::kMaxNpyDim)
+      fail(path, "shape " + shape + ": dimension " + std::to_string(dim) + " exceeds the limit of " +
+                     std::to_string(limits::kMaxNpyDim));
+  // Every product is checked: a wrapped byte count could otherwise match a short file and the
+  // allocation below would be far smaller (or larger) than what is read into it.
+  const std::uint64_t data_bytes = size - h.data_offset;  // parse_header checked data_offset <= size
+  std::uint64_t count = 0, bytes = 0;
+  if (__builtin_mul_overflow(static_cast<std::uint64_t>(a.rows), static_cast<std::uint64_t>(a.cols), &count) ||
+      __builtin_mul_overflow(count, sizeof(T), &bytes))
+    fail(path, "shape " + shape + " of '" + h.descr + "' needs more than 2^64 bytes; the file has " +
+                   std::to_string(data_bytes) + " bytes of data (corrupt header)");
+  if (bytes != data_bytes)
+    fail(path, "data is " + std::to_string(data_bytes) + " bytes, the shape " + shape + " needs " +
+                   std::to_string(bytes) + (bytes > data_bytes ? " (truncated)" : " (trailing bytes)"));
+  a.data.resize(static_cast<std::size_t>(count));
   if (bytes && !in.read(reinterpret_cast<char*>(a.data.data()), static_cast<std::streamsize>(bytes)))
     fail(path, "truncated .npy data");
   return a;
@@ -173,7 +186,9 @@ void write_npy(const std::string& path, const T* data, std::int64_t rows, std::i
   const unsigned char head[10] = {0x93, 'N', 'U', 'M', 'P', 'Y', 1, 0,
                                   static_cast<unsigned char>(dict.size() & 0xff),
                                   static_cast<unsigned char>(dict.size() >> 8)};
-  const std::size_t n = static_cast<std::size_t>(rows * cols);
+  std::uint64_t n = 0;
+  if (__builtin_mul_overflow(static_cast<std::uint64_t>(rows), static_cast<std::uint64_t>(cols), &n))
+    fail(path, "shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") overflows");
   if (std::fwrite(head, 1, 10, f.get()) != 10 || std::fwrite(dict.data(), 1, dict.size(), f.get()) != dict.size() ||
       (n && std::fwrite(data, sizeof(T), n, f.get()) != n))
     fail(path, "write failed (disk full?)");

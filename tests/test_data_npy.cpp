@@ -122,6 +122,52 @@ TEST(Npy, MalformedHeadersAreRejected) {
   EXPECT_NE(error_of([&] { read_npy<float>(tmp("3d.npy")); }).find("3 dimensions"), std::string::npos);
 }
 
+// A corrupt header must not wrap rows*cols*itemsize: (32768, 562949953421313) * 4 bytes wraps to 2^17
+// and used to be "accepted" with 128 KB of data, then segfaulted in the reader's copy.
+TEST(NpyLimits, WrappingShapeIsRejectedBeforeAllocating) {
+  write_raw(tmp("wrap.npy"), npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (32768, 562949953421313), }\n",
+                                       std::string(128 * 1024, '\0')));
+  const std::string e = error_of([&] { read_npy<float>(tmp("wrap.npy")); });
+  EXPECT_NE(e.find("wrap.npy: shape (32768, 562949953421313): dimension 562949953421313 exceeds the limit of 2147483647"),
+            std::string::npos) << e;
+}
+
+TEST(NpyLimits, ZeroByteDataClaimingHugeShapeIsRejected) {
+  // 2^32 x 2^32 x 4 bytes is 2^66: wraps to 0 and matched an empty data segment.
+  write_raw(tmp("zero.npy"), npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296), }\n", ""));
+  const std::string e = error_of([&] { read_npy<float>(tmp("zero.npy")); });
+  EXPECT_NE(e.find("zero.npy: shape (4294967296, 4294967296): dimension 4294967296 exceeds the limit"), std::string::npos) << e;
+}
+
+TEST(NpyLimits, ProductOverflowWithinTheDimensionCapIsRejected) {
+  // Each dimension is within the cap, but (2^31-1)^2 * 8 bytes does not fit in 64 bits.
+  write_raw(tmp("ovf.npy"), npy_bytes("{'descr': '<i8', 'fortran_order': False, 'shape': (2147483647, 2147483647), }\n",
+                                      std::string(64, '\0')));
+  const std::string e = error_of([&] { read_npy<std::int64_t>(tmp("ovf.npy")); });
+  EXPECT_NE(e.find("ovf.npy: shape (2147483647, 2147483647) of '<i8' needs more than 2^64 bytes; the file has 64 bytes "
+                   "of data (corrupt header)"), std::string::npos) << e;
+}
+
+TEST(NpyLimits, HugeShapeWithoutOverflowIsComparedWithTheFileSize) {
+  // (2^31-1)^2 * 4 fits in 64 bits: it must be refused by the size check, not allocated.
+  write_raw(tmp("big.npy"), npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2147483647, 2147483647), }\n",
+                                      std::string(16, '\0')));
+  const std::string e = error_of([&] { read_npy<float>(tmp("big.npy")); });
+  EXPECT_NE(e.find("big.npy: data is 16 bytes, the shape (2147483647, 2147483647) needs 18446744056529682436 (truncated)"),
+            std::string::npos) << e;
+  // 1-D: the same check on (n,).
+  write_raw(tmp("big1d.npy"), npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1000000000,), }\n", "    "));
+  const std::string e1 = error_of([&] { read_npy<float>(tmp("big1d.npy")); });
+  EXPECT_NE(e1.find("big1d.npy: data is 4 bytes, the shape (1000000000, 1) needs 4000000000 (truncated)"),
+            std::string::npos) << e1;
+}
+
+TEST(NpyLimits, OverlongDimensionTextIsRejected) {
+  write_raw(tmp("digits.npy"), npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1234567890123456789, 1), }\n", ""));
+  const std::string e = error_of([&] { read_npy<float>(tmp("digits.npy")); });
+  EXPECT_NE(e.find("digits.npy: malformed .npy header: dimension too large"), std::string::npos) << e;
+}
+
 TEST(Npy, MissingFileNamesIt) {
   const std::string e = error_of([&] { read_npy<float>("/nonexistent/x.npy"); });
   EXPECT_NE(e.find("/nonexistent/x.npy"), std::string::npos) << e;
