@@ -1,5 +1,6 @@
 #include "datasets_tools/bvh.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -7,6 +8,7 @@
 #include <sstream>
 
 #include "datasets_tools/joint_map.h"
+#include "datasets_tools/limits.h"
 
 namespace posebench::data {
 namespace {
@@ -16,6 +18,12 @@ enum class Channel { Xpos, Ypos, Zpos, Xrot, Yrot, Zrot };
 struct ParsedJoint {
   std::vector<Channel> channels;
 };
+
+std::string fmt_g(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
 
 bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v'; }
 
@@ -29,6 +37,7 @@ class Reader {
   }
   int line() const { return line_; }
   bool at_end() const { return i_ >= s_.size(); }
+  std::size_t remaining() const { return at_end() ? 0 : s_.size() - i_; }
 
   // Next whitespace-separated token; '{' and '}' are tokens of their own. Empty at EOF.
   std::string_view token() {
@@ -96,7 +105,10 @@ Channel parse_channel(Reader& r, std::string_view t) {
 // Parses the body of a joint after its name: { OFFSET .. CHANNELS .. children } recursively.
 void parse_joint(Reader& r, Skeleton& sk, std::vector<ParsedJoint>& pj, const std::string& name, int parent,
                  bool end_site, int depth) {
-  if (depth > 256) r.fail("hierarchy nested more than 256 levels deep");
+  if (depth > limits::kMaxHierarchyDepth)
+    r.fail("hierarchy nested more than " + std::to_string(limits::kMaxHierarchyDepth) + " levels deep");
+  if (sk.size() >= limits::kMaxJoints)
+    r.fail("more than " + std::to_string(limits::kMaxJoints) + " joints (End Sites included) in the hierarchy");
   const int index = sk.size();
   sk.joints.push_back(Joint{name, parent, Eigen::Vector3d::Zero(), end_site});
   pj.emplace_back();
@@ -114,8 +126,9 @@ void parse_joint(Reader& r, Skeleton& sk, std::vector<ParsedJoint>& pj, const st
       if (end_site) r.fail("End Site of '" + sk.joints[parent].name + "' has CHANNELS");
       const int line = r.line();
       const double n = r.number("CHANNELS count");
-      if (n < 0 || n > 6 || n != std::floor(n))
-        r.fail("CHANNELS count " + std::to_string(n) + " for joint '" + name + "' (expected 0..6)");
+      if (n < 0 || n > limits::kMaxChannelsPerJoint || n != std::floor(n))
+        r.fail("CHANNELS count " + std::to_string(n) + " for joint '" + name + "' (expected 0.." +
+               std::to_string(limits::kMaxChannelsPerJoint) + ")");
       for (int c = 0; c < static_cast<int>(n); ++c) {
         const std::string_view ct = r.expect_token("a channel name");
         if (r.line() != line) r.fail("CHANNELS of '" + name + "' lists fewer than " + std::to_string(int(n)) + " names", line);
@@ -166,6 +179,8 @@ Clip read_bvh(const std::string& path, const BvhOptions& options, std::vector<st
 
 Clip parse_bvh(std::string_view text, const std::string& source, const BvhOptions& options,
                std::vector<std::string>* warnings) {
+  // Editors on Windows save UTF-8 with a byte-order mark; it is not part of the first token.
+  if (text.starts_with("\xEF\xBB\xBF")) text.remove_prefix(3);
   Reader r(text, source);
   {
     std::size_t k = 0;
@@ -202,16 +217,31 @@ Clip parse_bvh(std::string_view text, const std::string& source, const BvhOption
   const std::string_view fl = after_colon(r, r.rest_of_line(), "Frames:");
   const double header_frames = r.parse_number(fl, "Frames:");
   if (header_frames < 0 || header_frames != std::floor(header_frames)) r.fail("'Frames:' is not a count", frames_line);
+  // Bounded before it is cast or used to reserve: a double beyond int's range is UB to convert.
+  if (header_frames > static_cast<double>(limits::kMaxFrames))
+    r.fail("'Frames: " + std::string(fl) + "' exceeds the limit of " + std::to_string(limits::kMaxFrames) + " frames",
+           frames_line);
   if (r.at_end()) r.fail("truncated motion block: missing 'Frame Time:'");
   const int ft_line = r.line();
   const std::string_view ftl = after_colon(r, r.rest_of_line(), "Frame Time:");
   const double frame_time = r.parse_number(ftl, "Frame Time:");
   if (!(frame_time > 0.0)) r.fail("frame time " + std::string(ftl) + " is not positive", ft_line);
+  // Outside this range the resampler would make a clip of one frame (tiny times) or billions (huge ones).
+  if (frame_time < limits::kMinFrameTime || frame_time > limits::kMaxFrameTime)
+    r.fail("frame time " + std::string(ftl) + " s is outside the supported range [" + fmt_g(limits::kMinFrameTime) +
+               ", " + fmt_g(limits::kMaxFrameTime) + "] s",
+           ft_line);
   clip.frame_time = frame_time;
+
+  // The header count may disagree with the rows (the rows win, with a warning), so it only sizes the
+  // reservation, and never beyond what the rest of the file can hold: each value takes at least one
+  // character and one separator.
+  const std::uint64_t max_rows = columns > 0 ? (r.remaining() + 1) / (2 * static_cast<std::uint64_t>(columns)) : 0;
+  const std::uint64_t reserve_rows = std::min<std::uint64_t>(static_cast<std::uint64_t>(header_frames), max_rows);
 
   // Rows: numbers parsed in place with from_chars (no streams: this is the hot loop of a build).
   std::vector<double> values;
-  values.reserve(static_cast<std::size_t>(header_frames > 0 ? header_frames : 1) * columns);
+  values.reserve(static_cast<std::size_t>(std::max<std::uint64_t>(reserve_rows, 1) * columns));
   int rows = 0;
   while (!r.at_end()) {
     const int line = r.line();
@@ -220,6 +250,8 @@ Clip parse_bvh(std::string_view text, const std::string& source, const BvhOption
     const char* e = p + l.size();
     while (p < e && is_space(*p)) ++p;
     if (p == e) continue;  // blank line (trailing newlines, CRLF)
+    if (rows >= limits::kMaxFrames)
+      r.fail("more than " + std::to_string(limits::kMaxFrames) + " frame rows (the limit per clip)", line);
     int n = 0;
     while (p < e) {
       double v;

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "datasets_tools/errors.h"
+#include "datasets_tools/limits.h"
 
 namespace posebench::data {
 
@@ -15,7 +16,12 @@ PoseTrack resample_track(const Clip& clip, const JointMap& map, double rate_hz, 
   const int nj = clip.skeleton.size();
   const double out_dt = 1.0 / rate_hz;
   const double span = (clip.frames - 1 - skip_frames) * clip.frame_time;  // seconds after the skip
-  const int n_out = static_cast<int>(std::floor(span / out_dt + 1e-9)) + 1;
+  // Checked in double before the cast: a long clip at a high rate must be an error, not a wrapped int.
+  const double n_out_d = std::floor(span / out_dt + 1e-9) + 1;
+  if (!(n_out_d <= static_cast<double>(limits::kMaxFrames)))
+    throw DataError(clip.source + ": resampling " + std::to_string(span) + " s at " + std::to_string(rate_hz) +
+                    " Hz gives more than the limit of " + std::to_string(limits::kMaxFrames) + " frames");
+  const int n_out = static_cast<int>(n_out_d);
 
   PoseTrack track;
   track.dt = out_dt;
