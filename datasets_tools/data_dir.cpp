@@ -83,6 +83,24 @@ std::string require_dataset_path(const std::string& data_dir, const std::string&
   return p.string();
 }
 
+std::string why_not_a_file(const std::string& path) {
+  const fs::path p(path);
+  std::error_code ec;
+  const fs::file_status st = fs::status(p, ec);  // follows symlinks
+  if (!ec && fs::is_regular_file(st)) return "";
+  if (!ec && fs::is_directory(st)) return "a folder, not a file";
+  if (!ec) return "not a regular file";
+  std::error_code lec;
+  if (fs::is_symlink(fs::symlink_status(p, lec))) {
+    if (ec == std::errc::too_many_symbolic_link_levels) return "symlink loop";
+    std::error_code rec;
+    const fs::path target = fs::read_symlink(p, rec);
+    if (ec == std::errc::no_such_file_or_directory)
+      return "dangling symlink (target '" + target.string() + "' missing)";
+  }
+  return "cannot read: " + ec.message();
+}
+
 const std::vector<std::string>& database_names() {
   static const std::vector<std::string> names = {"cmu", "deepmimic", "bandai", "tiny", "all"};
   return names;

@@ -40,6 +40,11 @@ const DatasetInfo& dataset_info(const std::string& name);
 std::string require_dataset_path(const std::string& data_dir, const std::string& name,
                                  const std::string& relative);
 
+/// Why the directory entry `path` cannot be read as a source file: "" for a regular file (or a symlink
+/// to one), else "a folder, not a file", "dangling symlink (target '...' missing)", "symlink loop",
+/// "not a regular file" or the system's message. Never throws: discovery reports such paths and goes on.
+std::string why_not_a_file(const std::string& path);
+
 /// Database names accepted by `posebench data build`: cmu, deepmimic, bandai, tiny, all.
 const std::vector<std::string>& database_names();
 

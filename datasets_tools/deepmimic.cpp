@@ -1,7 +1,11 @@
 #include "datasets_tools/deepmimic.h"
 
+#include "datasets_tools/data_dir.h"
+#include "datasets_tools/limits.h"
+
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -14,6 +18,12 @@ namespace {
 using nlohmann::json;
 namespace fs = std::filesystem;
 
+std::string fmt_g(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
 std::string read_text(const std::string& path, const char* what) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw DeepMimicError("deepmimic: cannot open " + std::string(what) + " file '" + path + "'");
@@ -22,11 +32,50 @@ std::string read_text(const std::string& path, const char* what) {
   return ss.str();
 }
 
+// Parses with a callback that follows where the parser is (object keys, array indices), so an error
+// the library reports without a position (a number out of double's range is out_of_range.406, not a
+// parse_error) still names the file and the field, e.g. "Frames[3][2]".
 json parse_json(const std::string& text, const std::string& source) {
+  struct Level {
+    bool array = false;
+    std::string key;         // objects: the current key
+    long long index = -1;    // arrays: the last element started
+  };
+  std::vector<Level> path;
+  auto element_starts = [&] {
+    if (!path.empty() && path.back().array) ++path.back().index;
+  };
+  const json::parser_callback_t track = [&](int, json::parse_event_t event, json& parsed) {
+    switch (event) {
+      case json::parse_event_t::object_start: element_starts(); path.push_back({false, "", -1}); break;
+      case json::parse_event_t::array_start: element_starts(); path.push_back({true, "", -1}); break;
+      case json::parse_event_t::object_end:
+      case json::parse_event_t::array_end: if (!path.empty()) path.pop_back(); break;
+      case json::parse_event_t::key: if (!path.empty()) path.back().key = parsed.get<std::string>(); break;
+      case json::parse_event_t::value: element_starts(); break;
+    }
+    return true;
+  };
+  auto where = [&] {
+    // The value being read when the parser stopped: the next element of an array, the current key's value.
+    std::string out;
+    for (std::size_t i = 0; i < path.size(); ++i) {
+      const Level& l = path[i];
+      const bool last = i + 1 == path.size();
+      if (l.array) {
+        const long long at = last ? l.index + 1 : l.index;
+        out += "[" + std::to_string(at) + "]";
+      } else if (!l.key.empty()) {
+        out += (out.empty() ? "" : ".") + l.key;
+      }
+    }
+    return out;
+  };
   try {
-    return json::parse(text);
-  } catch (const json::parse_error& e) {
-    throw DeepMimicError("deepmimic: " + source + ": malformed JSON: " + e.what());
+    return json::parse(text, track);
+  } catch (const json::exception& e) {
+    const std::string at = where();
+    throw DeepMimicError("deepmimic: " + source + ": malformed JSON" + (at.empty() ? "" : " at " + at) + ": " + e.what());
   }
 }
 
@@ -41,6 +90,16 @@ double number(const json& obj, const char* key, const std::string& where, bool r
   const double v = it->get<double>();
   if (!std::isfinite(v)) throw DeepMimicError("deepmimic: " + where + ": \"" + key + "\" is not finite");
   return v;
+}
+
+// An index-like field (ID, Parent, ColGroup): converted to int only once it is known to fit.
+int integer(const json& obj, const char* key, const std::string& where, bool required = true, int fallback = 0) {
+  if (!required && !obj.contains(key)) return fallback;
+  const double v = number(obj, key, where);
+  if (v != std::floor(v) || std::abs(v) > 1e6)
+    throw DeepMimicError("deepmimic: " + where + ": \"" + key + "\" is " + fmt_g(v) +
+                         ", expected an integer in [-1000000, 1000000]");
+  return static_cast<int>(v);
 }
 
 std::string string_field(const json& obj, const char* key, const std::string& where) {
@@ -155,6 +214,9 @@ Character parse_character(const std::string& json_text, const std::string& sourc
     throw DeepMimicError("deepmimic: " + source + ": missing \"BodyDefs\": [...]");
   const json& joints = doc["Skeleton"]["Joints"];
   if (joints.empty()) throw DeepMimicError("deepmimic: " + source + ": no joints");
+  if (joints.size() > static_cast<std::size_t>(limits::kMaxJoints))
+    throw DeepMimicError("deepmimic: " + source + ": " + std::to_string(joints.size()) + " joints, more than the limit of " +
+                         std::to_string(limits::kMaxJoints));
   for (std::size_t i = 0; i < joints.size(); ++i) {
     const json& j = joints[i];
     const std::string where = source + ": joint " + std::to_string(i);
@@ -162,11 +224,11 @@ Character parse_character(const std::string& json_text, const std::string& sourc
     JointDef d;
     d.name = string_field(j, "Name", where);
     const std::string w = source + ": joint " + std::to_string(i) + " (" + d.name + ")";
-    const int id = static_cast<int>(number(j, "ID", w));
+    const int id = integer(j, "ID", w);
     if (id != static_cast<int>(i)) throw DeepMimicError("deepmimic: " + w + ": ID " + std::to_string(id) +
                                                         " out of order (joints must be listed by ID)");
     d.type = joint_type(string_field(j, "Type", w), w);
-    d.parent = static_cast<int>(number(j, "Parent", w));
+    d.parent = integer(j, "Parent", w);
     if (i == 0 && (d.parent != -1 || d.type != JointType::Root))
       throw DeepMimicError("deepmimic: " + w + ": the first joint must be the root (Type none, Parent -1)");
     if (i > 0 && (d.parent < 0 || d.parent >= static_cast<int>(i)))
@@ -219,7 +281,7 @@ Character parse_character(const std::string& json_text, const std::string& sourc
       d.param[k] = number(b, p.c_str(), w, k < nparam, 0.0);
       if (k < nparam && !(d.param[k] > 0)) throw DeepMimicError("deepmimic: " + w + ": " + p + " must be > 0");
     }
-    d.col_group = static_cast<int>(number(b, "ColGroup", w, false, 1.0));
+    d.col_group = integer(b, "ColGroup", w, false, 1);
     d.enable_fall_contact = number(b, "EnableFallContact", w, false, 0.0) != 0.0;
     c.bodies.push_back(std::move(d));
   }
@@ -239,6 +301,9 @@ Clip parse_motion(const std::string& json_text, const std::string& source, const
   const json& frames = doc["Frames"];
   if (frames.size() < 2) throw DeepMimicError("deepmimic: " + source + ": needs at least 2 frames, has " +
                                               std::to_string(frames.size()));
+  if (frames.size() > static_cast<std::size_t>(limits::kMaxFrames))
+    throw DeepMimicError("deepmimic: " + source + ": \"Frames\" has " + std::to_string(frames.size()) +
+                         " rows, more than the limit of " + std::to_string(limits::kMaxFrames));
   const int row_len = character.motion_row_length();
   const int nj = character.size();
   std::vector<RawFrame> raw(frames.size());
@@ -264,6 +329,11 @@ Clip parse_motion(const std::string& json_text, const std::string& source, const
     const bool last = f + 1 == frames.size();
     if (!last && !(r.dt > 0))
       throw DeepMimicError("deepmimic: " + where + ": dt = " + std::to_string(r.dt) + " (must be > 0)");
+    // The clip's rate is the most common dt and a varying dt is resampled at it: out of this range the
+    // rate rounds to 0 or the resampled clip has billions of frames.
+    if (!last && (r.dt < limits::kMinFrameTime || r.dt > limits::kMaxFrameTime))
+      throw DeepMimicError("deepmimic: " + where + ": dt = " + fmt_g(r.dt) + " s is outside the supported range [" +
+                           fmt_g(limits::kMinFrameTime) + ", " + fmt_g(limits::kMaxFrameTime) + "] s");
     r.rot.assign(nj, Eigen::Quaterniond::Identity());
     int k = 1;
     for (int j = 0; j < nj; ++j) {
@@ -305,7 +375,13 @@ Clip parse_motion(const std::string& json_text, const std::string& source, const
   } else {
     std::vector<double> t(raw.size(), 0.0);
     for (std::size_t f = 1; f < raw.size(); ++f) t[f] = t[f - 1] + raw[f - 1].dt;
-    const int n_out = static_cast<int>(std::floor(t.back() / frame_time + 1e-6)) + 1;
+    const double n_out_d = std::floor(t.back() / frame_time + 1e-6) + 1;
+    if (!(n_out_d <= static_cast<double>(limits::kMaxFrames)))
+      throw DeepMimicError("deepmimic: " + source + ": resampling " + fmt_g(t.back()) + " s at the common dt " +
+                           fmt_g(frame_time) + " s gives more than the limit of " + std::to_string(limits::kMaxFrames) +
+                           " frames");
+    const int n_out = static_cast<int>(n_out_d);
+    out.reserve(static_cast<std::size_t>(n_out));
     std::size_t seg = 0;
     for (int i = 0; i < n_out; ++i) {
       const double ti = i * frame_time;
@@ -359,19 +435,33 @@ std::string character_path(const std::string& deepmimic_dir) {
   return p.string();
 }
 
-std::vector<std::string> motion_files(const std::string& deepmimic_dir) {
+std::vector<std::string> motion_files(const std::string& deepmimic_dir,
+                                      std::vector<std::pair<std::string, std::string>>* dropped) {
   const fs::path root(deepmimic_dir);
   if (!fs::is_directory(root)) throw DeepMimicError("deepmimic: '" + deepmimic_dir + "' is not a directory");
   std::vector<std::pair<std::string, std::string>> found;  // (relative, absolute)
+  auto drop = [&](const fs::path& p, const std::string& why) {
+    if (dropped) dropped->emplace_back(p.string(), why);
+  };
   auto scan = [&](const fs::path& dir) {
-    if (!fs::is_directory(dir)) return;
-    for (const auto& e : fs::directory_iterator(dir)) {
-      if (!e.is_regular_file()) continue;
-      const std::string name = e.path().filename().string();
-      if (e.path().extension() != ".txt") continue;
+    std::error_code ec;
+    if (!fs::is_directory(dir, ec)) return;
+    fs::directory_iterator it(dir, ec);
+    if (ec) return drop(dir, "cannot list folder: " + ec.message());
+    // Error-code overloads throughout: one bad entry (a symlink loop) must not abort the listing.
+    for (; it != fs::directory_iterator(); it.increment(ec)) {
+      if (ec) return drop(dir, "cannot list folder: " + ec.message());
+      const fs::path& p = it->path();
+      const std::string name = p.filename().string();
+      if (p.extension() != ".txt") continue;
       if (name.find("humanoid3d_") == std::string::npos) continue;
       if (name.rfind("character_", 0) == 0 || name.find("_ctrl") != std::string::npos) continue;
-      found.emplace_back(fs::relative(e.path(), root).generic_string(), e.path().string());
+      const std::string why = why_not_a_file(p.string());
+      if (!why.empty()) {
+        drop(p, why);
+        continue;
+      }
+      found.emplace_back(p.lexically_relative(root).generic_string(), p.string());
     }
   };
   scan(root);

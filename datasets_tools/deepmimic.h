@@ -126,8 +126,11 @@ Clip parse_motion(const std::string& json_text, const std::string& source, const
 std::string character_path(const std::string& deepmimic_dir);
 
 /// Every motion file under a DeepMimic folder (humanoid3d_*.txt at the top, long/, sie/; the character and
-/// controller files excluded), sorted by relative path so callers get a stable order.
-std::vector<std::string> motion_files(const std::string& deepmimic_dir);
+/// controller files excluded), sorted by relative path so callers get a stable order. A motion-file name
+/// that is not a readable regular file (a folder, a dangling symlink, a symlink loop) is left out and,
+/// when `dropped` is given, appended to it as (path, why).
+std::vector<std::string> motion_files(const std::string& deepmimic_dir,
+                                      std::vector<std::pair<std::string, std::string>>* dropped = nullptr);
 
 /// Per-joint motion values of one Clip frame, the inverse of the reader: for the root its position and
 /// quaternion, for spherical joints the local quaternion (attach rotation removed), for revolute joints
