@@ -19,6 +19,7 @@
 #include "datasets_tools/joint_map.h"
 #include "datasets_tools/pose_track.h"
 #include "datasets_tools/sha256.h"
+#include "search/random.h"
 #include "search/registry.h"
 
 namespace posebench::data {
@@ -29,25 +30,17 @@ namespace {
 
 // Bump when the rows a spec produces change (feature formula, resampling, maps): it is part of the
 // cache key, so stale caches are rebuilt rather than silently reused.
-constexpr int kFeatureVersion = 1;
+// 2: held-out clips are chosen among the usable clips only (a bad clip no longer shifts the split).
+constexpr int kFeatureVersion = 2;
 
-// ---- deterministic random numbers (splitmix64; Box-Muller), identical on every platform ----
+// ---- deterministic random numbers (search/random.h), identical on every platform ----
 struct Rng {
-  std::uint64_t s;
-  explicit Rng(std::uint64_t seed) : s(seed) {}
-  std::uint64_t next() {
-    std::uint64_t z = (s += 0x9e3779b97f4a7c15ULL);
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
-  }
-  double uniform() { return (next() >> 11) * (1.0 / 9007199254740992.0); }  // [0, 1)
-  std::uint64_t below(std::uint64_t n) { return static_cast<std::uint64_t>(uniform() * n); }
-  double normal() {
-    double u1 = uniform();
-    while (u1 <= 0.0) u1 = uniform();
-    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * 3.14159265358979323846 * uniform());
-  }
+  search::random::SplitMix64 g;
+  explicit Rng(std::uint64_t seed) : g(seed) {}
+  // floor(u * n) rather than random::uniform_below: the held-out samples and perturbed sources of
+  // existing databases were drawn this way (the bias, below 2^-53 * n, is immaterial here).
+  std::uint64_t below(std::uint64_t n) { return static_cast<std::uint64_t>(search::random::uniform01(g) * n); }
+  double normal() { return search::random::normal(g); }
 };
 
 // k distinct indices of [0, n) (all of them if k >= n), ascending.
@@ -95,8 +88,17 @@ struct SourceClip {
   const deepmimic::Character* character = nullptr;
 };
 
+// A path discovery could not use (not a file, a symlink that does not resolve, an unusable DeepMimic
+// character), reported and stored in the manifest's "skipped" list like a clip that failed to parse.
+struct Dropped {
+  std::string rel;
+  std::string error;
+  bool clip = true;  // false for the character file: not counted among the clips
+};
+
 struct Inputs {
   std::vector<SourceClip> clips;
+  std::vector<Dropped> dropped;
   json inputs = json::array();  // files whose change means a rebuild: data-dir relative, bytes, mtime, sha256
   std::vector<std::unique_ptr<deepmimic::Character>> characters;
 };
@@ -105,27 +107,92 @@ json input_entry(const std::string& rel, const fs::path& file) {
   return json{{"path", rel}, {"bytes", fs::file_size(file)}, {"mtime_ns", mtime_ns(file)}, {"sha256", sha256_file(file.string())}};
 }
 
-std::vector<fs::path> files_with_extension(const fs::path& dir, const std::string& ext) {
+// Path shown in the manifest: relative to `base` without resolving symlinks (a loop cannot be resolved).
+std::string rel_of(const fs::path& p, const fs::path& base) {
+  const fs::path r = p.lexically_relative(base);
+  return (r.empty() ? p : r).generic_string();
+}
+
+// Every regular file named *<ext> under `dir`, sorted. A path with that name that is not one (a folder,
+// a dangling symlink, a loop) and a folder that cannot be listed go to `dropped` instead of aborting
+// the build or vanishing silently. Symlinked folders are not followed (and are reported).
+std::vector<fs::path> files_with_extension(const fs::path& dir, const std::string& ext, const fs::path& rel_base,
+                                           const std::string& rel_prefix, std::vector<Dropped>& dropped) {
   std::vector<fs::path> out;
-  for (const auto& e : fs::recursive_directory_iterator(dir))
-    if (e.is_regular_file() && e.path().extension() == ext) out.push_back(e.path());
+  // clip = false for folders: reported, but not counted among the clips.
+  auto drop = [&](const fs::path& p, const std::string& why, bool clip = true) {
+    dropped.push_back({rel_prefix + rel_of(p, rel_base), why, clip});
+  };
+  std::error_code ec;
+  fs::recursive_directory_iterator it(dir, ec);
+  if (ec) {
+    drop(dir, "cannot list folder: " + ec.message(), false);
+    return out;
+  }
+  for (; it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (ec) {
+      drop(dir, "stopped listing: " + ec.message(), false);
+      break;
+    }
+    const fs::path p = it->path();
+    std::error_code lec;
+    const bool link = it->is_symlink(lec);
+    const std::string why = why_not_a_file(p.string());
+    if (why.empty()) {
+      if (p.extension() == ext) out.push_back(p);
+      continue;
+    }
+    if (why == "a folder, not a file") {
+      if (link) {
+        drop(p, "symlink to a folder (not followed)", false);
+      } else {
+        std::error_code pec;
+        fs::directory_iterator probe(p, pec);  // descend only into folders that can be listed
+        if (pec) {
+          drop(p, "cannot list folder: " + pec.message(), false);
+          it.disable_recursion_pending();
+        } else if (p.extension() == ext) {
+          drop(p, "a folder, not a " + ext + " file");
+        }
+      }
+      continue;
+    }
+    // A symlink that does not resolve may have been a clip or a folder of clips: report it whatever
+    // its name. Other odd entries matter only when they carry the clip extension.
+    if (p.extension() == ext || link) drop(p, why);
+  }
   std::sort(out.begin(), out.end());
   return out;
 }
 
 void add_bvh_folder(Inputs& in, const std::string& data_dir, const std::string& dataset, const std::string& rel_dir) {
   const fs::path dir = require_dataset_path(data_dir, dataset, rel_dir);
-  for (const auto& p : files_with_extension(dir, ".bvh"))
-    in.clips.push_back({fs::relative(p, data_dir).generic_string(), p.string(), false, nullptr});
+  for (const auto& p : files_with_extension(dir, ".bvh", data_dir, "", in.dropped))
+    in.clips.push_back({rel_of(p, data_dir), p.string(), false, nullptr});
 }
 
+// An unusable character (missing, malformed) drops this folder's clips, reported one by one, and
+// leaves the other datasets of the build alone.
 void add_deepmimic_folder(Inputs& in, const std::string& data_dir, const std::string& dataset, const std::string& rel_dir) {
   const fs::path dir = require_dataset_path(data_dir, dataset, rel_dir);
-  const std::string cpath = deepmimic::character_path(dir.string());
-  in.characters.push_back(std::make_unique<deepmimic::Character>(deepmimic::read_character(cpath)));
-  in.inputs.push_back(input_entry(fs::relative(cpath, data_dir).generic_string(), cpath));
-  for (const auto& p : deepmimic::motion_files(dir.string()))
-    in.clips.push_back({fs::relative(p, data_dir).generic_string(), p, true, in.characters.back().get()});
+  std::vector<std::pair<std::string, std::string>> dropped;
+  const std::vector<std::string> motions = deepmimic::motion_files(dir.string(), &dropped);
+  for (const auto& [p, why] : dropped) in.dropped.push_back({rel_of(p, data_dir), why});
+  const fs::path cpath = dir / "character_humanoid3d.txt";
+  try {
+    in.characters.push_back(std::make_unique<deepmimic::Character>(
+        deepmimic::read_character(deepmimic::character_path(dir.string()))));
+  } catch (const DataError& e) {
+    in.dropped.push_back({rel_of(cpath, data_dir), e.what(), false});
+    // A character that is there but broken is an input: fixing it must trigger a rebuild.
+    if (why_not_a_file(cpath.string()).empty()) in.inputs.push_back(input_entry(rel_of(cpath, data_dir), cpath));
+    for (const auto& p : motions)
+      in.dropped.push_back({rel_of(p, data_dir), "skipped: the DeepMimic character " + rel_of(cpath, data_dir) +
+                                                     " is unusable (" + e.what() + ")"});
+    return;
+  }
+  in.inputs.push_back(input_entry(rel_of(cpath, data_dir), cpath));
+  for (const auto& p : motions) in.clips.push_back({rel_of(p, data_dir), p, true, in.characters.back().get()});
 }
 
 // Unpacks the Bandai archive once into cache_dir()/bandai_namco_2 (through a temporary folder renamed
@@ -172,8 +239,8 @@ void add_bandai(Inputs& in, const std::string& data_dir, const Progress& progres
   const fs::path archive = require_dataset_path(data_dir, "bandai", rel);
   in.inputs.push_back(input_entry(rel, archive));
   const fs::path root = unpack_bandai(archive, progress);
-  for (const auto& p : files_with_extension(root, ".bvh"))
-    in.clips.push_back({rel + "/" + fs::relative(p, root).generic_string(), p.string(), false, nullptr});
+  for (const auto& p : files_with_extension(root, ".bvh", root, rel + "/", in.dropped))
+    in.clips.push_back({rel + "/" + rel_of(p, root), p.string(), false, nullptr});
 }
 
 Inputs collect_inputs(const DatabaseSpec& spec, const std::string& data_dir, const Progress& progress) {
@@ -187,7 +254,7 @@ Inputs collect_inputs(const DatabaseSpec& spec, const std::string& data_dir, con
     add_bvh_folder(in, data_dir, "tiny", "tiny/bandai_namco");
     add_deepmimic_folder(in, data_dir, "tiny", "tiny/deepmimic");
   }
-  if (in.clips.empty()) {
+  if (in.clips.empty() && in.dropped.empty()) {
     std::string valid;
     for (const auto& v : database_names()) valid += (valid.empty() ? "" : ", ") + v;
     if (std::find(database_names().begin(), database_names().end(), n) == database_names().end())
@@ -215,7 +282,9 @@ struct ClipResult {
   double max_error = 0.0;
 };
 
-ClipResult process_clip(const SourceClip& src, const DatabaseSpec& spec, bool heldout) {
+// Reads, maps, resamples and computes the features of one clip; keyframes come later (finish_clip),
+// once the clip's role is known.
+ClipResult process_clip(const SourceClip& src, const DatabaseSpec& spec) {
   ClipResult r;
   try {
     const std::string text = read_file_bytes(src.file);
@@ -235,20 +304,20 @@ ClipResult process_clip(const SourceClip& src, const DatabaseSpec& spec, bool he
     for (float v : r.features.data)
       if (!std::isfinite(v)) throw DataError(src.file + ": non-finite feature value after forward kinematics");
     r.source_frame = track.source_frame;
-    if (heldout) {
-      const KeyframeResult all = extract_keyframes(r.features.data.data(), r.features.rows, r.features.cols, 0.0);
-      r.kept = all.kept;
-    } else {
-      const KeyframeResult k = extract_keyframes(r.features.data.data(), r.features.rows, r.features.cols, spec.keyframe_tau);
-      r.kept = k.kept;
-      r.max_error = k.max_error;
-    }
     r.ok = true;
   } catch (const std::exception& e) {
     r.ok = false;
     r.error = e.what();
   }
   return r;
+}
+
+// Held-out clips keep every row; base clips keep their keyframes.
+void finish_clip(ClipResult& r, const DatabaseSpec& spec, bool heldout) {
+  const KeyframeResult k = extract_keyframes(r.features.data.data(), r.features.rows, r.features.cols,
+                                             heldout ? 0.0 : spec.keyframe_tau);
+  r.kept = k.kept;
+  r.max_error = k.max_error;
 }
 
 std::string fmt(const char* f, double a, double b = 0, double c = 0, double d = 0) {
@@ -416,12 +485,16 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
   if (spec.keyframe_tau < 0.0 || spec.perturb_sigma < 0.0 || spec.velocity_weight < 0.0 || !(spec.position_weight > 0.0))
     throw DataError("database options: keyframe tau, perturb sigma and velocity weight must be >= 0, position weight > 0");
   if (spec.holdout_every < 0 || spec.holdout_every == 1) throw DataError("holdout_every must be 0 (none) or >= 2");
+  if (spec.heldout_queries < 0 || spec.perturbed_queries < 0)
+    throw DataError("database options: heldout_queries and perturbed_queries must be >= 0");
 
   Inputs in = collect_inputs(spec, data_dir, progress);
   const int nclips = static_cast<int>(in.clips.size());
   const int holdout_phase = spec.holdout_every > 0 ? static_cast<int>(spec.seed % spec.holdout_every) : -1;
-  auto is_heldout = [&](int i) { return spec.holdout_every > 0 && i % spec.holdout_every == holdout_phase; };
-  if (progress) progress("building '" + spec.name + "' from " + std::to_string(nclips) + " clips in " + data_dir);
+  if (progress) {
+    progress("building '" + spec.name + "' from " + std::to_string(nclips) + " clips in " + data_dir);
+    for (const Dropped& d : in.dropped) progress("skipping " + d.rel + ": " + d.error);
+  }
 
   std::vector<ClipResult> results(nclips);
   std::atomic<int> done{0};
@@ -430,7 +503,7 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
   double last_report = 0.0;
 #pragma omp parallel for schedule(dynamic, 1)
   for (int i = 0; i < nclips; ++i) {
-    results[i] = process_clip(in.clips[i], spec, is_heldout(i));
+    results[i] = process_clip(in.clips[i], spec);
     const int nd = ++done;
     frames_done += results[i].source_frames;
     if (progress) {
@@ -444,6 +517,20 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
       }
     }
   }
+
+  // Held-out clips: one in holdout_every of the USABLE clips in path order, so a clip that failed (or a
+  // path discovery dropped) does not shift the split nor leave a hole where a held-out clip should be.
+  std::vector<char> heldout(static_cast<std::size_t>(nclips), 0);
+  int usable = 0;
+  for (int i = 0; i < nclips; ++i) {
+    if (!results[i].ok) continue;
+    heldout[i] = spec.holdout_every > 0 && usable % spec.holdout_every == holdout_phase;
+    ++usable;
+  }
+  auto is_heldout = [&](int i) { return heldout[i] != 0; };
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int i = 0; i < nclips; ++i)
+    if (results[i].ok) finish_clip(results[i], spec, is_heldout(i));
 
   // Assemble the base and the heldout pool in path order.
   BuildSummary sum;
@@ -463,6 +550,14 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
   Array2D<float> pool(pool_rows, d);
   Array2D<std::int32_t> pool_frames(pool_rows, 2);
   std::int64_t bi = 0, pi = 0;
+  for (const Dropped& dr : in.dropped) {
+    if (dr.clip) {
+      sum.clips_total++;
+      sum.clips_skipped++;
+    }
+    sum.skipped.push_back(dr.rel + ": " + dr.error);
+    skipped.push_back({{"path", dr.rel}, {"error", dr.error}});
+  }
   for (int i = 0; i < nclips; ++i) {
     const ClipResult& r = results[i];
     sum.clips_total++;
@@ -500,13 +595,23 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
   sum.base_rows = base_rows;
   if (base_rows == 0)
     throw DataError("database '" + spec.name + "': no usable base clip (" + std::to_string(sum.clips_skipped) + " of " +
-                    std::to_string(nclips) + " skipped" + (sum.skipped.empty() ? "" : "; first: " + sum.skipped.front()) + ")");
+                    std::to_string(sum.clips_total) + " skipped" + (sum.skipped.empty() ? "" : "; first: " + sum.skipped.front()) + ")");
+  // A query set that is asked for must not come out empty: every later run on it would fail.
+  const bool make_heldout = spec.holdout_every > 0 && spec.heldout_queries > 0;
+  if (make_heldout && pool_rows == 0)
+    throw DataError("database '" + spec.name + "': the held-out query set would be empty: " +
+                    (sum.clips_heldout == 0
+                         ? "no usable clip is held out (" + std::to_string(usable) + " usable clips, one in " +
+                               std::to_string(spec.holdout_every) + " held out from position " +
+                               std::to_string(holdout_phase) + " = seed % " + std::to_string(spec.holdout_every) +
+                               "); use another seed, a smaller holdout, or holdout 0 for no held-out set"
+                         : "the " + std::to_string(sum.clips_heldout) + " held-out clips gave no rows"));
 
   // Query sets with exact ground truth from the search core's brute force.
   if (progress) progress(fmt("base %.0f rows x %.0f; computing exact ground truth (k = 100)", double(base_rows), d));
   auto brute = search::make_index("brute");
   brute->build(db.view());
-  {
+  if (make_heldout) {
     Rng rng(spec.seed ^ 0x68656c646f7574ULL);  // "heldout"
     const auto pick = sample_without_replacement(pool_rows, spec.heldout_queries, rng);
     Array2D<float> q(static_cast<std::int64_t>(pick.size()), d);
@@ -521,7 +626,7 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
          {"description", "frames of held-out clips (every " + std::to_string(spec.holdout_every) +
                          "th clip in path order, never in the base), seeded subsample"}}));
   }
-  {
+  if (spec.perturbed_queries > 0) {
     Rng rng(spec.seed ^ 0x7065727475726bULL);  // "perturb"
     const std::int64_t m = spec.perturbed_queries;
     Array2D<float> q(m, d);

@@ -5,7 +5,9 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <algorithm>
 #include <fstream>
+#include <map>
 #include <set>
 
 #include "datasets_tools/bvh.h"
@@ -289,6 +291,108 @@ TEST(TinyDatabase, BadClipIsReportedAndSkipped) {
   const PoseDatabase db = load_database(out.string());
   EXPECT_EQ(db.manifest["skipped"].size(), 1u);
   EXPECT_EQ(db.manifest["sources"].size(), 6u);
+  // 09_01 was the held-out clip (position 1 = seed % 8): the next usable clip takes its place instead of
+  // leaving an empty held-out set.
+  EXPECT_EQ(s.clips_heldout, 1);
+  for (const auto& src : db.manifest["sources"])
+    EXPECT_EQ(src["role"] == "heldout", src["path"] == "tiny/cmu/16_01.bvh") << src["path"];
+  EXPECT_GT(db.query_set("heldout").queries.rows, 0);
+}
+
+namespace {
+std::string heldout_path(const PoseDatabase& db) {
+  for (const auto& src : db.manifest["sources"])
+    if (src["role"] == "heldout") return src["path"];
+  return "(none)";
+}
+bool has_line(const std::vector<std::string>& lines, const std::string& text) {
+  return std::any_of(lines.begin(), lines.end(), [&](const std::string& l) { return l == text; });
+}
+}  // namespace
+
+TEST(TinyDatabase, UnusablePathsAreReportedAndDoNotShiftTheSplit) {
+  const fs::path root = copy_tiny("oddpaths");
+  const fs::path cmu = root / "tiny/cmu";
+  fs::create_symlink("loop.bvh", cmu / "loop.bvh");             // a symlink loop used to abort the build
+  fs::create_symlink("nowhere.bvh", cmu / "00_dangling.bvh");   // dropped silently before
+  fs::create_directories(cmu / "08_folder.bvh");                 // dropped silently before
+  fs::create_symlink(".", cmu / "selfdir");                      // a folder symlink: not followed
+  std::vector<std::string> lines;
+  DatabaseSpec spec;
+  spec.name = "tiny";
+  const fs::path out = scratch("oddpathsdb");
+  const BuildSummary s = build_database(spec, root.string(), out.string(), [&](const std::string& l) { lines.push_back(l); });
+  EXPECT_EQ(s.clips_total, 10);
+  EXPECT_EQ(s.clips_skipped, 3);
+  EXPECT_EQ(s.clips_base + s.clips_heldout, 7);
+  const PoseDatabase db = load_database(out.string());
+  std::map<std::string, std::string> skipped;
+  for (const auto& e : db.manifest["skipped"]) skipped[e["path"]] = e["error"];
+  EXPECT_EQ(skipped["tiny/cmu/loop.bvh"], "symlink loop");
+  EXPECT_EQ(skipped["tiny/cmu/00_dangling.bvh"], "dangling symlink (target 'nowhere.bvh' missing)");
+  EXPECT_EQ(skipped["tiny/cmu/08_folder.bvh"], "a folder, not a .bvh file");
+  EXPECT_EQ(skipped["tiny/cmu/selfdir"], "symlink to a folder (not followed)");
+  EXPECT_EQ(skipped.size(), 4u);
+  EXPECT_TRUE(has_line(lines, "skipping tiny/cmu/loop.bvh: symlink loop"));
+  EXPECT_TRUE(has_line(lines, "skipping tiny/cmu/08_folder.bvh: a folder, not a .bvh file"));
+  // The same clip is held out as in the clean data.
+  EXPECT_EQ(heldout_path(db), "tiny/cmu/09_01.bvh");
+}
+
+TEST(TinyDatabase, BrokenDeepMimicCharacterSkipsOnlyTheDeepMimicClips) {
+  for (const bool missing : {false, true}) {
+    const fs::path root = copy_tiny(missing ? "nochar" : "badchar");
+    const fs::path character = root / "tiny/deepmimic/character_humanoid3d.txt";
+    if (missing) {
+      fs::remove(character);
+    } else {
+      std::ofstream(character, std::ios::binary | std::ios::trunc) << "{\"Skeleton\": {\"Joints\": [1e400]}}";
+    }
+    std::vector<std::string> lines;
+    DatabaseSpec spec;
+    spec.name = "tiny";
+    const fs::path out = scratch(missing ? "nochardb" : "badchardb");
+    const BuildSummary s = build_database(spec, root.string(), out.string(), [&](const std::string& l) { lines.push_back(l); });
+    EXPECT_EQ(s.clips_total, 7) << missing;
+    EXPECT_EQ(s.clips_skipped, 2) << missing;  // walk and getup; CMU and Bandai clips are built
+    EXPECT_EQ(s.clips_base + s.clips_heldout, 5) << missing;
+    const PoseDatabase db = load_database(out.string());
+    std::map<std::string, std::string> skipped;
+    for (const auto& e : db.manifest["skipped"]) skipped[e["path"]] = e["error"];
+    ASSERT_EQ(skipped.size(), 3u) << db.manifest["skipped"].dump();
+    const std::string why = skipped["tiny/deepmimic/character_humanoid3d.txt"];
+    if (missing) {
+      EXPECT_NE(why.find("deepmimic: no character file at '" + character.string() + "'"), std::string::npos) << why;
+    } else {
+      EXPECT_NE(why.find("deepmimic: " + character.string() + ": malformed JSON at Skeleton.Joints[0]: "), std::string::npos)
+          << why;
+    }
+    for (const char* clip : {"tiny/deepmimic/humanoid3d_walk.txt", "tiny/deepmimic/humanoid3d_getup_faceup.txt"}) {
+      ASSERT_TRUE(skipped.count(clip)) << clip << " " << db.manifest["skipped"].dump();
+      EXPECT_EQ(skipped[clip].rfind("skipped: the DeepMimic character tiny/deepmimic/character_humanoid3d.txt is unusable (", 0),
+                0u) << skipped[clip];
+    }
+    EXPECT_TRUE(std::any_of(lines.begin(), lines.end(), [](const std::string& l) {
+      return l.rfind("skipping tiny/deepmimic/character_humanoid3d.txt: deepmimic: ", 0) == 0;
+    }));
+  }
+}
+
+TEST(TinyDatabase, AnEmptyHeldoutSetIsRefusedAndHoldoutZeroMakesNone) {
+  DatabaseSpec spec;
+  spec.name = "tiny";
+  spec.seed = 7;  // position 7 of 7 usable clips: none held out
+  const std::string e = error_of([&] { build_database(spec, data_dir(), scratch("noheld").string()); });
+  EXPECT_EQ(e, "database 'tiny': the held-out query set would be empty: no usable clip is held out (7 usable clips, one in "
+               "8 held out from position 7 = seed % 8); use another seed, a smaller holdout, or holdout 0 for no held-out set");
+  EXPECT_FALSE(fs::exists(scratch("noheld")));
+  spec.holdout_every = 0;
+  const fs::path out = scratch("holdout0");
+  build_database(spec, data_dir(), out.string());
+  const PoseDatabase db = load_database(out.string());
+  EXPECT_FALSE(fs::exists(out / "queries/heldout"));
+  const std::string q = error_of([&] { db.query_set("heldout"); });
+  EXPECT_NE(q.find("no query set 'heldout' (has: perturbed)"), std::string::npos) << q;
 }
 
 TEST(TinyDatabase, EnsureBuildsOnceAndRebuildsWhenASourceChanges) {
