@@ -13,8 +13,13 @@
 //                              distance, padded -1 when n < 100
 //   queries/<set>/gt_dists.npy float32 m × 100, TRUE Euclidean distances (+inf padding)
 //   queries/<set>/meta.json    {set, m, k, seed, sigma (perturbed), description}
-// Sets: "heldout" (frames of held-out clips: every eighth clip in path order, never in the base) and
-//       "perturbed" (base poses plus Gaussian noise of sigma metres on the position columns, seeded).
+// Sets: "heldout" (frames of held-out clips: every eighth USABLE clip in path order, never in the base)
+//       and "perturbed" (base poses plus Gaussian noise of sigma metres on the position columns, seeded).
+//       A set is written only when asked for (holdout_every and heldout_queries > 0; perturbed_queries
+//       > 0); one that is asked for but would be empty is a DataError naming the dataset.
+// Skipped: clips that failed to read and every path discovery dropped (a *.bvh folder, a dangling
+//       symlink, a symlink loop, an unusable DeepMimic character and its clips), with the reason; each
+//       is also reported through `progress`.
 // Source frame: the index in the original file of the source frame nearest the resampled time
 //       (time = frame * that file's frame time); the database's own frame times are rate_hz.
 // Atomicity: write_database writes into "<path>.tmp-<pid>" beside the target and renames it in

@@ -20,9 +20,8 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
-#include <random>
-
 #include "search/common.h"
+#include "search/random.h"
 #include "search/registry.h"
 
 namespace posebench::search {
@@ -59,16 +58,15 @@ class LshIndex final : public Index {
     base_ = base;
     const std::int64_t n = base.rows, d = base.cols;
     const int H = L_ * M_;
-    std::mt19937_64 rng(seed_);
-    std::normal_distribution<float> gauss(0.f, 1.f);
-    std::uniform_real_distribution<float> unif(0.f, static_cast<float>(w_));
+    // search/random.h, not <random>'s distributions: the same seed gives the same tables everywhere.
+    random::Engine rng(seed_);
     // Projections pre-divided by w so a hash is floor(a' . x + b').
     proj_.resize(static_cast<std::size_t>(H * d));
     offs_.resize(static_cast<std::size_t>(H));
     mult_.resize(static_cast<std::size_t>(H));
     for (int h = 0; h < H; ++h) {
-      for (std::int64_t j = 0; j < d; ++j) proj_[h * d + j] = gauss(rng) / static_cast<float>(w_);
-      offs_[h] = unif(rng) / static_cast<float>(w_);
+      for (std::int64_t j = 0; j < d; ++j) proj_[h * d + j] = static_cast<float>(random::normal(rng) / w_);
+      offs_[h] = static_cast<float>(random::uniform01(rng));  // b ~ U[0, w), pre-divided by w
       mult_[h] = rng() | 1ull;
     }
     ids_.assign(static_cast<std::size_t>(L_ * n), 0);

@@ -4,12 +4,12 @@
 #include <filesystem>
 #include <iostream>
 #include <numeric>
-#include <random>
 #include <stdexcept>
 
 #include "bench/harness/config.h"
 #include "datasets_tools/sha256.h"
 #include "datasets_tools/data_dir.h"
+#include "search/random.h"
 
 namespace posebench::bench {
 
@@ -119,11 +119,9 @@ data::Array2D<float> scaling_base(const data::Array2D<float>& features, std::int
   auto sample = [&](std::int64_t count) {  // `count` of N rows, seeded, in original order
     std::vector<std::int64_t> idx(static_cast<std::size_t>(N));
     std::iota(idx.begin(), idx.end(), 0);
-    std::mt19937_64 rng(seed);
-    for (std::int64_t i = 0; i < count; ++i) {  // partial Fisher-Yates
-      std::uniform_int_distribution<std::int64_t> pick(i, N - 1);
-      std::swap(idx[i], idx[pick(rng)]);
-    }
+    search::random::Engine rng(seed);  // portable draws: the same subset on every toolchain
+    for (std::int64_t i = 0; i < count; ++i)  // partial Fisher-Yates
+      std::swap(idx[i], idx[search::random::uniform_int(rng, i, N - 1)]);
     idx.resize(static_cast<std::size_t>(count));
     std::sort(idx.begin(), idx.end());
     return idx;

@@ -9,11 +9,11 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
-#include <random>
 #include <vector>
 
 #include "bench/micro/pose_data.h"
 #include "search/common.h"
+#include "search/random.h"
 
 namespace {
 
@@ -64,13 +64,11 @@ void BM_LshHash(benchmark::State& state) {
   const int tables = static_cast<int>(state.range(0)), bits = static_cast<int>(state.range(1));
   const std::int64_t d = pd.db->dim();
   const float w = 0.5f;  // the `lsh` default bucket width (metres)
-  std::mt19937 rng(1);
-  std::normal_distribution<float> gauss(0.f, 1.f);
-  std::uniform_real_distribution<float> unif(0.f, w);
+  posebench::search::random::Engine rng(1);
   const int H = tables * bits;
   std::vector<float> a(static_cast<std::size_t>(H * d)), b(static_cast<std::size_t>(H));
-  for (auto& x : a) x = gauss(rng);
-  for (auto& x : b) x = unif(rng);
+  for (auto& x : a) x = static_cast<float>(posebench::search::random::normal(rng));
+  for (auto& x : b) x = static_cast<float>(posebench::search::random::uniform(rng, 0.0, w));
   const auto queries = pd.heldout->view();
   std::vector<std::uint64_t> keys(static_cast<std::size_t>(tables));
   std::int64_t q = 0;
