@@ -128,6 +128,65 @@ TEST(HarnessConfig, ErrorsNameTheProblemAndTheChoices) {
   EXPECT_THROW(pb::load_config("/nonexistent/config.json"), pb::ConfigError);
 }
 
+// Query values that can never work used to pass the config and fail in every run's child process.
+TEST(HarnessConfig, QueryValuesAreValidatedByTheMethodAtLoadTime) {
+  json j = good();
+  j["methods"][1] = "bbd(eps=-1)";
+  std::string e = error_of(j);
+  EXPECT_NE(e.find("cfg.json.methods[1].spec: bad query parameters for 'bbd(leaf=32,pcs=16)': bbd: eps must be a "
+                   "finite number >= 0, got -1"), std::string::npos) << e;
+
+  j = good();
+  j["methods"][1] = {{"spec", "bbd"}, {"query", {{{"eps", 0}}, {{"eps", -0.5}}}}};
+  e = error_of(j);
+  EXPECT_NE(e.find("cfg.json.methods[1].query[1]: bad query parameters for 'bbd(leaf=32,pcs=16)': bbd: eps must be a "
+                   "finite number >= 0, got -0.5"), std::string::npos) << e;
+
+  j = good();
+  j["methods"][1] = {{"spec", "lsh"}, {"query", {{{"probes", 5000}}}}};
+  e = error_of(j);
+  EXPECT_NE(e.find("cfg.json.methods[1].query[0]: bad query parameters for 'lsh(bits=12,seed=1,tables=8,w=0.3)': lsh: "
+                   "probes must be in [0, 4096], got 5000"), std::string::npos) << e;
+
+  j = good();
+  j["methods"][0]["query"][1] = {{"eps", -2}};  // a registered test method's own rule
+  e = error_of(j);
+  EXPECT_NE(e.find("cfg.json.methods[0].query[1]: bad query parameters for 'harness_test_exact(leaf=4)': eps must be "
+                   ">= 0, got -2"), std::string::npos) << e;
+
+  j = good();
+  j["methods"][1] = {{"spec", "decoupled"}, {"query", {{{"combine", "average"}}}}};
+  e = error_of(j);
+  EXPECT_NE(e.find("cfg.json.methods[1].query[0]: bad query parameters for 'decoupled"), std::string::npos) << e;
+  EXPECT_NE(e.find("combine must be 'rerank' or 'vote', got 'average'"), std::string::npos) << e;
+}
+
+// k = 10^9 used to end in std::bad_alloc; in a config it is outside [1, 100], and any search's result
+// buffers are bounded by result_buffer_bytes.
+TEST(HarnessConfig, HugeKIsAClearError) {
+  json j = good();
+  j["k"] = 1000000000;
+  EXPECT_NE(error_of(j).find("cfg.json.k: must be in [1, 100], got 1000000000"), std::string::npos) << error_of(j);
+
+  EXPECT_EQ(pb::result_buffer_bytes(1000, 10), 120000u);
+  EXPECT_EQ(pb::result_buffer_bytes(0, 1000000000), 0u);
+  EXPECT_EQ(pb::result_buffer_bytes(1, 357913941), 4294967292u);  // the largest k for one query
+  auto message = [](std::int64_t m, std::int64_t k) {
+    try {
+      pb::result_buffer_bytes(m, k);
+    } catch (const pb::ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_EQ(message(1000, 1000000000),
+            "k = 1000000000 for m = 1000 queries needs 12000000000000 bytes of result ids and distances (12 per "
+            "neighbour), over the limit of 4294967296 bytes; k > n is allowed (the tail is padded with -1), but with "
+            "1000 queries k may be at most 357913");
+  EXPECT_NE(message(INT64_MAX, INT64_MAX).find("needs more than 2^64 bytes"), std::string::npos);
+  EXPECT_NE(message(1, 357913942).find("over the limit"), std::string::npos);
+}
+
 TEST(HarnessConfig, ShardsCoverEveryRunExactlyOnce) {
   json j = good();
   j["datasets"].push_back({{"name", "bandai"}});

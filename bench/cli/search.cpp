@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench/cli/command.h"
+#include "bench/harness/config.h"
 #include "datasets_tools/npy.h"
 #include "search/registry.h"
 
@@ -75,6 +76,11 @@ void run_search(const SearchArgs& a) {
   if (queries.cols != base.cols)
     throw std::runtime_error("posebench search: queries " + a.queries + " have " + std::to_string(queries.cols) +
                              " columns, the base " + a.base + " has " + std::to_string(base.cols));
+  try {
+    (void)bench::result_buffer_bytes(queries.rows, a.k);  // before building: k = 10^9 is an error, not bad_alloc
+  } catch (const std::exception& e) {
+    throw std::runtime_error("posebench search: --k: " + std::string(e.what()));
+  }
   omp_set_num_threads(a.threads);
 
   const search::MatrixView bv{base.data.data(), base.rows, base.cols};

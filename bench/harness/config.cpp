@@ -222,12 +222,22 @@ MethodConfig parse_method(const json& j, const std::string& where) {
   } else {
     m.query_sweep.push_back(spec_query);
   }
-  // Build values are checked by constructing the (unbuilt) index: a bad value fails here, not
-  // minutes later in a child process.
+  // Build values are checked by constructing the (unbuilt) index, and every sweep point by that index's
+  // own make_query_params (the one home of each method's query rules, which need no built index): a
+  // value that can never work, such as bbd eps=-1, fails here, not minutes later in a child process.
+  std::unique_ptr<search::Index> unbuilt;
   try {
-    (void)info.factory(m.build);
+    unbuilt = info.factory(m.build);
   } catch (const std::exception& e) {
     fail(where + ".spec", std::string("bad build parameters for '") + m.canonical_build_spec() + "': " + e.what());
+  }
+  for (std::size_t i = 0; i < m.query_sweep.size(); ++i) {
+    try {
+      (void)unbuilt->make_query_params(m.query_sweep[i]);
+    } catch (const std::exception& e) {
+      fail(entry.contains("query") ? where + ".query[" + std::to_string(i) + "]" : where + ".spec",
+           "bad query parameters for '" + m.canonical_build_spec() + "': " + e.what());
+    }
   }
   m.only_datasets = get_string_list(entry, "datasets", where);
   if (entry.contains("max_queries") && entry["max_queries"].is_object()) {
@@ -323,6 +333,23 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
   }
   if (c.datasets.empty() && !c.scaling.enabled) fail(w, "no datasets and no scaling section: nothing to run");
   return c;
+}
+
+std::size_t result_buffer_bytes(std::int64_t m, std::int64_t k) {
+  constexpr std::uint64_t per_neighbour = sizeof(std::int64_t) + sizeof(float);  // one id, one distance
+  std::uint64_t cells = 0, bytes = 0;
+  const bool overflow = m < 0 || k < 0 ||
+                        __builtin_mul_overflow(static_cast<std::uint64_t>(m), static_cast<std::uint64_t>(k), &cells) ||
+                        __builtin_mul_overflow(cells, per_neighbour, &bytes);
+  if (overflow || bytes > kMaxResultBytes) {
+    const std::uint64_t max_k = m > 0 ? kMaxResultBytes / per_neighbour / static_cast<std::uint64_t>(m) : 0;
+    throw ConfigError("k = " + std::to_string(k) + " for m = " + std::to_string(m) + " queries needs " +
+                      (overflow ? std::string("more than 2^64") : std::to_string(bytes)) +
+                      " bytes of result ids and distances (12 per neighbour), over the limit of " +
+                      std::to_string(kMaxResultBytes) + " bytes; k > n is allowed (the tail is padded with -1), "
+                      "but with " + std::to_string(m) + " queries k may be at most " + std::to_string(max_k));
+  }
+  return static_cast<std::size_t>(bytes);
 }
 
 Config load_config(const std::string& path) {

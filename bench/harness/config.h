@@ -22,6 +22,14 @@ class ConfigError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// The largest id + distance buffers (m × k × 12 bytes) a search may ask for: k > n is legal and pads,
+/// but k = 10^9 must be a clear error, not std::bad_alloc.
+inline constexpr std::uint64_t kMaxResultBytes = std::uint64_t{4} << 30;  // 4 GiB
+
+/// Bytes of the ids and distances of m queries × k neighbours; throws ConfigError naming k, m, the
+/// bytes needed and the largest k that fits when that exceeds kMaxResultBytes (or overflows).
+std::size_t result_buffer_bytes(std::int64_t m, std::int64_t k);
+
 struct DatasetConfig {
   std::string name;                     ///< catalogue name (cmu, bandai, deepmimic, all, tiny) or a label
   nlohmann::json build = nlohmann::json::object();  ///< database build options (rate_hz, velocities, ...)

@@ -496,7 +496,7 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         rec["build_rss_growth_bytes"] = rss_growth;
         rec["build_peak_rss_growth_bytes"] = peak_growth;
         const auto qp = index->make_query_params(qp_map);
-        const std::size_t mk = static_cast<std::size_t>(qv.rows * k);
+        const std::size_t mk = result_buffer_bytes(qv.rows, k) / (sizeof(std::int64_t) + sizeof(float));
         std::vector<std::int64_t> ids(mk);
         std::vector<float> dists(mk);
         search::SearchStats stats;
