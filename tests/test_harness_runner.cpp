@@ -32,11 +32,15 @@ class HarnessRunner : public ::testing::Test {
               {"time_budget_s", budget},
               {"datasets", {{{"name", "synth"}, {"path", (root_ / "db").string()}}}},
               {"methods",
-               {{{"spec", "harness_test_exact"}, {"query", {{{"eps", 0}}, {{"eps", 1}}, {{"eps", -1}}}}},
+               {{{"spec", "harness_test_exact"}, {"query", {{{"eps", 0}}, {{"eps", 1}}}}},
                 "harness_test_crash",
                 "harness_test_sleep",
                 "harness_test_exact(leaf=2)"}}};
-    return pb::parse_config(j, "runner-test.json", {});
+    pb::Config c = pb::parse_config(j, "runner-test.json", {});
+    // A sweep point that fails at run time. parse_config now refuses eps = -1 itself, so it is added
+    // after parsing, to keep covering a point that fails inside the run.
+    c.methods[0].query_sweep.push_back({{"eps", "-1"}});
+    return c;
   }
   static pb::RunOptions options(const std::string& out) {
     pb::RunOptions o;

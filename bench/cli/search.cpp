@@ -86,10 +86,10 @@ void run_search(const SearchArgs& a) {
   const search::MatrixView bv{base.data.data(), base.rows, base.cols};
   const search::MatrixView qv{queries.data.data(), queries.rows, queries.cols};
   auto index = search::make_index(a.spec);
+  const auto qparams = index->make_query_params(parsed.query);  // needs no built index: fail before building
   const auto t0 = clock::now();
   index->build(bv);
   const double build_s = std::chrono::duration<double>(clock::now() - t0).count();
-  const auto qparams = index->make_query_params(parsed.query);
   if (!quiet)
     std::fprintf(stderr, "posebench search: built %s over %lld x %lld in %.3f s (%.2f MB beyond the base)\n",
                  index->spec().c_str(), static_cast<long long>(base.rows), static_cast<long long>(base.cols), build_s,
