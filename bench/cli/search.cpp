@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench/cli/command.h"
+#include "bench/harness/config.h"
 #include "datasets_tools/durable.h"
 #include "datasets_tools/npy.h"
 #include "search/registry.h"
@@ -76,15 +77,20 @@ void run_search(const SearchArgs& a) {
   if (queries.cols != base.cols)
     throw std::runtime_error("posebench search: queries " + a.queries + " have " + std::to_string(queries.cols) +
                              " columns, the base " + a.base + " has " + std::to_string(base.cols));
+  try {
+    (void)bench::result_buffer_bytes(queries.rows, a.k);  // before building: k = 10^9 is an error, not bad_alloc
+  } catch (const std::exception& e) {
+    throw std::runtime_error("posebench search: --k: " + std::string(e.what()));
+  }
   omp_set_num_threads(a.threads);
 
   const search::MatrixView bv{base.data.data(), base.rows, base.cols};
   const search::MatrixView qv{queries.data.data(), queries.rows, queries.cols};
   auto index = search::make_index(a.spec);
+  const auto qparams = index->make_query_params(parsed.query);  // needs no built index: fail before building
   const auto t0 = clock::now();
   index->build(bv);
   const double build_s = std::chrono::duration<double>(clock::now() - t0).count();
-  const auto qparams = index->make_query_params(parsed.query);
   if (!quiet)
     std::fprintf(stderr, "posebench search: built %s over %lld x %lld in %.3f s (%.2f MB beyond the base)\n",
                  index->spec().c_str(), static_cast<long long>(base.rows), static_cast<long long>(base.cols), build_s,
