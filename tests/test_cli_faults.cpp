@@ -190,14 +190,18 @@ TEST_F(Faults, DataBuildKilledAtEveryWriteAndAtSeededTimes) {
   EXPECT_GE(crash_points, 14);  // 13 files and the folder's commit
   fs::remove_all(entry);
   std::mt19937 rng(20240610);
-  std::uniform_real_distribution<double> delay(0.05, std::max(0.1, build_s));
-  for (int i = 0; i < 6; ++i) {
+  // A timed kill can land after a fast build has already finished (then it checks nothing new), so
+  // draw delays until six of them have really killed a build, within the reference build's time.
+  std::uniform_real_distribution<double> delay(0.02, std::max(0.05, 0.9 * build_s));
+  int timed = 0;
+  for (int attempt = 0; attempt < 40 && timed < 6; ++attempt) {
     const double d = delay(rng);
     const Result r = posebench({"data", "build", "tiny"}, env(cache), d);
-    if (r.killed()) ++kills;
+    if (r.killed()) ++timed;
     after_kill("timed kill after " + std::to_string(d) + " s");
     if (HasFatalFailure()) return;
   }
+  kills += timed;
   EXPECT_GE(kills, 20);
 }
 
@@ -457,11 +461,12 @@ TEST_F(RunFaults, KilledAtSeededWritesAndTimesThenResumed) {
     if (HasFatalFailure()) return;
   }
   std::uniform_real_distribution<double> delay(0.05, std::max(0.1, 0.9 * run_s_));  // most land mid-run
-  for (int i = 0; i < 6; ++i) {
+  // Draw delays until six timed kills have landed (a kill after the run finished checks nothing new).
+  for (int i = 0, timed = 0; i < 40 && timed < 6; ++i) {
     const double d = delay(rng);
     SCOPED_TRACE("timed kill after " + std::to_string(d) + " s");
     const fs::path out = root_ / ("timed-" + std::to_string(i));
-    if (posebench(run_args(out, false), env(cache_), d).killed()) ++kills;
+    if (posebench(run_args(out, false), env(cache_), d).killed()) { ++kills; ++timed; }
     check_resume(out);
     if (HasFatalFailure()) return;
   }
@@ -601,11 +606,11 @@ TEST_F(Faults, TransitionsKilledAtEveryWriteAndAtSeededTimes) {
   }
   std::mt19937 rng(77);
   std::uniform_real_distribution<double> delay(0.05, std::max(0.2, run_s));
-  for (int i = 0; i < 4; ++i) {
+  for (int i = 0, timed = 0; i < 30 && timed < 4; ++i) {
     const double d = delay(rng);
     SCOPED_TRACE("timed kill after " + std::to_string(d) + " s");
     const fs::path out = root_ / ("timed-" + std::to_string(i));
-    if (posebench(args(out), env(cache), d).killed()) ++kills;
+    if (posebench(args(out), env(cache), d).killed()) { ++kills; ++timed; }
     after_kill(out, cache);
     if (HasFatalFailure()) return;
   }

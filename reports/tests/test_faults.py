@@ -105,9 +105,12 @@ def test_killed_at_seeded_times(small):
     rng = random.Random(4242)
     out = small["root"] / "timed"
     kills = 0
-    # One folder for all of them: each build starts from what the last kill left.
-    for _ in range(13):
-        delay = rng.uniform(0.2, max(0.4, 0.8 * small["seconds"]))  # most land before the end
+    # One folder for all of them: each build starts from what the last kill left. A delay can outlast a
+    # build on a busy machine, so draw until 13 kills have landed.
+    for _ in range(60):
+        if kills >= 13:
+            break
+        delay = rng.uniform(0.1, max(0.3, 0.8 * small["seconds"]))  # most land before the end
         code, _ = report(small["results"], out, kill_after=delay)
         kills += code == -signal.SIGKILL
         check_in_place(out)
