@@ -412,7 +412,41 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   return out;
 }
 
+// The matched frame a method's answer leads to: its clip, time, joint targets and canonical pose.
+struct TransitionRunner::Match {
+  const ClipPlayer* player = nullptr;
+  int frame = 0;
+  double time = 0;
+  PoseTarget target;
+  Canon canon;
+};
+
 ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const {
+  ScenarioResult res = start_result(s, h, m);
+  Penetration pen{h.penetration, h.sim_penetration};
+  if (!h.failure.empty()) {
+    res.failure_reason = h.failure;
+    record_penetration(res, pen);
+    return res;
+  }
+  if (!search_match(h, m, res)) return res;
+  const Match match = load_match(res);
+  const std::clock_t cpu0 = std::clock();
+  Ragdoll r(character_, config_.ragdoll);
+  r.set_link_states(h.state);
+  const bool settled_ok = settle(r, match, res, pen);
+  res.sim_seconds = r.time();
+  if (settled_ok) {
+    blend_into_mocap(r, match, res, pen);
+    res.time_to_mocap_s = h.time_since_impact + r.time() + config_.blend_time;
+  }
+  record_penetration(res, pen);
+  res.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
+  if (settled_ok) judge(res);
+  return res;
+}
+
+ScenarioResult TransitionRunner::start_result(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const {
   ScenarioResult res;
   res.method = m.spec;
   res.scenario = s;
@@ -424,15 +458,15 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   res.assist_peak_n = h.assist_peak_n;
   res.assist_work_j = h.assist_work_j;
   res.time_to_search_s = h.time_since_impact;
-  const double fps = config_.fps, dt = config_.ragdoll.time_step;
-  double lowest = h.penetration, lowest_sim = h.sim_penetration;
-  if (!h.failure.empty()) {
-    res.failure_reason = h.failure;
-    res.penetration_cm = -100.0 * lowest;
-    res.sim_penetration_cm = -100.0 * lowest_sim;
-    return res;
-  }
-  // --- Search ---------------------------------------------------------------------------------
+  return res;
+}
+
+void TransitionRunner::record_penetration(ScenarioResult& res, const Penetration& pen) const {
+  res.penetration_cm = std::max(0.0, -100.0 * std::min(pen.lowest, pen.lowest_sim));
+  res.sim_penetration_cm = std::max(0.0, -100.0 * pen.lowest_sim);
+}
+
+bool TransitionRunner::search_match(const Handoff& h, const MethodUnderTest& m, ScenarioResult& res) const {
   const search::MatrixView q{h.query.data(), 1, dim_};
   std::int64_t id = -1;
   float dist = 0;
@@ -443,30 +477,34 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   res.latency_us = 1e6 * res.search_s / reps;
   if (id < 0) {
     res.failure_reason = "search returned no result (the method found no candidate)";
-    return res;
+    return false;
   }
   res.match_dist = dist;
   res.match_ratio = (dist + 1e-6) / (h.exact_dist + 1e-6);
   const auto [clip, frame] = row_source(id);
   res.matched_clip = clip_paths_[clip];
   res.matched_frame = frame;
-  const ClipPlayer& target_player = player_for(res.matched_clip);
-  const int tf = std::clamp(frame, 0, target_player.clip().frames - 1);
-  const double t_match = tf * target_player.clip().frame_time;
-  PoseTarget target;
-  target.state = dm::joint_state(target_player.clip(), tf, character_);
-  const Canon target_canon = canonical(data::forward_kinematics(target_player.clip(), tf), map_);
+  return true;
+}
 
-  // --- Settle ---------------------------------------------------------------------------------
-  const std::clock_t cpu0 = std::clock();
-  Ragdoll r(character_, config_.ragdoll);
-  r.set_link_states(h.state);
+TransitionRunner::Match TransitionRunner::load_match(const ScenarioResult& res) const {
+  Match mt;
+  mt.player = &player_for(res.matched_clip);
+  mt.frame = std::clamp(res.matched_frame, 0, mt.player->clip().frames - 1);
+  mt.time = mt.frame * mt.player->clip().frame_time;
+  mt.target.state = dm::joint_state(mt.player->clip(), mt.frame, character_);
+  mt.canon = canonical(data::forward_kinematics(mt.player->clip(), mt.frame), map_);
+  return mt;
+}
+
+bool TransitionRunner::settle(Ragdoll& r, const Match& mt, ScenarioResult& res, Penetration& pen) const {
+  const double fps = config_.fps, dt = config_.ragdoll.time_step;
   PdController pd(r, config_.pd);
   res.trace.phase("settle");
   const int per_frame = std::max(1, static_cast<int>(std::round(1.0 / (fps * dt))));
-  const bool upright_target = target.state.root_position.y() > 0.6;
+  const bool upright_target = mt.target.state.root_position.y() > 0.6;
   const long long max_steps = static_cast<long long>(std::round(config_.settle_time / dt));
-  double residual = mean_aligned_distance_cm(canonical_of(r), target_canon);
+  double residual = mean_aligned_distance_cm(canonical_of(r), mt.canon);
   // Settling ends when the pose is within tolerance, when the time budget is spent, or when it has
   // stopped getting closer (no new best for settle_patience s): holding a frame that is not statically
   // balanced (a walking frame, say) only drifts further away, so blending from the closest pose wins.
@@ -477,18 +515,18 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
        ++step) {
     // The target frame placed at the ragdoll's root position and heading: what docking pulls toward and
     // where balance takes its COM target from.
-    const Placement pl = Placement::matching(data::align_frame(target_canon.data()), data::align_frame(canonical_of(r).data()));
-    const data::WorldPose tw = target_player.world_pose(t_match, pl);
+    const Placement pl = Placement::matching(data::align_frame(mt.canon.data()), data::align_frame(canonical_of(r).data()));
+    const data::WorldPose tw = mt.player->world_pose(mt.time, pl);
     if (config_.docking) apply_docking(r, r.states_from_poses(tw, nullptr, nullptr, 0), config_.docking_gains);
-    PoseTarget goal = target;
+    PoseTarget goal = mt.target;
     if (upright_target) apply_balance(r, pd, balance_reference(r, tw, nullptr, nullptr, 0), goal, config_.balance);
     pd.apply(r, goal);
     r.step();
-    lowest_sim = std::min(lowest_sim, r.lowest_point());
+    pen.lowest_sim = std::min(pen.lowest_sim, r.lowest_point());
     if (step % per_frame == 0) {
       const Canon c = canonical_of(r);
       res.trace.frames.push_back(c);
-      residual = mean_aligned_distance_cm(c, target_canon);
+      residual = mean_aligned_distance_cm(c, mt.canon);
       if (residual < best - 0.05) {
         best = residual;
         best_step = step;
@@ -498,23 +536,20 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
       const std::string bad = r.check_state();
       if (!bad.empty()) {
         res.failure_reason = bad + " while settling";
-        res.penetration_cm = -100.0 * std::min(lowest, lowest_sim);
-        res.sim_penetration_cm = -100.0 * lowest_sim;
-        res.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
-        res.sim_seconds = r.time();
-        return res;
+        return false;
       }
     }
   }
-  res.sim_seconds = r.time();
-  const Canon end_canon = canonical_of(r);
-  residual = mean_aligned_distance_cm(end_canon, target_canon);
-  res.settle_residual_cm = residual;
-  res.settled = residual <= config_.settle_tolerance_cm;
+  res.settle_residual_cm = mean_aligned_distance_cm(canonical_of(r), mt.canon);
+  res.settled = res.settle_residual_cm <= config_.settle_tolerance_cm;
+  return true;
+}
 
-  // --- Blend into placed mocap, then playback ---------------------------------------------------
-  const Placement pl = Placement::matching(data::align_frame(target_canon.data()), data::align_frame(end_canon.data()));
-  const data::Skeleton& sk = target_player.clip().skeleton;
+void TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, ScenarioResult& res, Penetration& pen) const {
+  const double fps = config_.fps;
+  const Canon end_canon = canonical_of(r);
+  const Placement pl = Placement::matching(data::align_frame(mt.canon.data()), data::align_frame(end_canon.data()));
+  const data::Skeleton& sk = mt.player->clip().skeleton;
   const LocalPose sim_pose = local_of(sk, r.joint_pose());
   Ragdoll probe(character_, config_.ragdoll);  // kinematic penetration probe
   const int blend_frames = std::max(1, static_cast<int>(std::round(config_.blend_time * fps)));
@@ -522,31 +557,27 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   const int blend_start = static_cast<int>(res.trace.frames.size());
   res.trace.phase("blend");
   std::vector<Canon> reference;  // the placed clip alone over the same frames
-  reference.push_back(canonical(target_player.world_pose(t_match, pl), map_));
+  reference.push_back(canonical(mt.player->world_pose(mt.time, pl), map_));
   double skate = 0;
   Canon prev = end_canon;
   for (int k = 1; k <= blend_frames + after_frames; ++k) {
     if (k == blend_frames + 1) res.trace.phase("mocap");
-    const double tm = t_match + k / fps;
-    LocalPose mp = target_player.local_pose(tm);
+    LocalPose mp = mt.player->local_pose(mt.time + k / fps);
     mp.root_position = pl.apply(mp.root_position);
     mp.rotation[0] = pl.apply(mp.rotation[0]).normalized();
-    data::WorldPose w;
+    LocalPose shown = mp;
     if (k <= blend_frames) {
       const double u = static_cast<double>(k) / blend_frames, a = u * u * (3 - 2 * u);  // smoothstep
-      LocalPose b = mp;
-      b.root_position = (1 - a) * sim_pose.root_position + a * mp.root_position;
-      for (std::size_t j = 0; j < b.rotation.size(); ++j)
-        b.rotation[j] = sim_pose.rotation[j].slerp(a, mp.rotation[j]).normalized();
-      w = forward_kinematics(sk, b);
-    } else {
-      w = forward_kinematics(sk, mp);
+      shown.root_position = (1 - a) * sim_pose.root_position + a * mp.root_position;
+      for (std::size_t j = 0; j < shown.rotation.size(); ++j)
+        shown.rotation[j] = sim_pose.rotation[j].slerp(a, mp.rotation[j]).normalized();
     }
+    const data::WorldPose w = forward_kinematics(sk, shown);
     const Canon c = canonical(w, map_);
     res.trace.frames.push_back(c);
     reference.push_back(canonical(forward_kinematics(sk, mp), map_));
     probe.set_link_states(probe.states_from_poses(w, nullptr, nullptr, 0));
-    lowest = std::min(lowest, probe.lowest_point());
+    pen.lowest = std::min(pen.lowest, probe.lowest_point());
     if (k <= blend_frames) {
       for (int foot : {data::kLAnkle, data::kRAnkle})
         if (c[foot].y() < 0.12 && prev[foot].y() < 0.12)
@@ -556,16 +587,12 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   }
   const std::vector<Canon> blended(res.trace.frames.begin() + blend_start - 1, res.trace.frames.end());
   const double a_blend = max_accel(blended, 1, blend_frames, fps);
-  std::vector<Canon> ref = reference;
-  ref.insert(ref.begin(), reference.front());
   const double a_ref = max_accel(reference, 1, blend_frames, fps);
   res.blend_discontinuity = a_blend / std::max(a_ref, 1.0);
   res.foot_skate_cm = 100.0 * skate;
-  res.penetration_cm = std::max(0.0, -100.0 * std::min(lowest, lowest_sim));
-  res.sim_penetration_cm = std::max(0.0, -100.0 * lowest_sim);
-  res.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
-  res.time_to_mocap_s = h.time_since_impact + r.time() + config_.blend_time;
-  // --- Success ----------------------------------------------------------------------------------
+}
+
+void TransitionRunner::judge(ScenarioResult& res) const {
   if (res.time_to_mocap_s > config_.max_time_to_mocap_s)
     res.failure_reason = "not back on mocap within " + std::to_string(config_.max_time_to_mocap_s) + " s";
   else if (res.settle_residual_cm > config_.success_residual_cm)
@@ -574,7 +601,6 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   else if (res.sim_penetration_cm > config_.max_penetration_cm)
     res.failure_reason = "simulated ground penetration " + std::to_string(res.sim_penetration_cm) + " cm";
   res.success = res.failure_reason.empty();
-  return res;
 }
 
 nlohmann::json ScenarioResult::to_json() const {

@@ -198,6 +198,20 @@ class TransitionRunner {
   const std::string& clip_path(int clip) const { return clip_paths_[clip]; }
 
  private:
+  struct Match;
+  struct Penetration {
+    double lowest = 0;      ///< m, deepest point so far, kinematic phases included (<= 0)
+    double lowest_sim = 0;  ///< m, simulated phases only
+  };
+  // finish()'s steps: the result's shared fields, the timed search, the matched frame, settling (false:
+  // the state blew up), the blend into placed mocap and its scores, the success test.
+  ScenarioResult start_result(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const;
+  bool search_match(const Handoff& h, const MethodUnderTest& m, ScenarioResult& res) const;
+  Match load_match(const ScenarioResult& res) const;
+  bool settle(Ragdoll& r, const Match& match, ScenarioResult& res, Penetration& pen) const;
+  void blend_into_mocap(const Ragdoll& r, const Match& match, ScenarioResult& res, Penetration& pen) const;
+  void record_penetration(ScenarioResult& res, const Penetration& pen) const;
+  void judge(ScenarioResult& res) const;
   const ClipPlayer& player_for(const std::string& rel_path) const;
   std::vector<float> features_of(const Ragdoll& r) const;
   std::array<Eigen::Vector3d, data::kCanonicalJoints> canonical_of(const Ragdoll& r) const;
