@@ -255,6 +255,41 @@ TransitionRunner::Handoff TransitionRunner::handoff_from_mocap(const std::string
   return out;
 }
 
+PoseTarget TransitionRunner::clip_target(const ClipPlayer& player, double t) const {
+  PoseTarget target;
+  target.state = dm::joint_state(player.clip(), 0, character_);
+  const LocalPose lp = player.local_pose(t);
+  for (int j = 1; j < character_.size(); ++j) {
+    target.state.rotation[j] = (character_.joints[j].attach_rotation.conjugate() * lp.rotation[j]).normalized();
+    const Quaterniond& q = target.state.rotation[j];
+    target.state.angle[j] = 2.0 * std::atan2(q.z(), q.w());
+    if (target.state.angle[j] > M_PI) target.state.angle[j] -= 2 * M_PI;
+  }
+  return target;
+}
+
+PoseTarget TransitionRunner::current_target(const Ragdoll& r, const ClipPlayer& player) const {
+  PoseTarget target;
+  target.state = dm::joint_state(player.clip(), 0, character_);
+  for (int j = 1; j < character_.size(); ++j) {
+    target.state.rotation[j] = r.local_rotation(j);
+    target.state.angle[j] = character_.joints[j].type == dm::JointType::Revolute ? r.hinge_angle(j) : 0.0;
+  }
+  return target;
+}
+
+std::pair<int, Vector3d> TransitionRunner::impulse_of(const Scenario& s, const Ragdoll& r, const Canon& start) const {
+  // Horizontal, relative to the character's facing; scaled by push_scale.
+  const Vector3d facing = body_heading(start) * Vector3d::UnitZ();
+  const Vector3d dir = Quaterniond(Eigen::AngleAxisd(s.direction_deg * M_PI / 180.0, Vector3d::UnitY())) * facing;
+  int body_joint = 0;
+  if (s.impact_body == "chest") body_joint = character_.find("chest");
+  else if (s.impact_body == "head") body_joint = character_.find("neck");
+  else if (s.impact_body == "pelvis") body_joint = 0;
+  else throw std::runtime_error("transitions: unknown impact body '" + s.impact_body + "' (chest, head, pelvis)");
+  return {r.link_of_joint(body_joint), dir * (s.magnitude_ns * config_.push_scale)};
+}
+
 TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& s) const {
   Handoff out;
   const ClipPlayer& player = player_for(s.clip);
@@ -281,17 +316,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
     r.set_link_states(r.states_from_poses(pose, nullptr, nullptr, 0));
   else
     r.set_link_states(r.states_from_poses(pose, t0 >= h ? &before : nullptr, &after, h));
-  const Canon start = canonical(pose, map_);
-  // Impulse: horizontal, relative to the character's facing.
-  const Vector3d facing = body_heading(start) * Vector3d::UnitZ();
-  const Vector3d dir = Quaterniond(Eigen::AngleAxisd(s.direction_deg * M_PI / 180.0, Vector3d::UnitY())) * facing;
-  int body_joint = 0;
-  if (s.impact_body == "chest") body_joint = character_.find("chest");
-  else if (s.impact_body == "head") body_joint = character_.find("neck");
-  else if (s.impact_body == "pelvis") body_joint = 0;
-  else throw std::runtime_error("transitions: unknown impact body '" + s.impact_body + "' (chest, head, pelvis)");
-  const int body_link = r.link_of_joint(body_joint);
-  const double impulse = s.magnitude_ns * config_.push_scale;
+  const auto [body_link, impulse] = impulse_of(s, r, canonical(pose, map_));
   const std::clock_t cpu0 = std::clock();
   double lowest_sim = std::numeric_limits<double>::infinity();
   // The mocap frame the ragdoll starts from may already sink into the ground (DeepMimic's feet do, by a
@@ -313,17 +338,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
     const data::WorldPose ref_pose = player.world_pose(tr);
     const data::WorldPose ref_before = player.world_pose(std::max(0.0, tr - h)), ref_after = player.world_pose(tr + h);
     const bool moving = !s.hold;
-    PoseTarget target;
-    target.state = dm::joint_state(player.clip(), 0, character_);
-    {
-      const LocalPose lp = player.local_pose(tr);
-      for (int j = 1; j < character_.size(); ++j) {
-        target.state.rotation[j] = (character_.joints[j].attach_rotation.conjugate() * lp.rotation[j]).normalized();
-        const Quaterniond& q = target.state.rotation[j];
-        target.state.angle[j] = 2.0 * std::atan2(q.z(), q.w());
-        if (target.state.angle[j] > M_PI) target.state.angle[j] -= 2 * M_PI;
-      }
-    }
+    PoseTarget target = clip_target(player, tr);
     BalanceState bal;
     if (!fell) {
       const BalanceReference ref = balance_reference(r, ref_pose, moving ? &ref_before : nullptr,
@@ -357,12 +372,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
         // Down (or long enough): stop reaching and hold whatever pose the body landed in, so the PD
         // acts as a damper and the body comes to rest instead of jittering under the reaching arms.
         landed = true;
-        frozen = PoseTarget{};
-        frozen.state = dm::joint_state(player.clip(), 0, character_);
-        for (int j = 1; j < character_.size(); ++j) {
-          frozen.state.rotation[j] = r.local_rotation(j);
-          frozen.state.angle[j] = character_.joints[j].type == dm::JointType::Revolute ? r.hinge_angle(j) : 0.0;
-        }
+        frozen = current_target(r, player);
       }
       PoseTarget ft = frozen;
       if (landed) {
@@ -382,7 +392,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
         out.assist_work_j += std::abs(power) * dt;
       }
     }
-    if (step == 0 && impulse > 0) r.add_link_force_at_com(body_link, dir * (impulse / dt));
+    if (step == 0 && impulse.norm() > 0) r.add_link_force_at_com(body_link, impulse / dt);
     r.step();
     lowest_sim = std::min(lowest_sim, r.lowest_point());
     if (step % 10 == 9) {

@@ -198,6 +198,12 @@ class TransitionRunner {
   const std::string& clip_path(int clip) const { return clip_paths_[clip]; }
 
  private:
+  /// The clip's joint angles at time t as PD targets; the ragdoll's own current angles as targets.
+  PoseTarget clip_target(const ClipPlayer& player, double t) const;
+  PoseTarget current_target(const Ragdoll& r, const ClipPlayer& player) const;
+  /// The scenario's impact: the link hit and the impulse (world, N·s).
+  std::pair<int, Eigen::Vector3d> impulse_of(const Scenario& s, const Ragdoll& r,
+                                             const std::array<Eigen::Vector3d, data::kCanonicalJoints>& start) const;
   struct Match;
   struct Penetration {
     double lowest = 0;      ///< m, deepest point so far, kinematic phases included (<= 0)
