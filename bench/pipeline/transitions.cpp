@@ -75,11 +75,11 @@ const std::vector<ScenarioKind>& scenario_kinds() {
   static const std::vector<ScenarioKind> kinds = [] {
     const std::string d = "deepmimic/humanoid3d_";
     std::vector<ScenarioKind> k;
-    // DeepMimic has no idle clip; the getup clips end standing still, so their last frame, held, is
-    // the idle pose.
-    k.push_back({"stand-push", "idle standing (the getups' last frame, held), chest or pelvis push",
-                 {d + "getup_faceup.txt", d + "getup_facedown.txt"}, {1e9}, true, 8, {5, 10, 15, 20, 30},
-                 {"chest", "pelvis"}});
+    // DeepMimic has no idle clip; getup_faceup ends standing still, so its last frame, held, is the
+    // idle pose (getup_facedown's last frame is not a settled stance: held, it falls from 5 N·s pushes).
+    // Two repeats of the 8 × 5 × 2 grid (the same pushes) keep the kind's share as large as the others'.
+    k.push_back({"stand-push", "idle standing (getup_faceup's last frame, held), chest or pelvis push",
+                 {d + "getup_faceup.txt"}, {1e9}, true, 16, {5, 10, 15, 20, 30}, {"chest", "pelvis"}});
     k.push_back({"walk-hit", "walking clips, light / medium / heavy impacts",
                  {d + "walk.txt", d + "stealthy_walk.txt", d + "zombie_walk.txt"}, {0.2, 0.5, 0.8}, false, 8,
                  {10, 25, 50}, {"chest", "head", "pelvis"}});
@@ -312,9 +312,9 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   const double h = player.clip().frame_time;
   const data::WorldPose pose = player.world_pose(t0), before = player.world_pose(std::max(0.0, t0 - h)),
                         after = player.world_pose(t0 + h);
-  if (s.hold)
+  if (s.hold) {
     r.set_link_states(r.states_from_poses(pose, nullptr, nullptr, 0));
-  else
+  } else
     r.set_link_states(r.states_from_poses(pose, t0 >= h ? &before : nullptr, &after, h));
   const auto [body_link, impulse] = impulse_of(s, r, canonical(pose, map_));
   const std::clock_t cpu0 = std::clock();
