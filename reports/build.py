@@ -103,8 +103,11 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         tq = [fig_transitions.quality_vs_latency(summary, out_dir, styles),
               fig_transitions.distributions(summary, out_dir)]
         figures += tq
-        blocks += [_fig_block(tq[0]), _tab_block(tables.transitions_table(summary)), _fig_block(tq[1]),
-                   _tab_block(tables.failures_table(fig_transitions.failure_counts(summary)))]
+        blocks += [_fig_block(tq[0]), _tab_block(tables.transitions_table(summary))]
+        kinds = tables.transitions_kinds_table(summary)
+        if kinds is not None:
+            blocks.append(_tab_block(kinds))
+        blocks += [_fig_block(tq[1]), _tab_block(tables.failures_table(fig_transitions.failure_counts(summary)))]
     else:
         note = ("transitions (no summary.json with methods)" if summary is not None else
                 next((m for m in res.missing if m.startswith("transitions")),

@@ -94,6 +94,26 @@ def transitions_table(summary):
                  "distance over the exact best match's.")
 
 
+def transitions_kinds_table(summary):
+    """Per scenario kind: how the simulation went (shared by every method: falls, rest, assistance) and each
+    method's success rate. None when the summary has no per-kind breakdown (older result files)."""
+    methods = summary.get("methods") or []
+    if not methods or not methods[0].get("by_kind"):
+        return None
+    kinds = list(methods[0]["by_kind"])
+    sim = ("n", "fell_rate", "rest_detected_rate", "time_to_search_s_median_fallen", "assist_peak_n_max",
+           "assist_work_j_mean")
+    rows = []
+    for k in kinds:
+        first = methods[0]["by_kind"][k]
+        rows.append([k] + [fmt(_number(first.get(c))) for c in sim] +
+                    [fmt(_number((m.get("by_kind") or {}).get(k, {}).get("success_rate"))) for m in methods])
+    return table("Transitions per scenario kind", ["kind"] + list(sim) + [f"success {m['method']}" for m in methods],
+                 rows, "fell_rate: balance lost before the hand-off; rest_detected_rate: of those, the share that came "
+                 "to rest (kinetic energy < 1 J for 0.2 s) before the 3 s cap; assistance in N and J (capped root "
+                 "forces while tracking); the simulation up to the hand-off is shared by every method.")
+
+
 def failures_table(counts):
     rows = [[m, str(sum(d.values())), ", ".join(f"{r}: {n}" for r, n in sorted(d.items())) or "—"]
             for m, d in counts.items()]

@@ -201,3 +201,21 @@ def test_unreadable_transitions_and_traces_are_named(fixture_copy, tmp_path):
     assert "transition traces (every trace file was skipped; see skipped input)" in result["not_run"]
     md = (tmp_path / "out" / "report.md").read_text()
     assert "summary.json: not readable JSON" in md and "brute__s003.json: no frames; skipped" in md
+
+
+def test_transitions_kinds_table_reads_the_per_kind_summaries():
+    from reports import tables
+    summary = {"methods": [
+        {"method": "brute", "by_kind": {"stand-push": {"n": 4, "fell_rate": 0.25, "rest_detected_rate": 1.0,
+                                                       "success_rate": 0.5, "assist_peak_n_max": 0.0},
+                                        "walk-hit": {"n": 2, "fell_rate": 0.0, "rest_detected_rate": None,
+                                                     "success_rate": 1.0, "assist_peak_n_max": 44.1}}},
+        {"method": "kdtree", "by_kind": {"stand-push": {"success_rate": 0.25}}}]}
+    t = tables.transitions_kinds_table(summary)
+    assert t["headers"][0] == "kind" and t["headers"][-2:] == ["success brute", "success kdtree"]
+    rows = {r[0]: r for r in t["rows"]}
+    assert rows["stand-push"][1:3] == ["4", "0.25"]
+    assert rows["stand-push"][-2:] == ["0.5", "0.25"]
+    assert rows["walk-hit"][3] == "—"            # nothing fell: no rest rate
+    assert rows["walk-hit"][-1] == "—"           # kdtree has no walk-hit entry
+    assert tables.transitions_kinds_table({"methods": [{"method": "brute"}]}) is None  # older files
