@@ -1,8 +1,9 @@
 // brute: exact linear scan, the oracle every other method is tested against and the ground-truth
 // engine of the data tools.
 //
-// Why it is fast: squared distances come 16 rows at a time from common.h's l2sq_rows16 (AVX-512, masked
-// tail for any d, one transpose-reduce per 16 rows instead of a horizontal sum per row), computed
+// Why it is fast: squared distances come 16 rows at a time from the active SIMD path's l2sq_rows16
+// (search/simd.h; on AVX-512 a masked tail for any d and one transpose-reduce per 16 rows instead of a
+// horizontal sum per row), computed
 // directly as sum((x - q)^2) rather than |q|^2 - 2 q.x + |x|^2, which would be quicker in a GEMM but
 // loses digits through cancellation; the values are bit-identical to l2sq's, so every exact method
 // reports exactly brute force's distances. A batch is cut into tiles of kTile queries that walk the base together, so each base
@@ -51,11 +52,12 @@ class BruteIndex final : public Index {
       std::array<float, kTile> worst;
       worst.fill(kNoDistance);
       alignas(64) float d16[16];
+      const simd::Kernels& kern = simd::kernels();
       std::int64_t i = 0;
       for (; i + 16 <= n; i += 16) {  // 16 rows at a time: one transpose-reduce per 16 distances
         const float* x = base_.row(i);
         for (int j = 0; j < nq; ++j) {
-          detail::l2sq_rows16(queries.row(q0 + j), x, d, d, d16);
+          kern.l2sq_rows16(queries.row(q0 + j), x, d, d, d16);
           for (int r = 0; r < 16; ++r)
             if (d16[r] < worst[j]) {  // rows come in ascending id, so an equal distance never displaces
               tops[j].push(d16[r], i + r);
@@ -66,7 +68,7 @@ class BruteIndex final : public Index {
       for (; i < n; ++i) {
         const float* x = base_.row(i);
         for (int j = 0; j < nq; ++j) {
-          const float d2 = detail::l2sq(queries.row(q0 + j), x, d);
+          const float d2 = kern.l2sq(queries.row(q0 + j), x, d);
           if (d2 < worst[j]) {
             tops[j].push(d2, i);
             worst[j] = tops[j].worst();

@@ -1,4 +1,4 @@
-// Shared building blocks of our search methods: input validation, the SIMD squared-distance kernel,
+// Shared building blocks of our search methods: input validation, the SIMD squared-distance kernels,
 // the bounded top-k selector and the OpenMP batch loop. Every method file uses these instead of its
 // own copy, so a fix to (say) NaN handling or tie order lands everywhere at once.
 //
@@ -7,7 +7,6 @@
 // Threads: all functions are reentrant; TopK is per-query state owned by one thread.
 #pragma once
 
-#include <immintrin.h>
 #include <omp.h>
 
 #include <algorithm>
@@ -21,6 +20,7 @@
 
 #include "search/index.h"
 #include "search/registry.h"
+#include "search/simd.h"
 
 namespace posebench::search::detail {
 
@@ -83,112 +83,17 @@ inline ParamMap query_params_with_defaults(const std::string& method, const Para
 }
 
 // ---------------------------------------------------------------------------------------------
-// Squared Euclidean distance. AVX-512 with a masked tail when compiled with -march=native on this
-// machine (avx512f), AVX2+FMA otherwise, scalar as the portable fallback. Any d, no alignment needed.
+// Squared Euclidean distance: the kernels of the active SIMD path (search/simd.h: AVX-512, AVX2 or
+// scalar, chosen at run time). Any d, no alignment needed. In loops, take simd::kernels() once and call
+// through it rather than these per-call wrappers.
 
-#if defined(__AVX512F__)
-/// Horizontal sum of 16 floats, in exactly the order l2sq_rows16's transpose-reduce uses (pairs within
-/// each 128-bit lane, then the lanes as (L0+L1)+(L2+L3)), so l2sq and l2sq_rows16 return bit-identical
-/// values and every exact method reports the same distances as brute force. (Built from permutes and
-/// masked shuffles: GCC 12's _mm512_reduce_add_ps and unmasked shuffles trip -Wmaybe-uninitialized.)
-inline float hsum512(__m512 v) {
-  const __m512 t = _mm512_add_ps(v, _mm512_maskz_permute_ps(0xFFFF, v, _MM_SHUFFLE(1, 0, 3, 2)));
-  const __m512 u = _mm512_add_ps(t, _mm512_maskz_permute_ps(0xFFFF, t, _MM_SHUFFLE(2, 3, 0, 1)));
-  const __m512 w = _mm512_add_ps(u, _mm512_maskz_shuffle_f32x4(0xFFFF, u, u, _MM_SHUFFLE(2, 3, 0, 1)));
-  const __m512 z = _mm512_add_ps(w, _mm512_maskz_shuffle_f32x4(0xFFFF, w, w, _MM_SHUFFLE(1, 0, 3, 2)));
-  return _mm_cvtss_f32(_mm512_maskz_extractf32x4_ps(0xF, z, 0));
-}
-#endif
-
-inline float l2sq(const float* a, const float* b, std::int64_t d) {
-#if defined(__AVX512F__)
-  // One accumulator, chunks in column order, (b - a)^2: the same operations per lane as l2sq_rows16.
-  __m512 acc = _mm512_setzero_ps();
-  std::int64_t j = 0;
-  for (; j + 16 <= d; j += 16) {
-    const __m512 x = _mm512_sub_ps(_mm512_loadu_ps(b + j), _mm512_loadu_ps(a + j));
-    acc = _mm512_fmadd_ps(x, x, acc);
-  }
-  if (j < d) {
-    const __mmask16 m = static_cast<__mmask16>((1u << (d - j)) - 1u);
-    const __m512 x = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, b + j), _mm512_maskz_loadu_ps(m, a + j));
-    acc = _mm512_fmadd_ps(x, x, acc);
-  }
-  return hsum512(acc);
-#elif defined(__AVX2__) && defined(__FMA__)
-  __m256 acc0 = _mm256_setzero_ps(), acc1 = _mm256_setzero_ps();
-  std::int64_t j = 0;
-  for (; j + 16 <= d; j += 16) {
-    const __m256 x0 = _mm256_sub_ps(_mm256_loadu_ps(a + j), _mm256_loadu_ps(b + j));
-    const __m256 x1 = _mm256_sub_ps(_mm256_loadu_ps(a + j + 8), _mm256_loadu_ps(b + j + 8));
-    acc0 = _mm256_fmadd_ps(x0, x0, acc0);
-    acc1 = _mm256_fmadd_ps(x1, x1, acc1);
-  }
-  for (; j + 8 <= d; j += 8) {
-    const __m256 x = _mm256_sub_ps(_mm256_loadu_ps(a + j), _mm256_loadu_ps(b + j));
-    acc0 = _mm256_fmadd_ps(x, x, acc0);
-  }
-  __m256 s = _mm256_add_ps(acc0, acc1);
-  __m128 h = _mm_add_ps(_mm256_castps256_ps128(s), _mm256_extractf128_ps(s, 1));
-  h = _mm_add_ps(h, _mm_movehl_ps(h, h));
-  h = _mm_add_ss(h, _mm_movehdup_ps(h));
-  float r = _mm_cvtss_f32(h);
-  for (; j < d; ++j) {
-    const float x = a[j] - b[j];
-    r += x * x;
-  }
-  return r;
-#else
-  float r = 0.f;
-  for (std::int64_t j = 0; j < d; ++j) {
-    const float x = a[j] - b[j];
-    r += x * x;
-  }
-  return r;
-#endif
-}
+inline float l2sq(const float* a, const float* b, std::int64_t d) { return simd::kernels().l2sq(a, b, d); }
 
 /// Squared distances from q to 16 rows (row r at rows + r * stride), into out[16], bit-identical to 16
-/// calls of l2sq(q, row, d). The 16 per-row accumulators are reduced together by one transpose (about 3
-/// instructions per row instead of a horizontal sum each), which is what makes brute force's scan fast.
+/// calls of l2sq(q, row, d) (on the same path), so brute force's 16-row scan and every exact method's
+/// one-row measurements agree to the bit.
 inline void l2sq_rows16(const float* q, const float* rows, std::int64_t stride, std::int64_t d, float* out) {
-#if defined(__AVX512F__)
-  __m512 acc[16];
-  for (int r = 0; r < 16; ++r) acc[r] = _mm512_setzero_ps();
-  std::int64_t j = 0;
-  for (; j + 16 <= d; j += 16) {
-    const __m512 qv = _mm512_loadu_ps(q + j);
-    for (int r = 0; r < 16; ++r) {
-      const __m512 x = _mm512_sub_ps(_mm512_loadu_ps(rows + r * stride + j), qv);
-      acc[r] = _mm512_fmadd_ps(x, x, acc[r]);
-    }
-  }
-  if (j < d) {
-    const __mmask16 m = static_cast<__mmask16>((1u << (d - j)) - 1u);
-    const __m512 qv = _mm512_maskz_loadu_ps(m, q + j);
-    for (int r = 0; r < 16; ++r) {
-      const __m512 x = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, rows + r * stride + j), qv);
-      acc[r] = _mm512_fmadd_ps(x, x, acc[r]);
-    }
-  }
-  // Transpose-reduce: 16 vectors -> one vector of their 16 sums.
-  __m512 w[8];
-  for (int i = 0; i < 8; ++i)
-    w[i] = _mm512_add_ps(_mm512_maskz_unpacklo_ps(0xFFFF, acc[2 * i], acc[2 * i + 1]), _mm512_maskz_unpackhi_ps(0xFFFF, acc[2 * i], acc[2 * i + 1]));
-  __m512 x4[4];
-  for (int i = 0; i < 4; ++i) {
-    const __m512d a = _mm512_castps_pd(w[2 * i]), b = _mm512_castps_pd(w[2 * i + 1]);
-    x4[i] = _mm512_add_ps(_mm512_castpd_ps(_mm512_maskz_unpacklo_pd(0xFF, a, b)), _mm512_castpd_ps(_mm512_maskz_unpackhi_pd(0xFF, a, b)));
-  }
-  const __m512 s01 = _mm512_add_ps(_mm512_maskz_shuffle_f32x4(0xFFFF, x4[0], x4[1], 0x88),
-                                   _mm512_maskz_shuffle_f32x4(0xFFFF, x4[0], x4[1], 0xDD));
-  const __m512 s23 = _mm512_add_ps(_mm512_maskz_shuffle_f32x4(0xFFFF, x4[2], x4[3], 0x88),
-                                   _mm512_maskz_shuffle_f32x4(0xFFFF, x4[2], x4[3], 0xDD));
-  _mm512_storeu_ps(out, _mm512_add_ps(_mm512_maskz_shuffle_f32x4(0xFFFF, s01, s23, 0x88),
-                                      _mm512_maskz_shuffle_f32x4(0xFFFF, s01, s23, 0xDD)));
-#else
-  for (int r = 0; r < 16; ++r) out[r] = l2sq(q, rows + r * stride, d);
-#endif
+  simd::kernels().l2sq_rows16(q, rows, stride, d, out);
 }
 
 /// Asks for the cache lines of a d-float row ahead of use. Candidate rows (tree leaves, LSH buckets,
@@ -197,8 +102,8 @@ inline void l2sq_rows16(const float* q, const float* rows, std::int64_t stride, 
 inline void prefetch_row(const float* row, std::int64_t d) {
   const char* p = reinterpret_cast<const char*>(row);
   const char* end = reinterpret_cast<const char*>(row + d);
-  for (; p < end; p += 64) _mm_prefetch(p, _MM_HINT_T0);
-  _mm_prefetch(end - 1, _MM_HINT_T0);
+  for (; p < end; p += 64) __builtin_prefetch(p, 0, 3);  // read, keep in every cache level (x86: T0)
+  __builtin_prefetch(end - 1, 0, 3);
 }
 
 
@@ -265,10 +170,11 @@ class TopK {
 template <class Id>
 void rerank(const float* q, MatrixView base, const Id* cand, std::size_t count, TopK& top, SearchStats& stats) {
   constexpr std::size_t kAhead = 16;
+  const simd::Kernels& kern = simd::kernels();
   for (std::size_t i = 0; i < std::min(count, kAhead); ++i) prefetch_row(base.row(cand[i]), base.cols);
   for (std::size_t i = 0; i < count; ++i) {
     if (i + kAhead < count) prefetch_row(base.row(cand[i + kAhead]), base.cols);
-    top.push(l2sq(q, base.row(cand[i]), base.cols), static_cast<std::int64_t>(cand[i]));
+    top.push(kern.l2sq(q, base.row(cand[i]), base.cols), static_cast<std::int64_t>(cand[i]));
   }
   stats.dist_evals += count;
 }

@@ -246,7 +246,8 @@ void GroupComposite::search(MatrixView queries, int k, std::int64_t* ids, float*
       const std::size_t keep = std::min<std::size_t>(static_cast<std::size_t>(k), cand.size());
       std::partial_sort(cand.begin(), cand.begin() + static_cast<std::ptrdiff_t>(keep), cand.end(),
                         [&](std::int32_t a, std::int32_t b) { return votes[a] != votes[b] ? votes[a] > votes[b] : a < b; });
-      for (std::size_t i = 0; i < keep; ++i) top.push(l2sq(q, base_.row(cand[i]), d), cand[i]);
+      const simd::Kernels& kern = simd::kernels();
+      for (std::size_t i = 0; i < keep; ++i) top.push(kern.l2sq(q, base_.row(cand[i]), d), cand[i]);
       local.dist_evals += keep;
     }
     top.write(ids + qi * k, dists + qi * k);

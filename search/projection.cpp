@@ -96,32 +96,19 @@ std::int64_t BlockStore::append(const Projection& proj, MatrixView base, const s
   return first;
 }
 
+static_assert(kLanes == 16, "the SIMD kernels' partial16 measures blocks of 16 points");
+
 void BlockStore::partial16(std::int64_t b, const float* qr, float* out) const {
-  const float* blk = values.data() + b * p * kLanes;
-#if defined(__AVX512F__)
-  __m512 acc = _mm512_setzero_ps();
-  for (int j = 0; j < p; ++j) {
-    const __m512 t = _mm512_sub_ps(_mm512_loadu_ps(blk + j * kLanes), _mm512_set1_ps(qr[j]));
-    acc = _mm512_fmadd_ps(t, t, acc);
-  }
-  _mm512_storeu_ps(out, acc);
-#else
-  for (int l = 0; l < kLanes; ++l) out[l] = 0.f;
-  for (int j = 0; j < p; ++j)
-#pragma omp simd
-    for (int l = 0; l < kLanes; ++l) {
-      const float t = blk[j * kLanes + l] - qr[j];
-      out[l] += t * t;
-    }
-#endif
+  simd::kernels().partial16(values.data() + b * p * kLanes, p, qr, out);
 }
 
 void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, const float* q, MatrixView base,
                       TopK& top, SearchStats& stats, float factor) const {
   alignas(64) float part[kLanes];
+  const simd::Kernels& kern = simd::kernels();
   const std::int64_t end = start + count;
   for (std::int64_t b = start / kLanes; b * kLanes < end; ++b) {
-    partial16(b, qr, part);
+    kern.partial16(values.data() + b * p * kLanes, p, qr, part);
     const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
     const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
     const std::int32_t* bid = ids.data() + b * kLanes;
@@ -138,7 +125,7 @@ void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, c
     for (int i = 0; i < np; ++i) {
       const int l = pass[i];
       if (part[l] * factor > top.worst() * kPruneSlack) continue;
-      top.push(l2sq(q, base.row(bid[l]), base.cols), bid[l]);
+      top.push(kern.l2sq(q, base.row(bid[l]), base.cols), bid[l]);
       ++stats.dist_evals;
     }
   }

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <random>
 #include <set>
 #include <string>
@@ -15,6 +16,7 @@
 
 #include "search/index.h"
 #include "search/registry.h"
+#include "search/simd.h"
 
 namespace posebench::search::testing {
 
@@ -41,6 +43,36 @@ inline Matrix grid_matrix(std::int64_t n, std::int64_t d, std::uint32_t seed, in
   for (auto& v : m.values) v = static_cast<float>(u(rng));
   return m;
 }
+
+/// Every SIMD path, whether or not this CPU has it (tests skip the missing ones, saying so).
+inline std::vector<simd::Level> every_simd_path() {
+  return {simd::Level::Avx512, simd::Level::Avx2, simd::Level::Scalar};
+}
+
+/// Makes one SIMD path the active one for a test and puts the previous one back. In a fixture:
+///   SetUp():    if (!path_.enter(level)) GTEST_SKIP() << path_.why_skipped();
+///   TearDown(): path_.leave();
+class SimdPathScope {
+ public:
+  bool enter(simd::Level level) {
+    wanted_ = level;
+    if (!simd::supported(level)) return false;
+    previous_ = simd::level();
+    simd::set_level(level);
+    return true;
+  }
+  void leave() {
+    if (previous_) simd::set_level(*previous_);
+    previous_.reset();
+  }
+  std::string why_skipped() const {
+    return std::string("this CPU cannot run the ") + simd::name(wanted_) + " SIMD path; not tested here";
+  }
+
+ private:
+  simd::Level wanted_ = simd::Level::Scalar;
+  std::optional<simd::Level> previous_;
+};
 
 struct Result {
   std::vector<std::int64_t> ids;

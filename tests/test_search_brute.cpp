@@ -1,6 +1,7 @@
 // brute: against a double-precision reference (independent of the SIMD kernel), batch vs one-by-one,
-// threads, padding, ties, and every bad input the interface promises to reject.
+// threads, padding, ties, and every bad input the interface promises to reject; on every SIMD path.
 #include <cmath>
+#include <cstdio>
 #include <thread>
 
 #include "search/common.h"
@@ -9,7 +10,22 @@
 using namespace posebench::search;
 using namespace posebench::search::testing;
 
-TEST(SearchBrute, KernelMatchesScalarForEveryTailLength) {
+// Every test below runs on every SIMD path this CPU has (search/simd.h), skipping the others.
+class SearchBrute : public ::testing::TestWithParam<simd::Level> {
+ protected:
+  void SetUp() override {
+    if (!path_.enter(GetParam())) GTEST_SKIP() << path_.why_skipped();
+  }
+  void TearDown() override { path_.leave(); }
+
+ private:
+  SimdPathScope path_;
+};
+
+INSTANTIATE_TEST_SUITE_P(Paths, SearchBrute, ::testing::ValuesIn(every_simd_path()),
+                         [](const ::testing::TestParamInfo<simd::Level>& info) { return simd::name(info.param); });
+
+TEST_P(SearchBrute, KernelMatchesScalarForEveryTailLength) {
   for (int d = 1; d <= 70; ++d) {
     const Matrix a = random_matrix(1, d, 1 + d), b = random_matrix(1, d, 100 + d);
     double s = 0;
@@ -18,7 +34,7 @@ TEST(SearchBrute, KernelMatchesScalarForEveryTailLength) {
   }
 }
 
-TEST(SearchBrute, SixteenRowKernelIsBitIdenticalToSingleRowKernel) {
+TEST_P(SearchBrute, SixteenRowKernelIsBitIdenticalToSingleRowKernel) {
   // Every exact method measures candidates with l2sq while brute uses l2sq_rows16; equal bits mean
   // equal distances and equal tie order everywhere.
   for (int d = 1; d <= 70; ++d) {
@@ -30,7 +46,7 @@ TEST(SearchBrute, SixteenRowKernelIsBitIdenticalToSingleRowKernel) {
   }
 }
 
-TEST(SearchBrute, MatchesReferenceOverSweeps) {
+TEST_P(SearchBrute, MatchesReferenceOverSweeps) {
   for (std::int64_t n : {1, 7, 100, 1000})
     for (std::int64_t d : {1, 3, 5, 16, 17, 48, 51})
       for (int k : {1, 5, 10, 32}) {
@@ -46,7 +62,7 @@ TEST(SearchBrute, MatchesReferenceOverSweeps) {
       }
 }
 
-TEST(SearchBrute, DuplicatesAndTiesBreakBySmallerId) {
+TEST_P(SearchBrute, DuplicatesAndTiesBreakBySmallerId) {
   const Matrix base = grid_matrix(500, 4, 3, 2);  // 16 distinct points, ~31 copies each
   const Matrix q = grid_matrix(20, 4, 4, 2);
   auto index = make_index("brute");
@@ -60,7 +76,7 @@ TEST(SearchBrute, DuplicatesAndTiesBreakBySmallerId) {
       }
 }
 
-TEST(SearchBrute, PadsWhenKExceedsN) {
+TEST_P(SearchBrute, PadsWhenKExceedsN) {
   const Matrix base = random_matrix(3, 5, 9), q = random_matrix(4, 5, 10);
   auto index = make_index("brute");
   index->build(base.view());
@@ -73,7 +89,7 @@ TEST(SearchBrute, PadsWhenKExceedsN) {
     }
 }
 
-TEST(SearchBrute, OnePointDatabase) {
+TEST_P(SearchBrute, OnePointDatabase) {
   const Matrix base = random_matrix(1, 48, 2), q = random_matrix(5, 48, 3);
   auto index = make_index("brute");
   index->build(base.view());
@@ -84,7 +100,7 @@ TEST(SearchBrute, OnePointDatabase) {
   }
 }
 
-TEST(SearchBrute, BatchThreadsAndSingleQueriesAgree) {
+TEST_P(SearchBrute, BatchThreadsAndSingleQueriesAgree) {
   const Matrix base = random_matrix(3000, 48, 5), q = random_matrix(101, 48, 6);
   auto index = make_index("brute");
   index->build(base.view());
@@ -102,7 +118,7 @@ TEST(SearchBrute, BatchThreadsAndSingleQueriesAgree) {
   }
 }
 
-TEST(SearchBrute, ConcurrentCallersGetSerialAnswers) {
+TEST_P(SearchBrute, ConcurrentCallersGetSerialAnswers) {
   const Matrix base = random_matrix(2000, 17, 7), q = random_matrix(64, 17, 8);
   auto index = make_index("brute");
   index->build(base.view());
@@ -117,7 +133,7 @@ TEST(SearchBrute, ConcurrentCallersGetSerialAnswers) {
   }
 }
 
-TEST(SearchBrute, RejectsBadInput) {
+TEST_P(SearchBrute, RejectsBadInput) {
   Matrix base = random_matrix(50, 6, 11);
   auto index = make_index("brute");
   std::int64_t ids[4];
@@ -155,7 +171,7 @@ TEST(SearchBrute, RejectsBadInput) {
   EXPECT_THROW(index->make_query_params({{"threads", "two"}}), SearchError);
 }
 
-TEST(SearchBrute, RegistryErrorsListValidNames) {
+TEST(SearchBruteRegistry, ErrorsListValidNames) {
   try {
     make_index("no_such_method");
     FAIL();
@@ -167,5 +183,23 @@ TEST(SearchBrute, RegistryErrorsListValidNames) {
     FAIL();
   } catch (const SearchError& e) {
     EXPECT_NE(std::string(e.what()).find("threads=0"), std::string::npos) << e.what();
+  }
+}
+
+TEST(SearchBruteRegistry, EveryPathAgreesWithScalarWithinRounding) {
+  // Paths sum in different orders, so they may differ in the last bits, never by more.
+  const auto& scalar = simd::kernels_for(simd::Level::Scalar);
+  for (simd::Level level : every_simd_path()) {
+    if (!simd::supported(level)) {
+      std::printf("this CPU cannot run the %s SIMD path; not compared\n", simd::name(level));
+      continue;
+    }
+    const auto& kern = simd::kernels_for(level);
+    for (int d = 1; d <= 70; ++d) {
+      const Matrix a = random_matrix(1, d, 11 + d), b = random_matrix(1, d, 200 + d);
+      const float want = scalar.l2sq(a.values.data(), b.values.data(), d);
+      EXPECT_NEAR(kern.l2sq(a.values.data(), b.values.data(), d), want, 1e-5f * (1 + want))
+          << simd::name(level) << " d=" << d;
+    }
   }
 }

@@ -3,6 +3,7 @@
 // k > n padding, one-point bases, threads and concurrent callers. Distances are compared, not ids
 // (ties may be broken differently), except where a method promises brute force's exact tie order.
 #include <thread>
+#include <tuple>
 
 #include "tests/search_testing.h"
 
@@ -24,19 +25,31 @@ ParamMap query_map(const std::string& s) {
   return m;
 }
 
-class ExactMethod : public ::testing::TestWithParam<ExactCase> {};
+// Each case runs on every SIMD path this CPU has (search/simd.h): methods must match brute force on
+// the path they run on, whichever it is.
+class ExactMethod : public ::testing::TestWithParam<std::tuple<ExactCase, simd::Level>> {
+ protected:
+  const ExactCase& c() const { return std::get<0>(GetParam()); }
+  void SetUp() override {
+    if (!path_.enter(std::get<1>(GetParam()))) GTEST_SKIP() << path_.why_skipped();
+  }
+  void TearDown() override { path_.leave(); }
+
+ private:
+  SimdPathScope path_;
+};
 
 TEST_P(ExactMethod, MatchesReferenceOverSweeps) {
   for (std::int64_t n : {1, 2, 15, 16, 17, 300, 2500})
     for (std::int64_t d : {1, 3, 7, 16, 20, 48}) {
       const Matrix base = random_matrix(n, d, std::uint32_t(1000 * n + d));
       const Matrix q = random_matrix(20, d, std::uint32_t(7 * n + d));
-      auto index = make_index(GetParam().spec);
+      auto index = make_index(c().spec);
       index->build(base.view());
-      const auto qp = index->make_query_params(query_map(GetParam().query));
+      const auto qp = index->make_query_params(query_map(c().query));
       const auto ref = reference_dists(base, q, 33);
       for (int k : {1, 4, 10, 33}) {
-        const std::string label = GetParam().spec + " n=" + std::to_string(n) + " d=" + std::to_string(d) +
+        const std::string label = c().spec + " n=" + std::to_string(n) + " d=" + std::to_string(d) +
                                   " k=" + std::to_string(k);
         expect_exact(run(*index, q, k, qp.get()), prefix(ref, 33, k), base, q, label);
       }
@@ -55,31 +68,31 @@ TEST_P(ExactMethod, LowIntrinsicDimensionPoseLikeData) {
       base.values[i * 48 + j] = std::tanh(s) + 0.01f * mix.values[(i + j) % 288];
     }
   const Matrix q = take_rows(base, 3, 40, 71);
-  auto index = make_index(GetParam().spec);
+  auto index = make_index(c().spec);
   index->build(base.view());
-  const auto qp = index->make_query_params(query_map(GetParam().query));
-  expect_exact(run(*index, q, 10, qp.get()), reference_dists(base, q, 10), base, q, GetParam().spec + " pose-like");
+  const auto qp = index->make_query_params(query_map(c().query));
+  expect_exact(run(*index, q, 10, qp.get()), reference_dists(base, q, 10), base, q, c().spec + " pose-like");
 }
 
 TEST_P(ExactMethod, DuplicatesAndTies) {
   for (std::int64_t d : {2, 5, 48}) {
     const Matrix base = grid_matrix(700, d, std::uint32_t(d), 2);
     const Matrix q = grid_matrix(25, d, std::uint32_t(d + 50), 3);
-    auto index = make_index(GetParam().spec);
+    auto index = make_index(c().spec);
     index->build(base.view());
-    const auto qp = index->make_query_params(query_map(GetParam().query));
+    const auto qp = index->make_query_params(query_map(c().query));
     const auto ref = reference_dists(base, q, 64);
     for (int k : {1, 10, 64})
       expect_exact(run(*index, q, k, qp.get()), prefix(ref, 64, k), base, q,
-                   GetParam().spec + " grid d=" + std::to_string(d) + " k=" + std::to_string(k));
+                   c().spec + " grid d=" + std::to_string(d) + " k=" + std::to_string(k));
   }
   // Every point identical.
   Matrix same{std::vector<float>(200 * 9, 0.25f), 200, 9};
-  auto index = make_index(GetParam().spec);
+  auto index = make_index(c().spec);
   index->build(same.view());
   const Matrix q = random_matrix(3, 9, 1);
-  expect_exact(run(*index, q, 12, index->make_query_params(query_map(GetParam().query)).get()),
-               reference_dists(same, q, 12), same, q, GetParam().spec + " all equal");
+  expect_exact(run(*index, q, 12, index->make_query_params(query_map(c().query)).get()),
+               reference_dists(same, q, 12), same, q, c().spec + " all equal");
 }
 
 TEST_P(ExactMethod, BitIdenticalToBruteIncludingTieOrder) {
@@ -89,22 +102,22 @@ TEST_P(ExactMethod, BitIdenticalToBruteIncludingTieOrder) {
     const Matrix q = base.cols == 48 ? random_matrix(50, 48, 23) : grid_matrix(50, 6, 24, 3);
     auto brute = make_index("brute");
     brute->build(base.view());
-    auto index = make_index(GetParam().spec);
+    auto index = make_index(c().spec);
     index->build(base.view());
     const Result want = run(*brute, q, 20);
-    const Result got = run(*index, q, 20, index->make_query_params(query_map(GetParam().query)).get());
-    EXPECT_EQ(got.ids, want.ids) << GetParam().spec << " d=" << base.cols;
-    EXPECT_EQ(got.dists, want.dists) << GetParam().spec << " d=" << base.cols;
+    const Result got = run(*index, q, 20, index->make_query_params(query_map(c().query)).get());
+    EXPECT_EQ(got.ids, want.ids) << c().spec << " d=" << base.cols;
+    EXPECT_EQ(got.dists, want.dists) << c().spec << " d=" << base.cols;
   }
 }
 
 TEST_P(ExactMethod, PadsWhenKExceedsNAndHandlesOnePoint) {
   for (std::int64_t n : {1, 5}) {
     const Matrix base = random_matrix(n, 48, std::uint32_t(n)), q = random_matrix(6, 48, 99);
-    auto index = make_index(GetParam().spec);
+    auto index = make_index(c().spec);
     index->build(base.view());
-    const Result r = run(*index, q, 9, index->make_query_params(query_map(GetParam().query)).get());
-    expect_exact(r, reference_dists(base, q, 9), base, q, GetParam().spec + " k>n");
+    const Result r = run(*index, q, 9, index->make_query_params(query_map(c().query)).get());
+    expect_exact(r, reference_dists(base, q, 9), base, q, c().spec + " k>n");
     for (int i = 0; i < 6; ++i)
       for (int t = int(n); t < 9; ++t) {
         EXPECT_EQ(r.ids[i * 9 + t], kNoId);
@@ -115,9 +128,9 @@ TEST_P(ExactMethod, PadsWhenKExceedsNAndHandlesOnePoint) {
 
 TEST_P(ExactMethod, ConcurrentCallersAndBatchesAgreeWithSerial) {
   const Matrix base = random_matrix(4000, 21, 17), q = random_matrix(150, 21, 18);
-  auto index = make_index(GetParam().spec);
+  auto index = make_index(c().spec);
   index->build(base.view());
-  const auto qp = index->make_query_params(query_map(GetParam().query));
+  const auto qp = index->make_query_params(query_map(c().query));
   Result serial{std::vector<std::int64_t>(150 * 7), std::vector<float>(150 * 7), 7};
   for (int i = 0; i < 150; ++i) {
     const Matrix one = take_rows(q, i, 1, 1);
@@ -135,7 +148,7 @@ TEST_P(ExactMethod, ConcurrentCallersAndBatchesAgreeWithSerial) {
 
 TEST_P(ExactMethod, RejectsBadInput) {
   Matrix base = random_matrix(40, 6, 3);
-  auto index = make_index(GetParam().spec);
+  auto index = make_index(c().spec);
   std::int64_t ids[8];
   float dists[8];
   const Matrix q = random_matrix(1, 6, 4);
@@ -154,19 +167,22 @@ TEST_P(ExactMethod, RejectsBadInput) {
   EXPECT_THROW(index->make_query_params({{"no_such_knob", "1"}}), SearchError);
 }
 
-std::string case_name(const ::testing::TestParamInfo<ExactCase>& info) {
-  std::string s = info.param.spec + "_" + info.param.query;
+std::string case_name(const ::testing::TestParamInfo<std::tuple<ExactCase, simd::Level>>& info) {
+  const ExactCase& e = std::get<0>(info.param);
+  std::string s = e.spec + "_" + e.query;
   for (auto& c : s)
     if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
-  return s;
+  return s + "_" + simd::name(std::get<1>(info.param));
 }
 
 INSTANTIATE_TEST_SUITE_P(
     Search, ExactMethod,
-    ::testing::Values(ExactCase{"brute", ""}, ExactCase{"kdtree", ""}, ExactCase{"kdtree(leaf=1)", ""},
-                      ExactCase{"kdtree(leaf=40,pcs=3)", ""}, ExactCase{"kdtree(rotate=none,split=midpoint)", ""},
-                      ExactCase{"kdtree(pcs=64)", ""}, ExactCase{"bbd", ""}, ExactCase{"bbd(leaf=1,pcs=2)", "eps=0"},
-                      ExactCase{"bbd(leaf=24,pcs=48)", ""}),
+    ::testing::Combine(
+        ::testing::Values(ExactCase{"brute", ""}, ExactCase{"kdtree", ""}, ExactCase{"kdtree(leaf=1)", ""},
+                          ExactCase{"kdtree(leaf=40,pcs=3)", ""}, ExactCase{"kdtree(rotate=none,split=midpoint)", ""},
+                          ExactCase{"kdtree(pcs=64)", ""}, ExactCase{"bbd", ""},
+                          ExactCase{"bbd(leaf=1,pcs=2)", "eps=0"}, ExactCase{"bbd(leaf=24,pcs=48)", ""}),
+        ::testing::ValuesIn(every_simd_path())),
     case_name);
 
 }  // namespace

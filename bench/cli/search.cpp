@@ -18,6 +18,7 @@
 #include "bench/cli/command.h"
 #include "datasets_tools/npy.h"
 #include "search/registry.h"
+#include "search/simd.h"
 
 namespace {
 
@@ -134,6 +135,7 @@ void run_search(const SearchArgs& a) {
       {"dim", base.cols},
       {"k", k},
       {"threads", a.threads},
+      {"simd", search::simd::name(search::simd::level())},
       {"build_s", build_s},
       {"us_per_query_mean", mean},
       {"us_per_query_p50", percentile(lat_us, 0.50)},

@@ -11,6 +11,8 @@
 #include <string>
 #include <thread>
 
+#include "search/simd.h"
+
 namespace posebench::bench {
 namespace {
 
@@ -69,7 +71,12 @@ nlohmann::json environment_json() {
     e["started_utc"] = stamp;
     return e;
   }();
-  return env;
+  // Read on every call, not cached with the rest: tests and benchmarks may switch the path.
+  nlohmann::json e = env;
+  e["simd"] = search::simd::name(search::simd::level());
+  e["simd_supported"] = nlohmann::json::array();
+  for (const auto level : search::simd::supported_levels()) e["simd_supported"].push_back(search::simd::name(level));
+  return e;
 }
 
 }  // namespace posebench::bench

@@ -1,7 +1,9 @@
 // Micro-benchmarks of the inner loops, on real pose rows (bench/micro/pose_data.h):
 //   BM_Distance/kernel:0|1   squared distance of one heldout query to every base row: 0 = scalar loop
-//                            (auto-vectorisation disabled), 1 = the search core's SIMD kernel
-//                            (search/common.h l2sq: AVX-512 / AVX2). Counter dist_evals/s.
+//                            (auto-vectorisation disabled), 1 = the search core's kernel on the active
+//                            SIMD path (search/simd.h; POSEBENCH_SIMD picks it). Counter dist_evals/s.
+//   BM_DistancePath/path:0|1|2   the same scan with each path's kernel: 0 = scalar, 1 = avx2, 2 = avx512
+//                            (a path this CPU lacks is skipped, naming it).
 //   BM_LshHash/tables:T/bits:M   p-stable LSH hashing of one query: T*M projections a.x + b, floor(/w),
 //                            mixed into T bucket keys (what the `lsh` method does per table before probing).
 //                            Counter hashes/s (projections per second).
@@ -10,10 +12,12 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "bench/micro/pose_data.h"
 #include "search/common.h"
+#include "search/simd.h"
 
 namespace {
 
@@ -54,6 +58,35 @@ void BM_Distance(benchmark::State& state) {
   state.SetLabel(pd.label);
 }
 BENCHMARK(BM_Distance)->ArgName("kernel")->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+
+void BM_DistancePath(benchmark::State& state) {
+  namespace simd = posebench::search::simd;
+  const auto level = static_cast<simd::Level>(state.range(0));
+  if (!simd::supported(level)) {
+    state.SkipWithError((std::string("this CPU cannot run the ") + simd::name(level) + " path").c_str());
+    return;
+  }
+  const auto& pd = pose_data();
+  if (!pd.db) {
+    state.SkipWithError(pd.label.c_str());
+    return;
+  }
+  const simd::Kernels& kern = simd::kernels_for(level);
+  const auto base = pd.db->view();
+  const auto queries = pd.heldout->view();
+  std::int64_t q = 0;
+  float sink = 0.f;
+  for (auto _ : state) {
+    const float* x = queries.row(q);
+    for (std::int64_t i = 0; i < base.rows; ++i) sink += kern.l2sq(x, base.row(i), base.cols);
+    benchmark::DoNotOptimize(sink);
+    q = (q + 1) % queries.rows;
+  }
+  state.counters["dist_evals"] =
+      benchmark::Counter(static_cast<double>(state.iterations() * base.rows), benchmark::Counter::kIsRate);
+  state.SetLabel(std::string(simd::name(level)) + " " + pd.label);
+}
+BENCHMARK(BM_DistancePath)->ArgName("path")->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
 
 void BM_LshHash(benchmark::State& state) {
   const auto& pd = pose_data();

@@ -1,0 +1,78 @@
+// Run-time choice of the distance kernels. The search core is compiled for the baseline x86-64 (or any
+// other) target; the AVX-512 and AVX2 kernels are compiled with function target attributes and one of
+// the three kernel sets is chosen once, at first use, from what the CPU supports. So one binary runs
+// on any machine, and the fastest path it can take is taken.
+//
+//   POSEBENCH_SIMD=avx512|avx2|scalar  (environment) forces a path; asking for one the CPU (or this
+//                                      build) lacks is a SearchError naming what is supported, not a
+//                                      SIGILL. Unset or "auto": the best supported path.
+//   set_level(l)                       switches the path from code (tests run the exact methods on
+//                                      every supported path, benchmarks compare them).
+//
+// Exactness: on each path l2sq and l2sq_rows16 return bit-identical values (same operations in the same
+// order), so every exact method agrees with brute force bit for bit ON THE SAME PATH. Different paths
+// sum in different orders and may differ in the last bits.
+// Threads: kernels() is a relaxed atomic load, safe from any thread. set_level() must not run while
+// searches are in flight: a search straddling a switch could measure some candidates on one path and
+// some on the other, and lose bit-identity with brute force.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace posebench::search::simd {
+
+enum class Level { Scalar = 0, Avx2 = 1, Avx512 = 2 };
+
+/// "scalar", "avx2", "avx512": the spelling POSEBENCH_SIMD takes and result files record.
+const char* name(Level level);
+/// Parses a POSEBENCH_SIMD value; throws SearchError listing the valid ones.
+Level parse_level(const std::string& text);
+/// True if this build has the path compiled in and the CPU (and OS) can run it.
+bool supported(Level level);
+/// Every supported level, fastest first (scalar is always there).
+std::vector<Level> supported_levels();
+/// The active level (resolving POSEBENCH_SIMD on first use; throws SearchError if it names an
+/// unsupported or unknown path).
+Level level();
+/// Makes `level` the active path; throws SearchError (naming the CPU's supported paths) if unsupported.
+void set_level(Level level);
+
+/// One path's kernels. Squared Euclidean distances; any d >= 1, no alignment needed.
+struct Kernels {
+  Level level;
+  /// sum_j (a[j] - b[j])^2.
+  float (*l2sq)(const float* a, const float* b, std::int64_t d);
+  /// Squared distances from q to 16 rows (row r at rows + r * stride) into out[16], bit-identical to
+  /// 16 calls of l2sq(q, row, d) on the same path.
+  void (*l2sq_rows16)(const float* q, const float* rows, std::int64_t stride, std::int64_t d, float* out);
+  /// out[l] = sum_j (blk[j * 16 + l] - qr[j])^2 for l < 16: squared distances of 16 points stored
+  /// coordinate-major (a tree leaf block) over p coordinates. A lower bound, not bit-matched to l2sq.
+  void (*partial16)(const float* blk, int p, const float* qr, float* out);
+};
+
+/// The kernels of `level` without switching the active path (micro-benchmarks, kernel tests); throws
+/// SearchError like set_level() if unsupported.
+const Kernels& kernels_for(Level level);
+
+/// The level POSEBENCH_SIMD=`env_value` selects (nullptr, "" or "auto": the best supported one);
+/// throws SearchError for an unknown or unsupported value. What the first use of kernels() applies.
+Level level_from_env(const char* env_value);
+
+namespace internal {
+extern std::atomic<const Kernels*> active;
+const Kernels& resolve();  // first use: level_from_env(getenv("POSEBENCH_SIMD"))
+/// Tests only: treat every path above `highest` as unsupported (as on an older CPU), so the errors
+/// and skips for missing paths can be checked on any machine. Restore with Level::Avx512.
+void pretend_cpu_lacks_above(Level highest);
+}  // namespace internal
+
+/// The active path's kernels. Hot loops take this once and call through it.
+inline const Kernels& kernels() {
+  const Kernels* k = internal::active.load(std::memory_order_relaxed);
+  return k ? *k : internal::resolve();
+}
+
+}  // namespace posebench::search::simd
