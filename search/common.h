@@ -12,7 +12,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <exception>
+#include <limits>
 #include <mutex>
 #include <string>
 #include <utility>
@@ -27,27 +29,46 @@ namespace posebench::search::detail {
 // ---------------------------------------------------------------------------------------------
 // Validation (throws SearchError naming the matrix, row and column).
 
-/// Throws unless every value of `m` is finite. `what` names the matrix ("base", "query").
-inline void check_finite(MatrixView m, const std::string& what) {
+/// Largest |value| build() and search() accept in a d-column matrix. Two rows at +m and -m in every
+/// column are 4 m^2 d apart squared, and every squared distance must stay finite in float, or it
+/// comes out +inf and the neighbour looks like padding (id -1, +inf). Kept 4x inside FLT_MAX for the
+/// trees' pruning slack and the rounding of their bounds. Real features (metres) are far below it.
+inline double max_abs_value(std::int64_t d) {
+  return std::sqrt(static_cast<double>(std::numeric_limits<float>::max()) /
+                   (16.0 * static_cast<double>(std::max<std::int64_t>(d, 1))));
+}
+
+/// Throws unless every value of `m` is finite and within max_abs_value(m.cols). `what` names the matrix
+/// and the method ("brute: base row", "brute: query").
+inline void check_values(MatrixView m, const std::string& what) {
+  const float limit = static_cast<float>(max_abs_value(m.cols));
   for (std::int64_t i = 0; i < m.rows; ++i) {
     const float* r = m.row(i);
-    for (std::int64_t j = 0; j < m.cols; ++j)
+    for (std::int64_t j = 0; j < m.cols; ++j) {
+      if (std::fabs(r[j]) <= limit) continue;  // false for NaN too
+      const std::string where = what + " " + std::to_string(i) + ", column " + std::to_string(j) + " is ";
       if (!std::isfinite(r[j]))
-        throw SearchError(what + " " + std::to_string(i) + ", column " + std::to_string(j) + " is " +
-                          (std::isnan(r[j]) ? "NaN" : "infinite") + "; only finite values can be searched");
+        throw SearchError(where + (std::isnan(r[j]) ? "NaN" : "infinite") + "; only finite values can be searched");
+      char value[32], lim[32];
+      std::snprintf(value, sizeof value, "%g", static_cast<double>(r[j]));
+      std::snprintf(lim, sizeof lim, "%.2g", static_cast<double>(limit));
+      throw SearchError(where + value + "; magnitudes above " + lim + " would overflow float squared distances (d = " +
+                        std::to_string(m.cols) + ")");
+    }
   }
 }
 
-/// build() precondition: a non-empty, finite n × d matrix with d >= 1. `method` names the index.
+/// build() precondition: a non-empty n × d matrix with d >= 1, every value finite and within
+/// max_abs_value(d). `method` names the index.
 inline void validate_base(MatrixView base, const std::string& method) {
   if (base.rows <= 0) throw SearchError(method + ": cannot build over an empty base (0 rows)");
   if (base.cols <= 0) throw SearchError(method + ": base has no columns (d = " + std::to_string(base.cols) + ")");
   if (base.data == nullptr) throw SearchError(method + ": base data pointer is null");
-  check_finite(base, method + ": base row");
+  check_values(base, method + ": base row");
 }
 
-/// search() precondition: the index is built, queries have the base's dimension, k >= 1, all finite,
-/// and the output buffers exist when there is anything to write.
+/// search() precondition: the index is built, queries have the base's dimension, k >= 1, every value
+/// finite and within max_abs_value(d), and the output buffers exist when there is anything to write.
 inline void validate_queries(MatrixView q, std::int64_t built_rows, std::int64_t dim, int k,
                              const void* ids, const void* dists, const std::string& method) {
   if (built_rows <= 0) throw SearchError(method + ": search() called before build()");
@@ -59,7 +80,7 @@ inline void validate_queries(MatrixView q, std::int64_t built_rows, std::int64_t
                       std::to_string(dim));
   if (q.data == nullptr || ids == nullptr || dists == nullptr)
     throw SearchError(method + ": null query or output buffer");
-  check_finite(q, method + ": query");
+  check_values(q, method + ": query");
 }
 
 /// Query-parameter map for `method`: names checked against its registered Query parameters (an unknown

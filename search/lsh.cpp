@@ -175,10 +175,14 @@ class LshIndex final : public Index {
     }
   }
 
+  // floor(f), the slab a projection falls in, clamped into int64 first: a large (but accepted) feature
+  // value can project beyond int64's range, and converting such a float is undefined behaviour.
+  static std::int64_t slab(float f) { return static_cast<std::int64_t>(std::clamp(std::floor(f), -9.0e18f, 9.0e18f)); }
+
   std::uint64_t key_of(const float* f, int t) const {
     std::uint64_t key = 0;
     for (int i = 0; i < M_; ++i)
-      key += static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(f[t * M_ + i]))) * mult_[t * M_ + i];
+      key += static_cast<std::uint64_t>(slab(f[t * M_ + i])) * mult_[t * M_ + i];
     return key;
   }
 
@@ -206,7 +210,7 @@ class LshIndex final : public Index {
   void probe_sequence(const float* f, int t, int probes, std::vector<std::uint64_t>& out) const {
     std::uint64_t home = 0;
     for (int i = 0; i < M_; ++i)
-      home += static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(f[i]))) * mult_[t * M_ + i];
+      home += static_cast<std::uint64_t>(slab(f[i])) * mult_[t * M_ + i];
     out.push_back(home);
     if (probes == 0) return;
     // 2M candidate single moves: (function i, direction), scored by the squared distance (in units of
