@@ -25,8 +25,9 @@ inline std::vector<std::string> methods_of(const std::string& library, bool othe
   return out;
 }
 
-/// A base of pose-like size (d = 48, what the composites' default joint layout expects).
-inline Matrix validation_base(float scale = 1.f) { return random_matrix(64, 48, 3, scale); }
+/// A base of pose-like width (d = 48, what the composites' default joint layout expects), with enough
+/// rows for every peer's build (faiss-ivf: one per list, flann-auto: 100).
+inline Matrix validation_base(float scale = 1.f) { return random_matrix(300, 48, 3, scale); }
 
 inline std::string message_of_build(const std::string& spec, const Matrix& base) {
   auto index = make_index(spec);
