@@ -51,19 +51,18 @@ class BruteIndex final : public Index {
                                            detail::TopK(k), detail::TopK(k), detail::TopK(k), detail::TopK(k)};
       std::array<float, kTile> worst;
       worst.fill(kNoDistance);
-      alignas(64) float d16[16];
+      alignas(64) float d16[kTile * 16];
       const simd::Kernels& kern = simd::kernels();
       std::int64_t i = 0;
       for (; i + 16 <= n; i += 16) {  // 16 rows at a time: one transpose-reduce per 16 distances
         const float* x = base_.row(i);
-        for (int j = 0; j < nq; ++j) {
-          kern.l2sq_rows16(queries.row(q0 + j), x, d, d, d16);
+        kern.l2sq_tile16(queries.row(q0), d, nq, x, d, d, d16);  // the tile's queries against these rows
+        for (int j = 0; j < nq; ++j)
           for (int r = 0; r < 16; ++r)
-            if (d16[r] < worst[j]) {  // rows come in ascending id, so an equal distance never displaces
-              tops[j].push(d16[r], i + r);
+            if (d16[j * 16 + r] < worst[j]) {  // rows come in ascending id, so an equal distance never displaces
+              tops[j].push(d16[j * 16 + r], i + r);
               worst[j] = tops[j].worst();
             }
-        }
       }
       for (; i < n; ++i) {
         const float* x = base_.row(i);

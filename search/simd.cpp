@@ -39,6 +39,11 @@ void l2sq_rows16_scalar(const float* q, const float* rows, std::int64_t stride, 
   for (int r = 0; r < kLanes; ++r) out[r] = l2sq_scalar(q, rows + r * stride, d);
 }
 
+void l2sq_tile16_scalar(const float* q, std::int64_t q_stride, int nq, const float* rows, std::int64_t stride,
+                        std::int64_t d, float* out) {
+  for (int i = 0; i < nq; ++i) l2sq_rows16_scalar(q + i * q_stride, rows, stride, d, out + i * kLanes);
+}
+
 void partial16_scalar(const float* blk, int p, const float* qr, float* out) {
   for (int l = 0; l < kLanes; ++l) out[l] = 0.f;
   for (int j = 0; j < p; ++j)
@@ -49,7 +54,7 @@ void partial16_scalar(const float* blk, int p, const float* qr, float* out) {
     }
 }
 
-constexpr Kernels kScalar{Level::Scalar, l2sq_scalar, l2sq_rows16_scalar, partial16_scalar};
+constexpr Kernels kScalar{Level::Scalar, l2sq_scalar, l2sq_rows16_scalar, l2sq_tile16_scalar, partial16_scalar};
 
 #if POSEBENCH_SIMD_X86
 // ---------------------------------------------------------------------------------------------
@@ -88,6 +93,11 @@ POSEBENCH_TARGET_AVX2 void l2sq_rows16_avx2(const float* q, const float* rows, s
   for (int r = 0; r < kLanes; ++r) out[r] = l2sq_avx2(q, rows + r * stride, d);
 }
 
+POSEBENCH_TARGET_AVX2 void l2sq_tile16_avx2(const float* q, std::int64_t q_stride, int nq, const float* rows,
+                                            std::int64_t stride, std::int64_t d, float* out) {
+  for (int i = 0; i < nq; ++i) l2sq_rows16_avx2(q + i * q_stride, rows, stride, d, out + i * kLanes);
+}
+
 POSEBENCH_TARGET_AVX2 void partial16_avx2(const float* blk, int p, const float* qr, float* out) {
   __m256 lo = _mm256_setzero_ps(), hi = _mm256_setzero_ps();
   for (int j = 0; j < p; ++j) {
@@ -101,7 +111,7 @@ POSEBENCH_TARGET_AVX2 void partial16_avx2(const float* blk, int p, const float* 
   _mm256_storeu_ps(out + 8, hi);
 }
 
-constexpr Kernels kAvx2{Level::Avx2, l2sq_avx2, l2sq_rows16_avx2, partial16_avx2};
+constexpr Kernels kAvx2{Level::Avx2, l2sq_avx2, l2sq_rows16_avx2, l2sq_tile16_avx2, partial16_avx2};
 
 // ---------------------------------------------------------------------------------------------
 // AVX-512: one 16-lane accumulator per row, a masked tail for any d, and in l2sq_rows16 one
@@ -138,8 +148,11 @@ POSEBENCH_TARGET_AVX512 float l2sq_avx512(const float* a, const float* b, std::i
   return hsum512(acc);
 }
 
-POSEBENCH_TARGET_AVX512 void l2sq_rows16_avx512(const float* q, const float* rows, std::int64_t stride,
-                                                std::int64_t d, float* out) {
+// always_inline: l2sq_tile16 runs it once per query of a tile, and a call per query costs a visible
+// share of brute force's scan.
+POSEBENCH_TARGET_AVX512 __attribute__((always_inline)) inline void l2sq_rows16_avx512(const float* q, const float* rows,
+                                                                                     std::int64_t stride,
+                                                                                     std::int64_t d, float* out) {
   __m512 acc[16];
   for (int r = 0; r < 16; ++r) acc[r] = _mm512_setzero_ps();
   std::int64_t j = 0;
@@ -177,6 +190,11 @@ POSEBENCH_TARGET_AVX512 void l2sq_rows16_avx512(const float* q, const float* row
                                       _mm512_maskz_shuffle_f32x4(0xFFFF, s01, s23, 0xDD)));
 }
 
+POSEBENCH_TARGET_AVX512 void l2sq_tile16_avx512(const float* q, std::int64_t q_stride, int nq, const float* rows,
+                                                std::int64_t stride, std::int64_t d, float* out) {
+  for (int i = 0; i < nq; ++i) l2sq_rows16_avx512(q + i * q_stride, rows, stride, d, out + i * kLanes);
+}
+
 POSEBENCH_TARGET_AVX512 void partial16_avx512(const float* blk, int p, const float* qr, float* out) {
   __m512 acc = _mm512_setzero_ps();
   for (int j = 0; j < p; ++j) {
@@ -186,7 +204,7 @@ POSEBENCH_TARGET_AVX512 void partial16_avx512(const float* blk, int p, const flo
   _mm512_storeu_ps(out, acc);
 }
 
-constexpr Kernels kAvx512{Level::Avx512, l2sq_avx512, l2sq_rows16_avx512, partial16_avx512};
+constexpr Kernels kAvx512{Level::Avx512, l2sq_avx512, l2sq_rows16_avx512, l2sq_tile16_avx512, partial16_avx512};
 #endif  // POSEBENCH_SIMD_X86
 
 const Kernels& table(Level level) {

@@ -48,6 +48,11 @@ struct Kernels {
   /// Squared distances from q to 16 rows (row r at rows + r * stride) into out[16], bit-identical to
   /// 16 calls of l2sq(q, row, d) on the same path.
   void (*l2sq_rows16)(const float* q, const float* rows, std::int64_t stride, std::int64_t d, float* out);
+  /// l2sq_rows16 for nq queries (query i at q + i * q_stride) against the same 16 rows, into
+  /// out[i * 16 + r]; bit-identical to l2sq_rows16. One call per block of a query tile, so brute force's
+  /// scan pays the dispatch once per 16 x nq distances rather than once per 16.
+  void (*l2sq_tile16)(const float* q, std::int64_t q_stride, int nq, const float* rows, std::int64_t stride,
+                      std::int64_t d, float* out);
   /// out[l] = sum_j (blk[j * 16 + l] - qr[j])^2 for l < 16: squared distances of 16 points stored
   /// coordinate-major (a tree leaf block) over p coordinates. A lower bound, not bit-matched to l2sq.
   void (*partial16)(const float* blk, int p, const float* qr, float* out);

@@ -46,6 +46,21 @@ TEST_P(SearchBrute, SixteenRowKernelIsBitIdenticalToSingleRowKernel) {
   }
 }
 
+TEST_P(SearchBrute, TileKernelIsBitIdenticalToSixteenRowKernel) {
+  // brute's batch scan measures a tile of queries per call; it must give l2sq_rows16's bits.
+  const simd::Kernels& kern = simd::kernels();
+  for (int d : {1, 7, 16, 33, 48, 70})
+    for (int nq = 1; nq <= 8; ++nq) {
+      const Matrix rows = random_matrix(16, d, 5 + d), q = random_matrix(nq, d, 500 + d + nq);
+      float tile[8 * 16], one[16];
+      kern.l2sq_tile16(q.values.data(), d, nq, rows.values.data(), d, d, tile);
+      for (int i = 0; i < nq; ++i) {
+        kern.l2sq_rows16(q.values.data() + i * d, rows.values.data(), d, d, one);
+        for (int r = 0; r < 16; ++r) EXPECT_EQ(tile[i * 16 + r], one[r]) << "d=" << d << " nq=" << nq << " query " << i;
+      }
+    }
+}
+
 TEST_P(SearchBrute, MatchesReferenceOverSweeps) {
   for (std::int64_t n : {1, 7, 100, 1000})
     for (std::int64_t d : {1, 3, 5, 16, 17, 48, 51})
