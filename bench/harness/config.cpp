@@ -287,8 +287,9 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
     }
   }
   for (std::size_t i = 0; i < c.methods.size(); ++i)
-    for (const auto& [d, cap] : c.methods[i].max_queries_by_dataset)
-      if (std::none_of(c.datasets.begin(), c.datasets.end(), [&](const DatasetConfig& x) { return x.name == d; }))
+    for (const auto& entry : c.methods[i].max_queries_by_dataset)  // no structured binding: clang 14 cannot capture one
+      if (const std::string& d = entry.first;
+          std::none_of(c.datasets.begin(), c.datasets.end(), [&](const DatasetConfig& x) { return x.name == d; }))
         fail(w + ".methods[" + std::to_string(i) + "].max_queries", "names dataset '" + d + "' that is not in 'datasets'");
   for (std::size_t i = 0; i < c.methods.size(); ++i)
     for (const auto& d : c.methods[i].only_datasets)
