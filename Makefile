@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling test test-asan gate clean
+.PHONY: deps build bench scaling test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -43,6 +43,14 @@ gate: build
 	rm -rf results/gate
 	./$(BUILD)/posebench run --config bench/configs/gate.json --out results/gate
 	./$(BUILD)/posebench gate --baseline bench/baselines/gate.json --results results/gate
+
+# libFuzzer (preset `fuzz`: clang, ASan + UBSan): every target in tests/fuzz for FUZZ_SECONDS each,
+# one line per target, non-zero exit on any crash. See docs/simd-and-fuzzing.md.
+FUZZ_SECONDS ?= 60
+fuzz: deps
+	cmake --preset fuzz >/dev/null
+	cmake --build --preset fuzz -j2
+	bash tests/fuzz/run.sh build/fuzz $(FUZZ_SECONDS)
 
 clean:
 	rm -rf build

@@ -10,6 +10,10 @@ packages=(
   libann-dev libfaiss-dev libhnswlib-dev libopenblas-dev libhdf5-dev
   nlohmann-json3-dev libcli11-dev
   python3 python3-venv chromium
+  # make fuzz: clang with libFuzzer. Debian's clang only recommends the compiler-rt runtimes
+  # (libclang_rt.fuzzer / asan / ubsan), and recommends are not installed here, so they are named;
+  # libomp-dev is clang's OpenMP (the search core and the data tools use OpenMP).
+  clang libclang-rt-14-dev libomp-dev
 )
 
 missing=()

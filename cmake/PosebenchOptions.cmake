@@ -8,6 +8,10 @@ if(POSEBENCH_SANITIZE)
   target_compile_options(posebench_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   target_link_options(posebench_flags INTERFACE -fsanitize=address,undefined)
 endif()
+if(POSEBENCH_FUZZ)
+  # Coverage instrumentation for libFuzzer in every library; only the fuzz targets link its main.
+  target_compile_options(posebench_flags INTERFACE -fsanitize=fuzzer-no-link)
+endif()
 # Recorded in every result file so a figure can be traced to the build that produced it.
 target_compile_definitions(posebench_flags INTERFACE
   POSEBENCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
