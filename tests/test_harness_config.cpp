@@ -2,6 +2,8 @@
 // raised before any work; a good config expands into the expected runs and shards.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <fstream>
 #include <set>
 
 #include "bench/harness/config.h"
@@ -126,6 +128,19 @@ TEST(HarnessConfig, ErrorsNameTheProblemAndTheChoices) {
   EXPECT_NE(error_of(j).find("not in 'datasets'"), std::string::npos);
 
   EXPECT_THROW(pb::load_config("/nonexistent/config.json"), pb::ConfigError);
+}
+
+TEST(HarnessConfig, NumberTooLargeForADoubleIsAConfigErrorNamingTheFile) {
+  // nlohmann's parser throws out_of_range, not parse_error, for this (found by tests/fuzz/fuzz_config).
+  const std::string path = ::testing::TempDir() + "/huge_number_config.json";
+  std::ofstream(path) << R"({"name": "x", "k": 9999e99999999999999})";
+  try {
+    pb::load_config(path);
+    FAIL() << "accepted";
+  } catch (const pb::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(path + ": not valid JSON"), std::string::npos) << e.what();
+  }
+  std::remove(path.c_str());
 }
 
 TEST(HarnessConfig, ShardsCoverEveryRunExactlyOnce) {

@@ -332,7 +332,7 @@ Config load_config(const std::string& path) {
   json j;
   try {
     j = json::parse(in, nullptr, true, /*ignore_comments=*/true);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number too large for a double
     throw ConfigError(path + ": not valid JSON: " + e.what());
   }
   return parse_config(j, path, known_datasets());

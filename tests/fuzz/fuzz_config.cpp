@@ -16,8 +16,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(text, nullptr, true, /*ignore_comments=*/true);
-  } catch (const nlohmann::json::parse_error&) {
-    return 0;  // load_config reports this as "not valid JSON"; nothing of ours ran
+  } catch (const nlohmann::json::exception&) {  // parse_error, or out_of_range for a huge number
+    return 0;  // load_config reports either as "not valid JSON"; nothing of ours ran
   }
   posebench::fuzz::expect_only<posebench::bench::ConfigError>(
       [&] { posebench::bench::parse_config(j, "fuzz.json", datasets); });
