@@ -6,10 +6,11 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-# OFF: a portable baseline build. The distance kernels pick AVX-512 / AVX2 / scalar at run time
-# (search/simd.h), so the hot loops are fast either way; ON adds -march=native for everything else
-# (and for header-only peers that choose SIMD at compile time), at the cost of a binary that runs
-# only on CPUs like this one and code that differs from machine to machine.
+# OFF: a portable build (-march=${POSEBENCH_ARCH}, x86-64-v3 by default, see PosebenchOptions.cmake).
+# The distance kernels pick AVX-512 / AVX2 / scalar at run time (search/simd.h), so the hot loops are
+# fast either way; ON adds -march=native for everything else (and for header-only peers that choose
+# SIMD at compile time), at the cost of a binary that runs only on CPUs like this one and code that
+# differs from machine to machine.
 option(POSEBENCH_NATIVE "Tune all code for this CPU (-march=native)" OFF)
 option(POSEBENCH_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(POSEBENCH_BUILD_TESTS "Build the GoogleTest suites" ON)

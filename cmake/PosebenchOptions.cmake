@@ -1,8 +1,17 @@
 # Compiler flags shared by every posebench target, through the interface target posebench_flags.
 add_library(posebench_flags INTERFACE)
 target_compile_options(posebench_flags INTERFACE -Wall -Wextra)
+# The code around the distance kernels (which choose their SIMD path at run time, search/simd.h) is
+# built for POSEBENCH_ARCH: by default the AVX2 era's x86-64-v3 (Haswell / Zen and later). It has FMA,
+# so the compiler contracts a*b+c in scalar code as it did under -march=native, and code sensitive to
+# that (the ragdoll's marginal balance, test data drawn through std::normal_distribution) computes
+# what it did before; plain x86-64 changes those results. POSEBENCH_ARCH=x86-64 runs on any x86-64;
+# POSEBENCH_NATIVE=ON tunes everything for this CPU.
+set(POSEBENCH_ARCH "x86-64-v3" CACHE STRING "-march for non-native x86-64 builds (x86-64, x86-64-v2, x86-64-v3, ...)")
 if(POSEBENCH_NATIVE)
   target_compile_options(posebench_flags INTERFACE -march=native)
+elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$" AND POSEBENCH_ARCH)
+  target_compile_options(posebench_flags INTERFACE -march=${POSEBENCH_ARCH})
 endif()
 if(POSEBENCH_SANITIZE)
   target_compile_options(posebench_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)

@@ -44,6 +44,14 @@ inline Matrix grid_matrix(std::int64_t n, std::int64_t d, std::uint32_t seed, in
   return m;
 }
 
+}  // namespace posebench::search::testing
+
+namespace posebench::search::simd {
+inline void PrintTo(Level level, std::ostream* os) { *os << name(level); }  // gtest: names, not bytes
+}  // namespace posebench::search::simd
+
+namespace posebench::search::testing {
+
 /// Every SIMD path, whether or not this CPU has it (tests skip the missing ones, saying so).
 inline std::vector<simd::Level> every_simd_path() {
   return {simd::Level::Avx512, simd::Level::Avx2, simd::Level::Scalar};

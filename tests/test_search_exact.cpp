@@ -17,6 +17,9 @@ struct ExactCase {
   std::string query;  // query params "k=v" or empty
 };
 
+// Readable parameters in test names (gtest would print the struct's bytes, heap pointers included).
+void PrintTo(const ExactCase& c, std::ostream* os) { *os << c.spec << (c.query.empty() ? "" : " " + c.query); }
+
 ParamMap query_map(const std::string& s) {
   ParamMap m;
   if (s.empty()) return m;
