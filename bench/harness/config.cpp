@@ -297,8 +297,9 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
     }
   }
   for (std::size_t i = 0; i < c.methods.size(); ++i)
-    for (const auto& [d, cap] : c.methods[i].max_queries_by_dataset)
-      if (std::none_of(c.datasets.begin(), c.datasets.end(), [&](const DatasetConfig& x) { return x.name == d; }))
+    for (const auto& entry : c.methods[i].max_queries_by_dataset)  // no structured binding: clang 14 cannot capture one
+      if (const std::string& d = entry.first;
+          std::none_of(c.datasets.begin(), c.datasets.end(), [&](const DatasetConfig& x) { return x.name == d; }))
         fail(w + ".methods[" + std::to_string(i) + "].max_queries", "names dataset '" + d + "' that is not in 'datasets'");
   for (std::size_t i = 0; i < c.methods.size(); ++i)
     for (const auto& d : c.methods[i].only_datasets)
@@ -358,7 +359,7 @@ Config load_config(const std::string& path) {
   json j;
   try {
     j = json::parse(in, nullptr, true, /*ignore_comments=*/true);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number too large for a double
     throw ConfigError(path + ": not valid JSON: " + e.what());
   }
   return parse_config(j, path, known_datasets());
