@@ -9,9 +9,11 @@
 
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/bvh.h"
+#include "tests/bvh_testing.h"
 #include "datasets_tools/joint_map.h"
 
 using namespace posebench::data;
+using namespace posebench::data::testing;
 
 namespace {
 const std::string kFixtures = std::string(POSEBENCH_TEST_FIXTURES) + "/data/";
@@ -21,39 +23,7 @@ void expect_near(const Eigen::Vector3d& got, const Eigen::Vector3d& want, const 
   EXPECT_NEAR((got - want).norm(), 0.0, 1e-12) << what << ": got " << got.transpose() << ", want " << want.transpose();
 }
 
-template <class F>
-std::string error_of(F&& f) {
-  try { f(); } catch (const DataError& e) { return e.what(); }
-  return "(no error)";
-}
 
-// A minimal valid file whose parts the bad-input tests break one at a time.
-const std::string kGood =
-    "HIERARCHY\n"                                                 // 1
-    "ROOT hip\n"                                                  // 2
-    "{\n"                                                         // 3
-    "  OFFSET 0 0 0\n"                                            // 4
-    "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"  // 5
-    "  JOINT a\n"                                                 // 6
-    "  {\n"                                                       // 7
-    "    OFFSET 0 10 0\n"                                         // 8
-    "    CHANNELS 3 Zrotation Xrotation Yrotation\n"              // 9
-    "  }\n"                                                       // 10
-    "}\n"                                                         // 11
-    "MOTION\n"                                                    // 12
-    "Frames: 2\n"                                                 // 13
-    "Frame Time: 0.1\n"                                           // 14
-    "1 2 3 0 0 0 0 0 0\n"                                         // 15
-    "1 2 3 0 0 0 0 0 0\n";                                        // 16
-
-std::string replace(std::string s, const std::string& from, const std::string& to) {
-  const auto p = s.find(from);
-  EXPECT_NE(p, std::string::npos) << from;
-  return s.replace(p, from.size(), to);
-}
-std::string parse_error(const std::string& text) {
-  return error_of([&] { parse_bvh(text, "bad.bvh", kCm); });
-}
 }  // namespace
 
 TEST(Bvh, HierarchyEndSitesAndChannels) {
@@ -131,63 +101,63 @@ TEST(BvhErrors, MissingFile) {
 TEST(BvhErrors, EmptyFile) {
   const std::string e = error_of([] { read_bvh(kFixtures + "empty.bvh", kCm); });
   EXPECT_NE(e.find("empty.bvh:1: empty file"), std::string::npos) << e;
-  EXPECT_NE(parse_error("  \n\n").find("empty file"), std::string::npos);
+  EXPECT_NE(bvh_error("  \n\n").find("empty file"), std::string::npos);
 }
 
 TEST(BvhErrors, TruncatedHierarchy) {
-  const std::string cut = kGood.substr(0, kGood.find("  }\n}\nMOTION"));
-  const std::string e = parse_error(cut);
+  const std::string cut = kGoodBvh.substr(0, kGoodBvh.find("  }\n}\nMOTION"));
+  const std::string e = bvh_error(cut);
   EXPECT_NE(e.find("bad.bvh:"), std::string::npos) << e;
   EXPECT_NE(e.find("truncated hierarchy"), std::string::npos) << e;
-  const std::string no_motion = kGood.substr(0, kGood.find("MOTION"));
-  EXPECT_NE(parse_error(no_motion).find("without a MOTION block"), std::string::npos) << parse_error(no_motion);
+  const std::string no_motion = kGoodBvh.substr(0, kGoodBvh.find("MOTION"));
+  EXPECT_NE(bvh_error(no_motion).find("without a MOTION block"), std::string::npos) << bvh_error(no_motion);
 }
 
 TEST(BvhErrors, TruncatedMotionBlock) {
-  const std::string no_time = kGood.substr(0, kGood.find("Frame Time"));
-  EXPECT_NE(parse_error(no_time).find("missing 'Frame Time:'"), std::string::npos) << parse_error(no_time);
-  const std::string no_rows = kGood.substr(0, kGood.find("1 2 3"));
-  const std::string e = parse_error(no_rows);
+  const std::string no_time = kGoodBvh.substr(0, kGoodBvh.find("Frame Time"));
+  EXPECT_NE(bvh_error(no_time).find("missing 'Frame Time:'"), std::string::npos) << bvh_error(no_time);
+  const std::string no_rows = kGoodBvh.substr(0, kGoodBvh.find("1 2 3"));
+  const std::string e = bvh_error(no_rows);
   EXPECT_NE(e.find("no frame rows"), std::string::npos) << e;
-  const std::string no_frames = kGood.substr(0, kGood.find("Frames"));
-  EXPECT_NE(parse_error(no_frames).find("missing 'Frames:'"), std::string::npos) << parse_error(no_frames);
+  const std::string no_frames = kGoodBvh.substr(0, kGoodBvh.find("Frames"));
+  EXPECT_NE(bvh_error(no_frames).find("missing 'Frames:'"), std::string::npos) << bvh_error(no_frames);
 }
 
 TEST(BvhErrors, RowWithWrongNumberOfValues) {
   const std::string e = error_of([] { read_bvh(kFixtures + "bad_row_length.bvh", kCm); });
   EXPECT_NE(e.find("bad_row_length.bvh:11:"), std::string::npos) << e;
   EXPECT_NE(e.find("has 2 values"), std::string::npos) << e;
-  const std::string longer = replace(kGood, "1 2 3 0 0 0 0 0 0\n1 2 3", "1 2 3 0 0 0 0 0 0\n1 2 3 4");
-  EXPECT_NE(parse_error(longer).find("bad.bvh:16: frame 1 has 10 values"), std::string::npos) << parse_error(longer);
+  const std::string longer = replace(kGoodBvh, "1 2 3 0 0 0 0 0 0\n1 2 3", "1 2 3 0 0 0 0 0 0\n1 2 3 4");
+  EXPECT_NE(bvh_error(longer).find("bad.bvh:16: frame 1 has 10 values"), std::string::npos) << bvh_error(longer);
 }
 
 TEST(BvhErrors, NanInfAndGarbage) {
   for (const char* v : {"nan", "NaN", "inf", "-inf", "1e999"}) {
-    const std::string e = parse_error(replace(kGood, "1 2 3 0 0 0 0 0 0\n1 2 3", std::string("1 2 3 0 0 0 0 0 0\n1 ") + v + " 3"));
+    const std::string e = bvh_error(replace(kGoodBvh, "1 2 3 0 0 0 0 0 0\n1 2 3", std::string("1 2 3 0 0 0 0 0 0\n1 ") + v + " 3"));
     EXPECT_NE(e.find("bad.bvh:16:"), std::string::npos) << v << ": " << e;
     EXPECT_TRUE(e.find("not finite") != std::string::npos || e.find("not a number") != std::string::npos) << e;
   }
-  const std::string e = parse_error(replace(kGood, "1 2 3 0 0 0 0 0 0\n", "1 2 3 0 0 0x 0 0 0\n"));
+  const std::string e = bvh_error(replace(kGoodBvh, "1 2 3 0 0 0 0 0 0\n", "1 2 3 0 0 0x 0 0 0\n"));
   EXPECT_NE(e.find("bad.bvh:15: value 6 of frame 0 is not a number: '0x'"), std::string::npos) << e;
-  const std::string o = parse_error(replace(kGood, "OFFSET 0 10 0", "OFFSET 0 nan 0"));
+  const std::string o = bvh_error(replace(kGoodBvh, "OFFSET 0 10 0", "OFFSET 0 nan 0"));
   EXPECT_NE(o.find("bad.bvh:8:"), std::string::npos) << o;
 }
 
 TEST(BvhErrors, NonPositiveFrameTime) {
   for (const char* t : {"0", "-0.1", "0.0"}) {
-    const std::string e = parse_error(replace(kGood, "Frame Time: 0.1", std::string("Frame Time: ") + t));
+    const std::string e = bvh_error(replace(kGoodBvh, "Frame Time: 0.1", std::string("Frame Time: ") + t));
     EXPECT_NE(e.find("bad.bvh:14:"), std::string::npos) << e;
     EXPECT_NE(e.find("not positive"), std::string::npos) << e;
   }
 }
 
 TEST(BvhErrors, UnknownChannelName) {
-  const std::string e = parse_error(replace(kGood, "CHANNELS 3 Zrotation Xrotation", "CHANNELS 3 Zrotation Wrotation"));
+  const std::string e = bvh_error(replace(kGoodBvh, "CHANNELS 3 Zrotation Xrotation", "CHANNELS 3 Zrotation Wrotation"));
   EXPECT_NE(e.find("bad.bvh:9: unknown channel name 'Wrotation'"), std::string::npos) << e;
 }
 
 TEST(BvhErrors, ChannelCountDisagreesWithNames) {
-  const std::string e = parse_error(replace(kGood, "CHANNELS 3 Zrotation", "CHANNELS 4 Zrotation"));
+  const std::string e = bvh_error(replace(kGoodBvh, "CHANNELS 3 Zrotation", "CHANNELS 4 Zrotation"));
   EXPECT_NE(e.find("bad.bvh:9:"), std::string::npos) << e;
 }
 

@@ -6,50 +6,20 @@
 #include <string>
 
 #include "datasets_tools/bvh.h"
+#include "tests/bvh_testing.h"
 #include "datasets_tools/deepmimic.h"
 #include "datasets_tools/joint_map.h"
 #include "datasets_tools/limits.h"
 #include "datasets_tools/pose_track.h"
 
 using namespace posebench::data;
+using namespace posebench::data::testing;
 namespace dm = posebench::data::deepmimic;
 
 namespace {
-template <class F>
-std::string error_of(F&& f) {
-  try { f(); } catch (const DataError& e) { return e.what(); }
-  return "(no error)";
-}
 
 const BvhOptions kCm{0.01};
 
-// Lines 13 and 14 are "Frames:" and "Frame Time:"; 9 channels; two rows of 18 bytes each.
-const std::string kGood =
-    "HIERARCHY\n"                                                                 // 1
-    "ROOT hip\n"                                                                  // 2
-    "{\n"                                                                         // 3
-    "  OFFSET 0 0 0\n"                                                            // 4
-    "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"  // 5
-    "  JOINT a\n"                                                                 // 6
-    "  {\n"                                                                       // 7
-    "    OFFSET 0 10 0\n"                                                         // 8
-    "    CHANNELS 3 Zrotation Xrotation Yrotation\n"                              // 9
-    "  }\n"                                                                       // 10
-    "}\n"                                                                         // 11
-    "MOTION\n"                                                                    // 12
-    "Frames: 2\n"                                                                 // 13
-    "Frame Time: 0.1\n"                                                           // 14
-    "1 2 3 0 0 0 0 0 0\n"                                                         // 15
-    "1 2 3 0 0 0 0 0 0\n";                                                        // 16
-
-std::string replace(std::string s, const std::string& from, const std::string& to) {
-  const auto p = s.find(from);
-  EXPECT_NE(p, std::string::npos) << from;
-  return s.replace(p, from.size(), to);
-}
-std::string bvh_error(const std::string& text) {
-  return error_of([&] { parse_bvh(text, "bad.bvh", kCm); });
-}
 }  // namespace
 
 // ---- BVH ----
@@ -57,7 +27,7 @@ std::string bvh_error(const std::string& text) {
 TEST(BvhLimits, FrameCountBeyondTheCapIsRejected) {
   // 1e20 used to be cast to int (undefined behaviour) and accepted; 2e9 ended in std::bad_alloc.
   for (const char* n : {"1e20", "2000000000", "10000001"}) {
-    const std::string e = bvh_error(replace(kGood, "Frames: 2", std::string("Frames: ") + n));
+    const std::string e = bvh_error(replace(kGoodBvh, "Frames: 2", std::string("Frames: ") + n));
     EXPECT_NE(e.find(std::string("bad.bvh:13: 'Frames: ") + n + "' exceeds the limit of 10000000 frames"),
               std::string::npos) << e;
   }
@@ -68,7 +38,7 @@ TEST(BvhLimits, FrameCountTheFileCannotHoldOnlyWarns) {
   // sizes nothing beyond the file, and the rows win with the usual warning.
   for (const char* n : {"5000000", "1"}) {
     std::vector<std::string> warnings;
-    const Clip c = parse_bvh(replace(kGood, "Frames: 2", std::string("Frames: ") + n), "ok.bvh", kCm, &warnings);
+    const Clip c = parse_bvh(replace(kGoodBvh, "Frames: 2", std::string("Frames: ") + n), "ok.bvh", kCm, &warnings);
     EXPECT_EQ(c.frames, 2);
     ASSERT_EQ(warnings.size(), 1u);
     EXPECT_EQ(warnings[0], std::string("ok.bvh:13: header says ") + n + " frames, the file has 2 rows; using the rows");
@@ -78,25 +48,25 @@ TEST(BvhLimits, FrameCountTheFileCannotHoldOnlyWarns) {
 TEST(BvhLimits, FrameTimeOutsideTheSaneRangeIsRejected) {
   // 1e300 ended in vector::_M_default_append while resampling; 1e-300 silently made a 1-frame clip.
   for (const char* t : {"1e300", "1e-300", "10.5", "0.00005"}) {
-    const std::string e = bvh_error(replace(kGood, "Frame Time: 0.1", std::string("Frame Time: ") + t));
+    const std::string e = bvh_error(replace(kGoodBvh, "Frame Time: 0.1", std::string("Frame Time: ") + t));
     EXPECT_NE(e.find(std::string("bad.bvh:14: frame time ") + t + " s is outside the supported range [0.0001, 10] s"),
               std::string::npos) << e;
   }
   // The bounds themselves are accepted.
   for (const char* t : {"0.0001", "10"})
-    EXPECT_DOUBLE_EQ(parse_bvh(replace(kGood, "Frame Time: 0.1", std::string("Frame Time: ") + t), "ok.bvh", kCm).frame_time,
+    EXPECT_DOUBLE_EQ(parse_bvh(replace(kGoodBvh, "Frame Time: 0.1", std::string("Frame Time: ") + t), "ok.bvh", kCm).frame_time,
                      std::stod(t));
   // Non-positive keeps its own message.
-  EXPECT_NE(bvh_error(replace(kGood, "Frame Time: 0.1", "Frame Time: -1")).find("bad.bvh:14: frame time -1 is not positive"),
+  EXPECT_NE(bvh_error(replace(kGoodBvh, "Frame Time: 0.1", "Frame Time: -1")).find("bad.bvh:14: frame time -1 is not positive"),
             std::string::npos);
 }
 
 TEST(BvhLimits, Utf8ByteOrderMarkIsTolerated) {
-  const Clip c = parse_bvh("\xEF\xBB\xBF" + kGood, "bom.bvh", kCm);
+  const Clip c = parse_bvh("\xEF\xBB\xBF" + kGoodBvh, "bom.bvh", kCm);
   EXPECT_EQ(c.frames, 2);
   EXPECT_EQ(c.skeleton.size(), 2);
   // Line numbers are unchanged by the mark.
-  const std::string e = bvh_error("\xEF\xBB\xBF" + replace(kGood, "1 2 3 0 0 0 0 0 0\n", "1 2 3 0 0 0x 0 0 0\n"));
+  const std::string e = bvh_error("\xEF\xBB\xBF" + replace(kGoodBvh, "1 2 3 0 0 0 0 0 0\n", "1 2 3 0 0 0x 0 0 0\n"));
   EXPECT_NE(e.find("bad.bvh:15: value 6 of frame 0 is not a number: '0x'"), std::string::npos) << e;
 }
 
@@ -113,14 +83,14 @@ TEST(BvhLimits, HierarchyDepthJointCountAndChannelCountAreCapped) {
   wide += "OFFSET 0 0 0\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n\n";
   const std::string ew = bvh_error(wide);
   EXPECT_NE(ew.find("more than 1024 joints (End Sites included) in the hierarchy"), std::string::npos) << ew;
-  const std::string ec = bvh_error(replace(kGood, "CHANNELS 3 Zrotation Xrotation Yrotation",
+  const std::string ec = bvh_error(replace(kGoodBvh, "CHANNELS 3 Zrotation Xrotation Yrotation",
                                            "CHANNELS 7 Zrotation Xrotation Yrotation Zrotation Xrotation Yrotation Zrotation"));
   EXPECT_NE(ec.find("bad.bvh:9: CHANNELS count 7.000000 for joint 'a' (expected 0..6)"), std::string::npos) << ec;
 }
 
 TEST(BvhLimits, ResamplingBeyondTheFrameCapIsRejected) {
   // 10 s between two frames resampled at 2 MHz: 2e7 + 1 frames.
-  const Clip c = parse_bvh(replace(kGood, "Frame Time: 0.1", "Frame Time: 10"), "long.bvh", kCm);
+  const Clip c = parse_bvh(replace(kGoodBvh, "Frame Time: 0.1", "Frame Time: 10"), "long.bvh", kCm);
   const std::string e = error_of([&] { resample_track(c, JointMap{}, 2e6, 0); });
   EXPECT_NE(e.find("long.bvh: resampling 10.000000 s at 2000000.000000 Hz gives more than the limit of 10000000 frames"),
             std::string::npos) << e;
