@@ -22,7 +22,9 @@ from . import durable, skeleton
 from .load import _number
 from .plotting import plt, save, slug
 
-# Methods that are exact at their defaults (eps = 0), most preferred first: the seed compares with a kd-tree.
+# Whether a method is exact comes from the registry: traces carry "exact" (MethodTraits). This list only
+# orders the exact traces (the seed compares with a kd-tree first) and, for trace files written before
+# they carried the trait, says which methods are exact at their defaults (eps = 0).
 EXACT_HEADS = ("kdtree", "brute", "bbd", "nanoflann", "flann-kdtree", "faiss-flat")
 _LEFT_EDGES = {i for i, (a, b) in enumerate(skeleton.EDGES) if b in skeleton.LEFT}
 MAX_GIF_FRAMES = 120
@@ -33,9 +35,15 @@ def head(method: str) -> str:
     return str(method).split("(")[0].strip()
 
 
-def is_exact(method: str) -> bool:
-    """One of EXACT_HEADS without a positive eps parameter (an eps > 0 kd-tree or bbd-tree is approximate)."""
-    m = str(method)
+def is_exact(trace) -> bool:
+    """A trace's own "exact" field (written from the registry's traits). Older traces, or a bare method
+    string: one of EXACT_HEADS without a positive eps parameter (an eps > 0 kd-tree or bbd-tree is
+    approximate)."""
+    if isinstance(trace, dict):
+        if isinstance(trace.get("exact"), bool):
+            return trace["exact"]
+        trace = trace.get("method", "")
+    m = str(trace)
     if head(m) not in EXACT_HEADS:
         return False
     for part in m[m.find("(") + 1: m.rfind(")")].split(",") if "(" in m else []:
@@ -43,6 +51,11 @@ def is_exact(method: str) -> bool:
         if k.strip() == "eps" and _number(v) > 0:
             return False
     return True
+
+
+def _preference(trace):
+    h = head(trace["method"])
+    return (EXACT_HEADS.index(h) if h in EXACT_HEADS else len(EXACT_HEADS), str(trace["method"]))
 
 
 def choose_pairs(traces, summary):
@@ -59,8 +72,8 @@ def choose_pairs(traces, summary):
     pairs, singles = [], []
     for scn in sorted(by_scn):
         ts = sorted(by_scn[scn], key=lambda t: str(t["method"]))
-        exact = sorted((t for t in ts if is_exact(t["method"])), key=lambda t: EXACT_HEADS.index(head(t["method"])))
-        approx = [t for t in ts if not is_exact(t["method"])]
+        exact = sorted((t for t in ts if is_exact(t)), key=_preference)
+        approx = [t for t in ts if not is_exact(t)]
         if exact and approx:
             def rank(t):
                 lat = latency.get(str(t["method"]), math.inf)
@@ -149,7 +162,7 @@ def filmstrip(scenario, traces, out_dir, summary=None):
         fps = _number(t.get("fps"))
         outcome = _outcome(summary, t["method"], scenario)
         failed = outcome.get("success") is False
-        label = textwrap.fill(f"{t['method']}" + (" (exact)" if is_exact(t["method"]) else " (approximate)")
+        label = textwrap.fill(f"{t['method']}" + (" (exact)" if is_exact(t) else " (approximate)")
                               + (" FAILED" if failed else ""), 24)
         for c in range(cols):
             ax = axes[r][c]
@@ -168,7 +181,7 @@ def filmstrip(scenario, traces, out_dir, summary=None):
             ax.set_title(f"{name}\nframe {f}{t_s}", fontsize=7)
             if c == 0:
                 ax.set_ylabel(label, fontsize=7)
-        rows.append({"method": str(t["method"]), "exact": is_exact(t["method"]), "file": t["_file"],
+        rows.append({"method": str(t["method"]), "exact": is_exact(t), "file": t["_file"],
                      "phases": [k[0] for k in kf], "frames": [k[1] for k in kf],
                      "success": outcome.get("success"), "failure_reason": outcome.get("failure_reason") or None})
     fig.suptitle(f"Scenario {scenario}: stick figures at impact and at the middle of each phase", fontsize=9)
@@ -241,7 +254,7 @@ def transition_pictures(traces, summary, out_dir):
     """Returns (figures, notes)."""
     figs, notes = [], []
     for scenario, ts in choose_pairs(traces, summary):
-        if len(ts) < 2 or not is_exact(ts[0]["method"]):
+        if len(ts) < 2 or not is_exact(ts[0]):
             notes.append(f"scenario {scenario}: traces only for {', '.join(str(t['method']) for t in ts)}, "
                          "no exact/approximate pair; drawn as traced")
         try:

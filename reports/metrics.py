@@ -183,3 +183,29 @@ def by_series(records):
     for r in records:
         out.setdefault(series_key(r), []).append(r)
     return out
+
+
+# Tie-tolerant recall@k, mirroring search/recall.h (the C++ definition every result file's recall comes
+# from): a returned neighbour counts when its id is >= 0 and its true distance is at most
+# d_k * (1 + RECALL_REL_TOL) + RECALL_ABS_TOL, d_k the true k-th distance (the last finite one when the
+# base has fewer than k rows; slots past it are not counted). Keep both tolerances equal to the C++ ones.
+RECALL_REL_TOL = 1e-4
+RECALL_ABS_TOL = 1e-6  # metres
+
+
+def tie_tolerant_recall(dists, true_dists, k: int, ids=None) -> float:
+    """Mean over queries of hits / counted slots. `dists`, `ids`: m rows of k returned values;
+    `true_dists`: m rows of at least k ascending true distances (+inf past the base size)."""
+    if not dists:
+        return 0.0
+    total = 0.0
+    for q, row in enumerate(dists):
+        truth = [float(t) for t in true_dists[q][:k]]
+        counted = next((i for i, t in enumerate(truth) if not math.isfinite(t)), len(truth))
+        if counted == 0:
+            total += 1.0
+            continue
+        thr = truth[counted - 1] * (1.0 + RECALL_REL_TOL) + RECALL_ABS_TOL
+        hits = sum(1 for i, d in enumerate(row[:k]) if (ids is None or ids[q][i] >= 0) and float(d) <= thr)
+        total += min(hits, counted) / counted
+    return total / len(dists)

@@ -86,12 +86,7 @@ class BbdTree final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "bbd");
-    double eps = 0.0;
-    if (params) {
-      const auto* bp = dynamic_cast<const BbdQueryParams*>(params);
-      if (!bp) throw SearchError("bbd: query parameters were made by another index");
-      eps = bp->eps;
-    }
+    const double eps = detail::params_or(params, BbdQueryParams{}, "bbd").eps;
     const float factor = static_cast<float>((1.0 + eps) * (1.0 + eps));
     detail::for_each_query(queries.rows, 0, stats, [&](std::int64_t qi, SearchStats& local) {
       detail::TopK top(k);
@@ -304,6 +299,9 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"pcs", "16", ParamInfo::Kind::Build, "principal coordinates the cells live in (clamped to d)"},
      ParamInfo{"eps", "0", ParamInfo::Kind::Query,
                "approximation: each i-th distance <= (1+eps) x true i-th distance (true, not squared); 0 = exact"}},
-    make_bbd});
+    make_bbd,
+    MethodTraits::exact_when("eps", "0", MethodTraits::Bound::TrueRatio,
+                             {"bbd", "bbd(leaf=1,pcs=2,eps=0)", "bbd(leaf=24,pcs=48)", "bbd(eps=0.2)"})
+        .timed_as({"bbd", "bbd(eps=0.2)"})});
 
 }  // namespace posebench::search

@@ -35,12 +35,7 @@ class BruteIndex final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "brute");
-    int threads = 0;
-    if (params) {
-      const auto* p = dynamic_cast<const BruteQueryParams*>(params);
-      if (!p) throw SearchError("brute: query parameters were made by another index");
-      threads = p->threads;
-    }
+    const int threads = detail::params_or(params, BruteQueryParams{}, "brute").threads;
     const std::int64_t m = queries.rows, n = base_.rows, d = base_.cols;
     const std::int64_t tiles = (m + kTile - 1) / kTile;
     detail::for_each_query(tiles, threads, stats, [&](std::int64_t t, SearchStats& local) {
@@ -102,6 +97,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
     "exact linear scan (AVX-512/AVX2 squared-distance kernel, query tiles, OpenMP over tiles); the oracle",
     {ParamInfo{"threads", "0", ParamInfo::Kind::Query,
                "OpenMP threads for a batch (0: OpenMP default, i.e. OMP_NUM_THREADS)"}},
-    [](const ParamMap&) -> std::unique_ptr<Index> { return std::make_unique<BruteIndex>(); }});
+    [](const ParamMap&) -> std::unique_ptr<Index> { return std::make_unique<BruteIndex>(); },
+    MethodTraits::always_exact({"brute"})});
 
 }  // namespace posebench::search

@@ -82,6 +82,16 @@ inline ParamMap query_params_with_defaults(const std::string& method, const Para
   return out;
 }
 
+/// Casts `params` to the index's own QueryParams type; nullptr yields `defaults`. Parameters made by
+/// another index are an error naming `method`.
+template <class P>
+const P& params_or(const QueryParams* params, const P& defaults, const std::string& method) {
+  if (!params) return defaults;
+  const auto* p = dynamic_cast<const P*>(params);
+  if (!p) throw SearchError(method + ": query parameters were made by another index");
+  return *p;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Squared Euclidean distance. AVX-512 with a masked tail when compiled with -march=native on this
 // machine (avx512f), AVX2+FMA otherwise, scalar as the portable fallback. Any d, no alignment needed.

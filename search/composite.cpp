@@ -190,11 +190,7 @@ void GroupComposite::build(MatrixView base) {
 void GroupComposite::search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
                             SearchStats* stats) const {
   validate_queries(queries, base_.rows, base_.cols, k, ids, dists, method_);
-  const CompositeQueryParams* p = &defaults_;
-  if (params) {
-    p = dynamic_cast<const CompositeQueryParams*>(params);
-    if (!p) throw SearchError(method_ + ": query parameters were made by another index");
-  }
+  const CompositeQueryParams* p = &params_or(params, defaults_, method_);
   const int kj = p->kj;
   const Combine combine = p->combine;
   const std::int64_t n = base_.rows, d = base_.cols;

@@ -18,6 +18,8 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
     [](const ParamMap& p) -> std::unique_ptr<Index> {
       return std::make_unique<detail::GroupComposite>("decoupled", "", param_string(p, "joints"),
                                                       param_string(p, "sub"));
-    }});
+    },
+    MethodTraits::approximate({"decoupled", "decoupled(combine=vote)"})
+        .combine_timed_as({"decoupled", "decoupled(combine=vote)"})});
 
 }  // namespace posebench::search

@@ -227,6 +227,8 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"rotate", "pca", ParamInfo::Kind::Build, "pca: split along principal axes; none: original axes"},
      ParamInfo{"split", "median", ParamInfo::Kind::Build,
                "median: leaf-aligned median of the widest coordinate; midpoint: sliding midpoint"}},
-    make_kdtree});
+    make_kdtree,
+    MethodTraits::always_exact({"kdtree", "kdtree(leaf=1)", "kdtree(leaf=40,pcs=3)",
+                                "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)"})});
 
 }  // namespace posebench::search

@@ -103,12 +103,9 @@ class LshIndex final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "lsh");
-    int probes = default_probes_;
-    if (params) {
-      const auto* lp = dynamic_cast<const LshQueryParams*>(params);
-      if (!lp) throw SearchError("lsh: query parameters were made by another index");
-      probes = lp->probes;
-    }
+    LshQueryParams defaults;
+    defaults.probes = default_probes_;
+    const int probes = detail::params_or(params, defaults, "lsh").probes;
     const std::int64_t n = base_.rows;
     detail::for_each_query(queries.rows, 0, stats, [&](std::int64_t qi, SearchStats& local) {
       const float* q = queries.row(qi);
@@ -294,6 +291,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
                "bucket width in feature units (metres); about 5-8x the typical nearest-neighbour distance"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the projections"},
      ParamInfo{"probes", "16", ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
-    make_lsh});
+    make_lsh,
+    MethodTraits::approximate({"lsh"})});
 
 }  // namespace posebench::search

@@ -21,6 +21,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
     [](const ParamMap& p) -> std::unique_ptr<Index> {
       return std::make_unique<detail::GroupComposite>("paired", param_string(p, "groups"), param_string(p, "joints"),
                                                       param_string(p, "sub"));
-    }});
+    },
+    MethodTraits::approximate({"paired"}).combine_timed_as({"paired"})});
 
 }  // namespace posebench::search

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <cmath>
 
 namespace posebench::search {
 namespace {
@@ -52,6 +53,26 @@ const MethodInfo& method_info(const std::string& name) {
   throw SearchError("unknown search method '" + name + "'; valid methods: " + names);
 }
 
+std::vector<std::string> split_top_level(const std::string& text) {
+  std::vector<std::string> items;
+  int depth = 0;
+  std::string cur;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (c == '(') ++depth;
+    if (c == ')' && --depth < 0) throw SearchError("unbalanced ')' at position " + std::to_string(i));
+    if (c == ',' && depth == 0) {
+      items.push_back(cur);
+      cur.clear();
+    } else {
+      cur += c;
+    }
+  }
+  if (depth != 0) throw SearchError("unbalanced '('");
+  items.push_back(cur);
+  return items;
+}
+
 ParsedSpec parse_spec(const std::string& spec_text) {
   const std::string spec = trim(spec_text);
   ParsedSpec out;
@@ -69,26 +90,13 @@ ParsedSpec parse_spec(const std::string& spec_text) {
   if (out.method.empty()) throw SearchError("malformed spec '" + spec + "': no method name");
   const MethodInfo& info = method_info(out.method);
 
-  // Split the body on commas outside parentheses, so a parameter's value may itself be a spec with
-  // several parameters: "decoupled(kj=8,sub=kdtree(leaf=8,pcs=3))".
+  // A parameter's value may itself be a spec with several parameters: "decoupled(kj=8,sub=kdtree(leaf=8,pcs=3))".
   std::vector<std::string> items;
-  {
-    int depth = 0;
-    std::string cur;
-    for (std::size_t i = 0; i < body.size(); ++i) {
-      const char c = body[i];
-      if (c == '(') ++depth;
-      if (c == ')' && --depth < 0)
-        throw SearchError("malformed spec '" + spec + "': unbalanced ')' at position " + std::to_string(open + 1 + i));
-      if (c == ',' && depth == 0) {
-        items.push_back(cur);
-        cur.clear();
-      } else {
-        cur += c;
-      }
-    }
-    if (depth != 0) throw SearchError("malformed spec '" + spec + "': unbalanced '('");
-    items.push_back(cur);
+  try {
+    items = split_top_level(body);
+  } catch (const SearchError& e) {
+    throw SearchError("malformed spec '" + spec + "': " + e.what() + " (inside the parentheses at position " +
+                      std::to_string(open + 1) + ")");
   }
   ParamMap given;
   for (std::string item : items) {
@@ -118,6 +126,67 @@ ParsedSpec parse_spec(const std::string& spec_text) {
 std::unique_ptr<Index> make_index(const std::string& spec) {
   const ParsedSpec parsed = parse_spec(spec);
   return method_info(parsed.method).factory(parsed.build);
+}
+
+namespace {
+
+// Build and query parameters together, with the declared default for any the spec leaves out.
+ParamMap all_params(const ParsedSpec& spec) {
+  ParamMap all = spec.build;
+  all.insert(spec.query.begin(), spec.query.end());
+  for (const auto& p : method_info(spec.method).params) all.emplace(p.name, p.default_value);
+  return all;
+}
+
+}  // namespace
+
+bool is_exact(const ParsedSpec& spec) {
+  const MethodTraits& t = method_info(spec.method).traits;
+  switch (t.exact) {
+    case MethodTraits::Exact::Always: return true;
+    case MethodTraits::Exact::Never: return false;
+    case MethodTraits::Exact::WhenParam: {
+      const ParamMap all = all_params(spec);
+      ParamMap want{{t.exact_param, t.exact_value}};
+      return all.count(t.exact_param) && param_double(all, t.exact_param) == param_double(want, t.exact_param);
+    }
+  }
+  return false;
+}
+
+bool is_exact(const std::string& spec) { return is_exact(parse_spec(spec)); }
+
+double distance_bound(const ParsedSpec& spec) {
+  const MethodTraits& t = method_info(spec.method).traits;
+  if (t.bound == MethodTraits::Bound::None) return 0.0;
+  const ParamMap all = all_params(spec);
+  const double eps = all.count(t.bound_param) ? param_double(all, t.bound_param) : 0.0;
+  return t.bound == MethodTraits::Bound::TrueRatio ? 1.0 + eps : std::sqrt(1.0 + eps);
+}
+
+std::vector<std::string> exact_example_specs(const std::string& library) {
+  std::vector<std::string> out;
+  for (const auto& m : methods())
+    if (library.empty() || m.library == library)
+      for (const auto& spec : m.traits.examples)
+        if (is_exact(spec)) out.push_back(spec);
+  return out;
+}
+
+std::vector<std::string> timed_specs() {
+  std::vector<std::string> out;
+  for (const auto& m : methods()) {
+    if (m.traits.untimed) continue;
+    if (m.traits.timed.empty()) out.push_back(m.name);
+    out.insert(out.end(), m.traits.timed.begin(), m.traits.timed.end());
+  }
+  return out;
+}
+
+std::vector<std::string> combine_timed_specs() {
+  std::vector<std::string> out;
+  for (const auto& m : methods()) out.insert(out.end(), m.traits.combine_timed.begin(), m.traits.combine_timed.end());
+  return out;
 }
 
 std::string param_string(const ParamMap& p, const std::string& name) {

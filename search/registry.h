@@ -24,6 +24,69 @@ struct ParamInfo {
   std::string help;
 };
 
+/// What a method promises, declared once beside its parameters; tests, the micro-benchmarks, the
+/// harness and the report derive their lists of methods from these instead of naming methods.
+struct MethodTraits {
+  enum class Exact { Never, Always, WhenParam };
+  /// Bound on each returned i-th distance relative to the true i-th distance, in terms of the query
+  /// parameter `bound_param` (eps): TrueRatio (1+eps) on true distances, SquaredRatio (1+eps) on
+  /// squared distances, i.e. sqrt(1+eps) on true ones.
+  enum class Bound { None, TrueRatio, SquaredRatio };
+  Exact exact = Exact::Never;
+  std::string exact_param;         ///< Exact::WhenParam: exact when this parameter ...
+  std::string exact_value;         ///< ... has this numeric value (e.g. "eps", "0")
+  Bound bound = Bound::None;
+  std::string bound_param = "eps";
+  std::string guarantee;           ///< one line for people, e.g. "(1+eps) on true distances"; "" = none
+  /// Specs the test suites exercise (the exact ones go through the exact-method sweeps).
+  std::vector<std::string> examples;
+  /// Specs posebench_micro times per query; empty = the method at its defaults. `untimed`: none.
+  std::vector<std::string> timed;
+  bool untimed = false;
+  /// Composites: specs whose combine step posebench_micro times on its own.
+  std::vector<std::string> combine_timed;
+
+  // Named constructors and modifiers, so a registration line says only what differs from "approximate".
+  static MethodTraits approximate(std::vector<std::string> examples) {
+    MethodTraits t;
+    t.examples = std::move(examples);
+    return t;
+  }
+  static MethodTraits always_exact(std::vector<std::string> examples) {
+    MethodTraits t = approximate(std::move(examples));
+    t.exact = Exact::Always;
+    t.guarantee = "exact";
+    return t;
+  }
+  /// Exact when `param` == `value`, and otherwise bounded by `b` in terms of `param`.
+  static MethodTraits exact_when(std::string param, std::string value, Bound b, std::vector<std::string> examples) {
+    MethodTraits t = approximate(std::move(examples));
+    t.exact = Exact::WhenParam;
+    t.exact_param = t.bound_param = std::move(param);
+    t.exact_value = std::move(value);
+    t.bound = b;
+    t.guarantee = b == Bound::TrueRatio ? "(1+" + t.bound_param + ") on true distances"
+                  : b == Bound::SquaredRatio ? "(1+" + t.bound_param + ") on squared distances"
+                                             : "exact at " + t.exact_param + "=" + t.exact_value;
+    return t;
+  }
+  MethodTraits timed_as(std::vector<std::string> specs) const {
+    MethodTraits t = *this;
+    t.timed = std::move(specs);
+    return t;
+  }
+  MethodTraits not_timed() const {
+    MethodTraits t = *this;
+    t.untimed = true;
+    return t;
+  }
+  MethodTraits combine_timed_as(std::vector<std::string> specs) const {
+    MethodTraits t = *this;
+    t.combine_timed = std::move(specs);
+    return t;
+  }
+};
+
 struct MethodInfo {
   std::string name;         ///< the spec's head, e.g. "kdtree"
   std::string library;      ///< "posebench" for our methods, the peer's name for adapters
@@ -31,6 +94,7 @@ struct MethodInfo {
   std::vector<ParamInfo> params;
   /// Constructs an unbuilt index from build parameters (defaults already filled in).
   std::function<std::unique_ptr<Index>(const ParamMap& build_params)> factory;
+  MethodTraits traits = {};
 };
 
 /// A spec split into its parts: method name, build params, query params (defaults filled in).
@@ -44,6 +108,10 @@ struct ParsedSpec {
 /// unknown parameter: the error lists that method's parameters. Malformed text names the position.
 ParsedSpec parse_spec(const std::string& spec);
 
+/// Splits `text` at commas outside parentheses ("bbd(eps=0.2),lsh(tables=8,bits=10)" -> two items),
+/// untrimmed, empty items kept. Throws SearchError on unbalanced parentheses.
+std::vector<std::string> split_top_level(const std::string& text);
+
 /// Constructs the (unbuilt) index named by `spec`; query params in the spec are ignored here (use
 /// make_query_params on the index with parse_spec(spec).query).
 std::unique_ptr<Index> make_index(const std::string& spec);
@@ -51,6 +119,22 @@ std::unique_ptr<Index> make_index(const std::string& spec);
 void register_method(MethodInfo info);
 const std::vector<MethodInfo>& registered_methods();
 const MethodInfo& method_info(const std::string& name);  ///< throws SearchError listing the valid names
+
+/// True when the parsed spec's method, at these parameter values, returns the exact k nearest.
+bool is_exact(const ParsedSpec& spec);
+bool is_exact(const std::string& spec);
+
+/// The factor f with returned i-th distance <= f x true i-th distance (true distances) that the
+/// spec's method promises at its parameter values; 0 when it promises none.
+double distance_bound(const ParsedSpec& spec);
+
+/// Every registered example spec (MethodTraits::examples) of methods from `library` ("" = any) that
+/// is_exact, in registry order: the exact-method test suites sweep these.
+std::vector<std::string> exact_example_specs(const std::string& library = "");
+
+/// The specs posebench_micro times (MethodTraits::timed, defaulting to the bare name).
+std::vector<std::string> timed_specs();
+std::vector<std::string> combine_timed_specs();
 
 /// Typed accessors for parameter maps, with errors that name the parameter and the bad value.
 int param_int(const ParamMap& p, const std::string& name);

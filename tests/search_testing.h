@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "search/index.h"
+#include "search/recall.h"
 #include "search/registry.h"
 
 namespace posebench::search::testing {
@@ -115,20 +116,10 @@ inline void expect_exact(const Result& r, const std::vector<double>& ref, const 
   }
 }
 
-/// Tie-tolerant recall@k: fraction of returned ids whose distance is within the true k-th distance.
+/// Tie-tolerant recall@k against reference distances `ref` (m × k), search/recall.h's definition.
 inline double recall(const Result& r, const std::vector<double>& ref) {
-  const int k = r.k;
-  const std::size_t m = r.ids.size() / static_cast<std::size_t>(k);
-  std::size_t hit = 0, total = 0;
-  for (std::size_t i = 0; i < m; ++i) {
-    const double kth = ref[i * k + k - 1];
-    for (int t = 0; t < k; ++t) {
-      if (std::isinf(ref[i * k + t])) continue;
-      ++total;
-      if (r.ids[i * k + t] >= 0 && r.dists[i * k + t] <= kth * (1 + 1e-6) + 1e-7) ++hit;
-    }
-  }
-  return total ? double(hit) / double(total) : 1.0;
+  const std::int64_t m = static_cast<std::int64_t>(r.ids.size()) / r.k;
+  return tie_tolerant_recall(r.dists.data(), r.ids.data(), m, r.k, ref.data(), r.k);
 }
 
 /// Rows [0, rows) of `m` and every `stride`-th row after, for building query sets out of a base.

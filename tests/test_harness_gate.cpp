@@ -109,7 +109,13 @@ TEST_F(HarnessGate, FailsOnDoctoredResults) {
   files = original();
   files[2]["records"][0]["bbd_guarantee_held"] = false;
   write("guarantee", files);
-  EXPECT_TRUE(regressed(gate("guarantee"), "bbd_guarantee"));
+  EXPECT_TRUE(regressed(gate("guarantee"), "guarantee"));
+
+  files = original();  // today's field name, against a baseline made from the older one
+  files[2]["records"][0].erase("bbd_guarantee_held");
+  files[2]["records"][0]["guarantee_held"] = false;
+  write("guarantee-new", files);
+  EXPECT_TRUE(regressed(gate("guarantee-new"), "guarantee"));
 
   files = original();
   files[1]["records"][0]["status"] = "failed";
@@ -159,7 +165,8 @@ TEST(HarnessGateBaseline, CommittedBaselinePassesItsOwnFiguresAndFailsDoctoredOn
       // The entry name is the config spec plus the query point: give the record exactly that.
       r["config_spec"] = e["entry"];
       r["query_label"] = "default";
-      if (e.contains("bbd_guarantee_held")) r["bbd_guarantee_held"] = e["bbd_guarantee_held"];
+      for (const char* held : {"guarantee_held", "bbd_guarantee_held"})
+        if (e.contains(held)) r[held] = e[held];
       if (e["entry"] == doctor_entry && e["query_set"] == "heldout") r["qps_cpu"] = 1000.0 * speedup * 0.5;
       records.push_back(r);
     }

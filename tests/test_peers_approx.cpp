@@ -13,6 +13,7 @@
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
 #include "search/index.h"
+#include "search/recall.h"
 #include "search/registry.h"
 
 namespace {
@@ -60,16 +61,9 @@ Answer run(const Index& index, MatrixView q, int k, const std::string& spec) {
   return a;
 }
 
-// Tie-tolerant recall@k: a result counts if its distance is within the true k-th distance (+1e-5).
+// Tie-tolerant recall@k against brute force's answer, search/recall.h's definition.
 double recall(const Answer& got, const Answer& truth, std::int64_t m, int k) {
-  std::int64_t hits = 0;
-  for (std::int64_t q = 0; q < m; ++q) {
-    const float kth = truth.dists[static_cast<std::size_t>(q * k + k - 1)];
-    for (int i = 0; i < k; ++i)
-      if (got.ids[static_cast<std::size_t>(q * k + i)] >= 0 && got.dists[static_cast<std::size_t>(q * k + i)] <= kth + 1e-5f)
-        ++hits;
-  }
-  return static_cast<double>(hits) / static_cast<double>(m * k);
+  return posebench::search::tie_tolerant_recall(got.dists.data(), got.ids.data(), m, k, truth.dists.data(), k);
 }
 
 class PeersApprox : public ::testing::Test {

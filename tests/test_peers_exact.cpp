@@ -4,6 +4,7 @@
 // figures, and concurrent searches for every adapter.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <thread>
@@ -21,8 +22,24 @@ using posebench::search::MatrixView;
 using posebench::search::parse_spec;
 using posebench::search::SearchError;
 
-const std::vector<std::string> kExact = {"flann-kdtree", "flann-kdtree(leaf=1)", "nanoflann", "nanoflann(leaf=3)",
-                                         "ann-kd", "ann-bd", "ann-bd(bucket=8)", "faiss-flat"};
+// Every exact peer configuration, from the registry's traits (peers only: ours have their own suite).
+// Computed on first use, after static initialisation has registered every method.
+const std::vector<std::string>& exact_peer_specs() {
+  static const std::vector<std::string> specs = [] {
+    std::vector<std::string> out;
+    for (const auto& spec : posebench::search::exact_example_specs())
+      if (posebench::search::method_info(parse_spec(spec).method).library != "posebench") out.push_back(spec);
+    return out;
+  }();
+  return specs;
+}
+
+TEST(PeersExact, DerivedListHoldsTheExactConfigurations) {
+  const auto& kExact = exact_peer_specs();
+  for (const std::string want : {"flann-kdtree", "flann-kdtree(leaf=1)", "nanoflann", "nanoflann(leaf=3)", "ann-kd",
+                                 "ann-bd", "ann-bd(bucket=8)", "faiss-flat"})
+    EXPECT_NE(std::find(kExact.begin(), kExact.end(), want), kExact.end()) << want;
+}
 
 std::vector<float> gaussian(std::int64_t n, std::int64_t d, unsigned seed) {
   std::mt19937 rng(seed);
@@ -73,7 +90,7 @@ TEST(PeersExact, MatchBruteOverSweepsOfNDK) {
       auto oracle = built("brute", base, d);
       for (int k : {1, 4, 10, 33}) {
         const Answer want = run(*oracle, queries, d, k, "brute");
-        for (const auto& spec : kExact) {
+        for (const auto& spec : exact_peer_specs()) {
           auto index = built(spec, base, d);
           expect_same_distances(run(*index, queries, d, k, spec), want,
                                 spec + " n=" + std::to_string(n) + " d=" + std::to_string(d) + " k=" + std::to_string(k));
@@ -99,7 +116,7 @@ TEST(PeersExact, DuplicatesAndTiesGiveTheOracleDistances) {
   auto oracle = built("brute", base, d);
   for (int k : {1, 6, 20}) {
     const Answer want = run(*oracle, queries, d, k, "brute");
-    for (const auto& spec : kExact) {
+    for (const auto& spec : exact_peer_specs()) {
       expect_same_distances(run(*built(spec, base, d), queries, d, k, spec), want, spec);
     }
   }

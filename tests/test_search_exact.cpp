@@ -11,18 +11,12 @@ using namespace posebench::search::testing;
 
 namespace {
 
+// One case per exact example spec in the registry (MethodTraits), with its query params.
 struct ExactCase {
   std::string spec;
-  std::string query;  // query params "k=v" or empty
 };
 
-ParamMap query_map(const std::string& s) {
-  ParamMap m;
-  if (s.empty()) return m;
-  const auto eq = s.find('=');
-  m[s.substr(0, eq)] = s.substr(eq + 1);
-  return m;
-}
+ParamMap query_map(const ExactCase& c) { return parse_spec(c.spec).query; }
 
 class ExactMethod : public ::testing::TestWithParam<ExactCase> {};
 
@@ -33,7 +27,7 @@ TEST_P(ExactMethod, MatchesReferenceOverSweeps) {
       const Matrix q = random_matrix(20, d, std::uint32_t(7 * n + d));
       auto index = make_index(GetParam().spec);
       index->build(base.view());
-      const auto qp = index->make_query_params(query_map(GetParam().query));
+      const auto qp = index->make_query_params(query_map(GetParam()));
       const auto ref = reference_dists(base, q, 33);
       for (int k : {1, 4, 10, 33}) {
         const std::string label = GetParam().spec + " n=" + std::to_string(n) + " d=" + std::to_string(d) +
@@ -57,7 +51,7 @@ TEST_P(ExactMethod, LowIntrinsicDimensionPoseLikeData) {
   const Matrix q = take_rows(base, 3, 40, 71);
   auto index = make_index(GetParam().spec);
   index->build(base.view());
-  const auto qp = index->make_query_params(query_map(GetParam().query));
+  const auto qp = index->make_query_params(query_map(GetParam()));
   expect_exact(run(*index, q, 10, qp.get()), reference_dists(base, q, 10), base, q, GetParam().spec + " pose-like");
 }
 
@@ -67,7 +61,7 @@ TEST_P(ExactMethod, DuplicatesAndTies) {
     const Matrix q = grid_matrix(25, d, std::uint32_t(d + 50), 3);
     auto index = make_index(GetParam().spec);
     index->build(base.view());
-    const auto qp = index->make_query_params(query_map(GetParam().query));
+    const auto qp = index->make_query_params(query_map(GetParam()));
     const auto ref = reference_dists(base, q, 64);
     for (int k : {1, 10, 64})
       expect_exact(run(*index, q, k, qp.get()), prefix(ref, 64, k), base, q,
@@ -78,7 +72,7 @@ TEST_P(ExactMethod, DuplicatesAndTies) {
   auto index = make_index(GetParam().spec);
   index->build(same.view());
   const Matrix q = random_matrix(3, 9, 1);
-  expect_exact(run(*index, q, 12, index->make_query_params(query_map(GetParam().query)).get()),
+  expect_exact(run(*index, q, 12, index->make_query_params(query_map(GetParam())).get()),
                reference_dists(same, q, 12), same, q, GetParam().spec + " all equal");
 }
 
@@ -92,7 +86,7 @@ TEST_P(ExactMethod, BitIdenticalToBruteIncludingTieOrder) {
     auto index = make_index(GetParam().spec);
     index->build(base.view());
     const Result want = run(*brute, q, 20);
-    const Result got = run(*index, q, 20, index->make_query_params(query_map(GetParam().query)).get());
+    const Result got = run(*index, q, 20, index->make_query_params(query_map(GetParam())).get());
     EXPECT_EQ(got.ids, want.ids) << GetParam().spec << " d=" << base.cols;
     EXPECT_EQ(got.dists, want.dists) << GetParam().spec << " d=" << base.cols;
   }
@@ -103,7 +97,7 @@ TEST_P(ExactMethod, PadsWhenKExceedsNAndHandlesOnePoint) {
     const Matrix base = random_matrix(n, 48, std::uint32_t(n)), q = random_matrix(6, 48, 99);
     auto index = make_index(GetParam().spec);
     index->build(base.view());
-    const Result r = run(*index, q, 9, index->make_query_params(query_map(GetParam().query)).get());
+    const Result r = run(*index, q, 9, index->make_query_params(query_map(GetParam())).get());
     expect_exact(r, reference_dists(base, q, 9), base, q, GetParam().spec + " k>n");
     for (int i = 0; i < 6; ++i)
       for (int t = int(n); t < 9; ++t) {
@@ -117,7 +111,7 @@ TEST_P(ExactMethod, ConcurrentCallersAndBatchesAgreeWithSerial) {
   const Matrix base = random_matrix(4000, 21, 17), q = random_matrix(150, 21, 18);
   auto index = make_index(GetParam().spec);
   index->build(base.view());
-  const auto qp = index->make_query_params(query_map(GetParam().query));
+  const auto qp = index->make_query_params(query_map(GetParam()));
   Result serial{std::vector<std::int64_t>(150 * 7), std::vector<float>(150 * 7), 7};
   for (int i = 0; i < 150; ++i) {
     const Matrix one = take_rows(q, i, 1, 1);
@@ -155,18 +149,28 @@ TEST_P(ExactMethod, RejectsBadInput) {
 }
 
 std::string case_name(const ::testing::TestParamInfo<ExactCase>& info) {
-  std::string s = info.param.spec + "_" + info.param.query;
+  std::string s = info.param.spec;
   for (auto& c : s)
     if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
   return s;
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Search, ExactMethod,
-    ::testing::Values(ExactCase{"brute", ""}, ExactCase{"kdtree", ""}, ExactCase{"kdtree(leaf=1)", ""},
-                      ExactCase{"kdtree(leaf=40,pcs=3)", ""}, ExactCase{"kdtree(rotate=none,split=midpoint)", ""},
-                      ExactCase{"kdtree(pcs=64)", ""}, ExactCase{"bbd", ""}, ExactCase{"bbd(leaf=1,pcs=2)", "eps=0"},
-                      ExactCase{"bbd(leaf=24,pcs=48)", ""}),
-    case_name);
+std::vector<ExactCase> exact_cases() {
+  std::vector<ExactCase> out;
+  for (const auto& spec : exact_example_specs("posebench")) out.push_back({spec});
+  return out;
+}
+
+// The derived list keeps every configuration this suite has always swept.
+TEST(ExactMethodList, HoldsTheExactConfigurations) {
+  const auto specs = exact_example_specs("posebench");
+  for (const std::string want : {"brute", "kdtree", "kdtree(leaf=1)", "kdtree(leaf=40,pcs=3)",
+                                 "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)", "bbd",
+                                 "bbd(leaf=1,pcs=2,eps=0)", "bbd(leaf=24,pcs=48)"})
+    EXPECT_NE(std::find(specs.begin(), specs.end(), want), specs.end()) << want;
+  EXPECT_EQ(std::find(specs.begin(), specs.end(), "bbd(eps=0.2)"), specs.end()) << "bbd at eps > 0 is not exact";
+}
+
+INSTANTIATE_TEST_SUITE_P(Search, ExactMethod, ::testing::ValuesIn(exact_cases()), case_name);
 
 }  // namespace

@@ -73,4 +73,29 @@ TEST(SearchRegistry, EveryOwnMethodIsRegisteredAndBuildsFromItsDefaults) {
   }
 }
 
+TEST(SearchRegistry, TraitsAreConsistent) {
+  for (const MethodInfo& m : registered_methods()) {
+    SCOPED_TRACE(m.name);
+    EXPECT_FALSE(m.traits.examples.empty()) << "every method declares at least one example spec";
+    for (const auto& spec : m.traits.examples) EXPECT_EQ(parse_spec(spec).method, m.name) << spec;
+    for (const auto& spec : m.traits.timed) EXPECT_EQ(parse_spec(spec).method, m.name) << spec;
+    const auto names_param = [&](const std::string& p) {
+      return std::any_of(m.params.begin(), m.params.end(), [&](const ParamInfo& i) { return i.name == p; });
+    };
+    if (m.traits.exact == MethodTraits::Exact::WhenParam) {
+      EXPECT_TRUE(names_param(m.traits.exact_param));
+    }
+    if (m.traits.bound != MethodTraits::Bound::None) {
+      EXPECT_TRUE(names_param(m.traits.bound_param));
+      EXPECT_FALSE(m.traits.guarantee.empty());
+    }
+  }
+  EXPECT_TRUE(is_exact("bbd(eps=0)"));
+  EXPECT_FALSE(is_exact("bbd(eps=0.5)"));
+  EXPECT_TRUE(is_exact("brute"));
+  EXPECT_FALSE(is_exact("lsh"));
+  EXPECT_DOUBLE_EQ(distance_bound(parse_spec("bbd(eps=0.5)")), 1.5);
+  EXPECT_EQ(distance_bound(parse_spec("kdtree")), 0.0);
+}
+
 }  // namespace

@@ -17,6 +17,7 @@
 
 #include "bench/cli/command.h"
 #include "bench/harness/config.h"
+#include "bench/harness/metrics.h"
 #include "datasets_tools/durable.h"
 #include "datasets_tools/npy.h"
 #include "search/registry.h"
@@ -51,13 +52,9 @@ void print_methods() {
               "distances are true Euclidean distances.\n");
 }
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const double pos = p * double(v.size() - 1);
-  const std::size_t i = static_cast<std::size_t>(pos);
-  const double f = pos - double(i);
-  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+// Percentiles on bench/harness/metrics.h's scale (p in 0..100); an empty latency list reads 0.
+double latency_percentile(const std::vector<double>& v, double p) {
+  return v.empty() ? 0.0 : posebench::bench::percentile(v, p);
 }
 
 void run_search(const SearchArgs& a) {
@@ -145,8 +142,8 @@ void run_search(const SearchArgs& a) {
       {"threads", a.threads},
       {"build_s", build_s},
       {"us_per_query_mean", mean},
-      {"us_per_query_p50", percentile(lat_us, 0.50)},
-      {"us_per_query_p99", percentile(lat_us, 0.99)},
+      {"us_per_query_p50", latency_percentile(lat_us, 50)},
+      {"us_per_query_p99", latency_percentile(lat_us, 99)},
       {"index_bytes", index->memory_bytes()},
       {"dist_evals_mean", double(stats.dist_evals) / md},
       {"nodes_visited_mean", double(stats.nodes_visited) / md},
@@ -168,7 +165,7 @@ void run_search(const SearchArgs& a) {
   if (!quiet)
     std::fprintf(stderr, "posebench search: %lld queries, k=%d: %.1f us/query mean (p50 %.1f, p99 %.1f), %.0f distance "
                  "evaluations/query -> %s\n",
-                 static_cast<long long>(m), k, mean, percentile(lat_us, 0.5), percentile(lat_us, 0.99),
+                 static_cast<long long>(m), k, mean, latency_percentile(lat_us, 50), latency_percentile(lat_us, 99),
                  double(stats.dist_evals) / md, a.out.c_str());
 }
 

@@ -39,22 +39,23 @@ struct TransitionArgs {
   bool no_assist = false;
 };
 
+// The method's traits from the registry travel with its trace, so the report needs no list of methods.
+nlohmann::json with_traits(nlohmann::json trace, const std::string& spec) {
+  const search::ParsedSpec parsed = search::parse_spec(spec);
+  const std::string& guarantee = search::method_info(parsed.method).traits.guarantee;
+  trace["exact"] = search::is_exact(parsed);
+  trace["guarantee"] = guarantee.empty() ? nlohmann::json(nullptr) : nlohmann::json(guarantee);
+  return trace;
+}
+
+// A comma-separated list of specs (or names); commas inside parentheses belong to a spec; spaces dropped.
 std::vector<std::string> split_specs(const std::string& s) {
-  // Commas inside parentheses belong to a spec: "bbd(eps=0.2),lsh(tables=8,bits=10)".
+  std::string compact;
+  for (char c : s)
+    if (c != ' ') compact += c;
   std::vector<std::string> out;
-  std::string cur;
-  int depth = 0;
-  for (char c : s) {
-    if (c == '(') ++depth;
-    if (c == ')') --depth;
-    if (c == ',' && depth == 0) {
-      if (!cur.empty()) out.push_back(cur);
-      cur.clear();
-    } else if (c != ' ') {
-      cur += c;
-    }
-  }
-  if (!cur.empty()) out.push_back(cur);
+  for (auto& item : search::split_top_level(compact))
+    if (!item.empty()) out.push_back(std::move(item));
   return out;
 }
 
@@ -202,7 +203,7 @@ void run(const TransitionArgs& a) {
       sim_cpu += r.cpu_s;
       if (static_cast<int>(i) < a.traces)
         write_json(fs::path(a.out) / "traces" / (file_safe(methods[m].spec) + "__" + sc.id + ".json"),
-                   pipeline::trace_json(r, cfg.fps));
+                   with_traits(pipeline::trace_json(r, cfg.fps), methods[m].spec));
       records.push_back(r.to_json());
       r.trace = {};
       results[m].push_back(std::move(r));

@@ -14,6 +14,14 @@ using nlohmann::json;
 namespace posebench::bench {
 namespace {
 
+// Whether a record's or entry's distance guarantee held: "guarantee_held", or "bbd_guarantee_held" in
+// files written before every bounded method was checked. null when the record has neither.
+json guarantee_held(const json& r) {
+  if (r.contains("guarantee_held")) return r["guarantee_held"];
+  if (r.contains("bbd_guarantee_held")) return r["bbd_guarantee_held"];
+  return nullptr;
+}
+
 std::string fmt(double v, int prec) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.*f", prec, v);
@@ -81,7 +89,7 @@ json gate_figures(const std::vector<json>& records) {
     e["speedup_vs_brute"] = ok && it != brute_qps.end() && speed(r) > 0 ? json(speed(r) / it->second) : json(nullptr);
     e["recall_at_k"] = ok ? json(r.value("recall_at_k", 0.0)) : json(nullptr);
     e["mean_dist_ratio"] = ok ? json(r.value("mean_dist_ratio", 0.0)) : json(nullptr);
-    if (r.contains("bbd_guarantee_held")) e["bbd_guarantee_held"] = r["bbd_guarantee_held"];
+    if (const json held = guarantee_held(r); !held.is_null()) e["guarantee_held"] = held;
     out.push_back(e);
   }
   return out;
@@ -152,9 +160,9 @@ GateResult compare_with_baseline(const json& baseline, const std::vector<json>& 
       add(key, "mean_dist_ratio", fmt(b, 4), fmt(n, 4), "<= " + fmt(b + tol.dist_ratio_abs_rise, 4),
           n <= b + tol.dist_ratio_abs_rise + 1e-12);
     }
-    if (be.contains("bbd_guarantee_held") && be["bbd_guarantee_held"] == true) {
-      const bool held = ne.value("bbd_guarantee_held", false);
-      add(key, "bbd_guarantee", "held", held ? "held" : "VIOLATED", "must hold", held);
+    if (guarantee_held(be) == true) {
+      const bool held = guarantee_held(ne) == true;
+      add(key, "guarantee", "held", held ? "held" : "VIOLATED", "must hold", held);
     }
   }
   for (const auto& e : now_entries) {

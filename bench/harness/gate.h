@@ -7,7 +7,8 @@
 //                       OK if now >= baseline * (1 - speedup_rel_drop).
 //   recall_at_k       OK if now >= baseline - recall_abs_drop.
 //   mean_dist_ratio   OK if now <= baseline + dist_ratio_abs_rise.
-//   bbd_guarantee     OK if held now whenever it held in the baseline.
+//   guarantee         OK if held now whenever it held in the baseline (methods whose traits bound
+//                     their distances; older files call it bbd_guarantee_held).
 //   status            a failed (or missing) record is a regression.
 // Records are matched by (dataset, query_set, entry), entry = the spec as the config wrote it plus the
 // query point ("bbd [eps=0.2]"); results absent from the baseline are listed as "new" and do not fail
@@ -46,7 +47,7 @@ struct GateResult {
 };
 
 /// The gated figures of every record: [{dataset, query_set, entry, spec, method, status, speedup_vs_brute,
-/// recall_at_k, mean_dist_ratio, bbd_guarantee_held?}]. speedup_vs_brute is null when the results
+/// recall_at_k, mean_dist_ratio, guarantee_held?}]. speedup_vs_brute is null when the results
 /// hold no ok `brute` record for that dataset and query set.
 nlohmann::json gate_figures(const std::vector<nlohmann::json>& records);
 

@@ -37,7 +37,7 @@ std::vector<double> returned_distances(const search::MatrixView& base, const flo
   return out;
 }
 
-double threshold(double true_dist) { return true_dist * (1.0 + kRecallRelTol) + kRecallAbsTol; }
+double threshold(double true_dist) { return search::recall_threshold(true_dist); }
 
 }  // namespace
 
@@ -53,18 +53,9 @@ double true_distance(const search::MatrixView& base, const float* query, std::in
 
 double tie_tolerant_recall(const std::vector<double>& returned, std::int64_t m, int k, const float* gt_dists,
                            int gt_cols) {
-  if (k > gt_cols) throw std::invalid_argument("k exceeds the ground-truth width");
   if (static_cast<std::int64_t>(returned.size()) != m * k)
     throw std::invalid_argument("returned distances must be m * k");
-  if (m == 0) return 0;
-  double sum = 0;
-  for (std::int64_t q = 0; q < m; ++q) {
-    const double thr = threshold(gt_dists[q * gt_cols + (k - 1)]);
-    int hits = 0;
-    for (int i = 0; i < k; ++i) hits += returned[q * k + i] <= thr ? 1 : 0;
-    sum += static_cast<double>(hits) / k;
-  }
-  return sum / static_cast<double>(m);
+  return search::tie_tolerant_recall(returned.data(), nullptr, m, k, gt_dists, gt_cols);
 }
 
 AccuracyMetrics accuracy_metrics(const search::MatrixView& base, const search::MatrixView& queries,

@@ -7,9 +7,7 @@
 //         recompute the distance from each returned id to its query (double precision), so a method
 //         that reports squared or stale distances is scored on what it actually returned. The reported
 //         distances are compared to the recomputed ones (max_reported_dist_error).
-// Tolerance: a returned neighbour "counts" for recall@k if its distance <= d_k * (1 + rel_tol) + abs_tol
-//         (d_k = true k-th distance; ties at the k-th distance are all correct answers). rel_tol = 1e-4,
-//         abs_tol = 1e-6 m (so exact duplicates at distance 0 are matched despite float rounding).
+// Tolerance: recall@k is search/recall.h's tie-tolerant recall (one definition, one tolerance).
 // Threads: pure functions.
 #pragma once
 
@@ -19,11 +17,12 @@
 #include <vector>
 
 #include "search/index.h"
+#include "search/recall.h"
 
 namespace posebench::bench {
 
-constexpr double kRecallRelTol = 1e-4;
-constexpr double kRecallAbsTol = 1e-6;
+using search::kRecallAbsTol;
+using search::kRecallRelTol;
 
 /// Distances below this (metres) count as zero: a distance ratio against a zero true distance is
 /// undefined, so such pairs are left out of the ratio (they are still scored by recall).

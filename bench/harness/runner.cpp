@@ -168,6 +168,10 @@ json base_record(const PlannedRun& r, const Config& c, const std::string& query_
   rec["build_params"] = params_json(r.method.build);
   rec["query_params"] = params_json(q);
   rec["query_label"] = query_label(q);
+  // The method's traits travel with the record, so the report needs no list of methods.
+  const search::MethodTraits& traits = search::method_info(r.method.method).traits;
+  rec["exact"] = search::is_exact(search::ParsedSpec{r.method.method, r.method.build, q});
+  rec["guarantee"] = traits.guarantee.empty() ? json(nullptr) : json(traits.guarantee);
   rec["k"] = c.k;
   rec["threads"] = c.threads.back();
   if (!r.scale_of.empty()) {
@@ -626,17 +630,16 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         rec["candidates_mean"] = static_cast<double>(stats.candidates) / m;
         rec["combine_us_mean"] = stats.combine_seconds * 1e6 / m;
         rec["single_vs_batch_mismatches"] = mismatches;
-        if (r.method.method == "bbd") {
-          search::ParamMap all = r.method.build;
-          for (const auto& [key, v] : qp_map) all[key] = v;
-          const double eps = all.count("eps") ? search::param_double(all, "eps") : 0.0;
+        // Any method whose traits promise a distance bound has it checked on every query.
+        const search::ParsedSpec point_spec{r.method.method, r.method.build, qp_map};
+        if (const double bound = search::distance_bound(point_spec); bound > 0) {
           double worst = 0;
           const std::int64_t bad = guarantee_violations(base, qv, ids.data(), k, q.gt_dists.data.data(),
-                                                        static_cast<int>(q.gt_ids.cols), eps, &worst);
-          rec["bbd_eps"] = eps;
-          rec["bbd_guarantee_held"] = bad == 0;
-          rec["bbd_guarantee_violations"] = bad;
-          rec["bbd_worst_ratio"] = worst;
+                                                        static_cast<int>(q.gt_ids.cols), bound - 1.0, &worst);
+          rec["guarantee_bound"] = bound;
+          rec["guarantee_held"] = bad == 0;
+          rec["guarantee_violations"] = bad;
+          rec["guarantee_worst_ratio"] = worst;
         }
         rec["status"] = "ok";
         say("  recall@" + std::to_string(k) + " " + std::to_string(a.recall_at_k).substr(0, 6) + ", " +

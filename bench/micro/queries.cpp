@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "bench/micro/pose_data.h"
+#include "search/recall.h"
 #include "search/registry.h"
 
 namespace {
@@ -28,14 +29,8 @@ namespace ps = posebench::search;
 
 constexpr int kK = 10;
 
-// flann-auto is left out: FLANN's autotuning takes about a minute per build (its timing loops).
-const std::vector<std::string> kQuerySpecs = {
-    "brute",        "kdtree",       "bbd",          "bbd(eps=0.2)", "lsh",          "decoupled",
-    "paired",       "flann-kdtree", "flann-randkd", "flann-kmeans", "nanoflann",    "ann-kd",
-    "ann-kd(eps=0.2)", "ann-bd",    "ann-bd(eps=0.2)", "ann-bd(shrink=centroid)", "ann-bd(shrink=centroid,eps=0.2)",
-    "faiss-flat",   "faiss-hnsw",   "faiss-ivf",
-    "faiss-lsh",    "hnswlib"};
-const std::vector<std::string> kCombineSpecs = {"decoupled", "decoupled(combine=vote)", "paired"};
+// The specs come from the registry's traits (MethodTraits::timed, combine_timed), so a registered
+// method is timed here without editing this file; a method can opt out (flann-auto's autotuning).
 
 struct Built {
   std::unique_ptr<ps::Index> index;
@@ -47,16 +42,8 @@ struct Built {
 
 double recall_at_k(const std::vector<std::int64_t>& ids, const std::vector<float>& dists,
                    const posebench::data::QuerySet& qs, int k) {
-  std::int64_t hits = 0;
-  for (std::int64_t q = 0; q < qs.queries.rows; ++q) {
-    const float kth = qs.gt_dists(q, k - 1);
-    const float tol = 1e-5f * (1.f + kth);
-    for (int i = 0; i < k; ++i) {
-      const auto s = static_cast<std::size_t>(q * k + i);
-      if (ids[s] >= 0 && dists[s] <= kth + tol) ++hits;
-    }
-  }
-  return static_cast<double>(hits) / static_cast<double>(qs.queries.rows * k);
+  return ps::tie_tolerant_recall(dists.data(), ids.data(), qs.queries.rows, k, qs.gt_dists.data.data(),
+                                 static_cast<int>(qs.gt_dists.cols));
 }
 
 // One built index per spec (build params part of the spec); query params from the spec too.
@@ -160,20 +147,29 @@ void BM_Combine(benchmark::State& state, const std::string& spec) {
   state.SetLabel(pd.label);
 }
 
-// Registered from code so the spec lists above are the one place to add a method.
-const bool registered = [] {
-  for (const auto& spec : kQuerySpecs)
+// Registered from code in main, after static initialisation has registered every method (a static
+// initialiser here could run before the methods' own).
+void register_query_benchmarks() {
+  for (const auto& spec : ps::timed_specs())
     benchmark::RegisterBenchmark(("BM_Query/spec:" + spec).c_str(), BM_Query, spec)
         ->ArgName("k")
         ->Arg(kK)
         ->Unit(benchmark::kMicrosecond);
-  for (const auto& spec : kCombineSpecs)
+  for (const auto& spec : ps::combine_timed_specs())
     benchmark::RegisterBenchmark(("BM_Combine/spec:" + spec).c_str(), BM_Combine, spec)
         ->ArgName("k")
         ->Arg(kK)
         ->UseManualTime()
         ->Unit(benchmark::kMicrosecond);
-  return true;
-}();
+}
 
 }  // namespace
+
+int main(int argc, char** argv) {
+  register_query_benchmarks();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -211,16 +211,25 @@ const ParamInfo kShrink{"shrink", "suggest", ParamInfo::Kind::Build,
 const ParamInfo kEps{"eps", "0", ParamInfo::Kind::Query,
                      "approximation on TRUE distances: i-th result within (1+eps) of the true i-th; 0 = exact"};
 
+// ANN's eps bounds true distances (its own convention), and both trees are exact at eps = 0.
+search::MethodTraits ann_traits(std::vector<std::string> examples, std::vector<std::string> timed) {
+  return search::MethodTraits::exact_when("eps", "0", search::MethodTraits::Bound::TrueRatio, std::move(examples))
+      .timed_as(std::move(timed));
+}
+
 }  // namespace
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "ann-kd", "ann", "ANN kd-tree (sliding-midpoint splits); searches serialised (ANN uses global state)",
     {kBucket, kSplit, kEps, threads_param()},
-    [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<AnnIndex>(false, p); }});
+    [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<AnnIndex>(false, p); },
+    ann_traits({"ann-kd"}, {"ann-kd", "ann-kd(eps=0.2)"})});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "ann-bd", "ann", "ANN bd-tree (splits + shrinks, Arya et al. 1998); searches serialised (ANN global state)",
     {kBdBucket, kSplit, kShrink, kEps, threads_param()},
-    [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<AnnIndex>(true, p); }});
+    [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<AnnIndex>(true, p); },
+    ann_traits({"ann-bd", "ann-bd(bucket=8)"},
+               {"ann-bd", "ann-bd(eps=0.2)", "ann-bd(shrink=centroid)", "ann-bd(shrink=centroid,eps=0.2)"})});
 
 }  // namespace posebench::peers

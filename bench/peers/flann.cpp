@@ -192,25 +192,30 @@ const ParamInfo kSeed{"seed", "1", ParamInfo::Kind::Build, "seed of FLANN's rand
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "flann-kdtree", "flann", "FLANN single kd-tree (KDTreeSingleIndex, reordered data), exact at eps=0",
     {ParamInfo{"leaf", "10", ParamInfo::Kind::Build, "leaf_max_size: points per leaf"}, kEps, threads_param()},
-    [](const ParamMap& p) { return make(Kind::KdTree, p); }});
+    [](const ParamMap& p) { return make(Kind::KdTree, p); },
+    search::MethodTraits::exact_when("eps", "0", search::MethodTraits::Bound::SquaredRatio, {"flann-kdtree", "flann-kdtree(leaf=1)"})});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "flann-randkd", "flann", "FLANN randomized kd-trees (KDTreeIndex), approximate, checks-bounded",
     {ParamInfo{"trees", "4", ParamInfo::Kind::Build, "number of randomized trees"}, kSeed, kChecks, kEps,
      threads_param()},
-    [](const ParamMap& p) { return make(Kind::RandKd, p); }});
+    [](const ParamMap& p) { return make(Kind::RandKd, p); },
+    search::MethodTraits::approximate({"flann-randkd"})});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "flann-kmeans", "flann", "FLANN hierarchical k-means tree (KMeansIndex), approximate, checks-bounded",
     {ParamInfo{"branching", "32", ParamInfo::Kind::Build, "children per node"},
      ParamInfo{"iterations", "11", ParamInfo::Kind::Build, "k-means iterations per node (-1: to convergence)"},
      kSeed, kChecks, threads_param()},
-    [](const ParamMap& p) { return make(Kind::KMeans, p); }});
+    [](const ParamMap& p) { return make(Kind::KMeans, p); },
+    search::MethodTraits::approximate({"flann-kmeans"})});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "flann-auto", "flann", "FLANN autotuned index (chooses algorithm, parameters and checks for a precision)",
     {ParamInfo{"target_precision", "0.9", ParamInfo::Kind::Build, "fraction of exact neighbours to reach"}, kSeed,
      threads_param()},
-    [](const ParamMap& p) { return make(Kind::Auto, p); }});
+    [](const ParamMap& p) { return make(Kind::Auto, p); },
+    // Not timed by posebench_micro: FLANN's autotuning runs its own timing loops on every build.
+    search::MethodTraits::approximate({"flann-auto"}).not_timed()});
 
 }  // namespace posebench::peers

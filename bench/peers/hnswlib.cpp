@@ -155,6 +155,7 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
      ParamInfo{"seed", "100", ParamInfo::Kind::Build, "level-assignment seed (hnswlib's default 100)"},
      ParamInfo{"ef", "128", ParamInfo::Kind::Query, "candidate list size while searching (raised to k if smaller)"},
      threads_param()},
-    [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<HnswIndex>(p); }});
+    [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<HnswIndex>(p); },
+    search::MethodTraits::approximate({"hnswlib"})});
 
 }  // namespace posebench::peers

@@ -118,6 +118,7 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
      ParamInfo{"eps", "0", ParamInfo::Kind::Query,
                "approximation on SQUARED distances: result within sqrt(1+eps) of the true one; 0 = exact"},
      threads_param()},
-    [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<NanoflannIndex>(p); }});
+    [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<NanoflannIndex>(p); },
+    search::MethodTraits::exact_when("eps", "0", search::MethodTraits::Bound::SquaredRatio, {"nanoflann", "nanoflann(leaf=3)"})});
 
 }  // namespace posebench::peers

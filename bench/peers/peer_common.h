@@ -49,14 +49,7 @@ inline int parse_threads(const ParamMap& p, const std::string& method) {
   return t;
 }
 
-/// Casts `params` to the adapter's own QueryParams type; nullptr yields `defaults`.
-template <class P>
-const P& params_or(const QueryParams* params, const P& defaults, const std::string& method) {
-  if (!params) return defaults;
-  const auto* p = dynamic_cast<const P*>(params);
-  if (!p) throw SearchError(method + ": query parameters were made by another index");
-  return *p;
-}
+using search::detail::params_or;
 
 /// Writes one query's answer from `found` library results (ids in any integer type, SQUARED
 /// distances) into k output slots as TRUE distances. A negative library id (FAISS's "no result")

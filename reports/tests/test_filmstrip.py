@@ -16,6 +16,10 @@ def test_is_exact():
     assert not fig_filmstrip.is_exact("kdtree(leaf=8,eps=0.5)")
     assert fig_filmstrip.is_exact("bbd(eps=0)") and not fig_filmstrip.is_exact("bbd(eps=0.2)")
     assert not fig_filmstrip.is_exact("lsh(tables=8)") and not fig_filmstrip.is_exact("decoupled")
+    # A trace's own trait wins over the fallback list (any method the registry calls exact).
+    assert fig_filmstrip.is_exact({"method": "newtree(leaf=4)", "exact": True})
+    assert not fig_filmstrip.is_exact({"method": "kdtree", "exact": False})
+    assert fig_filmstrip.is_exact({"method": "kdtree"})  # older traces: the fallback
 
 
 def test_choose_pairs_exact_beside_fastest_approximate():

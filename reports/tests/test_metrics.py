@@ -83,3 +83,14 @@ def test_natural_key_orders_numbers_by_value():
     labels = ["paired(kj=128)", "paired(kj=8)", "paired(kj=32)", "paired(combine=vote,kj=32)"]
     assert sorted(labels, key=metrics.natural_key) == ["paired(combine=vote,kj=32)", "paired(kj=8)",
                                                        "paired(kj=32)", "paired(kj=128)"]
+
+
+def test_tie_tolerant_recall_mirrors_the_cpp_definition():
+    # Same hand cases as tests/test_harness_metrics.cpp (true k-th distance 10: slack 1e-3 + 1e-6).
+    assert metrics.tie_tolerant_recall([[10.0005]], [[10.0]], 1) == 1.0
+    assert metrics.tie_tolerant_recall([[10.002]], [[10.0]], 1) == 0.0
+    assert metrics.tie_tolerant_recall([[1, 2], [1, 3]], [[1, 2], [1, 2]], 2) == 0.75
+    # a missing id never counts; slots past the base size are not counted
+    assert metrics.tie_tolerant_recall([[1, 1]], [[1, 1]], 2, ids=[[0, -1]]) == 0.5
+    assert metrics.tie_tolerant_recall([[1, math.inf]], [[1, math.inf]], 2, ids=[[0, -1]]) == 1.0
+    assert metrics.RECALL_REL_TOL == 1e-4 and metrics.RECALL_ABS_TOL == 1e-6
