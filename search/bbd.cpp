@@ -295,7 +295,7 @@ std::unique_ptr<Index> make_bbd(const ParamMap& p) {
 POSEBENCH_REGISTER_INDEX(MethodInfo{
     "bbd", "posebench",
     "balanced box-decomposition tree (fair splits + shrinks, priority search); (1+eps) on TRUE distances",
-    {ParamInfo{"leaf", "32", ParamInfo::Kind::Build, "points per leaf (32 measured fastest on cmu 120 Hz: 35 us vs 44 at 16)"},
+    {ParamInfo{"leaf", "32", ParamInfo::Kind::Build, "points per leaf (32 timed faster than 16 on real pose data)"},
      ParamInfo{"pcs", "16", ParamInfo::Kind::Build, "principal coordinates the cells live in (clamped to d)"},
      ParamInfo{"eps", "0", ParamInfo::Kind::Query,
                "approximation: each i-th distance <= (1+eps) x true i-th distance (true, not squared); 0 = exact"}},

@@ -1,13 +1,12 @@
 // kdtree: exact k-NN kd-tree over the principal-axis projection of the base (projection.h).
 //
-// Choices, measured on the cmu 120 Hz database (30,503 base frames, 1,000 heldout queries, k = 10,
-// 1 thread, p50 us/query on a shared 2-core machine; full-d distance evaluations per query in brackets):
-//   rotate=pca 17.0 [112]  vs rotate=none 232.6 [13,326]        (principal axes: the decisive choice)
-//   split=median 17.0 vs split=midpoint 19.9
-//   pcs = 8 / 12 / 16 / 24 / 48: 18.0 / 17.3 / 17.0 / 17.9 / 24.0 us [770 / 236 / 112 / 66 / 46],
-//         memory 1.2 / 1.7 / 2.1 / 3.1 / 6.1 MB (base: 5.9 MB)
-//   leaf = 16 / 32 / 64: 12.4 / 11.9 / 12.5 (within noise; 16 kept), prefetching candidate rows 15.5 -> 12.6
-//   FLANN single kd-tree in the same run: 154-212 us; on bandai (334k frames) 19 vs FLANN's 58 us.
+// Choices, each decided by timing the alternatives on real pose databases (the figures are in the
+// generated report, `make bench`, not here, where they would go stale):
+//   rotate=pca over rotate=none: principal axes are the decisive choice (far fewer full distances).
+//   split=median over split=midpoint: slightly faster, and every leaf is full.
+//   pcs = 16: fewer coordinates let more candidates through the leaf filter, more cost memory and
+//         time per bound; 16 is where the two balance for d = 48.
+//   leaf = 16: larger leaves were within noise; 16 fills one SIMD block. Prefetching candidate rows helps.
 // - Splits along principal axes: the tree is built in the rotated space over the p leading principal
 //   coordinates (build param pcs, default 16), cutting the widest coordinate of each node. Pose data's
 //   variance is concentrated in a few axes, so cells shrink fastest along the directions that matter.

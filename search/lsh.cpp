@@ -14,9 +14,10 @@
 // Storage: per table, the n ids sorted by bucket key (int32) and an open-addressing hash table from key
 // to (first, count). Seeded (build param seed): equal seeds give identical tables.
 // Defaults (tables=8, bits=12, w=0.3, probes=16) suit dense pose databases whose nearest neighbours lie
-// ~0.04 m away (bandai at 30 Hz, 334k frames, heldout queries: recall@10 0.93 at 54 us/query p50 against
-// brute force's 8.5 ms; probes=4: 0.87 at 30 us; probes=0: 0.65 at 11 us); a sparse base (cmu 120 Hz
-// heldout: nearest neighbour ~0.45 m) needs w ~ 2 and many more candidates.
+// a few centimetres away (bandai at 30 Hz): multi-probe buys most of the recall that classic LSH misses
+// for a fraction of brute force's time (the report has the figures). A sparse base (cmu 120 Hz heldout,
+// nearest neighbours tens of centimetres away) needs a bucket width several times larger and many more
+// candidates.
 #include <algorithm>
 #include <cmath>
 #include <numeric>

@@ -37,8 +37,8 @@ TEST(SearchLsh, RecallFloorsOnTrajectoryData) {
   const Result r0 = run(*index, q, 10, index->make_query_params({{"probes", "0"}}).get(), &s0);
   const Result r8 = run(*index, q, 10, index->make_query_params({{"probes", "8"}}).get(), &s8);
   const double rec0 = recall(r0, ref), rec8 = recall(r8, ref);
-  EXPECT_GE(rec0, 0.80) << "observed 0.864 (kth distance ~0.63, w=2)";  // classic LSH, 16 tables
-  EXPECT_GE(rec8, 0.95) << "observed 0.980";  // multi-probe, 8 extra buckets per table
+  EXPECT_GE(rec0, 0.80) << "observed 0.995 (kth distance ~0.63, w=4)";  // classic LSH, 16 tables
+  EXPECT_GE(rec8, 0.95) << "observed 1.000";  // multi-probe, 8 extra buckets per table
   EXPECT_GE(rec8, rec0);
   EXPECT_GE(s8.candidates, s0.candidates);  // probing adds buckets, never removes any
   EXPECT_LT(s8.candidates, std::uint64_t(base.rows * q.rows) / 4) << "should not degenerate into brute force";
