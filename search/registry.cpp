@@ -53,6 +53,17 @@ const MethodInfo& method_info(const std::string& name) {
   throw SearchError("unknown search method '" + name + "'; valid methods: " + names);
 }
 
+std::string canonical_spec(const std::string& method, const ParamMap& params) {
+  if (params.empty()) return method;
+  std::string out = method + "(";
+  bool first = true;
+  for (const auto& [k, v] : params) {  // ParamMap is ordered: sorted by name
+    out += (first ? "" : ",") + k + "=" + v;
+    first = false;
+  }
+  return out + ")";
+}
+
 std::vector<std::string> split_top_level(const std::string& text) {
   std::vector<std::string> items;
   int depth = 0;

@@ -108,6 +108,10 @@ struct ParsedSpec {
 /// unknown parameter: the error lists that method's parameters. Malformed text names the position.
 ParsedSpec parse_spec(const std::string& spec);
 
+/// The one canonical spelling of a spec: "name(k=v,...)" with the given parameters sorted by name;
+/// the bare name when there are none. Result stems, signatures and records all use it.
+std::string canonical_spec(const std::string& method, const ParamMap& params);
+
 /// Splits `text` at commas outside parentheses ("bbd(eps=0.2),lsh(tables=8,bits=10)" -> two items),
 /// untrimmed, empty items kept. Throws SearchError on unbalanced parentheses.
 std::vector<std::string> split_top_level(const std::string& text);

@@ -156,17 +156,7 @@ std::vector<MethodConfig> parse_methods(const json& j, const std::string& where)
 
 }  // namespace
 
-std::string MethodConfig::canonical_build_spec() const {
-  std::string out = method;
-  if (build.empty()) return out;
-  out += "(";
-  bool first = true;
-  for (const auto& [k, v] : build) {
-    out += (first ? "" : ",") + k + "=" + v;
-    first = false;
-  }
-  return out + ")";
-}
+std::string MethodConfig::canonical_build_spec() const { return search::canonical_spec(method, build); }
 
 MethodConfig parse_method(const json& j, const std::string& where) {
   MethodConfig m;

@@ -1,0 +1,120 @@
+// The steps of one run, shared by the harness's four rooms (docs/harness.md):
+//   plan.cpp        config -> planned runs, shards, signatures, and whether a run's file is already done
+//   measure.cpp     the run's inputs (database, query sets, ground truth), the timed build, timed batches,
+//                   the single-query pass, RSS
+//   record.cpp      measurements and metrics -> result records, raw files, run files, progress (.partial)
+//   supervisor.cpp  forked children: database location, one child per run, time budget, crash records
+// runner.cpp holds the two drivers (execute_run, run_benchmarks) that call these steps in order.
+// Internal to bench/harness: nothing outside it includes this header.
+// Units: seconds, bytes, microseconds for latencies; distances are true Euclidean distances.
+// Threads: every function runs on the calling thread, except timed_batch's worker threads.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "bench/harness/runner.h"
+#include "datasets_tools/database.h"
+#include "search/index.h"
+
+namespace posebench::bench::detail {
+
+using Clock = std::chrono::steady_clock;
+inline double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+std::string hms(double seconds);  ///< "1h02m", "3m05s", "42s"; "?" when not finite
+
+using Say = std::function<void(const std::string&)>;  ///< progress line for stderr (may do nothing)
+
+// ---- plan.cpp
+nlohmann::json signature_json(const PlannedRun& r, const Config& c);
+/// The (query set, query label) pairs a run's records must cover, from its signature.
+std::set<std::pair<std::string, std::string>> expected_points(const nlohmann::json& signature);
+
+// ---- measure.cpp
+struct Queries {
+  std::string name;
+  data::Array2D<float> queries;
+  data::Array2D<std::int64_t> gt_ids;
+  data::Array2D<float> gt_dists;
+  search::MatrixView view() const { return {queries.data.data(), queries.rows, queries.cols}; }
+};
+
+/// Everything a run reads before it builds: the database (kept alive: `base` may view it), the scaled
+/// base of scaling runs, the query sets with their ground truth, the dataset fingerprint.
+struct RunInputs {
+  data::PoseDatabase db;
+  data::Array2D<float> scaled;
+  search::MatrixView base;
+  std::vector<Queries> sets;
+};
+/// Loads the inputs into `in`, updating `dataset` (the fingerprint) as it goes; ground truth missing
+/// from the database (query files, scaling bases) is computed with brute and cached under out_dir/gt.
+void load_inputs(const PlannedRun& r, const Config& c, const std::string& db_folder, const std::string& out_dir,
+                 RunInputs& in, nlohmann::json& dataset, const std::function<void(const std::string&)>& phase,
+                 const Say& say);
+
+struct BuildMeasurement {
+  std::unique_ptr<search::Index> index;
+  double build_s = 0;
+  std::int64_t rss_growth = 0, peak_growth = -1;  ///< bytes; peak -1 when the kernel cannot reset it
+};
+/// Builds r's index over `base` on one thread, timing it and its memory growth. `out.index` is set
+/// before the build starts, so a failure can tell setup from build.
+void build_index(const PlannedRun& r, const search::MatrixView& base, BuildMeasurement& out);
+
+/// One sweep point's measurements (raw results and timings).
+struct PointMeasurement {
+  std::vector<std::int64_t> ids;  ///< m × k, from one batch on one thread
+  std::vector<float> dists;
+  search::SearchStats stats;
+  std::vector<double> latency_us;  ///< per single-query call
+  std::int64_t mismatches = 0;     ///< single-query answers that differ from the batch's
+  double single_cpu_s = 0, single_wall_s = 0;
+  double qps1 = 0, qps_cpu = 0, qps_all = 0;
+  nlohmann::json qps_by_threads = nlohmann::json::object();
+};
+PointMeasurement measure_point(const search::Index& index, const search::MatrixView& queries, int k,
+                               const search::QueryParams* qp, const std::vector<int>& threads);
+
+// ---- record.cpp
+inline constexpr const char* kRawFiles[] = {"ids.npy", "dists.npy", "latency_us.npy"};
+nlohmann::json base_record(const PlannedRun& r, const Config& c, const std::string& query_set,
+                           const search::ParamMap& q);
+nlohmann::json failed_records(const PlannedRun& r, const Config& c, const std::string& error,
+                              const nlohmann::json& done);
+nlohmann::json run_file(const PlannedRun& r, const Config& c, const nlohmann::json& dataset,
+                        const nlohmann::json& records, double wall_s);
+/// Sizes and build figures of a sweep point's record (set before measuring, so a failed point has them).
+void record_build(nlohmann::json& rec, const RunInputs& in, const Queries& q, const BuildMeasurement& b);
+/// Completes an ok record of one sweep point: raw files (under out_dir/raw), accuracy and timing
+/// metrics, and the distance guarantee check for methods whose traits bound their distances.
+void record_point(nlohmann::json& rec, const PlannedRun& r, const RunInputs& in, const Queries& q,
+                  const search::ParamMap& qp_map, int k, const PointMeasurement& pm, const std::string& out_dir);
+
+/// The child's progress on disk, so the parent can keep finished records and name the phase a
+/// crashed or killed run died in.
+class Partial {
+ public:
+  Partial(std::string path, const nlohmann::json* dataset) : path_(std::move(path)), dataset_(dataset) {}
+  void update(const std::string& phase, const nlohmann::json& records);
+ private:
+  std::string path_;
+  const nlohmann::json* dataset_;
+};
+
+// ---- supervisor.cpp
+/// Locates (building if needed) r's database in a forked child; returns its folder.
+std::string locate_in_child(const PlannedRun& r, const RunOptions& o);
+/// Runs execute_run in a forked child under the config's time budget; when the child fails, writes the
+/// run's failed result file (keeping the records its .partial file holds). Returns whether the run is ok.
+bool supervise_run(const PlannedRun& r, const Config& c, const std::string& folder, const RunOptions& o,
+                   const std::string& prefix, double* run_s);
+
+}  // namespace posebench::bench::detail
