@@ -297,7 +297,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
     "balanced box-decomposition tree (fair splits + shrinks, priority search); (1+eps) on TRUE distances",
     {ParamInfo{"leaf", "32", ParamInfo::Kind::Build, "points per leaf (32 timed faster than 16 on real pose data)"},
      ParamInfo{"pcs", "16", ParamInfo::Kind::Build, "principal coordinates the cells live in (clamped to d)"},
-     ParamInfo{"eps", "0", ParamInfo::Kind::Query,
+     ParamInfo{"eps", param_text(BbdQueryParams{}.eps), ParamInfo::Kind::Query,
                "approximation: each i-th distance <= (1+eps) x true i-th distance (true, not squared); 0 = exact"}},
     make_bbd,
     MethodTraits::exact_when("eps", "0", MethodTraits::Bound::TrueRatio,

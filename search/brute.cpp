@@ -95,7 +95,7 @@ class BruteIndex final : public Index {
 POSEBENCH_REGISTER_INDEX(MethodInfo{
     "brute", "posebench",
     "exact linear scan (AVX-512/AVX2 squared-distance kernel, query tiles, OpenMP over tiles); the oracle",
-    {ParamInfo{"threads", "0", ParamInfo::Kind::Query,
+    {ParamInfo{"threads", param_text(BruteQueryParams{}.threads), ParamInfo::Kind::Query,
                "OpenMP threads for a batch (0: OpenMP default, i.e. OMP_NUM_THREADS)"}},
     [](const ParamMap&) -> std::unique_ptr<Index> { return std::make_unique<BruteIndex>(); },
     MethodTraits::always_exact({"brute"})});

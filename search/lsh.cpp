@@ -29,7 +29,7 @@ namespace posebench::search {
 namespace {
 
 struct LshQueryParams final : QueryParams {
-  int probes = 0;
+  int probes = 16;  // the registered default (the registry reads it from here)
 };
 
 struct Slot {
@@ -40,10 +40,8 @@ struct Slot {
 
 class LshIndex final : public Index {
  public:
-  LshIndex(int tables, int bits, double w, std::uint64_t seed) : L_(tables), M_(bits), w_(w), seed_(seed) {
-    // search(..., params = nullptr) uses the registered default of `probes`.
-    default_probes_ = param_int(detail::query_params_with_defaults("lsh", {}), "probes");
-  }
+  // search(..., params = nullptr) uses LshQueryParams' defaults, which are the registered ones.
+  LshIndex(int tables, int bits, double w, std::uint64_t seed) : L_(tables), M_(bits), w_(w), seed_(seed) {}
 
   std::string spec() const override {
     char wbuf[32];
@@ -104,9 +102,7 @@ class LshIndex final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "lsh");
-    LshQueryParams defaults;
-    defaults.probes = default_probes_;
-    const int probes = detail::params_or(params, defaults, "lsh").probes;
+    const int probes = detail::params_or(params, LshQueryParams{}, "lsh").probes;
     const std::int64_t n = base_.rows;
     detail::for_each_query(queries.rows, 0, stats, [&](std::int64_t qi, SearchStats& local) {
       const float* q = queries.row(qi);
@@ -260,7 +256,6 @@ class LshIndex final : public Index {
   }
 
   int L_, M_;
-  int default_probes_ = 0;
   double w_;
   std::uint64_t seed_;
   MatrixView base_;
@@ -291,7 +286,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"w", "0.3", ParamInfo::Kind::Build,
                "bucket width in feature units (metres); about 5-8x the typical nearest-neighbour distance"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the projections"},
-     ParamInfo{"probes", "16", ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
+     ParamInfo{"probes", param_text(LshQueryParams{}.probes), ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
     make_lsh,
     MethodTraits::approximate({"lsh"})});
 

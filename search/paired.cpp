@@ -15,7 +15,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"sub", "kdtree", ParamInfo::Kind::Build, "sub-index spec per group, e.g. kdtree(leaf=8), brute"},
      ParamInfo{"joints", "auto", ParamInfo::Kind::Build,
                "joints J in the layout d = blocks x J x 3 (auto: 16 if d is a multiple of 48, else d/3)"},
-     ParamInfo{"kj", "32", ParamInfo::Kind::Query, "candidates taken from each group's index"},
+     ParamInfo{"kj", param_text(detail::CompositeQueryParams{}.kj), ParamInfo::Kind::Query, "candidates taken from each group's index"},
      ParamInfo{"combine", "rerank", ParamInfo::Kind::Query,
                "rerank: exact full-pose distance of the union; vote: Borda count over the groups' lists"}},
     [](const ParamMap& p) -> std::unique_ptr<Index> {

@@ -4,6 +4,8 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 
 namespace posebench::search {
 namespace {
@@ -198,6 +200,16 @@ std::vector<std::string> combine_timed_specs() {
   std::vector<std::string> out;
   for (const auto& m : methods()) out.insert(out.end(), m.traits.combine_timed.begin(), m.traits.combine_timed.end());
   return out;
+}
+
+std::string param_text(double v) {
+  char buf[32] = "";
+  // Shortest text that reads back as the same double.
+  for (int prec = 1; prec <= 17; ++prec) {
+    std::snprintf(buf, sizeof buf, "%.*g", prec, v);
+    if (std::strtod(buf, nullptr) == v) break;
+  }
+  return buf;
 }
 
 std::string param_string(const ParamMap& p, const std::string& name) {

@@ -140,6 +140,11 @@ std::vector<std::string> exact_example_specs(const std::string& library = "");
 std::vector<std::string> timed_specs();
 std::vector<std::string> combine_timed_specs();
 
+/// A parameter default as registry text, from the value a QueryParams struct initialises it to (the
+/// struct is the one home of a query default): 16 -> "16", 0.0 -> "0", 0.25 -> "0.25".
+inline std::string param_text(int v) { return std::to_string(v); }
+std::string param_text(double v);
+
 /// Typed accessors for parameter maps, with errors that name the parameter and the bad value.
 int param_int(const ParamMap& p, const std::string& name);
 double param_double(const ParamMap& p, const std::string& name);
