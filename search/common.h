@@ -103,6 +103,16 @@ inline ParamMap query_params_with_defaults(const std::string& method, const Para
   return out;
 }
 
+/// Casts `params` to the index's own QueryParams type; nullptr yields `defaults`. Parameters made by
+/// another index are an error naming `method`.
+template <class P>
+const P& params_or(const QueryParams* params, const P& defaults, const std::string& method) {
+  if (!params) return defaults;
+  const auto* p = dynamic_cast<const P*>(params);
+  if (!p) throw SearchError(method + ": query parameters were made by another index");
+  return *p;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Squared Euclidean distance: the kernels of the active SIMD path (search/simd.h: AVX-512, AVX2 or
 // scalar, chosen at run time). Any d, no alignment needed. In loops, take simd::kernels() once and call

@@ -14,9 +14,10 @@
 // Storage: per table, the n ids sorted by bucket key (int32) and an open-addressing hash table from key
 // to (first, count). Seeded (build param seed): equal seeds give identical tables.
 // Defaults (tables=8, bits=12, w=0.3, probes=16) suit dense pose databases whose nearest neighbours lie
-// ~0.04 m away (bandai at 30 Hz, 334k frames, heldout queries: recall@10 0.93 at 54 us/query p50 against
-// brute force's 8.5 ms; probes=4: 0.87 at 30 us; probes=0: 0.65 at 11 us); a sparse base (cmu 120 Hz
-// heldout: nearest neighbour ~0.45 m) needs w ~ 2 and many more candidates.
+// a few centimetres away (bandai at 30 Hz): multi-probe buys most of the recall that classic LSH misses
+// for a fraction of brute force's time (the report has the figures). A sparse base (cmu 120 Hz heldout,
+// nearest neighbours tens of centimetres away) needs a bucket width several times larger and many more
+// candidates.
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -28,7 +29,7 @@ namespace posebench::search {
 namespace {
 
 struct LshQueryParams final : QueryParams {
-  int probes = 0;
+  int probes = 16;  // the registered default (the registry reads it from here)
 };
 
 struct Slot {
@@ -39,10 +40,8 @@ struct Slot {
 
 class LshIndex final : public Index {
  public:
-  LshIndex(int tables, int bits, double w, std::uint64_t seed) : L_(tables), M_(bits), w_(w), seed_(seed) {
-    // search(..., params = nullptr) uses the registered default of `probes`.
-    default_probes_ = param_int(detail::query_params_with_defaults("lsh", {}), "probes");
-  }
+  // search(..., params = nullptr) uses LshQueryParams' defaults, which are the registered ones.
+  LshIndex(int tables, int bits, double w, std::uint64_t seed) : L_(tables), M_(bits), w_(w), seed_(seed) {}
 
   std::string spec() const override {
     char wbuf[32];
@@ -103,12 +102,7 @@ class LshIndex final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "lsh");
-    int probes = default_probes_;
-    if (params) {
-      const auto* lp = dynamic_cast<const LshQueryParams*>(params);
-      if (!lp) throw SearchError("lsh: query parameters were made by another index");
-      probes = lp->probes;
-    }
+    const int probes = detail::params_or(params, LshQueryParams{}, "lsh").probes;
     const std::int64_t n = base_.rows;
     detail::for_each_query(queries.rows, 0, stats, [&](std::int64_t qi, SearchStats& local) {
       const float* q = queries.row(qi);
@@ -266,7 +260,6 @@ class LshIndex final : public Index {
   }
 
   int L_, M_;
-  int default_probes_ = 0;
   double w_;
   std::uint64_t seed_;
   MatrixView base_;
@@ -297,7 +290,8 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"w", "0.3", ParamInfo::Kind::Build,
                "bucket width in feature units (metres); about 5-8x the typical nearest-neighbour distance"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the projections"},
-     ParamInfo{"probes", "16", ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
-    make_lsh});
+     ParamInfo{"probes", param_text(LshQueryParams{}.probes), ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
+    make_lsh,
+    MethodTraits::approximate({"lsh"})});
 
 }  // namespace posebench::search

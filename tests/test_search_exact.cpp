@@ -12,21 +12,15 @@ using namespace posebench::search::testing;
 
 namespace {
 
+// One case per exact example spec in the registry (MethodTraits), with its query params.
 struct ExactCase {
   std::string spec;
-  std::string query;  // query params "k=v" or empty
 };
 
 // Readable parameters in test names (gtest would print the struct's bytes, heap pointers included).
-void PrintTo(const ExactCase& c, std::ostream* os) { *os << c.spec << (c.query.empty() ? "" : " " + c.query); }
+void PrintTo(const ExactCase& c, std::ostream* os) { *os << c.spec; }
 
-ParamMap query_map(const std::string& s) {
-  ParamMap m;
-  if (s.empty()) return m;
-  const auto eq = s.find('=');
-  m[s.substr(0, eq)] = s.substr(eq + 1);
-  return m;
-}
+ParamMap query_map(const ExactCase& c) { return parse_spec(c.spec).query; }
 
 // Each case runs on every SIMD path this CPU has (search/simd.h): methods must match brute force on
 // the path they run on, whichever it is.
@@ -49,7 +43,7 @@ TEST_P(ExactMethod, MatchesReferenceOverSweeps) {
       const Matrix q = random_matrix(20, d, std::uint32_t(7 * n + d));
       auto index = make_index(c().spec);
       index->build(base.view());
-      const auto qp = index->make_query_params(query_map(c().query));
+      const auto qp = index->make_query_params(query_map(c()));
       const auto ref = reference_dists(base, q, 33);
       for (int k : {1, 4, 10, 33}) {
         const std::string label = c().spec + " n=" + std::to_string(n) + " d=" + std::to_string(d) +
@@ -73,7 +67,7 @@ TEST_P(ExactMethod, LowIntrinsicDimensionPoseLikeData) {
   const Matrix q = take_rows(base, 3, 40, 71);
   auto index = make_index(c().spec);
   index->build(base.view());
-  const auto qp = index->make_query_params(query_map(c().query));
+  const auto qp = index->make_query_params(query_map(c()));
   expect_exact(run(*index, q, 10, qp.get()), reference_dists(base, q, 10), base, q, c().spec + " pose-like");
 }
 
@@ -83,7 +77,7 @@ TEST_P(ExactMethod, DuplicatesAndTies) {
     const Matrix q = grid_matrix(25, d, std::uint32_t(d + 50), 3);
     auto index = make_index(c().spec);
     index->build(base.view());
-    const auto qp = index->make_query_params(query_map(c().query));
+    const auto qp = index->make_query_params(query_map(c()));
     const auto ref = reference_dists(base, q, 64);
     for (int k : {1, 10, 64})
       expect_exact(run(*index, q, k, qp.get()), prefix(ref, 64, k), base, q,
@@ -94,7 +88,7 @@ TEST_P(ExactMethod, DuplicatesAndTies) {
   auto index = make_index(c().spec);
   index->build(same.view());
   const Matrix q = random_matrix(3, 9, 1);
-  expect_exact(run(*index, q, 12, index->make_query_params(query_map(c().query)).get()),
+  expect_exact(run(*index, q, 12, index->make_query_params(query_map(c())).get()),
                reference_dists(same, q, 12), same, q, c().spec + " all equal");
 }
 
@@ -108,7 +102,7 @@ TEST_P(ExactMethod, BitIdenticalToBruteIncludingTieOrder) {
     auto index = make_index(c().spec);
     index->build(base.view());
     const Result want = run(*brute, q, 20);
-    const Result got = run(*index, q, 20, index->make_query_params(query_map(c().query)).get());
+    const Result got = run(*index, q, 20, index->make_query_params(query_map(c())).get());
     EXPECT_EQ(got.ids, want.ids) << c().spec << " d=" << base.cols;
     EXPECT_EQ(got.dists, want.dists) << c().spec << " d=" << base.cols;
   }
@@ -119,7 +113,7 @@ TEST_P(ExactMethod, PadsWhenKExceedsNAndHandlesOnePoint) {
     const Matrix base = random_matrix(n, 48, std::uint32_t(n)), q = random_matrix(6, 48, 99);
     auto index = make_index(c().spec);
     index->build(base.view());
-    const Result r = run(*index, q, 9, index->make_query_params(query_map(c().query)).get());
+    const Result r = run(*index, q, 9, index->make_query_params(query_map(c())).get());
     expect_exact(r, reference_dists(base, q, 9), base, q, c().spec + " k>n");
     for (int i = 0; i < 6; ++i)
       for (int t = int(n); t < 9; ++t) {
@@ -133,7 +127,7 @@ TEST_P(ExactMethod, ConcurrentCallersAndBatchesAgreeWithSerial) {
   const Matrix base = random_matrix(4000, 21, 17), q = random_matrix(150, 21, 18);
   auto index = make_index(c().spec);
   index->build(base.view());
-  const auto qp = index->make_query_params(query_map(c().query));
+  const auto qp = index->make_query_params(query_map(c()));
   Result serial{std::vector<std::int64_t>(150 * 7), std::vector<float>(150 * 7), 7};
   for (int i = 0; i < 150; ++i) {
     const Matrix one = take_rows(q, i, 1, 1);
@@ -171,21 +165,30 @@ TEST_P(ExactMethod, RejectsBadInput) {
 }
 
 std::string case_name(const ::testing::TestParamInfo<std::tuple<ExactCase, simd::Level>>& info) {
-  const ExactCase& e = std::get<0>(info.param);
-  std::string s = e.spec + "_" + e.query;
+  std::string s = std::get<0>(info.param).spec;
   for (auto& c : s)
     if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
   return s + "_" + simd::name(std::get<1>(info.param));
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Search, ExactMethod,
-    ::testing::Combine(
-        ::testing::Values(ExactCase{"brute", ""}, ExactCase{"kdtree", ""}, ExactCase{"kdtree(leaf=1)", ""},
-                          ExactCase{"kdtree(leaf=40,pcs=3)", ""}, ExactCase{"kdtree(rotate=none,split=midpoint)", ""},
-                          ExactCase{"kdtree(pcs=64)", ""}, ExactCase{"bbd", ""},
-                          ExactCase{"bbd(leaf=1,pcs=2)", "eps=0"}, ExactCase{"bbd(leaf=24,pcs=48)", ""}),
-        ::testing::ValuesIn(every_simd_path())),
-    case_name);
+std::vector<ExactCase> exact_cases() {
+  std::vector<ExactCase> out;
+  for (const auto& spec : exact_example_specs("posebench")) out.push_back({spec});
+  return out;
+}
+
+// The derived list keeps every configuration this suite has always swept.
+TEST(ExactMethodList, HoldsTheExactConfigurations) {
+  const auto specs = exact_example_specs("posebench");
+  for (const std::string want : {"brute", "kdtree", "kdtree(leaf=1)", "kdtree(leaf=40,pcs=3)",
+                                 "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)", "bbd",
+                                 "bbd(leaf=1,pcs=2,eps=0)", "bbd(leaf=24,pcs=48)"})
+    EXPECT_NE(std::find(specs.begin(), specs.end(), want), specs.end()) << want;
+  EXPECT_EQ(std::find(specs.begin(), specs.end(), "bbd(eps=0.2)"), specs.end()) << "bbd at eps > 0 is not exact";
+}
+
+INSTANTIATE_TEST_SUITE_P(Search, ExactMethod,
+                         ::testing::Combine(::testing::ValuesIn(exact_cases()), ::testing::ValuesIn(every_simd_path())),
+                         case_name);
 
 }  // namespace
