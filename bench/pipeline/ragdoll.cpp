@@ -66,6 +66,14 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
   if (character_.joints.empty() || character_.joints[0].type != JointType::Root)
     throw std::runtime_error("ragdoll: character " + character_.source + " has no root joint");
   if (!(options_.time_step > 0)) throw std::runtime_error("ragdoll: time_step must be > 0");
+  create_world();
+  Frames f = make_links();
+  create_bodies(f);
+  create_geoms(f);
+  create_joints(f);
+}
+
+void Ragdoll::create_world() {
   world_.reset(dWorldCreate());
   space_.reset(dSimpleSpaceCreate(nullptr));
   contacts_.reset(dJointGroupCreate(0));
@@ -77,21 +85,25 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
   dWorldSetContactSurfaceLayer(world_.get(), 0.001);
   dWorldSetAutoDisableFlag(world_.get(), 0);
   ground_ = dCreatePlane(space_.get(), 0, 1, 0, 0);
+}
 
+// One link per root or actuated joint, in the rest pose.
+Ragdoll::Frames Ragdoll::make_links() {
+  Frames f;
   const int nj = character_.size();
   link_of_joint_.assign(nj, -1);
   // Rest pose (all joint rotations identity, root at 1 m): joints and motors are created here, since
   // ODE measures hinge and motor angles relative to the pose at creation.
-  std::vector<Vector3d> rest_pos(nj);
-  std::vector<Quaterniond> rest_rot(nj);
+  f.rest_pos.assign(nj, Vector3d::Zero());
+  f.rest_rot.assign(nj, Quaterniond::Identity());
   for (int j = 0; j < nj; ++j) {
     const auto& jd = character_.joints[j];
     if (jd.parent < 0) {
-      rest_pos[j] = Vector3d(0, 1, 0);
-      rest_rot[j] = jd.attach_rotation;
+      f.rest_pos[j] = Vector3d(0, 1, 0);
+      f.rest_rot[j] = jd.attach_rotation;
     } else {
-      rest_pos[j] = rest_pos[jd.parent] + rest_rot[jd.parent] * jd.attach;
-      rest_rot[j] = rest_rot[jd.parent] * jd.attach_rotation;
+      f.rest_pos[j] = f.rest_pos[jd.parent] + f.rest_rot[jd.parent] * jd.attach;
+      f.rest_rot[j] = f.rest_rot[jd.parent] * jd.attach_rotation;
     }
     if (jd.type == JointType::Fixed) {
       link_of_joint_[j] = link_of_joint_[jd.parent];
@@ -103,23 +115,28 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
       links_.push_back(std::move(l));
     }
   }
+  return f;
+}
 
+// ODE bodies with the merged masses, placed in the rest pose; records where each joint sits in its link.
+void Ragdoll::create_bodies(Frames& f) {
+  const int nj = character_.size();
   // Mass of each link: its own body plus merged fixed children, in the link's joint frame.
   std::vector<dMass> masses(links_.size());
   for (auto& m : masses) dMassSetZero(&m);
   // Transform of each joint's frame relative to its link's joint frame (identity for link joints).
-  std::vector<Vector3d> in_link_pos(nj, Vector3d::Zero());
-  std::vector<Quaterniond> in_link_rot(nj, Quaterniond::Identity());
+  f.in_link_pos.assign(nj, Vector3d::Zero());
+  f.in_link_rot.assign(nj, Quaterniond::Identity());
   for (int j = 0; j < nj; ++j) {
     const auto& jd = character_.joints[j];
     if (jd.type == JointType::Fixed) {
-      in_link_pos[j] = in_link_pos[jd.parent] + in_link_rot[jd.parent] * jd.attach;
-      in_link_rot[j] = in_link_rot[jd.parent] * jd.attach_rotation;
+      f.in_link_pos[j] = f.in_link_pos[jd.parent] + f.in_link_rot[jd.parent] * jd.attach;
+      f.in_link_rot[j] = f.in_link_rot[jd.parent] * jd.attach_rotation;
     }
     const auto& bd = character_.bodies[j];
     dMass m = body_mass(bd);
-    rotate_mass(m, in_link_rot[j] * bd.attach_rotation);
-    const Vector3d c = in_link_pos[j] + in_link_rot[j] * bd.attach;
+    rotate_mass(m, f.in_link_rot[j] * bd.attach_rotation);
+    const Vector3d c = f.in_link_pos[j] + f.in_link_rot[j] * bd.attach;
     dMassTranslate(&m, c.x(), c.y(), c.z());
     dMassAdd(&masses[link_of_joint_[j]], &m);
   }
@@ -136,17 +153,21 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
     dBodySetMass(l.body, &m);
     // A physical cap far above human joint speeds (~30 rad/s): keeps one bad solve from blowing up.
     dBodySetMaxAngularSpeed(l.body, options_.max_angular_speed);
-    const Vector3d p = rest_pos[l.joint] + rest_rot[l.joint] * l.com;
+    const Vector3d p = f.rest_pos[l.joint] + f.rest_rot[l.joint] * l.com;
     dBodySetPosition(l.body, p.x(), p.y(), p.z());
-    set_quat(l.body, rest_rot[l.joint]);
+    set_quat(l.body, f.rest_rot[l.joint]);
   }
+}
+
+void Ragdoll::create_geoms(const Frames& f) {
+  const int nj = character_.size();
   // Collision geometry.
   for (int j = 0; j < nj; ++j) {
     const auto& bd = character_.bodies[j];
     Link& l = links_[link_of_joint_[j]];
     Geom g;
     g.shape = bd.shape;
-    Quaterniond r = in_link_rot[j] * bd.attach_rotation;
+    Quaterniond r = f.in_link_rot[j] * bd.attach_rotation;
     switch (bd.shape) {
       case Shape::Sphere:
         g.radius = 0.5 * bd.param[0];
@@ -165,17 +186,20 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
         break;
     }
     dGeomSetBody(g.id, l.body);
-    const Vector3d off = in_link_pos[j] + in_link_rot[j] * bd.attach - l.com;
+    const Vector3d off = f.in_link_pos[j] + f.in_link_rot[j] * bd.attach - l.com;
     dGeomSetOffsetPosition(g.id, off.x(), off.y(), off.z());
     const dQuaternion q = {r.w(), r.x(), r.y(), r.z()};
     dGeomSetOffsetQuaternion(g.id, q);
     l.geoms.push_back(g);
   }
+}
+
+void Ragdoll::create_joints(const Frames& f) {
   // Joints (in the rest pose).
   for (auto& l : links_) {
     if (l.parent < 0) continue;
     const auto& jd = character_.joints[l.joint];
-    const Vector3d a = rest_pos[l.joint];
+    const Vector3d a = f.rest_pos[l.joint];
     dBodyID pb = links_[l.parent].body;
     if (jd.type == JointType::Spherical) {
       l.joint_id = dJointCreateBall(world_.get(), nullptr);
@@ -184,7 +208,7 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
       l.motor_id = dJointCreateAMotor(world_.get(), nullptr);
       dJointAttach(l.motor_id, pb, l.body);
       dJointSetAMotorMode(l.motor_id, dAMotorEuler);
-      const Vector3d x = rest_rot[l.joint] * Vector3d::UnitX(), z = rest_rot[l.joint] * Vector3d::UnitZ();
+      const Vector3d x = f.rest_rot[l.joint] * Vector3d::UnitX(), z = f.rest_rot[l.joint] * Vector3d::UnitZ();
       dJointSetAMotorAxis(l.motor_id, 0, 1, x.x(), x.y(), x.z());
       dJointSetAMotorAxis(l.motor_id, 2, 2, z.x(), z.y(), z.z());
       // ODE's Euler angles are the negated intrinsic x-y-z angles of the child relative to the parent
@@ -208,7 +232,7 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
       dJointSetAMotorMode(l.drive_id, dAMotorUser);
       dJointSetAMotorNumAxes(l.drive_id, 3);
       for (int k = 0; k < 3; ++k) {
-        const Vector3d ax = rest_rot[l.joint] * Vector3d::Unit(k);
+        const Vector3d ax = f.rest_rot[l.joint] * Vector3d::Unit(k);
         dJointSetAMotorAxis(l.drive_id, k, 0, ax.x(), ax.y(), ax.z());
         dJointSetAMotorParam(l.drive_id, fmax[k], 0.0);
       }
@@ -218,7 +242,7 @@ Ragdoll::Ragdoll(const Character& character, const RagdollOptions& options)
       dJointSetHingeAnchor(l.joint_id, a.x(), a.y(), a.z());
       // ODE's hinge angle grows for a negative rotation about its axis, so the axis is -z to make ODE's
       // angle equal DeepMimic's.
-      const Vector3d z = -(rest_rot[l.joint] * Vector3d::UnitZ());
+      const Vector3d z = -(f.rest_rot[l.joint] * Vector3d::UnitZ());
       dJointSetHingeAxis(l.joint_id, z.x(), z.y(), z.z());
       dJointSetHingeParam(l.joint_id, dParamLoStop, std::max(-kMaxAngle, jd.lim_low[0]));
       dJointSetHingeParam(l.joint_id, dParamHiStop, std::min(kMaxAngle, jd.lim_high[0]));

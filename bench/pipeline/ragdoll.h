@@ -163,6 +163,17 @@ class Ragdoll {
 
   static void near_callback(void* data, dGeomID a, dGeomID b);
   void collide(dGeomID a, dGeomID b);
+  // The constructor's steps. Frames: every joint's rest-pose world frame, and each joint's frame within
+  // its link (a fixed joint sits inside its parent's link).
+  struct Frames {
+    std::vector<Eigen::Vector3d> rest_pos, in_link_pos;
+    std::vector<Eigen::Quaterniond> rest_rot, in_link_rot;
+  };
+  void create_world();
+  Frames make_links();
+  void create_bodies(Frames& f);
+  void create_geoms(const Frames& f);
+  void create_joints(const Frames& f);
   void release_drives();
   Eigen::Vector3d joint_position_world(int joint) const;
   Eigen::Quaterniond joint_orientation_world(int joint) const;
