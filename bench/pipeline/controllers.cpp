@@ -125,16 +125,22 @@ EffectiveInertia effective_inertia(const Ragdoll& ragdoll) {
   return out;
 }
 
-double outboard_inertia_now(const Ragdoll& r, int j) {
+namespace {
+
+// outboard_inertia_now for link states and joint poses read once by the caller (PdController::apply
+// needs it for every joint each step).
+double outboard_inertia(const Ragdoll& r, int j, const std::vector<LinkState>& s, const data::WorldPose& pose) {
   const auto& jd = r.character().joints[j];
   if (jd.type != JointType::Spherical && jd.type != JointType::Revolute) return 0.0;
-  const std::vector<LinkState> s = r.link_states();
-  const data::WorldPose pose = r.joint_pose();
   const Matrix3d I = outboard_tensor(
       r, j, pose.position[j], [&](int l) { return s[l].position; },
       [&](int l) { return s[l].orientation.toRotationMatrix(); }, nullptr);
   return scalar_inertia(jd, I, pose.orientation[j] * Vector3d::UnitZ());
 }
+
+}  // namespace
+
+double outboard_inertia_now(const Ragdoll& r, int j) { return outboard_inertia(r, j, r.link_states(), r.joint_pose()); }
 
 std::vector<JointGains> deepmimic_gains(const data::deepmimic::Character& c, const std::string& ctrl_path) {
   std::vector<JointGains> out(c.size());
@@ -184,11 +190,14 @@ PdController::PdController(const Ragdoll& ragdoll, PdGains options, std::vector<
 }
 
 JointGains PdController::gains_now(const Ragdoll& r, int j) const {
+  return gains_with(j, options_.inertia_scaling && inertia_.outboard[j] > 0 ? outboard_inertia_now(r, j) : 0.0);
+}
+
+JointGains PdController::gains_with(int j, double inertia_now) const {
   JointGains g = gains_[j];
   double m = options_.scale;
   if (options_.inertia_scaling && inertia_.outboard[j] > 0)
-    m *= std::clamp(outboard_inertia_now(r, j) / inertia_.outboard[j], options_.inertia_scale_min,
-                    options_.inertia_scale_max);
+    m *= std::clamp(inertia_now / inertia_.outboard[j], options_.inertia_scale_min, options_.inertia_scale_max);
   g.kp *= m;
   g.kd *= m;
   return g;
@@ -197,12 +206,18 @@ JointGains PdController::gains_now(const Ragdoll& r, int j) const {
 void PdController::apply(Ragdoll& r, const PoseTarget& target, const std::vector<double>& scale) const {
   const auto& c = r.character();
   const double h = r.options().time_step;
+  std::vector<LinkState> states;
+  data::WorldPose pose;
+  if (options_.inertia_scaling) {
+    states = r.link_states();
+    pose = r.joint_pose();
+  }
   for (int j = 1; j < c.size(); ++j) {
     const auto& jd = c.joints[j];
     if (jd.type != JointType::Spherical && jd.type != JointType::Revolute) continue;
     const double s = scale.empty() ? 1.0 : scale[j];
     if (!(s > 0)) continue;
-    const JointGains g = gains_now(r, j);
+    const JointGains g = gains_with(j, options_.inertia_scaling ? outboard_inertia(r, j, states, pose) : 0.0);
     const double kp = s * g.kp, kd = s * g.kd;
     const double denom = kd + h * kp;
     if (!(denom > 0)) continue;

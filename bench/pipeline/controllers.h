@@ -87,6 +87,7 @@ class PdController {
   int right_hip() const { return r_hip_; }
 
  private:
+  JointGains gains_with(int joint, double inertia_now) const;
   PdGains options_;
   std::vector<JointGains> gains_;
   EffectiveInertia inertia_;
