@@ -74,12 +74,28 @@ def commit(tmp: str, path: str) -> None:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except OSError as e:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        _discard(tmp)
         raise OSError(e.errno, f"{path}: write failed: {e.strerror or e}") from e
     _sync_dir(os.path.dirname(path))
+
+
+def _discard(tmp: str) -> None:
+    try:
+        os.unlink(tmp)
+    except FileNotFoundError:
+        pass
+
+
+def write_with(path: str, write) -> None:
+    """Durably write `path` through `write(tmp_path)` (e.g. a matplotlib save): the temporary is removed on
+    any failure, and committed (fsync + rename) on success."""
+    tmp = temp_path(path)
+    try:
+        write(tmp)
+    except BaseException:
+        _discard(tmp)
+        raise
+    commit(tmp, path)
 
 
 def write_bytes(path: str, data: bytes) -> None:
@@ -89,10 +105,7 @@ def write_bytes(path: str, data: bytes) -> None:
             f.write(data)
             f.flush()
     except OSError as e:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        _discard(tmp)
         raise OSError(e.errno, f"{path}: write failed: {e.strerror or e}") from e
     commit(tmp, path)
 

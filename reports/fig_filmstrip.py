@@ -12,7 +12,6 @@ the one whose trace shows most phases; alphabetical when there is no summary).
 from __future__ import annotations
 
 import math
-import os
 import textwrap
 
 import numpy as np
@@ -232,17 +231,10 @@ def animation(scenario, traces, out_dir):
 
     anim = FuncAnimation(fig, update, frames=len(frame_ids), blit=False)
     name = f"transition_{slug(scenario)}.gif"
-    path = f"{out_dir}/{name}"
-    tmp = durable.temp_path(path)
     try:
-        anim.save(tmp, writer=PillowWriter(fps=fps))
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        durable.write_with(f"{out_dir}/{name}", lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps)))
     finally:
         plt.close(fig)
-    durable.commit(tmp, path)
     return {"id": f"animation:{scenario}", "file": name, "kind": "animation", "scenario": scenario,
             "title": f"Transition animation — scenario {scenario}",
             "caption": f"Same pair as the filmstrip, every {stride} frame(s) at {fps:.3g} frames/s.",

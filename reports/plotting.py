@@ -43,17 +43,11 @@ class Styles:
 
 
 def save(fig, out_dir: str, name: str) -> str:
-    path = os.path.join(out_dir, name)
-    tmp = durable.temp_path(path)
     try:
-        fig.savefig(tmp, bbox_inches="tight", metadata={"Software": None})
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        durable.write_with(os.path.join(out_dir, name),
+                           lambda tmp: fig.savefig(tmp, bbox_inches="tight", metadata={"Software": None}))
     finally:
         plt.close(fig)
-    durable.commit(tmp, path)
     return name
 
 
