@@ -25,7 +25,7 @@ posebench_folder_library(posebench_peers peers
 posebench_folder_library(posebench_pipeline pipeline
   "$<LINK_LIBRARY:WHOLE_ARCHIVE,posebench_search>" posebench_data PkgConfig::ODE)
 posebench_folder_library(posebench_harness harness
-  "$<LINK_LIBRARY:WHOLE_ARCHIVE,posebench_peers>" posebench_data HDF5::HDF5 Threads::Threads)
+  "$<LINK_LIBRARY:WHOLE_ARCHIVE,posebench_peers>" posebench_data Threads::Threads)
 
 # Everything, for the CLI and the micro-benchmarks.
 add_library(posebench_all INTERFACE)
@@ -35,7 +35,8 @@ target_link_libraries(posebench_all INTERFACE
 
 file(GLOB POSEBENCH_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(posebench ${POSEBENCH_CLI_SOURCES})
-target_link_libraries(posebench PRIVATE posebench_all)
+# HDF5 only here: `posebench export` (cli/export.cpp) is its one user.
+target_link_libraries(posebench PRIVATE posebench_all HDF5::HDF5)
 set_target_properties(posebench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 
 if(POSEBENCH_BUILD_MICROBENCH)

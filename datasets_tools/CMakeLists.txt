@@ -3,6 +3,6 @@
 file(GLOB POSEBENCH_DATA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(posebench_data STATIC ${POSEBENCH_DATA_SOURCES})
 target_include_directories(posebench_data PUBLIC ${CMAKE_SOURCE_DIR})
-# Ground truth for query sets is computed with the search core's exact brute force.
-target_link_libraries(posebench_data PUBLIC "$<LINK_LIBRARY:WHOLE_ARCHIVE,posebench_search>" posebench_flags Eigen3::Eigen nlohmann_json::nlohmann_json
-                      OpenMP::OpenMP_CXX)
+# No search library: the query sets' ground truth comes from an exact k-NN function the caller passes
+# (database.h, ExactKnn). Only header-only types are taken from search/ (MatrixView, random.h).
+target_link_libraries(posebench_data PUBLIC posebench_flags Eigen3::Eigen nlohmann_json::nlohmann_json OpenMP::OpenMP_CXX)

@@ -161,6 +161,176 @@ std::string_view after_colon(Reader& r, std::string_view line, const char* key) 
   return line;
 }
 
+// HIERARCHY ... up to and including the MOTION line (one ROOT).
+void read_hierarchy(Reader& r, std::string_view text, Skeleton& sk, std::vector<ParsedJoint>& pj) {
+  std::size_t k = 0;
+  while (k < text.size() && (is_space(text[k]) || text[k] == '\n')) ++k;
+  if (k == text.size()) r.fail("empty file", 1);
+  if (r.token() != "HIERARCHY") r.fail("not a BVH file: expected 'HIERARCHY'");
+  {
+    const std::string_view t = r.token();
+    if (t != "ROOT") r.fail(t.empty() ? "truncated hierarchy: no ROOT" : "expected 'ROOT', got '" + std::string(t) + "'");
+    const std::string name(r.expect_token("the root's name"));
+    parse_joint(r, sk, pj, name, -1, false, 0);
+  }
+  const std::string_view t = r.token();
+  if (t.empty()) r.fail("truncated file: hierarchy ends without a MOTION block");
+  if (t != "MOTION") r.fail("expected 'MOTION' after the hierarchy, got '" + std::string(t) + "' (only one ROOT is supported)");
+  r.next_line();
+}
+
+// Channel layout: per joint its first column in a row, and the row width.
+struct Columns {
+  std::vector<int> first;
+  int count = 0;
+};
+
+Columns channel_columns(const std::vector<ParsedJoint>& pj) {
+  Columns c;
+  c.first.resize(pj.size());
+  for (std::size_t j = 0; j < pj.size(); ++j) {
+    c.first[j] = c.count;
+    c.count += static_cast<int>(pj[j].channels.size());
+  }
+  return c;
+}
+
+struct MotionHeader {
+  int frames_line = 0;       // line of "Frames:", named in the count warning
+  double header_frames = 0;  // a whole number in [0, kMaxFrames]
+  double frame_time = 0;     // seconds, in [kMinFrameTime, kMaxFrameTime]
+};
+
+// "Frames: N" and "Frame Time: T", each checked where it is read.
+MotionHeader read_motion_header(Reader& r) {
+  MotionHeader h;
+  if (r.at_end()) r.fail("truncated motion block: missing 'Frames:'");
+  h.frames_line = r.line();
+  const std::string_view fl = after_colon(r, r.rest_of_line(), "Frames:");
+  h.header_frames = r.parse_number(fl, "Frames:");
+  if (h.header_frames < 0 || h.header_frames != std::floor(h.header_frames)) r.fail("'Frames:' is not a count", h.frames_line);
+  // Bounded before it is cast or used to reserve: a double beyond int's range is UB to convert.
+  if (h.header_frames > static_cast<double>(limits::kMaxFrames))
+    r.fail("'Frames: " + std::string(fl) + "' exceeds the limit of " + std::to_string(limits::kMaxFrames) + " frames",
+           h.frames_line);
+  if (r.at_end()) r.fail("truncated motion block: missing 'Frame Time:'");
+  const int ft_line = r.line();
+  const std::string_view ftl = after_colon(r, r.rest_of_line(), "Frame Time:");
+  h.frame_time = r.parse_number(ftl, "Frame Time:");
+  if (!(h.frame_time > 0.0)) r.fail("frame time " + std::string(ftl) + " is not positive", ft_line);
+  // Outside this range the resampler would make a clip of one frame (tiny times) or billions (huge ones).
+  if (h.frame_time < limits::kMinFrameTime || h.frame_time > limits::kMaxFrameTime)
+    r.fail("frame time " + std::string(ftl) + " s is outside the supported range [" + fmt_g(limits::kMinFrameTime) +
+               ", " + fmt_g(limits::kMaxFrameTime) + "] s",
+           ft_line);
+  return h;
+}
+
+struct Rows {
+  std::vector<double> values;  // rows × columns, as in the file (degrees, file units)
+  int count = 0;
+};
+
+// One frame's values appended to `values`; the line must hold exactly `columns` numbers.
+void read_row(Reader& r, std::string_view l, int line, int columns, int row, std::vector<double>& values) {
+  const char* p = l.data();
+  const char* e = p + l.size();
+  while (p < e && is_space(*p)) ++p;
+  int n = 0;
+  while (p < e) {
+    double v;
+    const char* q = (*p == '+') ? p + 1 : p;
+    const auto res = std::from_chars(q, e, v);
+    if (res.ec != std::errc() || (res.ptr < e && !is_space(*res.ptr))) {
+      const char* end = p;
+      while (end < e && !is_space(*end)) ++end;
+      r.fail("value " + std::to_string(n + 1) + " of frame " + std::to_string(row) + " is not a number: '" +
+                 std::string(p, end) + "'", line);
+    }
+    if (!std::isfinite(v))
+      r.fail("value " + std::to_string(n + 1) + " of frame " + std::to_string(row) + " is not finite (" +
+                 std::string(p, res.ptr) + ")", line);
+    if (n < columns) values.push_back(v);
+    ++n;
+    p = res.ptr;
+    while (p < e && is_space(*p)) ++p;
+  }
+  if (n != columns) {
+    if (n < columns) values.resize(values.size() - n);
+    r.fail("frame " + std::to_string(row) + " has " + std::to_string(n) + " values, the hierarchy has " +
+               std::to_string(columns) + " channels", line);
+  }
+}
+
+// Every non-blank line to the end of the file is a frame row. Numbers are parsed in place with
+// from_chars (no streams: this is the hot loop of a build).
+Rows read_rows(Reader& r, int columns, double header_frames) {
+  // The header count may disagree with the rows (the rows win, with a warning), so it only sizes the
+  // reservation, and never beyond what the rest of the file can hold: each value takes at least one
+  // character and one separator.
+  const std::uint64_t max_rows = columns > 0 ? (r.remaining() + 1) / (2 * static_cast<std::uint64_t>(columns)) : 0;
+  const std::uint64_t reserve_rows = std::min<std::uint64_t>(static_cast<std::uint64_t>(header_frames), max_rows);
+  Rows rows;
+  rows.values.reserve(static_cast<std::size_t>(std::max<std::uint64_t>(reserve_rows, 1) * columns));
+  while (!r.at_end()) {
+    const int line = r.line();
+    const std::string_view l = r.rest_of_line();
+    if (std::all_of(l.begin(), l.end(), is_space)) continue;  // blank line (trailing newlines, CRLF)
+    if (rows.count >= limits::kMaxFrames)
+      r.fail("more than " + std::to_string(limits::kMaxFrames) + " frame rows (the limit per clip)", line);
+    read_row(r, l, line, columns, rows.count, rows.values);
+    ++rows.count;
+  }
+  if (rows.count == 0) r.fail("truncated motion block: no frame rows after 'Frame Time:'");
+  return rows;
+}
+
+// Metres per file unit: the option when given, else the detected family's (an error if none). Scales
+// the offsets and records the family.
+double apply_units(Clip& clip, const BvhOptions& options, const std::string& source) {
+  double scale = options.metres_per_unit;
+  const SkeletonFamily* family = try_detect_family(clip.skeleton);
+  if (scale <= 0.0) {
+    family = &detect_family(clip.skeleton, source);
+    scale = family->metres_per_unit;
+  }
+  if (family) clip.family = family->name;
+  for (auto& j : clip.skeleton.joints) j.offset *= scale;
+  return scale;
+}
+
+// Per frame and joint: rotation channels compose in the order listed; position channels replace the
+// OFFSET component they name (already scaled to metres).
+void fill_local_transforms(Clip& clip, const std::vector<ParsedJoint>& pj, const Columns& cols, const Rows& rows,
+                           double scale) {
+  const int nj = clip.skeleton.size();
+  clip.frames = rows.count;
+  clip.local_rotation.resize(static_cast<std::size_t>(rows.count) * nj);
+  clip.local_translation.resize(static_cast<std::size_t>(rows.count) * nj);
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  for (int f = 0; f < rows.count; ++f) {
+    const double* row = rows.values.data() + static_cast<std::size_t>(f) * cols.count;
+    for (int j = 0; j < nj; ++j) {
+      Eigen::Vector3d t = clip.skeleton.joints[j].offset;
+      Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+      const double* v = row + cols.first[j];
+      for (std::size_t c = 0; c < pj[j].channels.size(); ++c) {
+        switch (pj[j].channels[c]) {
+          case Channel::Xpos: t.x() = v[c] * scale; break;
+          case Channel::Ypos: t.y() = v[c] * scale; break;
+          case Channel::Zpos: t.z() = v[c] * scale; break;
+          case Channel::Xrot: q = q * Eigen::Quaterniond(Eigen::AngleAxisd(v[c] * kDeg, Eigen::Vector3d::UnitX())); break;
+          case Channel::Yrot: q = q * Eigen::Quaterniond(Eigen::AngleAxisd(v[c] * kDeg, Eigen::Vector3d::UnitY())); break;
+          case Channel::Zrot: q = q * Eigen::Quaterniond(Eigen::AngleAxisd(v[c] * kDeg, Eigen::Vector3d::UnitZ())); break;
+        }
+      }
+      const std::size_t k = static_cast<std::size_t>(f) * nj + j;
+      clip.local_rotation[k] = q.normalized();
+      clip.local_translation[k] = t;
+    }
+  }
+}
+
 }  // namespace
 
 std::string read_file_bytes(const std::string& path) {
@@ -182,143 +352,20 @@ Clip parse_bvh(std::string_view text, const std::string& source, const BvhOption
   // Editors on Windows save UTF-8 with a byte-order mark; it is not part of the first token.
   if (text.starts_with("\xEF\xBB\xBF")) text.remove_prefix(3);
   Reader r(text, source);
-  {
-    std::size_t k = 0;
-    while (k < text.size() && (is_space(text[k]) || text[k] == '\n')) ++k;
-    if (k == text.size()) r.fail("empty file", 1);
-  }
-  if (r.token() != "HIERARCHY") r.fail("not a BVH file: expected 'HIERARCHY'");
   Clip clip;
   clip.source = source;
   std::vector<ParsedJoint> pj;
-  {
-    const std::string_view t = r.token();
-    if (t != "ROOT") r.fail(t.empty() ? "truncated hierarchy: no ROOT" : "expected 'ROOT', got '" + std::string(t) + "'");
-    const std::string name(r.expect_token("the root's name"));
-    parse_joint(r, clip.skeleton, pj, name, -1, false, 0);
-  }
-  {
-    const std::string_view t = r.token();
-    if (t.empty()) r.fail("truncated file: hierarchy ends without a MOTION block");
-    if (t != "MOTION") r.fail("expected 'MOTION' after the hierarchy, got '" + std::string(t) + "' (only one ROOT is supported)");
-  }
-  r.next_line();
-
-  // Channel layout: per joint its first column in a row.
-  const int nj = clip.skeleton.size();
-  std::vector<int> first_col(nj);
-  int columns = 0;
-  for (int j = 0; j < nj; ++j) {
-    first_col[j] = columns;
-    columns += static_cast<int>(pj[j].channels.size());
-  }
-  if (r.at_end()) r.fail("truncated motion block: missing 'Frames:'");
-  const int frames_line = r.line();
-  const std::string_view fl = after_colon(r, r.rest_of_line(), "Frames:");
-  const double header_frames = r.parse_number(fl, "Frames:");
-  if (header_frames < 0 || header_frames != std::floor(header_frames)) r.fail("'Frames:' is not a count", frames_line);
-  // Bounded before it is cast or used to reserve: a double beyond int's range is UB to convert.
-  if (header_frames > static_cast<double>(limits::kMaxFrames))
-    r.fail("'Frames: " + std::string(fl) + "' exceeds the limit of " + std::to_string(limits::kMaxFrames) + " frames",
-           frames_line);
-  if (r.at_end()) r.fail("truncated motion block: missing 'Frame Time:'");
-  const int ft_line = r.line();
-  const std::string_view ftl = after_colon(r, r.rest_of_line(), "Frame Time:");
-  const double frame_time = r.parse_number(ftl, "Frame Time:");
-  if (!(frame_time > 0.0)) r.fail("frame time " + std::string(ftl) + " is not positive", ft_line);
-  // Outside this range the resampler would make a clip of one frame (tiny times) or billions (huge ones).
-  if (frame_time < limits::kMinFrameTime || frame_time > limits::kMaxFrameTime)
-    r.fail("frame time " + std::string(ftl) + " s is outside the supported range [" + fmt_g(limits::kMinFrameTime) +
-               ", " + fmt_g(limits::kMaxFrameTime) + "] s",
-           ft_line);
-  clip.frame_time = frame_time;
-
-  // The header count may disagree with the rows (the rows win, with a warning), so it only sizes the
-  // reservation, and never beyond what the rest of the file can hold: each value takes at least one
-  // character and one separator.
-  const std::uint64_t max_rows = columns > 0 ? (r.remaining() + 1) / (2 * static_cast<std::uint64_t>(columns)) : 0;
-  const std::uint64_t reserve_rows = std::min<std::uint64_t>(static_cast<std::uint64_t>(header_frames), max_rows);
-
-  // Rows: numbers parsed in place with from_chars (no streams: this is the hot loop of a build).
-  std::vector<double> values;
-  values.reserve(static_cast<std::size_t>(std::max<std::uint64_t>(reserve_rows, 1) * columns));
-  int rows = 0;
-  while (!r.at_end()) {
-    const int line = r.line();
-    const std::string_view l = r.rest_of_line();
-    const char* p = l.data();
-    const char* e = p + l.size();
-    while (p < e && is_space(*p)) ++p;
-    if (p == e) continue;  // blank line (trailing newlines, CRLF)
-    if (rows >= limits::kMaxFrames)
-      r.fail("more than " + std::to_string(limits::kMaxFrames) + " frame rows (the limit per clip)", line);
-    int n = 0;
-    while (p < e) {
-      double v;
-      const char* q = (*p == '+') ? p + 1 : p;
-      const auto res = std::from_chars(q, e, v);
-      if (res.ec != std::errc() || (res.ptr < e && !is_space(*res.ptr))) {
-        const char* end = p;
-        while (end < e && !is_space(*end)) ++end;
-        r.fail("value " + std::to_string(n + 1) + " of frame " + std::to_string(rows) + " is not a number: '" +
-                   std::string(p, end) + "'", line);
-      }
-      if (!std::isfinite(v))
-        r.fail("value " + std::to_string(n + 1) + " of frame " + std::to_string(rows) + " is not finite (" +
-                   std::string(p, res.ptr) + ")", line);
-      if (n < columns) values.push_back(v);
-      ++n;
-      p = res.ptr;
-      while (p < e && is_space(*p)) ++p;
-    }
-    if (n != columns) {
-      if (n < columns) values.resize(values.size() - n);
-      r.fail("frame " + std::to_string(rows) + " has " + std::to_string(n) + " values, the hierarchy has " +
-                 std::to_string(columns) + " channels", line);
-    }
-    ++rows;
-  }
-  if (rows == 0) r.fail("truncated motion block: no frame rows after 'Frame Time:'");
-  if (rows != static_cast<int>(header_frames) && warnings)
-    warnings->push_back(source + ":" + std::to_string(frames_line) + ": header says " +
-                        std::to_string(static_cast<long long>(header_frames)) + " frames, the file has " +
-                        std::to_string(rows) + " rows; using the rows");
-
-  // Units.
-  double scale = options.metres_per_unit;
-  const SkeletonFamily* family = try_detect_family(clip.skeleton);
-  if (scale <= 0.0) {
-    family = &detect_family(clip.skeleton, source);
-    scale = family->metres_per_unit;
-  }
-  if (family) clip.family = family->name;
-  for (auto& j : clip.skeleton.joints) j.offset *= scale;
-
-  clip.frames = rows;
-  clip.local_rotation.resize(static_cast<std::size_t>(rows) * nj);
-  clip.local_translation.resize(static_cast<std::size_t>(rows) * nj);
-  constexpr double kDeg = 3.14159265358979323846 / 180.0;
-  for (int f = 0; f < rows; ++f) {
-    const double* row = values.data() + static_cast<std::size_t>(f) * columns;
-    for (int j = 0; j < nj; ++j) {
-      Eigen::Vector3d t = clip.skeleton.joints[j].offset;
-      Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
-      const double* v = row + first_col[j];
-      for (std::size_t c = 0; c < pj[j].channels.size(); ++c) {
-        switch (pj[j].channels[c]) {
-          case Channel::Xpos: t.x() = v[c] * scale; break;
-          case Channel::Ypos: t.y() = v[c] * scale; break;
-          case Channel::Zpos: t.z() = v[c] * scale; break;
-          case Channel::Xrot: q = q * Eigen::Quaterniond(Eigen::AngleAxisd(v[c] * kDeg, Eigen::Vector3d::UnitX())); break;
-          case Channel::Yrot: q = q * Eigen::Quaterniond(Eigen::AngleAxisd(v[c] * kDeg, Eigen::Vector3d::UnitY())); break;
-          case Channel::Zrot: q = q * Eigen::Quaterniond(Eigen::AngleAxisd(v[c] * kDeg, Eigen::Vector3d::UnitZ())); break;
-        }
-      }
-      const std::size_t k = static_cast<std::size_t>(f) * nj + j;
-      clip.local_rotation[k] = q.normalized();
-      clip.local_translation[k] = t;
-    }
-  }
+  read_hierarchy(r, text, clip.skeleton, pj);
+  const Columns cols = channel_columns(pj);
+  const MotionHeader header = read_motion_header(r);
+  clip.frame_time = header.frame_time;
+  const Rows rows = read_rows(r, cols.count, header.header_frames);
+  if (rows.count != static_cast<int>(header.header_frames) && warnings)
+    warnings->push_back(source + ":" + std::to_string(header.frames_line) + ": header says " +
+                        std::to_string(static_cast<long long>(header.header_frames)) + " frames, the file has " +
+                        std::to_string(rows.count) + " rows; using the rows");
+  const double scale = apply_units(clip, options, source);
+  fill_local_transforms(clip, pj, cols, rows, scale);
   return clip;
 }
 

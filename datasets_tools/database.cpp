@@ -27,7 +27,6 @@
 #include "datasets_tools/pose_track.h"
 #include "datasets_tools/sha256.h"
 #include "search/random.h"
-#include "search/registry.h"
 
 namespace posebench::data {
 namespace fs = std::filesystem;
@@ -331,7 +330,7 @@ std::string fmt(const char* f, double a, double b = 0, double c = 0, double d = 
 }
 
 QuerySet make_query_set(const std::string& name, Array2D<float> queries, Array2D<std::int32_t> frames,
-                        const search::Index& index, json meta) {
+                        search::MatrixView base, const ExactKnn& knn, json meta) {
   QuerySet q;
   q.name = name;
   q.queries = std::move(queries);
@@ -339,7 +338,7 @@ QuerySet make_query_set(const std::string& name, Array2D<float> queries, Array2D
   const std::int64_t m = q.queries.rows;
   q.gt_ids = Array2D<std::int64_t>(m, kGroundTruthK);
   q.gt_dists = Array2D<float>(m, kGroundTruthK);
-  if (m > 0) index.search(q.view(), kGroundTruthK, q.gt_ids.data.data(), q.gt_dists.data.data());
+  if (m > 0) knn(base, q.view(), kGroundTruthK, q.gt_ids.data.data(), q.gt_dists.data.data());
   meta["set"] = name;
   meta["m"] = m;
   meta["k"] = kGroundTruthK;
@@ -544,30 +543,41 @@ std::string database_cache_path(const DatabaseSpec& spec) {
   return (fs::path(cache_dir()) / "db" / (spec.name + "-" + spec.hash())).string();
 }
 
-BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_dir, const std::string& out_path,
-                            const Progress& progress) {
-  const auto t0 = std::chrono::steady_clock::now();
-  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+namespace {
+
+// ---- the steps of build_database, in the order it runs them ----
+
+struct Stopwatch {
+  std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+  double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); }
+};
+
+void check_spec(const DatabaseSpec& spec) {
   if (!(spec.rate_hz > 0.0) || !std::isfinite(spec.rate_hz)) throw DataError("database rate must be positive (got " + std::to_string(spec.rate_hz) + " Hz)");
   if (spec.keyframe_tau < 0.0 || spec.perturb_sigma < 0.0 || spec.velocity_weight < 0.0 || !(spec.position_weight > 0.0))
     throw DataError("database options: keyframe tau, perturb sigma and velocity weight must be >= 0, position weight > 0");
   if (spec.holdout_every < 0 || spec.holdout_every == 1) throw DataError("holdout_every must be 0 (none) or >= 2");
   if (spec.heldout_queries < 0 || spec.perturbed_queries < 0)
     throw DataError("database options: heldout_queries and perturbed_queries must be >= 0");
+}
 
-  {
-    const fs::path target = fs::absolute(out_path);
-    for (const auto& p : remove_stale_temporaries(target.parent_path(), target.filename().string()))
-      if (progress) progress("removed " + p + " (left by a build that was killed)");
-  }
-  Inputs in = collect_inputs(spec, data_dir, progress);
+void remove_killed_builds(const std::string& out_path, const Progress& progress) {
+  const fs::path target = fs::absolute(out_path);
+  for (const auto& p : remove_stale_temporaries(target.parent_path(), target.filename().string()))
+    if (progress) progress("removed " + p + " (left by a build that was killed)");
+}
+
+void report_start(const DatabaseSpec& spec, const std::string& data_dir, const Inputs& in, const Progress& progress) {
+  if (!progress) return;
+  progress("building '" + spec.name + "' from " + std::to_string(in.clips.size()) + " clips in " + data_dir);
+  for (const Dropped& d : in.dropped) progress("skipping " + d.rel + ": " + d.error);
+}
+
+// Every clip through process_clip, in parallel; failures and warnings reported as they come, with a
+// count at most once a second.
+std::vector<ClipResult> read_clips(const Inputs& in, const DatabaseSpec& spec, const Stopwatch& clock,
+                                   const Progress& progress) {
   const int nclips = static_cast<int>(in.clips.size());
-  const int holdout_phase = spec.holdout_every > 0 ? static_cast<int>(spec.seed % spec.holdout_every) : -1;
-  if (progress) {
-    progress("building '" + spec.name + "' from " + std::to_string(nclips) + " clips in " + data_dir);
-    for (const Dropped& d : in.dropped) progress("skipping " + d.rel + ": " + d.error);
-  }
-
   std::vector<ClipResult> results(nclips);
   std::atomic<int> done{0};
   std::atomic<std::int64_t> frames_done{0};
@@ -580,7 +590,7 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
     frames_done += results[i].source_frames;
     if (progress) {
       std::lock_guard<std::mutex> lock(progress_mutex);
-      const double t = elapsed();
+      const double t = clock.seconds();
       if (!results[i].ok) progress("skipping " + in.clips[i].rel + ": " + results[i].error);
       for (const auto& w : results[i].warnings) progress("warning: " + w);
       if (t - last_report > 1.0 || nd == nclips) {
@@ -589,178 +599,241 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
       }
     }
   }
+  return results;
+}
 
-  // Held-out clips: one in holdout_every of the USABLE clips in path order, so a clip that failed (or a
-  // path discovery dropped) does not shift the split nor leave a hole where a held-out clip should be.
-  std::vector<char> heldout(static_cast<std::size_t>(nclips), 0);
-  int usable = 0;
-  for (int i = 0; i < nclips; ++i) {
+// Held-out clips: one in holdout_every of the USABLE clips in path order, so a clip that failed (or a
+// path discovery dropped) does not shift the split nor leave a hole where a held-out clip should be.
+struct Holdout {
+  std::vector<char> heldout;  // per clip
+  int usable = 0;             // clips that were read
+  int phase = -1;             // the usable clip at this position (mod holdout_every) is held out
+  bool operator()(std::size_t clip) const { return heldout[clip] != 0; }
+};
+
+Holdout choose_heldout(const std::vector<ClipResult>& results, const DatabaseSpec& spec) {
+  Holdout h;
+  h.heldout.assign(results.size(), 0);
+  h.phase = spec.holdout_every > 0 ? static_cast<int>(spec.seed % spec.holdout_every) : -1;
+  for (std::size_t i = 0; i < results.size(); ++i) {
     if (!results[i].ok) continue;
-    heldout[i] = spec.holdout_every > 0 && usable % spec.holdout_every == holdout_phase;
-    ++usable;
+    h.heldout[i] = spec.holdout_every > 0 && h.usable % spec.holdout_every == h.phase;
+    ++h.usable;
   }
-  auto is_heldout = [&](int i) { return heldout[i] != 0; };
+  return h;
+}
+
+void keep_keyframes(std::vector<ClipResult>& results, const DatabaseSpec& spec, const Holdout& is_heldout) {
+  const int nclips = static_cast<int>(results.size());
 #pragma omp parallel for schedule(dynamic, 1)
   for (int i = 0; i < nclips; ++i)
     if (results[i].ok) finish_clip(results[i], spec, is_heldout(i));
+}
 
-  // Assemble the base and the heldout pool in path order.
-  BuildSummary sum;
-  sum.path = out_path;
-  const FeatureOptions fo = spec.features();
-  const int d = feature_dim(fo);
-  sum.dim = d;
-  PoseDatabase db;
+// The base and the held-out pool, in path order, with the manifest's per-clip lists and the summary.
+struct Assembly {
+  PoseDatabase db;  // features and frames of the base; query sets and manifest come later
+  Array2D<float> pool;
+  Array2D<std::int32_t> pool_frames;
   json sources = json::array(), skipped = json::array();
-  std::int64_t base_rows = 0, pool_rows = 0;
-  for (int i = 0; i < nclips; ++i) {
-    if (!results[i].ok) continue;
-    (is_heldout(i) ? pool_rows : base_rows) += static_cast<std::int64_t>(results[i].kept.size());
+  BuildSummary sum;
+  std::int64_t base_at = 0, pool_at = 0;  // rows filled so far
+};
+
+void record_skipped(Assembly& a, const std::string& rel, const std::string& error, bool clip) {
+  if (clip) {
+    a.sum.clips_total++;
+    a.sum.clips_skipped++;
   }
-  db.features = Array2D<float>(base_rows, d);
-  db.frames = Array2D<std::int32_t>(base_rows, 2);
-  Array2D<float> pool(pool_rows, d);
-  Array2D<std::int32_t> pool_frames(pool_rows, 2);
-  std::int64_t bi = 0, pi = 0;
-  for (const Dropped& dr : in.dropped) {
-    if (dr.clip) {
-      sum.clips_total++;
-      sum.clips_skipped++;
-    }
-    sum.skipped.push_back(dr.rel + ": " + dr.error);
-    skipped.push_back({{"path", dr.rel}, {"error", dr.error}});
-  }
-  for (int i = 0; i < nclips; ++i) {
-    const ClipResult& r = results[i];
-    sum.clips_total++;
-    if (!r.ok) {
-      sum.clips_skipped++;
-      sum.skipped.push_back(in.clips[i].rel + ": " + r.error);
-      skipped.push_back({{"path", in.clips[i].rel}, {"error", r.error}});
-      // A bad clip that gets fixed must trigger a rebuild too.
-      if (!r.sha256.empty() && !in.clips[i].rel.starts_with("bandai_namco_2.tar.xz/"))
-        in.inputs.push_back({{"path", in.clips[i].rel}, {"bytes", r.bytes}, {"mtime_ns", r.mtime}, {"sha256", r.sha256}});
-      continue;
-    }
-    const bool held = is_heldout(i);
-    (held ? sum.clips_heldout : sum.clips_base)++;
-    const int clip_index = static_cast<int>(sources.size());
-    sources.push_back({{"path", in.clips[i].rel}, {"sha256", r.sha256}, {"bytes", r.bytes}, {"family", r.family},
+  a.sum.skipped.push_back(rel + ": " + error);
+  a.skipped.push_back({{"path", rel}, {"error", error}});
+}
+
+// A source file whose change must trigger a rebuild (a bad clip that gets fixed too). The Bandai
+// clips come from the unpacked archive, which is the input recorded for them.
+void record_input(Inputs& in, const std::string& rel, const ClipResult& r) {
+  if (!rel.starts_with("bandai_namco_2.tar.xz/"))
+    in.inputs.push_back({{"path", rel}, {"bytes", r.bytes}, {"mtime_ns", r.mtime}, {"sha256", r.sha256}});
+}
+
+void append_clip(Assembly& a, const std::string& rel, const ClipResult& r, bool held) {
+  a.sum.clips_total++;
+  (held ? a.sum.clips_heldout : a.sum.clips_base)++;
+  const int clip_index = static_cast<int>(a.sources.size());
+  a.sources.push_back({{"path", rel}, {"sha256", r.sha256}, {"bytes", r.bytes}, {"family", r.family},
                        {"role", held ? "heldout" : "base"}, {"frames", r.source_frames}, {"rate_hz", r.source_rate},
                        {"lead_in_skipped", r.skipped_lead_in}, {"frames_resampled", r.features.rows},
                        {"frames_kept", r.kept.size()}, {"keyframe_max_error", r.max_error}});
-    if (!in.clips[i].rel.starts_with("bandai_namco_2.tar.xz/"))
-      in.inputs.push_back({{"path", in.clips[i].rel}, {"bytes", r.bytes}, {"mtime_ns", r.mtime}, {"sha256", r.sha256}});
-    sum.source_frames += r.source_frames;
-    sum.resampled_frames += r.features.rows;
-    sum.keyframe_max_error = std::max(sum.keyframe_max_error, r.max_error);
-    Array2D<float>& dst = held ? pool : db.features;
-    Array2D<std::int32_t>& dst_frames = held ? pool_frames : db.frames;
-    std::int64_t& at = held ? pi : bi;
-    for (int k : r.kept) {
-      std::copy(r.features.row(k), r.features.row(k) + d, dst.row(at));
-      dst_frames(at, 0) = clip_index;
-      dst_frames(at, 1) = r.source_frame[k];
-      ++at;
+  a.sum.source_frames += r.source_frames;
+  a.sum.resampled_frames += r.features.rows;
+  a.sum.keyframe_max_error = std::max(a.sum.keyframe_max_error, r.max_error);
+  Array2D<float>& dst = held ? a.pool : a.db.features;
+  Array2D<std::int32_t>& dst_frames = held ? a.pool_frames : a.db.frames;
+  std::int64_t& at = held ? a.pool_at : a.base_at;
+  const std::int64_t d = dst.cols;
+  for (int k : r.kept) {
+    std::copy(r.features.row(k), r.features.row(k) + d, dst.row(at));
+    dst_frames(at, 0) = clip_index;
+    dst_frames(at, 1) = r.source_frame[k];
+    ++at;
+  }
+}
+
+Assembly assemble(Inputs& in, const std::vector<ClipResult>& results, const Holdout& is_heldout, int d) {
+  Assembly a;
+  a.sum.dim = d;
+  std::int64_t base_rows = 0, pool_rows = 0;
+  for (std::size_t i = 0; i < results.size(); ++i)
+    if (results[i].ok) (is_heldout(i) ? pool_rows : base_rows) += static_cast<std::int64_t>(results[i].kept.size());
+  a.db.features = Array2D<float>(base_rows, d);
+  a.db.frames = Array2D<std::int32_t>(base_rows, 2);
+  a.pool = Array2D<float>(pool_rows, d);
+  a.pool_frames = Array2D<std::int32_t>(pool_rows, 2);
+  for (const Dropped& dr : in.dropped) record_skipped(a, dr.rel, dr.error, dr.clip);
+  for (std::size_t i = 0; i < results.size(); ++i) {
+    const ClipResult& r = results[i];
+    const std::string& rel = in.clips[i].rel;
+    if (r.ok) {
+      append_clip(a, rel, r, is_heldout(i));
+      record_input(in, rel, r);
+    } else {
+      record_skipped(a, rel, r.error, true);
+      if (!r.sha256.empty()) record_input(in, rel, r);
     }
   }
-  sum.base_rows = base_rows;
-  if (base_rows == 0)
+  a.sum.base_rows = base_rows;
+  return a;
+}
+
+// A build with no base, or whose requested held-out set would be empty, is an error: every later run
+// on it would fail.
+void check_rows(const Assembly& a, const DatabaseSpec& spec, const Holdout& h) {
+  const BuildSummary& sum = a.sum;
+  if (sum.base_rows == 0)
     throw DataError("database '" + spec.name + "': no usable base clip (" + std::to_string(sum.clips_skipped) + " of " +
                     std::to_string(sum.clips_total) + " skipped" + (sum.skipped.empty() ? "" : "; first: " + sum.skipped.front()) + ")");
-  // A query set that is asked for must not come out empty: every later run on it would fail.
   const bool make_heldout = spec.holdout_every > 0 && spec.heldout_queries > 0;
-  if (make_heldout && pool_rows == 0)
+  if (make_heldout && a.pool.rows == 0)
     throw DataError("database '" + spec.name + "': the held-out query set would be empty: " +
                     (sum.clips_heldout == 0
-                         ? "no usable clip is held out (" + std::to_string(usable) + " usable clips, one in " +
+                         ? "no usable clip is held out (" + std::to_string(h.usable) + " usable clips, one in " +
                                std::to_string(spec.holdout_every) + " held out from position " +
-                               std::to_string(holdout_phase) + " = seed % " + std::to_string(spec.holdout_every) +
+                               std::to_string(h.phase) + " = seed % " + std::to_string(spec.holdout_every) +
                                "); use another seed, a smaller holdout, or holdout 0 for no held-out set"
                          : "the " + std::to_string(sum.clips_heldout) + " held-out clips gave no rows"));
+}
 
-  // Query sets with exact ground truth from the search core's brute force.
-  if (progress) progress(fmt("base %.0f rows x %.0f; computing exact ground truth (k = 100)", double(base_rows), d));
-  auto brute = search::make_index("brute");
-  brute->build(db.view());
-  if (make_heldout) {
-    Rng rng(spec.seed ^ 0x68656c646f7574ULL);  // "heldout"
-    const auto pick = sample_without_replacement(pool_rows, spec.heldout_queries, rng);
-    Array2D<float> q(static_cast<std::int64_t>(pick.size()), d);
-    Array2D<std::int32_t> f(static_cast<std::int64_t>(pick.size()), 2);
-    for (std::size_t i = 0; i < pick.size(); ++i) {
-      std::copy(pool.row(pick[i]), pool.row(pick[i]) + d, q.row(i));
-      f(i, 0) = pool_frames(pick[i], 0);
-      f(i, 1) = pool_frames(pick[i], 1);
-    }
-    db.query_sets.emplace("heldout", make_query_set("heldout", std::move(q), std::move(f), *brute,
-        {{"seed", spec.seed}, {"pool_rows", pool_rows}, {"holdout_every", spec.holdout_every},
-         {"description", "frames of held-out clips (every " + std::to_string(spec.holdout_every) +
-                         "th clip in path order, never in the base), seeded subsample"}}));
+// A seeded subsample of the held-out pool.
+QuerySet heldout_set(const Assembly& a, const DatabaseSpec& spec, const ExactKnn& knn) {
+  const std::int64_t d = a.pool.cols;
+  Rng rng(spec.seed ^ 0x68656c646f7574ULL);  // "heldout"
+  const auto pick = sample_without_replacement(a.pool.rows, spec.heldout_queries, rng);
+  Array2D<float> q(static_cast<std::int64_t>(pick.size()), d);
+  Array2D<std::int32_t> f(static_cast<std::int64_t>(pick.size()), 2);
+  for (std::size_t i = 0; i < pick.size(); ++i) {
+    std::copy(a.pool.row(pick[i]), a.pool.row(pick[i]) + d, q.row(i));
+    f(i, 0) = a.pool_frames(pick[i], 0);
+    f(i, 1) = a.pool_frames(pick[i], 1);
   }
-  if (spec.perturbed_queries > 0) {
-    Rng rng(spec.seed ^ 0x7065727475726bULL);  // "perturb"
-    const std::int64_t m = spec.perturbed_queries;
-    Array2D<float> q(m, d);
-    Array2D<std::int32_t> f(m, 2);
-    const double sigma = spec.perturb_sigma * spec.position_weight;  // metres, in the weighted feature units
-    for (std::int64_t i = 0; i < m; ++i) {
-      const std::int64_t src = static_cast<std::int64_t>(rng.below(static_cast<std::uint64_t>(base_rows)));
-      std::copy(db.features.row(src), db.features.row(src) + d, q.row(i));
-      for (int c = 0; c < kPositionDims; ++c) q(i, c) += static_cast<float>(sigma * rng.normal());
-      f(i, 0) = db.frames(src, 0);
-      f(i, 1) = db.frames(src, 1);
-    }
-    db.query_sets.emplace("perturbed", make_query_set("perturbed", std::move(q), std::move(f), *brute,
-        {{"seed", spec.seed}, {"sigma", spec.perturb_sigma},
-         {"description", "base poses plus Gaussian noise of sigma metres on each position column (velocity columns "
-                         "unchanged); frames.npy names the base pose perturbed"}}));
-  }
+  return make_query_set("heldout", std::move(q), std::move(f), a.db.view(), knn,
+      {{"seed", spec.seed}, {"pool_rows", a.pool.rows}, {"holdout_every", spec.holdout_every},
+       {"description", "frames of held-out clips (every " + std::to_string(spec.holdout_every) +
+                       "th clip in path order, never in the base), seeded subsample"}});
+}
 
-  // Manifest.
-  const FeatureLayout layout = feature_layout(fo);
+// Seeded base poses with Gaussian noise on the position columns.
+QuerySet perturbed_set(const PoseDatabase& db, const DatabaseSpec& spec, const ExactKnn& knn) {
+  const std::int64_t d = db.dim();
+  Rng rng(spec.seed ^ 0x7065727475726bULL);  // "perturb"
+  const std::int64_t m = spec.perturbed_queries;
+  Array2D<float> q(m, d);
+  Array2D<std::int32_t> f(m, 2);
+  const double sigma = spec.perturb_sigma * spec.position_weight;  // metres, in the weighted feature units
+  for (std::int64_t i = 0; i < m; ++i) {
+    const std::int64_t src = static_cast<std::int64_t>(rng.below(static_cast<std::uint64_t>(db.size())));
+    std::copy(db.features.row(src), db.features.row(src) + d, q.row(i));
+    for (int c = 0; c < kPositionDims; ++c) q(i, c) += static_cast<float>(sigma * rng.normal());
+    f(i, 0) = db.frames(src, 0);
+    f(i, 1) = db.frames(src, 1);
+  }
+  return make_query_set("perturbed", std::move(q), std::move(f), db.view(), knn,
+      {{"seed", spec.seed}, {"sigma", spec.perturb_sigma},
+       {"description", "base poses plus Gaussian noise of sigma metres on each position column (velocity columns "
+                       "unchanged); frames.npy names the base pose perturbed"}});
+}
+
+void add_query_sets(Assembly& a, const DatabaseSpec& spec, const ExactKnn& knn, const Progress& progress) {
+  if (progress)
+    progress(fmt("base %.0f rows x %.0f; computing exact ground truth (k = 100)", double(a.sum.base_rows), a.sum.dim));
+  if (spec.holdout_every > 0 && spec.heldout_queries > 0) a.db.query_sets.emplace("heldout", heldout_set(a, spec, knn));
+  if (spec.perturbed_queries > 0) a.db.query_sets.emplace("perturbed", perturbed_set(a.db, spec, knn));
+}
+
+json make_manifest(const DatabaseSpec& spec, const std::string& data_dir, const Inputs& in, const Assembly& a) {
+  const FeatureLayout layout = feature_layout(spec.features());
   json blocks = json::array();
   for (const auto& b : layout.blocks)
     blocks.push_back({{"name", b.name}, {"offset", b.offset}, {"size", b.size}, {"weight", b.weight}, {"units", b.units}});
   json joints = json::array();
   for (auto j : canonical_joint_names()) joints.push_back(std::string(j));
-  db.manifest = {{"schema_version", kDatabaseSchemaVersion},
-                 {"kind", "pose-database"},
-                 {"dataset", spec.name},
-                 {"joints", joints},
-                 {"feature_layout", blocks},
-                 {"feature_version", kFeatureVersion},
-                 {"feature",
-                  "16 canonical joint positions (then velocities) relative to the root's ground-plane position, rotated "
-                  "about +y so the body faces +Z (datasets_tools/features.h)"},
-                 {"rate_hz", spec.rate_hz},
-                 {"units", {{"positions", "m"}, {"velocities", "m/s"}, {"time", "s"}, {"up", "+y"}}},
-                 {"options", spec.to_json()},
-                 {"options_hash", spec.hash()},
-                 {"resampling", "slerp of local joint rotations, lerp of local translations, then forward kinematics"},
-                 {"frames_columns", {"clip index into sources", "nearest source frame in that file"}},
-                 {"data_dir", data_dir},
-                 {"sources", sources},
-                 {"inputs", in.inputs},
-                 {"skipped", skipped},
-                 {"keyframes",
-                  {{"tau", spec.keyframe_tau}, {"kept", base_rows}, {"total_base_resampled", 0}, {"max_error", sum.keyframe_max_error}}},
-                 {"stats",
-                  {{"clips_total", sum.clips_total}, {"clips_base", sum.clips_base}, {"clips_heldout", sum.clips_heldout},
-                   {"clips_skipped", sum.clips_skipped}, {"source_frames", sum.source_frames},
-                   {"resampled_frames", sum.resampled_frames}}}};
   std::int64_t base_resampled = 0;
-  for (const auto& s : sources)
+  for (const auto& s : a.sources)
     if (s["role"] == "base") base_resampled += s["frames_resampled"].get<std::int64_t>();
-  db.manifest["keyframes"]["total_base_resampled"] = base_resampled;
-  sum.seconds = elapsed();
-  db.manifest["build_seconds"] = sum.seconds;
-  write_database(out_path, db);
-  sum.seconds = elapsed();
+  const BuildSummary& sum = a.sum;
+  return {{"schema_version", kDatabaseSchemaVersion},
+          {"kind", "pose-database"},
+          {"dataset", spec.name},
+          {"joints", joints},
+          {"feature_layout", blocks},
+          {"feature_version", kFeatureVersion},
+          {"feature",
+           "16 canonical joint positions (then velocities) relative to the root's ground-plane position, rotated "
+           "about +y so the body faces +Z (datasets_tools/features.h)"},
+          {"rate_hz", spec.rate_hz},
+          {"units", {{"positions", "m"}, {"velocities", "m/s"}, {"time", "s"}, {"up", "+y"}}},
+          {"options", spec.to_json()},
+          {"options_hash", spec.hash()},
+          {"resampling", "slerp of local joint rotations, lerp of local translations, then forward kinematics"},
+          {"frames_columns", {"clip index into sources", "nearest source frame in that file"}},
+          {"data_dir", data_dir},
+          {"sources", a.sources},
+          {"inputs", in.inputs},
+          {"skipped", a.skipped},
+          {"keyframes",
+           {{"tau", spec.keyframe_tau}, {"kept", sum.base_rows}, {"total_base_resampled", base_resampled},
+            {"max_error", sum.keyframe_max_error}}},
+          {"stats",
+           {{"clips_total", sum.clips_total}, {"clips_base", sum.clips_base}, {"clips_heldout", sum.clips_heldout},
+            {"clips_skipped", sum.clips_skipped}, {"source_frames", sum.source_frames},
+            {"resampled_frames", sum.resampled_frames}}}};
+}
+
+}  // namespace
+
+// Reads like the build: check, collect, read, split, keyframes, assemble, query sets, manifest, write.
+BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_dir, const std::string& out_path,
+                            const ExactKnn& exact_knn, const Progress& progress) {
+  const Stopwatch clock;
+  check_spec(spec);
+  if (!exact_knn) throw DataError("build_database: no exact k-NN function given for the ground truth");
+  remove_killed_builds(out_path, progress);
+  Inputs in = collect_inputs(spec, data_dir, progress);
+  report_start(spec, data_dir, in, progress);
+  std::vector<ClipResult> results = read_clips(in, spec, clock, progress);
+  const Holdout is_heldout = choose_heldout(results, spec);
+  keep_keyframes(results, spec, is_heldout);
+  Assembly a = assemble(in, results, is_heldout, feature_dim(spec.features()));
+  a.sum.path = out_path;
+  check_rows(a, spec, is_heldout);
+  add_query_sets(a, spec, exact_knn, progress);
+  a.db.manifest = make_manifest(spec, data_dir, in, a);
+  a.db.manifest["build_seconds"] = clock.seconds();
+  write_database(out_path, a.db);
+  a.sum.seconds = clock.seconds();
   if (progress)
-    progress(fmt("wrote %.0f x %.0f rows in %.1f s", double(base_rows), d, sum.seconds) + " to " + out_path +
-             (sum.clips_skipped ? " (" + std::to_string(sum.clips_skipped) + " clips skipped)" : ""));
-  return sum;
+    progress(fmt("wrote %.0f x %.0f rows in %.1f s", double(a.sum.base_rows), a.sum.dim, a.sum.seconds) + " to " +
+             out_path + (a.sum.clips_skipped ? " (" + std::to_string(a.sum.clips_skipped) + " clips skipped)" : ""));
+  return a.sum;
 }
 
 namespace {
@@ -792,7 +865,8 @@ std::string database_up_to_date(const DatabaseSpec& spec, const std::string& dat
 
 }  // namespace
 
-std::string ensure_database(const DatabaseSpec& spec, const std::string& data_dir, const Progress& progress) {
+std::string ensure_database(const DatabaseSpec& spec, const std::string& data_dir, const ExactKnn& exact_knn,
+                            const Progress& progress) {
   const std::string path = database_cache_path(spec);
   const fs::path dir(path);
   const std::string why = database_up_to_date(spec, data_dir, path);
@@ -815,7 +889,7 @@ std::string ensure_database(const DatabaseSpec& spec, const std::string& data_di
     return path;
   }
   if (progress) progress("database " + path + ": " + why + "; building");
-  build_database(spec, data_dir, path, progress);
+  build_database(spec, data_dir, path, exact_knn, progress);
   return path;
 }
 

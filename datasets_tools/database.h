@@ -126,10 +126,19 @@ struct BuildSummary {
   std::vector<std::string> skipped;  ///< "path: error"
 };
 
+/// The exact k-NN the query sets' ground truth comes from, passed in so that this library does not
+/// link a search library. For each of the m rows of `queries` (m × d) it writes the k rows of `base`
+/// (n × d) nearest it to ids[q * k ...] and their TRUE Euclidean distances to dists[q * k ...],
+/// ascending, padded with -1 / +inf when n < k: the search::Index::search contract. It must be
+/// exact; meta.json records the ground truth as the search core's brute force, which is what every
+/// posebench caller passes (search::exact_knn, search/brute.h). Called from one thread at a time.
+using ExactKnn = std::function<void(search::MatrixView base, search::MatrixView queries, int k,
+                                    std::int64_t* ids, float* dists)>;
+
 /// Builds the database `spec` from `data_dir` into `out_path` (atomically). Bad clips are reported
 /// through `progress` and skipped; a build with no usable clip throws DataError.
-BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_dir,
-                            const std::string& out_path, const Progress& progress = nullptr);
+BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_dir, const std::string& out_path,
+                            const ExactKnn& exact_knn, const Progress& progress = nullptr);
 
 /// cache_dir()/db/<name>-<spec.hash()>
 std::string database_cache_path(const DatabaseSpec& spec);
@@ -138,7 +147,7 @@ std::string database_cache_path(const DatabaseSpec& spec);
 /// only when it is missing, unreadable, or a source file changed (size or mtime differ from the
 /// manifest and its sha256 then differs too). Cheap when it exists: one manifest read and a stat per
 /// source file. Throws MissingDataError when the data is missing.
-std::string ensure_database(const DatabaseSpec& spec, const std::string& data_dir,
+std::string ensure_database(const DatabaseSpec& spec, const std::string& data_dir, const ExactKnn& exact_knn,
                             const Progress& progress = nullptr);
 
 }  // namespace posebench::data

@@ -292,10 +292,10 @@ Character read_character(const std::string& path) {
   return parse_character(read_text(path, "character"), path);
 }
 
-Clip parse_motion(const std::string& json_text, const std::string& source, const Character& character,
-                  MotionInfo* info) {
-  if (character.joints.empty()) throw DeepMimicError("deepmimic: " + source + ": empty character");
-  const json doc = parse_json(json_text, source);
+namespace {
+
+// doc["Frames"], at least 2 and at most kMaxFrames rows.
+const json& frames_array(const json& doc, const std::string& source) {
   if (!doc.is_object() || !doc.contains("Frames") || !doc["Frames"].is_array())
     throw DeepMimicError("deepmimic: " + source + ": missing \"Frames\": [...]");
   const json& frames = doc["Frames"];
@@ -304,99 +304,128 @@ Clip parse_motion(const std::string& json_text, const std::string& source, const
   if (frames.size() > static_cast<std::size_t>(limits::kMaxFrames))
     throw DeepMimicError("deepmimic: " + source + ": \"Frames\" has " + std::to_string(frames.size()) +
                          " rows, more than the limit of " + std::to_string(limits::kMaxFrames));
+  return frames;
+}
+
+// The finite numbers of one row, as many as the character needs.
+std::vector<double> row_values(const json& row, const Character& character, const std::string& where) {
   const int row_len = character.motion_row_length();
+  if (!row.is_array())
+    throw DeepMimicError("deepmimic: " + where + ": not an array");
+  if (static_cast<int>(row.size()) != row_len)
+    throw DeepMimicError("deepmimic: " + where + ": " + std::to_string(row.size()) + " values, the character (" +
+                         character.source + ") needs " + std::to_string(row_len) +
+                         " (dt, root position 3, root quaternion 4, 4 per spherical and 1 per revolute joint)");
+  std::vector<double> v(row.size());
+  for (std::size_t k = 0; k < row.size(); ++k) {
+    if (!row[k].is_number())
+      throw DeepMimicError("deepmimic: " + where + ": value " + std::to_string(k) + " is not a number");
+    v[k] = row[k].get<double>();
+    if (!std::isfinite(v[k]))
+      throw DeepMimicError("deepmimic: " + where + ": value " + std::to_string(k) + " is not finite");
+  }
+  return v;
+}
+
+// Every frame's dt but the last's (which no step follows) must be a usable frame time.
+void check_dt(double dt, const std::string& where) {
+  if (!(dt > 0))
+    throw DeepMimicError("deepmimic: " + where + ": dt = " + std::to_string(dt) + " (must be > 0)");
+  // The clip's rate is the most common dt and a varying dt is resampled at it: out of this range the
+  // rate rounds to 0 or the resampled clip has billions of frames.
+  if (dt < limits::kMinFrameTime || dt > limits::kMaxFrameTime)
+    throw DeepMimicError("deepmimic: " + where + ": dt = " + fmt_g(dt) + " s is outside the supported range [" +
+                         fmt_g(limits::kMinFrameTime) + ", " + fmt_g(limits::kMaxFrameTime) + "] s");
+}
+
+// Root position and per-joint rotations from a row's values (after dt), joint by joint.
+void read_joints(const std::vector<double>& v, const Character& character, const std::string& where, RawFrame& r) {
   const int nj = character.size();
+  r.rot.assign(nj, Eigen::Quaterniond::Identity());
+  int k = 1;
+  for (int j = 0; j < nj; ++j) {
+    const JointDef& jd = character.joints[j];
+    auto quat = [&](int at) {
+      Eigen::Quaterniond q(v[at], v[at + 1], v[at + 2], v[at + 3]);
+      const double n = q.norm();
+      if (!(n > 1e-6))
+        throw DeepMimicError("deepmimic: " + where + ": joint " + jd.name + ": zero-length quaternion");
+      return Eigen::Quaterniond(q.coeffs() / n);
+    };
+    switch (jd.type) {
+      case JointType::Root:
+        r.root_pos = {v[k], v[k + 1], v[k + 2]};
+        r.rot[j] = quat(k + 3);
+        break;
+      case JointType::Spherical: r.rot[j] = quat(k); break;
+      case JointType::Revolute: r.rot[j] = Eigen::Quaterniond(Eigen::AngleAxisd(v[k], Eigen::Vector3d::UnitZ())); break;
+      case JointType::Fixed: break;
+    }
+    k += jd.motion_values();
+  }
+}
+
+std::vector<RawFrame> read_frames(const json& frames, const Character& character, const std::string& source) {
   std::vector<RawFrame> raw(frames.size());
   for (std::size_t f = 0; f < frames.size(); ++f) {
-    const json& row = frames[f];
     const std::string where = source + ": frame " + std::to_string(f);
-    if (!row.is_array())
-      throw DeepMimicError("deepmimic: " + where + ": not an array");
-    if (static_cast<int>(row.size()) != row_len)
-      throw DeepMimicError("deepmimic: " + where + ": " + std::to_string(row.size()) + " values, the character (" +
-                           character.source + ") needs " + std::to_string(row_len) +
-                           " (dt, root position 3, root quaternion 4, 4 per spherical and 1 per revolute joint)");
-    std::vector<double> v(row.size());
-    for (std::size_t k = 0; k < row.size(); ++k) {
-      if (!row[k].is_number())
-        throw DeepMimicError("deepmimic: " + where + ": value " + std::to_string(k) + " is not a number");
-      v[k] = row[k].get<double>();
-      if (!std::isfinite(v[k]))
-        throw DeepMimicError("deepmimic: " + where + ": value " + std::to_string(k) + " is not finite");
-    }
-    RawFrame& r = raw[f];
-    r.dt = v[0];
-    const bool last = f + 1 == frames.size();
-    if (!last && !(r.dt > 0))
-      throw DeepMimicError("deepmimic: " + where + ": dt = " + std::to_string(r.dt) + " (must be > 0)");
-    // The clip's rate is the most common dt and a varying dt is resampled at it: out of this range the
-    // rate rounds to 0 or the resampled clip has billions of frames.
-    if (!last && (r.dt < limits::kMinFrameTime || r.dt > limits::kMaxFrameTime))
-      throw DeepMimicError("deepmimic: " + where + ": dt = " + fmt_g(r.dt) + " s is outside the supported range [" +
-                           fmt_g(limits::kMinFrameTime) + ", " + fmt_g(limits::kMaxFrameTime) + "] s");
-    r.rot.assign(nj, Eigen::Quaterniond::Identity());
-    int k = 1;
-    for (int j = 0; j < nj; ++j) {
-      const JointDef& jd = character.joints[j];
-      auto quat = [&](int at) {
-        Eigen::Quaterniond q(v[at], v[at + 1], v[at + 2], v[at + 3]);
-        const double n = q.norm();
-        if (!(n > 1e-6))
-          throw DeepMimicError("deepmimic: " + where + ": joint " + jd.name + ": zero-length quaternion");
-        return Eigen::Quaterniond(q.coeffs() / n);
-      };
-      switch (jd.type) {
-        case JointType::Root:
-          r.root_pos = {v[k], v[k + 1], v[k + 2]};
-          r.rot[j] = quat(k + 3);
-          break;
-        case JointType::Spherical: r.rot[j] = quat(k); break;
-        case JointType::Revolute: r.rot[j] = Eigen::Quaterniond(Eigen::AngleAxisd(v[k], Eigen::Vector3d::UnitZ())); break;
-        case JointType::Fixed: break;
-      }
-      k += jd.motion_values();
-    }
+    const std::vector<double> v = row_values(frames[f], character, where);
+    raw[f].dt = v[0];
+    if (f + 1 < frames.size()) check_dt(raw[f].dt, where);
+    read_joints(v, character, where, raw[f]);
   }
+  return raw;
+}
 
-  // Uniform rate: the most common dt over the frames that have one (all but the last).
+// The most common dt over the frames that have one (all but the last), to the microsecond.
+double common_frame_time(const std::vector<RawFrame>& raw) {
   std::map<long long, int> counts;
   for (std::size_t f = 0; f + 1 < raw.size(); ++f) counts[std::llround(raw[f].dt * 1e6)]++;
   long long best = counts.begin()->first;
   for (auto& [key, n] : counts)
     if (n > counts[best]) best = key;
-  const double frame_time = static_cast<double>(best) * 1e-6;
-  bool uniform = true;
+  return static_cast<double>(best) * 1e-6;
+}
+
+bool uniform_rate(const std::vector<RawFrame>& raw, double frame_time) {
   for (std::size_t f = 0; f + 1 < raw.size(); ++f)
-    if (std::abs(raw[f].dt - frame_time) > 0.01 * frame_time) uniform = false;
+    if (std::abs(raw[f].dt - frame_time) > 0.01 * frame_time) return false;
+  return true;
+}
 
+// A varying dt resampled at frame_time: root positions lerped, rotations slerped.
+std::vector<RawFrame> resample(const std::vector<RawFrame>& raw, double frame_time, const std::string& source) {
+  std::vector<double> t(raw.size(), 0.0);
+  for (std::size_t f = 1; f < raw.size(); ++f) t[f] = t[f - 1] + raw[f - 1].dt;
+  const double n_out_d = std::floor(t.back() / frame_time + 1e-6) + 1;
+  if (!(n_out_d <= static_cast<double>(limits::kMaxFrames)))
+    throw DeepMimicError("deepmimic: " + source + ": resampling " + fmt_g(t.back()) + " s at the common dt " +
+                         fmt_g(frame_time) + " s gives more than the limit of " + std::to_string(limits::kMaxFrames) +
+                         " frames");
+  const int n_out = static_cast<int>(n_out_d);
   std::vector<RawFrame> out;
-  if (uniform) {
-    out = std::move(raw);
-  } else {
-    std::vector<double> t(raw.size(), 0.0);
-    for (std::size_t f = 1; f < raw.size(); ++f) t[f] = t[f - 1] + raw[f - 1].dt;
-    const double n_out_d = std::floor(t.back() / frame_time + 1e-6) + 1;
-    if (!(n_out_d <= static_cast<double>(limits::kMaxFrames)))
-      throw DeepMimicError("deepmimic: " + source + ": resampling " + fmt_g(t.back()) + " s at the common dt " +
-                           fmt_g(frame_time) + " s gives more than the limit of " + std::to_string(limits::kMaxFrames) +
-                           " frames");
-    const int n_out = static_cast<int>(n_out_d);
-    out.reserve(static_cast<std::size_t>(n_out));
-    std::size_t seg = 0;
-    for (int i = 0; i < n_out; ++i) {
-      const double ti = i * frame_time;
-      while (seg + 2 < raw.size() && t[seg + 1] <= ti) ++seg;
-      const double u = std::clamp((ti - t[seg]) / (t[seg + 1] - t[seg]), 0.0, 1.0);
-      out.push_back(interpolate(raw[seg], raw[seg + 1], u));
-    }
+  out.reserve(static_cast<std::size_t>(n_out));
+  std::size_t seg = 0;
+  for (int i = 0; i < n_out; ++i) {
+    const double ti = i * frame_time;
+    while (seg + 2 < raw.size() && t[seg + 1] <= ti) ++seg;
+    const double u = std::clamp((ti - t[seg]) / (t[seg + 1] - t[seg]), 0.0, 1.0);
+    out.push_back(interpolate(raw[seg], raw[seg + 1], u));
   }
+  return out;
+}
 
+// The character's skeleton posed frame by frame: joints attached at their parent's attach point and
+// rotation, the end site last.
+Clip to_clip(const std::vector<RawFrame>& frames, const Character& character, const std::string& source,
+             double frame_time) {
   Clip clip;
   clip.source = source;
   clip.family = "deepmimic";
   clip.skeleton = character.skeleton();
   clip.frame_time = frame_time;
-  clip.frames = static_cast<int>(out.size());
+  clip.frames = static_cast<int>(frames.size());
+  const int nj = character.size();
   const int ns = clip.skeleton.size();
   clip.local_rotation.resize(static_cast<std::size_t>(clip.frames) * ns);
   clip.local_translation.resize(static_cast<std::size_t>(clip.frames) * ns);
@@ -405,16 +434,30 @@ Clip parse_motion(const std::string& json_text, const std::string& source, const
     for (int j = 0; j < nj; ++j) {
       const JointDef& jd = character.joints[j];
       if (jd.type == JointType::Root) {
-        clip.local_translation[base + j] = out[f].root_pos;
-        clip.local_rotation[base + j] = out[f].rot[j];
+        clip.local_translation[base + j] = frames[f].root_pos;
+        clip.local_rotation[base + j] = frames[f].rot[j];
       } else {
         clip.local_translation[base + j] = jd.attach;
-        clip.local_rotation[base + j] = (jd.attach_rotation * out[f].rot[j]).normalized();
+        clip.local_rotation[base + j] = (jd.attach_rotation * frames[f].rot[j]).normalized();
       }
     }
     clip.local_translation[base + nj] = clip.skeleton.joints[nj].offset;
     clip.local_rotation[base + nj] = Eigen::Quaterniond::Identity();
   }
+  return clip;
+}
+
+}  // namespace
+
+Clip parse_motion(const std::string& json_text, const std::string& source, const Character& character,
+                  MotionInfo* info) {
+  if (character.joints.empty()) throw DeepMimicError("deepmimic: " + source + ": empty character");
+  const json doc = parse_json(json_text, source);
+  const json& frames = frames_array(doc, source);
+  std::vector<RawFrame> raw = read_frames(frames, character, source);
+  const double frame_time = common_frame_time(raw);
+  const bool uniform = uniform_rate(raw, frame_time);
+  Clip clip = to_clip(uniform ? std::move(raw) : resample(raw, frame_time, source), character, source, frame_time);
   if (info) {
     info->loop_wrap = doc.contains("Loop") && doc["Loop"].is_string() && doc["Loop"].get<std::string>() == "wrap";
     info->file_frames = static_cast<int>(frames.size());

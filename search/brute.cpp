@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <array>
 
+#include "search/brute.h"
 #include "search/common.h"
 #include "search/registry.h"
 
@@ -92,6 +93,12 @@ class BruteIndex final : public Index {
 };
 
 }  // namespace
+
+void exact_knn(MatrixView base, MatrixView queries, int k, std::int64_t* ids, float* dists) {
+  BruteIndex index;
+  index.build(base);
+  index.search(queries, k, ids, dists, nullptr, nullptr);
+}
 
 POSEBENCH_REGISTER_INDEX(MethodInfo{
     "brute", "posebench",

@@ -16,8 +16,10 @@
 #include "datasets_tools/deepmimic.h"
 #include "datasets_tools/joint_map.h"
 #include "datasets_tools/sha256.h"
+#include "search/brute.h"
 
 using namespace posebench::data;
+namespace search = posebench::search;
 namespace fs = std::filesystem;
 
 namespace {
@@ -160,7 +162,7 @@ TEST(TinyDatabase, BuildsWithExactGroundTruthAndHeldoutClipsOutsideTheBase) {
   const fs::path p = scratch("tiny");
   DatabaseSpec spec;
   spec.name = "tiny";
-  const BuildSummary s = build_database(spec, data_dir(), p.string());
+  const BuildSummary s = build_database(spec, data_dir(), p.string(), search::exact_knn);
   EXPECT_EQ(s.clips_total, 7);
   EXPECT_EQ(s.clips_skipped, 0);
   EXPECT_EQ(s.clips_heldout, 1);  // one in eight of 7 clips (phase = seed % 8 = 1)
@@ -219,8 +221,8 @@ TEST(TinyDatabase, DeterministicAndOptionsChangeTheRows) {
   DatabaseSpec spec;
   spec.name = "tiny";
   const fs::path a = scratch("det_a"), b = scratch("det_b");
-  build_database(spec, data_dir(), a.string());
-  build_database(spec, data_dir(), b.string());
+  build_database(spec, data_dir(), a.string(), search::exact_knn);
+  build_database(spec, data_dir(), b.string(), search::exact_knn);
   const PoseDatabase da = load_database(a.string()), dbb = load_database(b.string());
   EXPECT_EQ(da.manifest["features_sha256"], dbb.manifest["features_sha256"]);
   EXPECT_EQ(da.query_set("perturbed").queries.data, dbb.query_set("perturbed").queries.data);
@@ -231,7 +233,7 @@ TEST(TinyDatabase, DeterministicAndOptionsChangeTheRows) {
   v.keyframe_tau = 0.05;
   v.rate_hz = 60;
   const fs::path c = scratch("opts");
-  const BuildSummary s = build_database(v, data_dir(), c.string());
+  const BuildSummary s = build_database(v, data_dir(), c.string(), search::exact_knn);
   const PoseDatabase dc = load_database(c.string());
   EXPECT_EQ(dc.dim(), 96);
   EXPECT_EQ(dc.manifest["feature_layout"].size(), 2u);
@@ -280,7 +282,7 @@ TEST(TinyDatabase, BadClipIsReportedAndSkipped) {
   DatabaseSpec spec;
   spec.name = "tiny";
   const fs::path out = scratch("skipdb");
-  const BuildSummary s = build_database(spec, root.string(), out.string(), [&](const std::string& l) { lines.push_back(l); });
+  const BuildSummary s = build_database(spec, root.string(), out.string(), search::exact_knn, [&](const std::string& l) { lines.push_back(l); });
   EXPECT_EQ(s.clips_skipped, 1);
   EXPECT_EQ(s.clips_total, 7);
   ASSERT_EQ(s.skipped.size(), 1u);
@@ -321,7 +323,7 @@ TEST(TinyDatabase, UnusablePathsAreReportedAndDoNotShiftTheSplit) {
   DatabaseSpec spec;
   spec.name = "tiny";
   const fs::path out = scratch("oddpathsdb");
-  const BuildSummary s = build_database(spec, root.string(), out.string(), [&](const std::string& l) { lines.push_back(l); });
+  const BuildSummary s = build_database(spec, root.string(), out.string(), search::exact_knn, [&](const std::string& l) { lines.push_back(l); });
   EXPECT_EQ(s.clips_total, 10);
   EXPECT_EQ(s.clips_skipped, 3);
   EXPECT_EQ(s.clips_base + s.clips_heldout, 7);
@@ -352,7 +354,7 @@ TEST(TinyDatabase, BrokenDeepMimicCharacterSkipsOnlyTheDeepMimicClips) {
     DatabaseSpec spec;
     spec.name = "tiny";
     const fs::path out = scratch(missing ? "nochardb" : "badchardb");
-    const BuildSummary s = build_database(spec, root.string(), out.string(), [&](const std::string& l) { lines.push_back(l); });
+    const BuildSummary s = build_database(spec, root.string(), out.string(), search::exact_knn, [&](const std::string& l) { lines.push_back(l); });
     EXPECT_EQ(s.clips_total, 7) << missing;
     EXPECT_EQ(s.clips_skipped, 2) << missing;  // walk and getup; CMU and Bandai clips are built
     EXPECT_EQ(s.clips_base + s.clips_heldout, 5) << missing;
@@ -382,13 +384,13 @@ TEST(TinyDatabase, AnEmptyHeldoutSetIsRefusedAndHoldoutZeroMakesNone) {
   DatabaseSpec spec;
   spec.name = "tiny";
   spec.seed = 7;  // position 7 of 7 usable clips: none held out
-  const std::string e = error_of([&] { build_database(spec, data_dir(), scratch("noheld").string()); });
+  const std::string e = error_of([&] { build_database(spec, data_dir(), scratch("noheld").string(), search::exact_knn); });
   EXPECT_EQ(e, "database 'tiny': the held-out query set would be empty: no usable clip is held out (7 usable clips, one in "
                "8 held out from position 7 = seed % 8); use another seed, a smaller holdout, or holdout 0 for no held-out set");
   EXPECT_FALSE(fs::exists(scratch("noheld")));
   spec.holdout_every = 0;
   const fs::path out = scratch("holdout0");
-  build_database(spec, data_dir(), out.string());
+  build_database(spec, data_dir(), out.string(), search::exact_knn);
   const PoseDatabase db = load_database(out.string());
   EXPECT_FALSE(fs::exists(out / "queries/heldout"));
   const std::string q = error_of([&] { db.query_set("heldout"); });
@@ -403,20 +405,20 @@ TEST(TinyDatabase, EnsureBuildsOnceAndRebuildsWhenASourceChanges) {
   spec.name = "tiny";
   int builds = 0;
   auto progress = [&](const std::string& l) { builds += l.rfind("building '", 0) == 0; };
-  const std::string p = ensure_database(spec, root.string(), progress);
+  const std::string p = ensure_database(spec, root.string(), search::exact_knn, progress);
   EXPECT_EQ(p, database_cache_path(spec));
   EXPECT_EQ(p.rfind(cache.string(), 0), 0u);
   EXPECT_EQ(builds, 1);
-  ensure_database(spec, root.string(), progress);
+  ensure_database(spec, root.string(), search::exact_knn, progress);
   EXPECT_EQ(builds, 1);  // up to date: not rebuilt
   // Same bytes, new mtime: re-hashed, still up to date.
   const fs::path walk = root / "tiny/deepmimic/humanoid3d_walk.txt";
   fs::last_write_time(walk, fs::last_write_time(walk) + std::chrono::seconds(5));
-  ensure_database(spec, root.string(), progress);
+  ensure_database(spec, root.string(), search::exact_knn, progress);
   EXPECT_EQ(builds, 1);
   // Changed bytes: rebuilt.
   std::ofstream(walk, std::ios::app) << "\n";
-  ensure_database(spec, root.string(), progress);
+  ensure_database(spec, root.string(), search::exact_knn, progress);
   EXPECT_EQ(builds, 2);
   ::unsetenv("POSEBENCH_CACHE");
 }
@@ -426,14 +428,14 @@ TEST(DataDir, MissingDataNamesDatasetPathAndSource) {
   fs::create_directories(empty);
   DatabaseSpec spec;
   spec.name = "cmu";
-  const std::string e = error_of([&] { build_database(spec, empty.string(), scratch("x").string()); });
+  const std::string e = error_of([&] { build_database(spec, empty.string(), scratch("x").string(), search::exact_knn); });
   EXPECT_NE(e.find("dataset 'cmu' not found"), std::string::npos) << e;
   EXPECT_NE(e.find((empty / "cmu").string()), std::string::npos) << e;
   EXPECT_NE(e.find("mocap.cs.cmu.edu"), std::string::npos) << e;
   const std::string f = error_of([] { resolve_data_dir("/nonexistent/mocap"); });
   EXPECT_NE(f.find("/nonexistent/mocap"), std::string::npos) << f;
   spec.name = "nope";
-  EXPECT_NE(error_of([&] { build_database(spec, data_dir(), scratch("y").string()); }).find("unknown database 'nope'"),
+  EXPECT_NE(error_of([&] { build_database(spec, data_dir(), scratch("y").string(), search::exact_knn); }).find("unknown database 'nope'"),
             std::string::npos);
 }
 

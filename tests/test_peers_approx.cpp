@@ -13,6 +13,7 @@
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
 #include "search/index.h"
+#include "search/brute.h"
 #include "search/recall.h"
 #include "search/registry.h"
 
@@ -200,7 +201,7 @@ TEST(PeersRealData, ExactPeersMatchBruteOnTinyPoseDatabase) {
   spec.name = "tiny";
   posebench::data::PoseDatabase db;
   try {
-    db = posebench::data::load_database(posebench::data::ensure_database(spec, data_dir));
+    db = posebench::data::load_database(posebench::data::ensure_database(spec, data_dir, posebench::search::exact_knn));
   } catch (const posebench::data::MissingDataError& e) {
     std::filesystem::remove_all(cache);
     GTEST_SKIP() << e.what();

@@ -12,6 +12,7 @@
 
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
+#include "search/brute.h"
 
 namespace fs = std::filesystem;
 
@@ -52,7 +53,7 @@ TEST(PeersExport, AnnBenchmarksLayoutReadsBackWithH5py) {
   ::setenv("POSEBENCH_CACHE", (tmp.path / "cache").c_str(), 1);
   posebench::data::DatabaseSpec spec;
   spec.name = "tiny";
-  const std::string db = posebench::data::ensure_database(spec, data_dir);
+  const std::string db = posebench::data::ensure_database(spec, data_dir, posebench::search::exact_knn);
 
   const fs::path out = tmp.path / "tiny.hdf5";
   ASSERT_EQ(sh("'" + exe.string() + "' -q data export '" + db + "' --format ann-benchmarks --query-set heldout --out '" +

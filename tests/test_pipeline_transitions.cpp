@@ -12,6 +12,7 @@
 #include "bench/pipeline/transitions.h"
 #include "datasets_tools/database.h"
 #include "search/index.h"
+#include "search/brute.h"
 
 using namespace posebench;
 using namespace posebench::pipeline;
@@ -28,7 +29,7 @@ const data::PoseDatabase& tiny_db() {
     spec.holdout_every = 0;
     const std::string out = (std::filesystem::temp_directory_path() /
                              ("posebench_pipeline_test_db_" + std::to_string(::getpid()))).string();
-    data::build_database(spec, mocap_dir(), out);
+    data::build_database(spec, mocap_dir(), out, search::exact_knn);
     data::PoseDatabase d = data::load_database(out, false);
     std::filesystem::remove_all(out);
     return d;

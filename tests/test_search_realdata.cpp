@@ -9,6 +9,7 @@
 
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
+#include "search/brute.h"
 #include "tests/search_testing.h"
 
 using namespace posebench::search;
@@ -31,9 +32,9 @@ class RealData : public ::testing::Test {
     try {
       posebench::data::DatabaseSpec spec;
       spec.name = "tiny";
-      db48_ = new posebench::data::PoseDatabase(posebench::data::load_database(posebench::data::ensure_database(spec, data_dir)));
+      db48_ = new posebench::data::PoseDatabase(posebench::data::load_database(posebench::data::ensure_database(spec, data_dir, posebench::search::exact_knn)));
       spec.velocity_weight = 0.1;
-      db96_ = new posebench::data::PoseDatabase(posebench::data::load_database(posebench::data::ensure_database(spec, data_dir)));
+      db96_ = new posebench::data::PoseDatabase(posebench::data::load_database(posebench::data::ensure_database(spec, data_dir, posebench::search::exact_knn)));
     } catch (const posebench::data::MissingDataError& e) {
       skip_ = e.what();
     }

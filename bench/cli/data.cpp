@@ -9,6 +9,7 @@
 #include "bench/cli/command.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
+#include "search/brute.h"
 
 namespace fs = std::filesystem;
 using namespace posebench;
@@ -161,13 +162,13 @@ void build_command(const BuildArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   std::string path;
   if (!a.out.empty()) {
-    data::build_database(spec, data_dir, a.out, progress);
+    data::build_database(spec, data_dir, a.out, search::exact_knn, progress);
     path = a.out;
   } else if (a.force) {
     path = data::database_cache_path(spec);
-    data::build_database(spec, data_dir, path, progress);
+    data::build_database(spec, data_dir, path, search::exact_knn, progress);
   } else {
-    path = data::ensure_database(spec, data_dir, progress);
+    path = data::ensure_database(spec, data_dir, search::exact_knn, progress);
   }
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const data::PoseDatabase db = data::load_database(path, false);

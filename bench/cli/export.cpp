@@ -33,6 +33,7 @@
 #include "bench/cli/command.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
+#include "search/brute.h"
 
 namespace {
 
@@ -105,7 +106,7 @@ std::string database_path_for(const ExportArgs& a) {
   const std::string data_dir = posebench::data::resolve_data_dir(g.data_dir);
   posebench::data::Progress progress = nullptr;
   if (!g.quiet) progress = [](const std::string& line) { std::cerr << line << "\n"; };
-  return posebench::data::ensure_database(spec, data_dir, progress);
+  return posebench::data::ensure_database(spec, data_dir, posebench::search::exact_knn, progress);
 }
 
 void export_ann_benchmarks(const ExportArgs& a) {

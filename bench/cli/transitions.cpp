@@ -17,6 +17,7 @@
 #include "datasets_tools/durable.h"
 #include "datasets_tools/npy.h"
 #include "datasets_tools/sha256.h"
+#include "search/brute.h"
 #include "search/registry.h"
 
 namespace posebench::cli {
@@ -143,7 +144,7 @@ void run(const TransitionArgs& a) {
   spec.holdout_every = 0;  // every clip in the base: the getup clips must be findable
   data::Progress progress = nullptr;
   if (!quiet) progress = [](const std::string& line) { std::fprintf(stderr, "[transitions] %s\n", line.c_str()); };
-  const std::string db_path = data::ensure_database(spec, data_dir, progress);
+  const std::string db_path = data::ensure_database(spec, data_dir, search::exact_knn, progress);
   const data::PoseDatabase db = data::load_database(db_path, false);
 
   pipeline::TransitionConfig cfg;

@@ -9,6 +9,7 @@
 #include "bench/harness/config.h"
 #include "datasets_tools/sha256.h"
 #include "datasets_tools/data_dir.h"
+#include "search/brute.h"
 #include "search/random.h"
 
 namespace posebench::bench {
@@ -62,7 +63,7 @@ std::string locate_database(const std::string& name, const nlohmann::json& build
   const data::DatabaseSpec spec = database_spec(name, build, "dataset '" + name + "' build");
   data::Progress progress;
   if (!quiet) progress = [name](const std::string& line) { std::cerr << "  [" << name << "] " << line << "\n"; };
-  return data::ensure_database(spec, data::resolve_data_dir(data_dir), progress);
+  return data::ensure_database(spec, data::resolve_data_dir(data_dir), search::exact_knn, progress);
 }
 
 nlohmann::json dataset_fingerprint(const data::PoseDatabase& db, const std::string& name) {
