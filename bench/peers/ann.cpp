@@ -208,7 +208,7 @@ const ParamInfo kSplit{"split", "suggest", ParamInfo::Kind::Build,
                        "ANN split rule: suggest (= sl_midpt), std, midpt, fair, sl_midpt, sl_fair"};
 const ParamInfo kShrink{"shrink", "suggest", ParamInfo::Kind::Build,
                         "ANN bd-tree shrink rule: suggest, none, simple, centroid"};
-const ParamInfo kEps{"eps", "0", ParamInfo::Kind::Query,
+const ParamInfo kEps{"eps", search::param_text(AnnQueryParams{}.eps), ParamInfo::Kind::Query,
                      "approximation on TRUE distances: i-th result within (1+eps) of the true i-th; 0 = exact"};
 
 // ANN's eps bounds true distances (its own convention), and both trees are exact at eps = 0.
@@ -221,13 +221,13 @@ search::MethodTraits ann_traits(std::vector<std::string> examples, std::vector<s
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "ann-kd", "ann", "ANN kd-tree (sliding-midpoint splits); searches serialised (ANN uses global state)",
-    {kBucket, kSplit, kEps, threads_param()},
+    {kBucket, kSplit, kEps, threads_param(AnnQueryParams{}.threads)},
     [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<AnnIndex>(false, p); },
     ann_traits({"ann-kd"}, {"ann-kd", "ann-kd(eps=0.2)"})});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "ann-bd", "ann", "ANN bd-tree (splits + shrinks, Arya et al. 1998); searches serialised (ANN global state)",
-    {kBdBucket, kSplit, kShrink, kEps, threads_param()},
+    {kBdBucket, kSplit, kShrink, kEps, threads_param(AnnQueryParams{}.threads)},
     [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<AnnIndex>(true, p); },
     ann_traits({"ann-bd", "ann-bd(bucket=8)"},
                {"ann-bd", "ann-bd(eps=0.2)", "ann-bd(shrink=centroid)", "ann-bd(shrink=centroid,eps=0.2)"})});

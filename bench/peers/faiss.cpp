@@ -264,7 +264,7 @@ std::unique_ptr<search::Index> make(Kind kind, const ParamMap& p) { return std::
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "faiss-flat", "faiss", "FAISS IndexFlatL2: exhaustive scan (BLAS for batches >= 20 queries)",
-    {threads_param()},
+    {threads_param(FaissQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::Flat, p); },
     search::MethodTraits::always_exact({"faiss-flat"})});
 
@@ -272,23 +272,23 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "faiss-hnsw", "faiss", "FAISS IndexHNSWFlat: HNSW graph over a flat copy",
     {ParamInfo{"M", "32", ParamInfo::Kind::Build, "graph neighbours per node (2M on layer 0)"},
      ParamInfo{"ef_construction", "40", ParamInfo::Kind::Build, "candidate list size while building"},
-     ParamInfo{"ef_search", "128", ParamInfo::Kind::Query, "candidate list size while searching (efSearch)"},
-     threads_param()},
+     ParamInfo{"ef_search", search::param_text(FaissQueryParams{}.ef_search), ParamInfo::Kind::Query, "candidate list size while searching (efSearch)"},
+     threads_param(FaissQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::Hnsw, p); },
     search::MethodTraits::approximate({"faiss-hnsw"})});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "faiss-ivf", "faiss", "FAISS IndexIVFFlat: k-means inverted lists, exact distances within probed lists",
     {ParamInfo{"nlist", "128", ParamInfo::Kind::Build, "number of k-means lists (at most n)"},
-     ParamInfo{"nprobe", "8", ParamInfo::Kind::Query, "lists scanned per query (at most nlist)"}, threads_param()},
+     ParamInfo{"nprobe", search::param_text(FaissQueryParams{}.nprobe), ParamInfo::Kind::Query, "lists scanned per query (at most nlist)"}, threads_param(FaissQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::Ivf, p); },
     search::MethodTraits::approximate({"faiss-ivf(nlist=4)"})});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "faiss-lsh", "faiss", "FAISS IndexLSH (rotation + trained sign thresholds), exact re-rank of candidates",
     {ParamInfo{"nbits", "128", ParamInfo::Kind::Build, "bits per code"},
-     ParamInfo{"k_factor", "10", ParamInfo::Kind::Query, "Hamming candidates re-ranked: k * k_factor"},
-     threads_param()},
+     ParamInfo{"k_factor", search::param_text(FaissQueryParams{}.k_factor), ParamInfo::Kind::Query, "Hamming candidates re-ranked: k * k_factor"},
+     threads_param(FaissQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::Lsh, p); },
     search::MethodTraits::approximate({"faiss-lsh"})});
 

@@ -182,23 +182,23 @@ class FlannIndex final : public search::Index {
 
 std::unique_ptr<search::Index> make(Kind kind, const ParamMap& p) { return std::make_unique<FlannIndex>(kind, p); }
 
-const ParamInfo kEps{"eps", "0", ParamInfo::Kind::Query,
+const ParamInfo kEps{"eps", search::param_text(FlannQueryParams{}.eps), ParamInfo::Kind::Query,
                      "approximation on SQUARED distances: result within sqrt(1+eps) of the true one"};
-const ParamInfo kChecks{"checks", "128", ParamInfo::Kind::Query, "leaves visited per query (-1: unlimited)"};
+const ParamInfo kChecks{"checks", search::param_text(FlannQueryParams{}.checks), ParamInfo::Kind::Query, "leaves visited per query (-1: unlimited)"};
 const ParamInfo kSeed{"seed", "1", ParamInfo::Kind::Build, "seed of FLANN's rand() for the build"};
 
 }  // namespace
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "flann-kdtree", "flann", "FLANN single kd-tree (KDTreeSingleIndex, reordered data), exact at eps=0",
-    {ParamInfo{"leaf", "10", ParamInfo::Kind::Build, "leaf_max_size: points per leaf"}, kEps, threads_param()},
+    {ParamInfo{"leaf", "10", ParamInfo::Kind::Build, "leaf_max_size: points per leaf"}, kEps, threads_param(FlannQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::KdTree, p); },
     search::MethodTraits::exact_when("eps", "0", search::MethodTraits::Bound::SquaredRatio, {"flann-kdtree", "flann-kdtree(leaf=1)"})});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "flann-randkd", "flann", "FLANN randomized kd-trees (KDTreeIndex), approximate, checks-bounded",
     {ParamInfo{"trees", "4", ParamInfo::Kind::Build, "number of randomized trees"}, kSeed, kChecks, kEps,
-     threads_param()},
+     threads_param(FlannQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::RandKd, p); },
     search::MethodTraits::approximate({"flann-randkd"})});
 
@@ -206,14 +206,14 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "flann-kmeans", "flann", "FLANN hierarchical k-means tree (KMeansIndex), approximate, checks-bounded",
     {ParamInfo{"branching", "32", ParamInfo::Kind::Build, "children per node"},
      ParamInfo{"iterations", "11", ParamInfo::Kind::Build, "k-means iterations per node (-1: to convergence)"},
-     kSeed, kChecks, threads_param()},
+     kSeed, kChecks, threads_param(FlannQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::KMeans, p); },
     search::MethodTraits::approximate({"flann-kmeans"})});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "flann-auto", "flann", "FLANN autotuned index (chooses algorithm, parameters and checks for a precision)",
     {ParamInfo{"target_precision", "0.9", ParamInfo::Kind::Build, "fraction of exact neighbours to reach"}, kSeed,
-     threads_param()},
+     threads_param(FlannQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::Auto, p); },
     // Not timed by posebench_micro: FLANN's autotuning runs its own timing loops on every build.
     search::MethodTraits::approximate({"flann-auto"}).not_timed()});

@@ -153,8 +153,8 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     {ParamInfo{"M", "16", ParamInfo::Kind::Build, "graph neighbours per node (2M on layer 0)"},
      ParamInfo{"ef_construction", "200", ParamInfo::Kind::Build, "candidate list size while building"},
      ParamInfo{"seed", "100", ParamInfo::Kind::Build, "level-assignment seed (hnswlib's default 100)"},
-     ParamInfo{"ef", "128", ParamInfo::Kind::Query, "candidate list size while searching (raised to k if smaller)"},
-     threads_param()},
+     ParamInfo{"ef", search::param_text(HnswQueryParams{}.ef), ParamInfo::Kind::Query, "candidate list size while searching (raised to k if smaller)"},
+     threads_param(HnswQueryParams{}.threads)},
     [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<HnswIndex>(p); },
     search::MethodTraits::approximate({"hnswlib"})});
 

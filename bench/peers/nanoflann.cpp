@@ -115,9 +115,9 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "nanoflann", "nanoflann",
     "nanoflann KDTreeSingleIndexAdaptor over the base in place (eps on squared distances)",
     {ParamInfo{"leaf", "10", ParamInfo::Kind::Build, "leaf_max_size: points per leaf"},
-     ParamInfo{"eps", "0", ParamInfo::Kind::Query,
+     ParamInfo{"eps", search::param_text(NanoflannQueryParams{}.eps), ParamInfo::Kind::Query,
                "approximation on SQUARED distances: result within sqrt(1+eps) of the true one; 0 = exact"},
-     threads_param()},
+     threads_param(NanoflannQueryParams{}.threads)},
     [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<NanoflannIndex>(p); },
     search::MethodTraits::exact_when("eps", "0", search::MethodTraits::Bound::SquaredRatio, {"nanoflann", "nanoflann(leaf=3)"})});
 

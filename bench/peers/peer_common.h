@@ -36,9 +36,11 @@ using search::QueryParams;
 using search::SearchError;
 using search::SearchStats;
 
-/// The "threads" query parameter every peer shares with our `brute`: 0 = OpenMP default.
-inline ParamInfo threads_param() {
-  return ParamInfo{"threads", "0", ParamInfo::Kind::Query,
+/// The "threads" query parameter every peer shares with our `brute`: 0 = OpenMP default. Its default
+/// is the adapter's QueryParams struct's (the one home of a query default), e.g.
+/// threads_param(HnswQueryParams{}.threads).
+inline ParamInfo threads_param(int default_threads) {
+  return ParamInfo{"threads", search::param_text(default_threads), ParamInfo::Kind::Query,
                    "threads for a batch (0: OpenMP default, i.e. OMP_NUM_THREADS / omp_set_num_threads)"};
 }
 
