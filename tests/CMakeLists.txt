@@ -1,6 +1,6 @@
 # One GoogleTest executable per tests/test_<area>_*.cpp, every TEST registered with CTest.
 # The area prefix picks the library it links, so one area's tests build without the others':
-#   test_data_*     -> datasets_tools          test_search_*   -> search (+ data, for real-data tests)
+#   test_data_*     -> datasets_tools (+ search) test_search_*   -> search (+ data, for real-data tests)
 #   test_peers_*    -> bench/peers             test_harness_*  -> bench/harness (+ peers)
 #   test_pipeline_* -> bench/pipeline          test_cli_*      -> everything
 include(GoogleTest)
