@@ -9,6 +9,8 @@
 #include <fstream>
 #include <map>
 #include <set>
+#include <utility>
+#include <vector>
 
 #include "datasets_tools/bvh.h"
 #include "datasets_tools/data_dir.h"
@@ -437,6 +439,31 @@ TEST(DataDir, MissingDataNamesDatasetPathAndSource) {
   spec.name = "nope";
   EXPECT_NE(error_of([&] { build_database(spec, data_dir(), scratch("y").string(), search::exact_knn); }).find("unknown database 'nope'"),
             std::string::npos);
+}
+
+// The builder computes ground truth only through the function it is given: once per query set, over
+// the base it writes, with k = kGroundTruthK. Without one it refuses before reading anything.
+TEST(TinyDatabase, GroundTruthComesFromTheInjectedExactKnn) {
+  DatabaseSpec spec;
+  spec.name = "tiny";
+  std::vector<std::pair<std::int64_t, std::int64_t>> calls;  // (base rows, queries) per call
+  const ExactKnn counting = [&](search::MatrixView base, search::MatrixView queries, int k, std::int64_t* ids,
+                                float* dists) {
+    EXPECT_EQ(k, kGroundTruthK);
+    calls.emplace_back(base.rows, queries.rows);
+    search::exact_knn(base, queries, k, ids, dists);
+  };
+  const fs::path out = scratch("injected");
+  build_database(spec, data_dir(), out.string(), counting);
+  const PoseDatabase db = load_database(out.string());
+  ASSERT_EQ(calls.size(), 2u);
+  EXPECT_EQ(calls[0], std::make_pair(db.size(), db.query_set("heldout").queries.rows));
+  EXPECT_EQ(calls[1], std::make_pair(db.size(), db.query_set("perturbed").queries.rows));
+
+  const fs::path none = scratch("no_knn");
+  const std::string e = error_of([&] { build_database(spec, data_dir(), none.string(), ExactKnn{}); });
+  EXPECT_NE(e.find("no exact k-NN function"), std::string::npos) << e;
+  EXPECT_FALSE(fs::exists(none));
 }
 
 namespace {
