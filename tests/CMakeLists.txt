@@ -1,6 +1,6 @@
 # One GoogleTest executable per tests/test_<area>_*.cpp, every TEST registered with CTest.
 # The area prefix picks the library it links, so one area's tests build without the others':
-#   test_data_*     -> datasets_tools          test_search_*   -> search (+ data, for real-data tests)
+#   test_data_*     -> datasets_tools (+ search) test_search_*   -> search (+ data, for real-data tests)
 #   test_peers_*    -> bench/peers             test_harness_*  -> bench/harness (+ peers)
 #   test_pipeline_* -> bench/pipeline          test_cli_*      -> everything
 include(GoogleTest)
@@ -10,9 +10,9 @@ foreach(src ${POSEBENCH_TEST_SOURCES})
   string(REGEX MATCH "^test_([a-z]+)" _ ${name})
   set(area ${CMAKE_MATCH_1})
   if(area STREQUAL "data")
-    set(libs posebench_data)
+    set(libs posebench_data posebench_search)  # the search core only for exact ground truth (search/brute.h)
   elseif(area STREQUAL "search")
-    set(libs posebench_data)  # posebench_data already links the search core whole
+    set(libs "$<LINK_LIBRARY:WHOLE_ARCHIVE,posebench_search>" posebench_data)
   elseif(area STREQUAL "peers")
     set(libs "$<LINK_LIBRARY:WHOLE_ARCHIVE,posebench_peers>" posebench_data)
   elseif(area STREQUAL "harness")
