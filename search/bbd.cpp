@@ -32,6 +32,7 @@
 #include "search/common.h"
 #include "search/projection.h"
 #include "search/registry.h"
+#include "search/tree_stream.h"
 
 namespace posebench::search {
 namespace {
@@ -50,7 +51,7 @@ struct BbdQueryParams final : QueryParams {
   double eps = 0.0;
 };
 
-class BbdTree final : public Index {
+class BbdTree final : public Index, private detail::StreamTree {
  public:
   BbdTree(int leaf, int pcs) : leaf_(leaf), pcs_(pcs) {}
 
@@ -113,7 +114,49 @@ class BbdTree final : public Index {
   std::int64_t size() const override { return base_.rows; }
   std::int64_t dim() const override { return base_.cols; }
 
+ protected:
+  // Warm streams only at eps = 0 (exact); an approximate bbd streams cold through search().
+  std::unique_ptr<StreamSearch> make_stream(int k, const QueryParams* params, const StreamOptions& o) const override {
+    if (detail::params_or(params, BbdQueryParams{}, "bbd").eps != 0.0) return Index::make_stream(k, params, o);
+    return detail::make_tree_stream(*this, *this, k, params, o);
+  }
+
  private:
+  // Warm-stream hooks (search/tree_stream.h).
+  const detail::Projection& stream_projection() const override { return proj_; }
+  const detail::BlockStore& stream_store() const override { return store_; }
+  MatrixView stream_base() const override { return base_; }
+  // Every leaf whose cell bound is within r2, with search_one()'s bounds (order does not matter here).
+  void stream_leaves_within(const float* qr, float r2, const LeafVisitor& visit, SearchStats& st) const override {
+    std::vector<std::pair<float, std::int32_t>> todo;
+    const float root = box_distance(root_lo_.data(), root_hi_.data(), qr);
+    if (root <= r2) todo.emplace_back(root, 0);
+    while (!todo.empty()) {
+      auto [rd, ni] = todo.back();
+      todo.pop_back();
+      while (true) {
+        const BNode& nd = nodes_[ni];
+        ++st.nodes_visited;
+        if (nd.kind == kLeaf) {
+          visit(nd.a, nd.b);
+          break;
+        }
+        if (nd.kind == kShrink) {
+          const float* box = boxes_.data() + std::size_t(nd.b) * 2 * p_;
+          rd = std::max(rd, box_distance(box, box + p_, qr));
+          if (rd > r2) break;
+          ni = nd.a;
+          continue;
+        }
+        const float v = qr[nd.kind], diff = v - nd.cut;
+        const float box_off = v < nd.lo ? nd.lo - v : (v > nd.hi ? v - nd.hi : 0.f);
+        const float far_rd = rd + diff * diff - box_off * box_off;
+        if (far_rd <= r2) todo.emplace_back(far_rd, diff < 0 ? nd.b : nd.a);
+        ni = diff < 0 ? nd.a : nd.b;
+      }
+    }
+  }
+
   void tight_box(std::int64_t b, std::int64_t e, float* lo, float* hi) const {
     std::fill(lo, lo + p_, std::numeric_limits<float>::infinity());
     std::fill(hi, hi + p_, -std::numeric_limits<float>::infinity());

@@ -36,12 +36,14 @@ struct SearchStats {
   std::uint64_t nodes_visited = 0;  ///< tree nodes / hash buckets / graph nodes touched
   std::uint64_t candidates = 0;     ///< candidates re-ranked (LSH, composites)
   double combine_seconds = 0.0;     ///< composites only: wall time of the combine step, timed apart
+  std::uint64_t warm_queries = 0;   ///< streams only: queries answered from the warm state, no tree walk
 
   SearchStats& operator+=(const SearchStats& o) {
     dist_evals += o.dist_evals;
     nodes_visited += o.nodes_visited;
     candidates += o.candidates;
     combine_seconds += o.combine_seconds;
+    warm_queries += o.warm_queries;
     return *this;
   }
 };
@@ -66,6 +68,39 @@ class SearchError : public std::runtime_error {
 constexpr std::int64_t kNoId = -1;
 constexpr float kNoDistance = std::numeric_limits<float>::infinity();
 
+class Index;
+
+/// A stream of time-ordered queries answered one at a time, which may keep state between them (the
+/// previous answer, a candidate set) to answer a query near the previous one faster.
+/// Contract:
+/// - Lifetime: the stream borrows its index (and so the index's base); both must outlive it and stay
+///   unchanged (no build()) while it is used.
+/// - Threads: a stream is NOT thread-safe; use one per thread. Several streams on one index may run
+///   on different threads at once (the index is only read).
+/// - Results: next() writes exactly what index.search() would write for that query with the same k and
+///   params (ids, true distances, tie order) wherever the method is exact; where it is approximate it
+///   keeps the method's guarantee. Query order affects speed, never results of exact methods.
+/// - Errors: a bad query (NaN, inf, out of range) throws SearchError and leaves the stream usable (it
+///   restarts cold at the next query).
+class StreamSearch {
+ public:
+  virtual ~StreamSearch() = default;
+  /// Answers one query of index.dim() floats: k ids and k true distances ascending (ids[0..k),
+  /// dists[0..k)). `stats` may be nullptr; counters are added to it (warm_queries counts queries
+  /// answered from the warm state).
+  virtual void next(const float* query, std::int64_t* ids, float* dists, SearchStats* stats = nullptr) = 0;
+  /// Forgets the state: the next query starts a new stream (answered cold).
+  virtual void reset() = 0;
+};
+
+/// Stream options that are not the method's query parameters.
+struct StreamOptions {
+  bool warm = true;  ///< false: every query answered cold (the same-run baseline)
+  /// Warm methods: a candidate set covers the k-th distance plus this many mean query steps (metres
+  /// come from the stream itself). Larger: fewer re-gathers, more candidates per query. Must be > 0.
+  double margin_steps = 2.0;
+};
+
 class Index {
  public:
   virtual ~Index() = default;
@@ -84,6 +119,13 @@ class Index {
   virtual void search(MatrixView queries, int k, std::int64_t* ids, float* dists,
                       const QueryParams* params = nullptr, SearchStats* stats = nullptr) const = 0;
 
+  /// Opens a stream of queries (see StreamSearch), k neighbours each, with `params` from
+  /// make_query_params (nullptr: defaults; kept by pointer: it must outlive the stream too). Throws
+  /// SearchError before build(), for k <= 0, or for k larger than the base (a stream's answers are
+  /// never padded). Methods without a warm start answer every query cold through search().
+  std::unique_ptr<StreamSearch> open_stream(int k, const QueryParams* params = nullptr,
+                                            const StreamOptions& options = {}) const;
+
   /// Validates query-time parameters (unknown names are an error listing the valid ones).
   /// Methods without query knobs accept only an empty map.
   virtual std::unique_ptr<QueryParams> make_query_params(const ParamMap& params) const;
@@ -94,6 +136,11 @@ class Index {
   /// Number of points built over, and their dimension.
   virtual std::int64_t size() const = 0;
   virtual std::int64_t dim() const = 0;
+
+ protected:
+  /// The method's stream (called by open_stream after its checks). Default: cold, through search().
+  virtual std::unique_ptr<StreamSearch> make_stream(int k, const QueryParams* params,
+                                                    const StreamOptions& options) const;
 };
 
 }  // namespace posebench::search

@@ -30,6 +30,7 @@
 #include "search/common.h"
 #include "search/projection.h"
 #include "search/registry.h"
+#include "search/tree_stream.h"
 
 namespace posebench::search {
 namespace {
@@ -45,7 +46,7 @@ static_assert(sizeof(Node) == 16);
 
 enum class Split { Median, Midpoint };
 
-class KdTree final : public Index {
+class KdTree final : public Index, private detail::StreamTree {
  public:
   KdTree(int leaf, int pcs, bool pca, Split split) : leaf_(leaf), pcs_(pcs), pca_(pca), split_(split) {}
 
@@ -91,7 +92,43 @@ class KdTree final : public Index {
   std::int64_t size() const override { return base_.rows; }
   std::int64_t dim() const override { return base_.cols; }
 
+ protected:
+  std::unique_ptr<StreamSearch> make_stream(int k, const QueryParams* params, const StreamOptions& o) const override {
+    return detail::make_tree_stream(*this, *this, k, params, o);
+  }
+
  private:
+  // Warm-stream hooks (search/tree_stream.h): the stream scans leaves within a radius itself.
+  const detail::Projection& stream_projection() const override { return proj_; }
+  const detail::BlockStore& stream_store() const override { return store_; }
+  MatrixView stream_base() const override { return base_; }
+  void stream_leaves_within(const float* qr, float r2, const LeafVisitor& visit, SearchStats& st) const override {
+    std::vector<float> off(static_cast<std::size_t>(p_), 0.f);
+    leaves_within(0, 0.f, qr, r2, off.data(), visit, st);
+  }
+  // The same incremental cell bound as descend(), with a fixed radius instead of the k-th best.
+  void leaves_within(std::int32_t ni, float rd, const float* qr, float r2, float* off, const LeafVisitor& visit,
+                     SearchStats& st) const {
+    const Node& nd = nodes_[ni];
+    ++st.nodes_visited;
+    if (nd.dim < 0) {
+      visit(nd.a, nd.count);
+      return;
+    }
+    const float qv = qr[nd.dim], old = off[nd.dim];
+    const float off_left = std::max(old, qv - nd.lo_max), off_right = std::max(old, nd.hi_min - qv);
+    const float rd_left = rd - old * old + off_left * off_left, rd_right = rd - old * old + off_right * off_right;
+    if (rd_left <= r2) {
+      off[nd.dim] = off_left;
+      leaves_within(ni + 1, rd_left, qr, r2, off, visit, st);
+    }
+    if (rd_right <= r2) {
+      off[nd.dim] = off_right;
+      leaves_within(nd.a, rd_right, qr, r2, off, visit, st);
+    }
+    off[nd.dim] = old;
+  }
+
   struct Query {
     const float* q;
     detail::TopK top;

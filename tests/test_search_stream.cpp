@@ -1,0 +1,251 @@
+// Streams (Index::open_stream): every answer of a warm stream must be bit-identical (ids, distances,
+// tie order) to the index's own cold search() and to cold kdtree, over synthetic random walks, streams
+// that jump (no coherence), restarts between streams, real pose streams from the `tiny` database, and
+// a tie-heavy grid; plus the stream's errors (k larger than the base, NaN queries, before build()).
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <random>
+
+#include "datasets_tools/data_dir.h"
+#include "datasets_tools/database.h"
+#include "tests/search_testing.h"
+
+using namespace posebench::search;
+using namespace posebench::search::testing;
+
+namespace {
+
+// The warm methods and one cold-default method (brute has no warm start: the default must work too).
+const std::vector<std::string> kStreamSpecs = {"kdtree", "bbd(eps=0)", "kdtree(leaf=1)", "bbd(leaf=1,pcs=2,eps=0)",
+                                               "brute"};
+
+struct StreamRun {
+  Result r;
+  SearchStats stats;
+};
+
+// Answers rows [starts[i], starts[i+1]) of q as stream i (reset between streams).
+StreamRun run_stream(const Index& index, const Matrix& q, int k, const std::vector<std::int64_t>& starts,
+                     const QueryParams* params = nullptr, StreamOptions opts = {}) {
+  StreamRun out{{std::vector<std::int64_t>(static_cast<std::size_t>(q.rows * k)),
+                 std::vector<float>(static_cast<std::size_t>(q.rows * k)), k},
+                {}};
+  auto s = index.open_stream(k, params, opts);
+  std::size_t next_start = 0;
+  for (std::int64_t i = 0; i < q.rows; ++i) {
+    if (next_start < starts.size() && starts[next_start] == i) {
+      s->reset();
+      ++next_start;
+    }
+    s->next(q.values.data() + i * q.cols, out.r.ids.data() + i * k, out.r.dists.data() + i * k, &out.stats);
+  }
+  return out;
+}
+
+void expect_identical(const Result& got, const Result& want, const std::string& label) {
+  ASSERT_EQ(got.ids.size(), want.ids.size()) << label;
+  for (std::size_t i = 0; i < got.ids.size(); ++i) {
+    ASSERT_EQ(got.ids[i], want.ids[i]) << label << " query " << i / got.k << " rank " << i % got.k;
+    ASSERT_EQ(got.dists[i], want.dists[i]) << label << " query " << i / got.k << " rank " << i % got.k;
+  }
+}
+
+// n points along `clips` random walks (like clips of frames) in d dims; steps of `step` per coordinate.
+Matrix walk_base(int clips, int len, std::int64_t d, float step, std::uint32_t seed) {
+  Matrix m{std::vector<float>(static_cast<std::size_t>(clips * len * d)), std::int64_t(clips) * len, d};
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.f, 1.f);
+  for (int c = 0; c < clips; ++c) {
+    std::vector<float> x(static_cast<std::size_t>(d));
+    for (auto& v : x) v = g(rng);
+    for (int t = 0; t < len; ++t) {
+      for (std::int64_t j = 0; j < d; ++j) {
+        x[j] += step * g(rng);
+        m.values[(std::int64_t(c) * len + t) * d + j] = x[j];
+      }
+    }
+  }
+  return m;
+}
+
+// Compares every stream spec against its own cold search and cold kdtree, for k in {1, 10}.
+void check_streams(const Matrix& base, const Matrix& q, const std::vector<std::int64_t>& starts,
+                   const std::string& what, std::uint64_t* warm_kdtree_k10 = nullptr) {
+  auto kd = make_index("kdtree");
+  kd->build(base.view());
+  for (int k : {1, 10}) {
+    const Result cold_kd = run(*kd, q, k);
+    for (const std::string& spec : kStreamSpecs) {
+      auto index = make_index(spec);
+      index->build(base.view());
+      const auto qp = index->make_query_params(parse_spec(spec).query);
+      const std::string label = what + " " + spec + " k=" + std::to_string(k);
+      const StreamRun warm = run_stream(*index, q, k, starts, qp.get());
+      expect_identical(warm.r, run(*index, q, k, qp.get()), label + " vs its cold search");
+      expect_identical(warm.r, cold_kd, label + " vs cold kdtree");
+      EXPECT_LE(warm.stats.warm_queries, static_cast<std::uint64_t>(q.rows)) << label;
+      if (spec == "brute") {
+        EXPECT_EQ(warm.stats.warm_queries, 0u) << label;  // no warm start: the cold default
+      }
+      if (spec == "kdtree" && k == 10 && warm_kdtree_k10) *warm_kdtree_k10 = warm.stats.warm_queries;
+      // warm = false answers every query cold, identically.
+      StreamOptions cold_opts;
+      cold_opts.warm = false;
+      const StreamRun forced = run_stream(*index, q, k, starts, qp.get(), cold_opts);
+      expect_identical(forced.r, cold_kd, label + " warm=false");
+      EXPECT_EQ(forced.stats.warm_queries, 0u) << label;
+    }
+  }
+}
+
+TEST(Stream, RandomWalksWithRestartsMatchColdSearch) {
+  const Matrix base = walk_base(40, 100, 48, 0.05f, 11);
+  // Three query streams (restarts between them): slow walks from base-like starting points.
+  Matrix q = walk_base(3, 120, 48, 0.02f, 12);
+  std::uint64_t warm = 0;
+  check_streams(base, q, {0, 120, 240}, "random walk", &warm);
+  // The warm path must actually be taken on a coherent stream (else this test proves nothing about it);
+  // observed: most queries of these slow walks are warm.
+  EXPECT_GT(warm, q.rows / 4) << "warm queries of kdtree at k=10";
+}
+
+TEST(Stream, WalksWithManySmallStepsAndOddDims) {
+  for (std::int64_t d : {3, 17}) {
+    const Matrix base = walk_base(10, 200, d, 0.1f, std::uint32_t(20 + d));
+    const Matrix q = walk_base(2, 150, d, 0.01f, std::uint32_t(30 + d));
+    check_streams(base, q, {0, 150}, "d=" + std::to_string(d));
+  }
+}
+
+TEST(Stream, JumpingStreamsStayExact) {
+  // No coherence at all: every query is an independent Gaussian point, some far outside the base.
+  const Matrix base = random_matrix(3000, 48, 41);
+  Matrix q = random_matrix(200, 48, 42);
+  for (std::int64_t i = 0; i < q.rows; i += 7)
+    for (std::int64_t j = 0; j < q.cols; ++j) q.values[i * q.cols + j] *= 6.f;
+  check_streams(base, q, {0}, "jumping");
+  // A coherent walk interrupted by jumps (a teleport mid-stream) without a reset.
+  Matrix w = walk_base(1, 300, 48, 0.02f, 43);
+  for (std::int64_t i = 100; i < 300; i += 50)
+    for (std::int64_t j = 0; j < w.cols; ++j) w.values[i * w.cols + j] += 3.f;
+  check_streams(walk_base(30, 100, 48, 0.05f, 44), w, {0}, "walk with jumps");
+}
+
+TEST(Stream, TiesOnAGridKeepColdTieOrder) {
+  // Integer grid: many equal distances; the stream must return the same ids in the same order.
+  const Matrix base = grid_matrix(2000, 8, 51);
+  Matrix q = grid_matrix(150, 8, 52);
+  for (std::int64_t i = 1; i < q.rows; ++i)  // make the stream coherent: each query one grid step on
+    for (std::int64_t j = 0; j < q.cols; ++j) q.values[i * q.cols + j] = q.values[(i - 1) * q.cols + j] + (j == i % 8 ? 1.f : 0.f) * ((i / 8) % 2 ? -1.f : 1.f);
+  check_streams(base, q, {0}, "grid ties");
+  // Queries equal to base rows (distance 0, duplicates in the base).
+  Matrix same{std::vector<float>(base.values.begin(), base.values.begin() + 300 * 8), 300, 8};
+  check_streams(base, same, {0, 100}, "base rows");
+}
+
+TEST(Stream, Errors) {
+  const Matrix base = random_matrix(50, 48, 61);
+  for (const std::string& spec : kStreamSpecs) {
+    auto unbuilt = make_index(spec);
+    EXPECT_THROW(unbuilt->open_stream(10), SearchError) << spec;
+    auto index = make_index(spec);
+    index->build(base.view());
+    const auto qp = index->make_query_params(parse_spec(spec).query);
+    try {
+      index->open_stream(51, qp.get());
+      ADD_FAILURE() << spec << ": k > n accepted";
+    } catch (const SearchError& e) {
+      EXPECT_NE(std::string(e.what()).find("exceeds the 50 points"), std::string::npos) << e.what();
+    }
+    EXPECT_THROW(index->open_stream(0, qp.get()), SearchError) << spec;
+    StreamOptions bad;
+    bad.margin_steps = 0.0;
+    EXPECT_THROW(index->open_stream(5, qp.get(), bad), SearchError) << spec;
+    // NaN mid-stream: a clear error, then the stream goes on, still exact.
+    const Matrix q = walk_base(1, 30, 48, 0.01f, 62);
+    auto s = index->open_stream(5, qp.get());
+    std::vector<std::int64_t> ids(5), want_ids(5);
+    std::vector<float> dists(5), want_d(5);
+    for (int i = 0; i < 30; ++i) {
+      const float* row = q.values.data() + i * 48;
+      if (i == 12) {
+        std::vector<float> bad_row(row, row + 48);
+        bad_row[7] = NAN;
+        try {
+          s->next(bad_row.data(), ids.data(), dists.data());
+          ADD_FAILURE() << spec << ": NaN query accepted";
+        } catch (const SearchError& e) {
+          EXPECT_NE(std::string(e.what()).find("column 7 is NaN"), std::string::npos) << e.what();
+        }
+      }
+      s->next(row, ids.data(), dists.data());
+      index->search({row, 1, 48}, 5, want_ids.data(), want_d.data(), qp.get());
+      EXPECT_EQ(ids, want_ids) << spec << " query " << i;
+      EXPECT_EQ(dists, want_d) << spec << " query " << i;
+    }
+  }
+}
+
+// Real pose streams: the tiny database's held-out frames in (clip, frame) order, i.e. consecutive
+// frames of held-out clips, one stream per clip; and base clips replayed as queries.
+class RealStreams : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    std::string data_dir;
+    try {
+      data_dir = posebench::data::resolve_data_dir();
+    } catch (const std::exception& e) {
+      skip_ = std::string("no mocap data: ") + e.what();
+      return;
+    }
+    const auto cache = std::filesystem::temp_directory_path() / ("posebench-stream-test-" + std::to_string(::getpid()));
+    ::setenv("POSEBENCH_CACHE", cache.c_str(), 1);
+    try {
+      posebench::data::DatabaseSpec spec;
+      spec.name = "tiny";
+      db_ = new posebench::data::PoseDatabase(
+          posebench::data::load_database(posebench::data::ensure_database(spec, data_dir)));
+    } catch (const posebench::data::MissingDataError& e) {
+      skip_ = e.what();
+    }
+    std::filesystem::remove_all(cache);
+  }
+  static void TearDownTestSuite() { delete db_; }
+  void SetUp() override {
+    if (!skip_.empty()) GTEST_SKIP() << skip_;
+  }
+  static inline posebench::data::PoseDatabase* db_ = nullptr;
+  static inline std::string skip_;
+};
+
+TEST_F(RealStreams, HeldOutClipsInFrameOrderMatchColdKdtree) {
+  const auto& qs = db_->query_set("heldout");
+  std::vector<std::int64_t> order(static_cast<std::size_t>(qs.queries.rows));
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](std::int64_t a, std::int64_t b) {
+    return std::pair(qs.frames(a, 0), qs.frames(a, 1)) < std::pair(qs.frames(b, 0), qs.frames(b, 1));
+  });
+  Matrix q{std::vector<float>(qs.queries.data.size()), qs.queries.rows, qs.queries.cols};
+  std::vector<std::int64_t> starts;
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    std::copy(qs.queries.row(order[i]), qs.queries.row(order[i]) + q.cols, q.values.begin() + i * q.cols);
+    if (i == 0 || qs.frames(order[i], 0) != qs.frames(order[i - 1], 0)) starts.push_back(std::int64_t(i));
+  }
+  ASSERT_GT(q.rows, 20);  // tiny holds 36 held-out frames
+  const Matrix base{db_->features.data, db_->features.rows, db_->features.cols};
+  check_streams(base, q, starts, "tiny held-out");
+}
+
+TEST_F(RealStreams, BaseClipsReplayedAsStreams) {
+  const Matrix base{db_->features.data, db_->features.rows, db_->features.cols};
+  std::vector<std::int64_t> starts;
+  for (std::int64_t i = 0; i < db_->frames.rows; ++i)
+    if (i == 0 || db_->frames(i, 0) != db_->frames(i - 1, 0)) starts.push_back(i);
+  std::uint64_t warm = 0;
+  check_streams(base, base, starts, "tiny base replay", &warm);
+  EXPECT_GT(warm, 0u);
+}
+
+}  // namespace
