@@ -126,6 +126,9 @@ class BbdTree final : public Index, private detail::StreamTree {
   const detail::Projection& stream_projection() const override { return proj_; }
   const detail::BlockStore& stream_store() const override { return store_; }
   MatrixView stream_base() const override { return base_; }
+  void stream_search_bounded(const float* q, const float* qr, detail::TopK& top, SearchStats& st) const override {
+    search_one(q, qr, 1.f, top, st);
+  }
   // Every leaf whose cell bound is within r2, with search_one()'s bounds (order does not matter here).
   void stream_leaves_within(const float* qr, float r2, const LeafVisitor& visit, SearchStats& st) const override {
     std::vector<std::pair<float, std::int32_t>> todo;

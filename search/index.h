@@ -99,6 +99,9 @@ struct StreamOptions {
   /// Warm methods: a candidate set covers the k-th distance plus this many mean query steps (metres
   /// come from the stream itself). Larger: fewer re-gathers, more candidates per query. Must be > 0.
   double margin_steps = 2.0;
+  /// Warm methods: keep a candidate set (answers proved from it without a tree walk when the step is
+  /// small). false: every query walks the tree, pruned from the start by the seeded bound.
+  bool candidate_set = true;
 };
 
 class Index {

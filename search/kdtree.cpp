@@ -106,6 +106,12 @@ class KdTree final : public Index, private detail::StreamTree {
     std::vector<float> off(static_cast<std::size_t>(p_), 0.f);
     leaves_within(0, 0.f, qr, r2, off.data(), visit, st);
   }
+  void stream_search_bounded(const float* q, const float* qr, detail::TopK& top, SearchStats& st) const override {
+    Query ctx{q, std::move(top), std::vector<float>(static_cast<std::size_t>(2 * p_), 0.f), &st};
+    std::copy(qr, qr + p_, ctx.buf.begin());
+    descend(0, 0.f, ctx);
+    top = std::move(ctx.top);
+  }
   // The same incremental cell bound as descend(), with a fixed radius instead of the k-th best.
   void leaves_within(std::int32_t ni, float rd, const float* qr, float r2, float* off, const LeafVisitor& visit,
                      SearchStats& st) const {

@@ -94,6 +94,10 @@ class TreeStream final : public StreamSearch {
     proj_.apply(q, qr_.data());
 
     seed(q, st);
+    if (!opts_.candidate_set) {
+      bounded_walk(q, ids, dists, st);
+      return;
+    }
     if (have_set_) {
       const float s = std::sqrt(kern.l2sq(q, centre_.data(), d));
       scan_set(q, st);
@@ -120,6 +124,18 @@ class TreeStream final : public StreamSearch {
       return;
     }
     finish(q, ids, dists);
+  }
+
+  // The tree's own search, pruned from the start at the current k-th best (seeds, and whatever the set
+  // scan found): k placeholders (that bound, ids above every real id) stand in for them.
+  void bounded_walk(const float* q, std::int64_t* ids, float* dists, SearchStats& st) {
+    const float bound = top_.worst();
+    unmark_seeds();
+    top_.clear();
+    for (int i = 0; i < k_; ++i) top_.push(bound, std::numeric_limits<std::int64_t>::max() - i);
+    tree_.stream_search_bounded(q, qr_.data(), top_, st);
+    top_.write(ids, dists);
+    remember(q, ids);
   }
 
   // Seeds: previous answer and each id's successor row, measured exactly and marked (so the set scan

@@ -41,6 +41,10 @@ class StreamTree {
   /// Calls visit(start, count) for every leaf (a slot range of stream_store()) whose cell's squared
   /// distance bound to the projected query qr is <= r2; nodes touched are counted in st.
   virtual void stream_leaves_within(const float* qr, float r2, const LeafVisitor& visit, SearchStats& st) const = 0;
+  /// The method's own exact search of one query q (projected: qr) into `top`, which the caller has
+  /// filled with k placeholder entries (squared bound B, ids above every real id): the walk prunes at
+  /// B from the start, and every real point at or under B displaces a placeholder.
+  virtual void stream_search_bounded(const float* q, const float* qr, TopK& top, SearchStats& st) const = 0;
 
  protected:
   ~StreamTree() = default;

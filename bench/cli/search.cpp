@@ -5,6 +5,10 @@
 // own single-query search() call (after an untimed warm-up pass over up to 100 queries), so the figures
 // are what one game-frame lookup costs. With --threads N > 1 a batch call over all queries on N OpenMP
 // threads is timed too (batch_s, qps_batch); the single-query latencies always run one at a time.
+// With --stream the query rows are time-ordered streams (--stream-starts: int64 row offsets where each
+// begins; default one stream) answered through Index::open_stream; the cold single-query pass runs
+// too, on the same index and queries, so timing.json carries the speed-up over cold search() of this
+// run and whether every answer was identical to it (docs/streams.md).
 #include <omp.h>
 
 #include <algorithm>
@@ -18,6 +22,7 @@
 #include "bench/cli/command.h"
 #include "bench/harness/config.h"
 #include "bench/harness/metrics.h"
+#include "bench/harness/streams.h"
 #include "datasets_tools/durable.h"
 #include "datasets_tools/npy.h"
 #include "search/registry.h"
@@ -33,6 +38,9 @@ struct SearchArgs {
   int k = 10;
   int threads = 1;
   bool list = false;
+  bool stream = false;
+  std::string stream_starts;
+  double margin_steps = posebench::search::StreamOptions{}.margin_steps;
 };
 
 const char* kind_name(posebench::search::ParamInfo::Kind k) {
@@ -80,6 +88,18 @@ void run_search(const SearchArgs& a) {
   } catch (const std::exception& e) {
     throw std::runtime_error("posebench search: --k: " + std::string(e.what()));
   }
+  if (!a.stream && !a.stream_starts.empty())
+    throw std::runtime_error("posebench search: --stream-starts needs --stream");
+  std::vector<std::int64_t> starts{0};
+  if (!a.stream_starts.empty()) {
+    try {
+      starts = bench::read_stream_starts(a.stream_starts, queries.rows);
+    } catch (const std::exception& e) {
+      throw std::runtime_error("posebench search: --stream-starts: " + std::string(e.what()));
+    }
+  } else if (a.stream && queries.rows == 0) {
+    throw std::runtime_error("posebench search: --stream: " + a.queries + " holds no query rows");
+  }
   omp_set_num_threads(a.threads);
 
   const search::MatrixView bv{base.data.data(), base.rows, base.cols};
@@ -123,6 +143,39 @@ void run_search(const SearchArgs& a) {
     batch_s = std::chrono::duration<double>(clock::now() - b0).count();
   }
 
+  nlohmann::json stream_json;
+  if (a.stream) {
+    search::StreamOptions so;
+    so.margin_steps = a.margin_steps;
+    bench::StreamPass cold;
+    cold.ids = ids;
+    cold.dists = dists;
+    bench::StreamPass warm = bench::time_stream(*index, qv, starts, k, qparams.get(), so);
+    const double warm_mean = warm.mean_us();
+    double cold_mean = 0;
+    for (double v : lat_us) cold_mean += v;
+    cold_mean = m ? cold_mean / double(m) : 0.0;
+    const std::vector<double> steps = bench::stream_steps(qv, starts);
+    stream_json = {{"streams", starts.size()},
+                   {"margin_steps", a.margin_steps},
+                   {"latency_us_mean", warm_mean},
+                   {"latency_us_p50", latency_percentile(warm.latency_us, 50)},
+                   {"latency_us_p99", latency_percentile(warm.latency_us, 99)},
+                   {"cold_latency_us_mean", cold_mean},
+                   {"speedup_vs_cold", warm_mean > 0 ? cold_mean / warm_mean : 0.0},
+                   {"warm_fraction", m ? double(warm.stats.warm_queries) / double(m) : 0.0},
+                   {"dist_evals_mean", double(warm.stats.dist_evals) / double(std::max<std::int64_t>(m, 1))},
+                   {"mismatches_vs_cold", bench::count_mismatches(warm, cold)},
+                   {"step_m_median", latency_percentile(steps, 50)}};
+    ids = std::move(warm.ids);  // the stream's answers are the outputs
+    dists = std::move(warm.dists);
+    if (!quiet)
+      std::fprintf(stderr, "posebench search: stream: %zu streams, %.1f us/query mean (cold %.1f, %.2fx), %.0f%% warm, "
+                   "%lld cells differ from cold\n", starts.size(), warm_mean, cold_mean,
+                   stream_json["speedup_vs_cold"].get<double>(), 100 * stream_json["warm_fraction"].get<double>(),
+                   static_cast<long long>(stream_json["mismatches_vs_cold"].get<std::int64_t>()));
+  }
+
   // timing.json is written last and marks a complete output. The old outputs go first, so a failure
   // can never leave new ids beside an old timing.json; on failure this call's files are removed.
   std::filesystem::create_directories(a.out);
@@ -152,6 +205,7 @@ void run_search(const SearchArgs& a) {
       {"candidates_mean", double(stats.candidates) / md},
       {"combine_us_mean", stats.combine_seconds * 1e6 / md},
   };
+  if (a.stream) t["stream"] = stream_json;
   if (batch_s > 0) {
     t["batch_s"] = batch_s;
     t["qps_batch"] = double(m) / batch_s;
@@ -182,13 +236,21 @@ POSEBENCH_REGISTER_COMMAND(20, [](CLI::App& app) {
       "                   --k 10 --out OUT\n"
       "writes OUT/ids.npy (int64 m x k, -1 padding), OUT/dists.npy (float32 m x k, true Euclidean distances,\n"
       "+inf padding) and OUT/timing.json (build_s, us_per_query_mean/p50/p99 from single-query calls, threads,\n"
-      "index_bytes beyond the base, dist_evals_mean, ...). `posebench search --list` prints every method.");
+      "index_bytes beyond the base, dist_evals_mean, ...). `posebench search --list` prints every method.\n"
+      "--stream answers the rows as time-ordered streams (warm-started; --stream-starts S.npy: int64 row offsets\n"
+      "where each stream starts, default one stream); ids/dists are then the stream's answers and timing.json\n"
+      "gains a \"stream\" block: latency_us_mean, cold_latency_us_mean, speedup_vs_cold, warm_fraction,\n"
+      "mismatches_vs_cold (cells differing from cold search() in this run).");
   c->add_option("--index", args->spec, "index spec, e.g. kdtree, bbd(eps=0.2), lsh(tables=16,probes=4)");
   c->add_option("--base", args->base, "base features (.npy, float32 n x d, C order)");
   c->add_option("--queries", args->queries, "queries (.npy, float32 m x d)");
   c->add_option("--k", args->k, "neighbours per query")->capture_default_str();
   c->add_option("--out", args->out, "output folder (created)");
   c->add_option("--threads", args->threads, "OpenMP threads for batch calls (latency is single-query, one at a time)")
+      ->capture_default_str();
+  c->add_flag("--stream", args->stream, "treat the query rows as time-ordered streams (Index::open_stream)");
+  c->add_option("--stream-starts", args->stream_starts, "int64 .npy of row offsets where each stream starts (with --stream)");
+  c->add_option("--stream-margin", args->margin_steps, "warm methods: candidate-set margin in mean query steps")
       ->capture_default_str();
   c->add_flag("--list", args->list, "list every registered method with its parameters, defaults, kind and help");
   c->callback([args] {

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <set>
 #include <thread>
@@ -242,13 +243,95 @@ MethodConfig parse_method(const json& j, const std::string& where) {
   return m;
 }
 
+std::vector<std::string> StreamsConfig::source_names() const {
+  std::vector<std::string> out;
+  for (double r : rates_hz) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "heldout@%ghz", r);
+    out.push_back(buf);
+  }
+  for (const auto& [by, value] : cross)
+    for (double r : rates_hz) {
+      char buf[64];
+      std::snprintf(buf, sizeof buf, "@%ghz", r);
+      out.push_back("cross-" + by + "-" + value + buf);
+    }
+  for (const auto& [name, dir] : folders) out.push_back("folder:" + name);
+  return out;
+}
+
+namespace {
+void parse_streams(const json& s, const std::string& ws, const std::vector<std::string>& known_datasets,
+                   StreamsConfig& sc) {
+  check_keys(s, ws, {"enabled", "dataset", "build", "path", "rates_hz", "folders", "max_clips", "baseline",
+                     "margin_steps", "candidate_set", "repeats", "methods", "cross"});
+  sc.enabled = s.value("enabled", true);
+  sc.dataset = get_string(s, "dataset", ws);
+  if (s.contains("build")) {
+    if (!s["build"].is_object()) fail(ws + ".build", "expected an object of build options");
+    sc.build = s["build"];
+  }
+  if (s.contains("path")) sc.path = get_string(s, "path", ws);
+  (void)database_spec(sc.dataset, sc.build, ws + ".build");
+  if (sc.path.empty() && std::find(known_datasets.begin(), known_datasets.end(), sc.dataset) == known_datasets.end())
+    fail(ws + ".dataset", "unknown dataset '" + sc.dataset + "'");
+  if (s.contains("rates_hz")) {
+    if (!s["rates_hz"].is_array()) fail(ws + ".rates_hz", "expected a list of frame rates such as [30, 60, 120]");
+    for (const auto& r : s["rates_hz"]) {
+      if (!r.is_number() || !(r.get<double>() > 0) || r.get<double>() > 10000)
+        fail(ws + ".rates_hz", "rates must be numbers in (0, 10000] Hz, got " + r.dump());
+      sc.rates_hz.push_back(r.get<double>());
+    }
+  }
+  if (s.contains("folders")) {
+    if (!s["folders"].is_object()) fail(ws + ".folders", "expected {\"name\": \"DIR\"} (DIR/streams/queries.npy, starts.npy)");
+    for (const auto& [name, dir] : s["folders"].items()) {
+      if (!dir.is_string()) fail(ws + ".folders." + name, "expected a folder path");
+      sc.folders[name] = dir.get<std::string>();
+    }
+  }
+  if (s.contains("cross")) {
+    if (!s["cross"].is_array()) fail(ws + ".cross", "expected a list such as [{\"by\": \"style\", \"value\": \"exhausted\"}]");
+    for (std::size_t i = 0; i < s["cross"].size(); ++i) {
+      const json& e = s["cross"][i];
+      const std::string wi = ws + ".cross[" + std::to_string(i) + "]";
+      check_keys(e, wi, {"by", "value"});
+      const std::string by = get_string(e, "by", wi), value = get_string(e, "value", wi);
+      if (by != "style" && by != "content") fail(wi + ".by", "expected 'style' or 'content', got '" + by + "'");
+      if (value.empty() || value.find_first_of("/@ ") != std::string::npos) fail(wi + ".value", "expected a label such as 'exhausted'");
+      sc.cross.emplace_back(by, value);
+    }
+    if (!sc.cross.empty() && sc.rates_hz.empty()) fail(ws + ".cross", "cross splits are streamed at rates_hz: give rates_hz");
+  }
+  if (sc.rates_hz.empty() && sc.folders.empty()) fail(ws, "no stream sources: give rates_hz and/or folders");
+  sc.max_clips = static_cast<int>(get_int(s, "max_clips", ws, 0, 1000000, 60));
+  sc.repeats = static_cast<int>(get_int(s, "repeats", ws, 1, 100, 3));
+  if (s.contains("baseline")) sc.baseline = get_string(s, "baseline", ws);
+  try {
+    if (!search::is_exact(sc.baseline)) fail(ws + ".baseline", "'" + sc.baseline + "' is not an exact method");
+  } catch (const search::SearchError& e) {
+    fail(ws + ".baseline", e.what());
+  }
+  if (s.contains("margin_steps")) {
+    if (!s["margin_steps"].is_number() || !(s["margin_steps"].get<double>() > 0))
+      fail(ws + ".margin_steps", "expected a number > 0");
+    sc.margin_steps = s["margin_steps"].get<double>();
+  }
+  if (s.contains("candidate_set")) {
+    if (!s["candidate_set"].is_boolean()) fail(ws + ".candidate_set", "expected true or false");
+    sc.candidate_set = s["candidate_set"].get<bool>();
+  }
+  sc.methods = parse_methods(s.contains("methods") ? s["methods"] : json::array({"kdtree", "bbd(eps=0)"}), ws + ".methods");
+}
+}  // namespace
+
 Config parse_config(const json& j, const std::string& file, const std::vector<std::string>& known_datasets) {
   Config c;
   c.file = file;
   c.raw = j;
   const std::string w = file;
   check_keys(j, w, {"name", "description", "k", "time_budget_s", "threads", "max_queries", "query_sets",
-                    "datasets", "methods", "scaling"});
+                    "datasets", "methods", "scaling", "streams"});
   if (j.contains("name")) c.name = get_string(j, "name", w);
   c.k = static_cast<int>(get_int(j, "k", w, 1, 100, 10));  // query sets store 100 true neighbours
   if (j.contains("time_budget_s")) {
@@ -322,7 +405,9 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
     sc.seed = static_cast<std::uint64_t>(get_int(s, "seed", ws, 0, INT64_MAX, 1));
     sc.methods = s.contains("methods") ? parse_methods(s["methods"], ws + ".methods") : c.methods;
   }
-  if (c.datasets.empty() && !c.scaling.enabled) fail(w, "no datasets and no scaling section: nothing to run");
+  if (j.contains("streams")) parse_streams(j["streams"], w + ".streams", known_datasets, c.streams);
+  if (c.datasets.empty() && !c.scaling.enabled && !c.streams.enabled)
+    fail(w, "no datasets, no scaling and no streams section: nothing to run");
   return c;
 }
 

@@ -74,6 +74,29 @@ struct ScalingConfig {
   std::vector<MethodConfig> methods;   ///< default: the top-level methods
 };
 
+/// Stream runs (docs/streams.md): each method answers time-ordered query streams through
+/// Index::open_stream, timed beside cold `baseline` search() on the same queries in the same run.
+struct StreamsConfig {
+  bool enabled = false;
+  std::string dataset;                 ///< the base database (e.g. "bandai")
+  nlohmann::json build = nlohmann::json::object();
+  std::string path;
+  std::vector<double> rates_hz;        ///< held-out clips streamed at these rates ("heldout@30hz", ...)
+  std::map<std::string, std::string> folders;  ///< name -> DIR with streams/{queries,starts}.npy
+  /// Cross splits streamed at every rate: (by, value) = ("style", "exhausted") or ("content", "walk"):
+  /// Bandai clips with that style/content streamed over a base without them (streams.h cross_split).
+  std::vector<std::pair<std::string, std::string>> cross;
+  int max_clips = 60;                  ///< held-out clips per rate (spread evenly; 0 = all)
+  std::string baseline = "kdtree";     ///< cold method timed beside each stream
+  double margin_steps = 2.0;           ///< StreamOptions::margin_steps
+  bool candidate_set = true;           ///< StreamOptions::candidate_set
+  int repeats = 3;                     ///< cold and stream passes alternate this many times; best mean kept
+  std::vector<MethodConfig> methods;   ///< default: kdtree and bbd(eps=0)
+  /// Query-set names of the sources, in order: "heldout@<rate>hz", "cross-<by>-<value>@<rate>hz",
+  /// then "folder:<name>".
+  std::vector<std::string> source_names() const;
+};
+
 struct Config {
   std::string file;                    ///< where it was read from (for messages)
   std::string name = "unnamed";
@@ -84,6 +107,7 @@ struct Config {
   std::vector<DatasetConfig> datasets;
   std::vector<MethodConfig> methods;
   ScalingConfig scaling;
+  StreamsConfig streams;
   nlohmann::json raw;                  ///< the file as read, stored in every result file
 };
 

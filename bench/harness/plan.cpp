@@ -18,10 +18,16 @@ namespace detail {
 json signature_json(const PlannedRun& r, const Config& c) {
   json sweep = json::array();
   for (const auto& q : r.method.query_sweep) sweep.push_back(params_json(q));
-  return {{"dataset", r.dataset},     {"build", r.build},           {"path", r.path}, {"query_files", r.query_files},
-          {"spec", r.method.canonical_build_spec()}, {"query_sets", r.query_sets},
-          {"max_queries", r.max_queries}, {"sweep", sweep},         {"k", c.k},
-          {"threads", c.threads},     {"scale_size", r.scale_size}, {"scale_seed", r.scale_seed}};
+  json sig = {{"dataset", r.dataset},     {"build", r.build},           {"path", r.path}, {"query_files", r.query_files},
+              {"spec", r.method.canonical_build_spec()}, {"query_sets", r.query_sets},
+              {"max_queries", r.max_queries}, {"sweep", sweep},         {"k", c.k},
+              {"threads", c.threads},     {"scale_size", r.scale_size}, {"scale_seed", r.scale_seed}};
+  if (r.stream)
+    sig["stream"] = {{"folders", c.streams.folders}, {"cross", c.streams.cross}, {"max_clips", c.streams.max_clips},
+                     {"baseline", c.streams.baseline}, {"margin_steps", c.streams.margin_steps},
+                     {"candidate_set", c.streams.candidate_set},
+                     {"repeats", c.streams.repeats}};
+  return sig;
 }
 
 // The (query set, query label) pairs a run's records must cover, from its signature.
@@ -99,12 +105,23 @@ std::vector<PlannedRun> plan_runs(const Config& c) {
         runs.push_back(std::move(r));
       }
   }
+  if (c.streams.enabled)
+    for (const auto& m : c.streams.methods) {
+      PlannedRun r;
+      r.dataset = r.source_dataset = c.streams.dataset;
+      r.build = c.streams.build;
+      r.path = c.streams.path;
+      r.query_sets = c.streams.source_names();
+      r.method = m;
+      r.stream = true;
+      runs.push_back(std::move(r));
+    }
   std::map<std::string, std::string> stems;
   for (std::size_t i = 0; i < runs.size(); ++i) {
     auto& r = runs[i];
     r.index = static_cast<int>(i);
-    r.stem = run_stem(r.dataset, r.method.canonical_build_spec());
-    const std::string id = r.dataset + " " + r.method.canonical_build_spec();
+    r.stem = (r.stream ? "stream-" : "") + run_stem(r.dataset, r.method.canonical_build_spec());
+    const std::string id = (r.stream ? "stream " : "") + r.dataset + " " + r.method.canonical_build_spec();
     auto [it, fresh] = stems.emplace(r.stem, id);
     if (!fresh)
       throw ConfigError(c.file + ": runs '" + it->second + "' and '" + id + "' would share the result file '" +

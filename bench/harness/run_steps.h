@@ -109,6 +109,13 @@ class Partial {
   const nlohmann::json* dataset_;
 };
 
+// ---- stream_run.cpp
+/// A stream run (PlannedRun::stream): builds the method and the config's cold baseline, then for each
+/// stream source times the baseline's cold search() and the method's stream alternately
+/// (StreamsConfig::repeats, best mean kept) and writes one record per source to out_dir/runs/<stem>.json.
+void execute_stream_run(const PlannedRun& r, const Config& c, const std::string& db_folder,
+                        const std::string& out_dir, const std::string& prefix, bool quiet);
+
 // ---- supervisor.cpp
 /// Locates (building if needed) r's database in a forked child; returns its folder.
 std::string locate_in_child(const PlannedRun& r, const RunOptions& o);

@@ -43,6 +43,10 @@ using detail::seconds_since;
 
 void execute_run(const PlannedRun& r, const Config& c, const std::string& db_folder, const std::string& out_dir,
                  const std::string& prefix, bool quiet) {
+  if (r.stream) {
+    detail::execute_stream_run(r, c, db_folder, out_dir, prefix, quiet);
+    return;
+  }
   const auto t_run = Clock::now();
   const std::string result_path = (fs::path(out_dir) / "runs" / (r.stem + ".json")).string();
   json records = json::array();
@@ -153,8 +157,14 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
       if (!fs::exists(file))
         throw std::runtime_error("dataset '" + r.source_dataset + "': query file '" + file + "' of set '" + name +
                                  "' does not exist");
+    if (r.stream)
+      for (const auto& [name, dir] : c.streams.folders)
+        for (const char* f : {"queries.npy", "starts.npy"})
+          if (!fs::exists(fs::path(dir) / "streams" / f) && !fs::exists(fs::path(dir) / f))
+            throw std::runtime_error("stream folder '" + name + "': " + (fs::path(dir) / "streams" / f).string() +
+                                     " does not exist (written by `posebench transitions --out " + dir + "`)");
     for (const auto& qs : r.query_sets)
-      if (!r.query_files.count(qs) && !fs::exists(fs::path(folder) / "queries" / qs / "queries.npy"))
+      if (!r.stream && !r.query_files.count(qs) && !fs::exists(fs::path(folder) / "queries" / qs / "queries.npy"))
         throw std::runtime_error("dataset '" + r.source_dataset + "' (" + folder + ") has no query set '" + qs +
                                  "' (queries/" + qs + "/queries.npy)");
     if (r.scale_size > 0) {

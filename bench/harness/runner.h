@@ -59,11 +59,13 @@ struct PlannedRun {
   std::map<std::string, std::string> query_files;  ///< sets read from .npy files (DatasetConfig)
   std::int64_t max_queries = 0;
   MethodConfig method;
+  bool stream = false;         ///< a stream run (config "streams"): query_sets name its stream sources
   std::string signature;       ///< what resume compares
 };
 
 /// Every run of the config in a fixed order: datasets in config order × methods in config order, then
-/// the scaling runs (sizes ascending × methods). Throws ConfigError if two runs share a stem.
+/// the scaling runs (sizes ascending × methods), then the stream runs (one per stream method, stem
+/// "stream-<dataset>__<spec>"). Throws ConfigError if two runs share a stem.
 std::vector<PlannedRun> plan_runs(const Config& config);
 
 /// Runs with index % count == shard. Throws std::invalid_argument unless 0 <= shard < count.

@@ -1,0 +1,233 @@
+// Stream runs (config "streams", docs/streams.md): one child per stream method. It builds the method
+// and the cold baseline (kdtree unless configured) over the base, then for every stream source times
+// cold baseline search() and the method's stream on the same queries, alternately, keeping each one's
+// best mean (the least disturbed by other processes on a shared machine), and records the speed-up,
+// the warm fraction and whether every stream answer was bit-identical to the cold baseline's.
+#include <algorithm>
+#include <filesystem>
+#include <iostream>
+#include <map>
+
+#include "bench/harness/metrics.h"
+#include "bench/harness/results.h"
+#include "bench/harness/run_steps.h"
+#include "bench/harness/streams.h"
+#include "datasets_tools/durable.h"
+#include "datasets_tools/npy.h"
+#include "datasets_tools/sha256.h"
+#include "search/registry.h"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace posebench::bench::detail {
+namespace {
+
+// A source name's parts: "heldout@30hz", "cross-style-exhausted@60hz", "folder:ragdoll".
+struct SourceName {
+  std::string kind;  // heldout | cross | folder
+  std::string by, value, folder;
+  double rate = 0;
+};
+
+SourceName parse_source(const std::string& name) {
+  SourceName s;
+  if (name.rfind("folder:", 0) == 0) {
+    s.kind = "folder";
+    s.folder = name.substr(7);
+    return s;
+  }
+  const auto at = name.find('@');
+  s.rate = std::stod(name.substr(at + 1));
+  const std::string head = name.substr(0, at);
+  if (head == "heldout") {
+    s.kind = "heldout";
+    return s;
+  }
+  s.kind = "cross";  // cross-<by>-<value>
+  const auto dash = head.find('-', 6);
+  s.by = head.substr(6, dash - 6);
+  s.value = head.substr(dash + 1);
+  return s;
+}
+
+// The indexes of one base: the method, and the cold baseline (the same object when the specs agree).
+struct BuiltBase {
+  data::Array2D<float> owned;  // cross bases; the database's own base is viewed in place
+  search::MatrixView base;
+  BuildMeasurement built;
+  std::unique_ptr<search::Index> baseline_owned;
+  const search::Index* baseline = nullptr;
+  nlohmann::json meta = nlohmann::json::object();
+};
+
+void build_base(const PlannedRun& r, const Config& c, BuiltBase& b) {
+  build_index(r, b.base, b.built);
+  const search::ParsedSpec bp = search::parse_spec(c.streams.baseline);
+  if (search::canonical_spec(bp.method, bp.build) == r.method.canonical_build_spec()) {
+    b.baseline = b.built.index.get();
+  } else {
+    b.baseline_owned = search::make_index(c.streams.baseline);
+    b.baseline_owned->build(b.base);
+    b.baseline = b.baseline_owned.get();
+  }
+}
+
+fs::path write_stream_raw(const PlannedRun& r, const std::string& source, const std::string& label, int k,
+                          const StreamPass& p, std::int64_t m, const std::string& out_dir) {
+  const fs::path raw = fs::path(out_dir) / "raw" / r.stem / sanitize(source) / sanitize(label);
+  fs::create_directories(raw);
+  data::remove_stale_temporaries(raw);
+  data::write_npy((raw / "ids.npy").string(), p.ids.data(), m, k);
+  data::write_npy((raw / "dists.npy").string(), p.dists.data(), m, k);
+  std::vector<float> lat(p.latency_us.begin(), p.latency_us.end());
+  data::write_npy((raw / "latency_us.npy").string(), lat.data(), m, 1);
+  return raw;
+}
+
+}  // namespace
+
+void execute_stream_run(const PlannedRun& r, const Config& c, const std::string& db_folder, const std::string& out_dir,
+                        const std::string& prefix, bool quiet) {
+  const auto t_run = Clock::now();
+  const std::string result_path = (fs::path(out_dir) / "runs" / (r.stem + ".json")).string();
+  json records = json::array();
+  json dataset = {{"name", r.dataset}};
+  Partial partial(result_path + ".partial", &dataset);
+  const Say say = [&](const std::string& what) {
+    if (!quiet) std::cerr << prefix << " stream " << r.dataset << " " << r.method.canonical_build_spec() << ": " << what << "\n";
+  };
+  const auto finish = [&](const json& recs) {
+    write_json_atomic(result_path, run_file(r, c, dataset, recs, seconds_since(t_run)));
+    fs::remove(result_path + ".partial");
+  };
+
+  data::PoseDatabase db;
+  std::map<std::string, std::unique_ptr<BuiltBase>> bases;  // "" = the database's base; "style=exhausted"
+  try {
+    partial.update("loading", records);
+    db = data::load_database(db_folder, /*with_queries=*/false);
+    dataset = {{"name", r.dataset}, {"path", db_folder}, {"n", db.size()}, {"dim", db.dim()},
+               {"rate_hz", db.manifest.value("rate_hz", 0.0)},
+               {"features_sha256", db.manifest.value("features_sha256", "")}};
+  } catch (const std::exception& e) {
+    say(std::string("FAILED during setup: ") + e.what());
+    finish(failed_records(r, c, std::string("setup failed: ") + e.what(), records));
+    return;
+  }
+  const search::ParsedSpec baseline_spec = search::parse_spec(c.streams.baseline);
+
+  for (const std::string& source : r.query_sets)
+    for (const auto& qp_map : r.method.query_sweep) {
+      json rec = base_record(r, c, source, qp_map);
+      rec["kind"] = "stream";
+      const std::string label = source + " " + query_label(qp_map);
+      partial.update("stream " + label, records);
+      try {
+        const SourceName sn = parse_source(source);
+        const std::string key = sn.kind == "cross" ? sn.by + "=" + sn.value : "";
+        StreamQueries sq;
+        if (!bases.count(key)) {
+          auto b = std::make_unique<BuiltBase>();
+          if (key.empty()) {
+            b->base = db.view();
+          } else {
+            CrossSplit split = cross_split(db, db_folder, sn.by, sn.value, sn.rate, c.streams.max_clips, source, true);
+            b->owned = std::move(split.base);
+            b->meta = split.meta;
+            b->base = {b->owned.data.data(), b->owned.rows, b->owned.cols};
+            sq = std::move(split.streams);
+          }
+          partial.update("building " + (key.empty() ? std::string("base") : key), records);
+          say("building over " + std::to_string(b->base.rows) + " x " + std::to_string(b->base.cols) +
+              (key.empty() ? std::string() : " (cross split " + key + ")"));
+          build_base(r, c, *b);
+          bases[key] = std::move(b);
+        }
+        BuiltBase& bb = *bases.at(key);
+        const search::MatrixView base = bb.base;
+        if (sq.queries.rows == 0) {
+          if (sn.kind == "folder")
+            sq = read_stream_folder(c.streams.folders.at(sn.folder), base.cols, source);
+          else if (sn.kind == "heldout")
+            sq = heldout_clip_streams(db_folder, sn.rate, c.streams.max_clips, source);
+          else
+            sq = cross_split(db, db_folder, sn.by, sn.value, sn.rate, c.streams.max_clips, source, false).streams;
+        }
+        if (sq.queries.cols != base.cols)
+          throw std::runtime_error(source + ": stream rows have " + std::to_string(sq.queries.cols) +
+                                   " columns, the base " + std::to_string(base.cols));
+        const BuildMeasurement& built = bb.built;
+        const search::Index* baseline = bb.baseline;
+        const auto baseline_qp = baseline->make_query_params(baseline_spec.query);
+        if (!bb.meta.empty()) rec["cross_split"] = bb.meta;
+        const search::MatrixView qv{sq.queries.data.data(), sq.queries.rows, sq.queries.cols};
+        const auto qp = built.index->make_query_params(qp_map);
+        search::StreamOptions so;
+        so.margin_steps = c.streams.margin_steps;
+        so.candidate_set = c.streams.candidate_set;
+        say("source " + label + ": " + std::to_string(qv.rows) + " queries in " + std::to_string(sq.starts.size()) +
+            " streams");
+        StreamPass best_cold, best_warm;
+        std::int64_t mismatches = 0;
+        for (int rep = 0; rep < c.streams.repeats; ++rep) {
+          StreamPass cold = time_cold(*baseline, qv, c.k, baseline_qp.get());
+          StreamPass warm = time_stream(*built.index, qv, sq.starts, c.k, qp.get(), so);
+          mismatches = std::max(mismatches, count_mismatches(warm, cold));
+          if (rep == 0 || cold.mean_us() < best_cold.mean_us()) best_cold = std::move(cold);
+          if (rep == 0 || warm.mean_us() < best_warm.mean_us()) best_warm = std::move(warm);
+        }
+        const std::int64_t m = qv.rows;
+        const double md = static_cast<double>(std::max<std::int64_t>(m, 1));
+        const fs::path raw = write_stream_raw(r, source, query_label(qp_map), c.k, best_warm, m, out_dir);
+        rec["raw"] = fs::relative(raw, out_dir).string();
+        json sums = json::object();
+        for (const char* f : kRawFiles) sums[f] = data::sha256_file((raw / f).string());
+        rec["raw_sha256"] = sums;
+        std::vector<double> kth;
+        for (std::int64_t i = 0; i < m; ++i) kth.push_back(best_cold.dists[static_cast<std::size_t>(i * c.k + c.k - 1)]);
+        const std::vector<double> steps = stream_steps(qv, sq.starts);
+        rec["n_base"] = base.rows;
+        rec["dim"] = base.cols;
+        rec["n_query"] = m;
+        rec["n_streams"] = sq.starts.size();
+        rec["stream_source"] = sq.meta;
+        rec["rate_hz"] = sq.meta.contains("rate_hz") ? sq.meta["rate_hz"] : json(nullptr);
+        rec["build_s"] = built.build_s;
+        rec["index_bytes"] = built.index->memory_bytes();
+        rec["latency_us_mean"] = best_warm.mean_us();
+        rec["latency_us_p50"] = percentile(best_warm.latency_us, 50);
+        rec["latency_us_p99"] = percentile(best_warm.latency_us, 99);
+        rec["cold_spec"] = c.streams.baseline;
+        rec["cold_latency_us_mean"] = best_cold.mean_us();
+        rec["cold_latency_us_p50"] = percentile(best_cold.latency_us, 50);
+        rec["speedup_vs_cold"] = best_warm.mean_us() > 0 ? best_cold.mean_us() / best_warm.mean_us() : 0.0;
+        rec["warm_fraction"] = static_cast<double>(best_warm.stats.warm_queries) / md;
+        rec["identical_to_cold"] = mismatches == 0;
+        rec["mismatched_cells"] = mismatches;
+        rec["dist_evals_mean"] = static_cast<double>(best_warm.stats.dist_evals) / md;
+        rec["cold_dist_evals_mean"] = static_cast<double>(best_cold.stats.dist_evals) / md;
+        rec["candidates_mean"] = static_cast<double>(best_warm.stats.candidates) / md;
+        rec["nodes_visited_mean"] = static_cast<double>(best_warm.stats.nodes_visited) / md;
+        rec["step_m_median"] = steps.empty() ? 0.0 : percentile(steps, 50);
+        rec["step_m_p90"] = steps.empty() ? 0.0 : percentile(steps, 90);
+        rec["kth_dist_m_median"] = percentile(kth, 50);
+        rec["margin_steps"] = c.streams.margin_steps;
+        rec["candidate_set"] = c.streams.candidate_set;
+        rec["repeats"] = c.streams.repeats;
+        rec["status"] = "ok";
+        char line[256];
+        std::snprintf(line, sizeof line, "  %.1f us/query (cold %s %.1f: %.2fx), %.0f%% warm, %s", best_warm.mean_us(),
+                      c.streams.baseline.c_str(), best_cold.mean_us(), rec["speedup_vs_cold"].get<double>(),
+                      100 * rec["warm_fraction"].get<double>(), mismatches == 0 ? "identical" : "MISMATCH");
+        say(line);
+      } catch (const std::exception& e) {
+        rec["error"] = std::string("stream ") + label + " failed: " + e.what();
+        say(std::string("  FAILED: ") + e.what());
+      }
+      records.push_back(rec);
+    }
+  finish(records);
+}
+
+}  // namespace posebench::bench::detail

@@ -1,0 +1,282 @@
+// Query streams: starts, sources and timed passes (streams.h).
+#include "bench/harness/streams.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+#include "datasets_tools/bvh.h"
+#include "datasets_tools/data_dir.h"
+#include "datasets_tools/joint_map.h"
+#include "datasets_tools/pose_track.h"
+#include "search/simd.h"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace posebench::bench {
+
+void check_stream_starts(const std::vector<std::int64_t>& starts, std::int64_t rows, const std::string& what) {
+  if (rows <= 0) throw std::runtime_error(what + ": no query rows to stream");
+  if (starts.empty()) throw std::runtime_error(what + ": no stream starts (expected at least [0])");
+  if (starts[0] != 0)
+    throw std::runtime_error(what + ": the first stream must start at row 0, got " + std::to_string(starts[0]));
+  for (std::size_t i = 1; i < starts.size(); ++i) {
+    if (starts[i] <= starts[i - 1])
+      throw std::runtime_error(what + ": stream starts must increase strictly; entry " + std::to_string(i) + " is " +
+                               std::to_string(starts[i]) + " after " + std::to_string(starts[i - 1]));
+    if (starts[i] >= rows)
+      throw std::runtime_error(what + ": entry " + std::to_string(i) + " starts a stream at row " +
+                               std::to_string(starts[i]) + ", but there are only " + std::to_string(rows) + " rows");
+  }
+}
+
+std::vector<std::int64_t> read_stream_starts(const std::string& path, std::int64_t rows) {
+  const auto a = data::read_npy<std::int64_t>(path);  // dtype other than <i8 is an error naming the file
+  if (a.cols != 1) throw std::runtime_error(path + ": stream starts must be a 1-D int64 array, got " +
+                                            std::to_string(a.rows) + " x " + std::to_string(a.cols));
+  check_stream_starts(a.data, rows, path);
+  return a.data;
+}
+
+StreamQueries read_stream_folder(const std::string& dir, std::int64_t dim, const std::string& name) {
+  fs::path folder = fs::path(dir) / "streams";
+  if (!fs::exists(folder / "queries.npy") && fs::exists(fs::path(dir) / "queries.npy")) folder = dir;
+  const fs::path q = folder / "queries.npy", s = folder / "starts.npy";
+  for (const auto& f : {q, s})
+    if (!fs::exists(f)) throw std::runtime_error("stream source '" + name + "': " + f.string() + " does not exist");
+  StreamQueries out;
+  out.name = name;
+  out.queries = data::read_npy<float>(q.string());
+  if (out.queries.cols != dim)
+    throw std::runtime_error(q.string() + ": stream queries have " + std::to_string(out.queries.cols) +
+                             " columns, the base has " + std::to_string(dim));
+  out.starts = read_stream_starts(s.string(), out.queries.rows);
+  out.meta = {{"source", "folder"}, {"path", folder.string()}};
+  return out;
+}
+
+namespace {
+
+const std::string kBandaiPrefix = "bandai_namco_2.tar.xz/";
+
+json read_manifest(const std::string& db_folder) {
+  std::ifstream in(fs::path(db_folder) / "manifest.json");
+  if (!in) throw std::runtime_error(db_folder + ": no manifest.json");
+  return json::parse(in);
+}
+
+data::FeatureOptions feature_options(const json& manifest) {
+  const json& opt = manifest.at("options");
+  return {opt.value("position_weight", 1.0), opt.value("velocity_weight", 0.0)};
+}
+
+// One clip of the manifest re-read from the source mocap at rate_hz, with the builder's resampling
+// and features (datasets_tools): the rows a database built at that rate would hold for it.
+data::Array2D<float> clip_features(const std::string& rel, const json& manifest, double rate_hz) {
+  const std::string file = rel.rfind(kBandaiPrefix, 0) == 0
+                               ? (fs::path(data::cache_dir()) / "bandai_namco_2" / rel.substr(kBandaiPrefix.size())).string()
+                               : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
+  const data::Clip clip = data::parse_bvh(data::read_file_bytes(file), file);
+  const data::JointMap map = data::make_joint_map(clip.skeleton, "", file);
+  const int skip = std::min(data::skeleton_family(map.family).tpose_frames, clip.frames);
+  return data::track_features(data::resample_track(clip, map, rate_hz, skip), feature_options(manifest));
+}
+
+// Streams of the clips `paths` (spread: at most max_clips, chosen independently of the rate).
+StreamQueries clip_streams(const std::vector<std::string>& paths, const json& manifest, double rate_hz, int max_clips,
+                           const std::string& name, json meta) {
+  std::vector<std::string> picked;
+  const std::size_t take = max_clips > 0 ? std::min<std::size_t>(paths.size(), static_cast<std::size_t>(max_clips)) : paths.size();
+  for (std::size_t i = 0; i < take; ++i) picked.push_back(paths[i * paths.size() / take]);
+  StreamQueries out;
+  out.name = name;
+  std::vector<float> rows;
+  std::int64_t d = 0, n = 0;
+  std::vector<std::string> skipped;
+  for (const std::string& rel : picked) {
+    try {
+      const data::Array2D<float> f = clip_features(rel, manifest, rate_hz);
+      if (f.rows == 0) continue;
+      d = f.cols;
+      out.starts.push_back(n);
+      rows.insert(rows.end(), f.data.begin(), f.data.end());
+      n += f.rows;
+    } catch (const std::exception& e) {
+      skipped.push_back(rel + ": " + e.what());  // a bad clip is reported and skipped
+    }
+  }
+  if (n == 0)
+    throw std::runtime_error("stream source '" + name + "': no clip could be read" +
+                             (skipped.empty() ? std::string() : "; first: " + skipped.front()));
+  out.queries.rows = n;
+  out.queries.cols = d;
+  out.queries.data = std::move(rows);
+  check_stream_starts(out.starts, n, name);
+  meta["rate_hz"] = rate_hz;
+  meta["clips"] = out.starts.size();
+  meta["clips_skipped"] = skipped;
+  meta["database_rate_hz"] = manifest.value("rate_hz", 0.0);
+  out.meta = std::move(meta);
+  return out;
+}
+
+}  // namespace
+
+std::string bandai_label(const std::string& path, const std::string& by) {
+  // ".../dataset-2_<content>_<style>_<take>.bvh"
+  const std::string stem = fs::path(path).stem().string();
+  std::vector<std::string> parts;
+  std::size_t b = 0;
+  for (std::size_t e; (e = stem.find('_', b)) != std::string::npos; b = e + 1) parts.push_back(stem.substr(b, e - b));
+  parts.push_back(stem.substr(b));
+  if (parts.size() != 4) return "";
+  return by == "content" ? parts[1] : by == "style" ? parts[2] : "";
+}
+
+CrossSplit cross_split(const data::PoseDatabase& db, const std::string& db_folder, const std::string& by,
+                       const std::string& value, double rate_hz, int max_clips, const std::string& name,
+                       bool with_base) {
+  if (by != "style" && by != "content")
+    throw std::runtime_error("stream source '" + name + "': cross sets are by 'style' or 'content', got '" + by + "'");
+  const json manifest = read_manifest(db_folder);
+  const json& sources = manifest.at("sources");
+  std::vector<std::string> labels;
+  std::vector<std::string> stream_paths;
+  for (const auto& src : sources) {
+    const std::string path = src.at("path").get<std::string>();
+    labels.push_back(src.value("family", "") == "bandai" ? bandai_label(path, by) : "");
+    if (labels.back() == value) stream_paths.push_back(path);
+  }
+  if (stream_paths.empty())
+    throw std::runtime_error("stream source '" + name + "': no Bandai clip has " + by + " '" + value + "'");
+  CrossSplit out;
+  out.streams = clip_streams(stream_paths, manifest, rate_hz, max_clips, name,
+                             {{"source", "cross-" + by}, {"held_out", value}, {"clips_with_it", stream_paths.size()}});
+  if (!with_base) return out;
+  // Base: every base row whose clip lacks the value, plus the held-out clips that lack it too (re-read
+  // at the database rate), so the base keeps (nearly) the database's size.
+  std::vector<float> rows;
+  std::int64_t n = 0, from_heldout = 0;
+  for (std::int64_t i = 0; i < db.features.rows; ++i) {
+    const int clip = db.frames(i, 0);
+    if (clip >= 0 && clip < static_cast<int>(labels.size()) && labels[static_cast<std::size_t>(clip)] == value) continue;
+    rows.insert(rows.end(), db.features.row(i), db.features.row(i) + db.features.cols);
+    ++n;
+  }
+  for (std::size_t c = 0; c < labels.size(); ++c) {
+    if (sources[c].value("role", "") != "heldout" || labels[c] == value || sources[c].value("family", "") == "deepmimic")
+      continue;
+    try {
+      const data::Array2D<float> f = clip_features(sources[c].at("path").get<std::string>(), manifest,
+                                                   manifest.value("rate_hz", 30.0));
+      rows.insert(rows.end(), f.data.begin(), f.data.end());
+      n += f.rows;
+      from_heldout += f.rows;
+    } catch (const std::exception&) {
+      // a held-out clip that cannot be re-read stays out of the base
+    }
+  }
+  out.base.rows = n;
+  out.base.cols = db.features.cols;
+  out.base.data = std::move(rows);
+  out.meta = {{"by", by}, {"held_out", value}, {"base_rows", n}, {"base_rows_from_heldout_clips", from_heldout}};
+  return out;
+}
+
+StreamQueries heldout_clip_streams(const std::string& db_folder, double rate_hz, int max_clips, const std::string& name) {
+  if (!(rate_hz > 0)) throw std::runtime_error("stream source '" + name + "': rate must be > 0 Hz");
+  const json manifest = read_manifest(db_folder);
+  std::vector<std::string> held;
+  int unsupported = 0;
+  for (const auto& src : manifest.at("sources")) {
+    if (src.value("role", "") != "heldout") continue;
+    if (src.value("family", "") == "deepmimic") {
+      ++unsupported;  // DeepMimic motions need their character file; not re-read here
+      continue;
+    }
+    held.push_back(src.at("path").get<std::string>());
+  }
+  if (held.empty())
+    throw std::runtime_error("stream source '" + name + "': database " + db_folder +
+                             " has no held-out BVH clip to stream (" + std::to_string(unsupported) + " DeepMimic)");
+  return clip_streams(held, manifest, rate_hz, max_clips, name,
+                      {{"source", "heldout-clips"}, {"clips_heldout", held.size()},
+                       {"clips_deepmimic_not_streamed", unsupported}});
+}
+
+double StreamPass::mean_us() const {
+  double s = 0;
+  for (double v : latency_us) s += v;
+  return latency_us.empty() ? 0.0 : s / static_cast<double>(latency_us.size());
+}
+
+namespace {
+using Clock = std::chrono::steady_clock;
+std::size_t cells(search::MatrixView q, int k) { return static_cast<std::size_t>(q.rows) * static_cast<std::size_t>(k); }
+}  // namespace
+
+StreamPass time_stream(const search::Index& index, search::MatrixView q, const std::vector<std::int64_t>& starts, int k,
+                       const search::QueryParams* params, const search::StreamOptions& options) {
+  check_stream_starts(starts, q.rows, "stream starts");
+  StreamPass p;
+  p.ids.resize(cells(q, k));
+  p.dists.resize(cells(q, k));
+  p.latency_us.resize(static_cast<std::size_t>(q.rows));
+  auto s = index.open_stream(k, params, options);
+  const std::int64_t first_end = std::min<std::int64_t>({q.rows, starts.size() > 1 ? starts[1] : q.rows, 100});
+  for (std::int64_t i = 0; i < first_end; ++i) s->next(q.row(i), p.ids.data() + i * k, p.dists.data() + i * k);
+  std::size_t next = 0;
+  for (std::int64_t i = 0; i < q.rows; ++i) {
+    if (next < starts.size() && starts[next] == i) {
+      s->reset();
+      ++next;
+    }
+    const auto t0 = Clock::now();
+    s->next(q.row(i), p.ids.data() + i * k, p.dists.data() + i * k, &p.stats);
+    p.latency_us[static_cast<std::size_t>(i)] = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+  }
+  return p;
+}
+
+StreamPass time_cold(const search::Index& index, search::MatrixView q, int k, const search::QueryParams* params) {
+  StreamPass p;
+  p.ids.resize(cells(q, k));
+  p.dists.resize(cells(q, k));
+  p.latency_us.resize(static_cast<std::size_t>(q.rows));
+  for (std::int64_t i = 0; i < std::min<std::int64_t>(q.rows, 100); ++i)
+    index.search({q.row(i), 1, q.cols}, k, p.ids.data() + i * k, p.dists.data() + i * k, params, nullptr);
+  for (std::int64_t i = 0; i < q.rows; ++i) {
+    const auto t0 = Clock::now();
+    index.search({q.row(i), 1, q.cols}, k, p.ids.data() + i * k, p.dists.data() + i * k, params, &p.stats);
+    p.latency_us[static_cast<std::size_t>(i)] = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+  }
+  return p;
+}
+
+std::int64_t count_mismatches(const StreamPass& a, const StreamPass& b) {
+  if (a.ids.size() != b.ids.size()) return static_cast<std::int64_t>(std::max(a.ids.size(), b.ids.size()));
+  std::int64_t bad = 0;
+  for (std::size_t i = 0; i < a.ids.size(); ++i)
+    bad += a.ids[i] != b.ids[i] || std::memcmp(&a.dists[i], &b.dists[i], sizeof(float)) != 0;
+  return bad;
+}
+
+std::vector<double> stream_steps(search::MatrixView q, const std::vector<std::int64_t>& starts) {
+  std::vector<double> out;
+  std::size_t next = 0;
+  for (std::int64_t i = 0; i < q.rows; ++i) {
+    if (next < starts.size() && starts[next] == i) {
+      ++next;
+      continue;
+    }
+    out.push_back(std::sqrt(static_cast<double>(search::simd::kernels().l2sq(q.row(i), q.row(i - 1), q.cols))));
+  }
+  return out;
+}
+
+}  // namespace posebench::bench
