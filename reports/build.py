@@ -10,7 +10,8 @@ import json
 import math
 import os
 
-from . import durable, fig_accuracy, fig_filmstrip, fig_scaling, fig_tradeoff, fig_transitions, metrics, tables
+from . import (durable, fig_accuracy, fig_filmstrip, fig_scaling, fig_streams, fig_tradeoff, fig_transitions,
+               metrics, tables)
 from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles
 from .writers import render_html, render_markdown
@@ -96,6 +97,20 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         blocks.append(_missing(note))
     add("scaling", "Scaling with database size", blocks)
 
+    # Streams.
+    log("report: stream figures")
+    stream_ok = [r for r in res.streams if r.get("status", "ok") == "ok"]
+    sfig = fig_streams.stream_figures(stream_ok, out_dir, styles)
+    figures += sfig
+    blocks = [_fig_block(f) for f in sfig]
+    if stream_ok:
+        blocks.append(_tab_block(tables.streams_table(stream_ok)))
+    else:
+        note = "streams (no ok stream records; `make streams`)"
+        not_run.append(note)
+        blocks.append(_missing(note))
+    add("streams", "Streams: warm-started exact search against frame rate", blocks)
+
     # Transitions.
     blocks = []
     if summary is not None and (summary.get("methods") or summary.get("scenarios")):
@@ -138,7 +153,7 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         add("baseline", "Against the baseline: what got faster or slower", [_tab_block(t) for t in bt])
 
     # Failed runs, skipped files, environment.
-    failed = res.failed_records()
+    failed = res.failed_records() + [r for r in res.streams if r.get("status", "ok") != "ok"]
     blocks = [_tab_block(tables.failed_runs_table(failed))] if failed else [
         {"type": "text", "text": "No failed runs."}]
     if res.skipped:

@@ -43,6 +43,7 @@ class Results:
     root: str
     run_files: list[str] = field(default_factory=list)       # paths of search-run files read
     records: list[dict] = field(default_factory=list)        # every search record (ok and failed)
+    streams: list[dict] = field(default_factory=list)        # stream records (kind "stream"), ok and failed
     environments: list[dict] = field(default_factory=list)   # one per run file, in file order
     datasets: dict[str, dict] = field(default_factory=dict)  # dataset name -> "dataset" block of a run file
     transitions: dict | None = None                          # summary.json contents, or None
@@ -169,7 +170,8 @@ def load_runs(res: Results) -> None:
                 res.skipped.append(f"{path}: record {i} lacks {', '.join(lacking)}; skipped")
                 continue
             rec["_file"] = path
-            res.records.append(rec)
+            # Stream records (docs/streams.md) have their own section; they carry no recall.
+            (res.streams if rec.get("kind") == "stream" else res.records).append(rec)
 
 
 def load_transitions(res: Results) -> None:
@@ -245,6 +247,7 @@ def load_many(roots) -> Results:
     for p in parts:
         out.run_files += p.run_files
         out.records += p.records
+        out.streams += p.streams
         out.environments += p.environments
         for name, ds in p.datasets.items():
             out.datasets.setdefault(name, ds)

@@ -198,3 +198,19 @@ def baseline_tables(current, baseline, baseline_root):
             table("Per setting against the baseline", ["dataset", "query set", "setting", "baseline µs",
                                                         "current µs", "ratio", "verdict", "vs brute", "recall@k"],
                   detail)]
+
+
+def streams_table(records):
+    """Every ok stream record: one row per (dataset, method, source, rate), with its cold baseline."""
+    from .fig_streams import stream_rows
+    rows = []
+    for ds, k, label, src, rate, r in stream_rows(records):
+        rows.append([ds, label, src, fmt(rate), fmt(r.get("n_query")), fmt(r.get("n_streams")),
+                     fmt(r.get("latency_us_mean")), fmt(r.get("cold_latency_us_mean")), fmt(r.get("speedup_vs_cold")),
+                     fmt(r.get("warm_fraction")), fmt(r.get("identical_to_cold")), fmt(r.get("step_m_median")),
+                     fmt(r.get("kth_dist_m_median"))])
+    return table("Streams: warm-started search against cold kdtree in the same run",
+                 ["dataset", "method", "source", "rate (Hz)", "queries", "streams", "stream µs", "cold µs",
+                  "speed-up", "warm fraction", "identical", "step median (m)", "k-th dist median (m)"], rows,
+                 "Latencies are means of single-query calls (best of the run's alternating repeats); identical = "
+                 "every id and distance bit equal to cold kdtree's.")

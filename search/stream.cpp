@@ -48,6 +48,11 @@ namespace {
 // Relative safety factor of the exactness proof (r + s <= R): the candidate set, the distances and
 // the step are all computed in float; 1e-3 is far above their rounding and costs almost nothing.
 constexpr float kProofSlack = 1.0f + 1e-3f;
+// Candidate sets are used while the mean step is at most this fraction of the k-th distance: above it
+// their gathers cost more than they save (measured on real pose streams, docs/streams.md).
+constexpr double kSetStepRatio = 0.25;
+// Weight of the newest step in the running mean: a stream's speed changes within a clip.
+constexpr double kStepEma = 0.1;
 
 class TreeStream final : public StreamSearch {
  public:
@@ -84,20 +89,17 @@ class TreeStream final : public StreamSearch {
     const std::int64_t d = base_.cols;
     if (!opts_.warm || !have_prev_) {
       index_.search({q, 1, d}, k_, ids, dists, params_, &st);
-      remember(q, ids);
+      remember(q, ids, dists);
       have_set_ = false;
       return;
     }
     // Running mean of the step length (metres), which sets the margin of the next gather.
     const double step = std::sqrt(static_cast<double>(kern.l2sq(q, prev_q_.data(), d)));
-    step_mean_ += (step - step_mean_) / static_cast<double>(++steps_);
+    ++steps_;
+    step_mean_ += (step - step_mean_) * std::max(kStepEma, 1.0 / static_cast<double>(steps_));
     proj_.apply(q, qr_.data());
 
     seed(q, st);
-    if (!opts_.candidate_set) {
-      bounded_walk(q, ids, dists, st);
-      return;
-    }
     if (have_set_) {
       const float s = std::sqrt(kern.l2sq(q, centre_.data(), d));
       scan_set(q, st);
@@ -106,7 +108,14 @@ class TreeStream final : public StreamSearch {
         finish(q, ids, dists);
         return;
       }
-      seed(q, st);  // the failed scan's candidates may reappear in the new set: start from the seeds again
+      have_set_ = false;
+      seed(q, st);  // the failed scan's candidates may reappear in a new set: start from the seeds again
+    }
+    // A new candidate set pays only while steps are small beside the k-th distance (its gather walks
+    // the tree at that distance plus the margin); otherwise the seeded walk is the better warm start.
+    if (!opts_.candidate_set || step_mean_ > kSetStepRatio * prev_kth_) {
+      bounded_walk(q, ids, dists, st);
+      return;
     }
     // Gather a new set around q: R covers the seeds' k-th distance (>= the true one) plus the margin.
     const float r_up = std::sqrt(top_.worst());
@@ -120,7 +129,7 @@ class TreeStream final : public StreamSearch {
       unmark_seeds();
       have_set_ = false;
       index_.search({q, 1, d}, k_, ids, dists, params_, &st);
-      remember(q, ids);
+      remember(q, ids, dists);
       return;
     }
     finish(q, ids, dists);
@@ -135,7 +144,7 @@ class TreeStream final : public StreamSearch {
     for (int i = 0; i < k_; ++i) top_.push(bound, std::numeric_limits<std::int64_t>::max() - i);
     tree_.stream_search_bounded(q, qr_.data(), top_, st);
     top_.write(ids, dists);
-    remember(q, ids);
+    remember(q, ids, dists);
   }
 
   // Seeds: previous answer and each id's successor row, measured exactly and marked (so the set scan
@@ -225,11 +234,12 @@ class TreeStream final : public StreamSearch {
   void finish(const float* q, std::int64_t* ids, float* dists) {
     unmark_seeds();
     top_.write(ids, dists);
-    remember(q, ids);
+    remember(q, ids, dists);
   }
 
-  void remember(const float* q, const std::int64_t* ids) {
+  void remember(const float* q, const std::int64_t* ids, const float* dists) {
     std::copy(ids, ids + k_, prev_.begin());
+    prev_kth_ = dists[k_ - 1];
     std::copy(q, q + base_.cols, prev_q_.begin());
     have_prev_ = true;
   }
@@ -254,8 +264,9 @@ class TreeStream final : public StreamSearch {
   std::int64_t set_size_ = 0;
   float radius_ = 0.f;  // every base point within radius_ of centre_ is in the set
   bool have_prev_ = false, have_set_ = false;
-  double step_mean_ = 0.0;
+  double step_mean_ = 0.0;  // running mean step length (exponential once past 1/kStepEma steps)
   std::int64_t steps_ = 0;
+  double prev_kth_ = 0.0;   // k-th distance of the previous answer
 };
 
 }  // namespace

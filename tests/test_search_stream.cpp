@@ -90,6 +90,12 @@ void check_streams(const Matrix& base, const Matrix& q, const std::vector<std::i
         EXPECT_EQ(warm.stats.warm_queries, 0u) << label;  // no warm start: the cold default
       }
       if (spec == "kdtree" && k == 10 && warm_kdtree_k10) *warm_kdtree_k10 = warm.stats.warm_queries;
+      // Without candidate sets every warm query is a seeded tree walk: identical too, never "warm".
+      StreamOptions walk_opts;
+      walk_opts.candidate_set = false;
+      const StreamRun walked = run_stream(*index, q, k, starts, qp.get(), walk_opts);
+      expect_identical(walked.r, cold_kd, label + " candidate_set=false");
+      EXPECT_EQ(walked.stats.warm_queries, 0u) << label;
       // warm = false answers every query cold, identically.
       StreamOptions cold_opts;
       cold_opts.warm = false;

@@ -1,0 +1,77 @@
+"""Streams (docs/streams.md): speed-up of warm-started streams over cold kdtree search() in the same run,
+against the stream's frame rate, with the fraction of queries answered from the warm state beside it.
+
+One figure per (dataset, k): left panel speed-up vs rate, one line per (method, source) where the source
+is the stream kind without its rate ("heldout", "cross-style-exhausted", "folder:..."); right panel the
+warm fraction on the same axes. Folder sources have no rate and appear in the table only. Repeated
+records of one (method, source, rate) are reduced to their median.
+"""
+
+from __future__ import annotations
+
+import statistics
+
+from . import metrics
+from .plotting import Styles, clean, plt, save, slug
+
+
+def source_kind(query_set: str) -> str:
+    """'cross-style-exhausted@60hz' -> 'cross-style-exhausted'; 'folder:ragdoll' stays."""
+    return str(query_set).split("@", 1)[0]
+
+
+def stream_rows(records):
+    """[(dataset, k, method label, source kind, rate or None, record)] of ok stream records, sorted."""
+    rows = []
+    for r in records:
+        if r.get("status", "ok") != "ok" or not metrics.finite(r.get("speedup_vs_cold")):
+            continue
+        rate = r.get("rate_hz") if metrics.finite(r.get("rate_hz")) else None
+        rows.append((str(r.get("dataset")), r.get("k"), metrics.setting_label(r), source_kind(r["query_set"]), rate, r))
+    rows.sort(key=lambda t: (t[0], str(t[1]), t[2], t[3], t[4] if t[4] is not None else -1))
+    return rows
+
+
+def stream_figures(records, out_dir, styles: Styles):
+    groups = {}
+    for ds, k, label, src, rate, r in stream_rows(records):
+        if rate is not None:
+            groups.setdefault((ds, k), {}).setdefault((label, src), {}).setdefault(rate, []).append(r)
+    figs = []
+    for (ds, k), lines in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        fig, (ax_s, ax_w) = plt.subplots(1, 2, layout="constrained", figsize=(11, 4.2))
+        series = {}
+        for (label, src), by_rate in sorted(lines.items()):
+            rates = sorted(by_rate)
+            sp = [statistics.median(x["speedup_vs_cold"] for x in by_rate[f]) for f in rates]
+            wf = [statistics.median(x.get("warm_fraction", float("nan")) for x in by_rate[f]) for f in rates]
+            key = metrics.series_key(by_rate[rates[0]][0])
+            style = "-" if src == "heldout" else "--"
+            name = f"{label} / {src}"
+            ax_s.plot(rates, sp, style, marker=styles.marker(key), color=styles.color(key), ms=5, label=name)
+            for x, y, w in zip(rates, sp, wf):
+                ax_s.annotate(f"{100 * w:.0f}% warm", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=6)
+            ax_w.plot(rates, wf, style, marker=styles.marker(key), color=styles.color(key), ms=5, label=name)
+            series[name] = {"rate_hz": clean(rates), "speedup_vs_cold": clean(sp), "warm_fraction": clean(wf),
+                            "identical_to_cold": [all(x.get("identical_to_cold") is True for x in by_rate[f])
+                                                  for f in rates]}
+        ax_s.axhline(1.0, color="grey", lw=0.8)
+        ax_s.set_xscale("log", base=2)
+        ax_s.set_xlabel("stream frame rate (Hz, log)")
+        ax_s.set_ylabel("speed-up over cold kdtree (same run, same queries)")
+        ax_s.legend(loc="upper left", fontsize=6)
+        ax_w.set_xscale("log", base=2)
+        ax_w.set_ylim(0, 1)
+        ax_w.set_xlabel("stream frame rate (Hz, log)")
+        ax_w.set_ylabel("fraction of queries answered from the warm state")
+        fig.suptitle(f"Streams on {ds}: warm-started exact search vs cold kdtree (k={metrics.k_text(k)})")
+        kt = "k" + metrics.k_text(k)
+        file = save(fig, out_dir, f"streams_{slug(ds, kt)}.png")
+        figs.append({"id": f"streams:{ds}:{kt}", "file": file, "kind": "streams", "dataset": ds, "k": k,
+                     "title": f"Streams — {ds}",
+                     "caption": ("Mean single-query latency of cold kdtree over that of the method's stream, "
+                                 "both on the same queries in the same run (1 = no gain; solid: held-out clips, "
+                                 "dashed: other sources); the label beside each point and the right panel give "
+                                 "the fraction of queries answered from the warm state without a tree walk."),
+                     "series": series})
+    return figs
