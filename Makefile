@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling test test-asan gate fuzz clean
+.PHONY: deps build bench scaling streams test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -26,6 +26,11 @@ bench: build
 scaling: build
 	./$(BUILD)/posebench run --config bench/configs/scaling.json --out results/scaling
 	$(PY) -m reports $(RESULTS) results/scaling --out reports/out
+
+# Streams (docs/streams.md): warm-started exact search of 30/60/120 Hz Bandai streams vs cold kdtree.
+streams: build
+	./$(BUILD)/posebench run --config bench/configs/streams.json --out results/streams
+	$(PY) -m reports $(RESULTS) results/streams --out reports/out
 
 # Every test: the C++ suites under CTest, then the report's pytest suite.
 test: build

@@ -96,6 +96,7 @@ class TreeStream final : public StreamSearch {
     // Running mean of the step length (metres), which sets the margin of the next gather.
     const double step = std::sqrt(static_cast<double>(kern.l2sq(q, prev_q_.data(), d)));
     ++steps_;
+    path_ += step * (1.0 + 1e-5);  // rounded up: the skip bound in scan_set must never be too high
     step_mean_ += (step - step_mean_) * std::max(kStepEma, 1.0 / static_cast<double>(steps_));
     proj_.apply(q, qr_.data());
 
@@ -175,6 +176,7 @@ class TreeStream final : public StreamSearch {
     std::copy(q, q + base_.cols, centre_.begin());
     set_values_.clear();
     set_ids_.clear();
+    set_key_.clear();
     set_size_ = 0;
     const float r2 = radius_ * radius_ * kPruneSlack;
     alignas(64) float part[kLanes];
@@ -198,6 +200,7 @@ class TreeStream final : public StreamSearch {
     if (s % kLanes == 0) {
       set_values_.resize(set_values_.size() + static_cast<std::size_t>(p_ * kLanes), BlockStore::kPad);
       set_ids_.resize(set_ids_.size() + kLanes, -1);
+      set_key_.resize(set_key_.size() + kLanes, -std::numeric_limits<double>::infinity());
     }
     const std::int64_t b = s / kLanes, l = s % kLanes;
     for (int j = 0; j < p_; ++j)
@@ -216,15 +219,22 @@ class TreeStream final : public StreamSearch {
       int pass[kLanes];
       int np = 0;
       const float bound = top_.worst() * kPruneSlack;
+      // A member measured at an earlier query (distance d_s, path length P_s) is at least
+      // d_s - (P - P_s) from q: skip it, without touching its base row, when that beats nothing.
+      const double known_bound = static_cast<double>(std::sqrt(top_.worst())) * kProofSlack + 1e-6;
+      const double* key = set_key_.data() + b * kLanes;
       for (int l = 0; l < kLanes; ++l)
-        if (part[l] <= bound && bid[l] >= 0 && !mark_[static_cast<std::size_t>(bid[l])]) {
+        if (part[l] <= bound && bid[l] >= 0 && !mark_[static_cast<std::size_t>(bid[l])] &&
+            !(key[l] - path_ > known_bound)) {
           pass[np++] = l;
           prefetch_row(base_.row(bid[l]), base_.cols);
         }
       for (int i = 0; i < np; ++i) {
         const int l = pass[i];
         if (part[l] > top_.worst() * kPruneSlack) continue;
-        top_.push(kern.l2sq(q, base_.row(bid[l]), base_.cols), bid[l]);
+        const float d2 = kern.l2sq(q, base_.row(bid[l]), base_.cols);
+        set_key_[static_cast<std::size_t>(b * kLanes + l)] = static_cast<double>(std::sqrt(d2)) + path_;
+        top_.push(d2, bid[l]);
         ++st.dist_evals;
       }
     }
@@ -261,6 +271,8 @@ class TreeStream final : public StreamSearch {
   std::vector<std::int64_t> seeds_;
   std::vector<float> set_values_;  // candidate set, SoA blocks of kLanes (BlockStore layout)
   std::vector<std::int32_t> set_ids_;
+  std::vector<double> set_key_;  // per member: last exact distance + path length then (-inf: never measured)
+  double path_ = 0.0;            // length of the stream's path so far (sum of steps, metres)
   std::int64_t set_size_ = 0;
   float radius_ = 0.f;  // every base point within radius_ of centre_ is in the set
   bool have_prev_ = false, have_set_ = false;

@@ -14,7 +14,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 def test_fixture_loads_everything(fixture_dir):
     res = load_results(fixture_dir)
-    assert len(res.run_files) == 21   # 12 cmu + failed + scaling + 7 bandai
+    assert len(res.run_files) == 22   # 12 cmu + failed + scaling + 7 bandai + streams
     assert len(res.failed_records()) == 1 and res.failed_records()[0]["method"] == "flann-auto"
     assert res.transitions is not None and len(res.transitions["scenarios"]) == 40
     assert sorted(t["method"] for t in res.traces) == ["brute", "lsh(tables=16,bits=12,probes=4)"]
@@ -51,7 +51,7 @@ def test_truncated_file_is_skipped_and_named(fixture_copy):
     path = fixture_copy / "runs" / "cmu__lsh_tables-16_bits-12.json"
     path.write_text(path.read_text()[:200])
     res = load_results(str(fixture_copy))
-    assert len(res.run_files) == 20
+    assert len(res.run_files) == 21
     assert any("cmu__lsh_tables-16_bits-12.json: not readable JSON" in s for s in res.skipped)
 
 
@@ -98,7 +98,7 @@ def test_several_folders_read_as_one(fixture_copy, tmp_path):
     scaling.mkdir(parents=True)
     (fixture_copy / "runs" / "scaling__cmu.json").rename(scaling / "scaling__cmu.json")
     res = load_many([str(fixture_copy), str(tmp_path / "scaling")])
-    assert len(res.run_files) == 21 and sum(1 for r in res.records if r.get("scale_of")) == 9
+    assert len(res.run_files) == 22 and sum(1 for r in res.records if r.get("scale_of")) == 9
     assert res.transitions is not None and len(res.traces) == 2
     assert res.missing == []          # the second folder lacks transitions, the first has them
     res = load_many([str(tmp_path / "scaling"), str(tmp_path / "scaling")])

@@ -82,3 +82,14 @@ def test_no_stream_records_says_not_run(tmp_path):
     result = build_report(str(tmp_path / "res"), str(tmp_path / "out"), log=lambda *a: None)
     assert "streams (no ok stream records; `make streams`)" in result["not_run"]
     assert not any(f["id"].startswith("streams:") for f in result["figures"])
+
+
+def test_fixture_stream_section(built):
+    # fixtures/make_fixture.py streams(): heldout speed-ups 1.1/1.2/1.3 at 30/60/120 Hz, warm 0.05/0.2/0.35.
+    s = built["figures"]["streams:bandai:k10"]["series"]
+    assert sorted(s) == ["kdtree(leaf=16) / cross-style-exhausted", "kdtree(leaf=16) / heldout"]
+    held = s["kdtree(leaf=16) / heldout"]
+    assert held["rate_hz"] == [30.0, 60.0, 120.0]
+    assert held["speedup_vs_cold"] == [1.1, 1.2, 1.3] and held["warm_fraction"] == [0.05, 0.2, 0.35]
+    md = (built["out"] / "report.md").read_text()
+    assert "Streams: warm-started exact search against frame rate" in md
