@@ -51,6 +51,8 @@ constexpr float kProofSlack = 1.0f + 1e-3f;
 // Candidate sets are used while the mean step is at most this fraction of the k-th distance: above it
 // their gathers cost more than they save (measured on real pose streams, docs/streams.md).
 constexpr double kSetStepRatio = 0.25;
+// How far ahead of the query (in margins, along its last step) a new candidate set is centred.
+constexpr float kLead = 0.75f;
 // Weight of the newest step in the running mean: a stream's speed changes within a clip.
 constexpr double kStepEma = 0.1;
 
@@ -59,7 +61,7 @@ class TreeStream final : public StreamSearch {
   TreeStream(const Index& index, const StreamTree& tree, int k, const QueryParams* params, const StreamOptions& o)
       : index_(index), tree_(tree), proj_(tree.stream_projection()), store_(tree.stream_store()),
         base_(tree.stream_base()), k_(k), params_(params), opts_(o), p_(proj_.p), top_(k),
-        qr_(static_cast<std::size_t>(p_)), prev_(static_cast<std::size_t>(k)),
+        qr_(static_cast<std::size_t>(p_)), cr_(static_cast<std::size_t>(p_)), prev_(static_cast<std::size_t>(k)),
         prev_q_(static_cast<std::size_t>(base_.cols)), centre_(static_cast<std::size_t>(base_.cols)),
         mark_(static_cast<std::size_t>(base_.rows), 0) {}
 
@@ -120,11 +122,18 @@ class TreeStream final : public StreamSearch {
     }
     // Gather a new set around q: R covers the seeds' k-th distance (>= the true one) plus the margin.
     const float r_up = std::sqrt(top_.worst());
+    // The centre leads q along its last step by kLead of the margin: a stream moving on keeps passing
+    // near the centre, so the set proves about 1 + kLead times as many queries as one centred on q
+    // (for the same radius). q itself is covered: the radius includes |q - centre|.
     const float margin = static_cast<float>(opts_.margin_steps * step_mean_);
-    radius_ = r_up * kProofSlack * kProofSlack + margin;
-    gather(q, st);
+    const float last = std::sqrt(kern.l2sq(q, prev_q_.data(), d));
+    const float lead = last > 0.f ? kLead * margin / last : 0.f;
+    for (std::int64_t j = 0; j < d; ++j) centre_[static_cast<std::size_t>(j)] = q[j] + lead * (q[j] - prev_q_[static_cast<std::size_t>(j)]);
+    const float off = std::sqrt(kern.l2sq(q, centre_.data(), d));
+    radius_ = r_up * kProofSlack * kProofSlack + off * kProofSlack + (1.f - kLead) * margin;
+    gather(st);
     scan_set(q, st);
-    if (!(top_.full() && std::sqrt(top_.worst()) * kProofSlack <= radius_)) {
+    if (!(top_.full() && (std::sqrt(top_.worst()) + off) * kProofSlack <= radius_)) {
       // Cannot happen (the set holds every seed-beating point by construction) unless rounding is
       // far worse than assumed; answer cold rather than risk a wrong answer.
       unmark_seeds();
@@ -172,8 +181,8 @@ class TreeStream final : public StreamSearch {
 
   // Every point of the tree's leaves within radius_ of q (partial distance over the projection, a
   // lower bound of the true one) goes into the set, in SoA blocks like the tree's store.
-  void gather(const float* q, SearchStats& st) {
-    std::copy(q, q + base_.cols, centre_.begin());
+  void gather(SearchStats& st) {
+    proj_.apply(centre_.data(), cr_.data());
     set_values_.clear();
     set_ids_.clear();
     set_key_.clear();
@@ -181,11 +190,11 @@ class TreeStream final : public StreamSearch {
     const float r2 = radius_ * radius_ * kPruneSlack;
     alignas(64) float part[kLanes];
     const simd::Kernels& kern = simd::kernels();
-    tree_.stream_leaves_within(qr_.data(), r2, [&](std::int64_t start, std::int64_t count) {
+    tree_.stream_leaves_within(cr_.data(), r2, [&](std::int64_t start, std::int64_t count) {
       const std::int64_t end = start + count;
       for (std::int64_t b = start / kLanes; b * kLanes < end; ++b) {
         const float* block = store_.values.data() + b * p_ * kLanes;
-        kern.partial16(block, p_, qr_.data(), part);
+        kern.partial16(block, p_, cr_.data(), part);
         const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
         const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
         for (int l = l0; l < l1; ++l)
@@ -264,7 +273,7 @@ class TreeStream final : public StreamSearch {
   StreamOptions opts_;
   int p_;
   TopK top_;
-  std::vector<float> qr_;
+  std::vector<float> qr_, cr_;  // projected query; projected centre of the candidate set
   std::vector<std::int64_t> prev_;
   std::vector<float> prev_q_, centre_;
   std::vector<char> mark_;  // per base row: 1 while it is a seed of the current query
