@@ -56,7 +56,7 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
             os.remove(os.path.join(out_dir, name))
     ok = res.ok_records()
     summary = res.transitions
-    styles = Styles([metrics.series_key(r) for r in res.records] +
+    styles = Styles([metrics.series_key(r) for r in res.records + res.streams] +
                     [str(m["method"]) for m in (summary or {}).get("methods", [])])
     figures, sections, not_run = [], [], list(res.missing)
 

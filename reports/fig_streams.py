@@ -55,12 +55,15 @@ def stream_figures(records, out_dir, styles: Styles):
             series[name] = {"rate_hz": clean(rates), "speedup_vs_cold": clean(sp), "warm_fraction": clean(wf),
                             "identical_to_cold": [all(x.get("identical_to_cold") is True for x in by_rate[f])
                                                   for f in rates]}
+        ticks = sorted({x for (_, _), by in lines.items() for x in by})
+        for ax in (ax_s, ax_w):
+            ax.set_xscale("log", base=2)
+            ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+            ax.minorticks_off()
         ax_s.axhline(1.0, color="grey", lw=0.8)
-        ax_s.set_xscale("log", base=2)
         ax_s.set_xlabel("stream frame rate (Hz, log)")
         ax_s.set_ylabel("speed-up over cold kdtree (same run, same queries)")
         ax_s.legend(loc="upper left", fontsize=6)
-        ax_w.set_xscale("log", base=2)
         ax_w.set_ylim(0, 1)
         ax_w.set_xlabel("stream frame rate (Hz, log)")
         ax_w.set_ylabel("fraction of queries answered from the warm state")

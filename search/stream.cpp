@@ -154,6 +154,10 @@ class TreeStream final : public StreamSearch {
     for (int i = 0; i < k_; ++i) top_.push(bound, std::numeric_limits<std::int64_t>::max() - i);
     tree_.stream_search_bounded(q, qr_.data(), top_, st);
     top_.write(ids, dists);
+    // Every placeholder is displaced by construction (the k seeds are at or under the bound); if one
+    // were left, answer cold rather than return it.
+    if (std::any_of(ids, ids + k_, [&](std::int64_t id) { return id < 0 || id >= base_.rows; }))
+      index_.search({q, 1, base_.cols}, k_, ids, dists, params_, &st);
     remember(q, ids, dists);
   }
 

@@ -130,12 +130,14 @@ def test_missing_inputs_are_named(fixture_copy, tmp_path):
     for f in (fixture_copy / "runs").glob("*paired*"):
         f.unlink()
     (fixture_copy / "runs" / "cmu__decoupled_sub-kdtree.json").unlink()
+    (fixture_copy / "runs" / "stream-bandai__kdtree_leaf-16.json").unlink()
     out = tmp_path / "out"
     result = build_report(str(fixture_copy), str(out), log=lambda *a: None)
     text = " | ".join(result["not_run"])
     assert "transitions (no " in text and "transition traces (no *.json" in text
     assert "scaling (no search records with scale_of)" in text
     assert "trade-off: no decoupled or paired runs" in text
+    assert "streams (no ok stream records; `make streams`)" in text
     html = (out / "index.html").read_text()
     for needle in ("not run: transitions", "not run: transition traces", "not run: scaling"):
         assert needle in html
@@ -187,7 +189,7 @@ def test_records_without_k_or_latency_do_not_break_the_build(fixture_copy, tmp_p
     result = build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
     figs = json.loads((tmp_path / "out" / "figures.json").read_text())["figures"]   # strict JSON parses
     assert any(f["id"] == "accuracy:cmu:heldout:k?" for f in figs)
-    assert len(result["figures"]) == 11    # the 9 search figures of the fixture + brute's k-less group on 2 sets
+    assert len(result["figures"]) == 12    # the 10 figures of the fixture (stream one included) + brute's k-less group on 2 sets
     assert (tmp_path / "out" / "accuracy_cmu_heldout_k-.png").is_file()
 
 
