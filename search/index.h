@@ -9,6 +9,8 @@
 //           unchanged for as long as the index is used.
 // Threads: build() is not thread-safe. search() is const and may be called from several threads at
 //          once on one built index; all per-call state lives on the stack or in the caller's buffers.
+// Streams: open_stream() gives a stateful, single-threaded answerer of time-ordered queries next to the
+//          stateless search() (StreamSearch below; docs/streams.md).
 #pragma once
 
 #include <cstddef>
