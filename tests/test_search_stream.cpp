@@ -10,6 +10,7 @@
 
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
+#include "search/brute.h"
 #include "tests/search_testing.h"
 
 using namespace posebench::search;
@@ -212,7 +213,7 @@ class RealStreams : public ::testing::Test {
       posebench::data::DatabaseSpec spec;
       spec.name = "tiny";
       db_ = new posebench::data::PoseDatabase(
-          posebench::data::load_database(posebench::data::ensure_database(spec, data_dir)));
+          posebench::data::load_database(posebench::data::ensure_database(spec, data_dir, posebench::search::exact_knn)));
     } catch (const posebench::data::MissingDataError& e) {
       skip_ = e.what();
     }
