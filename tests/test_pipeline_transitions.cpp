@@ -1,5 +1,6 @@
 // Transitions end to end on the tiny data (DeepMimic walk + getup): the no-impact round trip, seeded
-// determinism, and bad method specs.
+// determinism, the shared hand-off, the rank ladder, deltas against brute and their bootstrap
+// interval, and bad method specs.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -9,6 +10,8 @@
 #include <unistd.h>
 
 #include "datasets_tools/data_dir.h"
+#include "bench/pipeline/rank_method.h"
+#include "bench/pipeline/transition_summary.h"
 #include "bench/pipeline/transitions.h"
 #include "datasets_tools/database.h"
 #include "search/index.h"
@@ -57,7 +60,10 @@ TEST(PipelineTransitions, NoImpactFromAnExactMocapStateFindsThatFrame) {
   EXPECT_LT(r.settle_residual_cm, 0.5);  // ≈ 0: already on the frame, settling ends at once
   EXPECT_TRUE(r.settled);
   EXPECT_TRUE(r.success) << r.failure_reason;
-  EXPECT_LT(r.blend_discontinuity, 2.0);  // blending a pose into itself adds no jerk
+  EXPECT_LT(r.blend_jump_cm, 1.0);     // the blend starts where the pose already is
+  EXPECT_LT(r.jerk_ratio, 2.0);        // blending a pose into itself adds no jerk
+  EXPECT_LT(r.foot_skate_cm, 1.0);
+  EXPECT_EQ(r.handoff_reason, "mocap state");
 }
 
 TEST(PipelineTransitions, TwoRunsWithOneSeedGiveIdenticalScores) {
@@ -70,6 +76,8 @@ TEST(PipelineTransitions, TwoRunsWithOneSeedGiveIdenticalScores) {
       const auto h = runner.simulate_to_handoff(s);
       nlohmann::json j = runner.finish(s, h, m).to_json();
       j.erase("latency_us");  // the only wall-clock field
+      EXPECT_GT(h.stream.size(), 0u);
+      j["stream"] = h.stream;  // the trajectory features are deterministic too
       out.push_back(j);
     }
     return out;
@@ -115,5 +123,156 @@ TEST(PipelineTransitions, UnknownMethodSpecIsAClearError) {
     FAIL() << "expected an error";
   } catch (const search::SearchError& e) {
     EXPECT_NE(std::string(e.what()).find("no_such_method"), std::string::npos) << e.what();
+  }
+}
+
+namespace {
+
+// Perturbed walk hits: several clip times, directions, magnitudes and bodies (not one trajectory).
+std::vector<Scenario> perturbed_walk_hits(int n, std::uint64_t seed) {
+  ScenarioKind k{"walk-hit", "", {kWalk}, {0.2, 0.35, 0.5, 0.65}, false, 8, {10, 25, 50}, {"chest", "pelvis", "head"}};
+  return make_scenarios({k}, n, seed);
+}
+
+}  // namespace
+
+TEST(PipelineTransitions, EveryMethodSearchesFromTheSameHandoffAndBruteHasZeroDeltaAgainstItself) {
+  TransitionRunner runner(tiny_db(), mocap_dir());
+  std::vector<MethodUnderTest> ms;
+  for (const char* spec : {"brute", "kdtree", "rank(r=1)", "rank(r=3)"}) ms.push_back(runner.make_method(spec));
+  nlohmann::json records = nlohmann::json::array();
+  int differs = 0, n = 0;
+  for (const auto& s : perturbed_walk_hits(12, 3)) {
+    const auto h = runner.simulate_to_handoff(s);
+    // The hand-off is a property of the scenario: simulating it again gives the same state.
+    const auto h2 = runner.simulate_to_handoff(s);
+    ASSERT_EQ(h.query, h2.query) << s.id;
+    EXPECT_EQ(h.time_since_impact, h2.time_since_impact);
+    if (!h.failure.empty()) continue;
+    ++n;
+    std::vector<ScenarioResult> rs;
+    for (const auto& m : ms) rs.push_back(runner.finish(s, h, m));
+    for (const auto& r : rs) {
+      EXPECT_EQ(r.time_to_search_s, h.time_since_impact) << r.method;
+      EXPECT_EQ(r.handoff_reason, h.reason);
+      EXPECT_EQ(r.handoff_exact_dist, h.exact_dist);
+      records.push_back(r.to_json());
+    }
+    // Exact methods agree with brute (the oracle) bit for bit; rank(r=1) is brute's answer.
+    EXPECT_EQ(rs[1].matched_frame, rs[0].matched_frame);
+    EXPECT_EQ(rs[1].matched_clip, rs[0].matched_clip);
+    EXPECT_EQ(rs[2].matched_frame, rs[0].matched_frame);
+    EXPECT_FLOAT_EQ(static_cast<float>(rs[0].match_dist), static_cast<float>(h.exact_dist));
+    EXPECT_EQ(rs[1].settle_residual_cm, rs[0].settle_residual_cm);
+    // rank(r=3) answers a frame at least as far as brute's, and a different one.
+    EXPECT_GE(rs[3].match_dist, rs[0].match_dist);
+    differs += rs[3].matched_frame != rs[0].matched_frame || rs[3].matched_clip != rs[0].matched_clip;
+  }
+  ASSERT_GE(n, 8);
+  EXPECT_EQ(differs, n);
+  const auto sum = summarise_methods(records, {"brute", "kdtree", "rank(r=1)", "rank(r=3)"},
+                                     {true, true, true, false}, {"walk-hit"}, "brute", 2000, 12);
+  for (const char* m : {"brute", "kdtree", "rank(r=1)"})
+    for (const auto& sc : transition_scores()) {
+      const auto& d = sum[m]["kinds"]["all"]["delta_vs_brute"][sc.name];
+      EXPECT_EQ(d["mean"].get<double>(), 0.0) << m << " " << sc.name;
+      EXPECT_EQ(d["ci95_lo"].get<double>(), 0.0);
+      EXPECT_EQ(d["ci95_hi"].get<double>(), 0.0);
+      EXPECT_EQ(d["ties"].get<int>(), d["n"].get<int>());
+      EXPECT_EQ(d["wins"].get<int>() + d["losses"].get<int>(), 0);
+    }
+  // A worse match makes a bigger jump into mocap: rank(r=3) loses on blend_jump_cm more often than it wins.
+  const auto& j3 = sum["rank(r=3)"]["kinds"]["all"]["delta_vs_brute"]["blend_jump_cm"];
+  EXPECT_GT(j3["losses"].get<int>(), j3["wins"].get<int>());
+  EXPECT_GT(j3["mean"].get<double>(), 0.0);
+}
+
+TEST(PipelineTransitions, BootstrapIntervalOnHandComputedSamples) {
+  // Constant deltas: every resample mean is that constant.
+  const auto c = bootstrap_mean_ci({0.5, 0.5, 0.5, 0.5}, 10000, 1);
+  EXPECT_EQ(c.mean, 0.5);
+  EXPECT_EQ(c.lo, 0.5);
+  EXPECT_EQ(c.hi, 0.5);
+  // {0, 1}: resample means are 0, 0.5, 1 with probabilities 1/4, 1/2, 1/4, so the 2.5% and 97.5%
+  // quantiles of 10,000 resamples are 0 and 1 (P(fewer than 250 zeros) is negligible).
+  const auto b = bootstrap_mean_ci({0.0, 1.0}, 10000, 7);
+  EXPECT_EQ(b.mean, 0.5);
+  EXPECT_EQ(b.lo, 0.0);
+  EXPECT_EQ(b.hi, 1.0);
+  EXPECT_EQ(b.n, 2);
+  // 20 values 1..20 (mean 10.5, sd of the mean = sqrt(33.25/20) = 1.289): the interval is about
+  // 10.5 ± 1.96 · 1.289 = [7.97, 13.03]; the percentile bootstrap lands within 0.4 of that.
+  std::vector<double> v;
+  for (int i = 1; i <= 20; ++i) v.push_back(i);
+  const auto s = bootstrap_mean_ci(v, 10000, 12);
+  EXPECT_DOUBLE_EQ(s.mean, 10.5);
+  EXPECT_NEAR(s.lo, 7.97, 0.4);
+  EXPECT_NEAR(s.hi, 13.03, 0.4);
+  // Fixed seed: the same interval every time.
+  const auto s2 = bootstrap_mean_ci(v, 10000, 12);
+  EXPECT_EQ(s.lo, s2.lo);
+  EXPECT_EQ(s.hi, s2.hi);
+  const auto e = bootstrap_mean_ci({}, 10000, 12);
+  EXPECT_EQ(e.n, 0);
+  EXPECT_TRUE(std::isnan(e.mean));
+}
+
+TEST(PipelineTransitions, WinsLossesAndTiesUseTheIssueThresholds) {
+  // Hand-made records: residual deltas -0.05 (tie), -1 (win), +2 (loss); time deltas 0.005 (tie) ...
+  nlohmann::json recs = nlohmann::json::array();
+  const double br[] = {3.0, 4.0, 5.0}, mr[] = {2.95, 3.0, 7.0};
+  const double bt[] = {1.0, 1.0, 1.0}, mt[] = {1.005, 1.2, 0.5};
+  for (int i = 0; i < 3; ++i) {
+    const std::string id = "s" + std::to_string(i);
+    recs.push_back({{"method", "brute"}, {"scenario_id", id}, {"kind", "k"}, {"settle_residual_cm", br[i]},
+                    {"time_to_mocap_s", bt[i]}, {"success", true}});
+    recs.push_back({{"method", "m"}, {"scenario_id", id}, {"kind", "k"}, {"settle_residual_cm", mr[i]},
+                    {"time_to_mocap_s", mt[i]}, {"success", i == 0}, {"fell", i == 2}, {"rest_detected", false}});
+  }
+  const auto sum = summarise_methods(recs, {"brute", "m"}, {true, false}, {"k"}, "brute", 1000, 12);
+  const auto& m = sum["m"]["kinds"]["k"];
+  EXPECT_NEAR(m["success_rate"].get<double>(), 1.0 / 3, 1e-12);
+  EXPECT_NEAR(m["fell_rate"].get<double>(), 1.0 / 3, 1e-12);
+  EXPECT_EQ(m["rest_detected_rate"].get<double>(), 0.0);
+  const auto& dr = m["delta_vs_brute"]["settle_residual_cm"];
+  EXPECT_EQ(dr["ties"].get<int>(), 1);
+  EXPECT_EQ(dr["wins"].get<int>(), 1);
+  EXPECT_EQ(dr["losses"].get<int>(), 1);
+  EXPECT_NEAR(dr["mean"].get<double>(), (-0.05 - 1.0 + 2.0) / 3, 1e-12);
+  const auto& dt = m["delta_vs_brute"]["time_to_mocap_s"];
+  EXPECT_EQ(dt["ties"].get<int>(), 1);
+  EXPECT_EQ(dt["losses"].get<int>(), 1);
+  EXPECT_EQ(dt["wins"].get<int>(), 1);
+  EXPECT_TRUE(m["delta_vs_brute"]["blend_jump_cm"]["mean"].is_null());  // no values: null, not 0
+  EXPECT_EQ(sum["m"]["kinds"]["all"]["n"].get<int>(), 3);
+}
+
+TEST(PipelineTransitions, RankLadderAnswersDistinctFramesInDistanceOrder) {
+  // 1-d points 0, 0.1, ..., 1.9 on one clip at 10 Hz (0.1 s apart) and a second clip at 1 s apart.
+  std::vector<float> base;
+  std::vector<int> clip;
+  std::vector<double> time;
+  for (int i = 0; i < 20; ++i) { base.push_back(0.1f * i); clip.push_back(0); time.push_back(0.1 * i); }
+  for (int i = 0; i < 3; ++i) { base.push_back(0.05f + 0.5f * i); clip.push_back(1); time.push_back(1.0 * i); }
+  const search::MatrixView bv{base.data(), static_cast<std::int64_t>(clip.size()), 1};
+  const float q = 0.0f;
+  auto answer = [&](int r) {
+    RankIndex idx(r, clip, time);
+    idx.build(bv);
+    std::int64_t id = -2;
+    float d = 0;
+    idx.search({&q, 1, 1}, 1, &id, &d);
+    return id;
+  };
+  EXPECT_EQ(answer(1), 0);   // 0.0 (clip 0, t = 0)
+  EXPECT_EQ(answer(2), 20);  // 0.05 (clip 1, t = 0); clip 0's rows at t < 0.5 s count with row 0
+  EXPECT_EQ(answer(3), 5);   // 0.5 (clip 0, t = 0.5: the first frame 0.5 s from row 0)
+  EXPECT_EQ(answer(4), 21);  // 0.55 (clip 1, t = 1)
+  EXPECT_EQ(answer(5), 10);  // 1.0 (clip 0, t = 1.0)
+  EXPECT_EQ(answer(50), search::kNoId);  // fewer distinct frames than that
+  EXPECT_EQ(parse_rank_spec("rank(r=10)"), 10);
+  for (const char* bad : {"rank", "rank(r=0)", "rank(r=x)", "rank(k=2)"}) {
+    EXPECT_TRUE(is_rank_spec(bad));
+    EXPECT_THROW(parse_rank_spec(bad), search::SearchError) << bad;
   }
 }

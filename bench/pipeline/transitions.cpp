@@ -10,6 +10,7 @@
 #include <random>
 #include <stdexcept>
 
+#include "bench/pipeline/rank_method.h"
 #include "search/registry.h"
 
 namespace posebench::pipeline {
@@ -41,11 +42,14 @@ double mean_aligned_distance_cm(const Canon& a, const Canon& b) {
   return 100.0 * s / data::kCanonicalJoints;
 }
 
-double max_accel(const std::vector<Canon>& f, int from, int to, double fps) {
+// Largest joint jerk (m/s³, third differences f[k+2] - 3f[k+1] + 3f[k] - f[k-1]) over the frames that
+// touch the blend: f[0] is the last simulated (or, for the reference, the first placed) frame, the blend
+// is f[1..blend_frames].
+double max_jerk(const std::vector<Canon>& f, int blend_frames, double fps) {
   double best = 0;
-  for (int k = std::max(1, from); k <= to && k + 1 < static_cast<int>(f.size()); ++k)
+  for (int k = 1; k + 2 <= blend_frames && k + 2 < static_cast<int>(f.size()); ++k)
     for (int j = 0; j < data::kCanonicalJoints; ++j)
-      best = std::max(best, ((f[k + 1][j] - 2 * f[k][j] + f[k - 1][j]) * fps * fps).norm());
+      best = std::max(best, ((f[k + 2][j] - 3 * f[k + 1][j] + 3 * f[k][j] - f[k - 1][j]) * fps * fps * fps).norm());
   return best;
 }
 
@@ -229,13 +233,40 @@ double TransitionRunner::body_mass() const {
 MethodUnderTest TransitionRunner::make_method(const std::string& spec) const {
   MethodUnderTest m;
   m.spec = spec;
+  if (is_rank_spec(spec)) {
+    const int r = parse_rank_spec(spec);
+    m.index = std::make_unique<RankIndex>(r, row_clips(), row_times_s());
+    m.exact = r == 1;
+    const auto t0 = std::chrono::steady_clock::now();
+    m.index->build(rows());
+    m.build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return m;
+  }
   const search::ParsedSpec parsed = search::parse_spec(spec);
+  m.exact = search::is_exact(parsed);
   m.index = search::make_index(spec);
   const auto t0 = std::chrono::steady_clock::now();
   m.index->build(rows());
   m.build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   m.params = m.index->make_query_params(parsed.query);
   return m;
+}
+
+std::vector<int> TransitionRunner::row_clips() const {
+  std::vector<int> out;
+  out.reserve(row_db_.size());
+  for (std::int64_t r : row_db_) out.push_back(db_.frames(r, 0));
+  return out;
+}
+
+std::vector<double> TransitionRunner::row_times_s() const {
+  std::vector<double> out;
+  out.reserve(row_db_.size());
+  for (std::int64_t r : row_db_) {
+    const int clip = db_.frames(r, 0);
+    out.push_back(db_.frames(r, 1) * player_for(clip_paths_[clip]).clip().frame_time);
+  }
+  return out;
 }
 
 TransitionRunner::Handoff TransitionRunner::handoff_from_mocap(const std::string& clip, double time) const {
@@ -249,6 +280,8 @@ TransitionRunner::Handoff TransitionRunner::handoff_from_mocap(const std::string
   out.state = r.link_states();
   out.query = features_of(r);
   out.exact_dist = exact_best(out.query);
+  out.reason = "mocap state";
+  out.stream = out.query;
   out.penetration = std::min(0.0, r.lowest_point());
   out.trace.phase("mocap");
   out.trace.frames.push_back(canonical(pose, map_));
@@ -329,6 +362,12 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   PdController pd(r, config_.pd);
   out.trace.phase("simulation");
   const int per_frame = std::max(1, static_cast<int>(std::round(1.0 / (fps * dt))));
+  // Exact searches at handoff_search_hz, on trace-frame steps (a multiple of per_frame).
+  const int search_every =
+      config_.handoff_search_hz > 0
+          ? per_frame * std::max(1, static_cast<int>(std::round(1.0 / (config_.handoff_search_hz * dt * per_frame))))
+          : 0;
+  bool searched_last = false;
   bool fell = false, landed = false;
   double fall_at = 0, rest_for = 0;
   PoseTarget frozen;  // the targets at fall onset
@@ -361,10 +400,25 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
         frozen.torque.clear();
       }
       rest_for = r.kinetic_energy() < config_.rest_energy_j ? rest_for + per_frame * dt : 0.0;
+      searched_last = false;
+      bool close = false;
+      if (search_every > 0 && step % search_every == 0) {
+        const std::vector<float> q = features_of(r);
+        out.stream.insert(out.stream.end(), q.begin(), q.end());
+        searched_last = true;
+        if (t >= config_.handoff_min_time - 1e-9) {
+          bool finite = true;
+          for (float v : q) finite = finite && std::isfinite(v);
+          close = finite && exact_best(q) <= config_.handoff_dist;
+        }
+      }
       const bool asap = !fell && t >= config_.reaction_time;
       const bool rested = fell && rest_for >= config_.rest_hold;
       out.rest_detected = rested;
-      if (asap || rested || t >= config_.max_fall_time) break;
+      if (close || asap || rested || t >= config_.max_fall_time) {
+        out.reason = close ? "close match" : asap ? "reaction time" : rested ? "rest" : "time cap";
+        break;
+      }
     }
     if (fell) {
       // Targets frozen at the onset, blending into a protective crouch; the arms reach for the ground.
@@ -413,6 +467,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   if (!out.failure.empty()) return out;
   out.state = r.link_states();
   out.query = features_of(r);
+  if (!searched_last) out.stream.insert(out.stream.end(), out.query.begin(), out.query.end());
   for (float v : out.query)
     if (!std::isfinite(v)) {
       out.failure = "non-finite query features";
@@ -436,11 +491,12 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   Penetration pen{h.penetration, h.sim_penetration};
   if (!h.failure.empty()) {
     res.failure_reason = h.failure;
+    res.failures.push_back(h.failure);
     record_penetration(res, pen);
     return res;
   }
   if (!search_match(h, m, res)) return res;
-  const Match match = load_match(res);
+  Match match = load_match(res);
   const std::clock_t cpu0 = std::clock();
   Ragdoll r(character_, config_.ragdoll);
   r.set_link_states(h.state);
@@ -453,6 +509,7 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   record_penetration(res, pen);
   res.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
   if (settled_ok) judge(res);
+  else res.failures.push_back(res.failure_reason);
   return res;
 }
 
@@ -468,12 +525,14 @@ ScenarioResult TransitionRunner::start_result(const Scenario& s, const Handoff& 
   res.assist_peak_n = h.assist_peak_n;
   res.assist_work_j = h.assist_work_j;
   res.time_to_search_s = h.time_since_impact;
+  res.handoff_reason = h.reason;
+  res.handoff_exact_dist = h.exact_dist;
   return res;
 }
 
 void TransitionRunner::record_penetration(ScenarioResult& res, const Penetration& pen) const {
-  res.penetration_cm = std::max(0.0, -100.0 * std::min(pen.lowest, pen.lowest_sim));
-  res.sim_penetration_cm = std::max(0.0, -100.0 * pen.lowest_sim);
+  res.penetration_all_cm = std::max(0.0, -100.0 * std::min(pen.lowest, pen.lowest_sim));
+  res.penetration_cm = std::max(0.0, -100.0 * pen.lowest_sim);
 }
 
 bool TransitionRunner::search_match(const Handoff& h, const MethodUnderTest& m, ScenarioResult& res) const {
@@ -487,6 +546,7 @@ bool TransitionRunner::search_match(const Handoff& h, const MethodUnderTest& m, 
   res.latency_us = 1e6 * res.search_s / reps;
   if (id < 0) {
     res.failure_reason = "search returned no result (the method found no candidate)";
+    res.failures.push_back(res.failure_reason);
     return false;
   }
   res.match_dist = dist;
@@ -507,14 +567,24 @@ TransitionRunner::Match TransitionRunner::load_match(const ScenarioResult& res) 
   return mt;
 }
 
-bool TransitionRunner::settle(Ragdoll& r, const Match& mt, ScenarioResult& res, Penetration& pen) const {
+bool TransitionRunner::settle(Ragdoll& r, Match& mt, ScenarioResult& res, Penetration& pen) const {
   const double fps = config_.fps, dt = config_.ragdoll.time_step;
   PdController pd(r, config_.pd);
   res.trace.phase("settle");
   const int per_frame = std::max(1, static_cast<int>(std::round(1.0 / (fps * dt))));
   const bool upright_target = mt.target.state.root_position.y() > 0.6;
   const long long max_steps = static_cast<long long>(std::round(config_.settle_time / dt));
-  double residual = mean_aligned_distance_cm(canonical_of(r), mt.canon);
+  const double start_time = mt.time;
+  // dock_playing: the target is the matched clip playing on from the matched frame, not that frame.
+  auto advance = [&](double t) {
+    if (!config_.dock_playing) return;
+    mt.time = start_time + t;
+    mt.target = clip_target(*mt.player, mt.time);
+    mt.canon = canonical(mt.player->world_pose(mt.time), map_);
+  };
+  Canon last = canonical_of(r);
+  double path = 0, work = 0;
+  double residual = mean_aligned_distance_cm(last, mt.canon);
   // Settling ends when the pose is within tolerance, when the time budget is spent, or when it has
   // stopped getting closer (no new best for settle_patience s): holding a frame that is not statically
   // balanced (a walking frame, say) only drifts further away, so blending from the closest pose wins.
@@ -527,14 +597,28 @@ bool TransitionRunner::settle(Ragdoll& r, const Match& mt, ScenarioResult& res, 
     // where balance takes its COM target from.
     const Placement pl = Placement::matching(data::align_frame(mt.canon.data()), data::align_frame(canonical_of(r).data()));
     const data::WorldPose tw = mt.player->world_pose(mt.time, pl);
-    if (config_.docking) apply_docking(r, r.states_from_poses(tw, nullptr, nullptr, 0), config_.docking_gains);
+    if (config_.docking) {
+      double power = 0;
+      if (config_.dock_playing) {
+        const double h = mt.player->clip().frame_time;
+        const data::WorldPose before = mt.player->world_pose(std::max(0.0, mt.time - h), pl),
+                              after = mt.player->world_pose(mt.time + h, pl);
+        apply_docking(r, r.states_from_poses(tw, &before, &after, h), config_.docking_gains, 0, &power);
+      } else {
+        apply_docking(r, r.states_from_poses(tw, nullptr, nullptr, 0), config_.docking_gains, 0, &power);
+      }
+      work += std::abs(power) * dt;
+    }
     PoseTarget goal = mt.target;
     if (upright_target) apply_balance(r, pd, balance_reference(r, tw, nullptr, nullptr, 0), goal, config_.balance);
     pd.apply(r, goal);
     r.step();
+    advance(r.time());
     pen.lowest_sim = std::min(pen.lowest_sim, r.lowest_point());
     if (step % per_frame == 0) {
       const Canon c = canonical_of(r);
+      for (int j = 0; j < data::kCanonicalJoints; ++j) path += (c[j] - last[j]).norm();
+      last = c;
       res.trace.frames.push_back(c);
       residual = mean_aligned_distance_cm(c, mt.canon);
       if (residual < best - 0.05) {
@@ -550,7 +634,11 @@ bool TransitionRunner::settle(Ragdoll& r, const Match& mt, ScenarioResult& res, 
       }
     }
   }
-  res.settle_residual_cm = mean_aligned_distance_cm(canonical_of(r), mt.canon);
+  const Canon end = canonical_of(r);
+  for (int j = 0; j < data::kCanonicalJoints; ++j) path += (end[j] - last[j]).norm();
+  res.settle_path_m = path;
+  res.assist_work_j += work;
+  res.settle_residual_cm = mean_aligned_distance_cm(end, mt.canon);
   res.settled = res.settle_residual_cm <= config_.settle_tolerance_cm;
   return true;
 }
@@ -566,10 +654,16 @@ void TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Scena
   const int after_frames = static_cast<int>(std::round(config_.playback_after * fps));
   const int blend_start = static_cast<int>(res.trace.frames.size());
   res.trace.phase("blend");
-  std::vector<Canon> reference;  // the placed clip alone over the same frames
+  std::vector<Canon> reference;  // the placed clip alone over the same frames (jerk_ratio's denominator)
   reference.push_back(canonical(mt.player->world_pose(mt.time, pl), map_));
+  double jump = 0;
+  for (int j = 0; j < data::kCanonicalJoints; ++j) jump = std::max(jump, (reference[0][j] - end_canon[j]).norm());
+  res.blend_jump_cm = 100.0 * jump;
   double skate = 0;
   Canon prev = end_canon;
+  LocalPose mp0 = mt.player->local_pose(mt.time);  // the matched frame, placed
+  mp0.root_position = pl.apply(mp0.root_position);
+  mp0.rotation[0] = pl.apply(mp0.rotation[0]).normalized();
   for (int k = 1; k <= blend_frames + after_frames; ++k) {
     if (k == blend_frames + 1) res.trace.phase("mocap");
     LocalPose mp = mt.player->local_pose(mt.time + k / fps);
@@ -578,9 +672,19 @@ void TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Scena
     LocalPose shown = mp;
     if (k <= blend_frames) {
       const double u = static_cast<double>(k) / blend_frames, a = u * u * (3 - 2 * u);  // smoothstep
-      shown.root_position = (1 - a) * sim_pose.root_position + a * mp.root_position;
-      for (std::size_t j = 0; j < shown.rotation.size(); ++j)
-        shown.rotation[j] = sim_pose.rotation[j].slerp(a, mp.rotation[j]).normalized();
+      if (config_.offset_blend) {
+        // The clip plays on from the matched frame and the sim-to-clip offset at the hand-back decays
+        // to none: the clip's own motion (a planted foot, say) shows through from the first frame.
+        shown.root_position = mp.root_position + (1 - a) * (sim_pose.root_position - mp0.root_position);
+        for (std::size_t j = 0; j < shown.rotation.size(); ++j) {
+          const Quaterniond off = (sim_pose.rotation[j] * mp0.rotation[j].conjugate()).normalized();
+          shown.rotation[j] = (off.slerp(a, Quaterniond::Identity()) * mp.rotation[j]).normalized();
+        }
+      } else {
+        shown.root_position = (1 - a) * sim_pose.root_position + a * mp.root_position;
+        for (std::size_t j = 0; j < shown.rotation.size(); ++j)
+          shown.rotation[j] = sim_pose.rotation[j].slerp(a, mp.rotation[j]).normalized();
+      }
     }
     const data::WorldPose w = forward_kinematics(sk, shown);
     const Canon c = canonical(w, map_);
@@ -589,28 +693,46 @@ void TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Scena
     probe.set_link_states(probe.states_from_poses(w, nullptr, nullptr, 0));
     pen.lowest = std::min(pen.lowest, probe.lowest_point());
     if (k <= blend_frames) {
+      // Skate = how far the shown ankle slides relative to where the clip puts it, while that foot is
+      // on the ground (below 0.12 m, shown and clip): the horizontal part of (shown step - clip step).
+      // The clip's own foot motion (a rolling stance foot, a low swing foot) is the data's, and a
+      // transition that shows the clip exactly has no skate.
+      const Canon& rn = reference.back();
+      const Canon& rp = reference[reference.size() - 2];
       for (int foot : {data::kLAnkle, data::kRAnkle})
-        if (c[foot].y() < 0.12 && prev[foot].y() < 0.12)
-          skate += Eigen::Vector2d(c[foot].x() - prev[foot].x(), c[foot].z() - prev[foot].z()).norm();
+        if (c[foot].y() < 0.12 && prev[foot].y() < 0.12 && rn[foot].y() < 0.12 && rp[foot].y() < 0.12) {
+          const Vector3d slip = (c[foot] - prev[foot]) - (rn[foot] - rp[foot]);
+          skate += Eigen::Vector2d(slip.x(), slip.z()).norm();
+        }
     }
     prev = c;
   }
   const std::vector<Canon> blended(res.trace.frames.begin() + blend_start - 1, res.trace.frames.end());
-  const double a_blend = max_accel(blended, 1, blend_frames, fps);
-  const double a_ref = max_accel(reference, 1, blend_frames, fps);
-  res.blend_discontinuity = a_blend / std::max(a_ref, 1.0);
+  const double j_blend = max_jerk(blended, blend_frames, fps);
+  const double j_ref = max_jerk(reference, blend_frames, fps);
+  res.jerk_ratio = j_blend / std::max(j_ref, config_.jerk_floor);
   res.foot_skate_cm = 100.0 * skate;
 }
 
 void TransitionRunner::judge(ScenarioResult& res) const {
-  if (res.time_to_mocap_s > config_.max_time_to_mocap_s)
-    res.failure_reason = "not back on mocap within " + std::to_string(config_.max_time_to_mocap_s) + " s";
-  else if (res.settle_residual_cm > config_.success_residual_cm)
-    res.failure_reason = "settle residual " + std::to_string(res.settle_residual_cm) + " cm over " +
-                         std::to_string(config_.success_residual_cm) + " cm";
-  else if (res.sim_penetration_cm > config_.max_penetration_cm)
-    res.failure_reason = "simulated ground penetration " + std::to_string(res.sim_penetration_cm) + " cm";
-  res.success = res.failure_reason.empty();
+  auto fail = [&](const std::string& why) { res.failures.push_back(why); };
+  auto cm = [](double v) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.2f", v);
+    return std::string(b);
+  };
+  if (!(res.settle_residual_cm <= config_.success_residual_cm))
+    fail("settle residual " + cm(res.settle_residual_cm) + " cm over " + cm(config_.success_residual_cm) + " cm");
+  if (!(res.foot_skate_cm <= config_.max_skate_cm))
+    fail("foot skate " + cm(res.foot_skate_cm) + " cm over " + cm(config_.max_skate_cm) + " cm");
+  if (!(res.jerk_ratio <= config_.max_jerk_ratio))
+    fail("jerk ratio " + cm(res.jerk_ratio) + " over " + cm(config_.max_jerk_ratio));
+  if (!(res.penetration_cm <= config_.max_penetration_cm))
+    fail("simulated ground penetration " + cm(res.penetration_cm) + " cm over " + cm(config_.max_penetration_cm) + " cm");
+  if (res.fell && res.scenario.kind != "fall") fail("fell where no fall was expected (" + res.fall_reason + ")");
+  if (!std::isfinite(res.time_to_mocap_s)) fail("not back on mocap");
+  if (res.failure_reason.empty() && !res.failures.empty()) res.failure_reason = res.failures.front();
+  res.success = res.failures.empty() && res.failure_reason.empty();
 }
 
 nlohmann::json ScenarioResult::to_json() const {
@@ -627,11 +749,15 @@ nlohmann::json ScenarioResult::to_json() const {
           {"matched_clip", matched_clip},
           {"matched_frame", matched_frame},
           {"settle_residual_cm", num_or_null(settle_residual_cm)},
-          {"blend_discontinuity", num_or_null(blend_discontinuity)},
+          {"blend_jump_cm", num_or_null(blend_jump_cm)},
           {"foot_skate_cm", num_or_null(foot_skate_cm)},
-          {"penetration_cm", num_or_null(penetration_cm)},
-          {"sim_penetration_cm", num_or_null(sim_penetration_cm)},
+          {"jerk_ratio", num_or_null(jerk_ratio)},
           {"time_to_mocap_s", num_or_null(time_to_mocap_s)},
+          {"settle_path_m", num_or_null(settle_path_m)},
+          {"penetration_cm", num_or_null(penetration_cm)},
+          {"penetration_all_cm", num_or_null(penetration_all_cm)},
+          {"handoff_reason", handoff_reason},
+          {"handoff_exact_dist", num_or_null(handoff_exact_dist)},
           {"settled", settled},
           {"kind", scenario.kind},
           {"hold", scenario.hold},
@@ -644,58 +770,8 @@ nlohmann::json ScenarioResult::to_json() const {
           {"time_to_search_s", num_or_null(time_to_search_s)},
           {"success", success},
           {"failure_reason", failure_reason},
+          {"failures", failures},
           {"sim_seconds", sim_seconds}};
-}
-
-nlohmann::json summarise(const std::string& method, const std::vector<ScenarioResult>& results) {
-  auto mean = [&](auto field) {
-    double s = 0;
-    int n = 0;
-    for (const auto& r : results) {
-      const double v = field(r);
-      if (std::isfinite(v)) { s += v; ++n; }
-    }
-    return n ? s / n : NAN;
-  };
-  auto median = [&](auto field) {
-    std::vector<double> v;
-    for (const auto& r : results)
-      if (const double x = field(r); std::isfinite(x)) v.push_back(x);
-    if (v.empty()) return static_cast<double>(NAN);
-    std::sort(v.begin(), v.end());
-    return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
-  };
-  int ok = 0, fell = 0, rested = 0;
-  double search_total = 0, pen_max = NAN, assist_max = 0;
-  for (const auto& r : results) {
-    ok += r.success;
-    fell += r.fell;
-    rested += r.fell && r.rest_detected;
-    assist_max = std::max(assist_max, r.assist_peak_n);
-    search_total += r.search_s;
-    if (std::isfinite(r.penetration_cm)) pen_max = std::isfinite(pen_max) ? std::max(pen_max, r.penetration_cm) : r.penetration_cm;
-  }
-  const double n = static_cast<double>(results.size());
-  return {{"method", method},
-          {"n", results.size()},
-          {"success_rate", n > 0 ? ok / n : 0.0},
-          {"latency_us_mean", num_or_null(mean([](const ScenarioResult& r) { return r.latency_us; }))},
-          {"search_s_total", search_total},
-          {"match_dist_mean", num_or_null(mean([](const ScenarioResult& r) { return r.match_dist; }))},
-          {"match_ratio_mean", num_or_null(mean([](const ScenarioResult& r) { return r.match_ratio; }))},
-          {"settle_residual_cm_mean", num_or_null(mean([](const ScenarioResult& r) { return r.settle_residual_cm; }))},
-          {"blend_discontinuity_mean", num_or_null(mean([](const ScenarioResult& r) { return r.blend_discontinuity; }))},
-          {"foot_skate_cm_mean", num_or_null(mean([](const ScenarioResult& r) { return r.foot_skate_cm; }))},
-          {"penetration_cm_max", num_or_null(pen_max)},
-          {"time_to_mocap_s_mean", num_or_null(mean([](const ScenarioResult& r) { return r.time_to_mocap_s; }))},
-          {"settled_rate", n > 0 ? mean([](const ScenarioResult& r) { return r.settled ? 1.0 : 0.0; }) : 0.0},
-          {"fell_rate", n > 0 ? fell / n : 0.0},
-          {"rest_detected_rate", fell > 0 ? nlohmann::json(static_cast<double>(rested) / fell) : nlohmann::json(nullptr)},
-          {"fall_time_s_median", num_or_null(median([](const ScenarioResult& r) { return r.fell ? r.fall_time_s : NAN; }))},
-          {"time_to_search_s_median_fallen",
-           num_or_null(median([](const ScenarioResult& r) { return r.fell ? r.time_to_search_s : NAN; }))},
-          {"assist_peak_n_max", assist_max},
-          {"assist_work_j_mean", num_or_null(mean([](const ScenarioResult& r) { return r.assist_work_j; }))}};
 }
 
 nlohmann::json trace_json(const ScenarioResult& r, double fps) {

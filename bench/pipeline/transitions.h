@@ -1,30 +1,31 @@
 // Mocap -> simulation -> mocap transitions (the seed talk's hybrid system) and their scores, per search
-// method. Depends only on the search interface (search/index.h, any registry spec) and the pose
-// database (datasets_tools/database.h).
+// method. Depends only on the search interface (search/index.h, any registry spec, or the pipeline's own
+// rank(r=R) ladder in rank_method.h) and the pose database (datasets_tools/database.h).
 //
 // One scenario: play DeepMimic clip C to the impact time, place the ragdoll on that frame with its
 // velocities (central differences), apply an impulse (body, horizontal direction relative to the
 // character's facing, magnitude N·s) over one step, then simulate: tracking the clip (PD, lowered
 // gains) with standing balance while the feet support the body; the fall controller once balance is
-// lost. The transition back to mocap is requested "as soon as possible" (reaction_time after impact, if
-// the body is still balanced) or once the fall has come to rest (or at max_fall_time). That state is
-// shared by every method. Per method: the ragdoll's 16 canonical joint positions (and velocities, if the
-// database has them) go through data::pose_features — the database's own feature function — and the
-// method finds the nearest frame (k = 1); the settle controller (PD pose mode toward the matched frame's
-// joint angles) runs until the pose is within settle_tolerance_cm or settle_time passes (then it blends
-// anyway and records settled = false); the pose blends over blend_time into mocap playback from the
-// matched frame, the clip placed at the ragdoll's root position and heading; playback continues.
+// lost. While simulating, the pose is searched exactly (brute force over the searched rows) at
+// handoff_search_hz; the hand-off happens at the first such search, at least handoff_min_time after the
+// impact, whose exact match distance is <= handoff_dist ("return as soon as possible"), else at the old
+// requests: reaction_time after impact if still balanced, once a fall has come to rest, or at
+// max_fall_time. That moment and state are decided once per scenario and shared by every method.
+// Per method: the ragdoll's 16 canonical joint positions (and velocities, if the database has them) go
+// through data::pose_features — the database's own feature function — and the method finds the nearest
+// frame (k = 1); the settle controller (PD pose mode toward the matched frame's joint angles) runs until
+// the pose is within settle_tolerance_cm, stops improving, or settle_time passes; the pose blends over
+// blend_time into mocap playback from the matched frame, placed at the ragdoll's root position and
+// heading; playback continues.
 //
-// Scores (per method, scenario): search latency (µs, mean of `latency_repeats` timed runs of the one
-// query), match distance and its ratio to the exact best (brute force over the same rows), settle
-// residual (mean distance of the 16 root-aligned joint positions to the matched frame's, cm), blend
-// discontinuity (largest joint acceleration during the blend / the largest in the clip's own playback
-// over the same span, floored at 1 m/s²), foot skate (horizontal ankle travel while below 0.12 m during
-// the blend, both feet, cm), penetration (deepest point of any collision shape below the ground over the
-// whole scenario, kinematic phases included, cm), time from impact back to mocap (s), success and a
-// failure reason (non-finite or exploding state, not back within max_time_to_mocap_s, settle residual
-// over success_residual_cm, penetration of the SIMULATED phases over max_penetration_cm: the getup
-// clips themselves sink a few cm into the ground, which is the data's, not the method's, fault).
+// Scores (per method, scenario; all "lower is better"): settle_residual_cm (mean root-aligned joint
+// distance to the chosen frame at the end of settle), blend_jump_cm (largest joint distance between the
+// last simulated pose and the placed mocap frame the blend starts toward), foot_skate_cm (horizontal ankle
+// travel while below 0.12 m during the blend, both feet), jerk_ratio (largest joint jerk during the blend
+// ÷ the placed clip's own over the same frames, floored at jerk_floor), time_to_mocap_s (impact -> end of
+// blend), settle_path_m (joint path length during settle, summed over the 16 joints), penetration_cm
+// (deepest point below the ground in the simulated phases), assist_work_j (root assistance while tracking
+// + docking while settling, ∫|Σ F·v| dt). Success: thresholds fixed in issue 12 (see judge()).
 // Determinism: scenarios come from a seed (std::mt19937_64); the simulation reads no clock; only the
 // latency fields vary between runs.
 // Threads: a TransitionRunner is not thread-safe (it owns per-run ragdolls); indexes are used const.
@@ -61,7 +62,16 @@ struct TransitionConfig {
   double assist_max_fraction = 0.1;
   DockingGains assist_gains{60.0, 15.0};
   double moving_cp_deviation = 0.8;  ///< m: capture-point deviation from a moving clip's that is a fall
-  double reaction_time = 0.4;    ///< s after impact before an "as soon as possible" transition
+  double reaction_time = 0.4;    ///< s after impact: a still-balanced body is handed off at the latest here
+  /// Return as soon as possible: exact search of the simulated pose at this rate (Hz) while simulating;
+  /// the hand-off happens at the first search, >= handoff_min_time after impact, whose exact match
+  /// distance (feature units) is <= handoff_dist. handoff_search_hz <= 0: no early hand-off.
+  double handoff_search_hz = 30.0;
+  double handoff_min_time = 0.2;
+  double handoff_dist = 0.25;
+  /// Dock toward the playing matched clip (its frame advances with the settle time) instead of the
+  /// static matched frame; the blend then starts at the advanced frame.
+  bool dock_playing = false;
   double max_fall_time = 3.0;    ///< s after impact: transition even if not at rest
   double landed_com_height = 0.45;  ///< m: a falling body this low has landed (stops reaching) ...
   double max_reach_time = 1.0;      ///< ... as has one falling for this long (s)
@@ -71,13 +81,19 @@ struct TransitionConfig {
   double settle_tolerance_cm = 4.0;
   double settle_patience = 0.15; ///< s without getting closer that end settling early
   double blend_time = 0.3;       ///< s
+  /// Blend by decaying the sim-to-clip offset over the playing clip (true) or by slerping the frozen
+  /// last simulated pose into the playing clip (false, the original blend).
+  bool offset_blend = true;
   double playback_after = 0.5;   ///< s of mocap after the blend (scored for skate, shown in traces)
   double lead_in = 0.3;          ///< s of mocap before the impact in traces
   double fps = 60.0;             ///< trace / scoring frame rate
   int latency_repeats = 5;
-  double success_residual_cm = 10.0;
-  double max_time_to_mocap_s = 6.0;
-  double max_penetration_cm = 5.0;
+  double jerk_floor = 20.0;       ///< m/s³: the clip-jerk floor of jerk_ratio (held clips have ~0 jerk)
+  // Success thresholds, fixed by issue 12 (not calibrated on results).
+  double success_residual_cm = 5.0;
+  double max_skate_cm = 5.0;
+  double max_jerk_ratio = 3.0;
+  double max_penetration_cm = 2.0;
 };
 
 struct Scenario {
@@ -116,6 +132,7 @@ struct MethodUnderTest {
   std::unique_ptr<search::Index> index;
   std::unique_ptr<search::QueryParams> params;
   double build_s = 0;
+  bool exact = false;  ///< registry traits (rank(r=1) counts as exact, other ranks do not)
 };
 
 /// Per-frame canonical joint positions with the phases they belong to (for traces and scoring).
@@ -131,16 +148,21 @@ struct ScenarioResult {
   double latency_us = NAN, match_dist = NAN, match_ratio = NAN;
   std::string matched_clip;
   int matched_frame = -1;
-  double settle_residual_cm = NAN, blend_discontinuity = NAN, foot_skate_cm = NAN, penetration_cm = NAN;
-  double sim_penetration_cm = NAN;  ///< deepest penetration in the simulated phases only (the success test)
+  double settle_residual_cm = NAN, blend_jump_cm = NAN, jerk_ratio = NAN, foot_skate_cm = NAN;
+  double settle_path_m = NAN;
+  double penetration_cm = NAN;      ///< deepest penetration in the simulated phases (the scored one)
+  double penetration_all_cm = NAN;  ///< ... including the kinematic phases (the data's own sinking)
   double time_to_mocap_s = NAN;
+  std::string handoff_reason;       ///< "close match", "reaction time", "rest", "time cap"
+  double handoff_exact_dist = NAN;  ///< brute's match distance at the hand-off (shared)
+  std::vector<std::string> failures;  ///< every success test that failed (failure_reason = the first)
   bool settled = false, success = false;
   bool fell = false;              ///< balance was lost before the transition request
   bool rest_detected = false;     ///< a fall ended at rest (not at the time cap)
   double fall_time_s = NAN;       ///< impact -> loss of balance
   std::string fall_reason;        ///< which balance test fired
   double assist_peak_n = 0;       ///< largest Σ|F| of root assistance (N)
-  double assist_work_j = 0;       ///< ∫|Σ F·v| dt of root assistance (J)
+  double assist_work_j = 0;       ///< ∫|Σ F·v| dt of root assistance + settle docking (J)
   double time_to_search_s = NAN;  ///< impact -> transition request (shared by every method)
   std::string failure_reason;
   double search_s = 0;       ///< wall time of the timed queries
@@ -166,8 +188,12 @@ class TransitionRunner {
   /// The ragdoll's total mass (kg).
   double body_mass() const;
 
-  /// Builds `spec` over rows(); unknown specs throw search::SearchError before any work.
+  /// Builds `spec` over rows(): a registry spec, or rank(r=R) (rank_method.h). Unknown specs throw
+  /// search::SearchError before any work.
   MethodUnderTest make_method(const std::string& spec) const;
+  /// Per searched row: its clip (database clip index) and source time (s): what rank(r=R) needs.
+  std::vector<int> row_clips() const;
+  std::vector<double> row_times_s() const;
 
   /// The state handed to every method: simulated from impact to the transition request.
   struct Handoff {
@@ -176,6 +202,10 @@ class TransitionRunner {
     double time_since_impact = 0;
     std::vector<float> query;  ///< feature row
     double exact_dist = NAN;
+    std::string reason;        ///< why the hand-off happened then ("close match", "reaction time", ...)
+    /// Feature rows of the simulated trajectory at handoff_search_hz from the impact to the hand-off
+    /// (row-major, d = database dim; the last row is `query`): the stream the search benchmark replays.
+    std::vector<float> stream;
     double penetration = 0;    ///< m, deepest so far (<= 0), kinematic lead-in included
     double sim_penetration = 0;  ///< m, simulated phase only
     bool fell = false;
@@ -214,7 +244,7 @@ class TransitionRunner {
   ScenarioResult start_result(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const;
   bool search_match(const Handoff& h, const MethodUnderTest& m, ScenarioResult& res) const;
   Match load_match(const ScenarioResult& res) const;
-  bool settle(Ragdoll& r, const Match& match, ScenarioResult& res, Penetration& pen) const;
+  bool settle(Ragdoll& r, Match& match, ScenarioResult& res, Penetration& pen) const;
   void blend_into_mocap(const Ragdoll& r, const Match& match, ScenarioResult& res, Penetration& pen) const;
   void record_penetration(ScenarioResult& res, const Penetration& pen) const;
   void judge(ScenarioResult& res) const;
@@ -239,8 +269,6 @@ class TransitionRunner {
   mutable std::vector<std::string> player_paths_;
 };
 
-/// Per-method summary over results (schema of RESULTS/transitions/summary.json "methods" entries).
-nlohmann::json summarise(const std::string& method, const std::vector<ScenarioResult>& results);
 
 /// Trace file content (schema "transition-trace").
 nlohmann::json trace_json(const ScenarioResult& r, double fps);
