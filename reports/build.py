@@ -56,7 +56,7 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     ok = res.ok_records()
     summary = res.transitions
     styles = Styles([metrics.series_key(r) for r in res.records] +
-                    [str(m["method"]) for m in (summary or {}).get("methods", [])])
+                    [str(m["method"]) for m in fig_transitions.method_list(summary)])
     figures, sections, not_run = [], [], list(res.missing)
 
     def add(sec_id, title, blocks):
@@ -108,6 +108,14 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         if kinds is not None:
             blocks.append(_tab_block(kinds))
         blocks += [_fig_block(tq[1]), _tab_block(tables.failures_table(fig_transitions.failure_counts(summary)))]
+        deltas = fig_transitions.deltas_vs_brute(summary, out_dir)
+        if deltas is not None:
+            figures.append(deltas)
+            blocks += [_fig_block(deltas), _tab_block(tables.transitions_deltas_table(summary))]
+        ladder = fig_transitions.rank_ladder(summary, out_dir)
+        if ladder is not None:
+            figures.append(ladder)
+            blocks.append(_fig_block(ladder))
     else:
         note = ("transitions (no summary.json with methods)" if summary is not None else
                 next((m for m in res.missing if m.startswith("transitions")),

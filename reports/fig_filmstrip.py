@@ -63,7 +63,8 @@ def choose_pairs(traces, summary):
     (when all failed: the one showing most phases, then the fastest). Pairs first; at most
     MAX_SCENARIOS scenarios."""
     latency = {}
-    for m in (summary or {}).get("methods") or []:
+    from .fig_transitions import method_list
+    for m in method_list(summary):
         latency[str(m["method"])] = _number(m.get("latency_us_mean"))
     by_scn = {}
     for t in traces:

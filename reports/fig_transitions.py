@@ -1,9 +1,11 @@
-"""Transition quality against search latency, and its spread across scenarios.
+"""Transition quality against search latency, its spread across scenarios, the deltas against brute
+force with their bootstrap intervals, and the rank ladder.
 
-Input: RESULTS/transitions/summary.json. Per method (summary "methods"): success_rate (0..1),
-settle_residual_cm_mean (cm), blend_discontinuity_mean (ratio of the blend's largest joint acceleration
-to the clip's own), foot_skate_cm_mean (cm), each against latency_us_mean (µs, log). Per scenario
-("scenarios"): the same quantities drawn as box plots per method, methods ordered by mean latency.
+Input: RESULTS/transitions/summary.json, schema_version 2 (docs/transitions.md): "methods" is an object
+{spec: {"exact", "build_s", "kinds": {kind | "all": {success_rate, fell_rate, rest_detected_rate,
+<score>_mean, search_latency_us_mean, delta_vs_brute: {<score>: {mean, ci95_lo, ci95_hi, wins, losses,
+ties}}}}}}. method_list() flattens it to the per-method rows the figures and tables read (the "all"
+entry, with "method", "latency_us_mean" and "by_kind"); a schema-1 list of rows passes through.
 """
 
 from __future__ import annotations
@@ -15,16 +17,38 @@ from .load import _number
 from .plotting import Styles, clean, plt, save
 
 SUMMARY_PANELS = (("success_rate", "success rate"), ("settle_residual_cm_mean", "settle residual (cm)"),
-                  ("blend_discontinuity_mean", "blend discontinuity (× clip's own accel.)"),
+                  ("blend_jump_cm_mean", "jump into mocap (cm)"),
                   ("foot_skate_cm_mean", "foot skate during blend (cm)"))
 SCENARIO_PANELS = (("latency_us", "search latency (µs, log)"), ("settle_residual_cm", "settle residual (cm)"),
-                   ("blend_discontinuity", "blend discontinuity (×)"), ("foot_skate_cm", "foot skate (cm)"),
-                   ("time_to_mocap_s", "impact → back on mocap (s)"))
+                   ("blend_jump_cm", "jump into mocap (cm)"), ("jerk_ratio", "blend jerk ÷ clip's"),
+                   ("foot_skate_cm", "foot skate (cm)"), ("time_to_mocap_s", "impact → back on mocap (s)"))
+# The per-scenario scores of schema 2, all lower-is-better (docs/transitions.md).
+SCORES = (("settle_residual_cm", "settle residual (cm)"), ("blend_jump_cm", "jump into mocap (cm)"),
+          ("foot_skate_cm", "foot skate (cm)"), ("jerk_ratio", "jerk ratio"),
+          ("time_to_mocap_s", "time to mocap (s)"), ("settle_path_m", "settle path (m)"),
+          ("penetration_cm", "penetration (cm)"), ("assist_work_j", "assist work (J)"))
+RANK_RE = re.compile(r"^rank\(r=(\d+)\)$")
+
+
+def method_list(summary):
+    """Per-method rows: schema 2's methods.<spec>.kinds.all plus method, latency_us_mean, by_kind, exact,
+    build_s; a schema-1 list is returned as it is."""
+    ms = (summary or {}).get("methods") or []
+    if isinstance(ms, list):
+        return ms
+    out = []
+    for spec, m in ms.items():
+        kinds = dict((m or {}).get("kinds") or {})
+        row = dict(kinds.get("all") or {})
+        row.update({"method": spec, "latency_us_mean": row.get("search_latency_us_mean"), "exact": m.get("exact"),
+                    "build_s": m.get("build_s"), "by_kind": {k: v for k, v in kinds.items() if k != "all"}})
+        out.append(row)
+    return out
 
 
 def method_order(summary):
     """Method names ordered by mean search latency (unknown latency last)."""
-    ms = summary.get("methods") or []
+    ms = method_list(summary)
     return [m["method"] for m in sorted(ms, key=lambda m: (_lat_key(m), str(m["method"])))]
 
 
@@ -34,7 +58,7 @@ def _lat_key(m):
 
 
 def quality_vs_latency(summary, out_dir, styles: Styles):
-    methods = summary.get("methods") or []
+    methods = method_list(summary)
     fig, axes = plt.subplots(1, 4, layout='constrained', figsize=(15, 3.8))
     series = {}
     for ax, (field, ylabel) in zip(axes, SUMMARY_PANELS):
@@ -113,3 +137,92 @@ def failure_counts(summary):
             d = out.setdefault(s["method"], {})
             d[reason] = d.get(reason, 0) + 1
     return out
+
+
+def _delta(m, score):
+    d = ((m.get("delta_vs_brute") or {}).get(score)) or {}
+    return _number(d.get("mean")), _number(d.get("ci95_lo")), _number(d.get("ci95_hi"))
+
+
+def deltas_vs_brute(summary, out_dir):
+    """Forest plot: per score, each method's mean Δ against brute with its paired bootstrap 95% interval.
+    None when the summary has no deltas (schema 1)."""
+    methods = [m for m in method_list(summary) if m.get("delta_vs_brute")]
+    if not methods:
+        return None
+    order = [m for m in method_order(summary) if any(x["method"] == m for x in methods)]
+    by = {m["method"]: m for m in methods}
+    fig, axes = plt.subplots(2, 4, layout='constrained', figsize=(16, max(5.0, 0.5 * len(order) + 3)), sharey=True)
+    series = {}
+    for ax, (score, label) in zip(axes.flat, SCORES):
+        vals = {}
+        for i, name in enumerate(order):
+            mean, lo, hi = _delta(by[name], score)
+            vals[name] = {"mean": clean([mean])[0], "ci95_lo": clean([lo])[0], "ci95_hi": clean([hi])[0]}
+            if math.isfinite(mean):
+                excl = math.isfinite(lo) and math.isfinite(hi) and (lo > 0 or hi < 0)
+                ax.errorbar([mean], [i], xerr=[[mean - lo if math.isfinite(lo) else 0],
+                                              [hi - mean if math.isfinite(hi) else 0]],
+                            fmt="o", ms=4, color="#c0392b" if excl else "#34495e", capsize=3)
+            else:
+                ax.text(0.02, i, "no values", transform=ax.get_yaxis_transform(), va="center", fontsize=7,
+                        color="#888888", style="italic")
+        ax.axvline(0, color="#888888", lw=0.8)
+        ax.set_yticks(range(len(order)), order)
+        ax.set_xlabel(f"Δ {label} vs brute")
+        series[score] = vals
+    axes[0][0].invert_yaxis()
+    fig.suptitle("Paired differences against brute force on the same hand-off (mean, bootstrap 95% interval; "
+                 "red: the interval excludes 0)")
+    name = save(fig, out_dir, "transitions_deltas.png")
+    return {"id": "transitions:deltas", "file": name, "kind": "transitions-deltas",
+            "title": "Transition scores: Δ against brute with 95% intervals",
+            "caption": ("Every method searches from brute's hand-off state; Δ = method − brute per scenario, "
+                        "all scores lower-is-better (Δ > 0: worse than brute). Intervals: paired bootstrap, "
+                        "10,000 resamples, fixed seed."),
+            "series": series}
+
+
+def rank_ladder(summary, out_dir):
+    """Δ vs brute of the rank(r=R) ladder against R (log), for the jump, the time back and the residual,
+    plus the success rate. None without rank methods."""
+    rungs = []
+    for m in method_list(summary):
+        hit = RANK_RE.match(str(m["method"]))
+        if hit:
+            rungs.append((int(hit.group(1)), m))
+    if not rungs:
+        return None
+    rungs.sort(key=lambda x: x[0])
+    rs = [r for r, _ in rungs]
+    panels = (("blend_jump_cm", "Δ jump into mocap (cm)"), ("time_to_mocap_s", "Δ time to mocap (s)"),
+              ("settle_residual_cm", "Δ settle residual (cm)"))
+    fig, axes = plt.subplots(1, 4, layout='constrained', figsize=(16, 3.8))
+    series = {"r": rs}
+    for ax, (score, label) in zip(axes, panels):
+        means, los, his = zip(*(_delta(m, score) for _, m in rungs))
+        pts = [(r, mu, lo, hi) for r, mu, lo, hi in zip(rs, means, los, his) if math.isfinite(mu)]
+        if pts:
+            ax.errorbar([p[0] for p in pts], [p[1] for p in pts],
+                        yerr=[[p[1] - p[2] if math.isfinite(p[2]) else 0 for p in pts],
+                              [p[3] - p[1] if math.isfinite(p[3]) else 0 for p in pts]], fmt="o-", ms=4, capsize=3)
+            ax.set_xscale("log")
+        else:
+            ax.text(0.5, 0.5, "no values", transform=ax.transAxes, ha="center", color="#888888", style="italic")
+        ax.axhline(0, color="#888888", lw=0.8)
+        ax.set_xlabel("r (brute's r-th distinct neighbour, log)")
+        ax.set_ylabel(label)
+        series[score] = {"mean": clean(means), "ci95_lo": clean(los), "ci95_hi": clean(his)}
+    succ = [_number(m.get("success_rate")) for _, m in rungs]
+    axes[3].plot(rs, succ, "o-", ms=4)
+    axes[3].set_xscale("log")
+    axes[3].set_ylim(-0.02, 1.05)
+    axes[3].set_xlabel("r (log)")
+    axes[3].set_ylabel("success rate")
+    series["success_rate"] = clean(succ)
+    fig.suptitle("The rank ladder: what a worse match costs (Δ against brute, bootstrap 95% intervals)")
+    name = save(fig, out_dir, "transitions_rank_ladder.png")
+    return {"id": "transitions:rank-ladder", "file": name, "kind": "transitions-ladder",
+            "title": "Rank ladder", "series": series,
+            "caption": ("rank(r=R) answers brute's R-th distinct neighbour (frames of one clip < 0.5 s apart count "
+                        "once) and goes through the same pipeline from the same hand-off.")}

@@ -63,15 +63,19 @@ def _read_json(path: str) -> object:
         return json.load(f)
 
 
-def check_schema(doc: object, path: str, kind: str | None = None) -> dict:
-    """Returns ``doc`` if it is a dict with schema_version 1 (and the given kind); raises SchemaError."""
+# The transitions summary has its own version: 2 = methods keyed by spec with kinds and deltas vs brute.
+TRANSITIONS_SCHEMA_VERSION = 2
+
+
+def check_schema(doc: object, path: str, kind: str | None = None, version: int = SCHEMA_VERSION) -> dict:
+    """Returns ``doc`` if it is a dict with the given schema_version (and kind); raises SchemaError."""
     if not isinstance(doc, dict):
         raise SchemaError(f"{path}: expected a JSON object at top level, got {type(doc).__name__}")
-    version = doc.get("schema_version")
-    if version != SCHEMA_VERSION:
+    found = doc.get("schema_version")
+    if found != version:
         raise SchemaError(
-            f"{path}: unknown schema_version {version!r} (this report reads schema_version "
-            f"{SCHEMA_VERSION}); rebuild the results with a matching posebench or update reports/")
+            f"{path}: unknown schema_version {found!r} (this report reads schema_version "
+            f"{version}); rebuild the results with a matching posebench or update reports/")
     if kind is not None and doc.get("kind") not in (None, kind):
         raise SchemaError(f"{path}: kind is {doc.get('kind')!r}, expected {kind!r}")
     return doc
@@ -184,8 +188,9 @@ def load_transitions(res: Results) -> None:
             res.skipped.append(f"{path}: not readable JSON ({e}); transitions not shown")
             doc = None
         if doc is not None:
-            doc = check_schema(doc, path, kind="transitions")
-            doc["methods"] = [m for m in doc.get("methods") or [] if isinstance(m, dict) and m.get("method")]
+            doc = check_schema(doc, path, kind="transitions", version=TRANSITIONS_SCHEMA_VERSION)
+            ms = doc.get("methods")
+            doc["methods"] = ({k: v for k, v in ms.items() if isinstance(v, dict)} if isinstance(ms, dict) else {})
             doc["scenarios"] = [s for s in doc.get("scenarios") or [] if isinstance(s, dict) and s.get("method")]
             res.transitions, res.transitions_file = doc, path
     traces_dir = os.path.join(tdir, "traces")

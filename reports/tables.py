@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from . import metrics
+from . import fig_transitions, metrics
 from .load import _number
 
 
@@ -85,24 +85,25 @@ def scaling_table(fig):
 
 
 def transitions_table(summary):
-    cols = ("n", "success_rate", "latency_us_mean", "search_s_total", "match_dist_mean", "match_ratio_mean",
-            "settle_residual_cm_mean", "blend_discontinuity_mean", "foot_skate_cm_mean", "penetration_cm_max",
-            "time_to_mocap_s_mean")
-    rows = [[str(m["method"])] + [fmt(_number(m.get(c))) for c in cols] for m in summary.get("methods") or []]
+    cols = ("n", "success_rate", "fell_rate", "latency_us_mean", "match_ratio_mean", "settle_residual_cm_mean",
+            "blend_jump_cm_mean", "foot_skate_cm_mean", "jerk_ratio_mean", "time_to_mocap_s_mean",
+            "settle_path_m_mean", "penetration_cm_mean", "assist_work_j_mean")
+    rows = [[str(m["method"])] + [fmt(_number(m.get(c))) for c in cols] for m in fig_transitions.method_list(summary)]
     return table("Transition scores per method", ["method"] + list(cols), rows,
-                 "Means over scenarios (units: µs, s, feature-space metres, cm); match_ratio is the match "
-                 "distance over the exact best match's.")
+                 "Means over all scenarios (units: µs, cm, s, m, J); match_ratio is the match distance over the "
+                 "exact best match's; success uses the thresholds fixed in issue 12 (docs/transitions.md).")
 
 
 def transitions_kinds_table(summary):
-    """Per scenario kind: how the simulation went (shared by every method: falls, rest, assistance) and each
-    method's success rate. None when the summary has no per-kind breakdown (older result files)."""
-    methods = summary.get("methods") or []
+    """Per scenario kind: how the simulation went (shared by every method: falls, rest) and each method's
+    success rate. None when the summary has no per-kind breakdown (older result files)."""
+    methods = fig_transitions.method_list(summary)
     if not methods or not methods[0].get("by_kind"):
         return None
     kinds = list(methods[0]["by_kind"])
     sim = ("n", "fell_rate", "rest_detected_rate", "time_to_search_s_median_fallen", "assist_peak_n_max",
            "assist_work_j_mean")
+    sim = tuple(c for c in sim if any(c in (methods[0]["by_kind"][k] or {}) for k in kinds))
     rows = []
     for k in kinds:
         first = methods[0]["by_kind"][k]
@@ -110,8 +111,28 @@ def transitions_kinds_table(summary):
                     [fmt(_number((m.get("by_kind") or {}).get(k, {}).get("success_rate"))) for m in methods])
     return table("Transitions per scenario kind", ["kind"] + list(sim) + [f"success {m['method']}" for m in methods],
                  rows, "fell_rate: balance lost before the hand-off; rest_detected_rate: of those, the share that came "
-                 "to rest (kinetic energy < 1 J for 0.2 s) before the 3 s cap; assistance in N and J (capped root "
-                 "forces while tracking); the simulation up to the hand-off is shared by every method.")
+                 "to rest (kinetic energy < 1 J for 0.2 s) before the 3 s cap; the simulation up to the hand-off is "
+                 "shared by every method.")
+
+
+def transitions_deltas_table(summary):
+    """Per method and score: mean Δ vs brute [95% interval] and wins/losses/ties. None without deltas."""
+    methods = [m for m in fig_transitions.method_list(summary) if m.get("delta_vs_brute")]
+    if not methods:
+        return None
+    rows = []
+    for m in methods:
+        row = [str(m["method"])]
+        for score, _ in fig_transitions.SCORES:
+            d = (m["delta_vs_brute"] or {}).get(score) or {}
+            mean, lo, hi = (_number(d.get(k)) for k in ("mean", "ci95_lo", "ci95_hi"))
+            row.append("—" if not math.isfinite(mean) else
+                       f"{mean:+.3g} [{lo:+.3g}, {hi:+.3g}] {d.get('wins', 0)}/{d.get('losses', 0)}/{d.get('ties', 0)}")
+        rows.append(row)
+    return table("Δ against brute (mean [95% interval] wins/losses/ties)",
+                 ["method"] + [s for s, _ in fig_transitions.SCORES], rows,
+                 "Paired per scenario, same hand-off; lower is better, so Δ > 0 is worse than brute; ties: |Δ| < "
+                 "0.1 cm, 0.01 s, 0.001 m, 0.01 (jerk ratio), 0.1 J.")
 
 
 def failures_table(counts):

@@ -15,7 +15,7 @@ APPROX = pytest.approx
 
 def test_every_figure_file_exists_and_is_an_image(built):
     figs = built["figures"]
-    assert len(figs) == 13
+    assert len(figs) == 14
     for f in figs.values():
         path = built["out"] / f["file"]
         assert path.is_file(), f["file"]
@@ -201,6 +201,44 @@ def test_unreadable_transitions_and_traces_are_named(fixture_copy, tmp_path):
     assert "transition traces (every trace file was skipped; see skipped input)" in result["not_run"]
     md = (tmp_path / "out" / "report.md").read_text()
     assert "summary.json: not readable JSON" in md and "brute__s003.json: no frames; skipped" in md
+
+
+def test_transition_deltas_against_brute(built):
+    d = built["figures"]["transitions:deltas"]["series"]
+    assert d["settle_residual_cm"]["brute"] == {"mean": 0.0, "ci95_lo": 0.0, "ci95_hi": 0.0}
+    assert d["settle_residual_cm"]["kdtree"]["mean"] == 0.0
+    # decoupled's residuals minus brute's, scenario by scenario (make_fixture.TRANSITIONS): mean 3.72
+    assert d["settle_residual_cm"]["decoupled"]["mean"] == APPROX(3.72)
+    lo, hi = d["settle_residual_cm"]["decoupled"]["ci95_lo"], d["settle_residual_cm"]["decoupled"]["ci95_hi"]
+    assert 0 < lo < 3.72 < hi
+    md = (built["out"] / "report.md").read_text()
+    assert "Δ against brute (mean [95% interval] wins/losses/ties)" in md
+    assert "transitions:rank-ladder" not in built["figures"]        # no rank methods in the fixture
+
+
+def test_rank_ladder_and_per_kind_success_from_a_schema_2_summary(tmp_path):
+    from reports import fig_transitions, tables
+
+    def entry(r, jump):
+        delta = {"blend_jump_cm": {"mean": jump, "ci95_lo": jump - 1, "ci95_hi": jump + 1, "wins": 0, "losses": 5,
+                                   "ties": 0}}
+        all_ = {"n": 5, "success_rate": 1.0 / r, "search_latency_us_mean": 100.0 * r, "delta_vs_brute": delta}
+        return {"exact": r == 1, "kinds": {"all": all_, "fall": {"n": 5, "success_rate": 0.5, "fell_rate": 1.0}}}
+
+    summary = {"methods": {"brute": entry(1, 0.0), "rank(r=10)": entry(10, 8.0), "rank(r=2)": entry(2, 2.0)},
+               "scenarios": []}
+    ladder = fig_transitions.rank_ladder(summary, str(tmp_path))
+    assert ladder["series"]["r"] == [2, 10]
+    assert ladder["series"]["blend_jump_cm"]["mean"] == [2.0, 8.0]
+    assert ladder["series"]["success_rate"] == [0.5, 0.1]
+    assert (tmp_path / ladder["file"]).is_file()
+    kinds = tables.transitions_kinds_table(summary)
+    assert kinds["headers"][-3:] == ["success brute", "success rank(r=10)", "success rank(r=2)"]
+    assert kinds["rows"][0][0] == "fall" and kinds["rows"][0][-1] == "0.5"
+    t = tables.transitions_deltas_table(summary)
+    row = {r[0]: r for r in t["rows"]}["rank(r=10)"]
+    assert row[2] == "+8 [+7, +9] 0/5/0"          # blend_jump_cm column
+    assert row[1] == "—"                           # no residual delta given
 
 
 def test_transitions_kinds_table_reads_the_per_kind_summaries():
