@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling test test-asan gate fuzz clean
+.PHONY: deps build bench scaling transitions-full test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -26,6 +26,13 @@ bench: build
 scaling: build
 	./$(BUILD)/posebench run --config bench/configs/scaling.json --out results/scaling
 	$(PY) -m reports $(RESULTS) results/scaling --out reports/out
+
+# The full transitions sweep (not part of `bench`): the rank ladder r = 1, 2, 5, 10, 50 beside the
+# default methods, with docking off and on; --resume picks up a killed run. Report from the docking-off run.
+transitions-full: build
+	./$(BUILD)/posebench transitions --config bench/configs/transitions-full.json --resume --out results/transitions-full/nodock/transitions
+	./$(BUILD)/posebench transitions --config bench/configs/transitions-full.json --docking --resume --out results/transitions-full/dock/transitions
+	$(PY) -m reports results/transitions-full/nodock --out reports/out-transitions-full
 
 # Every test: the C++ suites under CTest, then the report's pytest suite.
 test: build

@@ -538,6 +538,8 @@ std::map<std::string, std::string> transition_records(const fs::path& out) {
     got["scenario " + rec.value("method", "") + " " + rec.value("scenario_id", "")] = rec.dump();
   }
   got["simulated_queries.npy"] = pd::sha256_file((out / "simulated_queries.npy").string());
+  got["streams/queries.npy"] = pd::sha256_file((out / "streams" / "queries.npy").string());
+  got["streams/starts.npy"] = pd::sha256_file((out / "streams" / "starts.npy").string());
   for (const auto& e : fs::directory_iterator(out / "traces")) got["trace " + e.path().filename().string()] = "present";
   return got;
 }
@@ -556,7 +558,7 @@ TEST_F(Faults, TransitionsKilledAtEveryWriteAndAtSeededTimes) {
   ASSERT_TRUE(posebench(args(ref), env(root_ / "ref-cache")).ok());
   const double run_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const auto want = transition_records(ref);
-  int kills = 0;
+  int kills = 0, reused = 0;
   auto after_kill = [&](const fs::path& out, const fs::path& cache) {
     // Whatever is in place is whole: a summary only with its simulated queries, every trace parses.
     if (fs::exists(out / "summary.json")) {
@@ -570,13 +572,18 @@ TEST_F(Faults, TransitionsKilledAtEveryWriteAndAtSeededTimes) {
         }
       }
     }
-    const Result again = posebench(args(out), env(cache));
+    // --resume keeps every scenario record the killed run finished and must give the same result.
+    auto resume = args(out);
+    resume.push_back("--resume");
+    const Result again = posebench(resume, env(cache));
     ASSERT_TRUE(again.ok()) << again.log;
+    reused += pb::read_json((out / "summary.json").string())["timing"].value("resumed_scenarios", 0) > 0;
     EXPECT_EQ(transition_records(out), want);
     EXPECT_EQ(temporaries(out), std::vector<std::string>{});
     EXPECT_EQ(temporaries(cache / "db"), std::vector<std::string>{});
   };
-  // With the database cached: the command's own writes (4 traces, the queries, the summary).
+  // With the database cached: the command's own writes (per scenario 2 traces, its stream part and its
+  // record; then the stream queries and starts, the simulated queries, the summary).
   const fs::path cache = root_ / "cache";
   ASSERT_TRUE(posebench({"data", "build", "tiny", "--holdout", "0"}, env(cache)).ok());
   int own = 0;
@@ -591,7 +598,7 @@ TEST_F(Faults, TransitionsKilledAtEveryWriteAndAtSeededTimes) {
     after_kill(out, cache);
     if (HasFatalFailure()) return;
   }
-  EXPECT_EQ(own, 6);
+  EXPECT_EQ(own, 12);
   // From an empty cache: the database the command builds first (13 files and the commit).
   for (long n = 1; n <= 14; ++n) {
     SCOPED_TRACE("empty cache, crash at write " + std::to_string(n));
@@ -615,6 +622,7 @@ TEST_F(Faults, TransitionsKilledAtEveryWriteAndAtSeededTimes) {
     if (HasFatalFailure()) return;
   }
   EXPECT_GE(kills, 20);
+  EXPECT_GE(reused, 3);  // kills after a scenario's record: the resumed run used it
 }
 
 }  // namespace
