@@ -276,3 +276,27 @@ TEST(PipelineTransitions, RankLadderAnswersDistinctFramesInDistanceOrder) {
     EXPECT_THROW(parse_rank_spec(bad), search::SearchError) << bad;
   }
 }
+
+TEST(PipelineTransitions, WindowedSearchFromAnExactMocapStateFindsThatFrame) {
+  TransitionConfig cfg;
+  cfg.window = 3;  // frames 10, 11, 12 of the walk against windows of three consecutive database frames
+  TransitionRunner runner(tiny_db(), mocap_dir(), cfg);
+  EXPECT_EQ(runner.dim(), 3 * runner.feature_dim());
+  EXPECT_LT(runner.row_count(), TransitionRunner(tiny_db(), mocap_dir()).row_count());  // clip starts drop out
+  MethodUnderTest brute = runner.make_method("brute");
+  const double t = 12 * 0.033332;
+  const TransitionRunner::Handoff h = runner.handoff_from_mocap(kWalk, t);
+  ASSERT_TRUE(h.failure.empty());
+  EXPECT_EQ(static_cast<int>(h.query.size()), runner.dim());
+  EXPECT_EQ(static_cast<int>(h.stream.size()), runner.dim());  // three poses, one feature row each
+  EXPECT_LT(h.exact_dist, 4e-3);
+  Scenario s{"no_impact", kWalk, t, "chest", 0, 0, "", false};
+  const ScenarioResult r = runner.finish(s, h, brute);
+  EXPECT_EQ(r.matched_clip, kWalk);
+  EXPECT_EQ(r.matched_frame, 12);  // the window's last frame
+  EXPECT_TRUE(r.success) << r.failure_reason;
+  TransitionConfig bad;
+  bad.window = 3;
+  bad.handoff_search_hz = 60;  // not the database rate
+  EXPECT_THROW(TransitionRunner(tiny_db(), mocap_dir(), bad), std::runtime_error);
+}

@@ -46,6 +46,7 @@ struct TransitionArgs {
   bool resume = false;
   bool dock_playing = false;
   bool frozen_blend = false;
+  int window = 1;
   double handoff_dist = pipeline::TransitionConfig{}.handoff_dist;
   double handoff_hz = pipeline::TransitionConfig{}.handoff_search_hz;
 };
@@ -113,7 +114,7 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
   }
   const std::vector<std::string> known = {"dataset", "methods", "scenarios", "seed", "traces", "docking", "rate",
                                           "kinds", "push_scale", "assist", "description", "dock_playing",
-                                          "handoff_dist", "handoff_search_hz", "offset_blend"};
+                                          "handoff_dist", "handoff_search_hz", "offset_blend", "window"};
   for (const auto& [k, v] : j.items())
     if (std::find(known.begin(), known.end(), k) == known.end())
       throw std::runtime_error("transitions: " + a.config + ": unknown key \"" + k + "\"");
@@ -135,6 +136,7 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
     }
     if (j.contains("push_scale") && !given("--push-scale")) a.push_scale = j["push_scale"].get<double>();
     if (j.contains("assist") && !given("--no-assist")) a.no_assist = !j["assist"].get<bool>();
+    if (j.contains("window") && !given("--window")) a.window = j["window"].get<int>();
     if (j.contains("offset_blend") && !given("--frozen-blend")) a.frozen_blend = !j["offset_blend"].get<bool>();
     if (j.contains("dock_playing") && !given("--dock-playing")) a.dock_playing = j["dock_playing"].get<bool>();
     if (j.contains("handoff_dist") && !given("--handoff-dist")) a.handoff_dist = j["handoff_dist"].get<double>();
@@ -200,6 +202,7 @@ void run(const TransitionArgs& a) {
   cfg.assist = !a.no_assist;
   cfg.dock_playing = a.dock_playing;
   cfg.offset_blend = !a.frozen_blend;
+  cfg.window = a.window;
   cfg.handoff_dist = a.handoff_dist;
   cfg.handoff_search_hz = a.handoff_hz;
   pipeline::TransitionRunner runner(db, data_dir, cfg);
@@ -215,7 +218,7 @@ void run(const TransitionArgs& a) {
   const std::vector<pipeline::Scenario> scenarios = pipeline::make_scenarios(kinds, a.scenarios, a.seed);
 
   nlohmann::json config = {{"seed", a.seed}, {"scenarios", scenarios.size()}, {"time_step", cfg.ragdoll.time_step},
-                           {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend},
+                           {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend}, {"window", cfg.window},
                            {"settle_time", cfg.settle_time}, {"kinds", kind_names}, {"push_scale", cfg.push_scale},
                            {"assist", cfg.assist}, {"assist_max_n", cfg.assist_max_fraction * 9.81 * runner.body_mass()},
                            {"blend_time", cfg.blend_time}, {"fps", cfg.fps},
@@ -315,7 +318,7 @@ void run(const TransitionArgs& a) {
       write_json(rec_path, rec);
     }
     for (const auto& r : rec["records"]) records.push_back(r);
-    if (rec["handoff_query"].is_array() && static_cast<std::int64_t>(rec["handoff_query"].size()) == db.dim())
+    if (rec["handoff_query"].is_array() && static_cast<int>(rec["handoff_query"].size()) == runner.dim())
       for (const auto& v : rec["handoff_query"]) simulated_queries.push_back(v.get<float>());
     if (!stream.empty() && static_cast<std::int64_t>(stream.size()) % db.dim() == 0) {
       starts.push_back(static_cast<std::int64_t>(stream_rows.size()) / db.dim());
@@ -360,10 +363,10 @@ void run(const TransitionArgs& a) {
   }
   if (!simulated_queries.empty()) {
     const std::string sq = (out / "simulated_queries.npy").string();
-    data::write_npy(sq, simulated_queries.data(), static_cast<std::int64_t>(simulated_queries.size()) / db.dim(),
-                    db.dim());
+    data::write_npy(sq, simulated_queries.data(), static_cast<std::int64_t>(simulated_queries.size()) / runner.dim(),
+                    runner.dim());
     doc["simulated_queries"] = {{"file", "simulated_queries.npy"},
-                                {"rows", static_cast<std::int64_t>(simulated_queries.size()) / db.dim()},
+                                {"rows", static_cast<std::int64_t>(simulated_queries.size()) / runner.dim()},
                                 {"sha256", data::sha256_file(sq)}};
   }
   write_json(out / "summary.json", doc);
@@ -414,6 +417,9 @@ POSEBENCH_REGISTER_COMMAND(50, [](CLI::App& app) {
               "reuse OUT/records/ of an interrupted run with the same settings; only unrecorded scenarios run");
   c->add_flag("--frozen-blend", args->frozen_blend,
               "blend from the frozen last simulated pose (the original blend) instead of decaying its offset");
+  c->add_option("--window", args->window,
+                "windowed search: match the last W simulated poses (at the database rate) against W consecutive frames")
+      ->capture_default_str();
   c->add_flag("--dock-playing", args->dock_playing, "settle (and dock) toward the matched clip playing on, not a frozen frame");
   c->add_option("--handoff-dist", args->handoff_dist,
                 "hand off as soon as brute's match distance (feature units) is at most this")->capture_default_str();

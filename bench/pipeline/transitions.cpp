@@ -173,6 +173,30 @@ TransitionRunner::TransitionRunner(const data::PoseDatabase& db, const std::stri
   }
   if (row_db_.empty())
     throw std::runtime_error("transitions: database " + db.path + " has no DeepMimic rows (the ragdoll can only play back DeepMimic clips)");
+  feat_dim_ = dim_;
+  if (config_.window < 1) throw std::runtime_error("transitions: window must be >= 1 (got " + std::to_string(config_.window) + ")");
+  if (config_.window > 1) {
+    if (std::abs(config_.handoff_search_hz - db_rate_) > 1e-6)
+      throw std::runtime_error("transitions: a search window needs handoff_search_hz = the database rate (" +
+                               std::to_string(db_rate_) + " Hz), got " + std::to_string(config_.handoff_search_hz));
+    const int w = config_.window;
+    std::vector<float> wrows;
+    std::vector<std::int64_t> wdb;
+    const auto times = row_times_s();
+    const auto clips = row_clips();
+    for (std::size_t i = static_cast<std::size_t>(w - 1); i < row_db_.size(); ++i) {
+      bool even = true;  // w consecutive rows of one clip, 1 / db_rate apart (a keyframe-reduced base has gaps)
+      for (std::size_t k = i + 1 - w; k < i && even; ++k)
+        even = clips[k] == clips[i] && std::abs(times[k + 1] - times[k] - 1.0 / db_rate_) < 0.25 / db_rate_;
+      if (!even) continue;
+      wrows.insert(wrows.end(), rows_.begin() + (i + 1 - w) * feat_dim_, rows_.begin() + (i + 1) * feat_dim_);
+      wdb.push_back(row_db_[i]);
+    }
+    if (wdb.empty()) throw std::runtime_error("transitions: no clip has " + std::to_string(w) + " evenly spaced frames");
+    rows_ = std::move(wrows);
+    row_db_ = std::move(wdb);
+    dim_ = w * feat_dim_;
+  }
 }
 
 const ClipPlayer& TransitionRunner::player_for(const std::string& rel) const {
@@ -195,7 +219,7 @@ Canon TransitionRunner::canonical_of(const Ragdoll& r) const { return canonical(
 std::vector<float> TransitionRunner::features_of(const Ragdoll& r) const {
   const data::WorldPose pose = r.joint_pose();
   const Canon now = canonical(pose, map_);
-  std::vector<float> out(static_cast<std::size_t>(dim_));
+  std::vector<float> out(static_cast<std::size_t>(feat_dim_));
   if (features_.velocities()) {
     // Previous positions one database frame ago, from the rigid-body point velocities.
     const std::vector<Vector3d> v = r.joint_velocities();
@@ -208,6 +232,18 @@ std::vector<float> TransitionRunner::features_of(const Ragdoll& r) const {
     data::pose_features(now.data(), nullptr, 0.0, features_, out.data());
   }
   return out;
+}
+
+std::vector<float> TransitionRunner::window_query(const std::vector<float>& stream) const {
+  const int w = config_.window;
+  const int have = static_cast<int>(stream.size()) / feat_dim_;
+  std::vector<float> q;
+  q.reserve(static_cast<std::size_t>(w) * feat_dim_);
+  for (int k = have - w; k < have; ++k) {
+    const int row = std::max(0, k);
+    q.insert(q.end(), stream.begin() + row * feat_dim_, stream.begin() + (row + 1) * feat_dim_);
+  }
+  return q;
 }
 
 double TransitionRunner::exact_best(const std::vector<float>& q) const {
@@ -278,10 +314,22 @@ TransitionRunner::Handoff TransitionRunner::handoff_from_mocap(const std::string
   r.set_link_states(r.states_from_poses(pose, time >= h ? &before : nullptr, &after, h));
   Handoff out;
   out.state = r.link_states();
-  out.query = features_of(r);
+  if (config_.window > 1) {
+    Ragdoll w(character_, config_.ragdoll);
+    for (int k = config_.window - 1; k >= 1; --k) {
+      const double tk = std::max(0.0, time - k / db_rate_);
+      const data::WorldPose p = player.world_pose(tk), b = player.world_pose(std::max(0.0, tk - h)),
+                            a = player.world_pose(tk + h);
+      w.set_link_states(w.states_from_poses(p, tk >= h ? &b : nullptr, &a, h));
+      const std::vector<float> f = features_of(w);
+      out.stream.insert(out.stream.end(), f.begin(), f.end());
+    }
+  }
+  const std::vector<float> now = features_of(r);
+  out.stream.insert(out.stream.end(), now.begin(), now.end());
+  out.query = config_.window > 1 ? window_query(out.stream) : now;
   out.exact_dist = exact_best(out.query);
   out.reason = "mocap state";
-  out.stream = out.query;
   out.penetration = std::min(0.0, r.lowest_point());
   out.trace.phase("mocap");
   out.trace.frames.push_back(canonical(pose, map_));
@@ -409,7 +457,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
         if (t >= config_.handoff_min_time - 1e-9) {
           bool finite = true;
           for (float v : q) finite = finite && std::isfinite(v);
-          close = finite && exact_best(q) <= config_.handoff_dist;
+          close = finite && exact_best(config_.window > 1 ? window_query(out.stream) : q) <= config_.handoff_dist;
         }
       }
       const bool asap = !fell && t >= config_.reaction_time;
@@ -468,6 +516,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   out.state = r.link_states();
   out.query = features_of(r);
   if (!searched_last) out.stream.insert(out.stream.end(), out.query.begin(), out.query.end());
+  if (config_.window > 1) out.query = window_query(out.stream);
   for (float v : out.query)
     if (!std::isfinite(v)) {
       out.failure = "non-finite query features";

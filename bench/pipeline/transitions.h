@@ -72,6 +72,10 @@ struct TransitionConfig {
   /// Dock toward the playing matched clip (its frame advances with the settle time) instead of the
   /// static matched frame; the blend then starts at the advanced frame.
   bool dock_playing = false;
+  /// Windowed search (Kovar et al. 2002, Zordan et al. 2004): the last `window` simulated poses, taken at
+  /// the database rate (handoff_search_hz must equal it), matched against windows of as many consecutive
+  /// frames of one clip; the answer is the window's last frame. 1: one pose (the default).
+  int window = 1;
   double max_fall_time = 3.0;    ///< s after impact: transition even if not at rest
   double landed_com_height = 0.45;  ///< m: a falling body this low has landed (stops reaching) ...
   double max_reach_time = 1.0;      ///< ... as has one falling for this long (s)
@@ -182,8 +186,13 @@ class TransitionRunner {
 
   const TransitionConfig& config() const { return config_; }
   const data::deepmimic::Character& character() const { return character_; }
-  /// The rows searched: n × d float32, row-major (a copy of the database's DeepMimic rows).
+  /// The rows searched: n × (window · d) float32, row-major (the database's DeepMimic rows, or with a
+  /// window > 1 each row preceded by its window - 1 predecessors in the same clip; rows without enough
+  /// evenly spaced predecessors are left out).
   search::MatrixView rows() const { return {rows_.data(), static_cast<std::int64_t>(row_db_.size()), dim_}; }
+  /// Width of a searched row / query (window · feature_dim()) and of one pose's features.
+  int dim() const { return dim_; }
+  int feature_dim() const { return feat_dim_; }
   std::int64_t row_count() const { return static_cast<std::int64_t>(row_db_.size()); }
   /// The ragdoll's total mass (kg).
   double body_mass() const;
@@ -260,7 +269,11 @@ class TransitionRunner {
   data::JointMap map_;
   data::FeatureOptions features_;
   double db_rate_ = 30;
-  int dim_ = 0;
+  int dim_ = 0;       // searched width
+  int feat_dim_ = 0;  // one pose's features
+  /// The windowed query from stream rows (feat_dim_ each, oldest first): the last `window` rows, the
+  /// first repeated when there are fewer.
+  std::vector<float> window_query(const std::vector<float>& stream) const;
   std::vector<float> rows_;
   std::vector<std::int64_t> row_db_;          // searched row -> database row
   std::vector<std::string> clip_paths_;        // database clip index -> relative path
