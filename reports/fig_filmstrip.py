@@ -28,6 +28,7 @@ EXACT_HEADS = ("kdtree", "brute", "bbd", "nanoflann", "flann-kdtree", "faiss-fla
 _LEFT_EDGES = {i for i, (a, b) in enumerate(skeleton.EDGES) if b in skeleton.LEFT}
 MAX_GIF_FRAMES = 120
 MAX_SCENARIOS = 3
+PICTURE_KINDS = ("stand-push", "walk-hit", "fall")
 
 
 def head(method: str) -> str:
@@ -70,7 +71,10 @@ def choose_pairs(traces, summary):
     for t in traces:
         by_scn.setdefault(str(t["scenario_id"]), []).append(t)
     pairs, singles = [], []
-    for scn in sorted(by_scn):
+    # The issue's pictures first: a standing push, a walking hit and a fall (kinds from summary.json).
+    kind = {str(r.get("scenario_id")): str(r.get("kind") or "") for r in (summary or {}).get("scenarios") or []}
+    for scn in sorted(by_scn, key=lambda x: (PICTURE_KINDS.index(kind[x]) if kind.get(x) in PICTURE_KINDS
+                                             else len(PICTURE_KINDS), x)):
         ts = sorted(by_scn[scn], key=lambda t: str(t["method"]))
         exact = sorted((t for t in ts if is_exact(t)), key=_preference)
         approx = [t for t in ts if not is_exact(t)]

@@ -88,3 +88,11 @@ def test_failure_reasons_are_grouped_by_kind():
                              {"method": "kdtree", "success": False, "failure_reason": "ground penetration 6.1 cm"},
                              {"method": "kdtree", "success": True, "failure_reason": ""}]}
     assert failure_counts(summary) == {"kdtree": {"ground penetration # cm": 2}}
+
+
+def test_choose_pairs_shows_a_standing_push_a_walking_hit_and_a_fall_first():
+    summary = {"methods": [], "scenarios": [{"method": "kdtree", "scenario_id": s, "kind": k} for s, k in
+                                            (("s0", "stand-push"), ("s1", "walk-hit"), ("s2", "action-hit"),
+                                             ("s3", "fall"))]}
+    traces = [dict(t(m), scenario_id=s) for s in ("s0", "s1", "s2", "s3") for m in ("kdtree", "lsh")]
+    assert [scn for scn, _ in fig_filmstrip.choose_pairs(traces, summary)] == ["s0", "s1", "s3"]
