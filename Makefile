@@ -28,10 +28,14 @@ scaling: build
 	$(PY) -m reports $(RESULTS) results/scaling --out reports/out
 
 # The full transitions sweep (not part of `bench`): the rank ladder r = 1, 2, 5, 10, 50 beside the
-# default methods, with docking off and on; --resume picks up a killed run. Report from the docking-off run.
+# default methods, with docking off and on, and the keyframe sweep (databases reduced at τ = 0.05, 0.1, 0.2 m);
+# --resume picks up a killed run. Report from the docking-off run.
 transitions-full: build
 	./$(BUILD)/posebench transitions --config bench/configs/transitions-full.json --resume --out results/transitions-full/nodock/transitions
 	./$(BUILD)/posebench transitions --config bench/configs/transitions-full.json --docking --resume --out results/transitions-full/dock/transitions
+	for tau in 0.05 0.1 0.2; do ./$(BUILD)/posebench transitions --config bench/configs/transitions.json \
+	  --methods "brute,kdtree,rank(r=10)" --keyframe-tau $$tau --traces 0 --resume \
+	  --out results/transitions-full/tau$$tau/transitions || exit 1; done
 	$(PY) -m reports results/transitions-full/nodock --out reports/out-transitions-full
 
 # Every test: the C++ suites under CTest, then the report's pytest suite.

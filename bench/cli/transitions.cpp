@@ -47,6 +47,8 @@ struct TransitionArgs {
   bool dock_playing = false;
   bool frozen_blend = false;
   int window = 1;
+  double velocity_weight = 0.0;  // > 0: the database (and so the query) gets velocity features
+  double keyframe_tau = 0.0;     // > 0: a keyframe-reduced database (the seed's data reduction)
   double handoff_dist = pipeline::TransitionConfig{}.handoff_dist;
   double handoff_hz = pipeline::TransitionConfig{}.handoff_search_hz;
 };
@@ -114,7 +116,8 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
   }
   const std::vector<std::string> known = {"dataset", "methods", "scenarios", "seed", "traces", "docking", "rate",
                                           "kinds", "push_scale", "assist", "description", "dock_playing",
-                                          "handoff_dist", "handoff_search_hz", "offset_blend", "window"};
+                                          "handoff_dist", "handoff_search_hz", "offset_blend", "window",
+                                          "velocity_weight", "keyframe_tau"};
   for (const auto& [k, v] : j.items())
     if (std::find(known.begin(), known.end(), k) == known.end())
       throw std::runtime_error("transitions: " + a.config + ": unknown key \"" + k + "\"");
@@ -137,6 +140,8 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
     if (j.contains("push_scale") && !given("--push-scale")) a.push_scale = j["push_scale"].get<double>();
     if (j.contains("assist") && !given("--no-assist")) a.no_assist = !j["assist"].get<bool>();
     if (j.contains("window") && !given("--window")) a.window = j["window"].get<int>();
+    if (j.contains("velocity_weight") && !given("--velocity-weight")) a.velocity_weight = j["velocity_weight"].get<double>();
+    if (j.contains("keyframe_tau") && !given("--keyframe-tau")) a.keyframe_tau = j["keyframe_tau"].get<double>();
     if (j.contains("offset_blend") && !given("--frozen-blend")) a.frozen_blend = !j["offset_blend"].get<bool>();
     if (j.contains("dock_playing") && !given("--dock-playing")) a.dock_playing = j["dock_playing"].get<bool>();
     if (j.contains("handoff_dist") && !given("--handoff-dist")) a.handoff_dist = j["handoff_dist"].get<double>();
@@ -191,6 +196,12 @@ void run(const TransitionArgs& a) {
   spec.name = a.dataset;
   spec.rate_hz = a.rate;
   spec.holdout_every = 0;  // every clip in the base: the getup clips must be findable
+  if (!std::isfinite(a.velocity_weight) || a.velocity_weight < 0)
+    throw std::runtime_error("transitions: --velocity-weight must be a finite number >= 0");
+  if (!std::isfinite(a.keyframe_tau) || a.keyframe_tau < 0)
+    throw std::runtime_error("transitions: --keyframe-tau must be a finite number >= 0");
+  spec.velocity_weight = a.velocity_weight;
+  spec.keyframe_tau = a.keyframe_tau;
   data::Progress progress = nullptr;
   if (!quiet) progress = [](const std::string& line) { std::fprintf(stderr, "[transitions] %s\n", line.c_str()); };
   const std::string db_path = data::ensure_database(spec, data_dir, progress);
@@ -219,6 +230,7 @@ void run(const TransitionArgs& a) {
 
   nlohmann::json config = {{"seed", a.seed}, {"scenarios", scenarios.size()}, {"time_step", cfg.ragdoll.time_step},
                            {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend}, {"window", cfg.window},
+                           {"velocity_weight", a.velocity_weight}, {"keyframe_tau", a.keyframe_tau},
                            {"settle_time", cfg.settle_time}, {"kinds", kind_names}, {"push_scale", cfg.push_scale},
                            {"assist", cfg.assist}, {"assist_max_n", cfg.assist_max_fraction * 9.81 * runner.body_mass()},
                            {"blend_time", cfg.blend_time}, {"fps", cfg.fps},
@@ -417,6 +429,10 @@ POSEBENCH_REGISTER_COMMAND(50, [](CLI::App& app) {
               "reuse OUT/records/ of an interrupted run with the same settings; only unrecorded scenarios run");
   c->add_flag("--frozen-blend", args->frozen_blend,
               "blend from the frozen last simulated pose (the original blend) instead of decaying its offset");
+  c->add_option("--velocity-weight", args->velocity_weight,
+                "velocity features in the database and the query (weight; 0: positions only)")->capture_default_str();
+  c->add_option("--keyframe-tau", args->keyframe_tau,
+                "search a keyframe-reduced database (feature-space m; 0: every frame)")->capture_default_str();
   c->add_option("--window", args->window,
                 "windowed search: match the last W simulated poses (at the database rate) against W consecutive frames")
       ->capture_default_str();
