@@ -36,7 +36,8 @@ transitions-full: build
 	for tau in 0.05 0.1 0.2; do ./$(BUILD)/posebench transitions --config bench/configs/transitions.json \
 	  --methods "brute,kdtree,rank(r=10)" --keyframe-tau $$tau --traces 0 --resume \
 	  --out results/transitions-full/tau$$tau/transitions || exit 1; done
-	$(PY) -m reports results/transitions-full/nodock --out reports/out-transitions-full
+	$(PY) -m reports results/transitions-full/nodock results/transitions-full/tau0.05 results/transitions-full/tau0.1 \
+	  results/transitions-full/tau0.2 --out reports/out-transitions-full
 
 # Every test: the C++ suites under CTest, then the report's pytest suite.
 test: build

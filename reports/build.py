@@ -116,6 +116,10 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         if ladder is not None:
             figures.append(ladder)
             blocks.append(_fig_block(ladder))
+        sweep = fig_transitions.keyframe_sweep(res.transitions_sweep, out_dir)
+        if sweep is not None:
+            figures.append(sweep)
+            blocks.append(_fig_block(sweep))
     else:
         note = ("transitions (no summary.json with methods)" if summary is not None else
                 next((m for m in res.missing if m.startswith("transitions")),

@@ -226,3 +226,41 @@ def rank_ladder(summary, out_dir):
             "title": "Rank ladder", "series": series,
             "caption": ("rank(r=R) answers brute's R-th distinct neighbour (frames of one clip < 0.5 s apart count "
                         "once) and goes through the same pipeline from the same hand-off.")}
+
+
+def keyframe_sweep(docs, out_dir):
+    """Transition quality against the database's keyframe threshold τ (config.keyframe_tau, 0 = every frame),
+    one line per method present, from several transitions summaries (make transitions-full). None unless at
+    least two distinct τ values are given."""
+    pts = []
+    for d in docs or []:
+        tau = _number((d.get("config") or {}).get("keyframe_tau"))
+        pts.append((0.0 if not math.isfinite(tau) else tau, _number((d.get("dataset") or {}).get("rows_searched")),
+                    {m["method"]: m for m in method_list(d)}))
+    if len({p[0] for p in pts}) < 2:
+        return None
+    pts.sort(key=lambda p: p[0])
+    taus = [p[0] for p in pts]
+    # Methods run at two or more τ values (a one-point series says nothing about τ).
+    methods = [m for m in dict.fromkeys(m for p in pts for m in p[2]) if sum(m in p[2] for p in pts) >= 2]
+    panels = (("success_rate", "success rate"), ("settle_residual_cm_mean", "settle residual (cm)"),
+              ("blend_jump_cm_mean", "jump into mocap (cm)"), ("time_to_mocap_s_mean", "time to mocap (s)"))
+    fig, axes = plt.subplots(1, 4, layout='constrained', figsize=(16, 3.8))
+    series = {"tau": taus, "rows": clean([p[1] for p in pts])}
+    for ax, (field, label) in zip(axes, panels):
+        series[field] = {}
+        for m in methods:
+            ys = [_number(p[2].get(m, {}).get(field)) for p in pts]
+            series[field][m] = clean(ys)
+            if any(math.isfinite(y) for y in ys):
+                ax.plot(taus, ys, "o-", ms=4, label=m)
+        ax.set_xlabel("keyframe threshold τ (feature m; 0 = every frame)")
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("How far the database can shrink before transitions suffer (rows searched: " +
+                 ", ".join(f"τ={t:g}: {int(r) if math.isfinite(r) else '?'}" for t, r in zip(taus, [p[1] for p in pts])) + ")")
+    name = save(fig, out_dir, "transitions_keyframes.png")
+    return {"id": "transitions:keyframes", "file": name, "kind": "transitions-keyframes",
+            "title": "Transition quality vs keyframe threshold τ", "series": series,
+            "caption": ("Each point is a whole transitions run on a database reduced at τ (the seed's data "
+                        "reduction); the rank(r=R) rungs are relative to that run's own brute.")}

@@ -47,6 +47,7 @@ class Results:
     datasets: dict[str, dict] = field(default_factory=dict)  # dataset name -> "dataset" block of a run file
     transitions: dict | None = None                          # summary.json contents, or None
     transitions_file: str | None = None
+    transitions_sweep: list[dict] = field(default_factory=list)  # every transitions summary read (keyframe-τ figure)
     traces: list[dict] = field(default_factory=list)         # trace dicts, each with "_file"
     skipped: list[str] = field(default_factory=list)         # human-readable notes: file/record + reason
     missing: list[str] = field(default_factory=list)         # inputs that were not there at all
@@ -193,6 +194,7 @@ def load_transitions(res: Results) -> None:
             doc["methods"] = ({k: v for k, v in ms.items() if isinstance(v, dict)} if isinstance(ms, dict) else {})
             doc["scenarios"] = [s for s in doc.get("scenarios") or [] if isinstance(s, dict) and s.get("method")]
             res.transitions, res.transitions_file = doc, path
+            res.transitions_sweep = [doc]
     traces_dir = os.path.join(tdir, "traces")
     names = sorted(n for n in os.listdir(traces_dir) if n.endswith(".json")) if os.path.isdir(traces_dir) else []
     if not names:
@@ -255,11 +257,12 @@ def load_many(roots) -> Results:
             out.datasets.setdefault(name, ds)
         out.skipped += p.skipped
         if p.transitions is not None:
+            out.transitions_sweep.append(p.transitions)
             if out.transitions is None:
                 out.transitions, out.transitions_file, out.traces = p.transitions, p.transitions_file, p.traces
             else:
                 out.skipped.append(f"{p.transitions_file}: transitions already read from "
-                                   f"{out.transitions_file}; not shown")
+                                   f"{out.transitions_file}; used only in the keyframe-τ figure")
         elif p.traces and not out.traces:
             out.traces = p.traces
     def kind(note):           # "transitions (no .../summary.json)" -> "transitions"

@@ -257,3 +257,18 @@ def test_transitions_kinds_table_reads_the_per_kind_summaries():
     assert rows["walk-hit"][3] == "—"            # nothing fell: no rest rate
     assert rows["walk-hit"][-1] == "—"           # kdtree has no walk-hit entry
     assert tables.transitions_kinds_table({"methods": [{"method": "brute"}]}) is None  # older files
+
+
+def test_keyframe_sweep_plots_quality_against_tau(tmp_path):
+    from reports import fig_transitions
+
+    def doc(tau, rows, succ, jump):
+        return {"config": {"keyframe_tau": tau}, "dataset": {"rows_searched": rows},
+                "methods": {"brute": {"kinds": {"all": {"success_rate": succ, "blend_jump_cm_mean": jump}}}}}
+
+    assert fig_transitions.keyframe_sweep([doc(0, 100, 0.5, 20.0)], str(tmp_path)) is None   # one τ: nothing
+    f = fig_transitions.keyframe_sweep([doc(0.1, 60, 0.4, 22.0), doc(0.0, 100, 0.5, 20.0)], str(tmp_path))
+    assert f["series"]["tau"] == [0.0, 0.1] and f["series"]["rows"] == [100, 60]
+    assert f["series"]["success_rate"]["brute"] == [0.5, 0.4]
+    assert f["series"]["blend_jump_cm_mean"]["brute"] == [20.0, 22.0]
+    assert (tmp_path / f["file"]).is_file()
