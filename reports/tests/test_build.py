@@ -15,7 +15,7 @@ APPROX = pytest.approx
 
 def test_every_figure_file_exists_and_is_an_image(built):
     figs = built["figures"]
-    assert len(figs) == 14
+    assert len(figs) == 15
     for f in figs.values():
         path = built["out"] / f["file"]
         assert path.is_file(), f["file"]
