@@ -96,14 +96,44 @@ std::vector<int> default_threads() {
   return cores > 1 ? std::vector<int>{1, cores} : std::vector<int>{1};
 }
 
+CrossConfig parse_cross(const json& j, const std::string& where, const std::vector<std::string>& known) {
+  check_keys(j, where, {"set", "hold_out", "from", "from_build", "queries"});
+  CrossConfig x;
+  x.enabled = true;
+  x.set = get_string(j, "set", where);
+  if (x.set.empty() || x.set.find_first_of("/\\ ") != std::string::npos) fail(where + ".set", "bad query set name '" + x.set + "'");
+  if (j.contains("hold_out") == j.contains("from"))
+    fail(where, "give exactly one of \"hold_out\": {\"style\"|\"content\": value} or \"from\": dataset");
+  if (j.contains("hold_out")) {
+    const json& h = j["hold_out"];
+    if (!h.is_object() || h.size() != 1 || !(h.contains("style") || h.contains("content")) || !h.begin()->is_string())
+      fail(where + ".hold_out", "expected {\"style\": \"elderly\"} or {\"content\": \"run\"}, got " + h.dump());
+    x.hold_out_field = h.begin().key();
+    x.hold_out_value = h.begin()->get<std::string>();
+    if (j.contains("from_build")) fail(where + ".from_build", "only with \"from\"");
+  } else {
+    x.from = get_string(j, "from", where);
+    if (std::find(known.begin(), known.end(), x.from) == known.end()) fail(where + ".from", "unknown dataset '" + x.from + "'");
+    if (j.contains("from_build")) {
+      if (!j["from_build"].is_object()) fail(where + ".from_build", "expected an object of build options");
+      x.from_build = j["from_build"];
+    }
+    (void)database_spec(x.from, x.from_build, where + ".from_build");
+  }
+  x.queries = get_int(j, "queries", where, 1, 100000000, 1000);
+  return x;
+}
+
 DatasetConfig parse_dataset(const json& j, const std::string& where, const std::vector<std::string>& known,
                             const std::vector<std::string>& default_sets, std::int64_t default_max) {
   DatasetConfig d;
   if (j.is_string()) {
     d.name = j.get<std::string>();
   } else {
-    check_keys(j, where, {"name", "build", "path", "query_sets", "query_files", "max_queries"});
+    check_keys(j, where, {"name", "source", "build", "path", "query_sets", "query_files", "max_queries", "cross"});
     d.name = get_string(j, "name", where);
+    if (j.contains("source")) d.source = get_string(j, "source", where);
+    if (j.contains("cross")) d.cross = parse_cross(j["cross"], where + ".cross", known);
     if (j.contains("build")) {
       if (!j["build"].is_object()) fail(where + ".build", "expected an object of build options");
       d.build = j["build"];
@@ -119,21 +149,30 @@ DatasetConfig parse_dataset(const json& j, const std::string& where, const std::
     }
     d.max_queries = get_int(j, "max_queries", where, 0, 100000000, default_max);
   }
-  if (d.query_sets.empty()) d.query_sets = default_sets;
+  // An explicit empty list on a dataset with a cross set: that set alone.
+  const bool only_cross = j.is_object() && j.contains("query_sets") && d.cross.enabled;
+  if (d.query_sets.empty() && !only_cross) d.query_sets = default_sets;
+  if (d.source.empty()) d.source = d.name;
+  if (d.cross.enabled) {
+    if (d.query_files.count(d.cross.set)) fail(where + ".cross.set", "'" + d.cross.set + "' is also a query file");
+    if (std::find(d.query_sets.begin(), d.query_sets.end(), d.cross.set) == d.query_sets.end())
+      d.query_sets.push_back(d.cross.set);
+  }
   for (const auto& [name, file] : d.query_files)
     if (std::find(d.query_sets.begin(), d.query_sets.end(), name) == d.query_sets.end()) d.query_sets.push_back(name);
   if (j.is_string()) d.max_queries = default_max;
   if (d.name.empty()) fail(where + ".name", "empty dataset name");
   if (d.name.find_first_of("/\\ ") != std::string::npos || d.name.find("__") != std::string::npos)
     fail(where + ".name", "dataset names may not contain '/', spaces or '__' (they name result files)");
-  if (d.path.empty() && std::find(known.begin(), known.end(), d.name) == known.end()) {
+  if (d.path.empty() && std::find(known.begin(), known.end(), d.source) == known.end()) {
     std::string names;
     for (const auto& k : known) names += (names.empty() ? "" : ", ") + k;
-    fail(where + ".name", "unknown dataset '" + d.name + "'; known datasets: " + names +
-                              " (or give \"path\" to a prebuilt database folder)");
+    fail(where + (d.source == d.name ? ".name" : ".source"),
+         "unknown dataset '" + d.source + "'; known datasets: " + names +
+             " (or give \"path\" to a prebuilt database folder, or \"source\" for a labelled copy)");
   }
   if (d.query_sets.empty()) fail(where, "no query sets (give \"query_sets\" here or at the top level)");
-  (void)database_spec(d.name, d.build, where + ".build");  // unknown or mistyped build options
+  (void)database_spec(d.source, d.build, where + ".build");  // unknown or mistyped build options
   for (const auto& s : d.query_sets)
     if (s.empty() || s.find_first_of("/\\ ") != std::string::npos) fail(where, "bad query set name '" + s + "'");
   return d;
@@ -155,6 +194,14 @@ std::vector<MethodConfig> parse_methods(const json& j, const std::string& where)
 }
 
 }  // namespace
+
+json CrossConfig::to_json() const {
+  if (!enabled) return nullptr;
+  json j = {{"set", set}, {"queries", queries}};
+  if (!hold_out_field.empty()) j["hold_out"] = {{hold_out_field, hold_out_value}};
+  if (!from.empty()) j["from"] = from, j["from_build"] = from_build;
+  return j;
+}
 
 std::string MethodConfig::canonical_build_spec() const { return search::canonical_spec(method, build); }
 

@@ -30,8 +30,28 @@ inline constexpr std::uint64_t kMaxResultBytes = std::uint64_t{4} << 30;  // 4 G
 /// bytes needed and the largest k that fits when that exceeds kMaxResultBytes (or overflows).
 std::size_t result_buffer_bytes(std::int64_t m, std::int64_t k);
 
+/// A cross query set (docs/benchmarks.md, "Hard query sets"): queries from motions the base does not hold.
+///   hold out: {"set": "xstyle", "hold_out": {"style": "elderly"}} removes every clip of that style (or
+///             "content") from the base; the queries are evenly spaced rows of those clips.
+///   from:     {"set": "cmu2bandai", "from": "cmu", "from_build": {...}} takes evenly spaced base rows of
+///             another database, every bone rescaled to this database's median bone length; the base
+///             is the whole database.
+/// Ground truth over the base is computed with brute and cached under RESULTS/gt/.
+struct CrossConfig {
+  bool enabled = false;
+  std::string set;                 ///< the query set's name in records
+  std::string hold_out_field;      ///< "style" | "content" (hold-out kind)
+  std::string hold_out_value;
+  std::string from;                ///< catalogue name of the query database (from kind)
+  nlohmann::json from_build = nlohmann::json::object();
+  std::int64_t queries = 1000;     ///< rows in the set (before the dataset's max_queries cap)
+  nlohmann::json to_json() const;
+};
+
 struct DatasetConfig {
   std::string name;                     ///< catalogue name (cmu, bandai, deepmimic, all, tiny) or a label
+  std::string source;                   ///< catalogue database behind a label (default: name)
+  CrossConfig cross;                    ///< optional cross query set; its base replaces the database's
   nlohmann::json build = nlohmann::json::object();  ///< database build options (rate_hz, velocities, ...)
   std::string path;                     ///< optional: use this prebuilt database folder instead of the cache
   std::vector<std::string> query_sets;  ///< e.g. {"heldout", "perturbed"}

@@ -1,6 +1,8 @@
 #include "bench/harness/data_access.h"
 
 #include <algorithm>
+#include <cmath>
+#include <set>
 #include <filesystem>
 #include <iostream>
 #include <numeric>
@@ -136,6 +138,140 @@ data::Array2D<float> scaling_base(const data::Array2D<float>& features, std::int
   const data::Array2D<float> mirrored = mirror_features(features);
   const auto idx = sample(n - N);
   for (std::int64_t i = 0; i < n - N; ++i) std::copy_n(mirrored.row(idx[i]), features.cols, out.row(N + i));
+  return out;
+}
+
+bool bandai_clip_labels(const std::string& path, std::string* content, std::string* style) {
+  std::string name = std::filesystem::path(path).stem().string();
+  std::vector<std::string> parts;
+  for (std::size_t b = 0;;) {
+    const std::size_t e = name.find('_', b);
+    parts.push_back(name.substr(b, e == std::string::npos ? std::string::npos : e - b));
+    if (e == std::string::npos) break;
+    b = e + 1;
+  }
+  if (parts.size() != 4 || parts[0].rfind("dataset-", 0) != 0 || parts[1].empty() || parts[2].empty()) return false;
+  if (content) *content = parts[1];
+  if (style) *style = parts[2];
+  return true;
+}
+
+CrossSplit hold_out_clips(const data::PoseDatabase& db, const std::string& field, const std::string& value,
+                          std::int64_t max_queries) {
+  if (field != "style" && field != "content")
+    throw std::invalid_argument("hold out: field must be 'style' or 'content', got '" + field + "'");
+  const auto& sources = db.manifest.at("sources");
+  std::vector<char> held(sources.size(), 0);
+  std::set<std::string> present;
+  for (std::size_t c = 0; c < sources.size(); ++c) {
+    std::string content, style;
+    const std::string path = sources[c].value("path", "");
+    if (!bandai_clip_labels(path, &content, &style))
+      throw std::invalid_argument("hold out " + field + ": clip '" + path +
+                                  "' does not carry Bandai labels (dataset-2_<content>_<style>_<NNN>)");
+    const std::string& v = field == "style" ? style : content;
+    present.insert(v);
+    held[c] = v == value;
+  }
+  std::string values;
+  for (const auto& v : present) values += (values.empty() ? "" : ", ") + v;
+  CrossSplit out;
+  std::vector<std::int64_t> base_rows, held_rows;
+  std::set<std::int32_t> held_clips;
+  for (std::int64_t i = 0; i < db.size(); ++i) {
+    const std::int32_t clip = db.frames(i, 0);
+    if (clip < 0 || static_cast<std::size_t>(clip) >= held.size())
+      throw std::invalid_argument("hold out: frames.npy row " + std::to_string(i) + " names clip " +
+                                  std::to_string(clip) + ", the manifest has " + std::to_string(held.size()));
+    if (held[static_cast<std::size_t>(clip)]) {
+      held_rows.push_back(i);
+      held_clips.insert(clip);
+    } else {
+      base_rows.push_back(i);
+    }
+  }
+  if (held_rows.empty())
+    throw std::invalid_argument("hold out " + field + " '" + value + "': no base clip has it; values present: " + values);
+  if (base_rows.empty())
+    throw std::invalid_argument("hold out " + field + " '" + value + "': every clip has it, nothing left for the base");
+  const std::int64_t m = static_cast<std::int64_t>(held_rows.size());
+  const std::int64_t take = max_queries > 0 ? std::min(m, max_queries) : m;
+  out.base = data::Array2D<float>(static_cast<std::int64_t>(base_rows.size()), db.dim());
+  for (std::size_t i = 0; i < base_rows.size(); ++i)
+    std::copy_n(db.features.row(base_rows[i]), db.dim(), out.base.row(static_cast<std::int64_t>(i)));
+  out.queries = data::Array2D<float>(take, db.dim());
+  for (std::int64_t i = 0; i < take; ++i)  // evenly spaced: the rows are in clip order
+    std::copy_n(db.features.row(held_rows[static_cast<std::size_t>(i * m / take)]), db.dim(), out.queries.row(i));
+  out.held_out_rows = m;
+  out.held_out_clips = static_cast<std::int64_t>(held_clips.size());
+  return out;
+}
+
+const std::array<std::pair<int, int>, 15>& canonical_bones() {
+  using namespace data;
+  // Parents come before children, so rebuilding the skeleton in this order sees each parent placed.
+  static const std::array<std::pair<int, int>, 15> bones = {{{kRoot, kChest},
+                                                             {kChest, kNeck},
+                                                             {kNeck, kHead},
+                                                             {kChest, kLShoulder},
+                                                             {kLShoulder, kLElbow},
+                                                             {kLElbow, kLWrist},
+                                                             {kChest, kRShoulder},
+                                                             {kRShoulder, kRElbow},
+                                                             {kRElbow, kRWrist},
+                                                             {kRoot, kLHip},
+                                                             {kLHip, kLKnee},
+                                                             {kLKnee, kLAnkle},
+                                                             {kRoot, kRHip},
+                                                             {kRHip, kRKnee},
+                                                             {kRKnee, kRAnkle}}};
+  return bones;
+}
+
+namespace {
+double bone_length(const float* row, int a, int b) {
+  const double dx = row[3 * b] - row[3 * a], dy = row[3 * b + 1] - row[3 * a + 1], dz = row[3 * b + 2] - row[3 * a + 2];
+  return std::sqrt(dx * dx + dy * dy + dz * dz);
+}
+}  // namespace
+
+std::array<double, 15> median_bone_lengths(const data::Array2D<float>& features) {
+  if (features.cols < data::kPositionDims || features.rows < 1)
+    throw std::invalid_argument("bone lengths need rows of 16 joint positions (d >= 48, n >= 1), got " +
+                                std::to_string(features.rows) + " x " + std::to_string(features.cols));
+  std::array<double, 15> out{};
+  std::vector<double> len(static_cast<std::size_t>(features.rows));
+  for (std::size_t b = 0; b < 15; ++b) {
+    const auto [pa, ch] = canonical_bones()[b];
+    for (std::int64_t i = 0; i < features.rows; ++i) len[static_cast<std::size_t>(i)] = bone_length(features.row(i), pa, ch);
+    const auto mid = len.begin() + static_cast<std::ptrdiff_t>(len.size() / 2);
+    std::nth_element(len.begin(), mid, len.end());
+    out[b] = *mid;
+  }
+  return out;
+}
+
+data::Array2D<float> rescale_bones(const data::Array2D<float>& features, const std::array<double, 15>& lengths) {
+  if (features.cols != data::kPositionDims)
+    throw std::invalid_argument("rescaling bones needs position-only features (d = 48), got d = " +
+                                std::to_string(features.cols));
+  data::Array2D<float> out(features.rows, features.cols);
+  for (std::int64_t i = 0; i < features.rows; ++i) {
+    const float* src = features.row(i);
+    std::array<double, 48> p{};
+    for (int j = 0; j < 3; ++j) p[j] = src[j];  // the root stays where it is
+    for (std::size_t b = 0; b < 15; ++b) {
+      const auto [pa, ch] = canonical_bones()[b];
+      const double len = bone_length(src, pa, ch);
+      const double s = len > 0 ? lengths[b] / len : 0.0;
+      for (int j = 0; j < 3; ++j) p[3 * ch + j] = p[3 * pa + j] + s * (src[3 * ch + j] - src[3 * pa + j]);
+    }
+    const double old_floor = std::min(src[3 * data::kLAnkle + 1], src[3 * data::kRAnkle + 1]);
+    const double new_floor = std::min(p[3 * data::kLAnkle + 1], p[3 * data::kRAnkle + 1]);
+    for (int j = 0; j < 16; ++j) p[3 * j + 1] += old_floor - new_floor;
+    float* dst = out.row(i);
+    for (int j = 0; j < 48; ++j) dst[j] = static_cast<float>(p[j]);
+  }
   return out;
 }
 

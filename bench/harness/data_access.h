@@ -5,7 +5,9 @@
 // Threads: no shared state; the database build itself is the data library's (see database.h).
 #pragma once
 
+#include <array>
 #include <cstdint>
+#include <utility>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -40,5 +42,38 @@ data::Array2D<float> mirror_features(const data::Array2D<float>& features);
 /// rows, kept in their original order; N < n <= 2N: every row plus a seeded sample of n - N mirrored
 /// rows. Throws std::invalid_argument above 2N (the message says the largest size possible).
 data::Array2D<float> scaling_base(const data::Array2D<float>& features, std::int64_t n, std::uint64_t seed);
+
+// ---- Cross query sets (docs/benchmarks.md, "Hard query sets"): queries unlike anything in the base.
+
+/// Content and style of a Bandai Namco clip from its file name "dataset-2_<content>_<style>_<NNN>.bvh"
+/// (any folder prefix). Returns false for a name without that shape.
+bool bandai_clip_labels(const std::string& path, std::string* content, std::string* style);
+
+/// A base without some clips and queries taken from those clips only.
+struct CrossSplit {
+  data::Array2D<float> base;     ///< rows of every other clip, in database order
+  data::Array2D<float> queries;  ///< evenly spaced rows of the held-out clips (at most max_queries)
+  std::int64_t held_out_rows = 0, held_out_clips = 0;
+};
+
+/// Holds out every base clip whose `field` ("style" or "content") equals `value`. Throws
+/// std::invalid_argument for another field, for a database whose clips do not carry Bandai labels
+/// (naming the first such clip), or when no clip or every clip matches (listing the values present).
+CrossSplit hold_out_clips(const data::PoseDatabase& db, const std::string& field, const std::string& value,
+                          std::int64_t max_queries);
+
+/// The 15 bones of the canonical skeleton as (parent, child) joint indices (features.h order):
+/// spine root-chest-neck-head, chest to each shoulder-elbow-wrist, root to each hip-knee-ankle.
+const std::array<std::pair<int, int>, 15>& canonical_bones();
+
+/// Median length (metres) of each canonical bone over the rows of a position-feature matrix (d >= 48;
+/// columns past 48 are ignored). Throws std::invalid_argument for d < 48 or no rows.
+std::array<double, 15> median_bone_lengths(const data::Array2D<float>& features);
+
+/// Each row's skeleton with every bone rescaled to `lengths` (direction kept, from the root outwards),
+/// then shifted vertically so its lowest ankle keeps its height (feet stay on the ground). Only the
+/// 48 position columns are written; rows must be position-only (d == 48), else std::invalid_argument.
+/// A zero-length bone keeps length zero (no direction to scale).
+data::Array2D<float> rescale_bones(const data::Array2D<float>& features, const std::array<double, 15>& lengths);
 
 }  // namespace posebench::bench

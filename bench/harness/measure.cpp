@@ -161,6 +161,11 @@ namespace {
 // ground truth (from_file true).
 void load_query_sets(const PlannedRun& r, const data::PoseDatabase& db, RunInputs& in, std::vector<bool>& from_file) {
   for (const auto& name : r.query_sets) {
+    if (r.cross.enabled && name == r.cross.set) {  // filled by make_cross_inputs
+      in.sets.push_back({name, {}, {}, {}});
+      from_file.push_back(false);
+      continue;
+    }
     auto file = r.query_files.find(name);
     if (file != r.query_files.end()) {
       const auto all = data::read_npy<float>(file->second);
@@ -208,6 +213,47 @@ void file_ground_truth(const PlannedRun& r, const std::string& out_dir, const st
   }
 }
 
+// Cross query sets: a base without the held-out clips (or the whole database, for queries from another
+// one), the cross set's queries, and exact ground truth of every set over that base, cached under
+// RESULTS/gt/<dataset>-<hash of the cross definition and the database's features>/.
+void make_cross_inputs(const PlannedRun& r, const std::string& out_dir, RunInputs& in, json& dataset, const Say& say) {
+  const CrossConfig& x = r.cross;
+  Queries* cross = nullptr;
+  for (auto& q : in.sets)
+    if (q.name == x.set) cross = &q;
+  json info = x.to_json();
+  if (!x.hold_out_field.empty()) {
+    CrossSplit split = hold_out_clips(in.db, x.hold_out_field, x.hold_out_value, x.queries);
+    in.scaled = std::move(split.base);
+    in.base = {in.scaled.data.data(), in.scaled.rows, in.scaled.cols};
+    cross->queries = take_rows(split.queries, query_rows(split.queries.rows, r.max_queries));
+    info["held_out_rows"] = split.held_out_rows;
+    info["held_out_clips"] = split.held_out_clips;
+  } else {
+    if (r.cross_from_folder.empty()) throw std::runtime_error("cross set '" + x.set + "': the database '" + x.from + "' was not located");
+    const data::PoseDatabase from = data::load_database(r.cross_from_folder, /*with_queries=*/false);
+    const std::array<double, 15> lengths = median_bone_lengths(in.db.features);
+    const auto rows = query_rows(from.size(), x.queries);
+    const data::Array2D<float> picked = take_rows(from.features, rows);
+    const data::Array2D<float> scaled = rescale_bones(picked, lengths);
+    cross->queries = take_rows(scaled, query_rows(scaled.rows, r.max_queries));
+    in.base = in.db.view();
+    info["from_path"] = from.path;
+    info["from_n_base"] = from.size();
+    info["bone_lengths_m"] = lengths;
+  }
+  dataset["n_base"] = in.base.rows;
+  dataset["cross"] = info;
+  const std::string key = data::sha256_hex(x.to_json().dump() + dataset.value("features_sha256", "")).substr(0, 16);
+  const fs::path gt = fs::path(out_dir) / "gt" / sanitize(r.dataset + "-" + key);
+  for (auto& q : in.sets) {
+    if (x.from.size() && &q != cross) continue;  // the whole database is the base: its stored truth holds
+    if (cached_ground_truth(q, in.base, gt / (sanitize(q.name) + "-" + std::to_string(q.queries.rows))))
+      say("computed exact ground truth of '" + q.name + "' over " + std::to_string(in.base.rows) + " rows (cached in " +
+          gt.string() + ")");
+  }
+}
+
 }  // namespace
 
 void load_inputs(const PlannedRun& r, const Config& c, const std::string& db_folder, const std::string& out_dir,
@@ -220,6 +266,9 @@ void load_inputs(const PlannedRun& r, const Config& c, const std::string& db_fol
   if (r.scale_size > 0) {
     phase("making the scaling database");
     make_scaling_base(r, out_dir, in, dataset, say);
+  } else if (r.cross.enabled) {
+    phase("making the cross query set");
+    make_cross_inputs(r, out_dir, in, dataset, say);
   } else {
     in.base = in.db.view();
     file_ground_truth(r, out_dir, from_file, in, say);

@@ -18,10 +18,13 @@ namespace detail {
 json signature_json(const PlannedRun& r, const Config& c) {
   json sweep = json::array();
   for (const auto& q : r.method.query_sweep) sweep.push_back(params_json(q));
-  return {{"dataset", r.dataset},     {"build", r.build},           {"path", r.path}, {"query_files", r.query_files},
+  json j = {{"dataset", r.dataset},     {"build", r.build},           {"path", r.path}, {"query_files", r.query_files},
           {"spec", r.method.canonical_build_spec()}, {"query_sets", r.query_sets},
           {"max_queries", r.max_queries}, {"sweep", sweep},         {"k", c.k},
           {"threads", c.threads},     {"scale_size", r.scale_size}, {"scale_seed", r.scale_seed}};
+  if (r.cross.enabled) j["cross"] = r.cross.to_json();  // absent otherwise: older result folders still resume
+  if (r.source_dataset != r.dataset && r.scale_of.empty()) j["source"] = r.source_dataset;
+  return j;
 }
 
 // The (query set, query label) pairs a run's records must cover, from its signature.
@@ -67,7 +70,9 @@ std::vector<PlannedRun> plan_runs(const Config& c) {
           std::find(m.only_datasets.begin(), m.only_datasets.end(), d.name) == m.only_datasets.end())
         continue;
       PlannedRun r;
-      r.dataset = r.source_dataset = d.name;
+      r.dataset = d.name;
+      r.source_dataset = d.source;
+      r.cross = d.cross;
       r.build = d.build;
       r.path = d.path;
       r.query_sets = d.query_sets;

@@ -144,7 +144,19 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
   // Locate or build every database the selected runs need, and check their query sets exist.
   std::map<std::string, std::string> folders;  // key: dataset + build + path
   auto key_of = [](const PlannedRun& r) { return r.source_dataset + "|" + r.build.dump() + "|" + r.path; };
-  for (const auto& r : todo) {
+  for (auto& r : todo) {
+    if (r.cross.enabled && !r.cross.from.empty()) {  // the database the cross queries come from
+      PlannedRun from;
+      from.source_dataset = r.cross.from;
+      from.build = r.cross.from_build;
+      const std::string fkey = key_of(from);
+      if (!folders.count(fkey)) {
+        if (!o.quiet) std::cerr << "preparing dataset '" << from.source_dataset << "' (queries of " << r.dataset << ")\n";
+        folders[fkey] = detail::locate_in_child(from, o);
+        data::verify_database_features(folders[fkey]);
+      }
+      r.cross_from_folder = folders[fkey];
+    }
     const std::string key = key_of(r);
     if (folders.count(key)) continue;
     if (!o.quiet) std::cerr << "preparing dataset '" << r.source_dataset << "'\n";
@@ -154,7 +166,7 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
         throw std::runtime_error("dataset '" + r.source_dataset + "': query file '" + file + "' of set '" + name +
                                  "' does not exist");
     for (const auto& qs : r.query_sets)
-      if (!r.query_files.count(qs) && !fs::exists(fs::path(folder) / "queries" / qs / "queries.npy"))
+      if (!r.query_files.count(qs) && !(r.cross.enabled && qs == r.cross.set) && !fs::exists(fs::path(folder) / "queries" / qs / "queries.npy"))
         throw std::runtime_error("dataset '" + r.source_dataset + "' (" + folder + ") has no query set '" + qs +
                                  "' (queries/" + qs + "/queries.npy)");
     if (r.scale_size > 0) {

@@ -49,7 +49,7 @@ struct PlannedRun {
   int index = 0;               ///< position in the full plan (0-based)
   std::string stem;            ///< result-file stem, "<dataset>__<sanitised build spec>"
   std::string dataset;         ///< the record's dataset name: "cmu", or "all@100000" for scaling runs
-  std::string source_dataset;  ///< database the data comes from (== dataset unless scaling)
+  std::string source_dataset;  ///< database the data comes from (== dataset unless scaling or a "source" label)
   std::string scale_of;        ///< scaling runs: source dataset; else ""
   std::int64_t scale_size = 0; ///< scaling runs: database rows
   std::uint64_t scale_seed = 1;
@@ -58,6 +58,8 @@ struct PlannedRun {
   std::vector<std::string> query_sets;
   std::map<std::string, std::string> query_files;  ///< sets read from .npy files (DatasetConfig)
   std::int64_t max_queries = 0;
+  CrossConfig cross;           ///< cross query set (its set name is in query_sets)
+  std::string cross_from_folder;  ///< located by the parent: the "from" database of a cross set
   MethodConfig method;
   std::string signature;       ///< what resume compares
 };
