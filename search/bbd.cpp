@@ -48,6 +48,7 @@ struct BNode {
 
 struct BbdQueryParams final : QueryParams {
   double eps = 0.0;
+  int threads = 0;  // batch OpenMP threads; 0: OpenMP default
 };
 
 class BbdTree final : public Index {
@@ -86,9 +87,10 @@ class BbdTree final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "bbd");
-    const double eps = detail::params_or(params, BbdQueryParams{}, "bbd").eps;
+    const BbdQueryParams& qp = detail::params_or(params, BbdQueryParams{}, "bbd");
+    const double eps = qp.eps;
     const float factor = static_cast<float>((1.0 + eps) * (1.0 + eps));
-    detail::for_each_query(queries.rows, 0, stats, [&](std::int64_t qi, SearchStats& local) {
+    detail::for_each_query(queries.rows, qp.threads, stats, [&](std::int64_t qi, SearchStats& local) {
       detail::TopK top(k);
       std::vector<float> qr(static_cast<std::size_t>(p_));
       proj_.apply(queries.row(qi), qr.data());
@@ -103,6 +105,8 @@ class BbdTree final : public Index {
     out->eps = param_double(p, "eps");
     if (!(out->eps >= 0.0) || !std::isfinite(out->eps))
       throw SearchError("bbd: eps must be a finite number >= 0, got " + p.at("eps"));
+    out->threads = param_int(p, "threads");
+    if (out->threads < 0) throw SearchError("bbd: threads must be >= 0 (0 = OpenMP default)");
     return out;
   }
 
@@ -298,7 +302,8 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
     {ParamInfo{"leaf", "32", ParamInfo::Kind::Build, "points per leaf (32 timed faster than 16 on real pose data)"},
      ParamInfo{"pcs", "16", ParamInfo::Kind::Build, "principal coordinates the cells live in (clamped to d)"},
      ParamInfo{"eps", param_text(BbdQueryParams{}.eps), ParamInfo::Kind::Query,
-               "approximation: each i-th distance <= (1+eps) x true i-th distance (true, not squared); 0 = exact"}},
+               "approximation: each i-th distance <= (1+eps) x true i-th distance (true, not squared); 0 = exact"},
+     ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
     make_bbd,
     MethodTraits::exact_when("eps", "0", MethodTraits::Bound::TrueRatio,
                              {"bbd", "bbd(leaf=1,pcs=2,eps=0)", "bbd(leaf=24,pcs=48)", "bbd(eps=0.2)"})

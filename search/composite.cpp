@@ -194,7 +194,7 @@ void GroupComposite::search(MatrixView queries, int k, std::int64_t* ids, float*
   const int kj = p->kj;
   const Combine combine = p->combine;
   const std::int64_t n = base_.rows, d = base_.cols;
-  for_each_query(queries.rows, 0, stats, [&](std::int64_t qi, SearchStats& local) {
+  for_each_query(queries.rows, p->threads, stats, [&](std::int64_t qi, SearchStats& local) {
     thread_local std::vector<std::uint64_t> seen;  // invariant: all zero between queries
     thread_local std::vector<float> votes;         // invariant: all zero between queries
     if (seen.size() < static_cast<std::size_t>((n + 63) / 64)) seen.assign(static_cast<std::size_t>((n + 63) / 64), 0);
@@ -261,6 +261,8 @@ std::unique_ptr<QueryParams> GroupComposite::make_query_params(const ParamMap& g
   const std::string c = param_string(p, "combine");
   if (c != "rerank" && c != "vote") throw SearchError(method_ + ": combine must be 'rerank' or 'vote', got '" + c + "'");
   out->combine = c == "vote" ? Combine::Vote : Combine::Rerank;
+  out->threads = param_int(p, "threads");
+  if (out->threads < 0) throw SearchError(method_ + ": threads must be >= 0 (0 = OpenMP default)");
   return out;
 }
 

@@ -34,6 +34,7 @@ enum class Combine { Rerank, Vote };
 struct CompositeQueryParams final : QueryParams {
   int kj = 32;
   Combine combine = Combine::Rerank;
+  int threads = 0;  // batch OpenMP threads; 0: OpenMP default
 };
 
 class GroupComposite final : public Index {

@@ -13,11 +13,11 @@
 // reported distances are true distances and recall is the only approximation.
 // Storage: per table, the n ids sorted by bucket key (int32) and an open-addressing hash table from key
 // to (first, count). Seeded (build param seed): equal seeds give identical tables.
-// Defaults (tables=8, bits=12, w=0.3, probes=16) suit dense pose databases whose nearest neighbours lie
-// a few centimetres away (bandai at 30 Hz): multi-probe buys most of the recall that classic LSH misses
-// for a fraction of brute force's time (the report has the figures). A sparse base (cmu 120 Hz heldout,
-// nearest neighbours tens of centimetres away) needs a bucket width several times larger and many more
-// candidates.
+// Bucket width: w=auto (the default) picks w at build time from a seeded sample of the base so that a
+// query re-ranks about `rerank` (default 5%) of the base at the default probes (choose_width below), so
+// one spec serves a dense base (bandai, neighbours a few centimetres away) and a sparse one (cmu 120 Hz
+// heldout, tens of centimetres) without hand tuning; an explicit w (metres) is still accepted.
+// Defaults tables=8, bits=12, probes=16.
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -30,7 +30,9 @@ namespace {
 
 struct LshQueryParams final : QueryParams {
   int probes = 16;  // the registered default (the registry reads it from here)
+  int threads = 0;  // batch OpenMP threads; 0: OpenMP default
 };
+
 
 struct Slot {
   std::uint64_t key = 0;
@@ -41,14 +43,20 @@ struct Slot {
 class LshIndex final : public Index {
  public:
   // search(..., params = nullptr) uses LshQueryParams' defaults, which are the registered ones.
-  LshIndex(int tables, int bits, double w, std::uint64_t seed) : L_(tables), M_(bits), w_(w), seed_(seed) {}
+  // w_auto: choose w at build time (w is then ignored).
+  LshIndex(int tables, int bits, double w, bool w_auto, double rerank, std::uint64_t seed)
+      : L_(tables), M_(bits), w_(w), auto_(w_auto), rerank_(rerank), seed_(seed) {}
 
   std::string spec() const override {
-    char wbuf[32];
+    char wbuf[32], rbuf[32];
     std::snprintf(wbuf, sizeof wbuf, "%g", w_);
-    return "lsh(tables=" + std::to_string(L_) + ",bits=" + std::to_string(M_) + ",w=" + wbuf +
-           ",seed=" + std::to_string(seed_) + ")";
+    std::snprintf(rbuf, sizeof rbuf, "%g", rerank_);
+    return "lsh(tables=" + std::to_string(L_) + ",bits=" + std::to_string(M_) +
+           ",w=" + (auto_ ? std::string("auto") : std::string(wbuf)) + ",rerank=" + rbuf + ",seed=" + std::to_string(seed_) + ")";
   }
+
+  /// The bucket width in use (the one chosen at build time for w=auto; 0 before that build).
+  double bucket_width() const { return auto_ && base_.rows == 0 ? 0.0 : w_; }
 
   void build(MatrixView base) override {
     detail::validate_base(base, "lsh");
@@ -60,14 +68,17 @@ class LshIndex final : public Index {
     // search/random.h, not <random>'s distributions: the same seed gives the same tables everywhere.
     random::Engine rng(seed_);
     // Projections pre-divided by w so a hash is floor(a' . x + b').
+    std::vector<double> raw(static_cast<std::size_t>(H * d));
     proj_.resize(static_cast<std::size_t>(H * d));
     offs_.resize(static_cast<std::size_t>(H));
     mult_.resize(static_cast<std::size_t>(H));
     for (int h = 0; h < H; ++h) {
-      for (std::int64_t j = 0; j < d; ++j) proj_[h * d + j] = static_cast<float>(random::normal(rng) / w_);
+      for (std::int64_t j = 0; j < d; ++j) raw[h * d + j] = random::normal(rng);
       offs_[h] = static_cast<float>(random::uniform01(rng));  // b ~ U[0, w), pre-divided by w
       mult_[h] = rng() | 1ull;
     }
+    if (auto_) w_ = choose_width(base, raw);
+    for (std::size_t i = 0; i < raw.size(); ++i) proj_[i] = static_cast<float>(raw[i] / w_);
     ids_.assign(static_cast<std::size_t>(L_ * n), 0);
     tables_.assign(static_cast<std::size_t>(L_), {});
     std::vector<std::uint64_t> keys(static_cast<std::size_t>(n));
@@ -102,9 +113,10 @@ class LshIndex final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "lsh");
-    const int probes = detail::params_or(params, LshQueryParams{}, "lsh").probes;
+    const LshQueryParams& qp = detail::params_or(params, LshQueryParams{}, "lsh");
+    const int probes = qp.probes;
     const std::int64_t n = base_.rows;
-    detail::for_each_query(queries.rows, 0, stats, [&](std::int64_t qi, SearchStats& local) {
+    detail::for_each_query(queries.rows, qp.threads, stats, [&](std::int64_t qi, SearchStats& local) {
       const float* q = queries.row(qi);
       std::vector<float> f(static_cast<std::size_t>(L_ * M_));
       project(q, f.data());
@@ -144,6 +156,8 @@ class LshIndex final : public Index {
     out->probes = param_int(p, "probes");
     if (out->probes < 0 || out->probes > 4096)
       throw SearchError("lsh: probes must be in [0, 4096], got " + std::to_string(out->probes));
+    out->threads = param_int(p, "threads");
+    if (out->threads < 0) throw SearchError("lsh: threads must be >= 0 (0 = OpenMP default)");
     return out;
   }
 
@@ -156,6 +170,77 @@ class LshIndex final : public Index {
   std::int64_t dim() const override { return base_.cols; }
 
  private:
+  // w=auto: the width at which a query re-ranks about rerank_ of the base at the default probes.
+  // Estimated on a seeded sample: S base rows stand for the base, Q base rows (not in S's count: a row
+  // never counts itself) for the queries; their raw projections a.x are computed once, and for each
+  // trial width the S keys are sorted per table and every Q's probe keys looked up, counting distinct
+  // S rows hit. The fraction grows with w, so w is found by bisection on log w. Recall is what that
+  // budget buys: the wider the bucket, the farther a neighbour may lie and still collide, so the width
+  // follows the base's own scale instead of a figure tuned on one database.
+  double choose_width(MatrixView base, const std::vector<double>& raw) {
+    const std::int64_t n = base.rows, d = base.cols;
+    const int H = L_ * M_;
+    random::Engine rng(seed_ ^ 0x5bd1e995u);
+    const std::int64_t ns = std::min<std::int64_t>(n, 20000), nq = std::min<std::int64_t>(n, 200);
+    auto pick = [&](std::int64_t count) {
+      std::vector<std::int64_t> rows(static_cast<std::size_t>(count));
+      for (auto& r : rows) r = random::uniform_int(rng, 0, n - 1);
+      return rows;
+    };
+    const std::vector<std::int64_t> srows = pick(ns), qrows = pick(nq);
+    auto projections = [&](const std::vector<std::int64_t>& rows) {
+      std::vector<double> out(rows.size() * static_cast<std::size_t>(H));
+      for (std::size_t i = 0; i < rows.size(); ++i) {
+        const float* x = base.row(rows[i]);
+        for (int h = 0; h < H; ++h) {
+          double s = 0;
+          for (std::int64_t j = 0; j < d; ++j) s += raw[h * d + j] * x[j];
+          out[i * H + h] = s;
+        }
+      }
+      return out;
+    };
+    const std::vector<double> ps = projections(srows), pq = projections(qrows);
+    const int probes = LshQueryParams{}.probes;
+    std::vector<std::vector<std::pair<std::uint64_t, std::int32_t>>> keys(static_cast<std::size_t>(L_));
+    std::vector<float> f(static_cast<std::size_t>(H));
+    std::vector<std::uint64_t> probe_keys;
+    std::vector<std::uint32_t> stamp(static_cast<std::size_t>(ns), 0);
+    std::uint32_t now = 0;
+    auto fraction = [&](double w) {
+      for (int t = 0; t < L_; ++t) keys[t].resize(static_cast<std::size_t>(ns));
+      for (std::int64_t i = 0; i < ns; ++i) {
+        for (int h = 0; h < H; ++h) f[h] = static_cast<float>(ps[i * H + h] / w) + offs_[h];
+        for (int t = 0; t < L_; ++t) keys[t][i] = {key_of(f.data(), t), static_cast<std::int32_t>(i)};
+      }
+      for (auto& k : keys) std::sort(k.begin(), k.end());
+      double hits = 0;
+      for (std::int64_t qi = 0; qi < nq; ++qi) {
+        ++now;
+        for (int h = 0; h < H; ++h) f[h] = static_cast<float>(pq[qi * H + h] / w) + offs_[h];
+        for (int t = 0; t < L_; ++t) {
+          probe_keys.clear();
+          probe_sequence(f.data() + t * M_, t, probes, probe_keys);
+          for (std::uint64_t key : probe_keys) {
+            auto it = std::lower_bound(keys[t].begin(), keys[t].end(), std::make_pair(key, std::int32_t{-1}));
+            for (; it != keys[t].end() && it->first == key; ++it)
+              if (srows[it->second] != qrows[qi] && stamp[it->second] != now) {
+                stamp[it->second] = now;
+                hits += 1;
+              }
+          }
+        }
+      }
+      return hits / (static_cast<double>(nq) * static_cast<double>(ns));
+    };
+    double lo = std::log(1e-4), hi = std::log(1e4);  // metres: far beyond any pose feature's scale
+    for (int it = 0; it < 40; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      (fraction(std::exp(mid)) < rerank_ ? lo : hi) = mid;
+    }
+    return std::exp(0.5 * (lo + hi));
+  }
+
   void project(const float* x, float* f) const {
     const std::int64_t d = base_.cols;
     for (int h = 0; h < L_ * M_; ++h) {
@@ -261,6 +346,8 @@ class LshIndex final : public Index {
 
   int L_, M_;
   double w_;
+  bool auto_;
+  double rerank_;
   std::uint64_t seed_;
   MatrixView base_;
   std::vector<float> proj_, offs_;
@@ -271,13 +358,17 @@ class LshIndex final : public Index {
 
 std::unique_ptr<Index> make_lsh(const ParamMap& p) {
   const int tables = param_int(p, "tables"), bits = param_int(p, "bits");
-  const double w = param_double(p, "w");
+  const bool w_auto = param_string(p, "w") == "auto";
+  const double w = w_auto ? 0.0 : param_double(p, "w");
+  const double rerank = param_double(p, "rerank");
   const int seed = param_int(p, "seed");
+  if (!(rerank > 0 && rerank <= 1)) throw SearchError("lsh: rerank must be in (0, 1], got " + p.at("rerank"));
   if (tables < 1 || tables > 1024) throw SearchError("lsh: tables must be in [1, 1024], got " + std::to_string(tables));
   if (bits < 1 || bits > 32) throw SearchError("lsh: bits must be in [1, 32], got " + std::to_string(bits));
-  if (!(w > 0) || !std::isfinite(w)) throw SearchError("lsh: w must be a positive number, got " + p.at("w"));
+  if (!w_auto && (!(w > 0) || !std::isfinite(w)))
+    throw SearchError("lsh: w must be 'auto' or a positive number, got " + p.at("w"));
   if (seed < 0) throw SearchError("lsh: seed must be >= 0");
-  return std::make_unique<LshIndex>(tables, bits, w, static_cast<std::uint64_t>(seed));
+  return std::make_unique<LshIndex>(tables, bits, w, w_auto, rerank, static_cast<std::uint64_t>(seed));
 }
 
 }  // namespace
@@ -287,10 +378,15 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
     "p-stable LSH (Datar et al. 2004), query-directed multi-probe, exact re-rank of the candidates",
     {ParamInfo{"tables", "8", ParamInfo::Kind::Build, "number of hash tables L"},
      ParamInfo{"bits", "12", ParamInfo::Kind::Build, "projections concatenated per table M (<= 32)"},
-     ParamInfo{"w", "0.3", ParamInfo::Kind::Build,
-               "bucket width in feature units (metres); about 5-8x the typical nearest-neighbour distance"},
+     ParamInfo{"w", "auto", ParamInfo::Kind::Build,
+               "bucket width in feature units (metres); auto: chosen at build time so a query re-ranks about "
+               "`rerank` of the base"},
+     ParamInfo{"rerank", "0.05", ParamInfo::Kind::Build,
+               "w=auto only: target fraction of the base re-ranked per query at the default probes"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the projections"},
-     ParamInfo{"probes", param_text(LshQueryParams{}.probes), ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"}},
+     ParamInfo{"probes", param_text(LshQueryParams{}.probes), ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"},
+     ParamInfo{"threads", param_text(LshQueryParams{}.threads), ParamInfo::Kind::Query,
+               "OpenMP threads for a batch (0: OpenMP default)"}},
     make_lsh,
     MethodTraits::approximate({"lsh"})});
 

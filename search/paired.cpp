@@ -17,7 +17,8 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
                "joints J in the layout d = blocks x J x 3 (auto: 16 if d is a multiple of 48, else d/3)"},
      ParamInfo{"kj", param_text(detail::CompositeQueryParams{}.kj), ParamInfo::Kind::Query, "candidates taken from each group's index"},
      ParamInfo{"combine", "rerank", ParamInfo::Kind::Query,
-               "rerank: exact full-pose distance of the union; vote: Borda count over the groups' lists"}},
+               "rerank: exact full-pose distance of the union; vote: Borda count over the groups' lists"},
+     ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
     [](const ParamMap& p) -> std::unique_ptr<Index> {
       return std::make_unique<detail::GroupComposite>("paired", param_string(p, "groups"), param_string(p, "joints"),
                                                       param_string(p, "sub"));

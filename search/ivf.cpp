@@ -1,0 +1,256 @@
+// ivf: inverted file on principal coordinates with bounded lists and exact re-rank (approximate; exact
+// at nprobe=0).
+//
+// Build: the base is rotated onto its p leading principal axes (projection.h), k-means (seeded, on a
+// sample) cuts the projected points into nlist cells, and each cell's points are stored contiguously
+// in the SoA leaf store with the cell's bounding box in the p coordinates and the range of its points'
+// residual norms |x - mean - R^T R (x - mean)| (what the p axes do not see).
+// Search: the query's distance to every centroid (in p coordinates) orders the cells; the nearest
+// `nprobe` cells are visited in that order, but a cell whose bound (squared distance from the query to
+// its box, plus the squared gap between the query's residual norm and the cell's range, a lower bound
+// of every point's true squared distance in it) exceeds the current k-th best is skipped. Inside a
+// cell, partial distances over the p coordinates filter points before their exact distance on the
+// original row, so every reported distance is bit-identical to brute force's and recall is the only
+// approximation. nprobe=0 visits every cell in that order with the same skipping: exact.
+// Why this shape: on out-of-distribution poses (docs/benchmarks.md, hard sets) exact trees spend their
+// time proving that far cells are empty; the true neighbours lie in the few cells whose centroids are
+// nearest, and the partial-distance filter makes scanning those cells cheap.
+// Distances: squared inside, true Euclidean in the output.
+// Memory beyond the base: n × p floats + n int32 ids (leaf store), nlist × (3p + 2) floats.
+// Threads: build is single-threaded; search is const, OpenMP over queries (`threads`).
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "search/common.h"
+#include "search/projection.h"
+#include "search/random.h"
+#include "search/registry.h"
+
+namespace posebench::search {
+namespace {
+
+struct IvfQueryParams final : QueryParams {
+  int nprobe = 48;  // the registered default
+  int threads = 0;  // batch OpenMP threads; 0: OpenMP default
+};
+
+class IvfIndex final : public Index {
+ public:
+  IvfIndex(std::string nlist, int pcs, int iters, std::uint64_t seed)
+      : nlist_text_(std::move(nlist)), pcs_(pcs), iters_(iters), seed_(seed) {}
+
+  std::string spec() const override {
+    return "ivf(iters=" + std::to_string(iters_) + ",nlist=" + nlist_text_ + ",pcs=" + std::to_string(pcs_) +
+           ",seed=" + std::to_string(seed_) + ")";
+  }
+
+  void build(MatrixView base) override {
+    detail::ProjectedBase pb = detail::project_base(base, pcs_, true, "ivf");
+    base_ = base;
+    proj_ = std::move(pb.proj);
+    p_ = proj_.p;
+    const std::int64_t n = base.rows;
+    // nlist=auto: 2 sqrt(n) cells (about sqrt(n) / 2 points each), at most n.
+    nlist_ = nlist_text_ == "auto" ? static_cast<int>(std::lround(2.0 * std::sqrt(static_cast<double>(n))))
+                                   : std::stoi(nlist_text_);
+    nlist_ = static_cast<int>(std::clamp<std::int64_t>(nlist_, 1, n));
+    const std::vector<float>& coords = pb.coords;
+    train(coords, n);
+    // Assign every point to its nearest centroid, then store the cells one after the other.
+    std::vector<std::int32_t> cell(static_cast<std::size_t>(n));
+    for (std::int64_t i = 0; i < n; ++i) cell[i] = nearest_centroid(coords.data() + i * p_);
+    std::vector<std::int32_t> order(static_cast<std::size_t>(n));
+    std::iota(order.begin(), order.end(), 0);
+    std::stable_sort(order.begin(), order.end(), [&](std::int32_t a, std::int32_t b) { return cell[a] < cell[b]; });
+    store_ = detail::BlockStore{};
+    store_.p = p_;
+    first_.assign(static_cast<std::size_t>(nlist_ + 1), 0);
+    boxes_.assign(static_cast<std::size_t>(nlist_) * (2 * p_ + 2), 0.f);
+    std::vector<float> scratch;
+    for (std::int64_t i = 0, c = 0; c < nlist_; ++c) {
+      std::int64_t j = i;
+      while (j < n && cell[order[j]] == c) ++j;
+      first_[c] = store_.append(proj_, base_, order.data() + i, j - i, scratch);
+      float* b = boxes_.data() + c * (2 * p_ + 2);
+      std::fill(b, b + p_, std::numeric_limits<float>::infinity());
+      std::fill(b + p_, b + 2 * p_, -std::numeric_limits<float>::infinity());
+      float rlo = std::numeric_limits<float>::infinity(), rhi = 0.f;
+      for (std::int64_t t = i; t < j; ++t) {
+        const float* y = coords.data() + std::int64_t(order[t]) * p_;
+        for (int a = 0; a < p_; ++a) {
+          b[a] = std::min(b[a], y[a]);
+          b[p_ + a] = std::max(b[p_ + a], y[a]);
+        }
+        const float r = residual_norm(base.row(order[t]), y);
+        rlo = std::min(rlo, r);
+        rhi = std::max(rhi, r);
+      }
+      // Widened for rounding, as in kdtree.cpp: the bound may never exceed a true distance by more than
+      // kPruneSlack allows.
+      b[2 * p_] = std::max(0.f, rlo * (1.f - 1e-4f) - 1e-5f);
+      b[2 * p_ + 1] = rhi * (1.f + 1e-4f) + 1e-5f;
+      i = j;
+    }
+    first_[nlist_] = store_.slots;
+    store_.values.shrink_to_fit();
+    store_.ids.shrink_to_fit();
+  }
+
+  void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
+              SearchStats* stats) const override {
+    detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "ivf");
+    const IvfQueryParams& qp = detail::params_or(params, IvfQueryParams{}, "ivf");
+    const int probes = qp.nprobe == 0 ? nlist_ : std::min(qp.nprobe, nlist_);
+    detail::for_each_query(queries.rows, qp.threads, stats, [&](std::int64_t qi, SearchStats& local) {
+      const float* q = queries.row(qi);
+      std::vector<float> qr(static_cast<std::size_t>(p_));
+      proj_.apply(q, qr.data());
+      const float rq = residual_norm(q, qr.data());
+      std::vector<std::pair<float, std::int32_t>> order(static_cast<std::size_t>(nlist_));
+      for (int c = 0; c < nlist_; ++c) order[c] = {l2(qr.data(), centroids_.data() + c * p_), c};
+      std::partial_sort(order.begin(), order.begin() + probes, order.end());
+      detail::TopK top(k);
+      for (int i = 0; i < probes; ++i) {
+        const std::int32_t c = order[i].second;
+        ++local.nodes_visited;
+        if (cell_bound(c, qr.data(), rq) > top.worst() * detail::kPruneSlack) continue;
+        store_.scan(first_[c], first_[c + 1] - first_[c], qr.data(), q, base_, top, local);
+      }
+      top.write(ids + qi * k, dists + qi * k);
+    });
+  }
+
+  std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
+    const ParamMap p = detail::query_params_with_defaults("ivf", given);
+    auto out = std::make_unique<IvfQueryParams>();
+    out->nprobe = param_int(p, "nprobe");
+    if (out->nprobe < 0) throw SearchError("ivf: nprobe must be >= 0 (0 = every cell: exact), got " + p.at("nprobe"));
+    out->threads = param_int(p, "threads");
+    if (out->threads < 0) throw SearchError("ivf: threads must be >= 0 (0 = OpenMP default)");
+    return out;
+  }
+
+  std::size_t memory_bytes() const override {
+    return store_.memory_bytes() + proj_.memory_bytes() + detail::bytes_of(centroids_) + detail::bytes_of(boxes_) +
+           detail::bytes_of(first_);
+  }
+  std::int64_t size() const override { return base_.rows; }
+  std::int64_t dim() const override { return base_.cols; }
+
+ private:
+  float l2(const float* a, const float* b) const {
+    float s = 0.f;
+#pragma omp simd reduction(+ : s)
+    for (int j = 0; j < p_; ++j) s += (a[j] - b[j]) * (a[j] - b[j]);
+    return s;
+  }
+
+  std::int32_t nearest_centroid(const float* y) const {
+    std::int32_t best = 0;
+    float bd = std::numeric_limits<float>::infinity();
+    for (int c = 0; c < nlist_; ++c) {
+      const float d = l2(y, centroids_.data() + c * p_);
+      if (d < bd) bd = d, best = c;
+    }
+    return best;
+  }
+
+  // Lloyd's k-means on a seeded sample of at most 32 points per cell; an emptied cell takes a random
+  // sample point. Deterministic for a seed.
+  void train(const std::vector<float>& coords, std::int64_t n) {
+    random::Engine rng(seed_);
+    const std::int64_t ns = std::min<std::int64_t>(n, std::int64_t{32} * nlist_);
+    std::vector<std::int64_t> idx(static_cast<std::size_t>(n));
+    std::iota(idx.begin(), idx.end(), 0);
+    for (std::int64_t i = 0; i < ns; ++i) std::swap(idx[i], idx[random::uniform_int(rng, i, n - 1)]);
+    idx.resize(static_cast<std::size_t>(ns));
+    centroids_.assign(static_cast<std::size_t>(nlist_) * p_, 0.f);
+    for (int c = 0; c < nlist_; ++c)
+      std::copy_n(coords.data() + idx[c] * p_, p_, centroids_.data() + c * p_);
+    std::vector<std::int32_t> assign(static_cast<std::size_t>(ns));
+    std::vector<double> sum(static_cast<std::size_t>(nlist_) * p_);
+    std::vector<std::int64_t> count(static_cast<std::size_t>(nlist_));
+    for (int it = 0; it < iters_; ++it) {
+      for (std::int64_t i = 0; i < ns; ++i) assign[i] = nearest_centroid(coords.data() + idx[i] * p_);
+      std::fill(sum.begin(), sum.end(), 0.0);
+      std::fill(count.begin(), count.end(), 0);
+      for (std::int64_t i = 0; i < ns; ++i) {
+        ++count[assign[i]];
+        for (int a = 0; a < p_; ++a) sum[assign[i] * p_ + a] += coords[idx[i] * p_ + a];
+      }
+      for (int c = 0; c < nlist_; ++c) {
+        if (count[c] == 0) {
+          std::copy_n(coords.data() + idx[random::uniform_int(rng, 0, ns - 1)] * p_, p_, centroids_.data() + c * p_);
+          continue;
+        }
+        for (int a = 0; a < p_; ++a) centroids_[c * p_ + a] = static_cast<float>(sum[c * p_ + a] / count[c]);
+      }
+    }
+  }
+
+  // |x - mean - R^T y| formed in double (see kdtree.cpp's residual_norm).
+  float residual_norm(const float* x, const float* y) const {
+    double r2 = 0;
+    for (std::int64_t j = 0; j < base_.cols; ++j) {
+      double c = static_cast<double>(x[j]) - proj_.mean[j];
+      for (int a = 0; a < p_; ++a) c -= static_cast<double>(proj_.axes[a * base_.cols + j]) * y[a];
+      r2 += c * c;
+    }
+    return static_cast<float>(std::sqrt(r2));
+  }
+
+  float cell_bound(std::int32_t c, const float* qr, float rq) const {
+    const float* b = boxes_.data() + std::size_t(c) * (2 * p_ + 2);
+    float s = 0.f;
+#pragma omp simd reduction(+ : s)
+    for (int j = 0; j < p_; ++j) {
+      const float g = std::max(std::max(b[j] - qr[j], qr[j] - b[p_ + j]), 0.f);
+      s += g * g;
+    }
+    const float gr = std::max(std::max(b[2 * p_] - rq, rq - b[2 * p_ + 1]), 0.f);
+    return s + gr * gr;
+  }
+
+  std::string nlist_text_;
+  int pcs_, iters_;
+  std::uint64_t seed_;
+  MatrixView base_;
+  int p_ = 0, nlist_ = 0;
+  detail::Projection proj_;
+  detail::BlockStore store_;
+  std::vector<float> centroids_;     // nlist × p
+  std::vector<float> boxes_;         // nlist × (lo[p], hi[p], residual min, max)
+  std::vector<std::int64_t> first_;  // nlist + 1 slot offsets into store_
+};
+
+std::unique_ptr<Index> make_ivf(const ParamMap& p) {
+  const std::string nlist = param_string(p, "nlist");
+  if (nlist != "auto") {
+    const int v = param_int(p, "nlist");
+    if (v < 1) throw SearchError("ivf: nlist must be 'auto' or >= 1, got " + nlist);
+  }
+  const int pcs = param_int(p, "pcs"), iters = param_int(p, "iters"), seed = param_int(p, "seed");
+  if (pcs < 1) throw SearchError("ivf: pcs must be >= 1, got " + std::to_string(pcs));
+  if (iters < 0 || iters > 1000) throw SearchError("ivf: iters must be in [0, 1000], got " + std::to_string(iters));
+  if (seed < 0) throw SearchError("ivf: seed must be >= 0");
+  return std::make_unique<IvfIndex>(nlist, pcs, iters, static_cast<std::uint64_t>(seed));
+}
+
+}  // namespace
+
+POSEBENCH_REGISTER_INDEX(MethodInfo{
+    "ivf", "posebench",
+    "inverted file on principal coordinates: k-means cells with bounding boxes, nearest cells first, exact re-rank",
+    {ParamInfo{"nlist", "auto", ParamInfo::Kind::Build, "k-means cells; auto: 2 sqrt(n)"},
+     ParamInfo{"pcs", "16", ParamInfo::Kind::Build, "principal coordinates for cells and partial distances"},
+     ParamInfo{"iters", "8", ParamInfo::Kind::Build, "k-means iterations (on a sample of 32 points per cell)"},
+     ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the k-means sample and start"},
+     ParamInfo{"nprobe", param_text(IvfQueryParams{}.nprobe), ParamInfo::Kind::Query,
+               "cells visited per query, nearest centroid first (0: every cell, exact)"},
+     ParamInfo{"threads", param_text(IvfQueryParams{}.threads), ParamInfo::Kind::Query,
+               "OpenMP threads for a batch (0: OpenMP default)"}},
+    make_ivf,
+    MethodTraits::exact_when("nprobe", "0", MethodTraits::Bound::None, {"ivf", "ivf(nprobe=0)", "ivf(nlist=7,nprobe=0)"})});
+
+}  // namespace posebench::search
