@@ -90,11 +90,42 @@ TEST(SearchLsh, RejectsBadParameters) {
   EXPECT_THROW(make_index("lsh(bits=40)"), SearchError);
   EXPECT_THROW(make_index("lsh(w=0)"), SearchError);
   EXPECT_THROW(make_index("lsh(w=-1)"), SearchError);
+  EXPECT_THROW(make_index("lsh(w=fast)"), SearchError);
+  EXPECT_THROW(make_index("lsh(rerank=0)"), SearchError);
+  EXPECT_THROW(make_index("lsh(rerank=1.5)"), SearchError);
   EXPECT_THROW(make_index("lsh(radius=1)"), SearchError);
   auto index = make_index("lsh");
   index->build(random_matrix(20, 3, 1).view());
   EXPECT_THROW(index->make_query_params({{"probes", "-1"}}), SearchError);
   EXPECT_THROW(index->make_query_params({{"tables", "3"}}), SearchError);
+}
+
+// w=auto follows the base's scale: the same data in millimetres instead of metres gets a 1000x wider
+// bucket, hence the same buckets and results; and the budget it is chosen for is honoured on base-like
+// queries (candidates re-ranked near `rerank` of the base).
+TEST(SearchLsh, AutoWidthFollowsScaleAndBudget) {
+  const Matrix base = trajectories(40, 250, 0.f, 3);
+  const Matrix q = take_rows(trajectories(40, 250, 0.5f, 3), 7, 200, 49);
+  Matrix base_mm = base, q_mm = q;
+  for (auto& v : base_mm.values) v *= 1024.f;  // a power of two: the scaled floats are exact
+  for (auto& v : q_mm.values) v *= 1024.f;
+  auto a = make_index("lsh(rerank=0.05)"), b = make_index("lsh(rerank=0.05)");
+  a->build(base.view());
+  b->build(base_mm.view());
+  SearchStats sa, sb;
+  const Result ra = run(*a, q, 10, nullptr, &sa), rb = run(*b, q_mm, 10, nullptr, &sb);
+  EXPECT_EQ(ra.ids, rb.ids);
+  EXPECT_EQ(sa.candidates, sb.candidates);
+  const double per_query = double(sa.candidates) / double(q.rows) / double(base.rows);
+  EXPECT_GT(per_query, 0.01) << "observed 0.047";
+  EXPECT_LT(per_query, 0.15) << "observed 0.047";
+  const auto ref = reference_dists(base, q, 10);
+  EXPECT_GE(recall(ra, ref), 0.9) << "observed 1.000";
+  auto wide = make_index("lsh(rerank=0.2)");
+  wide->build(base.view());
+  SearchStats sw;
+  (void)run(*wide, q, 10, nullptr, &sw);
+  EXPECT_GT(sw.candidates, sa.candidates);  // a larger budget, a wider bucket, more candidates
 }
 
 }  // namespace

@@ -1,0 +1,84 @@
+// ivf: recall floors at its defaults on trajectory-like data whose queries lie between base frames and
+// off the base's clips (observed values beside each floor), more probes never losing recall, exact
+// distances for what it returns, determinism, and parameter validation. Exactness at nprobe=0 is
+// checked by test_search_exact.cpp (the registry lists it as an exact example).
+#include <cmath>
+
+#include "tests/search_testing.h"
+
+using namespace posebench::search;
+using namespace posebench::search::testing;
+
+namespace {
+
+// 40 smooth random trajectories in 48-D; `shift` moves along them, `offset` off them.
+Matrix trajectories(int clips, int frames, float shift, std::uint32_t seed, float offset = 0.f) {
+  const Matrix dirs = random_matrix(clips * 3, 48, seed, 0.04f);
+  const Matrix starts = random_matrix(clips, 48, seed + 1, 0.5f);
+  const Matrix noise = random_matrix(clips * frames, 48, seed + 2, offset);
+  Matrix m{std::vector<float>(static_cast<std::size_t>(clips * frames * 48)), clips * frames, 48};
+  for (int c = 0; c < clips; ++c)
+    for (int f = 0; f < frames; ++f)
+      for (int j = 0; j < 48; ++j) {
+        const float t = (f + shift) * 0.05f;
+        const std::size_t i = static_cast<std::size_t>((c * frames + f) * 48 + j);
+        m.values[i] = starts.values[c * 48 + j] + dirs.values[(c * 3) * 48 + j] * std::sin(t) * 8 +
+                      dirs.values[(c * 3 + 1) * 48 + j] * std::cos(1.7f * t) * 8 + dirs.values[(c * 3 + 2) * 48 + j] * t +
+                      noise.values[i];
+      }
+  return m;
+}
+
+TEST(SearchIvf, RecallFloorsAtDefaults) {
+  const Matrix base = trajectories(40, 250, 0.f, 3);
+  const Matrix near = take_rows(trajectories(40, 250, 0.5f, 3), 7, 200, 49);
+  const Matrix off = take_rows(trajectories(40, 250, 0.5f, 3, 0.1f), 5, 200, 49);  // off the clips
+  auto index = make_index("ivf");
+  index->build(base.view());
+  for (const auto& [name, q, floor, seen] :
+       {std::tuple<const char*, const Matrix*, double, const char*>{"between frames", &near, 0.99, "observed 1.000"},
+        {"off the clips", &off, 0.99, "observed 1.000"}}) {
+    const auto ref = reference_dists(base, *q, 10);
+    SearchStats s;
+    const Result r = run(*index, *q, 10, nullptr, &s);
+    EXPECT_GE(recall(r, ref), floor) << name << ": " << seen;
+    EXPECT_LT(s.dist_evals, std::uint64_t(base.rows * q->rows) / 5) << name << ": should not degenerate into brute force";
+    const auto few = index->make_query_params({{"nprobe", "2"}});
+    EXPECT_LE(recall(run(*index, *q, 10, few.get()), ref), recall(r, ref)) << name;
+    for (std::size_t i = 0; i < r.ids.size(); ++i) {  // exact distances, ascending
+      ASSERT_GE(r.ids[i], 0);
+      const std::int64_t qi = static_cast<std::int64_t>(i) / 10;
+      double d2 = 0;
+      for (int c = 0; c < 48; ++c) {
+        const double x = double(q->values[qi * 48 + c]) - base.values[r.ids[i] * 48 + c];
+        d2 += x * x;
+      }
+      EXPECT_NEAR(r.dists[i], std::sqrt(d2), 1e-5);
+      if (i % 10) EXPECT_LE(r.dists[i - 1], r.dists[i]);
+    }
+  }
+}
+
+TEST(SearchIvf, SeededAndDeterministic) {
+  const Matrix base = trajectories(10, 100, 0.f, 5), q = trajectories(2, 30, 0.3f, 5);
+  auto a = make_index("ivf(seed=7)"), b = make_index("ivf(seed=7)");
+  a->build(base.view());
+  b->build(base.view());
+  const Result ra = run(*a, q, 5), rb = run(*b, q, 5);
+  EXPECT_EQ(ra.ids, rb.ids);
+  EXPECT_EQ(ra.dists, rb.dists);
+  EXPECT_EQ(a->memory_bytes(), b->memory_bytes());
+}
+
+TEST(SearchIvf, RejectsBadParameters) {
+  EXPECT_THROW(make_index("ivf(nlist=0)"), SearchError);
+  EXPECT_THROW(make_index("ivf(nlist=many)"), SearchError);
+  EXPECT_THROW(make_index("ivf(pcs=0)"), SearchError);
+  EXPECT_THROW(make_index("ivf(iters=-1)"), SearchError);
+  auto index = make_index("ivf");
+  index->build(random_matrix(50, 3, 1).view());
+  EXPECT_THROW(index->make_query_params({{"nprobe", "-1"}}), SearchError);
+  EXPECT_THROW(index->make_query_params({{"nlist", "3"}}), SearchError);
+}
+
+}  // namespace
