@@ -31,7 +31,7 @@ namespace posebench::search {
 namespace {
 
 struct IvfQueryParams final : QueryParams {
-  int nprobe = 48;  // the registered default
+  int nprobe = 96;  // the registered default
   int threads = 0;  // batch OpenMP threads; 0: OpenMP default
 };
 
