@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling test test-asan gate fuzz clean
+.PHONY: deps build bench scaling hard test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -26,6 +26,12 @@ bench: build
 scaling: build
 	./$(BUILD)/posebench run --config bench/configs/scaling.json --out results/scaling
 	$(PY) -m reports $(RESULTS) results/scaling --out reports/out
+
+# The hard (cross) query sets on Bandai (docs/benchmarks.md, "Hard query sets"); not part of `bench`, which must
+# fit in 15 minutes (this takes about 10 on 2 cores). The gate carries a small cross set of its own.
+hard: build
+	./$(BUILD)/posebench run --config bench/configs/hard.json --out results/hard
+	$(PY) -m reports $(RESULTS) results/hard --out reports/out
 
 # Every test: the C++ suites under CTest, then the report's pytest suite.
 test: build
