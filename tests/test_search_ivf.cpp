@@ -36,8 +36,8 @@ TEST(SearchIvf, RecallFloorsAtDefaults) {
   auto index = make_index("ivf");
   index->build(base.view());
   for (const auto& [name, q, floor, seen] :
-       {std::tuple<const char*, const Matrix*, double, const char*>{"between frames", &near, 0.99, "observed 1.000"},
-        {"off the clips", &off, 0.99, "observed 1.000"}}) {
+       {std::tuple<const char*, const Matrix*, double, const char*>{"between frames", &near, 0.99, "observed 0.9985"},
+        {"off the clips", &off, 0.99, "observed 0.999"}}) {
     const auto ref = reference_dists(base, *q, 10);
     SearchStats s;
     const Result r = run(*index, *q, 10, nullptr, &s);

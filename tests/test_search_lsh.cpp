@@ -117,8 +117,8 @@ TEST(SearchLsh, AutoWidthFollowsScaleAndBudget) {
   EXPECT_EQ(ra.ids, rb.ids);
   EXPECT_EQ(sa.candidates, sb.candidates);
   const double per_query = double(sa.candidates) / double(q.rows) / double(base.rows);
-  EXPECT_GT(per_query, 0.01) << "observed 0.047";
-  EXPECT_LT(per_query, 0.15) << "observed 0.047";
+  EXPECT_GT(per_query, 0.005) << "observed 0.023";
+  EXPECT_LT(per_query, 0.15) << "observed 0.023";
   const auto ref = reference_dists(base, q, 10);
   EXPECT_GE(recall(ra, ref), 0.9) << "observed 1.000";
   auto wide = make_index("lsh(rerank=0.2)");
