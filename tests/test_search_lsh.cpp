@@ -101,8 +101,8 @@ TEST(SearchLsh, RejectsBadParameters) {
 }
 
 // w=auto follows the base's scale: the same data in millimetres instead of metres gets a 1000x wider
-// bucket, hence the same buckets and results; and the budget it is chosen for is honoured on base-like
-// queries (candidates re-ranked near `rerank` of the base).
+// bucket, hence the same buckets and results; and queries near the base re-rank a share of the base of
+// the order of `rerank` (the width is fitted on a sample, so within a small factor of it).
 TEST(SearchLsh, AutoWidthFollowsScaleAndBudget) {
   const Matrix base = trajectories(40, 250, 0.f, 3);
   const Matrix q = take_rows(trajectories(40, 250, 0.5f, 3), 7, 200, 49);
