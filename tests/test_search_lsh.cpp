@@ -100,7 +100,7 @@ TEST(SearchLsh, RejectsBadParameters) {
   EXPECT_THROW(index->make_query_params({{"tables", "3"}}), SearchError);
 }
 
-// w=auto follows the base's scale: the same data in millimetres instead of metres gets a 1000x wider
+// w=auto follows the base's scale: the same data in millimetres instead of metres (x1024) gets a 1024x wider
 // bucket, hence the same buckets and results; and queries near the base re-rank a share of the base of
 // the order of `rerank` (the width is fitted on a sample, so within a small factor of it).
 TEST(SearchLsh, AutoWidthFollowsScaleAndBudget) {
