@@ -52,13 +52,18 @@ def best_at_recall_tables(records):
                 if b is None:
                     row.append(f"not reached (best {fmt(top.get(key), 4)})")
                 else:
-                    row.append(f"{fmt(b['latency_us_mean'])} µs, r={fmt(b['recall_at_k'], 4)}, "
-                               f"{metrics.setting_label(b)}")
+                    cell = f"{fmt(b['latency_us_mean'])} µs, r={fmt(b['recall_at_k'], 4)}, {metrics.setting_label(b)}"
+                    qps, threads = b.get("qps_all_threads"), b.get("threads")
+                    if metrics.finite(qps, threads) and threads >= 1:  # batch throughput on every measured core
+                        t = int(threads)
+                        cell += f"; {fmt(qps)} qps on {t} thread{'s' if t != 1 else ''}"
+                    row.append(cell)
             rows.append(row)
         kt = metrics.k_text(k)
         heads = ["method"] + [("exact (1.0)" if t >= 1 else f"recall@{kt} ≥ {t}") for t in metrics.RECALL_TARGETS]
         out.append(table(f"Best setting per method — {ds}, {qs} queries, k = {kt}", heads, rows,
-                         "Fastest setting (mean single-query latency) reaching each recall@k target."))
+                         "Fastest setting (mean single-query latency) reaching each recall@k target, with its batch "
+                         "throughput on the largest measured thread count."))
     return out
 
 
