@@ -87,7 +87,8 @@ class BbdTree final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "bbd");
-    const BbdQueryParams& qp = detail::params_or(params, BbdQueryParams{}, "bbd");
+    // A copy: with params == nullptr, params_or returns the temporary defaults, gone after this line.
+    const BbdQueryParams qp = detail::params_or(params, BbdQueryParams{}, "bbd");
     const double eps = qp.eps;
     const float factor = static_cast<float>((1.0 + eps) * (1.0 + eps));
     detail::for_each_query(queries.rows, qp.threads, stats, [&](std::int64_t qi, SearchStats& local) {

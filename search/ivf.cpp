@@ -100,7 +100,8 @@ class IvfIndex final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "ivf");
-    const IvfQueryParams& qp = detail::params_or(params, IvfQueryParams{}, "ivf");
+    // A copy: with params == nullptr, params_or returns the temporary defaults, gone after this line.
+    const IvfQueryParams qp = detail::params_or(params, IvfQueryParams{}, "ivf");
     const int probes = qp.nprobe == 0 ? nlist_ : std::min(qp.nprobe, nlist_);
     detail::for_each_query(queries.rows, qp.threads, stats, [&](std::int64_t qi, SearchStats& local) {
       const float* q = queries.row(qi);

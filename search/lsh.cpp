@@ -113,7 +113,8 @@ class LshIndex final : public Index {
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "lsh");
-    const LshQueryParams& qp = detail::params_or(params, LshQueryParams{}, "lsh");
+    // A copy: with params == nullptr, params_or returns the temporary defaults, gone after this line.
+    const LshQueryParams qp = detail::params_or(params, LshQueryParams{}, "lsh");
     const int probes = qp.probes;
     const std::int64_t n = base_.rows;
     detail::for_each_query(queries.rows, qp.threads, stats, [&](std::int64_t qi, SearchStats& local) {
