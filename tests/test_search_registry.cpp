@@ -18,8 +18,8 @@ std::string error_of(const std::string& spec) {
 TEST(SearchRegistry, SplitsBuildAndQueryParamsWithDefaults) {
   const ParsedSpec s = parse_spec(" lsh( tables = 4 , probes=2 ) ");
   EXPECT_EQ(s.method, "lsh");
-  EXPECT_EQ(s.build, (ParamMap{{"tables", "4"}, {"bits", "12"}, {"w", "0.3"}, {"seed", "1"}}));
-  EXPECT_EQ(s.query, (ParamMap{{"probes", "2"}}));
+  EXPECT_EQ(s.build, (ParamMap{{"tables", "4"}, {"bits", "12"}, {"w", "auto"}, {"rerank", "0.05"}, {"seed", "1"}}));
+  EXPECT_EQ(s.query, (ParamMap{{"probes", "2"}, {"threads", "0"}}));
   const ParsedSpec b = parse_spec("brute");
   EXPECT_TRUE(b.build.empty());
   EXPECT_EQ(b.query, (ParamMap{{"threads", "0"}}));
