@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling streams transitions-full test test-asan gate fuzz clean
+.PHONY: deps build bench scaling streams transitions-full hard test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -43,6 +43,12 @@ transitions-full: build
 	  --out results/transitions-full/tau$$tau/transitions || exit 1; done
 	$(PY) -m reports results/transitions-full/nodock results/transitions-full/tau0.05 results/transitions-full/tau0.1 \
 	  results/transitions-full/tau0.2 --out reports/out-transitions-full
+
+# The hard (cross) query sets on Bandai (docs/benchmarks.md, "Hard query sets"); not part of `bench`, which must
+# fit in 15 minutes (this takes about 10 on 2 cores). The gate carries a small cross set of its own.
+hard: build
+	./$(BUILD)/posebench run --config bench/configs/hard.json --out results/hard
+	$(PY) -m reports $(RESULTS) results/hard --out reports/out
 
 # Every test: the C++ suites under CTest, then the report's pytest suite.
 test: build

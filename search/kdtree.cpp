@@ -46,6 +46,10 @@ static_assert(sizeof(Node) == 16);
 
 enum class Split { Median, Midpoint };
 
+struct KdQueryParams final : QueryParams {
+  int threads = 0;  // batch OpenMP threads; 0: OpenMP default
+};
+
 class KdTree final : public Index, private detail::StreamTree {
  public:
   KdTree(int leaf, int pcs, bool pca, Split split) : leaf_(leaf), pcs_(pcs), pca_(pca), split_(split) {}
@@ -75,15 +79,24 @@ class KdTree final : public Index, private detail::StreamTree {
     std::vector<std::int32_t>().swap(order_);
   }
 
-  void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams*,
+  void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
               SearchStats* stats) const override {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "kdtree");
-    detail::for_each_query(queries.rows, 0, stats, [&](std::int64_t qi, SearchStats& local) {
+    const int threads = detail::params_or(params, KdQueryParams{}, "kdtree").threads;
+    detail::for_each_query(queries.rows, threads, stats, [&](std::int64_t qi, SearchStats& local) {
       Query ctx{queries.row(qi), detail::TopK(k), std::vector<float>(static_cast<std::size_t>(2 * p_), 0.f), &local};
       proj_.apply(ctx.q, ctx.buf.data());
       descend(0, 0.f, ctx);
       ctx.top.write(ids + qi * k, dists + qi * k);
     });
+  }
+
+  std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
+    const ParamMap p = detail::query_params_with_defaults("kdtree", given);
+    auto out = std::make_unique<KdQueryParams>();
+    out->threads = param_int(p, "threads");
+    if (out->threads < 0) throw SearchError("kdtree: threads must be >= 0 (0 = OpenMP default)");
+    return out;
   }
 
   std::size_t memory_bytes() const override {
@@ -268,7 +281,8 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
                "principal coordinates kept for splits and leaf lower bounds (clamped to d)"},
      ParamInfo{"rotate", "pca", ParamInfo::Kind::Build, "pca: split along principal axes; none: original axes"},
      ParamInfo{"split", "median", ParamInfo::Kind::Build,
-               "median: leaf-aligned median of the widest coordinate; midpoint: sliding midpoint"}},
+               "median: leaf-aligned median of the widest coordinate; midpoint: sliding midpoint"},
+     ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
     make_kdtree,
     MethodTraits::always_exact({"kdtree", "kdtree(leaf=1)", "kdtree(leaf=40,pcs=3)",
                                 "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)"})});

@@ -27,6 +27,8 @@ json signature_json(const PlannedRun& r, const Config& c) {
                      {"baseline", c.streams.baseline}, {"margin_steps", c.streams.margin_steps},
                      {"candidate_set", c.streams.candidate_set},
                      {"repeats", c.streams.repeats}};
+  if (r.cross.enabled) sig["cross"] = r.cross.to_json();  // absent otherwise: older result folders still resume
+  if (r.source_dataset != r.dataset && r.scale_of.empty()) sig["source"] = r.source_dataset;
   return sig;
 }
 
@@ -73,7 +75,9 @@ std::vector<PlannedRun> plan_runs(const Config& c) {
           std::find(m.only_datasets.begin(), m.only_datasets.end(), d.name) == m.only_datasets.end())
         continue;
       PlannedRun r;
-      r.dataset = r.source_dataset = d.name;
+      r.dataset = d.name;
+      r.source_dataset = d.source;
+      r.cross = d.cross;
       r.build = d.build;
       r.path = d.path;
       r.query_sets = d.query_sets;
