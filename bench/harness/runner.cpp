@@ -132,6 +132,10 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
     if (o.resume) {
       const std::string why = run_file_incomplete(file, r.signature, !o.retry_failed);
       if (why.empty()) {
+        // A kill between committing the run file and removing its progress file leaves a stale .partial
+        // beside a complete run; the run is done, so the progress file goes.
+        std::error_code ignored;
+        fs::remove(file + ".partial", ignored);
         ++sum.skipped;
         continue;
       }
