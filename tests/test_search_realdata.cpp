@@ -3,14 +3,8 @@
 // temporary cache. Exact methods must equal brute force bit for bit and brute force must equal the
 // database's stored ground truth; approximate methods are held to recall floors (observed values beside
 // them) and bbd to its guarantee on every query.
-#include <unistd.h>
-
-#include <filesystem>
-
-#include "datasets_tools/data_dir.h"
-#include "datasets_tools/database.h"
-#include "search/brute.h"
 #include "tests/search_testing.h"
+#include "tests/tiny_database_testing.h"
 
 using namespace posebench::search;
 using namespace posebench::search::testing;
@@ -20,25 +14,12 @@ namespace {
 class RealData : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    std::string data_dir;
-    try {
-      data_dir = posebench::data::resolve_data_dir();
-    } catch (const std::exception& e) {
-      skip_ = std::string("no mocap data: ") + e.what();
-      return;
+    std::vector<posebench::data::PoseDatabase*> dbs;
+    skip_ = posebench::testing::load_tiny_databases("search-test", {0.0, 0.1}, dbs);
+    if (skip_.empty()) {
+      db48_ = dbs[0];
+      db96_ = dbs[1];
     }
-    const auto cache = std::filesystem::temp_directory_path() / ("posebench-search-test-" + std::to_string(::getpid()));
-    ::setenv("POSEBENCH_CACHE", cache.c_str(), 1);
-    try {
-      posebench::data::DatabaseSpec spec;
-      spec.name = "tiny";
-      db48_ = new posebench::data::PoseDatabase(posebench::data::load_database(posebench::data::ensure_database(spec, data_dir, posebench::search::exact_knn)));
-      spec.velocity_weight = 0.1;
-      db96_ = new posebench::data::PoseDatabase(posebench::data::load_database(posebench::data::ensure_database(spec, data_dir, posebench::search::exact_knn)));
-    } catch (const posebench::data::MissingDataError& e) {
-      skip_ = e.what();
-    }
-    std::filesystem::remove_all(cache);
   }
   static void TearDownTestSuite() {
     delete db48_;

@@ -2,16 +2,11 @@
 // tie order) to the index's own cold search() and to cold kdtree, over synthetic random walks, streams
 // that jump (no coherence), restarts between streams, real pose streams from the `tiny` database, and
 // a tie-heavy grid; plus the stream's errors (k larger than the base, NaN queries, before build()).
-#include <unistd.h>
-
 #include <cmath>
-#include <filesystem>
 #include <random>
 
-#include "datasets_tools/data_dir.h"
-#include "datasets_tools/database.h"
-#include "search/brute.h"
 #include "tests/search_testing.h"
+#include "tests/tiny_database_testing.h"
 
 using namespace posebench::search;
 using namespace posebench::search::testing;
@@ -200,24 +195,9 @@ TEST(Stream, Errors) {
 class RealStreams : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    std::string data_dir;
-    try {
-      data_dir = posebench::data::resolve_data_dir();
-    } catch (const std::exception& e) {
-      skip_ = std::string("no mocap data: ") + e.what();
-      return;
-    }
-    const auto cache = std::filesystem::temp_directory_path() / ("posebench-stream-test-" + std::to_string(::getpid()));
-    ::setenv("POSEBENCH_CACHE", cache.c_str(), 1);
-    try {
-      posebench::data::DatabaseSpec spec;
-      spec.name = "tiny";
-      db_ = new posebench::data::PoseDatabase(
-          posebench::data::load_database(posebench::data::ensure_database(spec, data_dir, posebench::search::exact_knn)));
-    } catch (const posebench::data::MissingDataError& e) {
-      skip_ = e.what();
-    }
-    std::filesystem::remove_all(cache);
+    std::vector<posebench::data::PoseDatabase*> dbs;
+    skip_ = posebench::testing::load_tiny_databases("stream-test", {0.0}, dbs);
+    if (skip_.empty()) db_ = dbs[0];
   }
   static void TearDownTestSuite() { delete db_; }
   void SetUp() override {

@@ -308,11 +308,11 @@ std::vector<std::string> StreamsConfig::source_names() const {
 }
 
 namespace {
-void parse_streams(const json& s, const std::string& ws, const std::vector<std::string>& known_datasets,
-                   StreamsConfig& sc) {
-  check_keys(s, ws, {"enabled", "dataset", "build", "path", "rates_hz", "folders", "max_clips", "baseline",
-                     "margin_steps", "candidate_set", "repeats", "methods", "cross"});
-  sc.enabled = s.value("enabled", true);
+// The database a sweep section (scaling, streams) runs on: "dataset" (a catalogue name unless "path" is
+// given), its "build" options and "path", checked the same way for every section.
+template <class Section>
+void parse_section_database(const json& s, const std::string& ws, const std::vector<std::string>& known_datasets,
+                            Section& sc) {
   sc.dataset = get_string(s, "dataset", ws);
   if (s.contains("build")) {
     if (!s["build"].is_object()) fail(ws + ".build", "expected an object of build options");
@@ -322,6 +322,14 @@ void parse_streams(const json& s, const std::string& ws, const std::vector<std::
   (void)database_spec(sc.dataset, sc.build, ws + ".build");
   if (sc.path.empty() && std::find(known_datasets.begin(), known_datasets.end(), sc.dataset) == known_datasets.end())
     fail(ws + ".dataset", "unknown dataset '" + sc.dataset + "'");
+}
+
+void parse_streams(const json& s, const std::string& ws, const std::vector<std::string>& known_datasets,
+                   StreamsConfig& sc) {
+  check_keys(s, ws, {"enabled", "dataset", "build", "path", "rates_hz", "folders", "max_clips", "baseline",
+                     "margin_steps", "candidate_set", "repeats", "methods", "cross"});
+  sc.enabled = s.value("enabled", true);
+  parse_section_database(s, ws, known_datasets, sc);
   if (s.contains("rates_hz")) {
     if (!s["rates_hz"].is_array()) fail(ws + ".rates_hz", "expected a list of frame rates such as [30, 60, 120]");
     for (const auto& r : s["rates_hz"]) {
@@ -432,15 +440,7 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
     check_keys(s, ws, {"enabled", "dataset", "build", "path", "sizes", "query_set", "max_queries", "seed", "methods"});
     ScalingConfig& sc = c.scaling;
     sc.enabled = s.value("enabled", true);
-    sc.dataset = get_string(s, "dataset", ws);
-    if (s.contains("build")) {
-      if (!s["build"].is_object()) fail(ws + ".build", "expected an object of build options");
-      sc.build = s["build"];
-    }
-    if (s.contains("path")) sc.path = get_string(s, "path", ws);
-    (void)database_spec(sc.dataset, sc.build, ws + ".build");
-    if (sc.path.empty() && std::find(known_datasets.begin(), known_datasets.end(), sc.dataset) == known_datasets.end())
-      fail(ws + ".dataset", "unknown dataset '" + sc.dataset + "'");
+    parse_section_database(s, ws, known_datasets, sc);
     if (!s.contains("sizes") || !s["sizes"].is_array() || s["sizes"].empty())
       fail(ws + ".sizes", "expected a non-empty list of database sizes");
     for (const auto& n : s["sizes"]) {

@@ -1,0 +1,46 @@
+// The real `tiny` database (CMU, DeepMimic and Bandai clips, 30 Hz) for test suites that search real
+// poses: built by the data tools into a per-process temporary cache, loaded, the cache removed.
+// Lifetime: the returned databases are owned by the caller (a suite's static, deleted in TearDownTestSuite).
+#pragma once
+
+#include <unistd.h>
+
+#include <exception>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "datasets_tools/data_dir.h"
+#include "datasets_tools/database.h"
+#include "search/brute.h"
+
+namespace posebench::testing {
+
+/// One database per velocity weight (0: the 48-d positions only). Returns "" on success, otherwise why
+/// the suite must skip (no mocap data); the caller passes that to GTEST_SKIP.
+inline std::string load_tiny_databases(const std::string& tag, const std::vector<double>& velocity_weights,
+                                       std::vector<data::PoseDatabase*>& out) {
+  std::string data_dir;
+  try {
+    data_dir = data::resolve_data_dir();
+  } catch (const std::exception& e) {
+    return std::string("no mocap data: ") + e.what();
+  }
+  const auto cache = std::filesystem::temp_directory_path() / ("posebench-" + tag + "-" + std::to_string(::getpid()));
+  ::setenv("POSEBENCH_CACHE", cache.c_str(), 1);
+  std::string skip;
+  try {
+    for (double w : velocity_weights) {
+      data::DatabaseSpec spec;
+      spec.name = "tiny";
+      spec.velocity_weight = w;
+      out.push_back(new data::PoseDatabase(data::load_database(data::ensure_database(spec, data_dir, search::exact_knn))));
+    }
+  } catch (const data::MissingDataError& e) {
+    skip = e.what();
+  }
+  std::filesystem::remove_all(cache);
+  return skip;
+}
+
+}  // namespace posebench::testing
