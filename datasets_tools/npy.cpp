@@ -174,25 +174,37 @@ Array2D<T> read_npy(const std::string& path) {
   return a;
 }
 
-template <class T>
-void write_npy(const std::string& path, const T* data, std::int64_t rows, std::int64_t cols) {
-  if (rows < 0 || cols < 0) fail(path, "negative shape");
-  std::string dict = std::string("{'descr': '") + descr_of<T>() + "', 'fortran_order': False, 'shape': (" +
-                     std::to_string(rows) + ", " + std::to_string(cols) + "), }";
+namespace {
+// The header (shape text such as "(3, 4)" or "(3,)") and the bytes, through the durable writer:
+// temporary + fsync + rename, so a full disk or a kill never leaves a truncated .npy under its real name
+// (and the fault hooks count it).
+void write_npy_bytes(const std::string& path, const char* descr, const std::string& shape, const void* data,
+                     std::uint64_t bytes) {
+  std::string dict = std::string("{'descr': '") + descr + "', 'fortran_order': False, 'shape': " + shape + ", }";
   // Pad with spaces so the data starts on a 64-byte boundary, newline-terminated (numpy's convention).
   const std::size_t unpadded = 10 + dict.size() + 1;
   dict.append((64 - unpadded % 64) % 64, ' ');
   dict.push_back('\n');
   const char head[10] = {'\x93', 'N', 'U', 'M', 'P', 'Y', 1, 0, static_cast<char>(dict.size() & 0xff),
                          static_cast<char>(dict.size() >> 8)};
+  write_file_atomic(path, {std::string_view(head, 10), dict,
+                           std::string_view(static_cast<const char*>(data), static_cast<std::size_t>(bytes))});
+}
+}  // namespace
+
+template <class T>
+void write_npy(const std::string& path, const T* data, std::int64_t rows, std::int64_t cols) {
+  if (rows < 0 || cols < 0) fail(path, "negative shape");
   std::uint64_t n = 0;
   if (__builtin_mul_overflow(static_cast<std::uint64_t>(rows), static_cast<std::uint64_t>(cols), &n) ||
       __builtin_mul_overflow(n, static_cast<std::uint64_t>(sizeof(T)), &n))
     fail(path, "shape (" + std::to_string(rows) + ", " + std::to_string(cols) + ") overflows");
-  // Through the durable writer: temporary + fsync + rename, so a full disk or a kill never leaves a
-  // truncated .npy under its real name (and the fault hooks count it).
-  write_file_atomic(path, {std::string_view(head, 10), dict,
-                           std::string_view(reinterpret_cast<const char*>(data), static_cast<std::size_t>(n))});
+  write_npy_bytes(path, descr_of<T>(), "(" + std::to_string(rows) + ", " + std::to_string(cols) + ")", data, n);
+}
+
+template <class T>
+void write_npy_1d(const std::string& path, const std::vector<T>& v) {
+  write_npy_bytes(path, descr_of<T>(), "(" + std::to_string(v.size()) + ",)", v.data(), v.size() * sizeof(T));
 }
 
 template Array2D<float> read_npy<float>(const std::string&);
@@ -201,5 +213,6 @@ template Array2D<std::int64_t> read_npy<std::int64_t>(const std::string&);
 template void write_npy<float>(const std::string&, const float*, std::int64_t, std::int64_t);
 template void write_npy<std::int32_t>(const std::string&, const std::int32_t*, std::int64_t, std::int64_t);
 template void write_npy<std::int64_t>(const std::string&, const std::int64_t*, std::int64_t, std::int64_t);
+template void write_npy_1d<std::int64_t>(const std::string&, const std::vector<std::int64_t>&);
 
 }  // namespace posebench::data

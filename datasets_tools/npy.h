@@ -63,12 +63,17 @@ void write_npy(const std::string& path, const Array2D<T>& a) {
   write_npy(path, a.data.data(), a.rows, a.cols);
 }
 
+/// A 1-d array (shape (n,)), e.g. row offsets; durable like write_npy. Read back by read_npy as n × 1.
+template <class T>
+void write_npy_1d(const std::string& path, const std::vector<T>& v);
+
 extern template Array2D<float> read_npy<float>(const std::string&);
 extern template Array2D<std::int32_t> read_npy<std::int32_t>(const std::string&);
 extern template Array2D<std::int64_t> read_npy<std::int64_t>(const std::string&);
 extern template void write_npy<float>(const std::string&, const float*, std::int64_t, std::int64_t);
 extern template void write_npy<std::int32_t>(const std::string&, const std::int32_t*, std::int64_t,
                                              std::int64_t);
+extern template void write_npy_1d<std::int64_t>(const std::string&, const std::vector<std::int64_t>&);
 extern template void write_npy<std::int64_t>(const std::string&, const std::int64_t*, std::int64_t,
                                              std::int64_t);
 

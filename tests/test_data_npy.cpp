@@ -4,7 +4,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
+#include <vector>
 
 #include "datasets_tools/npy.h"
 
@@ -73,6 +75,21 @@ TEST(Npy, OneDimensionalReadsAsColumn) {
   const auto a = read_npy<std::int32_t>(tmp("1d.npy"));
   EXPECT_EQ(a.rows, 3);
   EXPECT_EQ(a.cols, 1);
+}
+
+TEST(Npy, OneDimensionalWriteIsNumpysLayout) {
+  write_npy_1d<std::int64_t>(tmp("starts.npy"), {0, 7, 14});
+  std::ifstream f(tmp("starts.npy"), std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  // numpy's own header for np.array([0, 7, 14], dtype='<i8'): magic, version 1.0, 118 header bytes.
+  ASSERT_EQ(bytes.size(), 128u + 24u);
+  EXPECT_EQ(bytes.substr(0, 8), std::string("\x93NUMPY\x01\x00", 8));
+  EXPECT_EQ(bytes.substr(10, 64).find("{'descr': '<i8', 'fortran_order': False, 'shape': (3,), }"), 0u);
+  EXPECT_EQ(bytes[127], '\n');
+  const auto a = read_npy<std::int64_t>(tmp("starts.npy"));
+  ASSERT_EQ(a.rows, 3);
+  EXPECT_EQ(a.cols, 1);
+  EXPECT_EQ(a.data, (std::vector<std::int64_t>{0, 7, 14}));
 }
 
 TEST(Npy, WrongDtypeNamesBothAndTheFile) {

@@ -152,62 +152,48 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
   }
 }
 
-// A 1-d int64 .npy (numpy's own layout), through the durable writer.
-void write_npy_1d(const fs::path& path, const std::vector<std::int64_t>& v) {
-  std::string dict = "{'descr': '<i8', 'fortran_order': False, 'shape': (" + std::to_string(v.size()) + ",), }";
-  const std::size_t unpadded = 10 + dict.size() + 1;
-  dict.append((64 - unpadded % 64) % 64, ' ');
-  dict.push_back('\n');
-  const char head[10] = {'\x93', 'N', 'U', 'M', 'P', 'Y', 1, 0, static_cast<char>(dict.size() & 0xff),
-                         static_cast<char>(dict.size() >> 8)};
-  data::write_file_atomic(path.string(), {std::string_view(head, 10), dict,
-                                          std::string_view(reinterpret_cast<const char*>(v.data()),
-                                                           v.size() * sizeof(std::int64_t))});
-}
-
 void validate_spec(const std::string& s) {
   if (pipeline::is_rank_spec(s)) pipeline::parse_rank_spec(s);
   else search::parse_spec(s);
 }
 
-void run(const TransitionArgs& a) {
-  const bool quiet = global_options().quiet;
-  // Methods first: an unknown spec is an error before any work.
+// The methods to run, validated (an unknown spec is an error before any work). Every method is scored
+// against brute force on the same hand-off, so brute always runs, first.
+std::vector<std::string> method_specs(const TransitionArgs& a, bool quiet) {
   std::vector<std::string> specs = split_specs(a.methods.empty() ? default_methods() : a.methods);
   if (specs.empty()) throw std::runtime_error("transitions: no methods (give --methods SPEC[,SPEC...])");
   for (const auto& s : specs) validate_spec(s);
-  // Every method is scored against brute force on the same hand-off, so brute always runs (first).
   if (std::find(specs.begin(), specs.end(), "brute") == specs.end()) {
     specs.insert(specs.begin(), "brute");
     if (!quiet) std::fprintf(stderr, "[transitions] added brute: every method's deltas are against it\n");
   }
-  std::vector<std::string> kind_names = split_specs(a.kinds);
-  if (kind_names.empty())
-    for (const auto& k : pipeline::scenario_kinds()) kind_names.push_back(k.name);
-  const std::vector<pipeline::ScenarioKind> kinds = pipeline::scenario_kinds(kind_names);  // unknown: error now
-  if (!(a.push_scale >= 0) || !std::isfinite(a.push_scale))
-    throw std::runtime_error("transitions: --push-scale must be a finite number >= 0 (got " + std::to_string(a.push_scale) + ")");
-  if (!std::isfinite(a.handoff_dist) || a.handoff_dist < 0)
-    throw std::runtime_error("transitions: --handoff-dist must be a finite number >= 0 (got " + std::to_string(a.handoff_dist) + ")");
-  if (!std::isfinite(a.handoff_hz) || a.handoff_hz < 0)
-    throw std::runtime_error("transitions: --handoff-hz must be a finite number >= 0 (got " + std::to_string(a.handoff_hz) + ")");
+  return specs;
+}
 
-  const std::string data_dir = data::resolve_data_dir(global_options().data_dir);
+void check_numbers(const TransitionArgs& a) {
+  const auto finite_non_negative = [](double v, const char* option) {
+    if (!std::isfinite(v) || v < 0)
+      throw std::runtime_error(std::string("transitions: ") + option + " must be a finite number >= 0 (got " +
+                               std::to_string(v) + ")");
+  };
+  finite_non_negative(a.push_scale, "--push-scale");
+  finite_non_negative(a.handoff_dist, "--handoff-dist");
+  finite_non_negative(a.handoff_hz, "--handoff-hz");
+  finite_non_negative(a.velocity_weight, "--velocity-weight");
+  finite_non_negative(a.keyframe_tau, "--keyframe-tau");
+}
+
+data::DatabaseSpec database_spec(const TransitionArgs& a) {
   data::DatabaseSpec spec;
   spec.name = a.dataset;
   spec.rate_hz = a.rate;
   spec.holdout_every = 0;  // every clip in the base: the getup clips must be findable
-  if (!std::isfinite(a.velocity_weight) || a.velocity_weight < 0)
-    throw std::runtime_error("transitions: --velocity-weight must be a finite number >= 0");
-  if (!std::isfinite(a.keyframe_tau) || a.keyframe_tau < 0)
-    throw std::runtime_error("transitions: --keyframe-tau must be a finite number >= 0");
   spec.velocity_weight = a.velocity_weight;
   spec.keyframe_tau = a.keyframe_tau;
-  data::Progress progress = nullptr;
-  if (!quiet) progress = [](const std::string& line) { std::fprintf(stderr, "[transitions] %s\n", line.c_str()); };
-  const std::string db_path = data::ensure_database(spec, data_dir, search::exact_knn, progress);
-  const data::PoseDatabase db = data::load_database(db_path, false);
+  return spec;
+}
 
+pipeline::TransitionConfig transition_config(const TransitionArgs& a) {
   pipeline::TransitionConfig cfg;
   cfg.docking = a.docking;
   cfg.push_scale = a.push_scale;
@@ -217,172 +203,162 @@ void run(const TransitionArgs& a) {
   cfg.window = a.window;
   cfg.handoff_dist = a.handoff_dist;
   cfg.handoff_search_hz = a.handoff_hz;
-  pipeline::TransitionRunner runner(db, data_dir, cfg);
-  if (!quiet)
-    std::fprintf(stderr, "[transitions] database %s: %lld DeepMimic rows of %lld, d = %lld\n", db_path.c_str(),
-                 static_cast<long long>(runner.row_count()), static_cast<long long>(db.size()),
-                 static_cast<long long>(db.dim()));
-  std::vector<pipeline::MethodUnderTest> methods;
-  for (const auto& s : specs) {
-    methods.push_back(runner.make_method(s));
-    if (!quiet) std::fprintf(stderr, "[transitions] built %s in %.3f s\n", s.c_str(), methods.back().build_s);
-  }
-  const std::vector<pipeline::Scenario> scenarios = pipeline::make_scenarios(kinds, a.scenarios, a.seed);
+  return cfg;
+}
 
-  nlohmann::json config = {{"seed", a.seed}, {"scenarios", scenarios.size()}, {"time_step", cfg.ragdoll.time_step},
-                           {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend}, {"window", cfg.window},
-                           {"velocity_weight", a.velocity_weight}, {"keyframe_tau", a.keyframe_tau},
-                           {"settle_time", cfg.settle_time}, {"kinds", kind_names}, {"push_scale", cfg.push_scale},
-                           {"assist", cfg.assist}, {"assist_max_n", cfg.assist_max_fraction * 9.81 * runner.body_mass()},
-                           {"blend_time", cfg.blend_time}, {"fps", cfg.fps},
-                           {"handoff_search_hz", cfg.handoff_search_hz}, {"handoff_min_time", cfg.handoff_min_time},
-                           {"handoff_dist", cfg.handoff_dist}, {"reaction_time", cfg.reaction_time},
-                           {"methods", specs},
-                           {"success", {{"residual_cm", cfg.success_residual_cm}, {"skate_cm", cfg.max_skate_cm},
-                                        {"jerk_ratio", cfg.max_jerk_ratio}, {"penetration_cm", cfg.max_penetration_cm},
-                                        {"jerk_floor", cfg.jerk_floor}}}};
-  // A record is reused by --resume only when everything that shapes it is the same (the scenario count
-  // is left out: a longer run extends a shorter one, the scenario list being a prefix).
-  nlohmann::json shaping = config;
+// The run's settings as summary.json records them.
+nlohmann::json config_json(const TransitionArgs& a, const pipeline::TransitionConfig& cfg, double body_mass,
+                           std::size_t scenarios, const std::vector<std::string>& kind_names,
+                           const std::vector<std::string>& specs) {
+  return {{"seed", a.seed}, {"scenarios", scenarios}, {"time_step", cfg.ragdoll.time_step},
+          {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend}, {"window", cfg.window},
+          {"velocity_weight", a.velocity_weight}, {"keyframe_tau", a.keyframe_tau},
+          {"settle_time", cfg.settle_time}, {"kinds", kind_names}, {"push_scale", cfg.push_scale},
+          {"assist", cfg.assist}, {"assist_max_n", cfg.assist_max_fraction * 9.81 * body_mass},
+          {"blend_time", cfg.blend_time}, {"fps", cfg.fps},
+          {"handoff_search_hz", cfg.handoff_search_hz}, {"handoff_min_time", cfg.handoff_min_time},
+          {"handoff_dist", cfg.handoff_dist}, {"reaction_time", cfg.reaction_time},
+          {"methods", specs},
+          {"success", {{"residual_cm", cfg.success_residual_cm}, {"skate_cm", cfg.max_skate_cm},
+                       {"jerk_ratio", cfg.max_jerk_ratio}, {"penetration_cm", cfg.max_penetration_cm},
+                       {"jerk_floor", cfg.jerk_floor}}}};
+}
+
+// A record is reused by --resume only when everything that shapes it is the same (the scenario count
+// is left out: a longer run extends a shorter one, the scenario list being a prefix).
+std::string record_fingerprint(nlohmann::json shaping, const TransitionArgs& a, const data::PoseDatabase& db) {
   shaping.erase("scenarios");
   shaping["dataset"] = {{"name", a.dataset}, {"features_sha256", db.manifest.value("features_sha256", "")},
                         {"rate", a.rate}};
-  const std::string fingerprint = data::sha256_hex(shaping.dump());
+  return data::sha256_hex(shaping.dump());
+}
 
-  const fs::path out(a.out), rec_dir = out / "records", stream_dir = out / "streams";
-  if (!a.resume && fs::exists(rec_dir)) fs::remove_all(rec_dir);  // a fresh run never mixes in old records
-  fs::create_directories(out / "traces");
-  fs::create_directories(rec_dir);
-  fs::create_directories(stream_dir);
-  for (const fs::path& d : {out, out / "traces", rec_dir, stream_dir})
+void prepare_output(const fs::path& out, bool resume, bool quiet) {
+  const fs::path rec_dir = out / "records";
+  if (!resume && fs::exists(rec_dir)) fs::remove_all(rec_dir);  // a fresh run never mixes in old records
+  for (const fs::path& d : {out / "traces", rec_dir, out / "streams"}) fs::create_directories(d);
+  for (const fs::path& d : {out, out / "traces", rec_dir, out / "streams"})
     for (const auto& p : data::remove_stale_temporaries(d))
       if (!quiet) std::fprintf(stderr, "[transitions] removed %s (left by a run that was killed)\n", p.c_str());
+}
 
-  nlohmann::json records = nlohmann::json::array();
-  std::vector<float> simulated_queries;  // handoff poses, row-major, d = db.dim()
-  std::vector<float> stream_rows;        // every trajectory's features, row-major
-  std::vector<std::int64_t> starts;
-  const auto t0 = std::chrono::steady_clock::now();
+// What the scenarios add up to: simulated time and its cost, and the rows that go to the output files.
+struct Totals {
   double sim_seconds = 0, sim_wall = 0, sim_cpu = 0;
   int resumed = 0;
-  std::vector<double> build_s;
-  for (const auto& m : methods) build_s.push_back(m.build_s);
-  for (std::size_t i = 0; i < scenarios.size(); ++i) {
-    const auto& sc = scenarios[i];
-    const fs::path rec_path = rec_dir / (sc.id + ".json"), part_path = rec_dir / (sc.id + ".stream.npy");
-    nlohmann::json rec;
-    if (a.resume && fs::exists(rec_path)) {
-      try {
-        std::ifstream f(rec_path);
-        rec = nlohmann::json::parse(f);
-        if (rec.value("fingerprint", "") != fingerprint || !rec.contains("records") ||
-            rec["records"].size() != methods.size())
-          rec = nullptr;
-      } catch (const std::exception& e) {
-        if (!quiet) std::fprintf(stderr, "[transitions] %s unreadable (%s); redoing it\n", rec_path.c_str(), e.what());
-        rec = nullptr;
-      }
-    }
-    std::vector<float> stream;
-    const bool was_resumed = !rec.is_null();
-    if (was_resumed) {
-      ++resumed;
-      if (fs::exists(part_path)) {
-        const auto arr = data::read_npy<float>(part_path.string());
-        stream = arr.data;
-      }
-    } else {
-      pipeline::TransitionRunner::Handoff h;
-      const auto ts = std::chrono::steady_clock::now();
-      try {
-        h = runner.simulate_to_handoff(sc);
-      } catch (const std::exception& e) {
-        h.failure = std::string("scenario error: ") + e.what();
-      }
-      sim_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
-      sim_seconds += h.sim_seconds;
-      sim_cpu += h.cpu_s;
-      rec = {{"schema_version", 2}, {"kind", "transition-record"}, {"fingerprint", fingerprint},
-             {"scenario_id", sc.id}, {"records", nlohmann::json::array()},
-             {"handoff_query", h.failure.empty() ? nlohmann::json(h.query) : nlohmann::json(nullptr)}};
-      for (std::size_t m = 0; m < methods.size(); ++m) {
-        pipeline::ScenarioResult r;
-        const auto tm = std::chrono::steady_clock::now();
-        try {
-          r = runner.finish(sc, h, methods[m]);
-        } catch (const std::exception& e) {
-          r.method = methods[m].spec;
-          r.scenario = sc;
-          r.failure_reason = std::string("error: ") + e.what();
-          r.failures = {r.failure_reason};
-        }
-        sim_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - tm).count() - r.search_s;
-        sim_seconds += r.sim_seconds;
-        sim_cpu += r.cpu_s;
-        if (static_cast<int>(i) < a.traces)
-          write_json(out / "traces" / (file_safe(methods[m].spec) + "__" + sc.id + ".json"),
-                     with_traits(pipeline::trace_json(r, cfg.fps), methods[m].spec));
-        rec["records"].push_back(r.to_json());
-      }
-      stream = h.stream;
-      // The stream part first, then the record that vouches for it.
-      if (!stream.empty() && static_cast<std::int64_t>(stream.size()) % db.dim() == 0)
-        data::write_npy(part_path.string(), stream.data(), static_cast<std::int64_t>(stream.size()) / db.dim(), db.dim());
-      write_json(rec_path, rec);
-    }
-    for (const auto& r : rec["records"]) records.push_back(r);
-    if (rec["handoff_query"].is_array() && static_cast<int>(rec["handoff_query"].size()) == runner.dim())
-      for (const auto& v : rec["handoff_query"]) simulated_queries.push_back(v.get<float>());
-    if (!stream.empty() && static_cast<std::int64_t>(stream.size()) % db.dim() == 0) {
-      starts.push_back(static_cast<std::int64_t>(stream_rows.size()) / db.dim());
-      stream_rows.insert(stream_rows.end(), stream.begin(), stream.end());
-    }
-    if (!quiet) {
-      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      int ok = 0;
-      for (const auto& r : rec["records"]) ok += r.value("success", false);
-      const auto& first = rec["records"][0];
-      std::fprintf(stderr, "[transitions] %zu/%zu %s: %s, hand-off %s, %d/%zu methods ok, %.1f s elapsed%s\n", i + 1,
-                   scenarios.size(), sc.id.c_str(), first.value("fell", false) ? "fell" : "stood",
-                   first.value("handoff_reason", "").c_str(), ok, methods.size(), el, was_resumed ? " (resumed)" : "");
-    }
+  nlohmann::json records = nlohmann::json::array();
+  std::vector<float> simulated_queries;  // hand-off poses, row-major, d = the runner's dim
+  std::vector<float> stream_rows;        // every trajectory's features, row-major, d = the database's dim
+  std::vector<std::int64_t> starts;
+};
+
+// A scenario's record from an earlier run, or null when there is none or it was made with other settings.
+nlohmann::json recorded_scenario(const fs::path& rec_path, const std::string& fingerprint, std::size_t n_methods,
+                                 bool quiet) {
+  if (!fs::exists(rec_path)) return nullptr;
+  try {
+    std::ifstream f(rec_path);
+    nlohmann::json rec = nlohmann::json::parse(f);
+    if (rec.value("fingerprint", "") != fingerprint || !rec.contains("records") || rec["records"].size() != n_methods)
+      return nullptr;
+    return rec;
+  } catch (const std::exception& e) {
+    if (!quiet) std::fprintf(stderr, "[transitions] %s unreadable (%s); redoing it\n", rec_path.c_str(), e.what());
+    return nullptr;
   }
-  std::vector<bool> exact;
-  for (const auto& m : methods) exact.push_back(m.exact);
-  nlohmann::json summaries = pipeline::summarise_methods(records, specs, exact, kind_names, "brute");
-  for (std::size_t m = 0; m < methods.size(); ++m) summaries[specs[m]]["build_s"] = build_s[m];
-  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  nlohmann::json doc = {{"schema_version", 2},
-                        {"kind", "transitions"},
-                        {"environment", posebench::bench::environment_json()},
-                        {"dataset", {{"name", a.dataset}, {"path", db_path}, {"n_base", db.size()},
-                                     {"rows_searched", runner.row_count()}, {"dim", db.dim()},
-                                     {"features_sha256", db.manifest.value("features_sha256", "")}}},
-                        {"config", config},
-                        {"timing", {{"wall_s", wall}, {"resumed_scenarios", resumed}, {"simulated_s", sim_seconds},
-                                    {"simulation_wall_s", sim_wall}, {"simulation_cpu_s", sim_cpu},
-                                    {"realtime_factor", sim_wall > 0 ? sim_seconds / sim_wall : 0.0},
-                                    {"realtime_factor_cpu", sim_cpu > 0 ? sim_seconds / sim_cpu : 0.0}}},
-                        {"methods", summaries},
-                        {"scenarios", records}};
-  // The streams, then summary.json last: it marks a finished run and names the files it goes with.
-  if (!stream_rows.empty()) {
-    const std::int64_t rows = static_cast<std::int64_t>(stream_rows.size()) / db.dim();
-    data::write_npy((stream_dir / "queries.npy").string(), stream_rows.data(), rows, db.dim());
-    write_npy_1d(stream_dir / "starts.npy", starts);
+}
+
+// Simulates one scenario to its hand-off, then every method from that state; writes the trajectory and,
+// after it, the record that vouches for it. Returns the record; `stream` gets the trajectory.
+nlohmann::json simulate_scenario(pipeline::TransitionRunner& runner, const pipeline::Scenario& sc,
+                                 const std::vector<pipeline::MethodUnderTest>& methods, bool traced,
+                                 const fs::path& out, const std::string& fingerprint, std::int64_t dim,
+                                 Totals& t, std::vector<float>& stream) {
+  pipeline::TransitionRunner::Handoff h;
+  const auto ts = std::chrono::steady_clock::now();
+  try {
+    h = runner.simulate_to_handoff(sc);
+  } catch (const std::exception& e) {
+    h.failure = std::string("scenario error: ") + e.what();
+  }
+  t.sim_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+  t.sim_seconds += h.sim_seconds;
+  t.sim_cpu += h.cpu_s;
+  nlohmann::json rec = {{"schema_version", 2}, {"kind", "transition-record"}, {"fingerprint", fingerprint},
+                        {"scenario_id", sc.id}, {"records", nlohmann::json::array()},
+                        {"handoff_query", h.failure.empty() ? nlohmann::json(h.query) : nlohmann::json(nullptr)}};
+  for (const auto& method : methods) {
+    pipeline::ScenarioResult r;
+    const auto tm = std::chrono::steady_clock::now();
+    try {
+      r = runner.finish(sc, h, method);
+    } catch (const std::exception& e) {
+      r.method = method.spec;
+      r.scenario = sc;
+      r.failure_reason = std::string("error: ") + e.what();
+      r.failures = {r.failure_reason};
+    }
+    t.sim_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - tm).count() - r.search_s;
+    t.sim_seconds += r.sim_seconds;
+    t.sim_cpu += r.cpu_s;
+    if (traced)
+      write_json(out / "traces" / (file_safe(method.spec) + "__" + sc.id + ".json"),
+                 with_traits(pipeline::trace_json(r, runner.config().fps), method.spec));
+    rec["records"].push_back(r.to_json());
+  }
+  stream = h.stream;
+  const fs::path rec_dir = out / "records";
+  if (!stream.empty() && static_cast<std::int64_t>(stream.size()) % dim == 0)
+    data::write_npy((rec_dir / (sc.id + ".stream.npy")).string(), stream.data(),
+                    static_cast<std::int64_t>(stream.size()) / dim, dim);
+  write_json(rec_dir / (sc.id + ".json"), rec);
+  return rec;
+}
+
+// Adds a scenario's records, hand-off query and trajectory to the totals.
+void collect(const nlohmann::json& rec, const std::vector<float>& stream, std::int64_t query_dim, std::int64_t dim,
+             Totals& t) {
+  for (const auto& r : rec["records"]) t.records.push_back(r);
+  if (rec["handoff_query"].is_array() && static_cast<std::int64_t>(rec["handoff_query"].size()) == query_dim)
+    for (const auto& v : rec["handoff_query"]) t.simulated_queries.push_back(v.get<float>());
+  if (!stream.empty() && static_cast<std::int64_t>(stream.size()) % dim == 0) {
+    t.starts.push_back(static_cast<std::int64_t>(t.stream_rows.size()) / dim);
+    t.stream_rows.insert(t.stream_rows.end(), stream.begin(), stream.end());
+  }
+}
+
+void report_progress(const nlohmann::json& rec, std::size_t i, std::size_t n, const std::string& id,
+                     std::size_t n_methods, double elapsed, bool resumed) {
+  int ok = 0;
+  for (const auto& r : rec["records"]) ok += r.value("success", false);
+  const auto& first = rec["records"][0];
+  std::fprintf(stderr, "[transitions] %zu/%zu %s: %s, hand-off %s, %d/%zu methods ok, %.1f s elapsed%s\n", i + 1, n,
+               id.c_str(), first.value("fell", false) ? "fell" : "stood", first.value("handoff_reason", "").c_str(), ok,
+               n_methods, elapsed, resumed ? " (resumed)" : "");
+}
+
+// The streams and the hand-off queries beside summary.json, which `doc` names with their checksums.
+void write_query_files(const fs::path& out, const Totals& t, std::int64_t dim, std::int64_t query_dim,
+                       double rate_hz, nlohmann::json& doc) {
+  if (!t.stream_rows.empty()) {
+    const fs::path stream_dir = out / "streams";
+    const std::int64_t rows = static_cast<std::int64_t>(t.stream_rows.size()) / dim;
+    data::write_npy((stream_dir / "queries.npy").string(), t.stream_rows.data(), rows, dim);
+    data::write_npy_1d((stream_dir / "starts.npy").string(), t.starts);
     doc["streams"] = {{"queries", "streams/queries.npy"}, {"starts", "streams/starts.npy"}, {"rows", rows},
-                      {"trajectories", starts.size()}, {"rate_hz", cfg.handoff_search_hz},
+                      {"trajectories", t.starts.size()}, {"rate_hz", rate_hz},
                       {"sha256", data::sha256_file((stream_dir / "queries.npy").string())}};
   }
-  if (!simulated_queries.empty()) {
+  if (!t.simulated_queries.empty()) {
     const std::string sq = (out / "simulated_queries.npy").string();
-    data::write_npy(sq, simulated_queries.data(), static_cast<std::int64_t>(simulated_queries.size()) / runner.dim(),
-                    runner.dim());
-    doc["simulated_queries"] = {{"file", "simulated_queries.npy"},
-                                {"rows", static_cast<std::int64_t>(simulated_queries.size()) / runner.dim()},
-                                {"sha256", data::sha256_file(sq)}};
+    const std::int64_t rows = static_cast<std::int64_t>(t.simulated_queries.size()) / query_dim;
+    data::write_npy(sq, t.simulated_queries.data(), rows, query_dim);
+    doc["simulated_queries"] = {{"file", "simulated_queries.npy"}, {"rows", rows}, {"sha256", data::sha256_file(sq)}};
   }
-  write_json(out / "summary.json", doc);
+}
+
+// One line per method on stdout: success, the means and the two deltas the issue singles out.
+void print_summary(const std::vector<std::string>& specs, const nlohmann::json& summaries) {
   auto g = [](const nlohmann::json& j, const char* k) { return j.contains(k) && j[k].is_number() ? j[k].get<double>() : NAN; };
   for (const auto& s : specs) {
     const auto& all = summaries[s]["kinds"]["all"];
@@ -398,8 +374,84 @@ void run(const TransitionArgs& a) {
                   g(d["time_to_mocap_s"], "ci95_lo"), g(d["time_to_mocap_s"], "ci95_hi"));
     std::printf("\n");
   }
+}
+
+void run(const TransitionArgs& a) {
+  const bool quiet = global_options().quiet;
+  const std::vector<std::string> specs = method_specs(a, quiet);
+  std::vector<std::string> kind_names = split_specs(a.kinds);
+  if (kind_names.empty())
+    for (const auto& k : pipeline::scenario_kinds()) kind_names.push_back(k.name);
+  const std::vector<pipeline::ScenarioKind> kinds = pipeline::scenario_kinds(kind_names);  // unknown: error now
+  check_numbers(a);
+
+  const std::string data_dir = data::resolve_data_dir(global_options().data_dir);
+  data::Progress progress = nullptr;
+  if (!quiet) progress = [](const std::string& line) { std::fprintf(stderr, "[transitions] %s\n", line.c_str()); };
+  const std::string db_path = data::ensure_database(database_spec(a), data_dir, search::exact_knn, progress);
+  const data::PoseDatabase db = data::load_database(db_path, false);
+  const pipeline::TransitionConfig cfg = transition_config(a);
+  pipeline::TransitionRunner runner(db, data_dir, cfg);
+  if (!quiet)
+    std::fprintf(stderr, "[transitions] database %s: %lld DeepMimic rows of %lld, d = %lld\n", db_path.c_str(),
+                 static_cast<long long>(runner.row_count()), static_cast<long long>(db.size()),
+                 static_cast<long long>(db.dim()));
+  std::vector<pipeline::MethodUnderTest> methods;
+  for (const auto& s : specs) {
+    methods.push_back(runner.make_method(s));
+    if (!quiet) std::fprintf(stderr, "[transitions] built %s in %.3f s\n", s.c_str(), methods.back().build_s);
+  }
+  const std::vector<pipeline::Scenario> scenarios = pipeline::make_scenarios(kinds, a.scenarios, a.seed);
+  const nlohmann::json config = config_json(a, cfg, runner.body_mass(), scenarios.size(), kind_names, specs);
+  const std::string fingerprint = record_fingerprint(config, a, db);
+  const fs::path out(a.out);
+  prepare_output(out, a.resume, quiet);
+
+  Totals t;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (std::size_t i = 0; i < scenarios.size(); ++i) {
+    const auto& sc = scenarios[i];
+    nlohmann::json rec = a.resume ? recorded_scenario(out / "records" / (sc.id + ".json"), fingerprint, methods.size(), quiet)
+                                  : nlohmann::json(nullptr);
+    std::vector<float> stream;
+    const bool resumed = !rec.is_null();
+    if (resumed) {
+      ++t.resumed;
+      const fs::path part = out / "records" / (sc.id + ".stream.npy");
+      if (fs::exists(part)) stream = data::read_npy<float>(part.string()).data;
+    } else {
+      rec = simulate_scenario(runner, sc, methods, static_cast<int>(i) < a.traces, out, fingerprint, db.dim(), t, stream);
+    }
+    collect(rec, stream, runner.dim(), db.dim(), t);
+    if (!quiet)
+      report_progress(rec, i, scenarios.size(), sc.id, methods.size(),
+                      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), resumed);
+  }
+
+  std::vector<bool> exact;
+  for (const auto& m : methods) exact.push_back(m.exact);
+  nlohmann::json summaries = pipeline::summarise_methods(t.records, specs, exact, kind_names, "brute");
+  for (std::size_t m = 0; m < methods.size(); ++m) summaries[specs[m]]["build_s"] = methods[m].build_s;
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  nlohmann::json doc = {{"schema_version", 2},
+                        {"kind", "transitions"},
+                        {"environment", posebench::bench::environment_json()},
+                        {"dataset", {{"name", a.dataset}, {"path", db_path}, {"n_base", db.size()},
+                                     {"rows_searched", runner.row_count()}, {"dim", db.dim()},
+                                     {"features_sha256", db.manifest.value("features_sha256", "")}}},
+                        {"config", config},
+                        {"timing", {{"wall_s", wall}, {"resumed_scenarios", t.resumed}, {"simulated_s", t.sim_seconds},
+                                    {"simulation_wall_s", t.sim_wall}, {"simulation_cpu_s", t.sim_cpu},
+                                    {"realtime_factor", t.sim_wall > 0 ? t.sim_seconds / t.sim_wall : 0.0},
+                                    {"realtime_factor_cpu", t.sim_cpu > 0 ? t.sim_seconds / t.sim_cpu : 0.0}}},
+                        {"methods", summaries},
+                        {"scenarios", t.records}};
+  // The streams, then summary.json last: it marks a finished run and names the files it goes with.
+  write_query_files(out, t, db.dim(), runner.dim(), cfg.handoff_search_hz, doc);
+  write_json(out / "summary.json", doc);
+  print_summary(specs, summaries);
   std::printf("simulated %.1f s: %.1f s wall (%.1fx real time), %.1f s CPU; %d scenarios resumed; total %.1f s; wrote %s\n",
-              sim_seconds, sim_wall, sim_wall > 0 ? sim_seconds / sim_wall : 0.0, sim_cpu, resumed, wall,
+              t.sim_seconds, t.sim_wall, t.sim_wall > 0 ? t.sim_seconds / t.sim_wall : 0.0, t.sim_cpu, t.resumed, wall,
               (out / "summary.json").c_str());
 }
 
