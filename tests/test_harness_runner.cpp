@@ -201,6 +201,13 @@ TEST_F(HarnessRunner, QueryFilesGetExactGroundTruth) {
   EXPECT_DOUBLE_EQ(f["records"][1]["recall_at_k"].get<double>(), 1.0);
   EXPECT_TRUE(fs::exists(root_ / "e" / "gt" / "synth"));
 
+  // "{out}/" names the results folder, wherever it is.
+  fs::create_directories(root_ / "g");
+  fs::copy_file(file, root_ / "g" / "poses.npy");
+  j["datasets"][0]["query_files"]["simulated"] = "{out}/poses.npy";
+  EXPECT_EQ(pb::run_benchmarks(pb::parse_config(j, "f.json", {}), options("g")).ok, 1);
+  EXPECT_EQ(run_file("g", "synth__harness_test_exact_leaf-8")["records"][1]["n_query"], 12);
+
   j["datasets"][0]["query_files"]["simulated"] = (root_ / "missing.npy").string();
   try {
     pb::run_benchmarks(pb::parse_config(j, "f.json", {}), options("f"));

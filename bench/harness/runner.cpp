@@ -113,7 +113,13 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
       throw std::invalid_argument("--only '" + o.only + "' is not a valid regular expression: " + e.what());
     }
   }
-  const std::vector<PlannedRun> all = plan_runs(c);
+  std::vector<PlannedRun> all = plan_runs(c);
+  // A query file may start with "{out}/", the results folder, where an earlier step of the same job
+  // wrote it (the transitions' simulated poses), so one config serves any --out. Signatures keep the
+  // placeholder, so moving a results folder does not invalidate it.
+  for (auto& r : all)
+    for (auto& [name, file] : r.query_files)
+      if (file.rfind("{out}/", 0) == 0) file = (fs::path(o.out_dir) / file.substr(6)).string();
   sum.planned = static_cast<int>(all.size());
   std::vector<PlannedRun> runs;
   for (const auto& r : select_shard(all, o.shard_index, o.shard_count))
