@@ -132,7 +132,7 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
           if (key.empty()) {
             b->base = db.view();
           } else {
-            CrossSplit split = cross_split(db, db_folder, sn.by, sn.value, sn.rate, c.streams.max_clips, source, true);
+            StreamCrossSplit split = cross_split(db, db_folder, sn.by, sn.value, sn.rate, c.streams.max_clips, source, true);
             b->owned = std::move(split.base);
             b->meta = split.meta;
             b->base = {b->owned.data.data(), b->owned.rows, b->owned.cols};

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "bench/harness/data_access.h"
 #include "datasets_tools/bvh.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/joint_map.h"
@@ -128,17 +129,12 @@ StreamQueries clip_streams(const std::vector<std::string>& paths, const json& ma
 }  // namespace
 
 std::string bandai_label(const std::string& path, const std::string& by) {
-  // ".../dataset-2_<content>_<style>_<take>.bvh"
-  const std::string stem = fs::path(path).stem().string();
-  std::vector<std::string> parts;
-  std::size_t b = 0;
-  for (std::size_t e; (e = stem.find('_', b)) != std::string::npos; b = e + 1) parts.push_back(stem.substr(b, e - b));
-  parts.push_back(stem.substr(b));
-  if (parts.size() != 4) return "";
-  return by == "content" ? parts[1] : by == "style" ? parts[2] : "";
+  std::string content, style;
+  if (!bandai_clip_labels(path, &content, &style)) return "";
+  return by == "content" ? content : by == "style" ? style : "";
 }
 
-CrossSplit cross_split(const data::PoseDatabase& db, const std::string& db_folder, const std::string& by,
+StreamCrossSplit cross_split(const data::PoseDatabase& db, const std::string& db_folder, const std::string& by,
                        const std::string& value, double rate_hz, int max_clips, const std::string& name,
                        bool with_base) {
   if (by != "style" && by != "content")
@@ -154,7 +150,7 @@ CrossSplit cross_split(const data::PoseDatabase& db, const std::string& db_folde
   }
   if (stream_paths.empty())
     throw std::runtime_error("stream source '" + name + "': no Bandai clip has " + by + " '" + value + "'");
-  CrossSplit out;
+  StreamCrossSplit out;
   out.streams = clip_streams(stream_paths, manifest, rate_hz, max_clips, name,
                              {{"source", "cross-" + by}, {"held_out", value}, {"clips_with_it", stream_paths.size()}});
   if (!with_base) return out;

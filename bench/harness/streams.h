@@ -49,17 +49,18 @@ StreamQueries read_stream_folder(const std::string& dir, std::int64_t dim, const
 StreamQueries heldout_clip_streams(const std::string& db_folder, double rate_hz, int max_clips,
                                    const std::string& name);
 
-/// A cross split of a Bandai database (a stopgap until the harness's formal cross sets): every clip
+/// A cross split of a Bandai database for streams (whole clips, unlike data_access.h's CrossSplit of
+/// evenly spaced query rows): every clip
 /// whose file name has `value` as its style or content (by = "style" | "content";
 /// "dataset-2_<content>_<style>_<take>.bvh") is streamed at rate_hz (at most max_clips, spread); the
 /// base is every base row of the other clips plus the other held-out clips re-read at the database
 /// rate (only when with_base), so no streamed motion's style/content is in the base.
-struct CrossSplit {
+struct StreamCrossSplit {
   data::Array2D<float> base;
   StreamQueries streams;
   nlohmann::json meta = nlohmann::json::object();
 };
-CrossSplit cross_split(const data::PoseDatabase& db, const std::string& db_folder, const std::string& by,
+StreamCrossSplit cross_split(const data::PoseDatabase& db, const std::string& db_folder, const std::string& by,
                        const std::string& value, double rate_hz, int max_clips, const std::string& name,
                        bool with_base);
 /// The style or content field of a Bandai clip path ("" when the name has another form).
