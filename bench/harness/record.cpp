@@ -36,17 +36,25 @@ std::string full_spec(const MethodConfig& m, const search::ParamMap& query) {
   return search::canonical_spec(m.method, all);
 }
 
-fs::path write_raw(const PlannedRun& r, const Queries& q, const search::ParamMap& qp_map, int k,
-                   const PointMeasurement& pm, const std::string& out_dir) {
-  const std::int64_t m = q.queries.rows;
-  const fs::path raw = fs::path(out_dir) / "raw" / r.stem / sanitize(q.name) / sanitize(query_label(qp_map));
+}  // namespace
+
+fs::path write_raw_results(const fs::path& raw, const std::vector<std::int64_t>& ids, const std::vector<float>& dists,
+                           const std::vector<double>& latency_us, std::int64_t m, int k) {
   fs::create_directories(raw);
   data::remove_stale_temporaries(raw);
-  data::write_npy((raw / "ids.npy").string(), pm.ids.data(), m, k);
-  data::write_npy((raw / "dists.npy").string(), pm.dists.data(), m, k);
-  std::vector<float> lat_f(pm.latency_us.begin(), pm.latency_us.end());
-  data::write_npy((raw / "latency_us.npy").string(), lat_f.data(), m, 1);
+  data::write_npy((raw / "ids.npy").string(), ids.data(), m, k);
+  data::write_npy((raw / "dists.npy").string(), dists.data(), m, k);
+  const std::vector<float> lat(latency_us.begin(), latency_us.end());
+  data::write_npy((raw / "latency_us.npy").string(), lat.data(), m, 1);
   return raw;
+}
+
+namespace {
+
+fs::path write_raw(const PlannedRun& r, const Queries& q, const search::ParamMap& qp_map, int k,
+                   const PointMeasurement& pm, const std::string& out_dir) {
+  return write_raw_results(fs::path(out_dir) / "raw" / r.stem / sanitize(q.name) / sanitize(query_label(qp_map)),
+                           pm.ids, pm.dists, pm.latency_us, q.queries.rows, k);
 }
 
 void record_accuracy(json& rec, const RunInputs& in, const Queries& q, int k, const PointMeasurement& pm) {

@@ -92,6 +92,12 @@ nlohmann::json failed_records(const PlannedRun& r, const Config& c, const std::s
 nlohmann::json run_file(const PlannedRun& r, const Config& c, const nlohmann::json& dataset,
                         const nlohmann::json& records, double wall_s);
 /// Sizes and build figures of a sweep point's record (set before measuring, so a failed point has them).
+/// The raw results of one sweep point or stream pass in folder `raw` (created; stale temporaries of a
+/// killed run removed): ids.npy and dists.npy (m × k), latency_us.npy (m × 1, float32). Returns `raw`.
+std::filesystem::path write_raw_results(const std::filesystem::path& raw, const std::vector<std::int64_t>& ids,
+                                        const std::vector<float>& dists, const std::vector<double>& latency_us,
+                                        std::int64_t m, int k);
+
 void record_build(nlohmann::json& rec, const RunInputs& in, const Queries& q, const BuildMeasurement& b);
 /// Completes an ok record of one sweep point: raw files (under out_dir/raw), accuracy and timing
 /// metrics, and the distance guarantee check for methods whose traits bound their distances.

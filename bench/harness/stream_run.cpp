@@ -75,14 +75,8 @@ void build_base(const PlannedRun& r, const Config& c, BuiltBase& b) {
 
 fs::path write_stream_raw(const PlannedRun& r, const std::string& source, const std::string& label, int k,
                           const StreamPass& p, std::int64_t m, const std::string& out_dir) {
-  const fs::path raw = fs::path(out_dir) / "raw" / r.stem / sanitize(source) / sanitize(label);
-  fs::create_directories(raw);
-  data::remove_stale_temporaries(raw);
-  data::write_npy((raw / "ids.npy").string(), p.ids.data(), m, k);
-  data::write_npy((raw / "dists.npy").string(), p.dists.data(), m, k);
-  std::vector<float> lat(p.latency_us.begin(), p.latency_us.end());
-  data::write_npy((raw / "latency_us.npy").string(), lat.data(), m, 1);
-  return raw;
+  return write_raw_results(fs::path(out_dir) / "raw" / r.stem / sanitize(source) / sanitize(label), p.ids, p.dists,
+                           p.latency_us, m, k);
 }
 
 }  // namespace
