@@ -27,6 +27,7 @@
 #include "bench/harness/runner.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
+#include "datasets_tools/npy.h"
 #include "datasets_tools/sha256.h"
 
 namespace fs = std::filesystem;
@@ -315,6 +316,34 @@ TEST_F(Faults, SearchOnAFullDiskLeavesNoTruncatedIds) {
   }
   ASSERT_TRUE(posebench(args, env(root_ / "cache")).ok());
   EXPECT_EQ(slurp(out / "ids.npy"), ids);
+}
+
+TEST_F(Faults, SearchStreamOptionsAreCheckedAndStreamsEqualColdSearch) {
+  const fs::path db = root_ / "db";
+  ASSERT_TRUE(posebench({"data", "build", "tiny", "--out", db.string()}, env(root_ / "cache")).ok());
+  const std::vector<std::string> base = {"search", "--index", "kdtree", "--base", (db / "features.npy").string(),
+                                         "--queries", (db / "queries/heldout/queries.npy").string(), "--k", "5"};
+  auto with = [&](std::vector<std::string> extra, const fs::path& out) {
+    std::vector<std::string> a = base;
+    a.insert(a.end(), extra.begin(), extra.end());
+    a.insert(a.end(), {"--out", out.string()});
+    return a;
+  };
+  ASSERT_TRUE(posebench(with({}, root_ / "cold"), env(root_ / "cache")).ok());
+  ASSERT_TRUE(posebench(with({"--stream"}, root_ / "warm"), env(root_ / "cache")).ok());
+  EXPECT_EQ(slurp(root_ / "warm" / "ids.npy"), slurp(root_ / "cold" / "ids.npy")) << "streams are exact";
+  EXPECT_EQ(slurp(root_ / "warm" / "dists.npy"), slurp(root_ / "cold" / "dists.npy"));
+
+  const fs::path starts = root_ / "starts.npy";
+  posebench::data::write_npy_1d<std::int64_t>(starts.string(), {0, 3});
+  Result r = posebench(with({"--stream-starts", starts.string()}, root_ / "x"), env(root_ / "cache"));
+  EXPECT_EQ(r.code(), 1) << r.log;
+  EXPECT_NE(r.log.find("--stream-starts needs --stream"), std::string::npos) << r.log;
+  posebench::data::write_npy_1d<std::int64_t>(starts.string(), {3, 7});  // must start at row 0
+  r = posebench(with({"--stream", "--stream-starts", starts.string()}, root_ / "y"), env(root_ / "cache"));
+  EXPECT_EQ(r.code(), 1) << r.log;
+  EXPECT_NE(r.log.find("--stream-starts: "), std::string::npos) << r.log;
+  EXPECT_NE(r.log.find(starts.string()), std::string::npos) << "the file is named: " << r.log;
 }
 
 // A real full disk where the test may mount one (root, as in CI): a tiny tmpfs with a filler file;
