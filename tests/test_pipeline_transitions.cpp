@@ -117,6 +117,73 @@ TEST(PipelineTransitions, ScenarioGridIsSeededAndSharedEquallyAcrossKinds) {
   }
 }
 
+// The stand-push idle pose (the held end of the full data's jump clip) over 16 push directions: a
+// property of the controller over many runs, not of one trajectory.
+struct IdleRuns {
+  int n = 0, fell = 0;
+  std::string report;
+};
+IdleRuns idle_runs(double magnitude_ns, TransitionConfig config) {
+  const ScenarioKind idle = scenario_kinds({"stand-push"}).front();
+  IdleRuns out;
+  if (!std::filesystem::exists(std::filesystem::path(mocap_dir()) / idle.clips.front())) return out;
+  TransitionRunner runner(tiny_db(), mocap_dir(), config);
+  for (int d = 0; d < 16; ++d) {
+    Scenario s{"idle_" + std::to_string(d), idle.clips.front(), idle.times.front(), "chest", 22.5 * d, magnitude_ns,
+               idle.name, true};
+    const TransitionRunner::Handoff h = runner.simulate_to_handoff(s);
+    ++out.n;
+    out.fell += h.fell;
+    out.report += " " + std::to_string(d) + (h.fell ? ":fell" : ":up");
+  }
+  return out;
+}
+
+TEST(PipelineTransitions, IdleStanceStandsThroughLightPushes) {
+  // Held as the mocap has it (tilted feet sinking into the ground), the old idle frame fell from
+  // every start within 2 s with no push at all; levelled and grounded, the stance holds.
+  TransitionConfig c;
+  c.reaction_time = 2.0;       // track the held pose for 2 s ...
+  c.handoff_search_hz = 0;     // ... with no early hand-off
+  const IdleRuns none = idle_runs(0.0, c);
+  if (none.n == 0) GTEST_SKIP() << "no full DeepMimic data (jump clip) under " << mocap_dir();
+  EXPECT_EQ(none.fell, 0) << none.report;
+  const IdleRuns light = idle_runs(5.0, c);
+  EXPECT_LE(light.fell, 1) << "5 N·s chest pushes:" << light.report;  // observed: 0 of 16
+}
+
+TEST(PipelineTransitions, BlendPlacesTheClipsPlantedFeetOnTheRagdolls) {
+  // Hand-made poses: every joint at 1 m height except the ankles. The roots' placement is a yaw of
+  // 0.3 rad and a ground shift of (1, 0, 2); the ragdoll's ankles sit 10 / 30 cm away from the clip's.
+  using Canon = std::array<Eigen::Vector3d, data::kCanonicalJoints>;
+  Canon ragdoll, clip;
+  ragdoll.fill(Eigen::Vector3d(0, 1, 0));
+  clip.fill(Eigen::Vector3d(0, 1, 0));
+  clip[data::kLAnkle] = {0.0, 0.05, 0.1};
+  clip[data::kRAnkle] = {0.0, 0.05, -0.1};
+  ragdoll[data::kLAnkle] = {0.1, 0.06, 0.1};
+  ragdoll[data::kRAnkle] = {0.3, 0.04, -0.1};
+  Placement roots;
+  roots.yaw = 0.3;
+  roots.translation = {1.0, 0.0, 2.0};
+  // Both feet planted: the clip moves by the mean ankle offset, (0.2, 0, 0); the heading stays.
+  Placement p = planted_feet_placement(ragdoll, clip, roots);
+  EXPECT_DOUBLE_EQ(p.yaw, 0.3);
+  EXPECT_NEAR(p.translation.x(), 1.2, 1e-12);
+  EXPECT_NEAR(p.translation.y(), 0.0, 1e-12);
+  EXPECT_NEAR(p.translation.z(), 2.0, 1e-12);
+  // Only the right foot planted in both poses (the ragdoll's left is lifted): its own offset, heights ignored.
+  ragdoll[data::kLAnkle].y() = 0.3;
+  p = planted_feet_placement(ragdoll, clip, roots);
+  EXPECT_NEAR(p.translation.x(), 1.3, 1e-12);
+  EXPECT_NEAR(p.translation.z(), 2.0, 1e-12);
+  // A foot lifted in the clip counts as not planted either; no foot planted: the roots' placement.
+  clip[data::kRAnkle].y() = kFootDownM + 0.01;
+  p = planted_feet_placement(ragdoll, clip, roots);
+  EXPECT_DOUBLE_EQ(p.translation.x(), 1.0);
+  EXPECT_DOUBLE_EQ(p.translation.z(), 2.0);
+}
+
 TEST(PipelineTransitions, UnknownMethodSpecIsAClearError) {
   TransitionRunner runner(tiny_db(), mocap_dir());
   try {

@@ -23,6 +23,7 @@ using Canon = std::array<Vector3d, data::kCanonicalJoints>;
 
 namespace {
 
+
 std::string fmt_id(int i, const std::string& clip, double t, double d, double m, const std::string& body) {
   std::string name = fs::path(clip).stem().string();
   const std::string pre = "humanoid3d_";
@@ -75,15 +76,29 @@ nlohmann::json num_or_null(double v) { return std::isfinite(v) ? nlohmann::json(
 
 }  // namespace
 
+Placement planted_feet_placement(const Canon& ragdoll, const Canon& clip, Placement roots) {
+  Vector3d shift = Vector3d::Zero();
+  int planted = 0;
+  for (int foot : {data::kLAnkle, data::kRAnkle})
+    if (ragdoll[foot].y() < kFootDownM && clip[foot].y() < kFootDownM) {
+      shift += ragdoll[foot] - clip[foot];
+      ++planted;
+    }
+  if (planted > 0) roots.translation += Vector3d(shift.x(), 0.0, shift.z()) / planted;
+  return roots;
+}
+
 const std::vector<ScenarioKind>& scenario_kinds() {
   static const std::vector<ScenarioKind> kinds = [] {
     const std::string d = "deepmimic/humanoid3d_";
     std::vector<ScenarioKind> k;
-    // DeepMimic has no idle clip; getup_faceup ends standing still, so its last frame, held, is the
-    // idle pose (getup_facedown's last frame is not a settled stance: held, it falls from 5 N·s pushes).
+    // DeepMimic has no idle clip. jump ends in a quiet stance with the feet side by side and level
+    // within a few degrees, so its last frame, held (feet levelled: held_pose), is the idle pose. The
+    // ends of getup_faceup / getup_facedown are not settled stances (one foot raised, the feet
+    // tilted): held, they fall with no push at all.
     // Two repeats of the 8 × 5 × 2 grid (the same pushes) keep the kind's share as large as the others'.
-    k.push_back({"stand-push", "idle standing (getup_faceup's last frame, held), chest or pelvis push",
-                 {d + "getup_faceup.txt"}, {1e9}, true, 16, {5, 10, 15, 20, 30}, {"chest", "pelvis"}});
+    k.push_back({"stand-push", "idle standing (jump's last frame, held, feet levelled), chest or pelvis push",
+                 {d + "jump.txt"}, {1e9}, true, 16, {5, 10, 15, 20, 30}, {"chest", "pelvis"}});
     k.push_back({"walk-hit", "walking clips, light / medium / heavy impacts",
                  {d + "walk.txt", d + "stealthy_walk.txt", d + "zombie_walk.txt"}, {0.2, 0.5, 0.8}, false, 8,
                  {10, 25, 50}, {"chest", "head", "pelvis"}});
@@ -337,9 +352,12 @@ TransitionRunner::Handoff TransitionRunner::handoff_from_mocap(const std::string
 }
 
 PoseTarget TransitionRunner::clip_target(const ClipPlayer& player, double t) const {
+  return pose_target(player, player.local_pose(t));
+}
+
+PoseTarget TransitionRunner::pose_target(const ClipPlayer& player, const LocalPose& lp) const {
   PoseTarget target;
   target.state = dm::joint_state(player.clip(), 0, character_);
-  const LocalPose lp = player.local_pose(t);
   for (int j = 1; j < character_.size(); ++j) {
     target.state.rotation[j] = (character_.joints[j].attach_rotation.conjugate() * lp.rotation[j]).normalized();
     const Quaterniond& q = target.state.rotation[j];
@@ -347,6 +365,26 @@ PoseTarget TransitionRunner::clip_target(const ClipPlayer& player, double t) con
     if (target.state.angle[j] > M_PI) target.state.angle[j] -= 2 * M_PI;
   }
   return target;
+}
+
+TransitionRunner::HeldPose TransitionRunner::held_pose(const ClipPlayer& player, double t) const {
+  // At t = duration a "wrap" clip is already in its next cycle, whose frame 0 equals the last frame
+  // only for truly cyclic clips (jump is marked wrap but is not); a held end means the last frame.
+  LocalPose lp = player.local_pose(std::min(t, std::nextafter(player.duration(), 0.0)));
+  const data::Skeleton& sk = player.clip().skeleton;
+  data::WorldPose w = forward_kinematics(sk, lp);
+  for (const char* name : {"left_ankle", "right_ankle"}) {
+    const int j = character_.find(name);
+    if (j <= 0) continue;
+    const Vector3d f = w.orientation[j] * Vector3d::UnitX();
+    const Quaterniond level(Eigen::AngleAxisd(std::atan2(-f.z(), f.x()), Vector3d::UnitY()));
+    lp.rotation[j] = (w.orientation[character_.joints[j].parent].conjugate() * level).normalized();
+  }
+  w = forward_kinematics(sk, lp);
+  Ragdoll probe(character_, config_.ragdoll);
+  probe.set_link_states(probe.states_from_poses(w, nullptr, nullptr, 0));
+  lp.root_position.y() += 0.001 - probe.lowest_point();
+  return {forward_kinematics(sk, lp), pose_target(player, lp)};
 }
 
 PoseTarget TransitionRunner::current_target(const Ragdoll& r, const ClipPlayer& player) const {
@@ -378,20 +416,21 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   const double t0 = std::clamp(s.impact_time_s, 0.0, player.duration());
   // The reference the ragdoll tracks: the clip played on from the impact, or held there (idle).
   auto ref_time = [&](double t) { return s.hold ? t0 : t0 + t; };
+  const HeldPose held = s.hold ? held_pose(player, t0) : HeldPose{};
   // Lead-in mocap for the trace.
   out.trace.phase("mocap");
   const int lead = static_cast<int>(std::round(config_.lead_in * fps));
   double lowest = std::numeric_limits<double>::infinity();
   Ragdoll r(character_, config_.ragdoll);
   for (int k = lead; k > 0; --k) {
-    const data::WorldPose w = player.world_pose(s.hold ? t0 : std::max(0.0, t0 - k / fps));
+    const data::WorldPose w = s.hold ? held.world : player.world_pose(std::max(0.0, t0 - k / fps));
     out.trace.frames.push_back(canonical(w, map_));
     r.set_link_states(r.states_from_poses(w, nullptr, nullptr, 0));
     lowest = std::min(lowest, r.lowest_point());
   }
   // Place on the impact frame with velocities (none when held).
   const double h = player.clip().frame_time;
-  const data::WorldPose pose = player.world_pose(t0), before = player.world_pose(std::max(0.0, t0 - h)),
+  const data::WorldPose pose = s.hold ? held.world : player.world_pose(t0), before = player.world_pose(std::max(0.0, t0 - h)),
                         after = player.world_pose(t0 + h);
   if (s.hold) {
     r.set_link_states(r.states_from_poses(pose, nullptr, nullptr, 0));
@@ -422,10 +461,10 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
   for (long long step = 0;; ++step) {
     const double t = step * dt;
     const double tr = ref_time(t);
-    const data::WorldPose ref_pose = player.world_pose(tr);
+    const data::WorldPose ref_pose = s.hold ? held.world : player.world_pose(tr);
     const data::WorldPose ref_before = player.world_pose(std::max(0.0, tr - h)), ref_after = player.world_pose(tr + h);
     const bool moving = !s.hold;
-    PoseTarget target = clip_target(player, tr);
+    PoseTarget target = s.hold ? held.target : clip_target(player, tr);
     BalanceState bal;
     if (!fell) {
       const BalanceReference ref = balance_reference(r, ref_pose, moving ? &ref_before : nullptr,
@@ -692,10 +731,15 @@ bool TransitionRunner::settle(Ragdoll& r, Match& mt, ScenarioResult& res, Penetr
   return true;
 }
 
+Placement TransitionRunner::foot_placement(const Canon& end, const Match& mt) const {
+  const Placement roots = Placement::matching(data::align_frame(mt.canon.data()), data::align_frame(end.data()));
+  return planted_feet_placement(end, canonical(mt.player->world_pose(mt.time, roots), map_), roots);
+}
+
 void TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, ScenarioResult& res, Penetration& pen) const {
   const double fps = config_.fps;
   const Canon end_canon = canonical_of(r);
-  const Placement pl = Placement::matching(data::align_frame(mt.canon.data()), data::align_frame(end_canon.data()));
+  const Placement pl = foot_placement(end_canon, mt);
   const data::Skeleton& sk = mt.player->clip().skeleton;
   const LocalPose sim_pose = local_of(sk, r.joint_pose());
   Ragdoll probe(character_, config_.ragdoll);  // kinematic penetration probe
@@ -743,13 +787,13 @@ void TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Scena
     pen.lowest = std::min(pen.lowest, probe.lowest_point());
     if (k <= blend_frames) {
       // Skate = how far the shown ankle slides relative to where the clip puts it, while that foot is
-      // on the ground (below 0.12 m, shown and clip): the horizontal part of (shown step - clip step).
+      // on the ground (below kFootDownM, shown and clip): the horizontal part of (shown step - clip step).
       // The clip's own foot motion (a rolling stance foot, a low swing foot) is the data's, and a
       // transition that shows the clip exactly has no skate.
       const Canon& rn = reference.back();
       const Canon& rp = reference[reference.size() - 2];
       for (int foot : {data::kLAnkle, data::kRAnkle})
-        if (c[foot].y() < 0.12 && prev[foot].y() < 0.12 && rn[foot].y() < 0.12 && rp[foot].y() < 0.12) {
+        if (c[foot].y() < kFootDownM && prev[foot].y() < kFootDownM && rn[foot].y() < kFootDownM && rp[foot].y() < kFootDownM) {
           const Vector3d slip = (c[foot] - prev[foot]) - (rn[foot] - rp[foot]);
           skate += Eigen::Vector2d(slip.x(), slip.z()).norm();
         }

@@ -177,6 +177,19 @@ struct ScenarioResult {
   nlohmann::json to_json() const;
 };
 
+/// An ankle below this height (m) is on the ground: the skate score and the blend's placement.
+inline constexpr double kFootDownM = 0.12;
+
+/// Where a matched clip goes for the blend. `roots` puts the clip's root on the ragdoll's (ground
+/// position and heading); `clip` is the clip frame placed by `roots`, `ragdoll` the ragdoll's last
+/// simulated pose (canonical joints, world, m). The result keeps the heading and moves the clip on the
+/// ground so that its planted feet (ankle below kFootDownM in both poses) land where the ragdoll's
+/// are: both planted, their midpoint; none, `roots` unchanged. Matching the roots instead leaves
+/// every difference in root-to-foot offsets to be crossed by sliding feet while the blend's offset
+/// decays; matching the feet leaves it to the root, which may move.
+Placement planted_feet_placement(const std::array<Eigen::Vector3d, data::kCanonicalJoints>& ragdoll,
+                                 const std::array<Eigen::Vector3d, data::kCanonicalJoints>& clip, Placement roots);
+
 class TransitionRunner {
  public:
   /// `db`: a pose database (kept by reference; must outlive the runner). Only rows whose source is a
@@ -239,11 +252,23 @@ class TransitionRunner {
  private:
   /// The clip's joint angles at time t as PD targets; the ragdoll's own current angles as targets.
   PoseTarget clip_target(const ClipPlayer& player, double t) const;
+  PoseTarget pose_target(const ClipPlayer& player, const LocalPose& pose) const;
+  /// An idle scenario's held frame made standable: the feet levelled (each foot keeps its heading,
+  /// loses its pitch and roll) and the pose lifted so its lowest box corner rests 1 mm above the
+  /// ground. DeepMimic's mocap feet are tilted and sink into the ground; held as is, the feet
+  /// flattening on the ground tip the whole body, and it falls with no push at all.
+  struct HeldPose {
+    data::WorldPose world;
+    PoseTarget target;
+  };
+  HeldPose held_pose(const ClipPlayer& player, double t) const;
+  struct Match;
+  /// Where the matched clip goes for the blend: planted_feet_placement from the roots' match.
+  Placement foot_placement(const std::array<Eigen::Vector3d, data::kCanonicalJoints>& end, const Match& match) const;
   PoseTarget current_target(const Ragdoll& r, const ClipPlayer& player) const;
   /// The scenario's impact: the link hit and the impulse (world, N·s).
   std::pair<int, Eigen::Vector3d> impulse_of(const Scenario& s, const Ragdoll& r,
                                              const std::array<Eigen::Vector3d, data::kCanonicalJoints>& start) const;
-  struct Match;
   struct Penetration {
     double lowest = 0;      ///< m, deepest point so far, kinematic phases included (<= 0)
     double lowest_sim = 0;  ///< m, simulated phases only
