@@ -101,6 +101,38 @@ TEST(PipelineRagdoll, PlacedFromMocapFrameMatchesForwardKinematics) {
   }
 }
 
+TEST(PipelineRagdoll, TwoBoneIkReachesTargetsKeepsBonesAndTheFootsOrientation) {
+  // pelvis -> hip -> knee -> ankle, thigh and shin 0.5 m each, hanging straight down from the hip at
+  // (0, 1, 0), the knee slightly bent forward; the foot turned 30° about y.
+  data::Skeleton sk;
+  sk.joints = {{"pelvis", -1, Vector3d::Zero(), false},
+               {"hip", 0, Vector3d(0, 0, 0), false},
+               {"knee", 1, Vector3d(0, -0.5, 0), false},
+               {"ankle", 2, Vector3d(0, -0.5, 0), false}};
+  LocalPose p;
+  p.root_position = Vector3d(0, 1, 0);
+  p.rotation.assign(4, Quaterniond::Identity());
+  p.rotation[2] = Quaterniond(Eigen::AngleAxisd(-0.2, Vector3d::UnitZ()));
+  p.rotation[3] = Quaterniond(Eigen::AngleAxisd(0.2, Vector3d::UnitZ())) * Quaterniond(Eigen::AngleAxisd(0.5236, Vector3d::UnitY()));
+  const Quaterniond foot = forward_kinematics(sk, p).orientation[3];
+  // Reachable (0.9 m from the hip): reached, bones unchanged, the foot keeps its world orientation.
+  const Vector3d target(0.3, 1 - std::sqrt(0.9 * 0.9 - 0.3 * 0.3 - 0.1 * 0.1), 0.1);
+  EXPECT_LT(two_bone_ik(sk, p, 1, 2, 3, target), 1e-9);
+  data::WorldPose w = forward_kinematics(sk, p);
+  EXPECT_LT((w.position[3] - target).norm(), 1e-9);
+  EXPECT_NEAR((w.position[2] - w.position[1]).norm(), 0.5, 1e-12);
+  EXPECT_NEAR((w.position[3] - w.position[2]).norm(), 0.5, 1e-12);
+  EXPECT_LT(w.orientation[3].angularDistance(foot), 1e-9);
+  EXPECT_LT((w.position[1] - Vector3d(0, 1, 0)).norm(), 1e-12);  // nothing above the hip moves
+  // Out of reach (1.5 m away, straight down): the leg stretches toward it and 0.5 m is left.
+  EXPECT_NEAR(two_bone_ik(sk, p, 1, 2, 3, Vector3d(0, -0.5, 0)), 0.5, 1e-5);
+  w = forward_kinematics(sk, p);
+  EXPECT_NEAR(w.position[3].y(), 0.0, 1e-5);
+  EXPECT_NEAR(w.position[3].x(), 0.0, 1e-5);
+  // Not a chain: an error naming the joints.
+  EXPECT_THROW(two_bone_ik(sk, p, 0, 2, 3, target), std::invalid_argument);
+}
+
 TEST(PipelineRagdoll, OdeEulerMotorAnglesAreNegatedIntrinsicXyz) {
   // The ragdoll maps DeepMimic's per-axis limits onto ODE's Euler-mode stops assuming this convention.
   ensure_ode();

@@ -121,13 +121,15 @@ TEST(PipelineTransitions, ScenarioGridIsSeededAndSharedEquallyAcrossKinds) {
 // property of the controller over many runs, not of one trajectory.
 struct IdleRuns {
   int n = 0, fell = 0;
+  std::vector<ScenarioResult> results;  // brute's transitions when asked for
   std::string report;
 };
-IdleRuns idle_runs(double magnitude_ns, TransitionConfig config) {
+IdleRuns idle_runs(double magnitude_ns, TransitionConfig config, bool finish = false) {
   const ScenarioKind idle = scenario_kinds({"stand-push"}).front();
   IdleRuns out;
   if (!std::filesystem::exists(std::filesystem::path(mocap_dir()) / idle.clips.front())) return out;
   TransitionRunner runner(tiny_db(), mocap_dir(), config);
+  MethodUnderTest brute = runner.make_method("brute");
   for (int d = 0; d < 16; ++d) {
     Scenario s{"idle_" + std::to_string(d), idle.clips.front(), idle.times.front(), "chest", 22.5 * d, magnitude_ns,
                idle.name, true};
@@ -135,6 +137,7 @@ IdleRuns idle_runs(double magnitude_ns, TransitionConfig config) {
     ++out.n;
     out.fell += h.fell;
     out.report += " " + std::to_string(d) + (h.fell ? ":fell" : ":up");
+    if (finish) out.results.push_back(runner.finish(s, h, brute));
   }
   return out;
 }
@@ -150,6 +153,30 @@ TEST(PipelineTransitions, IdleStanceStandsThroughLightPushes) {
   EXPECT_EQ(none.fell, 0) << none.report;
   const IdleRuns light = idle_runs(5.0, c);
   EXPECT_LE(light.fell, 1) << "5 N·s chest pushes:" << light.report;  // observed: 0 of 16
+}
+
+TEST(PipelineTransitions, FootLocksKeepPlantedFeetFromSliding) {
+  // Light pushes on the idle, handed back to the tiny database's walking and getup frames: as the
+  // matched clip plays on, the blend's decaying offset slid the planted feet (about 10 cm per
+  // transition); locked, they move only as the clip's own feet do, and the release adds no jerk.
+  TransitionConfig unlocked;
+  unlocked.foot_lock = false;
+  const IdleRuns on = idle_runs(5.0, TransitionConfig{}, true), off = idle_runs(5.0, unlocked, true);
+  if (on.n == 0) GTEST_SKIP() << "no full DeepMimic data (jump clip) under " << mocap_dir();
+  int low = 0, better = 0, smooth = 0;
+  std::string report;
+  for (std::size_t i = 0; i < on.results.size(); ++i) {
+    const ScenarioResult& a = on.results[i];
+    const ScenarioResult& b = off.results[i];
+    low += a.foot_skate_cm < 1.0;
+    better += a.foot_skate_cm < b.foot_skate_cm;
+    smooth += a.jerk_ratio <= 3.0;
+    report += " " + std::to_string(a.foot_skate_cm).substr(0, 4) + "/" + std::to_string(b.foot_skate_cm).substr(0, 4) +
+              "(j " + std::to_string(a.jerk_ratio).substr(0, 4) + ")";
+  }
+  EXPECT_GE(low, 14) << "skate locked/unlocked cm:" << report;
+  EXPECT_GE(better, 14) << report;
+  EXPECT_GE(smooth, 14) << report;
 }
 
 TEST(PipelineTransitions, BlendPlacesTheClipsPlantedFeetOnTheRagdolls) {

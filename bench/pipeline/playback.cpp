@@ -93,6 +93,38 @@ data::WorldPose ClipPlayer::world_pose(double t, const Placement& placement) con
   return forward_kinematics(clip_.skeleton, p);
 }
 
+double two_bone_ik(const data::Skeleton& sk, LocalPose& pose, int top, int mid, int end, const Vector3d& target) {
+  if (sk.joints.at(end).parent != mid || sk.joints.at(mid).parent != top)
+    throw std::invalid_argument("two_bone_ik: joints " + std::to_string(top) + ", " + std::to_string(mid) + ", " +
+                                std::to_string(end) + " are not a parent-child chain");
+  data::WorldPose w = forward_kinematics(sk, pose);
+  const Quaterniond end_world = w.orientation[end];
+  const Vector3d H = w.position[top], K = w.position[mid], A = w.position[end];
+  const double a = (K - H).norm(), b = (A - K).norm();
+  if (a < 1e-9 || b < 1e-9) return (A - target).norm();
+  // Knee: the interior angle H-K-A that makes |A - H| the (reachable) target distance.
+  const double c = std::clamp((target - H).norm(), std::abs(a - b) + 1e-6, a + b - 1e-6);
+  auto interior = [](double x, double y, double z) {
+    return std::acos(std::clamp((x * x + y * y - z * z) / (2 * x * y), -1.0, 1.0));
+  };
+  Vector3d axis = (H - K).cross(A - K);
+  if (axis.norm() < 1e-9) axis = w.orientation[mid] * Vector3d::UnitZ();  // straight leg: its own bend axis
+  axis.normalize();
+  // Rotating A - K about (H - K) × (A - K) by +δ opens the angle at K by δ.
+  const Quaterniond bend(Eigen::AngleAxisd(interior(a, b, c) - interior(a, b, (A - H).norm()), axis));
+  const int mid_parent = sk.joints[mid].parent;
+  pose.rotation[mid] = (w.orientation[mid_parent].conjugate() * (bend * w.orientation[mid])).normalized();
+  w = forward_kinematics(sk, pose);
+  // Hip: swing the chain so that the ankle lies on the line to the target.
+  const Quaterniond swing = Quaterniond::FromTwoVectors(w.position[end] - H, target - H);
+  const int top_parent = sk.joints[top].parent;
+  const Quaterniond top_world = (swing * w.orientation[top]).normalized();
+  pose.rotation[top] = top_parent < 0 ? top_world : (w.orientation[top_parent].conjugate() * top_world).normalized();
+  w = forward_kinematics(sk, pose);
+  pose.rotation[end] = (w.orientation[mid].conjugate() * end_world).normalized();
+  return (w.position[end] - target).norm();
+}
+
 std::array<Vector3d, data::kCanonicalJoints> canonical(const data::WorldPose& pose, const data::JointMap& map) {
   std::array<Vector3d, data::kCanonicalJoints> out;
   data::canonical_positions(pose, map, out.data());

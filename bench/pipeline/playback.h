@@ -43,6 +43,13 @@ struct LocalPose {
 /// FK of a LocalPose on `skeleton` (offsets from the skeleton, root from the pose).
 data::WorldPose forward_kinematics(const data::Skeleton& skeleton, const LocalPose& pose);
 
+/// Two-bone IK on a kinematic pose: moves joint `end` (an ankle) as close to `target` (world, m) as
+/// the chain allows by re-bending `mid` (the knee) in the plane it bends in now and then swinging
+/// `top` (the hip) toward the target. `end` keeps its world orientation (the foot does not turn);
+/// nothing above `top` moves. `top` must be `mid`'s parent and `mid` `end`'s. Returns the distance
+/// left between `end` and `target` (m; > 0 when the target is out of reach).
+double two_bone_ik(const data::Skeleton& skeleton, LocalPose& pose, int top, int mid, int end, const Eigen::Vector3d& target);
+
 class ClipPlayer {
  public:
   ClipPlayer(data::Clip clip, bool loop_wrap);

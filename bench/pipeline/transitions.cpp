@@ -591,8 +591,8 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   const bool settled_ok = settle(r, match, res, pen);
   res.sim_seconds = r.time();
   if (settled_ok) {
-    blend_into_mocap(r, match, res, pen);
-    res.time_to_mocap_s = h.time_since_impact + r.time() + config_.blend_time;
+    const double blend_s = blend_into_mocap(r, match, res, pen);
+    res.time_to_mocap_s = h.time_since_impact + r.time() + blend_s;
   }
   record_penetration(res, pen);
   res.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
@@ -736,7 +736,7 @@ Placement TransitionRunner::foot_placement(const Canon& end, const Match& mt) co
   return planted_feet_placement(end, canonical(mt.player->world_pose(mt.time, roots), map_), roots);
 }
 
-void TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, ScenarioResult& res, Penetration& pen) const {
+double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, ScenarioResult& res, Penetration& pen) const {
   const double fps = config_.fps;
   const Canon end_canon = canonical_of(r);
   const Placement pl = foot_placement(end_canon, mt);
@@ -757,6 +757,20 @@ void TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Scena
   LocalPose mp0 = mt.player->local_pose(mt.time);  // the matched frame, placed
   mp0.root_position = pl.apply(mp0.root_position);
   mp0.rotation[0] = pl.apply(mp0.rotation[0]).normalized();
+  // Foot locks (config_.foot_lock): a foot planted in the clip stays where the shown foot already is
+  // and moves only with the clip's own foot (two-bone IK on that leg); a lock holds past the blend
+  // until the clip lifts that foot, and its offset then decays while the foot is in the air. The
+  // shown motion is back on the clip once no lock holds an offset.
+  struct Lock {
+    bool on = false;
+    Vector3d offset = Vector3d::Zero();  // target − free ankle, horizontal
+  };
+  std::array<Lock, 2> locks;
+  const std::array<int, 2> feet{data::kLAnkle, data::kRAnkle};
+  const std::array<std::array<int, 3>, 2> legs{
+      {{character_.find("left_hip"), character_.find("left_knee"), character_.find("left_ankle")},
+       {character_.find("right_hip"), character_.find("right_knee"), character_.find("right_ankle")}}};
+  int mocap_from = blend_frames;  // the first frame shown exactly as the clip from there on
   for (int k = 1; k <= blend_frames + after_frames; ++k) {
     if (k == blend_frames + 1) res.trace.phase("mocap");
     LocalPose mp = mt.player->local_pose(mt.time + k / fps);
@@ -779,32 +793,55 @@ void TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Scena
           shown.rotation[j] = sim_pose.rotation[j].slerp(a, mp.rotation[j]).normalized();
       }
     }
+    reference.push_back(canonical(forward_kinematics(sk, mp), map_));
+    const Canon& rn = reference.back();
+    const Canon& rp = reference[reference.size() - 2];
+    if (config_.foot_lock) {
+      const Canon free = canonical(forward_kinematics(sk, shown), map_);
+      for (int i = 0; i < 2; ++i) {
+        const int f = feet[static_cast<std::size_t>(i)];
+        Lock& lock = locks[static_cast<std::size_t>(i)];
+        const bool planted = rn[f].y() < kFootDownM && rp[f].y() < kFootDownM && prev[f].y() < kFootDownM;
+        if (planted && (k <= blend_frames || lock.on)) {
+          lock.on = true;
+          lock.offset = prev[f] + (rn[f] - rp[f]) - free[f];
+          lock.offset.y() = 0.0;
+        } else {
+          lock.on = false;
+          lock.offset *= config_.foot_lock_release;
+          if (lock.offset.norm() < 1e-4) lock.offset.setZero();
+        }
+        const auto& leg = legs[static_cast<std::size_t>(i)];
+        if (!lock.offset.isZero() && leg[0] > 0 && leg[1] > 0 && leg[2] > 0)
+          two_bone_ik(sk, shown, leg[0], leg[1], leg[2], free[f] + lock.offset);
+        if (lock.on || !lock.offset.isZero()) mocap_from = std::max(mocap_from, k + 1);
+      }
+    }
     const data::WorldPose w = forward_kinematics(sk, shown);
     const Canon c = canonical(w, map_);
     res.trace.frames.push_back(c);
-    reference.push_back(canonical(forward_kinematics(sk, mp), map_));
     probe.set_link_states(probe.states_from_poses(w, nullptr, nullptr, 0));
     pen.lowest = std::min(pen.lowest, probe.lowest_point());
-    if (k <= blend_frames) {
-      // Skate = how far the shown ankle slides relative to where the clip puts it, while that foot is
-      // on the ground (below kFootDownM, shown and clip): the horizontal part of (shown step - clip step).
-      // The clip's own foot motion (a rolling stance foot, a low swing foot) is the data's, and a
-      // transition that shows the clip exactly has no skate.
-      const Canon& rn = reference.back();
-      const Canon& rp = reference[reference.size() - 2];
-      for (int foot : {data::kLAnkle, data::kRAnkle})
-        if (c[foot].y() < kFootDownM && prev[foot].y() < kFootDownM && rn[foot].y() < kFootDownM && rp[foot].y() < kFootDownM) {
-          const Vector3d slip = (c[foot] - prev[foot]) - (rn[foot] - rp[foot]);
-          skate += Eigen::Vector2d(slip.x(), slip.z()).norm();
-        }
-    }
+    // Skate = how far the shown ankle slides relative to where the clip puts it, while that foot is
+    // on the ground (below kFootDownM, shown and clip): the horizontal part of (shown step - clip step),
+    // over every frame shown (zero once the clip is shown as it is). The clip's own foot motion (a
+    // rolling stance foot, a low swing foot) is the data's, and a transition that shows the clip
+    // exactly has no skate.
+    for (int foot : feet)
+      if (c[foot].y() < kFootDownM && prev[foot].y() < kFootDownM && rn[foot].y() < kFootDownM && rp[foot].y() < kFootDownM) {
+        const Vector3d slip = (c[foot] - prev[foot]) - (rn[foot] - rp[foot]);
+        skate += Eigen::Vector2d(slip.x(), slip.z()).norm();
+      }
     prev = c;
   }
+  // Jerk over every frame that is not yet the clip as it is (the blend, and any lock still held).
+  const int differs = std::min(mocap_from, blend_frames + after_frames);
   const std::vector<Canon> blended(res.trace.frames.begin() + blend_start - 1, res.trace.frames.end());
-  const double j_blend = max_jerk(blended, blend_frames, fps);
-  const double j_ref = max_jerk(reference, blend_frames, fps);
+  const double j_blend = max_jerk(blended, differs, fps);
+  const double j_ref = max_jerk(reference, differs, fps);
   res.jerk_ratio = j_blend / std::max(j_ref, config_.jerk_floor);
   res.foot_skate_cm = 100.0 * skate;
+  return mocap_from / fps;
 }
 
 void TransitionRunner::judge(ScenarioResult& res) const {

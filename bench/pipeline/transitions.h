@@ -89,6 +89,10 @@ struct TransitionConfig {
   /// last simulated pose into the playing clip (false, the original blend).
   bool offset_blend = true;
   double playback_after = 0.5;   ///< s of mocap after the blend (scored for skate, shown in traces)
+  /// Foot locks during the blend (two-bone IK keeps a foot the clip has planted where it is shown);
+  /// a lock lasts until the clip lifts the foot, then its offset shrinks by foot_lock_release per frame.
+  bool foot_lock = true;
+  double foot_lock_release = 0.8;
   double lead_in = 0.3;          ///< s of mocap before the impact in traces
   double fps = 60.0;             ///< trace / scoring frame rate
   int latency_repeats = 5;
@@ -279,7 +283,8 @@ class TransitionRunner {
   bool search_match(const Handoff& h, const MethodUnderTest& m, ScenarioResult& res) const;
   Match load_match(const ScenarioResult& res) const;
   bool settle(Ragdoll& r, Match& match, ScenarioResult& res, Penetration& pen) const;
-  void blend_into_mocap(const Ragdoll& r, const Match& match, ScenarioResult& res, Penetration& pen) const;
+  /// Returns the seconds from the end of settling until the motion shown is the clip as it is.
+  double blend_into_mocap(const Ragdoll& r, const Match& match, ScenarioResult& res, Penetration& pen) const;
   void record_penetration(ScenarioResult& res, const Penetration& pen) const;
   void judge(ScenarioResult& res) const;
   const ClipPlayer& player_for(const std::string& rel_path) const;
