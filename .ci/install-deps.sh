@@ -9,7 +9,8 @@ packages=(
   libeigen3-dev libflann-dev liblz4-dev libnanoflann-dev libbenchmark-dev libgtest-dev libode-dev
   libann-dev libfaiss-dev libhnswlib-dev libopenblas-dev libhdf5-dev
   nlohmann-json3-dev libcli11-dev
-  python3 python3-venv chromium
+  # chromium + chromium-driver: the report's browser tests (selenium drives Debian's driver; nothing is downloaded)
+  python3 python3-venv chromium chromium-driver
   # make fuzz: clang with libFuzzer. Debian's clang only recommends the compiler-rt runtimes
   # (libclang_rt.fuzzer / asan / ubsan), and recommends are not installed here, so they are named;
   # libomp-dev is clang's OpenMP (the search core and the data tools use OpenMP).

@@ -11,7 +11,7 @@ import math
 import os
 
 from . import (durable, fig_accuracy, fig_filmstrip, fig_scaling, fig_streams, fig_tradeoff, fig_transitions,
-               metrics, tables)
+               interactive, metrics, tables)
 from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles
 from .writers import render_html, render_markdown
@@ -52,7 +52,7 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     # that points at pictures of another build.
     for name in os.listdir(out_dir):      # stale pictures of an earlier build would be misleading
         if (name.endswith((".png", ".gif")) and not name.startswith("screenshot")) or \
-                name in ("index.html", "report.md", "figures.json"):
+                name in ("index.html", "report.md", "figures.json", interactive.FILE):
             os.remove(os.path.join(out_dir, name))
     ok = res.ok_records()
     summary = res.transitions
@@ -186,6 +186,9 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         "distance ratio is returned over true neighbour distance (1 = exact). Lines join each method's Pareto "
         "frontier over its settings; peers (other libraries) are dashed. figures.json beside this page holds "
         "the numbers behind every figure.")})
+    intro.append({"type": "link", "href": interactive.FILE, "text": (
+        "Interactive charts (hover for every number, choose the axes, toggle methods; works offline): "),
+        "label": interactive.FILE})
     if not_run:
         intro += [{"type": "text", "text": "Not run (these parts of the report are empty):"},
                   {"type": "list", "items": [f"not run: {n}" for n in not_run]}]
@@ -199,8 +202,10 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     durable.write_text(os.path.join(out_dir, "figures.json"), json.dumps(
         _json_safe({"figures": figures, "not_run": not_run}), indent=1, default=str, allow_nan=False))
     durable.write_text(os.path.join(out_dir, "report.md"), render_markdown(doc))
+    log("report: interactive page")
+    inter = interactive.write_interactive(res, out_dir, doc["generated"])
     durable.write_text(os.path.join(out_dir, "index.html"), render_html(doc))
-    return {"doc": doc, "figures": figures, "not_run": not_run, "results": res}
+    return {"doc": doc, "figures": figures, "not_run": not_run, "results": res, "interactive": inter}
 
 
 __all__ = ["build_report", "Results"]

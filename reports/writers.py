@@ -2,7 +2,8 @@
 
 Document model (built by build.py): {"title", "generated", "sections": [{"id", "title", "blocks": [...]}]}
 with blocks {"type": "text", "text"}, {"type": "missing", "text"} (an input that was not run),
-{"type": "list", "items"}, {"type": "figure", "file", "title", "caption"}, {"type": "table", ...Table}.
+{"type": "list", "items"}, {"type": "link", "text", "href", "label"} (a page beside this one),
+{"type": "figure", "file", "title", "caption"}, {"type": "table", ...Table}.
 The HTML is one static file with inline CSS; images are referenced by relative name (they sit beside
 it); no external URL anywhere. A few lines of inline script mark images that failed to load (a banner,
 and data-broken-images on <body>, which the headless-browser test reads).
@@ -67,6 +68,8 @@ def _html_block(b) -> str:
         return f"<p>{_e(b['text'])}</p>"
     if t == "missing":
         return f'<p class="missing">{_e(b["text"])}</p>'
+    if t == "link":  # a page beside this one (relative href, never a URL)
+        return f'<p>{_e(b["text"])}<a href="{_e(b["href"])}">{_e(b["label"])}</a></p>'
     if t == "list":
         return "<ul>" + "".join(f"<li>{_e(i)}</li>" for i in b["items"]) + "</ul>"
     if t == "figure":
@@ -100,6 +103,8 @@ def render_markdown(doc) -> str:
                 out += [b["text"], ""]
             elif t == "missing":
                 out += [f"> **{b['text']}**", ""]
+            elif t == "link":
+                out += [f"{b['text']}[{_md(b['label'])}]({b['href']})", ""]
             elif t == "list":
                 out += [f"- {i}" for i in b["items"]] + [""]
             elif t == "figure":
