@@ -223,7 +223,7 @@ def _stream_hover(name, rate, recs, med):
              _line("cold kdtree latency, mean", _fmt(med["cold_latency_us_mean"], " µs")),
              _line("answers identical to cold", "yes" if ident else "NO"),
              _line("memory", _mib(r.get("index_bytes"))), _line("build time", _fmt(r.get("build_s"), " s")),
-             _line("streams × queries", f"{r.get('n_streams', 'n/a')} × {r.get('n_query', 'n/a')}")]
+             _line("streams × queries", f"{_fmt(r.get('n_streams'))} × {_fmt(r.get('n_query'))}")]
     if len(recs) > 1:
         lines.append(_line("records (medians shown)", len(recs)))
     return "<br>".join(lines)
@@ -365,8 +365,9 @@ Promise.all(pending).then(function(){document.body.setAttribute('data-charts-rea
 
 
 def _json_script(obj) -> str:
-    """JSON safe inside <script>: '</' cannot end the element early."""
-    return json.dumps(obj, allow_nan=False, ensure_ascii=False).replace("</", "<\\/")
+    """JSON safe inside <script>: no '<' at all (a '</script>' or '<!--' in a string cannot end or confuse the
+    element); JSON.parse turns the escape back into '<'. '<' only ever occurs inside JSON strings."""
+    return json.dumps(obj, allow_nan=False, ensure_ascii=False).replace("<", "\\u003c")
 
 
 def plotly_js() -> str:
