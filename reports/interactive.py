@@ -199,6 +199,115 @@ def transition_charts(summary, looks: Looks, peer_methods=frozenset()):
         "y": y_opts, "subsets": subsets, "series": series}]
 
 
+SCENARIO_FIELDS = ("latency_us", "match_dist", "match_ratio") + tuple(f for f, _ in SCORES)
+
+
+def _scenario_hover(sc):
+    ok = sc.get("success")
+    lines = [f"<b>{html.escape(str(sc.get('method')))}</b> — {html.escape(str(sc.get('scenario_id')))}",
+             _line("kind", sc.get("kind", "n/a")), _line("clip", sc.get("clip", "n/a")),
+             _line("impact", f"{sc.get('impact_body', 'n/a')}, {_fmt(sc.get('magnitude_ns'), ' N·s')} at "
+                   f"{_fmt(sc.get('direction_deg'), '°')}"),
+             _line("outcome", ("success" if ok else "failed" if ok is False else "n/a") +
+                   (", fell" if sc.get("fell") else "")),
+             _line("matched", f"{sc.get('matched_clip', 'n/a')} frame {sc.get('matched_frame', 'n/a')} "
+                   f"(distance {_fmt(sc.get('match_dist'))}, ratio to exact {_fmt(sc.get('match_ratio'))})"),
+             _line("search latency", _fmt(sc.get("latency_us"), " µs"))]
+    if sc.get("failure_reason"):
+        lines.append(_line("failure", sc["failure_reason"]))
+    lines += [_line(label, _fmt(sc.get(f))) for f, label in SCORES]
+    return "<br>".join(lines)
+
+
+def scenario_charts(summary, looks: Looks, peer_methods=frozenset()):
+    """One chart: a point per (method, scenario), so a reader can find the scenario behind an outlier."""
+    scen = [sc for sc in (summary or {}).get("scenarios") or [] if isinstance(sc, dict) and sc.get("method")]
+    if not scen:
+        return []
+    kinds = sorted({str(sc["kind"]) for sc in scen if sc.get("kind")})
+    subsets = [{"key": "all", "label": "all kinds"}] + [{"key": k, "label": k} for k in kinds]
+    series = []
+    for name in sorted({str(sc["method"]) for sc in scen}):
+        mine = [sc for sc in scen if str(sc["method"]) == name]
+        data = {}
+        for sub in subsets:
+            rows = [sc for sc in mine if sub["key"] == "all" or str(sc.get("kind")) == sub["key"]]
+            if rows:
+                data[sub["key"]] = {f: [_val(sc.get(f)) for sc in rows] for f in SCENARIO_FIELDS}
+                data[sub["key"]]["text"] = [_scenario_hover(sc) for sc in rows]
+        series.append(_series(name, name.split("(", 1)[0] in peer_methods, looks, data))
+    return [{
+        "id": "transitions-scenarios",
+        "title": "Transition scores per scenario",
+        "caption": (f"One point per (method, scenario): {len(scen)} scenario records. Hover an outlier for its "
+                    "scenario, clip, impact, matched frame and failure reason."),
+        "connect": "none",
+        "x": [{"field": "latency_us", "label": "search latency (µs)", "better": "low", "log": True},
+              {"field": "match_ratio", "label": "match distance ÷ exact match distance", "better": "low",
+               "log": False},
+              {"field": "match_dist", "label": "match distance", "better": "low", "log": False}],
+        "y": [{"field": f, "label": label, "better": "low", "log": False} for f, label in SCORES],
+        "subsets": subsets, "series": series}]
+
+
+# ---------------------------------------------------------------- scaling
+
+SCALE_FIELDS = ("latency_us_mean", "latency_us_p99", "build_s", "index_bytes", "recall_at_k")
+
+
+def _scale_hover(label, n, recs, med):
+    lines = [f"<b>{html.escape(label)}</b>", _line("database size n", f"{int(n):,}"),
+             _line("latency mean / p99", f"{_fmt(med['latency_us_mean'])} / {_fmt(med['latency_us_p99'])} µs"),
+             _line("recall@k", _fmt(med["recall_at_k"])), _line("memory", _mib(med["index_bytes"])),
+             _line("build time", _fmt(med["build_s"], " s"))]
+    if len(recs) > 1:
+        lines.append(_line("records (medians shown)", len(recs)))
+    return "<br>".join(lines)
+
+
+def scaling_charts(records, looks: Looks):
+    """One chart per (base dataset, query set, k) of the scaling runs: a line per setting over n."""
+    scaled = [r for r in records if r.get("scale_of") and r.get("status", "ok") == "ok"
+              and metrics.finite(r.get("n_base"))]
+    charts = []
+    for (base, qs, k), recs in sorted(metrics.group_by(scaled, "scale_of", "query_set", "k").items(),
+                                      key=lambda kv: tuple(map(str, kv[0]))):
+        per = {}
+        for r in recs:
+            per.setdefault(metrics.setting_label(r), {}).setdefault(r["n_base"], []).append(r)
+        series = []
+        for label, by_n in sorted(per.items(), key=lambda kv: (metrics.is_peer(next(iter(kv[1].values()))[0]),
+                                                               kv[0])):
+            first = next(iter(by_n.values()))[0]
+            ns = sorted(by_n)
+            d = {f: [] for f in SCALE_FIELDS}
+            d["n_base"], d["text"] = [float(n) for n in ns], []
+            for n in ns:
+                med = {f: _median(by_n[n], f) for f in SCALE_FIELDS}
+                for f in SCALE_FIELDS:
+                    d[f].append(med[f])
+                d["text"].append(_scale_hover(label, n, by_n[n], med))
+            s = _series(label, metrics.is_peer(first), looks, {"all": d})
+            s["color"], s["symbol"] = looks.color(metrics.series_key(first)), looks.symbol(metrics.series_key(first))
+            series.append(s)
+        kt = metrics.k_text(k)
+        charts.append({
+            "id": f"scaling-{slug(base, qs, 'k' + kt)}",
+            "title": f"Scaling — {base}, {qs} queries, k = {kt}",
+            "caption": ("A line per setting over database sizes (subsets of the dataset); repeated runs at one size "
+                        "are reduced to their median."),
+            "connect": "sorted",
+            "x": [{"field": "n_base", "label": "database size n (frames)", "better": "low", "log": True}],
+            "y": [{"field": "latency_us_mean", "label": "latency, mean (µs)", "better": "low", "log": True},
+                  {"field": "latency_us_p99", "label": "latency, p99 (µs)", "better": "low", "log": True},
+                  {"field": "build_s", "label": "build time (s)", "better": "low", "log": True},
+                  {"field": "index_bytes", "label": "index memory (bytes)", "better": "low", "log": True},
+                  {"field": "recall_at_k", "label": f"recall@{kt}", "better": "high", "log": False}],
+            "subsets": [{"key": "all", "label": "all"}],
+            "series": series})
+    return charts
+
+
 # ---------------------------------------------------------------- streams
 
 STREAM_FIELDS = ("speedup_vs_cold", "warm_fraction", "latency_us_mean", "latency_us_p50", "latency_us_p99",
@@ -404,7 +513,7 @@ def render_page(sections, generated: str, plotly_source: str | None = None) -> s
 
 
 def build_sections(res):
-    """The page's sections from loaded Results: accuracy, transitions, streams (each may be empty)."""
+    """The page's sections from loaded Results: accuracy, scaling, transitions, streams (each may be empty)."""
     ok = res.ok_records()
     stream_ok = [r for r in res.streams if r.get("status", "ok") == "ok"]
     summary = res.transitions
@@ -417,8 +526,11 @@ def build_sections(res):
     return [
         {"id": "accuracy", "title": "Accuracy vs speed", "charts": accuracy_charts(ok, looks),
          "missing": "not run: search runs (no ok search records)"},
+        {"id": "scaling", "title": "Scaling with database size", "charts": scaling_charts(ok, looks),
+         "missing": "not run: scaling (no search records with scale_of)"},
         {"id": "transitions", "title": "Transition scores vs search latency",
-         "charts": transition_charts(summary, looks, peers) if summary else [],
+         "charts": (transition_charts(summary, looks, peers) + scenario_charts(summary, looks, peers)
+                    if summary else []),
          "missing": "not run: transitions (no summary.json with methods)"},
         {"id": "streams", "title": "Streams: warm-started exact search against frame rate",
          "charts": stream_charts(stream_ok, looks), "missing": "not run: streams (no ok stream records)"},

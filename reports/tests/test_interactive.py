@@ -182,3 +182,33 @@ def test_script_end_in_data_cannot_break_the_page():
     text = interactive.render_page([{"id": "s", "title": "S", "charts": [spec]}], "gen", plotly_source="")
     assert chart_specs(text)["c"]["series"][0]["name"] == "</script><script>alert(1)</script>"
     assert "<script>alert(1)" not in text
+
+
+def test_scenario_chart(page, fixture_dir):
+    """A point per scenario record; fixture scenario s000 of brute: walk-hit, latency 2300 µs, residual 2.1 cm."""
+    spec = page["specs"]["transitions-scenarios"]
+    with open(f"{fixture_dir}/transitions/summary.json") as f:
+        scen = json.load(f)["scenarios"]
+    assert sum(len(s["data"]["all"]["text"]) for s in spec["series"]) == len(scen) == 40
+    brute = next(s for s in spec["series"] if s["name"] == "brute")
+    walk = brute["data"]["walk-hit"]
+    assert len(walk["text"]) == 5 and len(brute["data"]["fall"]["text"]) == 5
+    i = next(i for i, t in enumerate(walk["text"]) if "s000" in t)
+    assert walk["latency_us"][i] == 2300.0 and walk["settle_residual_cm"][i] == 2.1
+    for part in ("kind: <b>walk-hit</b>", "clip: <b>walk</b>", "impact: <b>chest, 150 N·s at 0°</b>",
+                 "outcome: <b>success</b>", "matched: <b>getup frame 100 (distance 0.3, ratio to exact 1)</b>"):
+        assert part in walk["text"][i], (part, walk["text"][i])
+    failed = [t for s in spec["series"] for t in s["data"]["all"]["text"] if "outcome: <b>failed" in t]
+    want = [sc for sc in scen if sc.get("success") is False]
+    assert len(failed) == len(want)
+    assert want and sum("failure: <b>" in t for t in failed) == sum(bool(sc.get("failure_reason")) for sc in want)
+
+
+def test_scaling_chart(page):
+    """fixtures/results/runs/scaling__cmu.json: brute at n = 10k, 30k, 100k with mean latency 200, 600, 2000 µs."""
+    spec = page["specs"]["scaling-cmu_heldout_k10"]
+    assert [s["name"] for s in spec["series"]] == ["brute", "kdtree(leaf=8; eps=0)", "hnswlib(M=16; ef=50)"]
+    d = spec["series"][0]["data"]["all"]
+    assert d["n_base"] == [10000.0, 30000.0, 100000.0] and d["latency_us_mean"] == [200.0, 600.0, 2000.0]
+    assert "database size n: <b>10,000</b>" in d["text"][0]
+    assert spec["series"][2]["peer"] is True and spec["connect"] == "sorted"

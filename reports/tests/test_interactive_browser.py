@@ -103,12 +103,13 @@ def loaded(browser, built):
 
 def test_page_loads_without_console_messages_or_fetches(loaded):
     d = loaded["driver"]
-    assert loaded["n"] == 6        # 4 accuracy charts, transitions, streams (see test_interactive.py)
+    assert loaded["n"] == 8   # 4 accuracy, scaling, transition scores and scenarios, streams (test_interactive.py)
     assert loaded["log"] == [], loaded["log"]
     fetched = d.execute_script("return performance.getEntriesByType('resource').map(e => e.name)")
     assert [u for u in fetched if not u.startswith(("data:", "blob:"))] == []
     # every chart drew its series
-    for cid, n_series in (("accuracy-cmu_heldout_k10", 10), ("transitions-scores", 4), ("streams-bandai_k10", 2)):
+    for cid, n_series in (("accuracy-cmu_heldout_k10", 10), ("scaling-cmu_heldout_k10", 3), ("transitions-scores", 4),
+                          ("transitions-scenarios", 4), ("streams-bandai_k10", 2)):
         assert d.execute_script(f"return {gd_js(cid)}.querySelectorAll('.scatterlayer .trace').length") == n_series
 
 
