@@ -129,7 +129,8 @@ def test_hover_shows_the_points_numbers(loaded, tmp_path):
                  "latency mean / p50 / p99:", "QPS (1 thread):", "memory:", "MiB", "build time:"):
         assert part in label, (part, label)
     save_shot(d, tmp_path, "interactive-hover.png")
-    ActionChains(d).move_by_offset(0, -400).perform()       # off the plot: the label goes away
+    # off the plot (onto its controls, just above it, in view): the label goes away
+    ActionChains(d).move_to_element(d.find_element(By.CSS_SELECTOR, f"#{cid} .controls")).perform()
     WebDriverWait(d, 10).until(lambda d: not d.find_elements(By.CSS_SELECTOR, f"#{cid} .hoverlayer .hovertext"))
 
 
