@@ -13,7 +13,7 @@ import os
 from . import (durable, fig_accuracy, fig_filmstrip, fig_scaling, fig_streams, fig_tradeoff, fig_transitions,
                interactive, metrics, tables)
 from .load import Results, load_many, load_results  # noqa: F401
-from .plotting import Styles
+from .plotting import Styles, series_order
 from .writers import render_html, render_markdown
 
 
@@ -56,8 +56,7 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
             os.remove(os.path.join(out_dir, name))
     ok = res.ok_records()
     summary = res.transitions
-    styles = Styles([metrics.series_key(r) for r in res.records + res.streams] +
-                    [str(m["method"]) for m in fig_transitions.method_list(summary)])
+    styles = Styles(series_order(res))
     figures, sections, not_run = [], [], list(res.missing)
 
     def add(sec_id, title, blocks):

@@ -2,7 +2,8 @@
 
 Input: ok search records (not scaling runs). x = latency_us_mean (µs, mean single-query latency, log
 axis); left y = recall_at_k (tie-tolerant, 0..1), right y = mean_dist_ratio (returned / true distance,
->= 1). Every record is a faint point; each method's Pareto frontier is a line (ours solid, peers dashed).
+>= 1). Every record is a faint point; each method's Pareto frontier is a line (ours solid with filled
+markers, peers dashed with open ones).
 """
 
 from __future__ import annotations
@@ -34,10 +35,12 @@ def _one(dataset, query_set, k, recs, out_dir, styles):
         fr_d = metrics.pareto_frontier(zip(lat, ratio), maximize_y=False)
         c, m, ls = styles.color(key), styles.marker(key), "--" if peer else "-"
         for ax, ys, fr in ((ax_r, rec_k, fr_r), (ax_d, ratio, fr_d)):
-            ax.scatter(lat, ys, color=c, marker=m, s=12, alpha=0.35, linewidths=0)
+            # peers: open markers (as on the interactive page), ours filled
+            ax.scatter(lat, ys, marker=m, s=14, alpha=0.45, facecolors="none" if peer else c, edgecolors=c,
+                       linewidths=0.8 if peer else 0)
             if fr:
-                ax.plot([p[0] for p in fr], [p[1] for p in fr], ls, color=c, marker=m, ms=4,
-                        label=key + (" (peer)" if peer else ""))
+                ax.plot([p[0] for p in fr], [p[1] for p in fr], ls, color=c, marker=m, ms=4.5,
+                        mfc="none" if peer else c, label=key + (" (peer)" if peer else ""))
         series[key] = {
             "peer": peer, "settings": [metrics.setting_label(r) for r in mrecs],
             "latency_us": clean(lat), "recall_at_k": clean(rec_k), "mean_dist_ratio": clean(ratio),

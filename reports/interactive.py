@@ -17,8 +17,8 @@ Chart spec (one JSON object per chart, built by the *_charts functions; the test
 axes change); "sorted" joins the points in their order; "none" draws markers only.
 
 Looks: ours are filled markers with solid lines, peers open markers with dashed lines, listed in separate legend
-groups. Colours come from a colour-blind-safe set of 12 (Okabe-Ito and Tol's muted) paired with 7 marker shapes;
-12 and 7 are coprime, so the first 84 series all differ in colour, shape or both.
+groups. Colours and shapes are plotting.Styles' (the static figures use the same): a colour-blind-safe set of 12
+paired with 7 marker shapes, ours ordered first.
 """
 
 from __future__ import annotations
@@ -33,33 +33,13 @@ from . import durable, metrics
 from .fig_streams import stream_rows
 from .fig_transitions import SCORES, method_list
 from .load import _number
-from .plotting import slug
+from .plotting import PALETTE, SHAPES, Styles, series_order, slug  # noqa: F401
 from .writers import CSS
 
 FILE = "interactive.html"
 
-PALETTE = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#000000", "#882255",
-           "#999933", "#332288", "#44AA99", "#AA4499")
-SYMBOLS = ("circle", "square", "diamond", "triangle-up", "cross", "star", "triangle-down")
-
-
-class Looks:
-    """Stable colour and marker shape per series name across every chart of the page. `keys` in the order
-    they are given looks (duplicates dropped): ours first, then peers, so that when colours run out a peer
-    repeats the colour of one of ours, which its open marker and dashed line set apart."""
-
-    def __init__(self, keys):
-        self._keys = list(dict.fromkeys(map(str, keys)))
-
-    def _index(self, key):
-        key = str(key)
-        return self._keys.index(key) if key in self._keys else len(self._keys)
-
-    def color(self, key):
-        return PALETTE[self._index(key) % len(PALETTE)]
-
-    def symbol(self, key):
-        return SYMBOLS[self._index(key) % len(SYMBOLS)]
+# One look per series for the static figures and this page (plotting.py).
+Looks = Styles
 
 
 def _val(v):
@@ -517,10 +497,7 @@ def build_sections(res):
     ok = res.ok_records()
     stream_ok = [r for r in res.streams if r.get("status", "ok") == "ok"]
     summary = res.transitions
-    tmethods = [str(m["method"]) for m in method_list(summary)] if summary else []
-    recs = res.records + res.streams
-    looks = Looks(sorted({metrics.series_key(r) for r in recs if not metrics.is_peer(r)}) +
-                  sorted({metrics.series_key(r) for r in recs if metrics.is_peer(r)}) + sorted(tmethods))
+    looks = Looks(series_order(res))
     peers = frozenset(str(r.get("method")) for r in res.records if metrics.is_peer(r)) | frozenset(
         metrics.series_key(r) for r in res.records if metrics.is_peer(r))
     return [

@@ -23,23 +23,47 @@ plt.rcParams.update({
     "legend.fontsize": 7, "axes.titlesize": 10, "svg.hashsalt": "posebench",
 })
 
-# Distinct hues first (tab10), then two more qualitative sets: neighbours in the list never look alike.
-_PALETTE = plt.get_cmap("tab10").colors + plt.get_cmap("Dark2").colors + plt.get_cmap("Set1").colors
+# Colour-blind-safe hues: Okabe-Ito's (its yellow dropped: too pale on white) and five of Paul Tol's muted set.
+PALETTE = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#000000", "#882255",
+           "#999933", "#332288", "#44AA99", "#AA4499")
+# (plotly symbol, matplotlib marker) pairs of the same shape. 7 shapes and 12 colours are coprime, so the
+# first 84 series all differ in colour, shape or both.
+SHAPES = (("circle", "o"), ("square", "s"), ("diamond", "D"), ("triangle-up", "^"), ("cross", "P"),
+          ("star", "*"), ("triangle-down", "v"))
+
+
+def series_order(res):
+    """The series names of a Results in the order they get looks: ours, then peers (each sorted), then the
+    transition method specs. When colours run out a peer repeats one of ours', never a peer's."""
+    from .fig_transitions import method_list  # late: fig_transitions imports this module
+    from .metrics import is_peer, series_key
+    recs = list(res.records) + list(res.streams)
+    return (sorted({series_key(r) for r in recs if not is_peer(r)}) + sorted({series_key(r) for r in recs if is_peer(r)})
+            + sorted(str(m["method"]) for m in method_list(res.transitions)))
 
 
 class Styles:
-    """Stable colour/marker per series key: same method, same look in every figure of one report."""
+    """Stable colour and marker shape per series key: same method, same look in every figure of one report,
+    static (matplotlib) and interactive (plotly) alike. `keys` keep the order given (duplicates dropped); see
+    series_order."""
 
     def __init__(self, keys):
-        self._keys = sorted(set(keys))
+        self._keys = list(dict.fromkeys(map(str, keys)))
+
+    def _index(self, key):
+        key = str(key)
+        return self._keys.index(key) if key in self._keys else len(self._keys)
 
     def color(self, key):
-        i = self._keys.index(key) if key in self._keys else len(self._keys)
-        return _PALETTE[i % len(_PALETTE)]
+        return PALETTE[self._index(key) % len(PALETTE)]
 
     def marker(self, key):
-        i = self._keys.index(key) if key in self._keys else 0
-        return "os^vD<>ph*"[i % 10]
+        """matplotlib marker."""
+        return SHAPES[self._index(key) % len(SHAPES)][1]
+
+    def symbol(self, key):
+        """plotly marker symbol of the same shape as marker()."""
+        return SHAPES[self._index(key) % len(SHAPES)][0]
 
 
 def save(fig, out_dir: str, name: str) -> str:
