@@ -185,9 +185,13 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         "distance ratio is returned over true neighbour distance (1 = exact). Lines join each method's Pareto "
         "frontier over its settings; peers (other libraries) are dashed. figures.json beside this page holds "
         "the numbers behind every figure.")})
-    intro.append({"type": "link", "href": interactive.FILE, "text": (
-        "Interactive charts (hover for every number, choose the axes, toggle methods; works offline): "),
-        "label": interactive.FILE})
+    no_plotly = interactive.unavailable()
+    if no_plotly:
+        not_run.append(no_plotly)
+    else:
+        intro.append({"type": "link", "href": interactive.FILE, "text": (
+            "Interactive charts (hover for every number, choose the axes, toggle methods; works offline): "),
+            "label": interactive.FILE})
     if not_run:
         intro += [{"type": "text", "text": "Not run (these parts of the report are empty):"},
                   {"type": "list", "items": [f"not run: {n}" for n in not_run]}]
@@ -201,8 +205,10 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     durable.write_text(os.path.join(out_dir, "figures.json"), json.dumps(
         _json_safe({"figures": figures, "not_run": not_run}), indent=1, default=str, allow_nan=False))
     durable.write_text(os.path.join(out_dir, "report.md"), render_markdown(doc))
-    log("report: interactive page")
-    inter = interactive.write_interactive(res, out_dir, doc["generated"])
+    inter = None
+    if not no_plotly:
+        log("report: interactive page")
+        inter = interactive.write_interactive(res, out_dir, doc["generated"])
     durable.write_text(os.path.join(out_dir, "index.html"), render_html(doc))
     return {"doc": doc, "figures": figures, "not_run": not_run, "results": res, "interactive": inter}
 

@@ -459,6 +459,15 @@ def _json_script(obj) -> str:
     return json.dumps(obj, allow_nan=False, ensure_ascii=False).replace("<", "\\u003c")
 
 
+def unavailable() -> str | None:
+    """None when the page can be built; else a "not run" note saying why (plotly is not installed)."""
+    try:
+        import plotly.offline  # noqa: F401
+    except ImportError as e:
+        return (f"interactive page ({e}; `bash .ci/install-deps.sh` installs reports/requirements.txt into .venv)")
+    return None
+
+
 def plotly_js() -> str:
     import plotly.offline  # the pinned plotly package ships the matching plotly.min.js
     return plotly.offline.get_plotlyjs()

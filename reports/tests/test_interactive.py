@@ -212,3 +212,22 @@ def test_scaling_chart(page):
     assert d["n_base"] == [10000.0, 30000.0, 100000.0] and d["latency_us_mean"] == [200.0, 600.0, 2000.0]
     assert "database size n: <b>10,000</b>" in d["text"][0]
     assert spec["series"][2]["peer"] is True and spec["connect"] == "sorted"
+
+
+def test_without_plotly_the_page_is_named_not_run(monkeypatch, tmp_path, fixture_dir):
+    """An old virtualenv without plotly still gets the static report, which says why the page is absent."""
+    import builtins
+    real_import = builtins.__import__
+
+    def no_plotly(name, *a, **kw):
+        if name == "plotly" or name.startswith("plotly."):
+            raise ImportError("No module named 'plotly'")
+        return real_import(name, *a, **kw)
+
+    monkeypatch.setattr(builtins, "__import__", no_plotly)
+    out = tmp_path / "out"
+    result = build_report(fixture_dir, str(out), log=lambda *a: None)
+    assert result["interactive"] is None and not (out / interactive.FILE).exists()
+    note = next(n for n in result["not_run"] if n.startswith("interactive page"))
+    assert "No module named 'plotly'" in note and "install-deps" in note
+    assert f'href="{interactive.FILE}"' not in (out / "index.html").read_text()
