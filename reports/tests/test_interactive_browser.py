@@ -39,7 +39,9 @@ def make_driver(tmp):
     opts.binary_location = CHROMIUM
     for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--disable-gpu", "--no-first-run",
               "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--disable-extensions", "--disable-default-apps", "--window-size=1400,1000",
+              "--disable-extensions", "--disable-default-apps",
+              # tall enough for the whole fixture page: nothing scrolls, so a hover label survives a screenshot
+              "--window-size=1400,5600",
               f"--user-data-dir={tmp / 'chromium-profile'}", f"--disk-cache-dir={tmp / 'chromium-cache'}",
               # no name resolves: any fetch from outside fails (and logs) instead of reaching a network
               "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE localhost"):
@@ -86,9 +88,11 @@ def trace_index(driver, chart_id, name):
     return driver.execute_script(f"return {gd_js(chart_id)}.data.findIndex(t => t.name === arguments[0])", name)
 
 
-def save_shot(driver, tmp_path, name):
+def save_bytes(tmp_path, name, png):
+    """A screenshot kept as a test artifact: in the pytest tmp dir and in build/report-tests/."""
     shot = tmp_path / name
-    assert driver.save_screenshot(str(shot)) and shot.stat().st_size > 10000
+    shot.write_bytes(png)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 10000
     os.makedirs(ARTIFACTS, exist_ok=True)
     shutil.copy(shot, os.path.join(ARTIFACTS, name))
     print(f"screenshot: {shot} (copy in {ARTIFACTS})")
@@ -118,7 +122,6 @@ def test_hover_shows_the_points_numbers(loaded, tmp_path):
     cid = "accuracy-cmu_heldout_k10"
     i = trace_index(d, cid, "hnswlib")
     assert i >= 0
-    d.execute_script(f"{gd_js(cid)}.scrollIntoView({{block: 'center'}})")
     # the first drawn point of the trace (its fastest frontier point), hovered by a real mouse move
     pt = d.execute_script(f"return {gd_js(cid)}.querySelectorAll('.scatterlayer .trace')[arguments[0]]"
                           ".querySelector('.points path')", i)
@@ -128,7 +131,12 @@ def test_hover_shows_the_points_numbers(loaded, tmp_path):
     for part in ("hnswlib(M=16,ef=", "query params: ef=", "recall@10:", "distance ratio mean / max:",
                  "latency mean / p50 / p99:", "QPS (1 thread):", "memory:", "MiB", "build time:"):
         assert part in label, (part, label)
-    save_shot(d, tmp_path, "interactive-hover.png")
+    # the chart with its label, wherever the mouse move scrolled the window (page coordinates)
+    r = d.execute_script(f"var b=document.getElementById({json.dumps(cid)}).getBoundingClientRect();"
+                         "return [b.left+window.scrollX, b.top+window.scrollY, b.width, b.height]")
+    shot = d.execute_cdp_cmd("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": False, "clip": {
+        "x": r[0], "y": r[1], "width": r[2], "height": r[3], "scale": 1}})
+    save_bytes(tmp_path, "interactive-hover.png", base64.b64decode(shot["data"]))
     # off the plot (onto its controls, just above it, in view): the label goes away
     ActionChains(d).move_to_element(d.find_element(By.CSS_SELECTOR, f"#{cid} .controls")).perform()
     WebDriverWait(d, 10).until(lambda d: not d.find_elements(By.CSS_SELECTOR, f"#{cid} .hoverlayer .hovertext"))
@@ -221,12 +229,7 @@ def test_no_new_console_messages_after_interaction(loaded, tmp_path):
     assert console(d) == []
     # the whole page, beyond the window (Chromium's DevTools screenshot)
     shot = d.execute_cdp_cmd("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": True})
-    path = tmp_path / "interactive.png"
-    path.write_bytes(base64.b64decode(shot["data"]))
-    assert path.stat().st_size > 50000
-    os.makedirs(ARTIFACTS, exist_ok=True)
-    shutil.copy(path, os.path.join(ARTIFACTS, path.name))
-    print(f"screenshot: {path} (copy in {ARTIFACTS})")
+    save_bytes(tmp_path, "interactive.png", base64.b64decode(shot["data"]))
 
 
 def test_console_and_fetch_checks_are_real(browser, built, tmp_path):
