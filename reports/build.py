@@ -11,9 +11,9 @@ import math
 import os
 
 from . import (durable, fig_accuracy, fig_filmstrip, fig_scaling, fig_streams, fig_tradeoff, fig_transitions,
-               metrics, tables)
+               interactive, metrics, tables)
 from .load import Results, load_many, load_results  # noqa: F401
-from .plotting import Styles
+from .plotting import Styles, series_order
 from .writers import render_html, render_markdown
 
 
@@ -52,12 +52,11 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     # that points at pictures of another build.
     for name in os.listdir(out_dir):      # stale pictures of an earlier build would be misleading
         if (name.endswith((".png", ".gif")) and not name.startswith("screenshot")) or \
-                name in ("index.html", "report.md", "figures.json"):
+                name in ("index.html", "report.md", "figures.json", interactive.FILE):
             os.remove(os.path.join(out_dir, name))
     ok = res.ok_records()
     summary = res.transitions
-    styles = Styles([metrics.series_key(r) for r in res.records + res.streams] +
-                    [str(m["method"]) for m in fig_transitions.method_list(summary)])
+    styles = Styles(series_order(res))
     figures, sections, not_run = [], [], list(res.missing)
 
     def add(sec_id, title, blocks):
@@ -186,6 +185,13 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         "distance ratio is returned over true neighbour distance (1 = exact). Lines join each method's Pareto "
         "frontier over its settings; peers (other libraries) are dashed. figures.json beside this page holds "
         "the numbers behind every figure.")})
+    no_plotly = interactive.unavailable()
+    if no_plotly:
+        not_run.append(no_plotly)
+    else:
+        intro.append({"type": "link", "href": interactive.FILE, "text": (
+            "Interactive charts (hover for every number, choose the axes, toggle methods; works offline): "),
+            "label": interactive.FILE})
     if not_run:
         intro += [{"type": "text", "text": "Not run (these parts of the report are empty):"},
                   {"type": "list", "items": [f"not run: {n}" for n in not_run]}]
@@ -199,8 +205,12 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     durable.write_text(os.path.join(out_dir, "figures.json"), json.dumps(
         _json_safe({"figures": figures, "not_run": not_run}), indent=1, default=str, allow_nan=False))
     durable.write_text(os.path.join(out_dir, "report.md"), render_markdown(doc))
+    inter = None
+    if not no_plotly:
+        log("report: interactive page")
+        inter = interactive.write_interactive(res, out_dir, doc["generated"])
     durable.write_text(os.path.join(out_dir, "index.html"), render_html(doc))
-    return {"doc": doc, "figures": figures, "not_run": not_run, "results": res}
+    return {"doc": doc, "figures": figures, "not_run": not_run, "results": res, "interactive": inter}
 
 
 __all__ = ["build_report", "Results"]
