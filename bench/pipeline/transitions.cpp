@@ -764,7 +764,10 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
   struct Lock {
     bool on = false;
     Vector3d offset = Vector3d::Zero();  // target − free ankle, horizontal
+    Vector3d released = Vector3d::Zero();  // the offset when the clip lifted the foot
+    int released_at = 0;                   // frame of that
   };
+  const int release_frames = std::max(1, static_cast<int>(std::round(config_.foot_lock_release_s * fps)));
   std::array<Lock, 2> locks;
   const std::array<int, 2> feet{data::kLAnkle, data::kRAnkle};
   const std::array<std::array<int, 3>, 2> legs{
@@ -801,15 +804,25 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
       for (int i = 0; i < 2; ++i) {
         const int f = feet[static_cast<std::size_t>(i)];
         Lock& lock = locks[static_cast<std::size_t>(i)];
-        const bool planted = rn[f].y() < kFootDownM && rp[f].y() < kFootDownM && prev[f].y() < kFootDownM;
+        // Planted: low, and still in the clip (a shuffling foot near the ground is not planted).
+        const Vector3d step = rn[f] - rp[f];
+        const bool planted = rn[f].y() < kFootDownM && rp[f].y() < kFootDownM && prev[f].y() < kFootDownM &&
+                             Eigen::Vector2d(step.x(), step.z()).norm() * fps < config_.foot_lock_speed;
         if (planted && (k <= blend_frames || lock.on)) {
           lock.on = true;
           lock.offset = prev[f] + (rn[f] - rp[f]) - free[f];
           lock.offset.y() = 0.0;
-        } else {
-          lock.on = false;
-          lock.offset *= config_.foot_lock_release;
-          if (lock.offset.norm() < 1e-4) lock.offset.setZero();
+        } else if (!lock.offset.isZero()) {
+          // Released: the offset fades out along a smootherstep (zero velocity and acceleration at
+          // both ends), so letting go adds no kink to the foot's path.
+          if (lock.on) {
+            lock.on = false;
+            lock.released = lock.offset;
+            lock.released_at = k;
+          }
+          const double u = std::min(1.0, static_cast<double>(k - lock.released_at) / release_frames);
+          lock.offset = (1.0 - u * u * u * (u * (6 * u - 15) + 10)) * lock.released;
+          if (u >= 1.0) lock.offset.setZero();
         }
         const auto& leg = legs[static_cast<std::size_t>(i)];
         if (!lock.offset.isZero() && leg[0] > 0 && leg[1] > 0 && leg[2] > 0)

@@ -90,9 +90,10 @@ struct TransitionConfig {
   bool offset_blend = true;
   double playback_after = 0.5;   ///< s of mocap after the blend (scored for skate, shown in traces)
   /// Foot locks during the blend (two-bone IK keeps a foot the clip has planted where it is shown);
-  /// a lock lasts until the clip lifts the foot, then its offset shrinks by foot_lock_release per frame.
+  /// a lock lasts until the clip lifts the foot, then its offset fades out over foot_lock_release_s.
   bool foot_lock = true;
-  double foot_lock_release = 0.8;
+  double foot_lock_release_s = 0.4;
+  double foot_lock_speed = 1.0;  ///< m/s: a clip foot moving slower than this (and low) is planted
   double lead_in = 0.3;          ///< s of mocap before the impact in traces
   double fps = 60.0;             ///< trace / scoring frame rate
   int latency_repeats = 5;
