@@ -25,10 +25,13 @@ foreach(src ${POSEBENCH_TEST_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE ${libs} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE POSEBENCH_TEST_FIXTURES="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
-  if(name STREQUAL "test_cli_faults")
-    # Kills the real binary: it must be built first. Label "faults": `ctest -L faults` runs them alone.
+  if(area STREQUAL "cli")
+    # Runs the real binary: it must be built first.
     add_dependencies(${name} posebench)
     target_compile_definitions(${name} PRIVATE POSEBENCH_BINARY="$<TARGET_FILE:posebench>")
+  endif()
+  if(name STREQUAL "test_cli_faults")
+    # Label "faults": `ctest -L faults` runs them alone.
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 LABELS faults)
   else()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)

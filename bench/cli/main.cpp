@@ -36,6 +36,10 @@ int main(int argc, char** argv) {
                  "mocap data directory (default: $POSEBENCH_DATA, else ../shared/mocap beside the checkout)")
       ->envname("POSEBENCH_DATA");
   app.add_flag("-q,--quiet", g.quiet, "no progress output");
+  // Global options are accepted after the subcommand too (`posebench data build cmu --data DIR`): an
+  // option a subcommand does not know falls through to its parent. Subcommands inherit the setting
+  // when they are created, so it is set before any is added.
+  app.fallthrough();
 
   auto& setups = command_setups();
   std::stable_sort(setups.begin(), setups.end(),
