@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -88,6 +89,7 @@ struct SourceClip {
   std::string file;        // absolute path read
   bool deepmimic = false;
   const deepmimic::Character* character = nullptr;
+  const JointMapFile* joint_map = nullptr;  // your own rig: this map instead of family detection
 };
 
 // A path discovery could not use (not a file, a symlink that does not resolve, an unusable DeepMimic
@@ -103,6 +105,7 @@ struct Inputs {
   std::vector<Dropped> dropped;
   json inputs = json::array();  // files whose change means a rebuild: data-dir relative, bytes, mtime, sha256
   std::vector<std::unique_ptr<deepmimic::Character>> characters;
+  std::unique_ptr<JointMapFile> joint_map;
 };
 
 json input_entry(const std::string& rel, const fs::path& file) {
@@ -246,7 +249,21 @@ void add_bandai(Inputs& in, const std::string& data_dir, const Progress& progres
     in.clips.push_back({rel + "/" + rel_of(p, root), p.string(), false, nullptr});
 }
 
+// Your own mocap: every *.bvh under spec.source_dir (paths relative to it), with the joint map if given.
+Inputs collect_own_inputs(const DatabaseSpec& spec) {
+  Inputs in;
+  const fs::path dir(spec.source_dir);
+  if (!fs::is_directory(dir)) throw MissingDataError("database '" + spec.name + "': --from folder " + spec.source_dir + " does not exist");
+  if (!spec.joint_map.empty()) in.joint_map = std::make_unique<JointMapFile>(read_joint_map_file(spec.joint_map));
+  for (const auto& p : files_with_extension(dir, ".bvh", dir, "", in.dropped))
+    in.clips.push_back({rel_of(p, dir), p.string(), false, nullptr, in.joint_map.get()});
+  if (in.clips.empty() && in.dropped.empty())
+    throw MissingDataError("database '" + spec.name + "': no .bvh files under " + spec.source_dir + " (searched recursively)");
+  return in;
+}
+
 Inputs collect_inputs(const DatabaseSpec& spec, const std::string& data_dir, const Progress& progress) {
+  if (!spec.source_dir.empty()) return collect_own_inputs(spec);
   Inputs in;
   const std::string& n = spec.name;
   if (n == "cmu" || n == "all") add_bvh_folder(in, data_dir, "cmu", "cmu");
@@ -261,7 +278,8 @@ Inputs collect_inputs(const DatabaseSpec& spec, const std::string& data_dir, con
     std::string valid;
     for (const auto& v : database_names()) valid += (valid.empty() ? "" : ", ") + v;
     if (std::find(database_names().begin(), database_names().end(), n) == database_names().end())
-      throw DataError("unknown database '" + n + "' (known: " + valid + ")");
+      throw DataError("unknown database '" + n + "' (known: " + valid +
+                      "; for your own mocap give its folder: `posebench data build " + n + " --from DIR`)");
     throw MissingDataError("database '" + n + "': no clips found in " + data_dir);
   }
   return in;
@@ -294,10 +312,14 @@ ClipResult process_clip(const SourceClip& src, const DatabaseSpec& spec) {
     r.sha256 = sha256_hex(text);
     r.bytes = text.size();
     r.mtime = mtime_ns(src.file);
+    BvhOptions bvh;
+    if (src.joint_map) bvh.metres_per_unit = src.joint_map->family.metres_per_unit;
     Clip clip = src.deepmimic ? deepmimic::parse_motion(text, src.file, *src.character)
-                              : parse_bvh(text, src.file, {}, &r.warnings);
-    const JointMap map = make_joint_map(clip.skeleton, "", src.file);
-    const SkeletonFamily& family = skeleton_family(map.family);
+                              : parse_bvh(text, src.file, bvh, &r.warnings);
+    if (src.joint_map) rotate_up_axis_to_y(clip, src.joint_map->up_axis);
+    const JointMap map = src.joint_map ? make_joint_map(clip.skeleton, src.joint_map->family, src.file + " (joint map " + src.joint_map->path + ")")
+                                       : make_joint_map(clip.skeleton, "", src.file);
+    const SkeletonFamily& family = src.joint_map ? src.joint_map->family : skeleton_family(map.family);
     r.family = map.family;
     r.source_frames = clip.frames;
     r.source_rate = clip.rate_hz();
@@ -351,7 +373,7 @@ QuerySet make_query_set(const std::string& name, Array2D<float> queries, Array2D
 
 // ---- DatabaseSpec ----
 json DatabaseSpec::to_json() const {
-  return json{{"name", name},
+  json j = json{{"name", name},
               {"rate_hz", rate_hz},
               {"position_weight", position_weight},
               {"velocity_weight", velocity_weight},
@@ -361,6 +383,12 @@ json DatabaseSpec::to_json() const {
               {"heldout_queries", heldout_queries},
               {"perturbed_queries", perturbed_queries},
               {"seed", seed}};
+  if (!source_dir.empty()) j["source_dir"] = source_dir;
+  if (!joint_map.empty()) {
+    j["joint_map"] = joint_map;
+    j["joint_map_sha256"] = sha256_hex(read_file_bytes(joint_map));
+  }
+  return j;
 }
 
 std::string DatabaseSpec::hash() const {
@@ -559,6 +587,29 @@ void check_spec(const DatabaseSpec& spec) {
   if (spec.holdout_every < 0 || spec.holdout_every == 1) throw DataError("holdout_every must be 0 (none) or >= 2");
   if (spec.heldout_queries < 0 || spec.perturbed_queries < 0)
     throw DataError("database options: heldout_queries and perturbed_queries must be >= 0");
+  if (!spec.joint_map.empty() && spec.source_dir.empty())
+    throw DataError("database '" + spec.name + "': a joint map (--joint-map " + spec.joint_map +
+                    ") is for your own mocap and needs its folder (--from DIR); the built-in datasets map themselves");
+  if (!spec.source_dir.empty()) {
+    const auto& names = database_names();
+    bool builtin = std::find(names.begin(), names.end(), spec.name) != names.end();
+    for (const auto& d : dataset_catalogue()) builtin = builtin || d.name == spec.name;
+    if (builtin)
+      throw DataError("database name '" + spec.name + "' is a built-in dataset; give your own mocap another name "
+                      "(e.g. `posebench data build my-" + spec.name + " --from " + spec.source_dir + "`)");
+    const bool plain = !spec.name.empty() && spec.name.size() <= 64 && std::isalnum(static_cast<unsigned char>(spec.name[0])) &&
+                       std::all_of(spec.name.begin(), spec.name.end(), [](char c) {
+                         return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+                       });
+    if (!plain)
+      throw DataError("database name '" + spec.name + "' must be a plain name: a letter or digit, then letters, digits, "
+                      "'_', '-' or '.' (at most 64), as it names the cache folder");
+  }
+}
+
+// Where a spec's source paths are relative to: your own folder, else the data directory.
+std::string source_root(const DatabaseSpec& spec, const std::string& data_dir) {
+  return spec.source_dir.empty() ? data_dir : fs::absolute(spec.source_dir).lexically_normal().string();
 }
 
 void remove_killed_builds(const std::string& out_path, const Progress& progress) {
@@ -817,8 +868,9 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
   check_spec(spec);
   if (!exact_knn) throw DataError("build_database: no exact k-NN function given for the ground truth");
   remove_killed_builds(out_path, progress);
-  Inputs in = collect_inputs(spec, data_dir, progress);
-  report_start(spec, data_dir, in, progress);
+  const std::string root = source_root(spec, data_dir);
+  Inputs in = collect_inputs(spec, root, progress);
+  report_start(spec, root, in, progress);
   std::vector<ClipResult> results = read_clips(in, spec, clock, progress);
   const Holdout is_heldout = choose_heldout(results, spec);
   keep_keyframes(results, spec, is_heldout);
@@ -826,7 +878,10 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
   a.sum.path = out_path;
   check_rows(a, spec, is_heldout);
   add_query_sets(a, spec, exact_knn, progress);
-  a.db.manifest = make_manifest(spec, data_dir, in, a);
+  a.db.manifest = make_manifest(spec, root, in, a);
+  if (in.joint_map)
+    a.db.manifest["joint_map"] = {{"path", fs::absolute(in.joint_map->path).lexically_normal().string()},
+                                  {"sha256", in.joint_map->sha256}, {"map", in.joint_map->content}};
   a.db.manifest["build_seconds"] = clock.seconds();
   write_database(out_path, a.db);
   a.sum.seconds = clock.seconds();
@@ -850,7 +905,7 @@ std::string database_up_to_date(const DatabaseSpec& spec, const std::string& dat
         why = "built with other options";
       for (const auto& e : m.at("inputs")) {
         if (!why.empty()) break;
-        const fs::path f = fs::path(data_dir) / e.at("path").get<std::string>();
+        const fs::path f = fs::path(source_root(spec, data_dir)) / e.at("path").get<std::string>();
         if (!fs::exists(f)) { why = "source " + f.string() + " is gone"; break; }
         if (fs::file_size(f) == e.at("bytes").get<std::uintmax_t>() && mtime_ns(f) == e.at("mtime_ns").get<std::int64_t>())
           continue;

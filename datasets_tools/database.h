@@ -13,6 +13,8 @@
 //                              distance, padded -1 when n < 100
 //   queries/<set>/gt_dists.npy float32 m × 100, TRUE Euclidean distances (+inf padding)
 //   queries/<set>/meta.json    {set, m, k, seed, sigma (perturbed), description}
+// Your own mocap (DatabaseSpec::source_dir): the manifest's data_dir is that folder, sources and inputs
+//   are relative to it, and "joint_map" records {path, sha256, map} of the joint-map file when one was used.
 // Sets: "heldout" (frames of held-out clips: every eighth USABLE clip in path order, never in the base)
 //       and "perturbed" (base poses plus Gaussian noise of sigma metres on the position columns, seeded).
 //       A set is written only when asked for (holdout_every and heldout_queries > 0; perturbed_queries
@@ -48,7 +50,13 @@ constexpr int kGroundTruthK = 100;
 
 /// Everything that decides a database's content. Two equal specs give byte-identical features.
 struct DatabaseSpec {
-  std::string name = "tiny";     ///< cmu | deepmimic | bandai | tiny | all
+  std::string name = "tiny";     ///< cmu | deepmimic | bandai | tiny | all, or your own name with source_dir
+  /// Your own mocap: every *.bvh under this folder (recursively) instead of a built-in dataset. `name`
+  /// must then not be a built-in database or dataset name, and be a plain folder name ([A-Za-z0-9_.-]).
+  std::string source_dir;
+  /// With source_dir: a joint-map file (joint_map.h, JointMapFile) that maps every clip; empty: each
+  /// clip's built-in skeleton family is detected. Its sha256 is part of the hash.
+  std::string joint_map;
   double rate_hz = 30.0;         ///< database frame rate; every clip is resampled to it
   double position_weight = 1.0;
   double velocity_weight = 0.0;  ///< > 0 appends the velocity block (features.h)
@@ -60,6 +68,8 @@ struct DatabaseSpec {
   std::uint64_t seed = 1;
 
   FeatureOptions features() const { return {position_weight, velocity_weight}; }
+  /// source_dir, joint_map and the map's sha256 appear only when set, so built-in specs hash as before.
+  /// Reads the joint-map file (DataError naming it when unreadable).
   nlohmann::json to_json() const;
   /// 16 hex digits over every field above and the schema version: the cache folder's suffix.
   std::string hash() const;

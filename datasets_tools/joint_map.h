@@ -23,6 +23,7 @@
 
 #include <Eigen/Geometry>
 #include <array>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -64,6 +65,40 @@ struct JointMap {
 
 /// The map of `skeleton` for `family` (detected when empty). Throws like detect_family.
 JointMap make_joint_map(const Skeleton& skeleton, const std::string& family = "", const std::string& source = "");
+/// The map of `skeleton` for a given family (a built-in one or a joint-map file's). Throws DataError
+/// (prefixed by `source`) naming every canonical joint whose source joint is not in the skeleton,
+/// each with the closest joint names the skeleton does have.
+JointMap make_joint_map(const Skeleton& skeleton, const SkeletonFamily& family, const std::string& source = "");
+
+/// Up to `count` names of `skeleton`'s joints closest to `name` (case-insensitive edit distance, ties
+/// in skeleton order), for "did you mean" lists in error messages.
+std::vector<std::string> closest_joint_names(const Skeleton& skeleton, const std::string& name, int count = 3);
+
+/// A user's joint-map file, format "posebench-joint-map/1" (docs/data.md):
+///   {"format": "posebench-joint-map/1", "units_m": 0.01, "skip_frames": 1, "up_axis": "y",
+///    "joints": {"root": "Hips", "chest": "Spine2", ... all 16 canonical names (features.h) ...}}
+/// units_m (required, > 0): metres per file unit. skip_frames (default 0): leading frames dropped (a
+/// T-pose lead-in). up_axis (default "y"): the file's up axis, "y", "z" or "x"; the clip is rotated
+/// about its origin so that it becomes +y. joints: every canonical key once, values distinct,
+/// non-empty source joint names. Unknown keys are errors.
+struct JointMapFile {
+  std::string path;        ///< as given
+  std::string sha256;      ///< of the file's bytes
+  nlohmann::json content;  ///< the parsed file, recorded in the manifest
+  SkeletonFamily family;   ///< name "joint-map:<file name>", joints, metres_per_unit, tpose_frames
+  char up_axis = 'y';
+};
+
+/// Reads and validates `path`. Throws DataError naming the file and every problem found: missing
+/// canonical keys, unknown keys (with the closest canonical names), repeated source names, bad values.
+JointMapFile read_joint_map_file(const std::string& path);
+/// Same from text; `source` names it in messages.
+JointMapFile parse_joint_map_file(const std::string& text, const std::string& source);
+
+/// Rotates every frame of `clip` about the world origin so that its `up_axis` ('x', 'y' or 'z')
+/// becomes +y: z-up (x, y, z) -> (x, z, -y); x-up (x, y, z) -> (-y, x, z); 'y' leaves it unchanged.
+/// Applied to the root's local transform, so every world position and orientation turns with it.
+void rotate_up_axis_to_y(Clip& clip, char up_axis);
 
 /// The 16 canonical WORLD positions (metres) of one pose given every joint's world pose.
 void canonical_positions(const WorldPose& pose, const JointMap& map, Eigen::Vector3d* out16);

@@ -147,6 +147,8 @@ void list_command() {
 
 struct BuildArgs {
   std::string name;
+  std::string from;
+  std::string joint_map;
   std::string out;
   bool force = false;
   data::DatabaseSpec spec;
@@ -155,7 +157,10 @@ struct BuildArgs {
 void build_command(const BuildArgs& a) {
   data::DatabaseSpec spec = a.spec;
   spec.name = a.name;
-  const std::string data_dir = data::resolve_data_dir(cli::global_options().data_dir);
+  if (!a.from.empty()) spec.source_dir = fs::absolute(a.from).lexically_normal().string();
+  if (!a.joint_map.empty()) spec.joint_map = fs::absolute(a.joint_map).lexically_normal().string();
+  // Your own mocap needs no data directory.
+  const std::string data_dir = a.from.empty() ? data::resolve_data_dir(cli::global_options().data_dir) : std::string();
   const bool quiet = cli::global_options().quiet;
   data::Progress progress = nullptr;
   if (!quiet) progress = [](const std::string& line) { std::fprintf(stderr, "[data] %s\n", line.c_str()); };
@@ -201,13 +206,22 @@ POSEBENCH_REGISTER_COMMAND(10, [](CLI::App& app) {
   for (const auto& n : data::database_names()) names += (names.empty() ? "" : ", ") + n;
   auto* build = data_cmd->add_subcommand(
       "build",
-      "build a pose database: parse every clip, map it to the 16 canonical joints, resample, compute features, "
+      "build a pose database from a built-in dataset or, with --from DIR [--joint-map MAP.json], from your own BVH "
+      "files: parse every clip, map it to the 16 canonical joints, resample, compute features, "
       "keep keyframes, make the heldout/perturbed query sets with exact k=100 ground truth, write atomically.\n"
       "Without --out it goes to the cache ($POSEBENCH_CACHE or ~/.cache/posebench)/db/<name>-<options hash> and is "
       "only rebuilt when missing or a source changed (use --force to rebuild anyway).");
-  build->add_option("name", args->name, "database: " + names + " (all = cmu + deepmimic + bandai)")
-      ->required()
-      ->check(CLI::IsMember(data::database_names()));
+  build->add_option("name", args->name,
+                    "database: " + names + " (all = cmu + deepmimic + bandai); with --from, a name of your own")
+      ->required();
+  build->add_option("--from", args->from,
+                    "your own mocap: every .bvh under this folder (recursively), mapped by a built-in skeleton family "
+                    "or by --joint-map")
+      ->check(CLI::ExistingDirectory);
+  build->add_option("--joint-map", args->joint_map,
+                    "with --from: JSON file (format posebench-joint-map/1: units_m, skip_frames, up_axis, joints) "
+                    "naming the source joint of each of the 16 canonical joints (docs/data.md)")
+      ->check(CLI::ExistingFile);
   build->add_option("--out", args->out, "write the database folder here instead of the cache");
   build->add_option("--rate", args->spec.rate_hz, "database frame rate in Hz; every clip is resampled to it")
       ->capture_default_str()->check(CLI::PositiveNumber);
