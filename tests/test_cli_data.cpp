@@ -117,4 +117,131 @@ TEST_F(Cli, GlobalOptionsAreAcceptedAfterTheSubcommand) {
   EXPECT_NE(bogus.out.find("--bogus"), std::string::npos) << bogus.out;
 }
 
+// ---------------------------------------------------------------- your own mocap
+
+// `text` with every ROOT / JOINT name prefixed by `prefix`, so no built-in family matches.
+std::string rename_joints(const std::string& text, const std::string& prefix) {
+  std::string out;
+  std::size_t at = 0;
+  while (at < text.size()) {
+    std::size_t end = text.find('\n', at);
+    if (end == std::string::npos) end = text.size();
+    std::string line = text.substr(at, end - at);
+    const std::size_t word = line.find_first_not_of(" \t");
+    for (const char* kw : {"ROOT", "JOINT"}) {
+      const std::string k = std::string(kw) + " ";
+      if (word != std::string::npos && line.compare(word, k.size(), k) == 0) {
+        const std::size_t name = line.find_first_not_of(" \t", word + k.size());
+        line.insert(name, prefix);
+      }
+    }
+    out += line;
+    if (end < text.size()) out += '\n';
+    at = end + 1;
+  }
+  return out;
+}
+
+json renamed_daz_map(const std::string& prefix) {
+  const char* canon[] = {"root", "chest", "neck", "head", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder",
+                         "r_elbow", "r_wrist", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle"};
+  const char* daz[] = {"hip", "chest", "neck", "head", "lShldr", "lForeArm", "lHand", "rShldr",
+                       "rForeArm", "rHand", "lThigh", "lShin", "lFoot", "rThigh", "rShin", "rFoot"};
+  json joints = json::object();
+  for (int i = 0; i < 16; ++i) joints[canon[i]] = prefix + daz[i];
+  return json{{"format", "posebench-joint-map/1"}, {"units_m", 0.01}, {"skip_frames", 5}, {"up_axis", "y"}, {"joints", joints}};
+}
+
+// Two real CMU clips (cmu-daz family) copied into the test's folder, once as they are and once with
+// every joint renamed. The renamed ones with the equivalent joint map give byte-identical databases;
+// that database then goes through run (by path) and the report, and `data list` shows it.
+TEST_F(Cli, OwnMocapThroughAJointMapBuildsRunsAndReports) {
+  const fs::path src = root_ / "src" / "sub", ren = root_ / "renamed" / "deeper" / "sub", map = root_ / "rig.json";
+  for (const char* clip : {"07_12.bvh", "09_01.bvh"}) {
+    const std::string text = slurp(fs::path(data_) / "tiny" / "cmu" / clip);
+    ASSERT_FALSE(text.empty()) << clip;
+    spit(src / clip, text);
+    spit(ren / clip, rename_joints(text, "mx_"));
+  }
+  spit(map, renamed_daz_map("mx_").dump(2));
+  const std::vector<std::string> opts = {"--holdout", "2", "--perturbed-queries", "200", "-q"};
+  auto build = [&](std::vector<std::string> args) {
+    args.insert(args.end(), opts.begin(), opts.end());
+    return posebench(args);
+  };
+
+  // The built-in family (detected, no map) and the equivalent map on the renamed rig: identical.
+  const fs::path ref = root_ / "ref", own = root_ / "own";
+  const Result r1 = build({"data", "build", "mine", "--from", (root_ / "src").string(), "--out", ref.string()});
+  ASSERT_TRUE(r1.ok()) << r1.out;
+  const Result r2 = build({"data", "build", "mine", "--from", (root_ / "renamed").string(), "--joint-map", map.string(),
+                           "--out", own.string()});
+  ASSERT_TRUE(r2.ok()) << r2.out;
+  for (const char* f : {"features.npy", "frames.npy", "queries/heldout/queries.npy", "queries/heldout/gt_ids.npy",
+                        "queries/perturbed/queries.npy", "queries/perturbed/gt_dists.npy"}) {
+    ASSERT_TRUE(fs::exists(own / f)) << f;
+    EXPECT_EQ(slurp(ref / f), slurp(own / f)) << f;
+  }
+  const json m = json::parse(slurp(own / "manifest.json"));
+  EXPECT_EQ(m.at("joint_map").at("sha256").get<std::string>().size(), 64u);
+  EXPECT_EQ(m.at("joint_map").at("map"), renamed_daz_map("mx_"));
+  EXPECT_EQ(m.at("joint_map").at("path"), map.string());
+  EXPECT_EQ(m.at("sources").size(), 2u);
+  EXPECT_EQ(m.at("sources")[0].at("path"), "deeper/sub/07_12.bvh");  // found recursively, relative to --from
+  EXPECT_EQ(m.at("sources")[0].at("family"), "joint-map:rig.json");
+  EXPECT_EQ(m.at("sources")[0].at("lead_in_skipped"), 5);
+
+  // Without the map the renamed rig is refused, naming the family it came closest to and the fix.
+  const Result nomap = build({"data", "build", "mine", "--from", (root_ / "renamed").string(), "--out", (root_ / "x").string()});
+  EXPECT_EQ(nomap.code(), 1);
+  EXPECT_NE(nomap.out.find("closest family 'cmu-daz'"), std::string::npos) << nomap.out;
+  EXPECT_NE(nomap.out.find("--joint-map"), std::string::npos) << nomap.out;
+  // A built-in name cannot be shadowed; a joint map without --from is refused.
+  const Result shadow = build({"data", "build", "cmu", "--from", (root_ / "renamed").string(), "--joint-map", map.string()});
+  EXPECT_EQ(shadow.code(), 1);
+  EXPECT_NE(shadow.out.find("'cmu' is a built-in dataset"), std::string::npos) << shadow.out;
+  const Result nofrom = build({"data", "build", "tiny", "--joint-map", map.string(), "--data", data_});
+  EXPECT_EQ(nofrom.code(), 1);
+  EXPECT_NE(nofrom.out.find("needs its folder (--from DIR)"), std::string::npos) << nofrom.out;
+  // A map naming a joint the files lack: the clips are reported with the closest names, nothing written.
+  json bad = renamed_daz_map("mx_");
+  bad["joints"]["l_wrist"] = "mx_lHnd";
+  spit(root_ / "bad.json", bad.dump());
+  const Result badmap = build({"data", "build", "mine", "--from", (root_ / "renamed").string(), "--joint-map",
+                               (root_ / "bad.json").string(), "--out", (root_ / "y").string()});
+  EXPECT_EQ(badmap.code(), 1);
+  EXPECT_NE(badmap.out.find("l_wrist -> 'mx_lHnd' (closest: mx_lHand"), std::string::npos) << badmap.out;
+  EXPECT_FALSE(fs::exists(root_ / "y"));
+
+  // run by path, then the report.
+  const json config = {{"name", "own"}, {"k", 10}, {"threads", {1}}, {"query_sets", {"heldout", "perturbed"}},
+                       {"datasets", {{{"name", "mine"}, {"path", own.string()}}}}, {"methods", {"brute", "kdtree"}}};
+  spit(root_ / "own.json", config.dump(2));
+  const Result run = posebench({"run", "--config", (root_ / "own.json").string(), "--out", (root_ / "results").string(), "-q"});
+  ASSERT_TRUE(run.ok()) << run.out;
+  const json brute = json::parse(slurp(root_ / "results" / "runs" / "mine__brute.json"));
+  ASSERT_EQ(brute.at("status"), "ok") << brute.dump();
+  ASSERT_EQ(brute.at("records").size(), 2u);
+  for (const auto& r : brute.at("records")) {
+    EXPECT_EQ(r.at("status"), "ok");
+    EXPECT_EQ(r.at("recall_at_k").get<double>(), 1.0);  // brute against the database's own exact ground truth
+    EXPECT_EQ(r.at("n_base").get<long long>(), m.at("n").get<long long>());
+  }
+  const Result report = posebench({"report", (root_ / "results").string(), "--out", (root_ / "report").string(), "-q"});
+  ASSERT_TRUE(report.ok()) << report.out;
+  const std::string md = slurp(root_ / "report" / "report.md");
+  EXPECT_NE(md.find("mine"), std::string::npos);
+  EXPECT_TRUE(fs::exists(root_ / "report" / "index.html"));
+
+  // data list shows it: built into the cache, and the --out ones.
+  const Result cached = posebench({"data", "build", "mine", "--from", (root_ / "renamed").string(), "--joint-map", map.string(),
+                                   "--holdout", "2", "-q"});
+  ASSERT_TRUE(cached.ok()) << cached.out;
+  const Result list = posebench({"data", "list", "--data", data_});
+  ASSERT_TRUE(list.ok()) << list.out;
+  EXPECT_NE(list.out.find("  mine-"), std::string::npos) << list.out;
+  EXPECT_NE(list.out.find("from " + (root_ / "renamed").string() + " with joint map " + map.string()), std::string::npos) << list.out;
+  EXPECT_NE(list.out.find(own.string()), std::string::npos) << list.out;
+}
+
 }  // namespace

@@ -1,5 +1,8 @@
 // `posebench data list` and `posebench data build NAME ...`: what mocap is there, and turning it into
 // pose databases (datasets_tools/database.h describes the folder format).
+#include <unistd.h>
+
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -84,6 +87,61 @@ std::string mb(std::uintmax_t bytes) {
   return buf;
 }
 
+// Databases built with --out are listed here (one absolute path a line) so `data list` can show them;
+// a convenience index, not a record: paths that are gone are left out when listed.
+std::string elsewhere_list() { return (fs::path(data::cache_dir()) / "databases-built-with-out.txt").string(); }
+
+std::vector<std::string> databases_built_elsewhere() {
+  std::vector<std::string> out;
+  std::ifstream in(elsewhere_list());
+  std::string line;
+  while (std::getline(in, line))
+    if (!line.empty() && fs::exists(fs::path(line) / "manifest.json") &&
+        std::find(out.begin(), out.end(), line) == out.end())
+      out.push_back(line);
+  return out;
+}
+
+void remember_built_elsewhere(const std::string& path) {
+  const std::string abs = fs::absolute(path).lexically_normal().string();
+  std::vector<std::string> all = databases_built_elsewhere();
+  if (std::find(all.begin(), all.end(), abs) != all.end()) return;
+  all.push_back(abs);
+  std::error_code ec;
+  fs::create_directories(data::cache_dir(), ec);
+  const std::string tmp = elsewhere_list() + ".tmp-" + std::to_string(::getpid());
+  {
+    std::ofstream out(tmp);
+    for (const auto& p : all) out << p << "\n";
+    if (!out) return;  // best effort: the database itself is built
+  }
+  fs::rename(tmp, elsewhere_list(), ec);
+}
+
+// One line per database: name, size, rate, options, and where its clips came from. 1 if readable.
+int print_database(const fs::path& p, const std::string& label) {
+  try {
+    std::ifstream in(p / "manifest.json");
+    const auto m = nlohmann::json::parse(in);
+    const auto& o = m.at("options");
+    std::string from;
+    if (o.contains("source_dir"))
+      from = "  from " + o.at("source_dir").get<std::string>() +
+             (m.contains("joint_map") ? " with joint map " + m.at("joint_map").at("path").get<std::string>() : " (built-in families)");
+    else if (m.contains("source_format"))
+      from = "  imported from " + m.at("source_format").get<std::string>() + " " + m.value("source_file", "");
+    std::printf("  %-28s n=%-8lld d=%-3lld %4.0f Hz vel=%g tau=%g %9s  (%d clips, %d skipped)%s\n", label.c_str(),
+                m.at("n").get<long long>(), m.at("dim").get<long long>(), m.value("rate_hz", 0.0),
+                o.value("velocity_weight", 0.0), o.value("keyframe_tau", 0.0), mb(folder_bytes(p)).c_str(),
+                static_cast<int>(m.value("sources", nlohmann::json::array()).size()),
+                static_cast<int>(m.value("skipped", nlohmann::json::array()).size()), from.c_str());
+    return 1;
+  } catch (const std::exception& e) {
+    std::printf("  %-28s unreadable manifest: %s\n", label.c_str(), e.what());
+    return 0;
+  }
+}
+
 void list_command() {
   const std::string data_dir = data::resolve_data_dir(cli::global_options().data_dir);
   std::printf("data directory: %s\n\n", data_dir.c_str());
@@ -126,23 +184,14 @@ void list_command() {
     for (const auto& e : fs::directory_iterator(db_dir))
       if (e.is_directory() && fs::exists(e.path() / "manifest.json")) dirs.push_back(e.path());
     std::sort(dirs.begin(), dirs.end());
-    for (const auto& p : dirs) {
-      try {
-        std::ifstream in(p / "manifest.json");
-        const auto m = nlohmann::json::parse(in);
-        const auto& o = m.at("options");
-        std::printf("  %-28s n=%-8lld d=%-3lld %4.0f Hz vel=%g tau=%g %9s  (%d clips, %d skipped)\n",
-                    p.filename().c_str(), m.at("n").get<long long>(), m.at("dim").get<long long>(),
-                    m.at("rate_hz").get<double>(), o.at("velocity_weight").get<double>(), o.at("keyframe_tau").get<double>(),
-                    mb(folder_bytes(p)).c_str(), static_cast<int>(m.at("sources").size()),
-                    static_cast<int>(m.at("skipped").size()));
-        ++found;
-      } catch (const std::exception& e) {
-        std::printf("  %-28s unreadable manifest: %s\n", p.filename().c_str(), e.what());
-      }
-    }
+    for (const auto& p : dirs) found += print_database(p, p.filename().string());
   }
   if (!found) std::printf("  (none yet: `posebench data build tiny`)\n");
+  const std::vector<std::string> elsewhere = databases_built_elsewhere();
+  if (!elsewhere.empty()) {
+    std::printf("\nbuilt with --out (listed in %s):\n", elsewhere_list().c_str());
+    for (const auto& p : elsewhere) print_database(p, p);
+  }
 }
 
 struct BuildArgs {
@@ -169,6 +218,7 @@ void build_command(const BuildArgs& a) {
   if (!a.out.empty()) {
     data::build_database(spec, data_dir, a.out, search::exact_knn, progress);
     path = a.out;
+    remember_built_elsewhere(a.out);
   } else if (a.force) {
     path = data::database_cache_path(spec);
     data::build_database(spec, data_dir, path, search::exact_knn, progress);
