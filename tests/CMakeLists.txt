@@ -30,6 +30,9 @@ foreach(src ${POSEBENCH_TEST_SOURCES})
     add_dependencies(${name} posebench)
     target_compile_definitions(${name} PRIVATE POSEBENCH_BINARY="$<TARGET_FILE:posebench>")
   endif()
+  if(name STREQUAL "test_cli_data")
+    target_link_libraries(${name} PRIVATE HDF5::HDF5)  # writes ann-benchmarks files to import
+  endif()
   if(name STREQUAL "test_cli_faults")
     # Label "faults": `ctest -L faults` runs them alone.
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 LABELS faults)

@@ -5,6 +5,7 @@
 // the repository.
 #include <fcntl.h>
 #include <gtest/gtest.h>
+#include <hdf5.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -242,6 +243,122 @@ TEST_F(Cli, OwnMocapThroughAJointMapBuildsRunsAndReports) {
   EXPECT_NE(list.out.find("  mine-"), std::string::npos) << list.out;
   EXPECT_NE(list.out.find("from " + (root_ / "renamed").string() + " with joint map " + map.string()), std::string::npos) << list.out;
   EXPECT_NE(list.out.find(own.string()), std::string::npos) << list.out;
+}
+
+// ---------------------------------------------------------------- ann-benchmarks import
+
+// A minimal ann-benchmarks file: the four datasets and the distance attribute.
+void write_ann_file(const fs::path& path, const pd::Array2D<float>& train, const pd::Array2D<float>& test,
+                    const std::vector<std::int32_t>& ids, const pd::Array2D<float>& dists, const std::string& distance,
+                    bool with_neighbors = true) {
+  const hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  auto put = [&](const char* name, hid_t type, const void* data, std::int64_t rows, std::int64_t cols) {
+    const hsize_t dims[2] = {hsize_t(rows), hsize_t(cols)};
+    const hid_t sp = H5Screate_simple(2, dims, nullptr);
+    const hid_t ds = H5Dcreate2(f, name, type, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data);
+    H5Dclose(ds);
+    H5Sclose(sp);
+  };
+  put("train", H5T_NATIVE_FLOAT, train.data.data(), train.rows, train.cols);
+  put("test", H5T_NATIVE_FLOAT, test.data.data(), test.rows, test.cols);
+  if (with_neighbors) put("neighbors", H5T_NATIVE_INT32, ids.data(), dists.rows, dists.cols);
+  put("distances", H5T_NATIVE_FLOAT, dists.data.data(), dists.rows, dists.cols);
+  const hid_t t = H5Tcopy(H5T_C_S1);
+  H5Tset_size(t, H5T_VARIABLE);
+  const hid_t sp = H5Screate(H5S_SCALAR);
+  const hid_t at = H5Acreate2(f, "distance", t, sp, H5P_DEFAULT, H5P_DEFAULT);
+  const char* v = distance.c_str();
+  H5Awrite(at, t, &v);
+  H5Aclose(at);
+  H5Sclose(sp);
+  H5Tclose(t);
+  H5Fclose(f);
+}
+
+// export -> import gives back the database's base, queries and ground truth bit for bit; a second
+// round trip changes nothing; the imported folder runs through `run` with brute at recall 1.
+TEST_F(Cli, AnnBenchmarksImportRoundTripsWithExportAndRuns) {
+  const fs::path db = root_ / "tiny", h5 = root_ / "tiny.hdf5", imp = root_ / "imported";
+  ASSERT_TRUE(posebench({"data", "build", "tiny", "--out", db.string(), "--data", data_, "-q"}).ok());
+  const Result ex = posebench({"data", "export", db.string(), "--query-set", "perturbed", "--out", h5.string(), "-q"});
+  ASSERT_TRUE(ex.ok()) << ex.out;
+  const Result im = posebench({"data", "import", h5.string(), "--format", "ann-benchmarks", "--out", imp.string()});
+  ASSERT_TRUE(im.ok()) << im.out;
+  // The set keeps its name (the file's posebench_query_set attribute).
+  for (const char* f : {"features.npy", "queries/perturbed/queries.npy", "queries/perturbed/gt_ids.npy",
+                        "queries/perturbed/gt_dists.npy"}) {
+    ASSERT_TRUE(fs::exists(imp / f)) << f;
+    EXPECT_EQ(slurp(db / f), slurp(imp / f)) << f;
+  }
+  const pd::PoseDatabase loaded = pd::load_database(imp.string());  // loads and checks like any database
+  EXPECT_EQ(loaded.manifest.at("source_format"), "ann-benchmarks");
+  EXPECT_EQ(loaded.manifest.at("dataset"), "tiny");
+  EXPECT_EQ(loaded.frames(3, 0), -1);
+  EXPECT_EQ(loaded.frames(3, 1), 3);
+  // Round trip of the imported one, with another set name.
+  const fs::path h5b = root_ / "again.hdf5", imp2 = root_ / "imported2";
+  ASSERT_TRUE(posebench({"data", "export", imp.string(), "--query-set", "perturbed", "--out", h5b.string(), "-q"}).ok());
+  const Result im2 = posebench({"data", "import", h5b.string(), "--format", "ann-benchmarks", "--out", imp2.string(),
+                                "--query-set", "test", "-q"});
+  ASSERT_TRUE(im2.ok()) << im2.out;
+  EXPECT_EQ(slurp(imp / "features.npy"), slurp(imp2 / "features.npy"));
+  EXPECT_EQ(slurp(imp / "queries/perturbed/gt_ids.npy"), slurp(imp2 / "queries/test/gt_ids.npy"));
+  EXPECT_EQ(slurp(imp / "queries/perturbed/gt_dists.npy"), slurp(imp2 / "queries/test/gt_dists.npy"));
+
+  const json config = {{"name", "imported"}, {"k", 10}, {"threads", {1}}, {"query_sets", {"test"}},
+                       {"datasets", {{{"name", "again"}, {"path", imp2.string()}}}}, {"methods", {"brute", "kdtree"}}};
+  spit(root_ / "c.json", config.dump());
+  const Result run = posebench({"run", "--config", (root_ / "c.json").string(), "--out", (root_ / "res").string(), "-q"});
+  ASSERT_TRUE(run.ok()) << run.out;
+  const json brute = json::parse(slurp(root_ / "res" / "runs" / "again__brute.json"));
+  ASSERT_EQ(brute.at("records").size(), 1u) << brute.dump();
+  EXPECT_EQ(brute.at("records")[0].at("status"), "ok");
+  EXPECT_EQ(brute.at("records")[0].at("recall_at_k").get<double>(), 1.0);
+}
+
+TEST_F(Cli, AnnBenchmarksImportRefusesFilesItWouldScoreWrongly) {
+  // 3 train points on a line, 1 query at 0: neighbours 0, 1, 2 at 0.5, 1.5, 2.5 (hand-computed).
+  pd::Array2D<float> train(3, 2), test(1, 2), dists(1, 3);
+  train.data = {0.5f, 0, 1.5f, 0, 2.5f, 0};
+  test.data = {0, 0};
+  dists.data = {0.5f, 1.5f, 2.5f};
+  const std::vector<std::int32_t> ids = {0, 1, 2};
+  auto import = [&](const std::string& file) {
+    return posebench({"data", "import", (root_ / file).string(), "--format", "ann-benchmarks", "--out",
+                      (root_ / ("db-" + file)).string(), "-q"});
+  };
+  auto expect_error = [&](const std::string& file, const std::string& what) {
+    const Result r = import(file);
+    EXPECT_EQ(r.code(), 1) << file << ": " << r.out;
+    EXPECT_NE(r.out.find(what), std::string::npos) << file << ": " << r.out;
+    EXPECT_FALSE(fs::exists(root_ / ("db-" + file))) << file;
+  };
+  write_ann_file(root_ / "good.hdf5", train, test, ids, dists, "euclidean");
+  const Result good = import("good.hdf5");
+  ASSERT_TRUE(good.ok()) << good.out;
+  EXPECT_EQ(pd::load_database((root_ / "db-good.hdf5").string()).query_set("test").gt_ids.data,
+            (std::vector<std::int64_t>{0, 1, 2}));
+
+  write_ann_file(root_ / "angular.hdf5", train, test, ids, dists, "angular");
+  expect_error("angular.hdf5", "distance is 'angular'");
+  pd::Array2D<float> squared = dists;
+  squared.data = {0.25f, 2.25f, 6.25f};
+  write_ann_file(root_ / "squared.hdf5", train, test, ids, squared, "euclidean");
+  expect_error("squared.hdf5", "the file holds squared distances");
+  write_ann_file(root_ / "badid.hdf5", train, test, {0, 1, 3}, dists, "euclidean");
+  expect_error("badid.hdf5", "'neighbors' query 0 neighbour 2 is 3, outside train [0, 3)");
+  write_ann_file(root_ / "order.hdf5", train, test, {1, 0, 2}, [&] { auto d = dists; d.data = {1.5f, 0.5f, 2.5f}; return d; }(), "euclidean");
+  expect_error("order.hdf5", "not ascending at neighbour 1");
+  write_ann_file(root_ / "noneighbors.hdf5", train, test, ids, dists, "euclidean", false);
+  expect_error("noneighbors.hdf5", "no dataset 'neighbors'");
+  spit(root_ / "text.hdf5", "not hdf5");
+  expect_error("text.hdf5", "is not an HDF5 file");
+  const Result fmt = posebench({"data", "import", (root_ / "good.hdf5").string(), "--format", "fvecs", "--out",
+                                (root_ / "z").string()});
+  EXPECT_EQ(fmt.code(), 1);
+  EXPECT_NE(fmt.out.find("unknown --format 'fvecs'"), std::string::npos) << fmt.out;
 }
 
 }  // namespace

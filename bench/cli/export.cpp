@@ -31,6 +31,7 @@
 #include <vector>
 
 #include "bench/cli/command.h"
+#include "bench/cli/hdf5.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
 #include "search/brute.h"
@@ -45,28 +46,9 @@ struct ExportArgs {
   double rate_hz = 0.0;  // 0: DatabaseSpec's default
 };
 
-class H5Error : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-// Owns one HDF5 identifier; closes it with the matching H5?close.
-struct H5Id {
-  hid_t id = -1;
-  herr_t (*close)(hid_t) = nullptr;
-  H5Id(hid_t i, herr_t (*c)(hid_t), const std::string& what) : id(i), close(c) {
-    if (id < 0) throw H5Error("HDF5: cannot " + what);
-  }
-  H5Id(const H5Id&) = delete;
-  H5Id& operator=(const H5Id&) = delete;
-  ~H5Id() {
-    if (id >= 0) close(id);
-  }
-};
-
-void check(herr_t status, const std::string& what) {
-  if (status < 0) throw H5Error("HDF5: cannot " + what);
-}
+using posebench::cli::H5Error;
+using posebench::cli::H5Id;
+void check(herr_t status, const std::string& what) { posebench::cli::h5_check(status, what); }
 
 void write_dataset(hid_t file, const std::string& name, hid_t mem_type, hid_t file_type, const void* data,
                    std::int64_t rows, std::int64_t cols, const std::string& path) {
