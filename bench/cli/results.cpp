@@ -1,0 +1,276 @@
+// `posebench results export DIR --format csv [--out FILE]` and `posebench results merge A B ... --out C`:
+// results you can carry (bench/harness/results.h describes a results folder).
+//
+// export: one CSV row per record of every run file in DIR (RFC 4180 quoting), with every field.
+//   Nested objects are flattened into dotted columns (build_params.leaf, qps_by_threads.1,
+//   raw_sha256.ids.npy); lists are written as JSON text; null is empty. Columns are the union over all
+//   records: a few identifying ones first (file, dataset, method, spec, query_set, query_label, status),
+//   then the rest sorted. Written to stdout, or atomically to FILE with --out.
+// merge: the union of shard folders (from `posebench run --shard I/N`, GNU parallel or Slurm arrays),
+//   written to C.tmp-<pid> and renamed to C (C must not exist yet). Refused, naming the files, the
+//   field and both values, when shards conflict:
+//   - environment: every field but hostname and started_utc must agree between run files (same
+//     commit, build type, compiler, libraries, SIMD level, ...); cpu_model and cores may differ only
+//     with --allow-mixed-hardware (timings of different machines are not comparable side by side);
+//   - dataset: runs on the same dataset must have the same database (features_sha256, n_base, dim,
+//     rate_hz) and the same config-level signature (k, build, max_queries, threads, scale_seed,
+//     query_files);
+//   - the same run file in two shards: allowed only when both are byte-identical;
+//   - any other file (raw results, ground truth, markers) present in two shards with different bytes.
+//   An incomplete run file (a killed shard) is merged and named on stderr.
+#include <unistd.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "bench/cli/command.h"
+#include "bench/harness/results.h"
+#include "datasets_tools/durable.h"
+#include "datasets_tools/sha256.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+// ---- export ----
+
+void flatten(const json& v, const std::string& key, std::map<std::string, std::string>& out) {
+  if (v.is_object() && !v.empty()) {
+    for (const auto& [k, x] : v.items()) flatten(x, key.empty() ? k : key + "." + k, out);
+    return;
+  }
+  if (v.is_null()) out[key] = "";
+  else if (v.is_string()) out[key] = v.get<std::string>();
+  else if (v.is_object()) out[key] = "";  // an empty object: no fields
+  else out[key] = v.dump();
+}
+
+std::string csv_field(const std::string& s) {
+  if (s.find_first_of(",\"\r\n") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+
+std::string records_csv(const std::string& dir) {
+  std::vector<std::map<std::string, std::string>> rows;
+  std::set<std::string> keys;
+  for (const auto& run : posebench::bench::load_run_files(dir)) {
+    if (!run.contains("records") || !run["records"].is_array())
+      throw std::runtime_error("results export: " + run.value("_file", std::string("?")) + " has no records list");
+    for (const auto& rec : run["records"]) {
+      std::map<std::string, std::string> row;
+      flatten(rec, "", row);
+      row["file"] = run.value("_file", std::string());
+      for (const auto& [k, v] : row) keys.insert(k);
+      rows.push_back(std::move(row));
+    }
+  }
+  std::vector<std::string> columns;
+  for (const char* k : {"file", "dataset", "method", "spec", "query_set", "query_label", "status"})
+    if (keys.erase(k)) columns.push_back(k);
+  columns.insert(columns.end(), keys.begin(), keys.end());
+  std::string out;
+  for (std::size_t c = 0; c < columns.size(); ++c) out += (c ? "," : "") + csv_field(columns[c]);
+  out += "\r\n";
+  for (const auto& row : rows) {
+    for (std::size_t c = 0; c < columns.size(); ++c) {
+      const auto it = row.find(columns[c]);
+      out += (c ? "," : "") + (it == row.end() ? std::string() : csv_field(it->second));
+    }
+    out += "\r\n";
+  }
+  return out;
+}
+
+struct ExportArgs {
+  std::string dir;
+  std::string format = "csv";
+  std::string out;
+};
+
+void export_results(const ExportArgs& a) {
+  if (a.format != "csv") throw std::runtime_error("results export: unknown --format '" + a.format + "'; valid formats: csv");
+  const std::string csv = records_csv(a.dir);
+  if (a.out.empty()) {
+    std::cout << csv << std::flush;
+    return;
+  }
+  const fs::path out(a.out);
+  if (out.has_parent_path()) fs::create_directories(out.parent_path());
+  posebench::data::write_file_atomic(a.out, csv);
+  if (!posebench::cli::global_options().quiet)
+    std::cerr << "posebench results export: wrote " << a.out << " ("
+              << std::count(csv.begin(), csv.end(), '\n') - 1 << " records)\n";
+}
+
+// ---- merge ----
+
+struct MergeArgs {
+  std::vector<std::string> shards;
+  std::string out;
+  bool allow_mixed_hardware = false;
+};
+
+// A run file already taken, to check the next ones against.
+struct Seen {
+  std::string where;  // "<shard>/runs/<file>"
+  json run;
+};
+
+std::string field_diff(const json& a, const json& b, const std::vector<std::string>& keys) {
+  for (const auto& k : keys) {
+    const json va = a.contains(k) ? a[k] : json(), vb = b.contains(k) ? b[k] : json();
+    if (va != vb) return k + ": " + va.dump() + " vs " + vb.dump();
+  }
+  return "";
+}
+
+// The run's signature (stored as JSON text: it is compared byte for byte by --resume).
+json signature_of(const json& run) {
+  if (!run.contains("signature")) return json::object();
+  const json& s = run["signature"];
+  if (s.is_string()) {
+    try {
+      return json::parse(s.get<std::string>());
+    } catch (const json::exception&) {
+      return json::object();
+    }
+  }
+  return s.is_object() ? s : json::object();
+}
+
+void check_against(const Seen& first, const std::string& where, const json& run, bool allow_mixed_hardware) {
+  auto refuse = [&](const std::string& what, const std::string& diff) {
+    throw std::runtime_error("results merge: " + what + " of " + first.where + " and " + where + " conflict (" + diff +
+                             "); these shards do not belong to one sweep");
+  };
+  std::vector<std::string> env_keys;
+  for (const auto& [k, v] : first.run.value("environment", json::object()).items())
+    if (k != "hostname" && k != "started_utc" && (!allow_mixed_hardware || (k != "cpu_model" && k != "cores"))) env_keys.push_back(k);
+  for (const auto& [k, v] : run.value("environment", json::object()).items())
+    if (std::find(env_keys.begin(), env_keys.end(), k) == env_keys.end() && k != "hostname" && k != "started_utc" &&
+        (!allow_mixed_hardware || (k != "cpu_model" && k != "cores")))
+      env_keys.push_back(k);
+  std::string d = field_diff(first.run.value("environment", json::object()), run.value("environment", json::object()), env_keys);
+  if (!d.empty())
+    refuse("the environments", "environment." + d +
+                                   (d.rfind("cpu_model", 0) == 0 || d.rfind("cores", 0) == 0
+                                        ? "; --allow-mixed-hardware merges runs of different machines anyway"
+                                        : ""));
+  const json sa = signature_of(first.run), sb = signature_of(run);
+  if (sa.value("dataset", "") != sb.value("dataset", "")) return;
+  d = field_diff(first.run.value("dataset", json::object()), run.value("dataset", json::object()),
+                 {"features_sha256", "n_base", "dim", "rate_hz"});
+  if (!d.empty()) refuse("the databases of dataset '" + sa.value("dataset", "") + "'", "dataset." + d);
+  d = field_diff(sa, sb, {"k", "build", "max_queries", "threads", "scale_seed", "query_files"});
+  if (!d.empty()) refuse("the run signatures on dataset '" + sa.value("dataset", "") + "'", "signature." + d);
+}
+
+std::string file_sha(const fs::path& p) { return posebench::data::sha256_file(p.string()); }
+
+void merge_results(const MergeArgs& a) {
+  if (a.shards.size() < 2) throw std::runtime_error("results merge: give at least two results folders to merge");
+  const fs::path out = fs::absolute(a.out);
+  if (fs::exists(out)) throw std::runtime_error("results merge: " + a.out + " already exists; merge into a new folder");
+  for (const auto& s : a.shards)
+    if (!fs::is_regular_file(fs::path(s) / "posebench-results.json"))
+      throw std::runtime_error("results merge: " + s + " is not a results folder (no posebench-results.json)");
+
+  // Check everything first; copy only when no shard conflicts.
+  std::vector<Seen> seen;                               // every run file taken (first of each name)
+  std::map<std::string, std::pair<std::string, fs::path>> files;  // relative path -> (sha, source)
+  std::vector<std::string> incomplete;
+  for (const auto& shard : a.shards) {
+    const fs::path root(shard);
+    for (auto it = fs::recursive_directory_iterator(root); it != fs::recursive_directory_iterator(); ++it) {
+      if (!it->is_regular_file()) continue;
+      const fs::path rel = fs::relative(it->path(), root);
+      const std::string rs = rel.generic_string();
+      if (rs.find(".tmp-") != std::string::npos) continue;  // a dead writer's temporary
+      const std::string where = (root / rel).string();
+      const bool run_file = rel.parent_path() == "runs" && rel.extension() == ".json";
+      if (run_file) {
+        const json run = posebench::bench::read_json(where);
+        if (run.value("kind", "") == "search-run") {
+          if (run.value("schema_version", 0) != posebench::bench::kResultSchemaVersion)
+            throw std::runtime_error("results merge: " + where + ": schema_version " + run.value("schema_version", json()).dump() +
+                                     ", this build reads " + std::to_string(posebench::bench::kResultSchemaVersion));
+          for (const auto& s : seen) check_against(s, where, run, a.allow_mixed_hardware);
+          if (!run.value("complete", false)) incomplete.push_back(where);
+          seen.push_back({where, run});
+        }
+      }
+      const std::string sha = file_sha(it->path());
+      const auto f = files.find(rs);
+      if (f == files.end()) {
+        files[rs] = {sha, it->path()};
+      } else if (f->second.first != sha) {
+        throw std::runtime_error("results merge: " + f->second.second.string() + " and " + where + " differ (" +
+                                 (run_file ? "the same run recorded twice with different results" : "same path, different bytes") +
+                                 "); remove one of them, or merge shards of one sweep only");
+      }
+    }
+  }
+  for (const auto& w : incomplete)
+    std::cerr << "posebench results merge: warning: " << w << " is incomplete (its shard was interrupted); "
+              << "rerun that shard with --resume to finish it\n";
+
+  const fs::path tmp = out.string() + ".tmp-" + std::to_string(::getpid());
+  fs::remove_all(tmp);
+  try {
+    for (const auto& [rel, f] : files) {
+      const fs::path dst = tmp / rel;
+      fs::create_directories(dst.parent_path());
+      std::error_code ec;
+      fs::create_hard_link(f.second, dst, ec);  // results are never modified in place: sharing is safe
+      if (ec) fs::copy_file(f.second, dst);
+    }
+    fs::create_directories(out.parent_path());
+    fs::rename(tmp, out);
+  } catch (...) {
+    fs::remove_all(tmp);
+    throw;
+  }
+  if (!posebench::cli::global_options().quiet)
+    std::cerr << "posebench results merge: wrote " << a.out << " (" << seen.size() << " run files, " << files.size()
+              << " files, from " << a.shards.size() << " folders)\n";
+}
+
+}  // namespace
+
+POSEBENCH_REGISTER_COMMAND(35, [](CLI::App& app) {
+  auto* results = app.add_subcommand("results", "carry results: export them as CSV, merge shard folders");
+  results->require_subcommand(1);
+
+  auto ex = std::make_shared<ExportArgs>();
+  auto* e = results->add_subcommand("export",
+                                    "one CSV row per record of every run in DIR, with every field (nested fields as "
+                                    "dotted columns, lists as JSON)");
+  e->add_option("dir", ex->dir, "results folder of posebench run")->required();
+  e->add_option("--format", ex->format, "output format (only csv)")->capture_default_str();
+  e->add_option("--out", ex->out, "write here (atomically) instead of stdout");
+  e->callback([ex] { export_results(*ex); });
+
+  auto mg = std::make_shared<MergeArgs>();
+  auto* m = results->add_subcommand(
+      "merge",
+      "merge results folders of one sweep's shards into a new folder C. Refuses shards whose environments\n"
+      "(commit, build, compiler, libraries, SIMD, CPU), databases or run signatures conflict, and says which.\n"
+      "  parallel posebench run --config C --out R{} --shard {}/4 ::: 0 1 2 3\n"
+      "  posebench results merge R0 R1 R2 R3 --out R");
+  m->add_option("shards", mg->shards, "results folders to merge")->required();
+  m->add_option("--out", mg->out, "merged results folder (must not exist)")->required();
+  m->add_flag("--allow-mixed-hardware", mg->allow_mixed_hardware,
+              "merge runs whose cpu_model or cores differ (their timings are then not comparable side by side)");
+  m->callback([mg] { merge_results(*mg); });
+});
