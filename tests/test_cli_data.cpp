@@ -9,7 +9,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <functional>
+#include <set>
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -359,6 +362,175 @@ TEST_F(Cli, AnnBenchmarksImportRefusesFilesItWouldScoreWrongly) {
                                 (root_ / "z").string()});
   EXPECT_EQ(fmt.code(), 1);
   EXPECT_NE(fmt.out.find("unknown --format 'fvecs'"), std::string::npos) << fmt.out;
+}
+
+// ---------------------------------------------------------------- results export and merge
+
+// RFC 4180 rows (quoted fields, doubled quotes, CRLF line ends).
+std::vector<std::vector<std::string>> parse_csv(const std::string& text) {
+  std::vector<std::vector<std::string>> rows(1);
+  std::string field;
+  bool quoted = false, any = false;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (quoted) {
+      if (c == '"' && i + 1 < text.size() && text[i + 1] == '"') field += '"', ++i;
+      else if (c == '"') quoted = false;
+      else field += c;
+    } else if (c == '"') {
+      quoted = any = true;
+    } else if (c == ',') {
+      rows.back().push_back(field), field.clear();
+    } else if (c == '\r' && i + 1 < text.size() && text[i + 1] == '\n') {
+      rows.back().push_back(field), field.clear();
+      rows.emplace_back();
+      ++i;
+    } else {
+      field += c;
+    }
+  }
+  if (rows.back().empty()) rows.pop_back();
+  return rows;
+}
+
+class Results : public Cli {
+ protected:
+  // Two shards of one small sweep on the tiny database, and the same sweep unsharded.
+  void SetUp() override {
+    Cli::SetUp();
+    db_ = root_ / "tiny";
+    ASSERT_TRUE(posebench({"data", "build", "tiny", "--out", db_.string(), "--data", data_, "-q"}).ok());
+    const json config = {{"name", "shards"}, {"k", 10}, {"threads", {1}}, {"query_sets", {"heldout", "perturbed"}},
+                         {"max_queries", 100},
+                         {"datasets", {{{"name", "tiny"}, {"path", db_.string()}}}},
+                         {"methods", {"brute", "kdtree", "lsh"}}};
+    spit(root_ / "c.json", config.dump());
+    for (const char* shard : {"0/2", "1/2"}) {
+      const Result r = posebench({"run", "--config", (root_ / "c.json").string(), "--out",
+                                  (root_ / ("s" + std::string(1, shard[0]))).string(), "--shard", shard, "-q"});
+      ASSERT_TRUE(r.ok()) << r.out;
+    }
+  }
+  fs::path db_;
+};
+
+TEST_F(Results, ShardsMergeIntoOneFolderThatReportsAndExportsAsCsv) {
+  const fs::path merged = root_ / "merged";
+  const Result m = posebench({"results", "merge", (root_ / "s0").string(), (root_ / "s1").string(), "--out", merged.string()});
+  ASSERT_TRUE(m.ok()) << m.out;
+  // Every file of both shards, byte for byte.
+  int files = 0;
+  for (const char* s : {"s0", "s1"})
+    for (const auto& e : fs::recursive_directory_iterator(root_ / s)) {
+      if (!e.is_regular_file()) continue;
+      ++files;
+      const fs::path rel = fs::relative(e.path(), root_ / s);
+      ASSERT_TRUE(fs::exists(merged / rel)) << rel;
+      EXPECT_EQ(slurp(merged / rel), slurp(e.path())) << rel;
+    }
+  std::set<std::string> runs;
+  for (const auto& e : fs::directory_iterator(merged / "runs")) runs.insert(e.path().filename().string());
+  EXPECT_EQ(runs.size(), 3u);  // brute, kdtree, lsh: the shards split them 2 + 1
+  EXPECT_GT(files, 3);
+
+  // CSV: a header and one row per record, every record field a column, values as in the JSON.
+  const Result csv = posebench({"results", "export", merged.string(), "--format", "csv", "--out", (root_ / "r.csv").string(), "-q"});
+  ASSERT_TRUE(csv.ok()) << csv.out;
+  const auto rows = parse_csv(slurp(root_ / "r.csv"));
+  ASSERT_GE(rows.size(), 2u);
+  const std::vector<std::string>& head = rows[0];
+  auto col = [&](const std::string& name) {
+    const auto it = std::find(head.begin(), head.end(), name);
+    return it == head.end() ? -1 : static_cast<int>(it - head.begin());
+  };
+  std::size_t records = 0;
+  std::map<std::string, json> by_key;  // "file|query_set|query_label" -> record
+  for (const auto& run : runs) {
+    const json j = json::parse(slurp(merged / "runs" / run));
+    for (const auto& r : j.at("records")) {
+      ++records;
+      for (const auto& [k, v] : r.items())
+        if (!v.is_object()) EXPECT_GE(col(k), 0) << k;
+      by_key[run + "|" + r.at("query_set").get<std::string>() + "|" + r.at("query_label").get<std::string>()] = r;
+    }
+  }
+  EXPECT_EQ(rows.size(), records + 1);
+  EXPECT_EQ(head[0], "file");
+  EXPECT_GE(col("build_params.leaf"), 0);  // kdtree's nested build parameters, flattened
+  for (std::size_t i = 1; i < rows.size(); ++i) {
+    ASSERT_EQ(rows[i].size(), head.size()) << i;
+    const std::string key = rows[i][col("file")] + "|" + rows[i][col("query_set")] + "|" + rows[i][col("query_label")];
+    ASSERT_TRUE(by_key.count(key)) << key;
+    const json& r = by_key[key];
+    EXPECT_EQ(rows[i][col("method")], r.at("method").get<std::string>());
+    EXPECT_EQ(std::stod(rows[i][col("recall_at_k")]), r.at("recall_at_k").get<double>());
+    EXPECT_EQ(std::stoll(rows[i][col("n_query")]), r.at("n_query").get<long long>());
+  }
+  // stdout without --out gives the same bytes.
+  const Result out = posebench({"results", "export", merged.string(), "--format", "csv", "-q"});
+  EXPECT_EQ(out.out, slurp(root_ / "r.csv"));
+
+  const Result report = posebench({"report", merged.string(), "--out", (root_ / "report").string(), "-q"});
+  EXPECT_TRUE(report.ok()) << report.out;
+  // Merging into an existing folder is refused.
+  const Result again = posebench({"results", "merge", (root_ / "s0").string(), (root_ / "s1").string(), "--out", merged.string()});
+  EXPECT_EQ(again.code(), 1);
+  EXPECT_NE(again.out.find("already exists"), std::string::npos) << again.out;
+}
+
+TEST_F(Results, ConflictingShardsAreRefusedNamingTheFieldAndTheFiles) {
+  fs::path s1run;
+  for (const auto& e : fs::directory_iterator(root_ / "s1" / "runs")) s1run = e.path();
+  const json original = json::parse(slurp(s1run));
+  auto variant = [&](const std::string& name, const std::function<void(json&)>& edit) {
+    const fs::path dir = root_ / name;
+    fs::copy(root_ / "s1", dir, fs::copy_options::recursive);
+    json j = original;
+    edit(j);
+    spit(dir / "runs" / s1run.filename(), j.dump(1));
+    return dir;
+  };
+  auto merge = [&](const fs::path& other, std::vector<std::string> extra = {}) {
+    std::vector<std::string> args = {"results", "merge", (root_ / "s0").string(), other.string(), "--out",
+                                     (root_ / ("m-" + other.filename().string())).string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return posebench(args);
+  };
+  auto refused = [&](const fs::path& other, const std::string& what) {
+    const Result r = merge(other);
+    EXPECT_EQ(r.code(), 1) << r.out;
+    EXPECT_NE(r.out.find(what), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find(other.string()), std::string::npos) << r.out;  // names the shard's file
+    EXPECT_FALSE(fs::exists(root_ / ("m-" + other.filename().string())));
+  };
+  refused(variant("commit", [](json& j) { j["environment"]["git_commit"] = "0000000"; }), "environment.git_commit");
+  refused(variant("simd", [](json& j) { j["environment"]["simd"] = "scalar"; }), "environment.simd");
+  refused(variant("db", [](json& j) { j["dataset"]["features_sha256"] = "ff"; }), "dataset.features_sha256");
+  refused(variant("k", [](json& j) {
+            json s = json::parse(j["signature"].get<std::string>());
+            s["k"] = 5;
+            j["signature"] = s.dump();
+          }),
+          "signature.k");
+  // Another machine: refused unless asked for; the hostname alone never matters.
+  const fs::path cpu = variant("cpu", [](json& j) { j["environment"]["cpu_model"] = "Other CPU"; });
+  refused(cpu, "environment.cpu_model");
+  EXPECT_TRUE(merge(cpu, {"--allow-mixed-hardware", "-q"}).ok());
+  EXPECT_TRUE(merge(variant("host", [](json& j) { j["environment"]["hostname"] = "node17"; }), {"-q"}).ok());
+  // The same run recorded twice with different results.
+  const fs::path twice = root_ / "twice";
+  fs::copy(root_ / "s0", twice, fs::copy_options::recursive);
+  for (const auto& e : fs::directory_iterator(twice / "runs")) {
+    json j = json::parse(slurp(e.path()));
+    j["records"][0]["qps"] = 1.0;
+    spit(e.path(), j.dump());
+  }
+  refused(twice, "the same run recorded twice with different results");
+  // A shard merged with itself (identical files) is fine; a folder that is not a results folder is not.
+  EXPECT_TRUE(posebench({"results", "merge", (root_ / "s0").string(), (root_ / "s0").string(), "--out", (root_ / "self").string(), "-q"}).ok());
+  const Result notres = posebench({"results", "merge", (root_ / "s0").string(), db_.string(), "--out", (root_ / "x").string()});
+  EXPECT_EQ(notres.code(), 1);
+  EXPECT_NE(notres.out.find("is not a results folder"), std::string::npos) << notres.out;
 }
 
 }  // namespace
