@@ -567,6 +567,28 @@ void write_database(const std::string& path, const PoseDatabase& db) {
   }
 }
 
+Array2D<float> source_clip_features(const json& manifest, const std::string& rel, double rate_hz) {
+  const std::string bandai = "bandai_namco_2.tar.xz/";
+  const std::string file = rel.rfind(bandai, 0) == 0
+                               ? (fs::path(cache_dir()) / "bandai_namco_2" / rel.substr(bandai.size())).string()
+                               : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
+  const json& opt = manifest.at("options");
+  const FeatureOptions features{opt.value("position_weight", 1.0), opt.value("velocity_weight", 0.0)};
+  const std::string text = read_file_bytes(file);
+  if (manifest.contains("joint_map")) {
+    const JointMapFile m = parse_joint_map_file(manifest["joint_map"].at("map").dump(),
+                                                manifest["joint_map"].value("path", std::string("joint map")));
+    Clip clip = parse_bvh(text, file, {m.family.metres_per_unit});
+    rotate_up_axis_to_y(clip, m.up_axis);
+    const JointMap map = make_joint_map(clip.skeleton, m.family, file);
+    return track_features(resample_track(clip, map, rate_hz, std::min(m.family.tpose_frames, clip.frames)), features);
+  }
+  const Clip clip = parse_bvh(text, file);
+  const JointMap map = make_joint_map(clip.skeleton, "", file);
+  const int skip = std::min(skeleton_family(map.family).tpose_frames, clip.frames);
+  return track_features(resample_track(clip, map, rate_hz, skip), features);
+}
+
 std::string database_cache_path(const DatabaseSpec& spec) {
   return (fs::path(cache_dir()) / "db" / (spec.name + "-" + spec.hash())).string();
 }

@@ -150,6 +150,12 @@ using ExactKnn = std::function<void(search::MatrixView base, search::MatrixView 
 BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_dir, const std::string& out_path,
                             const ExactKnn& exact_knn, const Progress& progress = nullptr);
 
+/// The resampled feature rows (all of them, before keyframes) that the database of `manifest` was
+/// built from for its BVH source clip `rel` (a manifest "sources" path), re-read from the source at
+/// `rate_hz` with the same joint map (the detected family, or the manifest's joint-map file), lead-in
+/// skip, up axis and feature options. Throws DataError naming the file when it cannot be read.
+Array2D<float> source_clip_features(const nlohmann::json& manifest, const std::string& rel, double rate_hz);
+
 /// cache_dir()/db/<name>-<spec.hash()>
 std::string database_cache_path(const DatabaseSpec& spec);
 

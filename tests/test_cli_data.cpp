@@ -195,6 +195,19 @@ TEST_F(Cli, OwnMocapThroughAJointMapBuildsRunsAndReports) {
   EXPECT_EQ(m.at("sources")[0].at("family"), "joint-map:rig.json");
   EXPECT_EQ(m.at("sources")[0].at("lead_in_skipped"), 5);
 
+  // Re-reading a source clip through the manifest (what stream query sets do) gives the database's
+  // rows of that clip: the base clip's rows, all kept at keyframes tau = 0.
+  {
+    const pd::PoseDatabase db = pd::load_database(own.string(), false);
+    ASSERT_EQ(m.at("sources")[0].at("role"), "base");
+    const pd::Array2D<float> rows = pd::source_clip_features(m, "deeper/sub/07_12.bvh", 30.0);
+    std::vector<float> in_db;
+    for (std::int64_t i = 0; i < db.size(); ++i)
+      if (db.frames(i, 0) == 0) in_db.insert(in_db.end(), db.features.row(i), db.features.row(i) + db.dim());
+    EXPECT_EQ(rows.data, in_db);
+    EXPECT_GT(rows.rows, 10);
+  }
+
   // Without the map the renamed rig is refused, naming the family it came closest to and the fix.
   const Result nomap = build({"data", "build", "mine", "--from", (root_ / "renamed").string(), "--out", (root_ / "x").string()});
   EXPECT_EQ(nomap.code(), 1);

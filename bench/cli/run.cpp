@@ -27,9 +27,10 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
       "Run a benchmark config: every (dataset, method, build params) builds once in its own process, then\n"
       "sweeps its query parameters over each query set; one result file per run in OUT/runs/, raw results\n"
       "(ids, distances, per-query latencies) in OUT/raw/.\n"
-      "Split a sweep across processes or machines with --shard and merge by copying the runs/ folders:\n"
-      "  parallel posebench run --config C --out R --shard {}/4 ::: 0 1 2 3     (GNU parallel)\n"
-      "  posebench run --config C --out R --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\n"
+      "Split a sweep across processes or machines with --shard, then merge the folders:\n"
+      "  parallel posebench run --config C --out R{} --shard {}/4 ::: 0 1 2 3     (GNU parallel)\n"
+      "  posebench run --config C --out R$SLURM_ARRAY_TASK_ID --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\n"
+      "  posebench results merge R0 R1 R2 R3 --out R     (refuses shards that do not belong together)\n"
       "Runs on one machine share its cores: shard across machines for timing figures you will compare.");
   c->add_option("--config", args->config, "benchmark config (JSON)")->capture_default_str();
   c->add_option("--out", args->out, "results folder")->capture_default_str();

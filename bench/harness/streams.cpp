@@ -63,29 +63,16 @@ StreamQueries read_stream_folder(const std::string& dir, std::int64_t dim, const
 
 namespace {
 
-const std::string kBandaiPrefix = "bandai_namco_2.tar.xz/";
-
 json read_manifest(const std::string& db_folder) {
   std::ifstream in(fs::path(db_folder) / "manifest.json");
   if (!in) throw std::runtime_error(db_folder + ": no manifest.json");
   return json::parse(in);
 }
 
-data::FeatureOptions feature_options(const json& manifest) {
-  const json& opt = manifest.at("options");
-  return {opt.value("position_weight", 1.0), opt.value("velocity_weight", 0.0)};
-}
-
 // One clip of the manifest re-read from the source mocap at rate_hz, with the builder's resampling
 // and features (datasets_tools): the rows a database built at that rate would hold for it.
 data::Array2D<float> clip_features(const std::string& rel, const json& manifest, double rate_hz) {
-  const std::string file = rel.rfind(kBandaiPrefix, 0) == 0
-                               ? (fs::path(data::cache_dir()) / "bandai_namco_2" / rel.substr(kBandaiPrefix.size())).string()
-                               : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
-  const data::Clip clip = data::parse_bvh(data::read_file_bytes(file), file);
-  const data::JointMap map = data::make_joint_map(clip.skeleton, "", file);
-  const int skip = std::min(data::skeleton_family(map.family).tpose_frames, clip.frames);
-  return data::track_features(data::resample_track(clip, map, rate_hz, skip), feature_options(manifest));
+  return data::source_clip_features(manifest, rel, rate_hz);  // also your own mocap's joint map
 }
 
 // Streams of the clips `paths` (spread: at most max_clips, chosen independently of the rate).
