@@ -4,9 +4,14 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <string>
+#include <unistd.h>
 
 #include "datasets_tools/bvh.h"
+#include "datasets_tools/database.h"
+#include "search/brute.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/errors.h"
 #include "datasets_tools/features.h"
@@ -163,6 +168,66 @@ TEST(JointMapFile, UpAxisRotationMakesTheFileUpAxisPlusY) {
     const Eigen::Vector3d want = up == 'y' ? Eigen::Vector3d(1, 2, 3) : up == 'z' ? Eigen::Vector3d(1, 3, -2) : Eigen::Vector3d(-2, 1, 3);
     EXPECT_NEAR((root - want).norm(), 0, 1e-12) << up;
   }
+}
+
+// build_database on a folder of your own (the CLI test does the same through the binary): two real
+// CMU clips with every joint renamed, through the equivalent map, give the database the originals give
+// through their detected family, bit for bit.
+TEST(JointMapFile, OwnFolderBuildMatchesTheBuiltInFamily) {
+  namespace fs = std::filesystem;
+  const fs::path root = fs::temp_directory_path() / ("posebench_jointmap_" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  const std::string src = pd::resolve_data_dir() + "/tiny/cmu/";
+  auto copy = [&](const std::string& clip, const fs::path& dir, bool rename) {
+    std::ifstream in(src + clip);
+    std::string line, out;
+    while (std::getline(in, line)) {
+      if (rename)
+        for (const char* kw : {"ROOT ", "JOINT "}) {
+          const std::size_t at = line.find(kw);
+          if (at != std::string::npos && line.find_first_not_of(" \t") == at) line.insert(at + std::string(kw).size(), "mx_");
+        }
+      out += line + "\n";
+    }
+    fs::create_directories(dir);
+    std::ofstream(dir / clip) << out;
+  };
+  for (const char* c : {"07_12.bvh", "09_01.bvh"}) {
+    copy(c, root / "plain", false);
+    copy(c, root / "renamed" / "a", true);
+  }
+  json map = cmu_daz_map();
+  for (auto& [k, v] : map["joints"].items()) v = "mx_" + v.get<std::string>();
+  std::ofstream(root / "map.json") << map.dump();
+
+  pd::DatabaseSpec a;
+  a.name = "mine";
+  a.holdout_every = 2;
+  a.perturbed_queries = 50;
+  a.source_dir = (root / "plain").string();
+  pd::DatabaseSpec b = a;
+  b.source_dir = (root / "renamed").string();
+  b.joint_map = (root / "map.json").string();
+  EXPECT_NE(a.hash(), b.hash());  // folder and map are part of the cache key
+  pd::build_database(a, "", (root / "a").string(), posebench::search::exact_knn);
+  pd::build_database(b, "", (root / "b").string(), posebench::search::exact_knn);
+  const pd::PoseDatabase da = pd::load_database((root / "a").string()), db = pd::load_database((root / "b").string());
+  EXPECT_EQ(da.features.data, db.features.data);
+  EXPECT_EQ(da.frames.data, db.frames.data);
+  EXPECT_EQ(da.query_set("heldout").gt_ids.data, db.query_set("heldout").gt_ids.data);
+  EXPECT_EQ(db.manifest.at("joint_map").at("map"), map);
+  EXPECT_EQ(db.manifest.at("sources")[0].at("path"), "a/07_12.bvh");
+
+  // A changed map is another spec; a built-in name or a map without a folder is refused.
+  pd::DatabaseSpec c = b;
+  c.name = "bandai";
+  EXPECT_THROW(pd::build_database(c, "", (root / "c").string(), posebench::search::exact_knn), pd::DataError);
+  c = a;
+  c.source_dir.clear();
+  c.joint_map = b.joint_map;
+  EXPECT_THROW(pd::build_database(c, "", (root / "c").string(), posebench::search::exact_knn), pd::DataError);
+  EXPECT_FALSE(fs::exists(root / "c"));
+  fs::remove_all(root);
 }
 
 }  // namespace
