@@ -16,6 +16,11 @@ option(POSEBENCH_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSaniti
 option(POSEBENCH_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(POSEBENCH_BUILD_MICROBENCH "Build the Google Benchmark suites" ON)
 option(POSEBENCH_FUZZ "Build the libFuzzer targets in tests/fuzz (clang; the `fuzz` preset)" OFF)
+# ON: only the search core and the data layer (no peers, ODE, HDF5, CLI): the `package` preset and the
+# Python module build (python/pyproject.toml) need nothing else.
+option(POSEBENCH_SEARCH_ONLY "Build only the search core and the data layer" OFF)
+option(POSEBENCH_PYTHON "Build the Python module (python/; scikit-build-core sets this)" OFF)
+option(POSEBENCH_INSTALL "Install rules for the posebench::search CMake package" ON)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -23,14 +28,24 @@ set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
 include(PosebenchOptions)
 include(PosebenchDependencies)
+if(POSEBENCH_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)  # the static libraries go into the extension module
+endif()
 
 add_subdirectory(datasets_tools)
 add_subdirectory(search)
-add_subdirectory(bench)
+if(NOT POSEBENCH_SEARCH_ONLY)
+  add_subdirectory(bench)
+endif()
+if(POSEBENCH_PYTHON)
+  add_subdirectory(python)
+endif()
+include(PosebenchPackage)
 
-if(POSEBENCH_BUILD_TESTS)
+if(POSEBENCH_BUILD_TESTS AND NOT POSEBENCH_SEARCH_ONLY)
   enable_testing()
   add_subdirectory(tests)
 endif()

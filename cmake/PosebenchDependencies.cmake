@@ -2,6 +2,9 @@
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+if(POSEBENCH_SEARCH_ONLY)  # the search core and the data layer need no more than the three above
+  return()
+endif()
 find_package(CLI11 QUIET CONFIG)
 if(NOT CLI11_FOUND)
   # Debian's libcli11-dev ships the header only on some releases.

@@ -1,0 +1,37 @@
+"""posebench: k-nearest-neighbour pose search over motion-capture features, from Python.
+
+    import posebench
+    idx = posebench.Index("kdtree(leaf=16)")
+    idx.build(X)                       # X: (n, d) float array; kept by reference (idx.base)
+    ids, dists = idx.search(Q, k=10)   # (m, k) int64 ids (-1 padding), float32 TRUE distances (+inf padding)
+
+Query parameters come from the spec ("bbd(eps=0.2)") or per call (params={"eps": 0.2}, overriding the
+spec's). Bad input raises posebench.SearchError (a ValueError) with the search core's message; integer
+or object arrays raise TypeError. float32 C-contiguous arrays are used without a copy, other float
+arrays are copied once. build() and search() release the GIL. Reference: docs/python.md.
+"""
+from typing import Any, Dict, NamedTuple
+
+import numpy as np
+
+from ._core import DataError, Index, SearchError, methods, simd_level
+from ._core import load_database as _load_database
+
+__all__ = ["Index", "SearchError", "DataError", "Database", "methods", "load_database", "simd_level"]
+
+
+class Database(NamedTuple):
+    """A pose database folder (datasets_tools/database.h): features (n, d) float32, frames (n, 2)
+    int32 (clip, source frame), manifest (dict), queries {set: {queries, frames, gt_ids, gt_dists, meta}}."""
+
+    features: np.ndarray
+    frames: np.ndarray
+    manifest: Dict[str, Any]
+    queries: Dict[str, Dict[str, Any]]
+
+
+def load_database(path, with_queries: bool = True) -> Database:
+    """Loads a database folder written by `posebench data build`, checking its shapes and features
+    checksum; raises DataError naming the file on a bad or missing folder."""
+    d = _load_database(str(path), with_queries)
+    return Database(d["features"], d["frames"], d["manifest"], d["queries"])

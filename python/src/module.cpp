@@ -1,0 +1,228 @@
+// posebench._core: the search core (search/index.h, search/registry.h) and the database reader
+// (datasets_tools/database.h) for Python. posebench/__init__.py re-exports it; docs/python.md is the
+// user's reference.
+//
+// Arrays: a float32 C-contiguous (n, d) array is used in place (no copy); any other floating array
+//         is copied once into float32 C order; integer, bool, complex and object arrays are a
+//         TypeError (a silent cast of ids or labels to features would be a wrong answer, not an error).
+// Lifetime: Index keeps a reference to the array it was built over (Index.base), so the base lives as
+//         long as the index. The caller must not write into it while the index is used (the core
+//         keeps a non-owning view, search/index.h).
+// Threads: build() and search() release the GIL. A shared mutex per Index lets searches run
+//         concurrently from several Python threads and makes build() wait for them (and they for it),
+//         since the core's build() is not thread-safe.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <memory>
+#include <mutex>
+#include <shared_mutex>
+#include <string>
+
+#include "datasets_tools/database.h"
+#include "datasets_tools/errors.h"
+#include "search/registry.h"
+#include "search/simd.h"
+
+namespace py = pybind11;
+namespace ps = posebench::search;
+
+namespace {
+
+using FloatArray = py::array_t<float, py::array::c_style>;
+
+// The float32 C-contiguous (rows, cols) array to hand to the core: `obj` itself when it already is
+// one, else one converted copy. `what` names the argument in errors.
+FloatArray as_matrix(const py::handle& obj, const char* what) {
+  if (!py::isinstance<py::array>(obj))
+    throw py::type_error(std::string(what) + " must be a numpy array of floats, got " +
+                         std::string(py::str(obj.get_type().attr("__name__"))));
+  auto arr = py::reinterpret_borrow<py::array>(obj);
+  const char kind = arr.dtype().kind();
+  if (kind != 'f')
+    throw py::type_error(std::string(what) + " must hold floating-point values, got dtype " +
+                         std::string(py::str(arr.dtype())) + " (convert explicitly, e.g. X.astype(np.float32))");
+  if (arr.ndim() != 2)
+    throw ps::SearchError(std::string(what) + " must be 2-D (rows, dim), got " + std::to_string(arr.ndim()) +
+                          "-D array");
+  if (py::isinstance<FloatArray>(arr)) return py::reinterpret_borrow<FloatArray>(arr);  // no copy
+  // float64, float16, byte-swapped, strided, Fortran order: one copy.
+  auto copy = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(arr);
+  if (!copy) throw py::error_already_set();
+  return py::reinterpret_borrow<FloatArray>(copy);
+}
+
+ps::MatrixView view_of(const FloatArray& a) { return {a.data(), a.shape(0), a.shape(1)}; }
+
+std::string param_value_text(const py::handle& v) {
+  if (py::isinstance<py::bool_>(v)) throw py::type_error("query parameter values must be numbers or strings, got bool");
+  if (py::isinstance<py::str>(v)) return v.cast<std::string>();
+  if (py::isinstance<py::int_>(v)) return std::string(py::str(v));
+  if (py::isinstance<py::float_>(v)) return ps::param_text(v.cast<double>());  // the registry's spelling
+  throw py::type_error("query parameter values must be numbers or strings, got " +
+                       std::string(py::str(v.get_type().attr("__name__"))));
+}
+
+class PyIndex {
+ public:
+  explicit PyIndex(const std::string& spec) : parsed_(ps::parse_spec(spec)), index_(ps::make_index(spec)) {
+    spec_params_ = index_->make_query_params(parsed_.query);  // query parameters written in the spec
+  }
+
+  void build(const py::handle& x) {
+    FloatArray base = as_matrix(x, "X");
+    {
+      py::gil_scoped_release nogil;
+      std::unique_lock lock(mutex_);
+      built_ = false;
+      index_->build(view_of(base));
+      built_ = true;
+    }
+    base_ = base;  // the index's view points into it: keep it alive with the index
+  }
+
+  py::tuple search(const py::handle& q, int k, const py::object& params) const {
+    if (k <= 0) throw ps::SearchError("k must be at least 1, got " + std::to_string(k));
+    FloatArray queries = as_matrix(q, "Q");
+    std::unique_ptr<ps::QueryParams> call_params;
+    const ps::QueryParams* use = spec_params_.get();
+    if (!params.is_none()) {
+      if (!py::isinstance<py::dict>(params))
+        throw py::type_error("params must be a dict of query parameters, e.g. {\"eps\": 0.2}, or None");
+      ps::ParamMap merged = parsed_.query;  // the spec's query parameters, overridden by the call's
+      for (auto item : params.cast<py::dict>()) merged[item.first.cast<std::string>()] = param_value_text(item.second);
+      call_params = index_->make_query_params(merged);
+      use = call_params.get();
+    }
+    const py::ssize_t m = queries.shape(0);
+    py::array_t<std::int64_t> ids({m, static_cast<py::ssize_t>(k)});
+    py::array_t<float> dists({m, static_cast<py::ssize_t>(k)});
+    std::int64_t* ip = ids.mutable_data();
+    float* dp = dists.mutable_data();
+    {
+      py::gil_scoped_release nogil;
+      std::shared_lock lock(mutex_);
+      if (!built_) throw ps::SearchError("index '" + index_->spec() + "' is not built: call build(X) first");
+      index_->search(view_of(queries), k, ip, dp, use, nullptr);
+    }
+    return py::make_tuple(ids, dists);
+  }
+
+  std::string spec() const { return index_->spec(); }
+  py::dict query_params() const { return py::cast(parsed_.query); }
+  bool exact() const { return ps::is_exact(parsed_); }
+  py::object base() const { return base_; }
+  std::int64_t size() const {
+    std::shared_lock lock(mutex_);
+    return built_ ? index_->size() : 0;
+  }
+  std::int64_t dim() const {
+    std::shared_lock lock(mutex_);
+    return built_ ? index_->dim() : 0;
+  }
+  std::size_t memory_bytes() const {
+    std::shared_lock lock(mutex_);
+    return built_ ? index_->memory_bytes() : 0;
+  }
+
+ private:
+  ps::ParsedSpec parsed_;
+  std::unique_ptr<ps::Index> index_;
+  std::unique_ptr<ps::QueryParams> spec_params_;
+  py::object base_ = py::none();
+  bool built_ = false;
+  mutable std::shared_mutex mutex_;
+};
+
+const char* exact_name(ps::MethodTraits::Exact e) {
+  switch (e) {
+    case ps::MethodTraits::Exact::Always: return "always";
+    case ps::MethodTraits::Exact::WhenParam: return "when_param";
+    case ps::MethodTraits::Exact::Never: break;
+  }
+  return "never";
+}
+
+const char* bound_name(ps::MethodTraits::Bound b) {
+  switch (b) {
+    case ps::MethodTraits::Bound::TrueRatio: return "true_ratio";
+    case ps::MethodTraits::Bound::SquaredRatio: return "squared_ratio";
+    case ps::MethodTraits::Bound::None: break;
+  }
+  return "none";
+}
+
+py::list methods() {
+  py::list out;
+  for (const ps::MethodInfo& m : ps::registered_methods()) {
+    py::list params;
+    for (const ps::ParamInfo& p : m.params)
+      params.append(py::dict(py::arg("name") = p.name, py::arg("default") = p.default_value,
+                             py::arg("kind") = p.kind == ps::ParamInfo::Kind::Build ? "build" : "query",
+                             py::arg("help") = p.help));
+    const ps::MethodTraits& t = m.traits;
+    py::dict traits(py::arg("exact") = exact_name(t.exact), py::arg("exact_param") = t.exact_param,
+                    py::arg("exact_value") = t.exact_value, py::arg("bound") = bound_name(t.bound),
+                    py::arg("bound_param") = t.bound_param, py::arg("guarantee") = t.guarantee,
+                    py::arg("examples") = t.examples);
+    out.append(py::dict(py::arg("name") = m.name, py::arg("library") = m.library,
+                        py::arg("description") = m.description, py::arg("params") = params,
+                        py::arg("traits") = traits));
+  }
+  return out;
+}
+
+// Hands an Array2D's buffer to numpy without a copy: the array owns the moved vector via a capsule.
+template <typename T>
+py::array to_numpy(posebench::data::Array2D<T>&& a) {
+  auto* held = new std::vector<T>(std::move(a.data));
+  py::capsule owner(held, [](void* p) { delete static_cast<std::vector<T>*>(p); });
+  return py::array_t<T>({static_cast<py::ssize_t>(a.rows), static_cast<py::ssize_t>(a.cols)}, held->data(), owner);
+}
+
+py::object json_to_py(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
+
+py::dict load_database(const std::string& path, bool with_queries) {
+  posebench::data::PoseDatabase db;
+  {
+    py::gil_scoped_release nogil;
+    db = posebench::data::load_database(path, with_queries);
+  }
+  py::dict queries;
+  for (auto& [name, set] : db.query_sets)
+    queries[py::str(name)] = py::dict(py::arg("queries") = to_numpy(std::move(set.queries)),
+                                      py::arg("frames") = to_numpy(std::move(set.frames)),
+                                      py::arg("gt_ids") = to_numpy(std::move(set.gt_ids)),
+                                      py::arg("gt_dists") = to_numpy(std::move(set.gt_dists)),
+                                      py::arg("meta") = json_to_py(set.meta));
+  return py::dict(py::arg("features") = to_numpy(std::move(db.features)),
+                  py::arg("frames") = to_numpy(std::move(db.frames)), py::arg("manifest") = json_to_py(db.manifest),
+                  py::arg("queries") = queries, py::arg("path") = db.path);
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "posebench search core (see posebench.Index)";
+  // SearchError is a ValueError: every one is bad input (spec, parameter, shape, NaN), with the core's message.
+  py::register_exception<ps::SearchError>(m, "SearchError", PyExc_ValueError);
+  py::register_exception<posebench::data::DataError>(m, "DataError", PyExc_ValueError);
+
+  py::class_<PyIndex>(m, "Index")
+      .def(py::init<const std::string&>(), py::arg("spec"))
+      .def("build", &PyIndex::build, py::arg("X"))
+      .def("search", &PyIndex::search, py::arg("Q"), py::arg("k"), py::arg("params") = py::none())
+      .def_property_readonly("spec", &PyIndex::spec)
+      .def_property_readonly("query_params", &PyIndex::query_params)
+      .def_property_readonly("exact", &PyIndex::exact)
+      .def_property_readonly("base", &PyIndex::base)
+      .def_property_readonly("size", &PyIndex::size)
+      .def_property_readonly("dim", &PyIndex::dim)
+      .def_property_readonly("memory_bytes", &PyIndex::memory_bytes)
+      .def("__repr__", [](const PyIndex& i) { return "posebench.Index('" + i.spec() + "')"; });
+
+  m.def("methods", &methods);
+  m.def("load_database", &load_database, py::arg("path"), py::arg("with_queries") = true);
+  m.def("simd_level", [] { return std::string(ps::simd::name(ps::simd::level())); });
+}

@@ -1,0 +1,280 @@
+"""The Python bindings (python/src/module.cpp) against the search core as the CLI runs it.
+
+Real data: the `tiny` database (876 x 48) built by the CLI from ../shared/mocap into a temp folder.
+The CLI binary is $POSEBENCH_BINARY, else build/release/posebench (`make test` builds it first).
+"""
+import gc
+import json
+import os
+import subprocess
+import threading
+import time
+import weakref
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import posebench
+
+REPO = Path(__file__).resolve().parents[2]
+BINARY = Path(os.environ.get("POSEBENCH_BINARY", REPO / "build" / "release" / "posebench"))
+DATA = Path(os.environ.get("POSEBENCH_DATA", REPO.parent / "shared" / "mocap"))
+
+
+def cli(*args, check=True):
+    assert BINARY.exists(), f"posebench CLI not found at {BINARY}: build it (make build) or set POSEBENCH_BINARY"
+    return subprocess.run([str(BINARY), "-q", "--data", str(DATA), *map(str, args)], capture_output=True,
+                          text=True, check=check)
+
+
+@pytest.fixture(scope="session")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("db") / "tiny"
+    cli("data", "build", "tiny", "--out", out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def db(tiny):
+    return posebench.load_database(tiny)
+
+
+def cli_search(tiny, tmp_path, spec, k, queries="heldout"):
+    out = tmp_path / "out"
+    cli("search", "--index", spec, "--base", tiny / "features.npy",
+        "--queries", tiny / "queries" / queries / "queries.npy", "--k", k, "--out", out)
+    return np.load(out / "ids.npy"), np.load(out / "dists.npy")
+
+
+# Exact and approximate methods, with query parameters in the spec: each must equal the CLI bit for bit.
+CLI_SPECS = ["brute", "kdtree(leaf=16)", "bbd(eps=0.2)", "lsh(tables=8,bits=10,probes=2)", "ivf(nprobe=4)",
+             "decoupled", "paired"]
+
+
+@pytest.mark.parametrize("spec", CLI_SPECS)
+def test_results_equal_posebench_search(tiny, db, tmp_path, spec):
+    want_ids, want_d = cli_search(tiny, tmp_path, spec, 10)
+    idx = posebench.Index(spec)
+    idx.build(db.features)
+    ids, d = idx.search(db.queries["heldout"]["queries"], k=10)
+    assert ids.dtype == np.int64 and d.dtype == np.float32
+    assert ids.shape == want_ids.shape == (db.queries["heldout"]["queries"].shape[0], 10)
+    np.testing.assert_array_equal(ids, want_ids)
+    assert np.array_equal(d.view(np.uint32), want_d.view(np.uint32))  # bit-identical, not merely close
+
+
+def test_exact_methods_equal_brute_and_ground_truth(db):
+    q = db.queries["perturbed"]["queries"]
+    brute = posebench.Index("brute")
+    brute.build(db.features)
+    bids, bd = brute.search(q, k=10)
+    # The database's stored exact ground truth (k = 100) starts with brute force's 10.
+    np.testing.assert_array_equal(bids, db.queries["perturbed"]["gt_ids"][:, :10])
+    exact = [s for m in posebench.methods() for s in m["traits"]["examples"] if posebench.Index(s).exact]
+    assert len(exact) >= 5, exact
+    for spec in exact:
+        idx = posebench.Index(spec)
+        idx.build(db.features)
+        ids, d = idx.search(q, k=10)
+        np.testing.assert_array_equal(ids, bids, err_msg=spec)
+        np.testing.assert_array_equal(d, bd, err_msg=spec)
+
+
+def test_padding_when_k_exceeds_base():
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal((5, 3)).astype(np.float32)
+    idx = posebench.Index("kdtree")
+    idx.build(x)
+    ids, d = idx.search(x[:2], k=8)
+    assert ids.shape == (2, 8)
+    assert (ids[:, 5:] == -1).all() and np.isinf(d[:, 5:]).all()
+    assert sorted(ids[0, :5]) == [0, 1, 2, 3, 4] and ids[0, 0] == 0 and d[0, 0] == 0.0
+    want = np.sort(np.sqrt(((x[None, 1] - x) ** 2).sum(1)))  # true (not squared) distances
+    np.testing.assert_allclose(d[1, :5], want, rtol=1e-5)
+
+
+def test_spec_query_params_are_honoured_and_params_override_them(db):
+    q = db.queries["heldout"]["queries"]
+    brute = posebench.Index("brute")
+    brute.build(db.features)
+    bids, _ = brute.search(q, k=10)
+    loose = posebench.Index("bbd(eps=4)")
+    assert loose.query_params["eps"] == "4" and not loose.exact
+    loose.build(db.features)
+    ids_loose, _ = loose.search(q, k=10)
+    assert not np.array_equal(ids_loose, bids)  # eps=4 from the spec is in force (observed: differs)
+    ids_over, _ = loose.search(q, k=10, params={"eps": 0})
+    np.testing.assert_array_equal(ids_over, bids)  # the call's eps=0 overrides the spec's: exact
+    exact = posebench.Index("bbd(eps=0)")
+    exact.build(db.features)
+    np.testing.assert_array_equal(exact.search(q, k=10)[0], bids)
+    np.testing.assert_array_equal(exact.search(q, k=10, params={"eps": 4})[0], ids_loose)
+    with pytest.raises(posebench.SearchError, match="eps"):
+        loose.search(q, k=10, params={"epsilon": 1})
+
+
+def test_float32_c_contiguous_is_not_copied_other_floats_are(db):
+    x = db.features
+    assert x.dtype == np.float32 and x.flags.c_contiguous
+    idx = posebench.Index("kdtree")
+    idx.build(x)
+    assert idx.base is x
+    ref_ids, ref_d = idx.search(x[:50], k=5)
+    for other in (x.astype(np.float64), np.asfortranarray(x), x.astype(">f4")):
+        j = posebench.Index("kdtree")
+        j.build(other)
+        assert j.base is not other and not np.shares_memory(j.base, other)
+        assert j.base.dtype == np.float32 and j.base.flags.c_contiguous
+        np.testing.assert_array_equal(j.base, x)
+        ids, d = j.search(x[:50], k=5)
+        np.testing.assert_array_equal(ids, ref_ids)
+        np.testing.assert_array_equal(d, ref_d)
+    ids, _ = idx.search(x[:50].astype(np.float64), k=5)  # queries too
+    np.testing.assert_array_equal(ids, ref_ids)
+
+
+@pytest.mark.parametrize("bad", [np.zeros((4, 3), np.int32), np.zeros((4, 3), np.int64), np.zeros((4, 3), bool),
+                                 np.zeros((4, 3), object), np.zeros((4, 3), np.complex64), [[0.0, 1.0]]])
+def test_non_float_input_is_a_type_error(bad):
+    idx = posebench.Index("brute")
+    with pytest.raises(TypeError):
+        idx.build(bad)
+    idx.build(np.zeros((4, 3), np.float32))
+    with pytest.raises(TypeError):
+        idx.search(bad, k=1)
+
+
+def test_index_keeps_its_base_alive():
+    x = np.random.default_rng(2).standard_normal((200, 6)).astype(np.float32)
+    copy = x.copy()
+    alive = weakref.ref(x)
+    idx = posebench.Index("kdtree(leaf=4)")
+    idx.build(x)
+    del x
+    gc.collect()
+    assert alive() is not None
+    ids, _ = idx.search(copy[:10], k=1)
+    np.testing.assert_array_equal(ids[:, 0], np.arange(10))
+    del idx
+    gc.collect()
+    assert alive() is None
+
+
+def test_search_error_is_a_value_error_with_the_core_message(tmp_path, tiny):
+    assert issubclass(posebench.SearchError, ValueError)
+    spec = "kdtree(leef=3)"
+    with pytest.raises(posebench.SearchError) as err:
+        posebench.Index(spec)
+    run = cli("search", "--index", spec, "--base", tiny / "features.npy",
+              "--queries", tiny / "queries" / "heldout" / "queries.npy", "--out", tmp_path / "o", check=False)
+    assert run.returncode != 0
+    assert str(err.value) in run.stderr and "valid parameters" in str(err.value)
+
+
+def test_bad_input_errors():
+    x = np.random.default_rng(3).standard_normal((50, 4)).astype(np.float32)
+    idx = posebench.Index("kdtree")
+    with pytest.raises(posebench.SearchError, match="not built"):
+        idx.search(x, k=1)
+    with pytest.raises(posebench.SearchError):
+        posebench.Index("nosuchmethod")
+    idx.build(x)
+    with pytest.raises(posebench.SearchError):
+        idx.search(x[:, :3], k=1)  # wrong dimension
+    with pytest.raises(posebench.SearchError):
+        idx.search(x, k=0)
+    q = x[:3].copy()
+    q[1, 2] = np.nan
+    with pytest.raises(posebench.SearchError):
+        idx.search(q, k=1)
+    with pytest.raises(posebench.SearchError, match="2-D"):
+        idx.search(x[0], k=1)
+    bad = x.copy()
+    bad[7, 0] = np.inf
+    with pytest.raises(posebench.SearchError):
+        posebench.Index("kdtree").build(bad)
+    ids, d = idx.search(np.zeros((0, 4), np.float32), k=3)  # no queries: empty answers
+    assert ids.shape == (0, 3) and d.shape == (0, 3)
+
+
+def test_gil_is_released_during_search(db):
+    # While the main thread is inside one long search() call, another Python thread must run.
+    # With the GIL held it could not execute a single bytecode between entering and leaving the call.
+    idx = posebench.Index("brute")
+    idx.build(db.features)
+    q = np.tile(db.queries["heldout"]["queries"], (200, 1))
+    stamps, stop = [], threading.Event()
+
+    def tick():
+        while not stop.is_set():
+            stamps.append(time.perf_counter())
+            time.sleep(0.001)
+
+    t = threading.Thread(target=tick)
+    t.start()
+    time.sleep(0.05)
+    t0 = time.perf_counter()
+    idx.search(q, k=10, params={"threads": 1})
+    t1 = time.perf_counter()
+    stop.set()
+    t.join()
+    lo, hi = t0 + 0.25 * (t1 - t0), t0 + 0.75 * (t1 - t0)
+    assert any(lo < s < hi for s in stamps), f"no tick inside the middle of a {t1 - t0:.3f} s search"
+
+
+def test_concurrent_searches_agree(db):
+    idx = posebench.Index("kdtree")
+    idx.build(db.features)
+    q = db.queries["perturbed"]["queries"]
+    want = idx.search(q, k=10)
+    got = [None] * 4
+
+    def run(i):
+        got[i] = idx.search(q, k=10, params={"threads": 1})
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for ids, d in got:
+        np.testing.assert_array_equal(ids, want[0])
+        np.testing.assert_array_equal(d, want[1])
+
+
+def test_methods_lists_the_cli_registry_with_params_and_traits():
+    ms = {m["name"]: m for m in posebench.methods()}
+    listed = cli("search", "--list").stdout
+    ours = {line.split()[0] for line in listed.splitlines() if line.endswith("[posebench]")}
+    assert set(ms) == ours
+    kd = ms["kdtree"]
+    assert kd["library"] == "posebench" and kd["traits"]["exact"] == "always"
+    leaf = next(p for p in kd["params"] if p["name"] == "leaf")
+    assert leaf["kind"] == "build" and leaf["default"] == "16"
+    bbd = ms["bbd"]["traits"]
+    assert bbd["exact"] == "when_param" and bbd["exact_param"] == "eps" and bbd["exact_value"] == "0"
+    assert any(p["name"] == "eps" and p["kind"] == "query" for p in ms["bbd"]["params"])
+
+
+def test_load_database_matches_the_files(tiny, db):
+    np.testing.assert_array_equal(db.features, np.load(tiny / "features.npy"))
+    np.testing.assert_array_equal(db.frames, np.load(tiny / "frames.npy"))
+    assert db.frames.dtype == np.int32 and db.frames.shape == (db.features.shape[0], 2)
+    assert db.manifest == json.loads((tiny / "manifest.json").read_text())
+    h = db.queries["heldout"]
+    np.testing.assert_array_equal(h["gt_ids"], np.load(tiny / "queries" / "heldout" / "gt_ids.npy"))
+    assert h["meta"]["set"] == "heldout"
+    assert posebench.load_database(tiny, with_queries=False).queries == {}
+
+
+def test_load_database_errors_name_the_file(tmp_path, tiny):
+    with pytest.raises(posebench.DataError, match="nowhere"):
+        posebench.load_database(tmp_path / "nowhere")
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for f in ("manifest.json", "frames.npy"):
+        (broken / f).write_bytes((tiny / f).read_bytes())
+    (broken / "features.npy").write_bytes((tiny / "features.npy").read_bytes()[:1000])  # truncated
+    with pytest.raises(posebench.DataError, match="features.npy"):
+        posebench.load_database(broken)
