@@ -48,6 +48,17 @@ include(PosebenchPackage)
 if(POSEBENCH_BUILD_TESTS AND NOT POSEBENCH_SEARCH_ONLY)
   enable_testing()
   add_subdirectory(tests)
+  if(POSEBENCH_INSTALL)
+    # A project outside the tree builds against `cmake --install`'s output and runs one search.
+    set(_link_flags "")
+    if(POSEBENCH_SANITIZE)  # the installed objects are instrumented: the consumer links the runtime
+      set(_link_flags "-fsanitize=address,undefined")
+    endif()
+    add_test(NAME package_consumer COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
+             -DWORK=${CMAKE_BINARY_DIR}/package-test -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DGENERATOR=${CMAKE_GENERATOR}
+             -DCXX=${CMAKE_CXX_COMPILER} -DLINK_FLAGS=${_link_flags} -P ${PROJECT_SOURCE_DIR}/tests/package/run.cmake)
+    set_tests_properties(package_consumer PROPERTIES TIMEOUT 600)
+  endif()
 endif()
 if(POSEBENCH_FUZZ)
   add_subdirectory(tests/fuzz)

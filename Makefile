@@ -50,10 +50,11 @@ hard: build
 	./$(BUILD)/posebench run --config bench/configs/hard.json --out results/hard
 	$(PY) -m reports $(RESULTS) results/hard --out reports/out
 
-# Every test: the C++ suites under CTest, then the report's pytest suite.
+# Every test: the C++ suites under CTest, then the report's and the Python module's pytest suites.
 test: build
 	ctest --preset $(PRESET) -j2
 	$(PY) -m pytest -q reports/tests
+	POSEBENCH_BINARY=$(BUILD)/posebench $(PY) -m pytest -q -p no:cacheprovider python/tests
 
 # The same C++ suites under AddressSanitizer + UndefinedBehaviorSanitizer.
 test-asan: deps

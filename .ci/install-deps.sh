@@ -9,7 +9,7 @@ packages=(
   libeigen3-dev libflann-dev liblz4-dev libnanoflann-dev libbenchmark-dev libgtest-dev libode-dev
   libann-dev libfaiss-dev libhnswlib-dev libopenblas-dev libhdf5-dev
   nlohmann-json3-dev libcli11-dev
-  python3 python3-venv chromium
+  python3 python3-venv python3-dev pybind11-dev chromium
   # make fuzz: clang with libFuzzer. Debian's clang only recommends the compiler-rt runtimes
   # (libclang_rt.fuzzer / asan / ubsan), and recommends are not installed here, so they are named;
   # libomp-dev is clang's OpenMP (the search core and the data tools use OpenMP).
@@ -28,7 +28,7 @@ if ((${#missing[@]})); then
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-venv="$here/.venv"
+venv="${POSEBENCH_VENV:-$here/.venv}"
 req="$here/reports/requirements.txt"
 stamp="$venv/.requirements.sha256"
 want="$(sha256sum "$req" | cut -d' ' -f1)"
@@ -40,4 +40,24 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "install-deps: installing Python packages from reports/requirements.txt"
   "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
   echo "$want" > "$stamp"
+fi
+
+# The posebench Python module (python/, docs/python.md): built with the pinned scikit-build-core
+# against Debian's cmake and pybind11 (no build isolation), into build/python (kept, so a rebuild
+# compiles only what changed). Reinstalled only when a source it is built from changed.
+breq="$here/python/requirements-build.txt"
+bstamp="$venv/.posebench-build.sha256"
+bwant="$(cat "$breq" | sha256sum | cut -d' ' -f1)"
+if [ ! -f "$bstamp" ] || [ "$(cat "$bstamp")" != "$bwant" ]; then
+  echo "install-deps: installing python/requirements-build.txt"
+  "$venv/bin/pip" install -q --disable-pip-version-check -r "$breq"
+  echo "$bwant" > "$bstamp"
+fi
+pstamp="$venv/.posebench-module.sha256"
+pwant="$(cd "$here" && find CMakeLists.txt cmake search datasets_tools python -type f \
+           -not -path 'python/tests/*' -not -name '*.pyc' | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -d' ' -f1)"
+if [ ! -f "$pstamp" ] || [ "$(cat "$pstamp")" != "$pwant" ]; then
+  echo "install-deps: building and installing the posebench Python module (python/)"
+  "$venv/bin/pip" install -q --disable-pip-version-check --no-build-isolation "$here/python"
+  echo "$pwant" > "$pstamp"
 fi

@@ -32,6 +32,7 @@
 #include "search/common.h"
 #include "search/projection.h"
 #include "search/registry.h"
+#include "search/saved.h"
 #include "search/tree_stream.h"
 
 namespace posebench::search {
@@ -118,6 +119,39 @@ class BbdTree final : public Index, private detail::StreamTree {
   }
   std::int64_t size() const override { return base_.rows; }
   std::int64_t dim() const override { return base_.cols; }
+
+  // Saved state (search/saved.h): projection, leaf blocks, nodes, shrink boxes, the root box.
+  MatrixView saved_base() const override { return base_; }
+  void save_state(IndexWriter& out) const override {
+    detail::save_projection(out, proj_);
+    detail::save_block_store(out, store_);
+    out.vec(nodes_);
+    out.vec(boxes_);
+    out.vec(root_lo_);
+    out.vec(root_hi_);
+  }
+  void load_state(IndexReader& in, MatrixView base) override {
+    proj_ = detail::load_projection(in, base.cols);
+    p_ = proj_.p;
+    store_ = detail::load_block_store(in, p_, base.rows);
+    nodes_ = in.vec<BNode>("bbd nodes");
+    boxes_ = in.vec<float>("bbd boxes");
+    root_lo_ = in.vec<float>("bbd root box");
+    root_hi_ = in.vec<float>("bbd root box");
+    const auto nn = static_cast<std::int64_t>(nodes_.size());
+    const auto nboxes = static_cast<std::int64_t>(boxes_.size() / (2 * p_));
+    in.check(nn > 0 && boxes_.size() % (2 * p_) == 0 && root_lo_.size() == std::size_t(p_) &&
+                 root_hi_.size() == std::size_t(p_),
+             "bbd: nodes or boxes of the wrong shape");
+    for (std::int64_t i = 0; i < nn; ++i) {
+      const BNode& nd = nodes_[i];
+      const bool ok = nd.kind == kLeaf     ? nd.a >= 0 && nd.b >= 0 && std::int64_t(nd.a) + nd.b <= store_.slots
+                      : nd.kind == kShrink ? nd.a > i && nd.a < nn && nd.b >= 0 && nd.b < nboxes
+                                           : nd.kind >= 0 && nd.kind < p_ && nd.a > i && nd.a < nn && nd.b > i && nd.b < nn;
+      in.check(ok, "bbd: node " + std::to_string(i) + " is inconsistent");
+    }
+    base_ = base;
+  }
 
  protected:
   // Warm streams only at eps = 0 (exact); an approximate bbd streams cold through search().

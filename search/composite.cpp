@@ -1,5 +1,7 @@
 #include "search/composite.h"
 
+#include "search/saved.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -7,6 +9,7 @@
 
 #include "search/common.h"
 #include "search/registry.h"
+#include "search/saved.h"
 
 namespace posebench::search::detail {
 
@@ -157,7 +160,6 @@ void GroupComposite::build(MatrixView base) {
   validate_base(base, method_);
   if (base.rows > std::numeric_limits<std::int32_t>::max())
     throw SearchError(method_ + ": at most 2^31-1 points, got " + std::to_string(base.rows));
-  base_ = base;
   joints_ = resolve_joints(joints_text_, base.cols, method_);
   blocks_ = static_cast<int>(base.cols / (3 * joints_));
   if (groups_text_.empty()) {
@@ -169,8 +171,17 @@ void GroupComposite::build(MatrixView base) {
   } else {
     groups_ = parse_explicit_groups(groups_text_, joints_, method_);
   }
+  const std::vector<MatrixView> views = prepare_groups(base);
+  for (std::size_t gi = 0; gi < subs_.size(); ++gi) subs_[gi].index->build(views[gi]);
+}
+
+std::vector<MatrixView> GroupComposite::prepare_groups(MatrixView base) {
+  base_ = base;
+  joints_ = resolve_joints(joints_text_, base.cols, method_);
+  blocks_ = static_cast<int>(base.cols / (3 * joints_));
   subs_.clear();
   subs_.resize(groups_.size());
+  std::vector<MatrixView> views;
   for (std::size_t gi = 0; gi < groups_.size(); ++gi) {
     Group& g = subs_[gi];
     g.columns = columns_of(groups_[gi], joints_, blocks_);
@@ -183,8 +194,43 @@ void GroupComposite::build(MatrixView base) {
       view = MatrixView{g.values.data(), base.rows, c};
     }
     g.index = make_index(sub_spec_);
-    g.index->build(view);
+    views.push_back(view);
   }
+  return views;
+}
+
+void GroupComposite::save_state(IndexWriter& out) const {
+  out.pod<std::uint64_t>(groups_.size());
+  for (const auto& g : groups_) out.vec(g);
+  for (const Group& g : subs_) {
+    if (g.index->saved_base().data == nullptr)
+      throw SearchError(method_ + ": cannot save: its sub-index '" + g.index->spec() + "' has no save/load");
+    g.index->save_state(out);
+  }
+}
+
+void GroupComposite::load_state(IndexReader& in, MatrixView base) {
+  int joints = 0;
+  try {
+    joints = resolve_joints(joints_text_, base.cols, method_);
+  } catch (const SearchError& e) {
+    in.fail(e.what());
+  }
+  const auto count = in.pod<std::uint64_t>("composite group count");
+  in.check(count >= 1 && count <= std::uint64_t(joints), method_ + ": " + std::to_string(count) + " groups for " +
+                                                             std::to_string(joints) + " joints");
+  groups_.assign(static_cast<std::size_t>(count), {});
+  std::vector<bool> used(static_cast<std::size_t>(joints), false);
+  for (auto& g : groups_) {
+    g = in.vec<int>("composite group", static_cast<std::uint64_t>(joints));
+    in.check(!g.empty(), method_ + ": an empty joint group");
+    for (int j : g) {
+      in.check(j >= 0 && j < joints && !used[j], method_ + ": joint " + std::to_string(j) + " out of range or repeated");
+      used[j] = true;
+    }
+  }
+  const std::vector<MatrixView> views = prepare_groups(base);
+  for (std::size_t gi = 0; gi < subs_.size(); ++gi) subs_[gi].index->load_state(in, views[gi]);
 }
 
 void GroupComposite::search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,

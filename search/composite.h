@@ -55,12 +55,21 @@ class GroupComposite final : public Index {
   /// The joint groups in use (after build for auto groups).
   const std::vector<std::vector<int>>& groups() const { return groups_; }
 
+  // Saved state (search/saved.h): the groups, then each sub-index's state; the column copies are
+  // taken from the base again on load. Saving needs a sub-index method that can be saved.
+  MatrixView saved_base() const override { return base_; }
+  void save_state(IndexWriter& out) const override;
+  void load_state(IndexReader& in, MatrixView base) override;
+
  private:
   struct Group {
     std::vector<std::int64_t> columns;  // ascending
     std::vector<float> values;          // n × columns.size() copy (empty when the group is the whole base)
     std::unique_ptr<Index> index;
   };
+  /// Sets base_, joints_, blocks_ and, from groups_, every group's columns, column copy and (unbuilt)
+  /// sub-index; returns the views the sub-indexes are built over.
+  std::vector<MatrixView> prepare_groups(MatrixView base);
 
   std::string method_, groups_text_, joints_text_, sub_spec_;
   CompositeQueryParams defaults_;

@@ -11,6 +11,8 @@
 //          once on one built index; all per-call state lives on the stack or in the caller's buffers.
 // Streams: open_stream() gives a stateful, single-threaded answerer of time-ordered queries next to the
 //          stateless search() (StreamSearch below; docs/streams.md).
+// Saving: save() writes a built index to a file without its base; load() reads it back over the same
+//         base, borrowed as build() borrows it (file format and errors: search/saved.h).
 #pragma once
 
 #include <cstddef>
@@ -71,6 +73,8 @@ constexpr std::int64_t kNoId = -1;
 constexpr float kNoDistance = std::numeric_limits<float>::infinity();
 
 class Index;
+class IndexWriter;
+class IndexReader;
 
 /// A stream of time-ordered queries answered one at a time, which may keep state between them (the
 /// previous answer, a candidate set) to answer a query near the previous one faster.
@@ -141,6 +145,26 @@ class Index {
   /// Number of points built over, and their dimension.
   virtual std::int64_t size() const = 0;
   virtual std::int64_t dim() const = 0;
+
+  /// Writes this built index to `path` (replaced atomically: written beside it, then renamed). The
+  /// base is not written, only its shape and checksum. Throws SearchError before build(), for a
+  /// method that cannot be saved (can_save()), or on an I/O error, naming the file.
+  void save(const std::string& path) const;
+  /// Reads an index saved by save() and attaches it to `base`, which must be the base it was built
+  /// over (same shape and bytes: checked) and is borrowed exactly as build() borrows it. Query
+  /// parameters are not saved (pass them to search as usual). Throws SearchError naming the file and
+  /// the problem: missing, not an index file, another format version, truncated, corrupt, other base.
+  static std::unique_ptr<Index> load(const std::string& path, MatrixView base);
+
+  /// Methods that can be saved return the base they were built over ({} before build()); the
+  /// default {} means "cannot be saved", and save() says so.
+  virtual MatrixView saved_base() const;
+  /// The method's state after build() (everything but the base), for save(); the inverse of
+  /// load_state. Composites call these on their sub-indexes. Defaults throw SearchError.
+  virtual void save_state(IndexWriter& out) const;
+  /// Restores the state save_state wrote, over `base` (already checked against the file); throws
+  /// SearchError (through `in`) on inconsistent state.
+  virtual void load_state(IndexReader& in, MatrixView base);
 
  protected:
   /// The method's stream (called by open_stream after its checks). Default: cold, through search().

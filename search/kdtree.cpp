@@ -30,6 +30,7 @@
 #include "search/common.h"
 #include "search/projection.h"
 #include "search/registry.h"
+#include "search/saved.h"
 #include "search/tree_stream.h"
 
 namespace posebench::search {
@@ -104,6 +105,29 @@ class KdTree final : public Index, private detail::StreamTree {
   }
   std::int64_t size() const override { return base_.rows; }
   std::int64_t dim() const override { return base_.cols; }
+
+  // Saved state (search/saved.h): projection, leaf blocks, nodes.
+  MatrixView saved_base() const override { return base_; }
+  void save_state(IndexWriter& out) const override {
+    detail::save_projection(out, proj_);
+    detail::save_block_store(out, store_);
+    out.vec(nodes_);
+  }
+  void load_state(IndexReader& in, MatrixView base) override {
+    proj_ = detail::load_projection(in, base.cols);
+    p_ = proj_.p;
+    store_ = detail::load_block_store(in, p_, base.rows);
+    nodes_ = in.vec<Node>("kdtree nodes");
+    const auto nn = static_cast<std::int64_t>(nodes_.size());
+    in.check(nn > 0, "kdtree: no nodes");
+    for (std::int64_t i = 0; i < nn; ++i) {
+      const Node& nd = nodes_[i];
+      const bool ok = nd.dim < 0 ? nd.a >= 0 && nd.a + std::int64_t(nd.count) <= store_.slots
+                                 : nd.dim < p_ && nd.a > i + 1 && nd.a < nn && i + 1 < nn;
+      in.check(ok, "kdtree: node " + std::to_string(i) + " is inconsistent");
+    }
+    base_ = base;
+  }
 
  protected:
   std::unique_ptr<StreamSearch> make_stream(int k, const QueryParams* params, const StreamOptions& o) const override {

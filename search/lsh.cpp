@@ -24,6 +24,7 @@
 #include "search/common.h"
 #include "search/random.h"
 #include "search/registry.h"
+#include "search/saved.h"
 
 namespace posebench::search {
 namespace {
@@ -169,6 +170,36 @@ class LshIndex final : public Index {
   }
   std::int64_t size() const override { return base_.rows; }
   std::int64_t dim() const override { return base_.cols; }
+
+  // Saved state (search/saved.h): the width in use, projections, offsets, key multipliers, tables.
+  MatrixView saved_base() const override { return base_; }
+  void save_state(IndexWriter& out) const override {
+    out.pod(w_);
+    out.vec(proj_);
+    out.vec(offs_);
+    out.vec(mult_);
+    out.vec(ids_);
+    for (const auto& t : tables_) out.vec(t);
+  }
+  void load_state(IndexReader& in, MatrixView base) override {
+    const std::int64_t n = base.rows, d = base.cols, H = std::int64_t(L_) * M_;
+    w_ = in.pod<double>("lsh width");
+    proj_ = in.vec<float>("lsh projections");
+    offs_ = in.vec<float>("lsh offsets");
+    mult_ = in.vec<std::uint64_t>("lsh multipliers");
+    ids_ = in.vec<std::int32_t>("lsh ids");
+    in.check(w_ > 0 && std::int64_t(proj_.size()) == H * d && std::int64_t(offs_.size()) == H &&
+                 std::int64_t(mult_.size()) == H && std::int64_t(ids_.size()) == L_ * n,
+             "lsh: arrays of the wrong size");
+    for (std::int32_t id : ids_) in.check(id >= 0 && id < n, "lsh: id " + std::to_string(id) + " out of range");
+    tables_.assign(static_cast<std::size_t>(L_), {});
+    for (auto& t : tables_) {
+      t = in.vec<Slot>("lsh table");
+      in.check(!t.empty() && (t.size() & (t.size() - 1)) == 0, "lsh: a table's size is not a power of two");
+      for (const Slot& sl : t) in.check(std::int64_t(sl.first) + sl.count <= n, "lsh: a bucket is out of range");
+    }
+    base_ = base;
+  }
 
  private:
   // w=auto: the width at which a query re-ranks about rerank_ of the base at the default probes.

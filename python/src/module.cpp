@@ -70,6 +70,26 @@ class PyIndex {
     spec_params_ = index_->make_query_params(parsed_.query);  // query parameters written in the spec
   }
 
+  /// Index.load(path, X): a saved index (search/saved.h) over X, which it keeps like build() does.
+  static std::unique_ptr<PyIndex> load(const std::string& path, const py::handle& x) {
+    FloatArray base = as_matrix(x, "X");
+    std::unique_ptr<ps::Index> index;
+    {
+      py::gil_scoped_release nogil;
+      index = ps::Index::load(path, view_of(base));
+    }
+    auto out = std::unique_ptr<PyIndex>(new PyIndex(std::move(index)));
+    out->base_ = base;
+    return out;
+  }
+
+  void save(const std::string& path) const {
+    py::gil_scoped_release nogil;
+    std::shared_lock lock(mutex_);
+    if (!built_) throw ps::SearchError("cannot save index '" + index_->spec() + "' to '" + path + "': it is not built");
+    index_->save(path);
+  }
+
   void build(const py::handle& x) {
     FloatArray base = as_matrix(x, "X");
     {
@@ -127,6 +147,11 @@ class PyIndex {
   }
 
  private:
+  explicit PyIndex(std::unique_ptr<ps::Index> loaded)
+      : parsed_(ps::parse_spec(loaded->spec())), index_(std::move(loaded)), built_(true) {
+    spec_params_ = index_->make_query_params(parsed_.query);
+  }
+
   ps::ParsedSpec parsed_;
   std::unique_ptr<ps::Index> index_;
   std::unique_ptr<ps::QueryParams> spec_params_;
@@ -213,6 +238,8 @@ PYBIND11_MODULE(_core, m) {
       .def(py::init<const std::string&>(), py::arg("spec"))
       .def("build", &PyIndex::build, py::arg("X"))
       .def("search", &PyIndex::search, py::arg("Q"), py::arg("k"), py::arg("params") = py::none())
+      .def_static("load", &PyIndex::load, py::arg("path"), py::arg("X"))
+      .def("save", &PyIndex::save, py::arg("path"))
       .def_property_readonly("spec", &PyIndex::spec)
       .def_property_readonly("query_params", &PyIndex::query_params)
       .def_property_readonly("exact", &PyIndex::exact)

@@ -278,3 +278,25 @@ def test_load_database_errors_name_the_file(tmp_path, tiny):
     (broken / "features.npy").write_bytes((tiny / "features.npy").read_bytes()[:1000])  # truncated
     with pytest.raises(posebench.DataError, match="features.npy"):
         posebench.load_database(broken)
+
+
+@pytest.mark.parametrize("spec", ["kdtree(leaf=8)", "bbd", "lsh", "decoupled"])
+def test_saved_index_loads_and_answers_identically(db, tmp_path, spec):
+    q = db.queries["heldout"]["queries"]
+    idx = posebench.Index(spec)
+    idx.build(db.features)
+    path = tmp_path / "index.pbi"
+    idx.save(str(path))
+    loaded = posebench.Index.load(str(path), db.features)
+    assert loaded.spec == idx.spec and loaded.base is db.features
+    for params in (None, {"threads": 1}):
+        a, b = idx.search(q, k=10, params=params), loaded.search(q, k=10, params=params)
+        np.testing.assert_array_equal(a[0], b[0])
+        assert np.array_equal(a[1].view(np.uint32), b[1].view(np.uint32))
+    other = db.features.copy()
+    other[3, 4] += 0.01
+    with pytest.raises(posebench.SearchError, match="different base") as err:
+        posebench.Index.load(str(path), other)
+    assert str(path) in str(err.value)
+    with pytest.raises(posebench.SearchError, match="not built"):
+        posebench.Index(spec).save(str(tmp_path / "x.pbi"))

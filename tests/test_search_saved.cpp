@@ -1,0 +1,244 @@
+// Saved indexes (Index::save / Index::load, search/saved.h) on the real `tiny` database: a loaded index
+// answers bit for bit like the one that was saved, for every method that can be saved, at several
+// query parameters; every damaged, foreign or mismatched file is a SearchError naming the file and the
+// problem, never a crash or a wrong answer.
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+
+#include "search/saved.h"
+#include "tests/search_testing.h"
+#include "tests/tiny_database_testing.h"
+
+using namespace posebench::search;
+using namespace posebench::search::testing;
+namespace fs = std::filesystem;
+
+namespace {
+
+class Saved : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    std::vector<posebench::data::PoseDatabase*> dbs;
+    skip_ = posebench::testing::load_tiny_databases("saved-test", {0.0, 0.1}, dbs);
+    if (skip_.empty()) {
+      db48_ = dbs[0];
+      db96_ = dbs[1];
+    }
+  }
+  static void TearDownTestSuite() {
+    delete db48_;
+    delete db96_;
+  }
+  void SetUp() override {
+    if (!skip_.empty()) GTEST_SKIP() << skip_;
+    dir_ = fs::temp_directory_path() / ("posebench-saved-" + std::to_string(::getpid()));
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  static Matrix matrix(const posebench::data::Array2D<float>& a) { return Matrix{a.data, a.rows, a.cols}; }
+
+  static std::string read(const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  }
+  static void write(const fs::path& p, const std::string& bytes) {
+    std::ofstream out(p, std::ios::binary | std::ios::trunc);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  }
+  // The message of the SearchError `f` throws ("" if it throws none).
+  template <class F>
+  static std::string error_of(F&& f) {
+    try {
+      f();
+    } catch (const SearchError& e) {
+      return e.what();
+    }
+    return "";
+  }
+
+  fs::path dir_;
+  static inline posebench::data::PoseDatabase* db48_ = nullptr;
+  static inline posebench::data::PoseDatabase* db96_ = nullptr;
+  static inline std::string skip_;
+};
+
+void expect_same(const Result& a, const Result& b, const std::string& what) {
+  ASSERT_EQ(a.ids.size(), b.ids.size()) << what;
+  EXPECT_EQ(a.ids, b.ids) << what;
+  EXPECT_EQ(0, std::memcmp(a.dists.data(), b.dists.data(), a.dists.size() * sizeof(float))) << what;
+}
+
+// Every saveable method, with build parameters off their defaults, and the query parameters to try.
+const std::vector<std::pair<std::string, std::vector<ParamMap>>> kSaveable = {
+    {"kdtree", {{}}},
+    {"kdtree(leaf=40,pcs=3)", {{}}},
+    {"kdtree(leaf=1)", {{}}},
+    {"kdtree(rotate=none,split=midpoint)", {{}}},
+    {"bbd", {{}, {{"eps", "0.5"}}}},
+    {"bbd(leaf=8,pcs=4)", {{{"eps", "2"}}}},
+    {"lsh", {{}, {{"probes", "0"}}, {{"probes", "40"}}}},
+    {"lsh(tables=4,bits=8,w=0.4,seed=7)", {{}}},
+    {"decoupled", {{}, {{"kj", "8"}, {"combine", "vote"}}}},
+    {"decoupled(sub=lsh(tables=2,bits=6))", {{}}},
+    {"paired", {{}}},
+    {"paired(groups=auto:3,sub=bbd(leaf=8))", {{{"eps", "0.5"}}}},
+    {"paired(groups=0+1+2+3+4+5+6+7+8+9+10+11+12+13+14+15,sub=kdtree)", {{}}},
+};
+
+TEST_F(Saved, LoadedIndexAnswersBitForBitLikeTheBuiltOne) {
+  for (const auto* db : {db48_, db96_}) {
+    const Matrix base = matrix(db->features);
+    for (const std::string set : {"heldout", "perturbed"}) {
+      const Matrix q = matrix(db->query_set(set).queries);
+      for (const auto& [spec, param_sets] : kSaveable) {
+        auto built = make_index(spec);
+        built->build(base.view());
+        const fs::path file = dir_ / "index.pbi";
+        built->save(file.string());
+        auto loaded = Index::load(file.string(), base.view());
+        EXPECT_EQ(loaded->spec(), built->spec());
+        EXPECT_EQ(loaded->size(), built->size());
+        EXPECT_EQ(loaded->dim(), built->dim());
+        EXPECT_EQ(loaded->memory_bytes(), built->memory_bytes()) << spec;
+        for (const ParamMap& given : param_sets) {
+          const ParsedSpec parsed = parse_spec(spec);
+          ParamMap qp = parsed.query;
+          for (const auto& [k, v] : given) qp[k] = v;
+          const auto p1 = built->make_query_params(qp);
+          const auto p2 = loaded->make_query_params(qp);
+          for (int k : {1, 10, 100})
+            expect_same(run(*built, q, k, p1.get()), run(*loaded, q, k, p2.get()),
+                        spec + " d=" + std::to_string(base.cols) + " " + set + " k=" + std::to_string(k));
+        }
+        // Saved again, the loaded index writes the same file.
+        const fs::path again = dir_ / "again.pbi";
+        loaded->save(again.string());
+        EXPECT_EQ(read(file), read(again)) << spec;
+      }
+    }
+  }
+}
+
+TEST_F(Saved, LoadedExactIndexStreamsLikeTheBuiltOne) {
+  const Matrix base = matrix(db48_->features);
+  const Matrix q = matrix(db48_->query_set("heldout").queries);
+  for (const std::string spec : {"kdtree", "bbd"}) {
+    auto built = make_index(spec);
+    built->build(base.view());
+    built->save((dir_ / "s.pbi").string());
+    auto loaded = Index::load((dir_ / "s.pbi").string(), base.view());
+    auto a = built->open_stream(5), b = loaded->open_stream(5);
+    std::vector<std::int64_t> ia(5), ib(5);
+    std::vector<float> da(5), dbs(5);
+    for (std::int64_t i = 0; i < q.rows; ++i) {
+      a->next(q.view().row(i), ia.data(), da.data());
+      b->next(q.view().row(i), ib.data(), dbs.data());
+      ASSERT_EQ(ia, ib) << spec << " query " << i;
+      ASSERT_EQ(da, dbs) << spec << " query " << i;
+    }
+  }
+}
+
+TEST_F(Saved, OtherBaseIsAnErrorNamingTheFile) {
+  const Matrix base = matrix(db48_->features);
+  auto idx = make_index("kdtree");
+  idx->build(base.view());
+  const std::string file = (dir_ / "kd.pbi").string();
+  idx->save(file);
+
+  Matrix changed = base;
+  changed.values[1234] += 0.001f;  // one value of one row
+  std::string e = error_of([&] { Index::load(file, changed.view()); });
+  EXPECT_NE(e.find(file), std::string::npos) << e;
+  EXPECT_NE(e.find("different base"), std::string::npos) << e;
+
+  const Matrix fewer = take_rows(base, 0, base.rows - 1, 1);
+  e = error_of([&] { Index::load(file, fewer.view()); });
+  EXPECT_NE(e.find(file), std::string::npos) << e;
+  EXPECT_NE(e.find("876 x 48 base"), std::string::npos) << e;
+
+  const Matrix wider = matrix(db96_->features);
+  e = error_of([&] { Index::load(file, wider.view()); });
+  EXPECT_NE(e.find("x 96"), std::string::npos) << e;
+}
+
+TEST_F(Saved, TruncatedCorruptAndForeignFilesAreErrors) {
+  const Matrix base = matrix(db48_->features);
+  for (const std::string spec : {"kdtree", "bbd", "lsh", "decoupled"}) {
+    auto idx = make_index(spec);
+    idx->build(base.view());
+    const fs::path good = dir_ / "good.pbi", bad = dir_ / "bad.pbi";
+    idx->save(good.string());
+    const std::string bytes = read(good);
+    // Cut anywhere: in the magic, the header, the payload, one byte short.
+    std::vector<std::size_t> cuts = {0, 3, 8, 12, 20, 40, 60, bytes.size() - 1};
+    for (std::size_t c = 100; c < bytes.size(); c += bytes.size() / 23) cuts.push_back(c);
+    for (std::size_t cut : cuts) {
+      write(bad, bytes.substr(0, cut));
+      const std::string e = error_of([&] { Index::load(bad.string(), base.view()); });
+      EXPECT_NE(e.find(bad.string()), std::string::npos) << spec << " cut at " << cut << ": " << e;
+      EXPECT_TRUE(e.find("truncated") != std::string::npos || e.find("not a posebench index") != std::string::npos)
+          << spec << " cut at " << cut << ": " << e;
+    }
+    // One flipped bit anywhere in the payload (the last quarter of the file is payload for all four).
+    for (std::size_t at : {bytes.size() - 1, bytes.size() - bytes.size() / 4, bytes.size() / 2}) {
+      std::string flipped = bytes;
+      flipped[at] = static_cast<char>(flipped[at] ^ 0x10);
+      write(bad, flipped);
+      const std::string e = error_of([&] { Index::load(bad.string(), base.view()); });
+      EXPECT_NE(e.find(bad.string()), std::string::npos) << e;
+      EXPECT_NE(e.find("corrupt"), std::string::npos) << spec << " flip at " << at << ": " << e;
+    }
+    write(bad, bytes + "extra");
+    EXPECT_NE(error_of([&] { Index::load(bad.string(), base.view()); }).find("unexpected bytes"), std::string::npos);
+    std::string other_version = bytes;
+    other_version[8] = 9;  // the u32 version right after the magic
+    write(bad, other_version);
+    EXPECT_NE(error_of([&] { Index::load(bad.string(), base.view()); }).find("format version 9"), std::string::npos);
+  }
+  write(dir_ / "text.pbi", "{\"not\": \"an index\"}");
+  EXPECT_NE(error_of([&] { Index::load((dir_ / "text.pbi").string(), base.view()); }).find("not a posebench index file"),
+            std::string::npos);
+  const std::string missing = (dir_ / "missing.pbi").string();
+  const std::string e = error_of([&] { Index::load(missing, base.view()); });
+  EXPECT_NE(e.find(missing), std::string::npos) << e;
+  EXPECT_NE(e.find("cannot open"), std::string::npos) << e;
+}
+
+TEST_F(Saved, MethodsWithoutSaveAndUnbuiltIndexesAreErrors) {
+  const Matrix base = matrix(db48_->features);
+  const std::string file = (dir_ / "x.pbi").string();
+  auto kd = make_index("kdtree");
+  EXPECT_NE(error_of([&] { kd->save(file); }).find("not built"), std::string::npos);
+  for (const std::string spec : {"brute", "decoupled(sub=brute)"}) {
+    auto idx = make_index(spec);
+    idx->build(base.view());
+    const std::string e = error_of([&] { idx->save(file); });
+    EXPECT_NE(e.find("no save/load"), std::string::npos) << spec << ": " << e;
+    EXPECT_FALSE(fs::exists(file)) << spec;
+  }
+  // No temporary file is left behind by a failed save.
+  for (const auto& entry : fs::directory_iterator(dir_)) ADD_FAILURE() << "left behind: " << entry.path();
+  // A file that cannot be written.
+  kd->build(base.view());
+  const std::string e = error_of([&] { kd->save((dir_ / "no-such-dir" / "x.pbi").string()); });
+  EXPECT_NE(e.find("cannot write saved index"), std::string::npos) << e;
+}
+
+TEST(Checksum, DependsOnEveryByteAndTheLength) {
+  std::vector<unsigned char> a(1000);
+  for (std::size_t i = 0; i < a.size(); ++i) a[i] = static_cast<unsigned char>(i * 7);
+  const std::uint64_t h = checksum64(a.data(), a.size());
+  EXPECT_EQ(h, checksum64(a.data(), a.size()));
+  for (std::size_t i : {0ul, 31ul, 32ul, 500ul, 996ul, 999ul}) {
+    auto b = a;
+    b[i] ^= 1;
+    EXPECT_NE(h, checksum64(b.data(), b.size())) << i;
+  }
+  EXPECT_NE(h, checksum64(a.data(), a.size() - 1));
+  std::vector<unsigned char> zeros(64, 0);
+  EXPECT_NE(checksum64(zeros.data(), 63), checksum64(zeros.data(), 64));  // zero tail bytes still count
+}
+
+}  // namespace
