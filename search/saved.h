@@ -81,14 +81,17 @@ class IndexReader {
     static_assert(std::is_trivially_copyable_v<T>);
     const auto n = pod<std::uint64_t>(what);
     if (n > max_count || n > (size_ - pos_) / sizeof(T))
-      fail(std::string(what) + ": " + std::to_string(n) + " elements do not fit the file");
+      fail(std::string("truncated or corrupt: ") + what + " of " + std::to_string(n) + " elements does not fit the " +
+           std::to_string(size_ - pos_) + " bytes left");
     std::vector<T> v(static_cast<std::size_t>(n));
     if (n) std::memcpy(v.data(), take(n * sizeof(T), what), n * sizeof(T));
     return v;
   }
   std::string str(const char* what) {
     const auto n = pod<std::uint64_t>(what);
-    if (n > size_ - pos_) fail(std::string(what) + ": " + std::to_string(n) + " bytes do not fit the file");
+    if (n > size_ - pos_)
+      fail(std::string("truncated or corrupt: ") + what + " of " + std::to_string(n) + " bytes does not fit the " +
+           std::to_string(size_ - pos_) + " bytes left");
     return std::string(take(n, what), n);
   }
   /// Throws unless `ok`: a structural check of loaded state (an id out of range, sizes that disagree).

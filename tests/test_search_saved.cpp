@@ -82,7 +82,7 @@ const std::vector<std::pair<std::string, std::vector<ParamMap>>> kSaveable = {
     {"decoupled", {{}, {{"kj", "8"}, {"combine", "vote"}}}},
     {"decoupled(sub=lsh(tables=2,bits=6))", {{}}},
     {"paired", {{}}},
-    {"paired(groups=auto:3,sub=bbd(leaf=8))", {{{"eps", "0.5"}}}},
+    {"paired(groups=auto:3,sub=bbd(leaf=8))", {{{"kj", "8"}}}},
     {"paired(groups=0+1+2+3+4+5+6+7+8+9+10+11+12+13+14+15,sub=kdtree)", {{}}},
 };
 

@@ -40,6 +40,7 @@ struct SearchArgs {
   bool list = false;
   bool stream = false;
   std::string stream_starts;
+  std::string save_index, load_index;  // saved indexes (search/saved.h)
   double margin_steps = posebench::search::StreamOptions{}.margin_steps;
 };
 
@@ -107,11 +108,27 @@ void run_search(const SearchArgs& a) {
   auto index = search::make_index(a.spec);
   const auto qparams = index->make_query_params(parsed.query);  // needs no built index: fail before building
   const auto t0 = clock::now();
-  index->build(bv);
-  const double build_s = std::chrono::duration<double>(clock::now() - t0).count();
+  double build_s = 0, load_s = 0, save_s = 0;
+  if (!a.load_index.empty()) {  // a saved index instead of a build; it must be the one --index names
+    auto loaded = search::Index::load(a.load_index, bv);
+    load_s = std::chrono::duration<double>(clock::now() - t0).count();
+    if (loaded->spec() != index->spec())
+      throw std::runtime_error("posebench search: --load-index " + a.load_index + " holds '" + loaded->spec() +
+                               "', --index asks for '" + index->spec() + "'");
+    index = std::move(loaded);
+  } else {
+    index->build(bv);
+    build_s = std::chrono::duration<double>(clock::now() - t0).count();
+  }
+  if (!a.save_index.empty()) {
+    const auto s0 = clock::now();
+    index->save(a.save_index);
+    save_s = std::chrono::duration<double>(clock::now() - s0).count();
+  }
   if (!quiet)
-    std::fprintf(stderr, "posebench search: built %s over %lld x %lld in %.3f s (%.2f MB beyond the base)\n",
-                 index->spec().c_str(), static_cast<long long>(base.rows), static_cast<long long>(base.cols), build_s,
+    std::fprintf(stderr, "posebench search: %s %s over %lld x %lld in %.3f s (%.2f MB beyond the base)\n",
+                 a.load_index.empty() ? "built" : "loaded", index->spec().c_str(), static_cast<long long>(base.rows),
+                 static_cast<long long>(base.cols), a.load_index.empty() ? build_s : load_s,
                  index->memory_bytes() / 1e6);
 
   const std::int64_t m = queries.rows;
@@ -206,6 +223,14 @@ void run_search(const SearchArgs& a) {
       {"combine_us_mean", stats.combine_seconds * 1e6 / md},
   };
   if (a.stream) t["stream"] = stream_json;
+  if (!a.load_index.empty()) {
+    t["load_index"] = a.load_index;
+    t["load_s"] = load_s;
+  }
+  if (!a.save_index.empty()) {
+    t["save_index"] = a.save_index;
+    t["save_s"] = save_s;
+  }
   if (batch_s > 0) {
     t["batch_s"] = batch_s;
     t["qps_batch"] = double(m) / batch_s;
@@ -252,6 +277,11 @@ POSEBENCH_REGISTER_COMMAND(20, [](CLI::App& app) {
   c->add_option("--stream-starts", args->stream_starts, "int64 .npy of row offsets where each stream starts (with --stream)");
   c->add_option("--stream-margin", args->margin_steps, "warm methods: candidate-set margin in mean query steps")
       ->capture_default_str();
+  c->add_option("--save-index", args->save_index,
+                 "after building, save the index to this file (kdtree, bbd, lsh, decoupled, paired; docs/library.md)");
+  c->add_option("--load-index", args->load_index,
+                "load the index from this file (saved over the same --base, with the same build parameters) "
+                "instead of building it; timing.json then has load_s and build_s 0");
   c->add_flag("--list", args->list, "list every registered method with its parameters, defaults, kind and help");
   c->callback([args] {
     if (args->list) {

@@ -300,3 +300,21 @@ def test_saved_index_loads_and_answers_identically(db, tmp_path, spec):
     assert str(path) in str(err.value)
     with pytest.raises(posebench.SearchError, match="not built"):
         posebench.Index(spec).save(str(tmp_path / "x.pbi"))
+
+
+def test_cli_save_index_then_load_index_gives_the_same_answers(tiny, db, tmp_path):
+    saved = tmp_path / "kd.pbi"
+    args = ["search", "--base", tiny / "features.npy", "--queries", tiny / "queries" / "heldout" / "queries.npy",
+            "--k", 10]
+    cli(*args, "--index", "kdtree(leaf=8)", "--out", tmp_path / "a", "--save-index", saved)
+    cli(*args, "--index", "kdtree(leaf=8)", "--out", tmp_path / "b", "--load-index", saved)
+    for f in ("ids.npy", "dists.npy"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
+    timing = json.loads((tmp_path / "b" / "timing.json").read_text())
+    assert timing["load_index"] == str(saved) and timing["load_s"] > 0 and timing["build_s"] == 0
+    # The file the CLI saved loads in Python too, over the same base.
+    py = posebench.Index.load(str(saved), db.features)
+    np.testing.assert_array_equal(py.search(db.queries["heldout"]["queries"], k=10)[0],
+                                  np.load(tmp_path / "a" / "ids.npy"))
+    run = cli(*args, "--index", "kdtree(leaf=16)", "--out", tmp_path / "c", "--load-index", saved, check=False)
+    assert run.returncode != 0 and "holds 'kdtree(leaf=8," in run.stderr and str(saved) in run.stderr
