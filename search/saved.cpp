@@ -115,10 +115,13 @@ void Index::save(const std::string& path) const {
 }
 
 std::unique_ptr<Index> Index::load(const std::string& path, MatrixView base) {
-  std::ifstream in(path, std::ios::binary);
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
   if (!in) throw SearchError("saved index '" + path + "': cannot open: " + std::strerror(errno));
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (in.bad()) throw SearchError("saved index '" + path + "': read error");
+  const std::streamoff file_size = in.tellg();
+  if (file_size < 0) throw SearchError("saved index '" + path + "': cannot read its size");
+  std::string bytes(static_cast<std::size_t>(file_size), '\0');
+  in.seekg(0);
+  if (!in.read(bytes.data(), file_size)) throw SearchError("saved index '" + path + "': read error");
   if (bytes.size() < sizeof kMagic || std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
     throw SearchError("saved index '" + path + "': not a posebench index file (no PBINDEX header)");
   IndexReader head(path, bytes.data() + sizeof kMagic, bytes.size() - sizeof kMagic, sizeof kMagic);
