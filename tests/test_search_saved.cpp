@@ -89,21 +89,20 @@ const std::vector<std::pair<std::string, std::vector<ParamMap>>> kSaveable = {
 TEST_F(Saved, LoadedIndexAnswersBitForBitLikeTheBuiltOne) {
   for (const auto* db : {db48_, db96_}) {
     const Matrix base = matrix(db->features);
-    for (const std::string set : {"heldout", "perturbed"}) {
-      const Matrix q = matrix(db->query_set(set).queries);
-      for (const auto& [spec, param_sets] : kSaveable) {
-        auto built = make_index(spec);
-        built->build(base.view());
-        const fs::path file = dir_ / "index.pbi";
-        built->save(file.string());
-        auto loaded = Index::load(file.string(), base.view());
-        EXPECT_EQ(loaded->spec(), built->spec());
-        EXPECT_EQ(loaded->size(), built->size());
-        EXPECT_EQ(loaded->dim(), built->dim());
-        EXPECT_EQ(loaded->memory_bytes(), built->memory_bytes()) << spec;
+    for (const auto& [spec, param_sets] : kSaveable) {
+      auto built = make_index(spec);
+      built->build(base.view());
+      const fs::path file = dir_ / "index.pbi";
+      built->save(file.string());
+      auto loaded = Index::load(file.string(), base.view());
+      EXPECT_EQ(loaded->spec(), built->spec());
+      EXPECT_EQ(loaded->size(), built->size());
+      EXPECT_EQ(loaded->dim(), built->dim());
+      EXPECT_EQ(loaded->memory_bytes(), built->memory_bytes()) << spec;
+      for (const std::string set : {"heldout", "perturbed"}) {
+        const Matrix q = matrix(db->query_set(set).queries);
         for (const ParamMap& given : param_sets) {
-          const ParsedSpec parsed = parse_spec(spec);
-          ParamMap qp = parsed.query;
+          ParamMap qp = parse_spec(spec).query;
           for (const auto& [k, v] : given) qp[k] = v;
           const auto p1 = built->make_query_params(qp);
           const auto p2 = loaded->make_query_params(qp);
@@ -111,11 +110,11 @@ TEST_F(Saved, LoadedIndexAnswersBitForBitLikeTheBuiltOne) {
             expect_same(run(*built, q, k, p1.get()), run(*loaded, q, k, p2.get()),
                         spec + " d=" + std::to_string(base.cols) + " " + set + " k=" + std::to_string(k));
         }
-        // Saved again, the loaded index writes the same file.
-        const fs::path again = dir_ / "again.pbi";
-        loaded->save(again.string());
-        EXPECT_EQ(read(file), read(again)) << spec;
       }
+      // Saved again, the loaded index writes the same file.
+      const fs::path again = dir_ / "again.pbi";
+      loaded->save(again.string());
+      EXPECT_EQ(read(file), read(again)) << spec;
     }
   }
 }
