@@ -33,5 +33,5 @@ class Database(NamedTuple):
 def load_database(path, with_queries: bool = True) -> Database:
     """Loads a database folder written by `posebench data build`, checking its shapes and features
     checksum; raises DataError naming the file on a bad or missing folder."""
-    d = _load_database(str(path), with_queries)
+    d = _load_database(path, with_queries)
     return Database(d["features"], d["frames"], d["manifest"], d["queries"])

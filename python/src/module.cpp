@@ -14,6 +14,7 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
 
 #include <memory>
 #include <mutex>
@@ -71,23 +72,24 @@ class PyIndex {
   }
 
   /// Index.load(path, X): a saved index (search/saved.h) over X, which it keeps like build() does.
-  static std::unique_ptr<PyIndex> load(const std::string& path, const py::handle& x) {
+  static std::unique_ptr<PyIndex> load(const std::filesystem::path& path, const py::handle& x) {
     FloatArray base = as_matrix(x, "X");
     std::unique_ptr<ps::Index> index;
     {
       py::gil_scoped_release nogil;
-      index = ps::Index::load(path, view_of(base));
+      index = ps::Index::load(path.string(), view_of(base));
     }
     auto out = std::unique_ptr<PyIndex>(new PyIndex(std::move(index)));
     out->base_ = base;
     return out;
   }
 
-  void save(const std::string& path) const {
+  void save(const std::filesystem::path& path) const {
     py::gil_scoped_release nogil;
     std::shared_lock lock(mutex_);
-    if (!built_) throw ps::SearchError("cannot save index '" + index_->spec() + "' to '" + path + "': it is not built");
-    index_->save(path);
+    if (!built_)
+      throw ps::SearchError("cannot save index '" + index_->spec() + "' to '" + path.string() + "': it is not built");
+    index_->save(path.string());
   }
 
   void build(const py::handle& x) {
@@ -208,11 +210,11 @@ py::array to_numpy(posebench::data::Array2D<T>&& a) {
 
 py::object json_to_py(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
 
-py::dict load_database(const std::string& path, bool with_queries) {
+py::dict load_database(const std::filesystem::path& path, bool with_queries) {
   posebench::data::PoseDatabase db;
   {
     py::gil_scoped_release nogil;
-    db = posebench::data::load_database(path, with_queries);
+    db = posebench::data::load_database(path.string(), with_queries);
   }
   py::dict queries;
   for (auto& [name, set] : db.query_sets)

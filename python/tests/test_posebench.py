@@ -286,7 +286,7 @@ def test_saved_index_loads_and_answers_identically(db, tmp_path, spec):
     idx = posebench.Index(spec)
     idx.build(db.features)
     path = tmp_path / "index.pbi"
-    idx.save(str(path))
+    idx.save(path)  # str or os.PathLike
     loaded = posebench.Index.load(str(path), db.features)
     assert loaded.spec == idx.spec and loaded.base is db.features
     for params in (None, {"threads": 1}):
