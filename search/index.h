@@ -148,7 +148,7 @@ class Index {
 
   /// Writes this built index to `path` (replaced atomically: written beside it, then renamed). The
   /// base is not written, only its shape and checksum. Throws SearchError before build(), for a
-  /// method that cannot be saved (can_save()), or on an I/O error, naming the file.
+  /// method that cannot be saved (saved_base() is {}), or on an I/O error, naming the file.
   void save(const std::string& path) const;
   /// Reads an index saved by save() and attaches it to `base`, which must be the base it was built
   /// over (same shape and bytes: checked) and is borrowed exactly as build() borrows it. Query
