@@ -30,6 +30,8 @@ def cli(*args, check=True):
 
 @pytest.fixture(scope="session")
 def tiny(tmp_path_factory):
+    if not (DATA / "tiny").is_dir():  # as the C++ real-data suites do: no mocap data, skip (and say why)
+        pytest.skip(f"no mocap data: {DATA / 'tiny'} is missing (set POSEBENCH_DATA)")
     out = tmp_path_factory.mktemp("db") / "tiny"
     cli("data", "build", "tiny", "--out", out)
     return out
