@@ -15,7 +15,8 @@
 // at a backtracking node it visits the nearer side first and the other side only if the query's
 // distance to the hyperplane (a lower bound of the distance to every point beyond it) is within the
 // current k-th best. No point is reached twice: the two sides of a backtracking node hold disjoint
-// points, and a spill node is entered on one side only.
+// points, and a spill node is entered on one side only - unless that side held fewer than k points
+// (a query may end in a small leaf), when the far side is searched too, skipping what was seen.
 // Exact mode: tau = 0 makes every node a backtracking node, a metric (partition) tree searched
 // exactly: results then equal brute force's bit for bit (same distance kernel, ties to the smaller id).
 // Rounding: projections are taken in double; a hyperplane bound is only trusted beyond a relative
@@ -162,9 +163,9 @@ class SpillTree final : public Index {
     detail::validate_queries(queries, base_.rows, base_.cols, k, ids, dists, "spilltree");
     const int threads = detail::params_or(params, SpillQueryParams{}, "spilltree").threads;
     detail::for_each_query(queries.rows, threads, stats, [&](std::int64_t qi, SearchStats& local) {
-      detail::TopK top(k);
-      descend(0, queries.row(qi), top, local);
-      top.write(ids + qi * k, dists + qi * k);
+      Query ctx{queries.row(qi), detail::TopK(k), {}, {}, &local};
+      descend(0, ctx);
+      ctx.top.write(ids + qi * k, dists + qi * k);
     });
   }
 
@@ -225,24 +226,60 @@ class SpillTree final : public Index {
     ids_.insert(ids_.end(), pts.begin(), pts.end());
   }
 
-  void descend(std::int32_t ni, const float* q, detail::TopK& top, SearchStats& st) const {
+  // Per-query search state. `early` holds every id offered while fewer than k were held (none of them
+  // evicted yet); `skip` the ids a fallback descent must not offer again (see descend()).
+  struct Query {
+    const float* q;
+    detail::TopK top;
+    std::vector<std::int32_t> early;
+    std::vector<std::int32_t> skip;
+    SearchStats* stats;
+  };
+
+  // Measures a leaf's points (prefetching ahead, like detail::rerank) and offers them to the top-k.
+  void scan_leaf(const std::int32_t* cand, std::int64_t count, Query& ctx) const {
+    constexpr std::int64_t kAhead = 16;
+    const simd::Kernels& kern = simd::kernels();
+    for (std::int64_t i = 0; i < std::min(count, kAhead); ++i) detail::prefetch_row(base_.row(cand[i]), base_.cols);
+    for (std::int64_t i = 0; i < count; ++i) {
+      if (i + kAhead < count) detail::prefetch_row(base_.row(cand[i + kAhead]), base_.cols);
+      const std::int32_t id = cand[i];
+      if (!ctx.skip.empty() && std::find(ctx.skip.begin(), ctx.skip.end(), id) != ctx.skip.end()) continue;
+      const bool filling = !ctx.top.full();
+      ctx.top.push(kern.l2sq(ctx.q, base_.row(id), base_.cols), id);
+      ++ctx.stats->dist_evals;
+      if (filling) ctx.early.push_back(id);
+    }
+  }
+
+  void descend(std::int32_t ni, Query& ctx) const {
     const SpNode& nd = nodes_[ni];
-    ++st.nodes_visited;
+    ++ctx.stats->nodes_visited;
     if (nd.left < 0) {
-      detail::rerank(q, base_, ids_.data() + nd.axis, static_cast<std::size_t>(nd.right), top, st);
+      scan_leaf(ids_.data() + nd.axis, nd.right, ctx);
       return;
     }
-    const double x = dot(axes_.data() + nd.axis, q);
+    const double x = dot(axes_.data() + nd.axis, ctx.q);
     const double gap = x - nd.cut;  // < 0: the query is on the left side
     const std::int32_t near = gap < 0 ? nd.left : nd.right, far = gap < 0 ? nd.right : nd.left;
-    descend(near, q, top, st);
-    if (nd.spill) return;  // defeatist: the overlap stands in for backtracking
-    const float worst = top.worst();
+    descend(near, ctx);
+    if (nd.spill) {
+      // Defeatist: the overlap stands in for backtracking. Only when the near side held fewer than k
+      // points does the search go on into the far side, which shares the overlap's points with it:
+      // every point offered so far is still held (nothing evicted below k), so those are skipped there.
+      if (ctx.top.full()) return;
+      std::vector<std::int32_t> saved = ctx.skip;
+      ctx.skip = ctx.early;
+      descend(far, ctx);
+      ctx.skip = std::move(saved);
+      return;
+    }
+    const float worst = ctx.top.worst();
     if (worst < kNoDistance) {
       const double r = std::sqrt(static_cast<double>(worst));
       if (std::fabs(gap) > r + kTol * (std::fabs(x) + std::fabs(nd.cut) + r)) return;
     }
-    descend(far, q, top, st);
+    descend(far, ctx);
   }
 
   double tau_, rho_;
