@@ -62,7 +62,8 @@ TEST_F(RealData, ExactMethodsEqualBruteBitForBit) {
       const Matrix q = matrix(db->query_set(set).queries);
       const Result want = run(*brute, q, 10);
       for (const std::string& spec : std::vector<std::string>{"kdtree", "kdtree(leaf=32,pcs=24)", "kdtree(rotate=none,split=midpoint)",
-                                                             "bbd", "bbd(leaf=4,pcs=10)", "paired(groups=" + all + ",kj=10)"}) {
+                                                             "bbd", "bbd(leaf=4,pcs=10)", "paired(groups=" + all + ",kj=10)",
+                                                             "vptree", "spilltree(tau=0)"}) {
         auto index = make_index(spec);
         index->build(base.view());
         const Result got = run(*index, q, 10);
@@ -108,7 +109,9 @@ TEST_F(RealData, ApproximateMethodsRecallFloors) {
                         Case{"decoupled", {{"kj", "32"}, {"combine", "vote"}}, 0.45, "observed 0.569"},
                         Case{"paired(groups=auto:2)", {{"kj", "32"}}, 0.88, "observed 0.956"},
                         Case{"paired(groups=auto:8)", {{"kj", "32"}}, 0.93, "observed 0.997"},
-                        Case{"lsh(w=1.5)", {{"probes", "8"}}, 0.65, "observed 0.761"}}) {
+                        Case{"lsh(w=1.5)", {{"probes", "8"}}, 0.65, "observed 0.761"},
+                        Case{"spilltree(tau=0.1)", {}, 0.95, "observed 0.981"},
+                        Case{"spilltree(tau=0.05)", {}, 0.65, "observed 0.731"}}) {
     auto index = make_index(c.spec);
     index->build(base.view());
     const Result r = run(*index, q, 10, index->make_query_params(c.query).get());
