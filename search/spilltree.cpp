@@ -313,7 +313,7 @@ std::unique_ptr<Index> make_spilltree(const ParamMap& p) {
 POSEBENCH_REGISTER_INDEX(MethodInfo{
     "spilltree", "posebench",
     "hybrid spill tree (Liu et al. 2004): overlapping nodes searched defeatist, backtracking elsewhere; exact at tau=0",
-    {ParamInfo{"tau", "0.05", ParamInfo::Kind::Build,
+    {ParamInfo{"tau", "0.1", ParamInfo::Kind::Build,
                "overlap: points within tau (true distance) of a cut go to both sides; 0 = exact metric tree"},
      ParamInfo{"rho", "0.7", ParamInfo::Kind::Build, "a spill child may hold at most this fraction of its node"},
      ParamInfo{"budget", "4", ParamInfo::Kind::Build, "stored points at most budget x n (spills granted top down)"},
