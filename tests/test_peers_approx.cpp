@@ -168,8 +168,28 @@ TEST_F(PeersApprox, FaissLshRerankedReachesItsFloor) {
 TEST_F(PeersApprox, HnswlibHonoursEf) {
   const auto r = recalls("hnswlib", {"hnswlib(ef=10)", "hnswlib(ef=128)"});
   EXPECT_GE(r[1], 0.98);  // observed 1.0000
-  EXPECT_GE(r[0], 0.93);  // observed 0.9843 at ef=10
+  EXPECT_GE(r[0], 0.93);  // observed 0.9827 at ef=10 (0.9843 with order=id)
   EXPECT_GE(r[1], r[0]);
+}
+
+TEST_F(PeersApprox, HnswlibInsertionOrders) {
+  // order=shuffled (the default) and order=id build different graphs; both reach the floor here (the
+  // difference shows on simulated poses, docs/benchmarks.md), a seeded shuffle is the same every build.
+  const auto id = recalls("hnswlib(order=id)", {"hnswlib(ef=10)"});
+  const auto shuffled = recalls("hnswlib(order=shuffled)", {"hnswlib(ef=10)"});
+  EXPECT_GE(id[0], 0.93);        // observed 0.9843
+  EXPECT_GE(shuffled[0], 0.93);  // observed 0.9827
+  auto a = make_index("hnswlib(seed=5)"), b = make_index("hnswlib(seed=5)");
+  a->build(base());
+  b->build(base());
+  std::vector<std::int64_t> ia(kM * kK), ib(kM * kK);
+  std::vector<float> da(kM * kK), db(kM * kK);
+  a->search(queries(), kK, ia.data(), da.data());
+  b->search(queries(), kK, ib.data(), db.data());
+  EXPECT_EQ(ia, ib);
+  EXPECT_EQ(da, db);
+  EXPECT_EQ(parse_spec(a->spec()).build.at("order"), "shuffled");
+  EXPECT_THROW(make_index("hnswlib(order=random)"), posebench::search::SearchError);
 }
 
 TEST_F(PeersApprox, PeersReportDistanceEvaluations) {

@@ -1,10 +1,16 @@
 // Peer adapter: hnswlib 0.6.2 (header-only, Debian libhnswlib-dev), HierarchicalNSW<float> on L2Space.
 //
-// Spec: hnswlib(M=16, ef_construction=200, seed=100 ; ef=128, threads).
+// Spec: hnswlib(M=16, ef_construction=200, seed=100, order=shuffled ; ef=128, threads).
 // Distances: hnswlib's L2Space returns SQUARED L2 (SIMD when built with -march=native); results leave
 //       as true distances. ef below k is raised to k by hnswlib itself.
 // Data: hnswlib stores its own copy of every vector inside its level-0 block; memory_bytes() counts it.
-// Build: points are added one by one on one thread, in id order, so the graph is the same every run.
+// Build: points are added one by one on one thread, so the graph is the same every run, in a seeded
+//       random order by default (order=shuffled; labels stay the row ids). Why: our bases are clips laid
+//       end to end, so id order inserts each clip's frames one after the other; hnswlib's neighbour
+//       heuristic then links a new frame to its just-inserted predecessors and prunes the links to other
+//       clips, leaving regions reachable only through few long edges, and recall on queries far from
+//       the data (simulated poses) drops with the level seed. faiss's HNSW shuffles insertion order
+//       within each level itself. order=id keeps the old id-order insertion (docs/benchmarks.md).
 // Threads: hnswlib 0.6.2 keeps ef in the index (setEf), so a search cannot carry its own ef. Searches
 //       with the index's current ef run concurrently under a shared lock (hnswlib's search is safe for
 //       that: its visited lists come from a locked pool); a search asking for another ef takes the lock
@@ -23,12 +29,20 @@
 #endif
 #include <hnswlib/hnswlib.h>  // defines non-inline helpers: include in exactly one translation unit
 
+#include <numeric>
 #include <shared_mutex>
+
+#include "search/random.h"
 
 #include "bench/peers/peer_common.h"
 
 namespace posebench::peers {
 namespace {
+
+bool parse_order(const std::string& v) {
+  if (v != "shuffled" && v != "id") throw SearchError("hnswlib: order must be 'shuffled' or 'id', got '" + v + "'");
+  return v == "shuffled";
+}
 
 struct HnswQueryParams final : QueryParams {
   int ef = 128;
@@ -40,11 +54,12 @@ class HnswIndex final : public search::Index {
   explicit HnswIndex(const ParamMap& p)
       : M_(positive_int(p, "M", "hnswlib")),
         ef_construction_(positive_int(p, "ef_construction", "hnswlib")),
-        seed_(search::param_int(p, "seed")) {}
+        seed_(search::param_int(p, "seed")),
+        shuffled_(parse_order(search::param_string(p, "order"))) {}
 
   std::string spec() const override {
     return "hnswlib(M=" + std::to_string(M_) + ",ef_construction=" + std::to_string(ef_construction_) +
-           ",seed=" + std::to_string(seed_) + ")";
+           ",order=" + (shuffled_ ? "shuffled" : "id") + ",seed=" + std::to_string(seed_) + ")";
   }
 
   void build(MatrixView base) override {
@@ -57,7 +72,14 @@ class HnswIndex final : public search::Index {
                                                                 static_cast<std::size_t>(M_),
                                                                 static_cast<std::size_t>(ef_construction_),
                                                                 static_cast<std::size_t>(seed_));
-      for (std::int64_t i = 0; i < base.rows; ++i) hnsw_->addPoint(base.row(i), static_cast<hnswlib::labeltype>(i));
+      std::vector<std::int64_t> order(static_cast<std::size_t>(base.rows));
+      std::iota(order.begin(), order.end(), 0);
+      if (shuffled_) {  // Fisher-Yates with the project's portable draws (search/random.h)
+        search::random::Engine rng(static_cast<std::uint64_t>(seed_));
+        for (std::size_t i = order.size(); i > 1; --i)
+          std::swap(order[i - 1], order[search::random::uniform_below(rng, i)]);
+      }
+      for (std::int64_t i : order) hnsw_->addPoint(base.row(i), static_cast<hnswlib::labeltype>(i));
     } catch (const std::exception& e) {
       hnsw_.reset();
       throw SearchError(std::string("hnswlib: build failed: ") + e.what());
@@ -137,6 +159,7 @@ class HnswIndex final : public search::Index {
 
  private:
   int M_, ef_construction_, seed_;
+  bool shuffled_;
   std::int64_t n_ = 0, d_ = 0;
   std::unique_ptr<hnswlib::L2Space> space_;  // must outlive hnsw_ (declared first, destroyed last)
   std::unique_ptr<hnswlib::HierarchicalNSW<float>> hnsw_;
@@ -152,7 +175,9 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "hnswlib", "hnswlib", "hnswlib HierarchicalNSW (L2Space, SIMD), approximate, ef-bounded",
     {ParamInfo{"M", "16", ParamInfo::Kind::Build, "graph neighbours per node (2M on layer 0)"},
      ParamInfo{"ef_construction", "200", ParamInfo::Kind::Build, "candidate list size while building"},
-     ParamInfo{"seed", "100", ParamInfo::Kind::Build, "level-assignment seed (hnswlib's default 100)"},
+     ParamInfo{"seed", "100", ParamInfo::Kind::Build, "level-assignment seed (hnswlib's default 100); also seeds order=shuffled"},
+     ParamInfo{"order", "shuffled", ParamInfo::Kind::Build,
+               "insertion order: shuffled (seeded random, as faiss-hnsw does) or id (row order: clip after clip)"},
      ParamInfo{"ef", search::param_text(HnswQueryParams{}.ef), ParamInfo::Kind::Query, "candidate list size while searching (raised to k if smaller)"},
      threads_param(HnswQueryParams{}.threads)},
     [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<HnswIndex>(p); },
