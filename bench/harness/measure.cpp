@@ -192,6 +192,25 @@ void make_scaling_base(const PlannedRun& r, const std::string& out_dir, RunInput
   dataset["n_base"] = in.scaled.rows;
   dataset["mirrored_rows"] = std::max<std::int64_t>(0, in.scaled.rows - in.db.size());
   dataset["scale_seed"] = r.scale_seed;
+  // How this size's rows were made (docs/benchmarks.md, "Scaling"): a seeded subset of the database, every
+  // row, or every row plus mirrored copies; "resampled" when clips recorded below the build rate were
+  // interpolated up to it (their neighbouring frames are closer than any recording's).
+  double target_hz = 0;
+  if (in.db.manifest.contains("options")) target_hz = in.db.manifest["options"].value("rate_hz", 0.0);
+  std::int64_t upsampled = 0, base_frames = 0;
+  if (in.db.manifest.contains("sources"))
+    for (const auto& src : in.db.manifest["sources"]) {
+      if (src.value("role", "") != "base") continue;
+      const std::int64_t rows = src.value("frames_kept", static_cast<std::int64_t>(0));
+      base_frames += rows;
+      if (target_hz > 0 && src.value("rate_hz", target_hz) < target_hz * (1 - 1e-3)) upsampled += rows;
+    }
+  const double up_fraction = base_frames > 0 ? static_cast<double>(upsampled) / static_cast<double>(base_frames) : 0.0;
+  const std::int64_t n_db = in.db.size();
+  std::string made = in.scaled.rows < n_db ? "subset" : in.scaled.rows == n_db ? "all rows" : "all rows + mirrored";
+  if (up_fraction > 0) made = "resampled, " + made;
+  dataset["rows_made"] = made;
+  dataset["resampled_fraction"] = up_fraction;
   const fs::path gt = fs::path(out_dir) / "gt" / sanitize(r.dataset + "-seed" + std::to_string(r.scale_seed));
   for (auto& q : in.sets)
     if (cached_ground_truth(q, in.base, gt / q.name))

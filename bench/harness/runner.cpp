@@ -80,6 +80,7 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
   for (const auto& q : in.sets)
     for (const auto& qp_map : r.method.query_sweep) {
       json rec = detail::base_record(r, c, q.name, qp_map);
+      if (dataset.contains("rows_made")) rec["rows_made"] = dataset["rows_made"];  // scaling: subset/resampled/mirrored
       const std::string label = q.name + " " + query_label(qp_map);
       say("query " + std::to_string(++point) + "/" + std::to_string(total_points) + " (" + label +
           "), run elapsed " + hms(seconds_since(t_run)));
