@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling streams transitions-full hard test test-asan gate fuzz clean
+.PHONY: deps build bench scaling scaling-large streams transitions-full hard test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -26,6 +26,14 @@ bench: build
 scaling: build
 	./$(BUILD)/posebench run --config bench/configs/scaling.json --out results/scaling
 	$(PY) -m reports $(RESULTS) results/scaling --out reports/out
+
+# The largest sizes real data allows: `all` at 120 Hz (1.41M rows) and with mirrored copies (2.82M), then the same
+# without Bandai's elderly clips with them as a cross query set (to 2.41M); about an hour on 2 cores; never part
+# of `bench`, `scaling` or `test`. --resume picks up a killed sweep.
+scaling-large: build
+	./$(BUILD)/posebench run --config bench/configs/scaling-large.json --resume --out results/scaling-large
+	./$(BUILD)/posebench run --config bench/configs/scaling-large-cross.json --resume --out results/scaling-large-cross
+	$(PY) -m reports $(RESULTS) results/scaling-large results/scaling-large-cross --out reports/out
 
 # Streams (docs/streams.md): warm-started exact search of 30/60/120 Hz Bandai streams vs cold kdtree.
 streams: build

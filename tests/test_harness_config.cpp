@@ -58,6 +58,26 @@ TEST(HarnessConfig, GoodConfigParses) {
   EXPECT_EQ(runs[4].stem, "tiny__harness_test_crash_leaf-8");
 }
 
+TEST(HarnessConfig, ScalingCrossSetRunsBesideTheQuerySet) {
+  json j = good();
+  j["datasets"] = json::array();
+  j["methods"].erase(2);  // the one limited to a dataset
+  j["scaling"] = json::parse(R"J({"dataset": "bandai", "sizes": [100, 1000], "query_set": "heldout",
+                                 "cross": {"set": "xstyle", "hold_out": {"style": "elderly"}}})J");
+  const pb::Config c = pb::parse_config(j, "cfg.json", kKnown);
+  const auto runs = pb::plan_runs(c);
+  ASSERT_EQ(runs.size(), 2u * c.scaling.methods.size());
+  for (const auto& r : runs) {
+    EXPECT_EQ(r.query_sets, (std::vector<std::string>{"heldout", "xstyle"})) << r.stem;
+    EXPECT_TRUE(r.cross.enabled);
+    EXPECT_EQ(r.cross.hold_out_value, "elderly");
+  }
+  j["scaling"]["cross"] = json::parse(R"J({"set": "x", "from": "cmu"})J");
+  EXPECT_NE(error_of(j).find("only a \"hold_out\" cross set"), std::string::npos) << error_of(j);
+  j["scaling"]["cross"] = json::parse(R"J({"set": "heldout", "hold_out": {"content": "run"}})J");
+  EXPECT_NE(error_of(j).find("other than query_set"), std::string::npos) << error_of(j);
+}
+
 TEST(HarnessConfig, ErrorsNameTheProblemAndTheChoices) {
   json j = good();
   j["datasets"][0]["name"] = "cmuu";
@@ -225,7 +245,7 @@ TEST(HarnessConfig, ShardsCoverEveryRunExactlyOnce) {
 TEST(HarnessConfig, CommittedConfigsAndBaselineAreValid) {
   // The configs in bench/configs name real datasets, methods and parameters of this build; a renamed
   // method or parameter must fail here, not minutes into `make bench`.
-  for (const char* name : {"default.json", "gate.json", "scaling.json"}) {
+  for (const char* name : {"default.json", "gate.json", "scaling.json", "scaling-large.json", "scaling-large-cross.json", "hard.json"}) {
     const std::string path = std::string(POSEBENCH_SOURCE_DIR) + "/bench/configs/" + name;
     EXPECT_NO_THROW({
       const pb::Config c = pb::load_config(path);

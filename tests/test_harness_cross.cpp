@@ -62,8 +62,17 @@ TEST(HarnessCross, HoldOutStyleAndContent) {
     EXPECT_NE(std::string(e.what()).find("values present: active, elderly"), std::string::npos) << e.what();
   }
   EXPECT_THROW(pb::hold_out_clips(db, "mood", "x", 0), std::invalid_argument);
+  // A clip without Bandai labels (as `all` holds CMU and DeepMimic clips) is never held out: it stays in the base.
+  data::PoseDatabase mixed = four_clips();
+  mixed.manifest["sources"][2]["path"] = "cmu/01/01_01.bvh";
+  const pb::CrossSplit m = pb::hold_out_clips(mixed, "style", "elderly", 0);
+  EXPECT_EQ(column0(m.base), (std::vector<float>{5, 6, 7, 8, 9}));
+  EXPECT_EQ(m.held_out_rows, 5);
+  const pb::CrossSplit ma = pb::hold_out_clips(mixed, "style", "active", 0);  // clip 3 only; the CMU clip stays
+  EXPECT_EQ(column0(ma.base), (std::vector<float>{0, 1, 2, 3, 4, 5, 6, 7, 8}));
+  // No labelled clip at all: an error naming the first clip.
   data::PoseDatabase cmu = four_clips();
-  cmu.manifest["sources"][2]["path"] = "cmu/01/01_01.bvh";
+  for (auto& src : cmu.manifest["sources"]) src["path"] = "cmu/01/01_01.bvh";
   try {
     pb::hold_out_clips(cmu, "style", "elderly", 0);
     FAIL();

@@ -437,7 +437,8 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
   if (j.contains("scaling")) {
     const std::string ws = w + ".scaling";
     const json& s = j["scaling"];
-    check_keys(s, ws, {"enabled", "dataset", "build", "path", "sizes", "query_set", "max_queries", "seed", "methods"});
+    check_keys(s, ws, {"enabled", "dataset", "build", "path", "sizes", "query_set", "max_queries", "seed", "methods",
+                       "cross"});
     ScalingConfig& sc = c.scaling;
     sc.enabled = s.value("enabled", true);
     parse_section_database(s, ws, known_datasets, sc);
@@ -451,6 +452,12 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
     sc.max_queries = get_int(s, "max_queries", ws, 1, 100000000, 200);
     sc.seed = static_cast<std::uint64_t>(get_int(s, "seed", ws, 0, INT64_MAX, 1));
     sc.methods = s.contains("methods") ? parse_methods(s["methods"], ws + ".methods") : c.methods;
+    if (s.contains("cross")) {
+      sc.cross = parse_cross(s["cross"], ws + ".cross", known_datasets);
+      if (!sc.cross.from.empty())
+        fail(ws + ".cross", "scaling takes only a \"hold_out\" cross set (its clips leave every size's base)");
+      if (sc.cross.set == sc.query_set) fail(ws + ".cross.set", "the cross set needs a name other than query_set's");
+    }
   }
   if (j.contains("streams")) parse_streams(j["streams"], w + ".streams", known_datasets, c.streams);
   if (c.datasets.empty() && !c.scaling.enabled && !c.streams.enabled)

@@ -92,6 +92,9 @@ struct ScalingConfig {
   std::int64_t max_queries = 200;
   std::uint64_t seed = 1;              ///< the subset of each size is a seeded random sample (sorted)
   std::vector<MethodConfig> methods;   ///< default: the top-level methods
+  /// Optional cross query set (hold_out kind only): its clips leave the database before every size is
+  /// drawn, and the set is queried beside query_set over the same bases (docs/benchmarks.md, "Scaling").
+  CrossConfig cross;
 };
 
 /// Stream runs (docs/streams.md): each method answers time-ordered query streams through

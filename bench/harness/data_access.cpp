@@ -164,16 +164,21 @@ CrossSplit hold_out_clips(const data::PoseDatabase& db, const std::string& field
   const auto& sources = db.manifest.at("sources");
   std::vector<char> held(sources.size(), 0);
   std::set<std::string> present;
+  std::string unlabelled;  // first clip without Bandai labels: such clips stay in the base (e.g. `all`'s CMU clips)
   for (std::size_t c = 0; c < sources.size(); ++c) {
     std::string content, style;
     const std::string path = sources[c].value("path", "");
-    if (!bandai_clip_labels(path, &content, &style))
-      throw std::invalid_argument("hold out " + field + ": clip '" + path +
-                                  "' does not carry Bandai labels (dataset-2_<content>_<style>_<NNN>)");
+    if (!bandai_clip_labels(path, &content, &style)) {
+      if (unlabelled.empty()) unlabelled = path;
+      continue;
+    }
     const std::string& v = field == "style" ? style : content;
     present.insert(v);
     held[c] = v == value;
   }
+  if (present.empty())
+    throw std::invalid_argument("hold out " + field + ": no clip carries Bandai labels (dataset-2_<content>_<style>_<NNN>), "
+                                "e.g. '" + unlabelled + "'");
   std::string values;
   for (const auto& v : present) values += (values.empty() ? "" : ", ") + v;
   CrossSplit out;

@@ -56,9 +56,10 @@ struct CrossSplit {
   std::int64_t held_out_rows = 0, held_out_clips = 0;
 };
 
-/// Holds out every base clip whose `field` ("style" or "content") equals `value`. Throws
-/// std::invalid_argument for another field, for a database whose clips do not carry Bandai labels
-/// (naming the first such clip), or when no clip or every clip matches (listing the values present).
+/// Holds out every base clip whose `field` ("style" or "content") equals `value`; clips without Bandai
+/// labels (CMU, DeepMimic clips in `all`) stay in the base. Throws std::invalid_argument for another
+/// field, for a database where no clip carries Bandai labels (naming the first clip), or when no clip or
+/// every clip matches (listing the values present).
 CrossSplit hold_out_clips(const data::PoseDatabase& db, const std::string& field, const std::string& value,
                           std::int64_t max_queries);
 

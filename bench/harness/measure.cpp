@@ -184,13 +184,30 @@ void load_query_sets(const PlannedRun& r, const data::PoseDatabase& db, RunInput
 }
 
 // Scaling runs: the seeded subset (or mirrored superset) of the database, with ground truth over it.
+// With a cross set (hold_out kind) its clips leave the database first and every size is drawn from the rest.
 void make_scaling_base(const PlannedRun& r, const std::string& out_dir, RunInputs& in, json& dataset, const Say& say) {
-  in.scaled = scaling_base(in.db.features, r.scale_size, r.scale_seed);
+  std::int64_t n_db = in.db.size();
+  std::string gt_key = r.dataset + "-seed" + std::to_string(r.scale_seed);
+  if (r.cross.enabled) {
+    const CrossConfig& x = r.cross;
+    CrossSplit split = hold_out_clips(in.db, x.hold_out_field, x.hold_out_value, x.queries);
+    for (auto& q : in.sets)
+      if (q.name == x.set) q.queries = take_rows(split.queries, query_rows(split.queries.rows, r.max_queries));
+    json info = x.to_json();
+    info["held_out_rows"] = split.held_out_rows;
+    info["held_out_clips"] = split.held_out_clips;
+    dataset["cross"] = info;
+    n_db = split.base.rows;
+    in.scaled = scaling_base(split.base, r.scale_size, r.scale_seed);
+    gt_key += "-" + data::sha256_hex(x.to_json().dump()).substr(0, 16);
+  } else {
+    in.scaled = scaling_base(in.db.features, r.scale_size, r.scale_seed);
+  }
   in.base = {in.scaled.data.data(), in.scaled.rows, in.scaled.cols};
   dataset["scale_of"] = r.scale_of;
-  dataset["source_n_base"] = in.db.size();
+  dataset["source_n_base"] = n_db;
   dataset["n_base"] = in.scaled.rows;
-  dataset["mirrored_rows"] = std::max<std::int64_t>(0, in.scaled.rows - in.db.size());
+  dataset["mirrored_rows"] = std::max<std::int64_t>(0, in.scaled.rows - n_db);
   dataset["scale_seed"] = r.scale_seed;
   // How this size's rows were made (docs/benchmarks.md, "Scaling"): a seeded subset of the database, every
   // row, or every row plus mirrored copies; "resampled" when clips recorded below the build rate were
@@ -206,12 +223,11 @@ void make_scaling_base(const PlannedRun& r, const std::string& out_dir, RunInput
       if (target_hz > 0 && src.value("rate_hz", target_hz) < target_hz * (1 - 1e-3)) upsampled += rows;
     }
   const double up_fraction = base_frames > 0 ? static_cast<double>(upsampled) / static_cast<double>(base_frames) : 0.0;
-  const std::int64_t n_db = in.db.size();
   std::string made = in.scaled.rows < n_db ? "subset" : in.scaled.rows == n_db ? "all rows" : "all rows + mirrored";
   if (up_fraction > 0) made = "resampled, " + made;
   dataset["rows_made"] = made;
   dataset["resampled_fraction"] = up_fraction;
-  const fs::path gt = fs::path(out_dir) / "gt" / sanitize(r.dataset + "-seed" + std::to_string(r.scale_seed));
+  const fs::path gt = fs::path(out_dir) / "gt" / sanitize(gt_key);
   for (auto& q : in.sets)
     if (cached_ground_truth(q, in.base, gt / q.name))
       say("computed exact ground truth of '" + q.name + "' over " + std::to_string(in.scaled.rows) +

@@ -103,6 +103,10 @@ std::vector<PlannedRun> plan_runs(const Config& c) {
         r.build = c.scaling.build;
         r.path = c.scaling.path;
         r.query_sets = {c.scaling.query_set};
+        if (c.scaling.cross.enabled) {
+          r.cross = c.scaling.cross;
+          r.query_sets.push_back(c.scaling.cross.set);
+        }
         r.max_queries = c.scaling.max_queries;
         if (const std::int64_t cap = m.query_cap(r.dataset); cap > 0) r.max_queries = std::min(r.max_queries, cap);
         r.method = m;
