@@ -5,7 +5,7 @@ Each line is one built configuration (method + build params; latency lines also 
 the legend gives its fitted growth exponent b in y ~ c·n^b (least-squares slope in log-log). Repeated
 runs of one configuration at one n are reduced to their median. Each size is labelled under the axes by
 how its rows were made (records' `rows_made`: subset, all rows, + mirrored, resampled), and the exact
-methods' latency exponents are listed apart (series `exact_latency_exponents`).
+methods' latency exponents are listed apart (figure keys `rows_made`, `exact_latency_exponents`).
 """
 
 from __future__ import annotations
@@ -74,10 +74,8 @@ def _one(base, query_set, k, recs, out_dir, styles):
         ax.set_ylabel(ylabel + ", log")
         ax.legend(loc="upper left", fontsize=6)
         series[field] = panel
-    series["rows_made"] = {str(int(n)): m for n, m in made_by_n.items()}
     exact = {label: v["exponent"] for label, v in series["latency_us_mean"].items()
              if any(r.get("exact") is True and metrics.setting_label(r) == label for r in recs)}
-    series["exact_latency_exponents"] = exact
     fig.suptitle(f"Scaling on {base} ({query_set} queries): growth exponent b in y ~ n^b")
     kt = "k" + metrics.k_text(k)
     name = save(fig, out_dir, f"scaling_{slug(base, query_set, kt)}.png")
@@ -89,4 +87,5 @@ def _one(base, query_set, k, recs, out_dir, styles):
                             f"{label} b={b:.2f}" for label, b in sorted(exact.items()) if b is not None) + "."
                            if any(b is not None for b in exact.values()) else "")
                         + (" Under each size: how its rows were made." if made_by_n else "")),
-            "series": series}
+            "series": series, "rows_made": {str(int(n)): m for n, m in made_by_n.items()},
+            "exact_latency_exponents": exact}

@@ -1,6 +1,6 @@
 """The scaling figure's row labels and exact-method exponents (issue 14): hand-written scaling records whose
 sizes say how their rows were made; the series must carry one label per size (the records' `rows_made`),
-the exact methods' latency exponents (and not the approximate ones'), and the values fitted by hand:
+the exact methods' latency exponents (figure keys beside the series) (and not the approximate ones'), and the values fitted by hand:
 brute latency 100, 1000 us at n = 1e4, 1e5 is slope 1; kdtree 10, 100*sqrt(10)/10 ... is slope 0.5."""
 
 import math
@@ -25,7 +25,7 @@ def test_rows_made_and_exact_exponents(tmp_path):
         recs.append(rec("lsh", n, 5.0, False, m))
     figs = scaling_figures(recs, str(tmp_path), Styles(["brute", "kdtree", "lsh"]))
     assert len(figs) == 1
-    s = figs[0]["series"]
+    s = figs[0]
     assert s["rows_made"] == {"10000": "resampled, subset", "100000": "resampled, all rows",
                               "200000": "resampled, all rows + mirrored"}
     ex = s["exact_latency_exponents"]
@@ -41,6 +41,6 @@ def test_records_without_labels_draw_as_before(tmp_path):
     recs = [rec("brute", n, n / 100.0, True, None) for n in (10000, 100000)]
     for r in recs:
         del r["rows_made"]
-    s = scaling_figures(recs, str(tmp_path), Styles(["brute"]))[0]["series"]
+    s = scaling_figures(recs, str(tmp_path), Styles(["brute"]))[0]
     assert s["rows_made"] == {}
     assert "Under each size" not in scaling_figures(recs, str(tmp_path), Styles(["brute"]))[0]["caption"]
