@@ -71,6 +71,8 @@ TEST(HarnessConfig, ScalingCrossSetRunsBesideTheQuerySet) {
     EXPECT_EQ(r.query_sets, (std::vector<std::string>{"heldout", "xstyle"})) << r.stem;
     EXPECT_TRUE(r.cross.enabled);
     EXPECT_EQ(r.cross.hold_out_value, "elderly");
+    EXPECT_EQ(r.scale_of, "bandai-xstyle") << "bases without the held-out clips are named apart";
+    EXPECT_EQ(r.source_dataset, "bandai");
   }
   j["scaling"]["cross"] = json::parse(R"J({"set": "x", "from": "cmu"})J");
   EXPECT_NE(error_of(j).find("only a \"hold_out\" cross set"), std::string::npos) << error_of(j);

@@ -92,12 +92,15 @@ std::vector<PlannedRun> plan_runs(const Config& c) {
     std::vector<std::int64_t> sizes = c.scaling.sizes;
     std::sort(sizes.begin(), sizes.end());
     sizes.erase(std::unique(sizes.begin(), sizes.end()), sizes.end());
+    // With a cross set the bases lack its clips: named apart ("all-xstyle@1000000"), so results and figures
+    // never mix them with the full database's sizes.
+    const std::string scaled = c.scaling.dataset + (c.scaling.cross.enabled ? "-" + c.scaling.cross.set : "");
     for (std::int64_t n : sizes)
       for (const auto& m : c.scaling.methods) {
         PlannedRun r;
-        r.dataset = c.scaling.dataset + "@" + std::to_string(n);
+        r.dataset = scaled + "@" + std::to_string(n);
         r.source_dataset = c.scaling.dataset;
-        r.scale_of = c.scaling.dataset;
+        r.scale_of = scaled;
         r.scale_size = n;
         r.scale_seed = c.scaling.seed;
         r.build = c.scaling.build;
