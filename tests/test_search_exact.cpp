@@ -185,6 +185,9 @@ TEST(ExactMethodList, HoldsTheExactConfigurations) {
                                  "bbd(leaf=1,pcs=2,eps=0)", "bbd(leaf=24,pcs=48)"})
     EXPECT_NE(std::find(specs.begin(), specs.end(), want), specs.end()) << want;
   EXPECT_EQ(std::find(specs.begin(), specs.end(), "bbd(eps=0.2)"), specs.end()) << "bbd at eps > 0 is not exact";
+  for (const std::string want : {"vptree", "vptree(leaf=1)", "spilltree(tau=0)", "spilltree(tau=0,leaf=1)"})
+    EXPECT_NE(std::find(specs.begin(), specs.end(), want), specs.end()) << want;
+  EXPECT_EQ(std::find(specs.begin(), specs.end(), "spilltree"), specs.end()) << "spilltree at tau > 0 is not exact";
 }
 
 INSTANTIATE_TEST_SUITE_P(Search, ExactMethod,

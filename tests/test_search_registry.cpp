@@ -60,7 +60,7 @@ TEST(SearchRegistry, TypedAccessors) {
 
 TEST(SearchRegistry, EveryOwnMethodIsRegisteredAndBuildsFromItsDefaults) {
   const auto base = posebench::search::testing::random_matrix(300, 48, 1);
-  for (const std::string name : {"brute", "kdtree", "bbd", "lsh", "decoupled", "paired"}) {
+  for (const std::string name : {"brute", "kdtree", "bbd", "lsh", "decoupled", "paired", "vptree", "spilltree"}) {
     const MethodInfo& info = method_info(name);
     EXPECT_EQ(info.library, "posebench");
     EXPECT_FALSE(info.description.empty());
