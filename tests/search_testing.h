@@ -163,6 +163,26 @@ inline double recall(const Result& r, const std::vector<double>& ref) {
 }
 
 /// Rows [0, rows) of `m` and every `stride`-th row after, for building query sets out of a base.
+/// Points along `clips` smooth random trajectories in 48-D (like the frames of mocap clips), `frames` per
+/// clip, row = clip * frames + frame. `shift` moves every point along its trajectory (in frames: 0.5 gives
+/// the points halfway between the unshifted ones), `offset` adds uniform noise of that scale off it.
+inline Matrix trajectories(int clips, int frames, float shift, std::uint32_t seed, float offset = 0.f) {
+  const Matrix dirs = random_matrix(clips * 3, 48, seed, 0.04f);
+  const Matrix starts = random_matrix(clips, 48, seed + 1, 0.5f);
+  const Matrix noise = random_matrix(static_cast<std::int64_t>(clips) * frames, 48, seed + 2, offset);
+  Matrix m{std::vector<float>(static_cast<std::size_t>(clips * frames * 48)), static_cast<std::int64_t>(clips) * frames, 48};
+  for (int c = 0; c < clips; ++c)
+    for (int f = 0; f < frames; ++f)
+      for (int j = 0; j < 48; ++j) {
+        const float t = (f + shift) * 0.05f;
+        const std::size_t i = static_cast<std::size_t>((c * frames + f) * 48 + j);
+        m.values[i] = starts.values[c * 48 + j] + dirs.values[(c * 3) * 48 + j] * std::sin(t) * 8 +
+                      dirs.values[(c * 3 + 1) * 48 + j] * std::cos(1.7f * t) * 8 + dirs.values[(c * 3 + 2) * 48 + j] * t +
+                      noise.values[i];
+      }
+  return m;
+}
+
 inline Matrix take_rows(const Matrix& m, std::int64_t first, std::int64_t count, std::int64_t stride) {
   Matrix out{{}, 0, m.cols};
   for (std::int64_t i = first; i < m.rows && out.rows < count; i += stride) {

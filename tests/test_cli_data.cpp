@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "tests/cli_testing.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
 #include "datasets_tools/npy.h"
@@ -67,17 +68,7 @@ class Cli : public ::testing::Test {
       setenv("POSEBENCH_CACHE", (root_ / "cache").c_str(), 1);
       unsetenv("POSEBENCH_DATA");
       setenv("OMP_NUM_THREADS", "1", 1);
-      for (const auto& [k, v] : env) setenv(k.c_str(), v.c_str(), 1);
-      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      dup2(fd, 1);
-      dup2(fd, 2);
-      std::vector<char*> argv;
-      static std::string bin = POSEBENCH_BINARY;
-      argv.push_back(bin.data());
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(bin.c_str(), argv.data());
-      _exit(127);
+      posebench::testing::exec_posebench(args, env, log);
     }
     Result r;
     waitpid(pid, &r.status, 0);
@@ -463,7 +454,9 @@ TEST_F(Results, ShardsMergeIntoOneFolderThatReportsAndExportsAsCsv) {
     for (const auto& r : j.at("records")) {
       ++records;
       for (const auto& [k, v] : r.items())
-        if (!v.is_object()) EXPECT_GE(col(k), 0) << k;
+        if (!v.is_object()) {
+          EXPECT_GE(col(k), 0) << k;
+        }
       by_key[run + "|" + r.at("query_set").get<std::string>() + "|" + r.at("query_label").get<std::string>()] = r;
     }
   }

@@ -22,6 +22,7 @@
 #include <thread>
 #include <vector>
 
+#include "tests/cli_testing.h"
 #include "bench/harness/config.h"
 #include "bench/harness/results.h"
 #include "bench/harness/runner.h"
@@ -57,17 +58,7 @@ Result run_posebench(const std::vector<std::string>& args, const std::map<std::s
   const pid_t pid = fork();
   if (pid == 0) {
     setpgid(0, 0);
-    for (const auto& [k, v] : env) setenv(k.c_str(), v.c_str(), 1);
-    const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(fd, 1);
-    dup2(fd, 2);
-    std::vector<char*> argv;
-    static std::string bin = POSEBENCH_BINARY;
-    argv.push_back(bin.data());
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(bin.c_str(), argv.data());
-    _exit(127);
+    posebench::testing::exec_posebench(args, env, log);
   }
   setpgid(pid, pid);
   Result r;

@@ -11,23 +11,6 @@ using namespace posebench::search::testing;
 
 namespace {
 
-// 40 smooth random trajectories in 48-D; `shift` moves along them, `offset` off them.
-Matrix trajectories(int clips, int frames, float shift, std::uint32_t seed, float offset = 0.f) {
-  const Matrix dirs = random_matrix(clips * 3, 48, seed, 0.04f);
-  const Matrix starts = random_matrix(clips, 48, seed + 1, 0.5f);
-  const Matrix noise = random_matrix(clips * frames, 48, seed + 2, offset);
-  Matrix m{std::vector<float>(static_cast<std::size_t>(clips * frames * 48)), clips * frames, 48};
-  for (int c = 0; c < clips; ++c)
-    for (int f = 0; f < frames; ++f)
-      for (int j = 0; j < 48; ++j) {
-        const float t = (f + shift) * 0.05f;
-        const std::size_t i = static_cast<std::size_t>((c * frames + f) * 48 + j);
-        m.values[i] = starts.values[c * 48 + j] + dirs.values[(c * 3) * 48 + j] * std::sin(t) * 8 +
-                      dirs.values[(c * 3 + 1) * 48 + j] * std::cos(1.7f * t) * 8 + dirs.values[(c * 3 + 2) * 48 + j] * t +
-                      noise.values[i];
-      }
-  return m;
-}
 
 TEST(SearchIvf, RecallFloorsAtDefaults) {
   const Matrix base = trajectories(40, 250, 0.f, 3);
@@ -54,7 +37,9 @@ TEST(SearchIvf, RecallFloorsAtDefaults) {
         d2 += x * x;
       }
       EXPECT_NEAR(r.dists[i], std::sqrt(d2), 1e-5);
-      if (i % 10) EXPECT_LE(r.dists[i - 1], r.dists[i]);
+      if (i % 10) {
+        EXPECT_LE(r.dists[i - 1], r.dists[i]);
+      }
     }
   }
 }

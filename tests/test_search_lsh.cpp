@@ -12,20 +12,6 @@ namespace {
 
 // Points along 40 smooth random trajectories in 48-D (like frames of clips); queries are points of the
 // same trajectories shifted by half a step, so their neighbours are the adjacent frames.
-Matrix trajectories(int clips, int frames, float shift, std::uint32_t seed) {
-  const Matrix dirs = random_matrix(clips * 3, 48, seed, 0.04f);
-  const Matrix starts = random_matrix(clips, 48, seed + 1, 0.5f);
-  Matrix m{std::vector<float>(static_cast<std::size_t>(clips * frames * 48)), clips * frames, 48};
-  for (int c = 0; c < clips; ++c)
-    for (int f = 0; f < frames; ++f)
-      for (int j = 0; j < 48; ++j) {
-        const float t = (f + shift) * 0.05f;
-        m.values[(c * frames + f) * 48 + j] = starts.values[c * 48 + j] + dirs.values[(c * 3) * 48 + j] * std::sin(t) * 8 +
-                                               dirs.values[(c * 3 + 1) * 48 + j] * std::cos(1.7f * t) * 8 +
-                                               dirs.values[(c * 3 + 2) * 48 + j] * t;
-      }
-  return m;
-}
 
 TEST(SearchLsh, RecallFloorsOnTrajectoryData) {
   const Matrix base = trajectories(40, 250, 0.f, 3);

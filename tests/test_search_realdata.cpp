@@ -11,28 +11,12 @@ using namespace posebench::search::testing;
 
 namespace {
 
-class RealData : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    std::vector<posebench::data::PoseDatabase*> dbs;
-    skip_ = posebench::testing::load_tiny_databases("search-test", {0.0, 0.1}, dbs);
-    if (skip_.empty()) {
-      db48_ = dbs[0];
-      db96_ = dbs[1];
-    }
-  }
-  static void TearDownTestSuite() {
-    delete db48_;
-    delete db96_;
-  }
-  void SetUp() override {
-    if (!skip_.empty()) GTEST_SKIP() << skip_;
-  }
-  static Matrix matrix(const posebench::data::Array2D<float>& a) { return Matrix{a.data, a.rows, a.cols}; }
+class RealData : public posebench::testing::TinyDatabases<RealData> {
+ public:
+  static constexpr const char* kTag = "search-test";
 
-  static inline posebench::data::PoseDatabase* db48_ = nullptr;
-  static inline posebench::data::PoseDatabase* db96_ = nullptr;
-  static inline std::string skip_;
+ protected:
+  static Matrix matrix(const posebench::data::Array2D<float>& a) { return Matrix{a.data, a.rows, a.cols}; }
 };
 
 TEST_F(RealData, BruteMatchesStoredGroundTruth) {

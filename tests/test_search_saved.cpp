@@ -16,22 +16,14 @@ namespace fs = std::filesystem;
 
 namespace {
 
-class Saved : public ::testing::Test {
+class Saved : public posebench::testing::TinyDatabases<Saved> {
+ public:
+  static constexpr const char* kTag = "saved-test";
+
  protected:
-  static void SetUpTestSuite() {
-    std::vector<posebench::data::PoseDatabase*> dbs;
-    skip_ = posebench::testing::load_tiny_databases("saved-test", {0.0, 0.1}, dbs);
-    if (skip_.empty()) {
-      db48_ = dbs[0];
-      db96_ = dbs[1];
-    }
-  }
-  static void TearDownTestSuite() {
-    delete db48_;
-    delete db96_;
-  }
   void SetUp() override {
-    if (!skip_.empty()) GTEST_SKIP() << skip_;
+    TinyDatabases::SetUp();
+    if (IsSkipped()) return;
     dir_ = fs::temp_directory_path() / ("posebench-saved-" + std::to_string(::getpid()));
     fs::create_directories(dir_);
   }
@@ -58,9 +50,6 @@ class Saved : public ::testing::Test {
   }
 
   fs::path dir_;
-  static inline posebench::data::PoseDatabase* db48_ = nullptr;
-  static inline posebench::data::PoseDatabase* db96_ = nullptr;
-  static inline std::string skip_;
 };
 
 void expect_same(const Result& a, const Result& b, const std::string& what) {

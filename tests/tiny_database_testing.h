@@ -3,6 +3,7 @@
 // Lifetime: the returned databases are owned by the caller (a suite's static, deleted in TearDownTestSuite).
 #pragma once
 
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <exception>
@@ -42,5 +43,33 @@ inline std::string load_tiny_databases(const std::string& tag, const std::vector
   std::filesystem::remove_all(cache);
   return skip;
 }
+
+/// A suite fixture with the tiny database at d = 48 (db48_, positions) and d = 96 (db96_, velocity
+/// weight 0.1), loaded once per suite and deleted after it; every test skips, saying why, when there is
+/// no mocap data. Use: `class MySuite : public TinyDatabases<MySuite> { public: static constexpr const
+/// char* kTag = "my-test"; };` (kTag names the suite's temporary cache).
+template <class Suite>
+class TinyDatabases : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    std::vector<data::PoseDatabase*> dbs;
+    skip_ = load_tiny_databases(Suite::kTag, {0.0, 0.1}, dbs);
+    if (skip_.empty()) {
+      db48_ = dbs[0];
+      db96_ = dbs[1];
+    }
+  }
+  static void TearDownTestSuite() {
+    delete db48_;
+    delete db96_;
+    db48_ = db96_ = nullptr;
+  }
+  void SetUp() override {
+    if (!skip_.empty()) GTEST_SKIP() << skip_;
+  }
+  static inline data::PoseDatabase* db48_ = nullptr;
+  static inline data::PoseDatabase* db96_ = nullptr;
+  static inline std::string skip_;
+};
 
 }  // namespace posebench::testing

@@ -1,0 +1,32 @@
+// Running the real `posebench` binary from a CLI test (tests/CMakeLists.txt gives every test_cli_* the
+// binary's path as POSEBENCH_BINARY).
+#pragma once
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace posebench::testing {
+
+/// For the child of a fork(): `env` added to the environment, stdout and stderr to `log`, then the
+/// posebench binary run with `args`. Never returns (exit status 127 when the binary cannot be run).
+[[noreturn]] inline void exec_posebench(const std::vector<std::string>& args,
+                                        const std::map<std::string, std::string>& env, const std::filesystem::path& log) {
+  for (const auto& [k, v] : env) setenv(k.c_str(), v.c_str(), 1);
+  const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  dup2(fd, 1);
+  dup2(fd, 2);
+  std::vector<char*> argv;
+  static std::string bin = POSEBENCH_BINARY;
+  argv.push_back(bin.data());
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  execv(bin.c_str(), argv.data());
+  _exit(127);
+}
+
+}  // namespace posebench::testing
