@@ -183,6 +183,23 @@ inline Matrix trajectories(int clips, int frames, float shift, std::uint32_t see
   return m;
 }
 
+/// A seeded method built twice from `spec` over 10 trajectories (trajectories(10, 100, 0, 5)) answers 60
+/// shifted points of 2 of them (k = 5) bit for bit alike, with as many distance evaluations, and reports
+/// the same memory: nothing in a build depends on anything but the spec and the data.
+inline void expect_seeded_builds_agree(const std::string& spec) {
+  const Matrix base = trajectories(10, 100, 0.f, 5), q = trajectories(2, 30, 0.3f, 5);
+  auto a = make_index(spec), b = make_index(spec);
+  a->build(base.view());
+  b->build(base.view());
+  SearchStats sa, sb;
+  const Result ra = run(*a, q, 5, nullptr, &sa), rb = run(*b, q, 5, nullptr, &sb);
+  EXPECT_EQ(ra.ids, rb.ids) << spec;
+  EXPECT_EQ(ra.dists, rb.dists) << spec;
+  EXPECT_EQ(sa.dist_evals, sb.dist_evals) << spec;
+  EXPECT_EQ(a->memory_bytes(), b->memory_bytes()) << spec;
+  EXPECT_GT(a->memory_bytes(), 0u) << spec;
+}
+
 inline Matrix take_rows(const Matrix& m, std::int64_t first, std::int64_t count, std::int64_t stride) {
   Matrix out{{}, 0, m.cols};
   for (std::int64_t i = first; i < m.rows && out.rows < count; i += stride) {

@@ -44,16 +44,7 @@ TEST(SearchIvf, RecallFloorsAtDefaults) {
   }
 }
 
-TEST(SearchIvf, SeededAndDeterministic) {
-  const Matrix base = trajectories(10, 100, 0.f, 5), q = trajectories(2, 30, 0.3f, 5);
-  auto a = make_index("ivf(seed=7)"), b = make_index("ivf(seed=7)");
-  a->build(base.view());
-  b->build(base.view());
-  const Result ra = run(*a, q, 5), rb = run(*b, q, 5);
-  EXPECT_EQ(ra.ids, rb.ids);
-  EXPECT_EQ(ra.dists, rb.dists);
-  EXPECT_EQ(a->memory_bytes(), b->memory_bytes());
-}
+TEST(SearchIvf, SeededAndDeterministic) { expect_seeded_builds_agree("ivf(seed=7)"); }
 
 TEST(SearchIvf, RejectsBadParameters) {
   EXPECT_THROW(make_index("ivf(nlist=0)"), SearchError);

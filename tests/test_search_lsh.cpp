@@ -45,16 +45,8 @@ TEST(SearchLsh, RecallFloorsOnTrajectoryData) {
 }
 
 TEST(SearchLsh, SeededAndDeterministic) {
-  const Matrix base = trajectories(10, 100, 0.f, 5), q = trajectories(2, 30, 0.3f, 5);
-  auto a = make_index("lsh(seed=7)"), b = make_index("lsh(seed=7)"), c = make_index("lsh(seed=8,w=0.2)");
-  a->build(base.view());
-  b->build(base.view());
-  c->build(base.view());
-  const Result ra = run(*a, q, 5), rb = run(*b, q, 5), rc = run(*c, q, 5);
-  EXPECT_EQ(ra.ids, rb.ids);
-  EXPECT_EQ(ra.dists, rb.dists);
-  EXPECT_EQ(a->memory_bytes(), b->memory_bytes());
-  EXPECT_GT(a->memory_bytes(), 0u);
+  expect_seeded_builds_agree("lsh(seed=7)");
+  expect_seeded_builds_agree("lsh(seed=8,w=0.2)");
 }
 
 TEST(SearchLsh, PadsWhenFewCandidatesAndQueryOfABasePointFindsItself) {

@@ -83,16 +83,7 @@ TEST(SearchSpillTree, BudgetOneIsTheExactMetricTree) {
   EXPECT_TRUE(is_exact("spilltree(tau=0)"));
 }
 
-TEST(SearchSpillTree, SeededAndDeterministic) {
-  const Matrix base = trajectories(10, 100, 0.f, 5), q = trajectories(2, 30, 0.3f, 5);
-  auto a = make_index("spilltree(seed=7,tau=0.1)"), b = make_index("spilltree(seed=7,tau=0.1)");
-  a->build(base.view());
-  b->build(base.view());
-  const Result ra = run(*a, q, 5), rb = run(*b, q, 5);
-  EXPECT_EQ(ra.ids, rb.ids);
-  EXPECT_EQ(ra.dists, rb.dists);
-  EXPECT_EQ(a->memory_bytes(), b->memory_bytes());
-}
+TEST(SearchSpillTree, SeededAndDeterministic) { expect_seeded_builds_agree("spilltree(seed=7,tau=0.1)"); }
 
 TEST(SearchSpillTree, RejectsBadParameters) {
   EXPECT_THROW(make_index("spilltree(tau=-0.1)"), SearchError);
@@ -116,16 +107,7 @@ TEST(SearchVpTree, PrunesOnLowDimensionalData) {
   EXPECT_LT(s.dist_evals, std::uint64_t(base.rows * q.rows) / 4) << "the triangle bounds must skip most of the base";
 }
 
-TEST(SearchVpTree, SeededAndDeterministic) {
-  const Matrix base = trajectories(10, 100, 0.f, 5), q = trajectories(2, 30, 0.3f, 5);
-  auto a = make_index("vptree(seed=3)"), b = make_index("vptree(seed=3)");
-  a->build(base.view());
-  b->build(base.view());
-  SearchStats sa, sb;
-  const Result ra = run(*a, q, 5, nullptr, &sa), rb = run(*b, q, 5, nullptr, &sb);
-  EXPECT_EQ(ra.ids, rb.ids);
-  EXPECT_EQ(sa.dist_evals, sb.dist_evals) << "same seed, same tree";
-}
+TEST(SearchVpTree, SeededAndDeterministic) { expect_seeded_builds_agree("vptree(seed=3)"); }
 
 TEST(SearchVpTree, RejectsBadParameters) {
   EXPECT_THROW(make_index("vptree(leaf=0)"), SearchError);
