@@ -155,13 +155,15 @@ void check_against(const Seen& first, const std::string& where, const json& run,
                              "); these shards do not belong to one sweep");
   };
   std::vector<std::string> env_keys;
-  for (const auto& [k, v] : first.run.value("environment", json::object()).items())
+  // Named: a range-for over items() of a temporary would iterate a destroyed object (C++17/20 lifetime rules).
+  const json env_a = first.run.value("environment", json::object()), env_b = run.value("environment", json::object());
+  for (const auto& [k, v] : env_a.items())
     if (k != "hostname" && k != "started_utc" && (!allow_mixed_hardware || (k != "cpu_model" && k != "cores"))) env_keys.push_back(k);
-  for (const auto& [k, v] : run.value("environment", json::object()).items())
+  for (const auto& [k, v] : env_b.items())
     if (std::find(env_keys.begin(), env_keys.end(), k) == env_keys.end() && k != "hostname" && k != "started_utc" &&
         (!allow_mixed_hardware || (k != "cpu_model" && k != "cores")))
       env_keys.push_back(k);
-  std::string d = field_diff(first.run.value("environment", json::object()), run.value("environment", json::object()), env_keys);
+  std::string d = field_diff(env_a, env_b, env_keys);
   if (!d.empty())
     refuse("the environments", "environment." + d +
                                    (d.rfind("cpu_model", 0) == 0 || d.rfind("cores", 0) == 0
