@@ -259,14 +259,7 @@ def scaling_charts(records, looks: Looks):
         for label, by_n in sorted(per.items(), key=lambda kv: (metrics.is_peer(next(iter(kv[1].values()))[0]),
                                                                kv[0])):
             first = next(iter(by_n.values()))[0]
-            ns = sorted(by_n)
-            d = {f: [] for f in SCALE_FIELDS}
-            d["n_base"], d["text"] = [float(n) for n in ns], []
-            for n in ns:
-                med = {f: _median(by_n[n], f) for f in SCALE_FIELDS}
-                for f in SCALE_FIELDS:
-                    d[f].append(med[f])
-                d["text"].append(_scale_hover(label, n, by_n[n], med))
+            d = _median_columns(by_n, "n_base", SCALE_FIELDS, lambda n, recs, med: _scale_hover(label, n, recs, med))
             s = _series(label, metrics.is_peer(first), looks, {"all": d})
             s["color"], s["symbol"] = looks.color(metrics.series_key(first)), looks.symbol(metrics.series_key(first))
             series.append(s)
@@ -300,6 +293,20 @@ def _median(recs, field):
     return statistics.median(xs) if xs else None
 
 
+
+def _median_columns(groups, x_name, fields, hover):
+    """One chart series from records grouped by an x value ({x: [record, ...]}): the sorted x values as
+    `x_name`, per field the median over each group, and a hover text per point (hover(x, records, medians))."""
+    xs = sorted(groups)
+    d = {f: [] for f in fields}
+    d[x_name], d["text"] = [float(x) for x in xs], []
+    for x in xs:
+        med = {f: _median(groups[x], f) for f in fields}
+        for f in fields:
+            d[f].append(med[f])
+        d["text"].append(hover(x, groups[x], med))
+    return d
+
 def _stream_hover(name, rate, recs, med):
     r = recs[0]
     ident = all(x.get("identical_to_cold") is True for x in recs)
@@ -332,13 +339,8 @@ def stream_charts(records, looks: Looks):
             rates = sorted(by_rate)
             first = by_rate[rates[0]][0]
             name = f"{label} / {src}"
-            d = {f: [] for f in STREAM_FIELDS}
-            d["rate_hz"], d["text"] = [float(x) for x in rates], []
-            for rate in rates:
-                med = {f: _median(by_rate[rate], f) for f in STREAM_FIELDS}
-                for f in STREAM_FIELDS:
-                    d[f].append(med[f])
-                d["text"].append(_stream_hover(name, rate, by_rate[rate], med))
+            d = _median_columns(by_rate, "rate_hz", STREAM_FIELDS,
+                                lambda rate, recs, med: _stream_hover(name, rate, recs, med))
             s = _series(name, metrics.is_peer(first), looks, {"all": d})
             s["color"], s["symbol"] = looks.color(metrics.series_key(first)), looks.symbol(metrics.series_key(first))
             s["dash"] = "solid" if src == "heldout" else "dot"
