@@ -121,6 +121,7 @@ TEST(PipelineTransitions, ScenarioGridIsSeededAndSharedEquallyAcrossKinds) {
 // property of the controller over many runs, not of one trajectory.
 struct IdleRuns {
   int n = 0, fell = 0;
+  double com_drift_m = 0;  // mean horizontal distance of the final COM from the starting one
   std::vector<ScenarioResult> results;  // brute's transitions when asked for
   std::string report;
 };
@@ -136,6 +137,14 @@ IdleRuns idle_runs(double magnitude_ns, TransitionConfig config, bool finish = f
     const TransitionRunner::Handoff h = runner.simulate_to_handoff(s);
     ++out.n;
     out.fell += h.fell;
+    if (h.trace.frames.size() > 1) {
+      // The centroid of the 16 canonical joints stands in for the COM: the held pose (the trace's
+      // first frame, before the impact) against the last simulated frame.
+      Eigen::Vector3d d = Eigen::Vector3d::Zero();
+      for (int j = 0; j < data::kCanonicalJoints; ++j) d += h.trace.frames.back()[j] - h.trace.frames.front()[j];
+      d /= data::kCanonicalJoints;
+      out.com_drift_m += std::hypot(d.x(), d.z()) / 16.0;
+    }
     out.report += " " + std::to_string(d) + (h.fell ? ":fell" : ":up");
     if (finish) out.results.push_back(runner.finish(s, h, brute));
   }
@@ -153,6 +162,53 @@ TEST(PipelineTransitions, IdleStanceStandsThroughLightPushes) {
   EXPECT_EQ(none.fell, 0) << none.report;
   const IdleRuns light = idle_runs(5.0, c);
   EXPECT_LE(light.fell, 1) << "5 N·s chest pushes:" << light.report;  // observed: 0 of 16
+}
+
+TEST(PipelineTransitions, StanceLegsCarryTheWeightSoTheIdleHoldsItsPlace) {
+  // Balance carries the body's weight through the stance legs as feed-forward joint torque
+  // (BalanceGains::gravity_comp); without it the knees and ankles hold the weight only through PD
+  // error, and after light pushes the body settles centimetres away from where it stood.
+  TransitionConfig c;
+  c.reaction_time = 2.0;
+  c.handoff_search_hz = 0;
+  const IdleRuns with = idle_runs(5.0, c);
+  if (with.n == 0) GTEST_SKIP() << "no full DeepMimic data (jump clip) under " << mocap_dir();
+  c.balance.gravity_comp = 0.0;
+  const IdleRuns without = idle_runs(5.0, c);
+  EXPECT_EQ(with.fell, 0) << with.report;
+  EXPECT_LT(with.com_drift_m, 0.01) << "mean drift over 16 pushes";  // observed 0.26 cm
+  EXPECT_LT(with.com_drift_m, 0.5 * without.com_drift_m) << with.com_drift_m << " vs " << without.com_drift_m;  // observed 0.26 vs 3.07 cm
+}
+
+TEST(PipelineTransitions, WalkingClipsAreTrackedUnpushed) {
+  // With no push at all the ragdoll tracks walk and stealthy walk for 1.5 s from six start times each
+  // without losing balance. It needs both the clip's joint rates as the PD's desired velocities
+  // (TransitionConfig::target_velocity; without them the swing knee lags and lands bent) and the
+  // weight carried through the stance legs (BalanceGains::gravity_comp; without it the loaded knee
+  // gives way): with either off, every one of these walks fell within 1.5 s.
+  TransitionConfig c;
+  c.push_scale = 0.0;
+  c.reaction_time = 1.5;
+  c.handoff_search_hz = 0;
+  const std::vector<std::string> clips = {"deepmimic/humanoid3d_walk.txt", "deepmimic/humanoid3d_stealthy_walk.txt"};
+  for (const auto& clip : clips)
+    if (!std::filesystem::exists(std::filesystem::path(mocap_dir()) / clip))
+      GTEST_SKIP() << "no full DeepMimic data (" << clip << ") under " << mocap_dir();
+  auto falls = [&](const TransitionConfig& config, std::string& report) {
+    TransitionRunner runner(tiny_db(), mocap_dir(), config);  // (12 of 12 fell with either off)
+    int fell = 0;
+    for (const auto& clip : clips)
+      for (int i = 0; i < 6; ++i) {
+        const double t0 = 0.1 + 0.17 * i;
+        const Scenario s{"walk_" + std::to_string(i), clip, t0, "chest", 0.0, 10.0, "walk-hit", false};
+        const TransitionRunner::Handoff h = runner.simulate_to_handoff(s);
+        fell += h.fell;
+        if (h.fell) report += " " + clip + "@" + std::to_string(t0) + " (" + h.fall_reason + ")";
+      }
+    return fell;
+  };
+  std::string report;
+  EXPECT_LE(falls(c, report), 1) << "of 12 unpushed walks fell:" << report;  // observed: 0 of 12
 }
 
 TEST(PipelineTransitions, FootLocksKeepPlantedFeetFromSliding) {

@@ -234,7 +234,7 @@ void PdController::apply(Ragdoll& r, const PoseTarget& target, const std::vector
       e = de * (pf * Vector3d::UnitZ());
     }
     Vector3d num = kp * e;
-    if (!target.velocity.empty()) num += kd * target.velocity[j];
+    if (!target.velocity.empty()) num += kd * (pf * target.velocity[j]);
     if (!target.torque.empty()) num += target.torque[j];
     r.drive_joint(j, num / denom, 1.0 / denom, jd.torque_limit);
   }
@@ -360,6 +360,11 @@ BalanceState apply_balance(const Ragdoll& r, const PdController& pd, const Balan
   F.x() += m * g.kd * (ref.com_velocity.x() - v.x());
   F.z() += m * g.kd * (ref.com_velocity.z() - v.z());
   if (F.norm() > g.max_force_fraction * weight) F *= g.max_force_fraction * weight / F.norm();
+  if (g.gravity_comp > 0 || g.kp_height > 0) {
+    const double up = m * (g.gravity_comp * std::abs(r.options().gravity) + g.kp_height * (com_des.y() - com.y()) +
+                           g.kd_height * (ref.com_velocity.y() - v.y()));
+    F.y() = std::clamp(up, 0.0, 1.5 * weight);  // the ground can only push
+  }
   out.force = F;
   if (target.torque.empty()) target.torque.assign(c.size(), Vector3d::Zero());
   const Vector3d F_leg = F / sup.feet_down;

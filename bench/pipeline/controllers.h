@@ -46,11 +46,14 @@ double outboard_inertia_now(const Ragdoll& ragdoll, int joint);
 
 /// Target joint angles: deepmimic::JointState layout (rotation per joint for 3-DOF joints, angle per
 /// joint for hinges; root ignored), optional desired relative angular velocities and feed-forward
-/// joint torques (world axes, per character joint; empty: zero).
+/// joint torques (per character joint; empty: zero).
 struct PoseTarget {
   data::deepmimic::JointState state;
-  std::vector<Eigen::Vector3d> velocity;  ///< rad/s
-  std::vector<Eigen::Vector3d> torque;    ///< N·m, on the child (−torque on the parent)
+  /// rad/s, in the joint's parent frame (the frame JointState::rotation acts in; a hinge's is about its
+  /// z axis): the rate of the target itself, so the PD's damping tracks a moving target instead of
+  /// resisting all motion (zero ω_des makes every joint lag a moving target by about kd / kp).
+  std::vector<Eigen::Vector3d> velocity;
+  std::vector<Eigen::Vector3d> torque;    ///< N·m, world axes, on the child (−torque on the parent)
 };
 
 /// kp (N·m/rad) and kd (N·m·s/rad) of one joint.
@@ -130,6 +133,12 @@ struct BalanceGains {
   double kd = 2.0;    ///< 1/s per kg: COM velocity error → force
   double max_force_fraction = 0.5;  ///< the virtual force is capped at this × body weight
   double hip_share = 0.5;   ///< part of the virtual force's moment realised at the hips (hip strategy)
+  /// Vertical support (virtual model control): the stance legs also carry gravity_comp × the body's
+  /// weight plus PD on the COM height toward the reference's, so a loaded stance knee is held by
+  /// feed-forward torque instead of by the PD error it would otherwise need.
+  double gravity_comp = 1.0;
+  double kp_height = 0.0;   ///< 1/s²: COM height error → vertical force per kg
+  double kd_height = 0.0;   ///< 1/s: COM vertical velocity error → force per kg
   bool torso_through_stance_hip = true;  ///< SIMBICON: stance hips hold the pelvis's world orientation
   bool capture_point_test = true; ///< judge loss of balance by the capture point (standing poses)
   double cp_margin = 0.03;        ///< m: capture point this far outside the support polygon ...

@@ -352,7 +352,23 @@ TransitionRunner::Handoff TransitionRunner::handoff_from_mocap(const std::string
 }
 
 PoseTarget TransitionRunner::clip_target(const ClipPlayer& player, double t) const {
-  return pose_target(player, player.local_pose(t));
+  PoseTarget target = pose_target(player, player.local_pose(t));
+  if (!config_.target_velocity) return target;
+  const double h = 0.5 * player.clip().frame_time;
+  const double ta = std::max(0.0, t - h), tb = t + h;
+  const PoseTarget a = pose_target(player, player.local_pose(ta)), b = pose_target(player, player.local_pose(tb));
+  target.velocity.assign(character_.size(), Vector3d::Zero());
+  for (int j = 1; j < character_.size(); ++j) {
+    if (character_.joints[j].type == dm::JointType::Revolute) {
+      target.velocity[j].z() = std::remainder(b.state.angle[j] - a.state.angle[j], 2 * M_PI) / (tb - ta);
+    } else if (character_.joints[j].type == dm::JointType::Spherical) {
+      Quaterniond d = b.state.rotation[j] * a.state.rotation[j].conjugate();
+      if (d.w() < 0) d.coeffs() = -d.coeffs();
+      const Eigen::AngleAxisd aa(d.normalized());
+      target.velocity[j] = aa.axis() * aa.angle() / (tb - ta);
+    }
+  }
+  return target;
 }
 
 PoseTarget TransitionRunner::pose_target(const ClipPlayer& player, const LocalPose& lp) const {
@@ -485,6 +501,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
         out.fall_reason = bal.why;
         frozen = target;
         frozen.torque.clear();
+        frozen.velocity.clear();  // frozen targets hold still
       }
       rest_for = r.kinetic_energy() < config_.rest_energy_j ? rest_for + per_frame * dt : 0.0;
       searched_last = false;

@@ -92,6 +92,8 @@ struct TransitionConfig {
   /// Foot locks during the blend (two-bone IK keeps a foot the clip has planted where it is shown);
   /// a lock lasts until the clip lifts the foot, then its offset fades out over foot_lock_release_s.
   bool foot_lock = true;
+  /// Track a playing clip with its own joint rates as the PD's desired velocities (clip_target).
+  bool target_velocity = true;
   double foot_lock_release_s = 0.4;
   double foot_lock_speed = 1.0;  ///< m/s: a clip foot moving slower than this (and low) is planted
   double lead_in = 0.3;          ///< s of mocap before the impact in traces
@@ -255,7 +257,8 @@ class TransitionRunner {
   const std::string& clip_path(int clip) const { return clip_paths_[clip]; }
 
  private:
-  /// The clip's joint angles at time t as PD targets; the ragdoll's own current angles as targets.
+  /// The clip's joint angles at time t as PD targets (with their rates, central differences over one
+  /// clip frame, when TransitionConfig::target_velocity); the ragdoll's own current angles as targets.
   PoseTarget clip_target(const ClipPlayer& player, double t) const;
   PoseTarget pose_target(const ClipPlayer& player, const LocalPose& pose) const;
   /// An idle scenario's held frame made standable: the feet levelled (each foot keeps its heading,
