@@ -10,8 +10,8 @@ import json
 import math
 import os
 
-from . import (durable, fig_accuracy, fig_filmstrip, fig_scaling, fig_streams, fig_tradeoff, fig_transitions,
-               interactive, metrics, tables)
+from . import (durable, fig_accuracy, fig_filmstrip, fig_saved, fig_scaling, fig_streams, fig_tradeoff,
+               fig_transitions, interactive, metrics, tables)
 from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles, series_order
 from .writers import render_html, render_markdown
@@ -109,6 +109,20 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         not_run.append(note)
         blocks.append(_missing(note))
     add("streams", "Streams: warm-started exact search against frame rate", blocks)
+
+    # Saved indexes: load time against build time.
+    log("report: saved-index figures")
+    saved = fig_saved.saved_index_figures(ok, out_dir, styles)
+    figures += saved
+    blocks = [_fig_block(f) for f in saved]
+    if saved:
+        blocks.append(_tab_block(tables.load_vs_build_table(ok)))
+    else:
+        note = ("saved indexes (no record loaded from an index cache with a known build time; "
+                "`posebench run --index-cache DIR` twice)")
+        not_run.append(note)
+        blocks.append(_missing(note))
+    add("saved", "Saved indexes: load time against build time", blocks)
 
     # Transitions.
     blocks = []

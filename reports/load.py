@@ -33,6 +33,7 @@ NUMERIC_RUN_FIELDS = (
     "k", "n_base", "n_query", "dim", "threads", "recall_at_1", "recall_at_k", "mean_dist_ratio",
     "max_dist_ratio", "latency_us_mean", "latency_us_p50", "latency_us_p99", "qps", "qps_all_threads",
     "build_s", "index_bytes", "dist_evals_mean", "exact_nn_rate",
+    "load_s", "cached_build_s", "save_s", "index_file_bytes",
 )
 
 

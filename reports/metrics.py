@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import re
+import statistics
 from collections import defaultdict
 
 RECALL_TARGETS = (0.9, 0.99, 1.0)
@@ -209,3 +210,49 @@ def tie_tolerant_recall(dists, true_dists, k: int, ids=None) -> float:
         hits = sum(1 for i, d in enumerate(row[:k]) if (ids is None or ids[q][i] >= 0) and float(d) <= thr)
         total += min(hits, counted) / counted
     return total / len(dists)
+
+
+def load_vs_build(records):
+    """Saved indexes (docs/harness.md, "Index cache"): per (dataset, built index) the build time and the
+    time to load the same index from the index cache, where both are known.
+
+    Build time: the median build_s of records whose index_source is "built" (or absent: older results);
+    else the median cached_build_s of loaded records (the build time measured when the cache entry was
+    written). Load time: the median load_s of loaded records. Each run counts once (its sweep points
+    repeat one build: records are reduced per run file `_file` first when present).
+    Returns [{"dataset", "label", "n_base", "build_s", "build_from", "load_s", "speedup", "file_bytes"}]
+    sorted by dataset and label; build_from is "built" or "cache entry"."""
+    per_run = {}
+    for r in records:
+        if r.get("status", "ok") != "ok" or r.get("scale_of"):
+            continue
+        key = (str(r.get("dataset")), build_label(r), r.get("_file") or id(r))
+        per_run.setdefault(key, r)
+    built, cached, loaded, size, rows_n = defaultdict(list), defaultdict(list), defaultdict(list), {}, {}
+    for (ds, label, _), r in per_run.items():
+        g = (ds, label)
+        src = r.get("index_source") or "built"
+        if src == "loaded":
+            if finite(r.get("load_s")):
+                loaded[g].append(float(r["load_s"]))
+            if finite(r.get("cached_build_s")):
+                cached[g].append(float(r["cached_build_s"]))
+        elif src == "built" and finite(r.get("build_s")):
+            built[g].append(float(r["build_s"]))
+        if finite(r.get("index_file_bytes")):
+            size[g] = float(r["index_file_bytes"])
+        if finite(r.get("n_base")):
+            rows_n[g] = float(r["n_base"])
+    out = []
+    for g in sorted(loaded, key=lambda t: (t[0], natural_key(t[1]))):
+        if g in built:
+            b, src = statistics.median(built[g]), "built"
+        elif g in cached:
+            b, src = statistics.median(cached[g]), "cache entry"
+        else:
+            continue
+        ld = statistics.median(loaded[g])
+        out.append({"dataset": g[0], "label": g[1], "n_base": rows_n.get(g, math.nan), "build_s": b,
+                    "build_from": src, "load_s": ld, "speedup": b / ld if ld > 0 else math.nan,
+                    "file_bytes": size.get(g, math.nan)})
+    return out

@@ -240,3 +240,16 @@ def streams_table(records):
                   "speed-up", "warm fraction", "identical", "step median (m)", "k-th dist median (m)"], rows,
                  "Latencies are means of single-query calls (best of the run's alternating repeats); identical = "
                  "every id and distance bit equal to cold kdtree's.")
+
+
+def load_vs_build_table(records):
+    """Saved indexes: one row per (dataset, built index) with both a build and a load time."""
+    rows = [[r["dataset"], r["label"], fmt(r["n_base"]), fmt(r["build_s"]), r["build_from"], fmt(r["load_s"]),
+             fmt(r["speedup"]), fmt(r["file_bytes"] / 2 ** 20 if metrics.finite(r["file_bytes"]) else None)]
+            for r in metrics.load_vs_build(records)]
+    return table("Saved indexes: load time against build time",
+                 ["dataset", "index", "base rows", "build s", "build time from", "load s", "build / load",
+                  "file MiB"], rows,
+                 "Medians over runs. 'built': a run in these results built the index; 'cache entry': the build "
+                 "time the cache entry recorded when it was written. Load time includes reading the file and "
+                 "checking the base's and the index state's checksums.")

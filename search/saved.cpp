@@ -37,8 +37,15 @@ std::uint64_t checksum64(const void* data, std::size_t bytes) {
       std::memcpy(&w, p + i + 8 * l, 8);
       h[l] = mix(h[l], w);
     }
+  // The last bytes (< 32): whole words into the lanes, then the < 8 bytes left as one zero-padded word,
+  // so every byte has a place of its own (the length below tells the padding from zeros).
+  for (int l = 0; i + 8 <= bytes; i += 8, ++l) {
+    std::uint64_t w;
+    std::memcpy(&w, p + i, 8);
+    h[l] = mix(h[l], w);
+  }
   std::uint64_t tail = 0;
-  for (std::size_t j = 0; i + j < bytes; ++j) tail |= std::uint64_t(p[i + j]) << (8 * (j % 8));
+  for (std::size_t j = 0; i + j < bytes; ++j) tail |= std::uint64_t(p[i + j]) << (8 * j);
   std::uint64_t out = mix(mix(mix(mix(h[0], h[1]), h[2]), h[3]), tail);
   return mix(out, bytes);
 }

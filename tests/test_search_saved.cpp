@@ -229,4 +229,21 @@ TEST(Checksum, DependsOnEveryByteAndTheLength) {
   EXPECT_NE(checksum64(zeros.data(), 63), checksum64(zeros.data(), 64));  // zero tail bytes still count
 }
 
+TEST(Checksum, SeesEveryBitFlipInTheLastBytes) {
+  // The bytes after the last whole 32-byte block (up to 31) are folded apart from the lanes: every one of
+  // them, bit by bit, over lengths with every tail size, on bytes with many bits set (a fold that OR-ed
+  // tail bytes together lost flips wherever another byte shared the bit).
+  for (std::size_t n = 1; n <= 96; ++n) {
+    std::vector<unsigned char> a(n);
+    for (std::size_t i = 0; i < n; ++i) a[i] = static_cast<unsigned char>(0xF7 ^ (i * 13));
+    const std::uint64_t h = checksum64(a.data(), n);
+    for (std::size_t i = n - std::min<std::size_t>(n, 40); i < n; ++i)
+      for (int bit = 0; bit < 8; ++bit) {
+        auto b = a;
+        b[i] ^= static_cast<unsigned char>(1u << bit);
+        ASSERT_NE(h, checksum64(b.data(), n)) << "n=" << n << " byte " << i << " bit " << bit;
+      }
+  }
+}
+
 }  // namespace

@@ -12,6 +12,7 @@ struct RunArgs {
   std::string out = "results/default";
   std::string shard = "0/1";
   std::string only;
+  std::string index_cache;
   bool resume = false;
   bool retry_failed = false;
   bool list = false;
@@ -39,11 +40,20 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
   c->add_flag("--resume", args->resume, "skip runs whose result file is complete (ok or failed) for the same work");
   c->add_flag("--retry-failed", args->retry_failed, "with --resume: run failed runs again");
   c->add_option("--only", args->only, "run only runs whose id '<dataset>__<spec>' matches this regex");
+  c->add_option("--index-cache", args->index_cache,
+                "reuse saved indexes: load each run's index from DIR when it holds one for the same build spec\n"
+                "and base, else build it and save it there (methods that can be saved; '{cache}/indexes' is\n"
+                "under the posebench cache; 'off' disables a config's \"index_cache\"). Default: the config's, else off")
+      ->type_name("DIR");
   c->add_flag("--list", args->list, "print the selected runs (index, id) and exit");
   c->add_flag("--strict", args->strict, "exit with status 2 when any run failed (default: report and exit 0)");
   c->callback([args] {
     using namespace posebench::bench;
-    const Config config = load_config(args->config);
+    Config config = load_config(args->config);
+    if (args->index_cache == "off")
+      config.index_cache.clear();
+    else if (!args->index_cache.empty())
+      config.index_cache = args->index_cache;
     RunOptions o;
     o.out_dir = args->out;
     std::tie(o.shard_index, o.shard_count) = parse_shard(args->shard);

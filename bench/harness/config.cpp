@@ -386,8 +386,12 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
   c.raw = j;
   const std::string w = file;
   check_keys(j, w, {"name", "description", "k", "time_budget_s", "threads", "max_queries", "query_sets",
-                    "datasets", "methods", "scaling", "streams"});
+                    "datasets", "methods", "scaling", "streams", "index_cache"});
   if (j.contains("name")) c.name = get_string(j, "name", w);
+  if (j.contains("index_cache")) {
+    c.index_cache = get_string(j, "index_cache", w);
+    if (c.index_cache.empty()) fail(w + ".index_cache", "expected a folder (leave the key out for no cache)");
+  }
   c.k = static_cast<int>(get_int(j, "k", w, 1, 100, 10));  // query sets store 100 true neighbours
   if (j.contains("time_budget_s")) {
     if (!j["time_budget_s"].is_number() || !(j["time_budget_s"].get<double>() > 0))

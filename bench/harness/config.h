@@ -131,6 +131,10 @@ struct Config {
   std::vector<MethodConfig> methods;
   ScalingConfig scaling;
   StreamsConfig streams;
+  /// Saved-index cache folder (docs/harness.md, "Index cache"); "" = off (the default). A leading
+  /// "{cache}" stands for the posebench cache ($POSEBENCH_CACHE or ~/.cache/posebench). Not part of
+  /// any run's signature: a loaded index answers exactly like the built one it was saved from.
+  std::string index_cache;
   nlohmann::json raw;                  ///< the file as read, stored in every result file
 };
 

@@ -314,16 +314,22 @@ void load_inputs(const PlannedRun& r, const Config& c, const std::string& db_fol
                                " stored true neighbours of query set '" + q.name + "'");
 }
 
-void build_index(const PlannedRun& r, const search::MatrixView& base, BuildMeasurement& out) {
-  omp_set_num_threads(1);  // builds are single-threaded for every method, so build_s compares
-  out.index = search::make_index(r.method.canonical_build_spec());
+double timed_with_memory(const std::function<void()>& step, BuildMeasurement& out) {
+  omp_set_num_threads(1);  // builds (and loads) are single-threaded for every method, so their times compare
   const std::int64_t rss0 = rss_bytes();
   const bool hwm_reset = reset_peak_rss();
   const auto t0 = Clock::now();
-  out.index->build(base);
-  out.build_s = seconds_since(t0);
+  step();
+  const double s = seconds_since(t0);
   out.rss_growth = rss_bytes() - rss0;
-  if (hwm_reset) out.peak_growth = peak_rss_bytes() - rss0;
+  out.peak_growth = hwm_reset ? peak_rss_bytes() - rss0 : -1;
+  return s;
+}
+
+void build_index(const PlannedRun& r, const search::MatrixView& base, BuildMeasurement& out) {
+  out.index = search::make_index(r.method.canonical_build_spec());
+  out.loaded = false;
+  out.build_s = timed_with_memory([&] { out.index->build(base); }, out);
 }
 
 PointMeasurement measure_point(const search::Index& index, const search::MatrixView& qv, int k,

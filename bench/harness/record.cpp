@@ -1,6 +1,7 @@
 // Record: a run's measurements and the metrics computed from its raw results become JSON — one record
 // per sweep point (with the method's traits), the raw .npy files and their checksums, the run file, and
 // the .partial progress file a supervisor reads when a child dies.
+#include <cmath>
 #include <filesystem>
 
 #include "bench/harness/environment.h"
@@ -191,10 +192,24 @@ void record_build(json& rec, const RunInputs& in, const Queries& q, const BuildM
   rec["n_base"] = in.base.rows;
   rec["n_query"] = q.queries.rows;
   rec["dim"] = in.base.cols;
-  rec["build_s"] = b.build_s;
   rec["index_bytes"] = b.index->memory_bytes();
-  rec["build_rss_growth_bytes"] = b.rss_growth;
-  rec["build_peak_rss_growth_bytes"] = b.peak_growth;
+  // Build figures only for a build; a loaded index has load figures instead (index_cache.cpp).
+  const auto number_or_null = [](double v) { return std::isfinite(v) ? json(v) : json(nullptr); };
+  rec["index_source"] = b.loaded ? "loaded" : "built";
+  rec["build_s"] = b.loaded ? json(nullptr) : json(b.build_s);
+  rec["build_rss_growth_bytes"] = b.loaded ? json(nullptr) : json(b.rss_growth);
+  rec["build_peak_rss_growth_bytes"] = b.loaded ? json(nullptr) : json(b.peak_growth);
+  if (b.loaded) {
+    rec["load_s"] = b.load_s;
+    rec["load_rss_growth_bytes"] = b.rss_growth;
+    rec["cached_build_s"] = number_or_null(b.cached_build_s);
+  }
+  if (!b.cache_file.empty()) {
+    rec["index_file"] = b.cache_file;
+    rec["index_file_bytes"] = b.file_bytes >= 0 ? json(b.file_bytes) : json(nullptr);
+    if (!b.loaded) rec["save_s"] = number_or_null(b.save_s);
+  }
+  if (!b.cache_note.empty()) rec["index_cache_note"] = b.cache_note;
 }
 
 void record_point(json& rec, const PlannedRun& r, const RunInputs& in, const Queries& q, const search::ParamMap& qp_map,

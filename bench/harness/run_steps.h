@@ -4,6 +4,7 @@
 //                   the single-query pass, RSS
 //   record.cpp      measurements and metrics -> result records, raw files, run files, progress (.partial)
 //   supervisor.cpp  forked children: database location, one child per run, time budget, crash records
+//   index_cache.cpp the saved-index cache: a run's index loaded from it, or built and saved into it
 // runner.cpp holds the two drivers (execute_run, run_benchmarks) that call these steps in order.
 // Internal to bench/harness: nothing outside it includes this header.
 // Units: seconds, bytes, microseconds for latencies; distances are true Euclidean distances.
@@ -11,6 +12,7 @@
 #pragma once
 
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -62,12 +64,37 @@ void load_inputs(const PlannedRun& r, const Config& c, const std::string& db_fol
 
 struct BuildMeasurement {
   std::unique_ptr<search::Index> index;
+  bool loaded = false;          ///< true: read from the index cache (load_s), false: built (build_s)
   double build_s = 0;
-  std::int64_t rss_growth = 0, peak_growth = -1;  ///< bytes; peak -1 when the kernel cannot reset it
+  double load_s = 0;
+  std::int64_t rss_growth = 0, peak_growth = -1;  ///< bytes, of the build or the load; peak -1 when the kernel cannot reset it
+  // Index cache (index_cache.cpp); empty / NaN when the cache is off or the method cannot be saved.
+  std::string cache_file;       ///< the cache entry loaded or written
+  double save_s = NAN;          ///< built: time to write the cache entry
+  double cached_build_s = NAN;  ///< loaded: build_s recorded when the entry was written (its .json)
+  std::int64_t file_bytes = -1; ///< size of the cache entry
+  std::string cache_note;       ///< why a cache entry was not used or not written ("" when all went well)
 };
+/// Runs `step` with OpenMP limited to one thread; returns its wall time and sets out.rss_growth and
+/// out.peak_growth to the memory it added.
+double timed_with_memory(const std::function<void()>& step, BuildMeasurement& out);
 /// Builds r's index over `base` on one thread, timing it and its memory growth. `out.index` is set
 /// before the build starts, so a failure can tell setup from build.
 void build_index(const PlannedRun& r, const search::MatrixView& base, BuildMeasurement& out);
+
+// ---- index_cache.cpp
+/// The folder `setting` names ("{cache}" expanded; "" when the cache is off).
+std::string index_cache_folder(const std::string& setting);
+/// Cache entry of r's index over `base`: <folder>/<sanitised build spec>-<base checksum>.pbi. The
+/// build spec holds every build parameter, seeds included, so (spec, base) fixes the built index.
+std::filesystem::path index_cache_file(const std::string& folder, const PlannedRun& r, const search::MatrixView& base);
+/// r's index over `base`: with c.index_cache off, build_index. Else loaded from its cache entry when one
+/// is there and loads (timed, single-threaded, out.loaded = true); an entry that does not load (stale,
+/// truncated, corrupt, another base or spec) is named through `say` and in out.cache_note, deleted and
+/// rebuilt. A built index of a method that can be saved is then written to the cache (out.save_s); a
+/// failed write is a note, not a failed run.
+void obtain_index(const PlannedRun& r, const Config& c, const search::MatrixView& base, BuildMeasurement& out,
+                  const Say& say);
 
 /// One sweep point's measurements (raw results and timings).
 struct PointMeasurement {

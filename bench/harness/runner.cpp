@@ -67,7 +67,7 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
                         [&](const std::string& phase) { partial.update(phase, records); }, say);
     partial.update("building", records);
     say("building over " + std::to_string(in.base.rows) + " x " + std::to_string(in.base.cols));
-    detail::build_index(r, in.base, built);
+    detail::obtain_index(r, c, in.base, built, say);
   } catch (const std::exception& e) {
     const std::string phase = built.index ? "build" : "setup";
     say(std::string("FAILED during ") + phase + ": " + e.what());

@@ -29,18 +29,26 @@
 //       indexIVF_stats.ndis before and after the call, reported only when no other search of the same
 //       adapter overlapped (SoleCallProbe), else 0. faiss-hnsw: FAISS 1.7.3 leaves hnsw_stats.ndis at 0
 //       in IndexHNSW::search (checked), so no distance count is available (0).
+// Saving (Index::save / load, search/saved.h): every kind. The state is FAISS's own serialisation
+//       (faiss::write_index into memory, read back with faiss::read_index), inside our saved-index file,
+//       whose header checks the spec, the base and the payload checksum before FAISS reads a byte. FAISS
+//       keeps its own copy of the vectors, so its bytes hold them (the file is about the base's size).
+//       Loading checks that FAISS read an index of the spec's kind and parameters over the base's shape.
 #include <faiss/IndexFlat.h>
 #include <faiss/IndexHNSW.h>
 #include <faiss/IndexIVF.h>
 #include <faiss/IndexIVFFlat.h>
 #include <faiss/IndexLSH.h>
 #include <faiss/impl/FaissException.h>
+#include <faiss/impl/io.h>
+#include <faiss/index_io.h>
 #include <faiss/invlists/InvertedLists.h>
 
 #include <mutex>
 #include <shared_mutex>
 
 #include "bench/peers/peer_common.h"
+#include "search/saved.h"
 
 namespace posebench::peers {
 namespace {
@@ -63,6 +71,8 @@ struct FaissQueryParams final : QueryParams {
   int k_factor = 10;
   int threads = 0;
 };
+
+constexpr int kFaissDefaultEfSearch = 16;  // faiss::HNSW's own default
 
 template <class T>
 std::size_t cap_bytes(const std::vector<T>& v) {
@@ -243,6 +253,69 @@ class FaissIndex final : public search::Index {
     }
     return 0;
   }
+  MatrixView saved_base() const override { return index_ ? base_ : MatrixView{}; }
+
+  void save_state(search::IndexWriter& out) const override {
+    faiss::VectorIOWriter w;
+    try {
+      // efSearch is a query knob the adapter sets per search; the file keeps FAISS's default, so the
+      // bytes depend on the build alone.
+      std::unique_lock<std::shared_mutex> lock(ef_mutex_);
+      auto* h = dynamic_cast<faiss::IndexHNSW*>(index_.get());
+      const int ef = h ? h->hnsw.efSearch : 0;
+      if (h) h->hnsw.efSearch = kFaissDefaultEfSearch;
+      faiss::write_index(index_.get(), &w);
+      if (h) h->hnsw.efSearch = ef;
+    } catch (const faiss::FaissException& e) {
+      throw SearchError(name_ + ": FAISS failed to serialise the index: " + e.what());
+    }
+    out.vec(w.data);
+  }
+
+  void load_state(search::IndexReader& in, MatrixView base) override {
+    index_.reset();
+    quantizer_.reset();
+    faiss::VectorIOReader r;
+    r.data = in.vec<std::uint8_t>((name_ + " index bytes").c_str());
+    std::unique_ptr<faiss::Index> loaded;
+    try {
+      loaded.reset(faiss::read_index(&r));
+    } catch (const faiss::FaissException& e) {
+      in.fail(name_ + ": FAISS cannot read its index: " + e.what());
+    }
+    in.check(r.rp == r.data.size(), name_ + ": " + std::to_string(r.data.size() - r.rp) +
+                                        " bytes after FAISS's index");
+    in.check(loaded->d == base.cols && loaded->ntotal == base.rows && loaded->is_trained,
+             name_ + ": FAISS read a " + std::to_string(loaded->ntotal) + " x " + std::to_string(loaded->d) +
+                 " index, the base is " + std::to_string(base.rows) + " x " + std::to_string(base.cols));
+    const std::string other = name_ + ": FAISS read an index of another kind or parameters than '" + spec_ + "'";
+    switch (kind_) {
+      case Kind::Flat: in.check(dynamic_cast<faiss::IndexFlatL2*>(loaded.get()) != nullptr, other); break;
+      case Kind::Hnsw: {
+        auto* h = dynamic_cast<faiss::IndexHNSWFlat*>(loaded.get());
+        in.check(h && h->hnsw.nb_neighbors(1) == M_ && h->hnsw.efConstruction == ef_construction_, other);
+        break;
+      }
+      case Kind::Ivf: {
+        auto* ivf = dynamic_cast<faiss::IndexIVFFlat*>(loaded.get());
+        in.check(ivf && ivf->nlist == static_cast<std::size_t>(nlist_) && ivf->quantizer &&
+                     dynamic_cast<faiss::IndexFlatL2*>(ivf->quantizer),
+                 other);
+        // The adapter owns the coarse quantizer, as after build().
+        quantizer_.reset(ivf->quantizer);
+        ivf->own_fields = false;
+        break;
+      }
+      case Kind::Lsh: {
+        auto* lsh = dynamic_cast<faiss::IndexLSH*>(loaded.get());
+        in.check(lsh && lsh->nbits == nbits_, other);
+        break;
+      }
+    }
+    index_ = std::move(loaded);
+    base_ = base;
+  }
+
   std::int64_t size() const override { return index_ ? base_.rows : 0; }
   std::int64_t dim() const override { return base_.cols; }
 

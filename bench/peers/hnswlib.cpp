@@ -21,6 +21,14 @@
 //       one visited list (n * 2 bytes) per concurrent searcher (one counted).
 // Stats: dist_evals from hnswlib's metric_distance_computations counter (one per index), reported only
 //       when no other search overlapped the call (SoleCallProbe), else 0; nodes_visited from metric_hops.
+// Saving (Index::save / load, search/saved.h): the graph is written in our saved-index file, not in
+//       hnswlib's own: hnswlib 0.6.2 saves only to a path of its own (no stream API) and its loadIndex
+//       checks nothing but the file length, while our header checks the spec, the base and a payload
+//       checksum. The state is hnswlib's saveIndex fields without the vectors: per element its level-0
+//       link block and label, its level, and its upper-level link blocks. load_state constructs the index
+//       with the spec's parameters (so every size hnswlib derives from M and d is its own), checks the
+//       saved sizes against those, every neighbour id and label, then refills the vector copies from the
+//       base (checked by the header to be the one built over), so a loaded graph answers bit for bit.
 #if POSEBENCH_SANITIZED
 // hnswlib 0.6.2's SSE prefetches read one element past the end of a neighbour list (hnswalg.h:214,
 // `*(datal + j + 1)` on the last j). Harmless on real hardware, but AddressSanitizer stops there, so the
@@ -29,10 +37,13 @@
 #endif
 #include <hnswlib/hnswlib.h>  // defines non-inline helpers: include in exactly one translation unit
 
+#include <cstdlib>
+#include <cstring>
 #include <numeric>
 #include <shared_mutex>
 
 #include "search/random.h"
+#include "search/saved.h"
 
 #include "bench/peers/peer_common.h"
 
@@ -65,13 +76,8 @@ class HnswIndex final : public search::Index {
   void build(MatrixView base) override {
     search::detail::validate_base(base, "hnswlib");
     if (base.rows > INT32_MAX) throw SearchError("hnswlib: more than 2^31 points");
-    hnsw_.reset();
-    space_ = std::make_unique<hnswlib::L2Space>(static_cast<std::size_t>(base.cols));
     try {
-      hnsw_ = std::make_unique<hnswlib::HierarchicalNSW<float>>(space_.get(), static_cast<std::size_t>(base.rows),
-                                                                static_cast<std::size_t>(M_),
-                                                                static_cast<std::size_t>(ef_construction_),
-                                                                static_cast<std::size_t>(seed_));
+      make_empty(base);
       std::vector<std::int64_t> order(static_cast<std::size_t>(base.rows));
       std::iota(order.begin(), order.end(), 0);
       if (shuffled_) {  // Fisher-Yates with the project's portable draws (search/random.h)
@@ -84,10 +90,118 @@ class HnswIndex final : public search::Index {
       hnsw_.reset();
       throw SearchError(std::string("hnswlib: build failed: ") + e.what());
     }
-    n_ = base.rows;
-    d_ = base.cols;
-    current_ef_ = 10;  // hnswlib's default
-    hnsw_->setEf(current_ef_);
+    finish(base);
+  }
+
+  MatrixView saved_base() const override { return hnsw_ ? base_ : MatrixView{}; }
+
+  void save_state(search::IndexWriter& out) const override {
+    const auto& h = *hnsw_;
+    const std::size_t n = h.cur_element_count;
+    out.pod<std::uint64_t>(h.size_links_level0_);
+    out.pod<std::uint64_t>(h.size_links_per_element_);
+    out.pod<std::int32_t>(h.maxlevel_);
+    out.pod<std::uint32_t>(h.enterpoint_node_);
+    std::vector<char> level0(n * h.size_links_level0_);
+    std::vector<std::uint64_t> labels(n);
+    std::vector<std::int32_t> levels(n);
+    std::vector<char> upper;
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto id = static_cast<hnswlib::tableint>(i);
+      std::memcpy(level0.data() + i * h.size_links_level0_, h.get_linklist0(id), h.size_links_level0_);
+      labels[i] = h.getExternalLabel(id);
+      levels[i] = h.element_levels_[i];
+      const std::size_t bytes = static_cast<std::size_t>(levels[i]) * h.size_links_per_element_;
+      if (bytes) upper.insert(upper.end(), h.linkLists_[i], h.linkLists_[i] + bytes);
+    }
+    out.vec(level0);
+    out.vec(labels);
+    out.vec(levels);
+    out.vec(upper);
+  }
+
+  void load_state(search::IndexReader& in, MatrixView base) override {
+    hnsw_.reset();
+    try {
+      make_empty(base);
+    } catch (const std::exception& e) {
+      hnsw_.reset();
+      in.fail(std::string("hnswlib: cannot allocate the index: ") + e.what());
+    }
+    auto& h = *hnsw_;
+    const auto n = static_cast<std::size_t>(base.rows);
+    const auto link0 = in.pod<std::uint64_t>("hnswlib level-0 link block size");
+    const auto link_up = in.pod<std::uint64_t>("hnswlib upper link block size");
+    in.check(link0 == h.size_links_level0_ && link_up == h.size_links_per_element_,
+             "hnswlib link blocks of " + std::to_string(link0) + " / " + std::to_string(link_up) +
+                 " bytes, the spec's M gives " + std::to_string(h.size_links_level0_) + " / " +
+                 std::to_string(h.size_links_per_element_));
+    const auto maxlevel = in.pod<std::int32_t>("hnswlib top level");
+    const auto entry = in.pod<std::uint32_t>("hnswlib entry point");
+    const auto level0 = in.vec<char>("hnswlib level-0 links");
+    const auto labels = in.vec<std::uint64_t>("hnswlib labels", n);
+    const auto levels = in.vec<std::int32_t>("hnswlib levels", n);
+    const auto upper = in.vec<char>("hnswlib upper links");
+    in.check(level0.size() == n * link0 && labels.size() == n && levels.size() == n,
+             "hnswlib state for another number of points than the base's " + std::to_string(n));
+    // Every list must stay inside the graph: a count within the block, ids of existing points.
+    const auto check_list = [&](const char* block, std::size_t max_links, const std::string& where) {
+      hnswlib::linklistsizeint head;
+      std::memcpy(&head, block, sizeof head);
+      in.check(head <= max_links, where + ": " + std::to_string(head) + " links, at most " + std::to_string(max_links));
+      for (std::size_t j = 0; j < head; ++j) {
+        hnswlib::tableint id;
+        std::memcpy(&id, block + sizeof head + j * sizeof id, sizeof id);
+        in.check(id < n, where + ": neighbour id " + std::to_string(id) + " out of range");
+      }
+    };
+    std::vector<bool> seen(n, false);
+    std::size_t upper_bytes = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      in.check(labels[i] < n && !seen[labels[i]], "hnswlib label " + std::to_string(labels[i]) +
+                                                      " out of range or repeated");
+      seen[labels[i]] = true;
+      in.check(levels[i] >= 0 && levels[i] <= maxlevel, "hnswlib level " + std::to_string(levels[i]) + " of point " +
+                                                            std::to_string(i) + " outside [0, " +
+                                                            std::to_string(maxlevel) + "]");
+      check_list(level0.data() + i * link0, h.maxM0_, "hnswlib level-0 list of point " + std::to_string(i));
+      for (int l = 0; l < levels[i]; ++l) {
+        in.check(upper_bytes + link_up <= upper.size(), "hnswlib upper links shorter than the levels announce");
+        check_list(upper.data() + upper_bytes, h.maxM_, "hnswlib level-" + std::to_string(l + 1) + " list of point " +
+                                                            std::to_string(i));
+        upper_bytes += link_up;
+      }
+    }
+    in.check(upper_bytes == upper.size(), "hnswlib upper links longer than the levels announce");
+    in.check(n > 0 && entry < n && levels[entry] == maxlevel, "hnswlib entry point " + std::to_string(entry) +
+                                                                 " is not a point of the top level");
+    // Checked: fill the graph. Each upper list is assigned as it is allocated, and cur_element_count
+    // grows with it, so hnswlib's destructor frees exactly what was allocated if malloc fails midway.
+    std::size_t at = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto id = static_cast<hnswlib::tableint>(i);
+      std::memcpy(h.get_linklist0(id), level0.data() + i * link0, link0);
+      std::memcpy(h.getDataByInternalId(id), base.row(static_cast<std::int64_t>(labels[i])), h.data_size_);
+      h.setExternalLabel(id, labels[i]);
+      h.element_levels_[i] = levels[i];
+      h.linkLists_[i] = nullptr;
+      if (levels[i] > 0) {
+        const std::size_t bytes = static_cast<std::size_t>(levels[i]) * link_up;
+        h.linkLists_[i] = static_cast<char*>(std::malloc(bytes));
+        if (!h.linkLists_[i]) {
+          h.element_levels_[i] = 0;
+          h.cur_element_count = i;
+          in.fail("hnswlib: out of memory for the upper link lists");
+        }
+        std::memcpy(h.linkLists_[i], upper.data() + at, bytes);
+        at += bytes;
+      }
+      h.cur_element_count = i + 1;
+      h.label_lookup_[labels[i]] = id;  // internal-id order is insertion order: the built map's history
+    }
+    h.maxlevel_ = maxlevel;
+    h.enterpoint_node_ = entry;
+    finish(base);
   }
 
   void search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,
@@ -158,9 +272,27 @@ class HnswIndex final : public search::Index {
   std::int64_t dim() const override { return d_; }
 
  private:
+  // An empty hnswlib index for base's shape with the spec's parameters (build and load start here).
+  void make_empty(MatrixView base) {
+    hnsw_.reset();
+    space_ = std::make_unique<hnswlib::L2Space>(static_cast<std::size_t>(base.cols));
+    hnsw_ = std::make_unique<hnswlib::HierarchicalNSW<float>>(space_.get(), static_cast<std::size_t>(base.rows),
+                                                              static_cast<std::size_t>(M_),
+                                                              static_cast<std::size_t>(ef_construction_),
+                                                              static_cast<std::size_t>(seed_));
+  }
+  void finish(MatrixView base) {
+    base_ = base;
+    n_ = base.rows;
+    d_ = base.cols;
+    current_ef_ = 10;  // hnswlib's default
+    hnsw_->setEf(current_ef_);
+  }
+
   int M_, ef_construction_, seed_;
   bool shuffled_;
   std::int64_t n_ = 0, d_ = 0;
+  MatrixView base_;  // what the graph was built over (saved_base); hnswlib keeps its own vector copies
   std::unique_ptr<hnswlib::L2Space> space_;  // must outlive hnsw_ (declared first, destroyed last)
   std::unique_ptr<hnswlib::HierarchicalNSW<float>> hnsw_;
   mutable std::shared_mutex ef_mutex_;
