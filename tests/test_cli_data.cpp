@@ -325,6 +325,61 @@ TEST_F(Cli, AnnBenchmarksImportRoundTripsWithExportAndRuns) {
   EXPECT_EQ(brute.at("records")[0].at("recall_at_k").get<double>(), 1.0);
 }
 
+// ---------------------------------------------------------------- index cache
+
+TEST_F(Cli, RunIndexCacheLoadsOnTheSecondRunAndTheReportSetsLoadAgainstBuild) {
+  const fs::path db = root_ / "tiny";
+  ASSERT_TRUE(posebench({"data", "build", "tiny", "--out", db.string(), "--data", data_, "-q"}).ok());
+  const json config = {{"name", "cached"}, {"k", 10}, {"threads", {1}}, {"query_sets", {"heldout"}},
+                       {"datasets", {{{"name", "tiny"}, {"path", db.string()}}}},
+                       {"methods", {"kdtree", "hnswlib(M=8,ef_construction=40)"}}};
+  spit(root_ / "c.json", config.dump());
+  const auto run = [&](const std::string& out, const std::string& cache) {
+    const Result r = posebench({"run", "--config", (root_ / "c.json").string(), "--out", (root_ / out).string(),
+                                "--index-cache", cache});
+    EXPECT_TRUE(r.ok()) << r.out;
+    return r;
+  };
+  const auto record = [&](const std::string& out, const std::string& stem) {
+    return json::parse(slurp(root_ / out / "runs" / (stem + ".json"))).at("records").at(0);
+  };
+  const std::string hnsw = "tiny__hnswlib_M-8_ef_construction-40_order-shuffled_seed-100";
+  // "{cache}" is the posebench cache: this test's own ($POSEBENCH_CACHE).
+  const Result first = run("r1", "{cache}/indexes");
+  EXPECT_NE(first.out.find("index cache: saved to " + (root_ / "cache" / "indexes").string()), std::string::npos)
+      << first.out;
+  EXPECT_EQ(record("r1", hnsw).at("index_source"), "built");
+  const Result second = run("r2", "{cache}/indexes");
+  EXPECT_NE(second.out.find("index cache: loading"), std::string::npos) << second.out;
+  int runs = 0;
+  for (const auto& entry : fs::directory_iterator(root_ / "r1" / "runs")) {
+    if (entry.path().extension() != ".json") continue;
+    ++runs;
+    const std::string stem = entry.path().stem().string();
+    ASSERT_TRUE(fs::exists(root_ / "r2" / "runs" / (stem + ".json"))) << stem;
+    const json a = record("r1", stem), b = record("r2", stem);
+    EXPECT_EQ(b.at("index_source"), "loaded") << stem;
+    EXPECT_TRUE(b.at("build_s").is_null()) << stem;
+    EXPECT_EQ(a.at("raw_sha256").at("ids.npy"), b.at("raw_sha256").at("ids.npy")) << stem;
+    EXPECT_EQ(a.at("raw_sha256").at("dists.npy"), b.at("raw_sha256").at("dists.npy")) << stem;
+  }
+  EXPECT_EQ(runs, 2);
+  // "off" overrides a config's cache: built again, no cache fields.
+  json with_cache = config;
+  with_cache["index_cache"] = (root_ / "cache" / "indexes").string();
+  spit(root_ / "c.json", with_cache.dump());
+  run("r3", "off");
+  EXPECT_EQ(record("r3", hnsw).at("index_source"), "built");
+  EXPECT_FALSE(record("r3", hnsw).contains("index_file"));
+
+  const Result report = posebench({"report", (root_ / "r1").string(), (root_ / "r2").string(), "--out",
+                                   (root_ / "report").string(), "-q"});
+  ASSERT_TRUE(report.ok()) << report.out;
+  const std::string md = slurp(root_ / "report" / "report.md");
+  EXPECT_NE(md.find("Saved indexes: load time against build time"), std::string::npos);
+  EXPECT_NE(md.find("hnswlib(M=8,ef_construction=40,order=shuffled,seed=100)"), std::string::npos) << md;
+}
+
 TEST_F(Cli, AnnBenchmarksImportRefusesFilesItWouldScoreWrongly) {
   // 3 train points on a line, 1 query at 0: neighbours 0, 1, 2 at 0.5, 1.5, 2.5 (hand-computed).
   pd::Array2D<float> train(3, 2), test(1, 2), dists(1, 3);

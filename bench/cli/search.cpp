@@ -278,7 +278,8 @@ POSEBENCH_REGISTER_COMMAND(20, [](CLI::App& app) {
   c->add_option("--stream-margin", args->margin_steps, "warm methods: candidate-set margin in mean query steps")
       ->capture_default_str();
   c->add_option("--save-index", args->save_index,
-                 "after building, save the index to this file (kdtree, bbd, lsh, decoupled, paired; docs/library.md)");
+                 "after building, save the index to this file (kdtree, bbd, lsh, decoupled, paired, hnswlib, faiss-*; "
+                 "docs/library.md)");
   c->add_option("--load-index", args->load_index,
                 "load the index from this file (saved over the same --base, with the same build parameters) "
                 "instead of building it; timing.json then has load_s and build_s 0");
