@@ -15,7 +15,7 @@ APPROX = pytest.approx
 
 def test_every_figure_file_exists_and_is_an_image(built):
     figs = built["figures"]
-    assert len(figs) == 15
+    assert len(figs) == 16
     for f in figs.values():
         path = built["out"] / f["file"]
         assert path.is_file(), f["file"]
@@ -189,7 +189,7 @@ def test_records_without_k_or_latency_do_not_break_the_build(fixture_copy, tmp_p
     result = build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
     figs = json.loads((tmp_path / "out" / "figures.json").read_text())["figures"]   # strict JSON parses
     assert any(f["id"] == "accuracy:cmu:heldout:k?" for f in figs)
-    assert len(result["figures"]) == 12    # the 10 figures of the fixture (stream one included) + brute's k-less group on 2 sets
+    assert len(result["figures"]) == 13    # the 11 figures of the fixture (stream and saved-index ones included) + brute's k-less group on 2 sets
     assert (tmp_path / "out" / "accuracy_cmu_heldout_k-.png").is_file()
 
 

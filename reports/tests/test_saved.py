@@ -85,3 +85,13 @@ def test_no_loaded_records_says_not_run(tmp_path):
     assert any(n.startswith("saved indexes (no record loaded") for n in result["not_run"])
     sec = next(s for s in result["doc"]["sections"] if s["id"] == "saved")
     assert sec["blocks"][0]["type"] == "missing"
+
+
+def test_full_fixture_has_its_loaded_peer_in_the_section(built):
+    # The fixture's cmu faiss-hnsw run was loaded from an index cache (build_s null, cached_build_s 0.24).
+    f = built["figures"]["saved:cmu"]
+    assert f["series"]["labels"] == ["faiss-hnsw(M=16)"]
+    assert f["series"]["build_s"] == [0.24] and f["series"]["load_s"] == [0.012]
+    assert f["series"]["build_from"] == ["cache entry"]
+    md = (built["out"] / "report.md").read_text()
+    assert "| cmu | faiss-hnsw(M=16) |" in md
