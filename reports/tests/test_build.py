@@ -142,7 +142,8 @@ def test_missing_inputs_are_named(fixture_copy, tmp_path):
     for needle in ("not run: transitions", "not run: transition traces", "not run: scaling"):
         assert needle in html
     ids = [f["id"] for f in json.loads((out / "figures.json").read_text())["figures"]]
-    assert all(i.startswith("accuracy:") for i in ids) and len(ids) == 4
+    # What is left: the accuracy figures and the saved-index one (the fixture's loaded faiss-hnsw run).
+    assert sorted(i.split(":")[0] for i in ids) == ["accuracy"] * 4 + ["saved"]
 
 
 def test_empty_results_folder_still_builds(tmp_path):
