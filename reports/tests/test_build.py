@@ -15,7 +15,7 @@ APPROX = pytest.approx
 
 def test_every_figure_file_exists_and_is_an_image(built):
     figs = built["figures"]
-    assert len(figs) == 15
+    assert len(figs) == 16
     for f in figs.values():
         path = built["out"] / f["file"]
         assert path.is_file(), f["file"]
@@ -142,7 +142,8 @@ def test_missing_inputs_are_named(fixture_copy, tmp_path):
     for needle in ("not run: transitions", "not run: transition traces", "not run: scaling"):
         assert needle in html
     ids = [f["id"] for f in json.loads((out / "figures.json").read_text())["figures"]]
-    assert all(i.startswith("accuracy:") for i in ids) and len(ids) == 4
+    # What is left: the accuracy figures and the saved-index one (the fixture's loaded faiss-hnsw run).
+    assert sorted(i.split(":")[0] for i in ids) == ["accuracy"] * 4 + ["saved"]
 
 
 def test_empty_results_folder_still_builds(tmp_path):
@@ -189,7 +190,7 @@ def test_records_without_k_or_latency_do_not_break_the_build(fixture_copy, tmp_p
     result = build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
     figs = json.loads((tmp_path / "out" / "figures.json").read_text())["figures"]   # strict JSON parses
     assert any(f["id"] == "accuracy:cmu:heldout:k?" for f in figs)
-    assert len(result["figures"]) == 12    # the 10 figures of the fixture (stream one included) + brute's k-less group on 2 sets
+    assert len(result["figures"]) == 13    # the 11 figures of the fixture (stream and saved-index ones included) + brute's k-less group on 2 sets
     assert (tmp_path / "out" / "accuracy_cmu_heldout_k-.png").is_file()
 
 
