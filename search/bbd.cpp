@@ -168,36 +168,6 @@ class BbdTree final : public Index, private detail::StreamTree {
   void stream_search_bounded(const float* q, const float* qr, detail::TopK& top, SearchStats& st) const override {
     search_one(q, qr, 1.f, top, st);
   }
-  // Every leaf whose cell bound is within r2, with search_one()'s bounds (order does not matter here).
-  void stream_leaves_within(const float* qr, float r2, const LeafVisitor& visit, SearchStats& st) const override {
-    std::vector<std::pair<float, std::int32_t>> todo;
-    const float root = box_distance(root_lo_.data(), root_hi_.data(), qr);
-    if (root <= r2) todo.emplace_back(root, 0);
-    while (!todo.empty()) {
-      auto [rd, ni] = todo.back();
-      todo.pop_back();
-      while (true) {
-        const BNode& nd = nodes_[ni];
-        ++st.nodes_visited;
-        if (nd.kind == kLeaf) {
-          visit(nd.a, nd.b);
-          break;
-        }
-        if (nd.kind == kShrink) {
-          const float* box = boxes_.data() + std::size_t(nd.b) * 2 * p_;
-          rd = std::max(rd, box_distance(box, box + p_, qr));
-          if (rd > r2) break;
-          ni = nd.a;
-          continue;
-        }
-        const float v = qr[nd.kind], diff = v - nd.cut;
-        const float box_off = v < nd.lo ? nd.lo - v : (v > nd.hi ? v - nd.hi : 0.f);
-        const float far_rd = rd + diff * diff - box_off * box_off;
-        if (far_rd <= r2) todo.emplace_back(far_rd, diff < 0 ? nd.b : nd.a);
-        ni = diff < 0 ? nd.a : nd.b;
-      }
-    }
-  }
 
   void tight_box(std::int64_t b, std::int64_t e, float* lo, float* hi) const {
     std::fill(lo, lo + p_, std::numeric_limits<float>::infinity());

@@ -102,12 +102,10 @@ class StreamSearch {
 /// Stream options that are not the method's query parameters.
 struct StreamOptions {
   bool warm = true;  ///< false: every query answered cold (the same-run baseline)
-  /// Warm methods: a candidate set covers the k-th distance plus this many mean query steps (metres
-  /// come from the stream itself). Larger: fewer re-gathers, more candidates per query. Must be > 0.
-  double margin_steps = 2.0;
-  /// Warm methods: keep a candidate set (answers proved from it without a tree walk when the step is
-  /// small). false: every query walks the tree, pruned from the start by the seeded bound.
-  bool candidate_set = true;
+  /// Warm methods: keep per-stream lower bounds over the whole base (docs/streams.md), so a query
+  /// measures only what may have come within its k-th distance. false: every warm query walks the
+  /// tree instead, pruned from the start by the seeds' k-th distance.
+  bool kinetic = true;
 };
 
 class Index {
@@ -131,7 +129,9 @@ class Index {
   /// Opens a stream of queries (see StreamSearch), k neighbours each, with `params` from
   /// make_query_params (nullptr: defaults; kept by pointer: it must outlive the stream too). Throws
   /// SearchError before build(), for k <= 0, or for k larger than the base (a stream's answers are
-  /// never padded). Methods without a warm start answer every query cold through search().
+  /// never padded). Methods without a warm start answer every query cold through search(). A warm
+  /// tree stream holds about 10 bytes per base point (a box and a bound per block of 16 points, a
+  /// mark byte per row), built here in one pass over the index's projected copy.
   std::unique_ptr<StreamSearch> open_stream(int k, const QueryParams* params = nullptr,
                                             const StreamOptions& options = {}) const;
 

@@ -135,43 +135,16 @@ class KdTree final : public Index, private detail::StreamTree {
   }
 
  private:
-  // Warm-stream hooks (search/tree_stream.h): the stream scans leaves within a radius itself.
+  // Warm-stream hooks (search/tree_stream.h): the stream keeps its own bounds over store_.
   const detail::Projection& stream_projection() const override { return proj_; }
   const detail::BlockStore& stream_store() const override { return store_; }
   MatrixView stream_base() const override { return base_; }
-  void stream_leaves_within(const float* qr, float r2, const LeafVisitor& visit, SearchStats& st) const override {
-    std::vector<float> off(static_cast<std::size_t>(p_), 0.f);
-    leaves_within(0, 0.f, qr, r2, off.data(), visit, st);
-  }
   void stream_search_bounded(const float* q, const float* qr, detail::TopK& top, SearchStats& st) const override {
     Query ctx{q, std::move(top), std::vector<float>(static_cast<std::size_t>(2 * p_), 0.f), &st};
     std::copy(qr, qr + p_, ctx.buf.begin());
     descend(0, 0.f, ctx);
     top = std::move(ctx.top);
   }
-  // The same incremental cell bound as descend(), with a fixed radius instead of the k-th best.
-  void leaves_within(std::int32_t ni, float rd, const float* qr, float r2, float* off, const LeafVisitor& visit,
-                     SearchStats& st) const {
-    const Node& nd = nodes_[ni];
-    ++st.nodes_visited;
-    if (nd.dim < 0) {
-      visit(nd.a, nd.count);
-      return;
-    }
-    const float qv = qr[nd.dim], old = off[nd.dim];
-    const float off_left = std::max(old, qv - nd.lo_max), off_right = std::max(old, nd.hi_min - qv);
-    const float rd_left = rd - old * old + off_left * off_left, rd_right = rd - old * old + off_right * off_right;
-    if (rd_left <= r2) {
-      off[nd.dim] = off_left;
-      leaves_within(ni + 1, rd_left, qr, r2, off, visit, st);
-    }
-    if (rd_right <= r2) {
-      off[nd.dim] = off_right;
-      leaves_within(nd.a, rd_right, qr, r2, off, visit, st);
-    }
-    off[nd.dim] = old;
-  }
-
   struct Query {
     const float* q;
     detail::TopK top;

@@ -1,6 +1,7 @@
 // Index::open_stream, the cold default stream, and the warm tree stream (tree_stream.h explains it).
 #include <algorithm>
 #include <cmath>
+#include <immintrin.h>
 #include <string>
 #include <vector>
 
@@ -33,8 +34,6 @@ std::unique_ptr<StreamSearch> Index::open_stream(int k, const QueryParams* param
   if (k > size())
     throw SearchError(spec() + ": stream k = " + std::to_string(k) + " exceeds the " + std::to_string(size()) +
                       " points of the base; a stream answers exactly k neighbours");
-  if (!(options.margin_steps > 0.0) || !std::isfinite(options.margin_steps))
-    throw SearchError(spec() + ": stream margin_steps must be a finite number > 0");
   return make_stream(k, params, options);
 }
 
@@ -45,32 +44,27 @@ std::unique_ptr<StreamSearch> Index::make_stream(int k, const QueryParams* param
 namespace detail {
 namespace {
 
-// Relative safety factor of the exactness proof (r + s <= R): the candidate set, the distances and
-// the step are all computed in float; 1e-3 is far above their rounding and costs almost nothing.
-constexpr float kProofSlack = 1.0f + 1e-3f;
-// Candidate sets are used while the mean step is at most this fraction of the k-th distance: above it
-// their gathers cost more than they save (measured on real pose streams, docs/streams.md).
-constexpr double kSetStepRatio = 0.25;
-// How far ahead of the query (in margins, along its last step) a new candidate set is centred.
-constexpr float kLead = 0.75f;
-// Weight of the newest step in the running mean: a stream's speed changes within a clip.
-constexpr double kStepEma = 0.1;
+constexpr float kInf = std::numeric_limits<float>::infinity();
+// Blocks per group and groups per supergroup of the box hierarchy over the store.
+constexpr std::int64_t kGroup = 8;
+// A step longer than this many previous k-th distances is a jump: the bounds kept then say little
+// about the new query, and a cold search is cheaper than measuring most of them again.
+constexpr double kJump = 2.0;
 
 class TreeStream final : public StreamSearch {
  public:
   TreeStream(const Index& index, const StreamTree& tree, int k, const QueryParams* params, const StreamOptions& o)
       : index_(index), tree_(tree), proj_(tree.stream_projection()), store_(tree.stream_store()),
         base_(tree.stream_base()), k_(k), params_(params), opts_(o), p_(proj_.p), top_(k),
-        qr_(static_cast<std::size_t>(p_)), cr_(static_cast<std::size_t>(p_)), prev_(static_cast<std::size_t>(k)),
-        prev_q_(static_cast<std::size_t>(base_.cols)), centre_(static_cast<std::size_t>(base_.cols)),
-        mark_(static_cast<std::size_t>(base_.rows), 0) {}
+        qr_(static_cast<std::size_t>(p_)), prev_(static_cast<std::size_t>(k)),
+        prev_q_(static_cast<std::size_t>(base_.cols)), mark_(static_cast<std::size_t>(base_.rows), 0) {
+    if (opts_.warm && opts_.kinetic) build_boxes();
+  }
 
   void reset() override {
     unmark_seeds();
+    for (Level& lv : levels_) std::fill(lv.key.begin(), lv.key.end(), -kInf);
     have_prev_ = false;
-    have_set_ = false;
-    step_mean_ = 0.0;
-    steps_ = 0;
   }
 
   void next(const float* q, std::int64_t* ids, float* dists, SearchStats* stats) override {
@@ -86,67 +80,191 @@ class TreeStream final : public StreamSearch {
   }
 
  private:
+  // One level of the box hierarchy: supergroups (0), groups (1), blocks (2). Per node: its box in the
+  // projected space (lo[p], hi[p]), and its KEY: a lower bound b of its points' distance to the query
+  // at which it was last measured, stored as b + path_ then, with `at` = path_ then. Since the path
+  // since is at least the query's displacement and every bound here is 1-Lipschitz in the query,
+  // key - path_ is a lower bound now (-inf: never measured).
+  struct Level {
+    std::vector<float> box;
+    std::vector<double> key, at;
+  };
+
   void answer(const float* q, std::int64_t* ids, float* dists, SearchStats& st) {
-    const simd::Kernels& kern = simd::kernels();
     const std::int64_t d = base_.cols;
     if (!opts_.warm || !have_prev_) {
-      index_.search({q, 1, d}, k_, ids, dists, params_, &st);
-      remember(q, ids, dists);
-      have_set_ = false;
+      cold(q, ids, dists, st);
       return;
     }
-    // Running mean of the step length (metres), which sets the margin of the next gather.
-    const double step = std::sqrt(static_cast<double>(kern.l2sq(q, prev_q_.data(), d)));
-    ++steps_;
-    path_ += step * (1.0 + 1e-5);  // rounded up: the skip bound in scan_set must never be too high
-    step_mean_ += (step - step_mean_) * std::max(kStepEma, 1.0 / static_cast<double>(steps_));
-    proj_.apply(q, qr_.data());
-
-    seed(q, st);
-    if (have_set_) {
-      const float s = std::sqrt(kern.l2sq(q, centre_.data(), d));
-      scan_set(q, st);
-      if (top_.full() && (std::sqrt(top_.worst()) + s) * kProofSlack <= radius_) {
-        ++st.warm_queries;
-        finish(q, ids, dists);
-        return;
-      }
-      have_set_ = false;
-      seed(q, st);  // the failed scan's candidates may reappear in a new set: start from the seeds again
+    const double step = std::sqrt(static_cast<double>(simd::kernels().l2sq(q, prev_q_.data(), d)));
+    path_ += step * (1.0 + 1e-5) + 1e-7;  // rounded up: keys must never decay too little
+    if (step > kJump * prev_kth_) {
+      cold(q, ids, dists, st);
+      return;
     }
-    // A new candidate set pays only while steps are small beside the k-th distance (its gather walks
-    // the tree at that distance plus the margin); otherwise the seeded walk is the better warm start.
-    if (!opts_.candidate_set || step_mean_ > kSetStepRatio * prev_kth_) {
+    proj_.apply(q, qr_.data());
+    seed(q, st);
+    if (!opts_.kinetic) {
       bounded_walk(q, ids, dists, st);
       return;
     }
-    // Gather a new set around q: R covers the seeds' k-th distance (>= the true one) plus the margin.
-    const float r_up = std::sqrt(top_.worst());
-    // The centre leads q along its last step by kLead of the margin: a stream moving on keeps passing
-    // near the centre, so the set proves about 1 + kLead times as many queries as one centred on q
-    // (for the same radius). q itself is covered: the radius includes |q - centre|.
-    const float margin = static_cast<float>(opts_.margin_steps * step_mean_);
-    const float last = std::sqrt(kern.l2sq(q, prev_q_.data(), d));
-    const float lead = last > 0.f ? kLead * margin / last : 0.f;
-    for (std::int64_t j = 0; j < d; ++j) centre_[static_cast<std::size_t>(j)] = q[j] + lead * (q[j] - prev_q_[static_cast<std::size_t>(j)]);
-    const float off = std::sqrt(kern.l2sq(q, centre_.data(), d));
-    radius_ = r_up * kProofSlack * kProofSlack + off * kProofSlack + (1.f - kLead) * margin;
-    gather(st);
-    scan_set(q, st);
-    if (!(top_.full() && (std::sqrt(top_.worst()) + off) * kProofSlack <= radius_)) {
-      // Cannot happen (the set holds every seed-beating point by construction) unless rounding is
-      // far worse than assumed; answer cold rather than risk a wrong answer.
-      unmark_seeds();
-      have_set_ = false;
-      index_.search({q, 1, d}, k_, ids, dists, params_, &st);
-      remember(q, ids, dists);
-      return;
-    }
-    finish(q, ids, dists);
+    kinetic(q, st);
+    ++st.warm_queries;
+    unmark_seeds();
+    top_.write(ids, dists);
+    remember(q, ids, dists);
   }
 
-  // The tree's own search, pruned from the start at the current k-th best (seeds, and whatever the set
-  // scan found): k placeholders (that bound, ids above every real id) stand in for them.
+  void cold(const float* q, std::int64_t* ids, float* dists, SearchStats& st) {
+    index_.search({q, 1, base_.cols}, k_, ids, dists, params_, &st);
+    remember(q, ids, dists);
+  }
+
+  // Tight boxes of every block of the store, of groups of kGroup consecutive blocks and of supergroups
+  // of kGroup groups. The store's slots are in tree (depth-first) order, so consecutive blocks are
+  // neighbours in space and a group's box is small.
+  void build_boxes() {
+    const std::int64_t nb = (store_.slots + kLanes - 1) / kLanes;
+    const std::int64_t counts[3] = {(nb + kGroup * kGroup - 1) / (kGroup * kGroup), (nb + kGroup - 1) / kGroup, nb};
+    const std::size_t P = static_cast<std::size_t>(p_);
+    for (int lv = 0; lv < 3; ++lv) {
+      Level& L = levels_[lv];
+      const std::size_t n = static_cast<std::size_t>(counts[lv]);
+      L.key.assign(n, -kInf);
+      L.at.assign(n, 0.0);
+      L.box.resize(n * 2 * P);
+      for (std::size_t i = 0; i < n; ++i) {
+        std::fill(L.box.begin() + i * 2 * P, L.box.begin() + i * 2 * P + P, kInf);
+        std::fill(L.box.begin() + i * 2 * P + P, L.box.begin() + (i + 1) * 2 * P, -kInf);
+      }
+    }
+    for (std::int64_t b = 0; b < nb; ++b) {
+      const float* blk = store_.values.data() + b * p_ * kLanes;
+      float* box[3] = {levels_[0].box.data() + static_cast<std::size_t>(b / (kGroup * kGroup)) * 2 * P,
+                       levels_[1].box.data() + static_cast<std::size_t>(b / kGroup) * 2 * P,
+                       levels_[2].box.data() + static_cast<std::size_t>(b) * 2 * P};
+      for (int l = 0; l < kLanes; ++l) {
+        if (store_.ids[static_cast<std::size_t>(b * kLanes + l)] < 0) continue;  // padding
+        for (int j = 0; j < p_; ++j) {
+          const float v = blk[j * kLanes + l];
+          for (float* bx : box) {
+            bx[j] = std::min(bx[j], v);
+            bx[P + j] = std::max(bx[P + j], v);
+          }
+        }
+      }
+    }
+  }
+
+  // Squared distance from the projected query to a box (lo[p], hi[p]): a lower bound of the partial
+  // (hence the true) squared distance of every point in it. An empty box (lo = +inf) is infinitely far.
+  float box_dist2(const float* box) const {
+    const float* lo = box;
+    const float* hi = box + p_;
+    const float* v = qr_.data();
+    int j = 0;
+    __m256 acc = _mm256_setzero_ps();
+    for (; j + 8 <= p_; j += 8) {
+      const __m256 q8 = _mm256_loadu_ps(v + j);
+      const __m256 o = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(lo + j), q8),
+                                                   _mm256_sub_ps(q8, _mm256_loadu_ps(hi + j))),
+                                     _mm256_setzero_ps());
+      acc = _mm256_fmadd_ps(o, o, acc);
+    }
+    alignas(32) float lanes[8];
+    _mm256_store_ps(lanes, acc);
+    float s = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
+    for (; j < p_; ++j) {
+      const float o = std::max(std::max(lo[j] - v[j], v[j] - hi[j]), 0.f);
+      s += o * o;
+    }
+    return s;
+  }
+
+  // Key threshold: a node whose key exceeds it cannot hold a point that beats or ties the k-th best.
+  double thr() const { return static_cast<double>(std::sqrt(top_.worst() * kPruneSlack)) * kKeySlack + 1e-6 + path_; }
+  // Key of a node whose squared lower bound is d2 now (rounded down, as the trees' kPruneSlack allows).
+  double key_of(float d2) const { return static_cast<double>(std::sqrt(d2 / kPruneSlack)) / kKeySlack - 1e-6 + path_; }
+  // True when a node measured at path length `at` is certainly still within the k-th distance: its
+  // bound grew by at most the path since, so measuring it again could not prune it.
+  bool inside(const Level& L, std::size_t i) const {
+    return L.key[i] > -kInf &&
+           (L.key[i] - L.at[i]) * kKeySlack + (path_ - L.at[i]) < static_cast<double>(std::sqrt(top_.worst())) / kKeySlack;
+  }
+  // Measures node i's box unless it is inside; false when the box prunes it (its key renewed).
+  bool box_passes(Level& L, std::size_t i, SearchStats& st) {
+    if (inside(L, i)) return true;
+    const float d2 = box_dist2(L.box.data() + i * 2 * static_cast<std::size_t>(p_));
+    ++st.nodes_visited;
+    L.key[i] = key_of(d2);
+    L.at[i] = path_;
+    return d2 <= top_.worst() * kPruneSlack;
+  }
+
+  // The warm pass, top-down over the hierarchy, starting from the seeds' k-th distance: a node whose
+  // key shows it too far is skipped untouched; otherwise its box is measured (children's data asked
+  // for together first: they sit anywhere in a store larger than the caches), and the blocks reached
+  // are scanned. Every point is thus either measured or covered by a lower bound above the k-th best.
+  void kinetic(const float* q, SearchStats& st) {
+    Level &S = levels_[0], &G = levels_[1], &B = levels_[2];
+    const std::size_t P2 = 2 * static_cast<std::size_t>(p_);
+    const std::size_t ng = G.key.size(), nb = B.key.size();
+    for (std::size_t s = 0; s < S.key.size(); ++s) {
+      if (S.key[s] > thr() || !box_passes(S, s, st)) continue;
+      const std::size_t g0 = s * kGroup, g1 = std::min(ng, g0 + kGroup);
+      double t = thr();
+      for (std::size_t g = g0; g < g1; ++g)
+        if (G.key[g] <= t) prefetch_row(G.box.data() + g * P2, static_cast<std::int64_t>(P2));
+      for (std::size_t g = g0; g < g1; ++g) {
+        if (G.key[g] > thr() || !box_passes(G, g, st)) continue;
+        std::size_t todo[kGroup];
+        int nt = 0;
+        t = thr();
+        for (std::size_t b = g * kGroup; b < std::min(nb, (g + 1) * kGroup); ++b)
+          if (B.key[b] <= t) {
+            todo[nt++] = b;
+            prefetch_row(B.box.data() + b * P2, static_cast<std::int64_t>(P2));
+          }
+        for (int i = 0; i < nt; ++i)
+          if (B.key[todo[i]] <= thr() && box_passes(B, todo[i], st)) scan_block(q, todo[i], st);
+      }
+    }
+  }
+
+  // A block's 16 partial distances; points under the k-th best (and not seeds) are measured exactly.
+  // The block's key becomes its smallest partial distance.
+  void scan_block(const float* q, std::size_t b, SearchStats& st) {
+    const simd::Kernels& kern = simd::kernels();
+    const std::int64_t bi = static_cast<std::int64_t>(b);
+    alignas(64) float part[kLanes];
+    kern.partial16(store_.values.data() + bi * p_ * kLanes, p_, qr_.data(), part);
+    ++st.candidates;
+    const std::int32_t* bid = store_.ids.data() + bi * kLanes;
+    int pass[kLanes];
+    int np = 0;
+    float mn = kInf;
+    const float bound = top_.worst() * kPruneSlack;
+    for (int l = 0; l < kLanes; ++l) {
+      if (bid[l] < 0) continue;  // padding
+      mn = std::min(mn, part[l]);
+      if (part[l] <= bound && !mark_[static_cast<std::size_t>(bid[l])]) {
+        pass[np++] = l;
+        prefetch_row(base_.row(bid[l]), base_.cols);
+      }
+    }
+    Level& B = levels_[2];
+    B.key[b] = key_of(mn);
+    B.at[b] = path_;
+    for (int i = 0; i < np; ++i) {
+      const int l = pass[i];
+      if (part[l] > top_.worst() * kPruneSlack) continue;
+      top_.push(kern.l2sq(q, base_.row(bid[l]), base_.cols), bid[l]);
+      ++st.dist_evals;
+    }
+  }
+
+  // The tree's own search, pruned from the start at the seeds' k-th best: k placeholders (that bound,
+  // ids above every real id) stand in for them.
   void bounded_walk(const float* q, std::int64_t* ids, float* dists, SearchStats& st) {
     const float bound = top_.worst();
     unmark_seeds();
@@ -161,12 +279,14 @@ class TreeStream final : public StreamSearch {
     remember(q, ids, dists);
   }
 
-  // Seeds: previous answer and each id's successor row, measured exactly and marked (so the set scan
-  // skips them: TopK must not see an id twice).
+  // Seeds: the previous answer and each id's successor row (the next frame when the base stores clips
+  // in order), measured exactly and marked (the block scan skips them: TopK must not see an id twice).
   void seed(const float* q, SearchStats& st) {
     unmark_seeds();
     top_.clear();
     const simd::Kernels& kern = simd::kernels();
+    for (std::int64_t id : prev_)
+      if (id + 1 < base_.rows) prefetch_row(base_.row(id + 1), base_.cols);
     auto add = [&](std::int64_t id) {
       if (id < 0 || id >= base_.rows || mark_[static_cast<std::size_t>(id)]) return;
       mark_[static_cast<std::size_t>(id)] = 1;
@@ -183,89 +303,15 @@ class TreeStream final : public StreamSearch {
     seeds_.clear();
   }
 
-  // Every point of the tree's leaves within radius_ of q (partial distance over the projection, a
-  // lower bound of the true one) goes into the set, in SoA blocks like the tree's store.
-  void gather(SearchStats& st) {
-    proj_.apply(centre_.data(), cr_.data());
-    set_values_.clear();
-    set_ids_.clear();
-    set_key_.clear();
-    set_size_ = 0;
-    const float r2 = radius_ * radius_ * kPruneSlack;
-    alignas(64) float part[kLanes];
-    const simd::Kernels& kern = simd::kernels();
-    tree_.stream_leaves_within(cr_.data(), r2, [&](std::int64_t start, std::int64_t count) {
-      const std::int64_t end = start + count;
-      for (std::int64_t b = start / kLanes; b * kLanes < end; ++b) {
-        const float* block = store_.values.data() + b * p_ * kLanes;
-        kern.partial16(block, p_, cr_.data(), part);
-        const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
-        const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
-        for (int l = l0; l < l1; ++l)
-          if (part[l] <= r2) append(block, l, store_.ids[static_cast<std::size_t>(b * kLanes + l)]);
-      }
-    }, st);
-    have_set_ = true;
-  }
-
-  void append(const float* block, int lane, std::int32_t id) {
-    const std::int64_t s = set_size_++;
-    if (s % kLanes == 0) {
-      set_values_.resize(set_values_.size() + static_cast<std::size_t>(p_ * kLanes), BlockStore::kPad);
-      set_ids_.resize(set_ids_.size() + kLanes, -1);
-      set_key_.resize(set_key_.size() + kLanes, -std::numeric_limits<double>::infinity());
-    }
-    const std::int64_t b = s / kLanes, l = s % kLanes;
-    for (int j = 0; j < p_; ++j)
-      set_values_[static_cast<std::size_t>((b * p_ + j) * kLanes + l)] = block[j * kLanes + lane];
-    set_ids_[static_cast<std::size_t>(s)] = id;
-  }
-
-  // The set against the current top (seeded): partial distances filter, exact ones decide.
-  void scan_set(const float* q, SearchStats& st) {
-    alignas(64) float part[kLanes];
-    const simd::Kernels& kern = simd::kernels();
-    const std::int64_t blocks = (set_size_ + kLanes - 1) / kLanes;
-    for (std::int64_t b = 0; b < blocks; ++b) {
-      kern.partial16(set_values_.data() + b * p_ * kLanes, p_, qr_.data(), part);
-      const std::int32_t* bid = set_ids_.data() + b * kLanes;
-      int pass[kLanes];
-      int np = 0;
-      const float bound = top_.worst() * kPruneSlack;
-      // A member measured at an earlier query (distance d_s, path length P_s) is at least
-      // d_s - (P - P_s) from q: skip it, without touching its base row, when that beats nothing.
-      const double known_bound = static_cast<double>(std::sqrt(top_.worst())) * kProofSlack + 1e-6;
-      const double* key = set_key_.data() + b * kLanes;
-      for (int l = 0; l < kLanes; ++l)
-        if (part[l] <= bound && bid[l] >= 0 && !mark_[static_cast<std::size_t>(bid[l])] &&
-            !(key[l] - path_ > known_bound)) {
-          pass[np++] = l;
-          prefetch_row(base_.row(bid[l]), base_.cols);
-        }
-      for (int i = 0; i < np; ++i) {
-        const int l = pass[i];
-        if (part[l] > top_.worst() * kPruneSlack) continue;
-        const float d2 = kern.l2sq(q, base_.row(bid[l]), base_.cols);
-        set_key_[static_cast<std::size_t>(b * kLanes + l)] = static_cast<double>(std::sqrt(d2)) + path_;
-        top_.push(d2, bid[l]);
-        ++st.dist_evals;
-      }
-    }
-    st.candidates += static_cast<std::uint64_t>(set_size_);
-  }
-
-  void finish(const float* q, std::int64_t* ids, float* dists) {
-    unmark_seeds();
-    top_.write(ids, dists);
-    remember(q, ids, dists);
-  }
-
   void remember(const float* q, const std::int64_t* ids, const float* dists) {
     std::copy(ids, ids + k_, prev_.begin());
     prev_kth_ = dists[k_ - 1];
     std::copy(q, q + base_.cols, prev_q_.begin());
     have_prev_ = true;
   }
+
+  // Relative rounding allowance of keys (float bounds and steps, double sums): far above the errors.
+  static constexpr double kKeySlack = 1.0 + 1e-4;
 
   const Index& index_;
   const StreamTree& tree_;
@@ -277,21 +323,15 @@ class TreeStream final : public StreamSearch {
   StreamOptions opts_;
   int p_;
   TopK top_;
-  std::vector<float> qr_, cr_;  // projected query; projected centre of the candidate set
+  std::vector<float> qr_;  // projected query
   std::vector<std::int64_t> prev_;
-  std::vector<float> prev_q_, centre_;
+  std::vector<float> prev_q_;
   std::vector<char> mark_;  // per base row: 1 while it is a seed of the current query
   std::vector<std::int64_t> seeds_;
-  std::vector<float> set_values_;  // candidate set, SoA blocks of kLanes (BlockStore layout)
-  std::vector<std::int32_t> set_ids_;
-  std::vector<double> set_key_;  // per member: last exact distance + path length then (-inf: never measured)
-  double path_ = 0.0;            // length of the stream's path so far (sum of steps, metres)
-  std::int64_t set_size_ = 0;
-  float radius_ = 0.f;  // every base point within radius_ of centre_ is in the set
-  bool have_prev_ = false, have_set_ = false;
-  double step_mean_ = 0.0;  // running mean step length (exponential once past 1/kStepEma steps)
-  std::int64_t steps_ = 0;
-  double prev_kth_ = 0.0;   // k-th distance of the previous answer
+  Level levels_[3];
+  double path_ = 0.0;  // length of the stream's path so far (sum of steps rounded up, metres)
+  bool have_prev_ = false;
+  double prev_kth_ = 0.0;  // k-th distance of the previous answer
 };
 
 }  // namespace

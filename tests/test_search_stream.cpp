@@ -86,11 +86,11 @@ void check_streams(const Matrix& base, const Matrix& q, const std::vector<std::i
         EXPECT_EQ(warm.stats.warm_queries, 0u) << label;  // no warm start: the cold default
       }
       if (spec == "kdtree" && k == 10 && warm_kdtree_k10) *warm_kdtree_k10 = warm.stats.warm_queries;
-      // Without candidate sets every warm query is a seeded tree walk: identical too, never "warm".
+      // Without kinetic bounds every warm query is a seeded tree walk: identical too, never "warm".
       StreamOptions walk_opts;
-      walk_opts.candidate_set = false;
+      walk_opts.kinetic = false;
       const StreamRun walked = run_stream(*index, q, k, starts, qp.get(), walk_opts);
-      expect_identical(walked.r, cold_kd, label + " candidate_set=false");
+      expect_identical(walked.r, cold_kd, label + " kinetic=false");
       EXPECT_EQ(walked.stats.warm_queries, 0u) << label;
       // warm = false answers every query cold, identically.
       StreamOptions cold_opts;
@@ -135,6 +135,26 @@ TEST(Stream, JumpingStreamsStayExact) {
   check_streams(walk_base(30, 100, 48, 0.05f, 44), w, {0}, "walk with jumps");
 }
 
+TEST(Stream, WalksWithJumpsOfEverySizeStayExact) {
+  // The kinetic bounds must survive steps of every size without a reset: small ones (warm), ones near
+  // the k-th distance (warm, most bounds measured again), and jumps beyond twice it (answered cold,
+  // the bounds kept and decayed by the jump for the warm queries after it).
+  const Matrix base = walk_base(60, 100, 48, 0.05f, 71);
+  Matrix w = walk_base(1, 400, 48, 0.01f, 72);
+  std::mt19937 rng(73);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  // Every 20th query is displaced by a random offset of one of four sizes (and the next one steps
+  // back onto the walk): two steps of that size each time.
+  const std::vector<float> sizes = {0.05f, 0.3f, 3.f, 100.f};
+  for (std::int64_t i = 20; i < w.rows; i += 20)
+    for (std::int64_t j = 0; j < w.cols; ++j)
+      w.values[i * w.cols + j] += sizes[static_cast<std::size_t>(i / 20) % sizes.size()] * (u(rng) - 0.5f);
+  std::uint64_t warm = 0;
+  check_streams(base, w, {0}, "walk with jumps of every size", &warm);
+  EXPECT_GT(warm, w.rows / 2) << "most of a coherent walk is warm";  // observed: all but the jumps
+  EXPECT_LT(warm, static_cast<std::uint64_t>(w.rows - 1)) << "the biggest jumps must be answered cold";
+}
+
 TEST(Stream, TiesOnAGridKeepColdTieOrder) {
   // Integer grid: many equal distances; the stream must return the same ids in the same order.
   const Matrix base = grid_matrix(2000, 8, 51);
@@ -162,9 +182,6 @@ TEST(Stream, Errors) {
       EXPECT_NE(std::string(e.what()).find("exceeds the 50 points"), std::string::npos) << e.what();
     }
     EXPECT_THROW(index->open_stream(0, qp.get()), SearchError) << spec;
-    StreamOptions bad;
-    bad.margin_steps = 0.0;
-    EXPECT_THROW(index->open_stream(5, qp.get(), bad), SearchError) << spec;
     // NaN mid-stream: a clear error, then the stream goes on, still exact.
     const Matrix q = walk_base(1, 30, 48, 0.01f, 62);
     auto s = index->open_stream(5, qp.get());

@@ -41,7 +41,6 @@ struct SearchArgs {
   bool stream = false;
   std::string stream_starts;
   std::string save_index, load_index;  // saved indexes (search/saved.h)
-  double margin_steps = posebench::search::StreamOptions{}.margin_steps;
 };
 
 const char* kind_name(posebench::search::ParamInfo::Kind k) {
@@ -163,7 +162,6 @@ void run_search(const SearchArgs& a) {
   nlohmann::json stream_json;
   if (a.stream) {
     search::StreamOptions so;
-    so.margin_steps = a.margin_steps;
     bench::StreamPass cold;
     cold.ids = ids;
     cold.dists = dists;
@@ -174,7 +172,6 @@ void run_search(const SearchArgs& a) {
     cold_mean = m ? cold_mean / double(m) : 0.0;
     const std::vector<double> steps = bench::stream_steps(qv, starts);
     stream_json = {{"streams", starts.size()},
-                   {"margin_steps", a.margin_steps},
                    {"latency_us_mean", warm_mean},
                    {"latency_us_p50", latency_percentile(warm.latency_us, 50)},
                    {"latency_us_p99", latency_percentile(warm.latency_us, 99)},
@@ -275,8 +272,6 @@ POSEBENCH_REGISTER_COMMAND(20, [](CLI::App& app) {
       ->capture_default_str();
   c->add_flag("--stream", args->stream, "treat the query rows as time-ordered streams (Index::open_stream)");
   c->add_option("--stream-starts", args->stream_starts, "int64 .npy of row offsets where each stream starts (with --stream)");
-  c->add_option("--stream-margin", args->margin_steps, "warm methods: candidate-set margin in mean query steps")
-      ->capture_default_str();
   c->add_option("--save-index", args->save_index,
                  "after building, save the index to this file (kdtree, bbd, lsh, decoupled, paired; docs/library.md)");
   c->add_option("--load-index", args->load_index,

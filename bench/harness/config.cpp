@@ -327,7 +327,7 @@ void parse_section_database(const json& s, const std::string& ws, const std::vec
 void parse_streams(const json& s, const std::string& ws, const std::vector<std::string>& known_datasets,
                    StreamsConfig& sc) {
   check_keys(s, ws, {"enabled", "dataset", "build", "path", "rates_hz", "folders", "max_clips", "baseline",
-                     "margin_steps", "candidate_set", "repeats", "methods", "cross"});
+                     "kinetic", "repeats", "methods", "cross"});
   sc.enabled = s.value("enabled", true);
   parse_section_database(s, ws, known_datasets, sc);
   if (s.contains("rates_hz")) {
@@ -367,14 +367,9 @@ void parse_streams(const json& s, const std::string& ws, const std::vector<std::
   } catch (const search::SearchError& e) {
     fail(ws + ".baseline", e.what());
   }
-  if (s.contains("margin_steps")) {
-    if (!s["margin_steps"].is_number() || !(s["margin_steps"].get<double>() > 0))
-      fail(ws + ".margin_steps", "expected a number > 0");
-    sc.margin_steps = s["margin_steps"].get<double>();
-  }
-  if (s.contains("candidate_set")) {
-    if (!s["candidate_set"].is_boolean()) fail(ws + ".candidate_set", "expected true or false");
-    sc.candidate_set = s["candidate_set"].get<bool>();
+  if (s.contains("kinetic")) {
+    if (!s["kinetic"].is_boolean()) fail(ws + ".kinetic", "expected true or false");
+    sc.kinetic = s["kinetic"].get<bool>();
   }
   sc.methods = parse_methods(s.contains("methods") ? s["methods"] : json::array({"kdtree", "bbd(eps=0)"}), ws + ".methods");
 }

@@ -111,8 +111,7 @@ struct StreamsConfig {
   std::vector<std::pair<std::string, std::string>> cross;
   int max_clips = 60;                  ///< held-out clips per rate (spread evenly; 0 = all)
   std::string baseline = "kdtree";     ///< cold method timed beside each stream
-  double margin_steps = 2.0;           ///< StreamOptions::margin_steps
-  bool candidate_set = true;           ///< StreamOptions::candidate_set
+  bool kinetic = true;                 ///< StreamOptions::kinetic
   int repeats = 3;                     ///< cold and stream passes alternate this many times; best mean kept
   std::vector<MethodConfig> methods;   ///< default: kdtree and bbd(eps=0)
   /// Query-set names of the sources, in order: "heldout@<rate>hz", "cross-<by>-<value>@<rate>hz",

@@ -24,8 +24,8 @@ json signature_json(const PlannedRun& r, const Config& c) {
               {"threads", c.threads},     {"scale_size", r.scale_size}, {"scale_seed", r.scale_seed}};
   if (r.stream)
     sig["stream"] = {{"folders", c.streams.folders}, {"cross", c.streams.cross}, {"max_clips", c.streams.max_clips},
-                     {"baseline", c.streams.baseline}, {"margin_steps", c.streams.margin_steps},
-                     {"candidate_set", c.streams.candidate_set},
+                     {"baseline", c.streams.baseline},
+                     {"kinetic", c.streams.kinetic},
                      {"repeats", c.streams.repeats}};
   if (r.cross.enabled) sig["cross"] = r.cross.to_json();  // absent otherwise: older result folders still resume
   if (r.source_dataset != r.dataset && r.scale_of.empty()) sig["source"] = r.source_dataset;

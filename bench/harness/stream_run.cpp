@@ -158,8 +158,7 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
         const search::MatrixView qv{sq.queries.data.data(), sq.queries.rows, sq.queries.cols};
         const auto qp = built.index->make_query_params(qp_map);
         search::StreamOptions so;
-        so.margin_steps = c.streams.margin_steps;
-        so.candidate_set = c.streams.candidate_set;
+        so.kinetic = c.streams.kinetic;
         say("source " + label + ": " + std::to_string(qv.rows) + " queries in " + std::to_string(sq.starts.size()) +
             " streams");
         StreamPass best_cold, best_warm;
@@ -206,8 +205,7 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
         rec["step_m_median"] = steps.empty() ? 0.0 : percentile(steps, 50);
         rec["step_m_p90"] = steps.empty() ? 0.0 : percentile(steps, 90);
         rec["kth_dist_m_median"] = percentile(kth, 50);
-        rec["margin_steps"] = c.streams.margin_steps;
-        rec["candidate_set"] = c.streams.candidate_set;
+        rec["kinetic"] = c.streams.kinetic;
         rec["repeats"] = c.streams.repeats;
         rec["status"] = "ok";
         char line[256];
