@@ -77,7 +77,7 @@ class IndexWriter;
 class IndexReader;
 
 /// A stream of time-ordered queries answered one at a time, which may keep state between them (the
-/// previous answer, a candidate set) to answer a query near the previous one faster.
+/// previous answer, bounds over the base) to answer a query near the previous one faster.
 /// Contract:
 /// - Lifetime: the stream borrows its index (and so the index's base); both must outlive it and stay
 ///   unchanged (no build()) while it is used.
