@@ -6,17 +6,21 @@
 // in the SoA leaf store with the cell's bounding box in the p coordinates and the range of its points'
 // residual norms |x - mean - R^T R (x - mean)| (what the p axes do not see).
 // Search: the query's distance to every centroid (in p coordinates) orders the cells; the nearest
-// `nprobe` cells are visited in that order, but a cell whose bound (squared distance from the query to
-// its box, plus the squared gap between the query's residual norm and the cell's range, a lower bound
-// of every point's true squared distance in it) exceeds the current k-th best is skipped. Inside a
-// cell, partial distances over the p coordinates filter points before their exact distance on the
-// original row, so every reported distance is bit-identical to brute force's and recall is the only
-// approximation. nprobe=0 visits every cell in that order with the same skipping: exact.
+// `nprobe` cells are visited in that order, but a cell whose bound (the larger of the squared distances
+// from the query to its box and to its ball around the centroid, plus the squared gap between the
+// query's residual norm and the cell's range: a lower bound of every point's true squared distance in
+// it) exceeds the current k-th best is skipped. Inside a cell, partial distances over the p coordinates
+// plus the squared gap between the point's and the query's residual norms filter points before their
+// exact distance on the original row, so every reported distance is bit-identical to brute force's and
+// recall is the only approximation. nprobe=0 visits every cell in that order with the same skipping:
+// exact. Both bounds are lossless: they skip only what cannot enter the top k, so for a given nprobe
+// they change the time, never the answer.
 // Why this shape: on out-of-distribution poses (docs/benchmarks.md, hard sets) exact trees spend their
 // time proving that far cells are empty; the true neighbours lie in the few cells whose centroids are
 // nearest, and the partial-distance filter makes scanning those cells cheap.
 // Distances: squared inside, true Euclidean in the output.
-// Memory beyond the base: n × p floats + n int32 ids (leaf store), nlist × (3p + 2) floats.
+// Memory beyond the base: n × (p + 1) floats (leaf store, residual norms) + n int32 ids, nlist × (3p + 3)
+// floats.
 // Threads: build is single-threaded; search is const, OpenMP over queries (`threads`).
 #include <algorithm>
 #include <cmath>
@@ -26,6 +30,7 @@
 #include "search/projection.h"
 #include "search/random.h"
 #include "search/registry.h"
+#include "search/simd.h"
 
 namespace posebench::search {
 namespace {
@@ -66,16 +71,17 @@ class IvfIndex final : public Index {
     store_ = detail::BlockStore{};
     store_.p = p_;
     first_.assign(static_cast<std::size_t>(nlist_ + 1), 0);
-    boxes_.assign(static_cast<std::size_t>(nlist_) * (2 * p_ + 2), 0.f);
+    boxes_.assign(static_cast<std::size_t>(nlist_) * (2 * p_ + 3), 0.f);
+    std::vector<float> point_resid(static_cast<std::size_t>(n));
     std::vector<float> scratch;
     for (std::int64_t i = 0, c = 0; c < nlist_; ++c) {
       std::int64_t j = i;
       while (j < n && cell[order[j]] == c) ++j;
       first_[c] = store_.append(proj_, base_, order.data() + i, j - i, scratch);
-      float* b = boxes_.data() + c * (2 * p_ + 2);
+      float* b = boxes_.data() + c * (2 * p_ + 3);
       std::fill(b, b + p_, std::numeric_limits<float>::infinity());
       std::fill(b + p_, b + 2 * p_, -std::numeric_limits<float>::infinity());
-      float rlo = std::numeric_limits<float>::infinity(), rhi = 0.f;
+      float rlo = std::numeric_limits<float>::infinity(), rhi = 0.f, radius = 0.f;
       for (std::int64_t t = i; t < j; ++t) {
         const float* y = coords.data() + std::int64_t(order[t]) * p_;
         for (int a = 0; a < p_; ++a) {
@@ -83,16 +89,23 @@ class IvfIndex final : public Index {
           b[p_ + a] = std::max(b[p_ + a], y[a]);
         }
         const float r = residual_norm(base.row(order[t]), y);
+        point_resid[static_cast<std::size_t>(t)] = r;
         rlo = std::min(rlo, r);
         rhi = std::max(rhi, r);
+        radius = std::max(radius, std::sqrt(l2(y, centroids_.data() + c * p_)));
       }
       // Widened for rounding, as in kdtree.cpp: the bound may never exceed a true distance by more than
       // kPruneSlack allows.
       b[2 * p_] = std::max(0.f, rlo * (1.f - 1e-4f) - 1e-5f);
       b[2 * p_ + 1] = rhi * (1.f + 1e-4f) + 1e-5f;
+      b[2 * p_ + 2] = radius * (1.f + 1e-4f) + 1e-5f;
       i = j;
     }
     first_[nlist_] = store_.slots;
+    // Slot order is cell order, so the residual norms line up with the store's slots (padding lanes
+    // keep 0: their partial distance is already huge).
+    resid_.assign(store_.ids.size(), 0.f);
+    std::copy(point_resid.begin(), point_resid.end(), resid_.begin());
     store_.values.shrink_to_fit();
     store_.ids.shrink_to_fit();
   }
@@ -115,8 +128,8 @@ class IvfIndex final : public Index {
       for (int i = 0; i < probes; ++i) {
         const std::int32_t c = order[i].second;
         ++local.nodes_visited;
-        if (cell_bound(c, qr.data(), rq) > top.worst() * detail::kPruneSlack) continue;
-        store_.scan(first_[c], first_[c + 1] - first_[c], qr.data(), q, base_, top, local);
+        if (cell_bound(c, qr.data(), rq, order[i].first) > top.worst() * detail::kPruneSlack) continue;
+        scan(first_[c], first_[c + 1], qr.data(), rq, q, top, local);
       }
       top.write(ids + qi * k, dists + qi * k);
     });
@@ -133,7 +146,7 @@ class IvfIndex final : public Index {
   }
 
   std::size_t memory_bytes() const override {
-    return store_.memory_bytes() + proj_.memory_bytes() + detail::bytes_of(centroids_) + detail::bytes_of(boxes_) +
+    return store_.memory_bytes() + proj_.memory_bytes() + detail::bytes_of(centroids_) + detail::bytes_of(boxes_) + detail::bytes_of(resid_) +
            detail::bytes_of(first_);
   }
   std::int64_t size() const override { return base_.rows; }
@@ -201,16 +214,58 @@ class IvfIndex final : public Index {
     return static_cast<float>(std::sqrt(r2));
   }
 
-  float cell_bound(std::int32_t c, const float* qr, float rq) const {
-    const float* b = boxes_.data() + std::size_t(c) * (2 * p_ + 2);
+  // A lower bound of every point's true squared distance in cell c: in the p coordinates the larger of
+  // the box's and the ball's (centroid distance minus radius; dc = squared centroid distance), plus the
+  // squared gap between the query's residual norm and the cell's range (the residual is orthogonal to
+  // the p axes, so the two add).
+  float cell_bound(std::int32_t c, const float* qr, float rq, float dc) const {
+    const float* b = boxes_.data() + std::size_t(c) * (2 * p_ + 3);
     float s = 0.f;
 #pragma omp simd reduction(+ : s)
     for (int j = 0; j < p_; ++j) {
       const float g = std::max(std::max(b[j] - qr[j], qr[j] - b[p_ + j]), 0.f);
       s += g * g;
     }
+    const float ball = std::max(std::sqrt(dc) * (1.f - 1e-4f) - b[2 * p_ + 2], 0.f);
     const float gr = std::max(std::max(b[2 * p_] - rq, rq - b[2 * p_ + 1]), 0.f);
-    return s + gr * gr;
+    return std::max(s, ball * ball) + gr * gr;
+  }
+
+  // Slots [start, end) of the store: a point is measured exactly only if its partial distance plus the
+  // squared gap between its residual norm and the query's (a lower bound of its true squared distance,
+  // as in cell_bound) can beat the current k-th. Far queries have large residuals that the p
+  // coordinates do not see, and this gap is what keeps them from measuring most of a cell.
+  void scan(std::int64_t start, std::int64_t end, const float* qr, float rq, const float* q, detail::TopK& top,
+            SearchStats& stats) const {
+    alignas(64) float part[detail::kLanes];
+    const simd::Kernels& kern = simd::kernels();
+    for (std::int64_t b = start / detail::kLanes; b * detail::kLanes < end; ++b) {
+      kern.partial16(store_.values.data() + b * p_ * detail::kLanes, p_, qr, part);
+      const float* br = resid_.data() + b * detail::kLanes;
+#pragma omp simd
+      for (int l = 0; l < detail::kLanes; ++l) {
+        // Shrunk for rounding of both norms, so the bound stays below the true distance.
+        const float g = std::max(std::abs(rq - br[l]) - (1e-5f + 1e-4f * (rq + br[l])), 0.f);
+        part[l] += g * g;
+      }
+      const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * detail::kLanes, 0));
+      const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * detail::kLanes, detail::kLanes));
+      const std::int32_t* bid = store_.ids.data() + b * detail::kLanes;
+      int pass[detail::kLanes];
+      int np = 0;
+      const float bound = top.worst() * detail::kPruneSlack;
+      for (int l = l0; l < l1; ++l)
+        if (part[l] <= bound) {
+          pass[np++] = l;
+          detail::prefetch_row(base_.row(bid[l]), base_.cols);
+        }
+      for (int i = 0; i < np; ++i) {
+        const int l = pass[i];
+        if (part[l] > top.worst() * detail::kPruneSlack) continue;
+        top.push(kern.l2sq(q, base_.row(bid[l]), base_.cols), bid[l]);
+        ++stats.dist_evals;
+      }
+    }
   }
 
   std::string nlist_text_;
@@ -221,7 +276,8 @@ class IvfIndex final : public Index {
   detail::Projection proj_;
   detail::BlockStore store_;
   std::vector<float> centroids_;     // nlist × p
-  std::vector<float> boxes_;         // nlist × (lo[p], hi[p], residual min, max)
+  std::vector<float> boxes_;         // nlist × (lo[p], hi[p], residual min, max, radius in p coordinates)
+  std::vector<float> resid_;         // per store slot: the point's residual norm (0 in padding lanes)
   std::vector<std::int64_t> first_;  // nlist + 1 slot offsets into store_
 };
 

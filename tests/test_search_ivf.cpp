@@ -44,6 +44,24 @@ TEST(SearchIvf, RecallFloorsAtDefaults) {
   }
 }
 
+// Queries far off the base's clips have large residual norms beyond the p principal coordinates, so the
+// residual-gap bounds (per cell and per point) prune most: at nprobe=0 they must still lose nothing.
+TEST(SearchIvf, ExactAtNprobeZeroOnFarQueries) {
+  const Matrix base = trajectories(40, 250, 0.f, 3);
+  const Matrix off = take_rows(trajectories(40, 250, 0.5f, 3, 0.3f), 5, 200, 49);
+  auto brute = make_index("brute");
+  brute->build(base.view());
+  const Result want = run(*brute, off, 10);
+  for (const std::string spec : {"ivf(pcs=4)", "ivf(pcs=16)", "ivf(nlist=300,pcs=8)"}) {
+    auto index = make_index(spec);
+    index->build(base.view());
+    const auto all = index->make_query_params({{"nprobe", "0"}});
+    const Result got = run(*index, off, 10, all.get());
+    EXPECT_EQ(got.ids, want.ids) << spec;
+    EXPECT_EQ(got.dists, want.dists) << spec;
+  }
+}
+
 TEST(SearchIvf, SeededAndDeterministic) { expect_seeded_builds_agree("ivf(seed=7)"); }
 
 TEST(SearchIvf, RejectsBadParameters) {

@@ -95,7 +95,9 @@ TEST_F(RealData, ApproximateMethodsRecallFloors) {
                         Case{"paired(groups=auto:8)", {{"kj", "32"}}, 0.93, "observed 0.997"},
                         Case{"lsh(w=1.5)", {{"probes", "8"}}, 0.65, "observed 0.761"},
                         Case{"spilltree(tau=0.1)", {}, 0.95, "observed 0.981"},
-                        Case{"spilltree(tau=0.05)", {}, 0.65, "observed 0.731"}}) {
+                        Case{"spilltree(tau=0.05)", {}, 0.65, "observed 0.731"},
+                        Case{"ivf", {}, 0.99, "observed 1.000"},
+                        Case{"ivf", {{"nprobe", "2"}}, 0.8, "observed 0.867"}}) {
     auto index = make_index(c.spec);
     index->build(base.view());
     const Result r = run(*index, q, 10, index->make_query_params(c.query).get());
