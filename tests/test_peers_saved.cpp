@@ -10,7 +10,7 @@
 #include "search/registry.h"
 #include "search/saved.h"
 #include "tests/search_testing.h"
-#include "tests/tiny_database_testing.h"
+#include "tests/saved_testing.h"
 
 using namespace posebench::search;
 using namespace posebench::search::testing;
@@ -18,37 +18,11 @@ namespace fs = std::filesystem;
 
 namespace {
 
-class PeersSaved : public posebench::testing::TinyDatabases<PeersSaved> {
+class PeersSaved : public posebench::testing::SavedFiles<PeersSaved> {
  public:
   static constexpr const char* kTag = "peers-saved-test";
 
  protected:
-  void SetUp() override {
-    TinyDatabases::SetUp();
-    if (IsSkipped()) return;
-    dir_ = fs::temp_directory_path() / ("posebench-peers-saved-" + std::to_string(::getpid()));
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  static Matrix matrix(const posebench::data::Array2D<float>& a) { return Matrix{a.data, a.rows, a.cols}; }
-
-  static std::string read(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-  }
-  static void write(const fs::path& p, const std::string& bytes) {
-    std::ofstream out(p, std::ios::binary | std::ios::trunc);
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  }
-  template <class F>
-  static std::string error_of(F&& f) {
-    try {
-      f();
-    } catch (const SearchError& e) {
-      return e.what();
-    }
-    return "";
-  }
   // Where the payload starts in a file of `spec` (search/saved.h's layout: magic 8, version 4, byte
   // order 4, spec length 8 + spec, rows 8, cols 8, base checksum 8, payload length 8, payload checksum 8).
   static std::size_t payload_offset(const std::string& spec) { return 64 + spec.size(); }
@@ -58,15 +32,7 @@ class PeersSaved : public posebench::testing::TinyDatabases<PeersSaved> {
     const std::uint64_t sum = checksum64(file.data() + at, file.size() - at);
     std::memcpy(file.data() + at - 8, &sum, 8);
   }
-
-  fs::path dir_;
 };
-
-void expect_same(const Result& a, const Result& b, const std::string& what) {
-  ASSERT_EQ(a.ids.size(), b.ids.size()) << what;
-  EXPECT_EQ(a.ids, b.ids) << what;
-  EXPECT_EQ(0, std::memcmp(a.dists.data(), b.dists.data(), a.dists.size() * sizeof(float))) << what;
-}
 
 // Every saveable peer kind, with parameters off their defaults, and the query parameters to try.
 const std::vector<std::pair<std::string, std::vector<ParamMap>>> kSaveablePeers = {
@@ -104,7 +70,7 @@ TEST_F(PeersSaved, LoadedPeerIndexAnswersBitForBitLikeTheBuiltOne) {
           const auto p1 = built->make_query_params(qp);
           const auto p2 = loaded->make_query_params(qp);
           for (int k : {1, 10, 100})
-            expect_same(run(*built, q, k, p1.get()), run(*loaded, q, k, p2.get()),
+            posebench::testing::expect_same_results(run(*built, q, k, p1.get()), run(*loaded, q, k, p2.get()),
                         spec + " d=" + std::to_string(base.cols) + " " + set + " k=" + std::to_string(k));
         }
       }
