@@ -5,6 +5,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <memory>
 #include <map>
 #include <string>
 #include <unistd.h>
@@ -41,6 +42,25 @@ const data::PoseDatabase& tiny_db() {
 }
 
 const std::string kWalk = "tiny/deepmimic/humanoid3d_walk.txt";
+
+// The full DeepMimic database (every clip in the base), for tests whose hand-off needs its frames
+// (the idle stance's); nullptr when the full data is not there.
+const data::PoseDatabase* deepmimic_db() {
+  static const std::unique_ptr<data::PoseDatabase> db = []() -> std::unique_ptr<data::PoseDatabase> {
+    if (!std::filesystem::exists(std::filesystem::path(mocap_dir()) / "deepmimic/humanoid3d_jump.txt")) return nullptr;
+    data::DatabaseSpec spec;
+    spec.name = "deepmimic";
+    spec.holdout_every = 0;
+    spec.perturbed_queries = 0;
+    const std::string out = (std::filesystem::temp_directory_path() /
+                             ("posebench_pipeline_test_dmdb_" + std::to_string(::getpid()))).string();
+    data::build_database(spec, mocap_dir(), out, search::exact_knn);
+    auto d = std::make_unique<data::PoseDatabase>(data::load_database(out, false));
+    std::filesystem::remove_all(out);
+    return d;
+  }();
+  return db.get();
+}
 
 }  // namespace
 
@@ -125,11 +145,12 @@ struct IdleRuns {
   std::vector<ScenarioResult> results;  // brute's transitions when asked for
   std::string report;
 };
-IdleRuns idle_runs(double magnitude_ns, TransitionConfig config, bool finish = false) {
+IdleRuns idle_runs(double magnitude_ns, TransitionConfig config, bool finish = false,
+                   const data::PoseDatabase* db = nullptr) {
   const ScenarioKind idle = scenario_kinds({"stand-push"}).front();
   IdleRuns out;
   if (!std::filesystem::exists(std::filesystem::path(mocap_dir()) / idle.clips.front())) return out;
-  TransitionRunner runner(tiny_db(), mocap_dir(), config);
+  TransitionRunner runner(db ? *db : tiny_db(), mocap_dir(), config);
   MethodUnderTest brute = runner.make_method("brute");
   for (int d = 0; d < 16; ++d) {
     Scenario s{"idle_" + std::to_string(d), idle.clips.front(), idle.times.front(), "chest", 22.5 * d, magnitude_ns,
@@ -209,6 +230,27 @@ TEST(PipelineTransitions, WalkingClipsAreTrackedUnpushed) {
   };
   std::string report;
   EXPECT_LE(falls(c, report), 1) << "of 12 unpushed walks fell:" << report;  // observed: 0 of 12
+}
+
+TEST(PipelineTransitions, PushedStanceReturnsToMocapBeforeTheFallIsCalled) {
+  // Right after a 20 N·s push the capture point is outside the feet in every direction. A test that
+  // calls that a fall at once (capture_point_persist_s = 0) rules out any early hand-off, although
+  // the body still holds a standing pose for a few tenths of a second: returning to mocap before the
+  // ground (Zordan et al.) needs the loss of balance to be called only once it has persisted. Tracked
+  // on with no hand-off, most of these bodies do fall (so this is about the hand-off, not balance).
+  const data::PoseDatabase* db = deepmimic_db();
+  if (!db) GTEST_SKIP() << "no full DeepMimic data (jump clip) under " << mocap_dir();
+  TransitionConfig c;
+  const IdleRuns persist = idle_runs(20.0, c, false, db);
+  c.capture_point_persist_s = 0.0;
+  const IdleRuns at_once = idle_runs(20.0, c, false, db);
+  EXPECT_LE(persist.fell, 2) << "of 16 fell:" << persist.report;               // observed 0
+  EXPECT_GE(at_once.fell, persist.fell + 5) << "of 16 fell:" << at_once.report;  // observed 9 vs 0
+  TransitionConfig no_handoff;
+  no_handoff.reaction_time = 2.0;
+  no_handoff.handoff_search_hz = 0;
+  const IdleRuns tracked = idle_runs(20.0, no_handoff, false, db);
+  EXPECT_GE(tracked.fell, 8) << "of 16 fell:" << tracked.report;  // observed 14
 }
 
 TEST(PipelineTransitions, FootLocksKeepPlantedFeetFromSliding) {
@@ -450,4 +492,28 @@ TEST(PipelineTransitions, WindowedSearchFromAnExactMocapStateFindsThatFrame) {
   bad.window = 3;
   bad.handoff_search_hz = 60;  // not the database rate
   EXPECT_THROW(TransitionRunner(tiny_db(), mocap_dir(), bad), std::runtime_error);
+}
+
+TEST(PipelineTransitions, SettleHandsBackAtTheClosestPoseItReached) {
+  // The settle is looked ahead and the blend starts from its closest pose to the matched frame: on
+  // the same hand-offs that never scores worse than blending from wherever the settle stopped, and
+  // scores better wherever the settle drifted away after its best (a moving body held at a frame).
+  TransitionConfig at_best, at_stop;
+  at_stop.settle_at_best = false;
+  TransitionRunner a(tiny_db(), mocap_dir(), at_best), b(tiny_db(), mocap_dir(), at_stop);
+  const MethodUnderTest ma = a.make_method("brute"), mb = b.make_method("brute");
+  int n = 0, better = 0;
+  for (const auto& s : perturbed_walk_hits(16, 5)) {
+    const auto h = a.simulate_to_handoff(s);
+    if (!h.failure.empty()) continue;
+    const ScenarioResult ra = a.finish(s, h, ma), rb = b.finish(s, h, mb);
+    ASSERT_EQ(ra.matched_frame, rb.matched_frame) << s.id;
+    ++n;
+    EXPECT_LE(ra.settle_residual_cm, rb.settle_residual_cm + 1e-9) << s.id;
+    EXPECT_LE(ra.sim_seconds, rb.sim_seconds + 1e-9) << s.id;
+    EXPECT_LE(ra.trace.frames.size(), rb.trace.frames.size()) << s.id;
+    better += ra.settle_residual_cm < rb.settle_residual_cm - 0.1;
+  }
+  ASSERT_GE(n, 12);
+  EXPECT_GE(better, 1) << "of " << n;  // observed 3 of 16
 }

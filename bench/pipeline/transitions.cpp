@@ -472,7 +472,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
           : 0;
   bool searched_last = false;
   bool fell = false, landed = false;
-  double fall_at = 0, rest_for = 0;
+  double fall_at = 0, rest_for = 0, cp_out_for = 0;
   PoseTarget frozen;  // the targets at fall onset
   for (long long step = 0;; ++step) {
     const double t = step * dt;
@@ -495,7 +495,11 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
       out.trace.frames.push_back(canonical_of(r));
       // Decisions once per trace frame: loss of balance (BalanceController's tests), rest, and the
       // transition request.
-      if (!fell && bal.lost) {
+      // A capture point outside the support polygon is a fall only once it has stayed out for
+      // capture_point_persist_s: right after a push it always is, and the hip strategy and the
+      // virtual force bring a recoverable one back within a few frames.
+      cp_out_for = bal.lost && bal.why == "capture point" ? cp_out_for + per_frame * dt : 0.0;
+      if (!fell && bal.lost && (bal.why != "capture point" || cp_out_for >= config_.capture_point_persist_s - 1e-9)) {
         fell = true;
         fall_at = t;
         out.fall_reason = bal.why;
@@ -516,7 +520,9 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
           close = finite && exact_best(config_.window > 1 ? window_query(out.stream) : q) <= config_.handoff_dist;
         }
       }
-      const bool asap = !fell && t >= config_.reaction_time;
+      // Not while the capture-point test is failing: a body still deciding whether it falls is
+      // handed off once it has caught itself, or falls.
+      const bool asap = !fell && t >= config_.reaction_time && cp_out_for == 0.0;
       const bool rested = fell && rest_for >= config_.rest_hold;
       out.rest_detected = rested;
       if (close || asap || rested || t >= config_.max_fall_time) {
@@ -542,7 +548,9 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
       }
     } else {
       pd.apply(r, target, std::vector<double>(character_.size(), config_.tracking_scale));
-      if (config_.assist && moving) {
+      // Assistance helps tracking, not resisting a push: it lets go while the capture point is out,
+      // so a body knocked off balance falls as it would (the fall kind keeps its falls).
+      if (config_.assist && moving && cp_out_for == 0.0) {
         double power = 0;
         const double f = apply_docking(r, r.states_from_poses(ref_pose, &ref_before, &ref_after, h),
                                        config_.assist_gains, config_.assist_max_fraction * weight, &power);
@@ -606,10 +614,9 @@ ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, con
   Ragdoll r(character_, config_.ragdoll);
   r.set_link_states(h.state);
   const bool settled_ok = settle(r, match, res, pen);
-  res.sim_seconds = r.time();
   if (settled_ok) {
     const double blend_s = blend_into_mocap(r, match, res, pen);
-    res.time_to_mocap_s = h.time_since_impact + r.time() + blend_s;
+    res.time_to_mocap_s = h.time_since_impact + res.sim_seconds + blend_s;
   }
   record_penetration(res, pen);
   res.cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
@@ -693,6 +700,21 @@ bool TransitionRunner::settle(Ragdoll& r, Match& mt, ScenarioResult& res, Penetr
   // Settling ends when the pose is within tolerance, when the time budget is spent, or when it has
   // stopped getting closer (no new best for settle_patience s): holding a frame that is not statically
   // balanced (a walking frame, say) only drifts further away, so blending from the closest pose wins.
+  // The settle is simulated ahead and hands back at the closest pose it reached: the shown motion
+  // ends there (the frames after it are dropped), as a game would decide by stepping a copy of the
+  // ragdoll. Without this the blend starts settle_patience after the best, from a pose that has
+  // drifted away again (a moving body held at a static frame), and an early hand-off is judged by
+  // that drift rather than by its match.
+  struct Best {
+    std::vector<LinkState> state;
+    double time = 0, path = 0, work = 0, lowest_sim = 0, match_time = 0;
+    std::size_t frames = 0;
+  };
+  auto snapshot = [&](double path_now, double work_now) {
+    return Best{r.link_states(), r.time(), path_now, work_now, pen.lowest_sim, mt.time, res.trace.frames.size()};
+  };
+  const double time0 = r.time();
+  Best best_state = snapshot(0, 0);
   double best = residual;
   long long best_step = 0;
   const long long patience = static_cast<long long>(std::round(config_.settle_patience / dt));
@@ -729,18 +751,32 @@ bool TransitionRunner::settle(Ragdoll& r, Match& mt, ScenarioResult& res, Penetr
       if (residual < best - 0.05) {
         best = residual;
         best_step = step;
+        best_state = snapshot(path, work);
       }
     }
     if (step % 10 == 9) {
       const std::string bad = r.check_state();
       if (!bad.empty()) {
         res.failure_reason = bad + " while settling";
+        res.sim_seconds = r.time() - time0;
         return false;
       }
     }
   }
-  const Canon end = canonical_of(r);
+  Canon end = canonical_of(r);
   for (int j = 0; j < data::kCanonicalJoints; ++j) path += (end[j] - last[j]).norm();
+  double settle_s = r.time() - time0;
+  if (config_.settle_at_best && mean_aligned_distance_cm(end, mt.canon) > best) {
+    r.set_link_states(best_state.state);
+    res.trace.frames.resize(best_state.frames);
+    path = best_state.path;
+    work = best_state.work;
+    pen.lowest_sim = best_state.lowest_sim;
+    settle_s = best_state.time - time0;
+    if (config_.dock_playing) advance(best_state.match_time - start_time);
+    end = canonical_of(r);
+  }
+  res.sim_seconds = settle_s;
   res.settle_path_m = path;
   res.assist_work_j += work;
   res.settle_residual_cm = mean_aligned_distance_cm(end, mt.canon);

@@ -53,16 +53,18 @@ struct TransitionConfig {
   BalanceGains balance;
   FallOptions fall;
   bool docking = false;  ///< Zordan et al. 2004 docking forces during settling
-  DockingGains docking_gains;
+  DockingGains docking_gains{400.0, 40.0};  ///< critically damped at 20 rad/s: docks within ~0.25 s
   double push_scale = 1.0;       ///< multiplies every scenario's impulse (0: no push at all)
   double tracking_scale = 1.0;   ///< PD gain scale while tracking the clip after the impact
   /// Root assistance while tracking (the seed's docking forces toward the clip, Zordan et al. 2004),
   /// Σ|F| over links capped at assist_max_fraction × body weight; off: pure tracking + balance.
   bool assist = true;
-  double assist_max_fraction = 0.1;
+  double assist_max_fraction = 0.3;
   DockingGains assist_gains{60.0, 15.0};
+  /// s the capture-point test must hold before it counts as a loss of balance (0: at once).
+  double capture_point_persist_s = 0.3;
   double moving_cp_deviation = 0.8;  ///< m: capture-point deviation from a moving clip's that is a fall
-  double reaction_time = 0.4;    ///< s after impact: a still-balanced body is handed off at the latest here
+  double reaction_time = 0.8;    ///< s after impact: a still-balanced body is handed off at the latest here
   /// Return as soon as possible: exact search of the simulated pose at this rate (Hz) while simulating;
   /// the hand-off happens at the first search, >= handoff_min_time after impact, whose exact match
   /// distance (feature units) is <= handoff_dist. handoff_search_hz <= 0: no early hand-off.
@@ -83,7 +85,9 @@ struct TransitionConfig {
   double rest_hold = 0.2;        ///< ... for this long (s) = the fall has come to rest
   double settle_time = 1.0;      ///< s budget for the settle controller
   double settle_tolerance_cm = 4.0;
-  double settle_patience = 0.15; ///< s without getting closer that end settling early
+  double settle_patience = 0.4;  ///< s without getting closer that end settling early
+  /// Hand back at the closest pose the settle reached (looked ahead), not where it stopped.
+  bool settle_at_best = true;
   double blend_time = 0.3;       ///< s
   /// Blend by decaying the sim-to-clip offset over the playing clip (true) or by slerping the frozen
   /// last simulated pose into the playing clip (false, the original blend).
@@ -177,7 +181,7 @@ struct ScenarioResult {
   double time_to_search_s = NAN;  ///< impact -> transition request (shared by every method)
   std::string failure_reason;
   double search_s = 0;       ///< wall time of the timed queries
-  double sim_seconds = 0;    ///< simulated seconds (this method's part)
+  double sim_seconds = 0;    ///< settle seconds shown (this method's part; the look-ahead past the closest pose is not)
   double cpu_s = 0;          ///< process CPU time of this method's part (settle, blend), search excluded
   Trace trace;
 
