@@ -5,6 +5,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <map>
 #include <string>
@@ -516,4 +517,26 @@ TEST(PipelineTransitions, SettleHandsBackAtTheClosestPoseItReached) {
   }
   ASSERT_GE(n, 12);
   EXPECT_GE(better, 1) << "of " << n;  // observed 3 of 16
+}
+
+TEST(PipelineTransitions, AssistanceLetsGoOfAPushedBodySoHeavyHitsStillFall) {
+  // Root assistance helps the ragdoll track its clip; it must not hold up a body a heavy hit has
+  // knocked off balance. It lets go while the capture point is far from the clip's, so 60 N·s hits
+  // on the walk fall about as often as with no assistance at all, and more often than with an
+  // assistance that never lets go.
+  auto falls = [&](TransitionConfig c) {
+    c.handoff_search_hz = 0;  // no early hand-off: every body is simulated to its outcome
+    c.reaction_time = 1.2;
+    TransitionRunner runner(tiny_db(), mocap_dir(), c);
+    ScenarioKind k{"fall", "", {kWalk}, {0.2, 0.5}, false, 8, {60}, {"chest"}};
+    int fell = 0;
+    for (const auto& s : make_scenarios({k}, 0, 7)) fell += runner.simulate_to_handoff(s).fell;
+    return fell;
+  };
+  TransitionConfig released, holding, none;
+  holding.assist_release_cp_m = std::numeric_limits<double>::infinity();
+  none.assist = false;
+  const int f_released = falls(released), f_holding = falls(holding), f_none = falls(none);
+  EXPECT_GE(f_released, f_holding + 3) << f_released << " vs " << f_holding << " of 16";  // observed 16 vs 7
+  EXPECT_GE(f_released, f_none - 2) << f_released << " vs " << f_none << " of 16";        // observed 16 vs 16
 }

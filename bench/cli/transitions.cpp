@@ -218,7 +218,7 @@ nlohmann::json config_json(const TransitionArgs& a, const pipeline::TransitionCo
           {"blend_time", cfg.blend_time}, {"fps", cfg.fps},
           {"handoff_search_hz", cfg.handoff_search_hz}, {"handoff_min_time", cfg.handoff_min_time},
           {"handoff_dist", cfg.handoff_dist}, {"reaction_time", cfg.reaction_time},
-          {"capture_point_persist_s", cfg.capture_point_persist_s}, {"settle_patience", cfg.settle_patience},
+          {"capture_point_persist_s", cfg.capture_point_persist_s}, {"assist_release_cp_m", cfg.assist_release_cp_m}, {"settle_patience", cfg.settle_patience},
           {"methods", specs},
           {"success", {{"residual_cm", cfg.success_residual_cm}, {"skate_cm", cfg.max_skate_cm},
                        {"jerk_ratio", cfg.max_jerk_ratio}, {"penetration_cm", cfg.max_penetration_cm},

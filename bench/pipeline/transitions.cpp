@@ -550,7 +550,9 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
       pd.apply(r, target, std::vector<double>(character_.size(), config_.tracking_scale));
       // Assistance helps tracking, not resisting a push: it lets go while the capture point is out,
       // so a body knocked off balance falls as it would (the fall kind keeps its falls).
-      if (config_.assist && moving && cp_out_for == 0.0) {
+      // ... and while a push has carried the capture point far from the clip's (its momentum is the
+      // push's, not a tracking error).
+      if (config_.assist && moving && cp_out_for == 0.0 && bal.cp_error.norm() <= config_.assist_release_cp_m) {
         double power = 0;
         const double f = apply_docking(r, r.states_from_poses(ref_pose, &ref_before, &ref_after, h),
                                        config_.assist_gains, config_.assist_max_fraction * weight, &power);
@@ -818,7 +820,7 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
     bool on = false;
     Vector3d offset = Vector3d::Zero();  // target − free ankle, horizontal
     Vector3d released = Vector3d::Zero();  // the offset when the clip lifted the foot
-    int released_at = 0;                   // frame of that
+    int air_frames = 0;                    // frames since, with the clip's foot in the air
   };
   const int release_frames = std::max(1, static_cast<int>(std::round(config_.foot_lock_release_s * fps)));
   std::array<Lock, 2> locks;
@@ -871,9 +873,12 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
           if (lock.on) {
             lock.on = false;
             lock.released = lock.offset;
-            lock.released_at = k;
+            lock.air_frames = 0;
           }
-          const double u = std::min(1.0, static_cast<double>(k - lock.released_at) / release_frames);
+          // The fade's clock runs only while the clip has the foot in the air: a foot released low
+          // and fast (a run's toe-off) would otherwise slide along the ground as its offset fades.
+          lock.air_frames += rn[f].y() >= kFootDownM;
+          const double u = std::min(1.0, static_cast<double>(lock.air_frames) / release_frames);
           lock.offset = (1.0 - u * u * u * (u * (6 * u - 15) + 10)) * lock.released;
           if (u >= 1.0) lock.offset.setZero();
         }

@@ -59,7 +59,10 @@ struct TransitionConfig {
   /// Root assistance while tracking (the seed's docking forces toward the clip, Zordan et al. 2004),
   /// Σ|F| over links capped at assist_max_fraction × body weight; off: pure tracking + balance.
   bool assist = true;
-  double assist_max_fraction = 0.3;
+  double assist_max_fraction = 0.5;
+  /// m: the assistance lets go while the capture point is farther than this from the clip's (and while
+  /// the capture-point test is failing), so it helps tracking without holding up a pushed body.
+  double assist_release_cp_m = 0.4;
   DockingGains assist_gains{60.0, 15.0};
   /// s the capture-point test must hold before it counts as a loss of balance (0: at once).
   double capture_point_persist_s = 0.3;
@@ -94,7 +97,7 @@ struct TransitionConfig {
   bool offset_blend = true;
   double playback_after = 0.5;   ///< s of mocap after the blend (scored for skate, shown in traces)
   /// Foot locks during the blend (two-bone IK keeps a foot the clip has planted where it is shown);
-  /// a lock lasts until the clip lifts the foot, then its offset fades out over foot_lock_release_s.
+  /// a lock lasts until the clip lifts the foot, then its offset fades out over foot_lock_release_s of the clip having that foot in the air.
   bool foot_lock = true;
   /// Track a playing clip with its own joint rates as the PD's desired velocities (clip_target).
   bool target_velocity = true;
