@@ -46,5 +46,7 @@ set(POSEBENCH_VENV_PYTHON ${CMAKE_SOURCE_DIR}/.venv/bin/python)
 if(EXISTS ${POSEBENCH_VENV_PYTHON})
   add_test(NAME report_faults COMMAND ${POSEBENCH_VENV_PYTHON} -m pytest -q -p no:cacheprovider
            reports/tests/test_faults.py WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
-  set_tests_properties(report_faults PROPERTIES LABELS faults TIMEOUT 600)
+  # The longest single test: a high COST starts it first, so it overlaps the others under -j2 (with no
+  # cost data yet, as on a fresh CI checkout, CTest would run it last and alone).
+  set_tests_properties(report_faults PROPERTIES LABELS faults TIMEOUT 600 COST 10000)
 endif()
