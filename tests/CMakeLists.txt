@@ -42,8 +42,9 @@ foreach(src ${POSEBENCH_TEST_SOURCES})
 endforeach()
 
 # The report's fault tests (killed and full-disk `python -m reports`), with the project virtualenv.
+# Pure Python (no posebench binary): the sanitizer build would only run it a second time.
 set(POSEBENCH_VENV_PYTHON ${CMAKE_SOURCE_DIR}/.venv/bin/python)
-if(EXISTS ${POSEBENCH_VENV_PYTHON})
+if(EXISTS ${POSEBENCH_VENV_PYTHON} AND NOT POSEBENCH_SANITIZE)
   add_test(NAME report_faults COMMAND ${POSEBENCH_VENV_PYTHON} -m pytest -q -p no:cacheprovider
            reports/tests/test_faults.py WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
   # The longest single test: a high COST starts it first, so it overlaps the others under -j2 (with no
