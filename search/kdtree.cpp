@@ -1,28 +1,37 @@
 // kdtree: exact k-NN kd-tree over the principal-axis projection of the base (projection.h).
 //
-// Choices, each decided by timing the alternatives on real pose databases (the figures are in the
-// generated report, `make bench`, not here, where they would go stale):
+// Choices, each decided by timing the alternatives on real pose databases, the held-out set and the
+// hard cross sets of docs/benchmarks.md (the figures are in the generated report and the docs' measured
+// sections, not here, where they would go stale):
 //   rotate=pca over rotate=none: principal axes are the decisive choice (far fewer full distances).
 //   split=median over split=midpoint: slightly faster, and every leaf is full.
 //   pcs = 16: fewer coordinates let more candidates through the leaf filter, more cost memory and
 //         time per bound; 16 is where the two balance for d = 48.
-//   leaf = 16: larger leaves were within noise; 16 fills one SIMD block. Prefetching candidate rows helps.
-// - Splits along principal axes: the tree is built in the rotated space over the p leading principal
-//   coordinates (build param pcs, default 16), cutting the widest coordinate of each node. Pose data's
-//   variance is concentrated in a few axes, so cells shrink fastest along the directions that matter.
+//   residual=norm: far queries (poses unlike the base's) carry much of their distance outside the
+//         leading axes; the residual-norm coordinate lets both the leaf filter and the node boxes see it.
+//   bounds=box over bounds=cuts: a cell bound from the cuts above a node leaves most coordinates
+//         unbounded at the depths a 300k-point tree reaches (about one cut per coordinate), so on far
+//         queries nearly every leaf near the query had to be scanned; the children's real bounding
+//         boxes prune most of them, and cost one SIMD pass over 2 x 2p floats side by side.
+//   leaf = 64: with box bounds, fewer and larger leaves won on every set (32 and 128 were close).
+// - Splits along principal axes: the tree is built in the rotated space over the p projected
+//   coordinates, cutting the widest coordinate of each node. Pose data's variance is concentrated in
+//   a few axes, so cells shrink fastest along the directions that matter.
 // - Leaf-aligned median splits: the left child gets ceil(leaves/2) * leaf points, so every leaf is full
-//   and the tree balanced; a leaf of 16 points is one SoA block = one AVX-512 FMA per coordinate.
-// - Bounds: each internal node stores the gap between its children along the cut coordinate (max of
-//   the left child, min of the right), and the search keeps, per coordinate, the query's offset to
-//   the current cell (Arya & Mount's incremental distance), so the bound of a child costs O(1) and is
-//   the exact squared distance from the query to the hyper-rectangle implied by the cuts above it.
+//   and the tree balanced; leaves are whole SoA blocks of 16 points (one AVX-512 FMA per coordinate).
+// - Layout: a node's two children are adjacent (left at a, right at a + 1), and so are their boxes.
+// - Bounds (bounds=box): every node keeps the bounding box of its points' projected coordinates; a
+//   child's bound is the squared distance from the projected query to its box. (bounds=cuts: each
+//   internal node stores the gap between its children along the cut coordinate, and the search keeps
+//   per coordinate the query's offset to the current cell, Arya & Mount's incremental distance: O(1)
+//   per child, but only the cuts above a node bound it.)
 // - Search order: depth-first, nearer child first; a far child is skipped when its bound exceeds the
 //   current k-th best (times kPruneSlack, see projection.h).
 // - Leaves: partial distances over the p projected coordinates (lower bounds) filter candidates, whose
 //   exact distance is then taken on the original base row: results are bit-identical to brute force.
 // Distances: squared inside, true Euclidean in the output.
-// Memory beyond the base: n × p floats of projected copy, n int32 ids, 16 bytes per node, the p × d
-// projection. For d = 48, p = 16 that is about 0.36 of the base.
+// Memory beyond the base: n × p floats of projected copy, n int32 ids, 16 bytes per node plus 8p bytes
+// of box per node (bounds=box), the projection. For d = 48, p = 17 that is about 0.4 of the base.
 #include <algorithm>
 #include <cstring>
 #include <numeric>
@@ -39,7 +48,7 @@ namespace {
 struct Node {
   float lo_max = 0.f;    // internal: largest cut coordinate among the left child's points
   float hi_min = 0.f;    // internal: smallest cut coordinate among the right child's points
-  std::int32_t a = 0;    // internal: index of the right child (left child is this + 1); leaf: first slot
+  std::int32_t a = 0;    // internal: index of the left child (the right child is a + 1); leaf: first slot
   std::int16_t dim = -1; // internal: cut coordinate (projected space); leaf: -1
   std::uint16_t count = 0;  // leaf: number of points (<= leaf <= 4096)
 };
@@ -53,15 +62,17 @@ struct KdQueryParams final : QueryParams {
 
 class KdTree final : public Index, private detail::StreamTree {
  public:
-  KdTree(int leaf, int pcs, bool pca, Split split) : leaf_(leaf), pcs_(pcs), pca_(pca), split_(split) {}
+  KdTree(int leaf, int pcs, bool pca, Split split, bool residual, bool box)
+      : leaf_(leaf), pcs_(pcs), pca_(pca), split_(split), residual_(residual), box_(box) {}
 
   std::string spec() const override {
-    return "kdtree(leaf=" + std::to_string(leaf_) + ",pcs=" + std::to_string(pcs_) +
+    return "kdtree(bounds=" + std::string(box_ ? "box" : "cuts") + ",leaf=" + std::to_string(leaf_) +
+           ",pcs=" + std::to_string(pcs_) + ",residual=" + (residual_ ? "norm" : "none") +
            ",rotate=" + (pca_ ? "pca" : "none") + ",split=" + (split_ == Split::Median ? "median" : "midpoint") + ")";
   }
 
   void build(MatrixView base) override {
-    detail::ProjectedBase projected = detail::project_base(base, pcs_, pca_, "kdtree");
+    detail::ProjectedBase projected = detail::project_base(base, pcs_, pca_, "kdtree", residual_);
     base_ = base;
     proj_ = std::move(projected.proj);
     p_ = proj_.p;
@@ -72,7 +83,11 @@ class KdTree final : public Index, private detail::StreamTree {
     store_ = detail::BlockStore{};
     store_.p = p_;
     nodes_.reserve(static_cast<std::size_t>(2 * (n / leaf_ + 1)));
-    build_node(0, n);
+    boxes_.clear();
+    nodes_.emplace_back();
+    if (box_) boxes_.resize(static_cast<std::size_t>(2 * p_));
+    build_node(0, 0, n);
+    boxes_.shrink_to_fit();
     nodes_.shrink_to_fit();
     store_.values.shrink_to_fit();
     store_.ids.shrink_to_fit();
@@ -87,7 +102,7 @@ class KdTree final : public Index, private detail::StreamTree {
     detail::for_each_query(queries.rows, threads, stats, [&](std::int64_t qi, SearchStats& local) {
       Query ctx{queries.row(qi), detail::TopK(k), std::vector<float>(static_cast<std::size_t>(2 * p_), 0.f), &local};
       proj_.apply(ctx.q, ctx.buf.data());
-      descend(0, 0.f, ctx);
+      start(ctx);
       ctx.top.write(ids + qi * k, dists + qi * k);
     });
   }
@@ -101,7 +116,7 @@ class KdTree final : public Index, private detail::StreamTree {
   }
 
   std::size_t memory_bytes() const override {
-    return detail::bytes_of(nodes_) + store_.memory_bytes() + proj_.memory_bytes();
+    return detail::bytes_of(nodes_) + detail::bytes_of(boxes_) + store_.memory_bytes() + proj_.memory_bytes();
   }
   std::int64_t size() const override { return base_.rows; }
   std::int64_t dim() const override { return base_.cols; }
@@ -112,6 +127,7 @@ class KdTree final : public Index, private detail::StreamTree {
     detail::save_projection(out, proj_);
     detail::save_block_store(out, store_);
     out.vec(nodes_);
+    out.vec(boxes_);
   }
   void load_state(IndexReader& in, MatrixView base) override {
     proj_ = detail::load_projection(in, base.cols);
@@ -123,9 +139,13 @@ class KdTree final : public Index, private detail::StreamTree {
     for (std::int64_t i = 0; i < nn; ++i) {
       const Node& nd = nodes_[i];
       const bool ok = nd.dim < 0 ? nd.a >= 0 && nd.a + std::int64_t(nd.count) <= store_.slots
-                                 : nd.dim < p_ && nd.a > i + 1 && nd.a < nn && i + 1 < nn;
+                                 : nd.dim < p_ && nd.a > i && nd.a + 1 < nn;
       in.check(ok, "kdtree: node " + std::to_string(i) + " is inconsistent");
     }
+    in.check(proj_.residual() == residual_ || proj_.axis_count() == base.cols,
+             "kdtree: the saved projection's residual coordinate does not match the spec");
+    boxes_ = in.vec<float>("kdtree boxes");
+    in.check(boxes_.size() == (box_ ? std::size_t(nn) * 2 * p_ : 0), "kdtree: boxes of the wrong size");
     base_ = base;
   }
 
@@ -142,7 +162,7 @@ class KdTree final : public Index, private detail::StreamTree {
   void stream_search_bounded(const float* q, const float* qr, detail::TopK& top, SearchStats& st) const override {
     Query ctx{q, std::move(top), std::vector<float>(static_cast<std::size_t>(2 * p_), 0.f), &st};
     std::copy(qr, qr + p_, ctx.buf.begin());
-    descend(0, 0.f, ctx);
+    start(ctx);
     top = std::move(ctx.top);
   }
   struct Query {
@@ -152,16 +172,12 @@ class KdTree final : public Index, private detail::StreamTree {
     SearchStats* stats;
   };
 
-  void build_node(std::int64_t lo, std::int64_t hi) {
+  // Fills node `me` (already allocated, with its box slot) over order_[lo, hi). Siblings are allocated
+  // together, so the two boxes a search compares at a node lie side by side in memory.
+  void build_node(std::int32_t me, std::int64_t lo, std::int64_t hi) {
     const std::int64_t count = hi - lo;
-    const std::int32_t me = static_cast<std::int32_t>(nodes_.size());
-    nodes_.emplace_back();
-    if (count <= leaf_) {
-      nodes_[me].a = static_cast<std::int32_t>(store_.append(proj_, base_, order_.data() + lo, count, scratch_));
-      nodes_[me].count = static_cast<std::uint16_t>(count);
-      return;
-    }
-    // Widest projected coordinate of this node's points.
+    // Bounding box of this node's points over every projected coordinate: kept per node with
+    // bounds=box, and it names the widest coordinate to cut.
     std::vector<float> mn(p_, std::numeric_limits<float>::infinity()), mx(p_, -std::numeric_limits<float>::infinity());
     for (std::int64_t i = lo; i < hi; ++i) {
       const float* c = coords_.data() + std::int64_t(order_[i]) * p_;
@@ -169,6 +185,15 @@ class KdTree final : public Index, private detail::StreamTree {
         mn[j] = std::min(mn[j], c[j]);
         mx[j] = std::max(mx[j], c[j]);
       }
+    }
+    if (box_) {
+      std::copy(mn.begin(), mn.end(), boxes_.begin() + std::ptrdiff_t(me) * 2 * p_);
+      std::copy(mx.begin(), mx.end(), boxes_.begin() + std::ptrdiff_t(me) * 2 * p_ + p_);
+    }
+    if (count <= leaf_) {
+      nodes_[me].a = static_cast<std::int32_t>(store_.append(proj_, base_, order_.data() + lo, count, scratch_));
+      nodes_[me].count = static_cast<std::uint16_t>(count);
+      return;
     }
     int dim = 0;
     for (int j = 1; j < p_; ++j)
@@ -202,17 +227,49 @@ class KdTree final : public Index, private detail::StreamTree {
     float lo_max = -std::numeric_limits<float>::infinity(), hi_min = std::numeric_limits<float>::infinity();
     for (std::int64_t i = lo; i < mid; ++i) lo_max = std::max(lo_max, coord(order_[i]));
     for (std::int64_t i = mid; i < hi; ++i) hi_min = std::min(hi_min, coord(order_[i]));
-    build_node(lo, mid);
-    const std::int32_t right = static_cast<std::int32_t>(nodes_.size());
-    build_node(mid, hi);
+    const std::int32_t left = static_cast<std::int32_t>(nodes_.size());
+    nodes_.emplace_back();
+    nodes_.emplace_back();
+    if (box_) boxes_.resize(nodes_.size() * 2 * static_cast<std::size_t>(p_));
+    build_node(left, lo, mid);
+    build_node(left + 1, mid, hi);
     Node& nd = nodes_[me];
     nd.lo_max = lo_max;
     nd.hi_min = hi_min;
-    nd.a = right;
+    nd.a = left;
     nd.dim = static_cast<std::int16_t>(dim);
   }
 
-  // rd: squared distance from the projected query to this node's cell (a lower bound for its points).
+  void start(Query& ctx) const {
+    if (box_)
+      descend_box(0, ctx);
+    else
+      descend(0, 0.f, ctx);
+  }
+
+  // bounds=box: depth-first, nearer box first; a child whose box is farther than the current k-th best
+  // is skipped without touching its node.
+  void descend_box(std::int32_t ni, Query& ctx) const {
+    const Node& nd = nodes_[ni];
+    ++ctx.stats->nodes_visited;
+    if (nd.dim < 0) {
+      store_.scan(nd.a, nd.count, ctx.buf.data(), ctx.q, base_, ctx.top, *ctx.stats);
+      return;
+    }
+    // The children's boxes (side by side) hold their points' stored coordinates exactly, so their
+    // distances are lower bounds of the leaf filter's partial distances.
+    const std::int32_t l = nd.a, r = nd.a + 1;
+    float bb[2];
+    simd::kernels().box2(boxes_.data() + std::size_t(l) * 2 * p_, p_, ctx.buf.data(), bb);
+    const float bl = bb[0], br = bb[1];
+    const bool left_first = bl <= br;
+    const std::int32_t first = left_first ? l : r, second = left_first ? r : l;
+    const float b1 = left_first ? bl : br, b2 = left_first ? br : bl;
+    if (b1 <= ctx.top.worst() * detail::kPruneSlack) descend_box(first, ctx);
+    if (b2 <= ctx.top.worst() * detail::kPruneSlack) descend_box(second, ctx);
+  }
+
+  // bounds=cuts. rd: squared distance from the projected query to this node's cell (a lower bound for its points).
   void descend(std::int32_t ni, float rd, Query& ctx) const {
     const Node& nd = nodes_[ni];
     ++ctx.stats->nodes_visited;
@@ -228,7 +285,7 @@ class KdTree final : public Index, private detail::StreamTree {
     const float rd_left = rd - old * old + off_left * off_left;
     const float rd_right = rd - old * old + off_right * off_right;
     const bool left_first = off_left <= off_right;
-    const std::int32_t first = left_first ? ni + 1 : nd.a, second = left_first ? nd.a : ni + 1;
+    const std::int32_t first = left_first ? nd.a : nd.a + 1, second = left_first ? nd.a + 1 : nd.a;
     const float rd1 = left_first ? rd_left : rd_right, rd2 = left_first ? rd_right : rd_left;
     const float o1 = left_first ? off_left : off_right, o2 = left_first ? off_right : off_left;
     if (rd1 <= ctx.top.worst() * detail::kPruneSlack) {
@@ -245,6 +302,9 @@ class KdTree final : public Index, private detail::StreamTree {
   int leaf_, pcs_;
   bool pca_;
   Split split_;
+  bool residual_;
+  bool box_;
+  std::vector<float> boxes_;  // bounds=box: node i's box is lo at [2 p i, 2 p i + p), hi at [2 p i + p, 2 p (i + 1))
   MatrixView base_;
   int p_ = 0;
   detail::Projection proj_;
@@ -265,7 +325,14 @@ std::unique_ptr<Index> make_kdtree(const ParamMap& p) {
     throw SearchError("kdtree: rotate must be 'pca' or 'none', got '" + rotate + "'");
   if (split != "median" && split != "midpoint")
     throw SearchError("kdtree: split must be 'median' or 'midpoint', got '" + split + "'");
-  return std::make_unique<KdTree>(leaf, pcs, rotate == "pca", split == "median" ? Split::Median : Split::Midpoint);
+  const std::string residual = param_string(p, "residual");
+  if (residual != "norm" && residual != "none")
+    throw SearchError("kdtree: residual must be 'norm' or 'none', got '" + residual + "'");
+  const std::string bounds = param_string(p, "bounds");
+  if (bounds != "box" && bounds != "cuts")
+    throw SearchError("kdtree: bounds must be 'box' or 'cuts', got '" + bounds + "'");
+  return std::make_unique<KdTree>(leaf, pcs, rotate == "pca", split == "median" ? Split::Median : Split::Midpoint,
+                                  residual == "norm", bounds == "box");
 }
 
 }  // namespace
@@ -273,15 +340,21 @@ std::unique_ptr<Index> make_kdtree(const ParamMap& p) {
 POSEBENCH_REGISTER_INDEX(MethodInfo{
     "kdtree", "posebench",
     "exact kd-tree on principal axes: leaf-aligned median splits, incremental cell bounds, SIMD leaf blocks",
-    {ParamInfo{"leaf", "16", ParamInfo::Kind::Build, "points per leaf (a multiple of 16 fills SIMD blocks)"},
+    {ParamInfo{"bounds", "box", ParamInfo::Kind::Build,
+               "box: each node's bounding box over every projected coordinate; cuts: the cuts above it only"},
+     ParamInfo{"leaf", "64", ParamInfo::Kind::Build, "points per leaf (a multiple of 16 fills SIMD blocks)"},
      ParamInfo{"pcs", "16", ParamInfo::Kind::Build,
-               "principal coordinates kept for splits and leaf lower bounds (clamped to d)"},
+               "principal coordinates kept for splits and lower bounds (clamped to d; residual=norm adds one)"},
+     ParamInfo{"residual", "norm", ParamInfo::Kind::Build,
+               "norm: one more coordinate, the norm of what the pcs axes miss (tree splits and bounds use it)"},
      ParamInfo{"rotate", "pca", ParamInfo::Kind::Build, "pca: split along principal axes; none: original axes"},
      ParamInfo{"split", "median", ParamInfo::Kind::Build,
                "median: leaf-aligned median of the widest coordinate; midpoint: sliding midpoint"},
      ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
     make_kdtree,
     MethodTraits::always_exact({"kdtree", "kdtree(leaf=1)", "kdtree(leaf=40,pcs=3)",
-                                "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)"})});
+                                "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)", "kdtree(pcs=47,leaf=16)",
+                                "kdtree(bounds=cuts,residual=none,leaf=16)", "kdtree(bounds=cuts,leaf=1)",
+                                "kdtree(residual=none,leaf=16,pcs=3)"})});
 
 }  // namespace posebench::search

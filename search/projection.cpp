@@ -12,10 +12,11 @@
 
 namespace posebench::search::detail {
 
-Projection Projection::fit(MatrixView base, int p, bool pca) {
+Projection Projection::fit(MatrixView base, int a, bool pca, bool residual) {
   Projection out;
   out.d = base.cols;
-  out.p = static_cast<int>(std::clamp<std::int64_t>(p, 1, base.cols));
+  const int axes = static_cast<int>(std::clamp<std::int64_t>(a, 1, base.cols));
+  out.p = axes;
   const std::int64_t n = base.rows, d = base.cols;
   Eigen::VectorXd mean = Eigen::VectorXd::Zero(d);
   for (std::int64_t i = 0; i < n; ++i)
@@ -36,10 +37,11 @@ Projection Projection::fit(MatrixView base, int p, bool pca) {
 
   out.mean.assign(static_cast<std::size_t>(d), 0.f);
   for (std::int64_t j = 0; j < d; ++j) out.mean[j] = static_cast<float>(mean[j]);
-  out.axes.assign(static_cast<std::size_t>(out.p * d), 0.f);
+  out.axes.assign(static_cast<std::size_t>(axes * d), 0.f);
   out.variance.assign(static_cast<std::size_t>(d), 0.0);
+  if (residual && axes < d) out.p = axes + 1;
   if (!pca) {
-    for (int r = 0; r < out.p; ++r) out.axes[r * d + r] = 1.f;
+    for (int r = 0; r < axes; ++r) out.axes[r * d + r] = 1.f;
     std::vector<double> v(d);
     for (std::int64_t j = 0; j < d; ++j) v[j] = cov(j, j);
     out.variance = v;  // per original axis, in column order (not sorted: these are the axes used)
@@ -48,7 +50,7 @@ Projection Projection::fit(MatrixView base, int p, bool pca) {
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(cov);
   // Eigen sorts eigenvalues ascending: take them from the end.
   for (std::int64_t r = 0; r < d; ++r) out.variance[r] = std::max(0.0, eig.eigenvalues()[d - 1 - r]);
-  for (int r = 0; r < out.p; ++r)
+  for (int r = 0; r < axes; ++r)
     for (std::int64_t j = 0; j < d; ++j) out.axes[r * d + j] = static_cast<float>(eig.eigenvectors()(j, d - 1 - r));
   return out;
 }
@@ -63,19 +65,40 @@ void Projection::apply(const float* x, float* outp) const {
     c = heap.data();
   }
   for (std::int64_t j = 0; j < d; ++j) c[j] = x[j] - mean[j];
-  for (int r = 0; r < p; ++r) {
+  const int na = axis_count();
+  for (int r = 0; r < na; ++r) {
     const float* a = axes.data() + r * d;
     float s = 0.f;
 #pragma omp simd reduction(+ : s)
     for (std::int64_t j = 0; j < d; ++j) s += a[j] * c[j];
     outp[r] = s;
   }
+  if (na == p) return;
+  // Residual c - R^T y of the rounded coordinates y, formed in double from x itself (not as
+  // sqrt(|c|^2 - |y|^2), which cancels for points near the axes' span): query and base points get
+  // the same arithmetic, so equal inputs give equal coordinates. Axis by axis over contiguous rows.
+  double v[512];
+  std::vector<double> vheap;
+  double* res = v;
+  if (d > 512) {
+    vheap.resize(static_cast<std::size_t>(d));
+    res = vheap.data();
+  }
+  for (std::int64_t j = 0; j < d; ++j) res[j] = static_cast<double>(x[j]) - static_cast<double>(mean[j]);
+  for (int r = 0; r < na; ++r) {
+    const float* a = axes.data() + r * d;
+    const double y = outp[r];
+    for (std::int64_t j = 0; j < d; ++j) res[j] -= static_cast<double>(a[j]) * y;
+  }
+  double r2 = 0;
+  for (std::int64_t j = 0; j < d; ++j) r2 += res[j] * res[j];
+  outp[na] = static_cast<float>(std::sqrt(r2));
 }
 
 double Projection::kept_variance() const {
   const double total = std::accumulate(variance.begin(), variance.end(), 0.0);
   double kept = 0;
-  for (int r = 0; r < p && r < static_cast<int>(variance.size()); ++r) kept += variance[r];
+  for (int r = 0; r < axis_count() && r < static_cast<int>(variance.size()); ++r) kept += variance[r];
   return total > 0 ? kept / total : 1.0;
 }
 
@@ -131,12 +154,12 @@ void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, c
   }
 }
 
-ProjectedBase project_base(MatrixView base, int pcs, bool pca, const char* method) {
+ProjectedBase project_base(MatrixView base, int pcs, bool pca, const char* method, bool residual) {
   validate_base(base, method);
   if (base.rows > std::numeric_limits<std::int32_t>::max())
     throw SearchError(std::string(method) + ": at most 2^31-1 points, got " + std::to_string(base.rows));
   ProjectedBase out;
-  out.proj = Projection::fit(base, pcs, pca);
+  out.proj = Projection::fit(base, pcs, pca, residual);
   const int p = out.proj.p;
   out.coords.assign(static_cast<std::size_t>(base.rows * p), 0.f);
   for (std::int64_t i = 0; i < base.rows; ++i) out.proj.apply(base.row(i), out.coords.data() + i * p);

@@ -27,19 +27,32 @@ namespace posebench::search::detail {
 constexpr float kPruneSlack = 1.0f + 1e-4f;
 constexpr int kLanes = 16;  // points per SoA block: one AVX-512 register of floats
 
-/// x -> R (x - mean), R the p leading principal axes (rows, orthonormal, descending variance).
+/// x -> R (x - mean), R the a leading principal axes (rows, orthonormal, descending variance), and
+/// optionally one more coordinate: the residual norm |x - mean - R^T R (x - mean)|, the length of
+/// what the a axes do not see. The map x -> (R (x - mean), |residual|) shrinks distances too: for
+/// any x, q the residual of q - x is at least the difference of the two residual norms (reverse
+/// triangle inequality in the subspace orthogonal to the axes), so squared distances over all p
+/// output coordinates remain lower bounds of true squared distances, and every bound the trees
+/// build over projected coordinates stays valid. Far (out-of-distribution) queries carry most of
+/// their distance outside the leading axes; the residual coordinate is what lets a tree see it.
 struct Projection {
   std::int64_t d = 0;
-  int p = 0;
+  int p = 0;                    ///< output coordinates: axes rows, plus 1 with the residual coordinate
   std::vector<float> mean;      ///< d
-  std::vector<float> axes;      ///< p × d, row r = r-th principal axis
+  std::vector<float> axes;      ///< a × d (a = p, or p - 1 with the residual), row r = r-th principal axis
   std::vector<double> variance; ///< d eigenvalues of the covariance, descending (m^2)
 
-  /// Fits on `base`. pca = false keeps the original axes (identity rotation, first p columns), which
-  /// exists only to measure what the rotation buys. p is clamped to [1, d].
-  static Projection fit(MatrixView base, int p, bool pca);
+  /// Fits on `base` with `a` axes (clamped to [1, d]); residual = true appends the residual-norm
+  /// coordinate (dropped when a = d: nothing is left over). pca = false keeps the original axes
+  /// (identity rotation, first a columns), which exists only to measure what the rotation buys.
+  static Projection fit(MatrixView base, int a, bool pca, bool residual = false);
 
-  /// out[0..p) = R (x - mean).
+  /// Rows of `axes`.
+  int axis_count() const { return d > 0 ? static_cast<int>(static_cast<std::int64_t>(axes.size()) / d) : 0; }
+  /// True when the last output coordinate is the residual norm.
+  bool residual() const { return axis_count() < p; }
+
+  /// out[0..p) = R (x - mean), then the residual norm when residual().
   void apply(const float* x, float* out) const;
 
   /// Fraction of the total variance on the p kept axes.
@@ -82,6 +95,6 @@ struct ProjectedBase {
   std::vector<float> coords;         ///< n × proj.p, row i = proj.apply(base.row(i))
   std::vector<std::int32_t> order;   ///< 0 .. n-1, permuted by the tree build
 };
-ProjectedBase project_base(MatrixView base, int pcs, bool pca, const char* method);
+ProjectedBase project_base(MatrixView base, int pcs, bool pca, const char* method, bool residual = false);
 
 }  // namespace posebench::search::detail

@@ -196,7 +196,9 @@ Projection load_projection(IndexReader& in, std::int64_t d) {
   p.mean = in.vec<float>("projection mean");
   p.axes = in.vec<float>("projection axes");
   p.variance = in.vec<double>("projection variances");
-  in.check(p.mean.size() == std::size_t(d) && p.axes.size() == std::size_t(p.p * d) &&
+  // The axes fill p rows, or p - 1 when the last coordinate is the residual norm (projection.h).
+  in.check(p.mean.size() == std::size_t(d) &&
+               (p.axes.size() == std::size_t(p.p * d) || (p.p >= 2 && p.axes.size() == std::size_t((p.p - 1) * d))) &&
                p.variance.size() == std::size_t(d),
            "projection arrays of the wrong size");
   return p;

@@ -29,7 +29,7 @@ namespace posebench::search {
 
 /// 2: checksum64 gives each of the last (< 32) bytes a place of its own. Version 1 OR-ed them into one word
 /// by position mod 8, so a flipped bit there could go unseen; its files are refused ("save it again").
-constexpr std::uint32_t kSavedIndexVersion = 2;
+constexpr std::uint32_t kSavedIndexVersion = 3;
 
 /// A fast 64-bit checksum of `bytes` bytes (four interleaved multiply-rotate lanes; ~10 GB/s, not
 /// cryptographic: it guards against the wrong or a damaged file, not against an adversary).

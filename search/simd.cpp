@@ -54,7 +54,21 @@ void partial16_scalar(const float* blk, int p, const float* qr, float* out) {
     }
 }
 
-constexpr Kernels kScalar{Level::Scalar, l2sq_scalar, l2sq_rows16_scalar, l2sq_tile16_scalar, partial16_scalar};
+void box2_scalar(const float* boxes, int p, const float* qr, float* out) {
+  for (int b = 0; b < 2; ++b) {
+    const float* lo = boxes + 2 * b * p;
+    const float* hi = lo + p;
+    float s = 0.f;
+    for (int j = 0; j < p; ++j) {
+      const float g = std::max(std::max(lo[j] - qr[j], qr[j] - hi[j]), 0.f);
+      s += g * g;
+    }
+    out[b] = s;
+  }
+}
+
+constexpr Kernels kScalar{Level::Scalar,      l2sq_scalar,      l2sq_rows16_scalar,
+                          l2sq_tile16_scalar, partial16_scalar, box2_scalar};
 
 #if POSEBENCH_SIMD_X86
 // ---------------------------------------------------------------------------------------------
@@ -111,7 +125,29 @@ POSEBENCH_TARGET_AVX2 void partial16_avx2(const float* blk, int p, const float* 
   _mm256_storeu_ps(out + 8, hi);
 }
 
-constexpr Kernels kAvx2{Level::Avx2, l2sq_avx2, l2sq_rows16_avx2, l2sq_tile16_avx2, partial16_avx2};
+// Eight coordinates at a time, a masked load for the tail (the padding lanes read as 0 - 0: no gap).
+POSEBENCH_TARGET_AVX2 void box2_avx2(const float* boxes, int p, const float* qr, float* out) {
+  alignas(32) static const std::int32_t kMask[16] = {-1, -1, -1, -1, -1, -1, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0};
+  const __m256 zero = _mm256_setzero_ps();
+  for (int b = 0; b < 2; ++b) {
+    const float* lo = boxes + 2 * b * p;
+    const float* hi = lo + p;
+    __m256 acc = zero;
+    for (int j = 0; j < p; j += 8) {
+      const __m256i m = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kMask + 8 - std::min(8, p - j)));
+      const __m256 q = _mm256_maskload_ps(qr + j, m);
+      const __m256 g = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_maskload_ps(lo + j, m), q),
+                                                   _mm256_sub_ps(q, _mm256_maskload_ps(hi + j, m))),
+                                     zero);
+      acc = _mm256_fmadd_ps(g, g, acc);
+    }
+    const __m128 h = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
+    const __m128 h2 = _mm_add_ps(h, _mm_movehl_ps(h, h));
+    out[b] = _mm_cvtss_f32(_mm_add_ss(h2, _mm_shuffle_ps(h2, h2, 1)));
+  }
+}
+
+constexpr Kernels kAvx2{Level::Avx2, l2sq_avx2, l2sq_rows16_avx2, l2sq_tile16_avx2, partial16_avx2, box2_avx2};
 
 // ---------------------------------------------------------------------------------------------
 // AVX-512: one 16-lane accumulator per row, a masked tail for any d, and in l2sq_rows16 one
@@ -204,7 +240,27 @@ POSEBENCH_TARGET_AVX512 void partial16_avx512(const float* blk, int p, const flo
   _mm512_storeu_ps(out, acc);
 }
 
-constexpr Kernels kAvx512{Level::Avx512, l2sq_avx512, l2sq_rows16_avx512, l2sq_tile16_avx512, partial16_avx512};
+// Sixteen coordinates at a time with a masked tail.
+POSEBENCH_TARGET_AVX512 void box2_avx512(const float* boxes, int p, const float* qr, float* out) {
+  const __m512 zero = _mm512_setzero_ps();
+  for (int b = 0; b < 2; ++b) {
+    const float* lo = boxes + 2 * b * p;
+    const float* hi = lo + p;
+    __m512 acc = zero;
+    for (int j = 0; j < p; j += 16) {
+      const __mmask16 m = static_cast<__mmask16>(p - j >= 16 ? 0xFFFF : (1u << (p - j)) - 1u);
+      const __m512 q = _mm512_maskz_loadu_ps(m, qr + j);
+      const __m512 g = _mm512_max_ps(_mm512_max_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(m, lo + j), q),
+                                                   _mm512_sub_ps(q, _mm512_maskz_loadu_ps(m, hi + j))),
+                                     zero);
+      acc = _mm512_fmadd_ps(g, g, acc);
+    }
+    out[b] = hsum512(acc);
+  }
+}
+
+constexpr Kernels kAvx512{Level::Avx512,      l2sq_avx512,      l2sq_rows16_avx512,
+                          l2sq_tile16_avx512, partial16_avx512, box2_avx512};
 #endif  // POSEBENCH_SIMD_X86
 
 const Kernels& table(Level level) {

@@ -56,6 +56,10 @@ struct Kernels {
   /// out[l] = sum_j (blk[j * 16 + l] - qr[j])^2 for l < 16: squared distances of 16 points stored
   /// coordinate-major (a tree leaf block) over p coordinates. A lower bound, not bit-matched to l2sq.
   void (*partial16)(const float* blk, int p, const float* qr, float* out);
+  /// Squared distances from qr to two axis-aligned boxes over p coordinates (a tree node's two
+  /// children): box b has its lower corner at boxes + 2 b p and its upper corner at boxes + (2 b + 1) p;
+  /// out[b] = sum_j max(lo_j - qr_j, qr_j - hi_j, 0)^2. A lower bound, not bit-matched across paths.
+  void (*box2)(const float* boxes, int p, const float* qr, float* out);
 };
 
 /// The kernels of `level` without switching the active path (micro-benchmarks, kernel tests); throws

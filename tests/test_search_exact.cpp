@@ -5,6 +5,7 @@
 #include <thread>
 #include <tuple>
 
+#include "search/projection.h"
 #include "tests/search_testing.h"
 
 using namespace posebench::search;
@@ -69,6 +70,33 @@ TEST_P(ExactMethod, LowIntrinsicDimensionPoseLikeData) {
   index->build(base.view());
   const auto qp = index->make_query_params(query_map(c()));
   expect_exact(run(*index, q, 10, qp.get()), reference_dists(base, q, 10), base, q, c().spec + " pose-like");
+}
+
+TEST_P(ExactMethod, FarQueriesOffTheBasesSubspace) {
+  // Pose-like base (8 latent coordinates in 48 columns) and queries far from it: base rows pushed off
+  // the base's span by noise as large as the data's spread, so most of each query's distance lies
+  // outside the leading principal axes (the hard cross sets' situation, where the residual coordinate
+  // and the node boxes do the pruning). Bit-identical to brute force, ids and tie order included.
+  const Matrix latent = random_matrix(4000, 8, 31);
+  const Matrix mix = random_matrix(8, 48, 32);
+  Matrix base{std::vector<float>(4000 * 48), 4000, 48};
+  for (int i = 0; i < 4000; ++i)
+    for (int j = 0; j < 48; ++j) {
+      float s = 0;
+      for (int l = 0; l < 8; ++l) s += latent.values[i * 8 + l] * mix.values[l * 48 + j];
+      base.values[i * 48 + j] = std::tanh(s);
+    }
+  Matrix q = take_rows(base, 5, 30, 131);
+  const Matrix push = random_matrix(30, 48, 33, 0.8f);
+  for (std::size_t i = 0; i < q.values.size(); ++i) q.values[i] += push.values[i];
+  auto brute = make_index("brute");
+  brute->build(base.view());
+  auto index = make_index(c().spec);
+  index->build(base.view());
+  const Result want = run(*brute, q, 10);
+  const Result got = run(*index, q, 10, index->make_query_params(query_map(c())).get());
+  EXPECT_EQ(got.ids, want.ids) << c().spec << " far queries";
+  EXPECT_EQ(got.dists, want.dists) << c().spec << " far queries";
 }
 
 TEST_P(ExactMethod, DuplicatesAndTies) {
@@ -181,13 +209,48 @@ std::vector<ExactCase> exact_cases() {
 TEST(ExactMethodList, HoldsTheExactConfigurations) {
   const auto specs = exact_example_specs("posebench");
   for (const std::string want : {"brute", "kdtree", "kdtree(leaf=1)", "kdtree(leaf=40,pcs=3)",
-                                 "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)", "bbd",
+                                 "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)",
+                                 "kdtree(bounds=cuts,residual=none,leaf=16)", "bbd",
                                  "bbd(leaf=1,pcs=2,eps=0)", "bbd(leaf=24,pcs=48)"})
     EXPECT_NE(std::find(specs.begin(), specs.end(), want), specs.end()) << want;
   EXPECT_EQ(std::find(specs.begin(), specs.end(), "bbd(eps=0.2)"), specs.end()) << "bbd at eps > 0 is not exact";
   for (const std::string want : {"vptree", "vptree(leaf=1)", "spilltree(tau=0)", "spilltree(tau=0,leaf=1)"})
     EXPECT_NE(std::find(specs.begin(), specs.end(), want), specs.end()) << want;
   EXPECT_EQ(std::find(specs.begin(), specs.end(), "spilltree"), specs.end()) << "spilltree at tau > 0 is not exact";
+}
+
+TEST(Projection, ResidualCoordinateIsTheNormOfWhatTheAxesMissAndKeepsLowerBounds) {
+  const Matrix base = random_matrix(500, 12, 41);
+  const MatrixView bv = base.view();
+  const detail::Projection pr = detail::Projection::fit(bv, 4, true, true);
+  ASSERT_EQ(pr.p, 5);
+  ASSERT_EQ(pr.axis_count(), 4);
+  ASSERT_TRUE(pr.residual());
+  const Matrix q = random_matrix(40, 12, 42, 2.f);
+  std::vector<float> a(5), b(5);
+  for (std::int64_t i = 0; i < q.rows; ++i) {
+    const float* x = q.values.data() + i * 12;
+    pr.apply(x, a.data());
+    double r2 = 0;
+    for (int j = 0; j < 12; ++j) {
+      double v = double(x[j]) - pr.mean[j];
+      for (int r = 0; r < 4; ++r) v -= double(pr.axes[r * 12 + j]) * a[r];
+      r2 += v * v;
+    }
+    EXPECT_NEAR(a[4], std::sqrt(r2), 1e-5 * (1 + std::sqrt(r2))) << "query " << i;
+    for (std::int64_t t = 0; t < 50; ++t) {  // against base rows: projected distance <= true distance
+      const float* y = base.values.data() + t * 12;
+      pr.apply(y, b.data());
+      double lb = 0, full = 0;
+      for (int j = 0; j < 5; ++j) lb += double(a[j] - b[j]) * (a[j] - b[j]);
+      for (int j = 0; j < 12; ++j) full += double(x[j] - y[j]) * (x[j] - y[j]);
+      EXPECT_LE(lb, full * (1 + 1e-5)) << "query " << i << " row " << t;
+    }
+  }
+  // Every axis kept: nothing is left over, so no residual coordinate.
+  const detail::Projection all = detail::Projection::fit(bv, 12, true, true);
+  EXPECT_EQ(all.p, 12);
+  EXPECT_FALSE(all.residual());
 }
 
 INSTANTIATE_TEST_SUITE_P(Search, ExactMethod,

@@ -23,7 +23,7 @@ TEST(SearchRegistry, SplitsBuildAndQueryParamsWithDefaults) {
   const ParsedSpec b = parse_spec("brute");
   EXPECT_TRUE(b.build.empty());
   EXPECT_EQ(b.query, (ParamMap{{"threads", "0"}}));
-  EXPECT_EQ(parse_spec("kdtree()").build.at("leaf"), "16");
+  EXPECT_EQ(parse_spec("kdtree()").build.at("leaf"), "64");
 }
 
 TEST(SearchRegistry, NestedSpecIsOneValue) {

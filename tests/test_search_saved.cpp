@@ -27,6 +27,7 @@ const std::vector<std::pair<std::string, std::vector<ParamMap>>> kSaveable = {
     {"kdtree(leaf=40,pcs=3)", {{}}},
     {"kdtree(leaf=1)", {{}}},
     {"kdtree(rotate=none,split=midpoint)", {{}}},
+    {"kdtree(bounds=cuts,residual=none,leaf=16)", {{}}},
     {"bbd", {{}, {{"eps", "0.5"}}}},
     {"bbd(leaf=8,pcs=4)", {{{"eps", "2"}}}},
     {"lsh", {{}, {{"probes", "0"}}, {{"probes", "40"}}}},

@@ -3,8 +3,11 @@
 // pretending the CPU lacks the upper paths).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
+#include <random>
 #include <string>
+#include <vector>
 
 #include "search/common.h"
 #include "search/simd.h"
@@ -61,6 +64,41 @@ TEST(SearchSimd, SetLevelSwitchesTheKernels) {
     EXPECT_EQ(&simd::kernels(), &simd::kernels_for(l));
   }
   simd::set_level(before);
+}
+
+TEST(SearchSimd, Box2IsTheSquaredDistanceToEachBoxOnEveryPath) {
+  // Widths around the vector sizes (tails of 1..15 lanes), queries inside, outside and on the faces.
+  std::mt19937 rng(3);
+  std::normal_distribution<float> g(0.f, 1.f);
+  for (const int p : {1, 3, 7, 8, 9, 15, 16, 17, 24, 33})
+    for (int trial = 0; trial < 20; ++trial) {
+      std::vector<float> boxes(static_cast<std::size_t>(4 * p)), q(static_cast<std::size_t>(p));
+      double want[2] = {0, 0};
+      for (int b = 0; b < 2; ++b)
+        for (int j = 0; j < p; ++j) {
+          const float a = g(rng), c = g(rng);
+          float& lo = boxes[2 * b * p + j];
+          float& hi = boxes[(2 * b + 1) * p + j];
+          lo = std::min(a, c);
+          hi = std::max(a, c);
+        }
+      for (int j = 0; j < p; ++j) q[j] = trial % 5 == 0 ? boxes[j] : 1.5f * g(rng);  // on box 0's lower face
+      for (int b = 0; b < 2; ++b)
+        for (int j = 0; j < p; ++j) {
+          const double lo = boxes[2 * b * p + j], hi = boxes[(2 * b + 1) * p + j];
+          const double gap = std::max({lo - q[j], q[j] - hi, 0.0});
+          want[b] += gap * gap;
+        }
+      for (auto l : simd::supported_levels()) {
+        float out[2] = {-1.f, -1.f};
+        simd::kernels_for(l).box2(boxes.data(), p, q.data(), out);
+        for (int b = 0; b < 2; ++b)
+          EXPECT_NEAR(out[b], want[b], 1e-5 * (1 + want[b])) << simd::name(l) << " p=" << p << " box " << b;
+        if (trial % 5 == 0) {
+          EXPECT_EQ(out[0], 0.f) << simd::name(l) << " p=" << p << ": a query on the box";
+        }
+      }
+    }
 }
 
 TEST(SearchSimd, AnUnsupportedPathIsAClearErrorNotACrash) {
