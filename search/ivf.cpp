@@ -4,12 +4,16 @@
 // Build: the base is rotated onto its p leading principal axes (projection.h), k-means (seeded, on a
 // sample) cuts the projected points into nlist cells, and each cell's points are stored contiguously
 // in the SoA leaf store with the cell's bounding box in the p coordinates and the range of its points'
-// residual norms |x - mean - R^T R (x - mean)| (what the p axes do not see).
+// residual norms |x - mean - R^T R (x - mean)| (what the p axes do not see). Each cell starts a block,
+// and inside it the points are ordered by median splits into groups of 16 (kdtree.cpp's leaf-aligned
+// splits over the p coordinates and the residual norm), so every 16-point block is compact and keeps
+// its own box.
 // Search: the query's distance to every centroid (in p coordinates) orders the cells; the nearest
 // `nprobe` cells are visited in that order, but a cell whose bound (the larger of the squared distances
 // from the query to its box and to its ball around the centroid, plus the squared gap between the
 // query's residual norm and the cell's range: a lower bound of every point's true squared distance in
-// it) exceeds the current k-th best is skipped. Inside a cell, partial distances over the p coordinates
+// it) exceeds the current k-th best is skipped. Inside a cell, a block whose box (p coordinates and
+// residual range) is farther than the current k-th best is skipped, and partial distances over the p coordinates
 // plus the squared gap between the point's and the query's residual norms filter points before their
 // exact distance on the original row, so every reported distance is bit-identical to brute force's and
 // recall is the only approximation. nprobe=0 visits every cell in that order with the same skipping:
@@ -19,8 +23,8 @@
 // time proving that far cells are empty; the true neighbours lie in the few cells whose centroids are
 // nearest, and the partial-distance filter makes scanning those cells cheap.
 // Distances: squared inside, true Euclidean in the output.
-// Memory beyond the base: n × (p + 1) floats (leaf store, residual norms) + n int32 ids, nlist × (3p + 3)
-// floats.
+// Memory beyond the base: n × (p + 1) floats (leaf store, residual norms) + n int32 ids, 2 (p + 1) floats
+// per block of 16 (up to 15 padding slots per cell), nlist × (4p + 3) floats (centroids twice, boxes).
 // Threads: build is single-threaded; search is const, OpenMP over queries (`threads`).
 #include <algorithm>
 #include <cmath>
@@ -62,6 +66,13 @@ class IvfIndex final : public Index {
     nlist_ = static_cast<int>(std::clamp<std::int64_t>(nlist_, 1, n));
     const std::vector<float>& coords = pb.coords;
     train(coords, n);
+    // Centroids also in SoA blocks of 16, so one partial16 call measures 16 of them per query.
+    cblocks_.assign(static_cast<std::size_t>((nlist_ + detail::kLanes - 1) / detail::kLanes) * p_ * detail::kLanes,
+                    detail::BlockStore::kPad);
+    for (int c = 0; c < nlist_; ++c)
+      for (int a = 0; a < p_; ++a)
+        cblocks_[(std::size_t(c / detail::kLanes) * p_ + a) * detail::kLanes + c % detail::kLanes] =
+            centroids_[std::size_t(c) * p_ + a];
     // Assign every point to its nearest centroid, then store the cells one after the other.
     std::vector<std::int32_t> cell(static_cast<std::size_t>(n));
     for (std::int64_t i = 0; i < n; ++i) cell[i] = nearest_centroid(coords.data() + i * p_);
@@ -71,13 +82,20 @@ class IvfIndex final : public Index {
     store_ = detail::BlockStore{};
     store_.p = p_;
     first_.assign(static_cast<std::size_t>(nlist_ + 1), 0);
+    end_.assign(static_cast<std::size_t>(nlist_), 0);
     boxes_.assign(static_cast<std::size_t>(nlist_) * (2 * p_ + 3), 0.f);
-    std::vector<float> point_resid(static_cast<std::size_t>(n));
     std::vector<float> scratch;
+    std::vector<float> all_resid(static_cast<std::size_t>(n));
+    for (std::int64_t t = 0; t < n; ++t) all_resid[t] = residual_norm(base.row(t), coords.data() + t * p_);
     for (std::int64_t i = 0, c = 0; c < nlist_; ++c) {
       std::int64_t j = i;
       while (j < n && cell[order[j]] == c) ++j;
+      // Each cell starts a block, and its points are ordered by median splits into groups of 16, so
+      // each block is a compact group with a tight box.
+      kd_order(order.data() + i, j - i, coords, all_resid);
+      store_.slots = (store_.slots + detail::kLanes - 1) / detail::kLanes * detail::kLanes;
       first_[c] = store_.append(proj_, base_, order.data() + i, j - i, scratch);
+      end_[c] = store_.slots;
       float* b = boxes_.data() + c * (2 * p_ + 3);
       std::fill(b, b + p_, std::numeric_limits<float>::infinity());
       std::fill(b + p_, b + 2 * p_, -std::numeric_limits<float>::infinity());
@@ -88,8 +106,7 @@ class IvfIndex final : public Index {
           b[a] = std::min(b[a], y[a]);
           b[p_ + a] = std::max(b[p_ + a], y[a]);
         }
-        const float r = residual_norm(base.row(order[t]), y);
-        point_resid[static_cast<std::size_t>(t)] = r;
+        const float r = all_resid[order[t]];
         rlo = std::min(rlo, r);
         rhi = std::max(rhi, r);
         radius = std::max(radius, std::sqrt(l2(y, centroids_.data() + c * p_)));
@@ -105,7 +122,32 @@ class IvfIndex final : public Index {
     // Slot order is cell order, so the residual norms line up with the store's slots (padding lanes
     // keep 0: their partial distance is already huge).
     resid_.assign(store_.ids.size(), 0.f);
-    std::copy(point_resid.begin(), point_resid.end(), resid_.begin());
+    for (std::int64_t s = 0; s < store_.slots; ++s)
+      if (store_.ids[s] >= 0) resid_[s] = all_resid[store_.ids[s]];
+    // Block boxes: p coordinates and the residual range (widened for rounding like the cells'),
+    // real lanes only.
+    const std::int64_t nblocks = static_cast<std::int64_t>(store_.ids.size()) / detail::kLanes;
+    const int pb1 = p_ + 1;
+    bbox_.assign(static_cast<std::size_t>(nblocks) * 2 * pb1 + 2 * pb1, 0.f);  // one spare box: pairs
+    for (std::int64_t b = 0; b < nblocks; ++b) {
+      float* lo = bbox_.data() + b * 2 * pb1;
+      float* hi = lo + pb1;
+      std::fill(lo, lo + pb1, std::numeric_limits<float>::infinity());
+      std::fill(hi, hi + pb1, -std::numeric_limits<float>::infinity());
+      for (int l = 0; l < detail::kLanes; ++l) {
+        const std::int64_t s = b * detail::kLanes + l;
+        if (store_.ids[s] < 0) continue;
+        for (int a = 0; a < p_; ++a) {
+          const float v = store_.values[(b * p_ + a) * detail::kLanes + l];
+          lo[a] = std::min(lo[a], v);
+          hi[a] = std::max(hi[a], v);
+        }
+        lo[p_] = std::min(lo[p_], resid_[s]);
+        hi[p_] = std::max(hi[p_], resid_[s]);
+      }
+      lo[p_] = std::max(0.f, lo[p_] * (1.f - 1e-4f) - 1e-5f);
+      hi[p_] = hi[p_] * (1.f + 1e-4f) + 1e-5f;
+    }
     store_.values.shrink_to_fit();
     store_.ids.shrink_to_fit();
   }
@@ -121,15 +163,23 @@ class IvfIndex final : public Index {
       std::vector<float> qr(static_cast<std::size_t>(p_));
       proj_.apply(q, qr.data());
       const float rq = residual_norm(q, qr.data());
+      qr.push_back(rq);  // qr[p] = rq: the block boxes' last coordinate
       std::vector<std::pair<float, std::int32_t>> order(static_cast<std::size_t>(nlist_));
-      for (int c = 0; c < nlist_; ++c) order[c] = {l2(qr.data(), centroids_.data() + c * p_), c};
-      std::partial_sort(order.begin(), order.begin() + probes, order.end());
+      alignas(64) float part[detail::kLanes];
+      const simd::Kernels& kern = simd::kernels();
+      for (int b = 0; b * detail::kLanes < nlist_; ++b) {
+        kern.partial16(cblocks_.data() + std::size_t(b) * p_ * detail::kLanes, p_, qr.data(), part);
+        for (int l = 0; l < detail::kLanes && b * detail::kLanes + l < nlist_; ++l)
+          order[b * detail::kLanes + l] = {part[l], b * detail::kLanes + l};
+      }
+      std::nth_element(order.begin(), order.begin() + (probes - 1), order.end());
+      std::sort(order.begin(), order.begin() + probes);
       detail::TopK top(k);
       for (int i = 0; i < probes; ++i) {
         const std::int32_t c = order[i].second;
         ++local.nodes_visited;
         if (cell_bound(c, qr.data(), rq, order[i].first) > top.worst() * detail::kPruneSlack) continue;
-        scan(first_[c], first_[c + 1], qr.data(), rq, q, top, local);
+        scan(first_[c], end_[c], qr.data(), rq, q, top, local);
       }
       top.write(ids + qi * k, dists + qi * k);
     });
@@ -146,7 +196,8 @@ class IvfIndex final : public Index {
   }
 
   std::size_t memory_bytes() const override {
-    return store_.memory_bytes() + proj_.memory_bytes() + detail::bytes_of(centroids_) + detail::bytes_of(boxes_) + detail::bytes_of(resid_) +
+    return store_.memory_bytes() + proj_.memory_bytes() + detail::bytes_of(centroids_) + detail::bytes_of(cblocks_) + detail::bytes_of(boxes_) +
+           detail::bytes_of(resid_) + detail::bytes_of(bbox_) + detail::bytes_of(end_) +
            detail::bytes_of(first_);
   }
   std::int64_t size() const override { return base_.rows; }
@@ -203,15 +254,50 @@ class IvfIndex final : public Index {
     }
   }
 
-  // |x - mean - R^T y| formed in double (see kdtree.cpp's residual_norm).
+  // |x - mean - R^T y| formed in double, axis by axis over contiguous rows.
   float residual_norm(const float* x, const float* y) const {
-    double r2 = 0;
-    for (std::int64_t j = 0; j < base_.cols; ++j) {
-      double c = static_cast<double>(x[j]) - proj_.mean[j];
-      for (int a = 0; a < p_; ++a) c -= static_cast<double>(proj_.axes[a * base_.cols + j]) * y[a];
-      r2 += c * c;
+    const std::int64_t d = base_.cols;
+    double stack[512];
+    std::vector<double> heap;
+    double* c = stack;
+    if (d > 512) {
+      heap.resize(static_cast<std::size_t>(d));
+      c = heap.data();
     }
+    for (std::int64_t j = 0; j < d; ++j) c[j] = static_cast<double>(x[j]) - proj_.mean[j];
+    for (int a = 0; a < p_; ++a) {
+      const float* ax = proj_.axes.data() + a * d;
+      const double ya = y[a];
+      for (std::int64_t j = 0; j < d; ++j) c[j] -= static_cast<double>(ax[j]) * ya;
+    }
+    double r2 = 0;
+    for (std::int64_t j = 0; j < d; ++j) r2 += c[j] * c[j];
     return static_cast<float>(std::sqrt(r2));
+  }
+
+  // Orders ids[0, count) by median splits of the widest of the p coordinates and the residual norm
+  // into groups of kLanes (leaf-aligned, as in kdtree.cpp), so consecutive blocks are compact.
+  void kd_order(std::int32_t* ids, std::int64_t count, const std::vector<float>& coords,
+                const std::vector<float>& resid) const {
+    if (count <= detail::kLanes) return;
+    auto coord = [&](std::int32_t id, int a) { return a < p_ ? coords[std::size_t(id) * p_ + a] : resid[id]; };
+    int dim = 0;
+    float width = -1.f;
+    for (int a = 0; a <= p_; ++a) {
+      float mn = std::numeric_limits<float>::infinity(), mx = -mn;
+      for (std::int64_t i = 0; i < count; ++i) {
+        const float v = coord(ids[i], a);
+        mn = std::min(mn, v);
+        mx = std::max(mx, v);
+      }
+      if (mx - mn > width) width = mx - mn, dim = a;
+    }
+    const std::int64_t groups = (count + detail::kLanes - 1) / detail::kLanes;
+    const std::int64_t mid = std::min(count - 1, ((groups + 1) / 2) * detail::kLanes);
+    std::nth_element(ids, ids + mid, ids + count,
+                     [&](std::int32_t a, std::int32_t b) { return coord(a, dim) < coord(b, dim); });
+    kd_order(ids, mid, coords, resid);
+    kd_order(ids + mid, count - mid, coords, resid);
   }
 
   // A lower bound of every point's true squared distance in cell c: in the p coordinates the larger of
@@ -223,7 +309,8 @@ class IvfIndex final : public Index {
     float s = 0.f;
 #pragma omp simd reduction(+ : s)
     for (int j = 0; j < p_; ++j) {
-      const float g = std::max(std::max(b[j] - qr[j], qr[j] - b[p_ + j]), 0.f);
+      const float below = b[j] - qr[j], above = qr[j] - b[p_ + j];
+      const float g = below > above ? (below > 0.f ? below : 0.f) : (above > 0.f ? above : 0.f);
       s += g * g;
     }
     const float ball = std::max(std::sqrt(dc) * (1.f - 1e-4f) - b[2 * p_ + 2], 0.f);
@@ -239,7 +326,13 @@ class IvfIndex final : public Index {
             SearchStats& stats) const {
     alignas(64) float part[detail::kLanes];
     const simd::Kernels& kern = simd::kernels();
-    for (std::int64_t b = start / detail::kLanes; b * detail::kLanes < end; ++b) {
+    float bb[2] = {0.f, 0.f};
+    const std::int64_t b0 = start / detail::kLanes;
+    for (std::int64_t b = b0; b * detail::kLanes < end; ++b) {
+      // Block boxes two at a time (the pair's boxes lie side by side); a block whose box is farther than
+      // the current k-th best cannot hold a better point.
+      if ((b - b0) % 2 == 0) kern.box2(bbox_.data() + b * 2 * (p_ + 1), p_ + 1, qr, bb);
+      if (bb[(b - b0) % 2] > top.worst() * detail::kPruneSlack) continue;
       kern.partial16(store_.values.data() + b * p_ * detail::kLanes, p_, qr, part);
       const float* br = resid_.data() + b * detail::kLanes;
 #pragma omp simd
@@ -276,9 +369,12 @@ class IvfIndex final : public Index {
   detail::Projection proj_;
   detail::BlockStore store_;
   std::vector<float> centroids_;     // nlist × p
+  std::vector<float> cblocks_;       // the centroids in SoA blocks of 16 (padding lanes kPad)
   std::vector<float> boxes_;         // nlist × (lo[p], hi[p], residual min, max, radius in p coordinates)
   std::vector<float> resid_;         // per store slot: the point's residual norm (0 in padding lanes)
-  std::vector<std::int64_t> first_;  // nlist + 1 slot offsets into store_
+  std::vector<float> bbox_;          // per block (+1 spare): lo[p + 1], hi[p + 1] over p coordinates and residual
+  std::vector<std::int64_t> first_;  // nlist + 1 slot offsets into store_ (cell c starts a block at first_[c])
+  std::vector<std::int64_t> end_;    // nlist: one past cell c's last slot (padding up to the next block follows)
 };
 
 std::unique_ptr<Index> make_ivf(const ParamMap& p) {
