@@ -50,6 +50,8 @@ constexpr std::int64_t kGroup = 8;
 // A step longer than this many previous k-th distances is a jump: the bounds kept then say little
 // about the new query, and a cold search is cheaper than measuring most of them again.
 constexpr double kJump = 2.0;
+// Principal axes the stream's own bounds keep (at least the tree's; at most d).
+constexpr int kStreamPcs = 24;
 
 class TreeStream final : public StreamSearch {
  public:
@@ -58,7 +60,7 @@ class TreeStream final : public StreamSearch {
         base_(tree.stream_base()), k_(k), params_(params), opts_(o), p_(proj_.p), top_(k),
         qr_(static_cast<std::size_t>(p_)), prev_(static_cast<std::size_t>(k)),
         prev_q_(static_cast<std::size_t>(base_.cols)), mark_(static_cast<std::size_t>(base_.rows), 0) {
-    if (opts_.warm && opts_.kinetic) build_boxes();
+    if (opts_.warm && opts_.kinetic) build_bounds();
   }
 
   void reset() override {
@@ -81,10 +83,10 @@ class TreeStream final : public StreamSearch {
 
  private:
   // One level of the box hierarchy: supergroups (0), groups (1), blocks (2). Per node: its box in the
-  // projected space (lo[p], hi[p]), and its KEY: a lower bound b of its points' distance to the query
-  // at which it was last measured, stored as b + path_ then, with `at` = path_ then. Since the path
-  // since is at least the query's displacement and every bound here is 1-Lipschitz in the query,
-  // key - path_ is a lower bound now (-inf: never measured).
+  // stream's projected space (lo[P], hi[P]), and its KEY: a lower bound b of its points' distance to
+  // the query at which it was last measured, stored as b + path_ then, with `at` = path_ then. Since
+  // the path since is at least the query's displacement and every bound here is 1-Lipschitz in the
+  // query, key - path_ is a lower bound now (-inf: never measured).
   struct Level {
     std::vector<float> box;
     std::vector<double> key, at;
@@ -102,12 +104,14 @@ class TreeStream final : public StreamSearch {
       cold(q, ids, dists, st);
       return;
     }
-    proj_.apply(q, qr_.data());
-    seed(q, st);
     if (!opts_.kinetic) {
+      proj_.apply(q, qr_.data());
+      seed(q, st);
       bounded_walk(q, ids, dists, st);
       return;
     }
+    sproj_.apply(q, sq_.data());
+    seed(q, st);
     kinetic(q, st);
     ++st.warm_queries;
     unmark_seeds();
@@ -120,13 +124,23 @@ class TreeStream final : public StreamSearch {
     remember(q, ids, dists);
   }
 
-  // Tight boxes of every block of the store, of groups of kGroup consecutive blocks and of supergroups
-  // of kGroup groups. The store's slots are in tree (depth-first) order, so consecutive blocks are
-  // neighbours in space and a group's box is small.
-  void build_boxes() {
+  // The stream's own coordinates and bounds. Its projection keeps more principal axes (kStreamPcs)
+  // than the tree's: the extra axes carry little variance but much of the distance between a query
+  // and the points near its k-th neighbour, so the block lower bound lets far fewer points through to
+  // an exact measurement (a random read of a base row). Each block of 16 slots (the tree's order, so
+  // a block's points are near each other) keeps its tight box and its points as 8-bit codes on the
+  // box's grid: point l, coordinate j ~ lo_j + code * (hi_j - lo_j) / 255; err_[b] bounds the distance
+  // between any point of the block and its decoded copy, so (decoded distance - err) is a lower bound
+  // of the projected (hence the true) distance by the triangle inequality. A block scan then reads
+  // a quarter of what the float copy would, over more coordinates. Groups of kGroup blocks and
+  // supergroups of kGroup groups keep their boxes.
+  void build_bounds() {
+    sproj_ = Projection::fit(base_, std::max(p_, kStreamPcs), true);
+    P_ = sproj_.p;
+    sq_.assign(static_cast<std::size_t>(P_), 0.f);
+    const std::size_t P = static_cast<std::size_t>(P_);
     const std::int64_t nb = (store_.slots + kLanes - 1) / kLanes;
     const std::int64_t counts[3] = {(nb + kGroup * kGroup - 1) / (kGroup * kGroup), (nb + kGroup - 1) / kGroup, nb};
-    const std::size_t P = static_cast<std::size_t>(p_);
     for (int lv = 0; lv < 3; ++lv) {
       Level& L = levels_[lv];
       const std::size_t n = static_cast<std::size_t>(counts[lv]);
@@ -138,33 +152,55 @@ class TreeStream final : public StreamSearch {
         std::fill(L.box.begin() + i * 2 * P + P, L.box.begin() + (i + 1) * 2 * P, -kInf);
       }
     }
+    codes_.assign(static_cast<std::size_t>(nb) * kLanes * P, 0);
+    err_.assign(static_cast<std::size_t>(nb), 0.f);
+    std::vector<float> pts(kLanes * P);  // lane-major projected points of one block
     for (std::int64_t b = 0; b < nb; ++b) {
-      const float* blk = store_.values.data() + b * p_ * kLanes;
+      const std::int32_t* bid = store_.ids.data() + b * kLanes;
       float* box[3] = {levels_[0].box.data() + static_cast<std::size_t>(b / (kGroup * kGroup)) * 2 * P,
                        levels_[1].box.data() + static_cast<std::size_t>(b / kGroup) * 2 * P,
                        levels_[2].box.data() + static_cast<std::size_t>(b) * 2 * P};
       for (int l = 0; l < kLanes; ++l) {
-        if (store_.ids[static_cast<std::size_t>(b * kLanes + l)] < 0) continue;  // padding
-        for (int j = 0; j < p_; ++j) {
-          const float v = blk[j * kLanes + l];
+        if (bid[l] < 0) continue;  // padding
+        float* v = pts.data() + l * P;
+        sproj_.apply(base_.row(bid[l]), v);
+        for (std::size_t j = 0; j < P; ++j)
           for (float* bx : box) {
-            bx[j] = std::min(bx[j], v);
-            bx[P + j] = std::max(bx[P + j], v);
+            bx[j] = std::min(bx[j], v[j]);
+            bx[P + j] = std::max(bx[P + j], v[j]);
           }
-        }
       }
+      const float* lo = box[2];
+      const float* hi = box[2] + P;
+      std::uint8_t* code = codes_.data() + static_cast<std::size_t>(b) * kLanes * P;
+      double worst = 0;
+      for (int l = 0; l < kLanes; ++l) {
+        if (bid[l] < 0) continue;
+        double e2 = 0;
+        for (std::size_t j = 0; j < P; ++j) {
+          const float s = (hi[j] - lo[j]) * kInv255;  // the scan's own arithmetic, so decoding agrees
+          const float v = pts[l * P + j];
+          const float c = s > 0.f ? std::clamp(std::nearbyint((v - lo[j]) / s), 0.f, 255.f) : 0.f;
+          code[j * kLanes + l] = static_cast<std::uint8_t>(c);
+          const double e = static_cast<double>(v) - static_cast<double>(std::fma(c, s, lo[j]));
+          e2 += e * e;
+        }
+        worst = std::max(worst, e2);
+      }
+      // Rounded up, with room for the float rounding of the scan's differences.
+      err_[static_cast<std::size_t>(b)] = static_cast<float>(std::sqrt(worst) * (1.0 + 1e-5)) + 1e-7f;
     }
   }
 
-  // Squared distance from the projected query to a box (lo[p], hi[p]): a lower bound of the partial
+  // Squared distance from the projected query to a box (lo[P], hi[P]): a lower bound of the projected
   // (hence the true) squared distance of every point in it. An empty box (lo = +inf) is infinitely far.
   float box_dist2(const float* box) const {
     const float* lo = box;
-    const float* hi = box + p_;
-    const float* v = qr_.data();
+    const float* hi = box + P_;
+    const float* v = sq_.data();
     int j = 0;
     __m256 acc = _mm256_setzero_ps();
-    for (; j + 8 <= p_; j += 8) {
+    for (; j + 8 <= P_; j += 8) {
       const __m256 q8 = _mm256_loadu_ps(v + j);
       const __m256 o = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(lo + j), q8),
                                                    _mm256_sub_ps(q8, _mm256_loadu_ps(hi + j))),
@@ -174,31 +210,47 @@ class TreeStream final : public StreamSearch {
     alignas(32) float lanes[8];
     _mm256_store_ps(lanes, acc);
     float s = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
-    for (; j < p_; ++j) {
+    for (; j < P_; ++j) {
       const float o = std::max(std::max(lo[j] - v[j], v[j] - hi[j]), 0.f);
       s += o * o;
     }
     return s;
   }
 
+  // Thresholds derived from the current k-th best, recomputed only when it changes (most nodes are
+  // tested against the same value).
+  void sync() {
+    const float w = top_.worst();
+    if (w == w_) return;
+    w_ = w;
+    bound_ = w * kPruneSlack;
+    root_ = std::sqrt(bound_);
+    thr_ = static_cast<double>(root_) * kKeySlack + 1e-6 + path_;
+    inside_ = static_cast<double>(std::sqrt(w)) / kKeySlack;
+  }
   // Key threshold: a node whose key exceeds it cannot hold a point that beats or ties the k-th best.
-  double thr() const { return static_cast<double>(std::sqrt(top_.worst() * kPruneSlack)) * kKeySlack + 1e-6 + path_; }
+  double thr() {
+    sync();
+    return thr_;
+  }
+  // Key of a node whose lower bound is `lb` (true distance) now, rounded down.
+  double key_at(float lb) const { return static_cast<double>(lb) / kKeySlack - 1e-6 + path_; }
   // Key of a node whose squared lower bound is d2 now (rounded down, as the trees' kPruneSlack allows).
-  double key_of(float d2) const { return static_cast<double>(std::sqrt(d2 / kPruneSlack)) / kKeySlack - 1e-6 + path_; }
+  double key_of(float d2) const { return key_at(std::sqrt(d2 / kPruneSlack)); }
   // True when a node measured at path length `at` is certainly still within the k-th distance: its
   // bound grew by at most the path since, so measuring it again could not prune it.
-  bool inside(const Level& L, std::size_t i) const {
-    return L.key[i] > -kInf &&
-           (L.key[i] - L.at[i]) * kKeySlack + (path_ - L.at[i]) < static_cast<double>(std::sqrt(top_.worst())) / kKeySlack;
+  bool inside(const Level& L, std::size_t i) {
+    sync();
+    return L.key[i] > -kInf && (L.key[i] - L.at[i]) * kKeySlack + (path_ - L.at[i]) < inside_;
   }
   // Measures node i's box unless it is inside; false when the box prunes it (its key renewed).
   bool box_passes(Level& L, std::size_t i, SearchStats& st) {
     if (inside(L, i)) return true;
-    const float d2 = box_dist2(L.box.data() + i * 2 * static_cast<std::size_t>(p_));
+    const float d2 = box_dist2(L.box.data() + i * 2 * static_cast<std::size_t>(P_));
     ++st.nodes_visited;
     L.key[i] = key_of(d2);
     L.at[i] = path_;
-    return d2 <= top_.worst() * kPruneSlack;
+    return d2 <= bound_;
   }
 
   // The warm pass, top-down over the hierarchy, starting from the seeds' k-th distance: a node whose
@@ -207,8 +259,10 @@ class TreeStream final : public StreamSearch {
   // are scanned. Every point is thus either measured or covered by a lower bound above the k-th best.
   void kinetic(const float* q, SearchStats& st) {
     Level &S = levels_[0], &G = levels_[1], &B = levels_[2];
-    const std::size_t P2 = 2 * static_cast<std::size_t>(p_);
+    const std::size_t P2 = 2 * static_cast<std::size_t>(P_);
     const std::size_t ng = G.key.size(), nb = B.key.size();
+    const std::int64_t code_bytes = static_cast<std::int64_t>(kLanes) * P_;
+    w_ = -1.f;  // path_ moved: thresholds must be derived again
     for (std::size_t s = 0; s < S.key.size(); ++s) {
       if (S.key[s] > thr() || !box_passes(S, s, st)) continue;
       const std::size_t g0 = s * kGroup, g1 = std::min(ng, g0 + kGroup);
@@ -224,6 +278,7 @@ class TreeStream final : public StreamSearch {
           if (B.key[b] <= t) {
             todo[nt++] = b;
             prefetch_row(B.box.data() + b * P2, static_cast<std::int64_t>(P2));
+            prefetch_bytes(codes_.data() + b * static_cast<std::size_t>(code_bytes), code_bytes);
           }
         for (int i = 0; i < nt; ++i)
           if (B.key[todo[i]] <= thr() && box_passes(B, todo[i], st)) scan_block(q, todo[i], st);
@@ -231,33 +286,66 @@ class TreeStream final : public StreamSearch {
     }
   }
 
-  // A block's 16 partial distances; points under the k-th best (and not seeds) are measured exactly.
-  // The block's key becomes its smallest partial distance.
+  static void prefetch_bytes(const std::uint8_t* p, std::int64_t n) {
+    for (std::int64_t o = 0; o < n; o += 64) __builtin_prefetch(p + o, 0, 3);
+  }
+
+  // Squared distances of a block's 16 decoded points to the projected query, into out[16].
+  void decoded16(std::size_t b, float* out) const {
+    const std::size_t P = static_cast<std::size_t>(P_);
+    const float* lo = levels_[2].box.data() + b * 2 * P;
+    const float* hi = lo + P;
+    const std::uint8_t* code = codes_.data() + b * kLanes * P;
+    __m256 a0 = _mm256_setzero_ps(), a1 = _mm256_setzero_ps();
+    for (std::size_t j = 0; j < P; ++j) {
+      const __m256 s = _mm256_set1_ps((hi[j] - lo[j]) * kInv255);
+      const __m256 l = _mm256_set1_ps(lo[j]);
+      const __m256 qj = _mm256_set1_ps(sq_[j]);
+      const __m128i c = _mm_loadu_si128(reinterpret_cast<const __m128i*>(code + j * kLanes));
+      const __m256 c0 = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(c));
+      const __m256 c1 = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_srli_si128(c, 8)));
+      const __m256 t0 = _mm256_sub_ps(_mm256_fmadd_ps(c0, s, l), qj);
+      const __m256 t1 = _mm256_sub_ps(_mm256_fmadd_ps(c1, s, l), qj);
+      a0 = _mm256_fmadd_ps(t0, t0, a0);
+      a1 = _mm256_fmadd_ps(t1, t1, a1);
+    }
+    _mm256_storeu_ps(out, a0);
+    _mm256_storeu_ps(out + 8, a1);
+  }
+
+  // A block's 16 lower bounds (decoded distance minus the block's coding error); points whose bound
+  // is within the k-th best (and not seeds) are measured exactly. The block's key becomes its
+  // smallest bound.
   void scan_block(const float* q, std::size_t b, SearchStats& st) {
     const simd::Kernels& kern = simd::kernels();
-    const std::int64_t bi = static_cast<std::int64_t>(b);
     alignas(64) float part[kLanes];
-    kern.partial16(store_.values.data() + bi * p_ * kLanes, p_, qr_.data(), part);
+    decoded16(b, part);
     ++st.candidates;
-    const std::int32_t* bid = store_.ids.data() + bi * kLanes;
+    const std::int32_t* bid = store_.ids.data() + static_cast<std::int64_t>(b) * kLanes;
+    const float e = err_[b];
+    auto limit = [&] {  // squared decoded distance a point may have and still be within the k-th best
+      sync();
+      const float r = root_ + e;
+      return r * r * (1.f + 1e-5f);
+    };
     int pass[kLanes];
     int np = 0;
     float mn = kInf;
-    const float bound = top_.worst() * kPruneSlack;
+    const float lim = limit();
     for (int l = 0; l < kLanes; ++l) {
       if (bid[l] < 0) continue;  // padding
       mn = std::min(mn, part[l]);
-      if (part[l] <= bound && !mark_[static_cast<std::size_t>(bid[l])]) {
+      if (part[l] <= lim && !mark_[static_cast<std::size_t>(bid[l])]) {
         pass[np++] = l;
         prefetch_row(base_.row(bid[l]), base_.cols);
       }
     }
     Level& B = levels_[2];
-    B.key[b] = key_of(mn);
+    B.key[b] = key_at(std::max(0.f, std::sqrt(mn * (1.f - 1e-5f)) - e));
     B.at[b] = path_;
     for (int i = 0; i < np; ++i) {
       const int l = pass[i];
-      if (part[l] > top_.worst() * kPruneSlack) continue;
+      if (part[l] > limit()) continue;
       top_.push(kern.l2sq(q, base_.row(bid[l]), base_.cols), bid[l]);
       ++st.dist_evals;
     }
@@ -312,6 +400,7 @@ class TreeStream final : public StreamSearch {
 
   // Relative rounding allowance of keys (float bounds and steps, double sums): far above the errors.
   static constexpr double kKeySlack = 1.0 + 1e-4;
+  static constexpr float kInv255 = 1.f / 255.f;
 
   const Index& index_;
   const StreamTree& tree_;
@@ -323,12 +412,20 @@ class TreeStream final : public StreamSearch {
   StreamOptions opts_;
   int p_;
   TopK top_;
-  std::vector<float> qr_;  // projected query
+  std::vector<float> qr_;  // query in the tree's projection (kinetic = false)
   std::vector<std::int64_t> prev_;
   std::vector<float> prev_q_;
   std::vector<char> mark_;  // per base row: 1 while it is a seed of the current query
   std::vector<std::int64_t> seeds_;
+  Projection sproj_;                 // the stream's projection (P_ axes)
+  int P_ = 0;
+  std::vector<float> sq_;            // query in the stream's projection
   Level levels_[3];
+  std::vector<std::uint8_t> codes_;  // per block: P_ x 16 codes, coordinate-major
+  std::vector<float> err_;           // per block: bound of |point - decoded point| (projected space)
+  // Thresholds from the k-th best w_ (sync()).
+  float w_ = -1.f, bound_ = 0.f, root_ = 0.f;
+  double thr_ = 0.0, inside_ = 0.0;
   double path_ = 0.0;  // length of the stream's path so far (sum of steps rounded up, metres)
   bool have_prev_ = false;
   double prev_kth_ = 0.0;  // k-th distance of the previous answer
