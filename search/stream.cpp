@@ -271,17 +271,37 @@ class TreeStream final : public StreamSearch {
         if (G.key[g] <= t) prefetch_row(G.box.data() + g * P2, static_cast<std::int64_t>(P2));
       for (std::size_t g = g0; g < g1; ++g) {
         if (G.key[g] > thr() || !box_passes(G, g, st)) continue;
+        // Blocks in two passes: boxes first (asked for together), then the points of those that pass
+        // (asked for together too, and only for them: most measured boxes prune).
         std::size_t todo[kGroup];
+        float box_d2[kGroup];
         int nt = 0;
         t = thr();
         for (std::size_t b = g * kGroup; b < std::min(nb, (g + 1) * kGroup); ++b)
           if (B.key[b] <= t) {
             todo[nt++] = b;
             prefetch_row(B.box.data() + b * P2, static_cast<std::int64_t>(P2));
-            prefetch_bytes(codes_.data() + b * static_cast<std::size_t>(code_bytes), code_bytes);
           }
-        for (int i = 0; i < nt; ++i)
-          if (B.key[todo[i]] <= thr() && box_passes(B, todo[i], st)) scan_block(q, todo[i], st);
+        int np = 0;
+        for (int i = 0; i < nt; ++i) {
+          const std::size_t b = todo[i];
+          if (B.key[b] > thr()) continue;
+          float d2 = 0.f;
+          if (!inside(B, b)) {
+            d2 = box_dist2(B.box.data() + b * P2);
+            ++st.nodes_visited;
+            B.key[b] = key_of(d2);
+            B.at[b] = path_;
+            if (d2 > bound_) continue;
+          }
+          box_d2[np] = d2;
+          todo[np++] = b;
+          prefetch_bytes(codes_.data() + b * static_cast<std::size_t>(code_bytes), code_bytes);
+        }
+        for (int i = 0; i < np; ++i) {
+          sync();
+          if (box_d2[i] <= bound_) scan_block(q, todo[i], st);
+        }
       }
     }
   }
