@@ -155,6 +155,36 @@ TEST(Stream, WalksWithJumpsOfEverySizeStayExact) {
   EXPECT_LT(warm, static_cast<std::uint64_t>(w.rows - 1)) << "the biggest jumps must be answered cold";
 }
 
+TEST(Stream, CodedBlockBoundsStayExactOnAwkwardData) {
+  // The warm bounds hold the base as 8-bit codes on each block's box, with an error bound per block.
+  // Data that strains them: a large common offset (coordinates near 300, steps of 0.01: the decoding
+  // rounds at a few 1e-5), constant columns (boxes of zero width), every row twice (ties at every
+  // distance, zero distances when a query replays a base row), and d = 2 (fewer axes than the
+  // stream keeps).
+  for (std::int64_t d : {48, 2}) {
+    const Matrix walk = walk_base(20, 60, d, 0.01f, std::uint32_t(81 + d));
+    Matrix base{std::vector<float>(walk.values.size() * 2), walk.rows * 2, d};
+    for (std::int64_t i = 0; i < walk.rows; ++i)
+      for (int copy = 0; copy < 2; ++copy)
+        for (std::int64_t j = 0; j < d; ++j) {
+          const float v = j >= 10 && j < 16 ? 0.5f : walk.values[i * d + j] + 300.f;
+          base.values[((2 * i + copy) * d) + j] = v;
+        }
+    // Stream 1: a slow walk near the base; stream 2: base rows replayed in order (exact hits, ties).
+    Matrix q = walk_base(1, 150, d, 0.002f, std::uint32_t(91 + d));
+    for (std::int64_t i = 0; i < q.rows; ++i)
+      for (std::int64_t j = 0; j < d; ++j) {
+        float& v = q.values[i * d + j];
+        v = j >= 10 && j < 16 ? 0.5f : v + 300.f;
+      }
+    q.values.insert(q.values.end(), base.values.begin() + 40 * d, base.values.begin() + 140 * d);
+    q.rows += 100;
+    std::uint64_t warm = 0;
+    check_streams(base, q, {0, 150}, "awkward data d=" + std::to_string(d), &warm);
+    EXPECT_GT(warm, q.rows / 2) << "d=" << d;  // observed: 247 (d = 48) and 240 (d = 2) of 250
+  }
+}
+
 TEST(Stream, TiesOnAGridKeepColdTieOrder) {
   // Integer grid: many equal distances; the stream must return the same ids in the same order.
   const Matrix base = grid_matrix(2000, 8, 51);
