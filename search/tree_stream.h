@@ -2,12 +2,14 @@
 // the contract, docs/streams.md for the method.
 //
 // The idea: consecutive poses of a stream are close, so most of the base stays far from query after
-// query. The stream keeps KINETIC lower bounds over the tree's projected store (BlockStore): a box
-// hierarchy over its blocks of 16 points (block; group of 8 consecutive blocks; supergroup of 8
-// groups; slots are in tree order, so consecutive blocks are near each other), and per node a key =
+// query. The stream keeps KINETIC lower bounds, in its own projection on more principal axes than
+// the tree's (the extra axes prune most of the exact measurements the tree's 16-axis bound lets
+// through): a box hierarchy over the tree's slot order (block of 16 points; group of 8 consecutive
+// blocks; supergroup of 8 groups; consecutive slots are near each other), each block's points as
+// 8-bit codes on its box's grid with a bound of the coding error, and per node a key =
 // (lower bound of its points' distance to the query when last measured) + (path length then).
-// Every bound used (box distance, smallest partial distance of a block) is a distance to a fixed set
-// in the projected space, so it changes by at most the query's displacement, which is at most the
+// Every bound used (box distance, decoded distance minus the coding error) is a distance to a fixed
+// set in the projected space, so it changes by at most the query's displacement, which is at most the
 // path length since: key - (path length now) stays a valid lower bound however many queries pass.
 // For a query q:
 //   1. seeds: the previous answer's ids and their successors (row id+1, the next frame of a clip when
@@ -16,8 +18,8 @@
 //   2. top-down over the hierarchy, a node whose key shows it farther than the current k-th best is
 //      skipped without touching its data; otherwise its box is measured again (unless its bound
 //      plus the path since is still inside the k-th distance, which no measurement could prune),
-//      and reached blocks are scanned: 16 partial distances, exact ones for points under the k-th
-//      best; every measured node's key is renewed;
+//      and blocks whose box passes are scanned: 16 decoded lower bounds, exact distances for points
+//      within the k-th best; every measured node's key is renewed;
 //   3. every point was measured or is covered by a lower bound above the final k-th distance (keys
 //      only grow stale downwards), so the answer is exact: the query counts as warm.
 // The first query of a stream (after reset() or a failed query), and a step longer than twice the
