@@ -253,7 +253,7 @@ def test_methods_lists_the_cli_registry_with_params_and_traits():
     kd = ms["kdtree"]
     assert kd["library"] == "posebench" and kd["traits"]["exact"] == "always"
     leaf = next(p for p in kd["params"] if p["name"] == "leaf")
-    assert leaf["kind"] == "build" and leaf["default"] == "16"
+    assert leaf["kind"] == "build" and leaf["default"] == "64"
     bbd = ms["bbd"]["traits"]
     assert bbd["exact"] == "when_param" and bbd["exact_param"] == "eps" and bbd["exact_value"] == "0"
     assert any(p["name"] == "eps" and p["kind"] == "query" for p in ms["bbd"]["params"])
@@ -319,4 +319,4 @@ def test_cli_save_index_then_load_index_gives_the_same_answers(tiny, db, tmp_pat
     np.testing.assert_array_equal(py.search(db.queries["heldout"]["queries"], k=10)[0],
                                   np.load(tmp_path / "a" / "ids.npy"))
     run = cli(*args, "--index", "kdtree(leaf=16)", "--out", tmp_path / "c", "--load-index", saved, check=False)
-    assert run.returncode != 0 and "holds 'kdtree(leaf=8," in run.stderr and str(saved) in run.stderr
+    assert run.returncode != 0 and "holds 'kdtree(bounds=box,leaf=8," in run.stderr and str(saved) in run.stderr
