@@ -254,26 +254,8 @@ class IvfIndex final : public Index {
     }
   }
 
-  // |x - mean - R^T y| formed in double, axis by axis over contiguous rows.
-  float residual_norm(const float* x, const float* y) const {
-    const std::int64_t d = base_.cols;
-    double stack[512];
-    std::vector<double> heap;
-    double* c = stack;
-    if (d > 512) {
-      heap.resize(static_cast<std::size_t>(d));
-      c = heap.data();
-    }
-    for (std::int64_t j = 0; j < d; ++j) c[j] = static_cast<double>(x[j]) - proj_.mean[j];
-    for (int a = 0; a < p_; ++a) {
-      const float* ax = proj_.axes.data() + a * d;
-      const double ya = y[a];
-      for (std::int64_t j = 0; j < d; ++j) c[j] -= static_cast<double>(ax[j]) * ya;
-    }
-    double r2 = 0;
-    for (std::int64_t j = 0; j < d; ++j) r2 += c[j] * c[j];
-    return static_cast<float>(std::sqrt(r2));
-  }
+  // |x - mean - R^T y| over the p axes (the same arithmetic as the tree's residual coordinate).
+  float residual_norm(const float* x, const float* y) const { return proj_.residual_norm(x, y, p_); }
 
   // Orders ids[0, count) by median splits of the widest of the p coordinates and the residual norm
   // into groups of kLanes (leaf-aligned, as in kdtree.cpp), so consecutive blocks are compact.

@@ -74,6 +74,10 @@ void Projection::apply(const float* x, float* outp) const {
     outp[r] = s;
   }
   if (na == p) return;
+  outp[na] = residual_norm(x, outp, na);
+}
+
+float Projection::residual_norm(const float* x, const float* y, int axes_used) const {
   // Residual c - R^T y of the rounded coordinates y, formed in double from x itself (not as
   // sqrt(|c|^2 - |y|^2), which cancels for points near the axes' span): query and base points get
   // the same arithmetic, so equal inputs give equal coordinates. Axis by axis over contiguous rows.
@@ -85,14 +89,14 @@ void Projection::apply(const float* x, float* outp) const {
     res = vheap.data();
   }
   for (std::int64_t j = 0; j < d; ++j) res[j] = static_cast<double>(x[j]) - static_cast<double>(mean[j]);
-  for (int r = 0; r < na; ++r) {
+  for (int r = 0; r < axes_used; ++r) {
     const float* a = axes.data() + r * d;
-    const double y = outp[r];
-    for (std::int64_t j = 0; j < d; ++j) res[j] -= static_cast<double>(a[j]) * y;
+    const double yr = y[r];
+    for (std::int64_t j = 0; j < d; ++j) res[j] -= static_cast<double>(a[j]) * yr;
   }
   double r2 = 0;
   for (std::int64_t j = 0; j < d; ++j) r2 += res[j] * res[j];
-  outp[na] = static_cast<float>(std::sqrt(r2));
+  return static_cast<float>(std::sqrt(r2));
 }
 
 double Projection::kept_variance() const {

@@ -54,6 +54,9 @@ struct Projection {
 
   /// out[0..p) = R (x - mean), then the residual norm when residual().
   void apply(const float* x, float* out) const;
+  /// |x - mean - Σ_{r < axes_used} y[r]·axis_r| (x: d values, y: the first axes_used coordinates of x
+  /// as apply() rounds them), in double: the residual coordinate, and the bound other methods use.
+  float residual_norm(const float* x, const float* y, int axes_used) const;
 
   /// Fraction of the total variance on the p kept axes.
   double kept_variance() const;
