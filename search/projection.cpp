@@ -55,15 +55,23 @@ Projection Projection::fit(MatrixView base, int a, bool pca, bool residual) {
   return out;
 }
 
+namespace {
+// Per-call scratch of d values: on the stack for the usual dimensions (searches call this per query,
+// so no allocation), on the heap beyond them.
+constexpr std::int64_t kStackDims = 512;
+template <class T>
+T* scratch(T (&stack)[kStackDims], std::vector<T>& heap, std::int64_t d) {
+  if (d <= kStackDims) return stack;
+  heap.resize(static_cast<std::size_t>(d));
+  return heap.data();
+}
+}  // namespace
+
 void Projection::apply(const float* x, float* outp) const {
   // Centre first (in float, like the stored copy) so query and base are rounded the same way.
-  float centred[512];
+  float centred[kStackDims];
   std::vector<float> heap;
-  float* c = centred;
-  if (d > 512) {
-    heap.resize(static_cast<std::size_t>(d));
-    c = heap.data();
-  }
+  float* c = scratch(centred, heap, d);
   for (std::int64_t j = 0; j < d; ++j) c[j] = x[j] - mean[j];
   const int na = axis_count();
   for (int r = 0; r < na; ++r) {
@@ -81,13 +89,9 @@ float Projection::residual_norm(const float* x, const float* y, int axes_used) c
   // Residual c - R^T y of the rounded coordinates y, formed in double from x itself (not as
   // sqrt(|c|^2 - |y|^2), which cancels for points near the axes' span): query and base points get
   // the same arithmetic, so equal inputs give equal coordinates. Axis by axis over contiguous rows.
-  double v[512];
+  double v[kStackDims];
   std::vector<double> vheap;
-  double* res = v;
-  if (d > 512) {
-    vheap.resize(static_cast<std::size_t>(d));
-    res = vheap.data();
-  }
+  double* res = scratch(v, vheap, d);
   for (std::int64_t j = 0; j < d; ++j) res[j] = static_cast<double>(x[j]) - static_cast<double>(mean[j]);
   for (int r = 0; r < axes_used; ++r) {
     const float* a = axes.data() + r * d;

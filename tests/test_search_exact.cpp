@@ -54,17 +54,27 @@ TEST_P(ExactMethod, MatchesReferenceOverSweeps) {
     }
 }
 
-TEST_P(ExactMethod, LowIntrinsicDimensionPoseLikeData) {
-  // 48 columns driven by 6 latent coordinates: the structure the PCA-rotated trees exploit.
-  const Matrix latent = random_matrix(3000, 6, 5);
-  const Matrix mix = random_matrix(6, 48, 6);
-  Matrix base{std::vector<float>(3000 * 48), 3000, 48};
-  for (int i = 0; i < 3000; ++i)
+namespace {
+// n rows of 48 columns driven by `latent` coordinates through tanh (random_matrix seeds `seed` and
+// seed + 1), plus `noise` × a fixed pattern: the low intrinsic dimension of real poses.
+Matrix pose_like(int n, int latent_dims, std::uint32_t seed, float noise) {
+  const Matrix latent = random_matrix(n, latent_dims, seed);
+  const Matrix mix = random_matrix(latent_dims, 48, seed + 1);
+  Matrix base{std::vector<float>(static_cast<std::size_t>(n) * 48), n, 48};
+  for (int i = 0; i < n; ++i)
     for (int j = 0; j < 48; ++j) {
       float s = 0;
-      for (int l = 0; l < 6; ++l) s += latent.values[i * 6 + l] * mix.values[l * 48 + j];
-      base.values[i * 48 + j] = std::tanh(s) + 0.01f * mix.values[(i + j) % 288];
+      for (int l = 0; l < latent_dims; ++l) s += latent.values[i * latent_dims + l] * mix.values[l * 48 + j];
+      base.values[i * 48 + j] = std::tanh(s);
+      if (noise != 0.0f) base.values[i * 48 + j] += noise * mix.values[(i + j) % (latent_dims * 48)];
     }
+  return base;
+}
+}  // namespace
+
+TEST_P(ExactMethod, LowIntrinsicDimensionPoseLikeData) {
+  // 48 columns driven by 6 latent coordinates: the structure the PCA-rotated trees exploit.
+  const Matrix base = pose_like(3000, 6, 5, 0.01f);
   const Matrix q = take_rows(base, 3, 40, 71);
   auto index = make_index(c().spec);
   index->build(base.view());
@@ -77,15 +87,7 @@ TEST_P(ExactMethod, FarQueriesOffTheBasesSubspace) {
   // the base's span by noise as large as the data's spread, so most of each query's distance lies
   // outside the leading principal axes (the hard cross sets' situation, where the residual coordinate
   // and the node boxes do the pruning). Bit-identical to brute force, ids and tie order included.
-  const Matrix latent = random_matrix(4000, 8, 31);
-  const Matrix mix = random_matrix(8, 48, 32);
-  Matrix base{std::vector<float>(4000 * 48), 4000, 48};
-  for (int i = 0; i < 4000; ++i)
-    for (int j = 0; j < 48; ++j) {
-      float s = 0;
-      for (int l = 0; l < 8; ++l) s += latent.values[i * 8 + l] * mix.values[l * 48 + j];
-      base.values[i * 48 + j] = std::tanh(s);
-    }
+  const Matrix base = pose_like(4000, 8, 31, 0.0f);
   Matrix q = take_rows(base, 5, 30, 131);
   const Matrix push = random_matrix(30, 48, 33, 0.8f);
   for (std::size_t i = 0; i < q.values.size(); ++i) q.values[i] += push.values[i];
