@@ -149,6 +149,68 @@ TEST_F(HarnessGate, RejectsOtherSchemaVersions) {
   EXPECT_THROW(pb::load_records((dir_ / "v2").string()), std::runtime_error);
 }
 
+TEST_F(HarnessGate, InterleavedSpeedupIsPreferredAndNeverMixedWithSeparateTiming) {
+  // A record's interleaved speed-up (brute timed beside it) is the gated figure when present ...
+  auto files = original();
+  files[1]["records"][0]["speedup_vs_brute_interleaved"] = 6.0;
+  write("iv", files);
+  const json fig = pb::gate_figures(pb::load_records((dir_ / "iv").string()));
+  EXPECT_DOUBLE_EQ(fig[1]["speedup_vs_brute"].get<double>(), 6.0);
+  EXPECT_EQ(fig[1]["speedup_timing"], "interleaved");
+  EXPECT_EQ(fig[0]["speedup_timing"], "separate");
+  // ... and a baseline timed separately is not compared with it: that would hide or invent a change.
+  const pb::GateResult r = gate("iv");
+  EXPECT_TRUE(regressed(r, "speedup_vs_brute"));
+  EXPECT_EQ(r.regressions, 1) << pb::format_gate_table(r);
+  EXPECT_NE(pb::format_gate_table(r).find("regressed:\n  cmu/heldout kdtree(leaf=8)  speedup_vs_brute"), std::string::npos)
+      << pb::format_gate_table(r);
+}
+
+TEST_F(HarnessGate, ACpuNotInTheBaselineWidensOurToleranceAndShowsPeers) {
+  json b = baseline_;
+  b["environments"] = json::array({{{"cpu_signature", "GenuineIntel family 6 model 143"}, {"simd", "avx512"}}});
+  auto files = original();
+  files.push_back(run_file({record("nanoflann", "nanoflann", 4000, 1.0, 1.0)}));
+  files.back()["records"][0]["library"] = "nanoflann";
+  write("peer", files);
+  b = pb::merge_baselines(b, pb::make_baseline(pb::load_records((dir_ / "peer").string()), pb::GateTolerances{},
+                                               {{"cpu_signature", "GenuineIntel family 6 model 143"}, {"simd", "avx512"}}));
+  ASSERT_EQ(b["environments"].size(), 1u);  // the same machine kind once, its newest recording
+  EXPECT_TRUE(pb::machine_in_baseline(b, {{"cpu_signature", "GenuineIntel family 6 model 143"}, {"simd", "avx512"}}));
+  EXPECT_FALSE(pb::machine_in_baseline(b, {{"cpu_signature", "GenuineIntel family 6 model 143"}, {"simd", "avx2"}}));
+
+  files[1]["records"][0]["qps"] = 8000 * 0.55;  // our kdtree 45% slower
+  files[3]["records"][0]["qps"] = 4000 * 0.3;   // the peer 70% slower
+  write("peer-slow", files);
+  const auto recs = pb::load_records((dir_ / "peer-slow").string());
+  const json amd = {{"cpu_signature", "AuthenticAMD family 25 model 17"}, {"simd", "avx512"}};
+  // On the recorded CPU both are regressions.
+  EXPECT_EQ(pb::compare_with_baseline(b, recs, {{"cpu_signature", "GenuineIntel family 6 model 143"}, {"simd", "avx512"}})
+                .regressions, 2);
+  // On another CPU: kdtree within the wider 50%, the peer shown but not gated, and the table says why.
+  pb::GateResult other = pb::compare_with_baseline(b, recs, amd);
+  EXPECT_TRUE(other.passed()) << pb::format_gate_table(other);
+  EXPECT_NE(other.note.find("AuthenticAMD family 25 model 17"), std::string::npos);
+  EXPECT_NE(pb::format_gate_table(other).find("shown"), std::string::npos);
+  files[1]["records"][0]["qps"] = 8000 * 0.45;  // 55% slower: over even the wider tolerance
+  write("slower-other", files);
+  EXPECT_EQ(pb::compare_with_baseline(b, pb::load_records((dir_ / "slower-other").string()), amd).regressions, 1);
+}
+
+TEST_F(HarnessGate, MergingKeepsTheWeakerFigures) {
+  auto files = original();
+  files[1]["records"][0]["qps"] = 6000;         // speed-up 6 (was 8)
+  files[2]["records"][0]["recall_at_k"] = 0.99;  // higher than 0.97
+  files[2]["records"][0]["mean_dist_ratio"] = 1.02;
+  write("other-machine", files);
+  const json m = pb::merge_baselines(baseline_, pb::make_baseline(pb::load_records((dir_ / "other-machine").string()),
+                                                                  pb::GateTolerances{}, {{"cpu_signature", "B"}, {"simd", "avx2"}}));
+  EXPECT_DOUBLE_EQ(m["entries"][1]["speedup_vs_brute"].get<double>(), 6.0);
+  EXPECT_DOUBLE_EQ(m["entries"][2]["recall_at_k"].get<double>(), 0.97);
+  EXPECT_DOUBLE_EQ(m["entries"][2]["mean_dist_ratio"].get<double>(), 1.02);
+  EXPECT_EQ(m["environments"].size(), 2u);
+}
+
 TEST(HarnessGateBaseline, CommittedBaselinePassesItsOwnFiguresAndFailsDoctoredOnes) {
   // Result files rebuilt from the committed baseline's figures (brute at 1000 CPU-qps, every other entry
   // at speed-up x 1000) pass; halving one method's speed fails the gate on that entry's speed-up.
@@ -168,6 +230,8 @@ TEST(HarnessGateBaseline, CommittedBaselinePassesItsOwnFiguresAndFailsDoctoredOn
       for (const char* held : {"guarantee_held", "bbd_guarantee_held"})
         if (e.contains(held)) r[held] = e[held];
       if (e["entry"] == doctor_entry && e["query_set"] == "heldout") r["qps_cpu"] = 1000.0 * speedup * 0.5;
+      if (e.value("speedup_timing", "separate") == "interleaved") r["speedup_vs_brute_interleaved"] = r["qps_cpu"].get<double>() / 1000.0;
+      if (e.contains("library")) r["library"] = e["library"];
       records.push_back(r);
     }
     pb::write_json_atomic((dir / name / "runs" / "all.json").string(),

@@ -217,3 +217,37 @@ TEST_F(HarnessRunner, QueryFilesGetExactGroundTruth) {
         << e.what();
   }
 }
+
+TEST_F(HarnessRunner, InterleavedBruteTimingIsRecordedPerPoint) {
+  // interleave_brute: every sweep point also carries its speed-up over brute timed slice by slice on
+  // the same queries. Brute timed beside itself is the control: its ratio is near 1 whatever the load.
+  json j = {{"k", 4}, {"threads", {1}}, {"interleave_brute", true},
+            {"datasets", {{{"name", "synth"}, {"path", (root_ / "db").string()}}}},
+            {"methods", {"brute", "harness_test_exact"}}};
+  const pb::Config c = pb::parse_config(j, "i.json", {});
+  EXPECT_TRUE(c.interleave_brute);
+  EXPECT_EQ(pb::run_benchmarks(c, options("i")).ok, 2);
+  for (const char* stem : {"synth__brute", "synth__harness_test_exact_leaf-8"}) {
+    const json f = run_file("i", stem);
+    ASSERT_EQ(f["records"].size(), 1u) << stem;
+    const json& r = f["records"][0];
+    ASSERT_TRUE(r.contains("speedup_vs_brute_interleaved")) << stem;
+    const double med = r["speedup_vs_brute_interleaved"].get<double>();
+    const auto range = r["speedup_vs_brute_interleaved_range"];
+    EXPECT_GT(med, 0) << stem;
+    EXPECT_LE(range[0].get<double>(), med) << stem;
+    EXPECT_GE(range[1].get<double>(), med) << stem;
+    EXPECT_GE(r["speedup_vs_brute_interleaved_rounds"].get<int>(), 7) << stem;
+    EXPECT_LE(r["speedup_vs_brute_interleaved_rounds"].get<int>(), 21) << stem;
+    if (std::string(stem) == "synth__brute") {
+      EXPECT_GT(med, 0.5);
+      EXPECT_LT(med, 2.0);
+    }
+  }
+  // Without the key, records have no such field (and the default benchmarks pay nothing for it).
+  j.erase("interleave_brute");
+  EXPECT_EQ(pb::run_benchmarks(pb::parse_config(j, "i.json", {}), options("i2")).ok, 2);
+  EXPECT_FALSE(run_file("i2", "synth__brute")["records"][0].contains("speedup_vs_brute_interleaved"));
+  j["interleave_brute"] = "yes";
+  EXPECT_THROW(pb::parse_config(j, "i.json", {}), std::exception);
+}

@@ -381,7 +381,7 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
   c.raw = j;
   const std::string w = file;
   check_keys(j, w, {"name", "description", "k", "time_budget_s", "threads", "max_queries", "query_sets",
-                    "datasets", "methods", "scaling", "streams", "index_cache"});
+                    "datasets", "methods", "scaling", "streams", "index_cache", "interleave_brute"});
   if (j.contains("name")) c.name = get_string(j, "name", w);
   if (j.contains("index_cache")) {
     c.index_cache = get_string(j, "index_cache", w);
@@ -406,6 +406,10 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
     c.threads.erase(std::unique(c.threads.begin(), c.threads.end()), c.threads.end());
   } else {
     c.threads = default_threads();
+  }
+  if (j.contains("interleave_brute")) {
+    if (!j["interleave_brute"].is_boolean()) fail(w + ".interleave_brute", "expected true or false");
+    c.interleave_brute = j["interleave_brute"].get<bool>();
   }
   c.max_queries = get_int(j, "max_queries", w, 0, 100000000, 1000);
   std::vector<std::string> default_sets = get_string_list(j, "query_sets", w);

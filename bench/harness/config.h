@@ -125,6 +125,11 @@ struct Config {
   int k = 10;
   double time_budget_s = 600;          ///< per run (one build + its whole query sweep)
   std::vector<int> threads;            ///< batch-throughput thread counts; default {1, hardware cores}
+  /// Also time every sweep point against `brute` over the same base, in alternating slices of the
+  /// query set on one thread (record field speedup_vs_brute_interleaved; the gate's speed figure).
+  /// Runs at different moments see a shared machine's load differently; slices a few milliseconds
+  /// apart see nearly the same load, so their ratio is what stays put from run to run.
+  bool interleave_brute = false;
   std::int64_t max_queries = 1000;
   std::vector<DatasetConfig> datasets;
   std::vector<MethodConfig> methods;

@@ -35,6 +35,21 @@ std::string cpu_model() {
   return "unknown";
 }
 
+// "<vendor> family <f> model <m>": the micro-architecture, which the model-name string of a virtual
+// machine ("Intel(R) Xeon(R) Processor") often does not tell apart.
+std::string cpu_signature() {
+  std::ifstream in("/proc/cpuinfo");
+  std::string line, vendor = "unknown", family = "?", model = "?";
+  auto value = [&] { return line.substr(line.find(':') + 2); };
+  while (std::getline(in, line)) {
+    if (line.rfind("vendor_id", 0) == 0) vendor = value();
+    else if (line.rfind("cpu family", 0) == 0) family = value();
+    else if (line.rfind("model\t", 0) == 0 || line.rfind("model :", 0) == 0) model = value();
+    else if (line.empty() && vendor != "unknown") break;  // the first processor is enough
+  }
+  return vendor + " family " + family + " model " + model;
+}
+
 // Debian package versions are the honest version numbers of the peers we link against.
 std::string deb_version(const std::string& package) {
   std::string v = run_command("dpkg-query -W -f='${Version}' " + package + " 2>/dev/null");
@@ -47,6 +62,7 @@ nlohmann::json environment_json() {
   static const nlohmann::json env = [] {
     nlohmann::json e;
     e["cpu_model"] = cpu_model();
+    e["cpu_signature"] = cpu_signature();
     e["cores"] = std::thread::hardware_concurrency();
     e["compiler"] = POSEBENCH_CXX_COMPILER;
     e["build_type"] = POSEBENCH_BUILD_TYPE;

@@ -51,6 +51,7 @@ double number_or(const json& j, const char* key, double fallback) {
 
 json GateTolerances::to_json() const {
   return {{"speedup_rel_drop", speedup_rel_drop},
+          {"speedup_rel_drop_other_cpu", speedup_rel_drop_other_cpu},
           {"recall_abs_drop", recall_abs_drop},
           {"dist_ratio_abs_rise", dist_ratio_abs_rise}};
 }
@@ -59,6 +60,7 @@ GateTolerances GateTolerances::from_json(const json& j) {
   GateTolerances t;
   if (!j.is_object()) return t;
   t.speedup_rel_drop = number_or(j, "speedup_rel_drop", t.speedup_rel_drop);
+  t.speedup_rel_drop_other_cpu = number_or(j, "speedup_rel_drop_other_cpu", t.speedup_rel_drop_other_cpu);
   t.recall_abs_drop = number_or(j, "recall_abs_drop", t.recall_abs_drop);
   t.dist_ratio_abs_rise = number_or(j, "dist_ratio_abs_rise", t.dist_ratio_abs_rise);
   return t;
@@ -83,10 +85,17 @@ json gate_figures(const std::vector<json>& records) {
     e["entry"] = entry_name(r);
     e["spec"] = r.value("spec", "");
     e["method"] = r.value("method", "");
+    e["library"] = r.value("library", "posebench");
     e["status"] = r.value("status", "failed");
     const bool ok = e["status"] == "ok";
     auto it = brute_qps.find(r.value("dataset", "") + "/" + r.value("query_set", ""));
-    e["speedup_vs_brute"] = ok && it != brute_qps.end() && speed(r) > 0 ? json(speed(r) / it->second) : json(nullptr);
+    if (ok && r.contains("speedup_vs_brute_interleaved") && r["speedup_vs_brute_interleaved"].is_number()) {
+      e["speedup_vs_brute"] = r["speedup_vs_brute_interleaved"];
+      e["speedup_timing"] = "interleaved";
+    } else {
+      e["speedup_vs_brute"] = ok && it != brute_qps.end() && speed(r) > 0 ? json(speed(r) / it->second) : json(nullptr);
+      e["speedup_timing"] = "separate";
+    }
     e["recall_at_k"] = ok ? json(r.value("recall_at_k", 0.0)) : json(nullptr);
     e["mean_dist_ratio"] = ok ? json(r.value("mean_dist_ratio", 0.0)) : json(nullptr);
     if (const json held = guarantee_held(r); !held.is_null()) e["guarantee_held"] = held;
@@ -95,7 +104,7 @@ json gate_figures(const std::vector<json>& records) {
   return out;
 }
 
-json make_baseline(const std::vector<json>& records, const GateTolerances& tol) {
+json make_baseline(const std::vector<json>& records, const GateTolerances& tol, const json& machine) {
   json entries = gate_figures(records);
   for (const auto& e : entries)
     if (e["status"] != "ok") throw std::runtime_error("cannot make a baseline: '" + entry_key(e) + "' failed");
@@ -103,12 +112,46 @@ json make_baseline(const std::vector<json>& records, const GateTolerances& tol) 
   b["schema_version"] = kResultSchemaVersion;
   b["kind"] = "gate-baseline";
   b["tolerances"] = tol.to_json();
-  b["environment"] = environment_json();
+  b["environments"] = json::array({machine.is_null() ? environment_json() : machine});
   b["entries"] = entries;
   return b;
 }
 
-GateResult compare_with_baseline(const json& baseline, const std::vector<json>& records) {
+json merge_baselines(const json& old_baseline, const json& fresh) {
+  json out = fresh;
+  std::map<std::string, json> old;
+  for (const auto& e : old_baseline.value("entries", json::array())) old[entry_key(e)] = e;
+  for (auto& e : out["entries"]) {
+    auto it = old.find(entry_key(e));
+    if (it == old.end()) continue;
+    const json& o = it->second;
+    auto weaker = [&](const char* key, bool lower) {
+      if (!e[key].is_number() || !o.contains(key) || !o[key].is_number()) return;
+      const double a = e[key].get<double>(), b = o[key].get<double>();
+      e[key] = lower ? std::min(a, b) : std::max(a, b);
+    };
+    if (o.value("speedup_timing", "separate") == e.value("speedup_timing", "separate")) weaker("speedup_vs_brute", true);
+    weaker("recall_at_k", true);
+    weaker("mean_dist_ratio", false);
+  }
+  // One environment per machine kind (CPU signature and SIMD level): the newest recording of it.
+  json envs = json::array();
+  for (const auto& env : old_baseline.value("environments", json::array()))
+    if (!machine_in_baseline(fresh, env)) envs.push_back(env);
+  for (const auto& env : fresh["environments"]) envs.push_back(env);
+  out["environments"] = envs;
+  return out;
+}
+
+bool machine_in_baseline(const json& baseline, const json& machine) {
+  if (!machine.is_object() || !machine.contains("cpu_signature")) return false;
+  for (const auto& env : baseline.value("environments", json::array()))
+    if (env.value("cpu_signature", "") == machine["cpu_signature"] && env.value("simd", "") == machine.value("simd", "?"))
+      return true;
+  return false;
+}
+
+GateResult compare_with_baseline(const json& baseline, const std::vector<json>& records, const json& machine) {
   if (baseline.value("kind", "") != "gate-baseline")
     throw std::runtime_error("baseline file is not a gate baseline (kind \"gate-baseline\")");
   if (baseline.value("schema_version", -1) != kResultSchemaVersion)
@@ -116,14 +159,25 @@ GateResult compare_with_baseline(const json& baseline, const std::vector<json>& 
                              " is not " + std::to_string(kResultSchemaVersion));
   const GateTolerances tol = GateTolerances::from_json(baseline.value("tolerances", json::object()));
   const json now_entries = gate_figures(records);
+  GateResult res;
+  // A CPU the baseline was not recorded on moves ratios to brute by more than noise does: our methods
+  // get the wider tolerance, and peers, whose kernels the libraries pick per CPU, are shown, not gated.
+  const bool recorded = machine.is_null() || machine_in_baseline(baseline, machine);
+  if (!recorded)
+    res.note = "this CPU (" + machine.value("cpu_signature", std::string("unknown")) + ", " +
+               machine.value("simd", std::string("?")) +
+               ") is not among the baseline's environments: our methods' speed-ups are held to -" +
+               fmt(100 * tol.speedup_rel_drop_other_cpu, 0) +
+               "%, peers' speed-ups are shown, not gated. To gate this CPU like the others: posebench gate "
+               "--results DIR --write-baseline bench/baselines/gate.json --merge (docs/benchmarks.md).";
+  const double speed_drop = recorded ? tol.speedup_rel_drop : tol.speedup_rel_drop_other_cpu;
   std::map<std::string, json> now;
   for (const auto& e : now_entries) now[entry_key(e)] = e;
 
-  GateResult res;
   auto add = [&](const std::string& entry, const std::string& metric, const std::string& b, const std::string& n,
-                 const std::string& t, bool ok) {
-    res.rows.push_back({entry, metric, b, n, t, ok, false});
-    if (!ok) ++res.regressions;
+                 const std::string& t, bool ok, bool informational = false) {
+    res.rows.push_back({entry, metric, b, n, t, ok || informational, informational, informational ? "shown" : ""});
+    if (!ok && !informational) ++res.regressions;
   };
   std::map<std::string, bool> seen;
   for (const auto& be : baseline.value("entries", json::array())) {
@@ -141,13 +195,18 @@ GateResult compare_with_baseline(const json& baseline, const std::vector<json>& 
     }
     if (be["method"] != "brute" && be["speedup_vs_brute"].is_number()) {
       const double b = be["speedup_vs_brute"].get<double>();
+      const std::string b_timing = be.value("speedup_timing", "separate"), n_timing = ne.value("speedup_timing", "separate");
       if (!ne["speedup_vs_brute"].is_number()) {
         add(key, "speedup_vs_brute", fmt(b, 2) + "x", "no brute", "brute in same run", false);
+      } else if (b_timing != n_timing) {
+        // Interleaved and separately timed ratios differ by more than the tolerance on a loaded machine.
+        add(key, "speedup_vs_brute", b_timing, n_timing, "timed like the baseline (config key interleave_brute)", false);
       } else {
         const double n = ne["speedup_vs_brute"].get<double>();
+        const bool peer = ne.value("library", "posebench") != "posebench";
         add(key, "speedup_vs_brute", fmt(b, 2) + "x", fmt(n, 2) + "x",
-            ">= " + fmt(b * (1 - tol.speedup_rel_drop), 2) + "x (-" + fmt(100 * tol.speedup_rel_drop, 0) + "%)",
-            n >= b * (1 - tol.speedup_rel_drop));
+            ">= " + fmt(b * (1 - speed_drop), 2) + "x (-" + fmt(100 * speed_drop, 0) + "%)",
+            n >= b * (1 - speed_drop), /*informational=*/peer && !recorded);
       }
     }
     if (be["recall_at_k"].is_number()) {
@@ -168,7 +227,7 @@ GateResult compare_with_baseline(const json& baseline, const std::vector<json>& 
   for (const auto& e : now_entries) {
     const std::string key = entry_key(e);
     if (seen.count(key)) continue;
-    GateRow row{key, "status", "-", e.value("status", "?"), "not in baseline", true, true};
+    GateRow row{key, "status", "-", e.value("status", "?"), "not in baseline", true, true, "new"};
     res.rows.push_back(row);
   }
   return res;
@@ -179,7 +238,7 @@ std::string format_gate_table(const GateResult& r) {
   std::vector<std::vector<std::string>> rows;
   for (const auto& g : r.rows)
     rows.push_back({g.entry, g.metric, g.baseline, g.now, g.tolerance,
-                    g.informational ? "new" : (g.ok ? "OK" : "REGRESSED")});
+                    g.informational ? g.label : (g.ok ? "OK" : "REGRESSED")});
   std::vector<std::size_t> w(head.size());
   for (std::size_t c = 0; c < head.size(); ++c) {
     w[c] = head[c].size();
@@ -198,6 +257,13 @@ std::string format_gate_table(const GateResult& r) {
   for (auto x : w) rule.push_back(std::string(x, '-'));
   line(rule);
   for (const auto& row : rows) line(row);
+  // Repeated below the table: a CI log is often read from its tail.
+  if (!r.passed()) {
+    out << "\nregressed:\n";
+    for (const auto& g : r.rows)
+      if (!g.ok) out << "  " << g.entry << "  " << g.metric << "  baseline " << g.baseline << ", now " << g.now << " (" << g.tolerance << ")\n";
+  }
+  if (!r.note.empty()) out << "\nnote: " << r.note << "\n";
   const int checks = static_cast<int>(std::count_if(r.rows.begin(), r.rows.end(), [](const GateRow& g) { return !g.informational; }));
   out << "\n" << (r.passed() ? "gate PASSED: " : "gate FAILED: ") << r.regressions << " regression(s) in " << checks
       << " checks\n";

@@ -153,6 +153,54 @@ BatchTime best_batch(const search::Index& index, const search::MatrixView& q, in
   return best;
 }
 
+// Speed relative to brute, measured so that a shared machine's changing load cancels out: the query set
+// is cut into slices of about a millisecond of brute work, each slice is searched by brute and by the
+// method back to back (which goes first alternates), and a round's ratio is brute's CPU time over the
+// method's, summed over its slices. The median over rounds drops the round a neighbour's burst hit.
+struct Interleaved {
+  double median = 0, min = 0, max = 0;
+  int rounds = 0;
+};
+
+Interleaved interleaved_speedup(const search::Index& index, const search::Index& brute, const search::MatrixView& q,
+                                int k, const search::QueryParams* qp) {
+  constexpr std::int64_t kSlice = 32;
+  constexpr int kMinRounds = 7, kMaxRounds = 21;
+  constexpr double kMinTotalS = 1.0;
+  if (q.rows == 0) return {};
+  std::vector<std::int64_t> ids(static_cast<std::size_t>(std::min(q.rows, kSlice) * k));
+  std::vector<float> dists(ids.size());
+  omp_set_num_threads(1);
+  auto cpu_of = [&](const search::Index& idx, const search::QueryParams* p, const search::MatrixView& v) {
+    const double c0 = thread_cpu_s();
+    idx.search(v, k, ids.data(), dists.data(), p, nullptr);
+    return thread_cpu_s() - c0;
+  };
+  (void)cpu_of(brute, nullptr, {q.row(0), std::min(q.rows, kSlice), q.cols});  // warm brute's pages and caches
+  std::vector<double> ratios;
+  double total = 0;
+  for (int round = 0; round < kMaxRounds && (round < kMinRounds || total < kMinTotalS); ++round) {
+    double b = 0, m = 0;
+    for (std::int64_t lo = 0, s = 0; lo < q.rows; lo += kSlice, ++s) {
+      const search::MatrixView v{q.row(lo), std::min(kSlice, q.rows - lo), q.cols};
+      if ((s + round) % 2 == 0) {
+        b += cpu_of(brute, nullptr, v);
+        m += cpu_of(index, qp, v);
+      } else {
+        m += cpu_of(index, qp, v);
+        b += cpu_of(brute, nullptr, v);
+      }
+    }
+    total += b + m;
+    if (m > 0) ratios.push_back(b / m);
+  }
+  if (ratios.empty()) return {};
+  std::sort(ratios.begin(), ratios.end());
+  const std::size_t n = ratios.size();
+  const double med = n % 2 ? ratios[n / 2] : 0.5 * (ratios[n / 2 - 1] + ratios[n / 2]);
+  return {med, ratios.front(), ratios.back(), static_cast<int>(n)};
+}
+
 }  // namespace
 
 namespace {
@@ -333,7 +381,8 @@ void build_index(const PlannedRun& r, const search::MatrixView& base, BuildMeasu
 }
 
 PointMeasurement measure_point(const search::Index& index, const search::MatrixView& qv, int k,
-                               const search::QueryParams* qp, const std::vector<int>& threads) {
+                               const search::QueryParams* qp, const std::vector<int>& threads,
+                               const search::Index* brute) {
   PointMeasurement pm;
   const std::size_t mk = result_buffer_bytes(qv.rows, k) / (sizeof(std::int64_t) + sizeof(float));
   pm.ids.resize(mk);
@@ -367,6 +416,13 @@ PointMeasurement measure_point(const search::Index& index, const search::MatrixV
       pm.qps_cpu = b.cpu_s > 0 ? static_cast<double>(qv.rows) / b.cpu_s : qps;
     }
     pm.qps_all = qps;  // threads are sorted: the last is the largest
+  }
+  if (brute) {
+    const Interleaved iv = interleaved_speedup(index, *brute, qv, k, qp);
+    pm.interleaved_speedup = iv.median;
+    pm.interleaved_min = iv.min;
+    pm.interleaved_max = iv.max;
+    pm.interleaved_rounds = iv.rounds;
   }
   return pm;
 }

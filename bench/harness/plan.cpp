@@ -28,6 +28,7 @@ json signature_json(const PlannedRun& r, const Config& c) {
                      {"kinetic", c.streams.kinetic},
                      {"repeats", c.streams.repeats}};
   if (r.cross.enabled) sig["cross"] = r.cross.to_json();  // absent otherwise: older result folders still resume
+  if (c.interleave_brute && !r.stream) sig["interleave_brute"] = true;  // likewise
   if (r.source_dataset != r.dataset && r.scale_of.empty()) sig["source"] = r.source_dataset;
   return sig;
 }

@@ -85,6 +85,11 @@ void record_timing(json& rec, const search::MatrixView& base, std::int64_t rows,
   rec["qps_cpu"] = pm.qps_cpu;
   rec["qps_all_threads"] = pm.qps_all;
   rec["qps_by_threads"] = pm.qps_by_threads;
+  if (pm.interleaved_rounds > 0) {
+    rec["speedup_vs_brute_interleaved"] = pm.interleaved_speedup;
+    rec["speedup_vs_brute_interleaved_range"] = {pm.interleaved_min, pm.interleaved_max};
+    rec["speedup_vs_brute_interleaved_rounds"] = pm.interleaved_rounds;
+  }
   // A method that found neighbours evaluated distances; zero means it does not count them
   // (some peer libraries): null, not a misleading 0.
   rec["dist_evals_mean"] = pm.stats.dist_evals > 0 || base.rows == 0

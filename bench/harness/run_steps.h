@@ -106,9 +106,15 @@ struct PointMeasurement {
   double single_cpu_s = 0, single_wall_s = 0;
   double qps1 = 0, qps_cpu = 0, qps_all = 0;
   nlohmann::json qps_by_threads = nlohmann::json::object();
+  /// With `brute` given to measure_point: median over rounds of (brute CPU time / this method's CPU
+  /// time), both summed over the same alternating query slices; 0 when not measured.
+  double interleaved_speedup = 0, interleaved_min = 0, interleaved_max = 0;
+  int interleaved_rounds = 0;
 };
+/// `brute` (optional): an exact brute index over the same base, timed slice by slice beside `index`.
 PointMeasurement measure_point(const search::Index& index, const search::MatrixView& queries, int k,
-                               const search::QueryParams* qp, const std::vector<int>& threads);
+                               const search::QueryParams* qp, const std::vector<int>& threads,
+                               const search::Index* brute = nullptr);
 
 // ---- record.cpp
 inline constexpr const char* kRawFiles[] = {"ids.npy", "dists.npy", "latency_us.npy"};

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <regex>
 
 #include "bench/harness/environment.h"
@@ -14,6 +15,7 @@
 #include "bench/harness/run_steps.h"
 #include "datasets_tools/database.h"
 #include "datasets_tools/durable.h"
+#include "search/registry.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -75,6 +77,16 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
     return;
   }
 
+  std::unique_ptr<search::Index> brute;  // c.interleave_brute: the reference every point is timed beside
+  if (c.interleave_brute) {
+    try {
+      brute = search::make_index("brute");
+      brute->build(in.base);
+    } catch (const std::exception& e) {
+      finish(detail::failed_records(r, c, std::string("setup failed: brute for interleaved timing: ") + e.what(), records));
+      return;
+    }
+  }
   const int total_points = static_cast<int>(in.sets.size() * r.method.query_sweep.size());
   int point = 0;
   for (const auto& q : in.sets)
@@ -88,7 +100,7 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
       try {
         detail::record_build(rec, in, q, built);
         const auto qp = built.index->make_query_params(qp_map);
-        const detail::PointMeasurement pm = detail::measure_point(*built.index, q.view(), c.k, qp.get(), c.threads);
+        const detail::PointMeasurement pm = detail::measure_point(*built.index, q.view(), c.k, qp.get(), c.threads, brute.get());
         detail::record_point(rec, r, in, q, qp_map, c.k, pm, out_dir);
         say("  recall@" + std::to_string(c.k) + " " + std::to_string(rec["recall_at_k"].get<double>()).substr(0, 6) +
             ", " + std::to_string(static_cast<long>(std::lround(rec["latency_us_mean"].get<double>()))) +
