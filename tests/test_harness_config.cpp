@@ -264,4 +264,10 @@ TEST(HarnessConfig, CommittedConfigsAndBaselineAreValid) {
     EXPECT_NO_THROW(posebench::search::method_info(e["method"].get<std::string>())) << e.dump();
   }
   EXPECT_TRUE(has_brute);
+  // The gate times speed-ups beside brute, and the baseline must have been timed the same way (the gate
+  // refuses to compare the two kinds), on machines it can recognise.
+  EXPECT_TRUE(pb::load_config(std::string(POSEBENCH_SOURCE_DIR) + "/bench/configs/gate.json").interleave_brute);
+  for (const auto& e : b["entries"]) EXPECT_EQ(e.value("speedup_timing", ""), "interleaved") << e.dump();
+  ASSERT_FALSE(b["environments"].empty());
+  for (const auto& env : b["environments"]) EXPECT_TRUE(env.contains("cpu_signature")) << env.dump();
 }
