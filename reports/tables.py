@@ -44,6 +44,11 @@ def best_at_recall_tables(records):
             key = metrics.series_key(r)
             if metrics.finite(r["recall_at_k"]):
                 top[key] = max(top.get(key, -1.0), r["recall_at_k"])
+        # Brute's own latency in the same group: a setting no faster than it is said to be so (an
+        # approximate method that reaches a recall only by costing more than the exact scan has lost).
+        brute = [r["latency_us_mean"] for r in recs
+                 if r.get("method") == "brute" and metrics.finite(r.get("latency_us_mean", math.nan))]
+        brute_us = min(brute) if brute else None
         rows = []
         for key in sorted(best[metrics.RECALL_TARGETS[0]]):
             row = [key]
@@ -53,6 +58,8 @@ def best_at_recall_tables(records):
                     row.append(f"not reached (best {fmt(top.get(key), 4)})")
                 else:
                     cell = f"{fmt(b['latency_us_mean'])} µs, r={fmt(b['recall_at_k'], 4)}, {metrics.setting_label(b)}"
+                    if brute_us is not None and key != "brute" and b["latency_us_mean"] >= brute_us:
+                        cell += " — no faster than brute"
                     qps, threads = b.get("qps_all_threads"), b.get("threads")
                     if metrics.finite(qps, threads) and threads >= 1:  # batch throughput on every measured core
                         t = int(threads)
@@ -63,7 +70,9 @@ def best_at_recall_tables(records):
         heads = ["method"] + [("exact (1.0)" if t >= 1 else f"recall@{kt} ≥ {t}") for t in metrics.RECALL_TARGETS]
         out.append(table(f"Best setting per method — {ds}, {qs} queries, k = {kt}", heads, rows,
                          "Fastest setting (mean single-query latency) reaching each recall@k target, with its batch "
-                         "throughput on the largest measured thread count."))
+                         "throughput on the largest measured thread count. \"Not reached\": no measured setting gets "
+                         "there (the best recall it reached is given); \"no faster than brute\": it gets there only "
+                         "at or above brute's latency in the same results."))
     return out
 
 

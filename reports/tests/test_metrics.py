@@ -94,3 +94,19 @@ def test_tie_tolerant_recall_mirrors_the_cpp_definition():
     assert metrics.tie_tolerant_recall([[1, 1]], [[1, 1]], 2, ids=[[0, -1]]) == 0.5
     assert metrics.tie_tolerant_recall([[1, math.inf]], [[1, math.inf]], 2, ids=[[0, -1]]) == 1.0
     assert metrics.RECALL_REL_TOL == 1e-4 and metrics.RECALL_ABS_TOL == 1e-6
+
+
+def test_best_setting_table_says_when_a_method_is_no_faster_than_brute():
+    from reports import tables
+
+    def rec(method, lat, recall):
+        return {"dataset": "bandai", "query_set": "xcontent", "k": 10, "method": method, "library": "posebench",
+                "latency_us_mean": lat, "recall_at_k": recall, "build_params": {}, "query_params": {}}
+
+    recs = [rec("brute", 100.0, 1.0), rec("lsh", 40.0, 0.85), rec("lsh", 120.0, 0.95), rec("ivf", 30.0, 0.995)]
+    (t,) = tables.best_at_recall_tables(recs)
+    rows = {r[0]: r for r in t["rows"]}
+    assert rows["lsh"][1].endswith("— no faster than brute")  # 0.9 reached only at 120 µs >= brute's 100
+    assert "not reached (best 0.95)" in rows["lsh"][2]
+    assert "no faster than brute" not in rows["ivf"][1] and "no faster than brute" not in rows["brute"][3]
+    assert "no faster than brute" in t["caption"]
