@@ -27,27 +27,26 @@ std::string run_command(const std::string& cmd) {
   return out;
 }
 
-std::string cpu_model() {
-  std::ifstream in("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  return "unknown";
-}
-
-// "<vendor> family <f> model <m>": the micro-architecture, which the model-name string of a virtual
-// machine ("Intel(R) Xeon(R) Processor") often does not tell apart.
-std::string cpu_signature() {
+// From the first processor of /proc/cpuinfo, in one read: the model name, and the signature
+// "<vendor> family <f> model <m>", the micro-architecture, which a virtual machine's model name
+// ("Intel(R) Xeon(R) Processor") often does not tell apart.
+struct CpuInfo {
+  std::string model = "unknown", signature;
+};
+CpuInfo cpu_info() {
   std::ifstream in("/proc/cpuinfo");
   std::string line, vendor = "unknown", family = "?", model = "?";
+  CpuInfo out;
   auto value = [&] { return line.substr(line.find(':') + 2); };
   while (std::getline(in, line)) {
-    if (line.rfind("vendor_id", 0) == 0) vendor = value();
+    if (line.rfind("model name", 0) == 0) out.model = value();
+    else if (line.rfind("vendor_id", 0) == 0) vendor = value();
     else if (line.rfind("cpu family", 0) == 0) family = value();
-    else if (line.rfind("model\t", 0) == 0 || line.rfind("model :", 0) == 0) model = value();
+    else if (line.rfind("model\t", 0) == 0) model = value();
     else if (line.empty() && vendor != "unknown") break;  // the first processor is enough
   }
-  return vendor + " family " + family + " model " + model;
+  out.signature = vendor + " family " + family + " model " + model;
+  return out;
 }
 
 // Debian package versions are the honest version numbers of the peers we link against.
@@ -61,8 +60,9 @@ std::string deb_version(const std::string& package) {
 nlohmann::json environment_json() {
   static const nlohmann::json env = [] {
     nlohmann::json e;
-    e["cpu_model"] = cpu_model();
-    e["cpu_signature"] = cpu_signature();
+    const CpuInfo cpu = cpu_info();
+    e["cpu_model"] = cpu.model;
+    e["cpu_signature"] = cpu.signature;
     e["cores"] = std::thread::hardware_concurrency();
     e["compiler"] = POSEBENCH_CXX_COMPILER;
     e["build_type"] = POSEBENCH_BUILD_TYPE;

@@ -64,12 +64,17 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
 
   detail::RunInputs in;
   detail::BuildMeasurement built;
+  std::unique_ptr<search::Index> brute;  // c.interleave_brute: the reference every point is timed beside
   try {
     detail::load_inputs(r, c, db_folder, out_dir, in, dataset,
                         [&](const std::string& phase) { partial.update(phase, records); }, say);
     partial.update("building", records);
     say("building over " + std::to_string(in.base.rows) + " x " + std::to_string(in.base.cols));
     detail::obtain_index(r, c, in.base, built, say);
+    if (c.interleave_brute) {
+      brute = search::make_index("brute");
+      brute->build(in.base);
+    }
   } catch (const std::exception& e) {
     const std::string phase = built.index ? "build" : "setup";
     say(std::string("FAILED during ") + phase + ": " + e.what());
@@ -77,16 +82,6 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
     return;
   }
 
-  std::unique_ptr<search::Index> brute;  // c.interleave_brute: the reference every point is timed beside
-  if (c.interleave_brute) {
-    try {
-      brute = search::make_index("brute");
-      brute->build(in.base);
-    } catch (const std::exception& e) {
-      finish(detail::failed_records(r, c, std::string("setup failed: brute for interleaved timing: ") + e.what(), records));
-      return;
-    }
-  }
   const int total_points = static_cast<int>(in.sets.size() * r.method.query_sweep.size());
   int point = 0;
   for (const auto& q : in.sets)
