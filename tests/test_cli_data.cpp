@@ -595,3 +595,41 @@ TEST_F(Results, ConflictingShardsAreRefusedNamingTheFieldAndTheFiles) {
 }
 
 }  // namespace
+
+// ---------------------------------------------------------------- the gate's baseline per CPU kind
+
+TEST_F(Cli, GateMergesBaselinesPerCpuKindAndNamesAnUnrecordedCpu) {
+  // Two result folders "measured" on two machine kinds (the environment each run file records).
+  auto results = [&](const std::string& name, const std::string& signature, double kdtree_speedup) {
+    const nlohmann::json recs = nlohmann::json::array(
+        {{{"dataset", "cmu"}, {"query_set", "heldout"}, {"method", "brute"}, {"spec", "brute"}, {"status", "ok"},
+          {"library", "posebench"}, {"recall_at_k", 1.0}, {"mean_dist_ratio", 1.0}, {"speedup_vs_brute_interleaved", 1.0}},
+         {{"dataset", "cmu"}, {"query_set", "heldout"}, {"method", "kdtree"}, {"spec", "kdtree"}, {"status", "ok"},
+          {"library", "posebench"}, {"recall_at_k", 1.0}, {"mean_dist_ratio", 1.0},
+          {"speedup_vs_brute_interleaved", kdtree_speedup}}});
+    const nlohmann::json run = {{"schema_version", 1}, {"kind", "search-run"}, {"complete", true},
+                                {"environment", {{"cpu_signature", signature}, {"simd", "avx2"}}}, {"records", recs}};
+    spit(root_ / name / "runs" / "all.json", run.dump());
+    return (root_ / name).string();
+  };
+  const std::string a = results("a", "AuthenticAMD family 25 model 1", 3.0);
+  const std::string b = results("b", "GenuineIntel family 6 model 85", 2.0);
+  const std::string baseline = (root_ / "baseline.json").string();
+
+  Result r = posebench({"gate", "--results", a, "--merge"});
+  EXPECT_FALSE(r.ok());
+  EXPECT_NE(r.out.find("--write-baseline"), std::string::npos) << r.out;
+
+  ASSERT_TRUE(posebench({"gate", "--results", a, "--write-baseline", baseline}).ok());
+  r = posebench({"gate", "--baseline", baseline, "--results", b});  // kdtree 3x -> 2x: within -50% on another CPU
+  EXPECT_TRUE(r.ok()) << r.out;
+  EXPECT_NE(r.out.find("note: this CPU (GenuineIntel family 6 model 85, avx2)"), std::string::npos) << r.out;
+
+  r = posebench({"gate", "--results", b, "--write-baseline", baseline, "--merge"});
+  ASSERT_TRUE(r.ok()) << r.out;
+  EXPECT_NE(r.out.find("(2 environment(s))"), std::string::npos) << r.out;
+  r = posebench({"gate", "--baseline", baseline, "--results", a});  // both recorded now: no note, weaker 2x kept
+  EXPECT_TRUE(r.ok()) << r.out;
+  EXPECT_EQ(r.out.find("note:"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("2.00x"), std::string::npos) << r.out;
+}
