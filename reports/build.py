@@ -71,6 +71,9 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     best = tables.best_at_recall_tables(ok)
     add("best", "Best setting per method at recall targets",
         [_tab_block(t) for t in best] or [_missing("search runs (no ok search records)")])
+    lsh = tables.lsh_defaults_table(ok)
+    if lsh is not None:
+        add("lsh", "p-stable LSH at its defaults", [_tab_block(lsh)])
 
     # The seed's trade-off.
     log("report: trade-off figures")

@@ -262,3 +262,60 @@ def load_vs_build_table(records):
                  "Medians over runs. 'built': a run in these results built the index; 'cache entry': the build "
                  "time the cache entry recorded when it was written. Load time includes reading the file and "
                  "checking the base's and the index state's checksums.")
+
+
+# p-stable LSH's promise on every query set: recall@k >= 0.9 while re-ranking at most 10% of the base.
+LSH_RECALL, LSH_SHARE = 0.9, 0.10
+
+
+def lsh_defaults_table(records):
+    """One row per (dataset, query set, k) with a run of `lsh` at its defaults (config spec "lsh", query
+    "default"): its recall, the share of the base it re-ranked, its latency beside brute's, and a
+    verdict. Where the defaults miss recall 0.9 within 10% of the base, the verdict says whether any
+    measured lsh setting of the same group got there, and whether LSH was faster than brute at all.
+    None when no such run is in the records."""
+    plain = [r for r in records if not r.get("scale_of")]
+    rows = []
+    for (ds, qs, k), recs in sorted(metrics.group_by(plain, "dataset", "query_set", "k").items(),
+                                    key=lambda kv: tuple(map(str, kv[0]))):
+        lsh = [r for r in recs if r.get("method") == "lsh" and metrics.finite(r.get("recall_at_k"))
+               and metrics.finite(r.get("candidates_mean")) and (r.get("n_base") or 0) > 0]
+        default = [r for r in lsh if r.get("config_spec") == "lsh" and r.get("query_label") == "default"
+                   and int(r.get("threads") or 1) == 1]
+        if not default:
+            continue
+        d = default[0]
+        share = d["candidates_mean"] / d["n_base"]
+        brute = [r["latency_us_mean"] for r in recs
+                 if r.get("method") == "brute" and metrics.finite(r.get("latency_us_mean"))]
+        brute_us = min(brute) if brute else None
+
+        def speed(r):
+            if brute_us is None:
+                return "no brute in this run"
+            ratio = brute_us / r["latency_us_mean"] if r["latency_us_mean"] > 0 else math.inf
+            return f"{fmt(ratio, 2)}× faster than brute" if ratio > 1 else "no faster than brute"
+
+        if d["recall_at_k"] >= LSH_RECALL and share <= LSH_SHARE:
+            verdict = f"met; {speed(d)}"
+        else:
+            within = [r for r in lsh if r["candidates_mean"] / r["n_base"] <= LSH_SHARE]
+            good = [r for r in within if r["recall_at_k"] >= LSH_RECALL]
+            if good:
+                b = min(good, key=lambda r: r["latency_us_mean"])
+                verdict = f"missed at the defaults; {b['spec']} reaches r={fmt(b['recall_at_k'], 3)} ({speed(b)})"
+            else:
+                top = max(within, key=lambda r: r["recall_at_k"]) if within else d
+                verdict = (f"missed: no measured lsh setting reaches {LSH_RECALL} within "
+                           f"{fmt(100 * LSH_SHARE)}% of the base (best r={fmt(top['recall_at_k'], 3)}, "
+                           f"{speed(top)})")
+        rows.append([f"{ds}, {qs}", metrics.k_text(k), fmt(d["recall_at_k"], 3), f"{fmt(100 * share, 3)}%",
+                     fmt(d["latency_us_mean"]), fmt(brute_us), verdict])
+    if not rows:
+        return None
+    return table("p-stable LSH at its defaults: recall 0.9 within 10% of the base?",
+                 ["query set", "k", "recall@k", "base re-ranked", "lsh µs", "brute µs", "verdict"], rows,
+                 "`lsh` as users run it (w=auto, probes=auto, rerank=0.1: each query probes until it has "
+                 "re-ranked at most 10% of the base). \"Missed: no measured lsh setting reaches it\" covers "
+                 "only the settings in this run; docs/benchmarks.md ('Hard query sets') lists the wider sweep. "
+                 "Latencies are single-query means on one thread, brute's from the same run.")

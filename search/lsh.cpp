@@ -14,10 +14,17 @@
 // Storage: per table, the n ids sorted by bucket key (int32) and an open-addressing hash table from key
 // to (first, count). Seeded (build param seed): equal seeds give identical tables.
 // Bucket width: w=auto (the default) picks w at build time from a seeded sample of the base so that a
-// query re-ranks about `rerank` (default 5%) of the base at the default probes (choose_width below), so
-// one spec serves a dense base (bandai, neighbours a few centimetres away) and a sparse one (cmu 120 Hz
-// heldout, tens of centimetres) without hand tuning; an explicit w (metres) is still accepted.
-// Defaults tables=8, bits=12, probes=16.
+// query near the base re-ranks about `rerank` (default 10%) of the base at 4 probes (choose_width
+// below), so one spec serves a dense base (bandai, neighbours a few centimetres away) and a sparse one
+// (cmu 120 Hz heldout, tens of centimetres); an explicit w (metres) is still accepted.
+// Probes: probes=auto (the default) visits buckets of all tables in ascending score until the query's
+// candidates reach `rerank` of the base, as many buckets as that were probed, or the next bucket is
+// unlikely to hold a point within the current k-th distance (auto_probe below). A width fitted to
+// queries near the base is narrow for a query far from it (a pose of another style, another
+// performer, a ragdoll), whose own buckets then hold almost nothing: a fixed probe count leaves such
+// a query with a handful of candidates, the budget gives it the same share of the base as any other.
+// A fixed count is still accepted (probes=N: the home bucket and N perturbations per table).
+// Defaults tables=8, bits=12, w=auto, rerank=0.1, probes=auto.
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -29,11 +36,116 @@
 namespace posebench::search {
 namespace {
 
+// probes = kAutoProbes: probe until the query's candidates reach its budget (see search()).
+constexpr int kAutoProbes = -1;
+// The most extra buckets a table may be asked to probe, fixed or auto.
+constexpr int kMaxProbes = 4096;
+// The fixed probe count at which w=auto fits the width to `rerank`: a query near the base then fills
+// its budget within a few buckets per table, and a far one, whose own buckets are nearly empty at that
+// width, reaches its budget in fewer probes than at a width fitted to more (each probe is a random read).
+constexpr int kCalibrationProbes = 4;
+// probes=auto's stop: a bucket of score S (units of w^2) is skipped once S > kStopSigma2 (r_k / w)^2.
+constexpr double kStopSigma2 = 4.0;
+
 struct LshQueryParams final : QueryParams {
-  int probes = 16;  // the registered default (the registry reads it from here)
-  int threads = 0;  // batch OpenMP threads; 0: OpenMP default
+  int probes = kAutoProbes;  // the registered default (the registry reads it from here)
+  int threads = 0;           // batch OpenMP threads; 0: OpenMP default
 };
 
+std::string probes_text(int probes) { return probes == kAutoProbes ? "auto" : std::to_string(probes); }
+
+
+// One table's bucket keys in probing order: the query's own bucket, then its perturbations by
+// ascending query-directed score sum(distance to the crossed slab boundary)^2 (in units of w),
+// generated lazily with the shift/expand min-heap of Lv et al. (Fig. 5), so probes=auto can go on as
+// long as its budget asks. A perturbation set never moves one function both ways.
+class ProbeSequence {
+ public:
+  /// f: the table's M projections (offset, divided by w); mult: its M key multipliers (kept by pointer:
+  /// the index outlives the sequence).
+  void start(const float* f, int M, const std::uint64_t* mult) {
+    mult_ = mult;
+    home_ = 0;
+    for (int i = 0; i < M; ++i) home_ += static_cast<std::uint64_t>(slab(f[i])) * mult[i];
+    // 2M single moves (function i, direction), sorted by the squared distance to the boundary crossed.
+    nm_ = 2 * M;
+    for (int i = 0; i < M; ++i) {
+      const float frac = f[i] - std::floor(f[i]);
+      moves_[2 * i] = {frac * frac, i, -1};
+      moves_[2 * i + 1] = {(1.f - frac) * (1.f - frac), i, +1};
+    }
+    std::sort(moves_, moves_ + nm_, [](const Move& a, const Move& b) { return a.z2 < b.z2; });
+    heap_.clear();
+    heap_.emplace_back(moves_[0].z2, 1ull);
+    home_done_ = false;
+  }
+
+  /// The next key and its score (0 for the home bucket); false once every perturbation set is spent.
+  bool next(std::uint64_t& key) {
+    float score = 0.f;
+    return next(key, score);
+  }
+  bool next(std::uint64_t& key, float& score_out) {
+    if (!home_done_) {
+      home_done_ = true;
+      key = home_;
+      score_out = 0.f;
+      return true;
+    }
+    auto cmp = [](const Set& a, const Set& b) { return a.first > b.first; };
+    while (!heap_.empty()) {
+      std::pop_heap(heap_.begin(), heap_.end(), cmp);
+      const auto [score, set] = heap_.back();
+      heap_.pop_back();
+      const int m = 63 - __builtin_clzll(set);  // the highest move in the set
+      if (m + 1 < nm_) {
+        const std::uint64_t nxt = 1ull << (m + 1);
+        heap_.emplace_back(score - moves_[m].z2 + moves_[m + 1].z2, (set & ~(1ull << m)) | nxt);  // shift
+        std::push_heap(heap_.begin(), heap_.end(), cmp);
+        heap_.emplace_back(score + moves_[m + 1].z2, set | nxt);  // expand
+        std::push_heap(heap_.begin(), heap_.end(), cmp);
+      }
+      if (!valid(set)) continue;
+      score_out = score;
+      key = home_;
+      for (std::uint64_t r = set; r; r &= r - 1) {
+        const Move& mv = moves_[__builtin_ctzll(r)];
+        key += static_cast<std::uint64_t>(static_cast<std::int64_t>(mv.dir)) * mult_[mv.fn];
+      }
+      return true;
+    }
+    return false;
+  }
+
+  // floor(f), the slab a projection falls in, clamped into int64 first: a large (but accepted) feature
+  // value can project beyond int64's range, and converting such a float is undefined behaviour.
+  static std::int64_t slab(float f) { return static_cast<std::int64_t>(std::clamp(std::floor(f), -9.0e18f, 9.0e18f)); }
+
+ private:
+  struct Move {
+    float z2;
+    int fn;
+    int dir;
+  };
+  using Set = std::pair<float, std::uint64_t>;  // (score, bitmask over the sorted moves)
+
+  bool valid(std::uint64_t set) const {
+    std::uint64_t fns = 0;
+    for (std::uint64_t r = set; r; r &= r - 1) {
+      const std::uint64_t b = 1ull << moves_[__builtin_ctzll(r)].fn;
+      if (fns & b) return false;  // the same function moved both ways
+      fns |= b;
+    }
+    return true;
+  }
+
+  const std::uint64_t* mult_ = nullptr;
+  std::uint64_t home_ = 0;
+  bool home_done_ = false;
+  Move moves_[64];
+  int nm_ = 0;
+  std::vector<Set> heap_;
+};
 
 struct Slot {
   std::uint64_t key = 0;
@@ -118,6 +230,7 @@ class LshIndex final : public Index {
     const LshQueryParams qp = detail::params_or(params, LshQueryParams{}, "lsh");
     const int probes = qp.probes;
     const std::int64_t n = base_.rows;
+    const std::size_t budget = static_cast<std::size_t>(std::max<double>(k, std::ceil(rerank_ * static_cast<double>(n))));
     detail::for_each_query(queries.rows, qp.threads, stats, [&](std::int64_t qi, SearchStats& local) {
       const float* q = queries.row(qi);
       std::vector<float> f(static_cast<std::size_t>(L_ * M_));
@@ -125,28 +238,38 @@ class LshIndex final : public Index {
       std::vector<std::uint64_t> seen(static_cast<std::size_t>((n + 63) / 64), 0);
       std::vector<std::int32_t> cand;
       cand.reserve(1024);
-      std::vector<std::uint64_t> probe_keys;
-      for (int t = 0; t < L_; ++t) {
-        probe_keys.clear();
-        probe_sequence(f.data() + t * M_, t, probes, probe_keys);
-        for (std::uint64_t key : probe_keys) {
-          ++local.nodes_visited;
-          const Slot* s = find(tables_[t], key);
-          if (!s) continue;
-          const std::int32_t* bucket = ids_.data() + t * n + s->first;
-          for (std::uint32_t c = 0; c < s->count; ++c) {
-            const std::int32_t id = bucket[c];
-            std::uint64_t& word = seen[id >> 6];
-            const std::uint64_t bit = 1ull << (id & 63);
-            if (!(word & bit)) {
-              word |= bit;
-              cand.push_back(id);
-            }
+      std::vector<ProbeSequence> seqs(static_cast<std::size_t>(L_));
+      for (int t = 0; t < L_; ++t) seqs[t].start(f.data() + t * M_, M_, mult_.data() + t * M_);
+      // Appends bucket `key` of table t's new ids to cand (at most `room` of them).
+      auto visit = [&](int t, std::uint64_t key, std::size_t room) {
+        ++local.nodes_visited;
+        const Slot* s = find(tables_[t], key);
+        if (!s) return;
+        const std::int32_t* bucket = ids_.data() + t * n + s->first;
+        for (std::uint32_t c = 0; c < s->count && room > 0; ++c) {
+          const std::int32_t id = bucket[c];
+          std::uint64_t& word = seen[id >> 6];
+          const std::uint64_t bit = 1ull << (id & 63);
+          if (!(word & bit)) {
+            word |= bit;
+            cand.push_back(id);
+            --room;
           }
         }
-      }
+      };
       detail::TopK top(k);
-      detail::rerank(q, base_, cand.data(), cand.size(), top, local);
+      if (probes != kAutoProbes) {
+        // Round r visits every table's r-th bucket (round 0: the query's own buckets).
+        for (int t = 0; t < L_; ++t)
+          for (int r = 0; r <= probes; ++r) {
+            std::uint64_t key = 0;
+            if (!seqs[t].next(key)) break;
+            visit(t, key, cand.max_size());
+          }
+        detail::rerank(q, base_, cand.data(), cand.size(), top, local);
+      } else {
+        auto_probe(q, seqs, budget, visit, cand, top, local);
+      }
       local.candidates += cand.size();
       top.write(ids + qi * k, dists + qi * k);
     });
@@ -155,9 +278,14 @@ class LshIndex final : public Index {
   std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
     const ParamMap p = detail::query_params_with_defaults("lsh", given);
     auto out = std::make_unique<LshQueryParams>();
-    out->probes = param_int(p, "probes");
-    if (out->probes < 0 || out->probes > 4096)
-      throw SearchError("lsh: probes must be in [0, 4096], got " + std::to_string(out->probes));
+    if (param_string(p, "probes") == "auto") {
+      out->probes = kAutoProbes;
+    } else {
+      out->probes = param_int(p, "probes");
+      if (out->probes < 0 || out->probes > kMaxProbes)
+        throw SearchError("lsh: probes must be 'auto' or in [0, " + std::to_string(kMaxProbes) + "], got " +
+                          std::to_string(out->probes));
+    }
     out->threads = param_int(p, "threads");
     if (out->threads < 0) throw SearchError("lsh: threads must be >= 0 (0 = OpenMP default)");
     return out;
@@ -202,6 +330,51 @@ class LshIndex final : public Index {
   }
 
  private:
+  // probes=auto. Buckets are visited in ascending score over all tables together (each table's
+  // sequence is already in score order), their new points re-ranked at once, until the first of:
+  //   - the candidates reach the budget (rerank_ of the base): the re-ranked share is bounded;
+  //   - as many buckets were probed as the budget allows candidates: a probe costs about what a
+  //     re-rank does (one random read), so the work stays within twice the budget's;
+  //   - the next bucket is unlikely to hold anything within the current k-th distance r_k.
+  // The last test: a point at distance r from the query projects onto a random Gaussian direction
+  // at a N(0, r^2) offset, so it lies in a bucket whose boundaries are z_i * w away (score S = sum z_i^2,
+  // in units of w^2) with probability about exp(-S w^2 / (2 r^2)). Beyond S > kStopSigma2 * (r_k / w)^2
+  // that chance is below exp(-kStopSigma2 / 2) for every point that could still enter the top k. A
+  // query near the base (small r_k) stops after a few buckets; one far from it (a cross-set or
+  // ragdoll pose, large r_k at a width fitted near the base) keeps probing up to its budget.
+  template <class Visit>
+  void auto_probe(const float* q, std::vector<ProbeSequence>& seqs, std::size_t budget, Visit& visit,
+                  std::vector<std::int32_t>& cand, detail::TopK& top, SearchStats& local) const {
+    using Entry = std::pair<float, int>;  // (score of the table's next bucket, table)
+    std::vector<Entry> heap;
+    heap.reserve(seqs.size());
+    std::vector<std::uint64_t> pending(seqs.size());
+    for (int t = 0; t < L_; ++t) {
+      float sc = 0.f;
+      if (seqs[t].next(pending[t], sc)) heap.emplace_back(sc, t);
+    }
+    auto cmp = [](const Entry& a, const Entry& b) { return a.first > b.first; };
+    std::make_heap(heap.begin(), heap.end(), cmp);
+    const double inv_w2 = 1.0 / (w_ * w_);
+    std::vector<int> done(seqs.size(), 0);
+    std::size_t probed = 0, ranked = 0;
+    while (!heap.empty() && cand.size() < budget && probed < budget) {
+      std::pop_heap(heap.begin(), heap.end(), cmp);
+      const auto [score, t] = heap.back();
+      heap.pop_back();
+      if (top.full() && static_cast<double>(score) > kStopSigma2 * static_cast<double>(top.worst()) * inv_w2) break;
+      visit(t, pending[t], budget - cand.size());
+      ++probed;
+      detail::rerank(q, base_, cand.data() + ranked, cand.size() - ranked, top, local);
+      ranked = cand.size();
+      float sc = 0.f;
+      if (++done[t] <= kMaxProbes && seqs[t].next(pending[t], sc)) {
+        heap.emplace_back(sc, t);
+        std::push_heap(heap.begin(), heap.end(), cmp);
+      }
+    }
+  }
+
   // w=auto: the width at which a query re-ranks about rerank_ of the base at the default probes.
   // Estimated on a seeded sample: S base rows stand for the base, Q base rows (not in S's count: a row
   // never counts itself) for the queries; their raw projections a.x are computed once, and for each
@@ -233,10 +406,9 @@ class LshIndex final : public Index {
       return out;
     };
     const std::vector<double> ps = projections(srows), pq = projections(qrows);
-    const int probes = LshQueryParams{}.probes;
+    const int probes = kCalibrationProbes;
     std::vector<std::vector<std::pair<std::uint64_t, std::int32_t>>> keys(static_cast<std::size_t>(L_));
     std::vector<float> f(static_cast<std::size_t>(H));
-    std::vector<std::uint64_t> probe_keys;
     std::vector<std::uint32_t> stamp(static_cast<std::size_t>(ns), 0);
     std::uint32_t now = 0;
     auto fraction = [&](double w) {
@@ -251,9 +423,10 @@ class LshIndex final : public Index {
         ++now;
         for (int h = 0; h < H; ++h) f[h] = static_cast<float>(pq[qi * H + h] / w) + offs_[h];
         for (int t = 0; t < L_; ++t) {
-          probe_keys.clear();
-          probe_sequence(f.data() + t * M_, t, probes, probe_keys);
-          for (std::uint64_t key : probe_keys) {
+          ProbeSequence seq;
+          seq.start(f.data() + t * M_, M_, mult_.data() + t * M_);
+          std::uint64_t key = 0;
+          for (int r = 0; r <= probes && seq.next(key); ++r) {
             auto it = std::lower_bound(keys[t].begin(), keys[t].end(), std::make_pair(key, std::int32_t{-1}));
             for (; it != keys[t].end() && it->first == key; ++it)
               if (srows[it->second] != qrows[qi] && stamp[it->second] != now) {
@@ -265,7 +438,21 @@ class LshIndex final : public Index {
       }
       return hits / (static_cast<double>(nq) * static_cast<double>(ns));
     };
-    double lo = std::log(1e-4), hi = std::log(1e4);  // metres: far beyond any pose feature's scale
+    // The bracket follows the data's own scale, the spread of the sample's projections (whatever the
+    // unit): at a millionth of it almost every point has its own bucket, at a thousand times it one
+    // bucket holds them all.
+    double spread2 = 0;
+    for (int h = 0; h < H; ++h) {
+      double m = 0, m2 = 0;
+      for (std::int64_t i = 0; i < ns; ++i) {
+        m += ps[i * H + h];
+        m2 += ps[i * H + h] * ps[i * H + h];
+      }
+      m /= static_cast<double>(ns);
+      spread2 += std::max(0.0, m2 / static_cast<double>(ns) - m * m);
+    }
+    const double spread = spread2 > 0 ? std::sqrt(spread2 / H) : 1.0;
+    double lo = std::log(spread * 1e-6), hi = std::log(spread * 1e3);
     for (int it = 0; it < 40; ++it) {
       const double mid = 0.5 * (lo + hi);
       (fraction(std::exp(mid)) < rerank_ ? lo : hi) = mid;
@@ -284,9 +471,7 @@ class LshIndex final : public Index {
     }
   }
 
-  // floor(f), the slab a projection falls in, clamped into int64 first: a large (but accepted) feature
-  // value can project beyond int64's range, and converting such a float is undefined behaviour.
-  static std::int64_t slab(float f) { return static_cast<std::int64_t>(std::clamp(std::floor(f), -9.0e18f, 9.0e18f)); }
+  static std::int64_t slab(float f) { return ProbeSequence::slab(f); }
 
   std::uint64_t key_of(const float* f, int t) const {
     std::uint64_t key = 0;
@@ -311,68 +496,6 @@ class LshIndex final : public Index {
     for (std::size_t s = slot_of(key, mask);; s = (s + 1) & mask) {
       if (table[s].count == 0) return nullptr;
       if (table[s].key == key) return &table[s];
-    }
-  }
-
-  // Keys of the home bucket and the `probes` best-scoring perturbations for table t (f: that table's
-  // M projections, already offset and divided by w).
-  void probe_sequence(const float* f, int t, int probes, std::vector<std::uint64_t>& out) const {
-    std::uint64_t home = 0;
-    for (int i = 0; i < M_; ++i)
-      home += static_cast<std::uint64_t>(slab(f[i])) * mult_[t * M_ + i];
-    out.push_back(home);
-    if (probes == 0) return;
-    // 2M candidate single moves: (function i, direction), scored by the squared distance (in units of
-    // w) from the query's projection to the slab boundary it crosses.
-    struct Move {
-      float z2;
-      int fn;
-      int dir;
-    };
-    Move moves[64];
-    const int nm = 2 * M_;
-    for (int i = 0; i < M_; ++i) {
-      const float frac = f[i] - std::floor(f[i]);
-      moves[2 * i] = {frac * frac, i, -1};
-      moves[2 * i + 1] = {(1.f - frac) * (1.f - frac), i, +1};
-    }
-    std::sort(moves, moves + nm, [](const Move& a, const Move& b) { return a.z2 < b.z2; });
-    // Perturbation sets as bitmasks over the sorted moves; min-heap on score (Lv et al., Fig. 5).
-    using Set = std::pair<float, std::uint64_t>;
-    std::vector<Set> heap;
-    auto cmp = [](const Set& a, const Set& b) { return a.first > b.first; };
-    heap.emplace_back(moves[0].z2, 1ull);
-    auto highest = [](std::uint64_t s) { return 63 - __builtin_clzll(s); };
-    auto valid = [&](std::uint64_t s) {
-      std::uint64_t fns = 0;
-      for (std::uint64_t r = s; r; r &= r - 1) {
-        const std::uint64_t b = 1ull << moves[__builtin_ctzll(r)].fn;
-        if (fns & b) return false;  // the same function moved both ways
-        fns |= b;
-      }
-      return true;
-    };
-    int produced = 0;
-    while (produced < probes && !heap.empty()) {
-      std::pop_heap(heap.begin(), heap.end(), cmp);
-      const auto [score, set] = heap.back();
-      heap.pop_back();
-      const int m = highest(set);
-      if (m + 1 < nm) {
-        const std::uint64_t next = 1ull << (m + 1);
-        heap.emplace_back(score - moves[m].z2 + moves[m + 1].z2, (set & ~(1ull << m)) | next);  // shift
-        std::push_heap(heap.begin(), heap.end(), cmp);
-        heap.emplace_back(score + moves[m + 1].z2, set | next);  // expand
-        std::push_heap(heap.begin(), heap.end(), cmp);
-      }
-      if (!valid(set)) continue;
-      std::uint64_t key = home;
-      for (std::uint64_t r = set; r; r &= r - 1) {
-        const Move& mv = moves[__builtin_ctzll(r)];
-        key += static_cast<std::uint64_t>(static_cast<std::int64_t>(mv.dir)) * mult_[t * M_ + mv.fn];
-      }
-      out.push_back(key);
-      ++produced;
     }
   }
 
@@ -413,10 +536,13 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"w", "auto", ParamInfo::Kind::Build,
                "bucket width in feature units (metres); auto: chosen at build time so a query re-ranks about "
                "`rerank` of the base"},
-     ParamInfo{"rerank", "0.05", ParamInfo::Kind::Build,
-               "w=auto only: target fraction of the base re-ranked per query at the default probes"},
+     ParamInfo{"rerank", "0.1", ParamInfo::Kind::Build,
+               "share of the base a query re-ranks at most under probes=auto (its candidate budget), and the "
+               "share w=auto fits the width to (queries near the base, 4 probes)"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the projections"},
-     ParamInfo{"probes", param_text(LshQueryParams{}.probes), ParamInfo::Kind::Query, "extra buckets probed per table (multi-probe); 0 = classic LSH"},
+     ParamInfo{"probes", probes_text(LshQueryParams{}.probes), ParamInfo::Kind::Query,
+               "extra buckets probed per table (multi-probe; 0 = classic LSH), or auto: probe each table's "
+               "next-best bucket in turn until the candidates reach `rerank` of the base"},
      ParamInfo{"threads", param_text(LshQueryParams{}.threads), ParamInfo::Kind::Query,
                "OpenMP threads for a batch (0: OpenMP default)"}},
     make_lsh,

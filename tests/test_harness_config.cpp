@@ -169,8 +169,8 @@ TEST(HarnessConfig, QueryValuesAreValidatedByTheMethodAtLoadTime) {
   j = good();
   j["methods"][1] = {{"spec", "lsh"}, {"query", {{{"probes", 5000}}}}};
   e = error_of(j);
-  EXPECT_NE(e.find("cfg.json.methods[1].query[0]: bad query parameters for 'lsh(bits=12,rerank=0.05,seed=1,tables=8,w=auto)': lsh: "
-                   "probes must be in [0, 4096], got 5000"), std::string::npos) << e;
+  EXPECT_NE(e.find("cfg.json.methods[1].query[0]: bad query parameters for 'lsh(bits=12,rerank=0.1,seed=1,tables=8,w=auto)': lsh: "
+                   "probes must be 'auto' or in [0, 4096], got 5000"), std::string::npos) << e;
 
   j = good();
   j["methods"][0]["query"][1] = {{"eps", -2}};  // a registered test method's own rule

@@ -211,6 +211,25 @@ TEST_F(HarnessGate, MergingKeepsTheWeakerFigures) {
   EXPECT_EQ(m["environments"].size(), 2u);
 }
 
+// A baseline entry whose speed-up no recorded machine has measured (null) gates accuracy, shows speed,
+// and the next merge from a machine that measured it fills the figure in.
+TEST_F(HarnessGate, AnUnrecordedSpeedupIsShownThenFilledByAMerge) {
+  json b = baseline_;
+  b["entries"][1]["speedup_vs_brute"] = nullptr;  // kdtree
+  auto files = original();
+  files[1]["records"][0]["qps"] = 100;  // speed-up 0.1 instead of 8: not gated
+  write("slow", files);
+  pb::GateResult r = pb::compare_with_baseline(b, pb::load_records((dir_ / "slow").string()));
+  EXPECT_TRUE(r.passed()) << pb::format_gate_table(r);
+  EXPECT_NE(pb::format_gate_table(r).find("not recorded"), std::string::npos);
+  files[1]["records"][0]["recall_at_k"] = 0.5;  // accuracy still gated
+  write("inexact", files);
+  r = pb::compare_with_baseline(b, pb::load_records((dir_ / "inexact").string()));
+  EXPECT_TRUE(regressed(r, "recall_at_k"));
+  const json m = pb::merge_baselines(b, baseline_);
+  EXPECT_DOUBLE_EQ(m["entries"][1]["speedup_vs_brute"].get<double>(), 8.0);
+}
+
 TEST(HarnessGateBaseline, CommittedBaselinePassesItsOwnFiguresAndFailsDoctoredOnes) {
   // Result files rebuilt from the committed baseline's figures (brute at 1000 CPU-qps, every other entry
   // at speed-up x 1000) pass; halving one method's speed fails the gate on that entry's speed-up.
@@ -220,7 +239,8 @@ TEST(HarnessGateBaseline, CommittedBaselinePassesItsOwnFiguresAndFailsDoctoredOn
   auto write = [&](const std::string& name, const std::string& doctor_entry) {
     json records = json::array();
     for (const auto& e : b["entries"]) {
-      const double speedup = e["method"] == "brute" ? 1.0 : e["speedup_vs_brute"].get<double>();
+      // An entry without a recorded speed-up (null) is gated on accuracy only: any speed passes.
+      const double speedup = e["method"] == "brute" || e["speedup_vs_brute"].is_null() ? 1.0 : e["speedup_vs_brute"].get<double>();
       json r = {{"dataset", e["dataset"]}, {"query_set", e["query_set"]}, {"method", e["method"]},
                 {"spec", e["spec"]}, {"status", "ok"}, {"recall_at_k", e["recall_at_k"]},
                 {"mean_dist_ratio", e["mean_dist_ratio"]}, {"qps_cpu", 1000.0 * speedup}, {"qps", 1.0}};

@@ -95,8 +95,8 @@ TEST(SearchLsh, AutoWidthFollowsScaleAndBudget) {
   EXPECT_EQ(ra.ids, rb.ids);
   EXPECT_EQ(sa.candidates, sb.candidates);
   const double per_query = double(sa.candidates) / double(q.rows) / double(base.rows);
-  EXPECT_GT(per_query, 0.005) << "observed 0.023";
-  EXPECT_LT(per_query, 0.15) << "observed 0.023";
+  EXPECT_GT(per_query, 0.005) << "observed 0.040";
+  EXPECT_LT(per_query, 0.15) << "observed 0.040";
   const auto ref = reference_dists(base, q, 10);
   EXPECT_GE(recall(ra, ref), 0.9) << "observed 1.000";
   auto wide = make_index("lsh(rerank=0.2)");
@@ -104,6 +104,39 @@ TEST(SearchLsh, AutoWidthFollowsScaleAndBudget) {
   SearchStats sw;
   (void)run(*wide, q, 10, nullptr, &sw);
   EXPECT_GT(sw.candidates, sa.candidates);  // a larger budget, a wider bucket, more candidates
+}
+
+// probes=auto (the default): every query re-ranks at most `rerank` of the base, and a query far from the
+// base, whose own buckets are nearly empty at a width fitted to queries near it, keeps probing: more
+// candidates and better recall than a fixed probe count gives it. Near queries stop before the budget
+// when the next buckets cannot plausibly hold a point within their k-th distance.
+TEST(SearchLsh, AutoProbesStayWithinBudgetAndReachFarQueries) {
+  const Matrix base = trajectories(40, 250, 0.f, 3);
+  const Matrix near = take_rows(trajectories(40, 250, 0.5f, 3), 7, 200, 49);
+  const Matrix far = take_rows(trajectories(40, 250, 0.5f, 3, 0.6f), 7, 200, 49);  // ~2.4 off the clips
+  auto index = make_index("lsh");  // rerank 0.1: at most 1,000 of the 10,000 rows per query
+  index->build(base.view());
+  const std::uint64_t budget = 1000;
+  auto fixed = index->make_query_params({{"probes", "4"}});
+  for (const Matrix* q : {&near, &far}) {
+    for (std::int64_t i = 0; i < q->rows; ++i) {
+      SearchStats s;
+      (void)run(*index, take_rows(*q, i, 1, 1), 10, nullptr, &s);
+      ASSERT_LE(s.candidates, budget) << "query " << i;
+    }
+  }
+  const auto ref_far = reference_dists(base, far, 10), ref_near = reference_dists(base, near, 10);
+  SearchStats s_auto, s_fixed, s_near;
+  const Result r_auto = run(*index, far, 10, nullptr, &s_auto);
+  const Result r_fixed = run(*index, far, 10, fixed.get(), &s_fixed);
+  const Result r_near = run(*index, near, 10, nullptr, &s_near);
+  const double rec_auto = recall(r_auto, ref_far), rec_fixed = recall(r_fixed, ref_far);
+  const double rec_near = recall(r_near, ref_near);
+  EXPECT_GE(rec_auto, 0.80) << "observed 0.870 at 965 candidates per query";
+  EXPECT_GE(rec_auto, rec_fixed + 0.2) << "observed 0.556 at probes=4 (322 candidates per query)";
+  EXPECT_GT(s_auto.candidates, 2 * s_fixed.candidates);
+  EXPECT_GE(rec_near, 0.99) << "observed 1.000";
+  EXPECT_LT(s_near.candidates, std::uint64_t(0.95 * double(budget * near.rows))) << "observed 770 per query";
 }
 
 }  // namespace

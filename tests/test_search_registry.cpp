@@ -18,7 +18,7 @@ std::string error_of(const std::string& spec) {
 TEST(SearchRegistry, SplitsBuildAndQueryParamsWithDefaults) {
   const ParsedSpec s = parse_spec(" lsh( tables = 4 , probes=2 ) ");
   EXPECT_EQ(s.method, "lsh");
-  EXPECT_EQ(s.build, (ParamMap{{"tables", "4"}, {"bits", "12"}, {"w", "auto"}, {"rerank", "0.05"}, {"seed", "1"}}));
+  EXPECT_EQ(s.build, (ParamMap{{"tables", "4"}, {"bits", "12"}, {"w", "auto"}, {"rerank", "0.1"}, {"seed", "1"}}));
   EXPECT_EQ(s.query, (ParamMap{{"probes", "2"}, {"threads", "0"}}));
   const ParsedSpec b = parse_spec("brute");
   EXPECT_TRUE(b.build.empty());

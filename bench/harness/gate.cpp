@@ -208,6 +208,13 @@ GateResult compare_with_baseline(const json& baseline, const std::vector<json>& 
             ">= " + fmt(b * (1 - speed_drop), 2) + "x (-" + fmt(100 * speed_drop, 0) + "%)",
             n >= b * (1 - speed_drop), /*informational=*/peer && !recorded);
       }
+    } else if (be["method"] != "brute" && be.contains("speedup_vs_brute") && be["speedup_vs_brute"].is_null()) {
+      // An entry whose speed-up no recorded machine kind has measured yet (a method changed on a machine
+      // of another kind): its accuracy is gated, its speed shown until a --merge on a recorded kind.
+      GateRow row{key, "speedup_vs_brute", "not recorded",
+                  ne["speedup_vs_brute"].is_number() ? fmt(ne["speedup_vs_brute"].get<double>(), 2) + "x" : "-",
+                  "recorded by the next --merge", true, true, "shown"};
+      res.rows.push_back(row);
     }
     if (be["recall_at_k"].is_number()) {
       const double b = be["recall_at_k"].get<double>(), n = ne["recall_at_k"].get<double>();

@@ -110,3 +110,32 @@ def test_best_setting_table_says_when_a_method_is_no_faster_than_brute():
     assert "not reached (best 0.95)" in rows["lsh"][2]
     assert "no faster than brute" not in rows["ivf"][1] and "no faster than brute" not in rows["brute"][3]
     assert "no faster than brute" in t["caption"]
+
+
+def test_lsh_defaults_table_gives_each_query_set_its_verdict():
+    from reports import tables
+
+    def rec(qs, method, lat, recall, cand=0.0, config="lsh", label="default", spec="lsh(w=auto)"):
+        return {"dataset": "bandai", "query_set": qs, "k": 10, "method": method, "library": "posebench",
+                "latency_us_mean": lat, "recall_at_k": recall, "candidates_mean": cand, "n_base": 1000,
+                "config_spec": config, "query_label": label, "spec": spec, "threads": 1,
+                "build_params": {}, "query_params": {}}
+
+    recs = [
+        rec("easy", "brute", 100.0, 1.0), rec("easy", "lsh", 20.0, 0.95, cand=80),             # met, 5x
+        rec("over", "brute", 100.0, 1.0), rec("over", "lsh", 30.0, 0.95, cand=150),            # 15% > 10%
+        rec("over", "lsh", 60.0, 0.92, cand=90, label="probes=64", spec="lsh(probes=64)"),     # a tuned one gets there
+        rec("hard", "brute", 50.0, 1.0), rec("hard", "lsh", 70.0, 0.6, cand=60),               # nothing gets there
+        rec("hard", "lsh", 40.0, 0.8, cand=99, label="probes=4", spec="lsh(probes=4)"),
+        rec("nolsh", "brute", 50.0, 1.0),
+    ]
+    t = tables.lsh_defaults_table(recs)
+    rows = {r[0]: r for r in t["rows"]}
+    assert set(rows) == {"bandai, easy", "bandai, over", "bandai, hard"}
+    assert rows["bandai, easy"][2:4] == ["0.95", "8%"] and rows["bandai, easy"][6] == "met; 5× faster than brute"
+    assert rows["bandai, over"][6].startswith("missed at the defaults; lsh(probes=64) reaches r=0.92")
+    assert rows["bandai, over"][6].endswith("(1.7× faster than brute)")
+    # the best within 10% is 0.8 at 40 us against brute's 50: faster, but below the target
+    assert rows["bandai, hard"][6] == ("missed: no measured lsh setting reaches 0.9 within 10% of the base "
+                                       "(best r=0.8, 1.2× faster than brute)")
+    assert tables.lsh_defaults_table([rec("x", "brute", 1.0, 1.0)]) is None
