@@ -280,8 +280,9 @@ def lsh_defaults_table(records):
                                     key=lambda kv: tuple(map(str, kv[0]))):
         lsh = [r for r in recs if r.get("method") == "lsh" and metrics.finite(r.get("recall_at_k"))
                and metrics.finite(r.get("candidates_mean")) and (r.get("n_base") or 0) > 0]
-        default = [r for r in lsh if r.get("config_spec") == "lsh" and r.get("query_label") == "default"
-                   and int(r.get("threads") or 1) == 1]
+        # Latencies are single-query whatever the batch thread count; one record per thread count.
+        default = sorted((r for r in lsh if r.get("config_spec") == "lsh" and r.get("query_label") == "default"),
+                         key=lambda r: r.get("threads") or 1)
         if not default:
             continue
         d = default[0]
