@@ -278,13 +278,17 @@ class LshIndex final : public Index {
   std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
     const ParamMap p = detail::query_params_with_defaults("lsh", given);
     auto out = std::make_unique<LshQueryParams>();
-    if (param_string(p, "probes") == "auto") {
+    const std::string probes = param_string(p, "probes");
+    if (probes == "auto") {
       out->probes = kAutoProbes;
     } else {
-      out->probes = param_int(p, "probes");
-      if (out->probes < 0 || out->probes > kMaxProbes)
-        throw SearchError("lsh: probes must be 'auto' or in [0, " + std::to_string(kMaxProbes) + "], got " +
-                          std::to_string(out->probes));
+      const std::string allowed = "lsh: probes must be 'auto' or in [0, " + std::to_string(kMaxProbes) + "], got ";
+      try {
+        out->probes = param_int(p, "probes");
+      } catch (const SearchError&) {
+        throw SearchError(allowed + "'" + probes + "'");
+      }
+      if (out->probes < 0 || out->probes > kMaxProbes) throw SearchError(allowed + std::to_string(out->probes));
     }
     out->threads = param_int(p, "threads");
     if (out->threads < 0) throw SearchError("lsh: threads must be >= 0 (0 = OpenMP default)");
@@ -541,8 +545,9 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
                "share w=auto fits the width to (queries near the base, 4 probes)"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the projections"},
      ParamInfo{"probes", probes_text(LshQueryParams{}.probes), ParamInfo::Kind::Query,
-               "extra buckets probed per table (multi-probe; 0 = classic LSH), or auto: probe each table's "
-               "next-best bucket in turn until the candidates reach `rerank` of the base"},
+               "extra buckets probed per table (multi-probe; 0 = classic LSH), or auto: buckets of all tables "
+               "in score order until `rerank` of the base is re-ranked or the next bucket is unlikely to hold a "
+               "point within the current k-th distance"},
      ParamInfo{"threads", param_text(LshQueryParams{}.threads), ParamInfo::Kind::Query,
                "OpenMP threads for a batch (0: OpenMP default)"}},
     make_lsh,

@@ -75,6 +75,12 @@ TEST(SearchLsh, RejectsBadParameters) {
   auto index = make_index("lsh");
   index->build(random_matrix(20, 3, 1).view());
   EXPECT_THROW(index->make_query_params({{"probes", "-1"}}), SearchError);
+  try {
+    (void)index->make_query_params({{"probes", "fast"}});
+    ADD_FAILURE() << "probes=fast accepted";
+  } catch (const SearchError& e) {
+    EXPECT_NE(std::string(e.what()).find("probes must be 'auto' or in [0, 4096], got 'fast'"), std::string::npos) << e.what();
+  }
   EXPECT_THROW(index->make_query_params({{"tables", "3"}}), SearchError);
 }
 
