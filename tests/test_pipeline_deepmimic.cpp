@@ -7,6 +7,7 @@
 #include <string>
 
 #include "datasets_tools/data_dir.h"
+#include "bench/pipeline/playback.h"
 #include "bench/pipeline/ragdoll.h"
 #include "datasets_tools/deepmimic.h"
 
@@ -135,4 +136,56 @@ TEST(PipelineDeepMimic, ClipThatDoesNotFitTheCharacterIsRejected) {
   data::Clip clip = dm::read_motion(tiny("humanoid3d_walk.txt"), character());
   clip.skeleton.joints.pop_back();
   EXPECT_NE(message_of([&] { dm::joint_state(clip, 0, character()); }).find("needs 16"), std::string::npos);
+}
+
+namespace {
+// Largest rotation angle (rad) between two local poses over every joint, the root's included.
+double max_joint_angle(const posebench::pipeline::LocalPose& a, const posebench::pipeline::LocalPose& b) {
+  double m = 0;
+  for (std::size_t j = 0; j < a.rotation.size(); ++j) m = std::max(m, a.rotation[j].angularDistance(b.rotation[j]));
+  return m;
+}
+}  // namespace
+
+TEST(PipelinePlayback, AWrapClipPlaysItsFramesAsStoredThenRepeatsWithoutAJumpAtTheSeam) {
+  // DeepMimic's walk does not close: its last frame's joints differ from its first by up to half a
+  // radian. Played as stored, every seam is a jump that throws a ragdoll tracking it (the run's seam
+  // tipped an unpushed runner over in 0.35 s).
+  dm::MotionInfo info;
+  data::Clip clip = dm::read_motion(tiny("humanoid3d_walk.txt"), character(), &info);
+  ASSERT_TRUE(info.loop_wrap);
+  const int last = clip.frames - 1;
+  const double T = clip.frame_time, D = last * T;
+  const posebench::pipeline::ClipPlayer player(clip, true);
+  // The frames as stored, joint by joint (the seam to be hidden is large).
+  posebench::pipeline::LocalPose first, end;
+  for (int j = 0; j < clip.skeleton.size(); ++j) {
+    first.rotation.push_back(clip.rotation(0, j));
+    end.rotation.push_back(clip.rotation(last, j));
+  }
+  first.rotation[0] = end.rotation[0] = Eigen::Quaterniond::Identity();  // heading moves by a cycle
+  ASSERT_GT(max_joint_angle(first, end), 0.2);  // observed 0.50 rad
+  // 1. The first pass is the stored frames, the frames the pose database holds.
+  for (int f = 0; f <= last; f += 7) {
+    const posebench::pipeline::LocalPose p = player.local_pose(f * T);
+    for (int j = 0; j < clip.skeleton.size(); ++j)
+      EXPECT_LT(p.rotation[j].angularDistance(clip.rotation(f, j)), 1e-6) << "frame " << f << " joint " << j;
+    EXPECT_LT((p.root_position - clip.translation(f, 0)).norm(), 1e-9) << "frame " << f;
+  }
+  // 2. No jump at the first and second seams: the pose 1 ms either side differs by what 2 ms of the
+  // clip's own motion moves it (an upper bound: the largest per-frame step of the first pass, scaled)
+  // plus 2 ms of the seam spread over a cycle, and the root does not step.
+  const double seam_angle = max_joint_angle(first, end);
+  double step = 0;
+  for (int f = 0; f < last; ++f) step = std::max(step, max_joint_angle(player.local_pose(f * T), player.local_pose((f + 1) * T)));
+  for (double seam : {D, 2 * D}) {
+    const auto a = player.local_pose(seam - 1e-3), b = player.local_pose(seam + 1e-3);
+    EXPECT_LT(max_joint_angle(a, b), 2e-3 * (step / T + seam_angle / D) + 1e-4) << "at t = " << seam;
+    EXPECT_LT((player.world_pose(seam - 1e-3).position[0] - player.world_pose(seam + 1e-3).position[0]).norm(), 0.01)
+        << "root at t = " << seam;
+  }
+  // 3. A repeat reaches its own stored frames at its end: the second seam joins like the first.
+  const auto at_2d = player.local_pose(2 * D - 1e-9), at_d = player.local_pose(D - 1e-9);
+  for (int j = 1; j < clip.skeleton.size(); ++j)
+    EXPECT_LT(at_2d.rotation[j].angularDistance(at_d.rotation[j]), 1e-6) << "joint " << j;
 }

@@ -233,6 +233,38 @@ TEST(PipelineTransitions, WalkingClipsAreTrackedUnpushed) {
   EXPECT_LE(falls(c, report), 1) << "of 12 unpushed walks fell:" << report;  // observed: 0 of 12
 }
 
+TEST(PipelineTransitions, RunningClipsAreTrackedUnpushedAcrossTheirSeams) {
+  // run's and jog's cycles do not close (run's last frame has the pelvis 0.1 rad less pitched than its
+  // first). Played as stored, a ragdoll started at the seam got a pelvis pitch rate twice the clip's
+  // from the finite differences across it and went over forwards within 0.4 s with no push at all;
+  // ClipPlayer now plays each repeat from the recorded last frame into its own frames.
+  // Tracked until the pipeline's own hand-off (the first close match, at 0.2 s or later): PD tracking
+  // alone does not hold a run for a whole second, so this asks what the benchmark needs.
+  TransitionConfig c;
+  c.push_scale = 0.0;
+  const std::vector<std::string> clips = {"deepmimic/humanoid3d_run.txt", "deepmimic/humanoid3d_jog.txt"};
+  for (const auto& clip : clips)
+    if (!std::filesystem::exists(std::filesystem::path(mocap_dir()) / clip))
+      GTEST_SKIP() << "no full DeepMimic data (" << clip << ") under " << mocap_dir();
+  const data::PoseDatabase* db = deepmimic_db();  // the hand-off searches the clips' own frames
+  ASSERT_NE(db, nullptr);
+  TransitionRunner runner(*db, mocap_dir(), c);
+  int fell = 0, n = 0;
+  std::string report;
+  // Started within 0.1 s of each clip's seam (its duration: 0.80 and 0.83 s), so the hand-off comes
+  // after the ragdoll has started from or tracked across it.
+  for (const auto& clip : clips)
+    for (double t0 = 0.70; t0 < 0.93; t0 += 0.025) {
+      const Scenario s{"run_" + std::to_string(n), clip, t0, "chest", 0.0, 15.0, "action-hit", false};
+      const TransitionRunner::Handoff h = runner.simulate_to_handoff(s);
+      ++n;
+      fell += h.fell;
+      if (h.fell) report += " " + clip + "@" + std::to_string(t0) + " (" + h.fall_reason + ")";
+    }
+  // observed: 0 of 20; 9 of 20 (every run start from 0.725 s on) with the seam played as stored
+  EXPECT_LE(fell, 2) << "of " << n << " unpushed runs fell:" << report;
+}
+
 TEST(PipelineTransitions, PushedStanceReturnsToMocapBeforeTheFallIsCalled) {
   // Right after a 20 N·s push the capture point is outside the feet in every direction. A test that
   // calls that a fall at once (capture_point_persist_s = 0) rules out any early hand-off, although

@@ -57,11 +57,33 @@ ClipPlayer::ClipPlayer(data::Clip clip, bool loop_wrap) : clip_(std::move(clip))
     const Vector3d p0 = clip_.translation(0, 0), p1 = clip_.translation(clip_.frames - 1, 0);
     cycle_.translation = p1 - cycle_.rotation() * p0;
     cycle_.translation.y() = 0.0;
+    const int n = clip_.skeleton.size(), last = clip_.frames - 1;
+    seam_.resize(n);
+    for (int j = 0; j < n; ++j) {
+      // The last frame in the next cycle's coordinates (the root undone by one cycle's heading change).
+      const Quaterniond end = j == 0 ? cycle_.rotation().conjugate() * clip_.rotation(last, 0) : clip_.rotation(last, j);
+      Quaterniond d = (end * clip_.rotation(0, j).conjugate()).normalized();
+      if (d.w() < 0) d.coeffs() = -d.coeffs();  // the short way round
+      seam_[j] = d;
+    }
+    seam_height_ = p1.y() - p0.y();
   }
 }
 
-LocalPose ClipPlayer::local_pose(double t) const {
+LocalPose ClipPlayer::interpolate(double u) const {
   const int n = clip_.skeleton.size();
+  const int last = clip_.frames - 1;
+  const int f0 = std::clamp(static_cast<int>(std::floor(u)), 0, last);
+  const int f1 = std::min(f0 + 1, last);
+  const double a = std::clamp(u - f0, 0.0, 1.0);
+  LocalPose p;
+  p.rotation.resize(n);
+  for (int j = 0; j < n; ++j) p.rotation[j] = clip_.rotation(f0, j).slerp(a, clip_.rotation(f1, j)).normalized();
+  p.root_position = (1 - a) * clip_.translation(f0, 0) + a * clip_.translation(f1, 0);
+  return p;
+}
+
+LocalPose ClipPlayer::local_pose(double t) const {
   const int last = clip_.frames - 1;
   t = std::max(0.0, t);
   int cycles = 0;
@@ -72,13 +94,13 @@ LocalPose ClipPlayer::local_pose(double t) const {
   } else {
     u = std::min(u, static_cast<double>(last));
   }
-  int f0 = std::min(static_cast<int>(std::floor(u)), last);
-  int f1 = std::min(f0 + 1, last);
-  const double a = std::clamp(u - f0, 0.0, 1.0);
-  LocalPose p;
-  p.rotation.resize(n);
-  for (int j = 0; j < n; ++j) p.rotation[j] = clip_.rotation(f0, j).slerp(a, clip_.rotation(f1, j)).normalized();
-  p.root_position = (1 - a) * clip_.translation(f0, 0) + a * clip_.translation(f1, 0);
+  LocalPose p = interpolate(u);
+  if (cycles > 0) {
+    const double s = std::clamp(1.0 - u / last, 0.0, 1.0);
+    for (std::size_t j = 0; j < p.rotation.size(); ++j)
+      p.rotation[j] = (Quaterniond::Identity().slerp(s, seam_[j]) * p.rotation[j]).normalized();
+    p.root_position.y() += s * seam_height_;
+  }
   for (int c = 0; c < cycles; ++c) {
     p.root_position = cycle_.apply(p.root_position);
     p.rotation[0] = cycle_.apply(p.rotation[0]).normalized();

@@ -4,7 +4,13 @@
 // Time: playback time t in seconds from the clip's frame 0; between frames root position is lerped and
 // every joint rotation slerped. Past the end a "wrap" clip repeats its cycle, each repeat moved by the
 // root displacement and heading change of one cycle (DeepMimic's loop convention: the last frame equals
-// the first frame of the next cycle); a "none" clip holds its last frame.
+// the first frame of the next cycle); a "none" clip holds its last frame. Many DeepMimic cycles do not
+// close: run's last frame has the pelvis 0.1 rad less pitched than its first, walk's and zombie_walk's
+// joints differ by up to 0.5 rad, so played as stored every seam is a jump in the pose and a spike in
+// its velocity, and a ragdoll started or tracking there is thrown. So every repeat after the first
+// starts from the last frame as recorded and reaches its own frames at its end: joint rotations and
+// the root height carry the fraction 1 − u / last of the seam at frame position u. The first pass
+// (t <= duration) plays the frames exactly as stored, the frames the pose database holds.
 // Placement: Placement maps clip world coordinates to scene coordinates by a rotation about y and a
 // ground-plane translation (heights are never changed).
 // Threads: const methods are safe to call concurrently; the player keeps its own copy of the clip.
@@ -64,9 +70,15 @@ class ClipPlayer {
   data::WorldPose world_pose(double t, const Placement& placement = {}) const;
 
  private:
+  LocalPose interpolate(double u) const;  // stored frames at frame position u in [0, last]
   data::Clip clip_;
   bool wrap_ = false;
   Placement cycle_;  // one cycle's root motion (wrap clips)
+  // Wrap clips: per skeleton joint, the rotation that takes frame 0's onto the last frame's in the next
+  // cycle's coordinates (left-multiplied: the root's in the clip's world frame, the others' in their
+  // parent frames), and the root-height step; a repeat carries the fraction 1 − u / last of both.
+  std::vector<Eigen::Quaterniond> seam_;
+  double seam_height_ = 0.0;
 };
 
 /// 16 canonical world positions of a WorldPose through the DeepMimic joint map (the same map the
