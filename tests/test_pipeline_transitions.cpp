@@ -265,6 +265,27 @@ TEST(PipelineTransitions, RunningClipsAreTrackedUnpushedAcrossTheirSeams) {
   EXPECT_LE(fell, 2) << "of " << n << " unpushed runs fell:" << report;
 }
 
+TEST(PipelineTransitions, DockingRunsHandOffAtTheirOwnDistance) {
+  // A docking run's hand-off distance is docking_handoff_dist, a run without docking's handoff_dist:
+  // with one at "everything is close" and the other at "nothing is", the hand-off reason follows docking.
+  for (bool docking : {false, true}) {
+    TransitionConfig c;
+    c.docking = docking;
+    c.handoff_dist = 0.0;
+    c.docking_handoff_dist = 1e9;
+    EXPECT_EQ(c.handoff_dist_used(), docking ? 1e9 : 0.0);
+    TransitionRunner runner(tiny_db(), mocap_dir(), c);
+    const Scenario s{"dock_handoff", kWalk, 0.3, "chest", 0.0, 10.0, "walk-hit", false};
+    const TransitionRunner::Handoff h = runner.simulate_to_handoff(s);
+    if (docking) {
+      EXPECT_EQ(h.reason, "close match");
+      EXPECT_NEAR(h.time_since_impact, c.handoff_min_time, 1.5 / c.handoff_search_hz);
+    } else {
+      EXPECT_NE(h.reason, "close match");
+    }
+  }
+}
+
 TEST(PipelineTransitions, PushedStanceReturnsToMocapBeforeTheFallIsCalled) {
   // Right after a 20 N·s push the capture point is outside the feet in every direction. A test that
   // calls that a fall at once (capture_point_persist_s = 0) rules out any early hand-off, although

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "bench/cli/command.h"
@@ -50,7 +51,7 @@ struct TransitionArgs {
   int window = 1;
   double velocity_weight = 0.0;  // > 0: the database (and so the query) gets velocity features
   double keyframe_tau = 0.0;     // > 0: a keyframe-reduced database (the seed's data reduction)
-  double handoff_dist = pipeline::TransitionConfig{}.handoff_dist;
+  std::optional<double> handoff_dist;  // unset: the config's default for the run (TransitionConfig::handoff_dist_used)
   double handoff_hz = pipeline::TransitionConfig{}.handoff_search_hz;
 };
 
@@ -177,7 +178,7 @@ void check_numbers(const TransitionArgs& a) {
                                std::to_string(v) + ")");
   };
   finite_non_negative(a.push_scale, "--push-scale");
-  finite_non_negative(a.handoff_dist, "--handoff-dist");
+  if (a.handoff_dist) finite_non_negative(*a.handoff_dist, "--handoff-dist");
   finite_non_negative(a.handoff_hz, "--handoff-hz");
   finite_non_negative(a.velocity_weight, "--velocity-weight");
   finite_non_negative(a.keyframe_tau, "--keyframe-tau");
@@ -201,7 +202,7 @@ pipeline::TransitionConfig transition_config(const TransitionArgs& a) {
   cfg.dock_playing = a.dock_playing;
   cfg.offset_blend = !a.frozen_blend;
   cfg.window = a.window;
-  cfg.handoff_dist = a.handoff_dist;
+  if (a.handoff_dist) cfg.handoff_dist = cfg.docking_handoff_dist = *a.handoff_dist;  // a given distance serves both
   cfg.handoff_search_hz = a.handoff_hz;
   return cfg;
 }
@@ -217,7 +218,7 @@ nlohmann::json config_json(const TransitionArgs& a, const pipeline::TransitionCo
           {"assist", cfg.assist}, {"assist_max_n", cfg.assist_max_fraction * 9.81 * body_mass},
           {"blend_time", cfg.blend_time}, {"fps", cfg.fps},
           {"handoff_search_hz", cfg.handoff_search_hz}, {"handoff_min_time", cfg.handoff_min_time},
-          {"handoff_dist", cfg.handoff_dist}, {"reaction_time", cfg.reaction_time},
+          {"handoff_dist", cfg.handoff_dist_used()}, {"reaction_time", cfg.reaction_time},
           {"capture_point_persist_s", cfg.capture_point_persist_s}, {"assist_release_cp_m", cfg.assist_release_cp_m}, {"settle_patience", cfg.settle_patience},
           {"methods", specs},
           {"success", {{"residual_cm", cfg.success_residual_cm}, {"skate_cm", cfg.max_skate_cm},
@@ -492,7 +493,9 @@ POSEBENCH_REGISTER_COMMAND(50, [](CLI::App& app) {
       ->capture_default_str();
   c->add_flag("--dock-playing", args->dock_playing, "settle (and dock) toward the matched clip playing on, not a frozen frame");
   c->add_option("--handoff-dist", args->handoff_dist,
-                "hand off as soon as brute's match distance (feature units) is at most this")->capture_default_str();
+                "hand off as soon as brute's match distance (feature units) is at most this (default: " +
+                    std::to_string(pipeline::TransitionConfig{}.handoff_dist).substr(0, 4) + ", with --docking " +
+                    std::to_string(pipeline::TransitionConfig{}.docking_handoff_dist).substr(0, 4) + ")");
   c->add_option("--handoff-hz", args->handoff_hz, "rate of the exact searches while simulating (0: no early hand-off)")
       ->capture_default_str();
   c->add_option("--config", args->config, "JSON config (e.g. bench/configs/transitions.json); command-line options win");

@@ -517,7 +517,7 @@ TransitionRunner::Handoff TransitionRunner::simulate_to_handoff(const Scenario& 
         if (t >= config_.handoff_min_time - 1e-9) {
           bool finite = true;
           for (float v : q) finite = finite && std::isfinite(v);
-          close = finite && exact_best(config_.window > 1 ? window_query(out.stream) : q) <= config_.handoff_dist;
+          close = finite && exact_best(config_.window > 1 ? window_query(out.stream) : q) <= config_.handoff_dist_used();
         }
       }
       // Not while the capture-point test is failing: a body still deciding whether it falls is

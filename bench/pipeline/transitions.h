@@ -70,10 +70,18 @@ struct TransitionConfig {
   double reaction_time = 0.8;    ///< s after impact: a still-balanced body is handed off at the latest here
   /// Return as soon as possible: exact search of the simulated pose at this rate (Hz) while simulating;
   /// the hand-off happens at the first search, >= handoff_min_time after impact, whose exact match
-  /// distance (feature units) is <= handoff_dist. handoff_search_hz <= 0: no early hand-off.
+  /// distance (feature units) is <= handoff_dist (docking_handoff_dist when `docking`).
+  /// handoff_search_hz <= 0: no early hand-off.
   double handoff_search_hz = 30.0;
   double handoff_min_time = 0.2;
   double handoff_dist = 0.25;
+  /// With docking the settle closes a larger gap (its springs pull every link onto the matched frame),
+  /// so a farther match is close enough and the hand-off comes sooner, before more of the falls a
+  /// hit would start: Zordan et al.'s "return as soon as possible". Without docking, PD alone leaves a
+  /// far pose short of its frame, and the early hand-off is kept to close matches.
+  double docking_handoff_dist = 0.35;
+  /// The distance this run hands off at.
+  double handoff_dist_used() const { return docking ? docking_handoff_dist : handoff_dist; }
   /// Dock toward the playing matched clip (its frame advances with the settle time) instead of the
   /// static matched frame; the blend then starts at the advanced frame.
   bool dock_playing = false;
