@@ -137,16 +137,19 @@ def transitions_deltas_table(summary):
     rows = []
     for m in methods:
         row = [str(m["method"])]
-        for score, _ in fig_transitions.SCORES:
+        # Scores, then the failure rate in percentage points (1 = failed per scenario).
+        for score, scale in [(s, 1.0) for s, _ in fig_transitions.SCORES] + [("failed", 100.0)]:
             d = (m["delta_vs_brute"] or {}).get(score) or {}
-            mean, lo, hi = (_number(d.get(k)) for k in ("mean", "ci95_lo", "ci95_hi"))
+            mean, lo, hi = (scale * _number(d.get(k)) for k in ("mean", "ci95_lo", "ci95_hi"))
             row.append("—" if not math.isfinite(mean) else
                        f"{mean:+.3g} [{lo:+.3g}, {hi:+.3g}] {d.get('wins', 0)}/{d.get('losses', 0)}/{d.get('ties', 0)}")
         rows.append(row)
     return table("Δ against brute (mean [95% interval] wins/losses/ties)",
-                 ["method"] + [s for s, _ in fig_transitions.SCORES], rows,
+                 ["method"] + [s for s, _ in fig_transitions.SCORES] + ["failed (points)"], rows,
                  "Paired per scenario, same hand-off; lower is better, so Δ > 0 is worse than brute; ties: |Δ| < "
-                 "0.1 cm, 0.01 s, 0.001 m, 0.01 (jerk ratio), 0.1 J.")
+                 "0.1 cm, 0.01 s, 0.001 m, 0.01 (jerk ratio), 0.1 J. 'failed': the gap in failure rate to brute in "
+                 "percentage points; a win is a scenario it passed where brute failed, and an interval that holds 0 "
+                 "says a gap in success rate is within the scenarios' luck.")
 
 
 def failures_table(counts):

@@ -490,6 +490,13 @@ TEST(PipelineTransitions, WinsLossesAndTiesUseTheIssueThresholds) {
   EXPECT_EQ(dt["ties"].get<int>(), 1);
   EXPECT_EQ(dt["losses"].get<int>(), 1);
   EXPECT_EQ(dt["wins"].get<int>(), 1);
+  // Brute succeeded in all three, m only in s0: failure Δ 0, +1, +1.
+  const auto& df = m["delta_vs_brute"]["failed"];
+  EXPECT_EQ(df["ties"].get<int>(), 1);
+  EXPECT_EQ(df["losses"].get<int>(), 2);
+  EXPECT_EQ(df["wins"].get<int>(), 0);
+  EXPECT_NEAR(df["mean"].get<double>(), 2.0 / 3, 1e-12);
+  EXPECT_LE(df["ci95_lo"].get<double>(), df["mean"].get<double>());
   EXPECT_TRUE(m["delta_vs_brute"]["blend_jump_cm"]["mean"].is_null());  // no values: null, not 0
   EXPECT_EQ(sum["m"]["kinds"]["all"]["n"].get<int>(), 3);
 }

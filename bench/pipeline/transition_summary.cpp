@@ -23,6 +23,11 @@ double mean_of(const std::vector<const nlohmann::json*>& rs, const char* key) {
   return n ? s / n : NAN;
 }
 
+nlohmann::json delta_json(const BootstrapCI& ci, int wins, int losses, int ties) {
+  return {{"n", ci.n},           {"mean", num_or_null(ci.mean)}, {"ci95_lo", num_or_null(ci.lo)},
+          {"ci95_hi", num_or_null(ci.hi)}, {"wins", wins}, {"losses", losses}, {"ties", ties}};
+}
+
 nlohmann::json summary_of(const std::vector<const nlohmann::json*>& rs,
                           const std::map<std::string, const nlohmann::json*>* ref, int resamples, std::uint64_t seed) {
   const double n = static_cast<double>(rs.size());
@@ -59,15 +64,23 @@ nlohmann::json summary_of(const std::vector<const nlohmann::json*>& rs,
         else if (x < 0) ++wins;
         else ++losses;
       }
-      const BootstrapCI ci = bootstrap_mean_ci(d, resamples, seed);
-      deltas[sc.name] = {{"n", ci.n},
-                         {"mean", num_or_null(ci.mean)},
-                         {"ci95_lo", num_or_null(ci.lo)},
-                         {"ci95_hi", num_or_null(ci.hi)},
-                         {"wins", wins},
-                         {"losses", losses},
-                         {"ties", ties}};
+      deltas[sc.name] = delta_json(bootstrap_mean_ci(d, resamples, seed), wins, losses, ties);
     }
+    // Failure (1 when the transition failed, else 0), paired like the scores: the mean Δ is the gap in
+    // failure rate to brute on the same scenarios, with the interval that says whether a few points of
+    // success rate are more than the scenarios' luck; wins: it succeeded where brute failed.
+    std::vector<double> d;
+    int wins = 0, losses = 0, ties = 0;
+    for (const auto* r : rs) {
+      const auto it = ref->find(r->value("scenario_id", ""));
+      if (it == ref->end()) continue;
+      const double x = (r->value("success", false) ? 0.0 : 1.0) - (it->second->value("success", false) ? 0.0 : 1.0);
+      d.push_back(x);
+      if (x == 0) ++ties;
+      else if (x < 0) ++wins;
+      else ++losses;
+    }
+    deltas["failed"] = delta_json(bootstrap_mean_ci(d, resamples, seed), wins, losses, ties);
   }
   s["delta_vs_brute"] = deltas;
   return s;

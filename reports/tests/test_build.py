@@ -242,6 +242,11 @@ def test_rank_ladder_and_per_kind_success_from_a_schema_2_summary(tmp_path):
     row = {r[0]: r for r in t["rows"]}["rank(r=10)"]
     assert row[2] == "+8 [+7, +9] 0/5/0"          # blend_jump_cm column
     assert row[1] == "—"                           # no residual delta given
+    assert t["headers"][-1] == "failed (points)" and row[-1] == "—"
+    summary["methods"]["rank(r=2)"]["kinds"]["all"]["delta_vs_brute"]["failed"] = {
+        "mean": 0.025, "ci95_lo": -0.01, "ci95_hi": 0.06, "wins": 3, "losses": 8, "ties": 189}
+    row = {r[0]: r for r in tables.transitions_deltas_table(summary)["rows"]}["rank(r=2)"]
+    assert row[-1] == "+2.5 [-1, +6] 3/8/189"      # failure-rate gap in percentage points
 
 
 def test_transitions_kinds_table_reads_the_per_kind_summaries():
