@@ -492,10 +492,12 @@ POSEBENCH_REGISTER_COMMAND(50, [](CLI::App& app) {
                 "windowed search: match the last W simulated poses (at the database rate) against W consecutive frames")
       ->capture_default_str();
   c->add_flag("--dock-playing", args->dock_playing, "settle (and dock) toward the matched clip playing on, not a frozen frame");
-  c->add_option("--handoff-dist", args->handoff_dist,
-                "hand off as soon as brute's match distance (feature units) is at most this (default: " +
-                    std::to_string(pipeline::TransitionConfig{}.handoff_dist).substr(0, 4) + ", with --docking " +
-                    std::to_string(pipeline::TransitionConfig{}.docking_handoff_dist).substr(0, 4) + ")");
+  char handoff_help[160];
+  std::snprintf(handoff_help, sizeof handoff_help,
+                "hand off as soon as brute's match distance (feature units) is at most this (default: %g, with "
+                "--docking %g)",
+                pipeline::TransitionConfig{}.handoff_dist, pipeline::TransitionConfig{}.docking_handoff_dist);
+  c->add_option("--handoff-dist", args->handoff_dist, handoff_help);
   c->add_option("--handoff-hz", args->handoff_hz, "rate of the exact searches while simulating (0: no early hand-off)")
       ->capture_default_str();
   c->add_option("--config", args->config, "JSON config (e.g. bench/configs/transitions.json); command-line options win");
