@@ -55,6 +55,17 @@ struct LshQueryParams final : QueryParams {
 std::string probes_text(int probes) { return probes == kAutoProbes ? "auto" : std::to_string(probes); }
 
 
+// floor(f), the slab a projection falls in, clamped into int64 first: a large (but accepted) feature
+// value can project beyond int64's range, and converting such a float is undefined behaviour.
+std::int64_t slab(float f) { return static_cast<std::int64_t>(std::clamp(std::floor(f), -9.0e18f, 9.0e18f)); }
+
+// The bucket key of M projections f (offset, divided by w) under a table's M key multipliers.
+std::uint64_t bucket_key(const float* f, int M, const std::uint64_t* mult) {
+  std::uint64_t key = 0;
+  for (int i = 0; i < M; ++i) key += static_cast<std::uint64_t>(slab(f[i])) * mult[i];
+  return key;
+}
+
 // One table's bucket keys in probing order: the query's own bucket, then its perturbations by
 // ascending query-directed score sum(distance to the crossed slab boundary)^2 (in units of w),
 // generated lazily with the shift/expand min-heap of Lv et al. (Fig. 5), so probes=auto can go on as
@@ -65,8 +76,7 @@ class ProbeSequence {
   /// the index outlives the sequence).
   void start(const float* f, int M, const std::uint64_t* mult) {
     mult_ = mult;
-    home_ = 0;
-    for (int i = 0; i < M; ++i) home_ += static_cast<std::uint64_t>(slab(f[i])) * mult[i];
+    home_ = bucket_key(f, M, mult);
     // 2M single moves (function i, direction), sorted by the squared distance to the boundary crossed.
     nm_ = 2 * M;
     for (int i = 0; i < M; ++i) {
@@ -116,10 +126,6 @@ class ProbeSequence {
     }
     return false;
   }
-
-  // floor(f), the slab a projection falls in, clamped into int64 first: a large (but accepted) feature
-  // value can project beyond int64's range, and converting such a float is undefined behaviour.
-  static std::int64_t slab(float f) { return static_cast<std::int64_t>(std::clamp(std::floor(f), -9.0e18f, 9.0e18f)); }
 
  private:
   struct Move {
@@ -475,14 +481,7 @@ class LshIndex final : public Index {
     }
   }
 
-  static std::int64_t slab(float f) { return ProbeSequence::slab(f); }
-
-  std::uint64_t key_of(const float* f, int t) const {
-    std::uint64_t key = 0;
-    for (int i = 0; i < M_; ++i)
-      key += static_cast<std::uint64_t>(slab(f[t * M_ + i])) * mult_[t * M_ + i];
-    return key;
-  }
+  std::uint64_t key_of(const float* f, int t) const { return bucket_key(f + t * M_, M_, mult_.data() + t * M_); }
 
   static std::size_t slot_of(std::uint64_t key, std::size_t mask) {
     std::uint64_t x = key ^ (key >> 31);

@@ -49,38 +49,31 @@ nlohmann::json summary_of(const std::vector<const nlohmann::json*>& rs,
   for (const auto& sc : transition_scores()) s[std::string(sc.name) + "_mean"] = num_or_null(mean_of(rs, sc.name));
   nlohmann::json deltas = nullptr;
   if (ref) {
-    deltas = nlohmann::json::object();
-    for (const auto& sc : transition_scores()) {
+    // Δ = value(record) − value(brute's record of the same scenario) over the pairs where both are
+    // finite: mean with its bootstrap interval, and wins (Δ < −tie), losses (Δ > tie), ties.
+    auto paired = [&](auto value, double tie) {
       std::vector<double> d;
       int wins = 0, losses = 0, ties = 0;
       for (const auto* r : rs) {
         const auto it = ref->find(r->value("scenario_id", ""));
         if (it == ref->end()) continue;
-        const double a = num(*r, sc.name), b = num(*it->second, sc.name);
+        const double a = value(*r), b = value(*it->second);
         if (!std::isfinite(a) || !std::isfinite(b)) continue;
         const double x = a - b;
         d.push_back(x);
-        if (std::abs(x) < sc.tie) ++ties;
+        if (std::abs(x) < tie) ++ties;
         else if (x < 0) ++wins;
         else ++losses;
       }
-      deltas[sc.name] = delta_json(bootstrap_mean_ci(d, resamples, seed), wins, losses, ties);
-    }
-    // Failure (1 when the transition failed, else 0), paired like the scores: the mean Δ is the gap in
-    // failure rate to brute on the same scenarios, with the interval that says whether a few points of
-    // success rate are more than the scenarios' luck; wins: it succeeded where brute failed.
-    std::vector<double> d;
-    int wins = 0, losses = 0, ties = 0;
-    for (const auto* r : rs) {
-      const auto it = ref->find(r->value("scenario_id", ""));
-      if (it == ref->end()) continue;
-      const double x = (r->value("success", false) ? 0.0 : 1.0) - (it->second->value("success", false) ? 0.0 : 1.0);
-      d.push_back(x);
-      if (x == 0) ++ties;
-      else if (x < 0) ++wins;
-      else ++losses;
-    }
-    deltas["failed"] = delta_json(bootstrap_mean_ci(d, resamples, seed), wins, losses, ties);
+      return delta_json(bootstrap_mean_ci(d, resamples, seed), wins, losses, ties);
+    };
+    deltas = nlohmann::json::object();
+    for (const auto& sc : transition_scores())
+      deltas[sc.name] = paired([&](const nlohmann::json& r) { return num(r, sc.name); }, sc.tie);
+    // Failure (1 when the transition failed, else 0): the mean Δ is the gap in failure rate to brute
+    // on the same scenarios, with the interval that says whether a few points of success rate are
+    // more than the scenarios' luck; a win is a scenario it passed where brute failed.
+    deltas["failed"] = paired([](const nlohmann::json& r) { return r.value("success", false) ? 0.0 : 1.0; }, 0.5);
   }
   s["delta_vs_brute"] = deltas;
   return s;
