@@ -633,3 +633,21 @@ TEST_F(Cli, GateMergesBaselinesPerCpuKindAndNamesAnUnrecordedCpu) {
   EXPECT_EQ(r.out.find("note:"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("2.00x"), std::string::npos) << r.out;
 }
+
+// ---------------------------------------------------------------- transitions: bad numbers
+
+TEST_F(Cli, TransitionsRefusesBadNumbersNamingTheOption) {
+  // From the command line and from a config file alike, before any data is read or simulated.
+  const Result neg = posebench({"transitions", "--data", data_, "--handoff-dist", "-1", "--out", (root_ / "a").string()});
+  EXPECT_EQ(neg.code(), 1) << neg.out;  // the error exit, as for any refused run
+  EXPECT_NE(neg.out.find("--handoff-dist must be a finite number >= 0"), std::string::npos) << neg.out;
+  spit(root_ / "bad.json", R"({"handoff_dist": -0.5})");
+  const Result cfg = posebench({"transitions", "--data", data_, "--config", (root_ / "bad.json").string(), "--out",
+                                (root_ / "b").string()});
+  EXPECT_FALSE(cfg.ok()) << cfg.out;
+  EXPECT_NE(cfg.out.find("--handoff-dist must be a finite number >= 0 (got -0.5"), std::string::npos) << cfg.out;
+  const Result push = posebench({"transitions", "--data", data_, "--push-scale", "-2", "--out", (root_ / "c").string()});
+  EXPECT_FALSE(push.ok()) << push.out;
+  EXPECT_NE(push.out.find("--push-scale must be a finite number >= 0"), std::string::npos) << push.out;
+  EXPECT_FALSE(fs::exists(root_ / "a") || fs::exists(root_ / "b") || fs::exists(root_ / "c"));
+}
