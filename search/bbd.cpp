@@ -163,7 +163,6 @@ class BbdTree final : public Index, private detail::StreamTree {
  private:
   // Warm-stream hooks (search/tree_stream.h).
   const detail::Projection& stream_projection() const override { return proj_; }
-  const detail::BlockStore& stream_store() const override { return store_; }
   MatrixView stream_base() const override { return base_; }
   void stream_search_bounded(const float* q, const float* qr, detail::TopK& top, SearchStats& st) const override {
     search_one(q, qr, 1.f, top, st);

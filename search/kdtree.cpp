@@ -157,7 +157,6 @@ class KdTree final : public Index, private detail::StreamTree {
  private:
   // Warm-stream hooks (search/tree_stream.h): the stream keeps its own bounds over store_.
   const detail::Projection& stream_projection() const override { return proj_; }
-  const detail::BlockStore& stream_store() const override { return store_; }
   MatrixView stream_base() const override { return base_; }
   void stream_search_bounded(const float* q, const float* qr, detail::TopK& top, SearchStats& st) const override {
     Query ctx{q, std::move(top), std::vector<float>(static_cast<std::size_t>(2 * p_), 0.f), &st};

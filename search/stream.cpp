@@ -46,7 +46,7 @@ namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 // Blocks per group and groups per supergroup of the box hierarchy over the store.
-constexpr std::int64_t kGroup = 8;
+constexpr std::int64_t kGroup = 32;
 // A step longer than this many previous k-th distances is a jump: the bounds kept then say little
 // about the new query, and a cold search is cheaper than measuring most of them again.
 constexpr double kJump = 2.0;
@@ -56,7 +56,7 @@ constexpr int kStreamPcs = 24;
 class TreeStream final : public StreamSearch {
  public:
   TreeStream(const Index& index, const StreamTree& tree, int k, const QueryParams* params, const StreamOptions& o)
-      : index_(index), tree_(tree), proj_(tree.stream_projection()), store_(tree.stream_store()),
+      : index_(index), tree_(tree), proj_(tree.stream_projection()),
         base_(tree.stream_base()), k_(k), params_(params), opts_(o), p_(proj_.p), top_(k),
         qr_(static_cast<std::size_t>(p_)), prev_(static_cast<std::size_t>(k)),
         prev_q_(static_cast<std::size_t>(base_.cols)), mark_(static_cast<std::size_t>(base_.rows), 0) {
@@ -127,19 +127,22 @@ class TreeStream final : public StreamSearch {
   // The stream's own coordinates and bounds. Its projection keeps more principal axes (kStreamPcs)
   // than the tree's: the extra axes carry little variance but much of the distance between a query
   // and the points near its k-th neighbour, so the block lower bound lets far fewer points through to
-  // an exact measurement (a random read of a base row). Each block of 16 slots (the tree's order, so
-  // a block's points are near each other) keeps its tight box and its points as 8-bit codes on the
-  // box's grid: point l, coordinate j ~ lo_j + code * (hi_j - lo_j) / 255; err_[b] bounds the distance
-  // between any point of the block and its decoded copy, so (decoded distance - err) is a lower bound
-  // of the projected (hence the true) distance by the triangle inequality. A block scan then reads
-  // a quarter of what the float copy would, over more coordinates. Groups of kGroup blocks and
-  // supergroups of kGroup groups keep their boxes.
+  // an exact measurement (a random read of a base row). Each block of 16 slots (order_blocks: a kd
+  // split, so a block's points are near each other) keeps its tight box and its points as 8-bit codes
+  // on the box's grid: point l, coordinate j ~ lo_j + code * (hi_j - lo_j) / 255; err_[b] bounds the
+  // distance between any point of the block and its decoded copy, so (decoded distance - err) is a
+  // lower bound of the projected (hence the true) distance by the triangle inequality. A block scan
+  // then reads a quarter of what the float copy would, over more coordinates. Groups of kGroup blocks
+  // and supergroups of kGroup groups keep their boxes.
   void build_bounds() {
     sproj_ = Projection::fit(base_, std::max(p_, kStreamPcs), true);
     P_ = sproj_.p;
     sq_.assign(static_cast<std::size_t>(P_), 0.f);
     const std::size_t P = static_cast<std::size_t>(P_);
-    const std::int64_t nb = (store_.slots + kLanes - 1) / kLanes;
+    std::vector<float> pts(static_cast<std::size_t>(base_.rows) * P);  // projected base, row order
+    for (std::int64_t i = 0; i < base_.rows; ++i) sproj_.apply(base_.row(i), pts.data() + static_cast<std::size_t>(i) * P);
+    order_blocks(pts);
+    const std::int64_t nb = static_cast<std::int64_t>(sid_.size()) / kLanes;
     const std::int64_t counts[3] = {(nb + kGroup * kGroup - 1) / (kGroup * kGroup), (nb + kGroup - 1) / kGroup, nb};
     for (int lv = 0; lv < 3; ++lv) {
       Level& L = levels_[lv];
@@ -154,16 +157,15 @@ class TreeStream final : public StreamSearch {
     }
     codes_.assign(static_cast<std::size_t>(nb) * kLanes * P, 0);
     err_.assign(static_cast<std::size_t>(nb), 0.f);
-    std::vector<float> pts(kLanes * P);  // lane-major projected points of one block
+    auto point = [&](std::int32_t id) { return pts.data() + static_cast<std::size_t>(id) * P; };
     for (std::int64_t b = 0; b < nb; ++b) {
-      const std::int32_t* bid = store_.ids.data() + b * kLanes;
+      const std::int32_t* bid = sid_.data() + b * kLanes;
       float* box[3] = {levels_[0].box.data() + static_cast<std::size_t>(b / (kGroup * kGroup)) * 2 * P,
                        levels_[1].box.data() + static_cast<std::size_t>(b / kGroup) * 2 * P,
                        levels_[2].box.data() + static_cast<std::size_t>(b) * 2 * P};
       for (int l = 0; l < kLanes; ++l) {
         if (bid[l] < 0) continue;  // padding
-        float* v = pts.data() + l * P;
-        sproj_.apply(base_.row(bid[l]), v);
+        const float* v = point(bid[l]);
         for (std::size_t j = 0; j < P; ++j)
           for (float* bx : box) {
             bx[j] = std::min(bx[j], v[j]);
@@ -179,7 +181,7 @@ class TreeStream final : public StreamSearch {
         double e2 = 0;
         for (std::size_t j = 0; j < P; ++j) {
           const float s = (hi[j] - lo[j]) * kInv255;  // the scan's own arithmetic, so decoding agrees
-          const float v = pts[l * P + j];
+          const float v = point(bid[l])[j];
           const float c = s > 0.f ? std::clamp(std::nearbyint((v - lo[j]) / s), 0.f, 255.f) : 0.f;
           code[j * kLanes + l] = static_cast<std::uint8_t>(c);
           const double e = static_cast<double>(v) - static_cast<double>(std::fma(c, s, lo[j]));
@@ -190,6 +192,52 @@ class TreeStream final : public StreamSearch {
       // Rounded up, with room for the float rounding of the scan's differences.
       err_[static_cast<std::size_t>(b)] = static_cast<float>(std::sqrt(worst) * (1.0 + 1e-5)) + 1e-7f;
     }
+  }
+
+  // The stream's own slot order (sid_: base row per slot, -1 padding the last block) from the
+  // projected base `pts` (row order, P_ floats a row): a kd split cut at the median of the widest
+  // coordinate into halves of whole blocks (of whole groups and supergroups while a half holds more
+  // than one), down to single blocks of 16. So a block, a group and a supergroup each are a subtree of
+  // the split, with a box of near points only. The tree's own slot order would not do: a leaf holds
+  // up to its leaf size of points in no particular order, so 16 of its slots span nearly the whole
+  // leaf's box, and the stream's bounds are that much looser.
+  void order_blocks(const std::vector<float>& pts) {
+    const std::int64_t n = base_.rows;
+    const std::size_t P = static_cast<std::size_t>(P_);
+    std::vector<std::int32_t> order(static_cast<std::size_t>(n));
+    for (std::int64_t i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
+    std::vector<float> mn(P), mx(P);
+    // Iterative, so depth never depends on the base size: [lo, hi) ranges still to split.
+    std::vector<std::pair<std::int64_t, std::int64_t>> todo{{0, n}};
+    while (!todo.empty()) {
+      const auto [lo, hi] = todo.back();
+      todo.pop_back();
+      if (hi - lo <= kLanes) continue;
+      std::fill(mn.begin(), mn.end(), kInf);
+      std::fill(mx.begin(), mx.end(), -kInf);
+      for (std::int64_t i = lo; i < hi; ++i) {
+        const float* v = pts.data() + static_cast<std::size_t>(order[static_cast<std::size_t>(i)]) * P;
+        for (std::size_t j = 0; j < P; ++j) {
+          mn[j] = std::min(mn[j], v[j]);
+          mx[j] = std::max(mx[j], v[j]);
+        }
+      }
+      std::size_t dim = 0;
+      for (std::size_t j = 1; j < P; ++j)
+        if (mx[j] - mn[j] > mx[dim] - mn[dim]) dim = j;
+      const std::int64_t blocks = (hi - lo + kLanes - 1) / kLanes;
+      const std::int64_t unit = blocks > 2 * kGroup * kGroup ? kGroup * kGroup : blocks > 2 * kGroup ? kGroup : 1;
+      const std::int64_t left = ((blocks + 1) / 2 + unit - 1) / unit * unit;
+      const std::int64_t mid = lo + left * kLanes;
+      std::nth_element(order.begin() + lo, order.begin() + mid, order.begin() + hi, [&](std::int32_t a, std::int32_t b) {
+        return pts[static_cast<std::size_t>(a) * P + dim] < pts[static_cast<std::size_t>(b) * P + dim];
+      });
+      todo.emplace_back(lo, mid);
+      todo.emplace_back(mid, hi);
+    }
+    const std::int64_t nb = (n + kLanes - 1) / kLanes;
+    sid_.assign(static_cast<std::size_t>(nb * kLanes), -1);
+    std::copy(order.begin(), order.end(), sid_.begin());
   }
 
   // Squared distance from the projected query to a box (lo[P], hi[P]): a lower bound of the projected
@@ -234,9 +282,9 @@ class TreeStream final : public StreamSearch {
     return thr_;
   }
   // Key of a node whose lower bound is `lb` (true distance) now, rounded down.
-  double key_at(float lb) const { return static_cast<double>(lb) / kKeySlack - 1e-6 + path_; }
+  double key_at(float lb) const { return static_cast<double>(lb) * kInvKeySlack - 1e-6 + path_; }
   // Key of a node whose squared lower bound is d2 now (rounded down, as the trees' kPruneSlack allows).
-  double key_of(float d2) const { return key_at(std::sqrt(d2 / kPruneSlack)); }
+  double key_of(float d2) const { return static_cast<double>(std::sqrt(d2)) * kKeyOfScale - 1e-6 + path_; }
   // True when a node measured at path length `at` is certainly still within the k-th distance: its
   // bound grew by at most the path since, so measuring it again could not prune it.
   bool inside(const Level& L, std::size_t i) {
@@ -266,10 +314,18 @@ class TreeStream final : public StreamSearch {
     for (std::size_t s = 0; s < S.key.size(); ++s) {
       if (S.key[s] > thr() || !box_passes(S, s, st)) continue;
       const std::size_t g0 = s * kGroup, g1 = std::min(ng, g0 + kGroup);
+      // Children in two passes: the ones whose key lets them through are listed without a branch on
+      // each key (which way a key goes is unpredictable), and their data asked for together.
+      std::size_t gtodo[kGroup];
+      int ngt = 0;
       double t = thr();
-      for (std::size_t g = g0; g < g1; ++g)
-        if (G.key[g] <= t) prefetch_row(G.box.data() + g * P2, static_cast<std::int64_t>(P2));
       for (std::size_t g = g0; g < g1; ++g) {
+        gtodo[ngt] = g;
+        ngt += G.key[g] <= t;
+      }
+      for (int i = 0; i < ngt; ++i) prefetch_row(G.box.data() + gtodo[i] * P2, static_cast<std::int64_t>(P2));
+      for (int gi = 0; gi < ngt; ++gi) {
+        const std::size_t g = gtodo[gi];
         if (G.key[g] > thr() || !box_passes(G, g, st)) continue;
         // Blocks in two passes: boxes first (asked for together), then the points of those that pass
         // (asked for together too, and only for them: most measured boxes prune).
@@ -277,11 +333,11 @@ class TreeStream final : public StreamSearch {
         float box_d2[kGroup];
         int nt = 0;
         t = thr();
-        for (std::size_t b = g * kGroup; b < std::min(nb, (g + 1) * kGroup); ++b)
-          if (B.key[b] <= t) {
-            todo[nt++] = b;
-            prefetch_row(B.box.data() + b * P2, static_cast<std::int64_t>(P2));
-          }
+        for (std::size_t b = g * kGroup; b < std::min(nb, (g + 1) * kGroup); ++b) {
+          todo[nt] = b;
+          nt += B.key[b] <= t;
+        }
+        for (int i = 0; i < nt; ++i) prefetch_row(B.box.data() + todo[i] * P2, static_cast<std::int64_t>(P2));
         int np = 0;
         for (int i = 0; i < nt; ++i) {
           const std::size_t b = todo[i];
@@ -341,7 +397,7 @@ class TreeStream final : public StreamSearch {
     alignas(64) float part[kLanes];
     decoded16(b, part);
     ++st.candidates;
-    const std::int32_t* bid = store_.ids.data() + static_cast<std::int64_t>(b) * kLanes;
+    const std::int32_t* bid = sid_.data() + static_cast<std::int64_t>(b) * kLanes;
     const float e = err_[b];
     auto limit = [&] {  // squared decoded distance a point may have and still be within the k-th best
       sync();
@@ -420,12 +476,15 @@ class TreeStream final : public StreamSearch {
 
   // Relative rounding allowance of keys (float bounds and steps, double sums): far above the errors.
   static constexpr double kKeySlack = 1.0 + 1e-4;
+  // Multipliers for the keys (no division on the hot path): 1 / kKeySlack, and 1 / (sqrt(kPruneSlack)
+  // kKeySlack) for a squared box bound, which the trees' slack allows to be that much too large.
+  static constexpr double kInvKeySlack = 1.0 / kKeySlack;
+  static inline const double kKeyOfScale = 1.0 / (std::sqrt(static_cast<double>(kPruneSlack)) * kKeySlack);
   static constexpr float kInv255 = 1.f / 255.f;
 
   const Index& index_;
   const StreamTree& tree_;
   const Projection& proj_;
-  const BlockStore& store_;
   MatrixView base_;
   int k_;
   const QueryParams* params_;
@@ -441,6 +500,7 @@ class TreeStream final : public StreamSearch {
   int P_ = 0;
   std::vector<float> sq_;            // query in the stream's projection
   Level levels_[3];
+  std::vector<std::int32_t> sid_;    // base row of each slot of the stream's order (-1: padding)
   std::vector<std::uint8_t> codes_;  // per block: P_ x 16 codes, coordinate-major
   std::vector<float> err_;           // per block: bound of |point - decoded point| (projected space)
   // Thresholds from the k-th best w_ (sync()).

@@ -4,9 +4,10 @@
 // The idea: consecutive poses of a stream are close, so most of the base stays far from query after
 // query. The stream keeps KINETIC lower bounds, in its own projection on more principal axes than
 // the tree's (the extra axes prune most of the exact measurements the tree's 16-axis bound lets
-// through): a box hierarchy over the tree's slot order (block of 16 points; group of 8 consecutive
-// blocks; supergroup of 8 groups; consecutive slots are near each other), each block's points as
-// 8-bit codes on its box's grid with a bound of the coding error, and per node a key =
+// through): a box hierarchy over its own kd split of the base in that projection (block of 16 points;
+// group of 32 consecutive blocks; supergroup of 32 groups; each a subtree of the split, so its box
+// holds near points only), each block's points as 8-bit codes on its box's grid with a bound of the
+// coding error, and per node a key =
 // (lower bound of its points' distance to the query when last measured) + (path length then).
 // Every bound used (box distance, decoded distance minus the coding error) is a distance to a fixed
 // set in the projected space, so it changes by at most the query's displacement, which is at most the
@@ -42,8 +43,6 @@ namespace posebench::search::detail {
 class StreamTree {
  public:
   virtual const Projection& stream_projection() const = 0;
-  /// The projected copy, slots in tree (depth-first) order.
-  virtual const BlockStore& stream_store() const = 0;
   virtual MatrixView stream_base() const = 0;
   /// The method's own exact search of one query q (projected: qr) into `top`, which the caller has
   /// filled with k placeholder entries (squared bound B, ids above every real id): the walk prunes at

@@ -179,6 +179,8 @@ void run_search(const SearchArgs& a) {
                    {"speedup_vs_cold", warm_mean > 0 ? cold_mean / warm_mean : 0.0},
                    {"warm_fraction", m ? double(warm.stats.warm_queries) / double(m) : 0.0},
                    {"dist_evals_mean", double(warm.stats.dist_evals) / double(std::max<std::int64_t>(m, 1))},
+                   {"nodes_visited_mean", double(warm.stats.nodes_visited) / double(std::max<std::int64_t>(m, 1))},
+                   {"candidates_mean", double(warm.stats.candidates) / double(std::max<std::int64_t>(m, 1))},
                    {"mismatches_vs_cold", bench::count_mismatches(warm, cold)},
                    {"step_m_median", latency_percentile(steps, 50)}};
     ids = std::move(warm.ids);  // the stream's answers are the outputs
@@ -262,7 +264,8 @@ POSEBENCH_REGISTER_COMMAND(20, [](CLI::App& app) {
       "--stream answers the rows as time-ordered streams (warm-started; --stream-starts S.npy: int64 row offsets\n"
       "where each stream starts, default one stream); ids/dists are then the stream's answers and timing.json\n"
       "gains a \"stream\" block: latency_us_mean, cold_latency_us_mean, speedup_vs_cold, warm_fraction,\n"
-      "mismatches_vs_cold (cells differing from cold search() in this run).");
+      "mismatches_vs_cold (cells differing from cold search() in this run), and the work per query:\n"
+      "dist_evals_mean, nodes_visited_mean, candidates_mean (docs/streams.md).");
   c->add_option("--index", args->spec, "index spec, e.g. kdtree, bbd(eps=0.2), lsh(tables=16,probes=4)");
   c->add_option("--base", args->base, "base features (.npy, float32 n x d, C order)");
   c->add_option("--queries", args->queries, "queries (.npy, float32 m x d)");
