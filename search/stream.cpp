@@ -50,6 +50,10 @@ constexpr std::int64_t kGroup = 32;
 // A step longer than this many previous k-th distances is a jump: the bounds kept then say little
 // about the new query, and a cold search is cheaper than measuring most of them again.
 constexpr double kJump = 2.0;
+// Blocks of a group due for a box measurement from which measuring all the group's blocks at once
+// (group_dist2, one pass over their coordinate-major boxes) is cheaper than measuring them one by one.
+constexpr int kGroupMeasure = 8;
+static_assert(kGroup % 8 == 0, "group_dist2 measures 8 blocks per AVX register");
 // Principal axes the stream's own bounds keep (at least the tree's; at most d).
 constexpr int kStreamPcs = 24;
 
@@ -192,6 +196,17 @@ class TreeStream final : public StreamSearch {
       // Rounded up, with room for the float rounding of the scan's differences.
       err_[static_cast<std::size_t>(b)] = static_cast<float>(std::sqrt(worst) * (1.0 + 1e-5)) + 1e-7f;
     }
+    const std::size_t ng = levels_[1].key.size();
+    soa_.assign(ng * P * 2 * kGroup, 0.f);
+    for (std::size_t g = 0; g < ng; ++g)
+      for (std::size_t l = 0; l < static_cast<std::size_t>(kGroup); ++l) {
+        const std::size_t b = g * kGroup + l;
+        for (std::size_t j = 0; j < P; ++j) {
+          float* dst = soa_.data() + (g * P + j) * 2 * kGroup + l;
+          dst[0] = b < static_cast<std::size_t>(nb) ? levels_[2].box[b * 2 * P + j] : kInf;
+          dst[kGroup] = b < static_cast<std::size_t>(nb) ? levels_[2].box[b * 2 * P + P + j] : -kInf;
+        }
+      }
   }
 
   // The stream's own slot order (sid_: base row per slot, -1 padding the last block) from the
@@ -337,14 +352,19 @@ class TreeStream final : public StreamSearch {
           todo[nt] = b;
           nt += B.key[b] <= t;
         }
-        for (int i = 0; i < nt; ++i) prefetch_row(B.box.data() + todo[i] * P2, static_cast<std::int64_t>(P2));
+        alignas(32) float gd2[kGroup];
+        const bool all = nt >= kGroupMeasure;
+        if (all)
+          group_dist2(g, gd2);
+        else
+          for (int i = 0; i < nt; ++i) prefetch_row(B.box.data() + todo[i] * P2, static_cast<std::int64_t>(P2));
         int np = 0;
         for (int i = 0; i < nt; ++i) {
           const std::size_t b = todo[i];
           if (B.key[b] > thr()) continue;
           float d2 = 0.f;
           if (!inside(B, b)) {
-            d2 = box_dist2(B.box.data() + b * P2);
+            d2 = all ? gd2[b - g * kGroup] : box_dist2(B.box.data() + b * P2);
             ++st.nodes_visited;
             B.key[b] = key_of(d2);
             B.at[b] = path_;
@@ -360,6 +380,25 @@ class TreeStream final : public StreamSearch {
         }
       }
     }
+  }
+
+  // Squared distances from the projected query to the boxes of group g's kGroup blocks at once, from
+  // the group's coordinate-major copy of them (soa_), into out[kGroup]: cheaper than one at a time
+  // once a few of them are due (a block past the base's end is infinitely far).
+  void group_dist2(std::size_t g, float* out) const {
+    const float* p = soa_.data() + g * static_cast<std::size_t>(P_) * 2 * kGroup;
+    __m256 acc[kGroup / 8];
+    for (auto& a : acc) a = _mm256_setzero_ps();
+    for (int j = 0; j < P_; ++j, p += 2 * kGroup) {
+      const __m256 qj = _mm256_set1_ps(sq_[static_cast<std::size_t>(j)]);
+      for (int v = 0; v < kGroup / 8; ++v) {
+        const __m256 o = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(p + 8 * v), qj),
+                                                     _mm256_sub_ps(qj, _mm256_loadu_ps(p + kGroup + 8 * v))),
+                                       _mm256_setzero_ps());
+        acc[v] = _mm256_fmadd_ps(o, o, acc[v]);
+      }
+    }
+    for (int v = 0; v < kGroup / 8; ++v) _mm256_storeu_ps(out + 8 * v, acc[v]);
   }
 
   static void prefetch_bytes(const std::uint8_t* p, std::int64_t n) {
@@ -501,6 +540,7 @@ class TreeStream final : public StreamSearch {
   std::vector<float> sq_;            // query in the stream's projection
   Level levels_[3];
   std::vector<std::int32_t> sid_;    // base row of each slot of the stream's order (-1: padding)
+  std::vector<float> soa_;           // per group: its blocks' boxes coordinate-major (lo[kGroup], hi[kGroup] per axis)
   std::vector<std::uint8_t> codes_;  // per block: P_ x 16 codes, coordinate-major
   std::vector<float> err_;           // per block: bound of |point - decoded point| (projected space)
   // Thresholds from the k-th best w_ (sync()).
