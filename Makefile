@@ -35,10 +35,13 @@ scaling-large: build
 	./$(BUILD)/posebench run --config bench/configs/scaling-large-cross.json --resume --out results/scaling-large-cross
 	$(PY) -m reports $(RESULTS) results/scaling-large results/scaling-large-cross --out reports/out
 
-# Streams (docs/streams.md): warm-started exact search of 30/60/120 Hz Bandai streams vs cold kdtree.
+# Streams (docs/streams.md): warm-started exact search of 30/60/120 Hz Bandai streams, and of the ragdoll's
+# own simulated pose streams over the DeepMimic database, vs cold kdtree.
 streams: build
+	./$(BUILD)/posebench transitions --config bench/configs/transitions.json --methods brute --resume --out results/streams/transitions
 	./$(BUILD)/posebench run --config bench/configs/streams.json --out results/streams
-	$(PY) -m reports $(RESULTS) results/streams --out reports/out
+	./$(BUILD)/posebench run --config bench/configs/streams-ragdoll.json --out results/streams-ragdoll
+	$(PY) -m reports $(RESULTS) results/streams results/streams-ragdoll --out reports/out
 
 # The full transitions sweep (not part of `bench`): the rank ladder r = 1, 2, 5, 10, 50 beside the
 # default methods, with docking off and on, and the keyframe sweep (databases reduced at τ = 0.05, 0.1, 0.2 m);
