@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <set>
 
@@ -245,15 +246,21 @@ TEST(HarnessConfig, ShardsCoverEveryRunExactlyOnce) {
 }
 
 TEST(HarnessConfig, CommittedConfigsAndBaselineAreValid) {
-  // The configs in bench/configs name real datasets, methods and parameters of this build; a renamed
-  // method or parameter must fail here, not minutes into `make bench`.
-  for (const char* name : {"default.json", "gate.json", "scaling.json", "scaling-large.json", "scaling-large-cross.json", "hard.json"}) {
-    const std::string path = std::string(POSEBENCH_SOURCE_DIR) + "/bench/configs/" + name;
+  // The run configs in bench/configs (every one but the `posebench transitions` configs) name real
+  // datasets, methods and parameters of this build; a renamed method or parameter must fail here, not
+  // minutes into `make bench`. Listed from the folder, so a new config is checked without being named.
+  int checked = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(std::string(POSEBENCH_SOURCE_DIR) + "/bench/configs")) {
+    const std::string name = entry.path().filename().string();
+    if (entry.path().extension() != ".json" || name.rfind("transitions", 0) == 0) continue;
+    ++checked;
+    const std::string path = entry.path().string();
     EXPECT_NO_THROW({
       const pb::Config c = pb::load_config(path);
       EXPECT_FALSE(pb::plan_runs(c).empty()) << path;
     }) << path;
   }
+  EXPECT_GE(checked, 9);  // default, gate, hard, scaling x3, simulated, streams x2
   const json b = pb::read_json(std::string(POSEBENCH_SOURCE_DIR) + "/bench/baselines/gate.json");
   EXPECT_EQ(b["kind"], "gate-baseline");
   EXPECT_EQ(b["schema_version"], 1);
