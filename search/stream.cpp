@@ -53,7 +53,7 @@ constexpr double kJump = 2.0;
 // Blocks of a group due for a box measurement from which measuring all the group's blocks at once
 // (group_dist2, one pass over their coordinate-major boxes) is cheaper than measuring them one by one.
 constexpr int kGroupMeasure = 8;
-static_assert(kGroup % 8 == 0, "group_dist2 measures 8 blocks per AVX register");
+static_assert(kGroup % 8 == 0 && kGroup <= 64, "group_dist2 measures 8 blocks per AVX register; due() lists from a 64-bit mask");
 // Principal axes the stream's own bounds keep (at least the tree's; at most d).
 constexpr int kStreamPcs = 24;
 
@@ -69,7 +69,7 @@ class TreeStream final : public StreamSearch {
 
   void reset() override {
     unmark_seeds();
-    for (Level& lv : levels_) std::fill(lv.key.begin(), lv.key.end(), -kInf);
+    for (Level& lv : levels_) std::fill(lv.key.begin(), lv.key.begin() + static_cast<std::ptrdiff_t>(lv.n), -kInf);
     have_prev_ = false;
   }
 
@@ -92,6 +92,7 @@ class TreeStream final : public StreamSearch {
   // the path since is at least the query's displacement and every bound here is 1-Lipschitz in the
   // query, key - path_ is a lower bound now (-inf: never measured).
   struct Level {
+    std::size_t n = 0;             // nodes; key and at are padded to whole groups with +inf keys (never due)
     std::vector<float> box;
     std::vector<double> key, at;
   };
@@ -151,8 +152,11 @@ class TreeStream final : public StreamSearch {
     for (int lv = 0; lv < 3; ++lv) {
       Level& L = levels_[lv];
       const std::size_t n = static_cast<std::size_t>(counts[lv]);
-      L.key.assign(n, -kInf);
-      L.at.assign(n, 0.0);
+      const std::size_t padded = (n + kGroup - 1) / kGroup * kGroup;
+      L.n = n;
+      L.key.assign(padded, kInf);
+      std::fill(L.key.begin(), L.key.begin() + static_cast<std::ptrdiff_t>(n), -kInf);
+      L.at.assign(padded, 0.0);
       L.box.resize(n * 2 * P);
       for (std::size_t i = 0; i < n; ++i) {
         std::fill(L.box.begin() + i * 2 * P, L.box.begin() + i * 2 * P + P, kInf);
@@ -196,7 +200,7 @@ class TreeStream final : public StreamSearch {
       // Rounded up, with room for the float rounding of the scan's differences.
       err_[static_cast<std::size_t>(b)] = static_cast<float>(std::sqrt(worst) * (1.0 + 1e-5)) + 1e-7f;
     }
-    const std::size_t ng = levels_[1].key.size();
+    const std::size_t ng = levels_[1].n;
     soa_.assign(ng * P * 2 * kGroup, 0.f);
     for (std::size_t g = 0; g < ng; ++g)
       for (std::size_t l = 0; l < static_cast<std::size_t>(kGroup); ++l) {
@@ -323,21 +327,15 @@ class TreeStream final : public StreamSearch {
   void kinetic(const float* q, SearchStats& st) {
     Level &S = levels_[0], &G = levels_[1], &B = levels_[2];
     const std::size_t P2 = 2 * static_cast<std::size_t>(P_);
-    const std::size_t ng = G.key.size(), nb = B.key.size();
     const std::int64_t code_bytes = static_cast<std::int64_t>(kLanes) * P_;
     w_ = -1.f;  // path_ moved: thresholds must be derived again
-    for (std::size_t s = 0; s < S.key.size(); ++s) {
+    for (std::size_t s = 0; s < S.n; ++s) {
       if (S.key[s] > thr() || !box_passes(S, s, st)) continue;
-      const std::size_t g0 = s * kGroup, g1 = std::min(ng, g0 + kGroup);
-      // Children in two passes: the ones whose key lets them through are listed without a branch on
-      // each key (which way a key goes is unpredictable), and their data asked for together.
+      // Children in two passes: the ones whose key lets them through are listed (4 keys to a
+      // comparison, no branch on each: which way a key goes is unpredictable), and their data asked for
+      // together.
       std::size_t gtodo[kGroup];
-      int ngt = 0;
-      double t = thr();
-      for (std::size_t g = g0; g < g1; ++g) {
-        gtodo[ngt] = g;
-        ngt += G.key[g] <= t;
-      }
+      const int ngt = due(G, s * kGroup, thr(), gtodo);
       for (int i = 0; i < ngt; ++i) prefetch_row(G.box.data() + gtodo[i] * P2, static_cast<std::int64_t>(P2));
       for (int gi = 0; gi < ngt; ++gi) {
         const std::size_t g = gtodo[gi];
@@ -346,12 +344,7 @@ class TreeStream final : public StreamSearch {
         // (asked for together too, and only for them: most measured boxes prune).
         std::size_t todo[kGroup];
         float box_d2[kGroup];
-        int nt = 0;
-        t = thr();
-        for (std::size_t b = g * kGroup; b < std::min(nb, (g + 1) * kGroup); ++b) {
-          todo[nt] = b;
-          nt += B.key[b] <= t;
-        }
+        const int nt = due(B, g * kGroup, thr(), todo);
         alignas(32) float gd2[kGroup];
         const bool all = nt >= kGroupMeasure;
         if (all)
@@ -380,6 +373,19 @@ class TreeStream final : public StreamSearch {
         }
       }
     }
+  }
+
+  // Lists into out[] the children first .. first + kGroup - 1 of level L whose key is at most t (the
+  // padding's +inf keys never are), ascending; returns how many.
+  static int due(const Level& L, std::size_t first, double t, std::size_t* out) {
+    const __m256d tv = _mm256_set1_pd(t);
+    const double* key = L.key.data() + first;
+    std::uint64_t mask = 0;
+    for (int v = 0; v < kGroup; v += 4)
+      mask |= static_cast<std::uint64_t>(_mm256_movemask_pd(_mm256_cmp_pd(_mm256_loadu_pd(key + v), tv, _CMP_LE_OQ))) << v;
+    int n = 0;
+    for (; mask; mask &= mask - 1) out[n++] = first + static_cast<std::size_t>(__builtin_ctzll(mask));
+    return n;
   }
 
   // Squared distances from the projected query to the boxes of group g's kGroup blocks at once, from
