@@ -188,11 +188,13 @@ class TreeStream final : public StreamSearch {
         if (bid[l] < 0) continue;
         double e2 = 0;
         for (std::size_t j = 0; j < P; ++j) {
-          const float s = (hi[j] - lo[j]) * kInv255;  // the scan's own arithmetic, so decoding agrees
+          const float s = (hi[j] - lo[j]) * kInv255;  // the scan's own step, bit for bit
           const float v = point(bid[l])[j];
           const float c = s > 0.f ? std::clamp(std::nearbyint((v - lo[j]) / s), 0.f, 255.f) : 0.f;
           code[j * kLanes + l] = static_cast<std::uint8_t>(c);
-          const double e = static_cast<double>(v) - static_cast<double>(std::fma(c, s, lo[j]));
+          // Against the exact decoded value lo + code * step: the scan computes code * step + (lo - query)
+          // in float, whose rounding is relative to that difference, which the slack of its limit covers.
+          const double e = static_cast<double>(v) - (static_cast<double>(c) * s + lo[j]);
           e2 += e * e;
         }
         worst = std::max(worst, e2);
@@ -419,14 +421,15 @@ class TreeStream final : public StreamSearch {
     const std::uint8_t* code = codes_.data() + b * kLanes * P;
     __m256 a0 = _mm256_setzero_ps(), a1 = _mm256_setzero_ps();
     for (std::size_t j = 0; j < P; ++j) {
+      // decoded - query = code * step + (lo - query): one fma a lane. Its rounding is relative to the
+      // difference (err_ is measured against the exact decoded value), and the limits' slack covers it.
       const __m256 s = _mm256_set1_ps((hi[j] - lo[j]) * kInv255);
-      const __m256 l = _mm256_set1_ps(lo[j]);
-      const __m256 qj = _mm256_set1_ps(sq_[j]);
+      const __m256 off = _mm256_set1_ps(lo[j] - sq_[j]);
       const __m128i c = _mm_loadu_si128(reinterpret_cast<const __m128i*>(code + j * kLanes));
       const __m256 c0 = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(c));
       const __m256 c1 = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_srli_si128(c, 8)));
-      const __m256 t0 = _mm256_sub_ps(_mm256_fmadd_ps(c0, s, l), qj);
-      const __m256 t1 = _mm256_sub_ps(_mm256_fmadd_ps(c1, s, l), qj);
+      const __m256 t0 = _mm256_fmadd_ps(c0, s, off);
+      const __m256 t1 = _mm256_fmadd_ps(c1, s, off);
       a0 = _mm256_fmadd_ps(t0, t0, a0);
       a1 = _mm256_fmadd_ps(t1, t1, a1);
     }
