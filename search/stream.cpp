@@ -45,7 +45,8 @@ namespace detail {
 namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
-// Blocks per group and groups per supergroup of the box hierarchy over the store.
+// Blocks per group and groups per supergroup of the box hierarchy (16, 32 and 64 perform alike: with tight
+// blocks the upper levels are a small part of the work).
 constexpr std::int64_t kGroup = 32;
 // A step longer than this many previous k-th distances is a jump: the bounds kept then say little
 // about the new query, and a cold search is cheaper than measuring most of them again.
@@ -54,7 +55,8 @@ constexpr double kJump = 2.0;
 // (group_dist2, one pass over their coordinate-major boxes) is cheaper than measuring them one by one.
 constexpr int kGroupMeasure = 8;
 static_assert(kGroup % 8 == 0 && kGroup <= 64, "group_dist2 measures 8 blocks per AVX register; due() lists from a 64-bit mask");
-// Principal axes the stream's own bounds keep (at least the tree's; at most d).
+// Principal axes the stream's own bounds keep (at least the tree's; at most d). Fewer let many more
+// points through to an exact distance; more cost each block scan more than they prune.
 constexpr int kStreamPcs = 24;
 
 class TreeStream final : public StreamSearch {
