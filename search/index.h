@@ -130,8 +130,8 @@ class Index {
   /// make_query_params (nullptr: defaults; kept by pointer: it must outlive the stream too). Throws
   /// SearchError before build(), for k <= 0, or for k larger than the base (a stream's answers are
   /// never padded). Methods without a warm start answer every query cold through search(). A warm
-  /// tree stream holds about 56 bytes per base point at d = 48 (its own 24-axis projection: 8-bit
-  /// codes and a slot per point, two copies of a box and a bound per block of 16 points, a mark byte
+  /// tree stream holds about 36 bytes per base point at d = 48 (its own 24-axis projection: 8-bit
+  /// codes and a slot per point, two copies of a box and a bound per block of 64 points, a mark byte
   /// per row), built here by a principal-axis fit, a kd split of the projected base (which needs a
   /// temporary 4 bytes per point and axis) and one pass over it.
   std::unique_ptr<StreamSearch> open_stream(int k, const QueryParams* params = nullptr,

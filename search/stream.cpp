@@ -45,6 +45,10 @@ namespace detail {
 namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
+// Points per block of the stream's hierarchy (a multiple of 8: one AVX register of lanes each). Larger
+// blocks than the trees' 16 mean fewer boxes to measure and scans to start, each scan decoding more
+// lanes per axis; 32 and 64 do better than 16, 128 worse (the boxes get loose).
+constexpr int kBlock = 64;
 // Blocks per group and groups per supergroup of the box hierarchy (16, 32 and 64 perform alike: with tight
 // blocks the upper levels are a small part of the work).
 constexpr std::int64_t kGroup = 32;
@@ -134,7 +138,7 @@ class TreeStream final : public StreamSearch {
   // The stream's own coordinates and bounds. Its projection keeps more principal axes (kStreamPcs)
   // than the tree's: the extra axes carry little variance but much of the distance between a query
   // and the points near its k-th neighbour, so the block lower bound lets far fewer points through to
-  // an exact measurement (a random read of a base row). Each block of 16 slots (order_blocks: a kd
+  // an exact measurement (a random read of a base row). Each block of kBlock slots (order_blocks: a kd
   // split, so a block's points are near each other) keeps its tight box and its points as 8-bit codes
   // on the box's grid: point l, coordinate j ~ lo_j + code * (hi_j - lo_j) / 255; err_[b] bounds the
   // distance between any point of the block and its decoded copy, so (decoded distance - err) is a
@@ -149,7 +153,7 @@ class TreeStream final : public StreamSearch {
     std::vector<float> pts(static_cast<std::size_t>(base_.rows) * P);  // projected base, row order
     for (std::int64_t i = 0; i < base_.rows; ++i) sproj_.apply(base_.row(i), pts.data() + static_cast<std::size_t>(i) * P);
     order_blocks(pts);
-    const std::int64_t nb = static_cast<std::int64_t>(sid_.size()) / kLanes;
+    const std::int64_t nb = static_cast<std::int64_t>(sid_.size()) / kBlock;
     const std::int64_t counts[3] = {(nb + kGroup * kGroup - 1) / (kGroup * kGroup), (nb + kGroup - 1) / kGroup, nb};
     for (int lv = 0; lv < 3; ++lv) {
       Level& L = levels_[lv];
@@ -165,15 +169,15 @@ class TreeStream final : public StreamSearch {
         std::fill(L.box.begin() + i * 2 * P + P, L.box.begin() + (i + 1) * 2 * P, -kInf);
       }
     }
-    codes_.assign(static_cast<std::size_t>(nb) * kLanes * P, 0);
+    codes_.assign(static_cast<std::size_t>(nb) * kBlock * P, 0);
     err_.assign(static_cast<std::size_t>(nb), 0.f);
     auto point = [&](std::int32_t id) { return pts.data() + static_cast<std::size_t>(id) * P; };
     for (std::int64_t b = 0; b < nb; ++b) {
-      const std::int32_t* bid = sid_.data() + b * kLanes;
+      const std::int32_t* bid = sid_.data() + b * kBlock;
       float* box[3] = {levels_[0].box.data() + static_cast<std::size_t>(b / (kGroup * kGroup)) * 2 * P,
                        levels_[1].box.data() + static_cast<std::size_t>(b / kGroup) * 2 * P,
                        levels_[2].box.data() + static_cast<std::size_t>(b) * 2 * P};
-      for (int l = 0; l < kLanes; ++l) {
+      for (int l = 0; l < kBlock; ++l) {
         if (bid[l] < 0) continue;  // padding
         const float* v = point(bid[l]);
         for (std::size_t j = 0; j < P; ++j)
@@ -184,16 +188,16 @@ class TreeStream final : public StreamSearch {
       }
       const float* lo = box[2];
       const float* hi = box[2] + P;
-      std::uint8_t* code = codes_.data() + static_cast<std::size_t>(b) * kLanes * P;
+      std::uint8_t* code = codes_.data() + static_cast<std::size_t>(b) * kBlock * P;
       double worst = 0;
-      for (int l = 0; l < kLanes; ++l) {
+      for (int l = 0; l < kBlock; ++l) {
         if (bid[l] < 0) continue;
         double e2 = 0;
         for (std::size_t j = 0; j < P; ++j) {
           const float s = (hi[j] - lo[j]) * kInv255;  // the scan's own step, bit for bit
           const float v = point(bid[l])[j];
           const float c = s > 0.f ? std::clamp(std::nearbyint((v - lo[j]) / s), 0.f, 255.f) : 0.f;
-          code[j * kLanes + l] = static_cast<std::uint8_t>(c);
+          code[j * kBlock + l] = static_cast<std::uint8_t>(c);
           // Against the exact decoded value lo + code * step: the scan computes code * step + (lo - query)
           // in float, whose rounding is relative to that difference, which the slack of its limit covers.
           const double e = static_cast<double>(v) - (static_cast<double>(c) * s + lo[j]);
@@ -220,9 +224,9 @@ class TreeStream final : public StreamSearch {
   // The stream's own slot order (sid_: base row per slot, -1 padding the last block) from the
   // projected base `pts` (row order, P_ floats a row): a kd split cut at the median of the widest
   // coordinate into halves of whole blocks (of whole groups and supergroups while a half holds more
-  // than one), down to single blocks of 16. So a block, a group and a supergroup each are a subtree of
+  // than one), down to single blocks of kBlock. So a block, a group and a supergroup each are a subtree of
   // the split, with a box of near points only. The tree's own slot order would not do: a leaf holds
-  // up to its leaf size of points in no particular order, so 16 of its slots span nearly the whole
+  // up to its leaf size of points in no particular order, so a block of its slots spans nearly the whole
   // leaf's box, and the stream's bounds are that much looser.
   void order_blocks(const std::vector<float>& pts) {
     const std::int64_t n = base_.rows;
@@ -235,7 +239,7 @@ class TreeStream final : public StreamSearch {
     while (!todo.empty()) {
       const auto [lo, hi] = todo.back();
       todo.pop_back();
-      if (hi - lo <= kLanes) continue;
+      if (hi - lo <= kBlock) continue;
       std::fill(mn.begin(), mn.end(), kInf);
       std::fill(mx.begin(), mx.end(), -kInf);
       for (std::int64_t i = lo; i < hi; ++i) {
@@ -248,18 +252,18 @@ class TreeStream final : public StreamSearch {
       std::size_t dim = 0;
       for (std::size_t j = 1; j < P; ++j)
         if (mx[j] - mn[j] > mx[dim] - mn[dim]) dim = j;
-      const std::int64_t blocks = (hi - lo + kLanes - 1) / kLanes;
+      const std::int64_t blocks = (hi - lo + kBlock - 1) / kBlock;
       const std::int64_t unit = blocks > 2 * kGroup * kGroup ? kGroup * kGroup : blocks > 2 * kGroup ? kGroup : 1;
       const std::int64_t left = ((blocks + 1) / 2 + unit - 1) / unit * unit;
-      const std::int64_t mid = lo + left * kLanes;
+      const std::int64_t mid = lo + left * kBlock;
       std::nth_element(order.begin() + lo, order.begin() + mid, order.begin() + hi, [&](std::int32_t a, std::int32_t b) {
         return pts[static_cast<std::size_t>(a) * P + dim] < pts[static_cast<std::size_t>(b) * P + dim];
       });
       todo.emplace_back(lo, mid);
       todo.emplace_back(mid, hi);
     }
-    const std::int64_t nb = (n + kLanes - 1) / kLanes;
-    sid_.assign(static_cast<std::size_t>(nb * kLanes), -1);
+    const std::int64_t nb = (n + kBlock - 1) / kBlock;
+    sid_.assign(static_cast<std::size_t>(nb * kBlock), -1);
     std::copy(order.begin(), order.end(), sid_.begin());
   }
 
@@ -331,7 +335,7 @@ class TreeStream final : public StreamSearch {
   void kinetic(const float* q, SearchStats& st) {
     Level &S = levels_[0], &G = levels_[1], &B = levels_[2];
     const std::size_t P2 = 2 * static_cast<std::size_t>(P_);
-    const std::int64_t code_bytes = static_cast<std::int64_t>(kLanes) * P_;
+    const std::int64_t code_bytes = static_cast<std::int64_t>(kBlock) * P_;
     w_ = -1.f;  // path_ moved: thresholds must be derived again
     for (std::size_t s = 0; s < S.n; ++s) {
       if (S.key[s] > thr() || !box_passes(S, s, st)) continue;
@@ -415,50 +419,48 @@ class TreeStream final : public StreamSearch {
     for (std::int64_t o = 0; o < n; o += 64) __builtin_prefetch(p + o, 0, 3);
   }
 
-  // Squared distances of a block's 16 decoded points to the projected query, into out[16].
-  void decoded16(std::size_t b, float* out) const {
+  // Squared distances of a block's kBlock decoded points to the projected query, into out[kBlock].
+  void decoded(std::size_t b, float* out) const {
     const std::size_t P = static_cast<std::size_t>(P_);
     const float* lo = levels_[2].box.data() + b * 2 * P;
     const float* hi = lo + P;
-    const std::uint8_t* code = codes_.data() + b * kLanes * P;
-    __m256 a0 = _mm256_setzero_ps(), a1 = _mm256_setzero_ps();
+    const std::uint8_t* code = codes_.data() + b * kBlock * P;
+    __m256 acc[kBlock / 8];
+    for (auto& a : acc) a = _mm256_setzero_ps();
     for (std::size_t j = 0; j < P; ++j) {
       // decoded - query = code * step + (lo - query): one fma a lane. Its rounding is relative to the
       // difference (err_ is measured against the exact decoded value), and the limits' slack covers it.
       const __m256 s = _mm256_set1_ps((hi[j] - lo[j]) * kInv255);
       const __m256 off = _mm256_set1_ps(lo[j] - sq_[j]);
-      const __m128i c = _mm_loadu_si128(reinterpret_cast<const __m128i*>(code + j * kLanes));
-      const __m256 c0 = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(c));
-      const __m256 c1 = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_srli_si128(c, 8)));
-      const __m256 t0 = _mm256_fmadd_ps(c0, s, off);
-      const __m256 t1 = _mm256_fmadd_ps(c1, s, off);
-      a0 = _mm256_fmadd_ps(t0, t0, a0);
-      a1 = _mm256_fmadd_ps(t1, t1, a1);
+      for (int v = 0; v < kBlock / 8; ++v) {
+        const __m128i c = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(code + j * kBlock + 8 * v));
+        const __m256 t = _mm256_fmadd_ps(_mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(c)), s, off);
+        acc[v] = _mm256_fmadd_ps(t, t, acc[v]);
+      }
     }
-    _mm256_storeu_ps(out, a0);
-    _mm256_storeu_ps(out + 8, a1);
+    for (int v = 0; v < kBlock / 8; ++v) _mm256_storeu_ps(out + 8 * v, acc[v]);
   }
 
-  // A block's 16 lower bounds (decoded distance minus the block's coding error); points whose bound
+  // A block's kBlock lower bounds (decoded distance minus the block's coding error); points whose bound
   // is within the k-th best (and not seeds) are measured exactly. The block's key becomes its
   // smallest bound.
   void scan_block(const float* q, std::size_t b, SearchStats& st) {
     const simd::Kernels& kern = simd::kernels();
-    alignas(64) float part[kLanes];
-    decoded16(b, part);
+    alignas(64) float part[kBlock];
+    decoded(b, part);
     ++st.candidates;
-    const std::int32_t* bid = sid_.data() + static_cast<std::int64_t>(b) * kLanes;
+    const std::int32_t* bid = sid_.data() + static_cast<std::int64_t>(b) * kBlock;
     const float e = err_[b];
     auto limit = [&] {  // squared decoded distance a point may have and still be within the k-th best
       sync();
       const float r = root_ + e;
       return r * r * (1.f + 1e-5f);
     };
-    int pass[kLanes];
+    int pass[kBlock];
     int np = 0;
     float mn = kInf;
     const float lim = limit();
-    for (int l = 0; l < kLanes; ++l) {
+    for (int l = 0; l < kBlock; ++l) {
       if (bid[l] < 0) continue;  // padding
       mn = std::min(mn, part[l]);
       if (part[l] <= lim && !mark_[static_cast<std::size_t>(bid[l])]) {
@@ -552,7 +554,7 @@ class TreeStream final : public StreamSearch {
   Level levels_[3];
   std::vector<std::int32_t> sid_;    // base row of each slot of the stream's order (-1: padding)
   std::vector<float> soa_;           // per group: its blocks' boxes coordinate-major (lo[kGroup], hi[kGroup] per axis)
-  std::vector<std::uint8_t> codes_;  // per block: P_ x 16 codes, coordinate-major
+  std::vector<std::uint8_t> codes_;  // per block: P_ x kBlock codes, coordinate-major
   std::vector<float> err_;           // per block: bound of |point - decoded point| (projected space)
   // Thresholds from the k-th best w_ (sync()).
   float w_ = -1.f, bound_ = 0.f, root_ = 0.f;

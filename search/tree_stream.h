@@ -4,7 +4,7 @@
 // The idea: consecutive poses of a stream are close, so most of the base stays far from query after
 // query. The stream keeps KINETIC lower bounds, in its own projection on more principal axes than
 // the tree's (the extra axes prune most of the exact measurements the tree's 16-axis bound lets
-// through): a box hierarchy over its own kd split of the base in that projection (block of 16 points;
+// through): a box hierarchy over its own kd split of the base in that projection (block of 64 points;
 // group of 32 consecutive blocks; supergroup of 32 groups; each a subtree of the split, so its box
 // holds near points only), each block's points as 8-bit codes on its box's grid with a bound of the
 // coding error, and per node a key =
@@ -19,7 +19,7 @@
 //   2. top-down over the hierarchy, a node whose key shows it farther than the current k-th best is
 //      skipped without touching its data; otherwise its box is measured again (unless its bound
 //      plus the path since is still inside the k-th distance, which no measurement could prune),
-//      and blocks whose box passes are scanned: 16 decoded lower bounds, exact distances for points
+//      and blocks whose box passes are scanned: 64 decoded lower bounds, exact distances for points
 //      within the k-th best; every measured node's key is renewed;
 //   3. every point was measured or is covered by a lower bound above the final k-th distance (keys
 //      only grow stale downwards), so the answer is exact: the query counts as warm.
