@@ -49,6 +49,7 @@ constexpr float kInf = std::numeric_limits<float>::infinity();
 // blocks than the trees' 16 mean fewer boxes to measure and scans to start, each scan decoding more
 // lanes per axis; 32 and 64 do better than 16, 128 worse (the boxes get loose).
 constexpr int kBlock = 64;
+static_assert(kBlock % 8 == 0 && kBlock <= 64, "a block's lanes are decoded 8 to a register and listed from a 64-bit mask");
 // Blocks per group and groups per supergroup of the box hierarchy (16, 32 and 64 perform alike: with tight
 // blocks the upper levels are a small part of the work).
 constexpr std::int64_t kGroup = 32;
@@ -456,17 +457,29 @@ class TreeStream final : public StreamSearch {
       const float r = root_ + e;
       return r * r * (1.f + 1e-5f);
     };
+    // The smallest bound and the lanes within the limit, 8 lanes to an instruction. A padding lane
+    // (the last block only) decodes to a point of the block's box: counting it in the minimum can only
+    // lower the key, which stays a lower bound; it is never measured.
+    const float lim = limit();
+    const __m256 limv = _mm256_set1_ps(lim);
+    __m256 mnv = _mm256_set1_ps(kInf);
+    std::uint64_t within = 0;
+    for (int v = 0; v < kBlock / 8; ++v) {
+      const __m256 x = _mm256_load_ps(part + 8 * v);
+      mnv = _mm256_min_ps(mnv, x);
+      within |= static_cast<std::uint64_t>(_mm256_movemask_ps(_mm256_cmp_ps(x, limv, _CMP_LE_OQ))) << (8 * v);
+    }
+    alignas(32) float m8[8];
+    _mm256_store_ps(m8, mnv);
+    const float mn = std::min(std::min(std::min(m8[0], m8[1]), std::min(m8[2], m8[3])),
+                              std::min(std::min(m8[4], m8[5]), std::min(m8[6], m8[7])));
     int pass[kBlock];
     int np = 0;
-    float mn = kInf;
-    const float lim = limit();
-    for (int l = 0; l < kBlock; ++l) {
-      if (bid[l] < 0) continue;  // padding
-      mn = std::min(mn, part[l]);
-      if (part[l] <= lim && !mark_[static_cast<std::size_t>(bid[l])]) {
-        pass[np++] = l;
-        prefetch_row(base_.row(bid[l]), base_.cols);
-      }
+    for (; within; within &= within - 1) {
+      const int l = __builtin_ctzll(within);
+      if (bid[l] < 0 || mark_[static_cast<std::size_t>(bid[l])]) continue;  // padding, or a seed
+      pass[np++] = l;
+      prefetch_row(base_.row(bid[l]), base_.cols);
     }
     Level& B = levels_[2];
     B.key[b] = key_at(std::max(0.f, std::sqrt(mn * (1.f - 1e-5f)) - e));
