@@ -60,6 +60,10 @@ constexpr double kJump = 2.0;
 // (group_dist2, one pass over their coordinate-major boxes) is cheaper than measuring them one by one.
 constexpr int kGroupMeasure = 8;
 static_assert(kGroup % 8 == 0 && kGroup <= 64, "group_dist2 measures 8 blocks per AVX register; due() lists from a 64-bit mask");
+// Axes after which a block scan stops when no point of the block can be within the k-th distance:
+// a looser key (a partial sum) for two thirds of the work. Checking after 8 or 12 axes stops more
+// scans but brings their blocks back sooner.
+constexpr std::size_t kEarlyAxes = 16;
 // Principal axes the stream's own bounds keep (at least the tree's; at most d). Fewer let many more
 // points through to an exact distance; more cost each block scan more than they prune.
 constexpr int kStreamPcs = 24;
@@ -420,8 +424,11 @@ class TreeStream final : public StreamSearch {
     for (std::int64_t o = 0; o < n; o += 64) __builtin_prefetch(p + o, 0, 3);
   }
 
-  // Squared distances of a block's kBlock decoded points to the projected query, into out[kBlock].
-  void decoded(std::size_t b, float* out) const {
+  // Squared distances of a block's kBlock decoded points to the projected query, into out[kBlock];
+  // or, when after the first kEarlyAxes axes every partial sum is already above `lim`, those partial
+  // sums (lower bounds too): most scanned blocks hold no point within the k-th distance, and the
+  // leading axes, which carry most of the variance, usually show it.
+  void decoded(std::size_t b, float* out, float lim) const {
     const std::size_t P = static_cast<std::size_t>(P_);
     const float* lo = levels_[2].box.data() + b * 2 * P;
     const float* hi = lo + P;
@@ -429,6 +436,11 @@ class TreeStream final : public StreamSearch {
     __m256 acc[kBlock / 8];
     for (auto& a : acc) a = _mm256_setzero_ps();
     for (std::size_t j = 0; j < P; ++j) {
+      if (j == kEarlyAxes) {
+        __m256 m = acc[0];
+        for (int v = 1; v < kBlock / 8; ++v) m = _mm256_min_ps(m, acc[v]);
+        if (_mm256_movemask_ps(_mm256_cmp_ps(m, _mm256_set1_ps(lim), _CMP_LE_OQ)) == 0) break;
+      }
       // decoded - query = code * step + (lo - query): one fma a lane. Its rounding is relative to the
       // difference (err_ is measured against the exact decoded value), and the limits' slack covers it.
       const __m256 s = _mm256_set1_ps((hi[j] - lo[j]) * kInv255);
@@ -447,9 +459,6 @@ class TreeStream final : public StreamSearch {
   // smallest bound.
   void scan_block(const float* q, std::size_t b, SearchStats& st) {
     const simd::Kernels& kern = simd::kernels();
-    alignas(64) float part[kBlock];
-    decoded(b, part);
-    ++st.candidates;
     const std::int32_t* bid = sid_.data() + static_cast<std::int64_t>(b) * kBlock;
     const float e = err_[b];
     auto limit = [&] {  // squared decoded distance a point may have and still be within the k-th best
@@ -457,10 +466,13 @@ class TreeStream final : public StreamSearch {
       const float r = root_ + e;
       return r * r * (1.f + 1e-5f);
     };
+    const float lim = limit();
+    alignas(64) float part[kBlock];
+    decoded(b, part, lim);
+    ++st.candidates;
     // The smallest bound and the lanes within the limit, 8 lanes to an instruction. A padding lane
     // (the last block only) decodes to a point of the block's box: counting it in the minimum can only
     // lower the key, which stays a lower bound; it is never measured.
-    const float lim = limit();
     const __m256 limv = _mm256_set1_ps(lim);
     __m256 mnv = _mm256_set1_ps(kInf);
     std::uint64_t within = 0;
