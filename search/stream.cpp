@@ -49,7 +49,8 @@ constexpr float kInf = std::numeric_limits<float>::infinity();
 // blocks than the trees' 16 mean fewer boxes to measure and scans to start, each scan decoding more
 // lanes per axis; 32 and 64 do better than 16, 128 worse (the boxes get loose).
 constexpr int kBlock = 64;
-static_assert(kBlock % 8 == 0 && kBlock <= 64, "a block's lanes are decoded 8 to a register and listed from a 64-bit mask");
+static_assert(kBlock % 8 == 0 && kBlock <= 64,
+              "a block's lanes are decoded 8 to a register and listed from a 64-bit mask");
 // Blocks per group and groups per supergroup of the box hierarchy (16, 32 and 64 perform alike: with tight
 // blocks the upper levels are a small part of the work).
 constexpr std::int64_t kGroup = 32;
@@ -59,7 +60,8 @@ constexpr double kJump = 2.0;
 // Blocks of a group due for a box measurement from which measuring all the group's blocks at once
 // (group_dist2, one pass over their coordinate-major boxes) is cheaper than measuring them one by one.
 constexpr int kGroupMeasure = 8;
-static_assert(kGroup % 8 == 0 && kGroup <= 64, "group_dist2 measures 8 blocks per AVX register; due() lists from a 64-bit mask");
+static_assert(kGroup % 8 == 0 && kGroup <= 64,
+              "group_dist2 measures 8 blocks per AVX register; due() lists from a 64-bit mask");
 // Axes after which a block scan stops when no point of the block can be within the k-th distance:
 // a looser key (a partial sum) for two thirds of the work. Checking after 8 or 12 axes stops more
 // scans but brings their blocks back sooner.
@@ -156,7 +158,8 @@ class TreeStream final : public StreamSearch {
     sq_.assign(static_cast<std::size_t>(P_), 0.f);
     const std::size_t P = static_cast<std::size_t>(P_);
     std::vector<float> pts(static_cast<std::size_t>(base_.rows) * P);  // projected base, row order
-    for (std::int64_t i = 0; i < base_.rows; ++i) sproj_.apply(base_.row(i), pts.data() + static_cast<std::size_t>(i) * P);
+    for (std::int64_t i = 0; i < base_.rows; ++i)
+      sproj_.apply(base_.row(i), pts.data() + static_cast<std::size_t>(i) * P);
     order_blocks(pts);
     const std::int64_t nb = static_cast<std::int64_t>(sid_.size()) / kBlock;
     const std::int64_t counts[3] = {(nb + kGroup * kGroup - 1) / (kGroup * kGroup), (nb + kGroup - 1) / kGroup, nb};
@@ -229,10 +232,10 @@ class TreeStream final : public StreamSearch {
   // The stream's own slot order (sid_: base row per slot, -1 padding the last block) from the
   // projected base `pts` (row order, P_ floats a row): a kd split cut at the median of the widest
   // coordinate into halves of whole blocks (of whole groups and supergroups while a half holds more
-  // than one), down to single blocks of kBlock. So a block, a group and a supergroup each are a subtree of
-  // the split, with a box of near points only. The tree's own slot order would not do: a leaf holds
-  // up to its leaf size of points in no particular order, so a block of its slots spans nearly the whole
-  // leaf's box, and the stream's bounds are that much looser.
+  // than one), down to single blocks of kBlock. So a block, a group and a supergroup each are a
+  // subtree of the split, with a box of near points only. The tree's own slot order would not do: a
+  // leaf holds up to its leaf size of points in no particular order, so a block of its slots spans
+  // nearly the whole leaf's box, and the stream's bounds are that much looser.
   void order_blocks(const std::vector<float>& pts) {
     const std::int64_t n = base_.rows;
     const std::size_t P = static_cast<std::size_t>(P_);
@@ -261,9 +264,9 @@ class TreeStream final : public StreamSearch {
       const std::int64_t unit = blocks > 2 * kGroup * kGroup ? kGroup * kGroup : blocks > 2 * kGroup ? kGroup : 1;
       const std::int64_t left = ((blocks + 1) / 2 + unit - 1) / unit * unit;
       const std::int64_t mid = lo + left * kBlock;
-      std::nth_element(order.begin() + lo, order.begin() + mid, order.begin() + hi, [&](std::int32_t a, std::int32_t b) {
-        return pts[static_cast<std::size_t>(a) * P + dim] < pts[static_cast<std::size_t>(b) * P + dim];
-      });
+      const auto coord = [&](std::int32_t id) { return pts[static_cast<std::size_t>(id) * P + dim]; };
+      std::nth_element(order.begin() + lo, order.begin() + mid, order.begin() + hi,
+                       [&](std::int32_t a, std::int32_t b) { return coord(a) < coord(b); });
       todo.emplace_back(lo, mid);
       todo.emplace_back(mid, hi);
     }
@@ -340,7 +343,10 @@ class TreeStream final : public StreamSearch {
   void kinetic(const float* q, SearchStats& st) {
     Level &S = levels_[0], &G = levels_[1], &B = levels_[2];
     const std::size_t P2 = 2 * static_cast<std::size_t>(P_);
-    const std::int64_t code_bytes = static_cast<std::int64_t>(kBlock) * P_;
+    // A scan reads the first kEarlyAxes axes' codes, and the rest only when the block may hold a point
+    // within the k-th distance: ask for the first part ahead.
+    const std::size_t code_stride = static_cast<std::size_t>(kBlock) * static_cast<std::size_t>(P_);
+    const std::int64_t code_ahead = static_cast<std::int64_t>(kBlock) * std::min<std::int64_t>(P_, kEarlyAxes);
     w_ = -1.f;  // path_ moved: thresholds must be derived again
     for (std::size_t s = 0; s < S.n; ++s) {
       if (S.key[s] > thr() || !box_passes(S, s, st)) continue;
@@ -378,7 +384,7 @@ class TreeStream final : public StreamSearch {
           }
           box_d2[np] = d2;
           todo[np++] = b;
-          prefetch_bytes(codes_.data() + b * static_cast<std::size_t>(code_bytes), code_bytes);
+          prefetch_bytes(codes_.data() + b * code_stride, code_ahead);
         }
         for (int i = 0; i < np; ++i) {
           sync();
@@ -395,7 +401,8 @@ class TreeStream final : public StreamSearch {
     const double* key = L.key.data() + first;
     std::uint64_t mask = 0;
     for (int v = 0; v < kGroup; v += 4)
-      mask |= static_cast<std::uint64_t>(_mm256_movemask_pd(_mm256_cmp_pd(_mm256_loadu_pd(key + v), tv, _CMP_LE_OQ))) << v;
+      mask |= static_cast<std::uint64_t>(_mm256_movemask_pd(_mm256_cmp_pd(_mm256_loadu_pd(key + v), tv, _CMP_LE_OQ)))
+              << v;
     int n = 0;
     for (; mask; mask &= mask - 1) out[n++] = first + static_cast<std::size_t>(__builtin_ctzll(mask));
     return n;
