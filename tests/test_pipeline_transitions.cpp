@@ -331,6 +331,50 @@ TEST(PipelineTransitions, FootLocksKeepPlantedFeetFromSliding) {
   EXPECT_GE(smooth, 14) << report;
 }
 
+TEST(PipelineTransitions, LocksOnLowSwingFeetCutSkateWithoutAddingJerk) {
+  // Hits on walking and jogging clips, handed back into the matched clip: a low swing foot (below
+  // 0.12 m but faster than 1 m/s) used to be left to the blend's decaying offset, which dragged it
+  // along the ground by 5 to 8 cm; locked at any speed (the lock moves it with the clip's own foot) and
+  // eased in, it keeps the clip's path. Compared over a grid of 24 hits, not one trajectory.
+  const std::vector<std::string> clips = {"deepmimic/humanoid3d_walk.txt", "deepmimic/humanoid3d_jog.txt"};
+  for (const auto& clip : clips)
+    if (!std::filesystem::exists(std::filesystem::path(mocap_dir()) / clip))
+      GTEST_SKIP() << "no full DeepMimic data (" << clip << ") under " << mocap_dir();
+  const data::PoseDatabase* db = deepmimic_db();
+  ASSERT_NE(db, nullptr);
+  TransitionConfig old_locks;
+  old_locks.foot_lock_speed = 1.0;  // the earlier default: only slow low feet were locked
+  old_locks.foot_lock_ease_s = 0.0;
+  struct Totals {
+    double skate = 0;
+    int skating = 0, jerky = 0;
+  };
+  auto run = [&](const TransitionConfig& c) {
+    TransitionRunner runner(*db, mocap_dir(), c);
+    MethodUnderTest brute = runner.make_method("brute");
+    Totals t;
+    int n = 0;
+    for (const auto& clip : clips)
+      for (double t0 : {0.2, 0.5, 0.8})
+        for (double dir : {45.0, 135.0, 225.0, 315.0}) {
+          const Scenario s{"hit_" + std::to_string(n++), clip, t0, "pelvis", dir, 45.0, "walk-hit", false};
+          const ScenarioResult r = runner.finish(s, runner.simulate_to_handoff(s), brute);
+          if (!std::isfinite(r.foot_skate_cm)) continue;
+          t.skate += r.foot_skate_cm;
+          t.skating += r.foot_skate_cm > c.max_skate_cm;
+          t.jerky += r.jerk_ratio > c.max_jerk_ratio;
+        }
+    return t;
+  };
+  const Totals now = run(TransitionConfig{}), before = run(old_locks);
+  const std::string report = "skate total " + std::to_string(now.skate) + " cm (before " + std::to_string(before.skate) +
+                             "), over 5 cm " + std::to_string(now.skating) + " (before " + std::to_string(before.skating) +
+                             "), jerk over 3 " + std::to_string(now.jerky) + " (before " + std::to_string(before.jerky) + ")";
+  EXPECT_LT(now.skate, 0.7 * before.skate) << report;  // observed 27 cm against 68
+  EXPECT_LE(now.skating + 2, before.skating) << report;  // observed 0 against 5
+  EXPECT_LE(now.jerky, before.jerky + 1) << report;      // observed 2 against 2
+}
+
 TEST(PipelineTransitions, BlendPlacesTheClipsPlantedFeetOnTheRagdolls) {
   // Hand-made poses: every joint at 1 m height except the ankles. The roots' placement is a yaw of
   // 0.3 rad and a ground shift of (1, 0, 2); the ragdoll's ankles sit 10 / 30 cm away from the clip's.

@@ -821,8 +821,10 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
     Vector3d offset = Vector3d::Zero();  // target − free ankle, horizontal
     Vector3d released = Vector3d::Zero();  // the offset when the clip lifted the foot
     int air_frames = 0;                    // frames since, with the clip's foot in the air
+    int held = 0;                          // frames the lock has held
   };
   const int release_frames = std::max(1, static_cast<int>(std::round(config_.foot_lock_release_s * fps)));
+  const int ease_frames = std::max(1, static_cast<int>(std::round(config_.foot_lock_ease_s * fps)));
   std::array<Lock, 2> locks;
   const std::array<int, 2> feet{data::kLAnkle, data::kRAnkle};
   const std::array<std::array<int, 3>, 2> legs{
@@ -864,8 +866,13 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
         const bool planted = rn[f].y() < kFootDownM && rp[f].y() < kFootDownM && prev[f].y() < kFootDownM &&
                              Eigen::Vector2d(step.x(), step.z()).norm() * fps < config_.foot_lock_speed;
         if (planted && (k <= blend_frames || lock.on)) {
+          if (!lock.on) lock.held = 0;
           lock.on = true;
-          lock.offset = prev[f] + (rn[f] - rp[f]) - free[f];
+          // Full at the blend's first frame (the shown foot is still the simulated one); later, eased in
+          // from the offset it had (none, or a fading earlier lock's) over ease_frames.
+          const double w = k == 1 ? 1.0 : std::min(1.0, (lock.held + 1.0) / ease_frames);
+          ++lock.held;
+          lock.offset = w * (prev[f] + (rn[f] - rp[f]) - free[f]) + (1.0 - w) * lock.offset;
           lock.offset.y() = 0.0;
         } else if (!lock.offset.isZero()) {
           // Released: the offset fades out along a smootherstep (zero velocity and acceleration at

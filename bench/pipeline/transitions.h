@@ -32,6 +32,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -110,7 +111,13 @@ struct TransitionConfig {
   /// Track a playing clip with its own joint rates as the PD's desired velocities (clip_target).
   bool target_velocity = true;
   double foot_lock_release_s = 0.4;
-  double foot_lock_speed = 1.0;  ///< m/s: a clip foot moving slower than this (and low) is planted
+  /// m/s: a low clip foot moving slower than this is locked. Any speed by default: a lock moves the
+  /// shown foot with the clip's own foot, so a low swing foot keeps the clip's path instead of being
+  /// dragged along the ground by the blend's decaying offset.
+  double foot_lock_speed = std::numeric_limits<double>::infinity();
+  /// s: a lock that takes hold after the blend's first frame reaches its full offset over this time
+  /// (taking hold at once kinks the foot's path: a jerk).
+  double foot_lock_ease_s = 4.0 / 60.0;
   double lead_in = 0.3;          ///< s of mocap before the impact in traces
   double fps = 60.0;             ///< trace / scoring frame rate
   int latency_repeats = 5;
