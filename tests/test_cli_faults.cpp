@@ -324,6 +324,11 @@ TEST_F(Faults, SearchStreamOptionsAreCheckedAndStreamsEqualColdSearch) {
   ASSERT_TRUE(posebench(with({"--stream"}, root_ / "warm"), env(root_ / "cache")).ok());
   EXPECT_EQ(slurp(root_ / "warm" / "ids.npy"), slurp(root_ / "cold" / "ids.npy")) << "streams are exact";
   EXPECT_EQ(slurp(root_ / "warm" / "dists.npy"), slurp(root_ / "cold" / "dists.npy"));
+  // timing.json's stream block reports the stream's work per query beside its latency.
+  const json stream = pb::read_json((root_ / "warm" / "timing.json").string()).at("stream");
+  EXPECT_EQ(stream.at("mismatches_vs_cold"), 0);
+  for (const char* f : {"dist_evals_mean", "nodes_visited_mean", "candidates_mean"})
+    EXPECT_TRUE(stream.at(f).is_number() && stream.at(f).get<double>() >= 0.0) << f << ": " << stream.dump();
 
   const fs::path starts = root_ / "starts.npy";
   posebench::data::write_npy_1d<std::int64_t>(starts.string(), {0, 3});
