@@ -64,11 +64,15 @@ static_assert(kGroup % 8 == 0 && kGroup <= 64,
               "group_dist2 measures 8 blocks per AVX register; due() lists from a 64-bit mask");
 // Axes after which a block scan stops when no point of the block can be within the k-th distance:
 // a looser key (a partial sum) for two thirds of the work. Checking after 8 or 12 axes stops more
-// scans but brings their blocks back sooner.
+// scans but brings their blocks back sooner. A multiple of 8 (the stream's axes come 8 to a register).
 constexpr std::size_t kEarlyAxes = 16;
+static_assert(kEarlyAxes % 8 == 0, "the scan's head is whole registers of axes");
 // Principal axes the stream's own bounds keep (at least the tree's; at most d). Fewer let many more
 // points through to an exact distance; more cost each block scan more than they prune.
 constexpr int kStreamPcs = 24;
+// Most axes a stream keeps, more than any pose feature needs: a scan's sum of P squared differences on
+// its integer grid must stay in 32 bits with room for the query's grid positions (grid_dist2).
+constexpr std::size_t kMaxAxes = 512;
 
 class TreeStream final : public StreamSearch {
  public:
@@ -147,19 +151,21 @@ class TreeStream final : public StreamSearch {
   // and the points near its k-th neighbour, so the block lower bound lets far fewer points through to
   // an exact measurement (a random read of a base row). Each block of kBlock slots (order_blocks: a kd
   // split, so a block's points are near each other) keeps its tight box and its points as 8-bit codes
-  // on the box's grid: point l, coordinate j ~ lo_j + code * (hi_j - lo_j) / 255; err_[b] bounds the
-  // distance between any point of the block and its decoded copy, so (decoded distance - err) is a
-  // lower bound of the projected (hence the true) distance by the triangle inequality. A block scan
-  // then reads a quarter of what the float copy would, over more coordinates. Groups of kGroup blocks
-  // and supergroups of kGroup groups keep their boxes.
+  // on a grid from the box's low corner with one step for all axes (the widest axis over 255): point
+  // l, coordinate j ~ lo_j + code * step; err_[b] bounds the distance between any point of the block
+  // and its decoded copy, so (decoded distance - err) is a lower bound of the projected (hence the
+  // true) distance by the triangle inequality. A block scan then reads a quarter of what the float
+  // copy would, over more coordinates, and measures on the integer grid (grid_dist2). Groups of kGroup
+  // blocks and supergroups of kGroup groups keep their boxes.
   void build_bounds() {
-    sproj_ = Projection::fit(base_, std::max(p_, kStreamPcs), true);
-    P_ = sproj_.p;
+    sproj_ = Projection::fit(base_, std::min(std::max(p_, kStreamPcs), static_cast<int>(kMaxAxes)), true);
+    // Padded to whole registers with axes of zero width (box [0, 0], query 0: they add nothing).
+    P_ = (sproj_.p + 7) / 8 * 8;
     sq_.assign(static_cast<std::size_t>(P_), 0.f);
     const std::size_t P = static_cast<std::size_t>(P_);
     std::vector<float> pts(static_cast<std::size_t>(base_.rows) * P);  // projected base, row order
     for (std::int64_t i = 0; i < base_.rows; ++i)
-      sproj_.apply(base_.row(i), pts.data() + static_cast<std::size_t>(i) * P);
+      sproj_.apply(base_.row(i), pts.data() + static_cast<std::size_t>(i) * P);  // padding stays 0
     order_blocks(pts);
     const std::int64_t nb = static_cast<std::int64_t>(sid_.size()) / kBlock;
     const std::int64_t counts[3] = {(nb + kGroup * kGroup - 1) / (kGroup * kGroup), (nb + kGroup - 1) / kGroup, nb};
@@ -177,8 +183,26 @@ class TreeStream final : public StreamSearch {
         std::fill(L.box.begin() + i * 2 * P + P, L.box.begin() + (i + 1) * 2 * P, -kInf);
       }
     }
+    head_ = std::min(P, kEarlyAxes);
     codes_.assign(static_cast<std::size_t>(nb) * kBlock * P, 0);
     err_.assign(static_cast<std::size_t>(nb), 0.f);
+    step_.assign(static_cast<std::size_t>(nb) * 2, 0.f);
+    tq_.assign(P / 2, 0);
+    // The query's grid positions are clamped to [-tmax_, tmax_]: then a sum of P squared differences
+    // with codes (<= 255) stays in 32 bits.
+    tmax_ = static_cast<float>(std::floor(std::sqrt(2147483647.0 / static_cast<double>(P)))) - 256.f;
+    // A block of one repeated point has no width: its step is then a small part of the base's spread
+    // (any step decodes it exactly: every code is 0).
+    float spread = 0.f;
+    for (std::size_t j = 0; j < P; ++j) {
+      float a = kInf, z = -kInf;
+      for (std::int64_t i = 0; i < base_.rows; ++i) {
+        a = std::min(a, pts[static_cast<std::size_t>(i) * P + j]);
+        z = std::max(z, pts[static_cast<std::size_t>(i) * P + j]);
+      }
+      spread = std::max(spread, z - a);
+    }
+    const float min_step = spread > 0.f ? spread * 1e-4f * kInv255 : 1.f;
     auto point = [&](std::int32_t id) { return pts.data() + static_cast<std::size_t>(id) * P; };
     for (std::int64_t b = 0; b < nb; ++b) {
       const std::int32_t* bid = sid_.data() + b * kBlock;
@@ -197,17 +221,22 @@ class TreeStream final : public StreamSearch {
       const float* lo = box[2];
       const float* hi = box[2] + P;
       std::uint8_t* code = codes_.data() + static_cast<std::size_t>(b) * kBlock * P;
+      // One step for all axes (the widest axis over 255 codes), so that the decoded distance is the step
+      // times a distance on an integer grid.
+      float width = 0.f;
+      for (std::size_t j = 0; j < P; ++j) width = std::max(width, hi[j] - lo[j]);
+      const float s = std::max(width * kInv255, min_step);
+      step_[2 * static_cast<std::size_t>(b)] = s;
+      step_[2 * static_cast<std::size_t>(b) + 1] = 1.f / s;
       double worst = 0;
       for (int l = 0; l < kBlock; ++l) {
         if (bid[l] < 0) continue;
         double e2 = 0;
         for (std::size_t j = 0; j < P; ++j) {
-          const float s = (hi[j] - lo[j]) * kInv255;  // the scan's own step, bit for bit
           const float v = point(bid[l])[j];
-          const float c = s > 0.f ? std::clamp(std::nearbyint((v - lo[j]) / s), 0.f, 255.f) : 0.f;
-          code[j * kBlock + l] = static_cast<std::uint8_t>(c);
-          // Against the exact decoded value lo + code * step: the scan computes code * step + (lo - query)
-          // in float, whose rounding is relative to that difference, which the slack of its limit covers.
+          const float c = std::clamp(std::nearbyint((v - lo[j]) / s), 0.f, 255.f);
+          code[code_at(j, static_cast<std::size_t>(l))] = static_cast<std::uint8_t>(c);
+          // Against the exact decoded value lo + code * step.
           const double e = static_cast<double>(v) - (static_cast<double>(c) * s + lo[j]);
           e2 += e * e;
         }
@@ -346,7 +375,7 @@ class TreeStream final : public StreamSearch {
     // A scan reads the first kEarlyAxes axes' codes, and the rest only when the block may hold a point
     // within the k-th distance: ask for the first part ahead.
     const std::size_t code_stride = static_cast<std::size_t>(kBlock) * static_cast<std::size_t>(P_);
-    const std::int64_t code_ahead = static_cast<std::int64_t>(kBlock) * std::min<std::int64_t>(P_, kEarlyAxes);
+    const std::int64_t code_ahead = static_cast<std::int64_t>(kBlock * head_);
     w_ = -1.f;  // path_ moved: thresholds must be derived again
     for (std::size_t s = 0; s < S.n; ++s) {
       if (S.key[s] > thr() || !box_passes(S, s, st)) continue;
@@ -431,67 +460,110 @@ class TreeStream final : public StreamSearch {
     for (std::int64_t o = 0; o < n; o += 64) __builtin_prefetch(p + o, 0, 3);
   }
 
-  // Squared distances of a block's kBlock decoded points to the projected query, into out[kBlock];
-  // or, when after the first kEarlyAxes axes every partial sum is already above `lim`, those partial
-  // sums (lower bounds too): most scanned blocks hold no point within the k-th distance, and the
-  // leading axes, which carry most of the variance, usually show it.
-  void decoded(std::size_t b, float* out, float lim) const {
-    const std::size_t P = static_cast<std::size_t>(P_);
+  // Byte of axis j, point l within a block's codes: per axis pair, kBlock x 2 bytes, point-major (a
+  // point's two codes together), as the scan's integer multiply-add reads them.
+  static std::size_t code_at(std::size_t j, std::size_t l) { return (j / 2) * 2 * kBlock + 2 * l + j % 2; }
+
+  // A block scan. With the block's step s, point l decodes at lo + s c_l (codes c_l in 0..255), so its
+  // decoded distance to the query is s |c_l - t| with t = (q - lo) / s: a distance on the integer grid
+  // but for t. With T = t rounded (clamped to +-tmax_), |c_lj - t_j| >= |c_lj - T_j| - g_j axis by axis
+  // (g_j = |T_j - t_j| unless clamped, when T_j is between c and t, plus t's own rounding), so by the
+  // triangle inequality the decoded distance is at least s (sqrt(S_l) - |g|), S_l = sum_j (c_lj - T_j)^2:
+  // exact in 32 bits, 16 squared differences to an integer multiply-add (two axes of 8 points). Then the
+  // true distance is at least that minus err_ (the block's coding error).
+  //
+  // Fills S[kBlock] for the head's axes (the first head_), and when some point may still be within the
+  // k-th best after them (most scanned blocks hold none, and the leading axes, which carry most of the
+  // variance, usually show it), for all axes; returns |g| over the axes summed.
+  float grid_dist2(std::size_t b, std::int32_t* S, float root) {
+    const std::size_t P = static_cast<std::size_t>(P_), H = head_;
     const float* lo = levels_[2].box.data() + b * 2 * P;
-    const float* hi = lo + P;
-    const std::uint8_t* code = codes_.data() + b * kBlock * P;
-    __m256 acc[kBlock / 8];
-    for (auto& a : acc) a = _mm256_setzero_ps();
-    for (std::size_t j = 0; j < P; ++j) {
-      if (j == kEarlyAxes) {
-        __m256 m = acc[0];
-        for (int v = 1; v < kBlock / 8; ++v) m = _mm256_min_ps(m, acc[v]);
-        if (_mm256_movemask_ps(_mm256_cmp_ps(m, _mm256_set1_ps(lim), _CMP_LE_OQ)) == 0) break;
-      }
-      // decoded - query = code * step + (lo - query): one fma a lane. Its rounding is relative to the
-      // difference (err_ is measured against the exact decoded value), and the limits' slack covers it.
-      const __m256 s = _mm256_set1_ps((hi[j] - lo[j]) * kInv255);
-      const __m256 off = _mm256_set1_ps(lo[j] - sq_[j]);
-      for (int v = 0; v < kBlock / 8; ++v) {
-        const __m128i c = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(code + j * kBlock + 8 * v));
-        const __m256 t = _mm256_fmadd_ps(_mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(c)), s, off);
-        acc[v] = _mm256_fmadd_ps(t, t, acc[v]);
-      }
+    const float s = step_[2 * b], is = step_[2 * b + 1];
+    const __m256 isv = _mm256_set1_ps(is), tm = _mm256_set1_ps(tmax_), absm = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+    // 1e-6 |t| is far above the rounding of t (two float operations, and 1 / s rounded).
+    const __m256 kround = _mm256_set1_ps(1e-6f);
+    __m256 g2[2] = {_mm256_setzero_ps(), _mm256_setzero_ps()};
+    for (std::size_t j = 0; j < P; j += 8) {
+      const __m256 t = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(sq_.data() + j), _mm256_loadu_ps(lo + j)), isv);
+      const __m256 r = _mm256_round_ps(t, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+      const __m256 T = _mm256_min_ps(_mm256_max_ps(r, _mm256_sub_ps(_mm256_setzero_ps(), tm)), tm);
+      const __m256 at = _mm256_and_ps(t, absm);
+      const __m256 clamped = _mm256_cmp_ps(at, tm, _CMP_GT_OQ);
+      const __m256 g = _mm256_fmadd_ps(at, kround, _mm256_andnot_ps(clamped, _mm256_and_ps(_mm256_sub_ps(T, t), absm)));
+      g2[j < H ? 0 : 1] = _mm256_fmadd_ps(g, g, g2[j < H ? 0 : 1]);
+      const __m256i Ti = _mm256_cvtps_epi32(T);
+      // 8 int32 -> 8 int16 in axis order (in range: no saturation) = 4 pairs, one int32 each.
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(tq_.data() + j / 2),
+                       _mm_packs_epi32(_mm256_castsi256_si128(Ti), _mm256_extracti128_si256(Ti, 1)));
     }
-    for (int v = 0; v < kBlock / 8; ++v) _mm256_storeu_ps(out + 8 * v, acc[v]);
+    const std::uint8_t* code = codes_.data() + b * kBlock * P;
+    // Pairs outer, 8 registers of points inner: 8 independent sums in flight.
+    __m256i acc[kBlock / 8];
+    for (auto& a : acc) a = _mm256_setzero_si256();
+    auto pairs = [&](std::size_t p0, std::size_t p1) {
+      for (std::size_t pr = p0; pr < p1; ++pr) {
+        const __m256i tv = _mm256_set1_epi32(tq_[pr]);
+        const std::uint8_t* c = code + pr * 2 * kBlock;
+        for (int v = 0; v < kBlock / 8; ++v) {
+          const __m256i d = _mm256_sub_epi16(
+              _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(c + 16 * v))), tv);
+          acc[v] = _mm256_add_epi32(acc[v], _mm256_madd_epi16(d, d));
+        }
+      }
+    };
+    auto hsum = [](__m256 v) {
+      const __m128 a = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+      const __m128 c = _mm_add_ps(a, _mm_movehl_ps(a, a));
+      return _mm_cvtss_f32(_mm_add_ss(c, _mm_shuffle_ps(c, c, 1)));
+    };
+    pairs(0, H / 2);
+    for (int v = 0; v < kBlock / 8; ++v) _mm256_store_si256(reinterpret_cast<__m256i*>(S + 8 * v), acc[v]);
+    const float gh = std::sqrt(hsum(g2[0])) * (1.f + 1e-6f);
+    if (H == P) return gh;
+    // Some point within after the head? (the same test scan_block makes, on partial sums)
+    const float th = grid_limit(root, err_[b], s, gh);
+    __m256i mn = acc[0];
+    for (int v = 1; v < kBlock / 8; ++v) mn = _mm256_min_epi32(mn, acc[v]);
+    if (_mm256_movemask_ps(_mm256_cmp_ps(_mm256_cvtepi32_ps(mn), _mm256_set1_ps(th), _CMP_LE_OQ)) == 0) return gh;
+    pairs(H / 2, P / 2);
+    for (int v = 0; v < kBlock / 8; ++v) _mm256_store_si256(reinterpret_cast<__m256i*>(S + 8 * v), acc[v]);
+    return std::sqrt(hsum(g2[0]) + hsum(g2[1])) * (1.f + 1e-6f);
   }
 
-  // A block's kBlock lower bounds (decoded distance minus the block's coding error); points whose bound
-  // is within the k-th best (and not seeds) are measured exactly. The block's key becomes its
-  // smallest bound.
+  // The largest grid sum S a point of a block (err e, step s, |g| = G) may have and still be within
+  // distance `root` (the k-th best): s (sqrt(S) - G) - e <= root, with room for the rounding.
+  static float grid_limit(float root, float e, float s, float G) {
+    const float r = (root + e) / s + G;
+    return r * r * (1.f + 1e-5f);
+  }
+
+  // A block's kBlock lower bounds (grid_dist2); points whose bound is within the k-th best (and not
+  // seeds) are measured exactly. The block's key becomes its smallest bound.
   void scan_block(const float* q, std::size_t b, SearchStats& st) {
     const simd::Kernels& kern = simd::kernels();
     const std::int32_t* bid = sid_.data() + static_cast<std::int64_t>(b) * kBlock;
-    const float e = err_[b];
-    auto limit = [&] {  // squared decoded distance a point may have and still be within the k-th best
-      sync();
-      const float r = root_ + e;
-      return r * r * (1.f + 1e-5f);
-    };
-    const float lim = limit();
-    alignas(64) float part[kBlock];
-    decoded(b, part, lim);
+    const float e = err_[b], s = step_[2 * b];
+    sync();
+    alignas(64) std::int32_t S[kBlock];
+    const float G = grid_dist2(b, S, root_);
     ++st.candidates;
-    // The smallest bound and the lanes within the limit, 8 lanes to an instruction. A padding lane
-    // (the last block only) decodes to a point of the block's box: counting it in the minimum can only
-    // lower the key, which stays a lower bound; it is never measured.
+    const float lim = grid_limit(root_, e, s, G);
+    // The smallest sum and the lanes within the limit, 8 lanes to an instruction. A padding lane (the
+    // last block only) decodes to a point of the block's box: counting it in the minimum can only lower
+    // the key, which stays a lower bound; it is never measured. (Sums are below 2^31; as floats they are
+    // rounded by 6e-8, which the limit's slack covers.)
     const __m256 limv = _mm256_set1_ps(lim);
-    __m256 mnv = _mm256_set1_ps(kInf);
+    __m256i mnv = _mm256_set1_epi32(0x7fffffff);
     std::uint64_t within = 0;
     for (int v = 0; v < kBlock / 8; ++v) {
-      const __m256 x = _mm256_load_ps(part + 8 * v);
-      mnv = _mm256_min_ps(mnv, x);
-      within |= static_cast<std::uint64_t>(_mm256_movemask_ps(_mm256_cmp_ps(x, limv, _CMP_LE_OQ))) << (8 * v);
+      const __m256i x = _mm256_load_si256(reinterpret_cast<const __m256i*>(S + 8 * v));
+      mnv = _mm256_min_epi32(mnv, x);
+      within |= static_cast<std::uint64_t>(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_cvtepi32_ps(x), limv, _CMP_LE_OQ)))
+                << (8 * v);
     }
-    alignas(32) float m8[8];
-    _mm256_store_ps(m8, mnv);
-    const float mn = std::min(std::min(std::min(m8[0], m8[1]), std::min(m8[2], m8[3])),
-                              std::min(std::min(m8[4], m8[5]), std::min(m8[6], m8[7])));
+    alignas(32) std::int32_t m8[8];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(m8), mnv);
+    const std::int32_t mn = *std::min_element(m8, m8 + 8);
     int pass[kBlock];
     int np = 0;
     for (; within; within &= within - 1) {
@@ -501,11 +573,12 @@ class TreeStream final : public StreamSearch {
       prefetch_row(base_.row(bid[l]), base_.cols);
     }
     Level& B = levels_[2];
-    B.key[b] = key_at(std::max(0.f, std::sqrt(mn * (1.f - 1e-5f)) - e));
+    B.key[b] = key_at(std::max(0.f, (std::sqrt(static_cast<float>(mn)) * (1.f - 1e-6f) - G) * s - e));
     B.at[b] = path_;
     for (int i = 0; i < np; ++i) {
       const int l = pass[i];
-      if (part[l] > limit()) continue;
+      sync();
+      if (static_cast<float>(S[l]) > grid_limit(root_, e, s, G)) continue;  // the k-th best moved in
       top_.push(kern.l2sq(q, base_.row(bid[l]), base_.cols), bid[l]);
       ++st.dist_evals;
     }
@@ -586,7 +659,11 @@ class TreeStream final : public StreamSearch {
   Level levels_[3];
   std::vector<std::int32_t> sid_;    // base row of each slot of the stream's order (-1: padding)
   std::vector<float> soa_;           // per group: its blocks' boxes coordinate-major (lo[kGroup], hi[kGroup] per axis)
-  std::vector<std::uint8_t> codes_;  // per block: P_ x kBlock codes, coordinate-major
+  std::size_t head_ = 0;             // axes a scan decodes before it may stop: min(P_, kEarlyAxes)
+  std::vector<std::uint8_t> codes_;  // per block: P_ x kBlock codes (code_at)
+  std::vector<float> step_;          // per block: its codes' step (metres), and 1 / step
+  std::vector<std::int32_t> tq_;     // scan scratch: per axis pair, the query's two 16-bit grid positions
+  float tmax_ = 0.f;                 // bound of those positions' magnitude
   std::vector<float> err_;           // per block: bound of |point - decoded point| (projected space)
   // Thresholds from the k-th best w_ (sync()).
   float w_ = -1.f, bound_ = 0.f, root_ = 0.f;

@@ -6,8 +6,8 @@
 // the tree's (the extra axes prune most of the exact measurements the tree's 16-axis bound lets
 // through): a box hierarchy over its own kd split of the base in that projection (block of 64 points;
 // group of 32 consecutive blocks; supergroup of 32 groups; each a subtree of the split, so its box
-// holds near points only), each block's points as 8-bit codes on its box's grid with a bound of the
-// coding error, and per node a key =
+// holds near points only), each block's points as 8-bit codes on a grid of one step from its box's
+// corner with a bound of the coding error, and per node a key =
 // (lower bound of its points' distance to the query when last measured) + (path length then).
 // Every bound used (box distance, decoded distance minus the coding error) is a distance to a fixed
 // set in the projected space, so it changes by at most the query's displacement, which is at most the
@@ -19,7 +19,8 @@
 //   2. top-down over the hierarchy, a node whose key shows it farther than the current k-th best is
 //      skipped without touching its data; otherwise its box is measured again (unless its bound
 //      plus the path since is still inside the k-th distance, which no measurement could prune),
-//      and blocks whose box passes are scanned: 64 decoded lower bounds, exact distances for points
+//      and blocks whose box passes are scanned: 64 lower bounds measured on the block's integer grid
+//      (integer multiply-adds), exact distances for points
 //      within the k-th best; every measured node's key is renewed;
 //   3. every point was measured or is covered by a lower bound above the final k-th distance (keys
 //      only grow stale downwards), so the answer is exact: the query counts as warm.

@@ -185,6 +185,42 @@ TEST(Stream, CodedBlockBoundsStayExactOnAwkwardData) {
   }
 }
 
+TEST(Stream, HeldPosesAndFarQueriesStayExact) {
+  // A scan measures points on its block's integer grid (one step per block, the query's grid position
+  // rounded and clamped), so strain the grid: poses held for 150 frames (whole blocks of one repeated
+  // point: no width, the smallest step), a base in millimetres (steps of tens of units), and streams that
+  // walk from the base out to hundreds of k-th distances away (grid positions far beyond the clamp).
+  for (float scale : {1.f, 1000.f}) {
+    Matrix base = walk_base(12, 100, 48, 0.05f, 101);
+    for (int held = 0; held < 3; ++held) {
+      const std::vector<float> row(base.values.begin() + held * 100 * 48, base.values.begin() + (held * 100 + 1) * 48);
+      for (int t = 0; t < 150; ++t) base.values.insert(base.values.end(), row.begin(), row.end());
+      base.rows += 150;
+    }
+    for (float& v : base.values) v *= scale;
+    // Stream 1: from the first held pose outwards, steps growing from 0.01 to 0.5 (scaled);
+    // stream 2: the held pose itself, then small steps around it.
+    Matrix q{std::vector<float>(), 0, 48};
+    std::vector<float> x(base.values.begin() + 1200 * 48, base.values.begin() + 1201 * 48);
+    std::mt19937 rng(102);
+    std::normal_distribution<float> g(0.f, 1.f);
+    for (int t = 0; t < 200; ++t) {
+      for (float& v : x) v += scale * (0.01f + 0.5f * static_cast<float>(t) / 200.f) * 0.2f * (1.f + 0.1f * g(rng));
+      q.values.insert(q.values.end(), x.begin(), x.end());
+    }
+    std::vector<float> y(base.values.begin() + 1350 * 48, base.values.begin() + 1351 * 48);
+    for (int t = 0; t < 100; ++t) {
+      if (t > 0)
+        for (float& v : y) v += scale * 0.002f * g(rng);
+      q.values.insert(q.values.end(), y.begin(), y.end());
+    }
+    q.rows = 300;
+    std::uint64_t warm = 0;
+    check_streams(base, q, {0, 200}, "held poses, scale " + std::to_string(scale), &warm);
+    EXPECT_GT(warm, q.rows / 2) << "scale " << scale;  // observed: 297 of 300 at both scales
+  }
+}
+
 TEST(Stream, TiesOnAGridKeepColdTieOrder) {
   // Integer grid: many equal distances; the stream must return the same ids in the same order.
   const Matrix base = grid_matrix(2000, 8, 51);
