@@ -372,10 +372,10 @@ class TreeStream final : public StreamSearch {
   void kinetic(const float* q, SearchStats& st) {
     Level &S = levels_[0], &G = levels_[1], &B = levels_[2];
     const std::size_t P2 = 2 * static_cast<std::size_t>(P_);
-    // A scan reads the first kEarlyAxes axes' codes, and the rest only when the block may hold a point
-    // within the k-th distance: ask for the first part ahead.
+    // A scan reads a block's codes from the start: only their first line is asked for ahead, and the
+    // hardware's stream prefetch fetches the rest (asking for all of them, or the head's 16 lines, keeps
+    // more misses in flight than the core has room for, and the prefetches themselves stall).
     const std::size_t code_stride = static_cast<std::size_t>(kBlock) * static_cast<std::size_t>(P_);
-    const std::int64_t code_ahead = static_cast<std::int64_t>(kBlock * head_);
     w_ = -1.f;  // path_ moved: thresholds must be derived again
     for (std::size_t s = 0; s < S.n; ++s) {
       if (S.key[s] > thr() || !box_passes(S, s, st)) continue;
@@ -413,7 +413,7 @@ class TreeStream final : public StreamSearch {
           }
           box_d2[np] = d2;
           todo[np++] = b;
-          prefetch_bytes(codes_.data() + b * code_stride, code_ahead);
+          __builtin_prefetch(codes_.data() + b * code_stride, 0, 3);
         }
         for (int i = 0; i < np; ++i) {
           sync();
@@ -454,10 +454,6 @@ class TreeStream final : public StreamSearch {
       }
     }
     for (int v = 0; v < kGroup / 8; ++v) _mm256_storeu_ps(out + 8 * v, acc[v]);
-  }
-
-  static void prefetch_bytes(const std::uint8_t* p, std::int64_t n) {
-    for (std::int64_t o = 0; o < n; o += 64) __builtin_prefetch(p + o, 0, 3);
   }
 
   // Byte of axis j, point l within a block's codes: per axis pair, kBlock x 2 bytes, point-major (a
