@@ -64,6 +64,7 @@ class BbdTree final : public Index, private detail::StreamTree {
   void build(MatrixView base) override {
     detail::ProjectedBase projected = detail::project_base(base, pcs_, true, "bbd");
     base_ = base;
+    forget_stream_bounds();
     proj_ = std::move(projected.proj);
     p_ = proj_.p;
     const std::int64_t n = base.rows;
@@ -151,6 +152,7 @@ class BbdTree final : public Index, private detail::StreamTree {
       in.check(ok, "bbd: node " + std::to_string(i) + " is inconsistent");
     }
     base_ = base;
+    forget_stream_bounds();
   }
 
  protected:

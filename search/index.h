@@ -129,11 +129,12 @@ class Index {
   /// Opens a stream of queries (see StreamSearch), k neighbours each, with `params` from
   /// make_query_params (nullptr: defaults; kept by pointer: it must outlive the stream too). Throws
   /// SearchError before build(), for k <= 0, or for k larger than the base (a stream's answers are
-  /// never padded). Methods without a warm start answer every query cold through search(). A warm
-  /// tree stream holds about 36 bytes per base point at d = 48 (its own 24-axis projection: 8-bit
-  /// codes and a slot per point, two copies of a box and a bound per block of 64 points, a mark byte
-  /// per row), built here by a principal-axis fit, a kd split of the projected base (which needs a
-  /// temporary 4 bytes per point and axis) and one pass over it.
+  /// never padded). Methods without a warm start answer every query cold through search(). The warm
+  /// tree streams of one index share about 35 bytes per base point at d = 48 (their own 24-axis
+  /// projection: 8-bit codes and a slot per point, two copies of a box and a bound per block of 64
+  /// points), built by the first open_stream (a principal-axis fit, a kd split of the projected base,
+  /// which needs a temporary 4 bytes per point and axis, and one pass over it; thread-safe) and again
+  /// after build(); each stream adds a mark byte per row and its keys (a quarter byte per point).
   std::unique_ptr<StreamSearch> open_stream(int k, const QueryParams* params = nullptr,
                                             const StreamOptions& options = {}) const;
 

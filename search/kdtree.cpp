@@ -74,6 +74,7 @@ class KdTree final : public Index, private detail::StreamTree {
   void build(MatrixView base) override {
     detail::ProjectedBase projected = detail::project_base(base, pcs_, pca_, "kdtree", residual_);
     base_ = base;
+    forget_stream_bounds();
     proj_ = std::move(projected.proj);
     p_ = proj_.p;
     const std::int64_t n = base.rows;
@@ -147,6 +148,7 @@ class KdTree final : public Index, private detail::StreamTree {
     boxes_ = in.vec<float>("kdtree boxes");
     in.check(boxes_.size() == (box_ ? std::size_t(nn) * 2 * p_ : 0), "kdtree: boxes of the wrong size");
     base_ = base;
+    forget_stream_bounds();
   }
 
  protected:

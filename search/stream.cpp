@@ -2,6 +2,8 @@
 #include <algorithm>
 #include <cmath>
 #include <immintrin.h>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -73,6 +75,201 @@ constexpr int kStreamPcs = 24;
 // Most axes a stream keeps, more than any pose feature needs: a scan's sum of P squared differences on
 // its integer grid must stay in 32 bits with room for the query's grid positions (grid_dist2).
 constexpr std::size_t kMaxAxes = 512;
+constexpr float kInv255 = 1.f / 255.f;
+
+// Byte of axis j, point l within a block's codes: per axis pair, kBlock x 2 bytes, point-major (a
+// point's two codes together), as the scan's integer multiply-add reads them.
+std::size_t code_at(std::size_t j, std::size_t l) { return (j / 2) * 2 * kBlock + 2 * l + j % 2; }
+
+}  // namespace
+
+struct StreamBounds {
+  StreamBounds() = default;  // none: a stream that keeps no bounds (StreamOptions warm or kinetic off)
+  StreamBounds(MatrixView base, int tree_pcs);
+  struct Boxes {
+    std::size_t n = 0;
+    std::vector<float> box;  // per node: lo[P], hi[P]
+  };
+  Projection proj;                  // the streams' projection (proj.p axes, padded to P)
+  int P = 0;
+  Boxes levels[3];                  // supergroups, groups, blocks
+  std::vector<std::int32_t> sid;    // base row of each slot of the streams' order (-1: padding)
+  std::vector<float> soa;           // per group: its blocks' boxes coordinate-major (lo[kGroup], hi[kGroup] per axis)
+  std::size_t head = 0;             // axes a scan decodes before it may stop: min(P, kEarlyAxes)
+  std::vector<std::uint8_t> codes;  // per block: P x kBlock codes (code_at)
+  std::vector<float> step;          // per block: its codes' step (metres), and 1 / step
+  float tmax = 0.f;                 // bound of the query's grid positions' magnitude
+  std::vector<float> err;           // per block: bound of |point - decoded point| (projected space)
+
+ private:
+  void order_blocks(std::int64_t n, const std::vector<float>& pts);
+};
+
+// The bounds every warm stream of a tree shares (built once per tree, read-only after: streams on
+// several threads read them at once). Their projection keeps more principal axes (kStreamPcs)
+// than the tree's: the extra axes carry little variance but much of the distance between a query
+// and the points near its k-th neighbour, so the block lower bound lets far fewer points through to
+// an exact measurement (a random read of a base row). Each block of kBlock slots (order_blocks: a kd
+// split, so a block's points are near each other) keeps its tight box and its points as 8-bit codes
+// on a grid from the box's low corner with one step for all axes (the widest axis over 255): point
+// l, coordinate j ~ lo_j + code * step; err[b] bounds the distance between any point of the block
+// and its decoded copy, so (decoded distance - err) is a lower bound of the projected (hence the
+// true) distance by the triangle inequality. A block scan then reads a quarter of what the float
+// copy would, over more coordinates, and measures on the integer grid (grid_dist2). Groups of kGroup
+// blocks and supergroups of kGroup groups keep their boxes.
+StreamBounds::StreamBounds(MatrixView base, int p) {
+  proj = Projection::fit(base, std::min(std::max(p, kStreamPcs), static_cast<int>(kMaxAxes)), true);
+  // Padded to whole registers with axes of zero width (box [0, 0], query 0: they add nothing).
+  P = (proj.p + 7) / 8 * 8;
+  const std::size_t Pz = static_cast<std::size_t>(P);
+  std::vector<float> pts(static_cast<std::size_t>(base.rows) * Pz);  // projected base, row order
+  for (std::int64_t i = 0; i < base.rows; ++i)
+    proj.apply(base.row(i), pts.data() + static_cast<std::size_t>(i) * Pz);  // padding stays 0
+  order_blocks(base.rows, pts);
+  const std::int64_t nb = static_cast<std::int64_t>(sid.size()) / kBlock;
+  const std::int64_t counts[3] = {(nb + kGroup * kGroup - 1) / (kGroup * kGroup), (nb + kGroup - 1) / kGroup, nb};
+  for (int lv = 0; lv < 3; ++lv) {
+    Boxes& L = levels[lv];
+    const std::size_t n = static_cast<std::size_t>(counts[lv]);
+    L.n = n;
+    L.box.resize(n * 2 * Pz);
+    for (std::size_t i = 0; i < n; ++i) {
+      std::fill(L.box.begin() + i * 2 * Pz, L.box.begin() + i * 2 * Pz + Pz, kInf);
+      std::fill(L.box.begin() + i * 2 * Pz + Pz, L.box.begin() + (i + 1) * 2 * Pz, -kInf);
+    }
+  }
+  head = std::min(Pz, kEarlyAxes);
+  codes.assign(static_cast<std::size_t>(nb) * kBlock * Pz, 0);
+  err.assign(static_cast<std::size_t>(nb), 0.f);
+  step.assign(static_cast<std::size_t>(nb) * 2, 0.f);
+  // The query's grid positions are clamped to [-tmax, tmax]: then a sum of P squared differences
+  // with codes (<= 255) stays in 32 bits.
+  tmax = static_cast<float>(std::floor(std::sqrt(2147483647.0 / static_cast<double>(Pz)))) - 256.f;
+  // A block of one repeated point has no width: its step is then a small part of the base's spread
+  // (any step decodes it exactly: every code is 0).
+  float spread = 0.f;
+  for (std::size_t j = 0; j < Pz; ++j) {
+    float a = kInf, z = -kInf;
+    for (std::int64_t i = 0; i < base.rows; ++i) {
+      a = std::min(a, pts[static_cast<std::size_t>(i) * Pz + j]);
+      z = std::max(z, pts[static_cast<std::size_t>(i) * Pz + j]);
+    }
+    spread = std::max(spread, z - a);
+  }
+  const float min_step = spread > 0.f ? spread * 1e-4f * kInv255 : 1.f;
+  auto point = [&](std::int32_t id) { return pts.data() + static_cast<std::size_t>(id) * Pz; };
+  for (std::int64_t b = 0; b < nb; ++b) {
+    const std::int32_t* bid = sid.data() + b * kBlock;
+    float* box[3] = {levels[0].box.data() + static_cast<std::size_t>(b / (kGroup * kGroup)) * 2 * Pz,
+                     levels[1].box.data() + static_cast<std::size_t>(b / kGroup) * 2 * Pz,
+                     levels[2].box.data() + static_cast<std::size_t>(b) * 2 * Pz};
+    for (int l = 0; l < kBlock; ++l) {
+      if (bid[l] < 0) continue;  // padding
+      const float* v = point(bid[l]);
+      for (std::size_t j = 0; j < Pz; ++j)
+        for (float* bx : box) {
+          bx[j] = std::min(bx[j], v[j]);
+          bx[Pz + j] = std::max(bx[Pz + j], v[j]);
+        }
+    }
+    const float* lo = box[2];
+    const float* hi = box[2] + Pz;
+    std::uint8_t* code = codes.data() + static_cast<std::size_t>(b) * kBlock * Pz;
+    // One step for all axes (the widest axis over 255 codes), so that the decoded distance is the step
+    // times a distance on an integer grid.
+    float width = 0.f;
+    for (std::size_t j = 0; j < Pz; ++j) width = std::max(width, hi[j] - lo[j]);
+    const float s = std::max(width * kInv255, min_step);
+    step[2 * static_cast<std::size_t>(b)] = s;
+    step[2 * static_cast<std::size_t>(b) + 1] = 1.f / s;
+    double worst = 0;
+    for (int l = 0; l < kBlock; ++l) {
+      if (bid[l] < 0) continue;
+      double e2 = 0;
+      for (std::size_t j = 0; j < Pz; ++j) {
+        const float v = point(bid[l])[j];
+        const float c = std::clamp(std::nearbyint((v - lo[j]) / s), 0.f, 255.f);
+        code[code_at(j, static_cast<std::size_t>(l))] = static_cast<std::uint8_t>(c);
+        // Against the exact decoded value lo + code * step.
+        const double e = static_cast<double>(v) - (static_cast<double>(c) * s + lo[j]);
+        e2 += e * e;
+      }
+      worst = std::max(worst, e2);
+    }
+    // Rounded up, with room for the float rounding of the scan's differences.
+    err[static_cast<std::size_t>(b)] = static_cast<float>(std::sqrt(worst) * (1.0 + 1e-5)) + 1e-7f;
+  }
+  const std::size_t ng = levels[1].n;
+  soa.assign(ng * Pz * 2 * kGroup, 0.f);
+  for (std::size_t g = 0; g < ng; ++g)
+    for (std::size_t l = 0; l < static_cast<std::size_t>(kGroup); ++l) {
+      const std::size_t b = g * kGroup + l;
+      for (std::size_t j = 0; j < Pz; ++j) {
+        float* dst = soa.data() + (g * Pz + j) * 2 * kGroup + l;
+        dst[0] = b < static_cast<std::size_t>(nb) ? levels[2].box[b * 2 * Pz + j] : kInf;
+        dst[kGroup] = b < static_cast<std::size_t>(nb) ? levels[2].box[b * 2 * Pz + Pz + j] : -kInf;
+      }
+    }
+}
+
+// The stream's own slot order (sid: base row per slot, -1 padding the last block) from the
+// projected base `pts` (row order, P floats a row): a kd split cut at the median of the widest
+// coordinate into halves of whole blocks (of whole groups and supergroups while a half holds more
+// than one), down to single blocks of kBlock. So a block, a group and a supergroup each are a
+// subtree of the split, with a box of near points only. The tree's own slot order would not do: a
+// leaf holds up to its leaf size of points in no particular order, so a block of its slots spans
+// nearly the whole leaf's box, and the stream's bounds are that much looser.
+void StreamBounds::order_blocks(std::int64_t n, const std::vector<float>& pts) {
+  const std::size_t Pz = static_cast<std::size_t>(P);
+  std::vector<std::int32_t> order(static_cast<std::size_t>(n));
+  for (std::int64_t i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
+  std::vector<float> mn(Pz), mx(Pz);
+  // Iterative, so depth never depends on the base size: [lo, hi) ranges still to split.
+  std::vector<std::pair<std::int64_t, std::int64_t>> todo{{0, n}};
+  while (!todo.empty()) {
+    const auto [lo, hi] = todo.back();
+    todo.pop_back();
+    if (hi - lo <= kBlock) continue;
+    std::fill(mn.begin(), mn.end(), kInf);
+    std::fill(mx.begin(), mx.end(), -kInf);
+    for (std::int64_t i = lo; i < hi; ++i) {
+      const float* v = pts.data() + static_cast<std::size_t>(order[static_cast<std::size_t>(i)]) * Pz;
+      for (std::size_t j = 0; j < Pz; ++j) {
+        mn[j] = std::min(mn[j], v[j]);
+        mx[j] = std::max(mx[j], v[j]);
+      }
+    }
+    std::size_t dim = 0;
+    for (std::size_t j = 1; j < Pz; ++j)
+      if (mx[j] - mn[j] > mx[dim] - mn[dim]) dim = j;
+    const std::int64_t blocks = (hi - lo + kBlock - 1) / kBlock;
+    const std::int64_t unit = blocks > 2 * kGroup * kGroup ? kGroup * kGroup : blocks > 2 * kGroup ? kGroup : 1;
+    const std::int64_t left = ((blocks + 1) / 2 + unit - 1) / unit * unit;
+    const std::int64_t mid = lo + left * kBlock;
+    const auto coord = [&](std::int32_t id) { return pts[static_cast<std::size_t>(id) * Pz + dim]; };
+    std::nth_element(order.begin() + lo, order.begin() + mid, order.begin() + hi,
+                     [&](std::int32_t a, std::int32_t b) { return coord(a) < coord(b); });
+    todo.emplace_back(lo, mid);
+    todo.emplace_back(mid, hi);
+  }
+  const std::int64_t nb = (n + kBlock - 1) / kBlock;
+  sid.assign(static_cast<std::size_t>(nb * kBlock), -1);
+  std::copy(order.begin(), order.end(), sid.begin());
+}
+
+
+std::shared_ptr<const StreamBounds> StreamTree::stream_bounds() const {
+  const std::lock_guard<std::mutex> lock(stream_mutex_);
+  if (!stream_bounds_) stream_bounds_ = std::make_shared<const StreamBounds>(stream_base(), stream_projection().p);
+  return stream_bounds_;
+}
+
+void StreamTree::forget_stream_bounds() {
+  const std::lock_guard<std::mutex> lock(stream_mutex_);
+  stream_bounds_.reset();
+}
+
+namespace {
 
 class TreeStream final : public StreamSearch {
  public:
@@ -80,8 +277,22 @@ class TreeStream final : public StreamSearch {
       : index_(index), tree_(tree), proj_(tree.stream_projection()),
         base_(tree.stream_base()), k_(k), params_(params), opts_(o), p_(proj_.p), top_(k),
         qr_(static_cast<std::size_t>(p_)), prev_(static_cast<std::size_t>(k)),
-        prev_q_(static_cast<std::size_t>(base_.cols)), mark_(static_cast<std::size_t>(base_.rows), 0) {
-    if (opts_.warm && opts_.kinetic) build_bounds();
+        prev_q_(static_cast<std::size_t>(base_.cols)), mark_(static_cast<std::size_t>(base_.rows), 0),
+        shared_(o.warm && o.kinetic ? tree.stream_bounds() : std::make_shared<const StreamBounds>()),
+        sproj_(shared_->proj), P_(shared_->P), sid_(shared_->sid), soa_(shared_->soa), head_(shared_->head),
+        codes_(shared_->codes), step_(shared_->step), tmax_(shared_->tmax), err_(shared_->err) {
+    sq_.assign(static_cast<std::size_t>(P_), 0.f);
+    tq_.assign(static_cast<std::size_t>(P_) / 2, 0);
+    for (int lv = 0; lv < 3; ++lv) {
+      const StreamBounds::Boxes& from = shared_->levels[lv];
+      Level& L = levels_[lv];
+      const std::size_t padded = (from.n + kGroup - 1) / kGroup * kGroup;
+      L.n = from.n;
+      L.box = from.box.data();
+      L.key.assign(padded, kInf);
+      std::fill(L.key.begin(), L.key.begin() + static_cast<std::ptrdiff_t>(L.n), -kInf);
+      L.at.assign(padded, 0.0);
+    }
   }
 
   void reset() override {
@@ -104,13 +315,13 @@ class TreeStream final : public StreamSearch {
 
  private:
   // One level of the box hierarchy: supergroups (0), groups (1), blocks (2). Per node: its box in the
-  // stream's projected space (lo[P], hi[P]), and its KEY: a lower bound b of its points' distance to
-  // the query at which it was last measured, stored as b + path_ then, with `at` = path_ then. Since
-  // the path since is at least the query's displacement and every bound here is 1-Lipschitz in the
-  // query, key - path_ is a lower bound now (-inf: never measured).
+  // stream's projected space (lo[P], hi[P], shared: StreamBounds), and this stream's KEY: a lower bound b
+  // of its points' distance to the query at which it was last measured, stored as b + path_ then, with
+  // `at` = path_ then. Since the path since is at least the query's displacement and every bound here is
+  // 1-Lipschitz in the query, key - path_ is a lower bound now (-inf: never measured).
   struct Level {
     std::size_t n = 0;             // nodes; key and at are padded to whole groups with +inf keys (never due)
-    std::vector<float> box;
+    const float* box = nullptr;
     std::vector<double> key, at;
   };
 
@@ -144,164 +355,6 @@ class TreeStream final : public StreamSearch {
   void cold(const float* q, std::int64_t* ids, float* dists, SearchStats& st) {
     index_.search({q, 1, base_.cols}, k_, ids, dists, params_, &st);
     remember(q, ids, dists);
-  }
-
-  // The stream's own coordinates and bounds. Its projection keeps more principal axes (kStreamPcs)
-  // than the tree's: the extra axes carry little variance but much of the distance between a query
-  // and the points near its k-th neighbour, so the block lower bound lets far fewer points through to
-  // an exact measurement (a random read of a base row). Each block of kBlock slots (order_blocks: a kd
-  // split, so a block's points are near each other) keeps its tight box and its points as 8-bit codes
-  // on a grid from the box's low corner with one step for all axes (the widest axis over 255): point
-  // l, coordinate j ~ lo_j + code * step; err_[b] bounds the distance between any point of the block
-  // and its decoded copy, so (decoded distance - err) is a lower bound of the projected (hence the
-  // true) distance by the triangle inequality. A block scan then reads a quarter of what the float
-  // copy would, over more coordinates, and measures on the integer grid (grid_dist2). Groups of kGroup
-  // blocks and supergroups of kGroup groups keep their boxes.
-  void build_bounds() {
-    sproj_ = Projection::fit(base_, std::min(std::max(p_, kStreamPcs), static_cast<int>(kMaxAxes)), true);
-    // Padded to whole registers with axes of zero width (box [0, 0], query 0: they add nothing).
-    P_ = (sproj_.p + 7) / 8 * 8;
-    sq_.assign(static_cast<std::size_t>(P_), 0.f);
-    const std::size_t P = static_cast<std::size_t>(P_);
-    std::vector<float> pts(static_cast<std::size_t>(base_.rows) * P);  // projected base, row order
-    for (std::int64_t i = 0; i < base_.rows; ++i)
-      sproj_.apply(base_.row(i), pts.data() + static_cast<std::size_t>(i) * P);  // padding stays 0
-    order_blocks(pts);
-    const std::int64_t nb = static_cast<std::int64_t>(sid_.size()) / kBlock;
-    const std::int64_t counts[3] = {(nb + kGroup * kGroup - 1) / (kGroup * kGroup), (nb + kGroup - 1) / kGroup, nb};
-    for (int lv = 0; lv < 3; ++lv) {
-      Level& L = levels_[lv];
-      const std::size_t n = static_cast<std::size_t>(counts[lv]);
-      const std::size_t padded = (n + kGroup - 1) / kGroup * kGroup;
-      L.n = n;
-      L.key.assign(padded, kInf);
-      std::fill(L.key.begin(), L.key.begin() + static_cast<std::ptrdiff_t>(n), -kInf);
-      L.at.assign(padded, 0.0);
-      L.box.resize(n * 2 * P);
-      for (std::size_t i = 0; i < n; ++i) {
-        std::fill(L.box.begin() + i * 2 * P, L.box.begin() + i * 2 * P + P, kInf);
-        std::fill(L.box.begin() + i * 2 * P + P, L.box.begin() + (i + 1) * 2 * P, -kInf);
-      }
-    }
-    head_ = std::min(P, kEarlyAxes);
-    codes_.assign(static_cast<std::size_t>(nb) * kBlock * P, 0);
-    err_.assign(static_cast<std::size_t>(nb), 0.f);
-    step_.assign(static_cast<std::size_t>(nb) * 2, 0.f);
-    tq_.assign(P / 2, 0);
-    // The query's grid positions are clamped to [-tmax_, tmax_]: then a sum of P squared differences
-    // with codes (<= 255) stays in 32 bits.
-    tmax_ = static_cast<float>(std::floor(std::sqrt(2147483647.0 / static_cast<double>(P)))) - 256.f;
-    // A block of one repeated point has no width: its step is then a small part of the base's spread
-    // (any step decodes it exactly: every code is 0).
-    float spread = 0.f;
-    for (std::size_t j = 0; j < P; ++j) {
-      float a = kInf, z = -kInf;
-      for (std::int64_t i = 0; i < base_.rows; ++i) {
-        a = std::min(a, pts[static_cast<std::size_t>(i) * P + j]);
-        z = std::max(z, pts[static_cast<std::size_t>(i) * P + j]);
-      }
-      spread = std::max(spread, z - a);
-    }
-    const float min_step = spread > 0.f ? spread * 1e-4f * kInv255 : 1.f;
-    auto point = [&](std::int32_t id) { return pts.data() + static_cast<std::size_t>(id) * P; };
-    for (std::int64_t b = 0; b < nb; ++b) {
-      const std::int32_t* bid = sid_.data() + b * kBlock;
-      float* box[3] = {levels_[0].box.data() + static_cast<std::size_t>(b / (kGroup * kGroup)) * 2 * P,
-                       levels_[1].box.data() + static_cast<std::size_t>(b / kGroup) * 2 * P,
-                       levels_[2].box.data() + static_cast<std::size_t>(b) * 2 * P};
-      for (int l = 0; l < kBlock; ++l) {
-        if (bid[l] < 0) continue;  // padding
-        const float* v = point(bid[l]);
-        for (std::size_t j = 0; j < P; ++j)
-          for (float* bx : box) {
-            bx[j] = std::min(bx[j], v[j]);
-            bx[P + j] = std::max(bx[P + j], v[j]);
-          }
-      }
-      const float* lo = box[2];
-      const float* hi = box[2] + P;
-      std::uint8_t* code = codes_.data() + static_cast<std::size_t>(b) * kBlock * P;
-      // One step for all axes (the widest axis over 255 codes), so that the decoded distance is the step
-      // times a distance on an integer grid.
-      float width = 0.f;
-      for (std::size_t j = 0; j < P; ++j) width = std::max(width, hi[j] - lo[j]);
-      const float s = std::max(width * kInv255, min_step);
-      step_[2 * static_cast<std::size_t>(b)] = s;
-      step_[2 * static_cast<std::size_t>(b) + 1] = 1.f / s;
-      double worst = 0;
-      for (int l = 0; l < kBlock; ++l) {
-        if (bid[l] < 0) continue;
-        double e2 = 0;
-        for (std::size_t j = 0; j < P; ++j) {
-          const float v = point(bid[l])[j];
-          const float c = std::clamp(std::nearbyint((v - lo[j]) / s), 0.f, 255.f);
-          code[code_at(j, static_cast<std::size_t>(l))] = static_cast<std::uint8_t>(c);
-          // Against the exact decoded value lo + code * step.
-          const double e = static_cast<double>(v) - (static_cast<double>(c) * s + lo[j]);
-          e2 += e * e;
-        }
-        worst = std::max(worst, e2);
-      }
-      // Rounded up, with room for the float rounding of the scan's differences.
-      err_[static_cast<std::size_t>(b)] = static_cast<float>(std::sqrt(worst) * (1.0 + 1e-5)) + 1e-7f;
-    }
-    const std::size_t ng = levels_[1].n;
-    soa_.assign(ng * P * 2 * kGroup, 0.f);
-    for (std::size_t g = 0; g < ng; ++g)
-      for (std::size_t l = 0; l < static_cast<std::size_t>(kGroup); ++l) {
-        const std::size_t b = g * kGroup + l;
-        for (std::size_t j = 0; j < P; ++j) {
-          float* dst = soa_.data() + (g * P + j) * 2 * kGroup + l;
-          dst[0] = b < static_cast<std::size_t>(nb) ? levels_[2].box[b * 2 * P + j] : kInf;
-          dst[kGroup] = b < static_cast<std::size_t>(nb) ? levels_[2].box[b * 2 * P + P + j] : -kInf;
-        }
-      }
-  }
-
-  // The stream's own slot order (sid_: base row per slot, -1 padding the last block) from the
-  // projected base `pts` (row order, P_ floats a row): a kd split cut at the median of the widest
-  // coordinate into halves of whole blocks (of whole groups and supergroups while a half holds more
-  // than one), down to single blocks of kBlock. So a block, a group and a supergroup each are a
-  // subtree of the split, with a box of near points only. The tree's own slot order would not do: a
-  // leaf holds up to its leaf size of points in no particular order, so a block of its slots spans
-  // nearly the whole leaf's box, and the stream's bounds are that much looser.
-  void order_blocks(const std::vector<float>& pts) {
-    const std::int64_t n = base_.rows;
-    const std::size_t P = static_cast<std::size_t>(P_);
-    std::vector<std::int32_t> order(static_cast<std::size_t>(n));
-    for (std::int64_t i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
-    std::vector<float> mn(P), mx(P);
-    // Iterative, so depth never depends on the base size: [lo, hi) ranges still to split.
-    std::vector<std::pair<std::int64_t, std::int64_t>> todo{{0, n}};
-    while (!todo.empty()) {
-      const auto [lo, hi] = todo.back();
-      todo.pop_back();
-      if (hi - lo <= kBlock) continue;
-      std::fill(mn.begin(), mn.end(), kInf);
-      std::fill(mx.begin(), mx.end(), -kInf);
-      for (std::int64_t i = lo; i < hi; ++i) {
-        const float* v = pts.data() + static_cast<std::size_t>(order[static_cast<std::size_t>(i)]) * P;
-        for (std::size_t j = 0; j < P; ++j) {
-          mn[j] = std::min(mn[j], v[j]);
-          mx[j] = std::max(mx[j], v[j]);
-        }
-      }
-      std::size_t dim = 0;
-      for (std::size_t j = 1; j < P; ++j)
-        if (mx[j] - mn[j] > mx[dim] - mn[dim]) dim = j;
-      const std::int64_t blocks = (hi - lo + kBlock - 1) / kBlock;
-      const std::int64_t unit = blocks > 2 * kGroup * kGroup ? kGroup * kGroup : blocks > 2 * kGroup ? kGroup : 1;
-      const std::int64_t left = ((blocks + 1) / 2 + unit - 1) / unit * unit;
-      const std::int64_t mid = lo + left * kBlock;
-      const auto coord = [&](std::int32_t id) { return pts[static_cast<std::size_t>(id) * P + dim]; };
-      std::nth_element(order.begin() + lo, order.begin() + mid, order.begin() + hi,
-                       [&](std::int32_t a, std::int32_t b) { return coord(a) < coord(b); });
-      todo.emplace_back(lo, mid);
-      todo.emplace_back(mid, hi);
-    }
-    const std::int64_t nb = (n + kBlock - 1) / kBlock;
-    sid_.assign(static_cast<std::size_t>(nb * kBlock), -1);
-    std::copy(order.begin(), order.end(), sid_.begin());
   }
 
   // Squared distance from the projected query to a box (lo[P], hi[P]): a lower bound of the projected
@@ -358,7 +411,7 @@ class TreeStream final : public StreamSearch {
   // Measures node i's box unless it is inside; false when the box prunes it (its key renewed).
   bool box_passes(Level& L, std::size_t i, SearchStats& st) {
     if (inside(L, i)) return true;
-    const float d2 = box_dist2(L.box.data() + i * 2 * static_cast<std::size_t>(P_));
+    const float d2 = box_dist2(L.box + i * 2 * static_cast<std::size_t>(P_));
     ++st.nodes_visited;
     L.key[i] = key_of(d2);
     L.at[i] = path_;
@@ -384,7 +437,7 @@ class TreeStream final : public StreamSearch {
       // together.
       std::size_t gtodo[kGroup];
       const int ngt = due(G, s * kGroup, thr(), gtodo);
-      for (int i = 0; i < ngt; ++i) prefetch_row(G.box.data() + gtodo[i] * P2, static_cast<std::int64_t>(P2));
+      for (int i = 0; i < ngt; ++i) prefetch_row(G.box + gtodo[i] * P2, static_cast<std::int64_t>(P2));
       for (int gi = 0; gi < ngt; ++gi) {
         const std::size_t g = gtodo[gi];
         if (G.key[g] > thr() || !box_passes(G, g, st)) continue;
@@ -398,14 +451,14 @@ class TreeStream final : public StreamSearch {
         if (all)
           group_dist2(g, gd2);
         else
-          for (int i = 0; i < nt; ++i) prefetch_row(B.box.data() + todo[i] * P2, static_cast<std::int64_t>(P2));
+          for (int i = 0; i < nt; ++i) prefetch_row(B.box + todo[i] * P2, static_cast<std::int64_t>(P2));
         int np = 0;
         for (int i = 0; i < nt; ++i) {
           const std::size_t b = todo[i];
           if (B.key[b] > thr()) continue;
           float d2 = 0.f;
           if (!inside(B, b)) {
-            d2 = all ? gd2[b - g * kGroup] : box_dist2(B.box.data() + b * P2);
+            d2 = all ? gd2[b - g * kGroup] : box_dist2(B.box + b * P2);
             ++st.nodes_visited;
             B.key[b] = key_of(d2);
             B.at[b] = path_;
@@ -456,10 +509,6 @@ class TreeStream final : public StreamSearch {
     for (int v = 0; v < kGroup / 8; ++v) _mm256_storeu_ps(out + 8 * v, acc[v]);
   }
 
-  // Byte of axis j, point l within a block's codes: per axis pair, kBlock x 2 bytes, point-major (a
-  // point's two codes together), as the scan's integer multiply-add reads them.
-  static std::size_t code_at(std::size_t j, std::size_t l) { return (j / 2) * 2 * kBlock + 2 * l + j % 2; }
-
   // A block scan. With the block's step s, point l decodes at lo + s c_l (codes c_l in 0..255), so its
   // decoded distance to the query is s |c_l - t| with t = (q - lo) / s: a distance on the integer grid
   // but for t. With T = t rounded (clamped to +-tmax_), |c_lj - t_j| >= |c_lj - T_j| - g_j axis by axis
@@ -473,7 +522,7 @@ class TreeStream final : public StreamSearch {
   // variance, usually show it), for all axes; returns |g| over the axes summed.
   float grid_dist2(std::size_t b, std::int32_t* S, float root) {
     const std::size_t P = static_cast<std::size_t>(P_), H = head_;
-    const float* lo = levels_[2].box.data() + b * 2 * P;
+    const float* lo = levels_[2].box + b * 2 * P;
     const float s = step_[2 * b], is = step_[2 * b + 1];
     const __m256 isv = _mm256_set1_ps(is), tm = _mm256_set1_ps(tmax_), absm = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
     // 1e-6 |t| is far above the rounding of t (two float operations, and 1 / s rounded).
@@ -633,7 +682,6 @@ class TreeStream final : public StreamSearch {
   // kKeySlack) for a squared box bound, which the trees' slack allows to be that much too large.
   static constexpr double kInvKeySlack = 1.0 / kKeySlack;
   static inline const double kKeyOfScale = 1.0 / (std::sqrt(static_cast<double>(kPruneSlack)) * kKeySlack);
-  static constexpr float kInv255 = 1.f / 255.f;
 
   const Index& index_;
   const StreamTree& tree_;
@@ -649,18 +697,21 @@ class TreeStream final : public StreamSearch {
   std::vector<float> prev_q_;
   std::vector<char> mark_;  // per base row: 1 while it is a seed of the current query
   std::vector<std::int64_t> seeds_;
-  Projection sproj_;                 // the stream's projection (P_ axes)
-  int P_ = 0;
-  std::vector<float> sq_;            // query in the stream's projection
+  // The tree's shared bounds (StreamBounds explains them), and names for their parts.
+  std::shared_ptr<const StreamBounds> shared_;
+  const Projection& sproj_;
+  const int P_;
+  const std::vector<std::int32_t>& sid_;
+  const std::vector<float>& soa_;
+  const std::size_t head_;
+  const std::vector<std::uint8_t>& codes_;
+  const std::vector<float>& step_;
+  const float tmax_;
+  const std::vector<float>& err_;
+  // This stream's own state besides the answer's.
   Level levels_[3];
-  std::vector<std::int32_t> sid_;    // base row of each slot of the stream's order (-1: padding)
-  std::vector<float> soa_;           // per group: its blocks' boxes coordinate-major (lo[kGroup], hi[kGroup] per axis)
-  std::size_t head_ = 0;             // axes a scan decodes before it may stop: min(P_, kEarlyAxes)
-  std::vector<std::uint8_t> codes_;  // per block: P_ x kBlock codes (code_at)
-  std::vector<float> step_;          // per block: its codes' step (metres), and 1 / step
+  std::vector<float> sq_;            // query in the stream's projection
   std::vector<std::int32_t> tq_;     // scan scratch: per axis pair, the query's two 16-bit grid positions
-  float tmax_ = 0.f;                 // bound of those positions' magnitude
-  std::vector<float> err_;           // per block: bound of |point - decoded point| (projected space)
   // Thresholds from the k-th best w_ (sync()).
   float w_ = -1.f, bound_ = 0.f, root_ = 0.f;
   double thr_ = 0.0, inside_ = 0.0;

@@ -34,17 +34,24 @@
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
 
 #include "search/index.h"
 #include "search/projection.h"
 
 namespace posebench::search::detail {
 
+struct StreamBounds;  // stream.cpp: the projection, order, boxes and codes every warm stream reads
+
 /// What a tree method lends its warm streams. Implementations are const and reentrant.
 class StreamTree {
  public:
   virtual const Projection& stream_projection() const = 0;
   virtual MatrixView stream_base() const = 0;
+  /// The bounds the tree's warm streams share (most of a stream's memory: about 36 bytes per base
+  /// point at d = 48), built by the first stream opened and kept until forget_stream_bounds().
+  /// Thread-safe: streams may be opened on several threads; the bounds are read-only once built.
+  std::shared_ptr<const StreamBounds> stream_bounds() const;
   /// The method's own exact search of one query q (projected: qr) into `top`, which the caller has
   /// filled with k placeholder entries (squared bound B, ids above every real id): the walk prunes at
   /// B from the start, and every real point at or under B displaces a placeholder.
@@ -52,6 +59,13 @@ class StreamTree {
 
  protected:
   ~StreamTree() = default;
+  /// The tree's build(): the base changed. (Streams opened before keep theirs alive, but they borrow
+  /// the index, which must outlive them unchanged: see StreamSearch.)
+  void forget_stream_bounds();
+
+ private:
+  mutable std::mutex stream_mutex_;
+  mutable std::shared_ptr<const StreamBounds> stream_bounds_;
 };
 
 /// A warm stream over `tree`, answering cold through `index.search` (the same object) when it must.

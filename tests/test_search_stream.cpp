@@ -4,6 +4,7 @@
 // a tie-heavy grid; plus the stream's errors (k larger than the base, NaN queries, before build()).
 #include <cmath>
 #include <random>
+#include <thread>
 
 #include "tests/search_testing.h"
 #include "tests/tiny_database_testing.h"
@@ -218,6 +219,50 @@ TEST(Stream, HeldPosesAndFarQueriesStayExact) {
     std::uint64_t warm = 0;
     check_streams(base, q, {0, 200}, "held poses, scale " + std::to_string(scale), &warm);
     EXPECT_GT(warm, q.rows / 2) << "scale " << scale;  // observed: 297 of 300 at both scales
+  }
+}
+
+TEST(Stream, StreamsOfOneIndexShareItsBoundsAndStayIndependent) {
+  // Every warm stream of an index reads the bounds the first one built; each keeps its own keys. Two
+  // streams interleaved query by query, two on threads at once, and a stream opened after the index
+  // was rebuilt on another base (which must not read the old base's bounds) all match cold kdtree.
+  const Matrix base = walk_base(30, 100, 48, 0.05f, 111);
+  const Matrix w1 = walk_base(1, 150, 48, 0.01f, 112), w2 = walk_base(1, 150, 48, 0.01f, 113);
+  for (const std::string spec : {"kdtree", "bbd(eps=0)"}) {
+    auto index = make_index(spec);
+    index->build(base.view());
+    auto kd = make_index("kdtree");
+    kd->build(base.view());
+    const int k = 10;
+    const Result want1 = run(*kd, w1, k), want2 = run(*kd, w2, k);
+    const auto qp = index->make_query_params(parse_spec(spec).query);
+    {
+      auto s1 = index->open_stream(k, qp.get()), s2 = index->open_stream(k, qp.get());
+      Result got1{std::vector<std::int64_t>(want1.ids.size()), std::vector<float>(want1.dists.size()), k};
+      Result got2 = got1;
+      SearchStats st1, st2;
+      for (std::int64_t i = 0; i < w1.rows; ++i) {
+        s1->next(w1.values.data() + i * 48, got1.ids.data() + i * k, got1.dists.data() + i * k, &st1);
+        s2->next(w2.values.data() + i * 48, got2.ids.data() + i * k, got2.dists.data() + i * k, &st2);
+      }
+      expect_identical(got1, want1, spec + " interleaved stream 1");
+      expect_identical(got2, want2, spec + " interleaved stream 2");
+      EXPECT_GT(st1.warm_queries + st2.warm_queries, static_cast<std::uint64_t>(w1.rows)) << spec;
+    }
+    {
+      std::vector<StreamRun> runs(2);
+      std::thread t1([&] { runs[0] = run_stream(*index, w1, k, {0}, qp.get()); });
+      std::thread t2([&] { runs[1] = run_stream(*index, w2, k, {0}, qp.get()); });
+      t1.join();
+      t2.join();
+      expect_identical(runs[0].r, want1, spec + " thread 1");
+      expect_identical(runs[1].r, want2, spec + " thread 2");
+    }
+    // Rebuilt on another base: a new stream answers for that base.
+    const Matrix other = walk_base(30, 100, 48, 0.05f, 114);
+    index->build(other.view());
+    kd->build(other.view());
+    expect_identical(run_stream(*index, w1, k, {0}, qp.get()).r, run(*kd, w1, k), spec + " after rebuild");
   }
 }
 
