@@ -48,7 +48,7 @@ class StreamTree {
  public:
   virtual const Projection& stream_projection() const = 0;
   virtual MatrixView stream_base() const = 0;
-  /// The bounds the tree's warm streams share (most of a stream's memory: about 36 bytes per base
+  /// The bounds the tree's warm streams share (most of a stream's memory: about 35 bytes per base
   /// point at d = 48), built by the first stream opened and kept until forget_stream_bounds().
   /// Thread-safe: streams may be opened on several threads; the bounds are read-only once built.
   std::shared_ptr<const StreamBounds> stream_bounds() const;
