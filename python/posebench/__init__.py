@@ -8,16 +8,22 @@
 Query parameters come from the spec ("bbd(eps=0.2)") or per call (params={"eps": 0.2}, overriding the
 spec's). Bad input raises posebench.SearchError (a ValueError) with the search core's message; integer
 or object arrays raise TypeError. float32 C-contiguous arrays are used without a copy, other float
-arrays are copied once. build() and search() release the GIL. Reference: docs/python.md.
+arrays are copied once. build() and search() release the GIL.
+
+    s = idx.open_stream(k=10)          # time-ordered queries, warm-started where the method can be
+    ids, dists = s.next(q)             # q: one pose (d,); exactly search()'s answer for exact methods
+    ids, dists = s.run(Q, starts)      # many streams in one call (starts: row offsets), reset at each
+
+Reference: docs/library.md.
 """
 from typing import Any, Dict, NamedTuple
 
 import numpy as np
 
-from ._core import DataError, Index, SearchError, methods, simd_level
+from ._core import DataError, Index, SearchError, Stream, methods, simd_level
 from ._core import load_database as _load_database
 
-__all__ = ["Index", "SearchError", "DataError", "Database", "methods", "load_database", "simd_level"]
+__all__ = ["Index", "Stream", "SearchError", "DataError", "Database", "methods", "load_database", "simd_level"]
 
 
 class Database(NamedTuple):

@@ -11,6 +11,10 @@
 // Threads: build() and search() release the GIL. A shared mutex per Index lets searches run
 //         concurrently from several Python threads and makes build() wait for them (and they for it),
 //         since the core's build() is not thread-safe.
+// Streams: Index.open_stream gives a Stream (search/index.h StreamSearch) that keeps its Index alive.
+//         The core's stream borrows the index and its base, so a later build() of the index makes the
+//         stream refuse every call (a generation count, checked under the index's lock) instead of
+//         reading a base that may be gone. A Stream's own mutex serializes calls from several threads.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -98,6 +102,7 @@ class PyIndex {
       py::gil_scoped_release nogil;
       std::unique_lock lock(mutex_);
       built_ = false;
+      ++generation_;  // streams opened before refuse from now on
       index_->build(view_of(base));
       built_ = true;
     }
@@ -107,16 +112,8 @@ class PyIndex {
   py::tuple search(const py::handle& q, int k, const py::object& params) const {
     if (k <= 0) throw ps::SearchError("k must be at least 1, got " + std::to_string(k));
     FloatArray queries = as_matrix(q, "Q");
-    std::unique_ptr<ps::QueryParams> call_params;
-    const ps::QueryParams* use = spec_params_.get();
-    if (!params.is_none()) {
-      if (!py::isinstance<py::dict>(params))
-        throw py::type_error("params must be a dict of query parameters, e.g. {\"eps\": 0.2}, or None");
-      ps::ParamMap merged = parsed_.query;  // the spec's query parameters, overridden by the call's
-      for (auto item : params.cast<py::dict>()) merged[item.first.cast<std::string>()] = param_value_text(item.second);
-      call_params = index_->make_query_params(merged);
-      use = call_params.get();
-    }
+    std::unique_ptr<ps::QueryParams> call_params = call_params_of(params);
+    const ps::QueryParams* use = call_params ? call_params.get() : spec_params_.get();
     const py::ssize_t m = queries.shape(0);
     py::array_t<std::int64_t> ids({m, static_cast<py::ssize_t>(k)});
     py::array_t<float> dists({m, static_cast<py::ssize_t>(k)});
@@ -148,6 +145,23 @@ class PyIndex {
     return built_ ? index_->memory_bytes() : 0;
   }
 
+  // For Stream: the core index, its lock, and how many times it has been built.
+  const ps::Index& core() const { return *index_; }
+  std::shared_mutex& mutex() const { return mutex_; }
+  std::uint64_t generation() const { return generation_; }
+  bool built() const { return built_; }
+  const ps::QueryParams* spec_params() const { return spec_params_.get(); }
+
+  // A call's params (a dict overriding the spec's query parameters), or null for the spec's own.
+  std::unique_ptr<ps::QueryParams> call_params_of(const py::object& params) const {
+    if (params.is_none()) return nullptr;
+    if (!py::isinstance<py::dict>(params))
+      throw py::type_error("params must be a dict of query parameters, e.g. {\"eps\": 0.2}, or None");
+    ps::ParamMap merged = parsed_.query;  // the spec's query parameters, overridden by the call's
+    for (auto item : params.cast<py::dict>()) merged[item.first.cast<std::string>()] = param_value_text(item.second);
+    return index_->make_query_params(merged);
+  }
+
  private:
   explicit PyIndex(std::unique_ptr<ps::Index> loaded)
       : parsed_(ps::parse_spec(loaded->spec())), index_(std::move(loaded)), built_(true) {
@@ -159,7 +173,140 @@ class PyIndex {
   std::unique_ptr<ps::QueryParams> spec_params_;
   py::object base_ = py::none();
   bool built_ = false;
+  std::uint64_t generation_ = 0;
   mutable std::shared_mutex mutex_;
+};
+
+// Index.open_stream(k, params=None) -> Stream: time-ordered queries answered one at a time (or a whole
+// array of streams in one call, run()), warm-started where the method has a warm start, with exactly
+// search()'s answers wherever the method is exact (docs/streams.md).
+class PyStream {
+ public:
+  PyStream(const PyIndex& index, int k, const py::object& params) : index_(index), k_(k) {
+    if (k <= 0) throw ps::SearchError("k must be at least 1, got " + std::to_string(k));
+    params_ = index.call_params_of(params);
+    const ps::QueryParams* use = params_ ? params_.get() : index.spec_params();
+    py::gil_scoped_release nogil;  // the first warm stream of an index builds the shared bounds
+    std::shared_lock lock(index.mutex());
+    if (!index.built()) throw ps::SearchError("index '" + index.spec() + "' is not built: call build(X) first");
+    generation_ = index.generation();
+    dim_ = index.core().dim();
+    stream_ = index.core().open_stream(k, use);
+  }
+
+  // One query: a 1-D array of dim floats -> (ids (k,), dists (k,)).
+  py::tuple next(const py::handle& q) {
+    FloatArray row = as_matrix(as_row(q), "q");
+    const std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(k_)};  // (k,): a bare count would broadcast
+    py::array_t<std::int64_t> ids(shape);
+    py::array_t<float> dists(shape);
+    {
+      py::gil_scoped_release nogil;
+      std::lock_guard own(mutex_);
+      std::shared_lock lock(index_.mutex());
+      check_current();
+      ps::SearchStats st;
+      stream_->next(row.data(), ids.mutable_data(), dists.mutable_data(), &st);
+      count(st, 1);
+    }
+    return py::make_tuple(ids, dists);
+  }
+
+  // Many queries: Q (n, dim), rows in time order; `starts` (1-D integers, starts[0] = 0, increasing,
+  // each < n) where each stream starts (reset there); default one stream. -> (ids (n, k), dists (n, k)).
+  py::tuple run(const py::handle& q, const py::object& starts) {
+    FloatArray queries = as_matrix(q, "Q");
+    const py::ssize_t n = queries.shape(0);
+    if (queries.shape(1) != dim_)
+      throw ps::SearchError("Q has " + std::to_string(queries.shape(1)) + " columns, the index " + std::to_string(dim_));
+    std::vector<std::int64_t> at = starts_of(starts, n);
+    py::array_t<std::int64_t> ids({n, static_cast<py::ssize_t>(k_)});
+    py::array_t<float> dists({n, static_cast<py::ssize_t>(k_)});
+    std::int64_t* ip = ids.mutable_data();
+    float* dp = dists.mutable_data();
+    {
+      py::gil_scoped_release nogil;
+      std::lock_guard own(mutex_);
+      std::shared_lock lock(index_.mutex());
+      check_current();
+      ps::SearchStats st;
+      std::size_t next_start = 0;
+      for (py::ssize_t i = 0; i < n; ++i) {
+        if (next_start < at.size() && at[next_start] == i) {
+          stream_->reset();
+          ++next_start;
+        }
+        try {
+          stream_->next(queries.data() + i * dim_, ip + i * k_, dp + i * k_, &st);
+        } catch (const ps::SearchError& e) {
+          count(st, static_cast<std::uint64_t>(i));
+          throw ps::SearchError("Q row " + std::to_string(i) + ": " + e.what());
+        }
+      }
+      count(st, static_cast<std::uint64_t>(n));
+    }
+    return py::make_tuple(ids, dists);
+  }
+
+  void reset() {
+    std::lock_guard own(mutex_);
+    std::shared_lock lock(index_.mutex());
+    check_current();
+    stream_->reset();
+  }
+
+  std::uint64_t queries() const { return queries_; }
+  std::uint64_t warm_queries() const { return warm_; }
+  int k() const { return k_; }
+
+ private:
+  // q as a (1, dim) matrix: a 1-D array of dim values (a (1, dim) array is accepted too).
+  py::object as_row(const py::handle& q) const {
+    if (!py::isinstance<py::array>(q)) return py::reinterpret_borrow<py::object>(q);  // as_matrix says what is wrong
+    auto arr = py::reinterpret_borrow<py::array>(q);
+    if (arr.ndim() == 2 && arr.shape(0) == 1 && arr.shape(1) == dim_) return arr;
+    if (arr.ndim() != 1 || arr.shape(0) != dim_)
+      throw ps::SearchError("q must be one pose: a 1-D array of " + std::to_string(dim_) + " values, got shape " +
+                            std::string(py::str(arr.attr("shape"))));
+    return arr.attr("reshape")(1, dim_);
+  }
+
+  static std::vector<std::int64_t> starts_of(const py::object& starts, py::ssize_t n) {
+    if (starts.is_none()) return {0};
+    if (!py::isinstance<py::array>(starts) || py::reinterpret_borrow<py::array>(starts).dtype().kind() != 'i' ||
+        py::reinterpret_borrow<py::array>(starts).ndim() != 1)
+      throw py::type_error("starts must be a 1-D numpy array of integers (row offsets where each stream starts), or None");
+    auto a = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>::ensure(starts);
+    std::vector<std::int64_t> out(a.data(), a.data() + a.size());
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      const bool ok = i == 0 ? out[i] == 0 : out[i] > out[i - 1];
+      if (!ok || out[i] >= n)
+        throw ps::SearchError("starts[" + std::to_string(i) + "] = " + std::to_string(out[i]) +
+                              ": starts must begin at 0, increase strictly and stay below the " + std::to_string(n) +
+                              " rows of Q");
+    }
+    if (out.empty() && n > 0) throw ps::SearchError("starts is empty: it must begin at 0");
+    return out;
+  }
+
+  void check_current() const {
+    if (!index_.built() || index_.generation() != generation_)
+      throw ps::SearchError("index '" + index_.spec() + "' was built again after this stream was opened: open a new stream");
+  }
+
+  void count(const ps::SearchStats& st, std::uint64_t n) {
+    queries_ += n;
+    warm_ += st.warm_queries;
+  }
+
+  const PyIndex& index_;
+  int k_;
+  std::unique_ptr<ps::QueryParams> params_;
+  std::uint64_t generation_ = 0;
+  std::int64_t dim_ = 0;
+  std::unique_ptr<ps::StreamSearch> stream_;
+  std::mutex mutex_;
+  std::uint64_t queries_ = 0, warm_ = 0;
 };
 
 const char* exact_name(ps::MethodTraits::Exact e) {
@@ -249,7 +396,18 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("size", &PyIndex::size)
       .def_property_readonly("dim", &PyIndex::dim)
       .def_property_readonly("memory_bytes", &PyIndex::memory_bytes)
+      .def(
+          "open_stream", [](const PyIndex& i, int k, const py::object& params) { return std::make_unique<PyStream>(i, k, params); },
+          py::arg("k"), py::arg("params") = py::none(), py::keep_alive<0, 1>())
       .def("__repr__", [](const PyIndex& i) { return "posebench.Index('" + i.spec() + "')"; });
+
+  py::class_<PyStream>(m, "Stream")
+      .def("next", &PyStream::next, py::arg("q"))
+      .def("run", &PyStream::run, py::arg("Q"), py::arg("starts") = py::none())
+      .def("reset", &PyStream::reset)
+      .def_property_readonly("k", &PyStream::k)
+      .def_property_readonly("queries", &PyStream::queries)
+      .def_property_readonly("warm_queries", &PyStream::warm_queries);
 
   m.def("methods", &methods);
   m.def("load_database", &load_database, py::arg("path"), py::arg("with_queries") = true);

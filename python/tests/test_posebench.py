@@ -320,3 +320,111 @@ def test_cli_save_index_then_load_index_gives_the_same_answers(tiny, db, tmp_pat
                                   np.load(tmp_path / "a" / "ids.npy"))
     run = cli(*args, "--index", "kdtree(leaf=16)", "--out", tmp_path / "c", "--load-index", saved, check=False)
     assert run.returncode != 0 and "holds 'kdtree(bounds=box,leaf=8," in run.stderr and str(saved) in run.stderr
+
+
+# Streams (Index.open_stream, docs/streams.md): time-ordered queries, warm-started by kdtree and bbd(eps=0).
+def stream_queries(db, n=300):
+    """Base rows in their stored (clip) order with a little noise: coherent streams, as a ragdoll makes."""
+    rng = np.random.default_rng(5)
+    return (db.features[100:100 + n] + rng.normal(0, 0.01, (n, db.features.shape[1]))).astype(np.float32)
+
+
+@pytest.mark.parametrize("spec", ["kdtree", "bbd(eps=0)", "brute", "bbd(eps=0.2)"])
+def test_stream_answers_equal_search(db, spec):
+    idx = posebench.Index(spec)
+    idx.build(db.features)
+    Q = stream_queries(db)
+    want_ids, want_d = idx.search(Q, k=10)
+    s = idx.open_stream(k=10)
+    ids, dists = s.run(Q)
+    assert np.array_equal(ids, want_ids) and np.array_equal(dists.view(np.int32), want_d.view(np.int32))
+    one = idx.open_stream(k=10)
+    for i in range(0, len(Q), 7):  # one query at a time, skipping rows: still exact, however far it jumps
+        got_i, got_d = one.next(Q[i])
+        assert got_i.shape == (10,) and np.array_equal(got_i, want_ids[i]) and np.array_equal(got_d, want_d[i])
+    assert s.queries == len(Q) and s.k == 10
+    if spec in ("kdtree", "bbd(eps=0)"):
+        assert s.warm_queries > len(Q) // 2  # observed: all but the first
+    else:
+        assert s.warm_queries == 0  # no warm start: every query cold through search()
+
+
+def test_stream_starts_reset_between_streams_and_are_checked(db):
+    idx = posebench.Index("kdtree")
+    idx.build(db.features)
+    Q = stream_queries(db)
+    want_ids, _ = idx.search(Q, k=5)
+    s = idx.open_stream(k=5)
+    ids, _ = s.run(Q, starts=np.array([0, 100, 200]))
+    assert np.array_equal(ids, want_ids)
+    assert s.warm_queries <= len(Q) - 3  # each start is answered cold
+    for bad in (np.array([1, 5]), np.array([0, 5, 5]), np.array([0, len(Q)])):
+        with pytest.raises(posebench.SearchError, match="starts"):
+            s.run(Q, starts=bad)
+    with pytest.raises(TypeError, match="starts"):
+        s.run(Q, starts=[0, 10])
+
+
+def test_stream_errors_name_the_problem_and_leave_the_stream_usable(db):
+    idx = posebench.Index("kdtree")
+    with pytest.raises(posebench.SearchError, match="not built"):
+        idx.open_stream(k=3)
+    idx.build(db.features)
+    with pytest.raises(posebench.SearchError, match="k must be at least 1"):
+        idx.open_stream(k=0)
+    with pytest.raises(posebench.SearchError, match="larger than|exceeds|base"):
+        idx.open_stream(k=len(db.features) + 1)
+    s = idx.open_stream(k=3)
+    with pytest.raises(posebench.SearchError, match="one pose"):
+        s.next(db.features[:2])
+    with pytest.raises(TypeError):
+        s.next(db.features[0].astype(np.int32))
+    q = db.features[10].copy()
+    q[4] = np.nan
+    with pytest.raises(posebench.SearchError):
+        s.next(q)
+    Q = stream_queries(db, 20)
+    Q[7, 3] = np.inf
+    with pytest.raises(posebench.SearchError, match="Q row 7"):
+        s.run(Q)
+    want_ids, _ = idx.search(db.features[10:11], k=3)
+    assert np.array_equal(s.next(db.features[10])[0], want_ids[0])  # usable after the errors
+
+
+def test_stream_keeps_its_index_alive_and_refuses_after_a_rebuild(db):
+    idx = posebench.Index("kdtree")
+    idx.build(db.features)
+    want_ids, _ = idx.search(db.features[:1], k=4)
+    s = idx.open_stream(k=4)
+    ref = weakref.ref(idx)
+    del idx
+    gc.collect()
+    assert ref() is not None  # the stream holds it
+    assert np.array_equal(s.next(db.features[0])[0], want_ids[0])
+    other = posebench.Index("kdtree")
+    other.build(db.features)
+    t = other.open_stream(k=4)
+    other.build(db.features[::-1].copy())  # the stream borrowed the old base: it must not read it again
+    with pytest.raises(posebench.SearchError, match="built again"):
+        t.next(db.features[0])
+    with pytest.raises(posebench.SearchError, match="built again"):
+        t.reset()
+
+
+def test_one_stream_used_from_two_threads_is_serialized(db):
+    idx = posebench.Index("kdtree")
+    idx.build(db.features)
+    Q = stream_queries(db)
+    want_ids, _ = idx.search(Q, k=10)
+    s = idx.open_stream(k=10)
+    out = [None, None]
+
+    def work(i):
+        out[i] = s.run(Q)[0]
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert np.array_equal(out[0], want_ids) and np.array_equal(out[1], want_ids)
