@@ -60,6 +60,14 @@ FloatArray as_matrix(const py::handle& obj, const char* what) {
 
 ps::MatrixView view_of(const FloatArray& a) { return {a.data(), a.shape(0), a.shape(1)}; }
 
+// The (m, k) ids and distances a search or a stream run fills.
+struct Answers {
+  Answers(py::ssize_t m, int k) : ids({m, static_cast<py::ssize_t>(k)}), dists({m, static_cast<py::ssize_t>(k)}) {}
+  py::array_t<std::int64_t> ids;
+  py::array_t<float> dists;
+  py::tuple tuple() const { return py::make_tuple(ids, dists); }
+};
+
 std::string param_value_text(const py::handle& v) {
   if (py::isinstance<py::bool_>(v)) throw py::type_error("query parameter values must be numbers or strings, got bool");
   if (py::isinstance<py::str>(v)) return v.cast<std::string>();
@@ -114,18 +122,16 @@ class PyIndex {
     FloatArray queries = as_matrix(q, "Q");
     std::unique_ptr<ps::QueryParams> call_params = call_params_of(params);
     const ps::QueryParams* use = call_params ? call_params.get() : spec_params_.get();
-    const py::ssize_t m = queries.shape(0);
-    py::array_t<std::int64_t> ids({m, static_cast<py::ssize_t>(k)});
-    py::array_t<float> dists({m, static_cast<py::ssize_t>(k)});
-    std::int64_t* ip = ids.mutable_data();
-    float* dp = dists.mutable_data();
+    Answers out(queries.shape(0), k);
+    std::int64_t* ip = out.ids.mutable_data();
+    float* dp = out.dists.mutable_data();
     {
       py::gil_scoped_release nogil;
       std::shared_lock lock(mutex_);
       if (!built_) throw ps::SearchError("index '" + index_->spec() + "' is not built: call build(X) first");
       index_->search(view_of(queries), k, ip, dp, use, nullptr);
     }
-    return py::make_tuple(ids, dists);
+    return out.tuple();
   }
 
   std::string spec() const { return index_->spec(); }
@@ -220,10 +226,9 @@ class PyStream {
     if (queries.shape(1) != dim_)
       throw ps::SearchError("Q has " + std::to_string(queries.shape(1)) + " columns, the index " + std::to_string(dim_));
     std::vector<std::int64_t> at = starts_of(starts, n);
-    py::array_t<std::int64_t> ids({n, static_cast<py::ssize_t>(k_)});
-    py::array_t<float> dists({n, static_cast<py::ssize_t>(k_)});
-    std::int64_t* ip = ids.mutable_data();
-    float* dp = dists.mutable_data();
+    Answers out(n, k_);
+    std::int64_t* ip = out.ids.mutable_data();
+    float* dp = out.dists.mutable_data();
     {
       py::gil_scoped_release nogil;
       std::lock_guard own(mutex_);
@@ -245,7 +250,7 @@ class PyStream {
       }
       count(st, static_cast<std::uint64_t>(n));
     }
-    return py::make_tuple(ids, dists);
+    return out.tuple();
   }
 
   void reset() {

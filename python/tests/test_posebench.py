@@ -329,6 +329,14 @@ def stream_queries(db, n=300):
     return (db.features[100:100 + n] + rng.normal(0, 0.01, (n, db.features.shape[1]))).astype(np.float32)
 
 
+def kdtree_stream(db, k):
+    """A kdtree over the database, coherent queries, search()'s ids for them, and a stream of k."""
+    idx = posebench.Index("kdtree")
+    idx.build(db.features)
+    Q = stream_queries(db)
+    return idx, Q, idx.search(Q, k=k)[0], idx.open_stream(k=k)
+
+
 @pytest.mark.parametrize("spec", ["kdtree", "bbd(eps=0)", "brute", "bbd(eps=0.2)"])
 def test_stream_answers_equal_search(db, spec):
     idx = posebench.Index(spec)
@@ -350,11 +358,7 @@ def test_stream_answers_equal_search(db, spec):
 
 
 def test_stream_starts_reset_between_streams_and_are_checked(db):
-    idx = posebench.Index("kdtree")
-    idx.build(db.features)
-    Q = stream_queries(db)
-    want_ids, _ = idx.search(Q, k=5)
-    s = idx.open_stream(k=5)
+    _, Q, want_ids, s = kdtree_stream(db, 5)
     ids, _ = s.run(Q, starts=np.array([0, 100, 200]))
     assert np.array_equal(ids, want_ids)
     assert s.warm_queries <= len(Q) - 3  # each start is answered cold
@@ -412,11 +416,7 @@ def test_stream_keeps_its_index_alive_and_refuses_after_a_rebuild(db):
 
 
 def test_one_stream_used_from_two_threads_is_serialized(db):
-    idx = posebench.Index("kdtree")
-    idx.build(db.features)
-    Q = stream_queries(db)
-    want_ids, _ = idx.search(Q, k=10)
-    s = idx.open_stream(k=10)
+    _, Q, want_ids, s = kdtree_stream(db, 10)
     out = [None, None]
 
     def work(i):
