@@ -15,15 +15,17 @@ import statistics
 from . import metrics
 from .plotting import Styles, clean, plt, save, slug
 
-# Line dash per source: held-out clips solid, the others in the order they sort.
-DASHES = ["--", ":", "-."]
+# Line dash per source: held-out clips solid, the others in the order they sort (matplotlib's names;
+# the interactive page passes plotly's).
+DASHES = ["-", "--", ":", "-."]
+PLOTLY_DASHES = ["solid", "dash", "dot", "dashdot"]
 
 
-def source_dashes(sources):
-    """{source kind: matplotlib line style}: 'heldout' solid, every other source its own dash."""
+def source_dashes(sources, dashes=DASHES):
+    """{source kind: line style}: 'heldout' the first (solid), every other source its own after it."""
     others = sorted(s for s in set(sources) if s != "heldout")
-    out = {s: DASHES[i % len(DASHES)] for i, s in enumerate(others)}
-    out["heldout"] = "-"
+    out = {s: dashes[1 + i % (len(dashes) - 1)] for i, s in enumerate(others)}
+    out["heldout"] = dashes[0]
     return out
 
 

@@ -30,7 +30,7 @@ import os
 import statistics
 
 from . import durable, metrics
-from .fig_streams import stream_rows
+from .fig_streams import PLOTLY_DASHES, source_dashes, stream_rows
 from .fig_transitions import SCORES, method_list
 from .load import _number
 from .plotting import PALETTE, SHAPES, Styles, series_order, slug  # noqa: F401
@@ -334,6 +334,7 @@ def stream_charts(records, looks: Looks):
     charts = []
     for (ds, k), lines in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
         series = []
+        dashes = source_dashes((src for (_, src) in lines), PLOTLY_DASHES)
         for (label, src), by_rate in sorted(lines.items(), key=lambda kv: (metrics.is_peer(
                 next(iter(kv[1].values()))[0]), kv[0])):
             rates = sorted(by_rate)
@@ -343,14 +344,14 @@ def stream_charts(records, looks: Looks):
                                 lambda rate, recs, med: _stream_hover(name, rate, recs, med))
             s = _series(name, metrics.is_peer(first), looks, {"all": d})
             s["color"], s["symbol"] = looks.color(metrics.series_key(first)), looks.symbol(metrics.series_key(first))
-            s["dash"] = "solid" if src == "heldout" else "dot"
+            s["dash"] = dashes[src]
             series.append(s)
         kt = metrics.k_text(k)
         charts.append({
             "id": f"streams-{slug(ds, 'k' + kt)}",
             "title": f"Streams — {ds}, k = {kt}",
             "caption": ("Warm-started exact search along query streams against cold kdtree on the same queries in "
-                        "the same run (speed-up 1 = no gain); solid: held-out clips, dotted: other sources. "
+                        "the same run (speed-up 1 = no gain); solid: held-out clips, each other source its own dash. "
                         "Repeated records at one rate are reduced to their median."),
             "connect": "sorted",
             "x": [{"field": "rate_hz", "label": "stream frame rate (Hz)", "better": "high", "log": True}],

@@ -155,7 +155,13 @@ def test_stream_chart(page):
     assert d["speedup_vs_cold"] == APPROX([1.0, 1.1, 1.4]) and d["warm_fraction"] == APPROX([0.3, 0.4, 0.55])
     assert "query set: <b>cross-style-exhausted@60hz</b>" in d["text"][1]
     assert "answers identical to cold: <b>yes</b>" in d["text"][1]
-    assert s["dash"] == "dot" and spec["connect"] == "sorted"
+    assert s["dash"] == "dash" and spec["connect"] == "sorted"   # the first source after held-out clips
+    by_source = {}
+    for x in spec["series"]:
+        by_source.setdefault(x["name"].rsplit(" / ", 1)[1], set()).add(x["dash"])
+    assert all(len(d) == 1 for d in by_source.values())          # one dash per source, whatever the method
+    assert len({d for ds in by_source.values() for d in ds}) == len(by_source)  # and no two sources alike
+    assert by_source.get("heldout", {"solid"}) == {"solid"}
 
 
 def test_absent_inputs_are_named(fixture_copy, tmp_path):
