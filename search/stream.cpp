@@ -145,19 +145,8 @@ StreamBounds::StreamBounds(MatrixView base, int p) {
   // The query's grid positions are clamped to [-tmax, tmax]: then a sum of P squared differences
   // with codes (<= 255) stays in 32 bits.
   tmax = static_cast<float>(std::floor(std::sqrt(2147483647.0 / static_cast<double>(Pz)))) - 256.f;
-  // A block of one repeated point has no width: its step is then a small part of the base's spread
-  // (any step decodes it exactly: every code is 0).
-  float spread = 0.f;
-  for (std::size_t j = 0; j < Pz; ++j) {
-    float a = kInf, z = -kInf;
-    for (std::int64_t i = 0; i < base.rows; ++i) {
-      a = std::min(a, pts[static_cast<std::size_t>(i) * Pz + j]);
-      z = std::max(z, pts[static_cast<std::size_t>(i) * Pz + j]);
-    }
-    spread = std::max(spread, z - a);
-  }
-  const float min_step = spread > 0.f ? spread * 1e-4f * kInv255 : 1.f;
   auto point = [&](std::int32_t id) { return pts.data() + static_cast<std::size_t>(id) * Pz; };
+  // Boxes first: every level's, from the points of its blocks.
   for (std::int64_t b = 0; b < nb; ++b) {
     const std::int32_t* bid = sid.data() + b * kBlock;
     float* box[3] = {levels[0].box.data() + static_cast<std::size_t>(b / (kGroup * kGroup)) * 2 * Pz,
@@ -172,8 +161,19 @@ StreamBounds::StreamBounds(MatrixView base, int p) {
           bx[Pz + j] = std::max(bx[Pz + j], v[j]);
         }
     }
-    const float* lo = box[2];
-    const float* hi = box[2] + Pz;
+  }
+  // A block of one repeated point has no width: its step is then a small part of the base's spread
+  // (the supergroups' widest axis; any step decodes it exactly: every code is 0).
+  float spread = 0.f;
+  for (std::size_t i = 0; i < levels[0].n; ++i)
+    for (std::size_t j = 0; j < Pz; ++j)
+      spread = std::max(spread, levels[0].box[i * 2 * Pz + Pz + j] - levels[0].box[i * 2 * Pz + j]);
+  const float min_step = spread > 0.f ? spread * 1e-4f * kInv255 : 1.f;
+  // Then each block's codes on its own grid.
+  for (std::int64_t b = 0; b < nb; ++b) {
+    const std::int32_t* bid = sid.data() + b * kBlock;
+    const float* lo = levels[2].box.data() + static_cast<std::size_t>(b) * 2 * Pz;
+    const float* hi = lo + Pz;
     std::uint8_t* code = codes.data() + static_cast<std::size_t>(b) * kBlock * Pz;
     // One step for all axes (the widest axis over 255 codes), so that the decoded distance is the step
     // times a distance on an integer grid.
@@ -289,10 +289,10 @@ class TreeStream final : public StreamSearch {
       const std::size_t padded = (from.n + kGroup - 1) / kGroup * kGroup;
       L.n = from.n;
       L.box = from.box.data();
-      L.key.assign(padded, kInf);
-      std::fill(L.key.begin(), L.key.begin() + static_cast<std::ptrdiff_t>(L.n), -kInf);
+      L.key.assign(padded, kInf);  // the padding's: never due
       L.at.assign(padded, 0.0);
     }
+    reset();  // every node unmeasured
   }
 
   void reset() override {

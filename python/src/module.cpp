@@ -189,7 +189,6 @@ class PyIndex {
 class PyStream {
  public:
   PyStream(const PyIndex& index, int k, const py::object& params) : index_(index), k_(k) {
-    if (k <= 0) throw ps::SearchError("k must be at least 1, got " + std::to_string(k));
     params_ = index.call_params_of(params);
     const ps::QueryParams* use = params_ ? params_.get() : index.spec_params();
     py::gil_scoped_release nogil;  // the first warm stream of an index builds the shared bounds

@@ -367,6 +367,10 @@ def test_stream_starts_reset_between_streams_and_are_checked(db):
             s.run(Q, starts=bad)
     with pytest.raises(TypeError, match="starts"):
         s.run(Q, starts=[0, 10])
+    with pytest.raises(posebench.SearchError, match="starts is empty"):
+        s.run(Q, starts=np.array([], dtype=np.int64))
+    with pytest.raises(posebench.SearchError, match="Q has 47 columns, the index 48"):
+        s.run(Q[:, :47])
 
 
 def test_stream_errors_name_the_problem_and_leave_the_stream_usable(db):
