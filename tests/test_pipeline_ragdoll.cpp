@@ -133,6 +133,89 @@ TEST(PipelineRagdoll, TwoBoneIkReachesTargetsKeepsBonesAndTheFootsOrientation) {
   EXPECT_THROW(two_bone_ik(sk, p, 0, 2, 3, target), std::invalid_argument);
 }
 
+TEST(PipelineRagdoll, HingeIkFlexesTheKneeOnItsOwnSideEvenFromAHyperextendedStart) {
+  // The leg of the test above, the knee 0.02 rad past straight (flexion is a negative rotation about z,
+  // as DeepMimic's knees'), aimed at a point 0.9 m from the hip. Re-bent in the plane it bends in now,
+  // the knee folds the wrong way (positive angle); as a hinge with its flexing axis it bends forward.
+  data::Skeleton sk;
+  sk.joints = {{"pelvis", -1, Vector3d::Zero(), false},
+               {"hip", 0, Vector3d(0, 0, 0), false},
+               {"knee", 1, Vector3d(0, -0.5, 0), false},
+               {"ankle", 2, Vector3d(0, -0.5, 0), false}};
+  LocalPose start;
+  start.root_position = Vector3d(0, 1, 0);
+  start.rotation.assign(4, Quaterniond::Identity());
+  start.rotation[2] = Quaterniond(Eigen::AngleAxisd(0.02, Vector3d::UnitZ()));
+  const Vector3d target(0.2, 1 - std::sqrt(0.9 * 0.9 - 0.2 * 0.2), 0.0);
+  auto knee_angle = [](const LocalPose& p) { return Eigen::AngleAxisd(p.rotation[2]).angle() * Eigen::AngleAxisd(p.rotation[2]).axis().z(); };
+  const double flexion = 2 * std::acos(0.9);  // interior angle π − flexion for 0.5 / 0.5 / 0.9 m
+  LocalPose planar = start, hinge = start;
+  EXPECT_LT(two_bone_ik(sk, planar, 1, 2, 3, target), 1e-9);
+  EXPECT_NEAR(knee_angle(planar), flexion, 1e-9);  // folded backwards
+  EXPECT_LT(two_bone_ik(sk, hinge, 1, 2, 3, target, Vector3d(0, 0, -1)), 1e-9);
+  EXPECT_NEAR(knee_angle(hinge), -flexion, 1e-9);
+  const data::WorldPose w = forward_kinematics(sk, hinge);
+  EXPECT_LT((w.position[3] - target).norm(), 1e-9);
+  EXPECT_NEAR((w.position[3] - w.position[2]).norm(), 0.5, 1e-12);
+  // Out of reach: straight (no flexion), pointing at the target.
+  LocalPose far = start;
+  EXPECT_NEAR(two_bone_ik(sk, far, 1, 2, 3, Vector3d(0, -0.5, 0), Vector3d(0, 0, -1)), 0.5, 1e-5);
+  EXPECT_NEAR(knee_angle(far), 0.0, 5e-3);  // the IK stops 1 µm short of straight: 0.003 rad
+  EXPECT_LE(knee_angle(far), 0.0);
+}
+
+TEST(PipelineRagdoll, ReachableFootTargetRaisesTheAnkleInsteadOfStraighteningPastTheFreeLeg) {
+  // A 1 m leg, hip at (0, 1, 0). Lock targets farther than the free ankle keep their ground position
+  // and are raised so that the distance to the hip saturates below the leg's length; nearer targets
+  // and lying legs are left alone.
+  const Vector3d hip(0, 1, 0), down = Vector3d(0.1, -1, 0).normalized();
+  const double reach = 1.0;
+  struct Sweep {
+    double last_dist = 0, last_lift = 0, max_curvature = 0;
+  };
+  // The target slides away horizontally in n steps of `step` m.
+  auto sweep = [&](double free_dist, double step, int n) {
+    const Vector3d free_ankle = hip + free_dist * down;
+    Sweep sw;
+    std::vector<double> dists;
+    for (int i = 1; i <= n; ++i) {
+      const Vector3d target = free_ankle + Vector3d(step * i, 0, 0);
+      const Vector3d aim = reachable_foot_target(hip, target, free_ankle, reach);
+      EXPECT_EQ(aim.x(), target.x()) << free_dist << " " << i;  // the foot does not slide ...
+      EXPECT_EQ(aim.z(), target.z()) << free_dist << " " << i;
+      const double dist = (aim - hip).norm(), lift = aim.y() - target.y();
+      EXPECT_GE(dist, sw.last_dist - 1e-12) << free_dist << " " << i;  // ... the leg straightens monotonically ...
+      EXPECT_LE(dist, free_dist + 0.9 * (reach - free_dist) + 1e-12) << free_dist << " " << i;  // ... never fully
+      EXPECT_GE(lift, sw.last_lift - 1e-12) << free_dist << " " << i;
+      dists.push_back(dist);
+      sw.last_dist = dist;
+      sw.last_lift = lift;
+    }
+    for (std::size_t i = 2; i < dists.size(); ++i)
+      sw.max_curvature = std::max(sw.max_curvature, std::abs(dists[i] - 2 * dists[i - 1] + dists[i - 2]));
+    return sw;
+  };
+  // Nearly straight (0.9997 m: 2.8° of bend left), the target 10 cm on (7.3 cm farther from the hip):
+  // all but 0.3 mm of that goes into raising the ankle.
+  const Sweep straight = sweep(0.9997, 0.001, 100);
+  const double excess = (hip + 0.9997 * down + Vector3d(0.1, 0, 0) - hip).norm() - 0.9997;
+  EXPECT_GT(excess, 0.01);
+  EXPECT_GT(straight.last_lift, excess - 0.0003);
+  EXPECT_LT(straight.last_lift, 1.2 * excess);
+  // Bent (0.97 m), the target 30 cm on: the leg straightens most of its 2.7 cm of room, with no kink
+  // where the saturation sets in (a hard stop would cut the distance's ~1 mm steps to 0 at once).
+  const Sweep bent = sweep(0.97, 0.003, 100);
+  EXPECT_GT(bent.last_dist, 0.97 + 0.02);
+  EXPECT_LT(bent.max_curvature, 2e-4);
+  // Targets no farther than the free ankle are left alone.
+  const Vector3d free_ankle = hip + 0.97 * down, nearer = hip + 0.95 * down;
+  EXPECT_EQ(reachable_foot_target(hip, free_ankle, free_ankle, reach), free_ankle);
+  EXPECT_EQ(reachable_foot_target(hip, nearer, free_ankle, reach), nearer);
+  // A lying leg (hip barely above the target): raising would not shorten it, so nothing changes.
+  const Vector3d low_hip(0, 0.15, 0), low_free(0.9997, 0.1, 0), low_target(1.03, 0.1, 0);
+  EXPECT_EQ(reachable_foot_target(low_hip, low_target, low_free, reach), low_target);
+}
+
 TEST(PipelineRagdoll, OdeEulerMotorAnglesAreNegatedIntrinsicXyz) {
   // The ragdoll maps DeepMimic's per-axis limits onto ODE's Euler-mode stops assuming this convention.
   ensure_ode();

@@ -115,7 +115,8 @@ data::WorldPose ClipPlayer::world_pose(double t, const Placement& placement) con
   return forward_kinematics(clip_.skeleton, p);
 }
 
-double two_bone_ik(const data::Skeleton& sk, LocalPose& pose, int top, int mid, int end, const Vector3d& target) {
+double two_bone_ik(const data::Skeleton& sk, LocalPose& pose, int top, int mid, int end, const Vector3d& target,
+                   const std::optional<Vector3d>& hinge_flex_axis) {
   if (sk.joints.at(end).parent != mid || sk.joints.at(mid).parent != top)
     throw std::invalid_argument("two_bone_ik: joints " + std::to_string(top) + ", " + std::to_string(mid) + ", " +
                                 std::to_string(end) + " are not a parent-child chain");
@@ -129,13 +130,28 @@ double two_bone_ik(const data::Skeleton& sk, LocalPose& pose, int top, int mid, 
   auto interior = [](double x, double y, double z) {
     return std::acos(std::clamp((x * x + y * y - z * z) / (2 * x * y), -1.0, 1.0));
   };
-  Vector3d axis = (H - K).cross(A - K);
-  if (axis.norm() < 1e-9) axis = w.orientation[mid] * Vector3d::UnitZ();  // straight leg: its own bend axis
-  axis.normalize();
-  // Rotating A - K about (H - K) × (A - K) by +δ opens the angle at K by δ.
-  const Quaterniond bend(Eigen::AngleAxisd(interior(a, b, c) - interior(a, b, (A - H).norm()), axis));
-  const int mid_parent = sk.joints[mid].parent;
-  pose.rotation[mid] = (w.orientation[mid_parent].conjugate() * (bend * w.orientation[mid])).normalized();
+  if (hinge_flex_axis) {
+    // In the hinge's own frame the thigh is u = K→H = −offset(mid) and the shin R(φ)v with v = offset(end),
+    // so u·R(φ)v = C + A cos φ + B sin φ, and |A − H|² = |u|² + |v|² − 2 u·R(φ)v. The straightest angle
+    // is φ_s = ψ + π (ψ = atan2(B, A)); the flexion ε from it that gives the distance c is taken on the
+    // flexing side.
+    const Vector3d n = hinge_flex_axis->normalized(), u = -sk.joints[mid].offset, v = sk.joints[end].offset;
+    const Vector3d v_perp = v - v.dot(n) * n;
+    const double C = u.dot(n) * v.dot(n), Ac = u.dot(v_perp), Bc = u.dot(n.cross(v_perp)), R = std::hypot(Ac, Bc);
+    if (R > 1e-12) {
+      const double D = 0.5 * (u.squaredNorm() + v.squaredNorm() - c * c);
+      const double flexion = M_PI - std::acos(std::clamp((D - C) / R, -1.0, 1.0));
+      pose.rotation[mid] = Quaterniond(Eigen::AngleAxisd(std::remainder(std::atan2(Bc, Ac) + M_PI + flexion, 2 * M_PI), n));
+    }
+  } else {
+    Vector3d axis = (H - K).cross(A - K);
+    if (axis.norm() < 1e-9) axis = w.orientation[mid] * Vector3d::UnitZ();  // straight leg: its own bend axis
+    axis.normalize();
+    // Rotating A - K about (H - K) × (A - K) by +δ opens the angle at K by δ.
+    const Quaterniond bend(Eigen::AngleAxisd(interior(a, b, c) - interior(a, b, (A - H).norm()), axis));
+    const int mid_parent = sk.joints[mid].parent;
+    pose.rotation[mid] = (w.orientation[mid_parent].conjugate() * (bend * w.orientation[mid])).normalized();
+  }
   w = forward_kinematics(sk, pose);
   // Hip: swing the chain so that the ankle lies on the line to the target.
   const Quaterniond swing = Quaterniond::FromTwoVectors(w.position[end] - H, target - H);
@@ -145,6 +161,25 @@ double two_bone_ik(const data::Skeleton& sk, LocalPose& pose, int top, int mid, 
   w = forward_kinematics(sk, pose);
   pose.rotation[end] = (w.orientation[mid].conjugate() * end_world).normalized();
   return (w.position[end] - target).norm();
+}
+
+Vector3d reachable_foot_target(const Vector3d& hip, const Vector3d& target, const Vector3d& free_ankle, double reach,
+                               double soft) {
+  const Vector3d rel = target - hip;
+  const double d = rel.norm(), d_free = (free_ankle - hip).norm();
+  if (!(d > d_free)) return target;
+  // The extra distance saturates at R: the free leg's room to straighten (90 % of it, so the knee keeps
+  // some bend) or soft × reach, whichever is less.
+  const double R = std::min(soft * reach, 0.9 * std::max(0.0, reach - d_free));
+  const double d_soft = R > 1e-9 ? d_free + R * std::tanh((d - d_free) / R) : d_free;
+  const double u = std::clamp((-rel.y() / reach - 0.5) / 0.3, 0.0, 1.0), upright = u * u * (3 - 2 * u);
+  const double aim = d + upright * (d_soft - d);
+  if (aim >= d) return target;
+  const double ground2 = rel.x() * rel.x() + rel.z() * rel.z();
+  if (aim * aim <= ground2) return hip + rel * (aim / d);  // no height is low enough: shorten along the leg
+  Vector3d out = target;
+  out.y() = hip.y() - std::sqrt(aim * aim - ground2);
+  return out;
 }
 
 std::array<Vector3d, data::kCanonicalJoints> canonical(const data::WorldPose& pose, const data::JointMap& map) {

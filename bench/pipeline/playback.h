@@ -18,6 +18,7 @@
 
 #include <Eigen/Geometry>
 #include <array>
+#include <optional>
 #include <vector>
 
 #include "datasets_tools/deepmimic.h"
@@ -50,11 +51,31 @@ struct LocalPose {
 data::WorldPose forward_kinematics(const data::Skeleton& skeleton, const LocalPose& pose);
 
 /// Two-bone IK on a kinematic pose: moves joint `end` (an ankle) as close to `target` (world, m) as
-/// the chain allows by re-bending `mid` (the knee) in the plane it bends in now and then swinging
-/// `top` (the hip) toward the target. `end` keeps its world orientation (the foot does not turn);
-/// nothing above `top` moves. `top` must be `mid`'s parent and `mid` `end`'s. Returns the distance
-/// left between `end` and `target` (m; > 0 when the target is out of reach).
-double two_bone_ik(const data::Skeleton& skeleton, LocalPose& pose, int top, int mid, int end, const Eigen::Vector3d& target);
+/// the chain allows by re-bending `mid` (the knee) and then swinging `top` (the hip) toward the target.
+/// `end` keeps its world orientation (the foot does not turn); nothing above `top` moves. `top` must be
+/// `mid`'s parent and `mid` `end`'s. Returns the distance left between `end` and `target` (m; > 0 when
+/// the target is out of reach).
+/// Without `hinge_flex_axis` the knee re-bends in the plane it bends in now. With it, `mid` is a hinge
+/// about that axis (unit, in the frame `mid`'s local rotation acts in) whose positive rotation flexes
+/// it from its straightest angle (its rotation is replaced by one about that axis, so its rest
+/// rotation must be the identity, as DeepMimic's knees' is): the knee is set to the flexion that
+/// reaches the target on that side, whichever side it was on (a near-straight knee a hair past straight, re-bent in its own plane,
+/// would fold backwards).
+double two_bone_ik(const data::Skeleton& skeleton, LocalPose& pose, int top, int mid, int end, const Eigen::Vector3d& target,
+                   const std::optional<Eigen::Vector3d>& hinge_flex_axis = std::nullopt);
+
+/// Where two-bone IK should aim a planted foot held at `target` (world, m; y up) by a leg whose hip is
+/// at `hip`, whose unmodified ankle is at `free_ankle`, and whose length straight is `reach`. Knee
+/// angle is a steep function of hip-to-ankle distance near full extension (the last 0.03 % of the
+/// leg's length straightens the last 3° of bend), so a lock that asks a nearly straight leg for a
+/// few mm more snaps the knee straight and back, a jerk at the knee. Here the distance beyond the
+/// free ankle's saturates smoothly (tanh) below `reach`, within `soft` × reach and at most 90 % of
+/// the room the free leg has left, and the rest is taken up by raising the ankle with its ground
+/// position kept: a heel rising, not a planted foot sliding. Only for an upright leg (hip at least
+/// 0.5 × reach above the target, fully from 0.8 × reach): in a lying pose "up" is no direction that
+/// shortens the leg. Returns `target` unchanged when it is no farther than the free ankle.
+Eigen::Vector3d reachable_foot_target(const Eigen::Vector3d& hip, const Eigen::Vector3d& target,
+                                      const Eigen::Vector3d& free_ankle, double reach, double soft = 0.03);
 
 class ClipPlayer {
  public:

@@ -830,6 +830,19 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
   const std::array<std::array<int, 3>, 2> legs{
       {{character_.find("left_hip"), character_.find("left_knee"), character_.find("left_ankle")},
        {character_.find("right_hip"), character_.find("right_knee"), character_.find("right_ankle")}}};
+  // Each leg's length straight, and its knee's flexing axis: DeepMimic knees are revolute about z (no
+  // attach rotation) with limits [−π, 0], so flexion is a negative rotation (the sign is read from the
+  // limits).
+  std::array<double, 2> leg_reach{};
+  std::array<std::optional<Vector3d>, 2> knee_flex;
+  for (std::size_t i = 0; i < 2; ++i) {
+    const auto& leg = legs[i];
+    if (leg[1] <= 0 || leg[2] <= 0) continue;
+    leg_reach[i] = sk.joints[static_cast<std::size_t>(leg[1])].offset.norm() + sk.joints[static_cast<std::size_t>(leg[2])].offset.norm();
+    const auto& knee = character_.joints[static_cast<std::size_t>(leg[1])];
+    if (knee.type == dm::JointType::Revolute && knee.attach_rotation.angularDistance(Quaterniond::Identity()) < 1e-9)
+      knee_flex[i] = Vector3d(0, 0, knee.lim_high[0] <= 0 ? -1.0 : 1.0);
+  }
   int mocap_from = blend_frames;  // the first frame shown exactly as the clip from there on
   for (int k = 1; k <= blend_frames + after_frames; ++k) {
     if (k == blend_frames + 1) res.trace.phase("mocap");
@@ -890,8 +903,12 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
           if (u >= 1.0) lock.offset.setZero();
         }
         const auto& leg = legs[static_cast<std::size_t>(i)];
-        if (!lock.offset.isZero() && leg[0] > 0 && leg[1] > 0 && leg[2] > 0)
-          two_bone_ik(sk, shown, leg[0], leg[1], leg[2], free[f] + lock.offset);
+        if (!lock.offset.isZero() && leg[0] > 0 && leg[1] > 0 && leg[2] > 0) {
+          const Vector3d hip = forward_kinematics(sk, shown).position[static_cast<std::size_t>(leg[0])];
+          const Vector3d goal = reachable_foot_target(hip, free[f] + lock.offset, free[f], leg_reach[static_cast<std::size_t>(i)],
+                                                      config_.foot_lock_soft_reach);
+          two_bone_ik(sk, shown, leg[0], leg[1], leg[2], goal, knee_flex[static_cast<std::size_t>(i)]);
+        }
         if (lock.on || !lock.offset.isZero()) mocap_from = std::max(mocap_from, k + 1);
       }
     }

@@ -78,9 +78,11 @@ struct TransitionConfig {
   double handoff_dist = 0.25;
   /// With docking the settle closes a larger gap (its springs pull every link onto the matched frame),
   /// so a farther match is close enough and the hand-off comes sooner, before more of the falls a
-  /// hit would start: Zordan et al.'s "return as soon as possible". Without docking, PD alone leaves a
-  /// far pose short of its frame, and the early hand-off is kept to close matches.
-  double docking_handoff_dist = 0.35;
+  /// hit would start: Zordan et al.'s "return as soon as possible" (before the ground, "while the
+  /// interaction forces are still taking place"). It also catches most of the `fall` kind's
+  /// knock-downs before they fall (docs/transitions.md). Without docking, PD alone leaves a far pose
+  /// short of its frame, and the early hand-off is kept to close matches.
+  double docking_handoff_dist = 0.6;
   /// The distance this run hands off at.
   double handoff_dist_used() const { return docking ? docking_handoff_dist : handoff_dist; }
   /// Dock toward the playing matched clip (its frame advances with the settle time) instead of the
@@ -118,6 +120,10 @@ struct TransitionConfig {
   /// s: a lock that takes hold after the blend's first frame reaches its full offset over this time
   /// (taking hold at once kinks the foot's path: a jerk).
   double foot_lock_ease_s = 4.0 / 60.0;
+  /// Fraction of the leg's length by which a lock may straighten a leg past its free pose before the
+  /// rest is taken up by raising the ankle (reachable_foot_target: a lock that asks a nearly straight
+  /// leg for more snaps the knee; 0: all of it is taken up by the ankle).
+  double foot_lock_soft_reach = 0.03;
   double lead_in = 0.3;          ///< s of mocap before the impact in traces
   double fps = 60.0;             ///< trace / scoring frame rate
   int latency_repeats = 5;
