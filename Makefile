@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling scaling-large streams transitions-full hard test test-asan gate fuzz clean
+.PHONY: deps build bench scaling scaling-large streams transitions-full transitions-seeds hard test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -54,6 +54,16 @@ transitions-full: build
 	  --out results/transitions-full/tau$$tau/transitions || exit 1; done
 	$(PY) -m reports results/transitions-full/nodock results/transitions-full/tau0.05 results/transitions-full/tau0.1 \
 	  results/transitions-full/tau0.2 --out reports/out-transitions-full
+
+# Does the ranking of methods survive a new draw of scenarios? The default transitions run (five methods,
+# 200 scenarios, no docking) for seeds 1..10, and a report of success per seed, each method's rank and tier
+# against brute per seed, and the failure gap pooled over the distinct scenarios (docs/transitions.md);
+# about 5 minutes on 2 cores; --resume picks up a killed run.
+SEEDS ?= 1 2 3 4 5 6 7 8 9 10
+transitions-seeds: build
+	for s in $(SEEDS); do ./$(BUILD)/posebench transitions --config bench/configs/transitions.json --seed $$s \
+	  --traces 0 --resume --out results/transitions-seeds/seed$$s/transitions || exit 1; done
+	$(PY) -m reports $(foreach s,$(SEEDS),results/transitions-seeds/seed$(s)) --out reports/out-transitions-seeds
 
 # The hard (cross) query sets on Bandai (docs/benchmarks.md, "Hard query sets"); not part of `bench`, which must
 # fit in 15 minutes (this takes about 10 on 2 cores). The gate carries a small cross set of its own.

@@ -151,6 +151,11 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         if sweep is not None:
             figures.append(sweep)
             blocks.append(_fig_block(sweep))
+        seeds = fig_transitions.seed_stability(res.transitions_sweep, out_dir)
+        if seeds is not None:
+            stats = seeds.pop("stats")  # the table's input; the figure's own numbers are its series
+            figures.append(seeds)
+            blocks += [_fig_block(seeds), _tab_block(tables.transitions_seeds_table(stats))]
     else:
         note = ("transitions (no summary.json with methods)" if summary is not None else
                 next((m for m in res.missing if m.startswith("transitions")),

@@ -264,3 +264,129 @@ def keyframe_sweep(docs, out_dir):
             "title": "Transition quality vs keyframe threshold τ", "series": series,
             "caption": ("Each point is a whole transitions run on a database reduced at τ (the seed's data "
                         "reduction); the rank(r=R) rungs are relative to that run's own brute.")}
+
+
+def seed_groups(docs):
+    """The transitions summaries that differ only in their seed, as one list per shared configuration
+    (everything in "config" but "seed"), each sorted by seed; only groups of three or more seeds."""
+    import json
+
+    groups = {}
+    for d in docs or []:
+        cfg = dict((d or {}).get("config") or {})
+        seed = cfg.pop("seed", None)
+        if seed is None or not method_list(d):
+            continue
+        groups.setdefault(json.dumps(cfg, sort_keys=True, default=str), {})[seed] = d
+    return [[g[s] for s in sorted(g)] for g in groups.values() if len(g) >= 3]
+
+
+def seed_stability_stats(docs):
+    """Across summaries that differ only in their seed: per method its success rate per seed, its rank per
+    seed (by success rate, equal rates sharing a rank), its tier against brute per seed (the paired 95%
+    interval on the failure-rate gap: 'worse' above 0, 'better' below, else 'tied'), and how many seeds
+    agree with the most common ranking and tier. None unless three or more seeds share a configuration
+    (the largest such group is used)."""
+    from collections import Counter
+
+    groups = seed_groups(docs)
+    if not groups:
+        return None
+    runs = max(groups, key=len)
+    seeds = [r["config"]["seed"] for r in runs]
+    methods = [m for m in method_order(runs[0]) if all(any(x["method"] == m for x in method_list(r)) for r in runs)]
+    success = {m: [] for m in methods}
+    ranks, tiers, gaps = [], {m: [] for m in methods}, {m: [] for m in methods}
+    for r in runs:
+        by = {x["method"]: x for x in method_list(r)}
+        rates = {m: _number(by[m].get("success_rate")) for m in methods}
+        for m in methods:
+            success[m].append(rates[m])
+        distinct = sorted({v for v in rates.values() if math.isfinite(v)}, reverse=True)
+        ranks.append(tuple(distinct.index(rates[m]) + 1 if math.isfinite(rates[m]) else None for m in methods))
+        for m in methods:
+            mean, lo, hi = _delta(by[m], "failed")
+            gaps[m].append((mean, lo, hi))
+            tiers[m].append("worse" if lo > 0 else "better" if hi < 0 else "tied" if math.isfinite(mean) else None)
+    modal, modal_n = Counter(ranks).most_common(1)[0]
+    pooled, n_distinct = _pooled_failure_gaps(runs, methods)
+    per = {}
+    for i, m in enumerate(methods):
+        rank_c = Counter(rk[i] for rk in ranks).most_common(1)[0]
+        tier_c = Counter(tiers[m]).most_common(1)[0]
+        per[m] = {"success": success[m], "ranks": [rk[i] for rk in ranks], "modal_rank": rank_c[0],
+                  "modal_rank_seeds": rank_c[1], "tiers": tiers[m], "modal_tier": tier_c[0],
+                  "modal_tier_seeds": tier_c[1], "failed_gap": gaps[m], "pooled_failed_gap": pooled.get(m)}
+    return {"seeds": seeds, "methods": methods, "per_method": per, "modal_ranking": list(modal),
+            "pooled_scenarios": n_distinct,
+            "modal_ranking_seeds": modal_n, "docking": bool(runs[0]["config"].get("docking")),
+            "scenarios": runs[0]["config"].get("scenarios")}
+
+
+def _pooled_failure_gaps(runs, methods, resamples=10_000, seed=12):
+    """Every method's failure-rate gap to brute pooled over the seeds' scenarios, each distinct scenario once
+    (seeds draw from one finite grid, so the same scenario recurs, and its outcome is deterministic; its id
+    without the leading draw number names it): (mean, ci95_lo, ci95_hi) from a paired percentile bootstrap
+    (numpy default_rng(seed)), and the number of distinct scenarios paired. {} without brute records."""
+    import numpy as np
+
+    failed = {}
+    for r in runs:
+        for sc in r.get("scenarios") or []:
+            key = str(sc.get("scenario_id", "")).split("_", 1)[-1]
+            failed.setdefault(key, {})[sc.get("method")] = 0.0 if sc.get("success") else 1.0
+    keys = sorted(k for k, v in failed.items() if "brute" in v)
+    if not keys:
+        return {}, 0
+    out = {}
+    for m in methods:
+        d = np.array([failed[k][m] - failed[k]["brute"] for k in keys if m in failed[k]])
+        if not len(d):
+            continue
+        rng = np.random.default_rng(seed)  # the same resamples for every method with the same pairs
+        means = np.concatenate([d[rng.integers(0, len(d), size=(min(1000, resamples - i), len(d)))].mean(axis=1)
+                                for i in range(0, resamples, 1000)])
+        out[m] = (float(d.mean()), float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5)))
+    return out, len(keys)
+
+
+def seed_stability(docs, out_dir):
+    """Success rate per seed for every method, and each method's failure-rate gap to brute with its paired
+    interval per seed: whether a ranking of methods survives a new draw of scenarios. None unless three
+    or more seeds share a configuration (make transitions-seeds)."""
+    st = seed_stability_stats(docs)
+    if st is None:
+        return None
+    seeds, methods, per = st["seeds"], st["methods"], st["per_method"]
+    fig, (a, b) = plt.subplots(1, 2, layout='constrained', figsize=(15, 4.2))
+    for i, m in enumerate(methods):
+        a.plot(range(len(seeds)), [100 * v for v in per[m]["success"]], "o-", ms=4, lw=1,
+               label=m, alpha=0.85, zorder=3 - 0.1 * i)
+        off = (i - (len(methods) - 1) / 2) * 0.8 / max(1, len(methods))
+        for k, (mean, lo, hi) in enumerate(per[m]["failed_gap"]):
+            if not math.isfinite(mean):
+                continue
+            excl = lo > 0 or hi < 0
+            b.errorbar([k + off], [100 * mean], yerr=[[100 * (mean - lo)], [100 * (hi - mean)]], fmt="o", ms=3,
+                       capsize=2, color=f"C{i}", mec="#c0392b" if excl else f"C{i}", mew=1.5 if excl else 0.5,
+                       label=m if k == 0 else None)
+    for ax in (a, b):
+        ax.set_xticks(range(len(seeds)), [str(s) for s in seeds])
+        ax.set_xlabel("scenario seed")
+    a.set_ylabel("success rate (%)")
+    b.set_ylabel("failure-rate gap to brute (points, 95% interval)")
+    b.axhline(0, color="#888888", lw=0.8)
+    a.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=min(5, len(methods)))
+    b.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=min(5, len(methods)))
+    fig.suptitle(f"Method ranking across {len(seeds)} scenario seeds ({st['scenarios']} scenarios each"
+                 f"{', docking' if st['docking'] else ''}): the full ranking by success rate is the most common "
+                 f"one in {st['modal_ranking_seeds']} of {len(seeds)}")
+    name = save(fig, out_dir, "transitions_seeds.png")
+    series = {"seeds": seeds, "success_rate": {m: clean(per[m]["success"]) for m in methods},
+              "failed_gap": {m: [clean(list(g)) for g in per[m]["failed_gap"]] for m in methods}}
+    return {"id": "transitions:seeds", "file": name, "kind": "transitions-seeds",
+            "title": "Transition ranking across scenario seeds", "series": series, "stats": st,
+            "caption": ("Each seed draws another 200 scenarios from the same kinds; everything else is the same. "
+                        "Right: the paired gap in failure rate to brute per seed (a red edge: the interval "
+                        "excludes 0). A ranking whose order changes from seed to seed, with intervals that hold "
+                        "0, is within the scenarios' luck.")}

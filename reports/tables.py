@@ -323,3 +323,28 @@ def lsh_defaults_table(records):
                  "re-ranked at most 10% of the base). \"Missed: no measured lsh setting reaches it\" covers "
                  "only the settings in this run; docs/benchmarks.md ('Hard query sets') lists the wider sweep. "
                  "Latencies are single-query means on one thread, brute's from the same run.")
+
+
+def transitions_seeds_table(stats):
+    """From fig_transitions.seed_stability_stats: per method its success over the seeds, its most common rank
+    and tier against brute, and in how many seeds each holds."""
+    n = len(stats["seeds"])
+    rows = []
+    for m in stats["methods"]:
+        p = stats["per_method"][m]
+        vals = [v for v in p["success"] if math.isfinite(v)]
+        succ = (f"{100 * sum(vals) / len(vals):.1f}% ({100 * min(vals):.1f}–{100 * max(vals):.1f})" if vals else "—")
+        g = p.get("pooled_failed_gap")
+        pooled = "—" if not g else f"{100 * g[0]:+.2f} [{100 * g[1]:+.2f}, {100 * g[2]:+.2f}]"
+        rows.append([m, succ, f"{p['modal_rank']} in {p['modal_rank_seeds']}/{n}",
+                     f"{p['modal_tier']} in {p['modal_tier_seeds']}/{n}", pooled])
+    return table("Ranking across scenario seeds",
+                 ["method", "success: mean (min–max)", "rank by success (most common)", "vs brute on failures",
+                  "pooled failure gap (points)"],
+                 rows,
+                 f"Ranks by success rate per seed, equal rates sharing a rank; the whole ranking is the most common "
+                 f"one in {stats['modal_ranking_seeds']} of {n} seeds. 'vs brute': worse or better when the paired "
+                 f"95% interval on the failure-rate gap excludes 0, else tied. Pooled: the gap to brute over the "
+                 f"{stats.get('pooled_scenarios', 0)} distinct scenarios of all seeds (each once), mean [paired "
+                 f"bootstrap 95% interval]; an interval that excludes 0 tells the method from brute where one seed "
+                 f"cannot.")

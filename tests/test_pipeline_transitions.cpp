@@ -370,9 +370,9 @@ TEST(PipelineTransitions, LocksOnLowSwingFeetCutSkateWithoutAddingJerk) {
   const std::string report = "skate total " + std::to_string(now.skate) + " cm (before " + std::to_string(before.skate) +
                              "), over 5 cm " + std::to_string(now.skating) + " (before " + std::to_string(before.skating) +
                              "), jerk over 3 " + std::to_string(now.jerky) + " (before " + std::to_string(before.jerky) + ")";
-  EXPECT_LT(now.skate, 0.7 * before.skate) << report;  // observed 27 cm against 68
+  EXPECT_LT(now.skate, 0.7 * before.skate) << report;  // observed 13 cm against 68
   EXPECT_LE(now.skating + 2, before.skating) << report;  // observed 0 against 5
-  EXPECT_LE(now.jerky, before.jerky + 1) << report;      // observed 2 against 2
+  EXPECT_LE(now.jerky, before.jerky + 1) << report;      // observed 0 against 0
 }
 
 TEST(PipelineTransitions, BlendPlacesTheClipsPlantedFeetOnTheRagdolls) {

@@ -280,3 +280,40 @@ def test_keyframe_sweep_plots_quality_against_tau(tmp_path):
     assert f["series"]["success_rate"]["brute"] == [0.5, 0.4]
     assert f["series"]["blend_jump_cm_mean"]["brute"] == [20.0, 22.0]
     assert (tmp_path / f["file"]).is_file()
+
+
+def test_seed_stability_ranks_methods_per_seed_and_pools_distinct_scenarios(tmp_path):
+    from reports import fig_transitions, tables
+
+    def doc(seed, rates, failing, docking=False):
+        # rates: success rate per method; failing: {method: [scenario ids that failed]} over ids a, b, c, d.
+        ms = {m: {"kinds": {"all": {"success_rate": r, "search_latency_us_mean": 1.0 + i,
+                                    "delta_vs_brute": {"failed": {"mean": 0.0, "ci95_lo": -0.1, "ci95_hi": 0.1}}}}}
+              for i, (m, r) in enumerate(rates.items())}
+        sc = [{"method": m, "scenario_id": f"s{n:03d}_{k}", "success": k not in failing.get(m, [])}
+              for m in rates for n, k in enumerate("abcd")]
+        return {"config": {"seed": seed, "docking": docking, "scenarios": 4}, "methods": ms, "scenarios": sc}
+
+    d1 = doc(1, {"brute": 0.75, "kdtree": 0.75, "lsh": 0.5}, {"brute": ["a"], "kdtree": ["a"], "lsh": ["a", "b"]})
+    d2 = doc(2, {"brute": 0.75, "kdtree": 0.75, "lsh": 0.75}, {"brute": ["a"], "kdtree": ["a"], "lsh": ["a"]})
+    d3 = doc(3, {"brute": 1.0, "kdtree": 1.0, "lsh": 0.75}, {"lsh": ["c"]})
+    d3["methods"]["lsh"]["kinds"]["all"]["delta_vs_brute"]["failed"] = {"mean": 0.25, "ci95_lo": 0.05, "ci95_hi": 0.5}
+    assert fig_transitions.seed_stability_stats([d1, d2]) is None           # two seeds: nothing
+    assert fig_transitions.seed_stability_stats([d1, d2, doc(3, {"brute": 1.0}, {}, docking=True)]) is None
+    st = fig_transitions.seed_stability_stats([d3, d1, d2])
+    assert st["seeds"] == [1, 2, 3]
+    lsh = st["per_method"]["lsh"]
+    assert lsh["ranks"] == [2, 1, 2] and lsh["modal_rank"] == 2 and lsh["modal_rank_seeds"] == 2
+    assert st["per_method"]["brute"]["ranks"] == [1, 1, 1]
+    assert lsh["tiers"] == ["tied", "tied", "worse"] and lsh["modal_tier_seeds"] == 2
+    # Pooled over the distinct scenarios a, b, c, d, each once (ids without the draw number; a real run's
+    # repeat has the same outcome, here the last seed's counts): lsh failed c, brute none -> +0.25.
+    assert st["pooled_scenarios"] == 4
+    mean, lo, hi = lsh["pooled_failed_gap"]
+    assert mean == 0.25 and 0.0 <= lo <= mean <= hi <= 1.0 and hi > lo
+    assert st["per_method"]["kdtree"]["pooled_failed_gap"] == (0.0, 0.0, 0.0)
+    f = fig_transitions.seed_stability([d1, d2, d3], str(tmp_path))
+    assert (tmp_path / f["file"]).is_file() and f["series"]["seeds"] == [1, 2, 3]
+    t = tables.transitions_seeds_table(f["stats"])
+    rows = {r[0]: r for r in t["rows"]}
+    assert rows["lsh"][2] == "2 in 2/3" and rows["lsh"][3] == "tied in 2/3" and rows["lsh"][4].startswith("+25.00")
