@@ -101,18 +101,31 @@ TEST(PipelineRagdoll, PlacedFromMocapFrameMatchesForwardKinematics) {
   }
 }
 
-TEST(PipelineRagdoll, TwoBoneIkReachesTargetsKeepsBonesAndTheFootsOrientation) {
-  // pelvis -> hip -> knee -> ankle, thigh and shin 0.5 m each, hanging straight down from the hip at
-  // (0, 1, 0), the knee slightly bent forward; the foot turned 30° about y.
+namespace {
+
+// pelvis -> hip -> knee -> ankle, thigh and shin 0.5 m each, hanging straight down from the hip at
+// (0, 1, 0), the knee turned `knee` rad about z (DeepMimic's knees flex by negative angles).
+struct TestLeg {
   data::Skeleton sk;
-  sk.joints = {{"pelvis", -1, Vector3d::Zero(), false},
-               {"hip", 0, Vector3d(0, 0, 0), false},
-               {"knee", 1, Vector3d(0, -0.5, 0), false},
-               {"ankle", 2, Vector3d(0, -0.5, 0), false}};
-  LocalPose p;
-  p.root_position = Vector3d(0, 1, 0);
-  p.rotation.assign(4, Quaterniond::Identity());
-  p.rotation[2] = Quaterniond(Eigen::AngleAxisd(-0.2, Vector3d::UnitZ()));
+  LocalPose pose;
+};
+TestLeg test_leg(double knee) {
+  TestLeg leg;
+  leg.sk.joints = {{"pelvis", -1, Vector3d::Zero(), false},
+                   {"hip", 0, Vector3d(0, 0, 0), false},
+                   {"knee", 1, Vector3d(0, -0.5, 0), false},
+                   {"ankle", 2, Vector3d(0, -0.5, 0), false}};
+  leg.pose.root_position = Vector3d(0, 1, 0);
+  leg.pose.rotation.assign(4, Quaterniond::Identity());
+  leg.pose.rotation[2] = Quaterniond(Eigen::AngleAxisd(knee, Vector3d::UnitZ()));
+  return leg;
+}
+
+}  // namespace
+
+TEST(PipelineRagdoll, TwoBoneIkReachesTargetsKeepsBonesAndTheFootsOrientation) {
+  // The test leg, the knee slightly bent forward; the foot turned 30° about y.
+  auto [sk, p] = test_leg(-0.2);
   p.rotation[3] = Quaterniond(Eigen::AngleAxisd(0.2, Vector3d::UnitZ())) * Quaterniond(Eigen::AngleAxisd(0.5236, Vector3d::UnitY()));
   const Quaterniond foot = forward_kinematics(sk, p).orientation[3];
   // Reachable (0.9 m from the hip): reached, bones unchanged, the foot keeps its world orientation.
@@ -134,18 +147,10 @@ TEST(PipelineRagdoll, TwoBoneIkReachesTargetsKeepsBonesAndTheFootsOrientation) {
 }
 
 TEST(PipelineRagdoll, HingeIkFlexesTheKneeOnItsOwnSideEvenFromAHyperextendedStart) {
-  // The leg of the test above, the knee 0.02 rad past straight (flexion is a negative rotation about z,
-  // as DeepMimic's knees'), aimed at a point 0.9 m from the hip. Re-bent in the plane it bends in now,
-  // the knee folds the wrong way (positive angle); as a hinge with its flexing axis it bends forward.
-  data::Skeleton sk;
-  sk.joints = {{"pelvis", -1, Vector3d::Zero(), false},
-               {"hip", 0, Vector3d(0, 0, 0), false},
-               {"knee", 1, Vector3d(0, -0.5, 0), false},
-               {"ankle", 2, Vector3d(0, -0.5, 0), false}};
-  LocalPose start;
-  start.root_position = Vector3d(0, 1, 0);
-  start.rotation.assign(4, Quaterniond::Identity());
-  start.rotation[2] = Quaterniond(Eigen::AngleAxisd(0.02, Vector3d::UnitZ()));
+  // The test leg, the knee 0.02 rad past straight, aimed at a point 0.9 m from the hip. Re-bent in the
+  // plane it bends in now, the knee folds the wrong way (positive angle); as a hinge with its flexing
+  // axis it bends forward.
+  const auto [sk, start] = test_leg(0.02);
   const Vector3d target(0.2, 1 - std::sqrt(0.9 * 0.9 - 0.2 * 0.2), 0.0);
   auto knee_angle = [](const LocalPose& p) { return Eigen::AngleAxisd(p.rotation[2]).angle() * Eigen::AngleAxisd(p.rotation[2]).axis().z(); };
   const double flexion = 2 * std::acos(0.9);  // interior angle π − flexion for 0.5 / 0.5 / 0.9 m
