@@ -294,7 +294,9 @@ def seed_stability_stats(docs):
         return None
     runs = max(groups, key=len)
     seeds = [r["config"]["seed"] for r in runs]
-    methods = [m for m in method_order(runs[0]) if all(any(x["method"] == m for x in method_list(r)) for r in runs)]
+    # brute first (the reference), then by search latency.
+    order = sorted(method_order(runs[0]), key=lambda m: m != "brute")
+    methods = [m for m in order if all(any(x["method"] == m for x in method_list(r)) for r in runs)]
     success = {m: [] for m in methods}
     ranks, tiers, gaps = [], {m: [] for m in methods}, {m: [] for m in methods}
     for r in runs:
@@ -386,7 +388,7 @@ def seed_stability(docs, out_dir):
               "failed_gap": {m: [clean(list(g)) for g in per[m]["failed_gap"]] for m in methods}}
     return {"id": "transitions:seeds", "file": name, "kind": "transitions-seeds",
             "title": "Transition ranking across scenario seeds", "series": series, "stats": st,
-            "caption": ("Each seed draws another 200 scenarios from the same kinds; everything else is the same. "
-                        "Right: the paired gap in failure rate to brute per seed (a red edge: the interval "
+            "caption": (f"Each seed draws another {st['scenarios']} scenarios from the same kinds; everything "
+                        "else is the same. Right: the paired gap in failure rate to brute per seed (a red edge: the interval "
                         "excludes 0). A ranking whose order changes from seed to seed, with intervals that hold "
                         "0, is within the scenarios' luck.")}
