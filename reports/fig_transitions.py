@@ -10,8 +10,12 @@ entry, with "method", "latency_us_mean" and "by_kind"); a schema-1 list of rows 
 
 from __future__ import annotations
 
+import json
 import math
 import re
+from collections import Counter
+
+import numpy as np
 
 from .load import _number
 from .plotting import Styles, clean, plt, save
@@ -269,8 +273,6 @@ def keyframe_sweep(docs, out_dir):
 def seed_groups(docs):
     """The transitions summaries that differ only in their seed, as one list per shared configuration
     (everything in "config" but "seed"), each sorted by seed; only groups of three or more seeds."""
-    import json
-
     groups = {}
     for d in docs or []:
         cfg = dict((d or {}).get("config") or {})
@@ -287,8 +289,6 @@ def seed_stability_stats(docs):
     interval on the failure-rate gap: 'worse' above 0, 'better' below, else 'tied'), and how many seeds
     agree with the most common ranking and tier. None unless three or more seeds share a configuration
     (the largest such group is used)."""
-    from collections import Counter
-
     groups = seed_groups(docs)
     if not groups:
         return None
@@ -296,11 +296,11 @@ def seed_stability_stats(docs):
     seeds = [r["config"]["seed"] for r in runs]
     # brute first (the reference), then by search latency.
     order = sorted(method_order(runs[0]), key=lambda m: m != "brute")
-    methods = [m for m in order if all(any(x["method"] == m for x in method_list(r)) for r in runs)]
+    rows = [{x["method"]: x for x in method_list(r)} for r in runs]
+    methods = [m for m in order if all(m in by for by in rows)]
     success = {m: [] for m in methods}
     ranks, tiers, gaps = [], {m: [] for m in methods}, {m: [] for m in methods}
-    for r in runs:
-        by = {x["method"]: x for x in method_list(r)}
+    for by in rows:
         rates = {m: _number(by[m].get("success_rate")) for m in methods}
         for m in methods:
             success[m].append(rates[m])
@@ -310,7 +310,7 @@ def seed_stability_stats(docs):
             mean, lo, hi = _delta(by[m], "failed")
             gaps[m].append((mean, lo, hi))
             tiers[m].append("worse" if lo > 0 else "better" if hi < 0 else "tied" if math.isfinite(mean) else None)
-    modal, modal_n = Counter(ranks).most_common(1)[0]
+    modal_n = Counter(ranks).most_common(1)[0][1]
     pooled, n_distinct = _pooled_failure_gaps(runs, methods)
     per = {}
     for i, m in enumerate(methods):
@@ -319,8 +319,7 @@ def seed_stability_stats(docs):
         per[m] = {"success": success[m], "ranks": [rk[i] for rk in ranks], "modal_rank": rank_c[0],
                   "modal_rank_seeds": rank_c[1], "tiers": tiers[m], "modal_tier": tier_c[0],
                   "modal_tier_seeds": tier_c[1], "failed_gap": gaps[m], "pooled_failed_gap": pooled.get(m)}
-    return {"seeds": seeds, "methods": methods, "per_method": per, "modal_ranking": list(modal),
-            "pooled_scenarios": n_distinct,
+    return {"seeds": seeds, "methods": methods, "per_method": per, "pooled_scenarios": n_distinct,
             "modal_ranking_seeds": modal_n, "docking": bool(runs[0]["config"].get("docking")),
             "scenarios": runs[0]["config"].get("scenarios")}
 
@@ -330,8 +329,6 @@ def _pooled_failure_gaps(runs, methods, resamples=10_000, seed=12):
     (seeds draw from one finite grid, so the same scenario recurs, and its outcome is deterministic; its id
     without the leading draw number names it): (mean, ci95_lo, ci95_hi) from a paired percentile bootstrap
     (numpy default_rng(seed)), and the number of distinct scenarios paired. {} without brute records."""
-    import numpy as np
-
     failed = {}
     for r in runs:
         for sc in r.get("scenarios") or []:
@@ -389,6 +386,6 @@ def seed_stability(docs, out_dir):
     return {"id": "transitions:seeds", "file": name, "kind": "transitions-seeds",
             "title": "Transition ranking across scenario seeds", "series": series, "stats": st,
             "caption": (f"Each seed draws another {st['scenarios']} scenarios from the same kinds; everything "
-                        "else is the same. Right: the paired gap in failure rate to brute per seed (a red edge: the interval "
-                        "excludes 0). A ranking whose order changes from seed to seed, with intervals that hold "
+                        "else is the same. Right: the paired gap in failure rate to brute per seed (a red edge: "
+                        "the interval excludes 0). A ranking whose order changes from seed to seed, with intervals that hold "
                         "0, is within the scenarios' luck.")}

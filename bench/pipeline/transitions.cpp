@@ -870,7 +870,9 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
     const Canon& rn = reference.back();
     const Canon& rp = reference[reference.size() - 2];
     if (config_.foot_lock) {
-      const Canon free = canonical(forward_kinematics(sk, shown), map_);
+      // The pose before the locks' IK: each lock moves only its own leg, so the hips stay where this has them.
+      const data::WorldPose free_world = forward_kinematics(sk, shown);
+      const Canon free = canonical(free_world, map_);
       for (int i = 0; i < 2; ++i) {
         const int f = feet[static_cast<std::size_t>(i)];
         Lock& lock = locks[static_cast<std::size_t>(i)];
@@ -904,7 +906,7 @@ double TransitionRunner::blend_into_mocap(const Ragdoll& r, const Match& mt, Sce
         }
         const auto& leg = legs[static_cast<std::size_t>(i)];
         if (!lock.offset.isZero() && leg[0] > 0 && leg[1] > 0 && leg[2] > 0) {
-          const Vector3d hip = forward_kinematics(sk, shown).position[static_cast<std::size_t>(leg[0])];
+          const Vector3d& hip = free_world.position[static_cast<std::size_t>(leg[0])];
           const Vector3d goal = reachable_foot_target(hip, free[f] + lock.offset, free[f], leg_reach[static_cast<std::size_t>(i)],
                                                       config_.foot_lock_soft_reach);
           two_bone_ik(sk, shown, leg[0], leg[1], leg[2], goal, knee_flex[static_cast<std::size_t>(i)]);
