@@ -318,16 +318,11 @@ BalanceReference balance_reference(const Ragdoll& r, const data::WorldPose& pose
   return ref;
 }
 
-BalanceState apply_balance(const Ragdoll& r, const PdController& pd, const BalanceReference& ref, PoseTarget& target,
-                           const BalanceGains& g) {
-  const auto& c = r.character();
-  BalanceState out;
-  out.support = support_state(r);
-  const SupportState& sup = out.support;
-  const data::WorldPose pose = r.joint_pose();
-  const Vector3d com = r.com(), v = r.com_velocity();
-  const int chest = c.find("chest");
-  const double tilt = tilt_of(pose.orientation[chest >= 0 ? chest : 0]);
+namespace {
+
+// The tests that need no support: the chest tilted beyond the reference's, the COM sunk below it.
+void lost_without_support(double tilt, const Vector3d& com, const BalanceReference& ref, const BalanceGains& g,
+                          BalanceState& out) {
   if (tilt > ref.torso_tilt + g.tilt_margin) {
     out.lost = true;
     out.why = "torso tilt";
@@ -335,45 +330,29 @@ BalanceState apply_balance(const Ragdoll& r, const PdController& pd, const Balan
     out.lost = true;
     out.why = "sinking";
   }
-  if (sup.feet_down == 0) return out;  // flight (running): nothing to push against
+}
 
-  // The reference's COM relative to ITS stance ankles, carried over to ours: pose and COM targets agree.
+// The reference's COM relative to ITS stance ankles, carried over to ours: pose and COM targets agree.
+Vector3d desired_com(const SupportState& sup, const data::WorldPose& pose, const BalanceReference& ref, int la, int ra) {
   Vector3d ours = Vector3d::Zero(), theirs = Vector3d::Zero();
-  const int la = pd.left_ankle(), ra = pd.right_ankle();
   if (sup.left_down) { ours += pose.position[la]; theirs += ref.left_ankle; }
   if (sup.right_down) { ours += pose.position[ra]; theirs += ref.right_ankle; }
   ours /= sup.feet_down;
   theirs /= sup.feet_down;
-  const Vector3d com_des = ours + (ref.com - theirs);
-  const Vector2d cp_des = capture_point(Vector3d(com_des.x(), ref.com.y(), com_des.z()), ref.com_velocity,
-                                        r.options().gravity);
-  out.cp_error = cp_des - sup.capture_point;
-  if (g.capture_point_test && sup.cp_outside > g.cp_margin && out.cp_error.norm() > g.cp_deviation && !out.lost) {
-    out.lost = true;
-    out.why = "capture point";
-  }
+  return ours + (ref.com - theirs);
+}
 
-  // Virtual force on the COM from the capture-point error (horizontal), capped.
-  const double m = r.total_mass(), weight = m * std::abs(r.options().gravity);
-  Vector3d F(out.cp_error.x(), 0, out.cp_error.y());
-  F = m * g.kp * F;
-  F.x() += m * g.kd * (ref.com_velocity.x() - v.x());
-  F.z() += m * g.kd * (ref.com_velocity.z() - v.z());
-  if (F.norm() > g.max_force_fraction * weight) F *= g.max_force_fraction * weight / F.norm();
-  if (g.gravity_comp > 0 || g.kp_height > 0) {
-    const double up = m * (g.gravity_comp * std::abs(r.options().gravity) + g.kp_height * (com_des.y() - com.y()) +
-                           g.kd_height * (ref.com_velocity.y() - v.y()));
-    F.y() = std::clamp(up, 0.0, 1.5 * weight);  // the ground can only push
-  }
-  out.force = F;
-  if (target.torque.empty()) target.torque.assign(c.size(), Vector3d::Zero());
+// Jacobian transpose: each joint of a stance chain, foot upward, exerts (p_com − p_j) × F on the body
+// above it (the joint's parent; add_joint_torque puts −t there); the stance hip may hold the pelvis.
+void stance_torques(const Ragdoll& r, const data::WorldPose& pose, const SupportState& sup, const BalanceReference& ref,
+                    const BalanceGains& g, const Vector3d& com, const Vector3d& F, double weight, int la, int ra,
+                    PoseTarget& target) {
+  const auto& c = r.character();
   const Vector3d F_leg = F / sup.feet_down;
   const double load = weight / sup.feet_down;  // normal force under each stance foot
   const Quaterniond pelvis_des = yaw_of(pose.orientation[0]) * (yaw_of(ref.pelvis).conjugate() * ref.pelvis);
   for (int ankle : {la, ra}) {
     if (ankle < 0 || !(ankle == la ? sup.left_down : sup.right_down)) continue;
-    // Jacobian transpose: each joint of the stance chain, foot upward, exerts (p_com − p_j) × F on the
-    // body above it (the joint's parent; add_joint_torque puts −t there).
     for (int j = ankle; j > 0; j = c.joints[j].parent) {
       Vector3d M = (com - pose.position[j]).cross(F_leg);
       if (j == ankle) {
@@ -404,6 +383,49 @@ BalanceState apply_balance(const Ragdoll& r, const PdController& pd, const Balan
       }
     }
   }
+}
+
+}  // namespace
+
+BalanceState apply_balance(const Ragdoll& r, const PdController& pd, const BalanceReference& ref, PoseTarget& target,
+                           const BalanceGains& g) {
+  const auto& c = r.character();
+  BalanceState out;
+  out.support = support_state(r);
+  const SupportState& sup = out.support;
+  const data::WorldPose pose = r.joint_pose();
+  const Vector3d com = r.com(), v = r.com_velocity();
+  const int chest = c.find("chest");
+  lost_without_support(tilt_of(pose.orientation[chest >= 0 ? chest : 0]), com, ref, g, out);
+  if (sup.feet_down == 0) return out;  // flight (running): nothing to push against
+
+  const int la = pd.left_ankle(), ra = pd.right_ankle();
+  const Vector3d com_des = desired_com(sup, pose, ref, la, ra);
+  const Vector2d cp_des = capture_point(Vector3d(com_des.x(), ref.com.y(), com_des.z()), ref.com_velocity,
+                                        r.options().gravity);
+  out.cp_error = cp_des - sup.capture_point;
+  if (g.capture_point_test && sup.cp_outside > g.cp_margin && out.cp_error.norm() > g.cp_deviation && !out.lost) {
+    out.lost = true;
+    out.why = "capture point";
+  }
+
+  // Virtual force on the COM from the capture-point error (horizontal), capped. Kept inline: as a function
+  // of its own the compiler contracts its multiply-adds differently (x86-64-v3 has FMA), which moves every
+  // balanced trajectory in its last bits, and the benchmark's records are meant to stay bit-identical.
+  const double m = r.total_mass(), weight = m * std::abs(r.options().gravity);
+  Vector3d F(out.cp_error.x(), 0, out.cp_error.y());
+  F = m * g.kp * F;
+  F.x() += m * g.kd * (ref.com_velocity.x() - v.x());
+  F.z() += m * g.kd * (ref.com_velocity.z() - v.z());
+  if (F.norm() > g.max_force_fraction * weight) F *= g.max_force_fraction * weight / F.norm();
+  if (g.gravity_comp > 0 || g.kp_height > 0) {
+    const double up = m * (g.gravity_comp * std::abs(r.options().gravity) + g.kp_height * (com_des.y() - com.y()) +
+                           g.kd_height * (ref.com_velocity.y() - v.y()));
+    F.y() = std::clamp(up, 0.0, 1.5 * weight);  // the ground can only push
+  }
+  out.force = F;
+  if (target.torque.empty()) target.torque.assign(c.size(), Vector3d::Zero());
+  stance_torques(r, pose, sup, ref, g, com, F, weight, la, ra, target);
   return out;
 }
 

@@ -29,7 +29,8 @@ nlohmann::json delta_json(const BootstrapCI& ci, int wins, int losses, int ties)
 }
 
 nlohmann::json summary_of(const std::vector<const nlohmann::json*>& rs,
-                          const std::map<std::string, const nlohmann::json*>* ref, int resamples, std::uint64_t seed) {
+                          const std::map<std::string, const nlohmann::json*>* ref, int resamples, std::uint64_t seed,
+                          const ScoreTable& scores) {
   const double n = static_cast<double>(rs.size());
   int ok = 0, fell = 0, rested = 0;
   for (const auto* r : rs) {
@@ -46,12 +47,12 @@ nlohmann::json summary_of(const std::vector<const nlohmann::json*>& rs,
                       {"search_latency_us_mean", num_or_null(mean_of(rs, "latency_us"))},
                       {"match_dist_mean", num_or_null(mean_of(rs, "match_dist"))},
                       {"match_ratio_mean", num_or_null(mean_of(rs, "match_ratio"))}};
-  for (const auto& sc : transition_scores()) s[std::string(sc.name) + "_mean"] = num_or_null(mean_of(rs, sc.name));
+  for (const auto& sc : scores) s[sc.name + "_mean"] = num_or_null(mean_of(rs, sc.name.c_str()));
   nlohmann::json deltas = nullptr;
   if (ref) {
     // Δ = value(record) − value(brute's record of the same scenario) over the pairs where both are
-    // finite: mean with its bootstrap interval, and wins (Δ < −tie), losses (Δ > tie), ties.
-    auto paired = [&](auto value, double tie) {
+    // finite: mean with its bootstrap interval, and wins (Δ < −tie where lower is better), losses, ties.
+    auto paired = [&](auto value, double tie, Better better) {
       std::vector<double> d;
       int wins = 0, losses = 0, ties = 0;
       for (const auto* r : rs) {
@@ -62,32 +63,25 @@ nlohmann::json summary_of(const std::vector<const nlohmann::json*>& rs,
         const double x = a - b;
         d.push_back(x);
         if (std::abs(x) < tie) ++ties;
-        else if (x < 0) ++wins;
+        else if ((x < 0) == (better == Better::lower)) ++wins;
         else ++losses;
       }
       return delta_json(bootstrap_mean_ci(d, resamples, seed), wins, losses, ties);
     };
     deltas = nlohmann::json::object();
-    for (const auto& sc : transition_scores())
-      deltas[sc.name] = paired([&](const nlohmann::json& r) { return num(r, sc.name); }, sc.tie);
+    for (const auto& sc : scores)
+      deltas[sc.name] = paired([&](const nlohmann::json& r) { return num(r, sc.name.c_str()); }, sc.tie, sc.better);
     // Failure (1 when the transition failed, else 0): the mean Δ is the gap in failure rate to brute
     // on the same scenarios, with the interval that says whether a few points of success rate are
     // more than the scenarios' luck; a win is a scenario it passed where brute failed.
-    deltas["failed"] = paired([](const nlohmann::json& r) { return r.value("success", false) ? 0.0 : 1.0; }, 0.5);
+    deltas["failed"] = paired([](const nlohmann::json& r) { return r.value("success", false) ? 0.0 : 1.0; }, 0.5,
+                              Better::lower);
   }
   s["delta_vs_brute"] = deltas;
   return s;
 }
 
 }  // namespace
-
-const std::vector<ScoreDef>& transition_scores() {
-  static const std::vector<ScoreDef> s = {{"settle_residual_cm", 0.1}, {"blend_jump_cm", 0.1},
-                                          {"foot_skate_cm", 0.1},      {"jerk_ratio", 0.01},
-                                          {"time_to_mocap_s", 0.01},   {"settle_path_m", 0.001},
-                                          {"penetration_cm", 0.1},     {"assist_work_j", 0.1}};
-  return s;
-}
 
 BootstrapCI bootstrap_mean_ci(const std::vector<double>& deltas, int resamples, std::uint64_t seed) {
   BootstrapCI out;
@@ -117,7 +111,8 @@ BootstrapCI bootstrap_mean_ci(const std::vector<double>& deltas, int resamples, 
 
 nlohmann::json summarise_methods(const nlohmann::json& records, const std::vector<std::string>& specs,
                                  const std::vector<bool>& exact, const std::vector<std::string>& kinds,
-                                 const std::string& reference, int resamples, std::uint64_t seed) {
+                                 const std::string& reference, int resamples, std::uint64_t seed,
+                                 const ScoreTable& scores) {
   // reference records by kind ("all" included) and scenario id
   std::map<std::string, std::map<std::string, const nlohmann::json*>> ref;
   bool have_ref = false;
@@ -141,7 +136,7 @@ nlohmann::json summarise_methods(const nlohmann::json& records, const std::vecto
     for (const auto& name : names) {
       const auto it = by_kind.find(name);
       if (it == by_kind.end()) continue;
-      k[name] = summary_of(it->second, have_ref ? &ref[name] : nullptr, resamples, seed);
+      k[name] = summary_of(it->second, have_ref ? &ref[name] : nullptr, resamples, seed, scores);
     }
     out[specs[m]] = {{"exact", m < exact.size() && exact[m]}, {"kinds", k}};
   }

@@ -11,16 +11,9 @@
 
 #include <nlohmann/json.hpp>
 
-namespace posebench::pipeline {
+#include "bench/pipeline/scores.h"
 
-/// The per-scenario scores (record fields), all "lower is better", and the |Δ| below which a paired
-/// difference is a tie: 0.1 cm, 0.01 s (issue 12); 0.001 m for the path, 0.01 for the jerk ratio and
-/// 0.1 J for the work (same spirit: below what the scores resolve).
-struct ScoreDef {
-  const char* name;
-  double tie;
-};
-const std::vector<ScoreDef>& transition_scores();
+namespace posebench::pipeline {
 
 struct BootstrapCI {
   double mean = 0, lo = 0, hi = 0;
@@ -33,10 +26,11 @@ BootstrapCI bootstrap_mean_ci(const std::vector<double>& deltas, int resamples =
 
 /// The "methods" object: {spec: {"exact": bool, "kinds": {kind | "all": {...}}}} for `specs` (in that
 /// order; `exact[i]` per spec) over `records`. Deltas pair each record with `reference`'s record of the
-/// same scenario_id (both scores finite); without a reference method they are null.
+/// same scenario_id (both scores finite); without a reference method they are null. The scores are
+/// `scores`' rows (a win is a difference beyond the row's tie in its better direction).
 nlohmann::json summarise_methods(const nlohmann::json& records, const std::vector<std::string>& specs,
                                  const std::vector<bool>& exact, const std::vector<std::string>& kinds,
                                  const std::string& reference = "brute", int resamples = 10000,
-                                 std::uint64_t seed = 12);
+                                 std::uint64_t seed = 12, const ScoreTable& scores = transition_scores());
 
 }  // namespace posebench::pipeline

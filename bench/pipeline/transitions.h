@@ -1,351 +1,73 @@
 // Mocap -> simulation -> mocap transitions (the seed talk's hybrid system) and their scores, per search
-// method. Depends only on the search interface (search/index.h, any registry spec, or the pipeline's own
-// rank(r=R) ladder in rank_method.h) and the pose database (datasets_tools/database.h).
+// method: the driver. Depends only on the search interface (search/index.h, any registry spec, or the
+// pipeline's own rank(r=R) ladder in rank_method.h) and the pose database (datasets_tools/database.h).
 //
-// One scenario: play DeepMimic clip C to the impact time, place the ragdoll on that frame with its
-// velocities (central differences), apply an impulse (body, horizontal direction relative to the
-// character's facing, magnitude N·s) over one step, then simulate: tracking the clip (PD, lowered
-// gains) with standing balance while the feet support the body; the fall controller once balance is
-// lost. While simulating, the pose is searched exactly (brute force over the searched rows) at
-// handoff_search_hz; the hand-off happens at the first such search, at least handoff_min_time after the
-// impact, whose exact match distance is <= handoff_dist ("return as soon as possible"), else at the old
-// requests: reaction_time after impact if still balanced, once a fall has come to rest, or at
-// max_fall_time. That moment and state are decided once per scenario and shared by every method.
-// Per method: the ragdoll's 16 canonical joint positions (and velocities, if the database has them) go
-// through data::pose_features — the database's own feature function — and the method finds the nearest
-// frame (k = 1); the settle controller (PD pose mode toward the matched frame's joint angles) runs until
-// the pose is within settle_tolerance_cm, stops improving, or settle_time passes; the pose blends over
-// blend_time into mocap playback from the matched frame, placed at the ragdoll's root position and
-// heading; playback continues.
-//
-// Scores (per method, scenario; all "lower is better"): settle_residual_cm (mean root-aligned joint
-// distance to the chosen frame at the end of settle), blend_jump_cm (largest joint distance between the
-// last simulated pose and the placed mocap frame the blend starts toward), foot_skate_cm (horizontal ankle
-// travel while below 0.12 m during the blend, both feet), jerk_ratio (largest joint jerk during the blend
-// ÷ the placed clip's own over the same frames, floored at jerk_floor), time_to_mocap_s (impact -> end of
-// blend), settle_path_m (joint path length during settle, summed over the 16 joints), penetration_cm
-// (deepest point below the ground in the simulated phases), assist_work_j (root assistance while tracking
-// + docking while settling, ∫|Σ F·v| dt). Success: thresholds fixed in issue 12 (see judge()).
+// A transition's data goes through these rooms, in order (docs/transitions.md, "Where things live"):
+//   transition_types.h    the data: settings, scenarios, methods under test, the hand-off, results
+//   scenarios.h           the scenario kinds and the seeded draw
+//   transition_context.h  what every step reads: searched rows, character, joint map, clips
+//   handoff.h             impact -> hand-off (shared by every method)
+//   settle_blend.h        per method: settle toward the matched frame, blend into placed mocap
+//   scores.h              the score table, the success test, records and traces as JSON
+//   transition_summary.h  per-method summaries and paired deltas against brute
+//   transition_store.h    the output folder (records, traces, streams, summary.json)
+//   transition_run.h      the run loop `posebench transitions` calls
+// Per method (finish): the ragdoll's 16 canonical joint positions (and velocities, if the database has
+// them) go through data::pose_features, the database's own feature function, and the method finds the
+// nearest frame (k = 1), timed over latency_repeats; then settle, blend and the success test.
 // Determinism: scenarios come from a seed (std::mt19937_64); the simulation reads no clock; only the
 // latency fields vary between runs.
-// Threads: a TransitionRunner is not thread-safe (it owns per-run ragdolls); indexes are used const.
+// Threads: a TransitionRunner is not thread-safe (its clip cache); indexes are used const.
 #pragma once
 
 #include <cstdint>
-#include <limits>
 #include <memory>
-#include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
-#include "bench/pipeline/controllers.h"
-#include "bench/pipeline/playback.h"
-#include "bench/pipeline/ragdoll.h"
-#include "datasets_tools/database.h"
-#include "datasets_tools/deepmimic.h"
-#include "datasets_tools/joint_map.h"
-#include "search/index.h"
+#include "bench/pipeline/handoff.h"
+#include "bench/pipeline/scenarios.h"
+#include "bench/pipeline/scores.h"
+#include "bench/pipeline/settle_blend.h"
+#include "bench/pipeline/transition_context.h"
+#include "bench/pipeline/transition_types.h"
 
 namespace posebench::pipeline {
 
-struct TransitionConfig {
-  RagdollOptions ragdoll;
-  PdGains pd;
-  BalanceGains balance;
-  FallOptions fall;
-  bool docking = false;  ///< Zordan et al. 2004 docking forces during settling
-  DockingGains docking_gains{400.0, 40.0};  ///< critically damped at 20 rad/s: docks within ~0.25 s
-  double push_scale = 1.0;       ///< multiplies every scenario's impulse (0: no push at all)
-  double tracking_scale = 1.0;   ///< PD gain scale while tracking the clip after the impact
-  /// Root assistance while tracking (the seed's docking forces toward the clip, Zordan et al. 2004),
-  /// Σ|F| over links capped at assist_max_fraction × body weight; off: pure tracking + balance.
-  bool assist = true;
-  double assist_max_fraction = 0.5;
-  /// m: the assistance lets go while the capture point is farther than this from the clip's (and while
-  /// the capture-point test is failing), so it helps tracking without holding up a pushed body.
-  double assist_release_cp_m = 0.4;
-  DockingGains assist_gains{60.0, 15.0};
-  /// s the capture-point test must hold before it counts as a loss of balance (0: at once).
-  double capture_point_persist_s = 0.3;
-  double moving_cp_deviation = 0.8;  ///< m: capture-point deviation from a moving clip's that is a fall
-  double reaction_time = 0.8;    ///< s after impact: a still-balanced body is handed off at the latest here
-  /// Return as soon as possible: exact search of the simulated pose at this rate (Hz) while simulating;
-  /// the hand-off happens at the first search, >= handoff_min_time after impact, whose exact match
-  /// distance (feature units) is <= handoff_dist (docking_handoff_dist when `docking`).
-  /// handoff_search_hz <= 0: no early hand-off.
-  double handoff_search_hz = 30.0;
-  double handoff_min_time = 0.2;
-  double handoff_dist = 0.25;
-  /// With docking the settle closes a larger gap (its springs pull every link onto the matched frame),
-  /// so a farther match is close enough and the hand-off comes sooner, before more of the falls a
-  /// hit would start: Zordan et al.'s "return as soon as possible" (before the ground, "while the
-  /// interaction forces are still taking place"). It also catches most of the `fall` kind's
-  /// knock-downs before they fall (docs/transitions.md). Without docking, PD alone leaves a far pose
-  /// short of its frame, and the early hand-off is kept to close matches.
-  double docking_handoff_dist = 0.6;
-  /// The distance this run hands off at.
-  double handoff_dist_used() const { return docking ? docking_handoff_dist : handoff_dist; }
-  /// Dock toward the playing matched clip (its frame advances with the settle time) instead of the
-  /// static matched frame; the blend then starts at the advanced frame.
-  bool dock_playing = false;
-  /// Windowed search (Kovar et al. 2002, Zordan et al. 2004): the last `window` simulated poses, taken at
-  /// the database rate (handoff_search_hz must equal it), matched against windows of as many consecutive
-  /// frames of one clip; the answer is the window's last frame. 1: one pose (the default).
-  int window = 1;
-  double max_fall_time = 3.0;    ///< s after impact: transition even if not at rest
-  double landed_com_height = 0.45;  ///< m: a falling body this low has landed (stops reaching) ...
-  double max_reach_time = 1.0;      ///< ... as has one falling for this long (s)
-  double rest_energy_j = 1.0;    ///< kinetic energy below this ...
-  double rest_hold = 0.2;        ///< ... for this long (s) = the fall has come to rest
-  double settle_time = 1.0;      ///< s budget for the settle controller
-  double settle_tolerance_cm = 4.0;
-  double settle_patience = 0.4;  ///< s without getting closer that end settling early
-  /// Hand back at the closest pose the settle reached (looked ahead), not where it stopped.
-  bool settle_at_best = true;
-  double blend_time = 0.3;       ///< s
-  /// Blend by decaying the sim-to-clip offset over the playing clip (true) or by slerping the frozen
-  /// last simulated pose into the playing clip (false, the original blend).
-  bool offset_blend = true;
-  double playback_after = 0.5;   ///< s of mocap after the blend (scored for skate, shown in traces)
-  /// Foot locks during the blend (two-bone IK keeps a foot the clip has planted where it is shown);
-  /// a lock lasts until the clip lifts the foot, then its offset fades out over foot_lock_release_s of the clip having that foot in the air.
-  bool foot_lock = true;
-  /// Track a playing clip with its own joint rates as the PD's desired velocities (clip_target).
-  bool target_velocity = true;
-  double foot_lock_release_s = 0.4;
-  /// m/s: a low clip foot moving slower than this is locked. Any speed by default: a lock moves the
-  /// shown foot with the clip's own foot, so a low swing foot keeps the clip's path instead of being
-  /// dragged along the ground by the blend's decaying offset.
-  double foot_lock_speed = std::numeric_limits<double>::infinity();
-  /// s: a lock that takes hold after the blend's first frame reaches its full offset over this time
-  /// (taking hold at once kinks the foot's path: a jerk).
-  double foot_lock_ease_s = 4.0 / 60.0;
-  /// Fraction of the leg's length by which a lock may straighten a leg past its free pose before the
-  /// rest is taken up by raising the ankle (reachable_foot_target: a lock that asks a nearly straight
-  /// leg for more snaps the knee; 0: all of it is taken up by the ankle).
-  double foot_lock_soft_reach = 0.03;
-  double lead_in = 0.3;          ///< s of mocap before the impact in traces
-  double fps = 60.0;             ///< trace / scoring frame rate
-  int latency_repeats = 5;
-  double jerk_floor = 20.0;       ///< m/s³: the clip-jerk floor of jerk_ratio (held clips have ~0 jerk)
-  // Success thresholds, fixed by issue 12 (not calibrated on results).
-  double success_residual_cm = 5.0;
-  double max_skate_cm = 5.0;
-  double max_jerk_ratio = 3.0;
-  double max_penetration_cm = 2.0;
-};
-
-struct Scenario {
-  std::string id;            ///< e.g. "s017_walk_t0.50_d090_m40_chest"
-  std::string clip;          ///< motion file path relative to the data directory
-  double impact_time_s = 0;  ///< clip time of the impact (clamped to the clip's end)
-  std::string impact_body;   ///< "chest", "head" or "pelvis"
-  double direction_deg = 0;  ///< impulse direction in the ground plane: 0 = the way the character faces, 90 = its left
-  double magnitude_ns = 0;   ///< N·s, before TransitionConfig::push_scale
-  std::string kind;          ///< the ScenarioKind it was drawn from ("" for hand-made scenarios)
-  bool hold = false;         ///< the clip is frozen at impact_time_s (idle standing), not played on
-};
-
-/// A family of scenarios: clips × impact times × directions × magnitudes × bodies.
-struct ScenarioKind {
-  std::string name;
-  std::string description;
-  std::vector<std::string> clips;  ///< relative to the data directory
-  std::vector<double> times;       ///< s (clamped to the clip's end: a large value = its last frame)
-  bool hold = false;
-  int directions = 8;              ///< evenly spaced, 0 = facing direction
-  std::vector<double> magnitudes;  ///< N·s
-  std::vector<std::string> bodies;
-};
-/// The built-in kinds: stand-push, walk-hit, action-hit, fall (docs/transitions.md).
-const std::vector<ScenarioKind>& scenario_kinds();
-/// Built-in kinds by name; an unknown name is an error listing the valid ones.
-std::vector<ScenarioKind> scenario_kinds(const std::vector<std::string>& names);
-/// Every kind's grid shuffled by `seed` (std::mt19937_64, own Fisher-Yates: portable), then taken
-/// round-robin across kinds until `n` scenarios (n <= 0: all), so each kind gets an equal share.
-std::vector<Scenario> make_scenarios(const std::vector<ScenarioKind>& kinds, int n, std::uint64_t seed);
-
-/// One search method under test: an index built over the runner's rows, and its query parameters.
-struct MethodUnderTest {
-  std::string spec;
-  std::unique_ptr<search::Index> index;
-  std::unique_ptr<search::QueryParams> params;
-  double build_s = 0;
-  bool exact = false;  ///< registry traits (rank(r=1) counts as exact, other ranks do not)
-};
-
-/// Per-frame canonical joint positions with the phases they belong to (for traces and scoring).
-struct Trace {
-  std::vector<std::array<Eigen::Vector3d, data::kCanonicalJoints>> frames;
-  std::vector<std::pair<std::string, int>> phases;  ///< (name, start frame)
-  void phase(const std::string& name) { phases.emplace_back(name, static_cast<int>(frames.size())); }
-};
-
-struct ScenarioResult {
-  std::string method;
-  Scenario scenario;
-  double latency_us = NAN, match_dist = NAN, match_ratio = NAN;
-  std::string matched_clip;
-  int matched_frame = -1;
-  double settle_residual_cm = NAN, blend_jump_cm = NAN, jerk_ratio = NAN, foot_skate_cm = NAN;
-  double settle_path_m = NAN;
-  double penetration_cm = NAN;      ///< deepest penetration in the simulated phases (the scored one)
-  double penetration_all_cm = NAN;  ///< ... including the kinematic phases (the data's own sinking)
-  double time_to_mocap_s = NAN;
-  std::string handoff_reason;       ///< "close match", "reaction time", "rest", "time cap"
-  double handoff_exact_dist = NAN;  ///< brute's match distance at the hand-off (shared)
-  std::vector<std::string> failures;  ///< every success test that failed (failure_reason = the first)
-  bool settled = false, success = false;
-  bool fell = false;              ///< balance was lost before the transition request
-  bool rest_detected = false;     ///< a fall ended at rest (not at the time cap)
-  double fall_time_s = NAN;       ///< impact -> loss of balance
-  std::string fall_reason;        ///< which balance test fired
-  double assist_peak_n = 0;       ///< largest Σ|F| of root assistance (N)
-  double assist_work_j = 0;       ///< ∫|Σ F·v| dt of root assistance + settle docking (J)
-  double time_to_search_s = NAN;  ///< impact -> transition request (shared by every method)
-  std::string failure_reason;
-  double search_s = 0;       ///< wall time of the timed queries
-  double sim_seconds = 0;    ///< settle seconds shown (this method's part; the look-ahead past the closest pose is not)
-  double cpu_s = 0;          ///< process CPU time of this method's part (settle, blend), search excluded
-  Trace trace;
-
-  nlohmann::json to_json() const;
-};
-
-/// An ankle below this height (m) is on the ground: the skate score and the blend's placement.
-inline constexpr double kFootDownM = 0.12;
-
-/// Where a matched clip goes for the blend. `roots` puts the clip's root on the ragdoll's (ground
-/// position and heading); `clip` is the clip frame placed by `roots`, `ragdoll` the ragdoll's last
-/// simulated pose (canonical joints, world, m). The result keeps the heading and moves the clip on the
-/// ground so that its planted feet (ankle below kFootDownM in both poses) land where the ragdoll's
-/// are: both planted, their midpoint; none, `roots` unchanged. Matching the roots instead leaves
-/// every difference in root-to-foot offsets to be crossed by sliding feet while the blend's offset
-/// decays; matching the feet leaves it to the root, which may move.
-Placement planted_feet_placement(const std::array<Eigen::Vector3d, data::kCanonicalJoints>& ragdoll,
-                                 const std::array<Eigen::Vector3d, data::kCanonicalJoints>& clip, Placement roots);
-
 class TransitionRunner {
  public:
-  /// `db`: a pose database (kept by reference; must outlive the runner). Only rows whose source is a
-  /// DeepMimic clip are searched (those are the clips the ragdoll can play back); they are loaded from
-  /// `data_dir`. Throws if there are none.
+  using Handoff = pipeline::Handoff;
+  /// `db`: a pose database (kept by reference; must outlive the runner); see TransitionContext.
   TransitionRunner(const data::PoseDatabase& db, const std::string& data_dir, TransitionConfig config = {});
 
-  const TransitionConfig& config() const { return config_; }
-  const data::deepmimic::Character& character() const { return character_; }
-  /// The rows searched: n × (window · d) float32, row-major (the database's DeepMimic rows, or with a
-  /// window > 1 each row preceded by its window - 1 predecessors in the same clip; rows without enough
-  /// evenly spaced predecessors are left out).
-  search::MatrixView rows() const { return {rows_.data(), static_cast<std::int64_t>(row_db_.size()), dim_}; }
+  const TransitionContext& context() const { return *ctx_; }
+  const TransitionConfig& config() const { return ctx_->config; }
+  const data::deepmimic::Character& character() const { return ctx_->character; }
+  /// The rows searched: n × (window · d) float32, row-major.
+  search::MatrixView rows() const { return ctx_->searched(); }
   /// Width of a searched row / query (window · feature_dim()) and of one pose's features.
-  int dim() const { return dim_; }
-  int feature_dim() const { return feat_dim_; }
-  std::int64_t row_count() const { return static_cast<std::int64_t>(row_db_.size()); }
-  /// The ragdoll's total mass (kg).
-  double body_mass() const;
+  int dim() const { return ctx_->dim; }
+  int feature_dim() const { return ctx_->feat_dim; }
+  std::int64_t row_count() const { return ctx_->row_count(); }
+  double body_mass() const { return ctx_->body_mass(); }
+  std::vector<int> row_clips() const { return ctx_->row_clips(); }
+  std::vector<double> row_times_s() const { return ctx_->row_times_s(); }
+  std::pair<int, int> row_source(std::int64_t row) const { return ctx_->row_source(row); }
+  const std::string& clip_path(int clip) const { return ctx_->clip_paths[static_cast<std::size_t>(clip)]; }
 
   /// Builds `spec` over rows(): a registry spec, or rank(r=R) (rank_method.h). Unknown specs throw
   /// search::SearchError before any work.
   MethodUnderTest make_method(const std::string& spec) const;
-  /// Per searched row: its clip (database clip index) and source time (s): what rank(r=R) needs.
-  std::vector<int> row_clips() const;
-  std::vector<double> row_times_s() const;
-
-  /// The state handed to every method: simulated from impact to the transition request.
-  struct Handoff {
-    std::string failure;  ///< non-empty: the scenario failed before the search (every method records it)
-    std::vector<LinkState> state;
-    double time_since_impact = 0;
-    std::vector<float> query;  ///< feature row
-    double exact_dist = NAN;
-    std::string reason;        ///< why the hand-off happened then ("close match", "reaction time", ...)
-    /// Feature rows of the simulated trajectory at handoff_search_hz from the impact to the hand-off
-    /// (row-major, d = database dim; the last row is `query`): the stream the search benchmark replays.
-    std::vector<float> stream;
-    double penetration = 0;    ///< m, deepest so far (<= 0), kinematic lead-in included
-    double sim_penetration = 0;  ///< m, simulated phase only
-    bool fell = false;
-    bool rest_detected = false;
-    double fall_time = NAN;
-    std::string fall_reason;
-    double assist_peak_n = 0, assist_work_j = 0;
-    Trace trace;               ///< lead-in mocap + simulation
-    double sim_seconds = 0;
-    double cpu_s = 0;          ///< process CPU seconds spent simulating (std::clock)
-  };
-  Handoff simulate_to_handoff(const Scenario& s) const;
-  /// Handoff from an exact mocap state (no impulse, no simulation): the "no impact" check.
-  Handoff handoff_from_mocap(const std::string& clip, double time) const;
-
+  Handoff simulate_to_handoff(const Scenario& s) const { return pipeline::simulate_to_handoff(*ctx_, s); }
+  Handoff handoff_from_mocap(const std::string& clip, double time) const {
+    return pipeline::handoff_from_mocap(*ctx_, clip, time);
+  }
+  /// Method `m` from hand-off `h`: search, settle, blend, success test.
   ScenarioResult finish(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const;
 
-  /// Clip + frame of a searched row.
-  std::pair<int, int> row_source(std::int64_t row) const;
-  const std::string& clip_path(int clip) const { return clip_paths_[clip]; }
-
  private:
-  /// The clip's joint angles at time t as PD targets (with their rates, central differences over one
-  /// clip frame, when TransitionConfig::target_velocity); the ragdoll's own current angles as targets.
-  PoseTarget clip_target(const ClipPlayer& player, double t) const;
-  PoseTarget pose_target(const ClipPlayer& player, const LocalPose& pose) const;
-  /// An idle scenario's held frame made standable: the feet levelled (each foot keeps its heading,
-  /// loses its pitch and roll) and the pose lifted so its lowest box corner rests 1 mm above the
-  /// ground. DeepMimic's mocap feet are tilted and sink into the ground; held as is, the feet
-  /// flattening on the ground tip the whole body, and it falls with no push at all.
-  struct HeldPose {
-    data::WorldPose world;
-    PoseTarget target;
-  };
-  HeldPose held_pose(const ClipPlayer& player, double t) const;
-  struct Match;
-  /// Where the matched clip goes for the blend: planted_feet_placement from the roots' match.
-  Placement foot_placement(const std::array<Eigen::Vector3d, data::kCanonicalJoints>& end, const Match& match) const;
-  PoseTarget current_target(const Ragdoll& r, const ClipPlayer& player) const;
-  /// The scenario's impact: the link hit and the impulse (world, N·s).
-  std::pair<int, Eigen::Vector3d> impulse_of(const Scenario& s, const Ragdoll& r,
-                                             const std::array<Eigen::Vector3d, data::kCanonicalJoints>& start) const;
-  struct Penetration {
-    double lowest = 0;      ///< m, deepest point so far, kinematic phases included (<= 0)
-    double lowest_sim = 0;  ///< m, simulated phases only
-  };
-  // finish()'s steps: the result's shared fields, the timed search, the matched frame, settling (false:
-  // the state blew up), the blend into placed mocap and its scores, the success test.
-  ScenarioResult start_result(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const;
-  bool search_match(const Handoff& h, const MethodUnderTest& m, ScenarioResult& res) const;
-  Match load_match(const ScenarioResult& res) const;
-  bool settle(Ragdoll& r, Match& match, ScenarioResult& res, Penetration& pen) const;
-  /// Returns the seconds from the end of settling until the motion shown is the clip as it is.
-  double blend_into_mocap(const Ragdoll& r, const Match& match, ScenarioResult& res, Penetration& pen) const;
-  void record_penetration(ScenarioResult& res, const Penetration& pen) const;
-  void judge(ScenarioResult& res) const;
-  const ClipPlayer& player_for(const std::string& rel_path) const;
-  std::vector<float> features_of(const Ragdoll& r) const;
-  std::array<Eigen::Vector3d, data::kCanonicalJoints> canonical_of(const Ragdoll& r) const;
-  double exact_best(const std::vector<float>& q) const;
-
-  const data::PoseDatabase& db_;
-  std::string data_dir_;
-  TransitionConfig config_;
-  data::deepmimic::Character character_;
-  data::JointMap map_;
-  data::FeatureOptions features_;
-  double db_rate_ = 30;
-  int dim_ = 0;       // searched width
-  int feat_dim_ = 0;  // one pose's features
-  /// The windowed query from stream rows (feat_dim_ each, oldest first): the last `window` rows, the
-  /// first repeated when there are fewer.
-  std::vector<float> window_query(const std::vector<float>& stream) const;
-  std::vector<float> rows_;
-  std::vector<std::int64_t> row_db_;          // searched row -> database row
-  std::vector<std::string> clip_paths_;        // database clip index -> relative path
-  std::vector<int> clip_player_;               // database clip index -> players_ index (-1: not DeepMimic)
-  mutable std::vector<std::unique_ptr<ClipPlayer>> players_;
-  mutable std::vector<std::string> player_paths_;
+  std::unique_ptr<TransitionContext> ctx_;
 };
-
-
-/// Trace file content (schema "transition-trace").
-nlohmann::json trace_json(const ScenarioResult& r, double fps);
 
 }  // namespace posebench::pipeline

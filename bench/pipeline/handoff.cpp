@@ -1,0 +1,300 @@
+#include "bench/pipeline/handoff.h"
+
+#include <algorithm>
+#include <cmath>
+#include <ctime>
+#include <limits>
+#include <stdexcept>
+
+#include "bench/pipeline/targets.h"
+
+namespace posebench::pipeline {
+
+using Eigen::Quaterniond;
+using Eigen::Vector3d;
+
+namespace {
+
+Quaterniond body_heading(const CanonPose& c) {
+  const data::AlignFrame a = data::align_frame(c.data());
+  return Quaterniond(Eigen::AngleAxisd(a.yaw, Vector3d::UnitY()));
+}
+
+// The scenario's impact: the link hit and the impulse (world, N·s): horizontal, relative to the
+// character's facing, scaled by push_scale.
+std::pair<int, Vector3d> impulse_of(const TransitionContext& ctx, const Scenario& s, const Ragdoll& r,
+                                    const CanonPose& start) {
+  const Vector3d facing = body_heading(start) * Vector3d::UnitZ();
+  const Vector3d dir = Quaterniond(Eigen::AngleAxisd(s.direction_deg * M_PI / 180.0, Vector3d::UnitY())) * facing;
+  int body_joint = 0;
+  if (s.impact_body == "chest") body_joint = ctx.character.find("chest");
+  else if (s.impact_body == "head") body_joint = ctx.character.find("neck");
+  else if (s.impact_body == "pelvis") body_joint = 0;
+  else throw std::runtime_error("transitions: unknown impact body '" + s.impact_body + "' (chest, head, pelvis)");
+  return {r.link_of_joint(body_joint), dir * (s.magnitude_ns * ctx.config.push_scale)};
+}
+
+// The simulation from the impact to the hand-off request. run() steps it; each step tracks (or falls),
+// and once per trace frame decide() takes the decisions: loss of balance, rest, and the request.
+class HandoffSim {
+ public:
+  HandoffSim(const TransitionContext& ctx, const Scenario& s, Handoff& out)
+      : ctx_(ctx), cfg_(ctx.config), s_(s), player_(ctx.player(s.clip)), out_(out), r_(ctx.character, cfg_.ragdoll) {
+    t0_ = std::clamp(s.impact_time_s, 0.0, player_.duration());
+    if (s.hold) held_ = held_pose(ctx, player_, t0_);
+    h_ = player_.clip().frame_time;
+  }
+  void run();
+
+ private:
+  void lead_in();
+  void place_at_impact();
+  bool decide(long long step, double t, const BalanceState& bal, const PoseTarget& target);
+  bool close_match(long long step, double t);
+  void fall_control(const PdController& pd, double t);
+  void track(const PdController& pd, const PoseTarget& target, const BalanceState& bal, const data::WorldPose& ref_pose,
+             const data::WorldPose& ref_before, const data::WorldPose& ref_after);
+  void conclude();
+
+  const TransitionContext& ctx_;
+  const TransitionConfig& cfg_;
+  const Scenario& s_;
+  const ClipPlayer& player_;
+  Handoff& out_;
+  Ragdoll r_;
+  HeldPose held_;
+  double t0_ = 0, h_ = 0;
+  double lowest_ = std::numeric_limits<double>::infinity(), lowest_sim_ = std::numeric_limits<double>::infinity();
+  double placed_ = 0, dt_ = 0, weight_ = 0;
+  int body_link_ = 0;
+  Vector3d impulse_ = Vector3d::Zero();
+  std::clock_t cpu0_ = 0;
+  int per_frame_ = 1, search_every_ = 0;
+  bool searched_last_ = false, fell_ = false, landed_ = false;
+  double fall_at_ = 0, rest_for_ = 0, cp_out_for_ = 0;
+  PoseTarget frozen_;  // the targets at fall onset
+};
+
+// Lead-in mocap for the trace (and the lowest point the data itself reaches there).
+void HandoffSim::lead_in() {
+  const double fps = cfg_.fps;
+  out_.trace.phase("mocap");
+  const int lead = static_cast<int>(std::round(cfg_.lead_in * fps));
+  for (int k = lead; k > 0; --k) {
+    const data::WorldPose w = s_.hold ? held_.world : player_.world_pose(std::max(0.0, t0_ - k / fps));
+    out_.trace.frames.push_back(canonical(w, ctx_.map));
+    r_.set_link_states(r_.states_from_poses(w, nullptr, nullptr, 0));
+    lowest_ = std::min(lowest_, r_.lowest_point());
+  }
+}
+
+// The ragdoll on the impact frame with its velocities (none when held), and the impact.
+void HandoffSim::place_at_impact() {
+  const double h = h_, t0 = t0_;
+  const data::WorldPose pose = s_.hold ? held_.world : player_.world_pose(t0), before = player_.world_pose(std::max(0.0, t0 - h)),
+                        after = player_.world_pose(t0 + h);
+  if (s_.hold) {
+    r_.set_link_states(r_.states_from_poses(pose, nullptr, nullptr, 0));
+  } else
+    r_.set_link_states(r_.states_from_poses(pose, t0 >= h ? &before : nullptr, &after, h));
+  std::tie(body_link_, impulse_) = impulse_of(ctx_, s_, r_, canonical(pose, ctx_.map));
+}
+
+void HandoffSim::run() {
+  lead_in();
+  place_at_impact();
+  cpu0_ = std::clock();
+  // The mocap frame the ragdoll starts from may already sink into the ground (DeepMimic's feet do, by a
+  // few cm); the solver pushes that out within a few steps. Penetration the simulation adds is what
+  // counts against it, so depths up to the placement's own are not charged to the simulation.
+  placed_ = std::min(0.0, r_.lowest_point());
+  const double dt = dt_ = cfg_.ragdoll.time_step;
+  weight_ = r_.total_mass() * std::abs(cfg_.ragdoll.gravity);
+  PdController pd(r_, cfg_.pd);
+  out_.trace.phase("simulation");
+  per_frame_ = std::max(1, static_cast<int>(std::round(1.0 / (cfg_.fps * dt))));
+  // Exact searches at handoff_search_hz, on trace-frame steps (a multiple of per_frame).
+  search_every_ =
+      cfg_.handoff_search_hz > 0
+          ? per_frame_ * std::max(1, static_cast<int>(std::round(1.0 / (cfg_.handoff_search_hz * dt * per_frame_))))
+          : 0;
+  const double h = h_;
+  for (long long step = 0;; ++step) {
+    const double t = step * dt;
+    const double tr = s_.hold ? t0_ : t0_ + t;  // the reference: the clip played on from the impact, or held there
+    const data::WorldPose ref_pose = s_.hold ? held_.world : player_.world_pose(tr);
+    const data::WorldPose ref_before = player_.world_pose(std::max(0.0, tr - h)), ref_after = player_.world_pose(tr + h);
+    const bool moving = !s_.hold;
+    PoseTarget target = s_.hold ? held_.target : clip_target(ctx_, player_, tr);
+    BalanceState bal;
+    if (!fell_) {
+      const BalanceReference ref = balance_reference(r_, ref_pose, moving ? &ref_before : nullptr,
+                                                     moving ? &ref_after : nullptr, h);
+      BalanceGains bg = cfg_.balance;
+      // In gait the capture point leaves the support polygon every step and the lagging ragdoll's
+      // differs from the clip's by tens of cm, so for moving clips only a gross deviation counts.
+      if (moving) bg.cp_deviation = cfg_.moving_cp_deviation;
+      bal = apply_balance(r_, pd, ref, target, bg);
+    }
+    if (step % per_frame_ == 0 && decide(step, t, bal, target)) break;
+    if (fell_) fall_control(pd, t);
+    else track(pd, target, bal, ref_pose, ref_before, ref_after);
+    if (step == 0 && impulse_.norm() > 0) r_.add_link_force_at_com(body_link_, impulse_ / dt);
+    r_.step();
+    lowest_sim_ = std::min(lowest_sim_, r_.lowest_point());
+    if (step % 10 == 9) {
+      const std::string bad = r_.check_state();
+      if (!bad.empty()) {
+        out_.failure = bad + " at " + std::to_string(t) + " s after impact";
+        break;
+      }
+    }
+  }
+  conclude();
+}
+
+// Decisions once per trace frame: loss of balance (BalanceController's tests), rest, and the
+// transition request. True: hand off now.
+bool HandoffSim::decide(long long step, double t, const BalanceState& bal, const PoseTarget& target) {
+  const int per_frame = per_frame_;
+  const double dt = dt_;
+  out_.trace.frames.push_back(canonical_of(ctx_, r_));
+  // A capture point outside the support polygon is a fall only once it has stayed out for
+  // capture_point_persist_s: right after a push it always is, and the hip strategy and the
+  // virtual force bring a recoverable one back within a few frames.
+  cp_out_for_ = bal.lost && bal.why == "capture point" ? cp_out_for_ + per_frame * dt : 0.0;
+  if (!fell_ && bal.lost && (bal.why != "capture point" || cp_out_for_ >= cfg_.capture_point_persist_s - 1e-9)) {
+    fell_ = true;
+    fall_at_ = t;
+    out_.fall_reason = bal.why;
+    frozen_ = target;
+    frozen_.torque.clear();
+    frozen_.velocity.clear();  // frozen targets hold still
+  }
+  rest_for_ = r_.kinetic_energy() < cfg_.rest_energy_j ? rest_for_ + per_frame * dt : 0.0;
+  const bool close = close_match(step, t);
+  // Not while the capture-point test is failing: a body still deciding whether it falls is
+  // handed off once it has caught itself, or falls.
+  const bool asap = !fell_ && t >= cfg_.reaction_time && cp_out_for_ == 0.0;
+  const bool rested = fell_ && rest_for_ >= cfg_.rest_hold;
+  out_.rest_detected = rested;
+  if (close || asap || rested || t >= cfg_.max_fall_time) {
+    out_.reason = close ? "close match" : asap ? "reaction time" : rested ? "rest" : "time cap";
+    return true;
+  }
+  return false;
+}
+
+// The exact search at handoff_search_hz: the pose joins the stream, and from handoff_min_time on a
+// match within handoff_dist_used() is a hand-off.
+bool HandoffSim::close_match(long long step, double t) {
+  searched_last_ = false;
+  if (search_every_ <= 0 || step % search_every_ != 0) return false;
+  const std::vector<float> q = features_of(ctx_, r_);
+  out_.stream.insert(out_.stream.end(), q.begin(), q.end());
+  searched_last_ = true;
+  if (t < cfg_.handoff_min_time - 1e-9) return false;
+  bool finite = true;
+  for (float v : q) finite = finite && std::isfinite(v);
+  return finite && exact_best(ctx_, cfg_.window > 1 ? window_query(ctx_, out_.stream) : q) <= cfg_.handoff_dist_used();
+}
+
+// Targets frozen at the onset, blending into a protective crouch; the arms reach for the ground.
+void HandoffSim::fall_control(const PdController& pd, double t) {
+  if (!landed_ && (r_.com().y() < cfg_.landed_com_height || t - fall_at_ > cfg_.max_reach_time)) {
+    // Down (or long enough): stop reaching and hold whatever pose the body landed in, so the PD
+    // acts as a damper and the body comes to rest instead of jittering under the reaching arms.
+    landed_ = true;
+    frozen_ = current_target(ctx_, r_, player_);
+  }
+  PoseTarget ft = frozen_;
+  if (landed_) {
+    pd.apply(r_, ft, std::vector<double>(ctx_.character.size(), cfg_.fall.body_scale));
+  } else {
+    protective_pose(ctx_.character, ft, (t - fall_at_) / std::max(cfg_.fall.protective_blend_s, 1e-6));
+    const FallReaction fr = fall_reaction(r_, ft, cfg_.fall);
+    pd.apply(r_, ft, fr.scale);
+  }
+}
+
+// Tracking the clip, with the capped root assistance.
+void HandoffSim::track(const PdController& pd, const PoseTarget& target, const BalanceState& bal,
+                       const data::WorldPose& ref_pose, const data::WorldPose& ref_before,
+                       const data::WorldPose& ref_after) {
+  pd.apply(r_, target, std::vector<double>(ctx_.character.size(), cfg_.tracking_scale));
+  // Assistance helps tracking, not resisting a push: it lets go while the capture point is out,
+  // so a body knocked off balance falls as it would (the fall kind keeps its falls).
+  // ... and while a push has carried the capture point far from the clip's (its momentum is the
+  // push's, not a tracking error).
+  if (cfg_.assist && !s_.hold && cp_out_for_ == 0.0 && bal.cp_error.norm() <= cfg_.assist_release_cp_m) {
+    double power = 0;
+    const double f = apply_docking(r_, r_.states_from_poses(ref_pose, &ref_before, &ref_after, h_),
+                                   cfg_.assist_gains, cfg_.assist_max_fraction * weight_, &power);
+    out_.assist_peak_n = std::max(out_.assist_peak_n, f);
+    out_.assist_work_j += std::abs(power) * dt_;
+  }
+}
+
+// The hand-off's state, query, exact distance and the simulation's totals.
+void HandoffSim::conclude() {
+  out_.fell = fell_;
+  out_.fall_time = fell_ ? fall_at_ : NAN;
+  out_.time_since_impact = r_.time();
+  out_.sim_seconds = r_.time();
+  out_.penetration = std::min({0.0, lowest_, lowest_sim_});
+  out_.sim_penetration = lowest_sim_ < placed_ - 0.005 ? std::min(0.0, lowest_sim_) : 0.0;
+  out_.cpu_s = static_cast<double>(std::clock() - cpu0_) / CLOCKS_PER_SEC;
+  if (!out_.failure.empty()) return;
+  out_.state = r_.link_states();
+  out_.query = features_of(ctx_, r_);
+  if (!searched_last_) out_.stream.insert(out_.stream.end(), out_.query.begin(), out_.query.end());
+  if (cfg_.window > 1) out_.query = window_query(ctx_, out_.stream);
+  for (float v : out_.query)
+    if (!std::isfinite(v)) {
+      out_.failure = "non-finite query features";
+      return;
+    }
+  out_.exact_dist = exact_best(ctx_, out_.query);
+}
+
+}  // namespace
+
+Handoff simulate_to_handoff(const TransitionContext& ctx, const Scenario& s) {
+  Handoff out;
+  HandoffSim sim(ctx, s, out);
+  sim.run();
+  return out;
+}
+
+Handoff handoff_from_mocap(const TransitionContext& ctx, const std::string& clip, double time) {
+  const ClipPlayer& player = ctx.player(clip);
+  Ragdoll r(ctx.character, ctx.config.ragdoll);
+  const double h = player.clip().frame_time;
+  const data::WorldPose pose = player.world_pose(time), before = player.world_pose(std::max(0.0, time - h)),
+                        after = player.world_pose(time + h);
+  r.set_link_states(r.states_from_poses(pose, time >= h ? &before : nullptr, &after, h));
+  Handoff out;
+  out.state = r.link_states();
+  if (ctx.config.window > 1) {
+    Ragdoll w(ctx.character, ctx.config.ragdoll);
+    for (int k = ctx.config.window - 1; k >= 1; --k) {
+      const double tk = std::max(0.0, time - k / ctx.db_rate);
+      const data::WorldPose p = player.world_pose(tk), b = player.world_pose(std::max(0.0, tk - h)),
+                            a = player.world_pose(tk + h);
+      w.set_link_states(w.states_from_poses(p, tk >= h ? &b : nullptr, &a, h));
+      const std::vector<float> f = features_of(ctx, w);
+      out.stream.insert(out.stream.end(), f.begin(), f.end());
+    }
+  }
+  const std::vector<float> now = features_of(ctx, r);
+  out.stream.insert(out.stream.end(), now.begin(), now.end());
+  out.query = ctx.config.window > 1 ? window_query(ctx, out.stream) : now;
+  out.exact_dist = exact_best(ctx, out.query);
+  out.reason = "mocap state";
+  out.penetration = std::min(0.0, r.lowest_point());
+  out.trace.phase("mocap");
+  out.trace.frames.push_back(canonical(pose, ctx.map));
+  return out;
+}
+
+}  // namespace posebench::pipeline

@@ -1,0 +1,121 @@
+#include "bench/pipeline/scores.h"
+
+#include <cmath>
+#include <cstdio>
+
+namespace posebench::pipeline {
+
+namespace {
+
+nlohmann::json num_or_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+
+std::string two_decimals(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f", v);
+  return b;
+}
+
+// A score's field, as a row's value reader.
+template <double ScenarioResult::*Field>
+double field(const ScenarioResult& r) {
+  return r.*Field;
+}
+
+}  // namespace
+
+const ScoreTable& transition_scores() {
+  static const ScoreTable table = {
+      {"settle_residual_cm", "cm", "settle residual", Better::lower, 0.1,
+       [](const TransitionConfig& c) { return c.success_residual_cm; }, "", field<&ScenarioResult::settle_residual_cm>},
+      {"blend_jump_cm", "cm", "jump into mocap", Better::lower, 0.1, nullptr, "", field<&ScenarioResult::blend_jump_cm>},
+      {"foot_skate_cm", "cm", "foot skate", Better::lower, 0.1, [](const TransitionConfig& c) { return c.max_skate_cm; },
+       "", field<&ScenarioResult::foot_skate_cm>},
+      {"jerk_ratio", "", "jerk ratio", Better::lower, 0.01, [](const TransitionConfig& c) { return c.max_jerk_ratio; },
+       "", field<&ScenarioResult::jerk_ratio>},
+      {"time_to_mocap_s", "s", "time to mocap", Better::lower, 0.01, nullptr, "", field<&ScenarioResult::time_to_mocap_s>},
+      {"settle_path_m", "m", "settle path", Better::lower, 0.001, nullptr, "", field<&ScenarioResult::settle_path_m>},
+      {"penetration_cm", "cm", "penetration", Better::lower, 0.1,
+       [](const TransitionConfig& c) { return c.max_penetration_cm; }, "simulated ground penetration",
+       field<&ScenarioResult::penetration_cm>},
+      {"assist_work_j", "J", "assist work", Better::lower, 0.1, nullptr, "", field<&ScenarioResult::assist_work_j>},
+  };
+  return table;
+}
+
+void judge(const TransitionConfig& config, ScenarioResult& res, const ScoreTable& table) {
+  auto fail = [&](const std::string& why) { res.failures.push_back(why); };
+  for (const auto& s : table) {
+    if (!s.threshold) continue;
+    const double v = s.value(res), limit = s.threshold(config);
+    const bool ok = s.better == Better::lower ? v <= limit : v >= limit;  // NaN fails either way
+    if (ok) continue;
+    const std::string unit = s.unit.empty() ? "" : " " + s.unit;
+    fail((s.failure_name.empty() ? s.label : s.failure_name) + " " + two_decimals(v) + unit +
+         (s.better == Better::lower ? " over " : " under ") + two_decimals(limit) + unit);
+  }
+  if (res.fell && res.scenario.kind != "fall") fail("fell where no fall was expected (" + res.fall_reason + ")");
+  if (!std::isfinite(res.time_to_mocap_s)) fail("not back on mocap");
+  if (res.failure_reason.empty() && !res.failures.empty()) res.failure_reason = res.failures.front();
+  res.success = res.failures.empty() && res.failure_reason.empty();
+}
+
+nlohmann::json record_json(const ScenarioResult& r, const ScoreTable& table) {
+  nlohmann::json j = {{"method", r.method},
+                      {"scenario_id", r.scenario.id},
+                      {"clip", r.scenario.clip},
+                      {"impact_time_s", r.scenario.impact_time_s},
+                      {"impact_body", r.scenario.impact_body},
+                      {"direction_deg", r.scenario.direction_deg},
+                      {"magnitude_ns", r.scenario.magnitude_ns},
+                      {"latency_us", num_or_null(r.latency_us)},
+                      {"match_dist", num_or_null(r.match_dist)},
+                      {"match_ratio", num_or_null(r.match_ratio)},
+                      {"matched_clip", r.matched_clip},
+                      {"matched_frame", r.matched_frame},
+                      {"penetration_all_cm", num_or_null(r.penetration_all_cm)},
+                      {"handoff_reason", r.handoff_reason},
+                      {"handoff_exact_dist", num_or_null(r.handoff_exact_dist)},
+                      {"settled", r.settled},
+                      {"kind", r.scenario.kind},
+                      {"hold", r.scenario.hold},
+                      {"fell", r.fell},
+                      {"fall_time_s", num_or_null(r.fall_time_s)},
+                      {"fall_reason", r.fall_reason},
+                      {"rest_detected", r.rest_detected},
+                      {"assist_peak_n", r.assist_peak_n},
+                      {"time_to_search_s", num_or_null(r.time_to_search_s)},
+                      {"success", r.success},
+                      {"failure_reason", r.failure_reason},
+                      {"failures", r.failures},
+                      {"sim_seconds", r.sim_seconds}};
+  for (const auto& s : table) j[s.name] = num_or_null(s.value(r));
+  return j;
+}
+
+nlohmann::json ScenarioResult::to_json() const { return record_json(*this, transition_scores()); }
+
+nlohmann::json scores_json(const TransitionConfig& config, const ScoreTable& table) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& s : table)
+    out.push_back({{"name", s.name}, {"unit", s.unit}, {"label", s.label},
+                   {"better", s.better == Better::lower ? "lower" : "higher"}, {"tie", s.tie},
+                   {"threshold", s.threshold ? num_or_null(s.threshold(config)) : nlohmann::json(nullptr)}});
+  return out;
+}
+
+nlohmann::json trace_json(const ScenarioResult& r, double fps) {
+  nlohmann::json joints = nlohmann::json::array();
+  for (auto n : data::canonical_joint_names()) joints.push_back(std::string(n));
+  nlohmann::json phases = nlohmann::json::array();
+  for (const auto& [name, start] : r.trace.phases) phases.push_back({{"name", name}, {"start_frame", start}});
+  nlohmann::json frames = nlohmann::json::array();
+  for (const auto& f : r.trace.frames) {
+    nlohmann::json row = nlohmann::json::array();
+    for (const auto& p : f) row.push_back({std::round(p.x() * 1e4) / 1e4, std::round(p.y() * 1e4) / 1e4, std::round(p.z() * 1e4) / 1e4});
+    frames.push_back(std::move(row));
+  }
+  return {{"schema_version", 1}, {"kind", "transition-trace"}, {"method", r.method}, {"scenario_id", r.scenario.id},
+          {"fps", fps},          {"joints", joints},             {"phases", phases},  {"frames", frames}};
+}
+
+}  // namespace posebench::pipeline

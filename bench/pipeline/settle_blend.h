@@ -1,0 +1,52 @@
+// From the hand-off back to mocap, per method: the settle controller drives the ragdoll toward the
+// matched frame (PD pose mode, balance while the target is upright, Zordan et al.'s docking springs when
+// TransitionConfig::docking) until the pose is within settle_tolerance_cm, stops improving, or
+// settle_time passes; then the pose blends over blend_time into mocap playback from the matched frame,
+// placed at the ragdoll's root position and heading (feet planted where the ragdoll's are), with foot
+// locks, and playback continues for playback_after. Each phase appends its frames to the result's trace
+// and writes its scores into the result (scores.h names them).
+// Threads: not thread-safe (the context's clip cache).
+#pragma once
+
+#include "bench/pipeline/playback.h"
+#include "bench/pipeline/transition_context.h"
+
+namespace posebench::pipeline {
+
+/// The matched frame a method's answer leads to: its clip, time, joint targets and canonical pose.
+struct Match {
+  const ClipPlayer* player = nullptr;
+  int frame = 0;
+  double time = 0;
+  PoseTarget target;
+  CanonPose canon;
+};
+/// The match of res.matched_clip / res.matched_frame (the frame clamped into the clip).
+Match load_match(const TransitionContext& ctx, const ScenarioResult& res);
+
+/// Deepest points (m, <= 0) a transition reached so far.
+struct Penetration {
+  double lowest = 0;      ///< kinematic phases included
+  double lowest_sim = 0;  ///< simulated phases only
+};
+
+/// Settles `r` toward `match` (with dock_playing the match advances with the settle time). Writes
+/// sim_seconds, settle_path_m, settle_residual_cm, settled and adds the docking work to assist_work_j.
+/// False: the state blew up (res.failure_reason says where).
+bool settle(const TransitionContext& ctx, Ragdoll& r, Match& match, ScenarioResult& res, Penetration& pen);
+
+/// Blends from `r`'s pose into the placed matched clip. Writes blend_jump_cm, foot_skate_cm and
+/// jerk_ratio; returns the seconds from the end of settling until the motion shown is the clip as it is.
+double blend_into_mocap(const TransitionContext& ctx, const Ragdoll& r, const Match& match, ScenarioResult& res,
+                        Penetration& pen);
+
+/// Where a matched clip goes for the blend. `roots` puts the clip's root on the ragdoll's (ground
+/// position and heading); `clip` is the clip frame placed by `roots`, `ragdoll` the ragdoll's last
+/// simulated pose (canonical joints, world, m). The result keeps the heading and moves the clip on the
+/// ground so that its planted feet (ankle below kFootDownM in both poses) land where the ragdoll's
+/// are: both planted, their midpoint; none, `roots` unchanged. Matching the roots instead leaves
+/// every difference in root-to-foot offsets to be crossed by sliding feet while the blend's offset
+/// decays; matching the feet leaves it to the root, which may move.
+Placement planted_feet_placement(const CanonPose& ragdoll, const CanonPose& clip, Placement roots);
+
+}  // namespace posebench::pipeline

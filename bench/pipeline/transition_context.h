@@ -1,0 +1,85 @@
+// What every step of a transition reads: the pose database's searched rows, the ragdoll's character,
+// its joint map and the database's feature options, the run's settings, and the clips the ragdoll plays
+// (read on first use). Built once per run; the step functions (handoff.h, settle_blend.h) take it const.
+//
+// Rows: only rows whose source is a DeepMimic clip are searched (the ragdoll can play back only those);
+// with TransitionConfig::window > 1 each searched row is `window` consecutive poses of one clip, oldest
+// first (rows without enough evenly spaced predecessors are left out).
+// Lifetimes: the database is kept by reference and must outlive the context.
+// Threads: not thread-safe (the clip cache fills on first use from const calls).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "bench/pipeline/playback.h"
+#include "bench/pipeline/transition_types.h"
+#include "datasets_tools/database.h"
+#include "datasets_tools/deepmimic.h"
+#include "datasets_tools/joint_map.h"
+
+namespace posebench::pipeline {
+
+/// DeepMimic clips read from the data directory on first use, kept for the run.
+class ClipCache {
+ public:
+  ClipCache(std::string data_dir, const data::deepmimic::Character& character)
+      : data_dir_(std::move(data_dir)), character_(&character) {}
+  /// The player of the clip at `rel_path` (relative to the data directory); throws if it does not read.
+  const ClipPlayer& get(const std::string& rel_path) const;
+
+ private:
+  std::string data_dir_;
+  const data::deepmimic::Character* character_;
+  mutable std::vector<std::unique_ptr<ClipPlayer>> players_;
+  mutable std::vector<std::string> paths_;
+};
+
+struct TransitionContext {
+  /// Throws if the database has no DeepMimic rows, if its dim disagrees with its feature options, or
+  /// if the window cannot be built (see the file comment).
+  TransitionContext(const data::PoseDatabase& db, const std::string& data_dir, TransitionConfig config);
+  TransitionContext(const TransitionContext&) = delete;
+  TransitionContext& operator=(const TransitionContext&) = delete;
+
+  const data::PoseDatabase& db;
+  std::string data_dir;
+  TransitionConfig config;
+  data::deepmimic::Character character;
+  data::JointMap map;
+  data::FeatureOptions features;
+  double db_rate = 30;
+  int dim = 0;       ///< searched width (window · feat_dim)
+  int feat_dim = 0;  ///< one pose's features
+  std::vector<float> rows;                ///< searched rows, row_count() × dim, row-major
+  std::vector<std::int64_t> row_db;       ///< searched row -> database row
+  std::vector<std::string> clip_paths;    ///< database clip index -> relative path
+  ClipCache clips;
+
+  search::MatrixView searched() const { return {rows.data(), row_count(), dim}; }
+  std::int64_t row_count() const { return static_cast<std::int64_t>(row_db.size()); }
+  const ClipPlayer& player(const std::string& rel_path) const { return clips.get(rel_path); }
+  /// Clip (database clip index) and frame of a searched row.
+  std::pair<int, int> row_source(std::int64_t row) const;
+  /// Per searched row: its clip and source time (s): what rank(r=R) needs.
+  std::vector<int> row_clips() const;
+  std::vector<double> row_times_s() const;
+  /// The ragdoll's total mass (kg).
+  double body_mass() const;
+};
+
+/// The ragdoll's 16 canonical joint positions (world, m).
+CanonPose canonical_of(const TransitionContext& ctx, const Ragdoll& r);
+/// One pose's feature row (feat_dim floats) through data::pose_features, the database's own feature
+/// function; velocities, when the database has them, from the rigid-body point velocities.
+std::vector<float> features_of(const TransitionContext& ctx, const Ragdoll& r);
+/// The windowed query from stream rows (feat_dim each, oldest first): the last `window` rows, the first
+/// repeated when there are fewer.
+std::vector<float> window_query(const TransitionContext& ctx, const std::vector<float>& stream);
+/// Brute force's distance from `q` (dim floats) to its nearest searched row (feature units).
+double exact_best(const TransitionContext& ctx, const std::vector<float>& q);
+
+}  // namespace posebench::pipeline

@@ -1,0 +1,57 @@
+// `posebench transitions`' run, in process: the options resolved into the pipeline's settings, the
+// database and the methods built, the scenarios drawn, each scenario simulated to its hand-off and then
+// finished by every method (or its record reused by --resume when the run's fingerprint matches), the
+// records, traces and streams stored as they are made (transition_store.h), and the summary document
+// written last (summary.json, schema_version 2, docs/transitions.md). Every method is scored against
+// brute force on the same hand-off, so brute always runs, first.
+// Progress goes to stderr ("[transitions] ..." lines) unless quiet; one summary line per method to stdout.
+// Threads: one run at a time per output folder.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "bench/pipeline/transition_types.h"
+#include "datasets_tools/database.h"
+
+namespace posebench::pipeline {
+
+struct TransitionRunOptions {
+  std::string dataset = "deepmimic";  ///< the pose database searched (its DeepMimic rows)
+  std::vector<std::string> methods;   ///< search specs or rank(r=R); empty: default_transition_methods()
+  int scenarios = 200;                ///< drawn from the grid (<= 0: the whole grid)
+  std::uint64_t seed = 1;
+  std::string out = "RESULTS/transitions";
+  int traces = 3;                     ///< traces of the first N scenarios
+  bool docking = false;
+  double rate = 30.0;                 ///< database frame rate (Hz)
+  std::vector<std::string> kinds;     ///< scenario kinds; empty: all, equal shares
+  double push_scale = 1.0;
+  bool assist = true;
+  bool resume = false;
+  bool dock_playing = false;
+  bool offset_blend = true;
+  int window = 1;
+  double velocity_weight = 0.0;       ///< > 0: the database (and so the query) gets velocity features
+  double keyframe_tau = 0.0;          ///< > 0: a keyframe-reduced database (the seed's data reduction)
+  std::optional<double> handoff_dist; ///< unset: the config's default (TransitionConfig::handoff_dist_used)
+  double handoff_hz = TransitionConfig{}.handoff_search_hz;
+  std::string data_dir;               ///< the resolved mocap data directory
+  bool quiet = false;
+  nlohmann::json environment;         ///< recorded as summary.json's "environment"
+};
+
+/// brute, kdtree, bbd(eps=0.2), decoupled, lsh(w=4): those of them that are registered.
+std::vector<std::string> default_transition_methods();
+/// The pipeline's settings for these options.
+TransitionConfig transition_config(const TransitionRunOptions& o);
+/// The database these options search (every clip in the base: the getup clips must be findable).
+data::DatabaseSpec transition_database_spec(const TransitionRunOptions& o);
+/// Validates the options (unknown kinds or specs, negative or non-finite numbers: std::runtime_error /
+/// search::SearchError before any work), runs, and returns the summary document it wrote.
+nlohmann::json run_transitions(const TransitionRunOptions& o);
+
+}  // namespace posebench::pipeline

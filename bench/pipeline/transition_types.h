@@ -1,0 +1,215 @@
+// The data a transition goes through, in the order it is made: the run's settings (TransitionConfig),
+// a scenario (Scenario, drawn from a ScenarioKind), the methods under test, the state simulated up to
+// the hand-off (Handoff, shared by every method), and one method's result (ScenarioResult, whose scores
+// the score table in scores.h names). Plain data: no behaviour beyond a trace's phase marker and the
+// record's JSON (scores.cpp). Units: SI (m, s, kg, N·s) unless a field's name says cm.
+// Threads: plain values; share const.
+#pragma once
+
+#include <Eigen/Geometry>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "bench/pipeline/controllers.h"
+#include "bench/pipeline/ragdoll.h"
+#include "datasets_tools/features.h"
+#include "search/index.h"
+
+namespace posebench::pipeline {
+
+/// The 16 canonical joint positions of one pose (world, m).
+using CanonPose = std::array<Eigen::Vector3d, data::kCanonicalJoints>;
+
+/// An ankle below this height (m) is on the ground: the skate score and the blend's placement.
+inline constexpr double kFootDownM = 0.12;
+
+struct TransitionConfig {
+  RagdollOptions ragdoll;
+  PdGains pd;
+  BalanceGains balance;
+  FallOptions fall;
+  bool docking = false;  ///< Zordan et al. 2004 docking forces during settling
+  DockingGains docking_gains{400.0, 40.0};  ///< critically damped at 20 rad/s: docks within ~0.25 s
+  double push_scale = 1.0;       ///< multiplies every scenario's impulse (0: no push at all)
+  double tracking_scale = 1.0;   ///< PD gain scale while tracking the clip after the impact
+  /// Root assistance while tracking (the seed's docking forces toward the clip, Zordan et al. 2004),
+  /// Σ|F| over links capped at assist_max_fraction × body weight; off: pure tracking + balance.
+  bool assist = true;
+  double assist_max_fraction = 0.5;
+  /// m: the assistance lets go while the capture point is farther than this from the clip's (and while
+  /// the capture-point test is failing), so it helps tracking without holding up a pushed body.
+  double assist_release_cp_m = 0.4;
+  DockingGains assist_gains{60.0, 15.0};
+  /// s the capture-point test must hold before it counts as a loss of balance (0: at once).
+  double capture_point_persist_s = 0.3;
+  double moving_cp_deviation = 0.8;  ///< m: capture-point deviation from a moving clip's that is a fall
+  double reaction_time = 0.8;    ///< s after impact: a still-balanced body is handed off at the latest here
+  /// Return as soon as possible: exact search of the simulated pose at this rate (Hz) while simulating;
+  /// the hand-off happens at the first search, >= handoff_min_time after impact, whose exact match
+  /// distance (feature units) is <= handoff_dist (docking_handoff_dist when `docking`).
+  /// handoff_search_hz <= 0: no early hand-off.
+  double handoff_search_hz = 30.0;
+  double handoff_min_time = 0.2;
+  double handoff_dist = 0.25;
+  /// With docking the settle closes a larger gap (its springs pull every link onto the matched frame),
+  /// so a farther match is close enough and the hand-off comes sooner, before more of the falls a
+  /// hit would start: Zordan et al.'s "return as soon as possible" (before the ground, "while the
+  /// interaction forces are still taking place"). It also catches most of the `fall` kind's
+  /// knock-downs before they fall (docs/transitions.md). Without docking, PD alone leaves a far pose
+  /// short of its frame, and the early hand-off is kept to close matches.
+  double docking_handoff_dist = 0.6;
+  /// The distance this run hands off at.
+  double handoff_dist_used() const { return docking ? docking_handoff_dist : handoff_dist; }
+  /// Dock toward the playing matched clip (its frame advances with the settle time) instead of the
+  /// static matched frame; the blend then starts at the advanced frame.
+  bool dock_playing = false;
+  /// Windowed search (Kovar et al. 2002, Zordan et al. 2004): the last `window` simulated poses, taken at
+  /// the database rate (handoff_search_hz must equal it), matched against windows of as many consecutive
+  /// frames of one clip; the answer is the window's last frame. 1: one pose (the default).
+  int window = 1;
+  double max_fall_time = 3.0;    ///< s after impact: transition even if not at rest
+  double landed_com_height = 0.45;  ///< m: a falling body this low has landed (stops reaching) ...
+  double max_reach_time = 1.0;      ///< ... as has one falling for this long (s)
+  double rest_energy_j = 1.0;    ///< kinetic energy below this ...
+  double rest_hold = 0.2;        ///< ... for this long (s) = the fall has come to rest
+  double settle_time = 1.0;      ///< s budget for the settle controller
+  double settle_tolerance_cm = 4.0;
+  double settle_patience = 0.4;  ///< s without getting closer that end settling early
+  /// Hand back at the closest pose the settle reached (looked ahead), not where it stopped.
+  bool settle_at_best = true;
+  double blend_time = 0.3;       ///< s
+  /// Blend by decaying the sim-to-clip offset over the playing clip (true) or by slerping the frozen
+  /// last simulated pose into the playing clip (false, the original blend).
+  bool offset_blend = true;
+  double playback_after = 0.5;   ///< s of mocap after the blend (scored for skate, shown in traces)
+  /// Foot locks during the blend (two-bone IK keeps a foot the clip has planted where it is shown);
+  /// a lock lasts until the clip lifts the foot, then its offset fades out over foot_lock_release_s of the clip having that foot in the air.
+  bool foot_lock = true;
+  /// Track a playing clip with its own joint rates as the PD's desired velocities (clip_target).
+  bool target_velocity = true;
+  double foot_lock_release_s = 0.4;
+  /// m/s: a low clip foot moving slower than this is locked. Any speed by default: a lock moves the
+  /// shown foot with the clip's own foot, so a low swing foot keeps the clip's path instead of being
+  /// dragged along the ground by the blend's decaying offset.
+  double foot_lock_speed = std::numeric_limits<double>::infinity();
+  /// s: a lock that takes hold after the blend's first frame reaches its full offset over this time
+  /// (taking hold at once kinks the foot's path: a jerk).
+  double foot_lock_ease_s = 4.0 / 60.0;
+  /// Fraction of the leg's length by which a lock may straighten a leg past its free pose before the
+  /// rest is taken up by raising the ankle (reachable_foot_target: a lock that asks a nearly straight
+  /// leg for more snaps the knee; 0: all of it is taken up by the ankle).
+  double foot_lock_soft_reach = 0.03;
+  double lead_in = 0.3;          ///< s of mocap before the impact in traces
+  double fps = 60.0;             ///< trace / scoring frame rate
+  int latency_repeats = 5;
+  double jerk_floor = 20.0;       ///< m/s³: the clip-jerk floor of jerk_ratio (held clips have ~0 jerk)
+  // Success thresholds, fixed by issue 12 (not calibrated on results).
+  double success_residual_cm = 5.0;
+  double max_skate_cm = 5.0;
+  double max_jerk_ratio = 3.0;
+  double max_penetration_cm = 2.0;
+};
+
+struct Scenario {
+  std::string id;            ///< e.g. "s017_walk_t0.50_d090_m40_chest"
+  std::string clip;          ///< motion file path relative to the data directory
+  double impact_time_s = 0;  ///< clip time of the impact (clamped to the clip's end)
+  std::string impact_body;   ///< "chest", "head" or "pelvis"
+  double direction_deg = 0;  ///< impulse direction in the ground plane: 0 = the way the character faces, 90 = its left
+  double magnitude_ns = 0;   ///< N·s, before TransitionConfig::push_scale
+  std::string kind;          ///< the ScenarioKind it was drawn from ("" for hand-made scenarios)
+  bool hold = false;         ///< the clip is frozen at impact_time_s (idle standing), not played on
+};
+
+/// A family of scenarios: clips × impact times × directions × magnitudes × bodies.
+struct ScenarioKind {
+  std::string name;
+  std::string description;
+  std::vector<std::string> clips;  ///< relative to the data directory
+  std::vector<double> times;       ///< s (clamped to the clip's end: a large value = its last frame)
+  bool hold = false;
+  int directions = 8;              ///< evenly spaced, 0 = facing direction
+  std::vector<double> magnitudes;  ///< N·s
+  std::vector<std::string> bodies;
+};
+/// One search method under test: an index built over the runner's rows, and its query parameters.
+struct MethodUnderTest {
+  std::string spec;
+  std::unique_ptr<search::Index> index;
+  std::unique_ptr<search::QueryParams> params;
+  double build_s = 0;
+  bool exact = false;  ///< registry traits (rank(r=1) counts as exact, other ranks do not)
+};
+
+/// Per-frame canonical joint positions with the phases they belong to (for traces and scoring).
+struct Trace {
+  std::vector<CanonPose> frames;
+  std::vector<std::pair<std::string, int>> phases;  ///< (name, start frame)
+  void phase(const std::string& name) { phases.emplace_back(name, static_cast<int>(frames.size())); }
+};
+
+/// The state handed to every method: simulated from impact to the transition request (handoff.h).
+struct Handoff {
+  std::string failure;  ///< non-empty: the scenario failed before the search (every method records it)
+  std::vector<LinkState> state;
+  double time_since_impact = 0;
+  std::vector<float> query;  ///< feature row
+  double exact_dist = NAN;
+  std::string reason;        ///< why the hand-off happened then ("close match", "reaction time", ...)
+  /// Feature rows of the simulated trajectory at handoff_search_hz from the impact to the hand-off
+  /// (row-major, d = database dim; the last row is `query`): the stream the search benchmark replays.
+  std::vector<float> stream;
+  double penetration = 0;    ///< m, deepest so far (<= 0), kinematic lead-in included
+  double sim_penetration = 0;  ///< m, simulated phase only
+  bool fell = false;
+  bool rest_detected = false;
+  double fall_time = NAN;
+  std::string fall_reason;
+  double assist_peak_n = 0, assist_work_j = 0;
+  Trace trace;               ///< lead-in mocap + simulation
+  double sim_seconds = 0;
+  double cpu_s = 0;          ///< process CPU seconds spent simulating (std::clock)
+};
+
+/// One method's transition of one scenario. The scores' fields are named in the score table
+/// (scores.h), which the record, the summary and the report read.
+struct ScenarioResult {
+  std::string method;
+  Scenario scenario;
+  double latency_us = NAN, match_dist = NAN, match_ratio = NAN;
+  std::string matched_clip;
+  int matched_frame = -1;
+  double settle_residual_cm = NAN, blend_jump_cm = NAN, jerk_ratio = NAN, foot_skate_cm = NAN;
+  double settle_path_m = NAN;
+  double penetration_cm = NAN;      ///< deepest penetration in the simulated phases (the scored one)
+  double penetration_all_cm = NAN;  ///< ... including the kinematic phases (the data's own sinking)
+  double time_to_mocap_s = NAN;
+  std::string handoff_reason;       ///< "close match", "reaction time", "rest", "time cap"
+  double handoff_exact_dist = NAN;  ///< brute's match distance at the hand-off (shared)
+  std::vector<std::string> failures;  ///< every success test that failed (failure_reason = the first)
+  bool settled = false, success = false;
+  bool fell = false;              ///< balance was lost before the transition request
+  bool rest_detected = false;     ///< a fall ended at rest (not at the time cap)
+  double fall_time_s = NAN;       ///< impact -> loss of balance
+  std::string fall_reason;        ///< which balance test fired
+  double assist_peak_n = 0;       ///< largest Σ|F| of root assistance (N)
+  double assist_work_j = 0;       ///< ∫|Σ F·v| dt of root assistance + settle docking (J)
+  double time_to_search_s = NAN;  ///< impact -> transition request (shared by every method)
+  std::string failure_reason;
+  double search_s = 0;       ///< wall time of the timed queries
+  double sim_seconds = 0;    ///< settle seconds shown (this method's part; the look-ahead past the closest pose is not)
+  double cpu_s = 0;          ///< process CPU time of this method's part (settle, blend), search excluded
+  Trace trace;
+
+  /// The record (one object of a record file's "records"): the scenario, the search, every score of
+  /// transition_scores() by its name, and the outcome. Defined in scores.cpp.
+  nlohmann::json to_json() const;
+};
+
+}  // namespace posebench::pipeline

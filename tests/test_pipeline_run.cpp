@@ -1,0 +1,172 @@
+// The transitions run in process (transition_run.h): the output folder's files, resume reusing every
+// record bit for bit, a changed setting redoing them; and the score table: one extra row reaches the
+// records, the success test, the summary and summary.json's "scores", and a higher-is-better row counts
+// its wins the other way.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <unistd.h>
+
+#include "bench/pipeline/scores.h"
+#include "bench/pipeline/transition_run.h"
+#include "bench/pipeline/transition_summary.h"
+#include "bench/pipeline/transitions.h"
+#include "datasets_tools/data_dir.h"
+#include "search/brute.h"
+
+using namespace posebench;
+using namespace posebench::pipeline;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct TempDir {
+  fs::path path;
+  explicit TempDir(const std::string& name)
+      : path(fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()))) {
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+};
+
+// Two walk hits on the tiny database (its own cache folder), brute and kdtree, one traced.
+TransitionRunOptions small_run(const TempDir& dir) {
+  ::setenv("POSEBENCH_CACHE", (dir.path / "cache").c_str(), 1);
+  TransitionRunOptions o;
+  o.dataset = "tiny";
+  o.methods = {"kdtree"};
+  o.kinds = {"walk-hit"};
+  o.scenarios = 2;
+  o.traces = 1;
+  o.out = (dir.path / "out").string();
+  o.data_dir = data::resolve_data_dir();
+  o.quiet = true;
+  o.environment = {{"test", true}};
+  return o;
+}
+
+nlohmann::json read_json(const fs::path& p) {
+  std::ifstream f(p);
+  return nlohmann::json::parse(f);
+}
+
+}  // namespace
+
+TEST(PipelineRun, WritesRecordsTracesStreamsAndSummaryAndResumesBitForBit) {
+  TempDir dir("posebench_pipeline_run");
+  TransitionRunOptions o = small_run(dir);
+  const nlohmann::json doc = run_transitions(o);
+  const fs::path out = o.out;
+  ASSERT_TRUE(fs::exists(out / "summary.json"));
+  EXPECT_EQ(read_json(out / "summary.json"), doc);
+  EXPECT_EQ(doc["config"]["methods"], nlohmann::json({"brute", "kdtree"}));  // brute added, first
+  EXPECT_EQ(doc["environment"], o.environment);
+  ASSERT_EQ(doc["scenarios"].size(), 4u);  // 2 scenarios x 2 methods
+  EXPECT_EQ(doc["scores"].size(), transition_scores().size());
+  for (std::size_t i = 0; i < transition_scores().size(); ++i)
+    EXPECT_EQ(doc["scores"][i]["name"], transition_scores()[i].name);
+  int records = 0, streams = 0, traces = 0;
+  for (const auto& e : fs::directory_iterator(out / "records")) {
+    const std::string name = e.path().filename().string();
+    records += name.size() > 5 && name.substr(name.size() - 5) == ".json" && name.find(".stream") == std::string::npos;
+    streams += name.find(".stream.npy") != std::string::npos;
+  }
+  for (const auto& e : fs::directory_iterator(out / "traces")) traces += e.path().extension() == ".json";
+  EXPECT_EQ(records, 2);
+  EXPECT_EQ(streams, 2);
+  EXPECT_EQ(traces, 2);  // the first scenario, both methods
+  EXPECT_TRUE(fs::exists(out / "streams" / "queries.npy"));
+  EXPECT_EQ(doc["simulated_queries"]["rows"].get<int>(), 2);
+
+  // Resume: every record is reused as written (latencies included), nothing is simulated again.
+  o.resume = true;
+  const nlohmann::json again = run_transitions(o);
+  EXPECT_EQ(again["timing"]["resumed_scenarios"].get<int>(), 2);
+  EXPECT_EQ(again["scenarios"], doc["scenarios"]);
+  EXPECT_EQ(again["streams"]["sha256"], doc["streams"]["sha256"]);
+
+  // A setting that shapes the records changes the fingerprint: resume redoes them.
+  o.push_scale = 0.5;
+  const nlohmann::json other = run_transitions(o);
+  EXPECT_EQ(other["timing"]["resumed_scenarios"].get<int>(), 0);
+  EXPECT_NE(other["scenarios"][0]["fingerprint"], doc["scenarios"][0]["fingerprint"]);
+}
+
+TEST(PipelineRun, BadOptionsFailBeforeAnyWork) {
+  TempDir dir("posebench_pipeline_run_bad");
+  TransitionRunOptions o = small_run(dir);
+  o.kinds = {"no-such-kind"};
+  EXPECT_THROW(run_transitions(o), std::runtime_error);
+  o = small_run(dir);
+  o.push_scale = -1;
+  EXPECT_THROW(run_transitions(o), std::runtime_error);
+  o = small_run(dir);
+  o.methods = {"no_such_method"};
+  EXPECT_ANY_THROW(run_transitions(o));
+  EXPECT_FALSE(fs::exists(dir.path / "out" / "summary.json"));
+}
+
+TEST(PipelineScores, AddingAScoreIsOneRowInTheTable) {
+  TempDir dir("posebench_pipeline_scores");
+  ::setenv("POSEBENCH_CACHE", (dir.path / "cache").c_str(), 1);
+  data::DatabaseSpec spec;
+  spec.name = "tiny";
+  spec.holdout_every = 0;
+  const data::PoseDatabase db =
+      data::load_database(data::ensure_database(spec, data::resolve_data_dir(), search::exact_knn, nullptr), false);
+  TransitionRunner runner(db, data::resolve_data_dir());
+  const MethodUnderTest brute = runner.make_method("brute");
+  const double t = 12 * 0.033332;  // walk frame 12: a transition from the mocap state that succeeds
+  const Scenario s{"no_impact", "tiny/deepmimic/humanoid3d_walk.txt", t, "chest", 0, 0, "", false};
+  const ScenarioResult r = runner.finish(s, runner.handoff_from_mocap(s.clip, t), brute);
+  ASSERT_TRUE(r.success) << r.failure_reason;
+
+  // The row: the number of trace frames, a success test that fails past 10 frames.
+  ScoreTable table = transition_scores();
+  table.push_back({"trace_frames", "frames", "trace length", Better::lower, 0.5,
+                   [](const TransitionConfig&) { return 10.0; }, "", [](const ScenarioResult& x) {
+                     return static_cast<double>(x.trace.frames.size());
+                   }});
+  const double frames = static_cast<double>(r.trace.frames.size());
+  ASSERT_GT(frames, 10.0);
+  const nlohmann::json rec = record_json(r, table);
+  EXPECT_EQ(rec["trace_frames"].get<double>(), frames);
+  EXPECT_FALSE(r.to_json().contains("trace_frames"));  // the built-in table is untouched
+
+  ScenarioResult judged = r;
+  judged.failures.clear();
+  judged.failure_reason.clear();
+  judge(runner.config(), judged, table);
+  EXPECT_FALSE(judged.success);
+  ASSERT_EQ(judged.failures.size(), 1u);
+  char want[96];
+  std::snprintf(want, sizeof want, "trace length %.2f frames over 10.00 frames", frames);
+  EXPECT_EQ(judged.failures[0], want);
+
+  nlohmann::json other = rec;
+  other["method"] = "other";
+  other["trace_frames"] = frames + 3;
+  const auto sum = summarise_methods(nlohmann::json::array({rec, other}), {"brute", "other"}, {true, false},
+                                     {"walk-hit"}, "brute", 100, 12, table);
+  EXPECT_EQ(sum["other"]["kinds"]["all"]["trace_frames_mean"].get<double>(), frames + 3);
+  EXPECT_EQ(sum["other"]["kinds"]["all"]["delta_vs_brute"]["trace_frames"]["mean"].get<double>(), 3.0);
+  EXPECT_EQ(sum["other"]["kinds"]["all"]["delta_vs_brute"]["trace_frames"]["losses"].get<int>(), 1);
+
+  // Higher is better: the same difference is a win.
+  table.back().better = Better::higher;
+  const auto up = summarise_methods(nlohmann::json::array({rec, other}), {"brute", "other"}, {true, false},
+                                    {"walk-hit"}, "brute", 100, 12, table);
+  EXPECT_EQ(up["other"]["kinds"]["all"]["delta_vs_brute"]["trace_frames"]["wins"].get<int>(), 1);
+
+  const nlohmann::json rows = scores_json(runner.config(), table);
+  ASSERT_EQ(rows.size(), table.size());
+  EXPECT_EQ(rows.back()["name"], "trace_frames");
+  EXPECT_EQ(rows.back()["better"], "higher");
+  EXPECT_EQ(rows.back()["threshold"].get<double>(), 10.0);
+  EXPECT_TRUE(rows[1]["threshold"].is_null());  // blend_jump_cm is no success test
+  EXPECT_EQ(rows[0]["threshold"].get<double>(), runner.config().success_residual_cm);
+}
