@@ -18,7 +18,7 @@ import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 
 from . import durable, skeleton
-from .load import _number
+from .load import _number, method_list
 from .plotting import plt, save, slug
 
 # Whether a method is exact comes from the registry: traces carry "exact" (MethodTraits). This list only
@@ -64,7 +64,6 @@ def choose_pairs(traces, summary):
     (when all failed: the one showing most phases, then the fastest). Pairs first; at most
     MAX_SCENARIOS scenarios."""
     latency = {}
-    from .fig_transitions import method_list
     for m in method_list(summary):
         latency[str(m["method"])] = _number(m.get("latency_us_mean"))
     by_scn = {}

@@ -4,8 +4,9 @@ force with their bootstrap intervals, and the rank ladder.
 Input: RESULTS/transitions/summary.json, schema_version 2 (docs/transitions.md): "methods" is an object
 {spec: {"exact", "build_s", "kinds": {kind | "all": {success_rate, fell_rate, rest_detected_rate,
 <score>_mean, search_latency_us_mean, delta_vs_brute: {<score>: {mean, ci95_lo, ci95_hi, wins, losses,
-ties}}}}}}. method_list() flattens it to the per-method rows the figures and tables read (the "all"
-entry, with "method", "latency_us_mean" and "by_kind"); a schema-1 list of rows passes through.
+ties}}}}}}, and "scores" the score table (load.transition_scores). load.method_list() flattens "methods"
+to the per-method rows the figures and tables read (the "all" entry, with "method", "latency_us_mean" and
+"by_kind"); a schema-1 list of rows passes through.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from collections import Counter
 
 import numpy as np
 
-from .load import _number
+from .load import _number, method_list, score_label, transition_scores  # noqa: F401 (method_list: re-exported)
 from .plotting import Styles, clean, plt, save
 
 SUMMARY_PANELS = (("success_rate", "success rate"), ("settle_residual_cm_mean", "settle residual (cm)"),
@@ -26,28 +27,7 @@ SUMMARY_PANELS = (("success_rate", "success rate"), ("settle_residual_cm_mean", 
 SCENARIO_PANELS = (("latency_us", "search latency (µs, log)"), ("settle_residual_cm", "settle residual (cm)"),
                    ("blend_jump_cm", "jump into mocap (cm)"), ("jerk_ratio", "blend jerk ÷ clip's"),
                    ("foot_skate_cm", "foot skate (cm)"), ("time_to_mocap_s", "impact → back on mocap (s)"))
-# The per-scenario scores of schema 2, all lower-is-better (docs/transitions.md).
-SCORES = (("settle_residual_cm", "settle residual (cm)"), ("blend_jump_cm", "jump into mocap (cm)"),
-          ("foot_skate_cm", "foot skate (cm)"), ("jerk_ratio", "jerk ratio"),
-          ("time_to_mocap_s", "time to mocap (s)"), ("settle_path_m", "settle path (m)"),
-          ("penetration_cm", "penetration (cm)"), ("assist_work_j", "assist work (J)"))
 RANK_RE = re.compile(r"^rank\(r=(\d+)\)$")
-
-
-def method_list(summary):
-    """Per-method rows: schema 2's methods.<spec>.kinds.all plus method, latency_us_mean, by_kind, exact,
-    build_s; a schema-1 list is returned as it is."""
-    ms = (summary or {}).get("methods") or []
-    if isinstance(ms, list):
-        return ms
-    out = []
-    for spec, m in ms.items():
-        kinds = dict((m or {}).get("kinds") or {})
-        row = dict(kinds.get("all") or {})
-        row.update({"method": spec, "latency_us_mean": row.get("search_latency_us_mean"), "exact": m.get("exact"),
-                    "build_s": m.get("build_s"), "by_kind": {k: v for k, v in kinds.items() if k != "all"}})
-        out.append(row)
-    return out
 
 
 def method_order(summary):
@@ -156,9 +136,15 @@ def deltas_vs_brute(summary, out_dir):
         return None
     order = [m for m in method_order(summary) if any(x["method"] == m for x in methods)]
     by = {m["method"]: m for m in methods}
-    fig, axes = plt.subplots(2, 4, layout='constrained', figsize=(16, max(5.0, 0.5 * len(order) + 3)), sharey=True)
+    scores = transition_scores(summary)
+    rows = max(1, math.ceil(len(scores) / 4))
+    fig, axes = plt.subplots(rows, 4, layout='constrained', figsize=(16, max(2.5 * rows, 0.25 * rows * len(order) + 3)),
+                             sharey=True, squeeze=False)
+    for ax in list(axes.flat)[len(scores):]:
+        ax.set_visible(False)
     series = {}
-    for ax, (score, label) in zip(axes.flat, SCORES):
+    for ax, sc in zip(axes.flat, scores):
+        score, label = sc["name"], score_label(sc)
         vals = {}
         for i, name in enumerate(order):
             mean, lo, hi = _delta(by[name], score)
@@ -181,10 +167,18 @@ def deltas_vs_brute(summary, out_dir):
     name = save(fig, out_dir, "transitions_deltas.png")
     return {"id": "transitions:deltas", "file": name, "kind": "transitions-deltas",
             "title": "Transition scores: Δ against brute with 95% intervals",
-            "caption": ("Every method searches from brute's hand-off state; Δ = method − brute per scenario, "
-                        "all scores lower-is-better (Δ > 0: worse than brute). Intervals: paired bootstrap, "
-                        "10,000 resamples, fixed seed."),
+            "caption": ("Every method searches from brute's hand-off state; Δ = method − brute per scenario. "
+                        + direction_note(scores) + " Intervals: paired bootstrap, 10,000 resamples, fixed seed."),
             "series": series}
+
+
+def direction_note(scores):
+    """Which way each score is better, in words, for captions."""
+    higher = [s["label"] for s in scores if s.get("better") == "higher"]
+    if not higher:
+        return "All scores are lower-is-better (Δ > 0: worse than brute)."
+    return ("Lower is better (Δ > 0: worse than brute) except for " + ", ".join(higher) +
+            ", where higher is better.")
 
 
 def rank_ladder(summary, out_dir):

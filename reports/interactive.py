@@ -31,7 +31,7 @@ import statistics
 
 from . import durable, metrics
 from .fig_streams import PLOTLY_DASHES, source_dashes, stream_rows
-from .fig_transitions import SCORES, method_list
+from .load import method_list, score_label, transition_scores
 from .load import _number
 from .plotting import PALETTE, SHAPES, Styles, series_order, slug  # noqa: F401
 from .writers import CSS
@@ -133,13 +133,18 @@ TRANS_RATES = (("success_rate", "success rate", "high"), ("fell_rate", "fell rat
                ("rest_detected_rate", "rest detected rate", "high"))
 
 
-def _transition_hover(name, row, m):
+def _score_fields(summary):
+    """[(field, label, better)] of the summary's score table ("low" / "high", as the charts spell it)."""
+    return [(s["name"], score_label(s), "high" if s["better"] == "higher" else "low") for s in transition_scores(summary)]
+
+
+def _transition_hover(name, row, m, scores):
     lines = [f"<b>{html.escape(name)}</b>", _line("exact search", {True: "yes", False: "no"}.get(m.get("exact"), "n/a")),
              _line("scenarios", _fmt(row.get("n"))),
              _line("search latency, mean", _fmt(row.get("search_latency_us_mean"), " µs")),
              _line("build time", _fmt(m.get("build_s"), " s"))]
     lines += [_line(label, _fmt(row.get(f))) for f, label, _ in TRANS_RATES]
-    lines += [_line(label + ", mean", _fmt(row.get(f + "_mean"))) for f, label in SCORES]
+    lines += [_line(label + ", mean", _fmt(row.get(f + "_mean"))) for f, label, _ in scores]
     return "<br>".join(lines)
 
 
@@ -151,7 +156,8 @@ def transition_charts(summary, looks: Looks, peer_methods=frozenset()):
     kinds = sorted({k for m in ms for k in (m.get("by_kind") or {})})
     subsets = [{"key": "all", "label": "all kinds"}] + [{"key": k, "label": k} for k in kinds]
     y_opts = [{"field": f, "label": label, "better": b, "log": False} for f, label, b in TRANS_RATES]
-    y_opts += [{"field": f + "_mean", "label": label + ", mean", "better": "low", "log": False} for f, label in SCORES]
+    scores = _score_fields(summary)
+    y_opts += [{"field": f + "_mean", "label": label + ", mean", "better": b, "log": False} for f, label, b in scores]
     series = []
     for m in sorted(ms, key=lambda m: str(m["method"])):
         name = str(m["method"])
@@ -163,7 +169,7 @@ def transition_charts(summary, looks: Looks, peer_methods=frozenset()):
             d = {o["field"]: [_val(row.get(o["field"]))] for o in y_opts}
             d["search_latency_us_mean"] = [_val(row.get("search_latency_us_mean", m.get("latency_us_mean")))]
             d["build_s"] = [_val(m.get("build_s"))]
-            d["text"] = [_transition_hover(name, row, m)]
+            d["text"] = [_transition_hover(name, row, m, scores)]
             data[sub["key"]] = d
         series.append(_series(name, name.split("(", 1)[0] in peer_methods, looks, data))
     n_scen = len(summary.get("scenarios") or [])
@@ -179,10 +185,10 @@ def transition_charts(summary, looks: Looks, peer_methods=frozenset()):
         "y": y_opts, "subsets": subsets, "series": series}]
 
 
-SCENARIO_FIELDS = ("latency_us", "match_dist", "match_ratio") + tuple(f for f, _ in SCORES)
+SCENARIO_FIELDS = ("latency_us", "match_dist", "match_ratio")
 
 
-def _scenario_hover(sc):
+def _scenario_hover(sc, scores):
     ok = sc.get("success")
     lines = [f"<b>{html.escape(str(sc.get('method')))}</b> — {html.escape(str(sc.get('scenario_id')))}",
              _line("kind", sc.get("kind", "n/a")), _line("clip", sc.get("clip", "n/a")),
@@ -195,7 +201,7 @@ def _scenario_hover(sc):
              _line("search latency", _fmt(sc.get("latency_us"), " µs"))]
     if sc.get("failure_reason"):
         lines.append(_line("failure", sc["failure_reason"]))
-    lines += [_line(label, _fmt(sc.get(f))) for f, label in SCORES]
+    lines += [_line(label, _fmt(sc.get(f))) for f, label, _ in scores]
     return "<br>".join(lines)
 
 
@@ -206,6 +212,8 @@ def scenario_charts(summary, looks: Looks, peer_methods=frozenset()):
         return []
     kinds = sorted({str(sc["kind"]) for sc in scen if sc.get("kind")})
     subsets = [{"key": "all", "label": "all kinds"}] + [{"key": k, "label": k} for k in kinds]
+    scores = _score_fields(summary)
+    fields = SCENARIO_FIELDS + tuple(f for f, _, _ in scores)
     series = []
     for name in sorted({str(sc["method"]) for sc in scen}):
         mine = [sc for sc in scen if str(sc["method"]) == name]
@@ -213,8 +221,8 @@ def scenario_charts(summary, looks: Looks, peer_methods=frozenset()):
         for sub in subsets:
             rows = [sc for sc in mine if sub["key"] == "all" or str(sc.get("kind")) == sub["key"]]
             if rows:
-                data[sub["key"]] = {f: [_val(sc.get(f)) for sc in rows] for f in SCENARIO_FIELDS}
-                data[sub["key"]]["text"] = [_scenario_hover(sc) for sc in rows]
+                data[sub["key"]] = {f: [_val(sc.get(f)) for sc in rows] for f in fields}
+                data[sub["key"]]["text"] = [_scenario_hover(sc, scores) for sc in rows]
         series.append(_series(name, name.split("(", 1)[0] in peer_methods, looks, data))
     return [{
         "id": "transitions-scenarios",
@@ -226,7 +234,7 @@ def scenario_charts(summary, looks: Looks, peer_methods=frozenset()):
               {"field": "match_ratio", "label": "match distance ÷ exact match distance", "better": "low",
                "log": False},
               {"field": "match_dist", "label": "match distance", "better": "low", "log": False}],
-        "y": [{"field": f, "label": label, "better": "low", "log": False} for f, label in SCORES],
+        "y": [{"field": f, "label": label, "better": b, "log": False} for f, label, b in scores],
         "subsets": subsets, "series": series}]
 
 

@@ -276,3 +276,54 @@ def load_many(roots) -> Results:
         if all(notes):        # missing everywhere: name it once (the first folder's note)
             out.missing.append(notes[0][0])
     return out
+
+
+# ---------------------------------------------------------------- transition summaries
+
+# The score table of summaries written before summary.json carried its own "scores" array (the
+# pipeline's table, bench/pipeline/scores.h, as it was then).
+BUILTIN_SCORES = tuple({"name": n, "unit": u, "label": lab, "better": "lower", "tie": t, "threshold": None}
+                       for n, u, lab, t in (("settle_residual_cm", "cm", "settle residual", 0.1),
+                                            ("blend_jump_cm", "cm", "jump into mocap", 0.1),
+                                            ("foot_skate_cm", "cm", "foot skate", 0.1),
+                                            ("jerk_ratio", "", "jerk ratio", 0.01),
+                                            ("time_to_mocap_s", "s", "time to mocap", 0.01),
+                                            ("settle_path_m", "m", "settle path", 0.001),
+                                            ("penetration_cm", "cm", "penetration", 0.1),
+                                            ("assist_work_j", "J", "assist work", 0.1)))
+
+
+def transition_scores(summary) -> list[dict]:
+    """The summary's score table: summary.json's "scores" array (name, unit, label, better, tie,
+    threshold), or BUILTIN_SCORES for older summaries without one. Rows without a name are dropped."""
+    rows = (summary or {}).get("scores") if isinstance(summary, dict) else None
+    if not isinstance(rows, list) or not rows:
+        return [dict(s) for s in BUILTIN_SCORES]
+    out = []
+    for r in rows:
+        if isinstance(r, dict) and isinstance(r.get("name"), str):
+            out.append({"name": r["name"], "unit": str(r.get("unit") or ""), "label": str(r.get("label") or r["name"]),
+                        "better": "higher" if r.get("better") == "higher" else "lower",
+                        "tie": _number(r.get("tie")), "threshold": r.get("threshold")})
+    return out
+
+
+def score_label(score: dict) -> str:
+    """"settle residual (cm)"; a unitless score's label alone."""
+    return f"{score['label']} ({score['unit']})" if score.get("unit") else score["label"]
+
+
+def method_list(summary):
+    """Per-method rows: schema 2's methods.<spec>.kinds.all plus method, latency_us_mean, by_kind, exact,
+    build_s; a schema-1 list is returned as it is."""
+    ms = (summary or {}).get("methods") or []
+    if isinstance(ms, list):
+        return ms
+    out = []
+    for spec, m in ms.items():
+        kinds = dict((m or {}).get("kinds") or {})
+        row = dict(kinds.get("all") or {})
+        row.update({"method": spec, "latency_us_mean": row.get("search_latency_us_mean"), "exact": m.get("exact"),
+                    "build_s": m.get("build_s"), "by_kind": {k: v for k, v in kinds.items() if k != "all"}})
+        out.append(row)
+    return out

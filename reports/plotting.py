@@ -14,6 +14,7 @@ import os
 import matplotlib
 
 from . import durable
+from .load import method_list
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -35,7 +36,6 @@ SHAPES = (("circle", "o"), ("square", "s"), ("diamond", "D"), ("triangle-up", "^
 def series_order(res):
     """The series names of a Results in the order they get looks: ours, then peers (each sorted), then the
     transition method specs. When colours run out a peer repeats one of ours', never a peer's."""
-    from .fig_transitions import method_list  # late: fig_transitions imports this module
     from .metrics import is_peer, series_key
     recs = list(res.records) + list(res.streams)
     return (sorted({series_key(r) for r in recs if not is_peer(r)}) + sorted({series_key(r) for r in recs if is_peer(r)})

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from . import fig_transitions, metrics
-from .load import _number
+from .load import _number, method_list, transition_scores
 
 
 def fmt(x, digits: int = 3) -> str:
@@ -99,19 +99,20 @@ def scaling_table(fig):
 
 
 def transitions_table(summary):
-    cols = ("n", "success_rate", "fell_rate", "latency_us_mean", "match_ratio_mean", "settle_residual_cm_mean",
-            "blend_jump_cm_mean", "foot_skate_cm_mean", "jerk_ratio_mean", "time_to_mocap_s_mean",
-            "settle_path_m_mean", "penetration_cm_mean", "assist_work_j_mean")
-    rows = [[str(m["method"])] + [fmt(_number(m.get(c))) for c in cols] for m in fig_transitions.method_list(summary)]
+    scores = transition_scores(summary)
+    cols = ("n", "success_rate", "fell_rate", "latency_us_mean", "match_ratio_mean") + tuple(
+        s["name"] + "_mean" for s in scores)
+    rows = [[str(m["method"])] + [fmt(_number(m.get(c))) for c in cols] for m in method_list(summary)]
+    units = ", ".join(f"{s['name']} {s['unit']}" for s in scores if s["unit"])
     return table("Transition scores per method", ["method"] + list(cols), rows,
-                 "Means over all scenarios (units: µs, cm, s, m, J); match_ratio is the match distance over the "
+                 f"Means over all scenarios (latency in µs; {units}); match_ratio is the match distance over the "
                  "exact best match's; success uses the thresholds fixed in issue 12 (docs/transitions.md).")
 
 
 def transitions_kinds_table(summary):
     """Per scenario kind: how the simulation went (shared by every method: falls, rest) and each method's
     success rate. None when the summary has no per-kind breakdown (older result files)."""
-    methods = fig_transitions.method_list(summary)
+    methods = method_list(summary)
     if not methods or not methods[0].get("by_kind"):
         return None
     kinds = list(methods[0]["by_kind"])
@@ -131,25 +132,27 @@ def transitions_kinds_table(summary):
 
 def transitions_deltas_table(summary):
     """Per method and score: mean Δ vs brute [95% interval] and wins/losses/ties. None without deltas."""
-    methods = [m for m in fig_transitions.method_list(summary) if m.get("delta_vs_brute")]
+    methods = [m for m in method_list(summary) if m.get("delta_vs_brute")]
     if not methods:
         return None
+    scores = transition_scores(summary)
     rows = []
     for m in methods:
         row = [str(m["method"])]
         # Scores, then the failure rate in percentage points (1 = failed per scenario).
-        for score, scale in [(s, 1.0) for s, _ in fig_transitions.SCORES] + [("failed", 100.0)]:
+        for score, scale in [(s["name"], 1.0) for s in scores] + [("failed", 100.0)]:
             d = (m["delta_vs_brute"] or {}).get(score) or {}
             mean, lo, hi = (scale * _number(d.get(k)) for k in ("mean", "ci95_lo", "ci95_hi"))
             row.append("—" if not math.isfinite(mean) else
                        f"{mean:+.3g} [{lo:+.3g}, {hi:+.3g}] {d.get('wins', 0)}/{d.get('losses', 0)}/{d.get('ties', 0)}")
         rows.append(row)
     return table("Δ against brute (mean [95% interval] wins/losses/ties)",
-                 ["method"] + [s for s, _ in fig_transitions.SCORES] + ["failed (points)"], rows,
-                 "Paired per scenario, same hand-off; lower is better, so Δ > 0 is worse than brute; ties: |Δ| < "
-                 "0.1 cm, 0.01 s, 0.001 m, 0.01 (jerk ratio), 0.1 J. 'failed': the gap in failure rate to brute in "
-                 "percentage points; a win is a scenario it passed where brute failed, and an interval that holds 0 "
-                 "says a gap in success rate is within the scenarios' luck.")
+                 ["method"] + [s["name"] for s in scores] + ["failed (points)"], rows,
+                 "Paired per scenario, same hand-off; " + fig_transitions.direction_note(scores) + " Ties: |Δ| < " +
+                 ", ".join(f"{s['tie']:g}{(' ' + s['unit']) if s['unit'] else ''} ({s['label']})" for s in scores) +
+                 ". 'failed': the gap in failure rate to brute in percentage points; a win is a scenario it passed "
+                 "where brute failed, and an interval that holds 0 says a gap in success rate is within the "
+                 "scenarios' luck.")
 
 
 def failures_table(counts):
