@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling scaling-large streams transitions-full transitions-seeds hard test test-asan gate fuzz clean
+.PHONY: deps build bench scaling scaling-large streams transitions-full transitions-budget transitions-seeds hard test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -54,6 +54,17 @@ transitions-full: build
 	  --out results/transitions-full/tau$$tau/transitions || exit 1; done
 	$(PY) -m reports results/transitions-full/nodock results/transitions-full/tau0.05 results/transitions-full/tau0.1 \
 	  results/transitions-full/tau0.2 --out reports/out-transitions-full
+
+# What the external-force budget buys: exact search (brute, kdtree) at B = 0, 0.1, 0.25, 0.5, 1 × body weight,
+# docking off and on, 200 scenarios each, and a report that draws success, falls and the external figures
+# against B (docs/transitions.md); about 6 minutes on 2 cores; --resume picks up a killed run.
+BUDGETS ?= 0 0.1 0.25 0.5 1
+transitions-budget: build
+	for b in $(BUDGETS); do for d in "" --docking; do ./$(BUILD)/posebench transitions --config bench/configs/transitions.json \
+	  --methods brute,kdtree --external-budget $$b $$d --traces 0 --resume \
+	  --out results/transitions-budget/b$$b$$d/transitions || exit 1; done; done
+	$(PY) -m reports $(foreach b,$(BUDGETS),results/transitions-budget/b$(b) results/transitions-budget/b$(b)--docking) \
+	  --out reports/out-transitions-budget
 
 # Does the ranking of methods survive a new draw of scenarios? The default transitions run (five methods,
 # 200 scenarios, no docking) for seeds 1..10, and a report of success per seed, each method's rank and tier

@@ -151,6 +151,10 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         if sweep is not None:
             figures.append(sweep)
             blocks.append(_fig_block(sweep))
+        budget = fig_transitions.budget_curve(res.transitions_sweep, out_dir)
+        if budget is not None:
+            figures.append(budget)
+            blocks.append(_fig_block(budget))
         seeds = fig_transitions.seed_stability(res.transitions_sweep, out_dir)
         if seeds is not None:
             stats = seeds.pop("stats")  # the table's input; the figure's own numbers are its series

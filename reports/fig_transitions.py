@@ -383,3 +383,59 @@ def seed_stability(docs, out_dir):
                         "else is the same. Right: the paired gap in failure rate to brute per seed (a red edge: "
                         "the interval excludes 0). A ranking whose order changes from seed to seed, with intervals that hold "
                         "0, is within the scenarios' luck.")}
+
+
+def budget_groups(docs):
+    """The transitions summaries that differ only in their external-force budget (and docking), as
+    {docking: {budget: summary}}; only when two or more budgets were run (make transitions-budget)."""
+    groups = {}
+    for d in docs or []:
+        cfg = dict((d or {}).get("config") or {})
+        budget = cfg.pop("external_budget", None)
+        cfg.pop("assist_max_n", None)  # follows from the budget
+        docking = bool(cfg.pop("docking", False))
+        cfg.pop("handoff_dist", None)  # differs with docking
+        if budget is None or not method_list(d):
+            continue
+        groups.setdefault(json.dumps(cfg, sort_keys=True, default=str), {}).setdefault(docking, {})[budget] = d
+    best = max(groups.values(), key=lambda g: sum(len(v) for v in g.values()), default=None)
+    if not best or max(len(v) for v in best.values()) < 2:
+        return None
+    return best
+
+
+def budget_curve(docs, out_dir):
+    """Success rate, fell rate and the external figures against the external-force budget B (× body
+    weight), one line per method and docking setting: what each level of faked help buys. None unless
+    two or more budgets share a configuration."""
+    groups = budget_groups(docs)
+    if groups is None:
+        return None
+    panels = (("success_rate", "success rate (%)", 100.0), ("fell_rate", "fell rate (%)", 100.0),
+              ("external_peak_bw_max", "external force, peak (× body weight)", 1.0),
+              ("external_oppose_ratio_mean", "external impulse against the hit ÷ hit, mean", 1.0))
+    fig, axes = plt.subplots(1, len(panels), layout='constrained', figsize=(16, 3.8))
+    series = {}
+    for docking in sorted(groups):
+        runs = groups[docking]
+        budgets = sorted(runs)
+        methods = [m["method"] for m in method_list(runs[budgets[0]])]
+        for name in methods:
+            label = f"{name}, docking {'on' if docking else 'off'}"
+            rows = [{x["method"]: x for x in method_list(runs[b])}.get(name, {}) for b in budgets]
+            series[label] = {"budget": budgets}
+            for ax, (field, ylabel, scale) in zip(axes, panels):
+                ys = [scale * _number(r.get(field)) for r in rows]
+                series[label][field] = clean(ys)
+                ax.plot(budgets, ys, "o-" if docking else "s--", ms=4, lw=1, label=label)
+                ax.set_xlabel("external budget B (× body weight)")
+                ax.set_ylabel(ylabel)
+    axes[0].legend(fontsize=7)
+    name = save(fig, out_dir, "transitions_budget.png")
+    n = next(iter(next(iter(groups.values())).values()))["config"].get("scenarios")
+    return {"id": "transitions:budget", "file": name, "kind": "transitions-budget",
+            "title": "What the external-force budget buys",
+            "caption": (f"Each point is one transitions run ({n} scenarios) at budget B: the cap on the sum over "
+                        "links of every external force (root assistance, docking) in a step, as a multiple of "
+                        "body weight. Success bought by a larger B is the springs' doing, not the character's."),
+            "series": series}

@@ -117,7 +117,7 @@ def transitions_kinds_table(summary):
         return None
     kinds = list(methods[0]["by_kind"])
     sim = ("n", "fell_rate", "rest_detected_rate", "time_to_search_s_median_fallen", "assist_peak_n_max",
-           "assist_work_j_mean")
+           "external_peak_bw_max", "external_oppose_ratio_mean", "external_work_j_mean", "assist_work_j_mean")
     sim = tuple(c for c in sim if any(c in (methods[0]["by_kind"][k] or {}) for k in kinds))
     rows = []
     for k in kinds:

@@ -65,6 +65,7 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
       {"rate", {"--rate", [&](const nlohmann::json& v) { o.rate = v.get<double>(); }}},
       {"kinds", {"--kinds", [&](const nlohmann::json& v) { a.kinds = joined(v); }}},
       {"push_scale", {"--push-scale", [&](const nlohmann::json& v) { o.push_scale = v.get<double>(); }}},
+      {"external_budget", {"--external-budget", [&](const nlohmann::json& v) { o.external_budget = v.get<double>(); }}},
       {"assist", {"--no-assist", [&](const nlohmann::json& v) { a.no_assist = !v.get<bool>(); }}},
       {"window", {"--window", [&](const nlohmann::json& v) { o.window = v.get<int>(); }}},
       {"velocity_weight", {"--velocity-weight", [&](const nlohmann::json& v) { o.velocity_weight = v.get<double>(); }}},
@@ -112,6 +113,10 @@ void add_options(CLI::App* c, TransitionArgs& a) {
                 "comma-separated scenario kinds: stand-push, walk-hit, action-hit, fall (default: all, equal shares)");
   c->add_option("--push-scale", o.push_scale, "multiplies every impulse; 0 = no push at all")->capture_default_str();
   c->add_flag("--no-assist", a.no_assist, "no capped root assistance while tracking (pure PD tracking + balance)");
+  c->add_option("--external-budget", o.external_budget,
+                "cap on every external force (root assistance, docking): sum of |F| over links per step, as a "
+                "multiple of body weight (0: none)")
+      ->capture_default_str();
   c->add_flag("--resume", o.resume,
               "reuse OUT/records/ of an interrupted run with the same settings; only unrecorded scenarios run");
   c->add_flag("--frozen-blend", a.frozen_blend,

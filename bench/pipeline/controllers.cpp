@@ -494,7 +494,7 @@ FallReaction fall_reaction(const Ragdoll& r, PoseTarget& target, const FallOptio
 }
 
 double apply_docking(Ragdoll& r, const std::vector<LinkState>& target, const DockingGains& g, double max_total_n,
-                     double* power) {
+                     double* power, Vector3d* net) {
   const std::vector<LinkState> now = r.link_states();
   const int n = std::min(r.link_count(), static_cast<int>(target.size()));
   std::vector<Vector3d> F(n);
@@ -509,11 +509,14 @@ double apply_docking(Ragdoll& r, const std::vector<LinkState>& target, const Doc
   // limited: the seed's docking forces as a bounded "hand of god".
   const double k = (max_total_n > 0 && total > max_total_n) ? max_total_n / total : 1.0;
   double p = 0;
+  Vector3d sum = Vector3d::Zero();
   for (int l = 0; l < n; ++l) {
     r.add_link_force_at_com(l, k * F[l]);
     p += k * F[l].dot(now[l].linear_velocity);
+    sum += k * F[l];
   }
   if (power) *power = p;
+  if (net) *net = sum;
   return k * total;
 }
 

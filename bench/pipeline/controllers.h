@@ -181,13 +181,14 @@ void protective_pose(const data::deepmimic::Character& character, PoseTarget& ta
 
 /// Docking (Zordan et al. 2004): external springs pulling every link's centre of mass toward the same
 /// link in a target pose, F = −k_f·X_err − b_f·V_err, k_f and b_f per kg of link mass. The total
-/// (Σ|F| over links) is capped at `max_total_n` (<= 0: no cap). Returns Σ|F| applied and, through
-/// `power`, Σ F·v (W) of the applied forces.
+/// (Σ|F| over links) is capped at `max_total_n` (<= 0: no cap; the pipeline's external-force budget,
+/// external.h, is the one caller that caps). Returns Σ|F| applied and, through `power`, Σ F·v (W) and
+/// through `net`, ΣF (world, N) of the applied forces.
 struct DockingGains {
   double kf = 100.0;  ///< 1/s²
   double bf = 20.0;   ///< 1/s
 };
 double apply_docking(Ragdoll& ragdoll, const std::vector<LinkState>& target, const DockingGains& gains = {},
-                     double max_total_n = 0, double* power = nullptr);
+                     double max_total_n = 0, double* power = nullptr, Eigen::Vector3d* net = nullptr);
 
 }  // namespace posebench::pipeline

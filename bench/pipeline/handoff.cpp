@@ -4,6 +4,7 @@
 #include <cmath>
 #include <ctime>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 
 #include "bench/pipeline/targets.h"
@@ -66,6 +67,7 @@ class HandoffSim {
   double t0_ = 0, h_ = 0;
   double lowest_ = std::numeric_limits<double>::infinity(), lowest_sim_ = std::numeric_limits<double>::infinity();
   double placed_ = 0, dt_ = 0, weight_ = 0;
+  std::optional<ExternalForces> external_;  // from run(), once the body's weight and the step are known
   int body_link_ = 0;
   Vector3d impulse_ = Vector3d::Zero();
   std::clock_t cpu0_ = 0;
@@ -110,6 +112,8 @@ void HandoffSim::run() {
   placed_ = std::min(0.0, r_.lowest_point());
   const double dt = dt_ = cfg_.ragdoll.time_step;
   weight_ = r_.total_mass() * std::abs(cfg_.ragdoll.gravity);
+  external_.emplace(cfg_.external_budget, weight_, dt);
+  out_.hit_impulse = impulse_;
   PdController pd(r_, cfg_.pd);
   out_.trace.phase("simulation");
   per_frame_ = std::max(1, static_cast<int>(std::round(1.0 / (cfg_.fps * dt))));
@@ -125,6 +129,7 @@ void HandoffSim::run() {
     const data::WorldPose ref_pose = s_.hold ? held_.world : player_.world_pose(tr);
     const data::WorldPose ref_before = player_.world_pose(std::max(0.0, tr - h)), ref_after = player_.world_pose(tr + h);
     const bool moving = !s_.hold;
+    external_->next_step();
     PoseTarget target = s_.hold ? held_.target : clip_target(ctx_, player_, tr);
     BalanceState bal;
     if (!fell_) {
@@ -227,11 +232,8 @@ void HandoffSim::track(const PdController& pd, const PoseTarget& target, const B
   // ... and while a push has carried the capture point far from the clip's (its momentum is the
   // push's, not a tracking error).
   if (cfg_.assist && !s_.hold && cp_out_for_ == 0.0 && bal.cp_error.norm() <= cfg_.assist_release_cp_m) {
-    double power = 0;
-    const double f = apply_docking(r_, r_.states_from_poses(ref_pose, &ref_before, &ref_after, h_),
-                                   cfg_.assist_gains, cfg_.assist_max_fraction * weight_, &power);
-    out_.assist_peak_n = std::max(out_.assist_peak_n, f);
-    out_.assist_work_j += std::abs(power) * dt_;
+    external_->dock(r_, r_.states_from_poses(ref_pose, &ref_before, &ref_after, h_), cfg_.assist_gains,
+                    out_.external, true);
   }
 }
 

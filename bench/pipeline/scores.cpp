@@ -37,7 +37,18 @@ const ScoreTable& transition_scores() {
       {"penetration_cm", "cm", "penetration", Better::lower, 0.1,
        [](const TransitionConfig& c) { return c.max_penetration_cm; }, "simulated ground penetration",
        field<&ScenarioResult::penetration_cm>},
-      {"assist_work_j", "J", "assist work", Better::lower, 0.1, nullptr, "", field<&ScenarioResult::assist_work_j>},
+      {"external_work_j", "J", "external work", Better::lower, 0.1, nullptr, "",
+       [](const ScenarioResult& r) { return r.external_work_j(); }, true},
+      {"external_peak_bw", "× body weight", "external force, peak", Better::lower, 0.01, nullptr, "",
+       [](const ScenarioResult& r) { return r.external_peak_bw(); }, true},
+      {"external_impulse_ns", "N·s", "external impulse, horizontal", Better::lower, 0.1, nullptr, "",
+       [](const ScenarioResult& r) { return r.external_impulse_ns(); }, true},
+      {"external_up_impulse_ns", "N·s", "external impulse, upward", Better::lower, 0.1, nullptr, "",
+       [](const ScenarioResult& r) { return r.external_up_impulse_ns(); }, true},
+      {"external_oppose_ratio", "", "external impulse against the hit ÷ hit", Better::lower, 0.01, nullptr, "",
+       [](const ScenarioResult& r) { return r.external_oppose_ratio(); }, true},
+      {"assist_peak_n", "N", "root assistance, peak", Better::lower, 1.0, nullptr, "",
+       [](const ScenarioResult& r) { return r.assist_peak_n(); }, true},
   };
   return table;
 }
@@ -82,7 +93,6 @@ nlohmann::json record_json(const ScenarioResult& r, const ScoreTable& table) {
                       {"fall_time_s", num_or_null(r.fall_time_s)},
                       {"fall_reason", r.fall_reason},
                       {"rest_detected", r.rest_detected},
-                      {"assist_peak_n", r.assist_peak_n},
                       {"time_to_search_s", num_or_null(r.time_to_search_s)},
                       {"success", r.success},
                       {"failure_reason", r.failure_reason},
@@ -93,6 +103,12 @@ nlohmann::json record_json(const ScenarioResult& r, const ScoreTable& table) {
 }
 
 nlohmann::json ScenarioResult::to_json() const { return record_json(*this, transition_scores()); }
+
+double ScenarioResult::external_oppose_ratio() const {
+  const Eigen::Vector3d hit(hit_impulse.x(), 0.0, hit_impulse.z());
+  if (!(hit.norm() > 0)) return NAN;
+  return -external.impulse.dot(hit.normalized()) / hit_impulse.norm();
+}
 
 nlohmann::json scores_json(const TransitionConfig& config, const ScoreTable& table) {
   nlohmann::json out = nlohmann::json::array();

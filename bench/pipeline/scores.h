@@ -32,12 +32,16 @@ struct ScoreDef {
   std::string failure_name;
   /// The score of a finished result (NaN where the transition did not get that far).
   std::function<double(const ScenarioResult&)> value;
+  /// The summary also gives the largest value (`<name>_max`), where the worst case matters.
+  bool summary_max = false;
 };
 using ScoreTable = std::vector<ScoreDef>;
 
-/// The built-in scores: settle_residual_cm, blend_jump_cm, foot_skate_cm, jerk_ratio, time_to_mocap_s,
-/// settle_path_m, penetration_cm, assist_work_j (docs/transitions.md). Ties: 0.1 cm, 0.01 s (issue
-/// 12); 0.001 m for the path, 0.01 for the jerk ratio and 0.1 J for the work (below what they resolve).
+/// The built-in scores (docs/transitions.md): settle_residual_cm, blend_jump_cm, foot_skate_cm,
+/// jerk_ratio, time_to_mocap_s, settle_path_m, penetration_cm, and the external forces' figures
+/// external_work_j, external_peak_bw, external_impulse_ns, external_up_impulse_ns,
+/// external_oppose_ratio, assist_peak_n. Ties: 0.1 cm, 0.01 s (issue 12); 0.001 m for the path, 0.01
+/// for ratios, 0.1 J, 0.1 N·s and 1 N (below what they resolve).
 const ScoreTable& transition_scores();
 
 /// The success test: every thresholded score of `table` in table order, then "fell where no fall was

@@ -33,17 +33,20 @@ double mean_aligned_distance_cm(const CanonPose& a, const CanonPose& b) {
 class Settle {
  public:
   Settle(const TransitionContext& ctx, Ragdoll& r, Match& mt, ScenarioResult& res, Penetration& pen)
-      : ctx_(ctx), cfg_(ctx.config), r_(r), mt_(mt), res_(res), pen_(pen), pd_(r, ctx.config.pd) {}
+      : ctx_(ctx), cfg_(ctx.config), r_(r), mt_(mt), res_(res), pen_(pen), pd_(r, ctx.config.pd),
+        external_(ctx.config.external_budget, r.total_mass() * std::abs(ctx.config.ragdoll.gravity),
+                  ctx.config.ragdoll.time_step) {}
   bool run();
 
  private:
   struct Best {
     std::vector<LinkState> state;
-    double time = 0, path = 0, work = 0, lowest_sim = 0, match_time = 0;
+    double time = 0, path = 0, lowest_sim = 0, match_time = 0;
     std::size_t frames = 0;
+    ExternalTally external;
   };
-  Best snapshot(double path_now, double work_now) const {
-    return Best{r_.link_states(), r_.time(), path_now, work_now, pen_.lowest_sim, mt_.time, res_.trace.frames.size()};
+  Best snapshot(double path_now) const {
+    return Best{r_.link_states(), r_.time(), path_now, pen_.lowest_sim, mt_.time, res_.trace.frames.size(), res_.external};
   }
   // dock_playing: the target is the matched clip playing on from the matched frame, not that frame.
   void advance(double t);
@@ -58,9 +61,10 @@ class Settle {
   ScenarioResult& res_;
   Penetration& pen_;
   PdController pd_;
+  ExternalForces external_;
   double start_time_ = 0, time0_ = 0;
   CanonPose last_{};
-  double path_ = 0, work_ = 0, residual_ = 0, best_ = 0;
+  double path_ = 0, residual_ = 0, best_ = 0;
   long long best_step_ = 0;
   Best best_state_;
 };
@@ -72,18 +76,16 @@ void Settle::advance(double t) {
   mt_.canon = canonical(mt_.player->world_pose(mt_.time), ctx_.map);
 }
 
-// Zordan et al.'s springs toward the target frame placed at the ragdoll (`tw`); their work is counted.
+// Zordan et al.'s springs toward the target frame placed at the ragdoll (`tw`), within the external budget.
 void Settle::dock(const Placement& pl, const data::WorldPose& tw) {
-  double power = 0;
   if (cfg_.dock_playing) {
     const double h = mt_.player->clip().frame_time;
     const data::WorldPose before = mt_.player->world_pose(std::max(0.0, mt_.time - h), pl),
                           after = mt_.player->world_pose(mt_.time + h, pl);
-    apply_docking(r_, r_.states_from_poses(tw, &before, &after, h), cfg_.docking_gains, 0, &power);
+    external_.dock(r_, r_.states_from_poses(tw, &before, &after, h), cfg_.docking_gains, res_.external);
   } else {
-    apply_docking(r_, r_.states_from_poses(tw, nullptr, nullptr, 0), cfg_.docking_gains, 0, &power);
+    external_.dock(r_, r_.states_from_poses(tw, nullptr, nullptr, 0), cfg_.docking_gains, res_.external);
   }
-  work_ += std::abs(power) * cfg_.ragdoll.time_step;
 }
 
 // A trace frame: its path, residual, and whether it is the closest pose so far.
@@ -96,7 +98,7 @@ void Settle::record_frame(long long step) {
   if (residual_ < best_ - 0.05) {
     best_ = residual_;
     best_step_ = step;
-    best_state_ = snapshot(path_, work_);
+    best_state_ = snapshot(path_);
   }
 }
 
@@ -110,7 +112,7 @@ bool Settle::run() {
   last_ = canonical_of(ctx_, r_);
   residual_ = mean_aligned_distance_cm(last_, mt_.canon);
   time0_ = r_.time();
-  best_state_ = snapshot(0, 0);
+  best_state_ = snapshot(0);
   best_ = residual_;
   const long long patience = static_cast<long long>(std::round(cfg_.settle_patience / dt));
   for (long long step = 0; step < max_steps && residual_ > cfg_.settle_tolerance_cm && step - best_step_ <= patience;
@@ -119,6 +121,7 @@ bool Settle::run() {
     // where balance takes its COM target from.
     const Placement pl = Placement::matching(data::align_frame(mt_.canon.data()), data::align_frame(canonical_of(ctx_, r_).data()));
     const data::WorldPose tw = mt_.player->world_pose(mt_.time, pl);
+    external_.next_step();
     if (cfg_.docking) dock(pl, tw);
     PoseTarget goal = mt_.target;
     if (upright_target) apply_balance(r_, pd_, balance_reference(r_, tw, nullptr, nullptr, 0), goal, cfg_.balance);
@@ -149,7 +152,7 @@ void Settle::conclude() {
     r_.set_link_states(best_state_.state);
     res_.trace.frames.resize(best_state_.frames);
     path_ = best_state_.path;
-    work_ = best_state_.work;
+    res_.external = best_state_.external;
     pen_.lowest_sim = best_state_.lowest_sim;
     settle_s = best_state_.time - time0_;
     if (cfg_.dock_playing) advance(best_state_.match_time - start_time_);
@@ -157,7 +160,6 @@ void Settle::conclude() {
   }
   res_.sim_seconds = settle_s;
   res_.settle_path_m = path_;
-  res_.assist_work_j += work_;
   res_.settle_residual_cm = mean_aligned_distance_cm(end, mt_.canon);
   res_.settled = res_.settle_residual_cm <= cfg_.settle_tolerance_cm;
 }

@@ -31,7 +31,8 @@ struct Penetration {
 };
 
 /// Settles `r` toward `match` (with dock_playing the match advances with the settle time). Writes
-/// sim_seconds, settle_path_m, settle_residual_cm, settled and adds the docking work to assist_work_j.
+/// sim_seconds, settle_path_m, settle_residual_cm, settled, and adds the docking (within the external
+/// budget, up to the pose handed back at) to res.external.
 /// False: the state blew up (res.failure_reason says where).
 bool settle(const TransitionContext& ctx, Ragdoll& r, Match& match, ScenarioResult& res, Penetration& pen);
 

@@ -86,6 +86,7 @@ void check_numbers(const TransitionRunOptions& o) {
                                std::to_string(v) + ")");
   };
   finite_non_negative(o.push_scale, "--push-scale");
+  finite_non_negative(o.external_budget, "--external-budget");
   if (o.handoff_dist) finite_non_negative(*o.handoff_dist, "--handoff-dist");
   finite_non_negative(o.handoff_hz, "--handoff-hz");
   finite_non_negative(o.velocity_weight, "--velocity-weight");
@@ -100,7 +101,8 @@ nlohmann::json config_json(const TransitionRunOptions& a, const TransitionConfig
           {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend}, {"window", cfg.window},
           {"velocity_weight", a.velocity_weight}, {"keyframe_tau", a.keyframe_tau},
           {"settle_time", cfg.settle_time}, {"settle_at_best", cfg.settle_at_best}, {"kinds", kind_names}, {"push_scale", cfg.push_scale},
-          {"assist", cfg.assist}, {"assist_max_n", cfg.assist_max_fraction * 9.81 * body_mass},
+          {"assist", cfg.assist}, {"external_budget", cfg.external_budget},
+          {"assist_max_n", cfg.external_budget * 9.81 * body_mass},
           {"blend_time", cfg.blend_time}, {"fps", cfg.fps},
           {"handoff_search_hz", cfg.handoff_search_hz}, {"handoff_min_time", cfg.handoff_min_time},
           {"handoff_dist", cfg.handoff_dist_used()}, {"reaction_time", cfg.reaction_time},
@@ -289,6 +291,7 @@ TransitionConfig transition_config(const TransitionRunOptions& a) {
   cfg.docking = a.docking;
   cfg.push_scale = a.push_scale;
   cfg.assist = a.assist;
+  cfg.external_budget = a.external_budget;
   cfg.dock_playing = a.dock_playing;
   cfg.offset_blend = a.offset_blend;
   cfg.window = a.window;

@@ -31,6 +31,7 @@ struct TransitionRunOptions {
   std::vector<std::string> kinds;     ///< scenario kinds; empty: all, equal shares
   double push_scale = 1.0;
   bool assist = true;
+  double external_budget = TransitionConfig{}.external_budget;  ///< × body weight (external.h)
   bool resume = false;
   bool dock_playing = false;
   bool offset_blend = true;

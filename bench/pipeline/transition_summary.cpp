@@ -23,6 +23,13 @@ double mean_of(const std::vector<const nlohmann::json*>& rs, const char* key) {
   return n ? s / n : NAN;
 }
 
+double max_of(const std::vector<const nlohmann::json*>& rs, const char* key) {
+  double m = NAN;
+  for (const auto* r : rs)
+    if (const double v = num(*r, key); std::isfinite(v) && !(v <= m)) m = v;
+  return m;
+}
+
 nlohmann::json delta_json(const BootstrapCI& ci, int wins, int losses, int ties) {
   return {{"n", ci.n},           {"mean", num_or_null(ci.mean)}, {"ci95_lo", num_or_null(ci.lo)},
           {"ci95_hi", num_or_null(ci.hi)}, {"wins", wins}, {"losses", losses}, {"ties", ties}};
@@ -47,7 +54,10 @@ nlohmann::json summary_of(const std::vector<const nlohmann::json*>& rs,
                       {"search_latency_us_mean", num_or_null(mean_of(rs, "latency_us"))},
                       {"match_dist_mean", num_or_null(mean_of(rs, "match_dist"))},
                       {"match_ratio_mean", num_or_null(mean_of(rs, "match_ratio"))}};
-  for (const auto& sc : scores) s[sc.name + "_mean"] = num_or_null(mean_of(rs, sc.name.c_str()));
+  for (const auto& sc : scores) {
+    s[sc.name + "_mean"] = num_or_null(mean_of(rs, sc.name.c_str()));
+    if (sc.summary_max) s[sc.name + "_max"] = num_or_null(max_of(rs, sc.name.c_str()));
+  }
   nlohmann::json deltas = nullptr;
   if (ref) {
     // Δ = value(record) − value(brute's record of the same scenario) over the pairs where both are

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "bench/pipeline/controllers.h"
+#include "bench/pipeline/external.h"
 #include "bench/pipeline/ragdoll.h"
 #include "datasets_tools/features.h"
 #include "search/index.h"
@@ -38,10 +39,12 @@ struct TransitionConfig {
   DockingGains docking_gains{400.0, 40.0};  ///< critically damped at 20 rad/s: docks within ~0.25 s
   double push_scale = 1.0;       ///< multiplies every scenario's impulse (0: no push at all)
   double tracking_scale = 1.0;   ///< PD gain scale while tracking the clip after the impact
-  /// Root assistance while tracking (the seed's docking forces toward the clip, Zordan et al. 2004),
-  /// Σ|F| over links capped at assist_max_fraction × body weight; off: pure tracking + balance.
+  /// Root assistance while tracking (the seed's docking forces toward the clip, Zordan et al. 2004);
+  /// off: pure tracking + balance.
   bool assist = true;
-  double assist_max_fraction = 0.5;
+  /// × body weight: the cap on Σ|F| over links of every external force in a step (root assistance,
+  /// settle docking; external.h). The ragdoll issue's cap on assistance was 0.1 × body weight.
+  double external_budget = 0.1;
   /// m: the assistance lets go while the capture point is farther than this from the clip's (and while
   /// the capture-point test is failing), so it helps tracking without holding up a pushed body.
   double assist_release_cp_m = 0.4;
@@ -171,7 +174,8 @@ struct Handoff {
   bool rest_detected = false;
   double fall_time = NAN;
   std::string fall_reason;
-  double assist_peak_n = 0, assist_work_j = 0;
+  ExternalTally external;    ///< external forces from the impact to the hand-off
+  Eigen::Vector3d hit_impulse = Eigen::Vector3d::Zero();  ///< the scenario's impulse (world, N·s; 0: none)
   Trace trace;               ///< lead-in mocap + simulation
   double sim_seconds = 0;
   double cpu_s = 0;          ///< process CPU seconds spent simulating (std::clock)
@@ -198,8 +202,18 @@ struct ScenarioResult {
   bool rest_detected = false;     ///< a fall ended at rest (not at the time cap)
   double fall_time_s = NAN;       ///< impact -> loss of balance
   std::string fall_reason;        ///< which balance test fired
-  double assist_peak_n = 0;       ///< largest Σ|F| of root assistance (N)
-  double assist_work_j = 0;       ///< ∫|Σ F·v| dt of root assistance + settle docking (J)
+  /// External forces (external.h) from the impact to the end of settle (the look-ahead excluded).
+  ExternalTally external;
+  Eigen::Vector3d hit_impulse = Eigen::Vector3d::Zero();  ///< the scenario's impulse (world, N·s)
+  double body_weight_n = 0;       ///< the ragdoll's weight, for external_peak_bw
+  double assist_peak_n() const { return external.assist_peak_n; }  ///< largest Σ|F| of root assistance (N)
+  double external_peak_bw() const { return body_weight_n > 0 ? external.peak_n / body_weight_n : NAN; }
+  double external_impulse_ns() const { return std::hypot(external.impulse.x(), external.impulse.z()); }
+  double external_up_impulse_ns() const { return external.impulse.y(); }
+  double external_work_j() const { return external.work_j; }
+  /// The external impulse against the hit's horizontal direction ÷ the hit's impulse (> 0: braking the
+  /// hit; NaN without a hit).
+  double external_oppose_ratio() const;
   double time_to_search_s = NAN;  ///< impact -> transition request (shared by every method)
   std::string failure_reason;
   double search_s = 0;       ///< wall time of the timed queries

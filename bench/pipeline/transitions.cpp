@@ -26,8 +26,8 @@ ScenarioResult start_result(const Scenario& s, const Handoff& h, const MethodUnd
   res.rest_detected = h.rest_detected;
   res.fall_time_s = h.fall_time;
   res.fall_reason = h.fall_reason;
-  res.assist_peak_n = h.assist_peak_n;
-  res.assist_work_j = h.assist_work_j;
+  res.external = h.external;
+  res.hit_impulse = h.hit_impulse;
   res.time_to_search_s = h.time_since_impact;
   res.handoff_reason = h.reason;
   res.handoff_exact_dist = h.exact_dist;
@@ -89,6 +89,7 @@ MethodUnderTest TransitionRunner::make_method(const std::string& spec) const {
 ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const {
   const TransitionContext& ctx = *ctx_;
   ScenarioResult res = start_result(s, h, m);
+  res.body_weight_n = ctx.body_mass() * std::abs(ctx.config.ragdoll.gravity);
   Penetration pen{h.penetration, h.sim_penetration};
   if (!h.failure.empty()) {
     res.failure_reason = h.failure;
