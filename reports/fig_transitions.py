@@ -27,6 +27,8 @@ SUMMARY_PANELS = (("success_rate", "success rate"), ("settle_residual_cm_mean", 
 SCENARIO_PANELS = (("latency_us", "search latency (µs, log)"), ("settle_residual_cm", "settle residual (cm)"),
                    ("blend_jump_cm", "jump into mocap (cm)"), ("jerk_ratio", "blend jerk ÷ clip's"),
                    ("foot_skate_cm", "foot skate (cm)"), ("time_to_mocap_s", "impact → back on mocap (s)"))
+VIEWER_PANELS = (("root_velocity_jump_mps", "root velocity jump at the hand-back (m/s)"),
+                 ("float_s", "floating (s)"), ("hold_s", "standing still while the clip moves (s)"))
 RANK_RE = re.compile(r"^rank\(r=(\d+)\)$")
 
 
@@ -72,10 +74,17 @@ def quality_vs_latency(summary, out_dir, styles: Styles):
 def distributions(summary, out_dir):
     order = method_order(summary)
     scen = summary.get("scenarios") or []
-    fig, axes = plt.subplots(1, len(SCENARIO_PANELS), layout='constrained', figsize=(16, max(3.5, 0.3 * len(order) + 1.5)),
-                             sharey=True)
+    # The fixed panels, then the viewer scores where the summary's records have them (truth issue).
+    panels = list(SCENARIO_PANELS) + [(f, lab) for f, lab in VIEWER_PANELS if any(f in sc for sc in scen)]
+    rows = 1 if len(panels) <= 6 else 2
+    cols = math.ceil(len(panels) / rows)
+    fig, axes = plt.subplots(rows, cols, layout='constrained',
+                             figsize=(16, rows * max(3.5, 0.3 * len(order) + 1.5)), sharey=True, squeeze=False)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    axes = list(axes.flat)
     series = {}
-    for ax, (field, xlabel) in zip(axes, SCENARIO_PANELS):
+    for ax, (field, xlabel) in zip(axes, panels):
         data = {m: [v for v in (_number(s.get(field)) for s in scen if s.get("method") == m)
                     if math.isfinite(v)] for m in order}
         shown = [m for m in order if data[m]]
@@ -91,7 +100,7 @@ def distributions(summary, out_dir):
         if field == "latency_us":
             ax.set_xscale("log")
         series[field] = {m: data[m] for m in order}
-    axes[0].invert_yaxis()
+    axes[0].invert_yaxis()  # shared y: every panel follows
     fig.suptitle(f"Distributions across scenarios ({len(scen)} scenario records; failed scenarios keep "
                  "whatever they measured)")
     name = save(fig, out_dir, "transitions_distributions.png")

@@ -209,7 +209,9 @@ def load_transitions(res: Results) -> None:
         except (OSError, ValueError) as e:
             res.skipped.append(f"{tpath}: not readable JSON ({e}); skipped")
             continue
-        doc = check_schema(doc, tpath, kind="transition-trace")
+        # Schema 2 adds the body and clip tracks (root velocity, height, lowest point); frames are as in 1.
+        doc = check_schema(doc, tpath, kind="transition-trace", version=doc.get("schema_version")
+                           if isinstance(doc, dict) and doc.get("schema_version") in (1, 2) else SCHEMA_VERSION)
         problem = _trace_problem(doc)
         if problem:
             res.skipped.append(f"{tpath}: {problem}; skipped")

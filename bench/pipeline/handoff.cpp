@@ -84,9 +84,10 @@ void HandoffSim::lead_in() {
   const int lead = static_cast<int>(std::round(cfg_.lead_in * fps));
   for (int k = lead; k > 0; --k) {
     const data::WorldPose w = s_.hold ? held_.world : player_.world_pose(std::max(0.0, t0_ - k / fps));
-    out_.trace.frames.push_back(canonical(w, ctx_.map));
     r_.set_link_states(r_.states_from_poses(w, nullptr, nullptr, 0));
-    lowest_ = std::min(lowest_, r_.lowest_point());
+    const double low = r_.lowest_point();
+    out_.trace.add(canonical(w, ctx_.map), low);
+    lowest_ = std::min(lowest_, low);
   }
 }
 
@@ -163,7 +164,7 @@ void HandoffSim::run() {
 bool HandoffSim::decide(long long step, double t, const BalanceState& bal, const PoseTarget& target) {
   const int per_frame = per_frame_;
   const double dt = dt_;
-  out_.trace.frames.push_back(canonical_of(ctx_, r_));
+  out_.trace.add(canonical_of(ctx_, r_), r_.lowest_point());
   // A capture point outside the support polygon is a fall only once it has stayed out for
   // capture_point_persist_s: right after a push it always is, and the hip strategy and the
   // virtual force bring a recoverable one back within a few frames.
@@ -295,7 +296,7 @@ Handoff handoff_from_mocap(const TransitionContext& ctx, const std::string& clip
   out.reason = "mocap state";
   out.penetration = std::min(0.0, r.lowest_point());
   out.trace.phase("mocap");
-  out.trace.frames.push_back(canonical(pose, ctx.map));
+  out.trace.add(canonical(pose, ctx.map), r.lowest_point());
   return out;
 }
 

@@ -37,6 +37,12 @@ const ScoreTable& transition_scores() {
       {"penetration_cm", "cm", "penetration", Better::lower, 0.1,
        [](const TransitionConfig& c) { return c.max_penetration_cm; }, "simulated ground penetration",
        field<&ScenarioResult::penetration_cm>},
+      {"root_velocity_jump_mps", "m/s", "root velocity jump", Better::lower, 0.01,
+       [](const TransitionConfig& c) { return c.max_root_velocity_jump_mps; }, "",
+       field<&ScenarioResult::root_velocity_jump_mps>},
+      {"float_s", "s", "floating", Better::lower, 1.0 / 60.0, [](const TransitionConfig& c) { return c.max_float_s; },
+       "", field<&ScenarioResult::float_s>},
+      {"hold_s", "s", "standing still", Better::lower, 1.0 / 60.0, nullptr, "", field<&ScenarioResult::hold_s>},
       {"external_work_j", "J", "external work", Better::lower, 0.1, nullptr, "",
        [](const ScenarioResult& r) { return r.external_work_j(); }, true},
       {"external_peak_bw", "× body weight", "external force, peak", Better::lower, 0.01, nullptr, "",
@@ -119,6 +125,27 @@ nlohmann::json scores_json(const TransitionConfig& config, const ScoreTable& tab
   return out;
 }
 
+namespace {
+
+double round4(double v) { return std::round(v * 1e4) / 1e4; }
+nlohmann::json r4_or_null(double v) { return std::isfinite(v) ? nlohmann::json(round4(v)) : nlohmann::json(nullptr); }
+
+// Per frame of a root track: its velocity (forward difference to the next frame; null for the last and
+// where unknown) and height, and the lowest points given.
+nlohmann::json track_json(const std::vector<Eigen::Vector3d>& root, const std::vector<double>& lowest, double fps) {
+  nlohmann::json v = nlohmann::json::array(), h = nlohmann::json::array(), low = nlohmann::json::array();
+  for (std::size_t i = 0; i < root.size(); ++i) {
+    const Eigen::Vector3d d = i + 1 < root.size() ? Eigen::Vector3d((root[i + 1] - root[i]) * fps)
+                                                  : Eigen::Vector3d::Constant(NAN);
+    v.push_back(d.allFinite() ? nlohmann::json({round4(d.x()), round4(d.y()), round4(d.z())}) : nlohmann::json(nullptr));
+    h.push_back(r4_or_null(root[i].y()));
+    low.push_back(r4_or_null(i < lowest.size() ? lowest[i] : NAN));
+  }
+  return {{"root_velocity", v}, {"root_height", h}, {"lowest", low}};
+}
+
+}  // namespace
+
 nlohmann::json trace_json(const ScenarioResult& r, double fps) {
   nlohmann::json joints = nlohmann::json::array();
   for (auto n : data::canonical_joint_names()) joints.push_back(std::string(n));
@@ -130,8 +157,12 @@ nlohmann::json trace_json(const ScenarioResult& r, double fps) {
     for (const auto& p : f) row.push_back({std::round(p.x() * 1e4) / 1e4, std::round(p.y() * 1e4) / 1e4, std::round(p.z() * 1e4) / 1e4});
     frames.push_back(std::move(row));
   }
-  return {{"schema_version", 1}, {"kind", "transition-trace"}, {"method", r.method}, {"scenario_id", r.scenario.id},
-          {"fps", fps},          {"joints", joints},             {"phases", phases},  {"frames", frames}};
+  std::vector<Eigen::Vector3d> root;
+  for (const auto& f : r.trace.frames) root.push_back(f[data::kRoot]);
+  return {{"schema_version", 2}, {"kind", "transition-trace"}, {"method", r.method}, {"scenario_id", r.scenario.id},
+          {"fps", fps},          {"joints", joints},             {"phases", phases},  {"frames", frames},
+          {"body", track_json(root, r.trace.lowest, fps)},
+          {"clip", track_json(r.trace.clip_root, r.trace.clip_lowest, fps)}};
 }
 
 }  // namespace posebench::pipeline

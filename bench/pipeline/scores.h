@@ -56,8 +56,9 @@ nlohmann::json record_json(const ScenarioResult& res, const ScoreTable& table);
 /// or null when the score is no success test)}], thresholds from `config`.
 nlohmann::json scores_json(const TransitionConfig& config, const ScoreTable& table = transition_scores());
 
-/// Trace file content (schema "transition-trace"): joints, phases, and every frame's canonical joints
-/// rounded to 0.1 mm.
+/// Trace file content (kind "transition-trace", schema_version 2): joints, phases, every frame's
+/// canonical joints rounded to 0.1 mm, and per frame for the body and for the clip it joins ("body",
+/// "clip"): root_velocity (m/s, forward difference; null where unknown), root_height and lowest (m).
 nlohmann::json trace_json(const ScenarioResult& r, double fps);
 
 }  // namespace posebench::pipeline

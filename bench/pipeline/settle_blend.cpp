@@ -62,6 +62,7 @@ class Settle {
   Penetration& pen_;
   PdController pd_;
   ExternalForces external_;
+  Ragdoll probe_{ctx_.character, ctx_.config.ragdoll};  // the target frame's lowest point (kinematic)
   double start_time_ = 0, time0_ = 0;
   CanonPose last_{};
   double path_ = 0, residual_ = 0, best_ = 0;
@@ -93,7 +94,8 @@ void Settle::record_frame(long long step) {
   const CanonPose c = canonical_of(ctx_, r_);
   for (int j = 0; j < data::kCanonicalJoints; ++j) path_ += (c[j] - last_[j]).norm();
   last_ = c;
-  res_.trace.frames.push_back(c);
+  probe_.set_link_states(probe_.states_from_poses(mt_.player->world_pose(mt_.time), nullptr, nullptr, 0));
+  res_.trace.add(c, r_.lowest_point(), probe_.lowest_point());
   residual_ = mean_aligned_distance_cm(c, mt_.canon);
   if (residual_ < best_ - 0.05) {
     best_ = residual_;
@@ -150,7 +152,7 @@ void Settle::conclude() {
   double settle_s = r_.time() - time0_;
   if (cfg_.settle_at_best && mean_aligned_distance_cm(end, mt_.canon) > best_) {
     r_.set_link_states(best_state_.state);
-    res_.trace.frames.resize(best_state_.frames);
+    res_.trace.truncate(best_state_.frames);
     path_ = best_state_.path;
     res_.external = best_state_.external;
     pen_.lowest_sim = best_state_.lowest_sim;
@@ -336,6 +338,43 @@ void add_skate(const CanonPose& c, const CanonPose& prev, const CanonPose& rn, c
     }
 }
 
+// Largest |v(i+1) − v(i)| of a root track over frames [from, to), v(i) = (p(i+1) − p(i))·fps; 0 when
+// the track is too short or not known.
+double largest_velocity_jump(const std::vector<Vector3d>& p, int from, int to, double fps) {
+  double best = 0;
+  for (int i = from; i + 2 < to; ++i) {
+    const Vector3d a = (p[i + 1] - p[i]) * fps, b = (p[i + 2] - p[i + 1]) * fps;
+    if (a.allFinite() && b.allFinite()) best = std::max(best, (b - a).norm());
+  }
+  return best;
+}
+
+double horizontal_speed(const Vector3d& a, const Vector3d& b, double fps) {
+  return std::hypot(b.x() - a.x(), b.z() - a.z()) * fps;
+}
+
+}  // namespace
+
+void viewer_scores(const Trace& trace, int from, int to, double fps, ScenarioResult& res) {
+  to = std::min(to, static_cast<int>(trace.frames.size()));
+  from = std::max(0, from);
+  std::vector<Vector3d> root(trace.frames.size());
+  for (std::size_t i = 0; i < root.size(); ++i) root[i] = trace.frames[i][data::kRoot];
+  res.root_velocity_jump_mps =
+      largest_velocity_jump(root, from, to, fps) - largest_velocity_jump(trace.clip_root, from, to, fps);
+  int floating = 0, held = 0;
+  for (int i = from; i < to; ++i) {
+    floating += trace.lowest[i] >= 0.05 && trace.clip_lowest[i] <= 0.02;
+    if (i + 1 < to)
+      held += horizontal_speed(root[i], root[i + 1], fps) < 0.1 &&
+              horizontal_speed(trace.clip_root[i], trace.clip_root[i + 1], fps) > 0.5;
+  }
+  res.float_s = floating / fps;
+  res.hold_s = held / fps;
+}
+
+namespace {
+
 // The matched clip's local pose at time t, placed by `pl`.
 LocalPose placed_local(const Match& mt, const Placement& pl, double t) {
   LocalPose mp = mt.player->local_pose(t);
@@ -409,17 +448,33 @@ double blend_into_mocap(const TransitionContext& ctx, const Ragdoll& r, const Ma
     if (cfg.foot_lock && locks.apply(k, blend_frames, rn, rp, prev, shown)) mocap_from = std::max(mocap_from, k + 1);
     const data::WorldPose w = forward_kinematics(sk, shown);
     const CanonPose c = canonical(w, ctx.map);
-    res.trace.frames.push_back(c);
     probe.set_link_states(probe.states_from_poses(w, nullptr, nullptr, 0));
-    pen.lowest = std::min(pen.lowest, probe.lowest_point());
+    const double low = probe.lowest_point();
+    pen.lowest = std::min(pen.lowest, low);
+    probe.set_link_states(probe.states_from_poses(forward_kinematics(sk, mp), nullptr, nullptr, 0));
+    res.trace.add(c, low, probe.lowest_point());
     add_skate(c, prev, rn, rp, skate);
     prev = c;
   }
-  // Jerk over every frame that is not yet the clip as it is (the blend, and any lock still held).
+  // The clip the transition joins, from the settle on: the placed clip played into the hand-back frame
+  // (blend_start - 1, the clip at mt.time) and on (reference).
+  const int settle_start = std::max(0, res.trace.phase_start("settle"));
+  for (int i = settle_start; i < static_cast<int>(res.trace.frames.size()); ++i) {
+    const int k = i - (blend_start - 1);
+    res.trace.clip_root[i] = k >= 0 && k < static_cast<int>(reference.size())
+                                 ? reference[k][data::kRoot]
+                                 : canonical(mt.player->world_pose(std::max(0.0, mt.time + k / fps), pl), ctx.map)[data::kRoot];
+  }
+  viewer_scores(res.trace, settle_start, blend_start + blend_frames + static_cast<int>(std::round(cfg.viewer_playback_s * fps)),
+                fps, res);
+  // Jerk over every frame that is not yet the clip as it is (the blend, and any lock still held), from the
+  // simulated frame before the hand-back, so the velocity change at the hand-back is in the window.
   const int differs = std::min(mocap_from, blend_frames + after_frames);
-  const std::vector<CanonPose> blended(res.trace.frames.begin() + blend_start - 1, res.trace.frames.end());
-  const double j_blend = max_jerk(blended, differs, fps);
-  const double j_ref = max_jerk(reference, differs, fps);
+  const int back = blend_start >= 2 ? 1 : 0;
+  const std::vector<CanonPose> blended(res.trace.frames.begin() + blend_start - 1 - back, res.trace.frames.end());
+  if (back) reference.insert(reference.begin(), canonical(mt.player->world_pose(std::max(0.0, mt.time - 1 / fps), pl), ctx.map));
+  const double j_blend = max_jerk(blended, differs + back, fps);
+  const double j_ref = max_jerk(reference, differs + back, fps);
   res.jerk_ratio = j_blend / std::max(j_ref, cfg.jerk_floor);
   res.foot_skate_cm = 100.0 * skate;
   return mocap_from / fps;

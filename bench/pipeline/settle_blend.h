@@ -41,6 +41,10 @@ bool settle(const TransitionContext& ctx, Ragdoll& r, Match& match, ScenarioResu
 double blend_into_mocap(const TransitionContext& ctx, const Ragdoll& r, const Match& match, ScenarioResult& res,
                         Penetration& pen);
 
+/// The viewer scores (ScenarioResult::root_velocity_jump_mps, float_s, hold_s) over trace frames
+/// [from, to) at `fps`, from the trace's root, lowest and clip tracks.
+void viewer_scores(const Trace& trace, int from, int to, double fps, ScenarioResult& res);
+
 /// Where a matched clip goes for the blend. `roots` puts the clip's root on the ragdoll's (ground
 /// position and heading); `clip` is the clip frame placed by `roots`, `ragdoll` the ragdoll's last
 /// simulated pose (canonical joints, world, m). The result keeps the heading and moves the clip on the

@@ -117,6 +117,10 @@ struct TransitionConfig {
   double max_skate_cm = 5.0;
   double max_jerk_ratio = 3.0;
   double max_penetration_cm = 2.0;
+  // ... and by the truth issue (what a viewer sees; fixed there, not calibrated on results).
+  double max_root_velocity_jump_mps = 0.5;
+  double max_float_s = 0.1;
+  double viewer_playback_s = 0.2;  ///< s of playback after the blend the viewer scores cover
 };
 
 struct Scenario {
@@ -150,11 +154,36 @@ struct MethodUnderTest {
   bool exact = false;  ///< registry traits (rank(r=1) counts as exact, other ranks do not)
 };
 
-/// Per-frame canonical joint positions with the phases they belong to (for traces and scoring).
+/// Per-frame canonical joint positions with the phases they belong to (for traces and scoring), and
+/// per frame the body's lowest collision point and, from the settle on, the clip the transition joins:
+/// its root (the matched clip placed as the blend places it, played through those frames) and the lowest
+/// point of the frame the body settles or blends toward (its collision shapes placed by FK). NaN where
+/// not known (before the settle, or a frame that ended no scenario).
 struct Trace {
   std::vector<CanonPose> frames;
   std::vector<std::pair<std::string, int>> phases;  ///< (name, start frame)
+  std::vector<double> lowest;                        ///< m, per frame
+  std::vector<double> clip_lowest;                   ///< m, per frame
+  std::vector<Eigen::Vector3d> clip_root;            ///< world, m, per frame
   void phase(const std::string& name) { phases.emplace_back(name, static_cast<int>(frames.size())); }
+  void add(const CanonPose& f, double body_lowest, double target_lowest = NAN) {
+    frames.push_back(f);
+    lowest.push_back(body_lowest);
+    clip_lowest.push_back(target_lowest);
+    clip_root.push_back(Eigen::Vector3d::Constant(NAN));
+  }
+  void truncate(std::size_t n) {
+    frames.resize(n);
+    lowest.resize(n);
+    clip_lowest.resize(n);
+    clip_root.resize(n);
+  }
+  /// The first frame of phase `name`, or -1.
+  int phase_start(const std::string& name) const {
+    for (const auto& [p, start] : phases)
+      if (p == name) return start;
+    return -1;
+  }
 };
 
 /// The state handed to every method: simulated from impact to the transition request (handoff.h).
@@ -194,6 +223,11 @@ struct ScenarioResult {
   double penetration_cm = NAN;      ///< deepest penetration in the simulated phases (the scored one)
   double penetration_all_cm = NAN;  ///< ... including the kinematic phases (the data's own sinking)
   double time_to_mocap_s = NAN;
+  /// What a viewer sees, over the frames shown from the settle to viewer_playback_s into the playback
+  /// (60 fps; the settle's look-ahead excluded), each against the placed clip's own over those frames:
+  double root_velocity_jump_mps = NAN;  ///< largest root velocity change between frames − the clip's
+  double float_s = NAN;  ///< body ≥ 5 cm off the ground while its target frame is within 2 cm of it
+  double hold_s = NAN;   ///< root slower than 0.1 m/s (horizontal) while the clip is faster than 0.5
   std::string handoff_reason;       ///< "close match", "reaction time", "rest", "time cap"
   double handoff_exact_dist = NAN;  ///< brute's match distance at the hand-off (shared)
   std::vector<std::string> failures;  ///< every success test that failed (failure_reason = the first)
