@@ -8,6 +8,9 @@
 #include <limits>
 #include <memory>
 #include <map>
+#include <set>
+#include <tuple>
+#include <algorithm>
 #include <string>
 #include <unistd.h>
 
@@ -109,7 +112,7 @@ TEST(PipelineTransitions, TwoRunsWithOneSeedGiveIdenticalScores) {
   for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i].dump(), b[i].dump());
 }
 
-TEST(PipelineTransitions, ScenarioGridIsSeededAndSharedEquallyAcrossKinds) {
+TEST(PipelineTransitions, ScenariosAreDrawnFreshPerSeedAndSharedEquallyAcrossKinds) {
   const auto& kinds = scenario_kinds();
   const auto a = make_scenarios(kinds, 200, 1), b = make_scenarios(kinds, 200, 1);
   ASSERT_EQ(a.size(), 200u);
@@ -118,17 +121,39 @@ TEST(PipelineTransitions, ScenarioGridIsSeededAndSharedEquallyAcrossKinds) {
   for (const auto& s : a) ++per_kind[s.kind];
   ASSERT_EQ(per_kind.size(), kinds.size());
   for (const auto& [k, n] : per_kind) EXPECT_EQ(n, 50) << k;
-  std::size_t grid = 0;
-  for (const auto& k : kinds) grid += k.clips.size() * k.times.size() * k.directions * k.magnitudes.size() * k.bodies.size();
-  EXPECT_EQ(make_scenarios(kinds, 0, 1).size(), grid);
-  EXPECT_NE(make_scenarios(kinds, 200, 2)[0].id, a[0].id);
-  // stand-push holds an idle frame, 5-30 N·s at the chest or pelvis.
-  for (const auto& s : make_scenarios(scenario_kinds({"stand-push"}), 0, 1)) {
-    EXPECT_TRUE(s.hold);
-    EXPECT_GE(s.magnitude_ns, 5);
-    EXPECT_LE(s.magnitude_ns, 30);
-    EXPECT_TRUE(s.impact_body == "chest" || s.impact_body == "pelvis") << s.impact_body;
+  // No two seeds share a scenario (equal parameter tuples), and ids carry seed and index.
+  std::set<std::tuple<std::string, double, double, double, std::string>> seen;
+  std::size_t drawn = 0;
+  for (std::uint64_t seed = 1; seed <= 20; ++seed)
+    for (const auto& s : make_scenarios(kinds, 200, seed)) {
+      seen.insert({s.clip, s.impact_time_s, s.direction_deg, s.magnitude_ns, s.impact_body});
+      ++drawn;
+      EXPECT_EQ(s.id.rfind("s" + std::to_string(seed) + "-", 0), 0u) << s.id;
+    }
+  EXPECT_EQ(seen.size(), drawn);
+  // Every parameter within its kind's range; at least five bodies and directions all round.
+  std::set<std::string> bodies;
+  double dmin = 360, dmax = 0;
+  for (const auto& s : make_scenarios(kinds, 400, 3)) {
+    bodies.insert(s.impact_body);
+    dmin = std::min(dmin, s.direction_deg);
+    dmax = std::max(dmax, s.direction_deg);
+    const ScenarioKind k = scenario_kinds({s.kind}).front();
+    EXPECT_GE(s.magnitude_ns, *std::min_element(k.magnitudes.begin(), k.magnitudes.end())) << s.id;
+    EXPECT_LE(s.magnitude_ns, *std::max_element(k.magnitudes.begin(), k.magnitudes.end())) << s.id;
+    EXPECT_EQ(s.hold, s.kind == "stand-push");
+    if (s.impact_time_s < 1e6) {
+      EXPECT_GE(s.impact_time_s, 0.2 - 1e-12) << s.id;
+      EXPECT_LE(s.impact_time_s, 0.8 + 1e-12) << s.id;
+    }
   }
+  EXPECT_GE(bodies.size(), 5u);
+  EXPECT_LT(dmin, 20);
+  EXPECT_GT(dmax, 340);
+  EXPECT_THROW(make_scenarios(kinds, 0, 1), std::runtime_error);
+  // The grid of hand-made sweeps: every combination, in order.
+  ScenarioKind k{"walk-hit", "", {kWalk}, {0.2, 0.5}, false, 8, {60}, {"chest"}};
+  EXPECT_EQ(grid_scenarios({k}).size(), 16u);
   try {
     scenario_kinds({"walk-hit", "moonwalk"});
     FAIL() << "expected an error";
@@ -638,7 +663,7 @@ TEST(PipelineTransitions, AssistanceLetsGoOfAPushedBodySoHeavyHitsStillFall) {
     TransitionRunner runner(tiny_db(), mocap_dir(), c);
     ScenarioKind k{"fall", "", {kWalk}, {0.2, 0.5}, false, 8, {60}, {"chest"}};
     int fell = 0;
-    for (const auto& s : make_scenarios({k}, 0, 7)) fell += runner.simulate_to_handoff(s).fell;
+    for (const auto& s : grid_scenarios({k})) fell += runner.simulate_to_handoff(s).fell;
     return fell;
   };
   TransitionConfig released, holding, none;

@@ -103,7 +103,7 @@ void add_options(CLI::App* c, TransitionArgs& a) {
   c->add_option("--methods", a.methods,
                 "comma-separated search specs, e.g. brute,kdtree,bbd(eps=0.2) (default: brute,kdtree,bbd(eps=0.2),decoupled,lsh "
                 "as far as registered)");
-  c->add_option("--scenarios", o.scenarios, "number of scenarios drawn from the grid (<= 0: the whole grid)")->capture_default_str();
+  c->add_option("--scenarios", o.scenarios, "number of scenarios drawn from the kinds (>= 1; every parameter drawn from --seed)")->capture_default_str();
   c->add_option("--seed", o.seed, "scenario seed")->capture_default_str();
   c->add_option("--out", o.out, "output folder")->capture_default_str();
   c->add_option("--traces", o.traces, "write per-frame traces of the first N scenarios")->capture_default_str();

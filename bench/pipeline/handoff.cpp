@@ -31,7 +31,11 @@ std::pair<int, Vector3d> impulse_of(const TransitionContext& ctx, const Scenario
   if (s.impact_body == "chest") body_joint = ctx.character.find("chest");
   else if (s.impact_body == "head") body_joint = ctx.character.find("neck");
   else if (s.impact_body == "pelvis") body_joint = 0;
-  else throw std::runtime_error("transitions: unknown impact body '" + s.impact_body + "' (chest, head, pelvis)");
+  else if (s.impact_body == "left_upper_arm") body_joint = ctx.character.find("left_shoulder");
+  else if (s.impact_body == "right_upper_arm") body_joint = ctx.character.find("right_shoulder");
+  else
+    throw std::runtime_error("transitions: unknown impact body '" + s.impact_body +
+                             "' (chest, head, pelvis, left_upper_arm, right_upper_arm)");
   return {r.link_of_joint(body_joint), dir * (s.magnitude_ns * ctx.config.push_scale)};
 }
 

@@ -124,17 +124,18 @@ struct TransitionConfig {
 };
 
 struct Scenario {
-  std::string id;            ///< e.g. "s017_walk_t0.50_d090_m40_chest"
+  std::string id;            ///< e.g. "s1-017_walk_t0.53_d091_m40_chest" (seed-index, then rounded parameters)
   std::string clip;          ///< motion file path relative to the data directory
   double impact_time_s = 0;  ///< clip time of the impact (clamped to the clip's end)
-  std::string impact_body;   ///< "chest", "head" or "pelvis"
+  std::string impact_body;   ///< "chest", "head", "pelvis", "left_upper_arm" or "right_upper_arm"
   double direction_deg = 0;  ///< impulse direction in the ground plane: 0 = the way the character faces, 90 = its left
   double magnitude_ns = 0;   ///< N·s, before TransitionConfig::push_scale
   std::string kind;          ///< the ScenarioKind it was drawn from ("" for hand-made scenarios)
   bool hold = false;         ///< the clip is frozen at impact_time_s (idle standing), not played on
 };
 
-/// A family of scenarios: clips × impact times × directions × magnitudes × bodies.
+/// A family of scenarios: clips, impact times, magnitudes and bodies to draw from (scenarios.h); the
+/// grid (grid_scenarios) adds `directions` evenly spaced directions.
 struct ScenarioKind {
   std::string name;
   std::string description;
