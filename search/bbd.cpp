@@ -109,8 +109,7 @@ class BbdTree final : public Index, private detail::StreamTree {
     out->eps = param_double(p, "eps");
     if (!(out->eps >= 0.0) || !std::isfinite(out->eps))
       throw SearchError("bbd: eps must be a finite number >= 0, got " + p.at("eps"));
-    out->threads = param_int(p, "threads");
-    if (out->threads < 0) throw SearchError("bbd: threads must be >= 0 (0 = OpenMP default)");
+    out->threads = detail::parse_threads(p, "bbd");
     return out;
   }
 
@@ -355,7 +354,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"pcs", "16", ParamInfo::Kind::Build, "principal coordinates the cells live in (clamped to d)"},
      ParamInfo{"eps", param_text(BbdQueryParams{}.eps), ParamInfo::Kind::Query,
                "approximation: each i-th distance <= (1+eps) x true i-th distance (true, not squared); 0 = exact"},
-     ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
+     detail::threads_param(BbdQueryParams{}.threads)},
     make_bbd,
     MethodTraits::exact_when("eps", "0", MethodTraits::Bound::TrueRatio,
                              {"bbd", "bbd(leaf=1,pcs=2,eps=0)", "bbd(leaf=24,pcs=48)", "bbd(eps=0.2)"})

@@ -79,8 +79,7 @@ class BruteIndex final : public Index {
   std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
     const ParamMap p = detail::query_params_with_defaults("brute", given);
     auto out = std::make_unique<BruteQueryParams>();
-    out->threads = param_int(p, "threads");
-    if (out->threads < 0) throw SearchError("brute: threads must be >= 0 (0 = OpenMP default)");
+    out->threads = detail::parse_threads(p, "brute");
     return out;
   }
 
@@ -103,8 +102,7 @@ void exact_knn(MatrixView base, MatrixView queries, int k, std::int64_t* ids, fl
 POSEBENCH_REGISTER_INDEX(MethodInfo{
     "brute", "posebench",
     "exact linear scan (AVX-512/AVX2 squared-distance kernel, query tiles, OpenMP over tiles); the oracle",
-    {ParamInfo{"threads", param_text(BruteQueryParams{}.threads), ParamInfo::Kind::Query,
-               "OpenMP threads for a batch (0: OpenMP default, i.e. OMP_NUM_THREADS)"}},
+    {detail::threads_param(BruteQueryParams{}.threads)},
     [](const ParamMap&) -> std::unique_ptr<Index> { return std::make_unique<BruteIndex>(); },
     MethodTraits::always_exact({"brute"})});
 

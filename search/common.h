@@ -113,6 +113,21 @@ const P& params_or(const QueryParams* params, const P& defaults, const std::stri
   return *p;
 }
 
+/// The "threads" query parameter of every method that batches over OpenMP (ours and the peers'):
+/// 0 = the OpenMP default. Its default is the method's QueryParams struct's (the one home of a query
+/// default), e.g. threads_param(KdQueryParams{}.threads).
+inline ParamInfo threads_param(int default_threads) {
+  return ParamInfo{"threads", param_text(default_threads), ParamInfo::Kind::Query,
+                   "threads for a batch (0: OpenMP default, i.e. OMP_NUM_THREADS / omp_set_num_threads)"};
+}
+
+/// Reads and checks the "threads" value of a filled-in query map; a negative value names `method`.
+inline int parse_threads(const ParamMap& p, const std::string& method) {
+  const int t = param_int(p, "threads");
+  if (t < 0) throw SearchError(method + ": threads must be >= 0 (0 = OpenMP default), got " + std::to_string(t));
+  return t;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Squared Euclidean distance: the kernels of the active SIMD path (search/simd.h: AVX-512, AVX2 or
 // scalar, chosen at run time). Any d, no alignment needed. In loops, take simd::kernels() once and call

@@ -307,8 +307,7 @@ std::unique_ptr<QueryParams> GroupComposite::make_query_params(const ParamMap& g
   const std::string c = param_string(p, "combine");
   if (c != "rerank" && c != "vote") throw SearchError(method_ + ": combine must be 'rerank' or 'vote', got '" + c + "'");
   out->combine = c == "vote" ? Combine::Vote : Combine::Rerank;
-  out->threads = param_int(p, "threads");
-  if (out->threads < 0) throw SearchError(method_ + ": threads must be >= 0 (0 = OpenMP default)");
+  out->threads = parse_threads(p, method_);
   return out;
 }
 

@@ -1,6 +1,7 @@
 // decoupled: the seed's per-joint search - one 3-D index per joint position (3 columns per block, see
 // composite.h), kj candidates from each, a separately timed combine (exact full-pose re-rank by
 // default, or Borda voting). It is `paired` with groups of one joint; all machinery is in composite.h.
+#include "search/common.h"
 #include "search/composite.h"
 #include "search/registry.h"
 
@@ -15,7 +16,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"kj", param_text(detail::CompositeQueryParams{}.kj), ParamInfo::Kind::Query, "candidates taken from each joint's index"},
      ParamInfo{"combine", "rerank", ParamInfo::Kind::Query,
                "rerank: exact full-pose distance of the union; vote: Borda count over the joints' lists"},
-     ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
+     detail::threads_param(detail::CompositeQueryParams{}.threads)},
     [](const ParamMap& p) -> std::unique_ptr<Index> {
       return std::make_unique<detail::GroupComposite>("decoupled", "", param_string(p, "joints"),
                                                       param_string(p, "sub"));

@@ -190,8 +190,7 @@ class IvfIndex final : public Index {
     auto out = std::make_unique<IvfQueryParams>();
     out->nprobe = param_int(p, "nprobe");
     if (out->nprobe < 0) throw SearchError("ivf: nprobe must be >= 0 (0 = every cell: exact), got " + p.at("nprobe"));
-    out->threads = param_int(p, "threads");
-    if (out->threads < 0) throw SearchError("ivf: threads must be >= 0 (0 = OpenMP default)");
+    out->threads = detail::parse_threads(p, "ivf");
     return out;
   }
 
@@ -383,8 +382,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the k-means sample and start"},
      ParamInfo{"nprobe", param_text(IvfQueryParams{}.nprobe), ParamInfo::Kind::Query,
                "cells visited per query, nearest centroid first (0: every cell, exact)"},
-     ParamInfo{"threads", param_text(IvfQueryParams{}.threads), ParamInfo::Kind::Query,
-               "OpenMP threads for a batch (0: OpenMP default)"}},
+     detail::threads_param(IvfQueryParams{}.threads)},
     make_ivf,
     MethodTraits::exact_when("nprobe", "0", MethodTraits::Bound::None, {"ivf", "ivf(nprobe=0)", "ivf(nlist=7,nprobe=0)"})});
 

@@ -111,8 +111,7 @@ class KdTree final : public Index, private detail::StreamTree {
   std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
     const ParamMap p = detail::query_params_with_defaults("kdtree", given);
     auto out = std::make_unique<KdQueryParams>();
-    out->threads = param_int(p, "threads");
-    if (out->threads < 0) throw SearchError("kdtree: threads must be >= 0 (0 = OpenMP default)");
+    out->threads = detail::parse_threads(p, "kdtree");
     return out;
   }
 
@@ -351,7 +350,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"rotate", "pca", ParamInfo::Kind::Build, "pca: split along principal axes; none: original axes"},
      ParamInfo{"split", "median", ParamInfo::Kind::Build,
                "median: leaf-aligned median of the widest coordinate; midpoint: sliding midpoint"},
-     ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
+     detail::threads_param(KdQueryParams{}.threads)},
     make_kdtree,
     MethodTraits::always_exact({"kdtree", "kdtree(leaf=1)", "kdtree(leaf=40,pcs=3)",
                                 "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)", "kdtree(pcs=47,leaf=16)",

@@ -296,8 +296,7 @@ class LshIndex final : public Index {
       }
       if (out->probes < 0 || out->probes > kMaxProbes) throw SearchError(allowed + std::to_string(out->probes));
     }
-    out->threads = param_int(p, "threads");
-    if (out->threads < 0) throw SearchError("lsh: threads must be >= 0 (0 = OpenMP default)");
+    out->threads = detail::parse_threads(p, "lsh");
     return out;
   }
 
@@ -547,8 +546,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
                "extra buckets probed per table (multi-probe; 0 = classic LSH), or auto: buckets of all tables "
                "in score order until `rerank` of the base is re-ranked or the next bucket is unlikely to hold a "
                "point within the current k-th distance"},
-     ParamInfo{"threads", param_text(LshQueryParams{}.threads), ParamInfo::Kind::Query,
-               "OpenMP threads for a batch (0: OpenMP default)"}},
+     detail::threads_param(LshQueryParams{}.threads)},
     make_lsh,
     MethodTraits::approximate({"lsh"})});
 

@@ -2,6 +2,7 @@
 // (auto:G, groups of G least-correlated joints). Group size is the accuracy/speed knob between
 // `decoupled` (G = 1) and the plain sub-index (one group of every joint, which answers exactly as the
 // sub-index alone when kj >= k).
+#include "search/common.h"
 #include "search/composite.h"
 #include "search/registry.h"
 
@@ -18,7 +19,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"kj", param_text(detail::CompositeQueryParams{}.kj), ParamInfo::Kind::Query, "candidates taken from each group's index"},
      ParamInfo{"combine", "rerank", ParamInfo::Kind::Query,
                "rerank: exact full-pose distance of the union; vote: Borda count over the groups' lists"},
-     ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
+     detail::threads_param(detail::CompositeQueryParams{}.threads)},
     [](const ParamMap& p) -> std::unique_ptr<Index> {
       return std::make_unique<detail::GroupComposite>("paired", param_string(p, "groups"), param_string(p, "joints"),
                                                       param_string(p, "sub"));

@@ -172,8 +172,7 @@ class SpillTree final : public Index {
   std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
     const ParamMap p = detail::query_params_with_defaults("spilltree", given);
     auto out = std::make_unique<SpillQueryParams>();
-    out->threads = param_int(p, "threads");
-    if (out->threads < 0) throw SearchError("spilltree: threads must be >= 0 (0 = OpenMP default)");
+    out->threads = detail::parse_threads(p, "spilltree");
     return out;
   }
 
@@ -319,7 +318,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"budget", "4", ParamInfo::Kind::Build, "stored points at most budget x n (spills granted top down)"},
      ParamInfo{"leaf", "16", ParamInfo::Kind::Build, "points per leaf"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the pivot choice"},
-     ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
+     detail::threads_param(SpillQueryParams{}.threads)},
     make_spilltree,
     MethodTraits::exact_when("tau", "0", MethodTraits::Bound::None,
                              {"spilltree(tau=0)", "spilltree(tau=0,leaf=1)", "spilltree(tau=0,leaf=40)",

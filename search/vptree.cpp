@@ -86,8 +86,7 @@ class VpTree final : public Index {
   std::unique_ptr<QueryParams> make_query_params(const ParamMap& given) const override {
     const ParamMap p = detail::query_params_with_defaults("vptree", given);
     auto out = std::make_unique<VpQueryParams>();
-    out->threads = param_int(p, "threads");
-    if (out->threads < 0) throw SearchError("vptree: threads must be >= 0 (0 = OpenMP default)");
+    out->threads = detail::parse_threads(p, "vptree");
     return out;
   }
 
@@ -224,7 +223,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      ParamInfo{"cands", "8", ParamInfo::Kind::Build, "vantage-point candidates tried per node (1: random)"},
      ParamInfo{"sample", "32", ParamInfo::Kind::Build, "points each candidate's distance spread is measured on"},
      ParamInfo{"seed", "1", ParamInfo::Kind::Build, "random seed of the vantage-point choice"},
-     ParamInfo{"threads", "0", ParamInfo::Kind::Query, "OpenMP threads for a batch (0: OpenMP default)"}},
+     detail::threads_param(VpQueryParams{}.threads)},
     make_vptree,
     MethodTraits::always_exact({"vptree", "vptree(leaf=1)", "vptree(leaf=64,cands=1)", "vptree(cands=3,sample=5)"})});
 

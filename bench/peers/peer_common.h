@@ -36,21 +36,10 @@ using search::QueryParams;
 using search::SearchError;
 using search::SearchStats;
 
-/// The "threads" query parameter every peer shares with our `brute`: 0 = OpenMP default. Its default
-/// is the adapter's QueryParams struct's (the one home of a query default), e.g.
-/// threads_param(HnswQueryParams{}.threads).
-inline ParamInfo threads_param(int default_threads) {
-  return ParamInfo{"threads", search::param_text(default_threads), ParamInfo::Kind::Query,
-                   "threads for a batch (0: OpenMP default, i.e. OMP_NUM_THREADS / omp_set_num_threads)"};
-}
-
-/// Reads and checks the "threads" value of a filled-in query map.
-inline int parse_threads(const ParamMap& p, const std::string& method) {
-  const int t = search::param_int(p, "threads");
-  if (t < 0) throw SearchError(method + ": threads must be >= 0 (0 = OpenMP default), got " + std::to_string(t));
-  return t;
-}
-
+// The "threads" query parameter every peer shares with our methods (search/common.h): 0 = OpenMP
+// default, e.g. threads_param(HnswQueryParams{}.threads).
+using search::detail::parse_threads;
+using search::detail::threads_param;
 using search::detail::params_or;
 
 /// Writes one query's answer from `found` library results (ids in any integer type, SQUARED
