@@ -357,7 +357,9 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
      detail::threads_param(BbdQueryParams{}.threads)},
     make_bbd,
     MethodTraits::exact_when("eps", "0", MethodTraits::Bound::TrueRatio,
-                             {"bbd", "bbd(leaf=1,pcs=2,eps=0)", "bbd(leaf=24,pcs=48)", "bbd(eps=0.2)"})
-        .timed_as({"bbd", "bbd(eps=0.2)"})});
+                             {"bbd", "bbd(leaf=1,pcs=2,eps=0)", "bbd(leaf=24,pcs=48)", "bbd(eps=0.2)",
+                              "bbd(leaf=8,pcs=4,eps=2)"})
+        .timed_as({"bbd", "bbd(eps=0.2)"})
+        .can_be_saved()});
 
 }  // namespace posebench::search

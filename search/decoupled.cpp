@@ -21,7 +21,8 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
       return std::make_unique<detail::GroupComposite>("decoupled", "", param_string(p, "joints"),
                                                       param_string(p, "sub"));
     },
-    MethodTraits::approximate({"decoupled", "decoupled(combine=vote)"})
-        .combine_timed_as({"decoupled", "decoupled(combine=vote)"})});
+    MethodTraits::approximate({"decoupled", "decoupled(combine=vote)", "decoupled(sub=lsh(tables=2,bits=6))"})
+        .combine_timed_as({"decoupled", "decoupled(combine=vote)"})
+        .can_be_saved()});
 
 }  // namespace posebench::search

@@ -355,6 +355,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
     MethodTraits::always_exact({"kdtree", "kdtree(leaf=1)", "kdtree(leaf=40,pcs=3)",
                                 "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)", "kdtree(pcs=47,leaf=16)",
                                 "kdtree(bounds=cuts,residual=none,leaf=16)", "kdtree(bounds=cuts,leaf=1)",
-                                "kdtree(residual=none,leaf=16,pcs=3)"})});
+                                "kdtree(residual=none,leaf=16,pcs=3)"})
+        .can_be_saved()});
 
 }  // namespace posebench::search

@@ -548,6 +548,7 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
                "point within the current k-th distance"},
      detail::threads_param(LshQueryParams{}.threads)},
     make_lsh,
-    MethodTraits::approximate({"lsh"})});
+    MethodTraits::approximate({"lsh", "lsh(probes=0)", "lsh(tables=4,bits=8,w=0.4,seed=7,probes=40)"})
+        .can_be_saved()});
 
 }  // namespace posebench::search

@@ -24,6 +24,9 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
       return std::make_unique<detail::GroupComposite>("paired", param_string(p, "groups"), param_string(p, "joints"),
                                                       param_string(p, "sub"));
     },
-    MethodTraits::approximate({"paired"}).combine_timed_as({"paired"})});
+    MethodTraits::approximate({"paired", "paired(groups=auto:3,sub=bbd(leaf=8),kj=8)",
+                               "paired(groups=0+1+2+3+4+5+6+7+8+9+10+11+12+13+14+15,sub=kdtree)"})
+        .combine_timed_as({"paired"})
+        .can_be_saved()});
 
 }  // namespace posebench::search

@@ -186,6 +186,14 @@ std::vector<std::string> exact_example_specs(const std::string& library) {
   return out;
 }
 
+std::vector<std::string> saveable_example_specs(const std::string& library) {
+  std::vector<std::string> out;
+  for (const auto& m : methods())
+    if (m.traits.saveable && (library.empty() || m.library == library))
+      out.insert(out.end(), m.traits.examples.begin(), m.traits.examples.end());
+  return out;
+}
+
 std::vector<std::string> timed_specs() {
   std::vector<std::string> out;
   for (const auto& m : methods()) {

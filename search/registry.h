@@ -45,6 +45,10 @@ struct MethodTraits {
   bool untimed = false;
   /// Composites: specs whose combine step posebench_micro times on its own.
   std::vector<std::string> combine_timed;
+  /// Its built indexes can be saved and loaded (Index::save / Index::load, search/saved.h; composites:
+  /// when their sub-index can). The saved-index suites sweep every example spec of these methods, and
+  /// a suite checks that every example's index saves exactly when this says so.
+  bool saveable = false;
 
   // Named constructors and modifiers, so a registration line says only what differs from "approximate".
   static MethodTraits approximate(std::vector<std::string> examples) {
@@ -83,6 +87,11 @@ struct MethodTraits {
   MethodTraits combine_timed_as(std::vector<std::string> specs) const {
     MethodTraits t = *this;
     t.combine_timed = std::move(specs);
+    return t;
+  }
+  MethodTraits can_be_saved() const {
+    MethodTraits t = *this;
+    t.saveable = true;
     return t;
   }
 };
@@ -135,6 +144,10 @@ double distance_bound(const ParsedSpec& spec);
 /// Every registered example spec (MethodTraits::examples) of methods from `library` ("" = any) that
 /// is_exact, in registry order: the exact-method test suites sweep these.
 std::vector<std::string> exact_example_specs(const std::string& library = "");
+
+/// Every registered example spec of methods whose traits say saveable, from `library` ("" = any), in
+/// registry order: the saved-index test suites sweep these.
+std::vector<std::string> saveable_example_specs(const std::string& library = "");
 
 /// The specs posebench_micro times (MethodTraits::timed, defaulting to the bare name).
 std::vector<std::string> timed_specs();

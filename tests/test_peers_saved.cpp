@@ -6,6 +6,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <set>
 
 #include "search/registry.h"
 #include "search/saved.h"
@@ -34,48 +35,39 @@ class PeersSaved : public posebench::testing::SavedFiles<PeersSaved> {
   }
 };
 
-// Every saveable peer kind, with parameters off their defaults, and the query parameters to try.
-const std::vector<std::pair<std::string, std::vector<ParamMap>>> kSaveablePeers = {
-    {"hnswlib", {{{"ef", "16"}}, {{"ef", "128"}}}},
-    {"hnswlib(M=6,ef_construction=40,order=id,seed=7)", {{{"ef", "10"}}, {{"ef", "64"}}}},
-    {"faiss-hnsw(M=16,ef_construction=40)", {{{"ef_search", "16"}}, {{"ef_search", "128"}}}},
-    {"faiss-ivf(nlist=16)", {{{"nprobe", "1"}}, {{"nprobe", "4"}}}},
-    {"faiss-flat", {{}}},
-    {"faiss-lsh(nbits=64)", {{{"k_factor", "4"}}}},
-    {"decoupled(sub=hnswlib(M=8))", {{}}},
-    {"paired(groups=auto:2,sub=faiss-ivf(nlist=8))", {{}, {{"kj", "8"}}}},
-};
+bool is_peer(const std::string& library) { return library != "posebench"; }
+
+// Every example spec of every peer whose traits say saveable (MethodTraits::saveable).
+std::vector<std::string> saveable_peer_specs() {
+  std::vector<std::string> specs;
+  for (const MethodInfo& m : registered_methods())
+    if (is_peer(m.library) && m.traits.saveable) specs.insert(specs.end(), m.traits.examples.begin(), m.traits.examples.end());
+  return specs;
+}
+
+// Our composites with a peer as their sub-index: one per peer library, over its first saveable method.
+std::vector<std::string> composites_over_peers() {
+  std::vector<std::string> specs;
+  std::set<std::string> libraries;
+  for (const MethodInfo& m : registered_methods())
+    if (is_peer(m.library) && m.traits.saveable && libraries.insert(m.library).second)
+      specs.push_back("paired(groups=auto:2,sub=" + m.traits.examples.front() + ")");
+  return specs;
+}
 
 TEST_F(PeersSaved, LoadedPeerIndexAnswersBitForBitLikeTheBuiltOne) {
-  for (const auto* db : {db48_, db96_}) {
-    const Matrix base = matrix(db->features);
-    for (const auto& [spec, param_sets] : kSaveablePeers) {
-      auto built = make_index(spec);
-      built->build(base.view());
-      const fs::path file = dir_ / "peer.pbi";
-      built->save(file.string());
-      auto loaded = Index::load(file.string(), base.view());
-      EXPECT_EQ(loaded->spec(), built->spec());
-      EXPECT_EQ(loaded->size(), built->size());
-      EXPECT_EQ(loaded->dim(), built->dim());
-      // Saved again, the loaded index writes the same bytes (FAISS's efSearch is not part of them).
-      const fs::path again = dir_ / "again.pbi";
-      loaded->save(again.string());
-      EXPECT_EQ(read(file), read(again)) << spec;
-      for (const std::string set : {"heldout", "perturbed"}) {
-        const Matrix q = matrix(db->query_set(set).queries);
-        for (const ParamMap& given : param_sets) {
-          ParamMap qp = parse_spec(spec).query;
-          for (const auto& [k, v] : given) qp[k] = v;
-          const auto p1 = built->make_query_params(qp);
-          const auto p2 = loaded->make_query_params(qp);
-          for (int k : {1, 10, 100})
-            posebench::testing::expect_same_results(run(*built, q, k, p1.get()), run(*loaded, q, k, p2.get()),
-                        spec + " d=" + std::to_string(base.cols) + " " + set + " k=" + std::to_string(k));
-        }
-      }
-    }
-  }
+  const std::vector<std::string> specs = saveable_peer_specs(), composites = composites_over_peers();
+  ASSERT_GT(specs.size(), 1u);
+  ASSERT_GE(composites.size(), 2u);  // hnswlib and FAISS
+  // Memory is not compared: memory_bytes counts capacity, and FAISS's vectors grow with spare capacity
+  // while building but are read from a file at their exact sizes.
+  for (const auto* db : {db48_, db96_})
+    for (const std::string& spec : specs) posebench::testing::expect_saved_round_trip(spec, *db, dir_, /*same_memory=*/false);
+  for (const std::string& spec : composites) posebench::testing::expect_saved_round_trip(spec, *db48_, dir_, false);
+}
+
+TEST_F(PeersSaved, EveryPeerSavesExactlyWhenItsTraitsSaySo) {
+  posebench::testing::expect_saveable_traits_hold(*db48_, is_peer);
 }
 
 TEST_F(PeersSaved, OtherBaseTruncatedAndCorruptFilesAreTheSameErrorsAsOurs) {
@@ -175,9 +167,14 @@ TEST_F(PeersSaved, StateThatPassesTheChecksumButNotTheChecksIsAnError) {
 }
 
 TEST(PeersSavedList, PeersWithoutSaveSaySo) {
-  // FLANN, nanoflann and ANN build fast enough not to need it; they keep the default "no save/load".
+  // FLANN, nanoflann and ANN build fast enough not to need it; they keep the default "no save/load":
+  // every peer whose traits do not say saveable, at its first example spec.
   const Matrix base = random_matrix(200, 8, 3);
-  for (const std::string spec : {"flann-kdtree", "nanoflann", "ann-kd"}) {
+  int checked = 0;
+  for (const MethodInfo& m : registered_methods()) {
+    if (!is_peer(m.library) || m.traits.saveable) continue;
+    ++checked;
+    const std::string spec = m.traits.examples.front();
     auto idx = make_index(spec);
     idx->build(base.view());
     try {
@@ -187,6 +184,7 @@ TEST(PeersSavedList, PeersWithoutSaveSaySo) {
       EXPECT_NE(std::string(e.what()).find("no save/load"), std::string::npos) << spec << ": " << e.what();
     }
   }
+  EXPECT_GE(checked, 3);  // FLANN, nanoflann and ANN at least
 }
 
 }  // namespace

@@ -21,55 +21,16 @@ class Saved : public posebench::testing::SavedFiles<Saved> {
   static constexpr const char* kTag = "saved-test";
 };
 
-// Every saveable method, with build parameters off their defaults, and the query parameters to try.
-const std::vector<std::pair<std::string, std::vector<ParamMap>>> kSaveable = {
-    {"kdtree", {{}}},
-    {"kdtree(leaf=40,pcs=3)", {{}}},
-    {"kdtree(leaf=1)", {{}}},
-    {"kdtree(rotate=none,split=midpoint)", {{}}},
-    {"kdtree(bounds=cuts,residual=none,leaf=16)", {{}}},
-    {"bbd", {{}, {{"eps", "0.5"}}}},
-    {"bbd(leaf=8,pcs=4)", {{{"eps", "2"}}}},
-    {"lsh", {{}, {{"probes", "0"}}, {{"probes", "40"}}}},
-    {"lsh(tables=4,bits=8,w=0.4,seed=7)", {{}}},
-    {"decoupled", {{}, {{"kj", "8"}, {"combine", "vote"}}}},
-    {"decoupled(sub=lsh(tables=2,bits=6))", {{}}},
-    {"paired", {{}}},
-    {"paired(groups=auto:3,sub=bbd(leaf=8))", {{{"kj", "8"}}}},
-    {"paired(groups=0+1+2+3+4+5+6+7+8+9+10+11+12+13+14+15,sub=kdtree)", {{}}},
-};
-
+// Every example spec of every method of ours whose traits say saveable (MethodTraits::saveable).
 TEST_F(Saved, LoadedIndexAnswersBitForBitLikeTheBuiltOne) {
-  for (const auto* db : {db48_, db96_}) {
-    const Matrix base = matrix(db->features);
-    for (const auto& [spec, param_sets] : kSaveable) {
-      auto built = make_index(spec);
-      built->build(base.view());
-      const fs::path file = dir_ / "index.pbi";
-      built->save(file.string());
-      auto loaded = Index::load(file.string(), base.view());
-      EXPECT_EQ(loaded->spec(), built->spec());
-      EXPECT_EQ(loaded->size(), built->size());
-      EXPECT_EQ(loaded->dim(), built->dim());
-      EXPECT_EQ(loaded->memory_bytes(), built->memory_bytes()) << spec;
-      for (const std::string set : {"heldout", "perturbed"}) {
-        const Matrix q = matrix(db->query_set(set).queries);
-        for (const ParamMap& given : param_sets) {
-          ParamMap qp = parse_spec(spec).query;
-          for (const auto& [k, v] : given) qp[k] = v;
-          const auto p1 = built->make_query_params(qp);
-          const auto p2 = loaded->make_query_params(qp);
-          for (int k : {1, 10, 100})
-            posebench::testing::expect_same_results(run(*built, q, k, p1.get()), run(*loaded, q, k, p2.get()),
-                        spec + " d=" + std::to_string(base.cols) + " " + set + " k=" + std::to_string(k));
-        }
-      }
-      // Saved again, the loaded index writes the same file.
-      const fs::path again = dir_ / "again.pbi";
-      loaded->save(again.string());
-      EXPECT_EQ(read(file), read(again)) << spec;
-    }
-  }
+  const std::vector<std::string> specs = saveable_example_specs("posebench");
+  ASSERT_FALSE(specs.empty());
+  for (const auto* db : {db48_, db96_})
+    for (const std::string& spec : specs) posebench::testing::expect_saved_round_trip(spec, *db, dir_, /*same_memory=*/true);
+}
+
+TEST_F(Saved, EveryMethodOfOursSavesExactlyWhenItsTraitsSaySo) {
+  posebench::testing::expect_saveable_traits_hold(*db48_, [](const std::string& library) { return library == "posebench"; });
 }
 
 TEST_F(Saved, LoadedExactIndexStreamsLikeTheBuiltOne) {

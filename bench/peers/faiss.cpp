@@ -339,7 +339,7 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "faiss-flat", "faiss", "FAISS IndexFlatL2: exhaustive scan (BLAS for batches >= 20 queries)",
     {threads_param(FaissQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::Flat, p); },
-    search::MethodTraits::always_exact({"faiss-flat"})});
+    search::MethodTraits::always_exact({"faiss-flat"}).can_be_saved()});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "faiss-hnsw", "faiss", "FAISS IndexHNSWFlat: HNSW graph over a flat copy",
@@ -348,14 +348,15 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
      ParamInfo{"ef_search", search::param_text(FaissQueryParams{}.ef_search), ParamInfo::Kind::Query, "candidate list size while searching (efSearch)"},
      threads_param(FaissQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::Hnsw, p); },
-    search::MethodTraits::approximate({"faiss-hnsw"})});
+    search::MethodTraits::approximate({"faiss-hnsw", "faiss-hnsw(M=16,ef_construction=40,ef_search=128)"})
+        .can_be_saved()});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "faiss-ivf", "faiss", "FAISS IndexIVFFlat: k-means inverted lists, exact distances within probed lists",
     {ParamInfo{"nlist", "128", ParamInfo::Kind::Build, "number of k-means lists (at most n)"},
      ParamInfo{"nprobe", search::param_text(FaissQueryParams{}.nprobe), ParamInfo::Kind::Query, "lists scanned per query (at most nlist)"}, threads_param(FaissQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::Ivf, p); },
-    search::MethodTraits::approximate({"faiss-ivf(nlist=4)"})});
+    search::MethodTraits::approximate({"faiss-ivf(nlist=4,nprobe=2)", "faiss-ivf(nlist=16,nprobe=4)"}).can_be_saved()});
 
 POSEBENCH_REGISTER_INDEX(search::MethodInfo{
     "faiss-lsh", "faiss", "FAISS IndexLSH (rotation + trained sign thresholds), exact re-rank of candidates",
@@ -363,6 +364,6 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
      ParamInfo{"k_factor", search::param_text(FaissQueryParams{}.k_factor), ParamInfo::Kind::Query, "Hamming candidates re-ranked: k * k_factor"},
      threads_param(FaissQueryParams{}.threads)},
     [](const ParamMap& p) { return make(Kind::Lsh, p); },
-    search::MethodTraits::approximate({"faiss-lsh"})});
+    search::MethodTraits::approximate({"faiss-lsh", "faiss-lsh(nbits=64,k_factor=4)"}).can_be_saved()});
 
 }  // namespace posebench::peers

@@ -313,6 +313,7 @@ POSEBENCH_REGISTER_INDEX(search::MethodInfo{
      ParamInfo{"ef", search::param_text(HnswQueryParams{}.ef), ParamInfo::Kind::Query, "candidate list size while searching (raised to k if smaller)"},
      threads_param(HnswQueryParams{}.threads)},
     [](const ParamMap& p) -> std::unique_ptr<search::Index> { return std::make_unique<HnswIndex>(p); },
-    search::MethodTraits::approximate({"hnswlib"})});
+    search::MethodTraits::approximate({"hnswlib", "hnswlib(ef=128)", "hnswlib(M=6,ef_construction=40,order=id,seed=7,ef=10)"})
+        .can_be_saved()});
 
 }  // namespace posebench::peers
