@@ -12,15 +12,10 @@
 #include <string>
 #include <vector>
 
+#include "bench/harness/config_error.h"
 #include "search/registry.h"
 
 namespace posebench::bench {
-
-/// Thrown for a bad config; the message starts with "<file>: <json path>: ".
-class ConfigError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
 
 /// The largest id + distance buffers (m × k × 12 bytes) a search may ask for: k > n is legal and pads,
 /// but k = 10^9 must be a clear error, not std::bad_alloc.

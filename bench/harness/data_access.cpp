@@ -8,7 +8,7 @@
 #include <numeric>
 #include <stdexcept>
 
-#include "bench/harness/config.h"
+#include "bench/harness/config_error.h"
 #include "datasets_tools/sha256.h"
 #include "datasets_tools/data_dir.h"
 #include "search/brute.h"

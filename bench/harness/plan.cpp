@@ -1,6 +1,8 @@
 // Plan: a Config becomes an ordered list of runs (datasets × methods, then scaling sizes × methods),
 // each with its result-file stem and signature; shards select runs by index; resume asks whether a
 // run's result file already holds everything its signature plans. No measurement, no forking.
+#include "bench/harness/plan.h"
+
 #include <algorithm>
 #include <filesystem>
 #include <map>
