@@ -26,6 +26,7 @@
 #include "bench/harness/config.h"
 #include "bench/harness/results.h"
 #include "bench/harness/runner.h"
+#include "bench/harness/streams.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
 #include "datasets_tools/npy.h"
@@ -324,11 +325,22 @@ TEST_F(Faults, SearchStreamOptionsAreCheckedAndStreamsEqualColdSearch) {
   ASSERT_TRUE(posebench(with({"--stream"}, root_ / "warm"), env(root_ / "cache")).ok());
   EXPECT_EQ(slurp(root_ / "warm" / "ids.npy"), slurp(root_ / "cold" / "ids.npy")) << "streams are exact";
   EXPECT_EQ(slurp(root_ / "warm" / "dists.npy"), slurp(root_ / "cold" / "dists.npy"));
-  // timing.json's stream block reports the stream's work per query beside its latency.
+  // timing.json's stream block reports the stream's work per query beside its latency, under the names
+  // of posebench run's stream records (bench::stream_fields): exactly those fields, no others.
   const json stream = pb::read_json((root_ / "warm" / "timing.json").string()).at("stream");
-  EXPECT_EQ(stream.at("mismatches_vs_cold"), 0);
+  EXPECT_EQ(stream.at("n_streams"), 1);
+  EXPECT_EQ(stream.at("mismatched_cells"), 0);
+  EXPECT_EQ(stream.at("identical_to_cold"), true);
+  EXPECT_LE(stream.at("latency_us_p50").get<double>(), stream.at("latency_us_p99").get<double>());
   for (const char* f : {"dist_evals_mean", "nodes_visited_mean", "candidates_mean"})
     EXPECT_TRUE(stream.at(f).is_number() && stream.at(f).get<double>() >= 0.0) << f << ": " << stream.dump();
+  pb::StreamPass one{{0}, {0.f}, {1.0}, {}};
+  const std::vector<float> row = {0.f};
+  const json harness = pb::stream_fields(one, one, 0, {row.data(), 1, 1}, {0}, 1);
+  std::set<std::string> want, got;
+  for (const auto& [key, v] : harness.items()) want.insert(key);
+  for (const auto& [key, v] : stream.items()) got.insert(key);
+  EXPECT_EQ(got, want) << stream.dump();
 
   const fs::path starts = root_ / "starts.npy";
   posebench::data::write_npy_1d<std::int64_t>(starts.string(), {0, 3});

@@ -1,16 +1,16 @@
 // `posebench search`: build one index over a feature matrix, answer a query matrix, write the answers
 // and their timing. `posebench search --list` prints every registered method (ours and the peers').
 //
-// Timing: build_s is the wall time of Index::build. Latency is per query: each query is answered by its
-// own single-query search() call (after an untimed warm-up pass over up to 100 queries), so the figures
-// are what one game-frame lookup costs. With --threads N > 1 a batch call over all queries on N OpenMP
-// threads is timed too (batch_s, qps_batch); the single-query latencies always run one at a time.
+// Timing is the harness's (bench/harness/measure.h, as one sweep point of `posebench run`): build_s is
+// the wall time of Index::build; the answers and the work statistics come from one batch on one
+// thread; latency is per query, each query answered by its own single-query search() call, so the
+// figures are what one game-frame lookup costs. With --threads N > 1 the best of repeated batches with
+// the queries split over N threads is timed too (batch_s, qps_batch).
 // With --stream the query rows are time-ordered streams (--stream-starts: int64 row offsets where each
-// begins; default one stream) answered through Index::open_stream; the cold single-query pass runs
-// too, on the same index and queries, so timing.json carries the speed-up over cold search() of this
-// run and whether every answer was identical to it (docs/streams.md).
-#include <omp.h>
-
+// begins; default one stream) answered through Index::open_stream, beside the cold pass on the same
+// index and queries, so timing.json's "stream" block (the fields of the harness's stream records,
+// bench::stream_fields) carries the speed-up over cold search() of this run and whether every answer
+// was identical to it (docs/streams.md).
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -21,6 +21,7 @@
 
 #include "bench/cli/command.h"
 #include "bench/harness/config.h"
+#include "bench/harness/measure.h"
 #include "bench/harness/metrics.h"
 #include "bench/harness/streams.h"
 #include "datasets_tools/durable.h"
@@ -66,187 +67,192 @@ double latency_percentile(const std::vector<double>& v, double p) {
   return v.empty() ? 0.0 : posebench::bench::percentile(v, p);
 }
 
-void run_search(const SearchArgs& a) {
-  using namespace posebench;
-  using clock = std::chrono::steady_clock;
-  const bool quiet = cli::global_options().quiet;
+void check_args(const SearchArgs& a) {
   if (a.spec.empty()) throw std::runtime_error("posebench search: --index SPEC is required (see --list)");
   if (a.base.empty() || a.queries.empty() || a.out.empty())
     throw std::runtime_error("posebench search: --base, --queries and --out are required");
   if (a.k <= 0) throw std::runtime_error("posebench search: --k must be at least 1, got " + std::to_string(a.k));
   if (a.threads <= 0) throw std::runtime_error("posebench search: --threads must be at least 1");
+  if (!a.stream && !a.stream_starts.empty())
+    throw std::runtime_error("posebench search: --stream-starts needs --stream");
+}
 
-  const search::ParsedSpec parsed = search::parse_spec(a.spec);
-  const auto base = data::read_npy<float>(a.base);
-  const auto queries = data::read_npy<float>(a.queries);
-  if (base.rows == 0) throw std::runtime_error("posebench search: " + a.base + " holds no rows");
-  if (queries.cols != base.cols)
-    throw std::runtime_error("posebench search: queries " + a.queries + " have " + std::to_string(queries.cols) +
-                             " columns, the base " + a.base + " has " + std::to_string(base.cols));
+struct SearchInputs {
+  posebench::data::Array2D<float> base, queries;
+  std::vector<std::int64_t> starts{0};  // stream starts (with --stream)
+  posebench::search::MatrixView base_view() const { return {base.data.data(), base.rows, base.cols}; }
+  posebench::search::MatrixView query_view() const { return {queries.data.data(), queries.rows, queries.cols}; }
+};
+
+// Reads and checks the base, the queries and the stream starts, before anything is built.
+SearchInputs read_inputs(const SearchArgs& a) {
+  using namespace posebench;
+  SearchInputs in;
+  in.base = data::read_npy<float>(a.base);
+  in.queries = data::read_npy<float>(a.queries);
+  if (in.base.rows == 0) throw std::runtime_error("posebench search: " + a.base + " holds no rows");
+  if (in.queries.cols != in.base.cols)
+    throw std::runtime_error("posebench search: queries " + a.queries + " have " + std::to_string(in.queries.cols) +
+                             " columns, the base " + a.base + " has " + std::to_string(in.base.cols));
   try {
-    (void)bench::result_buffer_bytes(queries.rows, a.k);  // before building: k = 10^9 is an error, not bad_alloc
+    (void)bench::result_buffer_bytes(in.queries.rows, a.k);  // before building: k = 10^9 is an error, not bad_alloc
   } catch (const std::exception& e) {
     throw std::runtime_error("posebench search: --k: " + std::string(e.what()));
   }
-  if (!a.stream && !a.stream_starts.empty())
-    throw std::runtime_error("posebench search: --stream-starts needs --stream");
-  std::vector<std::int64_t> starts{0};
   if (!a.stream_starts.empty()) {
     try {
-      starts = bench::read_stream_starts(a.stream_starts, queries.rows);
+      in.starts = bench::read_stream_starts(a.stream_starts, in.queries.rows);
     } catch (const std::exception& e) {
       throw std::runtime_error("posebench search: --stream-starts: " + std::string(e.what()));
     }
-  } else if (a.stream && queries.rows == 0) {
+  } else if (a.stream && in.queries.rows == 0) {
     throw std::runtime_error("posebench search: --stream: " + a.queries + " holds no query rows");
   }
-  omp_set_num_threads(a.threads);
+  return in;
+}
 
-  const search::MatrixView bv{base.data.data(), base.rows, base.cols};
-  const search::MatrixView qv{queries.data.data(), queries.rows, queries.cols};
-  auto index = search::make_index(a.spec);
-  const auto qparams = index->make_query_params(parsed.query);  // needs no built index: fail before building
-  const auto t0 = clock::now();
+struct ObtainedIndex {
+  std::unique_ptr<posebench::search::Index> index;
   double build_s = 0, load_s = 0, save_s = 0;
-  if (!a.load_index.empty()) {  // a saved index instead of a build; it must be the one --index names
-    auto loaded = search::Index::load(a.load_index, bv);
-    load_s = std::chrono::duration<double>(clock::now() - t0).count();
+};
+
+// Builds the index --index names (or loads it from --load-index, which must hold that spec), then
+// saves it to --save-index.
+ObtainedIndex obtain_index(const SearchArgs& a, const posebench::search::MatrixView& base,
+                           std::unique_ptr<posebench::search::Index> index) {
+  using clock = std::chrono::steady_clock;
+  ObtainedIndex out;
+  const auto t0 = clock::now();
+  if (!a.load_index.empty()) {
+    auto loaded = posebench::search::Index::load(a.load_index, base);
+    out.load_s = std::chrono::duration<double>(clock::now() - t0).count();
     if (loaded->spec() != index->spec())
       throw std::runtime_error("posebench search: --load-index " + a.load_index + " holds '" + loaded->spec() +
                                "', --index asks for '" + index->spec() + "'");
     index = std::move(loaded);
   } else {
-    index->build(bv);
-    build_s = std::chrono::duration<double>(clock::now() - t0).count();
+    index->build(base);
+    out.build_s = std::chrono::duration<double>(clock::now() - t0).count();
   }
   if (!a.save_index.empty()) {
     const auto s0 = clock::now();
     index->save(a.save_index);
-    save_s = std::chrono::duration<double>(clock::now() - s0).count();
+    out.save_s = std::chrono::duration<double>(clock::now() - s0).count();
   }
-  if (!quiet)
+  out.index = std::move(index);
+  if (!posebench::cli::global_options().quiet)
     std::fprintf(stderr, "posebench search: %s %s over %lld x %lld in %.3f s (%.2f MB beyond the base)\n",
-                 a.load_index.empty() ? "built" : "loaded", index->spec().c_str(), static_cast<long long>(base.rows),
-                 static_cast<long long>(base.cols), a.load_index.empty() ? build_s : load_s,
-                 index->memory_bytes() / 1e6);
+                 a.load_index.empty() ? "built" : "loaded", out.index->spec().c_str(),
+                 static_cast<long long>(base.rows), static_cast<long long>(base.cols),
+                 a.load_index.empty() ? out.build_s : out.load_s, out.index->memory_bytes() / 1e6);
+  return out;
+}
 
-  const std::int64_t m = queries.rows;
-  const int k = a.k;
-  std::vector<std::int64_t> ids(static_cast<std::size_t>(m * k));
-  std::vector<float> dists(static_cast<std::size_t>(m * k));
-  // Warm-up (untimed): caches, page faults, thread-local scratch.
-  for (std::int64_t q = 0; q < std::min<std::int64_t>(m, 100); ++q)
-    index->search({qv.row(q), 1, qv.cols}, k, ids.data() + q * k, dists.data() + q * k, qparams.get(), nullptr);
-  std::vector<double> lat_us(static_cast<std::size_t>(m));
-  search::SearchStats stats;
-  auto last_report = clock::now();
-  for (std::int64_t q = 0; q < m; ++q) {
-    const auto s = clock::now();
-    index->search({qv.row(q), 1, qv.cols}, k, ids.data() + q * k, dists.data() + q * k, qparams.get(), &stats);
-    lat_us[q] = std::chrono::duration<double, std::micro>(clock::now() - s).count();
-    if (!quiet && std::chrono::duration<double>(clock::now() - last_report).count() > 5.0) {
-      std::fprintf(stderr, "posebench search: %lld / %lld queries\n", static_cast<long long>(q + 1),
-                   static_cast<long long>(m));
-      last_report = clock::now();
-    }
-  }
-  double batch_s = 0.0;
-  if (a.threads > 1 && m > 0) {
-    std::vector<std::int64_t> bids(ids.size());
-    std::vector<float> bd(dists.size());
-    const auto b0 = clock::now();
-    index->search(qv, k, bids.data(), bd.data(), qparams.get(), nullptr);
-    batch_s = std::chrono::duration<double>(clock::now() - b0).count();
-  }
+// --stream: times the stream over the query rows against the cold pass measure_point already made
+// (its one-thread batch answers and single-query latencies), and makes the stream's answers the
+// outputs. Returns timing.json's "stream" block (bench::stream_fields, the harness's names).
+nlohmann::json time_stream_pass(const SearchArgs& a, const posebench::search::Index& index, const SearchInputs& in,
+                                const posebench::search::QueryParams* qp, posebench::bench::PointMeasurement& pm) {
+  using namespace posebench;
+  bench::StreamPass cold{pm.ids, pm.dists, pm.latency_us, pm.stats};
+  bench::StreamPass warm = bench::time_stream(index, in.query_view(), in.starts, a.k, qp, search::StreamOptions{});
+  const nlohmann::json s = bench::stream_fields(warm, cold, bench::count_mismatches(warm, cold), in.query_view(),
+                                                in.starts, a.k);
+  pm.ids = std::move(warm.ids);
+  pm.dists = std::move(warm.dists);
+  if (!cli::global_options().quiet)
+    std::fprintf(stderr, "posebench search: stream: %zu streams, %.1f us/query mean (cold %.1f, %.2fx), %.0f%% warm, "
+                 "%lld cells differ from cold\n", in.starts.size(), s["latency_us_mean"].get<double>(),
+                 s["cold_latency_us_mean"].get<double>(), s["speedup_vs_cold"].get<double>(),
+                 100 * s["warm_fraction"].get<double>(), static_cast<long long>(s["mismatched_cells"].get<std::int64_t>()));
+  return s;
+}
 
-  nlohmann::json stream_json;
-  if (a.stream) {
-    search::StreamOptions so;
-    bench::StreamPass cold;
-    cold.ids = ids;
-    cold.dists = dists;
-    bench::StreamPass warm = bench::time_stream(*index, qv, starts, k, qparams.get(), so);
-    const double warm_mean = warm.mean_us();
-    double cold_mean = 0;
-    for (double v : lat_us) cold_mean += v;
-    cold_mean = m ? cold_mean / double(m) : 0.0;
-    const std::vector<double> steps = bench::stream_steps(qv, starts);
-    stream_json = {{"streams", starts.size()},
-                   {"latency_us_mean", warm_mean},
-                   {"latency_us_p50", latency_percentile(warm.latency_us, 50)},
-                   {"latency_us_p99", latency_percentile(warm.latency_us, 99)},
-                   {"cold_latency_us_mean", cold_mean},
-                   {"speedup_vs_cold", warm_mean > 0 ? cold_mean / warm_mean : 0.0},
-                   {"warm_fraction", m ? double(warm.stats.warm_queries) / double(m) : 0.0},
-                   {"dist_evals_mean", double(warm.stats.dist_evals) / double(std::max<std::int64_t>(m, 1))},
-                   {"nodes_visited_mean", double(warm.stats.nodes_visited) / double(std::max<std::int64_t>(m, 1))},
-                   {"candidates_mean", double(warm.stats.candidates) / double(std::max<std::int64_t>(m, 1))},
-                   {"mismatches_vs_cold", bench::count_mismatches(warm, cold)},
-                   {"step_m_median", latency_percentile(steps, 50)}};
-    ids = std::move(warm.ids);  // the stream's answers are the outputs
-    dists = std::move(warm.dists);
-    if (!quiet)
-      std::fprintf(stderr, "posebench search: stream: %zu streams, %.1f us/query mean (cold %.1f, %.2fx), %.0f%% warm, "
-                   "%lld cells differ from cold\n", starts.size(), warm_mean, cold_mean,
-                   stream_json["speedup_vs_cold"].get<double>(), 100 * stream_json["warm_fraction"].get<double>(),
-                   static_cast<long long>(stream_json["mismatches_vs_cold"].get<std::int64_t>()));
-  }
+double mean_of(const std::vector<double>& v) {
+  double sum = 0;
+  for (double x : v) sum += x;
+  return v.empty() ? 0.0 : sum / double(v.size());
+}
 
-  // timing.json is written last and marks a complete output. The old outputs go first, so a failure
-  // can never leave new ids beside an old timing.json; on failure this call's files are removed.
-  std::filesystem::create_directories(a.out);
-  const std::string outputs[] = {a.out + "/timing.json", a.out + "/ids.npy", a.out + "/dists.npy"};
-  for (const auto& f : outputs) std::filesystem::remove(f);
-  double mean = 0;
-  for (double v : lat_us) mean += v;
-  mean = m ? mean / double(m) : 0.0;
+nlohmann::json timing_json(const SearchArgs& a, const posebench::search::ParsedSpec& parsed, const SearchInputs& in,
+                           const ObtainedIndex& ob, const posebench::bench::PointMeasurement& pm) {
+  using namespace posebench;
+  const std::int64_t m = in.queries.rows;
   const double md = m ? double(m) : 1.0;
   nlohmann::json t = {
       {"spec", a.spec},
-      {"index_spec", index->spec()},
+      {"index_spec", ob.index->spec()},
       {"query_params", parsed.query},
-      {"n_base", base.rows},
+      {"n_base", in.base.rows},
       {"n_queries", m},
-      {"dim", base.cols},
-      {"k", k},
+      {"dim", in.base.cols},
+      {"k", a.k},
       {"threads", a.threads},
       {"simd", search::simd::name(search::simd::level())},
-      {"build_s", build_s},
-      {"us_per_query_mean", mean},
-      {"us_per_query_p50", latency_percentile(lat_us, 50)},
-      {"us_per_query_p99", latency_percentile(lat_us, 99)},
-      {"index_bytes", index->memory_bytes()},
-      {"dist_evals_mean", double(stats.dist_evals) / md},
-      {"nodes_visited_mean", double(stats.nodes_visited) / md},
-      {"candidates_mean", double(stats.candidates) / md},
-      {"combine_us_mean", stats.combine_seconds * 1e6 / md},
+      {"build_s", ob.build_s},
+      {"us_per_query_mean", mean_of(pm.latency_us)},
+      {"us_per_query_p50", latency_percentile(pm.latency_us, 50)},
+      {"us_per_query_p99", latency_percentile(pm.latency_us, 99)},
+      {"index_bytes", ob.index->memory_bytes()},
+      {"dist_evals_mean", double(pm.stats.dist_evals) / md},
+      {"nodes_visited_mean", double(pm.stats.nodes_visited) / md},
+      {"candidates_mean", double(pm.stats.candidates) / md},
+      {"combine_us_mean", pm.stats.combine_seconds * 1e6 / md},
   };
-  if (a.stream) t["stream"] = stream_json;
   if (!a.load_index.empty()) {
     t["load_index"] = a.load_index;
-    t["load_s"] = load_s;
+    t["load_s"] = ob.load_s;
   }
   if (!a.save_index.empty()) {
     t["save_index"] = a.save_index;
-    t["save_s"] = save_s;
+    t["save_s"] = ob.save_s;
   }
-  if (batch_s > 0) {
-    t["batch_s"] = batch_s;
-    t["qps_batch"] = double(m) / batch_s;
+  if (a.threads > 1 && m > 0) {
+    t["batch_s"] = double(m) / pm.qps_all;
+    t["qps_batch"] = pm.qps_all;
   }
+  return t;
+}
+
+// timing.json is written last and marks a complete output. The old outputs go first, so a failure
+// can never leave new ids beside an old timing.json; on failure this call's files are removed.
+void write_outputs(const std::string& out, const posebench::bench::PointMeasurement& pm, std::int64_t m, int k,
+                   const nlohmann::json& timing) {
+  using namespace posebench;
+  std::filesystem::create_directories(out);
+  const std::string outputs[] = {out + "/timing.json", out + "/ids.npy", out + "/dists.npy"};
+  for (const auto& f : outputs) std::filesystem::remove(f);
   try {
-    data::write_npy(a.out + "/ids.npy", ids.data(), m, k);
-    data::write_npy(a.out + "/dists.npy", dists.data(), m, k);
-    data::write_file_atomic(a.out + "/timing.json", t.dump(2) + "\n");
+    data::write_npy(out + "/ids.npy", pm.ids.data(), m, k);
+    data::write_npy(out + "/dists.npy", pm.dists.data(), m, k);
+    data::write_file_atomic(out + "/timing.json", timing.dump(2) + "\n");
   } catch (const std::exception& e) {
     for (const auto& f : outputs) std::filesystem::remove(f);
     throw std::runtime_error(std::string("posebench search: ") + e.what());
   }
-  if (!quiet)
+}
+
+void run_search(const SearchArgs& a) {
+  using namespace posebench;
+  check_args(a);
+  const search::ParsedSpec parsed = search::parse_spec(a.spec);
+  const SearchInputs in = read_inputs(a);
+  auto index = search::make_index(a.spec);
+  const auto qparams = index->make_query_params(parsed.query);  // needs no built index: fail before building
+  const ObtainedIndex ob = obtain_index(a, in.base_view(), std::move(index));
+  // The harness's timing of one sweep point; batch throughput only with --threads N > 1, on N threads.
+  const std::vector<int> batch_threads = a.threads > 1 ? std::vector<int>{a.threads} : std::vector<int>{};
+  bench::PointMeasurement pm = bench::measure_point(*ob.index, in.query_view(), a.k, qparams.get(), batch_threads);
+  nlohmann::json stream;
+  if (a.stream) stream = time_stream_pass(a, *ob.index, in, qparams.get(), pm);
+  nlohmann::json timing = timing_json(a, parsed, in, ob, pm);
+  if (a.stream) timing["stream"] = stream;
+  write_outputs(a.out, pm, in.queries.rows, a.k, timing);
+  if (!cli::global_options().quiet)
     std::fprintf(stderr, "posebench search: %lld queries, k=%d: %.1f us/query mean (p50 %.1f, p99 %.1f), %.0f distance "
-                 "evaluations/query -> %s\n",
-                 static_cast<long long>(m), k, mean, latency_percentile(lat_us, 50), latency_percentile(lat_us, 99),
-                 double(stats.dist_evals) / md, a.out.c_str());
+                 "evaluations/query -> %s\n", static_cast<long long>(in.queries.rows), a.k, mean_of(pm.latency_us),
+                 latency_percentile(pm.latency_us, 50), latency_percentile(pm.latency_us, 99),
+                 timing["dist_evals_mean"].get<double>(), a.out.c_str());
 }
 
 }  // namespace
@@ -263,15 +269,16 @@ POSEBENCH_REGISTER_COMMAND(20, [](CLI::App& app) {
       "index_bytes beyond the base, dist_evals_mean, ...). `posebench search --list` prints every method.\n"
       "--stream answers the rows as time-ordered streams (warm-started; --stream-starts S.npy: int64 row offsets\n"
       "where each stream starts, default one stream); ids/dists are then the stream's answers and timing.json\n"
-      "gains a \"stream\" block: latency_us_mean, cold_latency_us_mean, speedup_vs_cold, warm_fraction,\n"
-      "mismatches_vs_cold (cells differing from cold search() in this run), and the work per query:\n"
-      "dist_evals_mean, nodes_visited_mean, candidates_mean (docs/streams.md).");
+      "gains a \"stream\" block with the fields of posebench run's stream records: n_streams, latency_us_mean,\n"
+      "cold_latency_us_mean, speedup_vs_cold, warm_fraction, mismatched_cells (cells differing from cold search()\n"
+      "in this run), and the work per query: dist_evals_mean, nodes_visited_mean, candidates_mean (docs/streams.md).");
   c->add_option("--index", args->spec, "index spec, e.g. kdtree, bbd(eps=0.2), lsh(tables=16,probes=4)");
   c->add_option("--base", args->base, "base features (.npy, float32 n x d, C order)");
   c->add_option("--queries", args->queries, "queries (.npy, float32 m x d)");
   c->add_option("--k", args->k, "neighbours per query")->capture_default_str();
   c->add_option("--out", args->out, "output folder (created)");
-  c->add_option("--threads", args->threads, "OpenMP threads for batch calls (latency is single-query, one at a time)")
+  c->add_option("--threads", args->threads,
+                "threads for a timed batch over all queries (latency is single-query, one at a time)")
       ->capture_default_str();
   c->add_flag("--stream", args->stream, "treat the query rows as time-ordered streams (Index::open_stream)");
   c->add_option("--stream-starts", args->stream_starts, "int64 .npy of row offsets where each stream starts (with --stream)");

@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "bench/harness/data_access.h"
+#include "bench/harness/measure.h"
 #include "bench/harness/results.h"
 #include "bench/harness/run_steps.h"
 #include "datasets_tools/npy.h"
@@ -380,9 +381,14 @@ void build_index(const PlannedRun& r, const search::MatrixView& base, BuildMeasu
   out.build_s = timed_with_memory([&] { out.index->build(base); }, out);
 }
 
+}  // namespace posebench::bench::detail
+
+namespace posebench::bench {
+
 PointMeasurement measure_point(const search::Index& index, const search::MatrixView& qv, int k,
                                const search::QueryParams* qp, const std::vector<int>& threads,
                                const search::Index* brute) {
+  using namespace detail;
   PointMeasurement pm;
   const std::size_t mk = result_buffer_bytes(qv.rows, k) / (sizeof(std::int64_t) + sizeof(float));
   pm.ids.resize(mk);
@@ -427,4 +433,4 @@ PointMeasurement measure_point(const search::Index& index, const search::MatrixV
   return pm;
 }
 
-}  // namespace posebench::bench::detail
+}  // namespace posebench::bench

@@ -6,7 +6,8 @@
 //   supervisor.cpp  forked children: database location, one child per run, time budget, crash records
 //   index_cache.cpp the saved-index cache: a run's index loaded from it, or built and saved into it
 // runner.cpp holds the two drivers (execute_run, run_benchmarks) that call these steps in order.
-// Internal to bench/harness: nothing outside it includes this header.
+// Internal to bench/harness: nothing outside it includes this header (measure_point, which
+// `posebench search` calls too, is in measure.h).
 // Units: seconds, bytes, microseconds for latencies; distances are true Euclidean distances.
 // Threads: every function runs on the calling thread, except timed_batch's worker threads.
 #pragma once
@@ -22,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/harness/measure.h"
 #include "bench/harness/runner.h"
 #include "datasets_tools/database.h"
 #include "search/index.h"
@@ -95,26 +97,6 @@ std::filesystem::path index_cache_file(const std::string& folder, const PlannedR
 /// failed write is a note, not a failed run.
 void obtain_index(const PlannedRun& r, const Config& c, const search::MatrixView& base, BuildMeasurement& out,
                   const Say& say);
-
-/// One sweep point's measurements (raw results and timings).
-struct PointMeasurement {
-  std::vector<std::int64_t> ids;  ///< m × k, from one batch on one thread
-  std::vector<float> dists;
-  search::SearchStats stats;
-  std::vector<double> latency_us;  ///< per single-query call
-  std::int64_t mismatches = 0;     ///< single-query answers that differ from the batch's
-  double single_cpu_s = 0, single_wall_s = 0;
-  double qps1 = 0, qps_cpu = 0, qps_all = 0;
-  nlohmann::json qps_by_threads = nlohmann::json::object();
-  /// With `brute` given to measure_point: median over rounds of (brute CPU time / this method's CPU
-  /// time), both summed over the same alternating query slices; 0 when not measured.
-  double interleaved_speedup = 0, interleaved_min = 0, interleaved_max = 0;
-  int interleaved_rounds = 0;
-};
-/// `brute` (optional): an exact brute index over the same base, timed slice by slice beside `index`.
-PointMeasurement measure_point(const search::Index& index, const search::MatrixView& queries, int k,
-                               const search::QueryParams* qp, const std::vector<int>& threads,
-                               const search::Index* brute = nullptr);
 
 // ---- record.cpp
 inline constexpr const char* kRawFiles[] = {"ids.npy", "dists.npy", "latency_us.npy"};

@@ -95,7 +95,7 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
       try {
         detail::record_build(rec, in, q, built);
         const auto qp = built.index->make_query_params(qp_map);
-        const detail::PointMeasurement pm = detail::measure_point(*built.index, q.view(), c.k, qp.get(), c.threads, brute.get());
+        const PointMeasurement pm = measure_point(*built.index, q.view(), c.k, qp.get(), c.threads, brute.get());
         detail::record_point(rec, r, in, q, qp_map, c.k, pm, out_dir);
         say("  recall@" + std::to_string(c.k) + " " + std::to_string(rec["recall_at_k"].get<double>()).substr(0, 6) +
             ", " + std::to_string(static_cast<long>(std::lround(rec["latency_us_mean"].get<double>()))) +

@@ -8,7 +8,6 @@
 #include <iostream>
 #include <map>
 
-#include "bench/harness/metrics.h"
 #include "bench/harness/results.h"
 #include "bench/harness/run_steps.h"
 #include "bench/harness/streams.h"
@@ -171,40 +170,20 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
           if (rep == 0 || warm.mean_us() < best_warm.mean_us()) best_warm = std::move(warm);
         }
         const std::int64_t m = qv.rows;
-        const double md = static_cast<double>(std::max<std::int64_t>(m, 1));
         const fs::path raw = write_stream_raw(r, source, query_label(qp_map), c.k, best_warm, m, out_dir);
         rec["raw"] = fs::relative(raw, out_dir).string();
         json sums = json::object();
         for (const char* f : kRawFiles) sums[f] = data::sha256_file((raw / f).string());
         rec["raw_sha256"] = sums;
-        std::vector<double> kth;
-        for (std::int64_t i = 0; i < m; ++i) kth.push_back(best_cold.dists[static_cast<std::size_t>(i * c.k + c.k - 1)]);
-        const std::vector<double> steps = stream_steps(qv, sq.starts);
         rec["n_base"] = base.rows;
         rec["dim"] = base.cols;
         rec["n_query"] = m;
-        rec["n_streams"] = sq.starts.size();
         rec["stream_source"] = sq.meta;
         rec["rate_hz"] = sq.meta.contains("rate_hz") ? sq.meta["rate_hz"] : json(nullptr);
         rec["build_s"] = built.build_s;
         rec["index_bytes"] = built.index->memory_bytes();
-        rec["latency_us_mean"] = best_warm.mean_us();
-        rec["latency_us_p50"] = percentile(best_warm.latency_us, 50);
-        rec["latency_us_p99"] = percentile(best_warm.latency_us, 99);
         rec["cold_spec"] = c.streams.baseline;
-        rec["cold_latency_us_mean"] = best_cold.mean_us();
-        rec["cold_latency_us_p50"] = percentile(best_cold.latency_us, 50);
-        rec["speedup_vs_cold"] = best_warm.mean_us() > 0 ? best_cold.mean_us() / best_warm.mean_us() : 0.0;
-        rec["warm_fraction"] = static_cast<double>(best_warm.stats.warm_queries) / md;
-        rec["identical_to_cold"] = mismatches == 0;
-        rec["mismatched_cells"] = mismatches;
-        rec["dist_evals_mean"] = static_cast<double>(best_warm.stats.dist_evals) / md;
-        rec["cold_dist_evals_mean"] = static_cast<double>(best_cold.stats.dist_evals) / md;
-        rec["candidates_mean"] = static_cast<double>(best_warm.stats.candidates) / md;
-        rec["nodes_visited_mean"] = static_cast<double>(best_warm.stats.nodes_visited) / md;
-        rec["step_m_median"] = steps.empty() ? 0.0 : percentile(steps, 50);
-        rec["step_m_p90"] = steps.empty() ? 0.0 : percentile(steps, 90);
-        rec["kth_dist_m_median"] = percentile(kth, 50);
+        rec.update(stream_fields(best_warm, best_cold, mismatches, qv, sq.starts, c.k));
         rec["kinetic"] = c.streams.kinetic;
         rec["repeats"] = c.streams.repeats;
         rec["status"] = "ok";

@@ -10,6 +10,7 @@
 #include <stdexcept>
 
 #include "bench/harness/data_access.h"
+#include "bench/harness/metrics.h"
 #include "datasets_tools/bvh.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/joint_map.h"
@@ -260,6 +261,33 @@ std::vector<double> stream_steps(search::MatrixView q, const std::vector<std::in
     out.push_back(std::sqrt(static_cast<double>(search::simd::kernels().l2sq(q.row(i), q.row(i - 1), q.cols))));
   }
   return out;
+}
+
+json stream_fields(const StreamPass& warm, const StreamPass& cold, std::int64_t mismatched_cells,
+                   search::MatrixView queries, const std::vector<std::int64_t>& starts, int k) {
+  check_stream_starts(starts, queries.rows, "stream starts");
+  const std::int64_t m = queries.rows;
+  const double md = static_cast<double>(m);
+  std::vector<double> kth;
+  for (std::int64_t i = 0; i < m; ++i) kth.push_back(cold.dists[static_cast<std::size_t>(i * k + k - 1)]);
+  const std::vector<double> steps = stream_steps(queries, starts);
+  return {{"n_streams", starts.size()},
+          {"latency_us_mean", warm.mean_us()},
+          {"latency_us_p50", percentile(warm.latency_us, 50)},
+          {"latency_us_p99", percentile(warm.latency_us, 99)},
+          {"cold_latency_us_mean", cold.mean_us()},
+          {"cold_latency_us_p50", percentile(cold.latency_us, 50)},
+          {"speedup_vs_cold", warm.mean_us() > 0 ? cold.mean_us() / warm.mean_us() : 0.0},
+          {"warm_fraction", static_cast<double>(warm.stats.warm_queries) / md},
+          {"identical_to_cold", mismatched_cells == 0},
+          {"mismatched_cells", mismatched_cells},
+          {"dist_evals_mean", static_cast<double>(warm.stats.dist_evals) / md},
+          {"cold_dist_evals_mean", static_cast<double>(cold.stats.dist_evals) / md},
+          {"candidates_mean", static_cast<double>(warm.stats.candidates) / md},
+          {"nodes_visited_mean", static_cast<double>(warm.stats.nodes_visited) / md},
+          {"step_m_median", steps.empty() ? 0.0 : percentile(steps, 50)},
+          {"step_m_p90", steps.empty() ? 0.0 : percentile(steps, 90)},
+          {"kth_dist_m_median", percentile(kth, 50)}};
 }
 
 }  // namespace posebench::bench

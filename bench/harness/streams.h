@@ -87,4 +87,12 @@ std::int64_t count_mismatches(const StreamPass& a, const StreamPass& b);
 /// Step lengths |q_t - q_{t-1}| within streams (metres), for the record.
 std::vector<double> stream_steps(search::MatrixView queries, const std::vector<std::int64_t>& starts);
 
+/// The stream fields of a record, under one set of names for `posebench search --stream` (timing.json's
+/// "stream" block) and the harness's stream records: from the warm pass (the stream), the cold pass
+/// over the same queries (one search() per query, or a one-thread batch), and `mismatched_cells`, the
+/// (query, rank) cells where stream and cold answers differ. Latency percentiles are metrics.h's
+/// percentile over the per-query latencies; work figures are per query. `queries`/`starts` as timed.
+nlohmann::json stream_fields(const StreamPass& warm, const StreamPass& cold, std::int64_t mismatched_cells,
+                             search::MatrixView queries, const std::vector<std::int64_t>& starts, int k);
+
 }  // namespace posebench::bench
