@@ -170,7 +170,14 @@ void check_contents(const pd::Array2D<float>& train, const pd::Array2D<float>& t
     }
 }
 
-void import_ann_benchmarks(const ImportArgs& a) {
+// The four datasets of an ann-benchmarks file, checked (check_contents), and its attributes.
+struct AnnFile {
+  pd::Array2D<float> train, test, dists;
+  pd::Array2D<std::int64_t> ids;
+  json attrs = json::object();
+};
+
+AnnFile read_ann_file(const ImportArgs& a) {
   if (a.format != "ann-benchmarks")
     throw std::runtime_error("data import: unknown --format '" + a.format + "'; valid formats: ann-benchmarks");
   if (!fs::is_regular_file(a.file)) throw std::runtime_error("data import: " + a.file + ": no such file");
@@ -183,60 +190,77 @@ void import_ann_benchmarks(const ImportArgs& a) {
                              "'; posebench measures Euclidean distance, so only distance=euclidean files can be imported "
                              "(the ground truth would not match otherwise)");
   const std::vector<H5T_class_t> numbers = {H5T_FLOAT, H5T_INTEGER}, integers = {H5T_INTEGER}, floats = {H5T_FLOAT};
-  pd::Array2D<float> train = read_2d<float>(file.id, "train", H5T_NATIVE_FLOAT, numbers, a.file);
-  pd::Array2D<float> test = read_2d<float>(file.id, "test", H5T_NATIVE_FLOAT, numbers, a.file);
-  pd::Array2D<std::int64_t> ids = read_2d<std::int64_t>(file.id, "neighbors", H5T_NATIVE_INT64, integers, a.file);
-  pd::Array2D<float> dists = read_2d<float>(file.id, "distances", H5T_NATIVE_FLOAT, floats, a.file);
-  check_contents(train, test, ids, dists, a.file);
-
-  json attrs = json::object();
+  AnnFile f;
+  f.train = read_2d<float>(file.id, "train", H5T_NATIVE_FLOAT, numbers, a.file);
+  f.test = read_2d<float>(file.id, "test", H5T_NATIVE_FLOAT, numbers, a.file);
+  f.ids = read_2d<std::int64_t>(file.id, "neighbors", H5T_NATIVE_INT64, integers, a.file);
+  f.dists = read_2d<float>(file.id, "distances", H5T_NATIVE_FLOAT, floats, a.file);
+  check_contents(f.train, f.test, f.ids, f.dists, a.file);
   for (const char* k : {"distance", "point_type", "posebench_dataset", "posebench_query_set", "posebench_features_sha256"})
-    if (auto v = string_attr(file.id, k)) attrs[k] = *v;
+    if (auto v = string_attr(file.id, k)) f.attrs[k] = *v;
   for (const char* k : {"dimension", "posebench_rate_hz"})
-    if (auto v = number_attr(file.id, k)) attrs[k] = *v;
-  const std::string set = !a.query_set.empty() ? a.query_set : attrs.value("posebench_query_set", std::string("test"));
-  const std::string name = !a.name.empty() ? a.name : fs::path(a.file).stem().string();
+    if (auto v = number_attr(file.id, k)) f.attrs[k] = *v;
+  return f;
+}
 
+// The manifest of a database made from `file`: a vector database, no clips, the source file's sha256.
+json vector_manifest(const std::string& name, const std::string& file, const json& attrs, std::int64_t dim) {
+  const std::string sha = pd::sha256_file(file);
+  const std::string path = fs::absolute(file).lexically_normal().string();
+  return {{"kind", "vector-database"},
+          {"dataset", name},
+          {"source_format", "ann-benchmarks"},
+          {"source_file", path},
+          {"source_sha256", sha},
+          {"source_attributes", attrs},
+          {"rate_hz", attrs.value("posebench_rate_hz", 0.0)},
+          {"options", json::object()},
+          {"options_hash", sha.substr(0, 16)},
+          {"feature", "the file's 'train' vectors as they are"},
+          {"feature_layout", json::array({{{"name", "vector"}, {"offset", 0}, {"size", dim},
+                                           {"weight", 1.0}, {"units", "file units"}}})},
+          {"frames_columns", {"-1 (no clip)", "row in the file's train"}},
+          {"sources", json::array()},
+          {"inputs", json::array({{{"path", path}, {"bytes", fs::file_size(file)}, {"sha256", sha}}})},
+          {"skipped", json::array()}};
+}
+
+// The train rows as the base (frames: no clip, row index), the test rows as query set `set` with the
+// file's neighbours as its ground truth.
+pd::PoseDatabase vector_database(AnnFile f, const std::string& set, const std::string& name, const std::string& file) {
   pd::PoseDatabase db;
-  const std::int64_t n = train.rows, m = test.rows, k = ids.cols;
+  const std::int64_t n = f.train.rows, m = f.test.rows, k = f.ids.cols;
   db.frames = pd::Array2D<std::int32_t>(n, 2);
   for (std::int64_t i = 0; i < n; ++i) {
     db.frames(i, 0) = -1;
     db.frames(i, 1) = static_cast<std::int32_t>(std::min<std::int64_t>(i, INT32_MAX));
   }
-  db.features = std::move(train);
+  db.features = std::move(f.train);
   pd::QuerySet q;
   q.name = set;
-  q.queries = std::move(test);
+  q.queries = std::move(f.test);
   q.frames = pd::Array2D<std::int32_t>(m, 2);
   std::fill(q.frames.data.begin(), q.frames.data.end(), -1);
-  q.gt_ids = std::move(ids);
-  q.gt_dists = std::move(dists);
+  q.gt_ids = std::move(f.ids);
+  q.gt_dists = std::move(f.dists);
   q.meta = {{"set", set}, {"m", m}, {"k", k}, {"ground_truth", "imported: the file's neighbors and distances"},
-            {"description", "the 'test' rows of " + fs::path(a.file).filename().string() + " (ann-benchmarks)"}};
+            {"description", "the 'test' rows of " + fs::path(file).filename().string() + " (ann-benchmarks)"}};
   db.query_sets.emplace(set, std::move(q));
-  const std::string sha = pd::sha256_file(a.file);
-  db.manifest = {{"kind", "vector-database"},
-                 {"dataset", name},
-                 {"source_format", "ann-benchmarks"},
-                 {"source_file", fs::absolute(a.file).lexically_normal().string()},
-                 {"source_sha256", sha},
-                 {"source_attributes", attrs},
-                 {"rate_hz", attrs.value("posebench_rate_hz", 0.0)},
-                 {"options", json::object()},
-                 {"options_hash", sha.substr(0, 16)},
-                 {"feature", "the file's 'train' vectors as they are"},
-                 {"feature_layout", json::array({{{"name", "vector"}, {"offset", 0}, {"size", db.features.cols},
-                                                  {"weight", 1.0}, {"units", "file units"}}})},
-                 {"frames_columns", {"-1 (no clip)", "row in the file's train"}},
-                 {"sources", json::array()},
-                 {"inputs", json::array({{{"path", fs::absolute(a.file).lexically_normal().string()},
-                                          {"bytes", fs::file_size(a.file)}, {"sha256", sha}}})},
-                 {"skipped", json::array()}};
+  db.manifest = vector_manifest(name, file, f.attrs, db.features.cols);
+  return db;
+}
+
+void import_ann_benchmarks(const ImportArgs& a) {
+  AnnFile f = read_ann_file(a);
+  const std::string set = !a.query_set.empty() ? a.query_set : f.attrs.value("posebench_query_set", std::string("test"));
+  const std::string name = !a.name.empty() ? a.name : fs::path(a.file).stem().string();
+  const pd::PoseDatabase db = vector_database(std::move(f), set, name, a.file);
   pd::write_database(a.out, db);
+  const pd::QuerySet& q = db.query_sets.at(set);
   if (!posebench::cli::global_options().quiet)
-    std::cerr << "posebench data import: wrote " << a.out << " (train " << n << " x " << db.features.cols << ", query set '"
-              << set << "' " << m << " x " << k << " neighbours, from " << a.file << ")\n";
+    std::cerr << "posebench data import: wrote " << a.out << " (train " << db.features.rows << " x " << db.features.cols
+              << ", query set '" << set << "' " << q.queries.rows << " x " << q.gt_ids.cols << " neighbours, from "
+              << a.file << ")\n";
 }
 
 }  // namespace

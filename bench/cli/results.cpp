@@ -180,18 +180,36 @@ void check_against(const Seen& first, const std::string& where, const json& run,
 
 std::string file_sha(const fs::path& p) { return posebench::data::sha256_file(p.string()); }
 
-void merge_results(const MergeArgs& a) {
+// What the merged folder will hold, gathered from every shard before anything is written.
+struct MergePlan {
+  std::vector<Seen> seen;                                          // every run file taken (first of each name)
+  std::map<std::string, std::pair<std::string, fs::path>> files;  // relative path -> (sha, source)
+  std::vector<std::string> incomplete;
+};
+
+void check_merge_args(const MergeArgs& a, const fs::path& out) {
   if (a.shards.size() < 2) throw std::runtime_error("results merge: give at least two results folders to merge");
-  const fs::path out = fs::absolute(a.out);
   if (fs::exists(out)) throw std::runtime_error("results merge: " + a.out + " already exists; merge into a new folder");
   for (const auto& s : a.shards)
     if (!fs::is_regular_file(fs::path(s) / "posebench-results.json"))
       throw std::runtime_error("results merge: " + s + " is not a results folder (no posebench-results.json)");
+}
 
-  // Check everything first; copy only when no shard conflicts.
-  std::vector<Seen> seen;                               // every run file taken (first of each name)
-  std::map<std::string, std::pair<std::string, fs::path>> files;  // relative path -> (sha, source)
-  std::vector<std::string> incomplete;
+// A search-run file: its schema must be this build's, and it must agree with every run taken before.
+void take_run_file(MergePlan& plan, const std::string& where, const MergeArgs& a) {
+  const json run = posebench::bench::read_json(where);
+  if (run.value("kind", "") != "search-run") return;
+  if (run.value("schema_version", 0) != posebench::bench::kResultSchemaVersion)
+    throw std::runtime_error("results merge: " + where + ": schema_version " + run.value("schema_version", json()).dump() +
+                             ", this build reads " + std::to_string(posebench::bench::kResultSchemaVersion));
+  for (const auto& s : plan.seen) check_against(s, where, run, a.allow_mixed_hardware);
+  if (!run.value("complete", false)) plan.incomplete.push_back(where);
+  plan.seen.push_back({where, run});
+}
+
+// Every file of every shard; the same relative path twice must hold the same bytes.
+MergePlan plan_merge(const MergeArgs& a) {
+  MergePlan plan;
   for (const auto& shard : a.shards) {
     const fs::path root(shard);
     for (auto it = fs::recursive_directory_iterator(root); it != fs::recursive_directory_iterator(); ++it) {
@@ -201,21 +219,11 @@ void merge_results(const MergeArgs& a) {
       if (rs.find(".tmp-") != std::string::npos) continue;  // a dead writer's temporary
       const std::string where = (root / rel).string();
       const bool run_file = rel.parent_path() == "runs" && rel.extension() == ".json";
-      if (run_file) {
-        const json run = posebench::bench::read_json(where);
-        if (run.value("kind", "") == "search-run") {
-          if (run.value("schema_version", 0) != posebench::bench::kResultSchemaVersion)
-            throw std::runtime_error("results merge: " + where + ": schema_version " + run.value("schema_version", json()).dump() +
-                                     ", this build reads " + std::to_string(posebench::bench::kResultSchemaVersion));
-          for (const auto& s : seen) check_against(s, where, run, a.allow_mixed_hardware);
-          if (!run.value("complete", false)) incomplete.push_back(where);
-          seen.push_back({where, run});
-        }
-      }
+      if (run_file) take_run_file(plan, where, a);
       const std::string sha = file_sha(it->path());
-      const auto f = files.find(rs);
-      if (f == files.end()) {
-        files[rs] = {sha, it->path()};
+      const auto f = plan.files.find(rs);
+      if (f == plan.files.end()) {
+        plan.files[rs] = {sha, it->path()};
       } else if (f->second.first != sha) {
         throw std::runtime_error("results merge: " + f->second.second.string() + " and " + where + " differ (" +
                                  (run_file ? "the same run recorded twice with different results" : "same path, different bytes") +
@@ -223,14 +231,15 @@ void merge_results(const MergeArgs& a) {
       }
     }
   }
-  for (const auto& w : incomplete)
-    std::cerr << "posebench results merge: warning: " << w << " is incomplete (its shard was interrupted); "
-              << "rerun that shard with --resume to finish it\n";
+  return plan;
+}
 
+// The merged folder, written beside `out` and renamed into place: complete or absent.
+void write_merged(const MergePlan& plan, const fs::path& out) {
   const fs::path tmp = out.string() + ".tmp-" + std::to_string(::getpid());
   fs::remove_all(tmp);
   try {
-    for (const auto& [rel, f] : files) {
+    for (const auto& [rel, f] : plan.files) {
       const fs::path dst = tmp / rel;
       fs::create_directories(dst.parent_path());
       std::error_code ec;
@@ -243,9 +252,20 @@ void merge_results(const MergeArgs& a) {
     fs::remove_all(tmp);
     throw;
   }
+}
+
+void merge_results(const MergeArgs& a) {
+  const fs::path out = fs::absolute(a.out);
+  check_merge_args(a, out);
+  // Check everything first; copy only when no shard conflicts.
+  const MergePlan plan = plan_merge(a);
+  for (const auto& w : plan.incomplete)
+    std::cerr << "posebench results merge: warning: " << w << " is incomplete (its shard was interrupted); "
+              << "rerun that shard with --resume to finish it\n";
+  write_merged(plan, out);
   if (!posebench::cli::global_options().quiet)
-    std::cerr << "posebench results merge: wrote " << a.out << " (" << seen.size() << " run files, " << files.size()
-              << " files, from " << a.shards.size() << " folders)\n";
+    std::cerr << "posebench results merge: wrote " << a.out << " (" << plan.seen.size() << " run files, "
+              << plan.files.size() << " files, from " << a.shards.size() << " folders)\n";
 }
 
 }  // namespace
