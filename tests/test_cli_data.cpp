@@ -112,6 +112,24 @@ TEST_F(Cli, GlobalOptionsAreAcceptedAfterTheSubcommand) {
   EXPECT_NE(bogus.out.find("--bogus"), std::string::npos) << bogus.out;
 }
 
+TEST_F(Cli, DataIsOneCommandWithOneDescriptionOverItsFourSubcommands) {
+  // data.cpp, export.cpp and import.cpp each add to `data` (bench/cli/command.h: data_command): one
+  // command, described once, whatever order the files register in.
+  const Result top = posebench({"--help"});
+  const std::string description = "pose databases: list the mocap datasets, build pose databases from them, export and "
+                                  "import them (ann-benchmarks HDF5)";
+  EXPECT_NE(top.out.find(description), std::string::npos) << top.out;
+  std::size_t data_lines = 0;
+  for (std::size_t at = top.out.find("\n  data "); at != std::string::npos; at = top.out.find("\n  data ", at + 1))
+    ++data_lines;
+  EXPECT_EQ(data_lines, 1u) << top.out;
+  const Result data = posebench({"data", "--help"});
+  for (const char* sub : {"list", "build", "export", "import"})
+    EXPECT_NE(data.out.find(std::string("\n  ") + sub + " "), std::string::npos) << sub << ": " << data.out;
+  const Result none = posebench({"data"});
+  EXPECT_NE(none.code(), 0) << "one subcommand is required: " << none.out;
+}
+
 // ---------------------------------------------------------------- your own mocap
 
 // `text` with every ROOT / JOINT name prefixed by `prefix`, so no built-in family matches.

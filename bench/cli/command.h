@@ -25,6 +25,10 @@ struct CommandRegistrar {
 };
 std::vector<std::pair<int, CommandSetup>>& command_setups();
 
+/// The `data` subcommand (one subcommand required), created with its one description by whichever
+/// file adds to it first: data.cpp (list, build), export.cpp and import.cpp.
+CLI::App& data_command(CLI::App& app);
+
 }  // namespace posebench::cli
 
 #define POSEBENCH_CLI_CONCAT_INNER(a, b) a##b

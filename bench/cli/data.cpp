@@ -244,8 +244,7 @@ void build_command(const BuildArgs& a) {
 }  // namespace
 
 POSEBENCH_REGISTER_COMMAND(10, [](CLI::App& app) {
-  auto* data_cmd = app.add_subcommand("data", "list the mocap datasets and build pose databases from them");
-  data_cmd->require_subcommand(1);
+  CLI::App* data_cmd = &posebench::cli::data_command(app);
 
   auto* list = data_cmd->add_subcommand(
       "list", "datasets found in the data directory (clips, frames, size, source, licence) and databases built in the cache");

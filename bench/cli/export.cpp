@@ -150,12 +150,7 @@ void export_ann_benchmarks(const ExportArgs& a) {
 }  // namespace
 
 POSEBENCH_REGISTER_COMMAND(11, [](CLI::App& app) {
-  CLI::App* data = nullptr;
-  try {
-    data = app.get_subcommand("data");
-  } catch (const CLI::OptionNotFound&) {
-    data = app.add_subcommand("data", "Pose databases: build, inspect, export");
-  }
+  CLI::App* data = &posebench::cli::data_command(app);
   auto args = std::make_shared<ExportArgs>();
   auto* c = data->add_subcommand(
       "export",

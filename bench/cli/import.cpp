@@ -266,12 +266,7 @@ void import_ann_benchmarks(const ImportArgs& a) {
 }  // namespace
 
 POSEBENCH_REGISTER_COMMAND(12, [](CLI::App& app) {
-  CLI::App* data = nullptr;
-  try {
-    data = app.get_subcommand("data");
-  } catch (const CLI::OptionNotFound&) {
-    data = app.add_subcommand("data", "Pose databases: build, inspect, export, import");
-  }
+  CLI::App* data = &posebench::cli::data_command(app);
   auto args = std::make_shared<ImportArgs>();
   auto* c = data->add_subcommand(
       "import",

@@ -21,6 +21,17 @@ CommandRegistrar::CommandRegistrar(int order, CommandSetup setup) {
   command_setups().emplace_back(order, std::move(setup));
 }
 
+CLI::App& data_command(CLI::App& app) {
+  try {
+    return *app.get_subcommand("data");
+  } catch (const CLI::OptionNotFound&) {  // not made yet: this caller is the first to add to it
+  }
+  CLI::App* data = app.add_subcommand("data", "pose databases: list the mocap datasets, build pose databases from "
+                                              "them, export and import them (ann-benchmarks HDF5)");
+  data->require_subcommand(1);
+  return *data;
+}
+
 }  // namespace posebench::cli
 
 int main(int argc, char** argv) {
