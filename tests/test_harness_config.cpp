@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 
 #include "bench/harness/config.h"
@@ -277,4 +278,77 @@ TEST(HarnessConfig, CommittedConfigsAndBaselineAreValid) {
   for (const auto& e : b["entries"]) EXPECT_EQ(e.value("speedup_timing", ""), "interleaved") << e.dump();
   ASSERT_FALSE(b["environments"].empty());
   for (const auto& env : b["environments"]) EXPECT_TRUE(env.contains("cpu_signature")) << env.dump();
+}
+
+TEST(HarnessConfig, MethodsAllIsEveryRegisteredMethodAtItsExampleSpecs) {
+  json j = good();
+  j["methods"] = "all";
+  const pb::Config c = pb::parse_config(j, "cfg.json", kKnown);
+  // What each example alone would be as a config entry: its build and its one query point.
+  std::set<std::pair<std::string, posebench::search::ParamMap>> want;
+  std::set<std::string> methods;
+  for (const auto& info : posebench::search::registered_methods()) {
+    if (!info.traits.examples.empty()) methods.insert(info.name);  // the harness's test fixtures have none
+    for (const auto& spec : info.traits.examples) {
+      const pb::MethodConfig m = pb::parse_method(json(spec), "example");
+      ASSERT_EQ(m.query_sweep.size(), 1u) << spec;
+      want.insert({m.canonical_build_spec(), m.query_sweep[0]});
+    }
+  }
+  std::set<std::pair<std::string, posebench::search::ParamMap>> got;
+  std::set<std::string> builds, got_methods;
+  std::size_t points = 0;
+  for (const auto& m : c.methods) {
+    EXPECT_TRUE(builds.insert(m.canonical_build_spec()).second) << "one entry per build: " << m.canonical_build_spec();
+    got_methods.insert(m.method);
+    for (const auto& p : m.query_sweep) got.insert({m.canonical_build_spec(), p});
+    points += m.query_sweep.size();
+  }
+  EXPECT_EQ(got, want);
+  EXPECT_EQ(points, want.size()) << "no query point twice";
+  EXPECT_EQ(got_methods, methods);
+  EXPECT_GT(methods.count("kdtree") + methods.count("hnswlib"), 1u) << "ours and the peers are registered here";
+  EXPECT_EQ(pb::plan_runs(c).size(), 2 * c.methods.size());  // two datasets, every method on both
+
+  j["methods"] = "every";
+  EXPECT_NE(error_of(j).find("cfg.json.methods: expected a non-empty list of methods, or \"all\""),
+            std::string::npos)
+      << error_of(j);
+}
+
+TEST(HarnessConfig, EveryMethodIsInAMakeBenchConfig) {
+  // The README promises that a registered method appears in the benchmarks and the report with no other
+  // edit; `make bench`'s configs are hand-written (their sweeps and caps fit its 15 minutes), so this is
+  // where that promise is kept: a new method fails here until one of them names it.
+  const std::string configs = std::string(POSEBENCH_SOURCE_DIR) + "/bench/configs/";
+  std::map<std::string, std::string> in;  // method -> the first make bench config naming it
+  for (const char* name : {"default.json", "simulated.json"}) {
+    const pb::Config c = pb::load_config(configs + name);
+    std::vector<pb::MethodConfig> all = c.methods;
+    all.insert(all.end(), c.scaling.methods.begin(), c.scaling.methods.end());
+    all.insert(all.end(), c.streams.methods.begin(), c.streams.methods.end());
+    for (const auto& m : all) in.emplace(m.method, name);
+  }
+  // `posebench transitions` config: a list of specs (which may include the pipeline's own rank(r=R)).
+  for (const auto& spec : pb::read_json(configs + "transitions.json").at("methods")) {
+    const std::string s = spec.get<std::string>();
+    in.emplace(s.substr(0, s.find('(')), "transitions.json");
+  }
+  // Registered methods that need not be in make bench, and why.
+  const std::map<std::string, std::string> exempt = {
+      {"harness_test_exact", "a test fixture (tests/harness_test_methods.h), registered only in the harness tests"},
+      {"harness_test_crash", "a test fixture (tests/harness_test_methods.h), registered only in the harness tests"},
+      {"harness_test_sleep", "a test fixture (tests/harness_test_methods.h), registered only in the harness tests"},
+  };
+  int checked = 0;
+  for (const auto& info : posebench::search::registered_methods()) {
+    if (exempt.count(info.name)) continue;
+    ++checked;
+    EXPECT_TRUE(in.count(info.name))
+        << "registered method '" << info.name << "' (" << info.library << ") is in none of make bench's configs "
+        << "(bench/configs/default.json, transitions.json, simulated.json): add it to bench/configs/default.json "
+        << "with a small sweep (" << info.traits.examples.front() << ", capped by max_queries to keep make bench "
+        << "within 15 minutes), or add it to `exempt` in this test with the reason";
+  }
+  EXPECT_GE(checked, 20);  // ours and the five peer libraries
 }

@@ -179,8 +179,32 @@ DatasetConfig parse_dataset(const json& j, const std::string& where, const std::
   return d;
 }
 
+// "methods": "all": every registered method (ours and the peers') at its example specs
+// (MethodTraits::examples), in registry order; examples that share a build become one entry whose
+// query sweep holds each example's query parameters once. (Every method declares examples; the
+// harness tests' fixture methods, which declare none, are left out.)
+std::vector<MethodConfig> all_methods(const std::string& where) {
+  std::vector<MethodConfig> out;
+  for (const search::MethodInfo& info : search::registered_methods())
+    for (const std::string& spec : info.traits.examples) {
+      MethodConfig m = parse_method(json(spec), where + " (example '" + spec + "')");
+      const auto same = std::find_if(out.begin(), out.end(), [&](const MethodConfig& o) {
+        return o.canonical_build_spec() == m.canonical_build_spec();
+      });
+      if (same == out.end()) {
+        out.push_back(std::move(m));
+        continue;
+      }
+      for (const search::ParamMap& point : m.query_sweep)
+        if (std::find(same->query_sweep.begin(), same->query_sweep.end(), point) == same->query_sweep.end())
+          same->query_sweep.push_back(point);
+    }
+  return out;
+}
+
 std::vector<MethodConfig> parse_methods(const json& j, const std::string& where) {
-  if (!j.is_array() || j.empty()) fail(where, "expected a non-empty list of methods");
+  if (j.is_string() && j.get<std::string>() == "all") return all_methods(where);
+  if (!j.is_array() || j.empty()) fail(where, "expected a non-empty list of methods, or \"all\"");
   std::vector<MethodConfig> out;
   std::set<std::string> seen;
   for (std::size_t i = 0; i < j.size(); ++i) {
