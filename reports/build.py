@@ -40,12 +40,27 @@ def _missing(text):
     return {"type": "missing", "text": f"not run: {text}"}
 
 
-def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log=print):
-    """Reads `results_dir` (a folder, or a list of folders read as one) and `baseline_dir`, writes the
-    report into `out_dir` (created).
-    Returns {"doc": document, "figures": [FigureInfo], "not_run": [text], "results": Results}."""
-    res = load_many([results_dir] if isinstance(results_dir, str) else list(results_dir))
-    base = load_results(baseline_dir) if baseline_dir else None
+class _Report:
+    """What the section builders share: the results, where the pictures go, and what the report gathers
+    as it goes (sections in order, every figure drawn, every "not run" note)."""
+
+    def __init__(self, res, out_dir, log):
+        self.res, self.out_dir, self.log = res, out_dir, log
+        self.ok = res.ok_records()
+        self.summary = res.transitions
+        self.styles = Styles(series_order(res))
+        self.figures, self.sections, self.not_run = [], [], list(res.missing)
+
+    def add(self, sec_id, title, blocks):
+        self.sections.append({"id": sec_id, "title": title, "blocks": blocks})
+
+    def missing(self, note):
+        """A "not run" block for `note`, recorded among the not-run notes."""
+        self.not_run.append(note)
+        return _missing(note)
+
+
+def _clear_out_dir(out_dir):
     os.makedirs(out_dir, exist_ok=True)
     durable.remove_stale_temporaries(out_dir)  # left by a killed build
     # index.html is written last and marks a finished build: a build killed half-way leaves no page
@@ -54,80 +69,78 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         if (name.endswith((".png", ".gif")) and not name.startswith("screenshot")) or \
                 name in ("index.html", "report.md", "figures.json", interactive.FILE):
             os.remove(os.path.join(out_dir, name))
-    ok = res.ok_records()
-    summary = res.transitions
-    styles = Styles(series_order(res))
-    figures, sections, not_run = [], [], list(res.missing)
 
-    def add(sec_id, title, blocks):
-        sections.append({"id": sec_id, "title": title, "blocks": blocks})
 
-    # Accuracy vs latency.
-    log("report: accuracy figures")
-    acc = fig_accuracy.accuracy_figures(ok, out_dir, styles)
-    figures += acc
+def _accuracy_sections(r):
+    """Accuracy vs latency, the best setting per recall target, LSH at its defaults."""
+    r.log("report: accuracy figures")
+    acc = fig_accuracy.accuracy_figures(r.ok, r.out_dir, r.styles)
+    r.figures += acc
     blocks = [_fig_block(f) for f in acc] or [_missing("search runs (no ok search records)")]
-    add("accuracy", "Accuracy vs latency", blocks)
-    best = tables.best_at_recall_tables(ok)
-    add("best", "Best setting per method at recall targets",
-        [_tab_block(t) for t in best] or [_missing("search runs (no ok search records)")])
-    lsh = tables.lsh_defaults_table(ok)
+    r.add("accuracy", "Accuracy vs latency", blocks)
+    best = tables.best_at_recall_tables(r.ok)
+    r.add("best", "Best setting per method at recall targets",
+          [_tab_block(t) for t in best] or [_missing("search runs (no ok search records)")])
+    lsh = tables.lsh_defaults_table(r.ok)
     if lsh is not None:
-        add("lsh", "p-stable LSH at its defaults", [_tab_block(lsh)])
+        r.add("lsh", "p-stable LSH at its defaults", [_tab_block(lsh)])
 
-    # The seed's trade-off.
-    log("report: trade-off figures")
-    trade, notes = fig_tradeoff.tradeoff_figures(ok, out_dir)
-    figures += trade
+
+def _tradeoff_section(r):
+    """The seed's trade-off."""
+    r.log("report: trade-off figures")
+    trade, notes = fig_tradeoff.tradeoff_figures(r.ok, r.out_dir)
+    r.figures += trade
     blocks = []
     for f in trade:
         blocks += [_fig_block(f), _tab_block(tables.tradeoff_table(f))]
     blocks += [_missing(n) for n in notes]
-    not_run += notes
-    add("tradeoff", "The seed's trade-off: decoupled and paired-joint search vs exact kd-tree", blocks)
+    r.not_run += notes
+    r.add("tradeoff", "The seed's trade-off: decoupled and paired-joint search vs exact kd-tree", blocks)
 
-    # Scaling.
-    log("report: scaling figures")
-    scal = fig_scaling.scaling_figures(ok, out_dir, styles)
-    figures += scal
+
+def _scaling_section(r):
+    r.log("report: scaling figures")
+    scal = fig_scaling.scaling_figures(r.ok, r.out_dir, r.styles)
+    r.figures += scal
     blocks = []
     for f in scal:
         blocks += [_fig_block(f), _tab_block(tables.scaling_table(f))]
     if not scal:
-        note = "scaling (no search records with scale_of)"
-        not_run.append(note)
-        blocks.append(_missing(note))
-    add("scaling", "Scaling with database size", blocks)
+        blocks.append(r.missing("scaling (no search records with scale_of)"))
+    r.add("scaling", "Scaling with database size", blocks)
 
-    # Streams.
-    log("report: stream figures")
-    stream_ok = [r for r in res.streams if r.get("status", "ok") == "ok"]
-    sfig = fig_streams.stream_figures(stream_ok, out_dir, styles)
-    figures += sfig
+
+def _streams_section(r):
+    r.log("report: stream figures")
+    stream_ok = [x for x in r.res.streams if x.get("status", "ok") == "ok"]
+    sfig = fig_streams.stream_figures(stream_ok, r.out_dir, r.styles)
+    r.figures += sfig
     blocks = [_fig_block(f) for f in sfig]
     if stream_ok:
         blocks.append(_tab_block(tables.streams_table(stream_ok)))
     else:
-        note = "streams (no ok stream records; `make streams`)"
-        not_run.append(note)
-        blocks.append(_missing(note))
-    add("streams", "Streams: warm-started exact search against frame rate", blocks)
+        blocks.append(r.missing("streams (no ok stream records; `make streams`)"))
+    r.add("streams", "Streams: warm-started exact search against frame rate", blocks)
 
-    # Saved indexes: load time against build time.
-    log("report: saved-index figures")
-    saved = fig_saved.saved_index_figures(ok, out_dir, styles)
-    figures += saved
+
+def _saved_section(r):
+    """Saved indexes: load time against build time."""
+    r.log("report: saved-index figures")
+    saved = fig_saved.saved_index_figures(r.ok, r.out_dir, r.styles)
+    r.figures += saved
     blocks = [_fig_block(f) for f in saved]
     if saved:
-        blocks.append(_tab_block(tables.load_vs_build_table(ok)))
+        blocks.append(_tab_block(tables.load_vs_build_table(r.ok)))
     else:
-        note = ("saved indexes (no record loaded from an index cache with a known build time; "
-                "`posebench run --index-cache DIR` twice)")
-        not_run.append(note)
-        blocks.append(_missing(note))
-    add("saved", "Saved indexes: load time against build time", blocks)
+        blocks.append(r.missing("saved indexes (no record loaded from an index cache with a known build time; "
+                                "`posebench run --index-cache DIR` twice)"))
+    r.add("saved", "Saved indexes: load time against build time", blocks)
 
-    # Transitions.
+
+def _transitions_section(r):
+    res, out_dir, styles, summary, figures, not_run = r.res, r.out_dir, r.styles, r.summary, r.figures, r.not_run
+    log = r.log
     blocks = []
     if summary is not None and (summary.get("methods") or summary.get("scenarios")):
         log("report: transition figures")
@@ -163,76 +176,109 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
         if note not in not_run:
             not_run.append(note)
         blocks.append(_missing(note))
-    add("transitions", "Transition quality vs search latency", blocks)
+    r.add("transitions", "Transition quality vs search latency", blocks)
 
+
+def _pictures_section(r):
     blocks = []
-    if res.traces:
-        log("report: transition pictures")
-        pics, notes = fig_filmstrip.transition_pictures(res.traces, summary, out_dir)
-        figures += pics
+    if r.res.traces:
+        r.log("report: transition pictures")
+        pics, notes = fig_filmstrip.transition_pictures(r.res.traces, r.summary, r.out_dir)
+        r.figures += pics
         blocks += [_fig_block(f) for f in pics] + [_missing(n) for n in notes if "not drawn" in n]
         blocks += [{"type": "text", "text": n} for n in notes if "not drawn" not in n]
     else:
-        note = next((m for m in res.missing if m.startswith("transition traces")),
+        note = next((m for m in r.res.missing if m.startswith("transition traces")),
                     "transition traces (every trace file was skipped; see skipped input)")
-        if note not in not_run:
-            not_run.append(note)
+        if note not in r.not_run:
+            r.not_run.append(note)
         blocks.append(_missing(note))
-    add("pictures", "Pictures of transitions", blocks)
+    r.add("pictures", "Pictures of transitions", blocks)
 
-    # Baseline.
+
+def _baseline_section(r, base):
     if base is not None:
-        bt = tables.baseline_tables(ok, base.ok_records(), base.root)
-        add("baseline", "Against the baseline: what got faster or slower", [_tab_block(t) for t in bt])
+        bt = tables.baseline_tables(r.ok, base.ok_records(), base.root)
+        r.add("baseline", "Against the baseline: what got faster or slower", [_tab_block(t) for t in bt])
 
-    # Failed runs, skipped files, environment.
-    failed = res.failed_records() + [r for r in res.streams if r.get("status", "ok") != "ok"]
+
+def _failures_sections(r):
+    """Failed runs and skipped input, then the environment. Returns the failed records."""
+    res = r.res
+    failed = res.failed_records() + [x for x in res.streams if x.get("status", "ok") != "ok"]
     blocks = [_tab_block(tables.failed_runs_table(failed))] if failed else [
         {"type": "text", "text": "No failed runs."}]
     if res.skipped:
         blocks.append({"type": "text", "text": "Skipped input (named so nothing disappears silently):"})
         blocks.append({"type": "list", "items": res.skipped})
-    add("failures", "Failed runs and skipped input", blocks)
+    r.add("failures", "Failed runs and skipped input", blocks)
     env = tables.environment_tables(res)
-    add("environment", "Environment and datasets", [_tab_block(t) for t in env] or [
+    r.add("environment", "Environment and datasets", [_tab_block(t) for t in env] or [
         _missing("environment (no result file carried one)")])
+    return failed
 
+
+def _summary_section(r, failed, no_plotly):
+    """The first section: what was read, how to read it, the interactive page, what was not run."""
+    res = r.res
     intro = [{"type": "text", "text": (
-        f"Results folder: {res.root} — {len(res.run_files)} run file(s), {len(ok)} ok and {len(failed)} failed "
-        f"search record(s), datasets: {', '.join(sorted({str(r['dataset']) for r in res.records})) or 'none'}; "
-        f"transitions: {'yes' if summary else 'no'}; traces: {len(res.traces)}.")}]
+        f"Results folder: {res.root} — {len(res.run_files)} run file(s), {len(r.ok)} ok and {len(failed)} failed "
+        f"search record(s), datasets: {', '.join(sorted({str(x['dataset']) for x in res.records})) or 'none'}; "
+        f"transitions: {'yes' if r.summary else 'no'}; traces: {len(res.traces)}.")}]
     intro.append({"type": "text", "text": (
         "How to read: latency is the mean single-query search time in µs (log axes); recall@k is "
         "tie-tolerant (a neighbour counts if it is within the true k-th distance plus a small tolerance); "
         "distance ratio is returned over true neighbour distance (1 = exact). Lines join each method's Pareto "
         "frontier over its settings; peers (other libraries) are dashed. figures.json beside this page holds "
         "the numbers behind every figure.")})
-    no_plotly = interactive.unavailable()
     if no_plotly:
-        not_run.append(no_plotly)
+        r.not_run.append(no_plotly)
     else:
         intro.append({"type": "link", "href": interactive.FILE, "text": (
             "Interactive charts (hover for every number, choose the axes, toggle methods; works offline): "),
             "label": interactive.FILE})
-    if not_run:
+    if r.not_run:
         intro += [{"type": "text", "text": "Not run (these parts of the report are empty):"},
-                  {"type": "list", "items": [f"not run: {n}" for n in not_run]}]
-    sections.insert(0, {"id": "summary", "title": "Summary", "blocks": intro})
+                  {"type": "list", "items": [f"not run: {n}" for n in r.not_run]}]
+    r.sections.insert(0, {"id": "summary", "title": "Summary", "blocks": intro})
 
+
+def _write(r, doc, no_plotly):
+    """figures.json, report.md, the interactive page, and index.html last. Returns the interactive page's
+    result (None without plotly)."""
+    durable.write_text(os.path.join(r.out_dir, "figures.json"), json.dumps(
+        _json_safe({"figures": r.figures, "not_run": r.not_run}), indent=1, default=str, allow_nan=False))
+    durable.write_text(os.path.join(r.out_dir, "report.md"), render_markdown(doc))
+    inter = None
+    if not no_plotly:
+        r.log("report: interactive page")
+        inter = interactive.write_interactive(r.res, r.out_dir, doc["generated"])
+    durable.write_text(os.path.join(r.out_dir, "index.html"), render_html(doc))
+    return inter
+
+
+def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log=print):
+    """Reads `results_dir` (a folder, or a list of folders read as one) and `baseline_dir`, writes the
+    report into `out_dir` (created).
+    Returns {"doc": document, "figures": [FigureInfo], "not_run": [text], "results": Results}."""
+    res = load_many([results_dir] if isinstance(results_dir, str) else list(results_dir))
+    base = load_results(baseline_dir) if baseline_dir else None
+    _clear_out_dir(out_dir)
+    r = _Report(res, out_dir, log)
+    for section in (_accuracy_sections, _tradeoff_section, _scaling_section, _streams_section, _saved_section,
+                    _transitions_section, _pictures_section):
+        section(r)
+    _baseline_section(r, base)
+    failed = _failures_sections(r)
+    no_plotly = interactive.unavailable()
+    _summary_section(r, failed, no_plotly)
     commit = next((e.get("git_commit") for e in res.environments if e.get("git_commit")), None)
     doc = {"title": "posebench report",
            "generated": f"Built by `python -m reports` from {res.root}" + (f" (commit {commit})" if commit else "")
            + (f", baseline {base.root}" if base else "") + ".",
-           "sections": sections}
-    durable.write_text(os.path.join(out_dir, "figures.json"), json.dumps(
-        _json_safe({"figures": figures, "not_run": not_run}), indent=1, default=str, allow_nan=False))
-    durable.write_text(os.path.join(out_dir, "report.md"), render_markdown(doc))
-    inter = None
-    if not no_plotly:
-        log("report: interactive page")
-        inter = interactive.write_interactive(res, out_dir, doc["generated"])
-    durable.write_text(os.path.join(out_dir, "index.html"), render_html(doc))
-    return {"doc": doc, "figures": figures, "not_run": not_run, "results": res, "interactive": inter}
+           "sections": r.sections}
+    inter = _write(r, doc, no_plotly)
+    return {"doc": doc, "figures": r.figures, "not_run": r.not_run, "results": res, "interactive": inter}
 
 
 __all__ = ["build_report", "Results"]
