@@ -11,6 +11,7 @@
 #include "bench/harness/config.h"
 #include "bench/harness/results.h"
 #include "bench/harness/runner.h"
+#include "search/registry.h"
 #include "harness_test_methods.h"
 
 namespace fs = std::filesystem;
@@ -93,6 +94,11 @@ TEST_F(HarnessIndexCache, SecondRunLoadsTheSavedIndexesAndAnswersIdentically) {
   }
   // The test method has no save/load: nothing cached, no cache fields.
   EXPECT_FALSE(record_of(first, "harness_test_exact").contains("index_file"));
+  // The cache holds exactly the methods whose registry traits say saveable (MethodTraits::saveable).
+  for (const auto& r : first) {
+    const std::string m = r.at("method");
+    EXPECT_EQ(r.contains("index_file"), posebench::search::method_info(m).traits.saveable) << m;
+  }
 
   const json second = run("second");
   ASSERT_EQ(second.size(), first.size());
