@@ -1,14 +1,21 @@
 // Index::open_stream, the cold default stream, and the warm tree stream (tree_stream.h explains it).
 #include <algorithm>
 #include <cmath>
-#include <immintrin.h>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
 
 #include "search/common.h"
+#include "search/simd.h"
 #include "search/tree_stream.h"
+
+#if defined(__x86_64__) || defined(__i386__)
+#define POSEBENCH_STREAM_X86 1
+#include <immintrin.h>
+#else
+#define POSEBENCH_STREAM_X86 0
+#endif
 
 namespace posebench::search {
 namespace {
@@ -271,6 +278,225 @@ void StreamTree::forget_stream_bounds() {
 
 namespace {
 
+// The warm stream's inner loops (box bounds, due lists, block scans on the integer grid), in two sets
+// chosen once per stream: AVX2 + FMA under a function target attribute, run only when the CPU has it and
+// POSEBENCH_SIMD allows it (search/simd.h), and portable scalar code. The rest of this file is built
+// for the baseline target, so the search core runs on any x86-64 CPU (the `package` preset). Both sets
+// compute valid lower bounds with the same slack, so a stream answers exactly on either; their bounds
+// may differ in the last bits, which changes at most which nodes are measured, never the answer.
+struct StreamKernels {
+  // Squared distance from v[P] to the box lo[P], hi[P] (max(lo - v, v - hi, 0) per axis).
+  float (*box_dist2)(const float* lo, const float* hi, const float* v, int P);
+  // Bit i set when key[i] <= t, for i < kGroup.
+  std::uint64_t (*due_mask)(const double* key, double t);
+  // The kGroup boxes of a group, coordinate-major (p: per axis lo[kGroup], hi[kGroup]), to sq[P]: out[kGroup].
+  void (*group_dist2)(const float* p, const float* sq, int P, float* out);
+  // The query's grid positions on a block's grid (lo, 1 / step): tq[P / 2] (two int16 per axis pair,
+  // axis 2i in the low half), and the squared rounding gaps summed over the head's H axes (g2[0]) and
+  // the others (g2[1]).
+  void (*grid_prep)(const float* sq, const float* lo, float inv_step, float tmax, std::size_t P, std::size_t H,
+                    std::int32_t* tq, float* g2);
+  // S[l] += sum over axis pairs p0 .. p1 - 1 of (code - T)^2, for the kBlock points of a block's codes.
+  void (*grid_pairs)(const std::uint8_t* code, const std::int32_t* tq, std::size_t p0, std::size_t p1,
+                     std::int32_t* S);
+  // Bit l set when float(S[l]) <= lim, for l < kBlock; *mn = min S.
+  std::uint64_t (*within)(const std::int32_t* S, float lim, std::int32_t* mn);
+};
+
+float box_dist2_scalar(const float* lo, const float* hi, const float* v, int P) {
+  float s = 0.f;
+  for (int j = 0; j < P; ++j) {
+    const float o = std::max(std::max(lo[j] - v[j], v[j] - hi[j]), 0.f);
+    s += o * o;
+  }
+  return s;
+}
+
+std::uint64_t due_mask_scalar(const double* key, double t) {
+  std::uint64_t mask = 0;
+  for (int v = 0; v < kGroup; ++v) mask |= static_cast<std::uint64_t>(key[v] <= t) << v;
+  return mask;
+}
+
+void group_dist2_scalar(const float* p, const float* sq, int P, float* out) {
+  float acc[kGroup] = {};
+  for (int j = 0; j < P; ++j, p += 2 * kGroup) {
+    const float qj = sq[j];
+    for (int b = 0; b < kGroup; ++b) {
+      const float o = std::max(std::max(p[b] - qj, qj - p[kGroup + b]), 0.f);
+      acc[b] += o * o;
+    }
+  }
+  std::copy(acc, acc + kGroup, out);
+}
+
+void grid_prep_scalar(const float* sq, const float* lo, float is, float tm, std::size_t P, std::size_t H,
+                      std::int32_t* tq, float* g2) {
+  g2[0] = g2[1] = 0.f;
+  for (std::size_t j = 0; j < P; j += 2) {
+    std::uint32_t pair = 0;
+    for (std::size_t h = 0; h < 2; ++h) {
+      const float t = (sq[j + h] - lo[j + h]) * is;
+      const float T = std::min(std::max(std::nearbyint(t), -tm), tm);
+      const float at = std::fabs(t);
+      // 1e-6 |t| is far above the rounding of t (two float operations, and 1 / s rounded).
+      const float g = at * 1e-6f + (at > tm ? 0.f : std::fabs(T - t));
+      g2[j < H ? 0 : 1] += g * g;
+      pair |= static_cast<std::uint32_t>(static_cast<std::uint16_t>(static_cast<std::int16_t>(T))) << (16 * h);
+    }
+    tq[j / 2] = static_cast<std::int32_t>(pair);
+  }
+}
+
+void grid_pairs_scalar(const std::uint8_t* code, const std::int32_t* tq, std::size_t p0, std::size_t p1,
+                       std::int32_t* S) {
+  for (std::size_t pr = p0; pr < p1; ++pr) {
+    const std::uint32_t pair = static_cast<std::uint32_t>(tq[pr]);
+    const std::int32_t t0 = static_cast<std::int16_t>(pair & 0xffffu), t1 = static_cast<std::int16_t>(pair >> 16);
+    const std::uint8_t* c = code + pr * 2 * kBlock;
+    for (int l = 0; l < kBlock; ++l) {
+      const std::int32_t d0 = c[2 * l] - t0, d1 = c[2 * l + 1] - t1;
+      S[l] += d0 * d0 + d1 * d1;
+    }
+  }
+}
+
+std::uint64_t within_scalar(const std::int32_t* S, float lim, std::int32_t* mn) {
+  std::uint64_t mask = 0;
+  std::int32_t m = std::numeric_limits<std::int32_t>::max();
+  for (int l = 0; l < kBlock; ++l) {
+    m = std::min(m, S[l]);
+    mask |= static_cast<std::uint64_t>(static_cast<float>(S[l]) <= lim) << l;
+  }
+  *mn = m;
+  return mask;
+}
+
+constexpr StreamKernels kStreamScalar{box_dist2_scalar, due_mask_scalar,   group_dist2_scalar,
+                                      grid_prep_scalar, grid_pairs_scalar, within_scalar};
+
+#if POSEBENCH_STREAM_X86
+#define POSEBENCH_STREAM_AVX2 __attribute__((target("avx2,fma")))
+
+POSEBENCH_STREAM_AVX2 float box_dist2_avx2(const float* lo, const float* hi, const float* v, int P) {
+  int j = 0;
+  __m256 acc = _mm256_setzero_ps();
+  for (; j + 8 <= P; j += 8) {
+    const __m256 q8 = _mm256_loadu_ps(v + j);
+    const __m256 o = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(lo + j), q8),
+                                                 _mm256_sub_ps(q8, _mm256_loadu_ps(hi + j))),
+                                   _mm256_setzero_ps());
+    acc = _mm256_fmadd_ps(o, o, acc);
+  }
+  alignas(32) float lanes[8];
+  _mm256_store_ps(lanes, acc);
+  float s = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
+  for (; j < P; ++j) {
+    const float o = std::max(std::max(lo[j] - v[j], v[j] - hi[j]), 0.f);
+    s += o * o;
+  }
+  return s;
+}
+
+POSEBENCH_STREAM_AVX2 std::uint64_t due_mask_avx2(const double* key, double t) {
+  const __m256d tv = _mm256_set1_pd(t);
+  std::uint64_t mask = 0;
+  for (int v = 0; v < kGroup; v += 4)
+    mask |= static_cast<std::uint64_t>(_mm256_movemask_pd(_mm256_cmp_pd(_mm256_loadu_pd(key + v), tv, _CMP_LE_OQ)))
+            << v;
+  return mask;
+}
+
+POSEBENCH_STREAM_AVX2 void group_dist2_avx2(const float* p, const float* sq, int P, float* out) {
+  __m256 acc[kGroup / 8];
+  for (auto& a : acc) a = _mm256_setzero_ps();
+  for (int j = 0; j < P; ++j, p += 2 * kGroup) {
+    const __m256 qj = _mm256_set1_ps(sq[j]);
+    for (int v = 0; v < kGroup / 8; ++v) {
+      const __m256 o = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(p + 8 * v), qj),
+                                                   _mm256_sub_ps(qj, _mm256_loadu_ps(p + kGroup + 8 * v))),
+                                     _mm256_setzero_ps());
+      acc[v] = _mm256_fmadd_ps(o, o, acc[v]);
+    }
+  }
+  for (int v = 0; v < kGroup / 8; ++v) _mm256_storeu_ps(out + 8 * v, acc[v]);
+}
+
+POSEBENCH_STREAM_AVX2 float hsum_avx2(__m256 v) {
+  const __m128 a = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  const __m128 c = _mm_add_ps(a, _mm_movehl_ps(a, a));
+  return _mm_cvtss_f32(_mm_add_ss(c, _mm_shuffle_ps(c, c, 1)));
+}
+
+POSEBENCH_STREAM_AVX2 void grid_prep_avx2(const float* sq, const float* lo, float is, float tmax, std::size_t P,
+                                          std::size_t H, std::int32_t* tq, float* g2out) {
+  const __m256 isv = _mm256_set1_ps(is), tm = _mm256_set1_ps(tmax), absm = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+  // 1e-6 |t| is far above the rounding of t (two float operations, and 1 / s rounded).
+  const __m256 kround = _mm256_set1_ps(1e-6f);
+  __m256 g2[2] = {_mm256_setzero_ps(), _mm256_setzero_ps()};
+  for (std::size_t j = 0; j < P; j += 8) {
+    const __m256 t = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(sq + j), _mm256_loadu_ps(lo + j)), isv);
+    const __m256 r = _mm256_round_ps(t, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m256 T = _mm256_min_ps(_mm256_max_ps(r, _mm256_sub_ps(_mm256_setzero_ps(), tm)), tm);
+    const __m256 at = _mm256_and_ps(t, absm);
+    const __m256 clamped = _mm256_cmp_ps(at, tm, _CMP_GT_OQ);
+    const __m256 g = _mm256_fmadd_ps(at, kround, _mm256_andnot_ps(clamped, _mm256_and_ps(_mm256_sub_ps(T, t), absm)));
+    g2[j < H ? 0 : 1] = _mm256_fmadd_ps(g, g, g2[j < H ? 0 : 1]);
+    const __m256i Ti = _mm256_cvtps_epi32(T);
+    // 8 int32 -> 8 int16 in axis order (in range: no saturation) = 4 pairs, one int32 each.
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(tq + j / 2),
+                     _mm_packs_epi32(_mm256_castsi256_si128(Ti), _mm256_extracti128_si256(Ti, 1)));
+  }
+  g2out[0] = hsum_avx2(g2[0]);
+  g2out[1] = hsum_avx2(g2[1]);
+}
+
+POSEBENCH_STREAM_AVX2 void grid_pairs_avx2(const std::uint8_t* code, const std::int32_t* tq, std::size_t p0,
+                                           std::size_t p1, std::int32_t* S) {
+  // Pairs outer, 8 registers of points inner: 8 independent sums in flight.
+  __m256i acc[kBlock / 8];
+  for (int v = 0; v < kBlock / 8; ++v) acc[v] = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(S + 8 * v));
+  for (std::size_t pr = p0; pr < p1; ++pr) {
+    const __m256i tv = _mm256_set1_epi32(tq[pr]);
+    const std::uint8_t* c = code + pr * 2 * kBlock;
+    for (int v = 0; v < kBlock / 8; ++v) {
+      const __m256i d = _mm256_sub_epi16(
+          _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(c + 16 * v))), tv);
+      acc[v] = _mm256_add_epi32(acc[v], _mm256_madd_epi16(d, d));
+    }
+  }
+  for (int v = 0; v < kBlock / 8; ++v) _mm256_storeu_si256(reinterpret_cast<__m256i*>(S + 8 * v), acc[v]);
+}
+
+POSEBENCH_STREAM_AVX2 std::uint64_t within_avx2(const std::int32_t* S, float lim, std::int32_t* mn) {
+  const __m256 limv = _mm256_set1_ps(lim);
+  __m256i mnv = _mm256_set1_epi32(0x7fffffff);
+  std::uint64_t within = 0;
+  for (int v = 0; v < kBlock / 8; ++v) {
+    const __m256i x = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(S + 8 * v));
+    mnv = _mm256_min_epi32(mnv, x);
+    within |= static_cast<std::uint64_t>(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_cvtepi32_ps(x), limv, _CMP_LE_OQ)))
+              << (8 * v);
+  }
+  alignas(32) std::int32_t m8[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(m8), mnv);
+  *mn = *std::min_element(m8, m8 + 8);
+  return within;
+}
+
+constexpr StreamKernels kStreamAvx2{box_dist2_avx2, due_mask_avx2,   group_dist2_avx2,
+                                    grid_prep_avx2, grid_pairs_avx2, within_avx2};
+#endif  // POSEBENCH_STREAM_X86
+
+// The set for the active SIMD path: AVX2 for the AVX2 and AVX-512 paths (every CPU with AVX-512F has
+// AVX2 and FMA, and supported() checked the CPU), scalar for POSEBENCH_SIMD=scalar or a CPU without.
+const StreamKernels& stream_kernels() {
+#if POSEBENCH_STREAM_X86
+  if (simd::level() != simd::Level::Scalar && simd::supported(simd::Level::Avx2)) return kStreamAvx2;
+#endif
+  return kStreamScalar;
+}
+
 class TreeStream final : public StreamSearch {
  public:
   TreeStream(const Index& index, const StreamTree& tree, int k, const QueryParams* params, const StreamOptions& o)
@@ -280,7 +506,8 @@ class TreeStream final : public StreamSearch {
         prev_q_(static_cast<std::size_t>(base_.cols)), mark_(static_cast<std::size_t>(base_.rows), 0),
         shared_(o.warm && o.kinetic ? tree.stream_bounds() : std::make_shared<const StreamBounds>()),
         sproj_(shared_->proj), P_(shared_->P), sid_(shared_->sid), soa_(shared_->soa), head_(shared_->head),
-        codes_(shared_->codes), step_(shared_->step), tmax_(shared_->tmax), err_(shared_->err) {
+        codes_(shared_->codes), step_(shared_->step), tmax_(shared_->tmax), err_(shared_->err),
+        sk_(stream_kernels()) {
     sq_.assign(static_cast<std::size_t>(P_), 0.f);
     tq_.assign(static_cast<std::size_t>(P_) / 2, 0);
     for (int lv = 0; lv < 3; ++lv) {
@@ -359,28 +586,7 @@ class TreeStream final : public StreamSearch {
 
   // Squared distance from the projected query to a box (lo[P], hi[P]): a lower bound of the projected
   // (hence the true) squared distance of every point in it. An empty box (lo = +inf) is infinitely far.
-  float box_dist2(const float* box) const {
-    const float* lo = box;
-    const float* hi = box + P_;
-    const float* v = sq_.data();
-    int j = 0;
-    __m256 acc = _mm256_setzero_ps();
-    for (; j + 8 <= P_; j += 8) {
-      const __m256 q8 = _mm256_loadu_ps(v + j);
-      const __m256 o = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(lo + j), q8),
-                                                   _mm256_sub_ps(q8, _mm256_loadu_ps(hi + j))),
-                                     _mm256_setzero_ps());
-      acc = _mm256_fmadd_ps(o, o, acc);
-    }
-    alignas(32) float lanes[8];
-    _mm256_store_ps(lanes, acc);
-    float s = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
-    for (; j < P_; ++j) {
-      const float o = std::max(std::max(lo[j] - v[j], v[j] - hi[j]), 0.f);
-      s += o * o;
-    }
-    return s;
-  }
+  float box_dist2(const float* box) const { return sk_.box_dist2(box, box + P_, sq_.data(), P_); }
 
   // Thresholds derived from the current k-th best, recomputed only when it changes (most nodes are
   // tested against the same value).
@@ -478,13 +684,8 @@ class TreeStream final : public StreamSearch {
 
   // Lists into out[] the children first .. first + kGroup - 1 of level L whose key is at most t (the
   // padding's +inf keys never are), ascending; returns how many.
-  static int due(const Level& L, std::size_t first, double t, std::size_t* out) {
-    const __m256d tv = _mm256_set1_pd(t);
-    const double* key = L.key.data() + first;
-    std::uint64_t mask = 0;
-    for (int v = 0; v < kGroup; v += 4)
-      mask |= static_cast<std::uint64_t>(_mm256_movemask_pd(_mm256_cmp_pd(_mm256_loadu_pd(key + v), tv, _CMP_LE_OQ)))
-              << v;
+  int due(const Level& L, std::size_t first, double t, std::size_t* out) const {
+    std::uint64_t mask = sk_.due_mask(L.key.data() + first, t);
     int n = 0;
     for (; mask; mask &= mask - 1) out[n++] = first + static_cast<std::size_t>(__builtin_ctzll(mask));
     return n;
@@ -494,19 +695,7 @@ class TreeStream final : public StreamSearch {
   // the group's coordinate-major copy of them (soa_), into out[kGroup]: cheaper than one at a time
   // once a few of them are due (a block past the base's end is infinitely far).
   void group_dist2(std::size_t g, float* out) const {
-    const float* p = soa_.data() + g * static_cast<std::size_t>(P_) * 2 * kGroup;
-    __m256 acc[kGroup / 8];
-    for (auto& a : acc) a = _mm256_setzero_ps();
-    for (int j = 0; j < P_; ++j, p += 2 * kGroup) {
-      const __m256 qj = _mm256_set1_ps(sq_[static_cast<std::size_t>(j)]);
-      for (int v = 0; v < kGroup / 8; ++v) {
-        const __m256 o = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_loadu_ps(p + 8 * v), qj),
-                                                     _mm256_sub_ps(qj, _mm256_loadu_ps(p + kGroup + 8 * v))),
-                                       _mm256_setzero_ps());
-        acc[v] = _mm256_fmadd_ps(o, o, acc[v]);
-      }
-    }
-    for (int v = 0; v < kGroup / 8; ++v) _mm256_storeu_ps(out + 8 * v, acc[v]);
+    sk_.group_dist2(soa_.data() + g * static_cast<std::size_t>(P_) * 2 * kGroup, sq_.data(), P_, out);
   }
 
   // A block scan. With the block's step s, point l decodes at lo + s c_l (codes c_l in 0..255), so its
@@ -524,55 +713,19 @@ class TreeStream final : public StreamSearch {
     const std::size_t P = static_cast<std::size_t>(P_), H = head_;
     const float* lo = levels_[2].box + b * 2 * P;
     const float s = step_[2 * b], is = step_[2 * b + 1];
-    const __m256 isv = _mm256_set1_ps(is), tm = _mm256_set1_ps(tmax_), absm = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
-    // 1e-6 |t| is far above the rounding of t (two float operations, and 1 / s rounded).
-    const __m256 kround = _mm256_set1_ps(1e-6f);
-    __m256 g2[2] = {_mm256_setzero_ps(), _mm256_setzero_ps()};
-    for (std::size_t j = 0; j < P; j += 8) {
-      const __m256 t = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(sq_.data() + j), _mm256_loadu_ps(lo + j)), isv);
-      const __m256 r = _mm256_round_ps(t, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-      const __m256 T = _mm256_min_ps(_mm256_max_ps(r, _mm256_sub_ps(_mm256_setzero_ps(), tm)), tm);
-      const __m256 at = _mm256_and_ps(t, absm);
-      const __m256 clamped = _mm256_cmp_ps(at, tm, _CMP_GT_OQ);
-      const __m256 g = _mm256_fmadd_ps(at, kround, _mm256_andnot_ps(clamped, _mm256_and_ps(_mm256_sub_ps(T, t), absm)));
-      g2[j < H ? 0 : 1] = _mm256_fmadd_ps(g, g, g2[j < H ? 0 : 1]);
-      const __m256i Ti = _mm256_cvtps_epi32(T);
-      // 8 int32 -> 8 int16 in axis order (in range: no saturation) = 4 pairs, one int32 each.
-      _mm_storeu_si128(reinterpret_cast<__m128i*>(tq_.data() + j / 2),
-                       _mm_packs_epi32(_mm256_castsi256_si128(Ti), _mm256_extracti128_si256(Ti, 1)));
-    }
+    float g2[2];
+    sk_.grid_prep(sq_.data(), lo, is, tmax_, P, H, tq_.data(), g2);
     const std::uint8_t* code = codes_.data() + b * kBlock * P;
-    // Pairs outer, 8 registers of points inner: 8 independent sums in flight.
-    __m256i acc[kBlock / 8];
-    for (auto& a : acc) a = _mm256_setzero_si256();
-    auto pairs = [&](std::size_t p0, std::size_t p1) {
-      for (std::size_t pr = p0; pr < p1; ++pr) {
-        const __m256i tv = _mm256_set1_epi32(tq_[pr]);
-        const std::uint8_t* c = code + pr * 2 * kBlock;
-        for (int v = 0; v < kBlock / 8; ++v) {
-          const __m256i d = _mm256_sub_epi16(
-              _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(c + 16 * v))), tv);
-          acc[v] = _mm256_add_epi32(acc[v], _mm256_madd_epi16(d, d));
-        }
-      }
-    };
-    auto hsum = [](__m256 v) {
-      const __m128 a = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
-      const __m128 c = _mm_add_ps(a, _mm_movehl_ps(a, a));
-      return _mm_cvtss_f32(_mm_add_ss(c, _mm_shuffle_ps(c, c, 1)));
-    };
-    pairs(0, H / 2);
-    for (int v = 0; v < kBlock / 8; ++v) _mm256_store_si256(reinterpret_cast<__m256i*>(S + 8 * v), acc[v]);
-    const float gh = std::sqrt(hsum(g2[0])) * (1.f + 1e-6f);
+    std::fill(S, S + kBlock, 0);
+    sk_.grid_pairs(code, tq_.data(), 0, H / 2, S);
+    const float gh = std::sqrt(g2[0]) * (1.f + 1e-6f);
     if (H == P) return gh;
     // Some point within after the head? (the same test scan_block makes, on partial sums)
     const float th = grid_limit(root, err_[b], s, gh);
-    __m256i mn = acc[0];
-    for (int v = 1; v < kBlock / 8; ++v) mn = _mm256_min_epi32(mn, acc[v]);
-    if (_mm256_movemask_ps(_mm256_cmp_ps(_mm256_cvtepi32_ps(mn), _mm256_set1_ps(th), _CMP_LE_OQ)) == 0) return gh;
-    pairs(H / 2, P / 2);
-    for (int v = 0; v < kBlock / 8; ++v) _mm256_store_si256(reinterpret_cast<__m256i*>(S + 8 * v), acc[v]);
-    return std::sqrt(hsum(g2[0]) + hsum(g2[1])) * (1.f + 1e-6f);
+    std::int32_t mn;
+    if (sk_.within(S, th, &mn) == 0) return gh;
+    sk_.grid_pairs(code, tq_.data(), H / 2, P / 2, S);
+    return std::sqrt(g2[0] + g2[1]) * (1.f + 1e-6f);
   }
 
   // The largest grid sum S a point of a block (err e, step s, |g| = G) may have and still be within
@@ -597,18 +750,8 @@ class TreeStream final : public StreamSearch {
     // last block only) decodes to a point of the block's box: counting it in the minimum can only lower
     // the key, which stays a lower bound; it is never measured. (Sums are below 2^31; as floats they are
     // rounded by 6e-8, which the limit's slack covers.)
-    const __m256 limv = _mm256_set1_ps(lim);
-    __m256i mnv = _mm256_set1_epi32(0x7fffffff);
-    std::uint64_t within = 0;
-    for (int v = 0; v < kBlock / 8; ++v) {
-      const __m256i x = _mm256_load_si256(reinterpret_cast<const __m256i*>(S + 8 * v));
-      mnv = _mm256_min_epi32(mnv, x);
-      within |= static_cast<std::uint64_t>(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_cvtepi32_ps(x), limv, _CMP_LE_OQ)))
-                << (8 * v);
-    }
-    alignas(32) std::int32_t m8[8];
-    _mm256_store_si256(reinterpret_cast<__m256i*>(m8), mnv);
-    const std::int32_t mn = *std::min_element(m8, m8 + 8);
+    std::int32_t mn;
+    std::uint64_t within = sk_.within(S, lim, &mn);
     int pass[kBlock];
     int np = 0;
     for (; within; within &= within - 1) {
@@ -708,6 +851,7 @@ class TreeStream final : public StreamSearch {
   const std::vector<float>& step_;
   const float tmax_;
   const std::vector<float>& err_;
+  const StreamKernels& sk_;  // the inner loops for the SIMD path active when the stream was opened
   // This stream's own state besides the answer's.
   Level levels_[3];
   std::vector<float> sq_;            // query in the stream's projection
