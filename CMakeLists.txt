@@ -48,17 +48,19 @@ include(PosebenchPackage)
 if(POSEBENCH_BUILD_TESTS AND NOT POSEBENCH_SEARCH_ONLY)
   enable_testing()
   add_subdirectory(tests)
-  if(POSEBENCH_INSTALL)
-    # A project outside the tree builds against `cmake --install`'s output and runs one search.
-    set(_link_flags "")
-    if(POSEBENCH_SANITIZE)  # the installed objects are instrumented: the consumer links the runtime
-      set(_link_flags "-fsanitize=address,undefined")
-    endif()
-    add_test(NAME package_consumer COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
-             -DWORK=${CMAKE_BINARY_DIR}/package-test -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DGENERATOR=${CMAKE_GENERATOR}
-             -DCXX=${CMAKE_CXX_COMPILER} -DLINK_FLAGS=${_link_flags} -P ${PROJECT_SOURCE_DIR}/tests/package/run.cmake)
-    set_tests_properties(package_consumer PROPERTIES TIMEOUT 600)
+  if(NOT POSEBENCH_SANITIZE)
+    # A project outside the tree builds against the `package` preset's install (plain x86-64) and
+    # searches with it, on the scalar path and the best one (tests/package/run.cmake). That build is
+    # never sanitized, so the sanitized trees skip it rather than build the same package twice.
+    add_test(NAME package_consumer COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+             -DCORE=${CMAKE_BINARY_DIR}/package-test/core -DWORK=${CMAKE_BINARY_DIR}/package-test/work
+             -P ${PROJECT_SOURCE_DIR}/tests/package/run.cmake)
+    set_tests_properties(package_consumer PROPERTIES TIMEOUT 900)
   endif()
+  # The stream suite once more on the scalar path (search/stream.cpp's portable inner loops, what a CPU
+  # without AVX2 runs); the default run takes the best path.
+  add_test(NAME search_stream_scalar COMMAND test_search_stream WORKING_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  set_tests_properties(search_stream_scalar PROPERTIES ENVIRONMENT POSEBENCH_SIMD=scalar TIMEOUT 900)
 endif()
 if(POSEBENCH_FUZZ)
   add_subdirectory(tests/fuzz)

@@ -1,10 +1,18 @@
 // Links posebench::search from an install tree with no whole-archive flag and checks that every method
-// registered itself (a dropped object file would drop its method) and that a search answers exactly.
+// registered itself (a dropped archive member would drop its method), that a search answers exactly,
+// and that a warm stream answers as search() does. Includes every installed header, as a user may, so
+// each resolves in the installed layout. Prints the answers' digest: run.cmake compares the runs under
+// each POSEBENCH_SIMD path.
+#include <posebench/index.h>
+#include <posebench/recall.h>
+#include <posebench/registry.h>
+#include <posebench/saved.h>
+#include <posebench/version.h>
+
+#include <cstdint>
 #include <cstdio>
 #include <random>
 #include <vector>
-
-#include "search/registry.h"
 
 int main() {
   using namespace posebench::search;
@@ -40,7 +48,30 @@ int main() {
       ++checked;
     }
   }
-  std::printf("consumer: %d methods registered, %d exact specs equal brute force\n", methods, checked);
+  // A walk through the base (small steps from row to row), answered by kdtree's warm stream: the code
+  // the package once failed to build at plain x86-64 (its inner loops now pick AVX2 or scalar at run time).
+  auto tree = make_index("kdtree");
+  tree->build(bv);
+  auto stream = tree->open_stream(k);
+  std::vector<float> q(d);
+  std::uint64_t digest = 1469598103934665603ull;
+  int streamed = 0;
+  for (std::int64_t i = 0; i + 1 < 200; ++i) {
+    for (std::int64_t j = 0; j < d; ++j) q[j] = 0.9f * base[i * d + j] + 0.1f * base[(i + 1) * d + j];
+    stream->next(q.data(), got.data(), got_d.data());
+    brute->search({q.data(), 1, d}, k, want.data(), want_d.data());
+    for (int j = 0; j < k; ++j) {
+      if (got[j] != want[j] || got_d[j] != want_d[j]) {
+        std::fprintf(stderr, "consumer: stream query %lld differs from brute force\n", static_cast<long long>(i));
+        return 1;
+      }
+      digest = (digest ^ static_cast<std::uint64_t>(got[j])) * 1099511628211ull;
+    }
+    ++streamed;
+  }
+  std::printf("consumer: posebench %s, %d methods registered, %d exact specs equal brute force, %d stream queries\n",
+              posebench::version_string, methods, checked, streamed);
+  std::printf("digest %016llx\n", static_cast<unsigned long long>(digest));
   // kdtree, bbd, brute, lsh, ivf and the composites: far more than the one file main() references.
   if (methods < 7 || checked < 5) {
     std::fprintf(stderr, "consumer: too few methods registered (%d) or checked (%d)\n", methods, checked);
