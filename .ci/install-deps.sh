@@ -44,9 +44,10 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "$want" > "$stamp"
 fi
 
-# The posebench Python module (python/, docs/python.md): built with the pinned scikit-build-core
-# against Debian's cmake and pybind11 (no build isolation), into build/python (kept, so a rebuild
-# compiles only what changed). Reinstalled only when a source it is built from changed.
+# The posebench Python module (pyproject.toml at the root, python/, docs/python.md): built with the
+# pinned scikit-build-core against Debian's cmake and pybind11 (no build isolation), into build/python
+# (kept, so a rebuild compiles only what changed). Reinstalled only when a source it is built from
+# changed: the C++ core, the peers' adapters and the one harness header the module reads its k cap from.
 breq="$here/python/requirements-build.txt"
 bstamp="$venv/.posebench-build.sha256"
 bwant="$(cat "$breq" | sha256sum | cut -d' ' -f1)"
@@ -56,10 +57,12 @@ if [ ! -f "$bstamp" ] || [ "$(cat "$bstamp")" != "$bwant" ]; then
   echo "$bwant" > "$bstamp"
 fi
 pstamp="$venv/.posebench-module.sha256"
-pwant="$(cd "$here" && find CMakeLists.txt cmake search datasets_tools python -type f \
+pwant="$(cd "$here" && find pyproject.toml CMakeLists.txt cmake search datasets_tools bench/peers bench/harness/config.h python -type f \
            -not -path 'python/tests/*' -not -name '*.pyc' | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$pstamp" ] || [ "$(cat "$pstamp")" != "$pwant" ]; then
   echo "install-deps: building and installing the posebench Python module (python/)"
-  "$venv/bin/pip" install -q --disable-pip-version-check --no-build-isolation "$here/python"
+  # At most two compile jobs, like `make build` (ninja would start one per core and two more).
+  CMAKE_BUILD_PARALLEL_LEVEL="${CMAKE_BUILD_PARALLEL_LEVEL:-2}" \
+    "$venv/bin/pip" install -q --disable-pip-version-check --no-build-isolation "$here"
   echo "$pwant" > "$pstamp"
 fi

@@ -2,28 +2,34 @@
 
     import posebench
     idx = posebench.Index("kdtree(leaf=16)")
-    idx.build(X)                       # X: (n, d) float array; kept by reference (idx.base)
+    idx.build(X)                       # X: (n, d) float array, copied (copy=False borrows it)
     ids, dists = idx.search(Q, k=10)   # (m, k) int64 ids (-1 padding), float32 TRUE distances (+inf padding)
+
+Every registered method is here, ours and the peers (hnswlib, FAISS, FLANN, nanoflann, ANN):
+posebench.methods() lists them, e.g. Index("hnswlib(M=16)"), Index("faiss-ivf"). len(idx) is the
+base's size.
 
 Query parameters come from the spec ("bbd(eps=0.2)") or per call (params={"eps": 0.2}, overriding the
 spec's). Bad input raises posebench.SearchError (a ValueError) with the search core's message; integer
-or object arrays raise TypeError. float32 C-contiguous arrays are used without a copy, other float
-arrays are copied once. build() and search() release the GIL.
+or object arrays raise TypeError. build(X) keeps a read-only copy of X by default, so writing into X
+later changes no answer; build(X, copy=False) borrows a float32 C-contiguous X instead (do not write
+into it while the index is used). search() refuses a k whose answer would exceed the CLI's limit of
+result bytes. build() and search() release the GIL.
 
     s = idx.open_stream(k=10)          # time-ordered queries, warm-started where the method can be
     ids, dists = s.next(q)             # q: one pose (d,); exactly search()'s answer for exact methods
     ids, dists = s.run(Q, starts)      # many streams in one call (starts: row offsets), reset at each
 
-Reference: docs/library.md.
+Reference: docs/python.md.
 """
 from typing import Any, Dict, NamedTuple
 
 import numpy as np
 
-from ._core import DataError, Index, SearchError, Stream, methods, simd_level
+from ._core import DataError, Index, SearchError, Stream, __version__, methods, simd_level
 from ._core import load_database as _load_database
 
-__all__ = ["Index", "Stream", "SearchError", "DataError", "Database", "methods", "load_database", "simd_level"]
+__all__ = ["__version__", "Index", "Stream", "SearchError", "DataError", "Database", "methods", "load_database", "simd_level"]
 
 
 class Database(NamedTuple):

@@ -1,13 +1,17 @@
 // posebench._core: the search core (search/index.h, search/registry.h) and the database reader
-// (datasets_tools/database.h) for Python. posebench/__init__.py re-exports it; docs/python.md is the
-// user's reference.
+// (datasets_tools/database.h) for Python, with every registered method: ours and the peers
+// (bench/peers, linked into the module). posebench/__init__.py re-exports it; docs/python.md is the
+// user's reference, and the docstrings below are what help() shows.
 //
 // Arrays: a float32 C-contiguous (n, d) array is used in place (no copy); any other floating array
 //         is copied once into float32 C order; integer, bool, complex and object arrays are a
 //         TypeError (a silent cast of ids or labels to features would be a wrong answer, not an error).
-// Lifetime: Index keeps a reference to the array it was built over (Index.base), so the base lives as
-//         long as the index. The caller must not write into it while the index is used (the core
-//         keeps a non-owning view, search/index.h).
+// Lifetime: build(X) and load(path, X) copy X by default (as hnswlib and FAISS do), so writing into X
+//         afterwards cannot change an answer; copy=False borrows X instead (the core keeps a
+//         non-owning view, search/index.h): the index keeps a reference to it (Index.base), and the
+//         caller must not write into it while the index is used. The index's own copy is read-only.
+// Sizes: search() refuses, before allocating, an answer larger than the CLI and the harness allow
+//         (bench::kMaxResultBytes of ids and distances), so k = 10**9 is an error, not 12 GB.
 // Threads: build() and search() release the GIL. A shared mutex per Index lets searches run
 //         concurrently from several Python threads and makes build() wait for them (and they for it),
 //         since the core's build() is not thread-safe.
@@ -26,6 +30,7 @@
 #include <string>
 
 #include "datasets_tools/database.h"
+#include "bench/harness/config.h"  // kMaxResultBytes only (header-only constant)
 #include "datasets_tools/errors.h"
 #include "search/registry.h"
 #include "search/simd.h"
@@ -60,6 +65,30 @@ FloatArray as_matrix(const py::handle& obj, const char* what) {
 
 ps::MatrixView view_of(const FloatArray& a) { return {a.data(), a.shape(0), a.shape(1)}; }
 
+// The base an index keeps: with copy, an array of its own (made read-only, so idx.base cannot be
+// written into either); without, as_matrix's (X itself when it is float32 C-contiguous).
+FloatArray base_of(const py::handle& x, bool copy) {
+  FloatArray a = as_matrix(x, "X");
+  if (copy && a.ptr() == x.ptr()) a = FloatArray(std::vector<py::ssize_t>{a.shape(0), a.shape(1)}, a.data());
+  if (copy) a.attr("flags").attr("writeable") = false;
+  return a;
+}
+
+// Refuses an answer (m x k ids and distances) over the limit the CLI and the harness apply, before
+// allocating it: k > n is legal and pads, but k = 10**9 must be a clear error.
+void check_answer_size(py::ssize_t m, int k) {
+  constexpr std::uint64_t per = sizeof(std::int64_t) + sizeof(float);
+  std::uint64_t cells = 0;
+  const bool overflow = __builtin_mul_overflow(static_cast<std::uint64_t>(m), static_cast<std::uint64_t>(k), &cells);
+  if (overflow || cells > posebench::bench::kMaxResultBytes / per) {
+    const std::uint64_t max_k = m > 0 ? posebench::bench::kMaxResultBytes / per / static_cast<std::uint64_t>(m) : 0;
+    throw ps::SearchError("k = " + std::to_string(k) + " for m = " + std::to_string(m) + " queries needs " +
+                          (overflow ? std::string("more than 2^64") : std::to_string(cells * per)) + " bytes of result ids and distances (12 per neighbour), over the limit of " +
+                          std::to_string(posebench::bench::kMaxResultBytes) + " bytes; k > n is allowed (the tail is padded with -1), "
+                          "but with " + std::to_string(m) + " queries k may be at most " + std::to_string(max_k));
+  }
+}
+
 // The (m, k) ids and distances a search or a stream run fills.
 struct Answers {
   Answers(py::ssize_t m, int k) : ids({m, static_cast<py::ssize_t>(k)}), dists({m, static_cast<py::ssize_t>(k)}) {}
@@ -84,8 +113,8 @@ class PyIndex {
   }
 
   /// Index.load(path, X): a saved index (search/saved.h) over X, which it keeps like build() does.
-  static std::unique_ptr<PyIndex> load(const std::filesystem::path& path, const py::handle& x) {
-    FloatArray base = as_matrix(x, "X");
+  static std::unique_ptr<PyIndex> load(const std::filesystem::path& path, const py::handle& x, bool copy) {
+    FloatArray base = base_of(x, copy);
     std::unique_ptr<ps::Index> index;
     {
       py::gil_scoped_release nogil;
@@ -104,8 +133,8 @@ class PyIndex {
     index_->save(path.string());
   }
 
-  void build(const py::handle& x) {
-    FloatArray base = as_matrix(x, "X");
+  void build(const py::handle& x, bool copy) {
+    FloatArray base = base_of(x, copy);
     {
       py::gil_scoped_release nogil;
       std::unique_lock lock(mutex_);
@@ -120,6 +149,7 @@ class PyIndex {
   py::tuple search(const py::handle& q, int k, const py::object& params) const {
     if (k <= 0) throw ps::SearchError("k must be at least 1, got " + std::to_string(k));
     FloatArray queries = as_matrix(q, "Q");
+    check_answer_size(queries.shape(0), k);
     std::unique_ptr<ps::QueryParams> call_params = call_params_of(params);
     const ps::QueryParams* use = call_params ? call_params.get() : spec_params_.get();
     Answers out(queries.shape(0), k);
@@ -222,6 +252,7 @@ class PyStream {
   py::tuple run(const py::handle& q, const py::object& starts) {
     FloatArray queries = as_matrix(q, "Q");
     const py::ssize_t n = queries.shape(0);
+    check_answer_size(n, k_);
     if (queries.shape(1) != dim_)
       throw ps::SearchError("Q has " + std::to_string(queries.shape(1)) + " columns, the index " + std::to_string(dim_));
     std::vector<std::int64_t> at = starts_of(starts, n);
@@ -382,38 +413,85 @@ py::dict load_database(const std::filesystem::path& path, bool with_queries) {
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
-  m.doc() = "posebench search core (see posebench.Index)";
+  m.doc() = "posebench._core: the search core's methods (ours and the peers), streams and the database reader; "
+            "import them from posebench (docs/python.md).";
+  m.attr("__version__") = POSEBENCH_VERSION;
   // SearchError is a ValueError: every one is bad input (spec, parameter, shape, NaN), with the core's message.
-  py::register_exception<ps::SearchError>(m, "SearchError", PyExc_ValueError);
-  py::register_exception<posebench::data::DataError>(m, "DataError", PyExc_ValueError);
+  auto search_error = py::register_exception<ps::SearchError>(m, "SearchError", PyExc_ValueError);
+  search_error.attr("__doc__") = "Bad input to the search core (spec, parameter, shape, NaN, k): a ValueError "
+                                 "with the message posebench's CLI prints.";
+  auto data_error = py::register_exception<posebench::data::DataError>(m, "DataError", PyExc_ValueError);
+  data_error.attr("__doc__") = "A database folder that is missing, unreadable or inconsistent: a ValueError naming the file.";
 
-  py::class_<PyIndex>(m, "Index")
-      .def(py::init<const std::string&>(), py::arg("spec"))
-      .def("build", &PyIndex::build, py::arg("X"))
-      .def("search", &PyIndex::search, py::arg("Q"), py::arg("k"), py::arg("params") = py::none())
-      .def_static("load", &PyIndex::load, py::arg("path"), py::arg("X"))
-      .def("save", &PyIndex::save, py::arg("path"))
-      .def_property_readonly("spec", &PyIndex::spec)
-      .def_property_readonly("query_params", &PyIndex::query_params)
-      .def_property_readonly("exact", &PyIndex::exact)
-      .def_property_readonly("base", &PyIndex::base)
-      .def_property_readonly("size", &PyIndex::size)
-      .def_property_readonly("dim", &PyIndex::dim)
-      .def_property_readonly("memory_bytes", &PyIndex::memory_bytes)
+  // Stream first, so that Index.open_stream's signature names it.
+  py::class_<PyStream> stream(m, "Stream", R"doc(A stream of time-ordered queries over one index (Index.open_stream).
+
+Warm-started from the previous answer by kdtree and bbd(eps=0), answered cold by the other methods;
+an exact method's answers are always those of Index.search. A later Index.build makes every call
+raise SearchError (open a new stream). Calls from several threads are serialized: use one stream
+per thread to run them at once.)doc");
+  py::class_<PyIndex> index(m, "Index", R"doc(Index(spec): a k-nearest-neighbour index of one registered method.
+
+spec is a spec string as `posebench search` takes it: "kdtree(leaf=16)", "bbd(eps=0.2)",
+"hnswlib(M=16)", "faiss-ivf", ... (posebench.methods() lists every method, ours and the peers,
+with their parameters). Query parameters in the spec are in force for every search unless a
+call's params override them. An unknown method or parameter raises SearchError.)doc");
+  index
+      .def(py::init<const std::string&>(), py::arg("spec"), "Creates an unbuilt index of the method `spec` names.")
+      .def("build", &PyIndex::build, py::arg("X"), py::kw_only(), py::arg("copy") = true,
+           R"doc(Builds the index over X, an (n, d) floating-point numpy array (float32 is used as is,
+other float dtypes are converted; integer, bool and object arrays raise TypeError).
+
+copy=True (the default) keeps a read-only copy of X, so writing into X afterwards changes no answer.
+copy=False borrows X when it is float32 C-contiguous (no copy, no extra memory): the index then keeps
+a reference to it (Index.base) and reads it at every search, so X must not be written into while
+the index is used. Releases the GIL; waits for searches in flight.)doc")
+      .def("search", &PyIndex::search, py::arg("Q"), py::arg("k"), py::arg("params") = py::none(),
+           R"doc(The k nearest neighbours of each row of Q, an (m, d) floating-point array.
+
+Returns (ids, dists): (m, k) int64 base row ids and (m, k) float32 true Euclidean distances, ascending;
+when k exceeds the base's size the tail is padded with -1 and +inf. params (a dict such as {"eps": 0.2}
+or {"threads": 1}) overrides the spec's query parameters for this call. k must be at least 1, and an
+answer may hold at most the CLI's limit of result bytes (m * k * 12): a larger k raises SearchError
+naming the largest k that fits. Releases the GIL; several threads may search one index at once.)doc")
+      .def_static("load", &PyIndex::load, py::arg("path"), py::arg("X"), py::kw_only(), py::arg("copy") = true,
+                  R"doc(Reads an index saved by Index.save over the base X it was built over (checked: shape
+and checksum). copy as in build(). Raises SearchError naming the file for every problem.)doc")
+      .def("save", &PyIndex::save, py::arg("path"),
+           "Writes the built index (without its base) to path; raises SearchError for a method with no save/load.")
+      .def("__len__", &PyIndex::size, "Points in the base (0 before build).")
+      .def_property_readonly("spec", &PyIndex::spec, "The canonical spec string of the index.")
+      .def_property_readonly("query_params", &PyIndex::query_params, "The query parameters the spec sets (a dict of strings).")
+      .def_property_readonly("exact", &PyIndex::exact, "True when the spec's method and parameters answer exactly.")
+      .def_property_readonly("base", &PyIndex::base,
+                             "The array the index reads: its own read-only copy, or X itself after build(X, copy=False); None before build.")
+      .def_property_readonly("size", &PyIndex::size, "Points in the base (0 before build); len(index) too.")
+      .def_property_readonly("dim", &PyIndex::dim, "Dimension of the base (0 before build).")
+      .def_property_readonly("memory_bytes", &PyIndex::memory_bytes, "Bytes the index holds besides the base.")
       .def(
           "open_stream", [](const PyIndex& i, int k, const py::object& params) { return std::make_unique<PyStream>(i, k, params); },
-          py::arg("k"), py::arg("params") = py::none(), py::keep_alive<0, 1>())
+          py::arg("k"), py::arg("params") = py::none(), py::keep_alive<0, 1>(),
+          "Opens a Stream answering k neighbours per query (k at most the base's size), with params as in search().")
       .def("__repr__", [](const PyIndex& i) { return "posebench.Index('" + i.spec() + "')"; });
 
-  py::class_<PyStream>(m, "Stream")
-      .def("next", &PyStream::next, py::arg("q"))
-      .def("run", &PyStream::run, py::arg("Q"), py::arg("starts") = py::none())
-      .def("reset", &PyStream::reset)
-      .def_property_readonly("k", &PyStream::k)
-      .def_property_readonly("queries", &PyStream::queries)
-      .def_property_readonly("warm_queries", &PyStream::warm_queries);
+  stream
+      .def("next", &PyStream::next, py::arg("q"),
+           "Answers one pose q (a 1-D array of d values): returns (ids (k,), dists (k,)).")
+      .def("run", &PyStream::run, py::arg("Q"), py::arg("starts") = py::none(),
+           R"doc(Answers every row of Q (n, d) in order, with the GIL released, resetting the stream at each
+row offset in starts (1-D integers from 0, strictly increasing; default: one stream). Returns
+(ids (n, k), dists (n, k)).)doc")
+      .def("reset", &PyStream::reset, "Starts a new stream: the next query is answered cold.")
+      .def_property_readonly("k", &PyStream::k, "Neighbours per query.")
+      .def_property_readonly("queries", &PyStream::queries, "Queries answered so far.")
+      .def_property_readonly("warm_queries", &PyStream::warm_queries, "Queries answered from the previous answer's bounds.")
+      .def("__repr__", [](const PyStream& s) { return "<posebench.Stream k=" + std::to_string(s.k()) + ">"; });
 
-  m.def("methods", &methods);
-  m.def("load_database", &load_database, py::arg("path"), py::arg("with_queries") = true);
-  m.def("simd_level", [] { return std::string(ps::simd::name(ps::simd::level())); });
+  m.def("methods", &methods,
+        R"doc(Every registered method, ours and the peers: a list of dicts with name, library, description,
+params (name, default, kind "build" or "query", help) and traits (exact, bound, guarantee, examples).)doc");
+  m.def("load_database", &load_database, py::arg("path"), py::arg("with_queries") = true,
+        "Reads a database folder (posebench.load_database wraps this into a Database).");
+  m.def("simd_level", [] { return std::string(ps::simd::name(ps::simd::level())); },
+        "The distance kernels' SIMD path in use: \"avx512\", \"avx2\" or \"scalar\" (POSEBENCH_SIMD forces one).");
 }

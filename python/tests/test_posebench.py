@@ -117,15 +117,16 @@ def test_spec_query_params_are_honoured_and_params_override_them(db):
 
 
 def test_float32_c_contiguous_is_not_copied_other_floats_are(db):
+    # copy=False: the borrow (test_packaging.py checks the default copy).
     x = db.features
     assert x.dtype == np.float32 and x.flags.c_contiguous
     idx = posebench.Index("kdtree")
-    idx.build(x)
+    idx.build(x, copy=False)
     assert idx.base is x
     ref_ids, ref_d = idx.search(x[:50], k=5)
     for other in (x.astype(np.float64), np.asfortranarray(x), x.astype(">f4")):
         j = posebench.Index("kdtree")
-        j.build(other)
+        j.build(other, copy=False)
         assert j.base is not other and not np.shares_memory(j.base, other)
         assert j.base.dtype == np.float32 and j.base.flags.c_contiguous
         np.testing.assert_array_equal(j.base, x)
@@ -152,7 +153,7 @@ def test_index_keeps_its_base_alive():
     copy = x.copy()
     alive = weakref.ref(x)
     idx = posebench.Index("kdtree(leaf=4)")
-    idx.build(x)
+    idx.build(x, copy=False)  # borrowed: the index must keep X itself alive
     del x
     gc.collect()
     assert alive() is not None
@@ -248,8 +249,9 @@ def test_concurrent_searches_agree(db):
 def test_methods_lists_the_cli_registry_with_params_and_traits():
     ms = {m["name"]: m for m in posebench.methods()}
     listed = cli("search", "--list").stdout
-    ours = {line.split()[0] for line in listed.splitlines() if line.endswith("[posebench]")}
-    assert set(ms) == ours
+    every = {line.split()[0] for line in listed.splitlines() if line and not line[0].isspace() and line.endswith("]")}
+    assert set(ms) == every  # ours and the peers
+    assert {"hnswlib", "faiss-ivf", "faiss-hnsw", "flann-kdtree", "nanoflann", "ann-kd"} <= every
     kd = ms["kdtree"]
     assert kd["library"] == "posebench" and kd["traits"]["exact"] == "always"
     leaf = next(p for p in kd["params"] if p["name"] == "leaf")
