@@ -6,6 +6,7 @@
 #include <random>
 #include <thread>
 
+#include "search/simd.h"
 #include "tests/search_testing.h"
 #include "tests/tiny_database_testing.h"
 
@@ -361,6 +362,36 @@ TEST_F(RealStreams, BaseClipsReplayedAsStreams) {
   std::uint64_t warm = 0;
   check_streams(base, base, starts, "tiny base replay", &warm);
   EXPECT_GT(warm, 0u);
+}
+
+// The kinetic stream's inner loops come in an AVX2 set and a scalar one (search/stream.cpp, chosen per
+// stream from the active SIMD path): on every path this CPU supports a stream must answer as that
+// path's cold search does, and the scalar path must find the best path's neighbours. (ctest
+// `search_stream_scalar` runs this whole suite under POSEBENCH_SIMD=scalar too.)
+TEST(Stream, EveryPathAnswersAsItsColdSearchAndScalarAgreesWithTheBest) {
+  struct LevelGuard {
+    simd::Level saved = simd::level();
+    ~LevelGuard() { simd::set_level(saved); }
+  } guard;
+  // d = 48 and 17 (the stream pads to whole registers of 8 axes).
+  for (std::int64_t d : {48, 17}) {
+    const Matrix base = walk_base(30, 80, d, 0.05f, std::uint32_t(5 + d));
+    const Matrix q = walk_base(2, 150, d, 0.01f, std::uint32_t(6 + d));
+    std::vector<std::vector<std::int64_t>> ids_by_level;
+    for (simd::Level level : simd::supported_levels()) {
+      simd::set_level(level);
+      const std::string label = std::string(simd::name(level)) + " d=" + std::to_string(d);
+      auto index = make_index("kdtree");
+      index->build(base.view());
+      const StreamRun warm = run_stream(*index, q, 10, {0, 150});
+      expect_identical(warm.r, run(*index, q, 10), label + " vs its cold search");
+      // The kinetic path ran, not only cold searches; observed: all but each stream's first query.
+      EXPECT_GT(warm.stats.warm_queries, static_cast<std::uint64_t>(q.rows / 2)) << label;
+      ids_by_level.push_back(warm.r.ids);
+    }
+    // Paths sum distances in different orders (last bits), but these random walks have no near-ties.
+    EXPECT_EQ(ids_by_level.back(), ids_by_level.front()) << "scalar vs " << simd::name(simd::supported_levels()[0]);
+  }
 }
 
 }  // namespace
