@@ -73,7 +73,14 @@ def test_exact_methods_equal_brute_and_ground_truth(db):
     bids, bd = brute.search(q, k=10)
     # The database's stored exact ground truth (k = 100) starts with brute force's 10.
     np.testing.assert_array_equal(bids, db.queries["perturbed"]["gt_ids"][:, :10])
-    exact = [s for m in posebench.methods() for s in m["traits"]["examples"] if posebench.Index(s).exact]
+    # Exact by the registry's traits (as the C++ sweeps choose them), so approximate peer examples are
+    # never constructed here (faiss-ivf's "faiss-ivf(nlist=4)" is refused: nprobe=8 exceeds nlist=4).
+    def exact_by_traits(t, spec):
+        return t["exact"] == "always" or (t["exact"] == "when_param" and f'{t["exact_param"]}={t["exact_value"]}' in spec)
+    # Ours only: they match brute force bit for bit; the exact peers (FAISS's flat index sums otherwise)
+    # are checked on distances with a tolerance in test_packaging.py.
+    exact = [s for m in posebench.methods() if m["library"] == "posebench" for s in m["traits"]["examples"]
+             if exact_by_traits(m["traits"], s) and posebench.Index(s).exact]
     assert len(exact) >= 5, exact
     for spec in exact:
         idx = posebench.Index(spec)
@@ -291,8 +298,9 @@ def test_saved_index_loads_and_answers_identically(db, tmp_path, spec):
     idx.build(db.features)
     path = tmp_path / "index.pbi"
     idx.save(path)  # str or os.PathLike
-    loaded = posebench.Index.load(str(path), db.features)
-    assert loaded.spec == idx.spec and loaded.base is db.features
+    loaded = posebench.Index.load(str(path), db.features)  # copied, as build() copies
+    assert loaded.spec == idx.spec and np.array_equal(loaded.base, db.features)
+    assert not np.shares_memory(loaded.base, db.features)
     for params in (None, {"threads": 1}):
         a, b = idx.search(q, k=10, params=params), loaded.search(q, k=10, params=params)
         np.testing.assert_array_equal(a[0], b[0])
