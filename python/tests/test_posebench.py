@@ -73,7 +73,14 @@ def test_exact_methods_equal_brute_and_ground_truth(db):
     bids, bd = brute.search(q, k=10)
     # The database's stored exact ground truth (k = 100) starts with brute force's 10.
     np.testing.assert_array_equal(bids, db.queries["perturbed"]["gt_ids"][:, :10])
-    exact = [s for m in posebench.methods() for s in m["traits"]["examples"] if posebench.Index(s).exact]
+    # Exact by the registry's traits (as the C++ sweeps choose them), so approximate peer examples are
+    # never constructed here (faiss-ivf's "faiss-ivf(nlist=4)" is refused: nprobe=8 exceeds nlist=4).
+    def exact_by_traits(t, spec):
+        return t["exact"] == "always" or (t["exact"] == "when_param" and f'{t["exact_param"]}={t["exact_value"]}' in spec)
+    # Ours only: they match brute force bit for bit; the exact peers (FAISS's flat index sums otherwise)
+    # are checked on distances with a tolerance in test_packaging.py.
+    exact = [s for m in posebench.methods() if m["library"] == "posebench" for s in m["traits"]["examples"]
+             if exact_by_traits(m["traits"], s) and posebench.Index(s).exact]
     assert len(exact) >= 5, exact
     for spec in exact:
         idx = posebench.Index(spec)
@@ -117,15 +124,16 @@ def test_spec_query_params_are_honoured_and_params_override_them(db):
 
 
 def test_float32_c_contiguous_is_not_copied_other_floats_are(db):
+    # copy=False: the borrow (test_packaging.py checks the default copy).
     x = db.features
     assert x.dtype == np.float32 and x.flags.c_contiguous
     idx = posebench.Index("kdtree")
-    idx.build(x)
+    idx.build(x, copy=False)
     assert idx.base is x
     ref_ids, ref_d = idx.search(x[:50], k=5)
     for other in (x.astype(np.float64), np.asfortranarray(x), x.astype(">f4")):
         j = posebench.Index("kdtree")
-        j.build(other)
+        j.build(other, copy=False)
         assert j.base is not other and not np.shares_memory(j.base, other)
         assert j.base.dtype == np.float32 and j.base.flags.c_contiguous
         np.testing.assert_array_equal(j.base, x)
@@ -152,7 +160,7 @@ def test_index_keeps_its_base_alive():
     copy = x.copy()
     alive = weakref.ref(x)
     idx = posebench.Index("kdtree(leaf=4)")
-    idx.build(x)
+    idx.build(x, copy=False)  # borrowed: the index must keep X itself alive
     del x
     gc.collect()
     assert alive() is not None
@@ -248,8 +256,9 @@ def test_concurrent_searches_agree(db):
 def test_methods_lists_the_cli_registry_with_params_and_traits():
     ms = {m["name"]: m for m in posebench.methods()}
     listed = cli("search", "--list").stdout
-    ours = {line.split()[0] for line in listed.splitlines() if line.endswith("[posebench]")}
-    assert set(ms) == ours
+    every = {line.split()[0] for line in listed.splitlines() if line and not line[0].isspace() and line.endswith("]")}
+    assert set(ms) == every  # ours and the peers
+    assert {"hnswlib", "faiss-ivf", "faiss-hnsw", "flann-kdtree", "nanoflann", "ann-kd"} <= every
     kd = ms["kdtree"]
     assert kd["library"] == "posebench" and kd["traits"]["exact"] == "always"
     leaf = next(p for p in kd["params"] if p["name"] == "leaf")
@@ -289,8 +298,9 @@ def test_saved_index_loads_and_answers_identically(db, tmp_path, spec):
     idx.build(db.features)
     path = tmp_path / "index.pbi"
     idx.save(path)  # str or os.PathLike
-    loaded = posebench.Index.load(str(path), db.features)
-    assert loaded.spec == idx.spec and loaded.base is db.features
+    loaded = posebench.Index.load(str(path), db.features)  # copied, as build() copies
+    assert loaded.spec == idx.spec and np.array_equal(loaded.base, db.features)
+    assert not np.shares_memory(loaded.base, db.features)
     for params in (None, {"threads": 1}):
         a, b = idx.search(q, k=10, params=params), loaded.search(q, k=10, params=params)
         np.testing.assert_array_equal(a[0], b[0])
