@@ -383,6 +383,36 @@ LocalPose placed_local(const Match& mt, const Placement& pl, double t) {
   return mp;
 }
 
+// The clip the transition joins, from the settle on: the placed clip played into the hand-back frame
+// (blend_start - 1, the clip at mt.time) and on (`reference`); then the viewer scores over the frames shown.
+void score_clip_track(const TransitionContext& ctx, const Match& mt, const Placement& pl,
+                      const std::vector<CanonPose>& reference, int blend_start, int blend_frames, ScenarioResult& res) {
+  const double fps = ctx.config.fps;
+  const int settle_start = std::max(0, res.trace.phase_start("settle"));
+  for (int i = settle_start; i < static_cast<int>(res.trace.frames.size()); ++i) {
+    const int k = i - (blend_start - 1);
+    res.trace.clip_root[i] = k >= 0 && k < static_cast<int>(reference.size())
+                                 ? reference[k][data::kRoot]
+                                 : canonical(mt.player->world_pose(std::max(0.0, mt.time + k / fps), pl), ctx.map)[data::kRoot];
+  }
+  const int shown_to = blend_start + blend_frames + static_cast<int>(std::round(ctx.config.viewer_playback_s * fps));
+  viewer_scores(res.trace, settle_start, shown_to, fps, res);
+}
+
+// Jerk over the `differs` frames that are not yet the clip as it is (the blend, and any lock still held),
+// from the simulated frame before the hand-back, so the velocity change at the hand-back is in the window,
+// ÷ the placed clip's own over the same frames (floored).
+double jerk_ratio(const TransitionContext& ctx, const Match& mt, const Placement& pl, std::vector<CanonPose> reference,
+                  int blend_start, int differs, const ScenarioResult& res) {
+  const double fps = ctx.config.fps;
+  const int back = blend_start >= 2 ? 1 : 0;
+  const std::vector<CanonPose> blended(res.trace.frames.begin() + blend_start - 1 - back, res.trace.frames.end());
+  if (back) reference.insert(reference.begin(), canonical(mt.player->world_pose(std::max(0.0, mt.time - 1 / fps), pl), ctx.map));
+  const double j_blend = max_jerk(blended, differs + back, fps);
+  const double j_ref = max_jerk(reference, differs + back, fps);
+  return j_blend / std::max(j_ref, ctx.config.jerk_floor);
+}
+
 }  // namespace
 
 Placement planted_feet_placement(const CanonPose& ragdoll, const CanonPose& clip, Placement roots) {
@@ -456,26 +486,8 @@ double blend_into_mocap(const TransitionContext& ctx, const Ragdoll& r, const Ma
     add_skate(c, prev, rn, rp, skate);
     prev = c;
   }
-  // The clip the transition joins, from the settle on: the placed clip played into the hand-back frame
-  // (blend_start - 1, the clip at mt.time) and on (reference).
-  const int settle_start = std::max(0, res.trace.phase_start("settle"));
-  for (int i = settle_start; i < static_cast<int>(res.trace.frames.size()); ++i) {
-    const int k = i - (blend_start - 1);
-    res.trace.clip_root[i] = k >= 0 && k < static_cast<int>(reference.size())
-                                 ? reference[k][data::kRoot]
-                                 : canonical(mt.player->world_pose(std::max(0.0, mt.time + k / fps), pl), ctx.map)[data::kRoot];
-  }
-  viewer_scores(res.trace, settle_start, blend_start + blend_frames + static_cast<int>(std::round(cfg.viewer_playback_s * fps)),
-                fps, res);
-  // Jerk over every frame that is not yet the clip as it is (the blend, and any lock still held), from the
-  // simulated frame before the hand-back, so the velocity change at the hand-back is in the window.
-  const int differs = std::min(mocap_from, blend_frames + after_frames);
-  const int back = blend_start >= 2 ? 1 : 0;
-  const std::vector<CanonPose> blended(res.trace.frames.begin() + blend_start - 1 - back, res.trace.frames.end());
-  if (back) reference.insert(reference.begin(), canonical(mt.player->world_pose(std::max(0.0, mt.time - 1 / fps), pl), ctx.map));
-  const double j_blend = max_jerk(blended, differs + back, fps);
-  const double j_ref = max_jerk(reference, differs + back, fps);
-  res.jerk_ratio = j_blend / std::max(j_ref, cfg.jerk_floor);
+  score_clip_track(ctx, mt, pl, reference, blend_start, blend_frames, res);
+  res.jerk_ratio = jerk_ratio(ctx, mt, pl, reference, blend_start, std::min(mocap_from, blend_frames + after_frames), res);
   res.foot_skate_cm = 100.0 * skate;
   return mocap_from / fps;
 }
