@@ -509,6 +509,10 @@ void write_database(const std::string& path, const PoseDatabase& db) {
   fs::create_directories(target.parent_path());
   remove_stale_temporaries(target.parent_path(), target.filename().string());  // left by killed writers
   const bool replacing = fs::exists(target);
+  // Only a database (or nothing) is ever replaced: a user's folder given as --out keeps its files.
+  if (replacing && !(fs::is_directory(target) && (fs::is_empty(target) || fs::exists(target / "manifest.json"))))
+    throw DataError("write_database " + path + ": refusing to replace it: it exists and is not a posebench database " +
+                    "(no manifest.json); give a new or empty folder");
   const fs::path tmp = target.string() + ".tmp-" + std::to_string(::getpid());
   fs::remove_all(tmp);
   fs::create_directories(tmp);

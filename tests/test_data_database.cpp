@@ -111,6 +111,29 @@ TEST(Database, ReplaceIsAtomicAndLeavesNoTemporaries) {
     EXPECT_EQ(e.path().filename().string().find("replace."), std::string::npos) << e.path();
 }
 
+TEST(Database, NeverReplacesAFolderThatIsNotADatabase) {
+  const fs::path p = scratch("users_folder");
+  fs::create_directories(p);
+  std::ofstream(p / "thesis.txt") << "keep";
+  try {
+    write_database(p.string(), small_db());
+    FAIL() << "expected a refusal";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find(p.string()), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("not a posebench database"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(fs::exists(p / "thesis.txt"));
+  EXPECT_FALSE(fs::exists(p / "manifest.json"));
+  // A file in the way is refused too; an empty folder is used.
+  const fs::path f = scratch("a_file");
+  std::ofstream(f) << "x";
+  EXPECT_THROW(write_database(f.string(), small_db()), DataError);
+  const fs::path empty = scratch("empty_folder");
+  fs::create_directories(empty);
+  write_database(empty.string(), small_db());
+  EXPECT_TRUE(fs::exists(empty / "manifest.json"));
+}
+
 TEST(Database, FailedWriteLeavesNothing) {
   PoseDatabase db = small_db();
   db.frames = Array2D<std::int32_t>(4, 2);  // wrong row count

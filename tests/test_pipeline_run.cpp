@@ -89,6 +89,16 @@ TEST(PipelineRun, WritesRecordsTracesStreamsAndSummaryAndResumesBitForBit) {
   EXPECT_EQ(again["scenarios"], doc["scenarios"]);
   EXPECT_EQ(again["streams"]["sha256"], doc["streams"]["sha256"]);
 
+  // A truncated trajectory is redone, not fatal; the rest is reused.
+  fs::path stream;
+  for (const auto& e : fs::directory_iterator(out / "records"))
+    if (e.path().string().find(".stream.npy") != std::string::npos) stream = e.path();
+  ASSERT_FALSE(stream.empty());
+  fs::resize_file(stream, fs::file_size(stream) / 2);
+  const nlohmann::json mended = run_transitions(o);
+  EXPECT_EQ(mended["timing"]["resumed_scenarios"].get<int>(), 1);
+  EXPECT_EQ(mended["streams"]["sha256"], doc["streams"]["sha256"]);  // the same trajectory, simulated again
+
   // A setting that shapes the records changes the fingerprint: resume redoes them.
   o.push_scale = 0.5;
   const nlohmann::json other = run_transitions(o);

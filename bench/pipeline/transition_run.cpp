@@ -219,10 +219,17 @@ void run_scenarios(Run& run, const TransitionStore& store, Clock::time_point t0)
     const auto& sc = run.scenarios[i];
     nlohmann::json rec = o.resume ? store.recorded(sc.id, run.fingerprint, run.methods.size()) : nlohmann::json(nullptr);
     std::vector<float> stream;
+    if (!rec.is_null()) {
+      try {
+        stream = store.recorded_stream(sc.id);
+      } catch (const std::exception& e) {  // a truncated or foreign trajectory: redo the scenario
+        if (!o.quiet) std::fprintf(stderr, "[transitions] %s: trajectory unreadable (%s); redoing it\n", sc.id.c_str(), e.what());
+        rec = nullptr;
+      }
+    }
     const bool resumed = !rec.is_null();
     if (resumed) {
       ++run.t.resumed;
-      stream = store.recorded_stream(sc.id);
     } else {
       stream.clear();
       rec = simulate_scenario(run, sc, static_cast<int>(i) < o.traces, store, stream);
