@@ -135,15 +135,22 @@ class PyIndex {
 
   void build(const py::handle& x, bool copy) {
     FloatArray base = base_of(x, copy);
+    std::uint64_t mine = 0;
     {
       py::gil_scoped_release nogil;
       std::unique_lock lock(mutex_);
       built_ = false;
-      ++generation_;  // streams opened before refuse from now on
+      mine = ++generation_;  // streams opened before refuse from now on
       index_->build(view_of(base));
       built_ = true;
     }
-    base_ = base;  // the index's view points into it: keep it alive with the index
+    // The index's view points into `base`: keep it alive with the index, unless another thread has
+    // built since (its build owns the view now and keeps its own base). Checked and set under the
+    // lock, taken with the GIL held: a build waiting for the lock holds no GIL, so neither waits on
+    // the other. Setting it unconditionally after the unlock let a slower thread keep its own array
+    // while the index searched another thread's, freed.
+    std::shared_lock lock(mutex_);
+    if (generation_ == mine) base_ = base;
   }
 
   py::tuple search(const py::handle& q, int k, const py::object& params) const {

@@ -442,3 +442,30 @@ def test_one_stream_used_from_two_threads_is_serialized(db):
     for t in threads:
         t.join()
     assert np.array_equal(out[0], want_ids) and np.array_equal(out[1], want_ids)
+
+
+def test_builds_from_several_threads_keep_the_searched_base_alive():
+    # Each thread builds the same index over its own base (copied by default) and drops it. Whichever
+    # build wins, the base the index keeps (Index.base) must be the one it searches: each of its rows
+    # finds itself at distance 0. Before the fix, a slower thread set its own base after another's
+    # build, the searched one was freed, and answers came from garbage (11 of 30 trials).
+    rng = np.random.default_rng(5)
+    for trial in range(30):
+        index = posebench.Index("brute")
+        bases = [rng.standard_normal((2000, 48)).astype(np.float32) for _ in range(4)]
+
+        def work(b):
+            index.build(b)
+
+        threads = [threading.Thread(target=work, args=(b,)) for b in bases]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        del bases, threads
+        gc.collect()
+        rng.standard_normal((4, 2000, 48))  # reuse the freed memory, as a dropped array's would be
+        kept = np.array(index.base, copy=True)
+        ids, dists = index.search(kept[:50], k=1)
+        assert np.array_equal(ids[:, 0], np.arange(50)), f"trial {trial}: the index searches a base it did not keep"
+        assert np.all(dists[:, 0] == 0), trial
