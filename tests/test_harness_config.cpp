@@ -330,7 +330,8 @@ TEST(HarnessConfig, EveryMethodIsInAMakeBenchConfig) {
     for (const auto& m : all) in.emplace(m.method, name);
   }
   // `posebench transitions` config: a list of specs (which may include the pipeline's own rank(r=R)).
-  for (const auto& spec : pb::read_json(configs + "transitions.json").at("methods")) {
+  const nlohmann::json transitions = pb::read_json(configs + "transitions.json");  // kept: the loop reads into it
+  for (const auto& spec : transitions.at("methods")) {
     const std::string s = spec.get<std::string>();
     in.emplace(s.substr(0, s.find('(')), "transitions.json");
   }
