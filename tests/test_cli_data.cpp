@@ -510,6 +510,14 @@ TEST_F(Results, ShardsMergeIntoOneFolderThatReportsAndExportsAsCsv) {
   EXPECT_EQ(runs.size(), 3u);  // brute, kdtree, lsh: the shards split them 2 + 1
   EXPECT_GT(files, 3);
 
+  // The export never overwrites one of its inputs (a run file) with CSV.
+  const fs::path run_file = merged / "runs" / *runs.begin();
+  const std::string before = slurp(run_file);
+  const Result over = posebench({"results", "export", merged.string(), "--format", "csv", "--out", run_file.string(), "-q"});
+  EXPECT_FALSE(over.ok());
+  EXPECT_NE(over.out.find("refusing to overwrite"), std::string::npos) << over.out;
+  EXPECT_EQ(slurp(run_file), before);
+
   // CSV: a header and one row per record, every record field a column, values as in the JSON.
   const Result csv = posebench({"results", "export", merged.string(), "--format", "csv", "--out", (root_ / "r.csv").string(), "-q"});
   ASSERT_TRUE(csv.ok()) << csv.out;

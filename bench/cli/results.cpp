@@ -106,6 +106,13 @@ void export_results(const ExportArgs& a) {
     return;
   }
   const fs::path out(a.out);
+  // Never over an input: a file under DIR that is not a CSV is a run file or raw result the export read.
+  std::error_code ec;
+  const fs::path dir = fs::weakly_canonical(a.dir, ec), target = fs::weakly_canonical(out, ec);
+  const auto rel = target.lexically_relative(dir);
+  if (fs::exists(target) && !rel.empty() && *rel.begin() != ".." && target.extension() != ".csv")
+    throw std::runtime_error("results export: --out " + a.out + " is a file of the results folder " + a.dir +
+                             " (an input of this export); refusing to overwrite it: write the CSV elsewhere or to a .csv file");
   if (out.has_parent_path()) fs::create_directories(out.parent_path());
   posebench::data::write_file_atomic(a.out, csv);
   if (!posebench::cli::global_options().quiet)

@@ -75,6 +75,15 @@ void check_args(const SearchArgs& a) {
   if (a.threads <= 0) throw std::runtime_error("posebench search: --threads must be at least 1");
   if (!a.stream && !a.stream_starts.empty())
     throw std::runtime_error("posebench search: --stream-starts needs --stream");
+  // A saved index never replaces an input.
+  if (!a.save_index.empty()) {
+    std::error_code ec;
+    const auto save = std::filesystem::weakly_canonical(a.save_index, ec);
+    for (const std::string* in : {&a.base, &a.queries, &a.stream_starts, &a.load_index})
+      if (!in->empty() && std::filesystem::weakly_canonical(*in, ec) == save)
+        throw std::runtime_error("posebench search: --save-index " + a.save_index + " is an input (" + *in +
+                                 "); refusing to overwrite it: save the index elsewhere");
+  }
 }
 
 struct SearchInputs {

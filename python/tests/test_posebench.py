@@ -469,3 +469,15 @@ def test_builds_from_several_threads_keep_the_searched_base_alive():
         ids, dists = index.search(kept[:50], k=1)
         assert np.array_equal(ids[:, 0], np.arange(50)), f"trial {trial}: the index searches a base it did not keep"
         assert np.all(dists[:, 0] == 0), trial
+
+
+def test_cli_save_index_never_replaces_an_input(tiny, tmp_path):
+    # `--save-index DB/features.npy --base DB/features.npy` used to replace the base with the index file.
+    import shutil
+    base = tmp_path / "features.npy"
+    shutil.copy(tiny / "features.npy", base)
+    before = base.read_bytes()
+    r = cli("search", "--base", base, "--queries", tiny / "queries" / "heldout" / "queries.npy", "--k", 1,
+            "--index", "kdtree", "--out", tmp_path / "o", "--save-index", base, check=False)
+    assert r.returncode != 0 and "refusing to overwrite" in r.stderr + r.stdout
+    assert base.read_bytes() == before
