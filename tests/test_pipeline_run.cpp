@@ -7,6 +7,8 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <cmath>
+#include <limits>
 #include <string>
 #include <unistd.h>
 
@@ -114,6 +116,16 @@ TEST(PipelineRun, BadOptionsFailBeforeAnyWork) {
   o = small_run(dir);
   o.push_scale = -1;
   EXPECT_THROW(run_transitions(o), std::runtime_error);
+  for (double bad : {-0.1, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    o = small_run(dir);
+    o.external_budget = bad;
+    try {
+      run_transitions(o);
+      ADD_FAILURE() << "external budget " << bad << " was accepted";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("--external-budget"), std::string::npos) << e.what();
+    }
+  }
   o = small_run(dir);
   o.methods = {"no_such_method"};
   EXPECT_ANY_THROW(run_transitions(o));
