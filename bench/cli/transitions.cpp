@@ -11,6 +11,7 @@
 #include "bench/cli/command.h"
 #include "bench/harness/environment.h"
 #include "bench/pipeline/transition_run.h"
+#include "bench/pipeline/tunables.h"
 #include "datasets_tools/data_dir.h"
 #include "search/registry.h"
 
@@ -20,7 +21,8 @@ namespace {
 struct TransitionArgs {
   std::string config;
   std::string methods, kinds;  // comma-separated; commas inside parentheses belong to a spec
-  bool no_assist = false, frozen_blend = false;
+  bool no_assist = false, frozen_blend = false, no_blend_velocity = false;
+  std::vector<std::string> set;  // --set NAME=VALUE
   pipeline::TransitionRunOptions run;
 };
 
@@ -71,8 +73,13 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
       {"velocity_weight", {"--velocity-weight", [&](const nlohmann::json& v) { o.velocity_weight = v.get<double>(); }}},
       {"keyframe_tau", {"--keyframe-tau", [&](const nlohmann::json& v) { o.keyframe_tau = v.get<double>(); }}},
       {"offset_blend", {"--frozen-blend", [&](const nlohmann::json& v) { a.frozen_blend = !v.get<bool>(); }}},
+      {"blend_velocity", {"--no-blend-velocity", [&](const nlohmann::json& v) { a.no_blend_velocity = !v.get<bool>(); }}},
       {"dock_playing", {"--dock-playing", [&](const nlohmann::json& v) { o.dock_playing = v.get<bool>(); }}},
       {"handoff_dist", {"--handoff-dist", [&](const nlohmann::json& v) { o.handoff_dist = v.get<double>(); }}},
+      {"set", {"--set", [&](const nlohmann::json& v) {
+                 for (const auto& [name, value] : v.items())
+                   o.set.emplace_back(name + "=" + value.dump(), a.config + ": \"set\"");
+               }}},
       {"handoff_search_hz", {"--handoff-hz", [&](const nlohmann::json& v) { o.handoff_hz = v.get<double>(); }}}};
   for (const auto& [k, v] : j.items()) {
     const auto it = keys.find(k);
@@ -88,9 +95,11 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
 void run(TransitionArgs& a) {
   pipeline::TransitionRunOptions& o = a.run;
   o.methods = split_specs(a.methods);
+  for (const auto& s : a.set) o.set.emplace_back(s, "--set");
   o.kinds = split_specs(a.kinds);
   o.assist = !a.no_assist;
   o.offset_blend = !a.frozen_blend;
+  o.blend_velocity = !a.no_blend_velocity;
   o.quiet = global_options().quiet;
   o.data_dir = data::resolve_data_dir(global_options().data_dir);
   o.environment = posebench::bench::environment_json();
@@ -121,6 +130,8 @@ void add_options(CLI::App* c, TransitionArgs& a) {
               "reuse OUT/records/ of an interrupted run with the same settings; only unrecorded scenarios run");
   c->add_flag("--frozen-blend", a.frozen_blend,
               "blend from the frozen last simulated pose (the original blend) instead of decaying its offset");
+  c->add_flag("--no-blend-velocity", a.no_blend_velocity,
+              "decay the blend's offset from the clip's velocity, not the ragdoll's (no inertialization)");
   c->add_option("--velocity-weight", o.velocity_weight,
                 "velocity features in the database and the query (weight; 0: positions only)")->capture_default_str();
   c->add_option("--keyframe-tau", o.keyframe_tau,
@@ -137,6 +148,10 @@ void add_options(CLI::App* c, TransitionArgs& a) {
   c->add_option("--handoff-dist", o.handoff_dist, handoff_help);
   c->add_option("--handoff-hz", o.handoff_hz, "rate of the exact searches while simulating (0: no early hand-off)")
       ->capture_default_str();
+  std::string tunable_help = "change a tunable default (repeatable); NAME is one of:";
+  for (const auto& t : pipeline::tunables())
+    tunable_help += std::string("\n  ") + t.name + " (" + (*t.unit ? t.unit : "factor") + "): " + t.help;
+  c->add_option("--set", a.set, tunable_help)->type_name("NAME=VALUE");
   c->add_option("--config", a.config, "JSON config (e.g. bench/configs/transitions.json); command-line options win");
 }
 

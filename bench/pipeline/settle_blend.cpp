@@ -304,9 +304,9 @@ bool FootLocks::apply(int k, int blend_frames, const CanonPose& rn, const CanonP
   return holding;
 }
 
-// The pose shown at blend weight `a` (smoothstep of the blend's progress): the playing clip `mp` with
-// the sim-to-clip offset at the hand-back (`sim` against the placed matched frame `mp0`) decaying, or,
-// for the original blend, the frozen simulated pose slerped into the clip.
+// The pose shown at blend weight `a` (smoothstep of the blend's progress) by the blends that carry no
+// velocity: the playing clip `mp` with the sim-to-clip offset at the hand-back (`sim` against the placed
+// matched frame `mp0`) decaying, or, for the original blend, the frozen simulated pose slerped into the clip.
 LocalPose blended_pose(bool offset_blend, double a, const LocalPose& mp, const LocalPose& mp0, const LocalPose& sim) {
   LocalPose shown = mp;
   if (offset_blend) {
@@ -324,6 +324,58 @@ LocalPose blended_pose(bool offset_blend, double a, const LocalPose& mp, const L
   }
   return shown;
 }
+
+// Rotation vector (axis × angle, rad) of a unit quaternion, and back.
+Vector3d rotation_log(const Quaterniond& q) {
+  const double s = q.vec().norm();
+  return s < 1e-12 ? Vector3d(2.0 * q.vec()) : Vector3d(2.0 * std::atan2(s, q.w()) / s * q.vec());
+}
+Quaterniond rotation_exp(const Vector3d& r) {
+  const double a = r.norm();
+  return a < 1e-12 ? Quaterniond::Identity() : Quaterniond(Eigen::AngleAxisd(a, r / a));
+}
+
+}  // namespace
+
+LocalPose OffsetDecay::shown(const LocalPose& mp, int k) const {
+  const double u = std::clamp(static_cast<double>(k) / frames_, 0.0, 1.0), u3 = u * u * u;
+  const double h0 = 1.0 - u3 * (u * (6 * u - 15) + 10);          // 1 − smootherstep
+  const double h1 = (u - 6 * u3 + 8 * u3 * u - 3 * u3 * u * u) * seconds_;  // starts at slope 1 s/s
+  LocalPose out = mp;
+  out.root_position = mp.root_position + h0 * root_ + h1 * root_rate_;
+  for (std::size_t j = 0; j < out.rotation.size() && j < rot_.size(); ++j)
+    out.rotation[j] = (rotation_exp(h0 * rot_[j] + h1 * rot_rate_[j]) * mp.rotation[j]).normalized();
+  return out;
+}
+
+OffsetDecay::OffsetDecay(const LocalPose& sim, const LocalPose& sim_before, const LocalPose& clip0, const LocalPose& clip1,
+                         double frame_s, int frames)
+    : frames_(std::max(1, frames)), seconds_(std::max(1, frames) * frame_s) {
+  root_ = sim.root_position - clip0.root_position;
+  root_rate_ = ((sim.root_position - sim_before.root_position) - (clip1.root_position - clip0.root_position)) / frame_s;
+  rot_.resize(sim.rotation.size());
+  rot_rate_.resize(sim.rotation.size());
+  for (std::size_t j = 0; j < sim.rotation.size(); ++j) {
+    Quaterniond off0 = (sim.rotation[j] * clip0.rotation[j].conjugate()).normalized();
+    if (off0.w() < 0) off0.coeffs() = -off0.coeffs();
+    // The offset a frame on if the ragdoll kept turning as it did over its last frame and the clip turns
+    // as it does over its first: sim·sim_before⁻¹ · sim · clip1⁻¹.
+    Quaterniond off1 = (sim.rotation[j] * sim_before.rotation[j].conjugate() * sim.rotation[j] * clip1.rotation[j].conjugate()).normalized();
+    if (off1.coeffs().dot(off0.coeffs()) < 0) off1.coeffs() = -off1.coeffs();
+    rot_[j] = rotation_log(off0);
+    rot_rate_[j] = (rotation_log(off1) - rot_[j]) / frame_s;
+  }
+}
+
+std::vector<LinkState> states_one_frame_before(std::vector<LinkState> states, double frame_s) {
+  for (LinkState& l : states) {
+    l.position -= frame_s * l.linear_velocity;
+    l.orientation = (rotation_exp(-frame_s * l.angular_velocity) * l.orientation).normalized();
+  }
+  return states;
+}
+
+namespace {
 
 // Skate = how far the shown ankle slides relative to where the clip puts it, while that foot is
 // on the ground (below kFootDownM, shown and clip): the horizontal part of (shown step - clip step),
@@ -463,6 +515,14 @@ double blend_into_mocap(const TransitionContext& ctx, const Ragdoll& r, const Ma
   CanonPose prev = end_canon;
   const LocalPose mp0 = placed_local(mt, pl, mt.time);  // the matched frame, placed
   const FootLocks locks(ctx, sk);
+  // Inertialization: the offset leaves the hand-back at the ragdoll's velocity (its pose a frame before,
+  // from its link velocities, against the clip's first frame of motion).
+  std::optional<OffsetDecay> decay;
+  if (cfg.offset_blend && cfg.blend_velocity) {
+    probe.set_link_states(states_one_frame_before(r.link_states(), 1.0 / fps));
+    decay.emplace(sim_pose, local_of(sk, probe.joint_pose()), mp0, placed_local(mt, pl, mt.time + 1.0 / fps), 1.0 / fps,
+                  blend_frames);
+  }
   int mocap_from = blend_frames;  // the first frame shown exactly as the clip from there on
   for (int k = 1; k <= blend_frames + after_frames; ++k) {
     if (k == blend_frames + 1) res.trace.phase("mocap");
@@ -470,7 +530,7 @@ double blend_into_mocap(const TransitionContext& ctx, const Ragdoll& r, const Ma
     LocalPose shown = mp;
     if (k <= blend_frames) {
       const double u = static_cast<double>(k) / blend_frames, a = u * u * (3 - 2 * u);  // smoothstep
-      shown = blended_pose(cfg.offset_blend, a, mp, mp0, sim_pose);
+      shown = decay ? decay->shown(mp, k) : blended_pose(cfg.offset_blend, a, mp, mp0, sim_pose);
     }
     reference.push_back(canonical(forward_kinematics(sk, mp), ctx.map));
     const CanonPose& rn = reference.back();

@@ -41,6 +41,32 @@ bool settle(const TransitionContext& ctx, Ragdoll& r, Match& match, ScenarioResu
 double blend_into_mocap(const TransitionContext& ctx, const Ragdoll& r, const Match& match, ScenarioResult& res,
                         Penetration& pen);
 
+/// The offset blend with velocity (inertialization, Bollo 2016): the sim-to-clip offset at the
+/// hand-back, root position (m) and per-joint local rotation (rotation vectors, rad), and its rate of
+/// change (m/s, rad/s) from the ragdoll's last frame of motion against the clip's first, decay to none
+/// over `frames` frames of `frame_s` s along a quintic that starts at the offset with that rate and ends
+/// at zero with zero rate and acceleration. The shown motion so leaves the hand-back at the ragdoll's
+/// velocity; decaying the offset alone (a smoothstep) starts it at the clip's, a velocity pop of their
+/// difference. `sim` is the ragdoll's last pose, `sim_before` its pose frame_s earlier, `clip0` / `clip1`
+/// the placed matched frame and the one after it (local poses on the clip's skeleton).
+class OffsetDecay {
+ public:
+  OffsetDecay(const LocalPose& sim, const LocalPose& sim_before, const LocalPose& clip0, const LocalPose& clip1,
+              double frame_s, int frames);
+  /// Frame k of the blend (0 = the hand-back, `frames` = the clip as it is) over the playing clip's `mp`.
+  LocalPose shown(const LocalPose& mp, int k) const;
+
+ private:
+  int frames_;
+  double seconds_;
+  Eigen::Vector3d root_, root_rate_;
+  std::vector<Eigen::Vector3d> rot_, rot_rate_;
+};
+
+/// Link states a frame_s s earlier, from their velocities (positions linear, orientations at constant
+/// angular velocity): where the ragdoll was a frame before, for its velocity at the hand-back.
+std::vector<LinkState> states_one_frame_before(std::vector<LinkState> states, double frame_s);
+
 /// The viewer scores (ScenarioResult::root_velocity_jump_mps, float_s, hold_s) over trace frames
 /// [from, to) at `fps`, from the trace's root, lowest and clip tracks.
 void viewer_scores(const Trace& trace, int from, int to, double fps, ScenarioResult& res);

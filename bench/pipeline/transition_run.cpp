@@ -1,3 +1,4 @@
+#include "bench/pipeline/tunables.h"
 #include "bench/pipeline/transition_run.h"
 
 #include <algorithm>
@@ -98,7 +99,8 @@ nlohmann::json config_json(const TransitionRunOptions& a, const TransitionConfig
                            std::size_t scenarios, const std::vector<std::string>& kind_names,
                            const std::vector<std::string>& specs) {
   return {{"seed", a.seed}, {"scenarios", scenarios}, {"time_step", cfg.ragdoll.time_step},
-          {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend}, {"window", cfg.window},
+          {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend},
+          {"blend_velocity", cfg.blend_velocity}, {"window", cfg.window},
           {"velocity_weight", a.velocity_weight}, {"keyframe_tau", a.keyframe_tau},
           {"settle_time", cfg.settle_time}, {"settle_at_best", cfg.settle_at_best}, {"kinds", kind_names}, {"push_scale", cfg.push_scale},
           {"assist", cfg.assist}, {"external_budget", cfg.external_budget},
@@ -107,7 +109,7 @@ nlohmann::json config_json(const TransitionRunOptions& a, const TransitionConfig
           {"handoff_search_hz", cfg.handoff_search_hz}, {"handoff_min_time", cfg.handoff_min_time},
           {"handoff_dist", cfg.handoff_dist_used()}, {"reaction_time", cfg.reaction_time},
           {"capture_point_persist_s", cfg.capture_point_persist_s}, {"assist_release_cp_m", cfg.assist_release_cp_m}, {"settle_patience", cfg.settle_patience},
-          {"methods", specs},
+          {"tunables", tunables_json(cfg)}, {"methods", specs},
           {"success", {{"residual_cm", cfg.success_residual_cm}, {"skate_cm", cfg.max_skate_cm},
                        {"jerk_ratio", cfg.max_jerk_ratio}, {"penetration_cm", cfg.max_penetration_cm},
                        {"jerk_floor", cfg.jerk_floor}}}};
@@ -131,11 +133,11 @@ void prepare(Run& run) {
     for (const auto& k : scenario_kinds()) run.kind_names.push_back(k.name);
   run.kinds = scenario_kinds(run.kind_names);  // unknown: error now
   check_numbers(o);
+  const TransitionConfig cfg = transition_config(o);  // an unknown or out-of-range tunable: error now
   data::Progress progress = nullptr;
   if (!o.quiet) progress = [](const std::string& line) { std::fprintf(stderr, "[transitions] %s\n", line.c_str()); };
   run.db_path = data::ensure_database(transition_database_spec(o), o.data_dir, search::exact_knn, progress);
   run.db = data::load_database(run.db_path, false);
-  const TransitionConfig cfg = transition_config(o);
   run.runner = std::make_unique<TransitionRunner>(run.db, o.data_dir, cfg);
   if (!o.quiet)
     std::fprintf(stderr, "[transitions] database %s: %lld DeepMimic rows of %lld, d = %lld\n", run.db_path.c_str(),
@@ -301,7 +303,9 @@ TransitionConfig transition_config(const TransitionRunOptions& a) {
   cfg.external_budget = a.external_budget;
   cfg.dock_playing = a.dock_playing;
   cfg.offset_blend = a.offset_blend;
+  cfg.blend_velocity = a.blend_velocity;
   cfg.window = a.window;
+  for (const auto& [assignment, source] : a.set) set_tunable(cfg, assignment, source);
   if (a.handoff_dist) cfg.handoff_dist = cfg.docking_handoff_dist = *a.handoff_dist;  // a given distance serves both
   cfg.handoff_search_hz = a.handoff_hz;
   return cfg;

@@ -35,11 +35,15 @@ struct TransitionRunOptions {
   bool resume = false;
   bool dock_playing = false;
   bool offset_blend = true;
+  bool blend_velocity = true;         ///< TransitionConfig::blend_velocity
   int window = 1;
   double velocity_weight = 0.0;       ///< > 0: the database (and so the query) gets velocity features
   double keyframe_tau = 0.0;          ///< > 0: a keyframe-reduced database (the seed's data reduction)
   std::optional<double> handoff_dist; ///< unset: the config's default (TransitionConfig::handoff_dist_used)
   double handoff_hz = TransitionConfig{}.handoff_search_hz;
+  /// Tunables (tunables.h) as "NAME=VALUE", each with where it came from (an option or a config file),
+  /// applied in order after the defaults and before handoff_dist.
+  std::vector<std::pair<std::string, std::string>> set;
   std::string data_dir;               ///< the resolved mocap data directory
   bool quiet = false;
   nlohmann::json environment;         ///< recorded as summary.json's "environment"

@@ -90,6 +90,9 @@ struct TransitionConfig {
   /// Blend by decaying the sim-to-clip offset over the playing clip (true) or by slerping the frozen
   /// last simulated pose into the playing clip (false, the original blend).
   bool offset_blend = true;
+  /// The offset blend carries the ragdoll's velocity at the hand-back into the decay (OffsetDecay,
+  /// inertialization) instead of starting from the clip's.
+  bool blend_velocity = true;
   double playback_after = 0.5;   ///< s of mocap after the blend (scored for skate, shown in traces)
   /// Foot locks during the blend (two-bone IK keeps a foot the clip has planted where it is shown);
   /// a lock lasts until the clip lifts the foot, then its offset fades out over foot_lock_release_s of the clip having that foot in the air.

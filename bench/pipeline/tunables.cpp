@@ -1,0 +1,74 @@
+#include "bench/pipeline/tunables.h"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace posebench::pipeline {
+
+namespace {
+#define POSEBENCH_FIELD(expr) [](TransitionConfig& c) -> double& { return c.expr; }
+}  // namespace
+
+const std::vector<Tunable>& tunables() {
+  static const std::vector<Tunable> table = {
+      {"handoff_dist", "feature units", "hand off at the first search whose match is this close (no docking)", 0, 100, POSEBENCH_FIELD(handoff_dist)},
+      {"docking_handoff_dist", "feature units", "the same with --docking", 0, 100, POSEBENCH_FIELD(docking_handoff_dist)},
+      {"handoff_min_time", "s", "no hand-off earlier than this after the impact", 0, 10, POSEBENCH_FIELD(handoff_min_time)},
+      {"reaction_time", "s", "a still-balanced body is handed off at the latest this long after the impact", 0, 10, POSEBENCH_FIELD(reaction_time)},
+      {"settle_time", "s", "the settle controller's time budget", 0, 10, POSEBENCH_FIELD(settle_time)},
+      {"settle_patience", "s", "settling ends after this long without getting closer", 0, 10, POSEBENCH_FIELD(settle_patience)},
+      {"settle_tolerance_cm", "cm", "settling ends once this close to the matched frame", 0, 100, POSEBENCH_FIELD(settle_tolerance_cm)},
+      {"blend_time", "s", "the blend from the settled pose into mocap", 1.0 / 60.0, 5, POSEBENCH_FIELD(blend_time)},
+      {"docking_kf", "1/s²", "docking spring stiffness (--docking)", 0, 1e4, POSEBENCH_FIELD(docking_gains.kf)},
+      {"docking_bf", "1/s", "docking spring damping (--docking)", 0, 1e3, POSEBENCH_FIELD(docking_gains.bf)},
+      {"assist_kf", "1/s²", "root assistance stiffness while tracking", 0, 1e4, POSEBENCH_FIELD(assist_gains.kf)},
+      {"assist_bf", "1/s", "root assistance damping while tracking", 0, 1e3, POSEBENCH_FIELD(assist_gains.bf)},
+      {"assist_release_cp_m", "m", "the assistance lets go while the capture point is this far from the clip's", 0, 10, POSEBENCH_FIELD(assist_release_cp_m)},
+      {"capture_point_persist_s", "s", "how long the capture-point test must fail before it is a fall", 0, 10, POSEBENCH_FIELD(capture_point_persist_s)},
+      {"tracking_scale", "", "PD gain scale while tracking the clip after the impact", 0, 100, POSEBENCH_FIELD(tracking_scale)},
+      {"foot_lock_release_s", "s", "a released foot lock's offset fades over this much clip time in the air", 1.0 / 60.0, 5, POSEBENCH_FIELD(foot_lock_release_s)},
+  };
+  return table;
+}
+
+#undef POSEBENCH_FIELD
+
+void set_tunable(TransitionConfig& cfg, const std::string& name, double value) {
+  for (const Tunable& t : tunables()) {
+    if (name != t.name) continue;
+    if (!std::isfinite(value) || value < t.min || value > t.max)
+      throw std::runtime_error("transitions: tunable " + name + " must be a finite number in [" + std::to_string(t.min) +
+                               ", " + std::to_string(t.max) + "] (got " + std::to_string(value) + ")");
+    t.ref(cfg) = value;
+    return;
+  }
+  std::string known;
+  for (const Tunable& t : tunables()) known += (known.empty() ? "" : ", ") + std::string(t.name);
+  throw std::runtime_error("transitions: unknown tunable \"" + name + "\" (known: " + known + ")");
+}
+
+void set_tunable(TransitionConfig& cfg, const std::string& assignment, const std::string& what) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw std::runtime_error("transitions: " + what + ": expected NAME=VALUE, got \"" + assignment + "\"");
+  const std::string name = assignment.substr(0, eq), text = assignment.substr(eq + 1);
+  std::size_t used = 0;
+  double value = NAN;
+  try {
+    value = std::stod(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != text.size())
+    throw std::runtime_error("transitions: " + what + ": " + name + " needs a number, got \"" + text + "\"");
+  set_tunable(cfg, name, value);
+}
+
+nlohmann::json tunables_json(const TransitionConfig& cfg) {
+  TransitionConfig c = cfg;
+  nlohmann::json out = nlohmann::json::object();
+  for (const Tunable& t : tunables()) out[t.name] = t.ref(c);
+  return out;
+}
+
+}  // namespace posebench::pipeline
