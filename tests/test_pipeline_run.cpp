@@ -129,7 +129,68 @@ TEST(PipelineRun, BadOptionsFailBeforeAnyWork) {
   o = small_run(dir);
   o.methods = {"no_such_method"};
   EXPECT_ANY_THROW(run_transitions(o));
+  const auto refused = [&](TransitionRunOptions bad, const std::string& names) {
+    try {
+      run_transitions(bad);
+      ADD_FAILURE() << names << ": accepted";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(names), std::string::npos) << e.what();
+    }
+  };
+  o = small_run(dir);
+  o.handoff = "sometimes";
+  refused(o, "--handoff");
+  o = small_run(dir);
+  o.characters = 0;
+  refused(o, "--characters");
+  o = small_run(dir);
+  o.frame_budget_us = 0;
+  refused(o, "--frame-budget-us");
+  o = small_run(dir);
+  o.latency_us = {{"hnswlib", 3.0}};
+  refused(o, "hnswlib");
+  o = small_run(dir);
+  o.set = {{"blend_time=-1", "--set"}};
+  refused(o, "blend_time");
+  o = small_run(dir);
+  o.set = {{"max_jerk_ratio=9", "--set"}};  // a success threshold is not a tunable
+  refused(o, "unknown tunable");
   EXPECT_FALSE(fs::exists(dir.path / "out" / "summary.json"));
+}
+
+TEST(PipelineRun, InLoopAndSharedHandOffsAgreeForExactMethodsOnTime) {
+  TempDir dir("posebench_pipeline_run_modes");
+  TransitionRunOptions o = small_run(dir);
+  o.scenarios = 4;
+  o.traces = 0;
+  o.latency_us = {{"brute", 0.0}, {"kdtree", 0.0}};
+  o.handoff = "in-loop";
+  const nlohmann::json in_loop = run_transitions(o);
+  o.handoff = "shared";
+  o.out = (dir.path / "shared").string();
+  const nlohmann::json shared = run_transitions(o);
+  const auto strip = [](nlohmann::json r) {
+    r.erase("latency_us");  // the timed search's wall time
+    return r;
+  };
+  ASSERT_EQ(in_loop["scenarios"].size(), shared["scenarios"].size());
+  for (std::size_t i = 0; i < shared["scenarios"].size(); ++i)
+    EXPECT_EQ(strip(in_loop["scenarios"][i]), strip(shared["scenarios"][i])) << i;
+  EXPECT_EQ(in_loop["streams"]["sha256"], shared["streams"]["sha256"]);
+  EXPECT_EQ(in_loop["config"]["latency_us"]["kdtree"].get<double>(), 0.0);
+  // Charged latency: kdtree a frame late changes its own records only, and resume keeps the charge.
+  o.handoff = "in-loop";
+  o.latency_us = {{"brute", 0.0}, {"kdtree", 40.0}};
+  o.out = (dir.path / "late").string();
+  const nlohmann::json late = run_transitions(o);
+  EXPECT_EQ(late["config"]["delay_frames"]["kdtree"].get<int>(), 1);
+  for (const auto& r : late["scenarios"])
+    EXPECT_EQ(r["handoff_delay_frames"].get<int>(), r["method"] == "brute" ? 0 : 1) << r["method"];
+  o.latency_us.clear();  // measured now, were it not for the run's own latency.json
+  o.resume = true;
+  const nlohmann::json resumed = run_transitions(o);
+  EXPECT_EQ(resumed["timing"]["resumed_scenarios"].get<int>(), 4);
+  EXPECT_EQ(resumed["config"]["latency_us"], late["config"]["latency_us"]);
 }
 
 TEST(PipelineScores, AddingAScoreIsOneRowInTheTable) {

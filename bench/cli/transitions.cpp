@@ -10,6 +10,7 @@
 
 #include "bench/cli/command.h"
 #include "bench/harness/environment.h"
+#include "bench/pipeline/loop_latency.h"
 #include "bench/pipeline/transition_run.h"
 #include "bench/pipeline/tunables.h"
 #include "datasets_tools/data_dir.h"
@@ -22,7 +23,8 @@ struct TransitionArgs {
   std::string config;
   std::string methods, kinds;  // comma-separated; commas inside parentheses belong to a spec
   bool no_assist = false, frozen_blend = false, no_blend_velocity = false;
-  std::vector<std::string> set;  // --set NAME=VALUE
+  std::vector<std::string> set;         // --set NAME=VALUE
+  std::vector<std::string> latencies;   // --latency-us SPEC=L
   pipeline::TransitionRunOptions run;
 };
 
@@ -80,6 +82,9 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
                  for (const auto& [name, value] : v.items())
                    o.set.emplace_back(name + "=" + value.dump(), a.config + ": \"set\"");
                }}},
+      {"handoff", {"--handoff", [&](const nlohmann::json& v) { o.handoff = v.get<std::string>(); }}},
+      {"characters", {"--characters", [&](const nlohmann::json& v) { o.characters = v.get<int>(); }}},
+      {"frame_budget_us", {"--frame-budget-us", [&](const nlohmann::json& v) { o.frame_budget_us = v.get<double>(); }}},
       {"handoff_search_hz", {"--handoff-hz", [&](const nlohmann::json& v) { o.handoff_hz = v.get<double>(); }}}};
   for (const auto& [k, v] : j.items()) {
     const auto it = keys.find(k);
@@ -96,6 +101,7 @@ void run(TransitionArgs& a) {
   pipeline::TransitionRunOptions& o = a.run;
   o.methods = split_specs(a.methods);
   for (const auto& s : a.set) o.set.emplace_back(s, "--set");
+  for (const auto& l : a.latencies) pipeline::parse_latency_assignment(l, "--latency-us", o.latency_us);
   o.kinds = split_specs(a.kinds);
   o.assist = !a.no_assist;
   o.offset_blend = !a.frozen_blend;
@@ -148,6 +154,19 @@ void add_options(CLI::App* c, TransitionArgs& a) {
   c->add_option("--handoff-dist", o.handoff_dist, handoff_help);
   c->add_option("--handoff-hz", o.handoff_hz, "rate of the exact searches while simulating (0: no early hand-off)")
       ->capture_default_str();
+  c->add_option("--handoff", o.handoff,
+                "who answers the hand-off searches: in-loop (the method under test, its latency charged in frames) "
+                "or shared (brute decides one hand-off for every method, on time)")
+      ->capture_default_str();
+  c->add_option("--characters", o.characters, "characters sharing the per-frame search budget (in-loop)")->capture_default_str();
+  c->add_option("--frame-budget-us", o.frame_budget_us,
+                "search budget per 60 Hz frame, shared by the characters (µs); a search of latency L answers "
+                "ceil(L / (budget / characters)) frames after it is asked")
+      ->capture_default_str();
+  c->add_option("--latency-us", a.latencies,
+                "fix a method's charged latency instead of measuring it (repeatable; µs), e.g. kdtree=12 or "
+                "\"bbd(eps=0.2)=40\": reproduces a run of another machine")
+      ->type_name("SPEC=L");
   std::string tunable_help = "change a tunable default (repeatable); NAME is one of:";
   for (const auto& t : pipeline::tunables())
     tunable_help += std::string("\n  ") + t.name + " (" + (*t.unit ? t.unit : "factor") + "): " + t.help;

@@ -43,8 +43,9 @@ std::pair<int, Vector3d> impulse_of(const TransitionContext& ctx, const Scenario
 // and once per trace frame decide() takes the decisions: loss of balance, rest, and the request.
 class HandoffSim {
  public:
-  HandoffSim(const TransitionContext& ctx, const Scenario& s, Handoff& out)
-      : ctx_(ctx), cfg_(ctx.config), s_(s), player_(ctx.player(s.clip)), out_(out), r_(ctx.character, cfg_.ragdoll) {
+  HandoffSim(const TransitionContext& ctx, const Scenario& s, const HandoffSearch& search, Handoff& out)
+      : ctx_(ctx), cfg_(ctx.config), s_(s), player_(ctx.player(s.clip)), search_(search), out_(out),
+        r_(ctx.character, cfg_.ragdoll) {
     t0_ = std::clamp(s.impact_time_s, 0.0, player_.duration());
     if (s.hold) held_ = held_pose(ctx, player_, t0_);
     h_ = player_.clip().frame_time;
@@ -56,6 +57,10 @@ class HandoffSim {
   void place_at_impact();
   bool decide(long long step, double t, const BalanceState& bal, const PoseTarget& target);
   bool close_match(long long step, double t);
+  std::vector<float> query_now() const;
+  double search_distance(const std::vector<float>& q) const {
+    return search_.distance ? search_.distance(q) : exact_best(ctx_, q);
+  }
   void fall_control(const PdController& pd, double t);
   void track(const PdController& pd, const PoseTarget& target, const BalanceState& bal, const data::WorldPose& ref_pose,
              const data::WorldPose& ref_before, const data::WorldPose& ref_after);
@@ -65,6 +70,7 @@ class HandoffSim {
   const TransitionConfig& cfg_;
   const Scenario& s_;
   const ClipPlayer& player_;
+  const HandoffSearch& search_;
   Handoff& out_;
   Ragdoll r_;
   HeldPose held_;
@@ -79,7 +85,21 @@ class HandoffSim {
   bool searched_last_ = false, fell_ = false, landed_ = false;
   double fall_at_ = 0, rest_for_ = 0, cp_out_for_ = 0;
   PoseTarget frozen_;  // the targets at fall onset
+  // A search whose answer has not arrived yet: the step it arrives at, the pose asked about, and
+  // whether the answer is close enough to hand off.
+  struct InFlight {
+    long long arrives = 0;
+    std::vector<float> query;
+    bool close = false;
+  };
+  std::optional<InFlight> in_flight_, request_;  // a 30 Hz search; the hand-off request's
+  std::optional<std::vector<float>> decided_query_;  // the pose the deciding answer was asked about
 };
+
+// The pose searched now (a window of the stream's last poses when window > 1).
+std::vector<float> HandoffSim::query_now() const {
+  return cfg_.window > 1 ? window_query(ctx_, out_.stream) : features_of(ctx_, r_);
+}
 
 // Lead-in mocap for the trace (and the lowest point the data itself reaches there).
 void HandoffSim::lead_in() {
@@ -183,6 +203,7 @@ bool HandoffSim::decide(long long step, double t, const BalanceState& bal, const
   }
   rest_for_ = r_.kinetic_energy() < cfg_.rest_energy_j ? rest_for_ + per_frame * dt : 0.0;
   const bool close = close_match(step, t);
+  if (request_) return step >= request_->arrives;  // the request is out: hand off when it answers
   // Not while the capture-point test is failing: a body still deciding whether it falls is
   // handed off once it has caught itself, or falls.
   const bool asap = !fell_ && t >= cfg_.reaction_time && cp_out_for_ == 0.0;
@@ -190,23 +211,43 @@ bool HandoffSim::decide(long long step, double t, const BalanceState& bal, const
   out_.rest_detected = rested;
   if (close || asap || rested || t >= cfg_.max_fall_time) {
     out_.reason = close ? "close match" : asap ? "reaction time" : rested ? "rest" : "time cap";
-    return true;
+    out_.delay_frames = search_.delay_frames;
+    if (close || search_.delay_frames <= 0) return true;
+    // The request's own search (it replaces one still out): the simulation runs on until it answers.
+    in_flight_.reset();
+    request_ = InFlight{step + static_cast<long long>(search_.delay_frames) * per_frame_, query_now(), false};
+    decided_query_ = request_->query;
   }
   return false;
 }
 
-// The exact search at handoff_search_hz: the pose joins the stream, and from handoff_min_time on a
-// match within handoff_dist_used() is a hand-off.
+// The searches at handoff_search_hz: the pose joins the stream, and from handoff_min_time on the
+// searcher is asked (when no search of its is out); an answer within handoff_dist_used() is a
+// hand-off once it arrives. True: an answer that hands off arrived now.
 bool HandoffSim::close_match(long long step, double t) {
   searched_last_ = false;
-  if (search_every_ <= 0 || step % search_every_ != 0) return false;
+  bool arrived_close = false;
+  if (in_flight_ && step >= in_flight_->arrives) {
+    arrived_close = in_flight_->close;
+    if (arrived_close) decided_query_ = in_flight_->query;
+    in_flight_.reset();
+  }
+  if (search_every_ <= 0 || step % search_every_ != 0) return arrived_close;
   const std::vector<float> q = features_of(ctx_, r_);
   out_.stream.insert(out_.stream.end(), q.begin(), q.end());
   searched_last_ = true;
-  if (t < cfg_.handoff_min_time - 1e-9) return false;
+  if (arrived_close || in_flight_ || request_ || t < cfg_.handoff_min_time - 1e-9) return arrived_close;
   bool finite = true;
   for (float v : q) finite = finite && std::isfinite(v);
-  return finite && exact_best(ctx_, cfg_.window > 1 ? window_query(ctx_, out_.stream) : q) <= cfg_.handoff_dist_used();
+  if (!finite) return false;
+  InFlight asked{step + static_cast<long long>(search_.delay_frames) * per_frame_, query_now(), false};
+  asked.close = search_distance(asked.query) <= cfg_.handoff_dist_used();
+  if (search_.delay_frames > 0) {
+    in_flight_ = std::move(asked);
+    return false;
+  }
+  if (asked.close) decided_query_ = std::move(asked.query);
+  return decided_query_.has_value();
 }
 
 // Targets frozen at the onset, blending into a protective crouch; the arms reach for the ground.
@@ -253,9 +294,9 @@ void HandoffSim::conclude() {
   out_.cpu_s = static_cast<double>(std::clock() - cpu0_) / CLOCKS_PER_SEC;
   if (!out_.failure.empty()) return;
   out_.state = r_.link_states();
-  out_.query = features_of(ctx_, r_);
-  if (!searched_last_) out_.stream.insert(out_.stream.end(), out_.query.begin(), out_.query.end());
-  if (cfg_.window > 1) out_.query = window_query(ctx_, out_.stream);
+  const std::vector<float> now = features_of(ctx_, r_);
+  if (!searched_last_) out_.stream.insert(out_.stream.end(), now.begin(), now.end());
+  out_.query = decided_query_ ? *decided_query_ : cfg_.window > 1 ? window_query(ctx_, out_.stream) : now;
   for (float v : out_.query)
     if (!std::isfinite(v)) {
       out_.failure = "non-finite query features";
@@ -266,9 +307,9 @@ void HandoffSim::conclude() {
 
 }  // namespace
 
-Handoff simulate_to_handoff(const TransitionContext& ctx, const Scenario& s) {
+Handoff simulate_to_handoff(const TransitionContext& ctx, const Scenario& s, const HandoffSearch& search) {
   Handoff out;
-  HandoffSim sim(ctx, s, out);
+  HandoffSim sim(ctx, s, search, out);
   sim.run();
   return out;
 }

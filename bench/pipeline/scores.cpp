@@ -92,6 +92,7 @@ nlohmann::json record_json(const ScenarioResult& r, const ScoreTable& table) {
                       {"penetration_all_cm", num_or_null(r.penetration_all_cm)},
                       {"handoff_reason", r.handoff_reason},
                       {"handoff_exact_dist", num_or_null(r.handoff_exact_dist)},
+                      {"handoff_delay_frames", r.handoff_delay_frames},
                       {"settled", r.settled},
                       {"kind", r.scenario.kind},
                       {"hold", r.scenario.hold},

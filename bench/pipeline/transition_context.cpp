@@ -155,19 +155,27 @@ std::vector<float> window_query(const TransitionContext& ctx, const std::vector<
   return q;
 }
 
-double exact_best(const TransitionContext& ctx, const std::vector<float>& q) {
-  const int dim = ctx.dim;
-  double best = std::numeric_limits<double>::infinity();
-  for (std::size_t r = 0; r < ctx.row_db.size(); ++r) {
-    const float* p = ctx.rows.data() + r * dim;
-    double s = 0;
-    for (int c = 0; c < dim; ++c) {
-      const double d = static_cast<double>(p[c]) - q[c];
-      s += d * d;
-    }
-    best = std::min(best, s);
+namespace {
+double squared_row_distance(const TransitionContext& ctx, const std::vector<float>& q, std::size_t r) {
+  const float* p = ctx.rows.data() + r * static_cast<std::size_t>(ctx.dim);
+  double s = 0;
+  for (int c = 0; c < ctx.dim; ++c) {
+    const double d = static_cast<double>(p[c]) - q[c];
+    s += d * d;
   }
+  return s;
+}
+}  // namespace
+
+double exact_best(const TransitionContext& ctx, const std::vector<float>& q) {
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t r = 0; r < ctx.row_db.size(); ++r) best = std::min(best, squared_row_distance(ctx, q, r));
   return std::sqrt(best);
+}
+
+double row_distance(const TransitionContext& ctx, const std::vector<float>& q, std::int64_t row) {
+  if (row < 0 || static_cast<std::size_t>(row) >= ctx.row_db.size()) return NAN;
+  return std::sqrt(squared_row_distance(ctx, q, static_cast<std::size_t>(row)));
 }
 
 }  // namespace posebench::pipeline

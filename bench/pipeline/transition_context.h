@@ -81,5 +81,8 @@ std::vector<float> features_of(const TransitionContext& ctx, const Ragdoll& r);
 std::vector<float> window_query(const TransitionContext& ctx, const std::vector<float>& stream);
 /// Brute force's distance from `q` (dim floats) to its nearest searched row (feature units).
 double exact_best(const TransitionContext& ctx, const std::vector<float>& q);
+/// Distance from `q` to searched row `row`, computed as exact_best computes it (so the nearest row's is
+/// exact_best's, bit for bit); NaN for a row out of range.
+double row_distance(const TransitionContext& ctx, const std::vector<float>& q, std::int64_t row);
 
 }  // namespace posebench::pipeline

@@ -1,4 +1,3 @@
-#include "bench/pipeline/tunables.h"
 #include "bench/pipeline/transition_run.h"
 
 #include <algorithm>
@@ -7,12 +6,14 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "bench/pipeline/loop_latency.h"
 #include "bench/pipeline/rank_method.h"
 #include "bench/pipeline/scenarios.h"
 #include "bench/pipeline/scores.h"
 #include "bench/pipeline/transition_store.h"
 #include "bench/pipeline/transition_summary.h"
 #include "bench/pipeline/transitions.h"
+#include "bench/pipeline/tunables.h"
 #include "datasets_tools/sha256.h"
 #include "search/brute.h"
 #include "search/registry.h"
@@ -43,6 +44,8 @@ struct Run {
   data::PoseDatabase db;
   std::unique_ptr<TransitionRunner> runner;
   std::vector<MethodUnderTest> methods;
+  std::vector<double> latency_us;  // per method: charged in-loop (fixed, recorded or measured)
+  std::vector<int> delay_frames;   // per method: its hand-off searches' delay (0 in shared mode)
   std::vector<Scenario> scenarios;
   nlohmann::json config;
   std::string fingerprint;
@@ -92,6 +95,16 @@ void check_numbers(const TransitionRunOptions& o) {
   finite_non_negative(o.handoff_hz, "--handoff-hz");
   finite_non_negative(o.velocity_weight, "--velocity-weight");
   finite_non_negative(o.keyframe_tau, "--keyframe-tau");
+  if (o.handoff != "in-loop" && o.handoff != "shared")
+    throw std::runtime_error("transitions: --handoff must be in-loop or shared (got \"" + o.handoff + "\")");
+  if (o.characters < 1 || o.characters > 1000000)
+    throw std::runtime_error("transitions: --characters must be in [1, 1000000] (got " + std::to_string(o.characters) + ")");
+  if (!std::isfinite(o.frame_budget_us) || o.frame_budget_us <= 0)
+    throw std::runtime_error("transitions: --frame-budget-us must be a finite number > 0 (got " +
+                             std::to_string(o.frame_budget_us) + ")");
+  for (const auto& [spec, l] : o.latency_us)
+    if (!std::isfinite(l) || l < 0)
+      throw std::runtime_error("transitions: --latency-us " + spec + " must be finite and >= 0 (got " + std::to_string(l) + ")");
 }
 
 // The run's settings as summary.json records them.
@@ -109,7 +122,8 @@ nlohmann::json config_json(const TransitionRunOptions& a, const TransitionConfig
           {"handoff_search_hz", cfg.handoff_search_hz}, {"handoff_min_time", cfg.handoff_min_time},
           {"handoff_dist", cfg.handoff_dist_used()}, {"reaction_time", cfg.reaction_time},
           {"capture_point_persist_s", cfg.capture_point_persist_s}, {"assist_release_cp_m", cfg.assist_release_cp_m}, {"settle_patience", cfg.settle_patience},
-          {"tunables", tunables_json(cfg)}, {"methods", specs},
+          {"tunables", tunables_json(cfg)}, {"methods", specs}, {"handoff", a.handoff},
+          {"characters", a.characters}, {"frame_budget_us", a.frame_budget_us},
           {"success", {{"residual_cm", cfg.success_residual_cm}, {"skate_cm", cfg.max_skate_cm},
                        {"jerk_ratio", cfg.max_jerk_ratio}, {"penetration_cm", cfg.max_penetration_cm},
                        {"jerk_floor", cfg.jerk_floor}}}};
@@ -122,6 +136,29 @@ std::string record_fingerprint(nlohmann::json shaping, const TransitionRunOption
   shaping["dataset"] = {{"name", a.dataset}, {"features_sha256", db.manifest.value("features_sha256", "")},
                         {"rate", a.rate}};
   return data::sha256_hex(shaping.dump());
+}
+
+// Each method's latency, charged in-loop: fixed by --latency-us, else the one an interrupted run in the
+// same folder recorded (--resume), else measured now; and the frames its searches take to answer.
+void charge_latencies(Run& run) {
+  const TransitionRunOptions& o = run.o;
+  for (const auto& [spec, l] : o.latency_us)
+    if (std::find(run.specs.begin(), run.specs.end(), spec) == run.specs.end())
+      throw std::runtime_error("transitions: --latency-us names " + spec + ", which is not among the methods run");
+  const nlohmann::json recorded = o.resume ? TransitionStore::recorded_latencies(o.out) : nlohmann::json(nullptr);
+  for (std::size_t m = 0; m < run.specs.size(); ++m) {
+    const std::string& spec = run.specs[m];
+    double l = NAN;
+    if (const auto it = o.latency_us.find(spec); it != o.latency_us.end()) l = it->second;
+    else if (recorded.is_object() && recorded.contains(spec) && recorded[spec].is_number()) l = recorded[spec].get<double>();
+    else if (o.handoff == "in-loop") l = measure_latency_us(run.methods[m], run.runner->rows());
+    else l = 0;
+    run.latency_us.push_back(l);
+    run.delay_frames.push_back(o.handoff == "in-loop" ? delay_frames(l, o.frame_budget_us, o.characters) : 0);
+    if (!o.quiet && o.handoff == "in-loop")
+      std::fprintf(stderr, "[transitions] %s: %.1f us per search, %d frame(s) late for %d character(s) in %.0f us\n",
+                   spec.c_str(), l, run.delay_frames.back(), o.characters, o.frame_budget_us);
+  }
 }
 
 // Options checked, database built or found, methods built, scenarios drawn, fingerprint taken.
@@ -147,30 +184,55 @@ void prepare(Run& run) {
     run.methods.push_back(run.runner->make_method(s));
     if (!o.quiet) std::fprintf(stderr, "[transitions] built %s in %.3f s\n", s.c_str(), run.methods.back().build_s);
   }
+  charge_latencies(run);
   run.scenarios = make_scenarios(run.kinds, o.scenarios, o.seed);
   run.config = config_json(o, cfg, run.runner->body_mass(), run.scenarios.size(), run.kind_names, run.specs);
+  nlohmann::json lat = nlohmann::json::object(), delay = nlohmann::json::object();
+  for (std::size_t m = 0; m < run.specs.size(); ++m) {
+    lat[run.specs[m]] = run.latency_us[m];
+    delay[run.specs[m]] = run.delay_frames[m];
+  }
+  run.config["latency_us"] = lat;  // in the fingerprint: --resume charges the recorded ones
+  run.config["delay_frames"] = delay;
   run.fingerprint = record_fingerprint(run.config, o, run.db);
 }
 
-// Simulates one scenario to its hand-off, then every method from that state; stores the trajectory and,
+// The impact to the hand-off, its searches answered by `search`; an error becomes the hand-off's failure.
+Handoff simulate_handoff(Run& run, const Scenario& sc, const HandoffSearch& search) {
+  Handoff h;
+  const auto ts = Clock::now();
+  try {
+    h = run.runner->simulate_to_handoff(sc, search);
+  } catch (const std::exception& e) {
+    h.failure = std::string("scenario error: ") + e.what();
+  }
+  run.t.sim_wall += seconds_since(ts);
+  run.t.sim_seconds += h.sim_seconds;
+  run.t.sim_cpu += h.cpu_s;
+  return h;
+}
+
+// Simulates one scenario to its hand-off (once, brute deciding, in shared mode; once per method, each
+// deciding its own, in-loop), then every method from its hand-off; stores the trajectory (brute's) and,
 // after it, the record that vouches for it. Returns the record; `stream` gets the trajectory.
 nlohmann::json simulate_scenario(Run& run, const Scenario& sc, bool traced, const TransitionStore& store,
                                  std::vector<float>& stream) {
   Totals& t = run.t;
-  Handoff h;
-  const auto ts = Clock::now();
-  try {
-    h = run.runner->simulate_to_handoff(sc);
-  } catch (const std::exception& e) {
-    h.failure = std::string("scenario error: ") + e.what();
-  }
-  t.sim_wall += seconds_since(ts);
-  t.sim_seconds += h.sim_seconds;
-  t.sim_cpu += h.cpu_s;
+  const bool in_loop = run.o.handoff == "in-loop";
+  const std::size_t brute = static_cast<std::size_t>(std::find(run.specs.begin(), run.specs.end(), "brute") - run.specs.begin());
+  std::vector<Handoff> handoffs;
+  if (in_loop)
+    for (std::size_t m = 0; m < run.methods.size(); ++m)
+      handoffs.push_back(simulate_handoff(run, sc, run.runner->in_loop_search(run.methods[m], run.delay_frames[m])));
+  else
+    handoffs.push_back(simulate_handoff(run, sc, {}));
+  const Handoff& kept = handoffs[in_loop ? brute : 0];  // the trajectory and query the files keep: brute's
   nlohmann::json rec = {{"schema_version", 2}, {"kind", "transition-record"}, {"fingerprint", run.fingerprint},
                         {"scenario_id", sc.id}, {"records", nlohmann::json::array()},
-                        {"handoff_query", h.failure.empty() ? nlohmann::json(h.query) : nlohmann::json(nullptr)}};
-  for (const auto& method : run.methods) {
+                        {"handoff_query", kept.failure.empty() ? nlohmann::json(kept.query) : nlohmann::json(nullptr)}};
+  for (std::size_t m = 0; m < run.methods.size(); ++m) {
+    const MethodUnderTest& method = run.methods[m];
+    const Handoff& h = handoffs[in_loop ? m : 0];
     ScenarioResult r;
     const auto tm = Clock::now();
     try {
@@ -187,7 +249,7 @@ nlohmann::json simulate_scenario(Run& run, const Scenario& sc, bool traced, cons
     if (traced) store.write_trace(method.spec, sc.id, with_traits(trace_json(r, run.runner->config().fps), method.spec));
     rec["records"].push_back(r.to_json());
   }
-  stream = h.stream;
+  stream = kept.stream;
   store.write_scenario(sc.id, rec, stream, run.db.dim());
   return rec;
 }
@@ -325,6 +387,7 @@ nlohmann::json run_transitions(const TransitionRunOptions& o) {
   Run run{o};
   prepare(run);
   const TransitionStore store(o.out, o.resume, o.quiet);
+  store.write_latencies(run.config["latency_us"]);
   const auto t0 = Clock::now();
   run_scenarios(run, store, t0);
   std::vector<bool> exact;

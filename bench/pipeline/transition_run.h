@@ -9,6 +9,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -44,6 +45,12 @@ struct TransitionRunOptions {
   /// Tunables (tunables.h) as "NAME=VALUE", each with where it came from (an option or a config file),
   /// applied in order after the defaults and before handoff_dist.
   std::vector<std::pair<std::string, std::string>> set;
+  /// "in-loop": the method under test answers the hand-off searches, its latency charged in frames;
+  /// "shared": brute decides one hand-off every method finishes from (on time).
+  std::string handoff = "in-loop";
+  int characters = 1;                 ///< characters sharing the per-frame search budget
+  double frame_budget_us = 1000.0;    ///< search budget per 60 Hz frame, shared by the characters (µs)
+  std::map<std::string, double> latency_us;  ///< fixed latencies by spec (µs); the others are measured
   std::string data_dir;               ///< the resolved mocap data directory
   bool quiet = false;
   nlohmann::json environment;         ///< recorded as summary.json's "environment"

@@ -91,4 +91,17 @@ void TransitionStore::write_query_files(const std::vector<float>& stream_rows, c
 
 void TransitionStore::write_summary(const nlohmann::json& doc) const { write_json(out_ / "summary.json", doc); }
 
+void TransitionStore::write_latencies(const nlohmann::json& latencies) const { write_json(out_ / "latency.json", latencies); }
+
+nlohmann::json TransitionStore::recorded_latencies(const fs::path& out) {
+  std::ifstream f(out / "latency.json");
+  if (!f) return nullptr;
+  try {
+    nlohmann::json j = nlohmann::json::parse(f);
+    return j.is_object() ? j : nlohmann::json(nullptr);
+  } catch (const std::exception&) {
+    return nullptr;
+  }
+}
+
 }  // namespace posebench::pipeline

@@ -37,6 +37,11 @@ class TransitionStore {
                          std::int64_t dim, const std::vector<float>& simulated_queries, std::int64_t query_dim,
                          double rate_hz, nlohmann::json& doc) const;
   void write_summary(const nlohmann::json& doc) const;
+  /// latency.json: the latencies a run charged (loop_latency.h), written before its first scenario so
+  /// that --resume charges the same ones.
+  void write_latencies(const nlohmann::json& latencies) const;
+  /// The latencies an earlier run in `out` recorded; null when there are none or they are unreadable.
+  static nlohmann::json recorded_latencies(const std::filesystem::path& out);
 
  private:
   std::filesystem::path out_;

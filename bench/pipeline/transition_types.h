@@ -198,6 +198,9 @@ struct Handoff {
   std::vector<float> query;  ///< feature row
   double exact_dist = NAN;
   std::string reason;        ///< why the hand-off happened then ("close match", "reaction time", ...)
+  /// Trace frames between the search that decided the hand-off and its answer (HandoffSearch); the
+  /// state is the one the answer arrived at, `query` the pose it was asked about.
+  int delay_frames = 0;
   /// Feature rows of the simulated trajectory at handoff_search_hz from the impact to the hand-off
   /// (row-major, d = database dim; the last row is `query`): the stream the search benchmark replays.
   std::vector<float> stream;
@@ -233,7 +236,8 @@ struct ScenarioResult {
   double float_s = NAN;  ///< body ≥ 5 cm off the ground while its target frame is within 2 cm of it
   double hold_s = NAN;   ///< root slower than 0.1 m/s (horizontal) while the clip is faster than 0.5
   std::string handoff_reason;       ///< "close match", "reaction time", "rest", "time cap"
-  double handoff_exact_dist = NAN;  ///< brute's match distance at the hand-off (shared)
+  double handoff_exact_dist = NAN;  ///< brute's match distance at the hand-off's query
+  int handoff_delay_frames = 0;     ///< trace frames the deciding search took to answer (Handoff::delay_frames)
   std::vector<std::string> failures;  ///< every success test that failed (failure_reason = the first)
   bool settled = false, success = false;
   bool fell = false;              ///< balance was lost before the transition request

@@ -31,6 +31,7 @@ ScenarioResult start_result(const Scenario& s, const Handoff& h, const MethodUnd
   res.time_to_search_s = h.time_since_impact;
   res.handoff_reason = h.reason;
   res.handoff_exact_dist = h.exact_dist;
+  res.handoff_delay_frames = h.delay_frames;
   return res;
 }
 
@@ -84,6 +85,19 @@ MethodUnderTest TransitionRunner::make_method(const std::string& spec) const {
   m.build_s = seconds_since(t0);
   if (!is_rank_spec(spec)) m.params = m.index->make_query_params(search::parse_spec(spec).query);
   return m;
+}
+
+HandoffSearch TransitionRunner::in_loop_search(const MethodUnderTest& m, int delay_frames) const {
+  const TransitionContext* ctx = ctx_.get();
+  HandoffSearch s;
+  s.delay_frames = delay_frames;
+  s.distance = [ctx, &m](const std::vector<float>& q) {
+    std::int64_t id = -1;
+    float dist = 0;
+    m.index->search(search::MatrixView{q.data(), 1, ctx->dim}, 1, &id, &dist, m.params.get(), nullptr);
+    return row_distance(*ctx, q, id);
+  };
+  return s;
 }
 
 ScenarioResult TransitionRunner::finish(const Scenario& s, const Handoff& h, const MethodUnderTest& m) const {

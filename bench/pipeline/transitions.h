@@ -59,7 +59,12 @@ class TransitionRunner {
   /// Builds `spec` over rows(): a registry spec, or rank(r=R) (rank_method.h). Unknown specs throw
   /// search::SearchError before any work.
   MethodUnderTest make_method(const std::string& spec) const;
-  Handoff simulate_to_handoff(const Scenario& s) const { return pipeline::simulate_to_handoff(*ctx_, s); }
+  Handoff simulate_to_handoff(const Scenario& s, const HandoffSearch& search = {}) const {
+    return pipeline::simulate_to_handoff(*ctx_, s, search);
+  }
+  /// `m` answering the hand-off searches (the distance to the frame it returns), `delay_frames` late.
+  /// `m` must outlive the result.
+  HandoffSearch in_loop_search(const MethodUnderTest& m, int delay_frames) const;
   Handoff handoff_from_mocap(const std::string& clip, double time) const {
     return pipeline::handoff_from_mocap(*ctx_, clip, time);
   }
