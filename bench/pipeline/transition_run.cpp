@@ -54,6 +54,11 @@ struct Run {
 
 // The method's traits from the registry travel with its trace, so the report needs no list of methods.
 nlohmann::json with_traits(nlohmann::json trace, const std::string& spec) {
+  if (is_ratio_spec(spec)) {
+    trace["exact"] = parse_ratio_spec(spec) == 0;
+    trace["guarantee"] = nullptr;
+    return trace;
+  }
   if (is_rank_spec(spec)) {
     trace["exact"] = parse_rank_spec(spec) == 1;
     trace["guarantee"] = nullptr;
@@ -67,7 +72,8 @@ nlohmann::json with_traits(nlohmann::json trace, const std::string& spec) {
 }
 
 void validate_spec(const std::string& s) {
-  if (is_rank_spec(s)) parse_rank_spec(s);
+  if (is_ratio_spec(s)) parse_ratio_spec(s);
+  else if (is_rank_spec(s)) parse_rank_spec(s);
   else search::parse_spec(s);
 }
 

@@ -30,6 +30,17 @@ double max_of(const std::vector<const nlohmann::json*>& rs, const char* key) {
   return m;
 }
 
+// The q-quantile (nearest rank) of the finite values of `key`; NaN when there are none.
+double quantile_of(const std::vector<const nlohmann::json*>& rs, const char* key, double q) {
+  std::vector<double> v;
+  for (const auto* r : rs)
+    if (const double x = num(*r, key); std::isfinite(x)) v.push_back(x);
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) ;
+  return v[std::min(v.size() - 1, i == 0 ? 0 : i - 1)];
+}
+
 nlohmann::json delta_json(const BootstrapCI& ci, int wins, int losses, int ties) {
   return {{"n", ci.n},           {"mean", num_or_null(ci.mean)}, {"ci95_lo", num_or_null(ci.lo)},
           {"ci95_hi", num_or_null(ci.hi)}, {"wins", wins}, {"losses", losses}, {"ties", ties}};
@@ -53,7 +64,11 @@ nlohmann::json summary_of(const std::vector<const nlohmann::json*>& rs,
                                                       : nlohmann::json(nullptr)},
                       {"search_latency_us_mean", num_or_null(mean_of(rs, "latency_us"))},
                       {"match_dist_mean", num_or_null(mean_of(rs, "match_dist"))},
-                      {"match_ratio_mean", num_or_null(mean_of(rs, "match_ratio"))}};
+                      {"match_ratio_mean", num_or_null(mean_of(rs, "match_ratio"))},
+                      {"match_ratio_p95", num_or_null(quantile_of(rs, "match_ratio", 0.95))},
+                      {"match_ratio_max", num_or_null(max_of(rs, "match_ratio"))},
+                      {"time_to_search_s_mean", num_or_null(mean_of(rs, "time_to_search_s"))},
+                      {"handoff_delay_frames_mean", num_or_null(mean_of(rs, "handoff_delay_frames"))}};
   for (const auto& sc : scores) {
     s[sc.name + "_mean"] = num_or_null(mean_of(rs, sc.name.c_str()));
     if (sc.summary_max) s[sc.name + "_max"] = num_or_null(max_of(rs, sc.name.c_str()));

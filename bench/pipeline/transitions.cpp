@@ -71,7 +71,11 @@ TransitionRunner::TransitionRunner(const data::PoseDatabase& db, const std::stri
 MethodUnderTest TransitionRunner::make_method(const std::string& spec) const {
   MethodUnderTest m;
   m.spec = spec;
-  if (is_rank_spec(spec)) {
+  if (is_ratio_spec(spec)) {
+    const double eps = parse_ratio_spec(spec);
+    m.index = RankIndex::ratio(eps, row_clips(), row_times_s());
+    m.exact = eps == 0;
+  } else if (is_rank_spec(spec)) {
     const int r = parse_rank_spec(spec);
     m.index = std::make_unique<RankIndex>(r, row_clips(), row_times_s());
     m.exact = r == 1;
@@ -83,7 +87,7 @@ MethodUnderTest TransitionRunner::make_method(const std::string& spec) const {
   const auto t0 = std::chrono::steady_clock::now();
   m.index->build(rows());
   m.build_s = seconds_since(t0);
-  if (!is_rank_spec(spec)) m.params = m.index->make_query_params(search::parse_spec(spec).query);
+  if (!is_ladder_spec(spec)) m.params = m.index->make_query_params(search::parse_spec(spec).query);
   return m;
 }
 

@@ -1,6 +1,6 @@
 // Mocap -> simulation -> mocap transitions (the seed talk's hybrid system) and their scores, per search
 // method: the driver. Depends only on the search interface (search/index.h, any registry spec, or the
-// pipeline's own rank(r=R) ladder in rank_method.h) and the pose database (datasets_tools/database.h).
+// pipeline's own rank(r=R) and ratio(eps=E) ladders in rank_method.h) and the pose database (datasets_tools/database.h).
 //
 // A transition's data goes through these rooms, in order (docs/transitions.md, "Where things live"):
 //   transition_types.h    the data: settings, scenarios, methods under test, the hand-off, results
@@ -56,7 +56,7 @@ class TransitionRunner {
   std::pair<int, int> row_source(std::int64_t row) const { return ctx_->row_source(row); }
   const std::string& clip_path(int clip) const { return ctx_->clip_paths[static_cast<std::size_t>(clip)]; }
 
-  /// Builds `spec` over rows(): a registry spec, or rank(r=R) (rank_method.h). Unknown specs throw
+  /// Builds `spec` over rows(): a registry spec, rank(r=R) or ratio(eps=E) (rank_method.h). Unknown specs throw
   /// search::SearchError before any work.
   MethodUnderTest make_method(const std::string& spec) const;
   Handoff simulate_to_handoff(const Scenario& s, const HandoffSearch& search = {}) const {
