@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling scaling-large streams transitions-full transitions-budget transitions-seeds hard test test-asan gate fuzz clean
+.PHONY: deps build bench scaling scaling-large streams transitions-full transitions-budget transitions-seeds transitions-ladder transitions-load hard test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -75,6 +75,39 @@ transitions-seeds: build
 	for s in $(SEEDS); do ./$(BUILD)/posebench transitions --config bench/configs/transitions.json --seed $$s \
 	  --traces 0 --resume --out results/transitions-seeds/seed$$s/transitions || exit 1; done
 	$(PY) -m reports $(foreach s,$(SEEDS),results/transitions-seeds/seed$(s)) --out reports/out-transitions-seeds
+
+# The (1+E) ladder (docs/transitions.md, "The method in the loop"): brute beside ratio(eps=E) for E = 0.05 .. 2,
+# each deciding its own hand-off in the loop with no latency charged, 200 scenarios for each of five reporting
+# seeds, pooled into the sentence the report opens its transitions section with; about 15 minutes on 2 cores
+# (more under load); --resume picks up a killed run.
+LADDER_SEEDS ?= 1000 1001 1002 1003 1004
+transitions-ladder: build
+	for s in $(LADDER_SEEDS); do ./$(BUILD)/posebench transitions --config bench/configs/transitions-ladder.json --seed $$s \
+	  --resume --out results/transitions-ladder/seed$$s/transitions || exit 1; done
+	$(PY) -m reports.transition_answer $(foreach s,$(LADDER_SEEDS),results/transitions-ladder/seed$(s)) \
+	  --out results/transitions-ladder/answer.json
+	$(PY) -m reports $(foreach s,$(LADDER_SEEDS),results/transitions-ladder/seed$(s)) --out reports/out-transitions-ladder
+
+# Characters per frame budget: the default methods in the loop with N = 1, 16, 64, 256 characters sharing a
+# 1 ms frame, and brute with unlimited time (latency 0) as the reference, for five reporting seeds. Latencies
+# are measured once (the first run) and charged to every run after it (--latency-file), so all N see the same
+# L. Roughly 40 minutes on 2 cores; --resume picks up a killed run.
+LOAD_SEEDS ?= 1000 1001 1002 1003 1004
+CHARACTERS ?= 1 16 64 256
+LOAD_OUT ?= results/transitions-load
+transitions-load: build
+	mkdir -p $(LOAD_OUT)
+	test -f $(LOAD_OUT)/latency.json || { ./$(BUILD)/posebench transitions --config bench/configs/transitions.json \
+	  --seed $(firstword $(LOAD_SEEDS)) --scenarios 1 --traces 0 --out $(LOAD_OUT)/measure/transitions && \
+	  cp $(LOAD_OUT)/measure/transitions/latency.json $(LOAD_OUT)/latency.json; }
+	for s in $(LOAD_SEEDS); do \
+	  ./$(BUILD)/posebench transitions --config bench/configs/transitions.json --seed $$s --methods brute \
+	    --latency-us brute=0 --traces 0 --resume --out $(LOAD_OUT)/seed$$s/unlimited/transitions || exit 1; \
+	  for n in $(CHARACTERS); do ./$(BUILD)/posebench transitions --config bench/configs/transitions.json --seed $$s \
+	    --characters $$n --latency-file $(LOAD_OUT)/latency.json --traces 0 --resume \
+	    --out $(LOAD_OUT)/seed$$s/n$$n/transitions || exit 1; done; done
+	$(PY) -m reports.transition_answer $(foreach s,$(LOAD_SEEDS),$(LOAD_OUT)/seed$(s)/unlimited \
+	  $(foreach n,$(CHARACTERS),$(LOAD_OUT)/seed$(s)/n$(n))) --out $(LOAD_OUT)/answer.json
 
 # The hard (cross) query sets on Bandai (docs/benchmarks.md, "Hard query sets"); not part of `bench`, which must
 # fit in 15 minutes (this takes about 10 on 2 cores). The gate carries a small cross set of its own.

@@ -11,7 +11,7 @@ import math
 import os
 
 from . import (durable, fig_accuracy, fig_filmstrip, fig_saved, fig_scaling, fig_streams, fig_tradeoff,
-               fig_transitions, interactive, metrics, tables)
+               fig_transitions, interactive, metrics, tables, transition_answer)
 from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles, series_order
 from .writers import render_html, render_markdown
@@ -50,6 +50,7 @@ class _Report:
         self.summary = res.transitions
         self.styles = Styles(series_order(res))
         self.figures, self.sections, self.not_run = [], [], list(res.missing)
+        self.answer = None  # transition_answer.answer(...) when the inputs allow it
 
     def add(self, sec_id, title, blocks):
         self.sections.append({"id": sec_id, "title": title, "blocks": blocks})
@@ -142,6 +143,11 @@ def _transitions_section(r):
     res, out_dir, styles, summary, figures, not_run = r.res, r.out_dir, r.styles, r.summary, r.figures, r.not_run
     log = r.log
     blocks = []
+    # The result a user can act on first, when the inputs hold a ladder or a load sweep.
+    ans = transition_answer.answer(res.transitions_sweep)
+    if ans:
+        blocks += [{"type": "text", "text": s} for s in ans["sentences"]]
+        r.answer = ans
     if summary is not None and (summary.get("methods") or summary.get("scenarios")):
         log("report: transition figures")
         tq = [fig_transitions.quality_vs_latency(summary, out_dir, styles),

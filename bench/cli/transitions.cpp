@@ -25,6 +25,7 @@ struct TransitionArgs {
   bool no_assist = false, frozen_blend = false, no_blend_velocity = false;
   std::vector<std::string> set;         // --set NAME=VALUE
   std::vector<std::string> latencies;   // --latency-us SPEC=L
+  std::string latency_file;             // --latency-file FILE
   pipeline::TransitionRunOptions run;
 };
 
@@ -84,6 +85,10 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
                }}},
       {"handoff", {"--handoff", [&](const nlohmann::json& v) { o.handoff = v.get<std::string>(); }}},
       {"characters", {"--characters", [&](const nlohmann::json& v) { o.characters = v.get<int>(); }}},
+      {"latency_us", {"--latency-us", [&](const nlohmann::json& v) {
+                        for (const auto& [spec, l] : v.items())
+                          pipeline::parse_latency_assignment(spec + "=" + l.dump(), a.config + ": \"latency_us\"", o.latency_us);
+                      }}},
       {"frame_budget_us", {"--frame-budget-us", [&](const nlohmann::json& v) { o.frame_budget_us = v.get<double>(); }}},
       {"handoff_search_hz", {"--handoff-hz", [&](const nlohmann::json& v) { o.handoff_hz = v.get<double>(); }}}};
   for (const auto& [k, v] : j.items()) {
@@ -101,6 +106,19 @@ void run(TransitionArgs& a) {
   pipeline::TransitionRunOptions& o = a.run;
   o.methods = split_specs(a.methods);
   for (const auto& s : a.set) o.set.emplace_back(s, "--set");
+  if (!a.latency_file.empty()) {  // first, so that --latency-us wins
+    std::ifstream f(a.latency_file);
+    if (!f) throw std::runtime_error("transitions: --latency-file: cannot open " + a.latency_file);
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(f);
+    } catch (const std::exception& e) {
+      throw std::runtime_error("transitions: --latency-file " + a.latency_file + ": malformed JSON: " + e.what());
+    }
+    if (!j.is_object()) throw std::runtime_error("transitions: --latency-file " + a.latency_file + ": expected {\"SPEC\": microseconds, ...}");
+    for (const auto& [spec, l] : j.items())
+      pipeline::parse_latency_assignment(spec + "=" + l.dump(), "--latency-file " + a.latency_file, o.latency_file_us);
+  }
   for (const auto& l : a.latencies) pipeline::parse_latency_assignment(l, "--latency-us", o.latency_us);
   o.kinds = split_specs(a.kinds);
   o.assist = !a.no_assist;
@@ -167,6 +185,9 @@ void add_options(CLI::App* c, TransitionArgs& a) {
                 "fix a method's charged latency instead of measuring it (repeatable; µs), e.g. kdtree=12 or "
                 "\"bbd(eps=0.2)=40\": reproduces a run of another machine")
       ->type_name("SPEC=L");
+  c->add_option("--latency-file", a.latency_file,
+                "charge the latencies an earlier run measured (its OUT/latency.json) for the methods it names; "
+                "--latency-us wins");
   std::string tunable_help = "change a tunable default (repeatable); NAME is one of:";
   for (const auto& t : pipeline::tunables())
     tunable_help += std::string("\n  ") + t.name + " (" + (*t.unit ? t.unit : "factor") + "): " + t.help;

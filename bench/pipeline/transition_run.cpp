@@ -144,8 +144,9 @@ std::string record_fingerprint(nlohmann::json shaping, const TransitionRunOption
   return data::sha256_hex(shaping.dump());
 }
 
-// Each method's latency, charged in-loop: fixed by --latency-us, else the one an interrupted run in the
-// same folder recorded (--resume), else measured now; and the frames its searches take to answer.
+// Each method's latency, charged in-loop: fixed by --latency-us, else --latency-file's, else the one an
+// interrupted run in the same folder recorded (--resume), else measured now; and the frames its
+// searches take to answer.
 void charge_latencies(Run& run) {
   const TransitionRunOptions& o = run.o;
   for (const auto& [spec, l] : o.latency_us)
@@ -156,6 +157,7 @@ void charge_latencies(Run& run) {
     const std::string& spec = run.specs[m];
     double l = NAN;
     if (const auto it = o.latency_us.find(spec); it != o.latency_us.end()) l = it->second;
+    else if (const auto f = o.latency_file_us.find(spec); f != o.latency_file_us.end()) l = f->second;
     else if (recorded.is_object() && recorded.contains(spec) && recorded[spec].is_number()) l = recorded[spec].get<double>();
     else if (o.handoff == "in-loop") l = measure_latency_us(run.methods[m], run.runner->rows());
     else l = 0;

@@ -51,6 +51,7 @@ struct TransitionRunOptions {
   int characters = 1;                 ///< characters sharing the per-frame search budget
   double frame_budget_us = 1000.0;    ///< search budget per 60 Hz frame, shared by the characters (µs)
   std::map<std::string, double> latency_us;  ///< fixed latencies by spec (µs); the others are measured
+  std::map<std::string, double> latency_file_us;  ///< an earlier run's (--latency-file): used for the specs it has
   std::string data_dir;               ///< the resolved mocap data directory
   bool quiet = false;
   nlohmann::json environment;         ///< recorded as summary.json's "environment"
