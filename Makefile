@@ -57,11 +57,12 @@ transitions-full: build
 
 # What the external-force budget buys: exact search (brute, kdtree) at B = 0, 0.1, 0.25, 0.5, 1 × body weight,
 # docking off and on, 200 scenarios each, and a report that draws success, falls and the external figures
-# against B (docs/transitions.md); about 6 minutes on 2 cores; --resume picks up a killed run.
+# against B (docs/transitions.md); brute decides the hand-off for both (--handoff shared: the question is the
+# external help, not the method); about 6 minutes on 2 cores; --resume picks up a killed run.
 BUDGETS ?= 0 0.1 0.25 0.5 1
 transitions-budget: build
 	for b in $(BUDGETS); do for d in "" --docking; do ./$(BUILD)/posebench transitions --config bench/configs/transitions.json \
-	  --methods brute,kdtree --external-budget $$b $$d --traces 0 --resume \
+	  --methods brute,kdtree --handoff shared --external-budget $$b $$d --traces 0 --resume \
 	  --out results/transitions-budget/b$$b$$d/transitions || exit 1; done; done
 	$(PY) -m reports $(foreach b,$(BUDGETS),results/transitions-budget/b$(b) results/transitions-budget/b$(b)--docking) \
 	  --out reports/out-transitions-budget

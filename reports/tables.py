@@ -98,15 +98,30 @@ def scaling_table(fig):
                  "b from a least-squares fit of log y on log n; '—' when only one size was run.")
 
 
+def handoff_note(summary):
+    """How the summary's hand-offs were decided, in words (older summaries: shared)."""
+    cfg = (summary or {}).get("config") or {}
+    if cfg.get("handoff") == "in-loop":
+        lat = cfg.get("latency_us") or {}
+        charged = ", ".join(f"{m} {_number(v):.3g} µs" for m, v in lat.items() if isinstance(v, (int, float)))
+        return (f"Hand-off in the loop: each method's own searches decide it, {cfg.get('characters', 1)} character(s) "
+                f"sharing {_number(cfg.get('frame_budget_us')):.4g} µs per frame (latency charged: {charged}).")
+    return "Hand-off shared: brute decides one hand-off that every method finishes from."
+
+
 def transitions_table(summary):
     scores = transition_scores(summary)
-    cols = ("n", "success_rate", "fell_rate", "latency_us_mean", "match_ratio_mean") + tuple(
-        s["name"] + "_mean" for s in scores)
-    rows = [[str(m["method"])] + [fmt(_number(m.get(c))) for c in cols] for m in method_list(summary)]
+    cols = ("n", "success_rate", "fell_rate", "latency_us_mean", "match_ratio_mean", "match_ratio_p95",
+            "time_to_search_s_mean", "handoff_delay_frames_mean") + tuple(s["name"] + "_mean" for s in scores)
+    ms = method_list(summary)
+    cols = tuple(c for c in cols if c in ("n", "success_rate", "fell_rate", "latency_us_mean", "match_ratio_mean")
+                 or any(c in m for m in ms))  # older summaries lack the in-loop columns
+    rows = [[str(m["method"])] + [fmt(_number(m.get(c))) for c in cols] for m in ms]
     units = ", ".join(f"{s['name']} {s['unit']}" for s in scores if s["unit"])
     return table("Transition scores per method", ["method"] + list(cols), rows,
                  f"Means over all scenarios (latency in µs; {units}); match_ratio is the match distance over the "
-                 "exact best match's; success uses the thresholds fixed in issue 12 (docs/transitions.md).")
+                 "exact best match's; success uses the thresholds fixed in issue 12 (docs/transitions.md). "
+                 + handoff_note(summary))
 
 
 def transitions_kinds_table(summary):
@@ -126,8 +141,9 @@ def transitions_kinds_table(summary):
                     [fmt(_number((m.get("by_kind") or {}).get(k, {}).get("success_rate"))) for m in methods])
     return table("Transitions per scenario kind", ["kind"] + list(sim) + [f"success {m['method']}" for m in methods],
                  rows, "fell_rate: balance lost before the hand-off; rest_detected_rate: of those, the share that came "
-                 "to rest (kinetic energy < 1 J for 0.2 s) before the 3 s cap; the simulation up to the hand-off is "
-                 "shared by every method.")
+                 "to rest (kinetic energy < 1 J for 0.2 s) before the 3 s cap; the simulation columns are the first "
+                 "method's (" + (method_list(summary)[0]["method"] if method_list(summary) else "") + "). "
+                 + handoff_note(summary))
 
 
 def transitions_deltas_table(summary):

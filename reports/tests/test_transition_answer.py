@@ -91,3 +91,15 @@ def test_the_reports_transitions_section_opens_with_the_sentences(tmp_path):
     first = section["blocks"][0]
     assert first["type"] == "text" and first["text"].startswith("Answers within (1+0.1)")
     assert "kdtree with 16" in section["blocks"][1]["text"]
+
+
+def test_the_transitions_table_says_how_the_hand_off_was_decided():
+    from reports import tables
+    doc = {"config": {"handoff": "in-loop", "characters": 64, "frame_budget_us": 1000.0, "latency_us": {"kdtree": 10.0}},
+           "methods": {"kdtree": {"kinds": {"all": {"n": 3, "success_rate": 0.5, "handoff_delay_frames_mean": 1.0}}}}}
+    t = tables.transitions_table(doc)
+    assert "handoff_delay_frames_mean" in t["headers"] and "Hand-off in the loop" in t["caption"]
+    assert "64 character(s)" in t["caption"] and "kdtree 10 µs" in t["caption"]
+    doc["config"]["handoff"] = "shared"
+    t = tables.transitions_table(doc)
+    assert "Hand-off shared" in t["caption"]
