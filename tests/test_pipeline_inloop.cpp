@@ -13,6 +13,7 @@
 #include "bench/pipeline/transitions.h"
 #include "datasets_tools/data_dir.h"
 #include "search/brute.h"
+#include "tests/tiny_database_testing.h"
 
 using namespace posebench;
 using namespace posebench::pipeline;
@@ -21,20 +22,7 @@ namespace {
 
 std::string mocap_dir() { return data::resolve_data_dir(); }
 
-const data::PoseDatabase& tiny_db() {
-  static const data::PoseDatabase db = [] {
-    data::DatabaseSpec spec;
-    spec.name = "tiny";
-    spec.holdout_every = 0;
-    const std::string out = (std::filesystem::temp_directory_path() /
-                             ("posebench_pipeline_inloop_db_" + std::to_string(::getpid()))).string();
-    data::build_database(spec, mocap_dir(), out, search::exact_knn);
-    data::PoseDatabase d = data::load_database(out, false);
-    std::filesystem::remove_all(out);
-    return d;
-  }();
-  return db;
-}
+const data::PoseDatabase& tiny_db() { return posebench::testing::tiny_pipeline_db("pipeline_inloop_db"); }
 
 // Light walk hits: the body keeps its feet for a while after each.
 std::vector<Scenario> walk_hits(int n) {

@@ -21,6 +21,7 @@
 #include "datasets_tools/database.h"
 #include "search/index.h"
 #include "search/brute.h"
+#include "tests/tiny_database_testing.h"
 
 using namespace posebench;
 using namespace posebench::pipeline;
@@ -29,21 +30,7 @@ namespace {
 
 std::string mocap_dir() { return posebench::data::resolve_data_dir(); }
 
-// The tiny database, every clip in the base, built once into a temp folder.
-const data::PoseDatabase& tiny_db() {
-  static const data::PoseDatabase db = [] {
-    data::DatabaseSpec spec;
-    spec.name = "tiny";
-    spec.holdout_every = 0;
-    const std::string out = (std::filesystem::temp_directory_path() /
-                             ("posebench_pipeline_test_db_" + std::to_string(::getpid()))).string();
-    data::build_database(spec, mocap_dir(), out, search::exact_knn);
-    data::PoseDatabase d = data::load_database(out, false);
-    std::filesystem::remove_all(out);
-    return d;
-  }();
-  return db;
-}
+const data::PoseDatabase& tiny_db() { return posebench::testing::tiny_pipeline_db("pipeline_test_db"); }
 
 const std::string kWalk = "tiny/deepmimic/humanoid3d_walk.txt";
 

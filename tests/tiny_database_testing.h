@@ -17,6 +17,23 @@
 
 namespace posebench::testing {
 
+/// The tiny database with every clip in the base (holdout_every = 0: the pipeline's getup clips must be
+/// findable), built once per process into a temporary folder named by `tag`, which is removed.
+inline const data::PoseDatabase& tiny_pipeline_db(const std::string& tag) {
+  static const data::PoseDatabase db = [&] {
+    data::DatabaseSpec spec;
+    spec.name = "tiny";
+    spec.holdout_every = 0;
+    const std::string out =
+        (std::filesystem::temp_directory_path() / ("posebench_" + tag + "_" + std::to_string(::getpid()))).string();
+    data::build_database(spec, data::resolve_data_dir(), out, search::exact_knn);
+    data::PoseDatabase d = data::load_database(out, false);
+    std::filesystem::remove_all(out);
+    return d;
+  }();
+  return db;
+}
+
 /// One database per velocity weight (0: the 48-d positions only). Returns "" on success, otherwise why
 /// the suite must skip (no mocap data); the caller passes that to GTEST_SKIP.
 inline std::string load_tiny_databases(const std::string& tag, const std::vector<double>& velocity_weights,

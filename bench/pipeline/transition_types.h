@@ -59,14 +59,11 @@ struct TransitionConfig {
   /// handoff_search_hz <= 0: no early hand-off.
   double handoff_search_hz = 30.0;
   double handoff_min_time = 0.2;
-  double handoff_dist = 0.25;
-  /// With docking the settle closes a larger gap (its springs pull every link onto the matched frame),
-  /// so a farther match is close enough and the hand-off comes sooner, before more of the falls a
-  /// hit would start: Zordan et al.'s "return as soon as possible" (before the ground, "while the
-  /// interaction forces are still taking place"). It also catches most of the `fall` kind's
-  /// knock-downs before they fall (docs/transitions.md). Without docking, PD alone leaves a far pose
-  /// short of its frame, and the early hand-off is kept to close matches.
-  double docking_handoff_dist = 0.6;
+  double handoff_dist = 0.3;
+  /// The hand-off distance with docking. Uncapped springs once closed a far larger gap, and a farther
+  /// match paid there; within the external budget they cannot, and docking hands off as close as PD
+  /// alone does (docs/transitions.md, "Seeds").
+  double docking_handoff_dist = 0.3;
   /// The distance this run hands off at.
   double handoff_dist_used() const { return docking ? docking_handoff_dist : handoff_dist; }
   /// Dock toward the playing matched clip (its frame advances with the settle time) instead of the
