@@ -94,15 +94,17 @@ test-asan: deps
 	cmake --build --preset asan -j2
 	ctest --preset asan -j2
 
-# The CI performance gate: a small benchmark compared against the committed baseline. A failed comparison
-# is measured and compared once more from scratch: a burst of load can push one figure over its tolerance,
-# a real regression fails both times (docs/benchmarks.md).
+# The CI performance gate: a small benchmark compared against the committed baseline. A regression (the
+# gate's exit 3) is measured and compared once more from scratch: a burst of load can push one figure over
+# its tolerance, a real regression fails both times. Any other failure (1: could not compare, 2: usage) is
+# final: measuring again cannot fix it (docs/benchmarks.md, docs/cli.md).
 GATE_RUN = ./$(BUILD)/posebench run --config bench/configs/gate.json --out results/gate
 GATE_CMP = ./$(BUILD)/posebench gate --baseline bench/baselines/gate.json --results results/gate
 gate: build
 	rm -rf results/gate
 	$(GATE_RUN)
-	$(GATE_CMP) || { echo "gate: measuring once more; a real regression fails again"; rm -rf results/gate; \
+	$(GATE_CMP) || { rc=$$?; [ $$rc -eq 3 ] || exit $$rc; \
+	  echo "gate: measuring once more; a real regression fails again"; rm -rf results/gate; \
 	  $(GATE_RUN) && $(GATE_CMP); }
 
 # libFuzzer (preset `fuzz`: clang, ASan + UBSan): every target in tests/fuzz for FUZZ_SECONDS each,

@@ -51,3 +51,9 @@ if(EXISTS ${POSEBENCH_VENV_PYTHON} AND NOT POSEBENCH_SANITIZE)
   # cost data yet, as on a fresh CI checkout, CTest would run it last and alone).
   set_tests_properties(report_faults PROPERTIES LABELS faults TIMEOUT 600 COST 10000)
 endif()
+
+# `make gate`'s handling of the gate's exit codes (docs/cli.md), with stand-ins for the run and the comparison.
+if(NOT POSEBENCH_SANITIZE)
+  add_test(NAME make_gate_retry COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/make_gate_retry.sh ${CMAKE_SOURCE_DIR})
+  set_tests_properties(make_gate_retry PROPERTIES TIMEOUT 60)
+endif()

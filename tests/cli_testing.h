@@ -29,4 +29,23 @@ namespace posebench::testing {
   _exit(127);
 }
 
+/// The same with stdout to `out_log` and stderr to `err_log` (a test of a machine-readable form reads
+/// stdout alone).
+[[noreturn]] inline void exec_posebench(const std::vector<std::string>& args,
+                                        const std::map<std::string, std::string>& env, const std::filesystem::path& out_log,
+                                        const std::filesystem::path& err_log) {
+  const int fd = open(err_log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  for (const auto& [k, v] : env) setenv(k.c_str(), v.c_str(), 1);
+  const int out = open(out_log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  dup2(out, 1);
+  dup2(fd, 2);
+  std::vector<char*> argv;
+  static std::string bin = POSEBENCH_BINARY;
+  argv.push_back(bin.data());
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  execv(bin.c_str(), argv.data());
+  _exit(127);
+}
+
 }  // namespace posebench::testing

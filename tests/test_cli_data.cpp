@@ -437,7 +437,7 @@ TEST_F(Cli, AnnBenchmarksImportRefusesFilesItWouldScoreWrongly) {
   expect_error("text.hdf5", "is not an HDF5 file");
   const Result fmt = posebench({"data", "import", (root_ / "good.hdf5").string(), "--format", "fvecs", "--out",
                                 (root_ / "z").string()});
-  EXPECT_EQ(fmt.code(), 1);
+  EXPECT_EQ(fmt.code(), 2);  // a usage error (docs/cli.md)
   EXPECT_NE(fmt.out.find("unknown --format 'fvecs'"), std::string::npos) << fmt.out;
 }
 
@@ -665,7 +665,7 @@ TEST_F(Cli, GateMergesBaselinesPerCpuKindAndNamesAnUnrecordedCpu) {
 TEST_F(Cli, TransitionsRefusesBadNumbersNamingTheOption) {
   // From the command line and from a config file alike, before any data is read or simulated.
   const Result neg = posebench({"transitions", "--data", data_, "--handoff-dist", "-1", "--out", (root_ / "a").string()});
-  EXPECT_EQ(neg.code(), 1) << neg.out;  // the error exit, as for any refused run
+  EXPECT_EQ(neg.code(), 2) << neg.out;  // a bad option value: the usage exit (docs/cli.md)
   EXPECT_NE(neg.out.find("--handoff-dist must be a finite number >= 0"), std::string::npos) << neg.out;
   spit(root_ / "bad.json", R"({"handoff_dist": -0.5})");
   const Result cfg = posebench({"transitions", "--data", data_, "--config", (root_ / "bad.json").string(), "--out",

@@ -345,7 +345,7 @@ TEST_F(Faults, SearchStreamOptionsAreCheckedAndStreamsEqualColdSearch) {
   const fs::path starts = root_ / "starts.npy";
   posebench::data::write_npy_1d<std::int64_t>(starts.string(), {0, 3});
   Result r = posebench(with({"--stream-starts", starts.string()}, root_ / "x"), env(root_ / "cache"));
-  EXPECT_EQ(r.code(), 1) << r.log;
+  EXPECT_EQ(r.code(), 2) << r.log;  // a usage error (docs/cli.md)
   EXPECT_NE(r.log.find("--stream-starts needs --stream"), std::string::npos) << r.log;
   posebench::data::write_npy_1d<std::int64_t>(starts.string(), {3, 7});  // must start at row 0
   r = posebench(with({"--stream", "--stream-starts", starts.string()}, root_ / "y"), env(root_ / "cache"));

@@ -4,10 +4,25 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 namespace posebench::cli {
+
+/// Exit codes of every subcommand (docs/cli.md): scripts and CI tell a bad command line from a failed
+/// run, and the gate's verdict from both.
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitRuntimeError = 1;  ///< the work failed: missing or bad input files, a failed run
+inline constexpr int kExitUsage = 2;         ///< the command line is wrong: unknown option or subcommand, bad value
+inline constexpr int kExitRegression = 3;    ///< `posebench gate`: a figure regressed against the baseline
+
+/// A bad command line found by a callback (an option value CLI11's checks cannot see, a missing required
+/// option): main prints "posebench: error: <what>" and exits kExitUsage. Anything else a callback throws
+/// exits kExitRuntimeError.
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
 
 /// Options every subcommand can read; filled by main before any callback runs.
 struct GlobalOptions {
@@ -18,7 +33,8 @@ struct GlobalOptions {
 GlobalOptions& global_options();
 
 /// `setup` adds one subcommand (app.add_subcommand) with its options and callback. Callbacks report
-/// errors by throwing; main prints "posebench: error: <what>" and exits 1.
+/// errors by throwing; main prints "posebench: error: <what>" and exits 1 (2 for a UsageError or a
+/// CLI::ParseError such as CLI::ValidationError).
 using CommandSetup = std::function<void(CLI::App& app)>;
 struct CommandRegistrar {
   CommandRegistrar(int order, CommandSetup setup);

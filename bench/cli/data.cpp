@@ -118,79 +118,131 @@ void remember_built_elsewhere(const std::string& path) {
   fs::rename(tmp, elsewhere_list(), ec);
 }
 
-// One line per database: name, size, rate, options, and where its clips came from. 1 if readable.
-int print_database(const fs::path& p, const std::string& label) {
+// One database's facts from its manifest; "error" holds why when the manifest cannot be read.
+nlohmann::json database_entry(const fs::path& p, const std::string& label) {
+  nlohmann::json e = {{"label", label}, {"path", fs::absolute(p).lexically_normal().string()}};
   try {
     std::ifstream in(p / "manifest.json");
     const auto m = nlohmann::json::parse(in);
     const auto& o = m.at("options");
-    std::string from;
-    if (o.contains("source_dir"))
-      from = "  from " + o.at("source_dir").get<std::string>() +
-             (m.contains("joint_map") ? " with joint map " + m.at("joint_map").at("path").get<std::string>() : " (built-in families)");
-    else if (m.contains("source_format"))
-      from = "  imported from " + m.at("source_format").get<std::string>() + " " + m.value("source_file", "");
-    std::printf("  %-28s n=%-8lld d=%-3lld %4.0f Hz vel=%g tau=%g %9s  (%d clips, %d skipped)%s\n", label.c_str(),
-                m.at("n").get<long long>(), m.at("dim").get<long long>(), m.value("rate_hz", 0.0),
-                o.value("velocity_weight", 0.0), o.value("keyframe_tau", 0.0), mb(folder_bytes(p)).c_str(),
-                static_cast<int>(m.value("sources", nlohmann::json::array()).size()),
-                static_cast<int>(m.value("skipped", nlohmann::json::array()).size()), from.c_str());
-    return 1;
-  } catch (const std::exception& e) {
-    std::printf("  %-28s unreadable manifest: %s\n", label.c_str(), e.what());
-    return 0;
+    e["n"] = m.at("n").get<long long>();
+    e["dim"] = m.at("dim").get<long long>();
+    e["rate_hz"] = m.value("rate_hz", 0.0);
+    e["velocity_weight"] = o.value("velocity_weight", 0.0);
+    e["keyframe_tau"] = o.value("keyframe_tau", 0.0);
+    e["bytes"] = folder_bytes(p);
+    e["clips"] = m.value("sources", nlohmann::json::array()).size();
+    e["skipped"] = m.value("skipped", nlohmann::json::array()).size();
+    if (o.contains("source_dir")) {
+      e["source_dir"] = o.at("source_dir").get<std::string>();
+      if (m.contains("joint_map")) e["joint_map"] = m.at("joint_map").at("path").get<std::string>();
+    } else if (m.contains("source_format")) {
+      e["source_format"] = m.at("source_format").get<std::string>();
+      e["source_file"] = m.value("source_file", "");
+    }
+  } catch (const std::exception& ex) {
+    e["error"] = std::string("unreadable manifest: ") + ex.what();
   }
+  return e;
 }
 
-void list_command() {
+// One line per database: name, size, rate, options, and where its clips came from.
+void print_database(const nlohmann::json& e) {
+  const std::string label = e["label"].get<std::string>();
+  if (e.contains("error")) {
+    std::printf("  %-28s %s\n", label.c_str(), e["error"].get<std::string>().c_str());
+    return;
+  }
+  std::string from;
+  if (e.contains("source_dir"))
+    from = "  from " + e["source_dir"].get<std::string>() +
+           (e.contains("joint_map") ? " with joint map " + e["joint_map"].get<std::string>() : " (built-in families)");
+  else if (e.contains("source_format"))
+    from = "  imported from " + e["source_format"].get<std::string>() + " " + e["source_file"].get<std::string>();
+  std::printf("  %-28s n=%-8lld d=%-3lld %4.0f Hz vel=%g tau=%g %9s  (%d clips, %d skipped)%s\n", label.c_str(),
+              e["n"].get<long long>(), e["dim"].get<long long>(), e["rate_hz"].get<double>(),
+              e["velocity_weight"].get<double>(), e["keyframe_tau"].get<double>(),
+              mb(e["bytes"].get<std::uintmax_t>()).c_str(), e["clips"].get<int>(), e["skipped"].get<int>(), from.c_str());
+}
+
+// Everything `data list` shows, gathered once; the text and --json forms both print this.
+nlohmann::json collect_listing() {
   const std::string data_dir = data::resolve_data_dir(cli::global_options().data_dir);
-  std::printf("data directory: %s\n\n", data_dir.c_str());
-  std::printf("%-10s %-8s %6s %9s %13s  %s\n", "dataset", "status", "clips", "frames", "size", "source / licence");
+  nlohmann::json datasets = nlohmann::json::array();
   for (const auto& d : data::dataset_catalogue()) {
     const fs::path p = fs::path(data_dir) / d.paths.front();
-    std::string status = "missing", clips = "-", frames = "-", size = "-";
+    nlohmann::json e = {{"name", d.name}, {"path", p.string()}, {"status", "missing"}, {"clips", nullptr},
+                        {"frames", nullptr}, {"bytes", nullptr}, {"description", d.description},
+                        {"source", d.source}, {"licence", d.licence}};
     if (fs::exists(p)) {
-      status = "found";
+      e["status"] = "found";
       if (fs::is_directory(p)) {
         const Counts c = scan_folder(p);
-        clips = std::to_string(c.clips);
-        frames = std::to_string(c.frames);
-        size = mb(c.bytes);
+        e["clips"] = c.clips;
+        e["frames"] = c.frames;
+        e["bytes"] = c.bytes;
       } else if (p.extension() == ".bvh") {
-        clips = "1";
-        frames = std::to_string(bvh_frames(p));
-        size = mb(fs::file_size(p));
+        e["clips"] = 1;
+        e["frames"] = bvh_frames(p);
+        e["bytes"] = fs::file_size(p);
       } else {  // the Bandai archive: count what the one-time unpack in the cache holds
-        size = mb(fs::file_size(p)) + " xz";
+        e["bytes"] = fs::file_size(p);
+        e["compressed"] = true;
         const fs::path unpacked = fs::path(data::cache_dir()) / "bandai_namco_2";
         if (fs::exists(unpacked / ".unpacked.json")) {
           const Counts c = scan_folder(unpacked);
-          clips = std::to_string(c.clips);
-          frames = std::to_string(c.frames);
-          status = "unpacked";
+          e["clips"] = c.clips;
+          e["frames"] = c.frames;
+          e["status"] = "unpacked";
         } else {
-          status = "packed";  // unpacked on the first `data build bandai`
+          e["status"] = "packed";  // unpacked on the first `data build bandai`
         }
       }
     }
-    std::printf("%-10s %-8s %6s %9s %13s  %s; %s\n", d.name.c_str(), status.c_str(), clips.c_str(), frames.c_str(),
-                size.c_str(), d.source.c_str(), d.licence.c_str());
+    datasets.push_back(std::move(e));
   }
   const fs::path db_dir = fs::path(data::cache_dir()) / "db";
-  std::printf("\nbuilt databases in %s:\n", db_dir.c_str());
-  int found = 0;
+  nlohmann::json cached = nlohmann::json::array(), elsewhere = nlohmann::json::array();
   if (fs::is_directory(db_dir)) {
     std::vector<fs::path> dirs;
     for (const auto& e : fs::directory_iterator(db_dir))
       if (e.is_directory() && fs::exists(e.path() / "manifest.json")) dirs.push_back(e.path());
     std::sort(dirs.begin(), dirs.end());
-    for (const auto& p : dirs) found += print_database(p, p.filename().string());
+    for (const auto& p : dirs) cached.push_back(database_entry(p, p.filename().string()));
+  }
+  for (const auto& p : databases_built_elsewhere()) elsewhere.push_back(database_entry(p, p));
+  return {{"data_directory", data_dir}, {"datasets", datasets}, {"cache_databases_dir", db_dir.string()},
+          {"databases", cached}, {"databases_built_with_out", elsewhere},
+          {"built_with_out_list", elsewhere_list()}};
+}
+
+std::string or_dash(const nlohmann::json& v) { return v.is_null() ? "-" : v.dump(); }
+
+void list_command(bool json) {
+  const nlohmann::json l = collect_listing();
+  if (json) {
+    std::printf("%s\n", l.dump(2).c_str());
+    return;
+  }
+  std::printf("data directory: %s\n\n", l["data_directory"].get<std::string>().c_str());
+  std::printf("%-10s %-8s %6s %9s %13s  %s\n", "dataset", "status", "clips", "frames", "size", "source / licence");
+  for (const auto& d : l["datasets"]) {
+    std::string size = "-";
+    if (!d["bytes"].is_null()) size = mb(d["bytes"].get<std::uintmax_t>()) + (d.value("compressed", false) ? " xz" : "");
+    std::printf("%-10s %-8s %6s %9s %13s  %s; %s\n", d["name"].get<std::string>().c_str(),
+                d["status"].get<std::string>().c_str(), or_dash(d["clips"]).c_str(), or_dash(d["frames"]).c_str(),
+                size.c_str(), d["source"].get<std::string>().c_str(), d["licence"].get<std::string>().c_str());
+  }
+  std::printf("\nbuilt databases in %s:\n", l["cache_databases_dir"].get<std::string>().c_str());
+  int found = 0;
+  for (const auto& e : l["databases"]) {
+    print_database(e);
+    found += e.contains("error") ? 0 : 1;
   }
   if (!found) std::printf("  (none yet: `posebench data build tiny`)\n");
-  const std::vector<std::string> elsewhere = databases_built_elsewhere();
-  if (!elsewhere.empty()) {
-    std::printf("\nbuilt with --out (listed in %s):\n", elsewhere_list().c_str());
-    for (const auto& p : elsewhere) print_database(p, p);
+  if (!l["databases_built_with_out"].empty()) {
+    std::printf("\nbuilt with --out (listed in %s):\n", l["built_with_out_list"].get<std::string>().c_str());
+    for (const auto& e : l["databases_built_with_out"]) print_database(e);
   }
 }
 
@@ -248,7 +300,9 @@ POSEBENCH_REGISTER_COMMAND(10, [](CLI::App& app) {
 
   auto* list = data_cmd->add_subcommand(
       "list", "datasets found in the data directory (clips, frames, size, source, licence) and databases built in the cache");
-  list->callback([] { list_command(); });
+  auto list_json = std::make_shared<bool>(false);
+  list->add_flag("--json", *list_json, "print the listing as one JSON document (datasets, databases)");
+  list->callback([list_json] { list_command(*list_json); });
 
   auto args = std::make_shared<BuildArgs>();
   std::string names;

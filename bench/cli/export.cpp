@@ -93,7 +93,7 @@ std::string database_path_for(const ExportArgs& a) {
 
 void export_ann_benchmarks(const ExportArgs& a) {
   if (a.format != "ann-benchmarks")
-    throw std::runtime_error("data export: unknown --format '" + a.format + "'; valid formats: ann-benchmarks");
+    throw posebench::cli::UsageError("data export: unknown --format '" + a.format + "'; valid formats: ann-benchmarks");
   const std::string db_path = database_path_for(a);
   const posebench::data::PoseDatabase db = posebench::data::load_database(db_path, /*with_queries=*/true);
   const posebench::data::QuerySet& qs = db.query_set(a.query_set);  // error lists the sets present

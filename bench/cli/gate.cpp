@@ -33,7 +33,8 @@ POSEBENCH_REGISTER_COMMAND(40, [](CLI::App& app) {
       "speed-up over brute in the same run (may drop by at most 35%; 50% on a CPU the baseline was not\n"
       "recorded on, where peers' speed-ups are shown, not gated), recall@k (at most 0.01 lower), mean\n"
       "distance ratio (at most 0.01 higher), the bbd (1+eps) guarantee (must hold), run status (must be ok).\n"
-      "Prints a table; exits 1 on any regression. Tolerances are stored in the baseline file.");
+      "Prints a table; exits 3 on any regression (1 when it cannot compare, 2 on a usage error; docs/cli.md).\n"
+      "Tolerances are stored in the baseline file.");
   c->add_option("--baseline", args->baseline, "baseline JSON")->capture_default_str();
   c->add_option("--results", args->results, "results folder of `posebench run` (or its runs/ folder)")
       ->capture_default_str();
@@ -56,9 +57,9 @@ POSEBENCH_REGISTER_COMMAND(40, [](CLI::App& app) {
                 << args->write_baseline << " (" << fresh["environments"].size() << " environment(s))\n";
       return;
     }
-    if (args->merge) throw CLI::ValidationError("--merge", "only with --write-baseline");
+    if (args->merge) throw posebench::cli::UsageError("gate: --merge works only with --write-baseline");
     const GateResult r = compare_with_baseline(read_json(args->baseline), records, machine);
     std::cout << format_gate_table(r);
-    if (!r.passed()) throw CLI::RuntimeError(1);
+    if (!r.passed()) throw CLI::RuntimeError(posebench::cli::kExitRegression);
   });
 });

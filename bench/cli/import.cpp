@@ -179,7 +179,7 @@ struct AnnFile {
 
 AnnFile read_ann_file(const ImportArgs& a) {
   if (a.format != "ann-benchmarks")
-    throw std::runtime_error("data import: unknown --format '" + a.format + "'; valid formats: ann-benchmarks");
+    throw posebench::cli::UsageError("data import: unknown --format '" + a.format + "'; valid formats: ann-benchmarks");
   if (!fs::is_regular_file(a.file)) throw std::runtime_error("data import: " + a.file + ": no such file");
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   if (H5Fis_hdf5(a.file.c_str()) <= 0) throw std::runtime_error("data import: " + a.file + " is not an HDF5 file");

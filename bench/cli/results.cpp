@@ -99,7 +99,7 @@ struct ExportArgs {
 };
 
 void export_results(const ExportArgs& a) {
-  if (a.format != "csv") throw std::runtime_error("results export: unknown --format '" + a.format + "'; valid formats: csv");
+  if (a.format != "csv") throw posebench::cli::UsageError("results export: unknown --format '" + a.format + "'; valid formats: csv");
   const std::string csv = records_csv(a.dir);
   if (a.out.empty()) {
     std::cout << csv << std::flush;

@@ -46,9 +46,15 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
                 "under the posebench cache; 'off' disables a config's \"index_cache\"). Default: the config's, else off")
       ->type_name("DIR");
   c->add_flag("--list", args->list, "print the selected runs (index, id) and exit");
-  c->add_flag("--strict", args->strict, "exit with status 2 when any run failed (default: report and exit 0)");
+  c->add_flag("--strict", args->strict, "exit with status 1 when any run failed (default: report and exit 0)");
   c->callback([args] {
     using namespace posebench::bench;
+    std::pair<int, int> shard;  // a bad --shard is a usage error, found before the config is read
+    try {
+      shard = parse_shard(args->shard);
+    } catch (const std::exception& e) {
+      throw posebench::cli::UsageError(e.what());
+    }
     Config config = load_config(args->config);
     if (args->index_cache == "off")
       config.index_cache.clear();
@@ -56,7 +62,7 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
       config.index_cache = args->index_cache;
     RunOptions o;
     o.out_dir = args->out;
-    std::tie(o.shard_index, o.shard_count) = parse_shard(args->shard);
+    std::tie(o.shard_index, o.shard_count) = shard;
     o.resume = args->resume;
     o.retry_failed = args->retry_failed;
     o.only = args->only;
@@ -70,7 +76,7 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
       std::cerr << "\n";
       // Failed runs are results too (recorded with their error, shown by the report and failing the
       // gate), so by default the sweep's caller (make bench) goes on; --strict makes them fatal.
-      if (args->strict) throw CLI::RuntimeError(2);
+      if (args->strict) throw CLI::RuntimeError(posebench::cli::kExitRuntimeError);
     }
   });
 });

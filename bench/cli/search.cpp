@@ -6,6 +6,10 @@
 // thread; latency is per query, each query answered by its own single-query search() call, so the
 // figures are what one game-frame lookup costs. With --threads N > 1 the best of repeated batches with
 // the queries split over N threads is timed too (batch_s, qps_batch).
+// Recall: when the queries are a database query set (gt_ids.npy beside queries.npy) or --ground-truth
+// names a ground-truth id file, the answers are scored with the harness's tie-tolerant recall@k
+// (bench::accuracy_metrics) against distances recomputed from those ids, so a stale distance file can
+// never flatter a method.
 // With --stream the query rows are time-ordered streams (--stream-starts: int64 row offsets where each
 // begins; default one stream) answered through Index::open_stream, beside the cold pass on the same
 // index and queries, so timing.json's "stream" block (the fields of the harness's stream records,
@@ -17,6 +21,9 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
+#include <tuple>
+#include <utility>
 #include <nlohmann/json.hpp>
 
 #include "bench/cli/command.h"
@@ -39,6 +46,8 @@ struct SearchArgs {
   int k = 10;
   int threads = 1;
   bool list = false;
+  bool json = false;  // with --list: one JSON document instead of the text listing
+  std::string ground_truth;  // --ground-truth: int64 m x g ids; empty: gt_ids.npy beside --queries, if any
   bool stream = false;
   std::string stream_starts;
   std::string save_index, load_index;  // saved indexes (search/saved.h)
@@ -62,19 +71,43 @@ void print_methods() {
               "distances are true Euclidean distances.\n");
 }
 
+// The same listing as print_methods, for scripts: every method with its library, description, whether
+// the registry calls it exact, its guarantee and its parameters.
+void print_methods_json() {
+  using namespace posebench::search;
+  nlohmann::json methods = nlohmann::json::array();
+  for (const MethodInfo& m : registered_methods()) {
+    nlohmann::json params = nlohmann::json::array();
+    for (const ParamInfo& p : m.params)
+      params.push_back({{"name", p.name}, {"kind", kind_name(p.kind)}, {"default", p.default_value}, {"help", p.help}});
+    const char* exact = m.traits.exact == MethodTraits::Exact::Always      ? "always"
+                        : m.traits.exact == MethodTraits::Exact::WhenParam ? "when-param"
+                                                                            : "never";
+    nlohmann::json entry = {{"name", m.name},        {"library", m.library}, {"description", m.description},
+                            {"exact", exact},        {"guarantee", m.traits.guarantee},
+                            {"saveable", m.traits.saveable}, {"params", params}};
+    if (m.traits.exact == MethodTraits::Exact::WhenParam)
+      entry["exact_when"] = {{"param", m.traits.exact_param}, {"value", m.traits.exact_value}};
+    methods.push_back(std::move(entry));
+  }
+  std::cout << nlohmann::json{{"methods", methods}}.dump(2) << "\n";
+}
+
 // Percentiles on bench/harness/metrics.h's scale (p in 0..100); an empty latency list reads 0.
 double latency_percentile(const std::vector<double>& v, double p) {
   return v.empty() ? 0.0 : posebench::bench::percentile(v, p);
 }
 
+// A wrong command line is a usage error (exit 2); what the files hold is checked when they are read.
 void check_args(const SearchArgs& a) {
-  if (a.spec.empty()) throw std::runtime_error("posebench search: --index SPEC is required (see --list)");
+  using posebench::cli::UsageError;
+  if (a.json) throw UsageError("posebench search: --json goes with --list");
+  if (a.spec.empty()) throw UsageError("posebench search: --index SPEC is required (see --list)");
   if (a.base.empty() || a.queries.empty() || a.out.empty())
-    throw std::runtime_error("posebench search: --base, --queries and --out are required");
-  if (a.k <= 0) throw std::runtime_error("posebench search: --k must be at least 1, got " + std::to_string(a.k));
-  if (a.threads <= 0) throw std::runtime_error("posebench search: --threads must be at least 1");
-  if (!a.stream && !a.stream_starts.empty())
-    throw std::runtime_error("posebench search: --stream-starts needs --stream");
+    throw UsageError("posebench search: --base, --queries and --out are required");
+  if (a.k <= 0) throw UsageError("posebench search: --k must be at least 1, got " + std::to_string(a.k));
+  if (a.threads <= 0) throw UsageError("posebench search: --threads must be at least 1");
+  if (!a.stream && !a.stream_starts.empty()) throw UsageError("posebench search: --stream-starts needs --stream");
   // A saved index never replaces an input.
   if (!a.save_index.empty()) {
     std::error_code ec;
@@ -89,9 +122,65 @@ void check_args(const SearchArgs& a) {
 struct SearchInputs {
   posebench::data::Array2D<float> base, queries;
   std::vector<std::int64_t> starts{0};  // stream starts (with --stream)
+  std::string gt_path;                  // the ground truth scored against; empty: none
+  posebench::data::Array2D<std::int64_t> gt_ids;
+  std::vector<float> gt_dists;          // recomputed from gt_ids: m x gt_ids.cols, +inf for -1 padding
   posebench::search::MatrixView base_view() const { return {base.data.data(), base.rows, base.cols}; }
   posebench::search::MatrixView query_view() const { return {queries.data.data(), queries.rows, queries.cols}; }
 };
+
+// --ground-truth, else gt_ids.npy beside the queries (a database query set); checks its shape against
+// the queries, k and the base, naming the file, and recomputes the true distance of every id.
+void read_ground_truth(const SearchArgs& a, SearchInputs& in) {
+  using namespace posebench;
+  namespace fs = std::filesystem;
+  std::string path = a.ground_truth;
+  if (path.empty()) {
+    const fs::path beside = fs::path(a.queries).parent_path() / "gt_ids.npy";
+    if (!fs::is_regular_file(beside)) return;
+    path = beside.string();
+  }
+  const std::string what = "posebench search: ground truth " + path;
+  try {
+    in.gt_ids = data::read_npy<std::int64_t>(path);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(what + ": " + e.what());
+  }
+  const auto& g = in.gt_ids;
+  const std::string shape = std::to_string(g.rows) + " x " + std::to_string(g.cols);
+  if (g.rows != in.queries.rows)
+    throw std::runtime_error(what + " holds " + shape + " ids: " + std::to_string(g.rows) + " rows for the " +
+                             std::to_string(in.queries.rows) + " queries of " + a.queries + " (one row per query)");
+  if (g.cols < a.k && a.ground_truth.empty()) {  // found, not asked for: a deeper search is still answered
+    std::fprintf(stderr, "posebench search: no recall: %s holds %lld neighbours per query, fewer than --k %d\n",
+                 path.c_str(), static_cast<long long>(g.cols), a.k);
+    return;
+  }
+  if (g.cols < a.k)
+    throw std::runtime_error(what + " holds " + shape + " ids: " + std::to_string(g.cols) +
+                             " neighbours per query, fewer than --k " + std::to_string(a.k));
+  const search::MatrixView base = in.base_view(), queries = in.query_view();
+  in.gt_dists.assign(static_cast<std::size_t>(g.rows * g.cols), std::numeric_limits<float>::infinity());
+  for (std::int64_t q = 0; q < g.rows; ++q)
+    for (std::int64_t j = 0; j < g.cols; ++j) {
+      const std::int64_t id = g.data[q * g.cols + j];
+      if (id == -1) continue;  // padding: the base has fewer rows than the ground truth's width
+      if (id < 0 || id >= base.rows)
+        throw std::runtime_error(what + " holds id " + std::to_string(id) + " (query " + std::to_string(q) +
+                                 "), outside the " + std::to_string(base.rows) + " rows of " + a.base);
+      in.gt_dists[q * g.cols + j] = static_cast<float>(bench::true_distance(base, queries.row(q), id));
+    }
+  // Nearest first, by the recomputed distances: recall's threshold is the k-th of them, whatever order
+  // the file lists its ids in.
+  std::vector<std::pair<float, std::int64_t>> row(static_cast<std::size_t>(g.cols));
+  for (std::int64_t q = 0; q < g.rows; ++q) {
+    for (std::int64_t j = 0; j < g.cols; ++j) row[j] = {in.gt_dists[q * g.cols + j], in.gt_ids.data[q * g.cols + j]};
+    std::stable_sort(row.begin(), row.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+    for (std::int64_t j = 0; j < g.cols; ++j)
+      std::tie(in.gt_dists[q * g.cols + j], in.gt_ids.data[q * g.cols + j]) = row[j];
+  }
+  in.gt_path = path;
+}
 
 // Reads and checks the base, the queries and the stream starts, before anything is built.
 SearchInputs read_inputs(const SearchArgs& a) {
@@ -117,6 +206,7 @@ SearchInputs read_inputs(const SearchArgs& a) {
   } else if (a.stream && in.queries.rows == 0) {
     throw std::runtime_error("posebench search: --stream: " + a.queries + " holds no query rows");
   }
+  read_ground_truth(a, in);
   return in;
 }
 
@@ -220,6 +310,15 @@ nlohmann::json timing_json(const SearchArgs& a, const posebench::search::ParsedS
     t["batch_s"] = double(m) / pm.qps_all;
     t["qps_batch"] = pm.qps_all;
   }
+  if (!in.gt_path.empty()) {
+    const bench::AccuracyMetrics acc = bench::accuracy_metrics(
+        in.base_view(), in.query_view(), pm.ids.data(), pm.dists.data(), a.k, in.gt_ids.data.data(),
+        in.gt_dists.data(), static_cast<int>(in.gt_ids.cols));
+    t["ground_truth"] = in.gt_path;
+    t["recall_at_k"] = acc.recall_at_k;
+    t["recall_at_1"] = acc.recall_at_1;
+    t["mean_dist_ratio"] = acc.mean_dist_ratio;
+  }
   return t;
 }
 
@@ -262,6 +361,9 @@ void run_search(const SearchArgs& a) {
                  "evaluations/query -> %s\n", static_cast<long long>(in.queries.rows), a.k, mean_of(pm.latency_us),
                  latency_percentile(pm.latency_us, 50), latency_percentile(pm.latency_us, 99),
                  timing["dist_evals_mean"].get<double>(), a.out.c_str());
+  // The answer's quality is a result, not progress: printed even with --quiet.
+  if (timing.contains("recall_at_k"))
+    std::printf("recall@%d %.4f (against %s)\n", a.k, timing["recall_at_k"].get<double>(), in.gt_path.c_str());
 }
 
 }  // namespace
@@ -275,7 +377,9 @@ POSEBENCH_REGISTER_COMMAND(20, [](CLI::App& app) {
       "                   --k 10 --out OUT\n"
       "writes OUT/ids.npy (int64 m x k, -1 padding), OUT/dists.npy (float32 m x k, true Euclidean distances,\n"
       "+inf padding) and OUT/timing.json (build_s, us_per_query_mean/p50/p99 from single-query calls, threads,\n"
-      "index_bytes beyond the base, dist_evals_mean, ...). `posebench search --list` prints every method.\n"
+      "index_bytes beyond the base, dist_evals_mean, ...). With ground truth (--ground-truth GT_IDS.npy, or the\n"
+      "gt_ids.npy beside a database query set's queries.npy) it prints recall@k and timing.json gains recall_at_k,\n"
+      "recall_at_1, mean_dist_ratio and ground_truth. `posebench search --list [--json]` prints every method.\n"
       "--stream answers the rows as time-ordered streams (warm-started; --stream-starts S.npy: int64 row offsets\n"
       "where each stream starts, default one stream); ids/dists are then the stream's answers and timing.json\n"
       "gains a \"stream\" block with the fields of posebench run's stream records: n_streams, latency_us_mean,\n"
@@ -297,10 +401,18 @@ POSEBENCH_REGISTER_COMMAND(20, [](CLI::App& app) {
   c->add_option("--load-index", args->load_index,
                 "load the index from this file (saved over the same --base, with the same build parameters) "
                 "instead of building it; timing.json then has load_s and build_s 0");
+  c->add_option("--ground-truth", args->ground_truth,
+                "int64 .npy of the true neighbour ids per query (m x g, g >= k, nearest first; -1 padding): "
+                "report recall@k in the output and timing.json. Default: gt_ids.npy beside --queries when the "
+                "queries are a database query set");
   c->add_flag("--list", args->list, "list every registered method with its parameters, defaults, kind and help");
+  c->add_flag("--json", args->json, "with --list: print the listing as one JSON document");
   c->callback([args] {
     if (args->list) {
-      print_methods();
+      if (args->json)
+        print_methods_json();
+      else
+        print_methods();
       return;
     }
     run_search(*args);

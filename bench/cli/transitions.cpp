@@ -1,6 +1,7 @@
 // `posebench transitions`: option parsing only. The run itself (the hybrid ragdoll <-> mocap pipeline
 // scored per search method against brute force on the same hand-off, its records, traces, streams and
 // summary.json) is pipeline::run_transitions (bench/pipeline/transition_run.h).
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <functional>
@@ -85,6 +86,21 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
   }
 }
 
+// The numbers given on the command line, checked before the config is read: a bad one is a usage error
+// (exit 2). The pipeline checks the merged values again, so a bad number from the config file is still
+// refused, as an error in that input (exit 1).
+void check_command_line_numbers(const TransitionArgs& a, const CLI::App& app) {
+  const pipeline::TransitionRunOptions& o = a.run;
+  const std::pair<const char*, double> given[] = {
+      {"--push-scale", o.push_scale},     {"--external-budget", o.external_budget},
+      {"--handoff-dist", o.handoff_dist.value_or(0)}, {"--handoff-hz", o.handoff_hz},
+      {"--velocity-weight", o.velocity_weight},       {"--keyframe-tau", o.keyframe_tau}};
+  for (const auto& [option, v] : given)
+    if (app.count(option) > 0 && (!std::isfinite(v) || v < 0))
+      throw UsageError(std::string("transitions: ") + option + " must be a finite number >= 0 (got " +
+                       std::to_string(v) + ")");
+}
+
 void run(TransitionArgs& a) {
   pipeline::TransitionRunOptions& o = a.run;
   o.methods = split_specs(a.methods);
@@ -151,6 +167,7 @@ POSEBENCH_REGISTER_COMMAND(50, [](CLI::App& app) {
       "drives toward the match and the motion blends back into mocap. Writes OUT/summary.json and traces.");
   add_options(c, *args);
   c->callback([args, c] {
+    check_command_line_numbers(*args, *c);
     apply_config(*args, *c);
     run(*args);
   });
