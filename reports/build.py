@@ -10,7 +10,7 @@ import json
 import math
 import os
 
-from . import (durable, fig_accuracy, fig_filmstrip, fig_saved, fig_scaling, fig_streams, fig_tradeoff,
+from . import (answer, durable, fig_accuracy, fig_filmstrip, fig_qps, fig_saved, fig_scaling, fig_streams, fig_tradeoff,
                fig_transitions, interactive, metrics, tables)
 from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles, series_order
@@ -26,6 +26,15 @@ def _json_safe(x):
     if isinstance(x, (list, tuple)):
         return [_json_safe(v) for v in x]
     return x
+
+
+# What runs each section's input, for the one line that names the sections not run.
+RUN_BY_SECTION = {
+    "accuracy": "make bench", "best": "make bench", "qps": "make bench", "tradeoff": "make bench",
+    "scaling": "make scaling", "streams": "make streams",
+    "saved": "posebench run --index-cache DIR, twice", "transitions": "make bench",
+    "pictures": "make bench (posebench transitions --traces N)",
+}
 
 
 def _fig_block(f):
@@ -50,6 +59,8 @@ class _Report:
         self.summary = res.transitions
         self.styles = Styles(series_order(res))
         self.figures, self.sections, self.not_run = [], [], list(res.missing)
+        self.collapsed, self.collapsed_notes = [], set()
+        self.answer = None   # sections with nothing but "not run" notes
 
     def add(self, sec_id, title, blocks):
         self.sections.append({"id": sec_id, "title": title, "blocks": blocks})
@@ -73,6 +84,11 @@ def _clear_out_dir(out_dir):
 
 def _accuracy_sections(r):
     """Accuracy vs latency, the best setting per recall target, LSH at its defaults."""
+    r.log("report: QPS vs recall figures")
+    qps = fig_qps.qps_figures(r.ok, r.out_dir, r.styles)
+    r.figures += qps
+    r.add("qps", "QPS vs recall (the ann-benchmarks view)",
+          [_fig_block(f) for f in qps] or [_missing("search runs (no ok search records)")])
     r.log("report: accuracy figures")
     acc = fig_accuracy.accuracy_figures(r.ok, r.out_dir, r.styles)
     r.figures += acc
@@ -144,6 +160,7 @@ def _transitions_section(r):
     blocks = []
     if summary is not None and (summary.get("methods") or summary.get("scenarios")):
         log("report: transition figures")
+        blocks += [{"type": "sentence", "text": t} for t in answer.transitions_sentences(summary)]
         tq = [fig_transitions.quality_vs_latency(summary, out_dir, styles),
               fig_transitions.distributions(summary, out_dir)]
         figures += tq
@@ -241,17 +258,54 @@ def _summary_section(r, failed, no_plotly):
         intro.append({"type": "link", "href": interactive.FILE, "text": (
             "Interactive charts (hover for every number, choose the axes, toggle methods; works offline): "),
             "label": interactive.FILE})
-    if r.not_run:
-        intro += [{"type": "text", "text": "Not run (these parts of the report are empty):"},
-                  {"type": "list", "items": [f"not run: {n}" for n in r.not_run]}]
+    partial = [n for n in r.not_run if n not in r.collapsed_notes]
+    if partial:
+        intro += [{"type": "text", "text": "Parts not run within the sections above:"},
+                  {"type": "list", "items": [f"not run: {n}" for n in partial]}]
     r.sections.insert(0, {"id": "summary", "title": "Summary", "blocks": intro})
+
+
+def _collapse_not_run(r):
+    """Sections holding nothing but "not run" notes leave the page (and its table of contents); the answer
+    section names them in one line with what runs each."""
+    kept = []
+    for sec in r.sections:
+        if sec["blocks"] and all(b["type"] == "missing" for b in sec["blocks"]):
+            r.collapsed.append({"id": sec["id"], "title": sec["title"],
+                                "run": RUN_BY_SECTION.get(sec["id"], "see docs/report.md"),
+                                "notes": [b["text"] for b in sec["blocks"]]})
+            r.collapsed_notes.update(b["text"][len("not run: "):] for b in sec["blocks"])
+        else:
+            kept.append(sec)
+    r.sections = kept
+
+
+def _answer_section(r):
+    """The first screen: the answer tables, the transitions sentences, and the one not-run line."""
+    tables = answer.answer_tables(r.ok)
+    sentences = answer.transitions_sentences(r.summary)
+    r.answer = {"tables": [{"dataset": t["dataset"], "k": t["k"], "title": t["title"], "rows": t["rows_info"]}
+                           for t in tables], "transitions_sentences": sentences}
+    blocks = [{"type": "table", **{k: v for k, v in t.items() if k not in ("rows_info", "dataset", "k")}}
+              for t in tables]
+    if not blocks:
+        blocks.append({"type": "text", "text": "No ok search records: nothing to choose from yet (`make bench`)."})
+    else:
+        blocks.append({"type": "text", "text": answer.ANSWER_NOTE})
+    blocks += [{"type": "sentence", "text": t} for t in sentences]
+    if r.collapsed:
+        blocks.append({"type": "notrun", "items": [{"title": c["title"], "run": c["run"], "notes": c["notes"]}
+                                                   for c in r.collapsed]})
+    r.sections.insert(0, {"id": "answer", "title": "Which method: the answer per query set", "lead": True,
+                          "blocks": blocks})
 
 
 def _write(r, doc, no_plotly):
     """figures.json, report.md, the interactive page, and index.html last. Returns the interactive page's
     result (None without plotly)."""
     durable.write_text(os.path.join(r.out_dir, "figures.json"), json.dumps(
-        _json_safe({"figures": r.figures, "not_run": r.not_run}), indent=1, default=str, allow_nan=False))
+        _json_safe({"figures": r.figures, "not_run": r.not_run, "answer": r.answer,
+                    "collapsed": r.collapsed}), indent=1, default=str, allow_nan=False))
     durable.write_text(os.path.join(r.out_dir, "report.md"), render_markdown(doc))
     inter = None
     if not no_plotly:
@@ -275,14 +329,17 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     _baseline_section(r, base)
     failed = _failures_sections(r)
     no_plotly = interactive.unavailable()
+    _collapse_not_run(r)
     _summary_section(r, failed, no_plotly)
+    _answer_section(r)
     commit = next((e.get("git_commit") for e in res.environments if e.get("git_commit")), None)
     doc = {"title": "posebench report",
            "generated": f"Built by `python -m reports` from {res.root}" + (f" (commit {commit})" if commit else "")
            + (f", baseline {base.root}" if base else "") + ".",
            "sections": r.sections}
     inter = _write(r, doc, no_plotly)
-    return {"doc": doc, "figures": r.figures, "not_run": r.not_run, "results": res, "interactive": inter}
+    return {"doc": doc, "figures": r.figures, "not_run": r.not_run, "results": res, "interactive": inter,
+            "answer": r.answer, "collapsed": r.collapsed}
 
 
 __all__ = ["build_report", "Results"]

@@ -9,7 +9,7 @@ markers, peers dashed with open ones).
 from __future__ import annotations
 
 from . import metrics
-from .plotting import Styles, clean, plt, save, slug
+from .plotting import Styles, clean, log_ticks, plt, save, slug
 
 
 def accuracy_figures(records, out_dir, styles: Styles):
@@ -46,8 +46,11 @@ def _one(dataset, query_set, k, recs, out_dir, styles):
             "latency_us": clean(lat), "recall_at_k": clean(rec_k), "mean_dist_ratio": clean(ratio),
             "frontier_recall": [list(p) for p in fr_r], "frontier_dist_ratio": [list(p) for p in fr_d],
         }
+    lats = [x for r in recs for x in [r.get("latency_us_mean")] if metrics.finite(x) and x > 0]
     for ax in (ax_r, ax_d):
         ax.set_xscale("log")
+        if lats:
+            ax.set_xlim(*log_ticks(ax.xaxis, min(lats), max(lats)))
         ax.set_xlabel("single-query latency, mean (µs, log)")
     ax_r.set_ylabel(f"recall@{k_text}")
     ax_d.set_ylabel("mean distance ratio (returned / true)")
@@ -56,13 +59,15 @@ def _one(dataset, query_set, k, recs, out_dir, styles):
     handles, labels = ax_r.get_legend_handles_labels()
     ax_d.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     name = save(fig, out_dir, f"accuracy_{slug(dataset, query_set, 'k' + k_text)}.png")
+    # A run is one index built (one run file); its query settings are sweep points of it.
+    runs = len({str(r.get("_file") or metrics.build_label(r)) for r in recs})
     return {
         "id": f"accuracy:{dataset}:{query_set}:k{k_text}", "file": name, "kind": "accuracy",
         "dataset": dataset, "query_set": query_set, "k": k,
         "title": f"Accuracy vs latency — {dataset}, {query_set} queries, k = {k_text}",
         "caption": (f"Every point is one setting (build × query parameters); lines join each method's Pareto "
                     f"frontier (up-left is better for recall, down-left for distance ratio). Latency is the "
-                    f"mean single-query time. Peers dashed. {len(recs)} runs."),
+                    f"mean single-query time. Peers dashed. {runs} runs, {len(recs)} settings."),
         "series": series,
     }
 

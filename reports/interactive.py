@@ -497,12 +497,16 @@ def render_page(sections, generated: str, plotly_source: str | None = None) -> s
            "double-click the plot to zoom back out. Our methods have filled markers and solid lines, peers (other "
            'libraries) open markers and dashed lines. Static pictures and tables: <a href="index.html">index.html</a>.'
            "</p>", "<nav><ul>"]
+    # Sections with no chart are not listed or drawn: one line names them, as on index.html.
+    empty = [s for s in sections if not s["charts"]]
+    sections = [s for s in sections if s["charts"]]
     out += [f'<li><a href="#{e(s["id"])}">{e(s["title"])}</a></li>' for s in sections]
     out.append("</ul></nav>")
+    if empty:
+        out.append('<p class="missing" id="notrun">Not run: ' + "; ".join(
+            f'{e(s["title"])} ({e(s.get("run") or "make bench")})' for s in empty) + ".</p>")
     for s in sections:
         out.append(f'<section id="{e(s["id"])}"><h2>{e(s["title"])}</h2>')
-        if not s["charts"]:
-            out.append(f'<p class="missing">{e(s.get("missing") or "not run")}</p>')
         for c in s["charts"]:
             out.append(f'<div class="chart" id="{e(c["id"])}"><h3>{e(c["title"])}</h3>'
                        f'<p class="tcap">{e(c["caption"])}</p><div class="controls"></div><div class="plot"></div>'
@@ -522,15 +526,16 @@ def build_sections(res):
         metrics.series_key(r) for r in res.records if metrics.is_peer(r))
     return [
         {"id": "accuracy", "title": "Accuracy vs speed", "charts": accuracy_charts(ok, looks),
-         "missing": "not run: search runs (no ok search records)"},
+         "missing": "not run: search runs (no ok search records)", "run": "make bench"},
         {"id": "scaling", "title": "Scaling with database size", "charts": scaling_charts(ok, looks),
-         "missing": "not run: scaling (no search records with scale_of)"},
+         "missing": "not run: scaling (no search records with scale_of)", "run": "make scaling"},
         {"id": "transitions", "title": "Transition scores vs search latency",
          "charts": (transition_charts(summary, looks, peers) + scenario_charts(summary, looks, peers)
                     if summary else []),
-         "missing": "not run: transitions (no summary.json with methods)"},
+         "missing": "not run: transitions (no summary.json with methods)", "run": "make bench"},
         {"id": "streams", "title": "Streams: warm-started exact search against frame rate",
-         "charts": stream_charts(stream_ok, looks), "missing": "not run: streams (no ok stream records)"},
+         "charts": stream_charts(stream_ok, looks), "missing": "not run: streams (no ok stream records)",
+         "run": "make streams"},
     ]
 
 

@@ -66,6 +66,32 @@ class Styles:
         return SHAPES[self._index(key) % len(SHAPES)][0]
 
 
+def number_text(v, _pos=None) -> str:
+    """Tick text for a log axis: 20, 500, 5k, 2M (never 10^2 alone)."""
+    if v <= 0:
+        return ""
+    if v >= 1e6:
+        return f"{v / 1e6:g}M"
+    if v >= 1e3:
+        return f"{v / 1e3:g}k"
+    return f"{v:g}"
+
+
+def log_ticks(axis, lo: float, hi: float):
+    """A labelled tick at every decade of [lo, hi] on `axis` (ax.xaxis or ax.yaxis, already log), and at 2
+    and 5 times each when the data span two decades or less; returns the decade-rounded limits."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    d0, d1 = math.floor(math.log10(lo)), math.ceil(math.log10(hi))
+    if d1 == d0:
+        d1 += 1
+    subs = (1.0, 2.0, 5.0) if d1 - d0 <= 2 else (1.0,)
+    axis.set_major_locator(LogLocator(base=10, subs=subs))
+    axis.set_major_formatter(FuncFormatter(number_text))
+    axis.set_minor_locator(LogLocator(base=10, subs=tuple(range(2, 10))))
+    axis.set_minor_formatter(NullFormatter())
+    return 10.0 ** d0, 10.0 ** d1
+
+
 def save(fig, out_dir: str, name: str) -> str:
     try:
         durable.write_with(os.path.join(out_dir, name),

@@ -172,8 +172,11 @@ def test_absent_inputs_are_named(fixture_copy, tmp_path):
     out = tmp_path / "out"
     build_report(str(fixture_copy), str(out), log=lambda *a: None)
     text = (out / interactive.FILE).read_text()
-    assert '<p class="missing">not run: transitions (no summary.json with methods)</p>' in text
-    assert '<p class="missing">not run: streams (no ok stream records)</p>' in text
+    # The sections without charts are named in one line (with what runs each), not listed or drawn.
+    line = next(l for l in text.splitlines() if 'id="notrun"' in l)
+    assert "Transition scores vs search latency (make bench)" in line
+    assert "Streams: warm-started exact search against frame rate (make streams)" in line
+    assert 'href="#transitions"' not in text and 'href="#streams"' not in text
     ids = chart_specs(text)
     assert "transitions-scores" not in ids and len([i for i in ids if i.startswith("accuracy-")]) == 4
 

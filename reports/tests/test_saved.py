@@ -83,8 +83,11 @@ def test_no_loaded_records_says_not_run(tmp_path):
     write_run(tmp_path / "res", "bandai__kdtree", [rec("kdtree", "built", build_s=0.5)])
     result = build_report(str(tmp_path / "res"), str(tmp_path / "out"), log=lambda *a: None)
     assert any(n.startswith("saved indexes (no record loaded") for n in result["not_run"])
-    sec = next(s for s in result["doc"]["sections"] if s["id"] == "saved")
-    assert sec["blocks"][0]["type"] == "missing"
+    # The section has nothing to show: it is not drawn, and the one not-run line names it.
+    assert all(s["id"] != "saved" for s in result["doc"]["sections"])
+    saved = next(c for c in result["collapsed"] if c["id"] == "saved")
+    assert saved["run"] == "posebench run --index-cache DIR, twice"
+    assert saved["notes"][0].startswith("not run: saved indexes (no record loaded")
 
 
 def test_full_fixture_has_its_loaded_peer_in_the_section(built):
