@@ -93,10 +93,19 @@ def _qps_cell(rec) -> str:
 
 
 def _params(rec) -> str:
+    """What was asked for: the parameters the config's spec names (config_spec; defaults left out) and the
+    query parameters of the setting; "defaults" when neither names any. The full spec is on hover."""
+    spec = str(rec.get("config_spec") or "")
+    asked = spec[spec.find("(") + 1: spec.rfind(")")] if "(" in spec else ""
+    if not spec:   # older records: every build parameter, defaults included
+        asked = metrics.param_text(rec.get("build_params") or {})
     q = metrics.param_text(rec.get("query_params") or {})
-    b = metrics.param_text(rec.get("build_params") or {})
-    text = q or b or "defaults"
+    text = "; ".join(p for p in (asked, q) if p) or "defaults"
     return text if len(text) <= 28 else text[:27] + "…"
+
+
+def ratio_text(ratio: float) -> str:
+    return f"×{ratio:.2f}" if ratio < 10 else f"×{ratio:.0f}"
 
 
 def full_spec(rec) -> str:
@@ -132,7 +141,7 @@ def answer_rows(records, k):
             (wkey, w), runner = order[0], (order[1] if len(order) > 1 else None)
             build, cached = build_cell(w)
             ratio = _latency(runner[1]) / _latency(w) if runner and _latency(w) > 0 else math.nan
-            runner_text = f"{runner[0]} ×{ratio:.2g}" if runner else "— (only method)"
+            runner_text = f"{runner[0]} {ratio_text(ratio)}" if runner else "— (only method)"
             cells = [str(qs[0]), tlabel, f"★ {wkey}", _num(_latency(w)), _num(w.get("latency_us_p99")),
                      _qps_cell(w), build, _bytes(w.get("index_bytes")), _params(w), runner_text]
             titles = [""] * len(cells)

@@ -293,9 +293,9 @@ def _answer_section(r):
     else:
         blocks.append({"type": "text", "text": answer.ANSWER_NOTE})
     blocks += [{"type": "sentence", "text": t} for t in sentences]
-    if r.collapsed:
-        blocks.append({"type": "notrun", "items": [{"title": c["title"], "run": c["run"], "notes": c["notes"]}
-                                                   for c in r.collapsed]})
+    if r.collapsed:   # first, so the first screen says what is not there
+        blocks.insert(0, {"type": "notrun", "items": [{"title": c["title"], "run": c["run"], "notes": c["notes"]}
+                                                      for c in r.collapsed]})
     r.sections.insert(0, {"id": "answer", "title": "Which method: the answer per query set", "lead": True,
                           "blocks": blocks})
 

@@ -26,7 +26,7 @@ RECORDS = [
     rec("hnswlib", 8.0, 0.92, library="hnswlib", query_params={"ef": "16"}),
     rec("hnswlib", 30.0, 0.97, library="hnswlib", query_params={"ef": "64"}),
     rec("lsh", 20.0, 1.0),                   # recall 1 on these queries, but never exact by its trait
-    rec("kdtree", 50.0, 1.0, exact=True, build_params={"leaf": "64"}),
+    rec("kdtree", 50.0, 1.0, exact=True, build_params={"leaf": "64", "pcs": "16"}, config_spec="kdtree"),
     rec("brute", 100.0, 1.0, exact=True),
     rec("vptree", 5.0, 0.5),                 # fastest of all but reaches no target
 ]
@@ -41,18 +41,20 @@ def test_fastest_by_p50_per_target_with_runner_up_ratio():
     w = rows[0.9]
     assert answer.full_spec(w["winner"]) == "hnswlib(ef=16)"
     assert answer.full_spec(w["runner_up"]) == "ivf(nprobe=16)" and w["ratio"] == pytest.approx(10 / 8)
-    assert w["cells"][2] == "★ hnswlib" and w["cells"][9] == "ivf ×1.2"
+    assert w["cells"][2] == "★ hnswlib" and w["cells"][9] == "ivf ×1.25"
+    assert w["cells"][8] == "ef=16"     # the query parameter that got there (no config_spec: build params)
     assert w["cells"][3:8] == ["8", "24", "225,000 (2 thr)", "500 ms", "2 MB"]
     # 0.99: lsh's recall of 1 counts (it is a recall target), hnswlib's 0.97 does not
     w = rows[0.99]
-    assert answer.full_spec(w["winner"]) == "lsh" and answer.full_spec(w["runner_up"]) == "kdtree(leaf=64)"
+    assert answer.full_spec(w["winner"]) == "lsh" and answer.full_spec(w["runner_up"]) == "kdtree(leaf=64,pcs=16)"
     assert w["ratio"] == pytest.approx(2.5)
     # exact: the registry trait decides, so lsh at recall 1 is not a candidate
     w = rows["exact"]
-    assert answer.full_spec(w["winner"]) == "kdtree(leaf=64)" and answer.full_spec(w["runner_up"]) == "brute"
+    assert answer.full_spec(w["winner"]) == "kdtree(leaf=64,pcs=16)" and answer.full_spec(w["runner_up"]) == "brute"
+    assert w["cells"][8] == "defaults"  # asked for as bare "kdtree": its defaults, full spec on hover
     assert w["ratio"] == pytest.approx(2.0)
     # hover: the full spec and its recall
-    assert w["titles"][2].startswith("kdtree(leaf=64) — recall@10 1")
+    assert w["titles"][2].startswith("kdtree(leaf=64,pcs=16) — recall@10 1")
 
 
 def test_exact_falls_back_to_recall_one_only_without_the_trait():
