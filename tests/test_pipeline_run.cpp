@@ -6,6 +6,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <set>
 #include <fstream>
 #include <cmath>
 #include <limits>
@@ -80,7 +81,13 @@ TEST(PipelineRun, WritesRecordsTracesStreamsAndSummaryAndResumesBitForBit) {
   for (const auto& e : fs::directory_iterator(out / "traces")) traces += e.path().extension() == ".json";
   EXPECT_EQ(records, 2);
   EXPECT_EQ(streams, 2);
-  EXPECT_EQ(traces, 2);  // the first scenario, both methods
+  // The first scenario (both methods), and the other too when it failed while the first did not: a failure
+  // of a kind no trace showed yet is traced.
+  std::set<std::string> failed;
+  for (const auto& r : doc["scenarios"])
+    if (r["success"] == false) failed.insert(r["scenario_id"].get<std::string>());
+  const std::string first = doc["scenarios"][0]["scenario_id"];
+  EXPECT_EQ(traces, 2 * (1 + (!failed.empty() && !failed.count(first) ? 1 : 0))) << doc["scenarios"].dump();
   EXPECT_TRUE(fs::exists(out / "streams" / "queries.npy"));
   EXPECT_EQ(doc["simulated_queries"]["rows"].get<int>(), 2);
 
@@ -191,4 +198,22 @@ TEST(PipelineScores, AddingAScoreIsOneRowInTheTable) {
   EXPECT_EQ(rows.back()["threshold"].get<double>(), 10.0);
   EXPECT_TRUE(rows[1]["threshold"].is_null());  // blend_jump_cm is no success test
   EXPECT_EQ(rows[0]["threshold"].get<double>(), runner.config().success_residual_cm);
+}
+
+TEST(PipelineRun, TracesSpreadOverTheKindsAndFailureKindsAreNamedAlike) {
+  // Draw order walk, walk, walk, fall, stand, walk, fall: --traces 3 takes one of each kind first.
+  std::vector<Scenario> sc;
+  for (const char* k : {"walk-hit", "walk-hit", "walk-hit", "fall", "stand-push", "walk-hit", "fall"}) {
+    Scenario s;
+    s.kind = k;
+    sc.push_back(s);
+  }
+  EXPECT_EQ(traced_scenarios(sc, 3), (std::vector<bool>{true, false, false, true, true, false, false}));
+  EXPECT_EQ(traced_scenarios(sc, 5), (std::vector<bool>{true, true, false, true, true, false, true}));
+  EXPECT_EQ(traced_scenarios(sc, 0), std::vector<bool>(7, false));
+  EXPECT_EQ(traced_scenarios(sc, 100), std::vector<bool>(7, true));   // no more than there are
+  EXPECT_EQ(failure_kind("fell: root below 0.35 m at 1.20 s"), "fell");
+  EXPECT_EQ(failure_kind("blend jump 12.5 cm  > 8"), "blend jump # cm > #");   // as reason_kind groups them
+  EXPECT_EQ(failure_kind("exploding: joint 3 separated by 0.11 m"), "exploding");
+  EXPECT_EQ(failure_kind(""), "");
 }

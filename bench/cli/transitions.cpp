@@ -122,7 +122,7 @@ void add_options(CLI::App* c, TransitionArgs& a) {
   c->add_option("--scenarios", o.scenarios, "number of scenarios drawn from the kinds (>= 1; every parameter drawn from --seed)")->capture_default_str();
   c->add_option("--seed", o.seed, "scenario seed")->capture_default_str();
   c->add_option("--out", o.out, "output folder")->capture_default_str();
-  c->add_option("--traces", o.traces, "write per-frame traces of the first N scenarios")->capture_default_str();
+  c->add_option("--traces", o.traces, "write per-frame traces of N scenarios spread over the kinds, plus one scenario per failure reason no trace shows yet")->capture_default_str();
   c->add_option("--rate", o.rate, "database frame rate (Hz)")->capture_default_str();
   c->add_flag("--docking", o.docking, "add Zordan et al. 2004 docking forces while settling");
   c->add_option("--kinds", a.kinds,

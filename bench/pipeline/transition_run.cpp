@@ -4,6 +4,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <map>
+#include <regex>
+#include <set>
 #include <stdexcept>
 
 #include "bench/pipeline/rank_method.h"
@@ -46,6 +49,8 @@ struct Run {
   nlohmann::json config;
   std::string fingerprint;
   Totals t;
+  std::vector<bool> traced;                 // per scenario: chosen for traces (traced_scenarios)
+  std::set<std::string> traced_reasons;     // failure kinds some written trace shows
 };
 
 // The method's traits from the registry travel with its trace, so the report needs no list of methods.
@@ -146,6 +151,7 @@ void prepare(Run& run) {
     if (!o.quiet) std::fprintf(stderr, "[transitions] built %s in %.3f s\n", s.c_str(), run.methods.back().build_s);
   }
   run.scenarios = make_scenarios(run.kinds, o.scenarios, o.seed);
+  run.traced = traced_scenarios(run.scenarios, o.traces);
   run.config = config_json(o, cfg, run.runner->body_mass(), run.scenarios.size(), run.kind_names, run.specs);
   run.fingerprint = record_fingerprint(run.config, o, run.db);
 }
@@ -154,6 +160,7 @@ void prepare(Run& run) {
 // after it, the record that vouches for it. Returns the record; `stream` gets the trajectory.
 nlohmann::json simulate_scenario(Run& run, const Scenario& sc, bool traced, const TransitionStore& store,
                                  std::vector<float>& stream) {
+  std::vector<ScenarioResult> results;
   Totals& t = run.t;
   Handoff h;
   const auto ts = Clock::now();
@@ -182,8 +189,21 @@ nlohmann::json simulate_scenario(Run& run, const Scenario& sc, bool traced, cons
     t.sim_wall += seconds_since(tm) - r.search_s;
     t.sim_seconds += r.sim_seconds;
     t.sim_cpu += r.cpu_s;
-    if (traced) store.write_trace(method.spec, sc.id, with_traits(trace_json(r, run.runner->config().fps), method.spec));
     rec["records"].push_back(r.to_json());
+    results.push_back(std::move(r));
+  }
+  // A failure of a kind no written trace shows yet is pictured too (every method of the scenario, so the
+  // report can set it beside exact search).
+  std::set<std::string> kinds;
+  for (const auto& r : results)
+    if (!r.failure_reason.empty()) kinds.insert(failure_kind(r.failure_reason));
+  bool new_kind = false;
+  for (const auto& k : kinds) new_kind |= run.traced_reasons.count(k) == 0;
+  if (traced || (run.o.traces > 0 && new_kind)) {
+    run.traced_reasons.insert(kinds.begin(), kinds.end());
+    for (std::size_t m = 0; m < results.size(); ++m)
+      store.write_trace(run.methods[m].spec, sc.id,
+                        with_traits(trace_json(results[m], run.runner->config().fps), run.methods[m].spec));
   }
   stream = h.stream;
   store.write_scenario(sc.id, rec, stream, run.db.dim());
@@ -232,13 +252,49 @@ void run_scenarios(Run& run, const TransitionStore& store, Clock::time_point t0)
       ++run.t.resumed;
     } else {
       stream.clear();
-      rec = simulate_scenario(run, sc, static_cast<int>(i) < o.traces, store, stream);
+      rec = simulate_scenario(run, sc, run.traced[i], store, stream);
     }
     collect(rec, stream, run.runner->dim(), run.db.dim(), run.t);
     if (!o.quiet)
       report_progress(rec, i, run.scenarios.size(), sc.id, run.methods.size(), seconds_since(t0), resumed);
   }
 }
+
+}  // namespace
+
+std::vector<bool> traced_scenarios(const std::vector<Scenario>& scenarios, int n) {
+  std::vector<bool> out(scenarios.size(), false);
+  std::vector<std::string> order;  // kinds in order of first appearance
+  std::map<std::string, std::vector<std::size_t>> of_kind;
+  for (std::size_t i = 0; i < scenarios.size(); ++i) {
+    if (!of_kind.count(scenarios[i].kind)) order.push_back(scenarios[i].kind);
+    of_kind[scenarios[i].kind].push_back(i);
+  }
+  std::map<std::string, std::size_t> next;
+  for (int chosen = 0; chosen < n;) {
+    bool any = false;
+    for (const auto& k : order) {
+      auto& at = next[k];
+      if (chosen >= n || at >= of_kind[k].size()) continue;
+      out[of_kind[k][at++]] = true;
+      ++chosen;
+      any = true;
+    }
+    if (!any) break;
+  }
+  return out;
+}
+
+std::string failure_kind(const std::string& reason) {
+  // reports/fig_transitions.py's reason_kind, so a "reason" here is a row of the report's failure table.
+  static const std::regex number(R"([-+]?\d+(\.\d+)?(e[-+]?\d+)?)"), space(R"(\s+)");
+  std::string k = std::regex_replace(reason.substr(0, reason.find(':')), number, "#");
+  k = std::regex_replace(k, space, " ");
+  const auto b = k.find_first_not_of(' '), e = k.find_last_not_of(' ');
+  return b == std::string::npos ? "" : k.substr(b, e - b + 1);
+}
+
+namespace {
 
 // The summary document: environment, dataset, settings, timing, per-method summaries, the score
 // table and every record.

@@ -25,7 +25,8 @@ struct TransitionRunOptions {
   int scenarios = 200;                ///< drawn from the grid (<= 0: the whole grid)
   std::uint64_t seed = 1;
   std::string out = "RESULTS/transitions";
-  int traces = 3;                     ///< traces of the first N scenarios
+  int traces = 3;                     ///< traces of N scenarios spread over the kinds (traced_scenarios), plus one
+                                      ///< scenario per failure reason no traced scenario showed yet (N > 0)
   bool docking = false;
   double rate = 30.0;                 ///< database frame rate (Hz)
   std::vector<std::string> kinds;     ///< scenario kinds; empty: all, equal shares
@@ -44,6 +45,15 @@ struct TransitionRunOptions {
   bool quiet = false;
   nlohmann::json environment;         ///< recorded as summary.json's "environment"
 };
+
+/// Which of `scenarios` leave traces for --traces n: the kinds in turn (in the order they first appear),
+/// each time the earliest not yet chosen scenario of that kind, until n are chosen; so a run with a fall
+/// kind pictures a fall even when the draw puts falls last. Returns one flag per scenario.
+std::vector<bool> traced_scenarios(const std::vector<Scenario>& scenarios, int n);
+
+/// A failure reason's kind, for "one trace per failure reason": the text before ':' with each number as '#'
+/// and spaces collapsed ("" for none), as the report groups reasons (reports/fig_transitions.py).
+std::string failure_kind(const std::string& reason);
 
 /// brute, kdtree, bbd(eps=0.2), decoupled, lsh(w=4): those of them that are registered.
 std::vector<std::string> default_transition_methods();
