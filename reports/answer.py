@@ -100,7 +100,7 @@ def _params(rec) -> str:
     if not spec:   # older records: every build parameter, defaults included
         asked = metrics.param_text(rec.get("build_params") or {})
     q = metrics.param_text(rec.get("query_params") or {})
-    text = "; ".join(p for p in (asked, q) if p) or "defaults"
+    text = "; ".join(p for p in (q, asked) if p) or "defaults"   # the query knob first: it survives the cut
     return text if len(text) <= 28 else text[:27] + "…"
 
 

@@ -32,11 +32,11 @@ th{background:#f4f4f4}td.long{white-space:normal;overflow-wrap:anywhere;min-widt
 .tcap{font-size:.85em;color:#555;margin:0}
 #broken{display:none;background:#fde;border:1px solid #c00;padding:.5em}
 h1.lead{font-size:1.3em;margin:.3em 0}p.gen{font-size:.75em;color:#666;margin:0}
-section.lead h2{margin-top:.6em;font-size:1.15em}section.lead h3{margin:.4em 0 .1em;font-size:.95em}
+section.lead h2{margin-top:.5em;font-size:1.15em}section.lead h3{margin:.25em 0 .05em;font-size:.92em}
 table.answer{font-size:.78em;margin:.1em 0 .3em}table.answer td{padding:.1em .4em}
 table.answer td:nth-child(3){font-weight:600}
-.foot{font-size:.7em;color:#555;margin:0 0 .3em;white-space:normal}
-.notrun{font-size:.85em;color:#555;border-left:4px solid #e0a000;padding:.1em .6em;margin:.3em 0}
+.foot{font-size:.68em;color:#555;margin:0 0 .15em;white-space:normal}
+.notrun{font-size:.8em;color:#555;border-left:4px solid #e0a000;padding:.05em .6em;margin:.2em 0}
 .sentence{font-size:.9em;margin:.2em 0}
 section.lead>p{font-size:.8em;color:#444;margin:.3em 0}
 """
