@@ -13,9 +13,10 @@ frontier line's points, the labelled y ticks), so a test can check the picture, 
 from __future__ import annotations
 
 import math
+import os
 
-from . import metrics
-from .plotting import Styles, clean, log_ticks, plt, save, slug
+from . import durable, metrics
+from .plotting import Styles, clean, log_ticks, plt, slug
 
 ZOOM = (0.9, 1.0)
 
@@ -92,18 +93,24 @@ def _one(dataset, query_set, k, recs, out_dir, styles):
     ax_zoom.set_title(f"the {ZOOM[0]:g}–{ZOOM[1]:g} band (up-right is better)")
     handles, labels = ax_all.get_legend_handles_labels()
     ax_zoom.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
-    fig.canvas.draw()   # tick labels exist only once drawn
-    drawn = {}
-    for name, ax in (("all", ax_all), ("zoom", ax_zoom)):
-        lo_y, hi_y = ax.get_ylim()
-        ticks = [(float(t.get_loc()), t.label1.get_text()) for t in ax.yaxis.get_major_ticks()
-                 if lo_y * (1 - 1e-9) <= t.get_loc() <= hi_y * (1 + 1e-9) and t.label1.get_visible()]
-        line = next(l for l in ax.get_lines() if l.get_gid() == "frontier")
-        drawn[name] = {"y_ticks": [[v, s] for v, s in ticks if s], "ylim": [lo_y, hi_y],
-                       "frontier": [list(map(float, p)) for p in line.get_xydata()]}
-    legend = ax_zoom.get_legend()
-    in_axes = legend.get_window_extent().overlaps(ax_zoom.get_window_extent()) if legend else False
-    name = save(fig, out_dir, f"qps_{slug(dataset, query_set, 'k' + k_text)}.png")
+    # Saved first: saving draws the figure once, and what is read below (tick labels, the legend's place)
+    # exists only once it is drawn; a second draw for it alone would double the cost of the figure.
+    name = f"qps_{slug(dataset, query_set, 'k' + k_text)}.png"
+    try:
+        durable.write_with(os.path.join(out_dir, name),
+                           lambda tmp: fig.savefig(tmp, bbox_inches="tight", metadata={"Software": None}))
+        drawn = {}
+        for panel, ax in (("all", ax_all), ("zoom", ax_zoom)):
+            lo_y, hi_y = ax.get_ylim()
+            ticks = [(float(t.get_loc()), t.label1.get_text()) for t in ax.yaxis.get_major_ticks()
+                     if lo_y * (1 - 1e-9) <= t.get_loc() <= hi_y * (1 + 1e-9) and t.label1.get_visible()]
+            line = next(l for l in ax.get_lines() if l.get_gid() == "frontier")
+            drawn[panel] = {"y_ticks": [[v, s] for v, s in ticks if s], "ylim": [lo_y, hi_y],
+                            "frontier": [list(map(float, p)) for p in line.get_xydata()]}
+        legend = ax_zoom.get_legend()
+        in_axes = legend.get_window_extent().overlaps(ax_zoom.get_window_extent()) if legend else False
+    finally:
+        plt.close(fig)
     runs = len({str(r.get("_file") or metrics.build_label(r)) for r in recs})
     return {
         "id": f"qps:{dataset}:{query_set}:k{k_text}", "file": name, "kind": "qps",
