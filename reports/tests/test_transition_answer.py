@@ -89,8 +89,11 @@ def test_the_reports_transitions_section_opens_with_the_sentences(tmp_path):
     result = build_report(roots, str(tmp_path / "out"), log=lambda *a: None)
     section = next(s for s in result["doc"]["sections"] if s["id"] == "transitions")
     first = section["blocks"][0]
-    assert first["type"] == "text" and first["text"].startswith("Answers within (1+0.1)")
+    assert first["type"] == "sentence" and first["text"].startswith("Answers within (1+0.1)")
     assert "kdtree with 16" in section["blocks"][1]["text"]
+    # ... and so does the first screen, above the answer tables' sections.
+    assert any("Answers within (1+0.1)" in t for t in result["doc"]["sections"][0].get("sentences", []) or
+               [b.get("text", "") for b in result["doc"]["sections"][0]["blocks"]])
 
 
 def test_the_transitions_table_says_how_the_hand_off_was_decided():
