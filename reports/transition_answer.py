@@ -148,7 +148,18 @@ def characters(docs, points=TOLERANCE_POINTS):
             ok = ok and 100 * g[2] <= points
             if ok:
                 largest = n
-        per_method[m] = {"per_n": rows, "largest_n": largest}
+        # Beside it, how far the method keeps up once a frame of delay is paid: the largest N whose gap
+        # to the method's own smallest N stays within the bound (every N between passing too).
+        base_n = min(by_n)
+        kept, ok = base_n, True
+        for n in sorted(by_n):
+            if n == base_n:
+                continue
+            g = paired_gap([(f, by_n[base_n][s]) for s, f in by_n[n].items() if s in by_n[base_n]])
+            ok = ok and g is not None and 100 * g[2] <= points
+            if ok:
+                kept = n
+        per_method[m] = {"per_n": rows, "largest_n": largest, "smallest_n": base_n, "keeps_up_to_n": kept}
     return {"per_method": per_method, "budget_us": budget, "seeds": _seeds(used), "points": points}
 
 
@@ -185,6 +196,10 @@ def sentences(tol, chars):
         out.append(f"Within a {budget / 1000:g} ms frame budget shared by N characters, the largest N whose failures "
                    f"stay within {chars['points']:g} points of exact search with unlimited time (95% upper bound): "
                    + "; ".join(parts) + f" ({_seed_text(chars['seeds'])}).")
+        keep = sorted(chars["per_method"].items(), key=lambda kv: -kv[1]["keeps_up_to_n"])
+        out.append(f"Against its own {keep[0][1]['smallest_n']}-character run (its one frame of delay paid), each method "
+                   f"keeps up (failures within {chars['points']:g} points, 95% upper bound) with: "
+                   + "; ".join(f"{m} {v['keeps_up_to_n']}" for m, v in keep) + " characters.")
     return out
 
 

@@ -60,6 +60,9 @@ def test_characters_is_the_largest_n_with_every_smaller_n_passing():
     assert kd["largest_n"] == 16           # 64 fails; 256 passing again does not count
     assert br["largest_n"] is None          # 20 points worse at N = 1
     assert abs(kd["per_n"][0]["success"] - 0.7) < 1e-12
+    # Against its own N = 1: kdtree's 64 is 50 failures worse, so it keeps up to 16; brute's 16 is 10 worse
+    # of 300 per seed (3.3 points, over the bound).
+    assert kd["keeps_up_to_n"] == 16 and br["keeps_up_to_n"] == 1
 
 
 def test_sentences_and_the_report_section_lead_with_them(tmp_path):
