@@ -143,13 +143,21 @@ class BbdTree final : public Index, private detail::StreamTree {
     in.check(nn > 0 && boxes_.size() % (2 * p_) == 0 && root_lo_.size() == std::size_t(p_) &&
                  root_hi_.size() == std::size_t(p_),
              "bbd: nodes or boxes of the wrong shape");
+    std::vector<std::pair<std::int64_t, std::int64_t>> leaves;
     for (std::int64_t i = 0; i < nn; ++i) {
       const BNode& nd = nodes_[i];
-      const bool ok = nd.kind == kLeaf     ? nd.a >= 0 && nd.b >= 0 && std::int64_t(nd.a) + nd.b <= store_.slots
-                      : nd.kind == kShrink ? nd.a > i && nd.a < nn && nd.b >= 0 && nd.b < nboxes
-                                           : nd.kind >= 0 && nd.kind < p_ && nd.a > i && nd.a < nn && nd.b > i && nd.b < nn;
+      const bool ok = nd.kind == kLeaf     ? nd.b >= 0
+                      : nd.kind == kShrink ? nd.b >= 0 && nd.b < nboxes
+                                           : nd.kind >= 0 && nd.kind < p_;
       in.check(ok, "bbd: node " + std::to_string(i) + " is inconsistent");
+      if (nd.kind == kLeaf) leaves.emplace_back(nd.a, nd.b);
     }
+    detail::check_leaf_ranges(in, leaves, store_.slots, "bbd");
+    detail::check_tree(in, nn, "bbd", [&](std::int64_t i, auto&& add) {
+      const BNode& nd = nodes_[i];
+      if (nd.kind == kShrink) add(nd.a);
+      if (nd.kind >= 0) add(nd.a), add(nd.b);
+    });
     base_ = base;
     forget_stream_bounds();
   }

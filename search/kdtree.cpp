@@ -136,12 +136,17 @@ class KdTree final : public Index, private detail::StreamTree {
     nodes_ = in.vec<Node>("kdtree nodes");
     const auto nn = static_cast<std::int64_t>(nodes_.size());
     in.check(nn > 0, "kdtree: no nodes");
+    std::vector<std::pair<std::int64_t, std::int64_t>> leaves;
     for (std::int64_t i = 0; i < nn; ++i) {
       const Node& nd = nodes_[i];
-      const bool ok = nd.dim < 0 ? nd.a >= 0 && nd.a + std::int64_t(nd.count) <= store_.slots
-                                 : nd.dim < p_ && nd.a > i && nd.a + 1 < nn;
-      in.check(ok, "kdtree: node " + std::to_string(i) + " is inconsistent");
+      in.check(nd.dim < p_, "kdtree: node " + std::to_string(i) + " cuts coordinate " + std::to_string(nd.dim) +
+                                " of " + std::to_string(p_));
+      if (nd.dim < 0) leaves.emplace_back(nd.a, nd.count);
     }
+    detail::check_leaf_ranges(in, leaves, store_.slots, "kdtree");
+    detail::check_tree(in, nn, "kdtree", [&](std::int64_t i, auto&& add) {
+      if (nodes_[i].dim >= 0) add(nodes_[i].a), add(std::int64_t(nodes_[i].a) + 1);
+    });
     in.check(proj_.residual() == residual_ || proj_.axis_count() == base.cols,
              "kdtree: the saved projection's residual coordinate does not match the spec");
     boxes_ = in.vec<float>("kdtree boxes");

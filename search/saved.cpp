@@ -1,6 +1,7 @@
 // Index::save / Index::load and the file format of search/saved.h.
 #include "search/saved.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <filesystem>
@@ -98,6 +99,7 @@ void Index::save(const std::string& path) const {
   head.pod<std::uint64_t>(base_checksum(base));
   head.pod<std::uint64_t>(payload.bytes().size());
   head.pod<std::uint64_t>(checksum64(payload.bytes().data(), payload.bytes().size()));
+  head.pod<std::uint64_t>(checksum64(head.bytes().data(), head.bytes().size()));
 
   const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
   {
@@ -122,6 +124,14 @@ void Index::save(const std::string& path) const {
 }
 
 std::unique_ptr<Index> Index::load(const std::string& path, MatrixView base) {
+  {
+    std::error_code ec;
+    const auto st = std::filesystem::status(path, ec);
+    if (std::filesystem::is_directory(st))
+      throw SearchError("saved index '" + path + "': is a folder, not a saved index file");
+    if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
+      throw SearchError("saved index '" + path + "': not a regular file (a device, pipe or socket)");
+  }
   std::ifstream in(path, std::ios::binary | std::ios::ate);
   if (!in) throw SearchError("saved index '" + path + "': cannot open: " + std::strerror(errno));
   const std::streamoff file_size = in.tellg();
@@ -133,9 +143,14 @@ std::unique_ptr<Index> Index::load(const std::string& path, MatrixView base) {
     throw SearchError("saved index '" + path + "': not a posebench index file (no PBINDEX header)");
   IndexReader head(path, bytes.data() + sizeof kMagic, bytes.size() - sizeof kMagic, sizeof kMagic);
   const auto version = head.pod<std::uint32_t>("format version");
+  if (version < kSavedIndexVersion)
+    throw SearchError("saved index '" + path + "': saved by an older posebench (format version " +
+                      std::to_string(version) + ", this build reads version " + std::to_string(kSavedIndexVersion) +
+                      "); save it again");
   if (version != kSavedIndexVersion)
     throw SearchError("saved index '" + path + "': format version " + std::to_string(version) +
-                      ", this build reads version " + std::to_string(kSavedIndexVersion) + " (save it again)");
+                      ", this build reads version " + std::to_string(kSavedIndexVersion) +
+                      " (saved by a newer posebench, or not an index file)");
   if (head.pod<std::uint32_t>("byte order") != kByteOrder)
     throw SearchError("saved index '" + path + "': written on a machine of the other byte order");
   const std::string spec = head.str("spec");
@@ -144,6 +159,10 @@ std::unique_ptr<Index> Index::load(const std::string& path, MatrixView base) {
   const auto base_sum = head.pod<std::uint64_t>("base checksum");
   const auto payload_size = head.pod<std::uint64_t>("payload length");
   const auto payload_sum = head.pod<std::uint64_t>("payload checksum");
+  const std::size_t header_bytes = head.position();
+  if (head.pod<std::uint64_t>("header checksum") != checksum64(bytes.data() + sizeof kMagic, header_bytes))
+    throw SearchError("saved index '" + path + "': corrupt: the header's checksum does not match (its spec, " +
+                      "base shape or lengths are damaged)");
   // The payload follows the header.
   const std::size_t consumed = sizeof kMagic + head.position();
   const std::size_t have = bytes.size() - consumed;
@@ -202,6 +221,18 @@ Projection load_projection(IndexReader& in, std::int64_t d) {
                p.variance.size() == std::size_t(d),
            "projection arrays of the wrong size");
   return p;
+}
+
+void check_leaf_ranges(IndexReader& in, std::vector<std::pair<std::int64_t, std::int64_t>>& ranges,
+                       std::int64_t slots, const std::string& method) {
+  std::sort(ranges.begin(), ranges.end());
+  std::int64_t end = 0;
+  for (const auto& [first, count] : ranges) {
+    in.check(first >= end && count >= 0 && count <= slots - first,
+             method + ": leaf slots [" + std::to_string(first) + ", " + std::to_string(first + count) +
+                 ") overlap another leaf or run past the " + std::to_string(slots) + " slots");
+    end = first + count;
+  }
 }
 
 void save_block_store(IndexWriter& out, const BlockStore& s) {

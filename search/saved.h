@@ -10,10 +10,15 @@
 //   i64 rows, i64 cols       the base's shape
 //   u64 base checksum        checksum64 of the base's rows * cols floats
 //   u64 payload length, u64 payload checksum
+//   u64 header checksum      checksum64 of the header from the version to the payload checksum, so the
+//                            spec (whose query-time defaults, e.g. lsh's rerank, change answers), the
+//                            shape and the lengths are covered as well as the payload
 //   payload                  the method's state (Index::save_state), read back by load_state
-// Errors: every problem (missing or unreadable file, bad magic, other version, truncated, checksum
-// mismatch, other base, a method that cannot be saved) is a SearchError naming the file and the
-// problem.
+// Errors: every problem (missing or unreadable file, a folder, bad magic, other version, truncated,
+// checksum mismatch, other base, a method that cannot be saved) is a SearchError naming the file and the
+// problem. A checksum is no defence against a crafted file, so load_state also checks the structure it
+// reads (ids in range, sizes that agree, trees that are trees: check_tree below) before any search
+// uses it.
 // Threads: a writer or reader is used by one thread; save() only reads the index (const).
 #pragma once
 
@@ -21,6 +26,7 @@
 #include <cstring>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "search/index.h"
@@ -28,8 +34,14 @@
 namespace posebench::search {
 
 /// 2: checksum64 gives each of the last (< 32) bytes a place of its own. Version 1 OR-ed them into one word
-/// by position mod 8, so a flipped bit there could go unseen; its files are refused ("save it again").
-constexpr std::uint32_t kSavedIndexVersion = 3;
+/// by position mod 8, so a flipped bit there could go unseen. 4: the header checksum (the spec text was
+/// covered by nothing). Files of older versions are refused ("saved by an older posebench; save it again").
+constexpr std::uint32_t kSavedIndexVersion = 4;
+
+/// The deepest tree a saved index may hold (check_tree). The tree searches recurse once per level, and a
+/// build halves a cell's spread along one of at most a few dozen coordinates per level, so real trees
+/// stay far below this; a crafted deeper chain would overflow the stack.
+constexpr int kMaxSavedTreeDepth = 4096;
 
 /// A fast 64-bit checksum of `bytes` bytes (four interleaved multiply-rotate lanes; ~10 GB/s, not
 /// cryptographic: it guards against the wrong or a damaged file, not against an adversary).
@@ -116,6 +128,35 @@ class IndexReader {
 };
 
 namespace detail {
+
+/// Checks that nodes 0 .. count - 1 form one tree rooted at node 0, at most kMaxSavedTreeDepth deep:
+/// every child's index is greater than its parent's and below count, and every node but the root has
+/// exactly one parent. `children(i, add)` calls add(c) for each child c of node i (none for a leaf).
+/// Without it a crafted file with a valid checksum overflows the stack (a deep chain) or makes a
+/// search revisit shared subtrees exponentially often (a graph). Throws through in.fail naming `method`.
+template <class Children>
+void check_tree(IndexReader& in, std::int64_t count, const std::string& method, Children&& children) {
+  in.check(count > 0, method + ": no nodes");
+  std::vector<std::int32_t> depth(static_cast<std::size_t>(count), -1);
+  depth[0] = 0;
+  for (std::int64_t i = 0; i < count; ++i) {
+    in.check(depth[i] >= 0, method + ": node " + std::to_string(i) + " has no parent (not part of the tree)");
+    children(i, [&](std::int64_t c) {
+      in.check(c > i && c < count, method + ": node " + std::to_string(i) + " has child " + std::to_string(c) +
+                                       ", outside (" + std::to_string(i) + ", " + std::to_string(count) + ")");
+      in.check(depth[c] < 0, method + ": node " + std::to_string(c) + " has two parents");
+      depth[c] = depth[i] + 1;
+      in.check(depth[c] <= kMaxSavedTreeDepth, method + ": the tree is deeper than " +
+                                                   std::to_string(kMaxSavedTreeDepth) + " levels");
+    });
+  }
+}
+
+/// Checks that leaf slot ranges [first, first + count) lie in [0, slots) and do not overlap (each point
+/// belongs to one leaf: an overlap would return one id twice). Sorts `ranges`.
+void check_leaf_ranges(IndexReader& in, std::vector<std::pair<std::int64_t, std::int64_t>>& ranges,
+                       std::int64_t slots, const std::string& method);
+
 struct Projection;
 struct BlockStore;
 /// The shared parts of the tree methods' state (projection.h).

@@ -8,6 +8,7 @@
 
 #include "search/saved.h"
 #include "tests/search_testing.h"
+#include "tests/saved_format_testing.h"
 #include "tests/saved_testing.h"
 
 using namespace posebench::search;
@@ -117,6 +118,120 @@ TEST_F(Saved, TruncatedCorruptAndForeignFilesAreErrors) {
   const std::string e = error_of([&] { Index::load(missing, base.view()); });
   EXPECT_NE(e.find(missing), std::string::npos) << e;
   EXPECT_NE(e.find("cannot open"), std::string::npos) << e;
+}
+
+// kdtree's node as it is saved (search/kdtree.cpp): 16 bytes.
+struct KdNodeBytes {
+  float lo_max = 0, hi_min = 0;
+  std::int32_t a = 0;
+  std::int16_t dim = -1;
+  std::uint16_t count = 0;
+};
+static_assert(sizeof(KdNodeBytes) == 16);
+
+// A real kdtree(bounds=cuts) file whose nodes are replaced by `nodes`, with valid checksums.
+std::string kdtree_file_with_nodes(const std::string& real, const std::vector<KdNodeBytes>& nodes) {
+  posebench::testing::SavedFile f;
+  EXPECT_TRUE(posebench::testing::parse_saved(real, f));
+  posebench::testing::PayloadCursor c{f.payload};
+  c.pod<std::int64_t>(), c.pod<int>(), c.vec(4), c.vec(4), c.vec(8);  // projection: d, p, mean, axes, variances
+  c.pod<int>(), c.pod<std::int64_t>(), c.vec(4), c.vec(4);             // block store: p, slots, values, ids
+  const std::size_t at = c.vec(sizeof(KdNodeBytes));
+  const std::size_t end = c.pos;
+  std::string crafted(8, '\0');
+  const std::uint64_t n = nodes.size();
+  std::memcpy(crafted.data(), &n, 8);
+  crafted.append(reinterpret_cast<const char*>(nodes.data()), nodes.size() * sizeof(KdNodeBytes));
+  f.payload = f.payload.substr(0, at) + crafted + f.payload.substr(end);
+  return posebench::testing::seal_saved(f);
+}
+
+// A file whose checksums hold is still checked: a 400,000-deep chain of nodes (each one parent; the
+// search recursed once per level and overflowed the stack) and 64 nodes that share children (the
+// search walked the graph's paths, exponentially many) are refused naming the file and the problem.
+TEST_F(Saved, CraftedTreesWithValidChecksumsAreRefused) {
+  const Matrix base = matrix(db48_->features);
+  auto idx = make_index("kdtree(bounds=cuts)");
+  idx->build(base.view());
+  const fs::path good = dir_ / "good.pbi", bad = dir_ / "bad.pbi";
+  idx->save(good.string());
+  const std::string real = read(good);
+  // Resealing the real nodes unchanged loads: the crafting itself is sound.
+  posebench::testing::SavedFile f;
+  ASSERT_TRUE(posebench::testing::parse_saved(real, f));
+  write(bad, posebench::testing::seal_saved(f));
+  EXPECT_EQ(error_of([&] { Index::load(bad.string(), base.view()); }), "");
+
+  const auto load_error = [&](const std::vector<KdNodeBytes>& nodes) {
+    write(bad, kdtree_file_with_nodes(real, nodes));
+    std::unique_ptr<Index> loaded;
+    const std::string e = error_of([&] { loaded = Index::load(bad.string(), base.view()); });
+    if (loaded) {  // what the old loader accepted: searching it crashes or hangs
+      ADD_FAILURE() << "crafted tree of " << nodes.size() << " nodes loaded";
+    }
+    EXPECT_NE(e.find(bad.string()), std::string::npos) << e;
+    return e;
+  };
+  const std::int64_t levels = 200000;
+  std::vector<KdNodeBytes> chain(static_cast<std::size_t>(2 * levels + 1));
+  for (std::int64_t j = 0; j < levels; ++j) {  // node 2j: cut with children 2j + 1 (an empty leaf) and 2j + 2
+    chain[2 * j].dim = 0;
+    chain[2 * j].a = static_cast<std::int32_t>(2 * j + 1);
+  }
+  chain.back().count = 1;  // the last node: a leaf of one point
+  EXPECT_NE(load_error(chain).find("kdtree: the tree is deeper than 4096 levels"), std::string::npos);
+
+  std::vector<KdNodeBytes> shared(64);
+  for (std::int32_t i = 0; i + 2 < 64; ++i) shared[i].dim = 0, shared[i].a = i + 1;  // i + 1 and i + 2: shared
+  EXPECT_NE(load_error(shared).find("kdtree: node 2 has two parents"), std::string::npos);
+
+  std::vector<KdNodeBytes> overlap(3);
+  overlap[0].dim = 0, overlap[0].a = 1;
+  overlap[1].count = 2, overlap[2].a = 1, overlap[2].count = 2;  // slots [0, 2) and [1, 3)
+  EXPECT_NE(load_error(overlap).find("overlap another leaf"), std::string::npos);
+
+  std::vector<KdNodeBytes> orphan(4);
+  orphan[0].dim = 0, orphan[0].a = 1;
+  orphan[3].a = 5;
+  EXPECT_NE(load_error(orphan).find("kdtree: node 3 has no parent"), std::string::npos);
+}
+
+// A file of an older format version (here 3: its spec was covered by no checksum) asks to be saved again.
+TEST_F(Saved, OlderFormatVersionsAskToBeSavedAgain) {
+  const Matrix base = matrix(db48_->features);
+  auto idx = make_index("kdtree");
+  idx->build(base.view());
+  const fs::path file = dir_ / "old.pbi";
+  idx->save(file.string());
+  std::string bytes = read(file);
+  bytes[8] = 3;
+  write(file, bytes);
+  const std::string e = error_of([&] { Index::load(file.string(), base.view()); });
+  EXPECT_NE(e.find(file.string()), std::string::npos) << e;
+  EXPECT_NE(e.find("saved by an older posebench (format version 3, this build reads version 4); save it again"),
+            std::string::npos) << e;
+  // A folder or a device instead of a file: named, never std::bad_alloc.
+  EXPECT_NE(error_of([&] { Index::load(dir_.string(), base.view()); }).find("'" + dir_.string() + "': is a folder"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { Index::load("/dev/zero", base.view()); }).find("not a regular file"), std::string::npos);
+}
+
+// One flipped bit in the spec text (lsh's rerank=0.1 -> 0.5) changed every answer; the header checksum
+// now covers it.
+TEST_F(Saved, AFlippedSpecIsCorrupt) {
+  const Matrix base = matrix(db48_->features);
+  auto idx = make_index("lsh(rerank=0.1)");
+  idx->build(base.view());
+  const fs::path file = dir_ / "lsh.pbi";
+  idx->save(file.string());
+  std::string bytes = read(file);
+  const std::size_t at = bytes.find("rerank=0.1");
+  ASSERT_NE(at, std::string::npos);
+  bytes[at + 9] = '5';
+  write(file, bytes);
+  const std::string e = error_of([&] { Index::load(file.string(), base.view()); });
+  EXPECT_NE(e.find(file.string()), std::string::npos) << e;
+  EXPECT_NE(e.find("header's checksum does not match"), std::string::npos) << e;
 }
 
 TEST_F(Saved, MethodsWithoutSaveAndUnbuiltIndexesAreErrors) {
