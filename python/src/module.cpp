@@ -419,6 +419,55 @@ py::dict load_database(const std::filesystem::path& path, bool with_queries) {
 
 }  // namespace
 
+// `Index.__new__(Index)` (and the same for Stream) makes a Python object whose C++ part was never
+// constructed, and pybind11 then hands a method a pointer to fresh uninitialised memory as self (it
+// allocates the value lazily on first use). So every method takes its self as Constructed<C>, whose
+// caster checks that the object's holder was constructed (by __init__ or a factory) and raises TypeError
+// otherwise; the signature still names the class.
+template <class C>
+struct Constructed {
+  C* self = nullptr;
+};
+
+template <class C>
+constexpr const char* type_name();
+template <>
+constexpr const char* type_name<PyIndex>() { return "Index"; }
+template <>
+constexpr const char* type_name<PyStream>() { return "Stream"; }
+
+namespace pybind11::detail {
+template <class C>
+struct type_caster<Constructed<C>> {
+  using Class = std::remove_const_t<C>;
+  PYBIND11_TYPE_CASTER(Constructed<C>, make_caster<Class>::name);
+  bool load(handle src, bool) {
+    if (!isinstance<Class>(src)) return false;
+    const std::string type = type_name<Class>();
+    auto* inst = reinterpret_cast<instance*>(src.ptr());
+    value_and_holder vh = inst->get_value_and_holder(get_type_info(typeid(Class)), /*throw_if_missing=*/false);
+    if (!vh || !vh.holder_constructed())
+      throw type_error("this posebench." + type + " was never initialised (made with " + type +
+                       ".__new__ without __init__): create it with posebench." + type + "(...)" +
+                       (type == "Index" ? " or Index.load(...)" : ""));
+    value.self = vh.template value_ptr<Class>();
+    return true;
+  }
+  static handle cast(const Constructed<C>&, return_value_policy, handle) {
+    throw cast_error("Constructed<> is an argument type only");
+  }
+};
+}  // namespace pybind11::detail
+
+template <class R, class C, class... A>
+auto checked(R (C::*f)(A...)) {
+  return [f](Constructed<C> self, A... a) -> R { return (self.self->*f)(std::forward<A>(a)...); };
+}
+template <class R, class C, class... A>
+auto checked(R (C::*f)(A...) const) {
+  return [f](Constructed<const C> self, A... a) -> R { return (self.self->*f)(std::forward<A>(a)...); };
+}
+
 PYBIND11_MODULE(_core, m) {
   m.doc() = "posebench._core: the search core's methods (ours and the peers), streams and the database reader; "
             "import them from posebench (docs/python.md).";
@@ -445,7 +494,7 @@ with their parameters). Query parameters in the spec are in force for every sear
 call's params override them. An unknown method or parameter raises SearchError.)doc");
   index
       .def(py::init<const std::string&>(), py::arg("spec"), "Creates an unbuilt index of the method `spec` names.")
-      .def("build", &PyIndex::build, py::arg("X"), py::kw_only(), py::arg("copy") = true,
+      .def("build", checked(&PyIndex::build), py::arg("X"), py::kw_only(), py::arg("copy") = true,
            R"doc(Builds the index over X, an (n, d) floating-point numpy array (float32 is used as is,
 other float dtypes are converted; integer, bool and object arrays raise TypeError).
 
@@ -453,7 +502,7 @@ copy=True (the default) keeps a read-only copy of X, so writing into X afterward
 copy=False borrows X when it is float32 C-contiguous (no copy, no extra memory): the index then keeps
 a reference to it (Index.base) and reads it at every search, so X must not be written into while
 the index is used. Releases the GIL; waits for searches in flight.)doc")
-      .def("search", &PyIndex::search, py::arg("Q"), py::arg("k"), py::arg("params") = py::none(),
+      .def("search", checked(&PyIndex::search), py::arg("Q"), py::arg("k"), py::arg("params") = py::none(),
            R"doc(The k nearest neighbours of each row of Q, an (m, d) floating-point array.
 
 Returns (ids, dists): (m, k) int64 base row ids and (m, k) float32 true Euclidean distances, ascending;
@@ -464,35 +513,50 @@ naming the largest k that fits. Releases the GIL; several threads may search one
       .def_static("load", &PyIndex::load, py::arg("path"), py::arg("X"), py::kw_only(), py::arg("copy") = true,
                   R"doc(Reads an index saved by Index.save over the base X it was built over (checked: shape
 and checksum). copy as in build(). Raises SearchError naming the file for every problem.)doc")
-      .def("save", &PyIndex::save, py::arg("path"),
+      .def("save", checked(&PyIndex::save), py::arg("path"),
            "Writes the built index (without its base) to path; raises SearchError for a method with no save/load.")
-      .def("__len__", &PyIndex::size, "Points in the base (0 before build).")
-      .def_property_readonly("spec", &PyIndex::spec, "The canonical spec string of the index.")
-      .def_property_readonly("query_params", &PyIndex::query_params, "The query parameters the spec sets (a dict of strings).")
-      .def_property_readonly("exact", &PyIndex::exact, "True when the spec's method and parameters answer exactly.")
-      .def_property_readonly("base", &PyIndex::base,
+      .def("__len__", checked(&PyIndex::size), "Points in the base (0 before build).")
+      .def_property_readonly("spec", checked(&PyIndex::spec), "The canonical spec string of the index.")
+      .def_property_readonly("query_params", checked(&PyIndex::query_params), "The query parameters the spec sets (a dict of strings).")
+      .def_property_readonly("exact", checked(&PyIndex::exact), "True when the spec's method and parameters answer exactly.")
+      .def_property_readonly("base", checked(&PyIndex::base),
                              "The array the index reads: its own read-only copy, or X itself after build(X, copy=False); None before build.")
-      .def_property_readonly("size", &PyIndex::size, "Points in the base (0 before build); len(index) too.")
-      .def_property_readonly("dim", &PyIndex::dim, "Dimension of the base (0 before build).")
-      .def_property_readonly("memory_bytes", &PyIndex::memory_bytes, "Bytes the index holds besides the base.")
+      .def_property_readonly("size", checked(&PyIndex::size), "Points in the base (0 before build); len(index) too.")
+      .def_property_readonly("dim", checked(&PyIndex::dim), "Dimension of the base (0 before build).")
+      .def_property_readonly("memory_bytes", checked(&PyIndex::memory_bytes), "Bytes the index holds besides the base.")
       .def(
-          "open_stream", [](const PyIndex& i, int k, const py::object& params) { return std::make_unique<PyStream>(i, k, params); },
+          "open_stream",
+          [](Constructed<const PyIndex> i, int k, const py::object& params) {
+            return std::make_unique<PyStream>(*i.self, k, params);
+          },
           py::arg("k"), py::arg("params") = py::none(), py::keep_alive<0, 1>(),
           "Opens a Stream answering k neighbours per query (k at most the base's size), with params as in search().")
-      .def("__repr__", [](const PyIndex& i) { return "posebench.Index('" + i.spec() + "')"; });
+      .def("__repr__", [](const py::handle& i) {
+        try {
+          return "posebench.Index('" + i.cast<Constructed<const PyIndex>>().self->spec() + "')";
+        } catch (const py::type_error&) {
+          return std::string("posebench.Index(<not initialised>)");
+        }
+      });
 
   stream
-      .def("next", &PyStream::next, py::arg("q"),
+      .def("next", checked(&PyStream::next), py::arg("q"),
            "Answers one pose q (a 1-D array of d values): returns (ids (k,), dists (k,)).")
-      .def("run", &PyStream::run, py::arg("Q"), py::arg("starts") = py::none(),
+      .def("run", checked(&PyStream::run), py::arg("Q"), py::arg("starts") = py::none(),
            R"doc(Answers every row of Q (n, d) in order, with the GIL released, resetting the stream at each
 row offset in starts (1-D integers from 0, strictly increasing; default: one stream). Returns
 (ids (n, k), dists (n, k)).)doc")
-      .def("reset", &PyStream::reset, "Starts a new stream: the next query is answered cold.")
-      .def_property_readonly("k", &PyStream::k, "Neighbours per query.")
-      .def_property_readonly("queries", &PyStream::queries, "Queries answered so far.")
-      .def_property_readonly("warm_queries", &PyStream::warm_queries, "Queries answered from the previous answer's bounds.")
-      .def("__repr__", [](const PyStream& s) { return "<posebench.Stream k=" + std::to_string(s.k()) + ">"; });
+      .def("reset", checked(&PyStream::reset), "Starts a new stream: the next query is answered cold.")
+      .def_property_readonly("k", checked(&PyStream::k), "Neighbours per query.")
+      .def_property_readonly("queries", checked(&PyStream::queries), "Queries answered so far.")
+      .def_property_readonly("warm_queries", checked(&PyStream::warm_queries), "Queries answered from the previous answer's bounds.")
+      .def("__repr__", [](const py::handle& s) {
+        try {
+          return "<posebench.Stream k=" + std::to_string(s.cast<Constructed<const PyStream>>().self->k()) + ">";
+        } catch (const py::type_error&) {
+          return std::string("<posebench.Stream not initialised>");
+        }
+      });
 
   m.def("methods", &methods,
         R"doc(Every registered method, ours and the peers: a list of dicts with name, library, description,

@@ -481,3 +481,35 @@ def test_cli_save_index_never_replaces_an_input(tiny, tmp_path):
             "--index", "kdtree", "--out", tmp_path / "o", "--save-index", base, check=False)
     assert r.returncode != 0 and "refusing to overwrite" in r.stderr + r.stdout
     assert base.read_bytes() == before
+
+
+def test_an_object_made_without_init_raises_instead_of_crashing(db):
+    # `Index.__new__(Index).search(...)` used to dereference a null C++ object (SIGSEGV).
+    q = db.queries["heldout"]["queries"][:2]
+    bare = posebench.Index.__new__(posebench.Index)
+    for call in (lambda: bare.search(q, 1), lambda: bare.build(db.features), lambda: bare.save("x.pbi"),
+                 lambda: len(bare), lambda: bare.spec, lambda: bare.open_stream(1)):
+        with pytest.raises(TypeError, match="never initialised"):
+            call()
+    assert "not initialised" in repr(bare)
+    stream = posebench.Stream.__new__(posebench.Stream)
+    with pytest.raises(TypeError, match="never initialised"):
+        stream.next(q[0])
+
+
+def test_saved_index_errors_name_a_folder_and_a_damaged_spec(db, tmp_path):
+    # A folder gave std::bad_alloc naming nothing; a flipped bit in the spec text (rerank=0.1 -> 0.5)
+    # loaded and answered differently, since no checksum covered it.
+    with pytest.raises(posebench.SearchError, match="is a folder") as err:
+        posebench.Index.load(str(tmp_path), db.features)
+    assert str(tmp_path) in str(err.value)
+    idx = posebench.Index("lsh(rerank=0.1)")
+    idx.build(db.features)
+    path = tmp_path / "lsh.pbi"
+    idx.save(path)
+    raw = path.read_bytes()
+    at = raw.index(b"rerank=0.1")
+    path.write_bytes(raw[:at] + b"rerank=0.5" + raw[at + len(b"rerank=0.1"):])
+    with pytest.raises(posebench.SearchError, match="header's checksum does not match") as err:
+        posebench.Index.load(str(path), db.features)
+    assert str(path) in str(err.value)
