@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -26,8 +27,9 @@ struct Array2D {
   std::vector<T> data;  ///< rows * cols values
 
   Array2D() = default;
-  Array2D(std::int64_t r, std::int64_t c, T fill = T{})
-      : rows(r), cols(c), data(static_cast<std::size_t>(r * c), fill) {}
+  /// Throws std::length_error for a negative shape or one whose r * c * sizeof(T) bytes overflow
+  /// (r * c would wrap, allocate too little, and every later access would run past the buffer).
+  Array2D(std::int64_t r, std::int64_t c, T fill = T{}) : rows(r), cols(c), data(checked_count(r, c), fill) {}
   T* row(std::int64_t i) { return data.data() + i * cols; }
   const T* row(std::int64_t i) const { return data.data() + i * cols; }
   T& operator()(std::int64_t i, std::int64_t j) { return data[static_cast<std::size_t>(i * cols + j)]; }
@@ -35,6 +37,13 @@ struct Array2D {
     return data[static_cast<std::size_t>(i * cols + j)];
   }
   bool empty() const { return rows == 0; }
+
+  static std::size_t checked_count(std::int64_t r, std::int64_t c) {
+    if (r < 0 || c < 0 || (c > 0 && static_cast<std::uint64_t>(r) > SIZE_MAX / sizeof(T) / static_cast<std::uint64_t>(c)))
+      throw std::length_error("Array2D: shape (" + std::to_string(r) + ", " + std::to_string(c) +
+                              ") is negative or its size overflows");
+    return static_cast<std::size_t>(r) * static_cast<std::size_t>(c);
+  }
 };
 
 /// What a .npy header says, without reading the data.
