@@ -25,6 +25,8 @@
 #include "datasets_tools/deepmimic.h"
 #include "datasets_tools/durable.h"
 #include "datasets_tools/joint_map.h"
+#include "datasets_tools/json_input.h"
+#include "datasets_tools/limits.h"
 #include "datasets_tools/pose_track.h"
 #include "datasets_tools/sha256.h"
 #include "search/random.h"
@@ -121,6 +123,15 @@ std::string rel_of(const fs::path& p, const fs::path& base) {
 // Every regular file named *<ext> under `dir`, sorted. A path with that name that is not one (a folder,
 // a dangling symlink, a loop) and a folder that cannot be listed go to `dropped` instead of aborting
 // the build or vanishing silently. Symlinked folders are not followed (and are reported).
+// Extensions compare case-insensitively: a clip named WALK.BVH (as Windows tools and some archives write
+// them) is a clip, not something to skip without a word.
+bool has_extension(const fs::path& p, const std::string& ext) {
+  const std::string e = p.extension().string();
+  return e.size() == ext.size() && std::equal(e.begin(), e.end(), ext.begin(), [](char a, char b) {
+           return std::tolower(static_cast<unsigned char>(a)) == std::tolower(static_cast<unsigned char>(b));
+         });
+}
+
 std::vector<fs::path> files_with_extension(const fs::path& dir, const std::string& ext, const fs::path& rel_base,
                                            const std::string& rel_prefix, std::vector<Dropped>& dropped) {
   std::vector<fs::path> out;
@@ -144,7 +155,7 @@ std::vector<fs::path> files_with_extension(const fs::path& dir, const std::strin
     const bool link = it->is_symlink(lec);
     const std::string why = why_not_a_file(p.string());
     if (why.empty()) {
-      if (p.extension() == ext) out.push_back(p);
+      if (has_extension(p, ext)) out.push_back(p);
       continue;
     }
     if (why == "a folder, not a file") {
@@ -156,7 +167,7 @@ std::vector<fs::path> files_with_extension(const fs::path& dir, const std::strin
         if (pec) {
           drop(p, "cannot list folder: " + pec.message(), false);
           it.disable_recursion_pending();
-        } else if (p.extension() == ext) {
+        } else if (has_extension(p, ext)) {
           drop(p, "a folder, not a " + ext + " file");
         }
       }
@@ -164,7 +175,7 @@ std::vector<fs::path> files_with_extension(const fs::path& dir, const std::strin
     }
     // A symlink that does not resolve may have been a clip or a folder of clips: report it whatever
     // its name. Other odd entries matter only when they carry the clip extension.
-    if (p.extension() == ext || link) drop(p, why);
+    if (has_extension(p, ext) || link) drop(p, why);
   }
   std::sort(out.begin(), out.end());
   return out;
@@ -386,7 +397,7 @@ json DatabaseSpec::to_json() const {
   if (!source_dir.empty()) j["source_dir"] = source_dir;
   if (!joint_map.empty()) {
     j["joint_map"] = joint_map;
-    j["joint_map_sha256"] = sha256_hex(read_file_bytes(joint_map));
+    j["joint_map_sha256"] = sha256_hex(read_file_capped(joint_map, limits::kMaxJointMapBytes, "joint map"));
   }
   return j;
 }
@@ -606,13 +617,42 @@ struct Stopwatch {
   double seconds() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); }
 };
 
+// The name becomes a cache folder (and its lock file): `/abs`, `../../n` or `a/b` would put them outside
+// the cache, so a name is plain whatever it names (every built-in name is).
+void check_name(const DatabaseSpec& spec) {
+  const bool plain = !spec.name.empty() && spec.name.size() <= 64 && std::isalnum(static_cast<unsigned char>(spec.name[0])) &&
+                     std::all_of(spec.name.begin(), spec.name.end(), [](char c) {
+                       return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+                     });
+  if (!plain)
+    throw DataError("database name '" + spec.name + "' must be a plain name: a letter or digit, then letters, digits, "
+                    "'_', '-' or '.' (at most 64), as it names the cache folder");
+}
+
+// Checks everything a spec says before anything touches the file system (ensure_database calls it
+// before its lock file, whose path is made from the name).
 void check_spec(const DatabaseSpec& spec) {
+  check_name(spec);
   if (!(spec.rate_hz > 0.0) || !std::isfinite(spec.rate_hz)) throw DataError("database rate must be positive (got " + std::to_string(spec.rate_hz) + " Hz)");
-  if (spec.keyframe_tau < 0.0 || spec.perturb_sigma < 0.0 || spec.velocity_weight < 0.0 || !(spec.position_weight > 0.0))
-    throw DataError("database options: keyframe tau, perturb sigma and velocity weight must be >= 0, position weight > 0");
+  const auto at_least_zero = [&](double v, const char* option) {
+    if (!(v >= 0.0) || !std::isfinite(v))
+      throw DataError("database '" + spec.name + "': " + option + " must be a finite number >= 0, got " + fmt("%g", v));
+  };
+  at_least_zero(spec.keyframe_tau, "--keyframes (keyframe_tau)");
+  at_least_zero(spec.perturb_sigma, "--perturb-sigma (perturb_sigma)");
+  at_least_zero(spec.velocity_weight, "--velocity-weight (velocity_weight)");
+  // A weight this small rounds the positions to zero in float32: every row would look the same.
+  if (!(spec.position_weight > limits::kMinScale) || !std::isfinite(spec.position_weight))
+    throw DataError("database '" + spec.name + "': --position-weight (position_weight) must be a finite number above " +
+                    fmt("%g", limits::kMinScale) + ", got " + fmt("%g", spec.position_weight));
   if (spec.holdout_every < 0 || spec.holdout_every == 1) throw DataError("holdout_every must be 0 (none) or >= 2");
   if (spec.heldout_queries < 0 || spec.perturbed_queries < 0)
     throw DataError("database options: heldout_queries and perturbed_queries must be >= 0");
+  for (const auto& [n, option] : {std::pair{spec.heldout_queries, "--heldout-queries (heldout_queries)"},
+                                  std::pair{spec.perturbed_queries, "--perturbed-queries (perturbed_queries)"}})
+    if (n > limits::kMaxQuerySetRows)
+      throw DataError("database '" + spec.name + "': " + option + " is " + std::to_string(n) + ", over the limit of " +
+                      std::to_string(limits::kMaxQuerySetRows) + " queries (each keeps 100 true neighbours; docs/limits.md)");
   if (!spec.joint_map.empty() && spec.source_dir.empty())
     throw DataError("database '" + spec.name + "': a joint map (--joint-map " + spec.joint_map +
                     ") is for your own mocap and needs its folder (--from DIR); the built-in datasets map themselves");
@@ -623,13 +663,6 @@ void check_spec(const DatabaseSpec& spec) {
     if (builtin)
       throw DataError("database name '" + spec.name + "' is a built-in dataset; give your own mocap another name "
                       "(e.g. `posebench data build my-" + spec.name + " --from " + spec.source_dir + "`)");
-    const bool plain = !spec.name.empty() && spec.name.size() <= 64 && std::isalnum(static_cast<unsigned char>(spec.name[0])) &&
-                       std::all_of(spec.name.begin(), spec.name.end(), [](char c) {
-                         return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
-                       });
-    if (!plain)
-      throw DataError("database name '" + spec.name + "' must be a plain name: a letter or digit, then letters, digits, "
-                      "'_', '-' or '.' (at most 64), as it names the cache folder");
   }
 }
 
@@ -885,6 +918,18 @@ json make_manifest(const DatabaseSpec& spec, const std::string& data_dir, const 
             {"resampled_frames", sum.resampled_frames}}}};
 }
 
+// A base whose rows are all the same (zero variance in every feature) cannot rank anything: every
+// query would tie with every row. It comes from a scale that rounds the features to one value, or from
+// clips that never move; refused before anything is written.
+void check_variance(const Array2D<float>& features, const DatabaseSpec& spec) {
+  if (features.rows < 2) return;
+  for (std::int64_t i = 1; i < features.rows; ++i)
+    if (std::memcmp(features.row(i), features.row(0), sizeof(float) * std::size_t(features.cols)) != 0) return;
+  throw DataError("database '" + spec.name + "': all " + std::to_string(features.rows) +
+                  " feature rows are identical (zero variance): nothing to search. Check the scale (a joint map's "
+                  "units_m, --position-weight) and that the clips move");
+}
+
 }  // namespace
 
 // Reads like the build: check, collect, read, split, keyframes, assemble, query sets, manifest, write.
@@ -903,6 +948,7 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
   Assembly a = assemble(in, results, is_heldout, feature_dim(spec.features()));
   a.sum.path = out_path;
   check_rows(a, spec, is_heldout);
+  check_variance(a.db.features, spec);
   add_query_sets(a, spec, exact_knn, progress);
   a.db.manifest = make_manifest(spec, root, in, a);
   if (in.joint_map)
@@ -948,6 +994,7 @@ std::string database_up_to_date(const DatabaseSpec& spec, const std::string& dat
 
 std::string ensure_database(const DatabaseSpec& spec, const std::string& data_dir, const ExactKnn& exact_knn,
                             const Progress& progress) {
+  check_spec(spec);  // the name makes the paths below: checked before any of them is touched
   const std::string path = database_cache_path(spec);
   const fs::path dir(path);
   const std::string why = database_up_to_date(spec, data_dir, path);

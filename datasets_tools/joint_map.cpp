@@ -3,11 +3,14 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <set>
 
 #include "datasets_tools/bvh.h"
 #include "datasets_tools/errors.h"
+#include "datasets_tools/json_input.h"
+#include "datasets_tools/limits.h"
 #include "datasets_tools/sha256.h"
 
 namespace posebench::data {
@@ -152,6 +155,12 @@ std::string joined(const std::vector<std::string>& v, const std::string& sep = "
   return s;
 }
 
+std::string fmt_limit(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
 }  // namespace
 
 std::vector<std::string> closest_joint_names(const Skeleton& skeleton, const std::string& name, int count) {
@@ -163,12 +172,7 @@ std::vector<std::string> closest_joint_names(const Skeleton& skeleton, const std
 
 JointMapFile parse_joint_map_file(const std::string& text, const std::string& source) {
   constexpr const char* kFormat = "posebench-joint-map/1";
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {
-    throw DataError(source + ": malformed JSON: " + e.what());
-  }
+  const nlohmann::json j = parse_json_unique_keys(text, source);  // a key given twice is an error, not "last wins"
   if (!j.is_object()) throw DataError(source + ": a joint map is a JSON object (format " + std::string(kFormat) + ")");
   std::vector<std::string> problems;
   const std::set<std::string> top = {"format", "units_m", "skip_frames", "up_axis", "joints", "description"};
@@ -184,8 +188,11 @@ JointMapFile parse_joint_map_file(const std::string& text, const std::string& so
   m.family.name = "joint-map:" + source.substr(source.find_last_of('/') + 1);
   if (!j.contains("units_m")) {
     problems.push_back("\"units_m\" (metres per file unit, e.g. 0.01 for centimetres) is required");
-  } else if (!j["units_m"].is_number() || !(j["units_m"].get<double>() > 0) || !std::isfinite(j["units_m"].get<double>())) {
-    problems.push_back("\"units_m\" must be a positive number of metres per file unit (got " + j["units_m"].dump() + ")");
+  } else if (!j["units_m"].is_number() || !(j["units_m"].get<double>() > limits::kMinScale) ||
+             !std::isfinite(j["units_m"].get<double>())) {
+    // Below the floor the positions round to zero in float32 features: an all-zero database.
+    problems.push_back("\"units_m\" must be a positive number of metres per file unit, finite and above " + fmt_limit(limits::kMinScale) +
+                       " (e.g. 0.01 for centimetres; got " + j["units_m"].dump() + ")");
   } else {
     m.family.metres_per_unit = j["units_m"].get<double>();
   }
@@ -236,7 +243,7 @@ JointMapFile parse_joint_map_file(const std::string& text, const std::string& so
 }
 
 JointMapFile read_joint_map_file(const std::string& path) {
-  return parse_joint_map_file(read_file_bytes(path), path);
+  return parse_joint_map_file(read_file_capped(path, limits::kMaxJointMapBytes, "joint map"), path);
 }
 
 void rotate_up_axis_to_y(Clip& clip, char up_axis) {

@@ -25,4 +25,23 @@ inline constexpr int kMaxChannelsPerJoint = 6;  ///< 3 position + 3 rotation
 /// Each dimension of a shape; also keeps rows and cols inside the int32 ids the indexes use.
 inline constexpr std::int64_t kMaxNpyDim = 2147483647;
 
+// ---- hand-written inputs (json_input.h) ----
+/// Bytes of a joint map (a few hundred in practice) and of a benchmark config (a few kilobytes).
+inline constexpr std::uint64_t kMaxJointMapBytes = 1ull << 20;
+inline constexpr std::uint64_t kMaxConfigBytes = 16ull << 20;
+/// The smallest scale a build accepts (a joint map's units_m, --position-weight): below it the
+/// features round to zero in float32 and every row looks the same.
+inline constexpr double kMinScale = 1e-6;
+/// Rows of a generated query set (--heldout-queries, --perturbed-queries): each stores 100 true
+/// neighbours (12 bytes each) besides its pose.
+inline constexpr std::int64_t kMaxQuerySetRows = 1'000'000;
+
+// ---- HDF5 import (posebench data import) ----
+/// Bytes of one dataset held in memory (train, test, neighbors or distances, as converted): far above
+/// the largest ann-benchmarks file; a shape past it is a corrupt or hostile header, not a dataset.
+inline constexpr std::uint64_t kMaxImportBytes = 64ull << 30;
+/// How far a filtered (compressed) dataset may expand past the bytes it stores: deflate cannot expand
+/// more than about 1032:1, so a larger claim is a header that the stored data cannot fill.
+inline constexpr std::uint64_t kMaxFilterExpansion = 1100;
+
 }  // namespace posebench::data::limits

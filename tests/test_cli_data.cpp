@@ -270,6 +270,80 @@ TEST_F(Cli, OwnMocapThroughAJointMapBuildsRunsAndReports) {
   EXPECT_NE(list.out.find(own.string()), std::string::npos) << list.out;
 }
 
+// Every clip row replaced by the first: a clip that never moves.
+std::string frozen_clip(const std::string& bvh) {
+  const std::size_t motion = bvh.find("Frame Time:");
+  const std::size_t first = bvh.find('\n', motion) + 1, end = bvh.find('\n', first) + 1;
+  std::string out = bvh.substr(0, first);
+  const std::string row = bvh.substr(first, end - first);
+  const std::size_t frames = std::count(bvh.begin() + first, bvh.end(), '\n');
+  for (std::size_t i = 0; i < frames; ++i) out += row;
+  return out;
+}
+
+// Own mocap inputs are bounded and checked before anything is written: .BVH / .Bvh clips are read (they
+// were skipped silently); --joint-map /dev/zero is refused by its size (it hung, memory growing); a key
+// given twice in a map is refused naming it (the last one won); scales that round the features to zero
+// (units_m 1e-300, --position-weight 1e-300, which built an all-zero database with exit 0), clips that
+// never move, --keyframes nan (it wrote the database, then failed) and --perturbed-queries 100000000
+// (std::bad_alloc) name the option or file; names that are paths (`/abs`, `../../n`, `a/b`) are refused
+// before any lock file is written outside the cache.
+TEST_F(Cli, OwnMocapInputsAreBoundedAndCheckedBeforeAnyWrite) {
+  const fs::path src = root_ / "src";
+  spit(src / "07_12.BVH", slurp(fs::path(data_) / "tiny" / "cmu" / "07_12.bvh"));
+  spit(src / "sub" / "09_01.Bvh", slurp(fs::path(data_) / "tiny" / "cmu" / "09_01.bvh"));
+  const fs::path db = root_ / "db";
+  const Result ok = posebench({"data", "build", "mine", "--from", src.string(), "--holdout", "2", "--out", db.string(), "-q"});
+  ASSERT_TRUE(ok.ok()) << ok.out;
+  EXPECT_EQ(json::parse(slurp(db / "manifest.json")).at("sources").size(), 2u);
+
+  auto expect_refused = [&](std::vector<std::string> extra, const std::string& what, const std::string& name = "mine") {
+    const fs::path out = root_ / "refused";
+    std::vector<std::string> args = {"data", "build", name, "--from", src.string(), "--holdout", "2", "--out", out.string(), "-q"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const Result r = posebench(args);
+    EXPECT_EQ(r.code(), 1) << what << ": " << r.out;
+    EXPECT_NE(r.out.find(what), std::string::npos) << r.out;
+    EXPECT_FALSE(fs::exists(out)) << what;
+  };
+  expect_refused({"--joint-map", "/dev/zero"}, "/dev/zero: more than the limit of 1048576 bytes for a joint map file");
+  json map = renamed_daz_map("");
+  std::string twice = map.dump();
+  twice.insert(twice.find("\"units_m\""), "\"units_m\": 0.01, ");
+  spit(root_ / "twice.json", twice);
+  expect_refused({"--joint-map", (root_ / "twice.json").string()},
+                 (root_ / "twice.json").string() + ": duplicate key 'units_m' in the object at the top level");
+  map["units_m"] = 1e-300;
+  spit(root_ / "tiny-units.json", map.dump());
+  expect_refused({"--joint-map", (root_ / "tiny-units.json").string()}, "\"units_m\" must be a positive number of metres per file unit, finite and above 1e-06");
+  expect_refused({"--position-weight", "1e-300"}, "--position-weight (position_weight) must be a finite number above 1e-06, got 1e-300");
+  expect_refused({"--keyframes", "nan"}, "--keyframes (keyframe_tau) must be a finite number >= 0, got nan");
+  expect_refused({"--perturbed-queries", "100000000"}, "--perturbed-queries (perturbed_queries) is 100000000, over the limit of 1000000");
+
+  const fs::path frozen = root_ / "frozen";
+  spit(frozen / "07_12.bvh", frozen_clip(slurp(fs::path(data_) / "tiny" / "cmu" / "07_12.bvh")));
+  const Result still = posebench({"data", "build", "still", "--from", frozen.string(), "--holdout", "0",
+                                  "--out", (root_ / "still").string(), "-q"});
+  EXPECT_EQ(still.code(), 1) << still.out;
+  EXPECT_NE(still.out.find("database 'still': all"), std::string::npos) << still.out;
+  EXPECT_NE(still.out.find("feature rows are identical (zero variance)"), std::string::npos) << still.out;
+  EXPECT_FALSE(fs::exists(root_ / "still"));
+
+  // Into the cache (no --out): a name that is a path is refused before its lock file is made.
+  for (const std::string name : {"/abs", "../../n", "a/b"}) {
+    const Result r = posebench({"data", "build", name, "--from", src.string(), "-q"});
+    EXPECT_EQ(r.code(), 1) << name << ": " << r.out;
+    EXPECT_NE(r.out.find("database name '" + name + "' must be a plain name"), std::string::npos) << r.out;
+  }
+  EXPECT_FALSE(fs::exists(root_ / "cache" / "db" / "a")) << "a folder made for 'a/b'";
+  for (const fs::path& dir : {root_, fs::path("/")})
+    for (const auto& e : fs::directory_iterator(dir)) {
+      const std::string f = e.path().filename().string();
+      EXPECT_FALSE(e.path().extension() == ".lock" && (f.rfind("abs-", 0) == 0 || f.rfind("n-", 0) == 0))
+          << "lock file outside the cache: " << e.path();
+    }
+}
+
 // ---------------------------------------------------------------- ann-benchmarks import
 
 // A minimal ann-benchmarks file: the four datasets and the distance attribute.
@@ -441,6 +515,56 @@ TEST_F(Cli, AnnBenchmarksImportRefusesFilesItWouldScoreWrongly) {
   EXPECT_NE(fmt.out.find("unknown --format 'fvecs'"), std::string::npos) << fmt.out;
 }
 
+// A valid file (write_ann_file) whose 'train' is replaced by an unwritten float dataset of `rows` x
+// `cols`: the header claims the shape, the file holds a few kilobytes (chunked: no data allocated).
+void write_ann_file_claiming(const fs::path& path, hsize_t rows, hsize_t cols, bool chunked) {
+  pd::Array2D<float> train(3, 2), test(1, 2), dists(1, 3);
+  train.data = {0.5f, 0, 1.5f, 0, 2.5f, 0};
+  test.data = {0, 0};
+  dists.data = {0.5f, 1.5f, 2.5f};
+  write_ann_file(path, train, test, {0, 1, 2}, dists, "euclidean");
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  ASSERT_GE(H5Ldelete(f, "train", H5P_DEFAULT), 0);
+  const hsize_t dims[2] = {rows, cols}, chunk[2] = {1, cols};
+  const hid_t sp = H5Screate_simple(2, dims, nullptr);
+  const hid_t pl = H5Pcreate(H5P_DATASET_CREATE);
+  if (chunked) H5Pset_chunk(pl, 2, chunk);
+  const hid_t ds = H5Dcreate2(f, "train", H5T_NATIVE_FLOAT, sp, H5P_DEFAULT, pl, H5P_DEFAULT);
+  ASSERT_GE(ds, 0);
+  H5Dclose(ds);
+  H5Pclose(pl);
+  H5Sclose(sp);
+  H5Fclose(f);
+}
+
+// Shapes a few-kilobyte file cannot hold are refused naming the file and the dataset, before any
+// allocation: (2^62, 4) used to wrap r * c to 0 and read past an empty buffer (SIGSEGV), (2^40, 16) ended
+// in std::bad_alloc, and (2^20, 64) under every cap but unwritten would have allocated and read fill
+// values. A 'test' of 0 rows used to be accepted (the run failed later on an empty percentile).
+TEST_F(Cli, AnnBenchmarksImportRefusesHugeShapesAndAnEmptyTestSet) {
+  auto expect_error = [&](const std::string& file, const std::string& what) {
+    const Result r = posebench({"data", "import", (root_ / file).string(), "--out", (root_ / ("db-" + file)).string(), "-q"});
+    EXPECT_EQ(r.code(), 1) << file << ": " << r.out;
+    EXPECT_NE(r.out.find((root_ / file).string()), std::string::npos) << file << ": " << r.out;
+    EXPECT_NE(r.out.find(what), std::string::npos) << file << ": " << r.out;
+    EXPECT_FALSE(fs::exists(root_ / ("db-" + file))) << file;
+  };
+  write_ann_file_claiming(root_ / "wrap.hdf5", hsize_t(1) << 62, 4, true);
+  expect_error("wrap.hdf5", "dataset 'train' has shape (4611686018427387904, 4): dimension 4611686018427387904 exceeds the limit of 2147483647");
+  write_ann_file_claiming(root_ / "huge.hdf5", hsize_t(1) << 40, 16, false);
+  expect_error("huge.hdf5", "dataset 'train' has shape (1099511627776, 16): dimension 1099511627776 exceeds");
+  write_ann_file_claiming(root_ / "wide.hdf5", hsize_t(1) << 30, 1 << 20, true);
+  expect_error("wide.hdf5", "needs more than the limit of 68719476736 bytes");
+  write_ann_file_claiming(root_ / "unwritten.hdf5", hsize_t(1) << 20, 64, false);
+  expect_error("unwritten.hdf5", "dataset 'train' has shape (1048576, 64) (268435456 bytes) but the file stores 0 bytes");
+
+  pd::Array2D<float> train(3, 2), test(0, 2), dists(0, 3);
+  train.data = {0.5f, 0, 1.5f, 0, 2.5f, 0};
+  write_ann_file(root_ / "notest.hdf5", train, test, {}, dists, "euclidean");
+  expect_error("notest.hdf5", "'test' has no rows");
+}
+
 // ---------------------------------------------------------------- results export and merge
 
 // RFC 4180 rows (quoted fields, doubled quotes, CRLF line ends).
@@ -565,6 +689,45 @@ TEST_F(Results, ShardsMergeIntoOneFolderThatReportsAndExportsAsCsv) {
   EXPECT_NE(again.out.find("already exists"), std::string::npos) << again.out;
 }
 
+// A shard is merged only when it is whole and given once: a truncated raw file (its sha256 is in the
+// run file) merged without a word; a killed shard (only a run's .partial progress file) merged as fewer
+// runs; the same folder twice counted twice; --out inside a shard added files to it.
+TEST_F(Results, MergeRefusesDamagedIncompleteRepeatedAndEnclosingShards) {
+  const std::string s0 = (root_ / "s0").string(), s1 = (root_ / "s1").string();
+  auto merge = [&](std::vector<std::string> args) {
+    args.insert(args.begin(), {"results", "merge"});
+    return posebench(args);
+  };
+  auto expect_refused = [&](const Result& r, const std::string& what) {
+    EXPECT_EQ(r.code(), 1) << r.out;
+    EXPECT_NE(r.out.find(what), std::string::npos) << r.out;
+    EXPECT_FALSE(fs::exists(root_ / "m")) << what;
+  };
+  expect_refused(merge({s0, s0, "--out", (root_ / "m").string()}), s0 + " and " + s0 + " are the same folder");
+  expect_refused(merge({s0, (root_ / "." / "s0").string(), "--out", (root_ / "m").string()}), "are the same folder");
+  const Result inside = merge({s0, s1, "--out", (root_ / "s0" / "merged").string()});
+  EXPECT_EQ(inside.code(), 1) << inside.out;
+  EXPECT_NE(inside.out.find("is inside the shard " + s0), std::string::npos) << inside.out;
+  EXPECT_FALSE(fs::exists(root_ / "s0" / "merged"));
+
+  const fs::path partial = root_ / "s1" / "runs" / "tiny__killed.json.partial";
+  spit(partial, R"({"phase": "building", "records": []})");
+  expect_refused(merge({s0, s1, "--out", (root_ / "m").string()}), "incomplete shard(s): " + partial.string());
+  fs::remove(partial);
+
+  // Truncate one raw ids.npy of s1 (a record's answers).
+  fs::path ids;
+  for (const auto& e : fs::recursive_directory_iterator(root_ / "s1"))
+    if (e.path().filename() == "ids.npy") ids = e.path();
+  ASSERT_FALSE(ids.empty());
+  const std::string bytes = slurp(ids);
+  std::ofstream(ids, std::ios::binary | std::ios::trunc) << bytes.substr(0, bytes.size() / 2);
+  expect_refused(merge({s0, s1, "--out", (root_ / "m").string()}), "raw file " + ids.string() + " does not match the sha256");
+  std::ofstream(ids, std::ios::binary | std::ios::trunc) << bytes;
+  const Result ok = merge({s0, s1, "--out", (root_ / "m").string(), "-q"});
+  EXPECT_TRUE(ok.ok()) << ok.out;
+}
+
 TEST_F(Results, ConflictingShardsAreRefusedNamingTheFieldAndTheFiles) {
   fs::path s1run;
   for (const auto& e : fs::directory_iterator(root_ / "s1" / "runs")) s1run = e.path();
@@ -613,8 +776,9 @@ TEST_F(Results, ConflictingShardsAreRefusedNamingTheFieldAndTheFiles) {
     spit(e.path(), j.dump());
   }
   refused(twice, "the same run recorded twice with different results");
-  // A shard merged with itself (identical files) is fine; a folder that is not a results folder is not.
-  EXPECT_TRUE(posebench({"results", "merge", (root_ / "s0").string(), (root_ / "s0").string(), "--out", (root_ / "self").string(), "-q"}).ok());
+  // A shard merged with itself is refused (its runs would count twice; see
+  // MergeRefusesDamagedIncompleteRepeatedAndEnclosingShards); a folder that is not a results folder is too.
+  EXPECT_FALSE(posebench({"results", "merge", (root_ / "s0").string(), (root_ / "s0").string(), "--out", (root_ / "self").string(), "-q"}).ok());
   const Result notres = posebench({"results", "merge", (root_ / "s0").string(), db_.string(), "--out", (root_ / "x").string()});
   EXPECT_EQ(notres.code(), 1);
   EXPECT_NE(notres.out.find("is not a results folder"), std::string::npos) << notres.out;

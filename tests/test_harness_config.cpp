@@ -226,6 +226,27 @@ TEST(HarnessConfig, NumberTooLargeForADoubleIsAConfigErrorNamingTheFile) {
   std::remove(path.c_str());
 }
 
+// A key written twice in a config used to be settled silently by the last one; a config is read with a
+// size cap (a path to a device or a huge file grew memory without end).
+TEST(HarnessConfig, DuplicateKeysAndOversizedFilesAreConfigErrorsNamingTheFile) {
+  const std::string path = ::testing::TempDir() + "/duplicate_key_config.json";
+  std::ofstream(path) << R"({"name": "x", "k": 10, "datasets": [{"name": "tiny", "build": {"rate_hz": 30, "rate_hz": 60}}],
+                             "methods": ["brute"]})";
+  auto message = [](const std::string& p) {
+    try {
+      pb::load_config(p);
+    } catch (const pb::ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_EQ(message(path), path + ": duplicate key 'rate_hz' in the object at 'datasets[0].build' (JSON keeps only one "
+                                  "of them; write it once)");
+  std::remove(path.c_str());
+  EXPECT_EQ(message("/dev/zero"), "/dev/zero: more than the limit of 16777216 bytes for a config file (docs/limits.md)");
+  EXPECT_NE(message(::testing::TempDir()).find("is a folder, not a config file"), std::string::npos);
+}
+
 TEST(HarnessConfig, ShardsCoverEveryRunExactlyOnce) {
   json j = good();
   j["datasets"].push_back({{"name", "bandai"}});

@@ -1,5 +1,6 @@
 // `posebench data list` and `posebench data build NAME ...`: what mocap is there, and turning it into
 // pose databases (datasets_tools/database.h describes the folder format).
+#include <cctype>
 #include <unistd.h>
 
 #include <algorithm>
@@ -56,13 +57,20 @@ long long deepmimic_frames(const fs::path& p) {
   return n;
 }
 
+// As the build reads them (database.cpp): .bvh in any case.
+bool is_bvh(const fs::path& p) {
+  std::string e = p.extension().string();
+  for (char& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return e == ".bvh";
+}
+
 Counts scan_folder(const fs::path& dir) {
   Counts c;
   for (const auto& e : fs::recursive_directory_iterator(dir)) {
     if (!e.is_regular_file()) continue;
     c.bytes += e.file_size();
     const std::string name = e.path().filename().string();
-    if (e.path().extension() == ".bvh") {
+    if (is_bvh(e.path())) {
       ++c.clips;
       c.frames += bvh_frames(e.path());
     } else if (e.path().extension() == ".txt" && name.find("humanoid3d_") != std::string::npos &&
@@ -156,7 +164,7 @@ void list_command() {
         clips = std::to_string(c.clips);
         frames = std::to_string(c.frames);
         size = mb(c.bytes);
-      } else if (p.extension() == ".bvh") {
+      } else if (is_bvh(p)) {
         clips = "1";
         frames = std::to_string(bvh_frames(p));
         size = mb(fs::file_size(p));

@@ -1,6 +1,8 @@
 #include "bench/harness/config.h"
 
 #include "bench/harness/data_access.h"
+#include "datasets_tools/json_input.h"
+#include "datasets_tools/limits.h"
 
 #include <algorithm>
 #include <cmath>
@@ -510,13 +512,12 @@ std::size_t result_buffer_bytes(std::int64_t m, std::int64_t k) {
 }
 
 Config load_config(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw ConfigError(path + ": cannot open config file");
   json j;
-  try {
-    j = json::parse(in, nullptr, true, /*ignore_comments=*/true);
-  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number too large for a double
-    throw ConfigError(path + ": not valid JSON: " + e.what());
+  try {  // a size cap (docs/limits.md) and no duplicate keys (the last one would win silently)
+    j = data::parse_json_unique_keys(data::read_file_capped(path, data::limits::kMaxConfigBytes, "config"), path,
+                                     /*ignore_comments=*/true);
+  } catch (const data::DataError& e) {  // unreadable, too large, not JSON, or a key given twice
+    throw ConfigError(e.what());
   }
   return parse_config(j, path, known_datasets());
 }
