@@ -194,39 +194,80 @@ struct MergePlan {
   std::vector<std::string> incomplete;
 };
 
+// Shards are distinct results folders (one given twice would count its runs twice), and the merged
+// folder lies outside every one of them (inside, it would add files to a shard's folder).
 void check_merge_args(const MergeArgs& a, const fs::path& out) {
   if (a.shards.size() < 2) throw std::runtime_error("results merge: give at least two results folders to merge");
   if (fs::exists(out)) throw std::runtime_error("results merge: " + a.out + " already exists; merge into a new folder");
-  for (const auto& s : a.shards)
+  std::map<fs::path, std::string> canonical;  // the folder itself -> as given
+  const fs::path out_full = fs::weakly_canonical(out);
+  for (const auto& s : a.shards) {
     if (!fs::is_regular_file(fs::path(s) / "posebench-results.json"))
       throw std::runtime_error("results merge: " + s + " is not a results folder (no posebench-results.json)");
+    const fs::path c = fs::canonical(s);
+    if (const auto it = canonical.find(c); it != canonical.end())
+      throw std::runtime_error("results merge: " + s + " and " + it->second + " are the same folder; give each shard once");
+    canonical.emplace(c, s);
+    const fs::path rel = out_full.lexically_relative(c);
+    if (!rel.empty() && *rel.begin() != "..")
+      throw std::runtime_error("results merge: --out " + a.out + " is inside the shard " + s +
+                               "; write the merged folder outside every shard");
+  }
+}
+
+// A record's raw files (ids, distances, times) hold its answers; their sha256 is in the record, so a
+// truncated or replaced raw file is refused instead of merged as if it held the recorded results.
+void check_raw_files(const json& run, const std::string& where, const fs::path& shard,
+                     const std::map<std::string, std::pair<std::string, fs::path>>& files) {
+  for (const auto& rec : run.value("records", json::array())) {
+    if (!rec.is_object() || rec.value("status", "") != "ok" || !rec.contains("raw") || !rec.contains("raw_sha256")) continue;
+    for (const auto& [name, sha] : rec["raw_sha256"].items()) {
+      const std::string rel = (fs::path(rec["raw"].get<std::string>()) / name).generic_string();
+      const auto f = files.find(rel);
+      if (f == files.end())
+        throw std::runtime_error("results merge: " + where + " records raw file " + (shard / rel).string() +
+                                 ", which is missing; rerun that shard (--resume redoes the run)");
+      if (!sha.is_string() || f->second.first != sha.get<std::string>())
+        throw std::runtime_error("results merge: raw file " + (shard / rel).string() + " does not match the sha256 " +
+                                 "recorded in " + where + " (truncated or changed); rerun that shard (--resume redoes the run)");
+    }
+  }
 }
 
 // A search-run file: its schema must be this build's, and it must agree with every run taken before.
-void take_run_file(MergePlan& plan, const std::string& where, const MergeArgs& a) {
-  const json run = posebench::bench::read_json(where);
-  if (run.value("kind", "") != "search-run") return;
+// Returns the run file ("null" if it is not a search run).
+json take_run_file(MergePlan& plan, const std::string& where, const MergeArgs& a) {
+  json run = posebench::bench::read_json(where);
+  if (run.value("kind", "") != "search-run") return nullptr;
   if (run.value("schema_version", 0) != posebench::bench::kResultSchemaVersion)
     throw std::runtime_error("results merge: " + where + ": schema_version " + run.value("schema_version", json()).dump() +
                              ", this build reads " + std::to_string(posebench::bench::kResultSchemaVersion));
   for (const auto& s : plan.seen) check_against(s, where, run, a.allow_mixed_hardware);
   if (!run.value("complete", false)) plan.incomplete.push_back(where);
   plan.seen.push_back({where, run});
+  return run;
 }
 
 // Every file of every shard; the same relative path twice must hold the same bytes.
 MergePlan plan_merge(const MergeArgs& a) {
   MergePlan plan;
+  std::vector<std::string> killed;  // runs/*.json.partial without their run file: a shard killed mid-run
   for (const auto& shard : a.shards) {
     const fs::path root(shard);
+    std::vector<std::pair<std::string, json>> runs;
     for (auto it = fs::recursive_directory_iterator(root); it != fs::recursive_directory_iterator(); ++it) {
       if (!it->is_regular_file()) continue;
       const fs::path rel = fs::relative(it->path(), root);
       const std::string rs = rel.generic_string();
       if (rs.find(".tmp-") != std::string::npos) continue;  // a dead writer's temporary
       const std::string where = (root / rel).string();
+      if (rel.parent_path() == "runs" && rel.extension() == ".partial") {
+        if (!fs::exists(root / "runs" / rel.stem())) killed.push_back(where);
+        continue;  // a progress file: never part of the merged folder
+      }
       const bool run_file = rel.parent_path() == "runs" && rel.extension() == ".json";
-      if (run_file) take_run_file(plan, where, a);
+      if (run_file)
+        if (json run = take_run_file(plan, where, a); !run.is_null()) runs.emplace_back(where, std::move(run));
       const std::string sha = file_sha(it->path());
       const auto f = plan.files.find(rs);
       if (f == plan.files.end()) {
@@ -237,6 +278,13 @@ MergePlan plan_merge(const MergeArgs& a) {
                                  "); remove one of them, or merge shards of one sweep only");
       }
     }
+    for (const auto& [where, run] : runs) check_raw_files(run, where, root, plan.files);
+  }
+  if (!killed.empty()) {
+    std::string list;
+    for (const auto& k : killed) list += (list.empty() ? "" : ", ") + k;
+    throw std::runtime_error("results merge: incomplete shard(s): " + list + " (a run was killed before it wrote its " +
+                             "run file); finish it with `posebench run ... --resume` into that folder, then merge");
   }
   return plan;
 }
