@@ -4,6 +4,8 @@
 // index_source "loaded" and no build_s; a truncated, corrupt or foreign entry is reported in the record,
 // rebuilt and replaced, never trusted; methods that cannot be saved are built every time.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -160,6 +162,41 @@ TEST_F(HarnessIndexCache, BadEntriesAreReportedRebuiltAndReplaced) {
     EXPECT_EQ(record_of(third, m).at("index_source"), "loaded") << m;
     EXPECT_FALSE(record_of(third, m).contains("index_cache_note")) << m;
   }
+}
+
+// A process id that is not alive: a child that has exited and been reaped.
+pid_t dead_pid() {
+  const pid_t pid = ::fork();
+  if (pid == 0) ::_exit(0);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  return pid;
+}
+
+// A load that died (a reader's crash, or the time budget killing a hanging load) leaves its marker; the
+// next run drops that entry and rebuilds instead of dying on it again (it used to hit the time budget
+// every run). A killed writer's sidecar temporary (<entry>.json.tmp-PID) is removed too.
+TEST_F(HarnessIndexCache, AnEntryWhoseLoadDiedIsDroppedAndStaleSidecarTemporariesRemoved) {
+  json j = config_json();
+  j["index_cache"] = (root_ / "died-indexes").string();
+  j["methods"] = {"kdtree"};
+  const json first = run("died-first", j);
+  const std::string kd = record_of(first, "kdtree").at("index_file");
+  const pid_t dead = dead_pid();
+  const std::string marker = kd + ".loading-" + std::to_string(dead), stale = kd + ".json.tmp-" + std::to_string(dead);
+  std::ofstream(marker) << "\n";
+  std::ofstream(stale) << "{";
+  const json second = run("died-second", j);
+  const json& r = record_of(second, "kdtree");
+  EXPECT_EQ(r.at("index_source"), "built") << r.dump();
+  EXPECT_NE(r.value("index_cache_note", "").find("an earlier run died while loading " + kd), std::string::npos) << r.dump();
+  EXPECT_FALSE(fs::exists(marker));
+  EXPECT_FALSE(fs::exists(stale));
+  // Rebuilt and saved again: the next run loads it, and leaves no marker of its own.
+  const json third = run("died-third", j);
+  EXPECT_EQ(record_of(third, "kdtree").at("index_source"), "loaded");
+  for (const auto& e : fs::directory_iterator(fs::path(kd).parent_path()))
+    EXPECT_EQ(e.path().string().find(".loading-"), std::string::npos) << e.path();
 }
 
 TEST_F(HarnessIndexCache, AnUnwritableCacheIsANoteNotAFailedRun) {

@@ -9,11 +9,20 @@
 // is reported (stderr, the record's index_cache_note), the entry deleted and the index rebuilt.
 // Beside each entry, <entry>.json keeps the build time measured when it was written (cached_build_s in
 // loaded records, so load time stands against build time in one results folder) and the commit.
+// A load that never returns (a crash inside a reader, or the time budget killing a load that hangs)
+// cannot report anything, so each load is bracketed by a marker file <entry>.loading-<pid>: a later run
+// that finds the marker of a process no longer alive drops the entry and rebuilds, instead of dying on
+// the same file run after run.
 // Concurrency: entries are written to a temporary and renamed (Index::save), so parallel shards writing
-// the same entry leave one whole file; a killed writer's temporary is removed by the next writer.
+// the same entry leave one whole file; a killed writer's temporaries (the entry's and its sidecar's)
+// are removed by the next run that uses the entry.
 #include <cinttypes>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <unistd.h>
 
 #include "bench/harness/environment.h"
 #include "bench/harness/results.h"
@@ -41,9 +50,45 @@ std::int64_t file_size_or(const fs::path& file, std::int64_t fallback) {
   return ec ? fallback : static_cast<std::int64_t>(n);
 }
 
+constexpr const char* kLoadingTag = ".loading-";
+
+// Removes the loading markers of `file` left by processes no longer alive; returns how many there were.
+int remove_dead_load_markers(const fs::path& file) {
+  const std::string prefix = file.filename().string() + kLoadingTag;
+  int dead = 0;
+  std::error_code ec;
+  for (fs::directory_iterator it(file.parent_path(), ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.compare(0, prefix.size(), prefix) != 0) continue;
+    const std::string digits = name.substr(prefix.size());
+    if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) continue;
+    if (data::process_alive(static_cast<pid_t>(std::stol(digits)))) continue;
+    std::error_code ignored;
+    fs::remove(it->path(), ignored);
+    ++dead;
+  }
+  return dead;
+}
+
 // Loads the cache entry into `out`, or says why not and removes it. Returns whether it loaded.
 bool load_entry(const PlannedRun& r, const search::MatrixView& base, const fs::path& file, BuildMeasurement& out,
                 const Say& say) {
+  if (remove_dead_load_markers(file) > 0) {
+    out.cache_note = "cached index not used, rebuilt: an earlier run died while loading " + file.string() +
+                     " (a crash or the time budget); the entry was removed";
+    say("index cache: " + out.cache_note);
+    remove_entry(file);
+    return false;
+  }
+  const fs::path marker = file.string() + kLoadingTag + std::to_string(::getpid());
+  std::ofstream(marker).put('\n');
+  struct RemoveMarker {
+    const fs::path& p;
+    ~RemoveMarker() {
+      std::error_code ignored;
+      fs::remove(p, ignored);
+    }
+  } remove_marker{marker};
   std::unique_ptr<search::Index> loaded;
   try {
     const std::string expected = search::make_index(r.method.canonical_build_spec())->spec();
@@ -117,6 +162,9 @@ void obtain_index(const PlannedRun& r, const Config& c, const search::MatrixView
     return;
   }
   out.cache_file = index_cache_file(folder, r, base).string();
+  const fs::path entry(out.cache_file);
+  data::remove_stale_temporaries(entry.parent_path(), entry.filename().string());
+  data::remove_stale_temporaries(entry.parent_path(), entry.filename().string() + ".json");  // the sidecar's
   if (fs::exists(out.cache_file)) {
     say("index cache: loading " + out.cache_file);
     if (load_entry(r, base, out.cache_file, out, say)) return;
