@@ -325,9 +325,12 @@ class LshIndex final : public Index {
     offs_ = in.vec<float>("lsh offsets");
     mult_ = in.vec<std::uint64_t>("lsh multipliers");
     ids_ = in.vec<std::int32_t>("lsh ids");
-    in.check(w_ > 0 && std::int64_t(proj_.size()) == H * d && std::int64_t(offs_.size()) == H &&
+    in.check(w_ > 0 && std::isfinite(w_) && std::int64_t(proj_.size()) == H * d && std::int64_t(offs_.size()) == H &&
                  std::int64_t(mult_.size()) == H && std::int64_t(ids_.size()) == L_ * n,
              "lsh: arrays of the wrong size");
+    // A NaN or infinite projection would make a bucket key from NaN (converting it is undefined).
+    for (const auto* a : {&proj_, &offs_})
+      for (float v : *a) in.check(std::isfinite(v), "lsh: a projection or offset is not finite");
     for (std::int32_t id : ids_) in.check(id >= 0 && id < n, "lsh: id " + std::to_string(id) + " out of range");
     tables_.assign(static_cast<std::size_t>(L_), {});
     for (auto& t : tables_) {

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "search/saved.h"
 #include "tests/search_testing.h"
@@ -194,6 +195,24 @@ TEST_F(Saved, CraftedTreesWithValidChecksumsAreRefused) {
   orphan[0].dim = 0, orphan[0].a = 1;
   orphan[3].a = 5;
   EXPECT_NE(load_error(orphan).find("kdtree: node 3 has no parent"), std::string::npos);
+}
+
+// Found by tests/fuzz/fuzz_saved_ours: an lsh state with a NaN projection (valid checksums) loaded, and
+// its search converted NaN to a bucket key (undefined behaviour). Non-finite state is refused.
+TEST_F(Saved, LshStateWithANaNProjectionIsRefused) {
+  const Matrix base = matrix(db48_->features);
+  auto idx = make_index("lsh");
+  idx->build(base.view());
+  const fs::path file = dir_ / "lsh.pbi";
+  idx->save(file.string());
+  posebench::testing::SavedFile f;
+  ASSERT_TRUE(posebench::testing::parse_saved(read(file), f));
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::memcpy(f.payload.data() + 8 + 8, &nan, sizeof nan);  // double w, then the projections' length, then proj[0]
+  write(file, posebench::testing::seal_saved(f));
+  const std::string e = error_of([&] { Index::load(file.string(), base.view()); });
+  EXPECT_NE(e.find(file.string()), std::string::npos) << e;
+  EXPECT_NE(e.find("lsh: a projection or offset is not finite"), std::string::npos) << e;
 }
 
 // A file of an older format version (here 3: its spec was covered by no checksum) asks to be saved again.
