@@ -5,7 +5,15 @@
 // expected outcome for most fuzz inputs and is swallowed. Any other std::exception is swallowed too
 // (the brief for these targets: exceptions are errors, not memory bugs), unless POSEBENCH_FUZZ_STRICT=1
 // is set, which aborts on one, to hunt for undocumented exception types leaking out of a reader.
+//
+// Seeds made at run time: targets whose valid inputs are binary files the project itself writes (saved
+// indexes, HDF5 files) make their seeds in LLVMFuzzerInitialize instead of committing binaries:
+// tests/fuzz/run.sh sets POSEBENCH_FUZZ_SEEDS to an empty folder and passes it as a corpus folder, and
+// the target writes its valid files there (write_seed) before libFuzzer reads the corpus.
 #pragma once
+
+#include <sys/mman.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -39,6 +47,37 @@ void expect_only(F&& f) {
       std::abort();
     }
   }
+}
+
+/// Where to write generated seeds ("" when POSEBENCH_FUZZ_SEEDS is not set: a reproduction run).
+inline std::string seed_dir() {
+  const char* v = std::getenv("POSEBENCH_FUZZ_SEEDS");
+  return v ? v : "";
+}
+
+/// Writes one generated seed into seed_dir() (nothing without one).
+inline void write_seed(const std::string& name, const std::string& bytes) {
+  const std::string dir = seed_dir();
+  if (dir.empty()) return;
+  if (FILE* f = std::fopen((dir + "/" + name).c_str(), "wb")) {
+    std::fwrite(bytes.data(), 1, bytes.size(), f);
+    std::fclose(f);
+  }
+}
+
+/// A path whose file holds `bytes` now: one in-memory file (memfd) per process, rewritten on every
+/// call and read back through /proc/self/fd, for readers that take a path (no disk traffic).
+inline std::string as_memory_file(const void* bytes, std::size_t size) {
+  static const int fd = [] {
+    const int f = memfd_create("posebench-fuzz", 0);
+    if (f < 0) {
+      std::perror("memfd_create");
+      std::abort();
+    }
+    return f;
+  }();
+  if (ftruncate(fd, 0) != 0 || (size && pwrite(fd, bytes, size, 0) != static_cast<ssize_t>(size))) std::abort();
+  return "/proc/self/fd/" + std::to_string(fd);
 }
 
 }  // namespace posebench::fuzz

@@ -2,8 +2,10 @@
 # Runs every libFuzzer target of a `fuzz` preset build for SECONDS each, one after the other, and prints
 # one line per target: "TARGET: E executions, C crashes". Exits 1 if any target crashed.
 #   tests/fuzz/run.sh BUILD_DIR SECONDS
-# Each target starts from its committed seed corpus (tests/fuzz/corpus/<target>/, read only) plus the
-# inputs it found in earlier runs (BUILD_DIR/fuzz-work/<target>/corpus/, kept between runs). A finding is
+# Each target starts from its committed seed corpus (tests/fuzz/corpus/<target>/, read only, when there is
+# one), the seeds it writes itself at start into BUILD_DIR/fuzz-work/<target>/seeds/ (valid binary files
+# made by the code under test: POSEBENCH_FUZZ_SEEDS, fuzz_common.h), and the inputs it found in earlier
+# runs (BUILD_DIR/fuzz-work/<target>/corpus/, kept between runs). A finding is
 # saved as BUILD_DIR/fuzz-work/<target>/crash-* (or leak-, timeout-, oom-); reproduce it with
 #   BUILD_DIR/fuzz/fuzz_<target> FILE
 set -uo pipefail
@@ -31,10 +33,13 @@ for bin in "${targets[@]}"; do
   target="${target#fuzz_}"
   seeds="$here/corpus/$target"
   work="$build/fuzz-work/$target"
-  mkdir -p "$work/corpus"
+  rm -rf "$work/seeds"
+  mkdir -p "$work/corpus" "$work/seeds"
   rm -f "$work"/crash-* "$work"/leak-* "$work"/timeout-* "$work"/oom-*
-  "$bin" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1000000 \
-    -print_final_stats=1 -artifact_prefix="$work/" "$work/corpus" "$seeds" >"$work/log" 2>&1
+  corpora=("$work/corpus" "$work/seeds")
+  [ -d "$seeds" ] && corpora+=("$seeds")
+  POSEBENCH_FUZZ_SEEDS="$work/seeds" "$bin" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+    -malloc_limit_mb=1000000 -print_final_stats=1 -artifact_prefix="$work/" "${corpora[@]}" >"$work/log" 2>&1
   rc=$?
   execs="$(sed -n 's/^stat::number_of_executed_units: *//p' "$work/log" | tail -1)"
   findings=("$work"/crash-* "$work"/leak-* "$work"/timeout-* "$work"/oom-*)
