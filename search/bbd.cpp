@@ -152,7 +152,7 @@ class BbdTree final : public Index, private detail::StreamTree {
       in.check(ok, "bbd: node " + std::to_string(i) + " is inconsistent");
       if (nd.kind == kLeaf) leaves.emplace_back(nd.a, nd.b);
     }
-    detail::check_leaf_ranges(in, leaves, store_.slots, "bbd");
+    detail::check_leaf_ranges(in, leaves, store_.ids, "bbd");
     detail::check_tree(in, nn, "bbd", [&](std::int64_t i, auto&& add) {
       const BNode& nd = nodes_[i];
       if (nd.kind == kShrink) add(nd.a);

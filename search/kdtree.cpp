@@ -143,7 +143,7 @@ class KdTree final : public Index, private detail::StreamTree {
                                 " of " + std::to_string(p_));
       if (nd.dim < 0) leaves.emplace_back(nd.a, nd.count);
     }
-    detail::check_leaf_ranges(in, leaves, store_.slots, "kdtree");
+    detail::check_leaf_ranges(in, leaves, store_.ids, "kdtree");
     detail::check_tree(in, nn, "kdtree", [&](std::int64_t i, auto&& add) {
       if (nodes_[i].dim >= 0) add(nodes_[i].a), add(std::int64_t(nodes_[i].a) + 1);
     });

@@ -224,13 +224,16 @@ Projection load_projection(IndexReader& in, std::int64_t d) {
 }
 
 void check_leaf_ranges(IndexReader& in, std::vector<std::pair<std::int64_t, std::int64_t>>& ranges,
-                       std::int64_t slots, const std::string& method) {
+                       const std::vector<std::int32_t>& slot_ids, const std::string& method) {
+  const auto slots = static_cast<std::int64_t>(slot_ids.size());
   std::sort(ranges.begin(), ranges.end());
   std::int64_t end = 0;
   for (const auto& [first, count] : ranges) {
     in.check(first >= end && count >= 0 && count <= slots - first,
              method + ": leaf slots [" + std::to_string(first) + ", " + std::to_string(first + count) +
                  ") overlap another leaf or run past the " + std::to_string(slots) + " slots");
+    for (std::int64_t s = first; s < first + count; ++s)
+      in.check(slot_ids[s] >= 0, method + ": leaf slot " + std::to_string(s) + " holds no point (padding)");
     end = first + count;
   }
 }
@@ -252,7 +255,13 @@ BlockStore load_block_store(IndexReader& in, int p, std::int64_t n) {
   in.check(s.p == p && s.slots >= 0 && std::int64_t(s.ids.size()) == blocks * kLanes &&
                std::int64_t(s.values.size()) == blocks * kLanes * p,
            "block store of the wrong shape");
-  for (std::int32_t id : s.ids) in.check(id >= -1 && id < n, "block store id " + std::to_string(id) + " out of range");
+  std::vector<bool> seen(static_cast<std::size_t>(std::max<std::int64_t>(n, 0)), false);
+  for (std::int32_t id : s.ids) {
+    in.check(id >= -1 && id < n, "block store id " + std::to_string(id) + " out of range");
+    if (id < 0) continue;
+    in.check(!seen[id], "block store id " + std::to_string(id) + " stored twice (it would be answered twice)");
+    seen[id] = true;
+  }
   return s;
 }
 

@@ -152,10 +152,11 @@ void check_tree(IndexReader& in, std::int64_t count, const std::string& method, 
   }
 }
 
-/// Checks that leaf slot ranges [first, first + count) lie in [0, slots) and do not overlap (each point
-/// belongs to one leaf: an overlap would return one id twice). Sorts `ranges`.
+/// Checks that leaf slot ranges [first, first + count) lie in [0, slots), do not overlap (each point
+/// belongs to one leaf: an overlap would return one id twice) and hold points only: slot_ids[s] >= 0
+/// (a padding slot, id -1, inside a leaf would be measured as base row -1). Sorts `ranges`.
 void check_leaf_ranges(IndexReader& in, std::vector<std::pair<std::int64_t, std::int64_t>>& ranges,
-                       std::int64_t slots, const std::string& method);
+                       const std::vector<std::int32_t>& slot_ids, const std::string& method);
 
 struct Projection;
 struct BlockStore;

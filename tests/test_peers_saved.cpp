@@ -11,6 +11,7 @@
 #include "search/registry.h"
 #include "search/saved.h"
 #include "tests/search_testing.h"
+#include "tests/saved_format_testing.h"
 #include "tests/saved_testing.h"
 
 using namespace posebench::search;
@@ -25,13 +26,14 @@ class PeersSaved : public posebench::testing::SavedFiles<PeersSaved> {
 
  protected:
   // Where the payload starts in a file of `spec` (search/saved.h's layout: magic 8, version 4, byte
-  // order 4, spec length 8 + spec, rows 8, cols 8, base checksum 8, payload length 8, payload checksum 8).
-  static std::size_t payload_offset(const std::string& spec) { return 64 + spec.size(); }
-  // Re-stamps the payload checksum after an edit, so the edit reaches the method's own checks.
-  static void restamp(std::string& file, const std::string& spec) {
-    const std::size_t at = payload_offset(spec);
-    const std::uint64_t sum = checksum64(file.data() + at, file.size() - at);
-    std::memcpy(file.data() + at - 8, &sum, 8);
+  // order 4, spec length 8 + spec, rows 8, cols 8, base checksum 8, payload length 8, payload checksum 8,
+  // header checksum 8).
+  static std::size_t payload_offset(const std::string& spec) { return 72 + spec.size(); }
+  // Re-stamps the payload and header checksums after an edit, so the edit reaches the method's own checks.
+  static void restamp(std::string& file, const std::string&) {
+    posebench::testing::SavedFile f;
+    ASSERT_TRUE(posebench::testing::parse_saved(file, f));
+    file = posebench::testing::seal_saved(f);
   }
 };
 
@@ -118,8 +120,10 @@ TEST_F(PeersSaved, StateThatPassesTheChecksumButNotTheChecksIsAnError) {
     ib->build(base.view());
     ia->save(a.string());
     ib->save(b.string());
-    const std::size_t at = payload_offset(ia->spec()) - 16;  // payload length, checksum, payload
-    write(bad, read(a).substr(0, at) + read(b).substr(at));
+    const std::size_t at = payload_offset(ia->spec()) - 24;  // payload length, checksums, payload
+    std::string spliced = read(a).substr(0, at) + read(b).substr(at);
+    restamp(spliced, spec_a);
+    write(bad, spliced);
   };
   splice("hnswlib(M=8)", "hnswlib(M=9)");
   std::string e = error_of([&] { Index::load(bad.string(), base.view()); });
@@ -151,6 +155,38 @@ TEST_F(PeersSaved, StateThatPassesTheChecksumButNotTheChecksIsAnError) {
   write(bad, edited);
   e = error_of([&] { Index::load(bad.string(), base.view()); });
   EXPECT_NE(e.find("entry point"), std::string::npos) << e;
+
+  // Found by tests/fuzz/fuzz_saved_peers: a point of level 0 listed as a neighbour at level 1 loaded, and
+  // searchKnn read that point's (absent) level-1 list through a null pointer. Payload after the level-0
+  // blocks: labels (u64 count + n u64), levels (u64 count + n i32), upper links (u64 count + bytes).
+  {
+    posebench::testing::SavedFile sf;
+    ASSERT_TRUE(posebench::testing::parse_saved(read(a), sf));
+    posebench::testing::PayloadCursor c{sf.payload};
+    const auto link0 = c.pod<std::uint64_t>(), link_up = c.pod<std::uint64_t>();
+    c.pod<std::int32_t>(), c.pod<std::uint32_t>();
+    c.vec(1), c.vec(8);
+    const std::size_t levels_at = c.vec(4) + 8;
+    const std::size_t upper_at = c.vec(1) + 8;
+    const auto n = static_cast<std::size_t>(base.rows);
+    std::vector<std::int32_t> levels(n);
+    std::memcpy(levels.data(), sf.payload.data() + levels_at, n * 4);
+    std::size_t upper = 0, with_upper = n, level0 = n;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (levels[i] >= 1 && with_upper == n) with_upper = i;
+      if (levels[i] == 0 && level0 == n) level0 = i;
+      if (with_upper == n) upper += std::size_t(levels[i]) * link_up;
+    }
+    ASSERT_LT(with_upper, n);
+    ASSERT_LT(level0, n);
+    (void)link0;
+    const std::uint32_t one = 1, id = static_cast<std::uint32_t>(level0);
+    std::memcpy(sf.payload.data() + upper_at + upper, &one, 4);      // point with_upper's level-1 list: 1 link,
+    std::memcpy(sf.payload.data() + upper_at + upper + 4, &id, 4);   // to a point of level 0
+    write(bad, posebench::testing::seal_saved(sf));
+    e = error_of([&] { Index::load(bad.string(), base.view()); });
+    EXPECT_NE(e.find("neighbour " + std::to_string(level0) + " of level 0 listed at level 1"), std::string::npos) << e;
+  }
 
   // FAISS: bytes FAISS itself cannot read (its index type code, the first bytes after the length).
   auto f = make_index("faiss-ivf(nlist=16)");

@@ -215,6 +215,27 @@ TEST_F(Saved, LshStateWithANaNProjectionIsRefused) {
   EXPECT_NE(e.find("lsh: a projection or offset is not finite"), std::string::npos) << e;
 }
 
+// Found by tests/fuzz/fuzz_saved_ours: a block store whose slot inside a leaf holds id -1 (padding)
+// loaded, and the search measured base row -1 (a read before the base).
+TEST_F(Saved, ALeafOverAPaddingSlotIsRefused) {
+  const Matrix base = matrix(db48_->features);
+  auto idx = make_index("kdtree");
+  idx->build(base.view());
+  const fs::path file = dir_ / "kd.pbi";
+  idx->save(file.string());
+  posebench::testing::SavedFile f;
+  ASSERT_TRUE(posebench::testing::parse_saved(read(file), f));
+  posebench::testing::PayloadCursor c{f.payload};
+  c.pod<std::int64_t>(), c.pod<int>(), c.vec(4), c.vec(4), c.vec(8);  // projection
+  c.pod<int>(), c.pod<std::int64_t>(), c.vec(4);                       // block store: p, slots, values
+  const std::size_t ids_at = c.vec(4) + 8;
+  const std::int32_t padding = -1;
+  std::memcpy(f.payload.data() + ids_at, &padding, 4);  // slot 0, the first point of the first leaf
+  write(file, posebench::testing::seal_saved(f));
+  const std::string e = error_of([&] { Index::load(file.string(), base.view()); });
+  EXPECT_NE(e.find("kdtree: leaf slot 0 holds no point (padding)"), std::string::npos) << e;
+}
+
 // A file of an older format version (here 3: its spec was covered by no checksum) asks to be saved again.
 TEST_F(Saved, OlderFormatVersionsAskToBeSavedAgain) {
   const Matrix base = matrix(db48_->features);

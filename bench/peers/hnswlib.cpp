@@ -144,8 +144,10 @@ class HnswIndex final : public search::Index {
     const auto upper = in.vec<char>("hnswlib upper links");
     in.check(level0.size() == n * link0 && labels.size() == n && levels.size() == n,
              "hnswlib state for another number of points than the base's " + std::to_string(n));
-    // Every list must stay inside the graph: a count within the block, ids of existing points.
-    const auto check_list = [&](const char* block, std::size_t max_links, const std::string& where) {
+    // Every list must stay inside the graph: a count within the block, ids of existing points, and at
+    // level l only points that reach level l (searchKnn reads a level-l neighbour's level-l list: a
+    // point of a lower level has none, and hnswlib would read through a null pointer).
+    const auto check_list = [&](const char* block, std::size_t max_links, int level, const std::string& where) {
       hnswlib::linklistsizeint head;
       std::memcpy(&head, block, sizeof head);
       in.check(head <= max_links, where + ": " + std::to_string(head) + " links, at most " + std::to_string(max_links));
@@ -153,6 +155,8 @@ class HnswIndex final : public search::Index {
         hnswlib::tableint id;
         std::memcpy(&id, block + sizeof head + j * sizeof id, sizeof id);
         in.check(id < n, where + ": neighbour id " + std::to_string(id) + " out of range");
+        in.check(levels[id] >= level, where + ": neighbour " + std::to_string(id) + " of level " +
+                                          std::to_string(levels[id]) + " listed at level " + std::to_string(level));
       }
     };
     std::vector<bool> seen(n, false);
@@ -164,11 +168,11 @@ class HnswIndex final : public search::Index {
       in.check(levels[i] >= 0 && levels[i] <= maxlevel, "hnswlib level " + std::to_string(levels[i]) + " of point " +
                                                             std::to_string(i) + " outside [0, " +
                                                             std::to_string(maxlevel) + "]");
-      check_list(level0.data() + i * link0, h.maxM0_, "hnswlib level-0 list of point " + std::to_string(i));
+      check_list(level0.data() + i * link0, h.maxM0_, 0, "hnswlib level-0 list of point " + std::to_string(i));
       for (int l = 0; l < levels[i]; ++l) {
         in.check(upper_bytes + link_up <= upper.size(), "hnswlib upper links shorter than the levels announce");
-        check_list(upper.data() + upper_bytes, h.maxM_, "hnswlib level-" + std::to_string(l + 1) + " list of point " +
-                                                            std::to_string(i));
+        check_list(upper.data() + upper_bytes, h.maxM_, l + 1,
+                   "hnswlib level-" + std::to_string(l + 1) + " list of point " + std::to_string(i));
         upper_bytes += link_up;
       }
     }
