@@ -130,6 +130,15 @@ TEST_F(Conventions, ExitCodesTellUsageErrorsFromRuntimeErrors) {
   r = posebench({"transitions", "--push-scale", "-1", "--out", (root_ / "t").string()});
   EXPECT_EQ(r.code(), 2) << r.out;
   EXPECT_TRUE(has(r.out, "--push-scale must be a finite number >= 0")) << r.out;
+  for (const std::vector<std::string> bad : {std::vector<std::string>{"--set", "blend_tim=0.3"},
+                                             {"--set", "blend_time=0"}, {"--latency-us", "kdtree=-1"},
+                                             {"--handoff", "sometimes"}, {"--characters", "0"},
+                                             {"--frame-budget-us", "0"}}) {
+    std::vector<std::string> args = {"transitions", "--out", (root_ / "t").string()};
+    args.insert(args.end(), bad.begin(), bad.end());
+    r = posebench(args);
+    EXPECT_EQ(r.code(), 2) << bad[0] << " " << bad[1] << ": " << r.out;
+  }
   r = posebench({"run", "--shard", "5/2", "--out", (root_ / "r").string()});
   EXPECT_EQ(r.code(), 2) << r.out;
   r = posebench({});

@@ -619,8 +619,9 @@ TEST_F(Faults, TransitionsKilledAtEveryWriteAndAtSeededTimes) {
     EXPECT_EQ(temporaries(out), std::vector<std::string>{});
     EXPECT_EQ(temporaries(cache / "db"), std::vector<std::string>{});
   };
-  // With the database cached: the command's own writes (per scenario 2 traces, its stream part and its
-  // record; then the stream queries and starts, the simulated queries, the summary).
+  // With the database cached: the command's own writes (the charged latencies first; per scenario 2
+  // traces, its stream part and its record; then the stream queries and starts, the simulated queries,
+  // the summary).
   const fs::path cache = root_ / "cache";
   ASSERT_TRUE(posebench({"data", "build", "tiny", "--holdout", "0"}, env(cache)).ok());
   int own = 0;
@@ -635,7 +636,7 @@ TEST_F(Faults, TransitionsKilledAtEveryWriteAndAtSeededTimes) {
     after_kill(out, cache);
     if (HasFatalFailure()) return;
   }
-  EXPECT_EQ(own, 12);
+  EXPECT_EQ(own, 13);
   // From an empty cache: the database the command builds first (13 files and the commit).
   for (long n = 1; n <= 14; ++n) {
     SCOPED_TRACE("empty cache, crash at write " + std::to_string(n));

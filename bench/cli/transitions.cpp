@@ -116,6 +116,15 @@ void check_command_line_numbers(const TransitionArgs& a, const CLI::App& app) {
     if (app.count(option) > 0 && (!std::isfinite(v) || v < 0))
       throw UsageError(std::string("transitions: ") + option + " must be a finite number >= 0 (got " +
                        std::to_string(v) + ")");
+  // --set and --latency-us assignments: checked on scratch copies, so a typo is a usage error too.
+  try {
+    pipeline::TransitionConfig scratch;
+    for (const auto& s : a.set) pipeline::set_tunable(scratch, s, "--set");
+    std::map<std::string, double> latencies;
+    for (const auto& l : a.latencies) pipeline::parse_latency_assignment(l, "--latency-us", latencies);
+  } catch (const std::runtime_error& e) {
+    throw UsageError(e.what());
+  }
 }
 
 void run(TransitionArgs& a) {
@@ -191,12 +200,16 @@ void add_options(CLI::App* c, TransitionArgs& a) {
   c->add_option("--handoff", o.handoff,
                 "who answers the hand-off searches: in-loop (the method under test, its latency charged in frames) "
                 "or shared (brute decides one hand-off for every method, on time)")
-      ->capture_default_str();
-  c->add_option("--characters", o.characters, "characters sharing the per-frame search budget (in-loop)")->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::IsMember({"in-loop", "shared"}));
+  c->add_option("--characters", o.characters, "characters sharing the per-frame search budget (in-loop)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000000));
   c->add_option("--frame-budget-us", o.frame_budget_us,
                 "search budget per 60 Hz frame, shared by the characters (µs); a search of latency L answers "
                 "ceil(L / (budget / characters)) frames after it is asked")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   c->add_option("--latency-us", a.latencies,
                 "fix a method's charged latency instead of measuring it (repeatable; µs), e.g. kdtree=12 or "
                 "\"bbd(eps=0.2)=40\": reproduces a run of another machine")
