@@ -26,18 +26,10 @@
 namespace fs = std::filesystem;
 namespace pd = posebench::data;
 using nlohmann::json;
+using posebench::testing::slurp;
+using posebench::testing::spit;
 
 namespace {
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
-void spit(const fs::path& p, const std::string& text) {
-  fs::create_directories(p.parent_path());
-  std::ofstream(p, std::ios::binary) << text;
-}
 
 struct Result {
   int status = 0;

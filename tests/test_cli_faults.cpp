@@ -36,6 +36,8 @@ namespace fs = std::filesystem;
 namespace pb = posebench::bench;
 namespace pd = posebench::data;
 using nlohmann::json;
+using posebench::testing::slurp;
+using posebench::testing::spit;
 
 namespace {
 
@@ -46,11 +48,6 @@ struct Result {
   bool ok() const { return WIFEXITED(status) && WEXITSTATUS(status) == 0; }
   int code() const { return WIFEXITED(status) ? WEXITSTATUS(status) : -1; }
 };
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
 
 // Runs posebench with `args` in its own process group; `env` is added to the environment.
 // kill_after_s > 0: SIGKILL after that long (to the command only: its children must die with it).
