@@ -149,6 +149,15 @@ TEST_F(Conventions, ExitCodesTellUsageErrorsFromRuntimeErrors) {
   r = posebench({"transitions", "--config", (root_ / "bad.json").string(), "--out", (root_ / "t").string()});
   EXPECT_EQ(r.code(), 1) << r.out;
   EXPECT_TRUE(has(r.out, "--push-scale must be a finite number >= 0")) << r.out;
+  // --latency-file: a missing file, malformed JSON and a bad latency are named with the file.
+  spit(root_ / "lat-bad.json", R"({"kdtree": -3})");
+  spit(root_ / "lat-broken.json", R"({"kdtree": )");
+  for (const char* f : {"lat-missing.json", "lat-bad.json", "lat-broken.json"}) {
+    r = posebench({"transitions", "--latency-file", (root_ / f).string(), "--out", (root_ / "t").string()});
+    EXPECT_EQ(r.code(), 1) << f << ": " << r.out;
+    EXPECT_TRUE(has(r.out, "--latency-file")) << r.out;
+    EXPECT_TRUE(has(r.out, f)) << r.out;
+  }
 
   // And success: 0.
   r = posebench(with({"-q", "--out", out}));
