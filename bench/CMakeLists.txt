@@ -37,7 +37,11 @@ file(GLOB POSEBENCH_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cl
 add_executable(posebench ${POSEBENCH_CLI_SOURCES})
 # HDF5 only here: `posebench export` (cli/export.cpp) is its one user.
 target_link_libraries(posebench PRIVATE posebench_all HDF5::HDF5)
-set_target_properties(posebench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+# Unity build in two batches (one per core): every CLI file includes CLI11, whose header-only validators
+# are compiled again in each translation unit (most of a CLI file's compile time, three times more under
+# the sanitizers); a batch compiles them once. __COUNTER__ (command.h) keeps registrations apart.
+set_target_properties(posebench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}
+                      UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 6)
 
 if(POSEBENCH_BUILD_MICROBENCH)
   file(GLOB POSEBENCH_MICRO_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/micro/*.cpp)

@@ -51,4 +51,4 @@ CLI::App& data_command(CLI::App& app);
 #define POSEBENCH_CLI_CONCAT(a, b) POSEBENCH_CLI_CONCAT_INNER(a, b)
 /// `order` sorts subcommands in --help (data 10, search 20, run 30, gate 40, transitions 50, report 60).
 #define POSEBENCH_REGISTER_COMMAND(order, setup_fn) \
-  static ::posebench::cli::CommandRegistrar POSEBENCH_CLI_CONCAT(posebench_cmd_, __LINE__)(order, setup_fn)
+  static ::posebench::cli::CommandRegistrar POSEBENCH_CLI_CONCAT(posebench_cmd_, __COUNTER__)(order, setup_fn)

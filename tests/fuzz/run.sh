@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Runs every libFuzzer target of a `fuzz` preset build for SECONDS each, one after the other, and prints
-# one line per target: "TARGET: E executions, C crashes". Exits 1 if any target crashed.
+# Runs every libFuzzer target of a `fuzz` preset build for SECONDS each, FUZZ_JOBS at a time (default 2,
+# one per core: each target is one process), and prints one line per target, in target order:
+# "TARGET: E executions, C crashes". Exits 1 if any target crashed.
 #   tests/fuzz/run.sh BUILD_DIR SECONDS
 # Each target starts from its committed seed corpus (tests/fuzz/corpus/<target>/, read only, when there is
 # one), the seeds it writes itself at start into BUILD_DIR/fuzz-work/<target>/seeds/ (valid binary files
@@ -20,6 +21,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 export ASAN_OPTIONS="${ASAN_OPTIONS:-allocator_may_return_null=1:detect_leaks=1}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 
+jobs="${FUZZ_JOBS:-2}"
 failed=0
 shopt -s nullglob
 targets=("$build"/fuzz/fuzz_*)
@@ -27,15 +29,16 @@ if ((${#targets[@]} == 0)); then
   echo "run.sh: no fuzz targets in $build/fuzz (build the 'fuzz' preset first)" >&2
   exit 2
 fi
-for bin in "${targets[@]}"; do
-  [ -x "$bin" ] || continue
+# One target: fuzz it, then write its report lines to WORK/report (printed in order once all finished).
+fuzz_one() {
+  local bin="$1" target seeds work rc execs crashes findings corpora
   target="$(basename "$bin")"
   target="${target#fuzz_}"
   seeds="$here/corpus/$target"
   work="$build/fuzz-work/$target"
   rm -rf "$work/seeds"
   mkdir -p "$work/corpus" "$work/seeds"
-  rm -f "$work"/crash-* "$work"/leak-* "$work"/timeout-* "$work"/oom-*
+  rm -f "$work"/crash-* "$work"/leak-* "$work"/timeout-* "$work"/oom-* "$work/report"
   corpora=("$work/corpus" "$work/seeds")
   [ -d "$seeds" ] && corpora+=("$seeds")
   POSEBENCH_FUZZ_SEEDS="$work/seeds" "$bin" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
@@ -45,12 +48,34 @@ for bin in "${targets[@]}"; do
   findings=("$work"/crash-* "$work"/leak-* "$work"/timeout-* "$work"/oom-*)
   crashes=${#findings[@]}
   if ((rc != 0 && crashes == 0)); then crashes=1; fi  # died without saving an input: still a failure
-  echo "$target: ${execs:-0} executions, $crashes crashes"
-  if ((crashes > 0)); then
-    failed=1
-    for f in "${findings[@]}"; do echo "  input: $f"; done
-    grep -m1 -E "ERROR: |runtime error:|undocumented exception" "$work/log" | sed 's/^/  /'
-    echo "  log: $work/log"
+  {
+    echo "$target: ${execs:-0} executions, $crashes crashes"
+    if ((crashes > 0)); then
+      for f in "${findings[@]}"; do echo "  input: $f"; done
+      grep -m1 -E "ERROR: |runtime error:|undocumented exception" "$work/log" | sed 's/^/  /'
+      echo "  log: $work/log"
+    fi
+  } >"$work/report"
+  ((crashes == 0))
+}
+
+running=0
+for bin in "${targets[@]}"; do
+  [ -x "$bin" ] || continue
+  fuzz_one "$bin" &
+  running=$((running + 1))
+  if ((running >= jobs)); then
+    wait -n || failed=1
+    running=$((running - 1))
   fi
+done
+while ((running > 0)); do
+  wait -n || failed=1
+  running=$((running - 1))
+done
+for bin in "${targets[@]}"; do
+  [ -x "$bin" ] || continue
+  target="$(basename "$bin")"
+  cat "$build/fuzz-work/${target#fuzz_}/report" 2>/dev/null || { echo "${target#fuzz_}: no report"; failed=1; }
 done
 exit $failed
