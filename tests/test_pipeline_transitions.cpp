@@ -307,10 +307,12 @@ TEST(PipelineTransitions, PushedStanceReturnsToMocapBeforeTheFallIsCalled) {
   // calls that a fall at once (capture_point_persist_s = 0) rules out any early hand-off, although
   // the body still holds a standing pose for a few tenths of a second: returning to mocap before the
   // ground (Zordan et al.) needs the loss of balance to be called only once it has persisted. Tracked
-  // on with no hand-off, most of these bodies do fall (so this is about the hand-off, not balance).
+  // on with no hand-off and without stepping, most of these bodies do fall (so this is about the
+  // hand-off, not balance); with stepping (stepping.h) most of them stay up.
   const data::PoseDatabase* db = deepmimic_db();
   if (!db) GTEST_SKIP() << "no full DeepMimic data (jump clip) under " << mocap_dir();
   TransitionConfig c;
+  c.stepping.enabled = false;  // a step catching the capture point is no loss of balance at all
   const IdleRuns persist = idle_runs(20.0, c, false, db);
   c.capture_point_persist_s = 0.0;
   const IdleRuns at_once = idle_runs(20.0, c, false, db);
@@ -319,8 +321,12 @@ TEST(PipelineTransitions, PushedStanceReturnsToMocapBeforeTheFallIsCalled) {
   TransitionConfig no_handoff;
   no_handoff.reaction_time = 2.0;
   no_handoff.handoff_search_hz = 0;
+  no_handoff.stepping.enabled = false;
   const IdleRuns tracked = idle_runs(20.0, no_handoff, false, db);
   EXPECT_GE(tracked.fell, 8) << "of 16 fell:" << tracked.report;  // observed 14
+  no_handoff.stepping.enabled = true;
+  const IdleRuns stepped = idle_runs(20.0, no_handoff, false, db);
+  EXPECT_LE(stepped.fell, 4) << "with stepping, of 16 fell:" << stepped.report;  // observed 2
 }
 
 TEST(PipelineTransitions, FootLocksKeepPlantedFeetFromSliding) {

@@ -23,7 +23,7 @@ namespace {
 struct TransitionArgs {
   std::string config;
   std::string methods, kinds;  // comma-separated; commas inside parentheses belong to a spec
-  bool no_assist = false, frozen_blend = false, no_blend_velocity = false;
+  bool no_assist = false, frozen_blend = false, no_blend_velocity = false, no_stepping = false;
   std::vector<std::string> set;         // --set NAME=VALUE
   std::vector<std::string> latencies;   // --latency-us SPEC=L
   std::string latency_file;             // --latency-file FILE
@@ -78,6 +78,7 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
       {"keyframe_tau", {"--keyframe-tau", [&](const nlohmann::json& v) { o.keyframe_tau = v.get<double>(); }}},
       {"offset_blend", {"--frozen-blend", [&](const nlohmann::json& v) { a.frozen_blend = !v.get<bool>(); }}},
       {"blend_velocity", {"--no-blend-velocity", [&](const nlohmann::json& v) { a.no_blend_velocity = !v.get<bool>(); }}},
+      {"stepping", {"--no-stepping", [&](const nlohmann::json& v) { a.no_stepping = !v.get<bool>(); }}},
       {"dock_playing", {"--dock-playing", [&](const nlohmann::json& v) { o.dock_playing = v.get<bool>(); }}},
       {"handoff_dist", {"--handoff-dist", [&](const nlohmann::json& v) { o.handoff_dist = v.get<double>(); }}},
       {"set", {"--set", [&](const nlohmann::json& v) {
@@ -149,6 +150,7 @@ void run(TransitionArgs& a) {
   o.assist = !a.no_assist;
   o.offset_blend = !a.frozen_blend;
   o.blend_velocity = !a.no_blend_velocity;
+  o.stepping = !a.no_stepping;
   o.quiet = global_options().quiet;
   o.data_dir = data::resolve_data_dir(global_options().data_dir);
   o.environment = posebench::bench::environment_json();
@@ -181,6 +183,8 @@ void add_options(CLI::App* c, TransitionArgs& a) {
               "blend from the frozen last simulated pose (the original blend) instead of decaying its offset");
   c->add_flag("--no-blend-velocity", a.no_blend_velocity,
               "decay the blend's offset from the clip's velocity, not the ragdoll's (no inertialization)");
+  c->add_flag("--no-stepping", a.no_stepping,
+              "no capture-point stepping: balance by the ankles and hips alone (docs/transitions.md, \"Stepping\")");
   c->add_option("--velocity-weight", o.velocity_weight,
                 "velocity features in the database and the query (weight; 0: positions only)")->capture_default_str();
   c->add_option("--keyframe-tau", o.keyframe_tau,

@@ -245,13 +245,13 @@ Vector2d capture_point(const Vector3d& com, const Vector3d& v, double g) {
   return Vector2d(com.x() + v.x() / w0, com.z() + v.z() / w0);
 }
 
-SupportState support_state(const Ragdoll& r) {
+SupportState support_state(const Ragdoll& r, int swing_ankle) {
   SupportState s;
   std::vector<Vector2d> pts;
   const auto& c = r.character();
   for (const char* name : {"left_ankle", "right_ankle"}) {
     const int j = c.find(name);
-    if (j < 0) continue;
+    if (j < 0 || j == swing_ankle) continue;
     const int l = r.link_of_joint(j);
     if (!foot_down(r, l)) continue;
     ++s.feet_down;
@@ -388,10 +388,10 @@ void stance_torques(const Ragdoll& r, const data::WorldPose& pose, const Support
 }  // namespace
 
 BalanceState apply_balance(const Ragdoll& r, const PdController& pd, const BalanceReference& ref, PoseTarget& target,
-                           const BalanceGains& g) {
+                           const BalanceGains& g, int swing_ankle) {
   const auto& c = r.character();
   BalanceState out;
-  out.support = support_state(r);
+  out.support = support_state(r, swing_ankle);
   const SupportState& sup = out.support;
   const data::WorldPose pose = r.joint_pose();
   const Vector3d com = r.com(), v = r.com_velocity();

@@ -112,7 +112,8 @@ struct SupportState {
   double com_outside = 0.0;  ///< m the COM's ground projection lies outside the polygon (0 inside)
   double cp_outside = 0.0;   ///< m the capture point lies outside the polygon (0 inside; +inf: no foot down)
 };
-SupportState support_state(const Ragdoll& ragdoll);
+/// `swing_ankle` (a character joint, -1: none): that foot is in a step's swing and does not count as down.
+SupportState support_state(const Ragdoll& ragdoll, int swing_ankle = -1);
 /// Capture point of a COM at `com` moving at `velocity` (m, m/s): ground-plane (x, z).
 Eigen::Vector2d capture_point(const Eigen::Vector3d& com, const Eigen::Vector3d& velocity, double gravity = 9.81);
 
@@ -156,9 +157,10 @@ struct BalanceState {
 };
 
 /// Balance for one step: modifies `target` (stance hip targets, feed-forward torques on the stance
-/// legs) before PdController::apply, and judges whether balance is lost.
+/// legs) before PdController::apply, and judges whether balance is lost. `swing_ankle`: the foot a step
+/// is swinging (stepping.h), left out of the support and of the stance torques (-1: none).
 BalanceState apply_balance(const Ragdoll& ragdoll, const PdController& pd, const BalanceReference& ref,
-                           PoseTarget& target, const BalanceGains& gains = {});
+                           PoseTarget& target, const BalanceGains& gains = {}, int swing_ankle = -1);
 
 /// Fall reaction (seed talk): lowered gains for the body, and the arms on the side the body falls
 /// toward reach for the predicted landing points of their shoulders (ballistic prediction from the

@@ -5,6 +5,7 @@
 #include <ctime>
 #include <limits>
 #include <optional>
+#include <random>
 #include <stdexcept>
 
 #include "bench/pipeline/targets.h"
@@ -62,8 +63,9 @@ class HandoffSim {
     return search_.distance ? search_.distance(q) : exact_best(ctx_, q);
   }
   void fall_control(const PdController& pd, double t);
-  void track(const PdController& pd, const PoseTarget& target, const BalanceState& bal, const data::WorldPose& ref_pose,
-             const data::WorldPose& ref_before, const data::WorldPose& ref_after);
+  void track(const PdController& pd, const PoseTarget& target, const BalanceState& bal, const std::vector<double>& gain_scale,
+             const data::WorldPose& ref_pose, const data::WorldPose& ref_before, const data::WorldPose& ref_after);
+  bool stepping() const { return stepper_ && stepper_->state().active; }
   void conclude();
 
   const TransitionContext& ctx_;
@@ -78,6 +80,7 @@ class HandoffSim {
   double lowest_ = std::numeric_limits<double>::infinity(), lowest_sim_ = std::numeric_limits<double>::infinity();
   double placed_ = 0, dt_ = 0, weight_ = 0;
   std::optional<ExternalForces> external_;  // from run(), once the body's weight and the step are known
+  std::optional<StepController> stepper_;   // capture-point stepping (TransitionConfig::stepping)
   int body_link_ = 0;
   Vector3d impulse_ = Vector3d::Zero();
   std::clock_t cpu0_ = 0;
@@ -124,6 +127,19 @@ void HandoffSim::place_at_impact() {
     r_.set_link_states(r_.states_from_poses(pose, nullptr, nullptr, 0));
   } else
     r_.set_link_states(r_.states_from_poses(pose, t0 >= h ? &before : nullptr, &after, h));
+  if (cfg_.stepping.enabled) {
+    stepper_.emplace(r_, ctx_.character.skeleton(), cfg_.stepping);
+    if (s_.hold) stepper_->set_stance(r_);
+  }
+  if (s_.perturb_um > 0) {
+    // Own draw from mt19937_64's raw output (the same on every standard library).
+    std::vector<LinkState> st = r_.link_states();
+    std::mt19937_64 rng(s_.perturb_seed);
+    for (auto& l : st)
+      for (int k = 0; k < 3; ++k)
+        l.position[k] += s_.perturb_um * 1e-6 * (2.0 * static_cast<double>(rng() >> 11) / 9007199254740992.0 - 1.0);
+    r_.set_link_states(st);
+  }
   std::tie(body_link_, impulse_) = impulse_of(ctx_, s_, r_, canonical(pose, ctx_.map));
 }
 
@@ -157,6 +173,7 @@ void HandoffSim::run() {
     external_->next_step();
     PoseTarget target = s_.hold ? held_.target : clip_target(ctx_, player_, tr);
     BalanceState bal;
+    std::vector<double> gain_scale;
     if (!fell_) {
       const BalanceReference ref = balance_reference(r_, ref_pose, moving ? &ref_before : nullptr,
                                                      moving ? &ref_after : nullptr, h);
@@ -164,11 +181,17 @@ void HandoffSim::run() {
       // In gait the capture point leaves the support polygon every step and the lagging ragdoll's
       // differs from the clip's by tens of cm, so for moving clips only a gross deviation counts.
       if (moving) bg.cp_deviation = cfg_.moving_cp_deviation;
-      bal = apply_balance(r_, pd, ref, target, bg);
+      const StepState st = stepper_ ? stepper_->update(r_, ref, moving, t, target, gain_scale) : StepState{};
+      bal = apply_balance(r_, pd, ref, target, bg, st.swinging ? st.swing_ankle : -1);
+      // A capture point a step is catching is no loss of balance (the tilt and sink tests still are).
+      if (st.active && bal.lost && bal.why == "capture point") {
+        bal.lost = false;
+        bal.why.clear();
+      }
     }
     if (step % per_frame_ == 0 && decide(step, t, bal, target)) break;
     if (fell_) fall_control(pd, t);
-    else track(pd, target, bal, ref_pose, ref_before, ref_after);
+    else track(pd, target, bal, gain_scale, ref_pose, ref_before, ref_after);
     if (step == 0 && impulse_.norm() > 0) r_.add_link_force_at_com(body_link_, impulse_ / dt);
     r_.step();
     lowest_sim_ = std::min(lowest_sim_, r_.lowest_point());
@@ -189,6 +212,11 @@ bool HandoffSim::decide(long long step, double t, const BalanceState& bal, const
   const int per_frame = per_frame_;
   const double dt = dt_;
   out_.trace.add(canonical_of(ctx_, r_), r_.lowest_point());
+  {
+    const SupportState sup = support_state(r_, stepper_ ? stepper_->state().swing_ankle : -1);
+    out_.trace.balance(sup.capture_point, sup.left_down, sup.right_down,
+                       stepper_ && stepper_->state().swinging ? stepper_->state().target : Vector3d::Constant(NAN));
+  }
   // A capture point outside the support polygon is a fall only once it has stayed out for
   // capture_point_persist_s: right after a push it always is, and the hip strategy and the
   // virtual force bring a recoverable one back within a few frames.
@@ -202,11 +230,18 @@ bool HandoffSim::decide(long long step, double t, const BalanceState& bal, const
     frozen_.velocity.clear();  // frozen targets hold still
   }
   rest_for_ = r_.kinetic_energy() < cfg_.rest_energy_j ? rest_for_ + per_frame * dt : 0.0;
-  const bool close = close_match(step, t);
+  bool close = close_match(step, t);
+  if (close && stepper_ && stepper_->state().swinging) {
+    // Not in the middle of a step: the matched frame's legs are not the swing's, and the settle (which
+    // does not step) would drop the foot where it is. The next search after touchdown decides.
+    close = false;
+    decided_query_.reset();
+  }
   if (request_) return step >= request_->arrives;  // the request is out: hand off when it answers
   // Not while the capture-point test is failing: a body still deciding whether it falls is
   // handed off once it has caught itself, or falls.
-  const bool asap = !fell_ && t >= cfg_.reaction_time && cp_out_for_ == 0.0;
+  // Nor while a step is under way: the body is handed off standing on its feet.
+  const bool asap = !fell_ && t >= cfg_.reaction_time && cp_out_for_ == 0.0 && !stepping();
   const bool rested = fell_ && rest_for_ >= cfg_.rest_hold;
   out_.rest_detected = rested;
   if (close || asap || rested || t >= cfg_.max_fall_time) {
@@ -270,14 +305,17 @@ void HandoffSim::fall_control(const PdController& pd, double t) {
 
 // Tracking the clip, with the capped root assistance.
 void HandoffSim::track(const PdController& pd, const PoseTarget& target, const BalanceState& bal,
-                       const data::WorldPose& ref_pose, const data::WorldPose& ref_before,
-                       const data::WorldPose& ref_after) {
-  pd.apply(r_, target, std::vector<double>(ctx_.character.size(), cfg_.tracking_scale));
+                       const std::vector<double>& gain_scale, const data::WorldPose& ref_pose,
+                       const data::WorldPose& ref_before, const data::WorldPose& ref_after) {
+  std::vector<double> scale(ctx_.character.size(), cfg_.tracking_scale);
+  for (std::size_t j = 0; j < gain_scale.size() && j < scale.size(); ++j) scale[j] *= gain_scale[j];
+  pd.apply(r_, target, scale);
   // Assistance helps tracking, not resisting a push: it lets go while the capture point is out,
   // so a body knocked off balance falls as it would (the fall kind keeps its falls).
   // ... and while a push has carried the capture point far from the clip's (its momentum is the
   // push's, not a tracking error).
-  if (cfg_.assist && !s_.hold && cp_out_for_ == 0.0 && bal.cp_error.norm() <= cfg_.assist_release_cp_m) {
+  // ... and while the character steps: the step is its own doing, not assistance's.
+  if (cfg_.assist && !s_.hold && cp_out_for_ == 0.0 && !stepping() && bal.cp_error.norm() <= cfg_.assist_release_cp_m) {
     external_->dock(r_, r_.states_from_poses(ref_pose, &ref_before, &ref_after, h_), cfg_.assist_gains,
                     out_.external, true);
   }
@@ -286,6 +324,13 @@ void HandoffSim::track(const PdController& pd, const PoseTarget& target, const B
 // The hand-off's state, query, exact distance and the simulation's totals.
 void HandoffSim::conclude() {
   out_.fell = fell_;
+  if (stepper_) {
+    out_.steps = stepper_->steps();
+    out_.first_step_s = stepper_->first_step_s();
+    out_.step_records = stepper_->landed();
+    for (const auto& st : stepper_->landed())
+      out_.step_error_max_m = std::isnan(out_.step_error_max_m) ? st.error_m() : std::max(out_.step_error_max_m, st.error_m());
+  }
   out_.fall_time = fell_ ? fall_at_ : NAN;
   out_.time_since_impact = r_.time();
   out_.sim_seconds = r_.time();

@@ -115,6 +115,17 @@ data::WorldPose ClipPlayer::world_pose(double t, const Placement& placement) con
   return forward_kinematics(clip_.skeleton, p);
 }
 
+LocalPose local_pose_of(const data::Skeleton& sk, const data::WorldPose& w) {
+  LocalPose p;
+  p.root_position = w.position[0];
+  p.rotation.resize(sk.size());
+  for (int j = 0; j < sk.size(); ++j) {
+    const int par = sk.joints[j].parent;
+    p.rotation[j] = par < 0 ? w.orientation[j] : (w.orientation[par].conjugate() * w.orientation[j]).normalized();
+  }
+  return p;
+}
+
 double two_bone_ik(const data::Skeleton& sk, LocalPose& pose, int top, int mid, int end, const Vector3d& target,
                    const std::optional<Vector3d>& hinge_flex_axis) {
   if (sk.joints.at(end).parent != mid || sk.joints.at(mid).parent != top)

@@ -49,6 +49,8 @@ struct LocalPose {
 
 /// FK of a LocalPose on `skeleton` (offsets from the skeleton, root from the pose).
 data::WorldPose forward_kinematics(const data::Skeleton& skeleton, const LocalPose& pose);
+/// The inverse: the local pose (parent-relative rotations, root translation) of a world pose on `skeleton`.
+LocalPose local_pose_of(const data::Skeleton& skeleton, const data::WorldPose& pose);
 
 /// Two-bone IK on a kinematic pose: moves joint `end` (an ankle) as close to `target` (world, m) as
 /// the chain allows by re-bending `mid` (the knee) and then swinging `top` (the hip) toward the target.

@@ -100,6 +100,9 @@ nlohmann::json record_json(const ScenarioResult& r, const ScoreTable& table) {
                       {"fall_time_s", num_or_null(r.fall_time_s)},
                       {"fall_reason", r.fall_reason},
                       {"rest_detected", r.rest_detected},
+                      {"steps", r.steps},
+                      {"first_step_s", num_or_null(r.first_step_s)},
+                      {"step_error_max_m", num_or_null(r.step_error_max_m)},
                       {"time_to_search_s", num_or_null(r.time_to_search_s)},
                       {"success", r.success},
                       {"failure_reason", r.failure_reason},
@@ -160,10 +163,23 @@ nlohmann::json trace_json(const ScenarioResult& r, double fps) {
   }
   std::vector<Eigen::Vector3d> root;
   for (const auto& f : r.trace.frames) root.push_back(f[data::kRoot]);
+  // The balance layer per frame (null outside the simulation up to the hand-off): capture point (x, z),
+  // feet down (left, right), a swinging step's planned ankle landing point (x, y, z).
+  nlohmann::json cp = nlohmann::json::array(), feet = nlohmann::json::array(), step = nlohmann::json::array();
+  const Trace& t = r.trace;
+  for (std::size_t i = 0; i < t.frames.size(); ++i) {
+    const bool known = i < t.capture_point.size() && t.capture_point[i].allFinite();
+    cp.push_back(known ? nlohmann::json({round4(t.capture_point[i].x()), round4(t.capture_point[i].y())}) : nlohmann::json(nullptr));
+    feet.push_back(known && i < t.feet_down.size() ? nlohmann::json({t.feet_down[i][0], t.feet_down[i][1]}) : nlohmann::json(nullptr));
+    const bool target = i < t.step_target.size() && t.step_target[i].allFinite();
+    step.push_back(target ? nlohmann::json({round4(t.step_target[i].x()), round4(t.step_target[i].y()), round4(t.step_target[i].z())})
+                          : nlohmann::json(nullptr));
+  }
   return {{"schema_version", 2}, {"kind", "transition-trace"}, {"method", r.method}, {"scenario_id", r.scenario.id},
           {"fps", fps},          {"joints", joints},             {"phases", phases},  {"frames", frames},
           {"body", track_json(root, r.trace.lowest, fps)},
-          {"clip", track_json(r.trace.clip_root, r.trace.clip_lowest, fps)}};
+          {"clip", track_json(r.trace.clip_root, r.trace.clip_lowest, fps)},
+          {"balance", {{"capture_point", cp}, {"feet_down", feet}, {"step_target", step}, {"steps", r.steps}}}};
 }
 
 }  // namespace posebench::pipeline

@@ -166,18 +166,6 @@ void Settle::conclude() {
   res_.settled = res_.settle_residual_cm <= cfg_.settle_tolerance_cm;
 }
 
-// Local pose (clip layout) of a world pose: parent-relative rotations, root translation.
-LocalPose local_of(const data::Skeleton& sk, const data::WorldPose& w) {
-  LocalPose p;
-  p.root_position = w.position[0];
-  p.rotation.resize(sk.size());
-  for (int j = 0; j < sk.size(); ++j) {
-    const int par = sk.joints[j].parent;
-    p.rotation[j] = par < 0 ? w.orientation[j] : (w.orientation[par].conjugate() * w.orientation[j]).normalized();
-  }
-  return p;
-}
-
 // Largest joint jerk (m/s³, third differences f[k+2] - 3f[k+1] + 3f[k] - f[k-1]) over the frames that
 // touch the blend: f[0] is the last simulated (or, for the reference, the first placed) frame, the blend
 // is f[1..blend_frames].
@@ -500,7 +488,7 @@ double blend_into_mocap(const TransitionContext& ctx, const Ragdoll& r, const Ma
   const CanonPose end_canon = canonical_of(ctx, r);
   const Placement pl = foot_placement(ctx, end_canon, mt);
   const data::Skeleton& sk = mt.player->clip().skeleton;
-  const LocalPose sim_pose = local_of(sk, r.joint_pose());
+  const LocalPose sim_pose = local_pose_of(sk, r.joint_pose());
   Ragdoll probe(ctx.character, cfg.ragdoll);  // kinematic penetration probe
   const int blend_frames = std::max(1, static_cast<int>(std::round(cfg.blend_time * fps)));
   const int after_frames = static_cast<int>(std::round(cfg.playback_after * fps));
@@ -520,7 +508,7 @@ double blend_into_mocap(const TransitionContext& ctx, const Ragdoll& r, const Ma
   std::optional<OffsetDecay> decay;
   if (cfg.offset_blend && cfg.blend_velocity) {
     probe.set_link_states(states_one_frame_before(r.link_states(), 1.0 / fps));
-    decay.emplace(sim_pose, local_of(sk, probe.joint_pose()), mp0, placed_local(mt, pl, mt.time + 1.0 / fps), 1.0 / fps,
+    decay.emplace(sim_pose, local_pose_of(sk, probe.joint_pose()), mp0, placed_local(mt, pl, mt.time + 1.0 / fps), 1.0 / fps,
                   blend_frames);
   }
   int mocap_from = blend_frames;  // the first frame shown exactly as the clip from there on

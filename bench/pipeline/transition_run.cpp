@@ -124,7 +124,7 @@ nlohmann::json config_json(const TransitionRunOptions& a, const TransitionConfig
                            const std::vector<std::string>& specs) {
   return {{"seed", a.seed}, {"scenarios", scenarios}, {"time_step", cfg.ragdoll.time_step},
           {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend},
-          {"blend_velocity", cfg.blend_velocity}, {"window", cfg.window},
+          {"blend_velocity", cfg.blend_velocity}, {"stepping", cfg.stepping.enabled}, {"window", cfg.window},
           {"velocity_weight", a.velocity_weight}, {"keyframe_tau", a.keyframe_tau},
           {"settle_time", cfg.settle_time}, {"settle_at_best", cfg.settle_at_best}, {"kinds", kind_names}, {"push_scale", cfg.push_scale},
           {"assist", cfg.assist}, {"external_budget", cfg.external_budget},
@@ -430,6 +430,7 @@ TransitionConfig transition_config(const TransitionRunOptions& a) {
   cfg.dock_playing = a.dock_playing;
   cfg.offset_blend = a.offset_blend;
   cfg.blend_velocity = a.blend_velocity;
+  cfg.stepping.enabled = a.stepping;
   cfg.window = a.window;
   for (const auto& [assignment, source] : a.set) set_tunable(cfg, assignment, source);
   if (a.handoff_dist) cfg.handoff_dist = cfg.docking_handoff_dist = *a.handoff_dist;  // a given distance serves both

@@ -38,6 +38,7 @@ struct TransitionRunOptions {
   bool dock_playing = false;
   bool offset_blend = true;
   bool blend_velocity = true;         ///< TransitionConfig::blend_velocity
+  bool stepping = true;               ///< TransitionConfig::stepping.enabled (--no-stepping: false)
   int window = 1;
   double velocity_weight = 0.0;       ///< > 0: the database (and so the query) gets velocity features
   double keyframe_tau = 0.0;          ///< > 0: a keyframe-reduced database (the seed's data reduction)

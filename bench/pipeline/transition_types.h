@@ -9,6 +9,7 @@
 #include <Eigen/Geometry>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -19,6 +20,7 @@
 #include "bench/pipeline/controllers.h"
 #include "bench/pipeline/external.h"
 #include "bench/pipeline/ragdoll.h"
+#include "bench/pipeline/stepping.h"
 #include "datasets_tools/features.h"
 #include "search/index.h"
 
@@ -34,6 +36,7 @@ struct TransitionConfig {
   RagdollOptions ragdoll;
   PdGains pd;
   BalanceGains balance;
+  SteppingOptions stepping;  ///< capture-point stepping (stepping.h); enabled = false: --no-stepping
   FallOptions fall;
   bool docking = false;  ///< Zordan et al. 2004 docking forces during settling
   DockingGains docking_gains{400.0, 40.0};  ///< critically damped at 20 rad/s: docks within ~0.25 s
@@ -132,6 +135,10 @@ struct Scenario {
   double magnitude_ns = 0;   ///< N·s, before TransitionConfig::push_scale
   std::string kind;          ///< the ScenarioKind it was drawn from ("" for hand-made scenarios)
   bool hold = false;         ///< the clip is frozen at impact_time_s (idle standing), not played on
+  /// > 0: every link's start position moved by a draw of up to this many µm per coordinate (seeded by
+  /// perturb_seed), for many runs of one push (the push benchmark); 0: as placed.
+  double perturb_um = 0;
+  std::uint64_t perturb_seed = 0;
 };
 
 /// A family of scenarios: clips, impact times, magnitudes and bodies to draw from (scenarios.h); the
@@ -166,18 +173,36 @@ struct Trace {
   std::vector<double> lowest;                        ///< m, per frame
   std::vector<double> clip_lowest;                   ///< m, per frame
   std::vector<Eigen::Vector3d> clip_root;            ///< world, m, per frame
+  /// The balance layer's view, per frame of the simulation up to the hand-off (NaN / false elsewhere): the
+  /// capture point (ground plane x, z), which feet are down (left, right), and the planned landing point of
+  /// a step's swing ankle (world; NaN while no step swings).
+  std::vector<Eigen::Vector2d> capture_point;
+  std::vector<std::array<bool, 2>> feet_down;
+  std::vector<Eigen::Vector3d> step_target;
   void phase(const std::string& name) { phases.emplace_back(name, static_cast<int>(frames.size())); }
   void add(const CanonPose& f, double body_lowest, double target_lowest = NAN) {
     frames.push_back(f);
     lowest.push_back(body_lowest);
     clip_lowest.push_back(target_lowest);
     clip_root.push_back(Eigen::Vector3d::Constant(NAN));
+    capture_point.push_back(Eigen::Vector2d::Constant(NAN));
+    feet_down.push_back({false, false});
+    step_target.push_back(Eigen::Vector3d::Constant(NAN));
+  }
+  /// The last frame's balance fields.
+  void balance(const Eigen::Vector2d& cp, bool left_down, bool right_down, const Eigen::Vector3d& target) {
+    capture_point.back() = cp;
+    feet_down.back() = {left_down, right_down};
+    step_target.back() = target;
   }
   void truncate(std::size_t n) {
     frames.resize(n);
     lowest.resize(n);
     clip_lowest.resize(n);
     clip_root.resize(n);
+    capture_point.resize(n);
+    feet_down.resize(n);
+    step_target.resize(n);
   }
   /// The first frame of phase `name`, or -1.
   int phase_start(const std::string& name) const {
@@ -207,6 +232,10 @@ struct Handoff {
   bool rest_detected = false;
   double fall_time = NAN;
   std::string fall_reason;
+  int steps = 0;                  ///< steps the stepping controller took (stepping.h)
+  double first_step_s = NAN;      ///< impact -> the first step's lift-off
+  double step_error_max_m = NAN;  ///< largest ground-plane distance of a landed step from its plan
+  std::vector<StepRecord> step_records;  ///< every landed step (not recorded; for tests and traces)
   ExternalTally external;    ///< external forces from the impact to the hand-off
   Eigen::Vector3d hit_impulse = Eigen::Vector3d::Zero();  ///< the scenario's impulse (world, N·s; 0: none)
   Trace trace;               ///< lead-in mocap + simulation
@@ -241,6 +270,9 @@ struct ScenarioResult {
   bool rest_detected = false;     ///< a fall ended at rest (not at the time cap)
   double fall_time_s = NAN;       ///< impact -> loss of balance
   std::string fall_reason;        ///< which balance test fired
+  int steps = 0;                  ///< Handoff::steps
+  double first_step_s = NAN;      ///< Handoff::first_step_s
+  double step_error_max_m = NAN;  ///< Handoff::step_error_max_m
   /// External forces (external.h) from the impact to the end of settle (the look-ahead excluded).
   ExternalTally external;
   Eigen::Vector3d hit_impulse = Eigen::Vector3d::Zero();  ///< the scenario's impulse (world, N·s)

@@ -26,6 +26,9 @@ ScenarioResult start_result(const Scenario& s, const Handoff& h, const MethodUnd
   res.rest_detected = h.rest_detected;
   res.fall_time_s = h.fall_time;
   res.fall_reason = h.fall_reason;
+  res.steps = h.steps;
+  res.first_step_s = h.first_step_s;
+  res.step_error_max_m = h.step_error_max_m;
   res.external = h.external;
   res.hit_impulse = h.hit_impulse;
   res.time_to_search_s = h.time_since_impact;
