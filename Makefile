@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench scaling scaling-large streams transitions-full transitions-budget transitions-seeds transitions-ladder transitions-load hard test test-asan gate fuzz clean
+.PHONY: deps build bench pushes scaling scaling-large streams transitions-full transitions-budget transitions-seeds transitions-ladder transitions-load hard test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -109,6 +109,12 @@ transitions-load: build
 	    --out $(LOAD_OUT)/seed$$s/n$$n/transitions || exit 1; done; done
 	$(PY) -m reports.transition_answer $(foreach s,$(LOAD_SEEDS),$(LOAD_OUT)/seed$(s)/unlimited \
 	  $(foreach n,$(CHARACTERS),$(LOAD_OUT)/seed$(s)/n$(n))) --out $(LOAD_OUT)/answer.json
+
+# The push benchmark (docs/transitions.md, "Stepping"): the chest pushes the balance layer survives standing
+# (forward, left, right, backward, 10 perturbed starts each) and walking (12 impact times over the gait cycle,
+# by gait phase), capture-point stepping on and off in one run; about 3 minutes on one core.
+pushes: build
+	./$(BUILD)/posebench pushes --out results/pushes
 
 # The hard (cross) query sets on Bandai (docs/benchmarks.md, "Hard query sets"); not part of `bench`, which must
 # fit in 15 minutes (this takes about 10 on 2 cores). The gate carries a small cross set of its own.
