@@ -10,8 +10,8 @@ import json
 import math
 import os
 
-from . import (answer, durable, fig_accuracy, fig_filmstrip, fig_qps, fig_saved, fig_scaling, fig_streams, fig_tradeoff,
-               fig_transitions, interactive, metrics, tables, transition_answer)
+from . import (answer, durable, fig_accuracy, fig_filmstrip, fig_qps, fig_saved, fig_scaling, fig_stepping, fig_streams,
+               fig_tradeoff, fig_transitions, interactive, metrics, tables, transition_answer)
 from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles, series_order
 from .writers import render_html, render_markdown
@@ -215,6 +215,8 @@ def _pictures_section(r):
     if r.res.traces:
         r.log("report: transition pictures")
         pics, notes = fig_filmstrip.transition_pictures(r.res.traces, r.summary, r.out_dir)
+        steps, step_notes = fig_stepping.stepping_pictures(r.res.traces, r.out_dir)
+        pics, notes = pics + steps, notes + step_notes
         r.figures += pics
         blocks += [_fig_block(f) for f in pics] + [_missing(n) for n in notes if "not drawn" in n]
         blocks += [{"type": "text", "text": n} for n in notes if "not drawn" not in n]
