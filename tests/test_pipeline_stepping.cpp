@@ -42,16 +42,7 @@ nlohmann::json standing(const std::string& direction, double magnitude) {
 
 // One idle push simulated with balance alone deciding (no hand-off before `seconds`).
 Handoff idle_push(const TransitionContext& ctx, double direction_deg, double magnitude) {
-  const ScenarioKind idle = scenario_kinds({"stand-push"}).front();
-  Scenario s;
-  s.id = "idle";
-  s.clip = idle.clips.front();
-  s.impact_time_s = idle.times.front();
-  s.hold = true;
-  s.impact_body = "chest";
-  s.direction_deg = direction_deg;
-  s.magnitude_ns = magnitude;
-  return simulate_to_handoff(ctx, s);
+  return simulate_to_handoff(ctx, idle_push_scenario(direction_deg, magnitude));
 }
 
 TransitionConfig balance_alone(double seconds) {

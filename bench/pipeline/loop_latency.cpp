@@ -1,4 +1,5 @@
 #include "bench/pipeline/loop_latency.h"
+#include "bench/pipeline/number_text.h"
 
 #include <algorithm>
 #include <chrono>
@@ -46,14 +47,8 @@ void parse_latency_assignment(const std::string& assignment, const std::string& 
   if (eq == std::string::npos || eq == 0 || eq + 1 == assignment.size())
     throw std::runtime_error("transitions: " + what + ": expected SPEC=MICROSECONDS, got \"" + assignment + "\"");
   const std::string spec = assignment.substr(0, eq), text = assignment.substr(eq + 1);
-  std::size_t used = 0;
-  double v = NAN;
-  try {
-    v = std::stod(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != text.size() || !std::isfinite(v) || v < 0)
+  const double v = number_of(text);
+  if (!std::isfinite(v) || v < 0)
     throw std::runtime_error("transitions: " + what + ": " + spec + " needs a latency in µs (finite, >= 0), got \"" + text + "\"");
   out[spec] = v;
 }

@@ -1,4 +1,5 @@
 #include "bench/pipeline/pushes.h"
+#include "bench/pipeline/number_text.h"
 
 #include <algorithm>
 #include <cmath>
@@ -17,16 +18,24 @@ double push_direction_deg(const std::string& name) {
   if (name == "left") return 90;
   if (name == "backward") return 180;
   if (name == "right") return 270;
-  std::size_t used = 0;
-  double v = NAN;
-  try {
-    v = std::stod(name, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != name.size() || !std::isfinite(v))
+  const double v = number_of(name);
+  if (!std::isfinite(v))
     throw std::runtime_error("pushes: unknown direction \"" + name + "\" (forward, left, right, backward or degrees)");
   return v;
+}
+
+Scenario idle_push_scenario(double direction_deg, double magnitude_ns) {
+  const ScenarioKind idle = scenario_kinds({"stand-push"}).front();
+  Scenario s;
+  s.id = "idle";
+  s.clip = idle.clips.front();
+  s.impact_time_s = idle.times.front();
+  s.hold = true;
+  s.impact_body = "chest";
+  s.direction_deg = direction_deg;
+  s.magnitude_ns = magnitude_ns;
+  s.kind = idle.name;
+  return s;
 }
 
 namespace {
@@ -127,7 +136,6 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
   base.stepping.enabled = true;
   off.stepping.enabled = false;
   const TransitionContext with_ctx(db, data_dir, base), without_ctx(db, data_dir, off);
-  const ScenarioKind idle = scenario_kinds({"stand-push"}).front();
 
   // Every run: (context, scenario), then its outcome.
   struct Job {
@@ -143,14 +151,7 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
     for (double m : o.magnitudes)
       for (int k = 0; k < o.starts; ++k)
         for (bool st : {true, false}) {
-          Scenario s;
-          s.clip = idle.clips.front();
-          s.impact_time_s = idle.times.front();
-          s.hold = true;
-          s.impact_body = "chest";
-          s.direction_deg = deg;
-          s.magnitude_ns = m;
-          s.kind = "stand-push";
+          Scenario s = idle_push_scenario(deg, m);
           s.perturb_um = 2.0;
           s.perturb_seed = o.seed + static_cast<std::uint64_t>(k);
           s.id = "stand_" + dir + "_m" + std::to_string(static_cast<int>(std::round(m))) + "_s" + std::to_string(k);

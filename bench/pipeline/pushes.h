@@ -43,6 +43,10 @@ struct PushOptions {
 /// anything else, naming it.
 double push_direction_deg(const std::string& name);
 
+/// The stand-push idle pose (jump's last frame, held) pushed at the chest toward `direction_deg` (relative
+/// to the facing) with `magnitude_ns`: the standing push of the benchmark, before its perturbation.
+Scenario idle_push_scenario(double direction_deg, double magnitude_ns);
+
 /// Runs the standing and walking grids, stepping on and off (`config` otherwise as given), and returns
 /// the document `posebench pushes` writes (schema in docs/transitions.md, "Stepping").
 nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_dir, const TransitionConfig& config,

@@ -1,4 +1,5 @@
 #include "bench/pipeline/tunables.h"
+#include "bench/pipeline/number_text.h"
 
 #include <cmath>
 #include <stdexcept>
@@ -68,14 +69,8 @@ void set_tunable(TransitionConfig& cfg, const std::string& assignment, const std
   if (eq == std::string::npos || eq == 0)
     throw std::runtime_error("transitions: " + what + ": expected NAME=VALUE, got \"" + assignment + "\"");
   const std::string name = assignment.substr(0, eq), text = assignment.substr(eq + 1);
-  std::size_t used = 0;
-  double value = NAN;
-  try {
-    value = std::stod(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != text.size())
+  const double value = number_of(text);
+  if (std::isnan(value))
     throw std::runtime_error("transitions: " + what + ": " + name + " needs a number, got \"" + text + "\"");
   set_tunable(cfg, name, value);
 }
