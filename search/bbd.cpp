@@ -98,6 +98,7 @@ class BbdTree final : public Index, private detail::StreamTree {
       detail::TopK top(k);
       std::vector<float> qr(static_cast<std::size_t>(p_));
       proj_.apply(queries.row(qi), qr.data());
+      proj_.touch(local);
       search_one(queries.row(qi), qr.data(), factor, top, local);
       top.write(ids + qi * k, dists + qi * k);
     });
@@ -295,6 +296,9 @@ class BbdTree final : public Index, private detail::StreamTree {
     heap.reserve(64);
     auto cmp = [](const Entry& x, const Entry& y) { return x.first > y.first; };  // min-heap
     heap.emplace_back(box_distance(root_lo_.data(), root_hi_.data(), qr), 0);
+    ++st.bound_evals;
+    detail::touch(st, root_lo_.data(), sizeof(float) * root_lo_.size());
+    detail::touch(st, root_hi_.data(), sizeof(float) * root_hi_.size());
     while (!heap.empty()) {
       std::pop_heap(heap.begin(), heap.end(), cmp);
       auto [rd, ni] = heap.back();
@@ -304,6 +308,7 @@ class BbdTree final : public Index, private detail::StreamTree {
       while (true) {
         const BNode& nd = nodes_[ni];
         ++st.nodes_visited;
+        detail::touch(st, &nd, sizeof(BNode));
         if (nd.kind == kLeaf) {
           store_.scan(nd.a, nd.b, qr, q, base_, top, st, factor);
           break;
@@ -311,6 +316,8 @@ class BbdTree final : public Index, private detail::StreamTree {
         if (nd.kind == kShrink) {
           const float* box = boxes_.data() + std::size_t(nd.b) * 2 * p_;
           const float inner = box_distance(box, box + p_, qr);
+          ++st.bound_evals;
+          detail::touch(st, box, sizeof(float) * 2 * p_);
           // The outer part holds no point (simple shrink), so the inner box's exact distance is the
           // bound for everything below; it is >= rd since the inner box lies inside the cell.
           rd = std::max(rd, inner);
@@ -323,6 +330,7 @@ class BbdTree final : public Index, private detail::StreamTree {
         // Offset of the query to the cell along the cut coordinate; the far child's offset is |diff|.
         const float box_off = v < nd.lo ? nd.lo - v : (v > nd.hi ? v - nd.hi : 0.f);
         const float far_rd = rd + diff * diff - box_off * box_off;
+        ++st.bound_evals;
         const std::int32_t near = diff < 0 ? nd.a : nd.b, far = diff < 0 ? nd.b : nd.a;
         if (far_rd * factor <= top.worst() * detail::kPruneSlack) {
           heap.emplace_back(far_rd, far);

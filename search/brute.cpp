@@ -72,6 +72,7 @@ class BruteIndex final : public Index {
       }
       for (int j = 0; j < nq; ++j) tops[j].write(ids + (q0 + j) * k, dists + (q0 + j) * k);
       local.dist_evals += static_cast<std::uint64_t>(n) * nq;
+      detail::touch(local, base_.data, sizeof(float) * static_cast<std::size_t>(n * d));
       local.nodes_visited += static_cast<std::uint64_t>(n) * nq;
     });
   }

@@ -20,6 +20,7 @@
 #include <utility>
 #include <vector>
 
+#include "search/cost.h"
 #include "search/index.h"
 #include "search/registry.h"
 #include "search/simd.h"
@@ -222,6 +223,10 @@ void rerank(const float* q, MatrixView base, const Id* cand, std::size_t count, 
     if (i + kAhead < count) prefetch_row(base.row(cand[i + kAhead]), base.cols);
     top.push(kern.l2sq(q, base.row(cand[i]), base.cols), static_cast<std::int64_t>(cand[i]));
   }
+  if (stats.trace) {
+    stats.trace->touch(cand, count * sizeof(Id));
+    for (std::size_t i = 0; i < count; ++i) stats.trace->touch(base.row(cand[i]), sizeof(float) * base.cols);
+  }
   stats.dist_evals += count;
 }
 
@@ -237,13 +242,15 @@ inline int batch_threads(std::int64_t m, int requested) {
 
 /// Runs per_query(q, local_stats) for q in [0, m) over `threads` OpenMP threads (1: inline, no
 /// parallel region, so single-query latency carries no fork/join cost), then adds the per-thread
-/// stats into *stats. An exception from any query is rethrown on the calling thread.
+/// stats into *stats. An exception from any query is rethrown on the calling thread. stats->trace
+/// (the cost pass) is handed to the queries only on one thread: a trace belongs to one thread.
 template <class F>
 void for_each_query(std::int64_t m, int threads, SearchStats* stats, F&& per_query) {
   if (m <= 0) return;
   const int t = batch_threads(m, threads);
   if (t == 1) {
     SearchStats local;
+    if (stats) local.trace = stats->trace;
     for (std::int64_t q = 0; q < m; ++q) per_query(q, local);
     if (stats) *stats += local;
     return;

@@ -289,7 +289,10 @@ void GroupComposite::search(MatrixView queries, int k, std::int64_t* ids, float*
       std::partial_sort(cand.begin(), cand.begin() + static_cast<std::ptrdiff_t>(keep), cand.end(),
                         [&](std::int32_t a, std::int32_t b) { return votes[a] != votes[b] ? votes[a] > votes[b] : a < b; });
       const simd::Kernels& kern = simd::kernels();
-      for (std::size_t i = 0; i < keep; ++i) top.push(kern.l2sq(q, base_.row(cand[i]), d), cand[i]);
+      for (std::size_t i = 0; i < keep; ++i) {
+        top.push(kern.l2sq(q, base_.row(cand[i]), d), cand[i]);
+        touch(local, base_.row(cand[i]), sizeof(float) * d);
+      }
       local.dist_evals += keep;
     }
     top.write(ids + qi * k, dists + qi * k);

@@ -34,6 +34,8 @@ struct MatrixView {
   const float* row(std::int64_t i) const { return data + i * cols; }
 };
 
+class CostTrace;  // search/cost.h
+
 /// Per-call counters, summed over the batch. Passed as an out-parameter so indexes stay const.
 struct SearchStats {
   std::uint64_t dist_evals = 0;     ///< full-dimensional (or sub-space, for composites) distance evaluations
@@ -41,6 +43,13 @@ struct SearchStats {
   std::uint64_t candidates = 0;     ///< candidates re-ranked (LSH, composites)
   double combine_seconds = 0.0;     ///< composites only: wall time of the combine step, timed apart
   std::uint64_t warm_queries = 0;   ///< streams only: queries answered from the warm state, no tree walk
+  /// Lower bounds computed: one per node, cell, bucket or block bound and one per point whose filter
+  /// bound (a partial distance) was formed, whether or not it pruned (docs/search.md, "Cost counters").
+  std::uint64_t bound_evals = 0;
+  /// Cost pass only (search/cost.h): when set, the call records the cache lines it reads into it.
+  /// Honoured by calls that run on one thread (a batch split over threads records nothing); never
+  /// summed by operator+=. nullptr (the default, and every timed call) records nothing.
+  CostTrace* trace = nullptr;
 
   SearchStats& operator+=(const SearchStats& o) {
     dist_evals += o.dist_evals;
@@ -48,6 +57,7 @@ struct SearchStats {
     candidates += o.candidates;
     combine_seconds += o.combine_seconds;
     warm_queries += o.warm_queries;
+    bound_evals += o.bound_evals;
     return *this;
   }
 };

@@ -163,6 +163,8 @@ class IvfIndex final : public Index {
       std::vector<float> qr(static_cast<std::size_t>(p_));
       proj_.apply(q, qr.data());
       const float rq = residual_norm(q, qr.data());
+      proj_.touch(local);
+      detail::touch(local, cblocks_.data(), sizeof(float) * cblocks_.size());
       qr.push_back(rq);  // qr[p] = rq: the block boxes' last coordinate
       std::vector<std::pair<float, std::int32_t>> order(static_cast<std::size_t>(nlist_));
       alignas(64) float part[detail::kLanes];
@@ -172,12 +174,15 @@ class IvfIndex final : public Index {
         for (int l = 0; l < detail::kLanes && b * detail::kLanes + l < nlist_; ++l)
           order[b * detail::kLanes + l] = {part[l], b * detail::kLanes + l};
       }
+      local.bound_evals += static_cast<std::uint64_t>(nlist_);  // one centroid distance per cell
       std::nth_element(order.begin(), order.begin() + (probes - 1), order.end());
       std::sort(order.begin(), order.begin() + probes);
       detail::TopK top(k);
       for (int i = 0; i < probes; ++i) {
         const std::int32_t c = order[i].second;
         ++local.nodes_visited;
+        ++local.bound_evals;
+        detail::touch(local, boxes_.data() + std::size_t(c) * (2 * p_ + 3), sizeof(float) * (2 * p_ + 3));
         if (cell_bound(c, qr.data(), rq, order[i].first) > top.worst() * detail::kPruneSlack) continue;
         scan(first_[c], end_[c], qr.data(), rq, q, top, local);
       }
@@ -312,10 +317,16 @@ class IvfIndex final : public Index {
     for (std::int64_t b = b0; b * detail::kLanes < end; ++b) {
       // Block boxes two at a time (the pair's boxes lie side by side); a block whose box is farther than
       // the current k-th best cannot hold a better point.
-      if ((b - b0) % 2 == 0) kern.box2(bbox_.data() + b * 2 * (p_ + 1), p_ + 1, qr, bb);
+      if ((b - b0) % 2 == 0) {
+        kern.box2(bbox_.data() + b * 2 * (p_ + 1), p_ + 1, qr, bb);
+        stats.bound_evals += 2;
+        detail::touch(stats, bbox_.data() + b * 2 * (p_ + 1), sizeof(float) * 4 * (p_ + 1));
+      }
       if (bb[(b - b0) % 2] > top.worst() * detail::kPruneSlack) continue;
       kern.partial16(store_.values.data() + b * p_ * detail::kLanes, p_, qr, part);
       const float* br = resid_.data() + b * detail::kLanes;
+      detail::touch(stats, store_.values.data() + b * p_ * detail::kLanes, sizeof(float) * p_ * detail::kLanes);
+      detail::touch(stats, br, sizeof(float) * detail::kLanes);
 #pragma omp simd
       for (int l = 0; l < detail::kLanes; ++l) {
         // Shrunk for rounding of both norms, so the bound stays below the true distance.
@@ -325,6 +336,8 @@ class IvfIndex final : public Index {
       const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * detail::kLanes, 0));
       const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * detail::kLanes, detail::kLanes));
       const std::int32_t* bid = store_.ids.data() + b * detail::kLanes;
+      stats.bound_evals += static_cast<std::uint64_t>(l1 - l0);
+      detail::touch(stats, bid + l0, sizeof(std::int32_t) * (l1 - l0));
       int pass[detail::kLanes];
       int np = 0;
       const float bound = top.worst() * detail::kPruneSlack;
@@ -338,6 +351,7 @@ class IvfIndex final : public Index {
         if (part[l] > top.worst() * detail::kPruneSlack) continue;
         top.push(kern.l2sq(q, base_.row(bid[l]), base_.cols), bid[l]);
         ++stats.dist_evals;
+        detail::touch(stats, base_.row(bid[l]), sizeof(float) * base_.cols);
       }
     }
   }

@@ -37,6 +37,7 @@
 #include <numeric>
 
 #include "search/common.h"
+#include "search/cost.h"
 #include "search/projection.h"
 #include "search/registry.h"
 #include "search/saved.h"
@@ -245,18 +246,29 @@ class KdTree final : public Index, private detail::StreamTree {
     nd.dim = static_cast<std::int16_t>(dim);
   }
 
+  // The traced walk (the cost pass, SearchStats::trace) is a separate instantiation, so the timed walk
+  // carries no test for it.
   void start(Query& ctx) const {
-    if (box_)
-      descend_box(0, ctx);
-    else
-      descend(0, 0.f, ctx);
+    if (ctx.stats->trace) {
+      proj_.touch(*ctx.stats);
+      if (box_)
+        descend_box<true>(0, ctx);
+      else
+        descend<true>(0, 0.f, ctx);
+    } else if (box_) {
+      descend_box<false>(0, ctx);
+    } else {
+      descend<false>(0, 0.f, ctx);
+    }
   }
 
   // bounds=box: depth-first, nearer box first; a child whose box is farther than the current k-th best
   // is skipped without touching its node.
+  template <bool kTrace>
   void descend_box(std::int32_t ni, Query& ctx) const {
     const Node& nd = nodes_[ni];
     ++ctx.stats->nodes_visited;
+    if constexpr (kTrace) ctx.stats->trace->touch(&nd, sizeof(Node));
     if (nd.dim < 0) {
       store_.scan(nd.a, nd.count, ctx.buf.data(), ctx.q, base_, ctx.top, *ctx.stats);
       return;
@@ -265,23 +277,29 @@ class KdTree final : public Index, private detail::StreamTree {
     // distances are lower bounds of the leaf filter's partial distances.
     const std::int32_t l = nd.a, r = nd.a + 1;
     float bb[2];
-    simd::kernels().box2(boxes_.data() + std::size_t(l) * 2 * p_, p_, ctx.buf.data(), bb);
+    const float* boxes = boxes_.data() + std::size_t(l) * 2 * p_;
+    simd::kernels().box2(boxes, p_, ctx.buf.data(), bb);
+    ctx.stats->bound_evals += 2;
+    if constexpr (kTrace) ctx.stats->trace->touch(boxes, sizeof(float) * 4 * p_);
     const float bl = bb[0], br = bb[1];
     const bool left_first = bl <= br;
     const std::int32_t first = left_first ? l : r, second = left_first ? r : l;
     const float b1 = left_first ? bl : br, b2 = left_first ? br : bl;
-    if (b1 <= ctx.top.worst() * detail::kPruneSlack) descend_box(first, ctx);
-    if (b2 <= ctx.top.worst() * detail::kPruneSlack) descend_box(second, ctx);
+    if (b1 <= ctx.top.worst() * detail::kPruneSlack) descend_box<kTrace>(first, ctx);
+    if (b2 <= ctx.top.worst() * detail::kPruneSlack) descend_box<kTrace>(second, ctx);
   }
 
   // bounds=cuts. rd: squared distance from the projected query to this node's cell (a lower bound for its points).
+  template <bool kTrace>
   void descend(std::int32_t ni, float rd, Query& ctx) const {
     const Node& nd = nodes_[ni];
     ++ctx.stats->nodes_visited;
+    if constexpr (kTrace) ctx.stats->trace->touch(&nd, sizeof(Node));
     if (nd.dim < 0) {
       store_.scan(nd.a, nd.count, ctx.buf.data(), ctx.q, base_, ctx.top, *ctx.stats);
       return;
     }
+    ctx.stats->bound_evals += 2;
     const float qv = ctx.buf[nd.dim];
     float& off = ctx.buf[p_ + nd.dim];
     const float old = off;
@@ -295,13 +313,34 @@ class KdTree final : public Index, private detail::StreamTree {
     const float o1 = left_first ? off_left : off_right, o2 = left_first ? off_right : off_left;
     if (rd1 <= ctx.top.worst() * detail::kPruneSlack) {
       off = o1;
-      descend(first, rd1, ctx);
+      descend<kTrace>(first, rd1, ctx);
     }
     if (rd2 <= ctx.top.worst() * detail::kPruneSlack) {
       off = o2;
-      descend(second, rd2, ctx);
+      descend<kTrace>(second, rd2, ctx);
     }
     off = old;
+  }
+
+  friend void detail::kdtree_oracle(const Index&, const float*, float, SearchStats&);
+
+  // The cost oracle's walk (search/cost.h): every node whose box is within bound (squared) of the
+  // projected query, reached through such nodes, and in its leaves the points within it.
+  void oracle_walk(std::int32_t ni, const float* qr, float bound, SearchStats& st) const {
+    const Node& nd = nodes_[ni];
+    ++st.nodes_visited;
+    detail::touch(st, &nd, sizeof(Node));
+    if (nd.dim < 0) {
+      store_.count_within(nd.a, nd.count, qr, bound, base_, st);
+      return;
+    }
+    float bb[2];
+    const float* boxes = boxes_.data() + std::size_t(nd.a) * 2 * p_;
+    simd::kernels().box2(boxes, p_, qr, bb);
+    st.bound_evals += 2;
+    detail::touch(st, boxes, sizeof(float) * 4 * p_);
+    if (bb[0] <= bound) oracle_walk(nd.a, qr, bound, st);
+    if (bb[1] <= bound) oracle_walk(nd.a + 1, qr, bound, st);
   }
 
   int leaf_, pcs_;
@@ -320,6 +359,24 @@ class KdTree final : public Index, private detail::StreamTree {
   std::vector<std::int32_t> order_;
   std::vector<float> scratch_;
 };
+
+}  // namespace
+
+void detail::kdtree_oracle(const Index& index, const float* q, float kth_dist, SearchStats& st) {
+  const auto* tree = dynamic_cast<const KdTree*>(&index);
+  if (!tree || !tree->box_) throw SearchError("cost oracle: needs a built kdtree with bounds=box");
+  if (tree->base_.rows <= 0) throw SearchError("cost oracle: the kdtree is not built");
+  std::vector<float> qr(static_cast<std::size_t>(tree->p_));
+  tree->proj_.apply(q, qr.data());
+  tree->proj_.touch(st);
+  const double r2 = static_cast<double>(kth_dist) * kth_dist * detail::kPruneSlack;
+  const float bound = r2 >= static_cast<double>(std::numeric_limits<float>::max())
+                          ? std::numeric_limits<float>::infinity()
+                          : static_cast<float>(r2);
+  tree->oracle_walk(0, qr.data(), bound, st);
+}
+
+namespace {
 
 std::unique_ptr<Index> make_kdtree(const ParamMap& p) {
   const int leaf = param_int(p, "leaf"), pcs = param_int(p, "pcs");

@@ -241,6 +241,8 @@ class LshIndex final : public Index {
       const float* q = queries.row(qi);
       std::vector<float> f(static_cast<std::size_t>(L_ * M_));
       project(q, f.data());
+      detail::touch(local, proj_.data(), sizeof(float) * proj_.size());
+      detail::touch(local, offs_.data(), sizeof(float) * offs_.size());
       std::vector<std::uint64_t> seen(static_cast<std::size_t>((n + 63) / 64), 0);
       std::vector<std::int32_t> cand;
       cand.reserve(1024);
@@ -250,8 +252,12 @@ class LshIndex final : public Index {
       auto visit = [&](int t, std::uint64_t key, std::size_t room) {
         ++local.nodes_visited;
         const Slot* s = find(tables_[t], key);
+        // The cost pass records the home slot (a probe's first read) and, when found, the slot and its ids.
+        detail::touch(local, tables_[t].data() + slot_of(key, tables_[t].size() - 1), sizeof(Slot));
         if (!s) return;
         const std::int32_t* bucket = ids_.data() + t * n + s->first;
+        detail::touch(local, s, sizeof(Slot));
+        detail::touch(local, bucket, sizeof(std::int32_t) * std::min<std::size_t>(s->count, room));
         for (std::uint32_t c = 0; c < s->count && room > 0; ++c) {
           const std::int32_t id = bucket[c];
           std::uint64_t& word = seen[id >> 6];

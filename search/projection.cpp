@@ -103,6 +103,11 @@ float Projection::residual_norm(const float* x, const float* y, int axes_used) c
   return static_cast<float>(std::sqrt(r2));
 }
 
+void Projection::touch(const SearchStats& st) const {
+  detail::touch(st, mean.data(), sizeof(float) * mean.size());
+  detail::touch(st, axes.data(), sizeof(float) * axes.size());
+}
+
 double Projection::kept_variance() const {
   const double total = std::accumulate(variance.begin(), variance.end(), 0.0);
   double kept = 0;
@@ -133,16 +138,25 @@ void BlockStore::partial16(std::int64_t b, const float* qr, float* out) const {
   simd::kernels().partial16(values.data() + b * p * kLanes, p, qr, out);
 }
 
-void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, const float* q, MatrixView base,
-                      TopK& top, SearchStats& stats, float factor) const {
+namespace {
+// The leaf scan; kTrace (the cost pass) records the reads, on an instantiation of its own.
+template <bool kTrace>
+void scan_blocks(const BlockStore& s, std::int64_t start, std::int64_t count, const float* qr, const float* q,
+                 MatrixView base, TopK& top, SearchStats& stats, float factor) {
   alignas(64) float part[kLanes];
   const simd::Kernels& kern = simd::kernels();
   const std::int64_t end = start + count;
+  const int p = s.p;
   for (std::int64_t b = start / kLanes; b * kLanes < end; ++b) {
-    kern.partial16(values.data() + b * p * kLanes, p, qr, part);
+    kern.partial16(s.values.data() + b * p * kLanes, p, qr, part);
     const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
     const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
-    const std::int32_t* bid = ids.data() + b * kLanes;
+    const std::int32_t* bid = s.ids.data() + b * kLanes;
+    if constexpr (kTrace) {
+      stats.trace->touch(s.values.data() + b * p * kLanes, sizeof(float) * p * kLanes);
+      stats.trace->touch(bid + l0, sizeof(std::int32_t) * (l1 - l0));
+    }
+    stats.bound_evals += static_cast<std::uint64_t>(l1 - l0);
     // Lanes under the bound first, their base rows prefetched together, then measured (the bound is
     // re-read per point: it tightens as candidates are accepted).
     int pass[kLanes];
@@ -158,7 +172,38 @@ void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, c
       if (part[l] * factor > top.worst() * kPruneSlack) continue;
       top.push(kern.l2sq(q, base.row(bid[l]), base.cols), bid[l]);
       ++stats.dist_evals;
+      if constexpr (kTrace) stats.trace->touch(base.row(bid[l]), sizeof(float) * base.cols);
     }
+  }
+}
+}  // namespace
+
+void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, const float* q, MatrixView base,
+                      TopK& top, SearchStats& stats, float factor) const {
+  if (stats.trace)
+    scan_blocks<true>(*this, start, count, qr, q, base, top, stats, factor);
+  else
+    scan_blocks<false>(*this, start, count, qr, q, base, top, stats, factor);
+}
+
+void BlockStore::count_within(std::int64_t start, std::int64_t count, const float* qr, float bound, MatrixView base,
+                              SearchStats& stats) const {
+  alignas(64) float part[kLanes];
+  const simd::Kernels& kern = simd::kernels();
+  const std::int64_t end = start + count;
+  for (std::int64_t b = start / kLanes; b * kLanes < end; ++b) {
+    kern.partial16(values.data() + b * p * kLanes, p, qr, part);
+    const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
+    const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
+    const std::int32_t* bid = ids.data() + b * kLanes;
+    touch(stats, values.data() + b * p * kLanes, sizeof(float) * p * kLanes);
+    touch(stats, bid + l0, sizeof(std::int32_t) * (l1 - l0));
+    stats.bound_evals += static_cast<std::uint64_t>(l1 - l0);
+    for (int l = l0; l < l1; ++l)
+      if (part[l] <= bound) {
+        ++stats.dist_evals;
+        touch(stats, base.row(bid[l]), sizeof(float) * base.cols);
+      }
   }
 }
 

@@ -58,6 +58,9 @@ struct Projection {
   /// as apply() rounds them), in double: the residual coordinate, and the bound other methods use.
   float residual_norm(const float* x, const float* y, int axes_used) const;
 
+  /// Cost pass: records the reads apply() makes of the projection (mean and axes) into st.trace.
+  void touch(const SearchStats& st) const;
+
   /// Fraction of the total variance on the p kept axes.
   double kept_variance() const;
   std::size_t memory_bytes() const { return bytes_of(mean) + bytes_of(axes) + bytes_of(variance); }
@@ -87,8 +90,17 @@ struct BlockStore {
   /// worst*kPruneSlack is measured exactly on the original base (q is the unprojected query) and
   /// offered to `top`. factor = 1 is exact; factor = (1+eps)^2 skips points that cannot be closer than
   /// worst/(1+eps) in true distance (the bbd guarantee, see bbd.cpp).
+  /// Counts one bound per slot of the range in stats.bound_evals and one distance per measured point
+  /// in stats.dist_evals; with stats.trace set (the cost pass) it records its reads (the blocks, ids and
+  /// measured base rows) on a path compiled apart from the timed one.
   void scan(std::int64_t start, std::int64_t count, const float* qr, const float* q, MatrixView base, TopK& top,
             SearchStats& stats, float factor = 1.f) const;
+
+  /// The cost oracle's leaf (search/cost.h): counts in stats.bound_evals one bound per slot of
+  /// [start, start + count) and in stats.dist_evals the points whose partial distance is at most
+  /// `bound` (squared), recording the reads a scan would make (blocks, ids, those points' base rows).
+  void count_within(std::int64_t start, std::int64_t count, const float* qr, float bound, MatrixView base,
+                    SearchStats& stats) const;
 };
 
 /// What a tree build in the principal-axis frame starts from: the base validated (errors name `method`),

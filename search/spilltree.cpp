@@ -247,6 +247,7 @@ class SpillTree final : public Index {
       const bool filling = !ctx.top.full();
       ctx.top.push(kern.l2sq(ctx.q, base_.row(id), base_.cols), id);
       ++ctx.stats->dist_evals;
+      detail::touch(*ctx.stats, base_.row(id), sizeof(float) * base_.cols);
       if (filling) ctx.early.push_back(id);
     }
   }
@@ -254,11 +255,14 @@ class SpillTree final : public Index {
   void descend(std::int32_t ni, Query& ctx) const {
     const SpNode& nd = nodes_[ni];
     ++ctx.stats->nodes_visited;
+    detail::touch(*ctx.stats, &nd, sizeof(SpNode));
     if (nd.left < 0) {
+      detail::touch(*ctx.stats, ids_.data() + nd.axis, sizeof(std::int32_t) * static_cast<std::size_t>(nd.right));
       scan_leaf(ids_.data() + nd.axis, nd.right, ctx);
       return;
     }
     const double x = dot(axes_.data() + nd.axis, ctx.q);
+    detail::touch(*ctx.stats, axes_.data() + nd.axis, sizeof(axes_[0]) * static_cast<std::size_t>(base_.cols));
     const double gap = x - nd.cut;  // < 0: the query is on the left side
     const std::int32_t near = gap < 0 ? nd.left : nd.right, far = gap < 0 ? nd.right : nd.left;
     descend(near, ctx);
@@ -274,6 +278,7 @@ class SpillTree final : public Index {
       return;
     }
     const float worst = ctx.top.worst();
+    ++ctx.stats->bound_evals;
     if (worst < kNoDistance) {
       const double r = std::sqrt(static_cast<double>(worst));
       if (std::fabs(gap) > r + kTol * (std::fabs(x) + std::fabs(nd.cut) + r)) return;

@@ -530,6 +530,7 @@ class TreeStream final : public StreamSearch {
 
   void next(const float* q, std::int64_t* ids, float* dists, SearchStats* stats) override {
     SearchStats local;
+    if (stats) local.trace = stats->trace;  // the cost pass (search/cost.h)
     try {
       validate_queries({q, 1, base_.cols}, base_.rows, base_.cols, k_, ids, dists, index_.spec() + " stream");
       answer(q, ids, dists, local);
@@ -619,6 +620,8 @@ class TreeStream final : public StreamSearch {
     if (inside(L, i)) return true;
     const float d2 = box_dist2(L.box + i * 2 * static_cast<std::size_t>(P_));
     ++st.nodes_visited;
+    ++st.bound_evals;
+    touch(st, L.box + i * 2 * static_cast<std::size_t>(P_), sizeof(float) * 2 * static_cast<std::size_t>(P_));
     L.key[i] = key_of(d2);
     L.at[i] = path_;
     return d2 <= bound_;
@@ -666,6 +669,8 @@ class TreeStream final : public StreamSearch {
           if (!inside(B, b)) {
             d2 = all ? gd2[b - g * kGroup] : box_dist2(B.box + b * P2);
             ++st.nodes_visited;
+            ++st.bound_evals;
+            touch(st, B.box + b * P2, sizeof(float) * P2);
             B.key[b] = key_of(d2);
             B.at[b] = path_;
             if (d2 > bound_) continue;
@@ -745,6 +750,13 @@ class TreeStream final : public StreamSearch {
     alignas(64) std::int32_t S[kBlock];
     const float G = grid_dist2(b, S, root_);
     ++st.candidates;
+    st.bound_evals += kBlock;
+    if (st.trace) {
+      st.trace->touch(codes_.data() + b * kBlock * static_cast<std::size_t>(P_), kBlock * static_cast<std::size_t>(P_));
+      st.trace->touch(bid, sizeof(std::int32_t) * kBlock);
+      st.trace->touch(step_.data() + 2 * b, 2 * sizeof(float));
+      st.trace->touch(err_.data() + b, sizeof(float));
+    }
     const float lim = grid_limit(root_, e, s, G);
     // The smallest sum and the lanes within the limit, 8 lanes to an instruction. A padding lane (the
     // last block only) decodes to a point of the block's box: counting it in the minimum can only lower
@@ -769,6 +781,7 @@ class TreeStream final : public StreamSearch {
       if (static_cast<float>(S[l]) > grid_limit(root_, e, s, G)) continue;  // the k-th best moved in
       top_.push(kern.l2sq(q, base_.row(bid[l]), base_.cols), bid[l]);
       ++st.dist_evals;
+      touch(st, base_.row(bid[l]), sizeof(float) * base_.cols);
     }
   }
 
@@ -802,6 +815,7 @@ class TreeStream final : public StreamSearch {
       seeds_.push_back(id);
       top_.push(kern.l2sq(q, base_.row(id), base_.cols), id);
       ++st.dist_evals;
+      touch(st, base_.row(id), sizeof(float) * base_.cols);
     };
     for (std::int64_t id : prev_) add(id);
     for (std::int64_t id : prev_) add(id + 1);

@@ -178,12 +178,14 @@ class VpTree final : public Index {
   void descend(std::int32_t ni, const float* q, detail::TopK& top, SearchStats& st) const {
     const VpNode& nd = nodes_[ni];
     ++st.nodes_visited;
+    detail::touch(st, &nd, sizeof(VpNode));
     if (nd.vp < 0) {
       detail::rerank(q, base_, ids_.data() + nd.a, static_cast<std::size_t>(nd.b), top, st);
       return;
     }
     const float d2 = detail::l2sq(q, base_.row(nd.vp), base_.cols);
     ++st.dist_evals;
+    detail::touch(st, base_.row(nd.vp), sizeof(float) * base_.cols);
     top.push(d2, nd.vp);
     const double d = std::sqrt(static_cast<double>(d2));
     // Nearer side first: the inner ball when the query lies inside the boundary between the two.
@@ -191,6 +193,7 @@ class VpTree final : public Index {
     for (int side = 0; side < 2; ++side) {
       const bool inner = (side == 0) == inner_first;
       if (!inner && nd.b < 0) continue;
+      ++st.bound_evals;
       if (inner ? may_hold(d, nd.in_lo, nd.in_hi, top.worst()) : may_hold(d, nd.out_lo, nd.out_hi, top.worst()))
         descend(inner ? nd.a : nd.b, q, top, st);
     }
