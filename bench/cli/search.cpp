@@ -28,6 +28,7 @@
 
 #include "bench/cli/command.h"
 #include "bench/harness/config.h"
+#include "bench/harness/cost.h"
 #include "bench/harness/measure.h"
 #include "bench/harness/metrics.h"
 #include "bench/harness/streams.h"
@@ -351,10 +352,21 @@ void run_search(const SearchArgs& a) {
   // The harness's timing of one sweep point; batch throughput only with --threads N > 1, on N threads.
   const std::vector<int> batch_threads = a.threads > 1 ? std::vector<int>{a.threads} : std::vector<int>{};
   bench::PointMeasurement pm = bench::measure_point(*ob.index, in.query_view(), a.k, qparams.get(), batch_threads);
+  // The cost pass (bench/harness/cost.h), apart from the timed passes; the minimum needs ground truth.
+  std::vector<float> kth;
+  std::unique_ptr<search::CostOracle> oracle;
+  if (!in.gt_path.empty()) {
+    for (std::int64_t i = 0; i < in.queries.rows; ++i) kth.push_back(in.gt_dists[i * in.gt_ids.cols + (a.k - 1)]);
+    oracle = std::make_unique<search::CostOracle>(in.base_view());
+  }
+  const nlohmann::json cost = bench::cost_json(bench::measure_cost(*ob.index, in.query_view(), a.k, qparams.get(),
+                                                                   in.base_view(), kth.empty() ? nullptr : kth.data(),
+                                                                   oracle.get()));
   nlohmann::json stream;
   if (a.stream) stream = time_stream_pass(a, *ob.index, in, qparams.get(), pm);
   nlohmann::json timing = timing_json(a, parsed, in, ob, pm);
   if (a.stream) timing["stream"] = stream;
+  timing.update(cost);
   write_outputs(a.out, pm, in.queries.rows, a.k, timing);
   if (!cli::global_options().quiet)
     std::fprintf(stderr, "posebench search: %lld queries, k=%d: %.1f us/query mean (p50 %.1f, p99 %.1f), %.0f distance "

@@ -10,6 +10,7 @@
 #include <memory>
 #include <regex>
 
+#include "bench/harness/cost.h"
 #include "bench/harness/environment.h"
 #include "bench/harness/results.h"
 #include "bench/harness/run_steps.h"
@@ -65,6 +66,7 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
   detail::RunInputs in;
   detail::BuildMeasurement built;
   std::unique_ptr<search::Index> brute;  // c.interleave_brute: the reference every point is timed beside
+  std::unique_ptr<search::CostOracle> oracle;  // the cost pass's minimum (bench/harness/cost.h)
   try {
     detail::load_inputs(r, c, db_folder, out_dir, in, dataset,
                         [&](const std::string& phase) { partial.update(phase, records); }, say);
@@ -75,6 +77,8 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
       brute = search::make_index("brute");
       brute->build(in.base);
     }
+    partial.update("building the cost oracle", records);
+    oracle = std::make_unique<search::CostOracle>(in.base);
   } catch (const std::exception& e) {
     const std::string phase = built.index ? "build" : "setup";
     say(std::string("FAILED during ") + phase + ": " + e.what());
@@ -97,6 +101,10 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
         const auto qp = built.index->make_query_params(qp_map);
         const PointMeasurement pm = measure_point(*built.index, q.view(), c.k, qp.get(), c.threads, brute.get());
         detail::record_point(rec, r, in, q, qp_map, c.k, pm, out_dir);
+        // The cost pass, after every timed pass of the point: counters, lines read, cycles, the minimum.
+        std::vector<float> kth(static_cast<std::size_t>(q.queries.rows));
+        for (std::int64_t i = 0; i < q.queries.rows; ++i) kth[i] = q.gt_dists.data[i * q.gt_dists.cols + (c.k - 1)];
+        rec.update(cost_json(measure_cost(*built.index, q.view(), c.k, qp.get(), in.base, kth.data(), oracle.get())));
         say("  recall@" + std::to_string(c.k) + " " + std::to_string(rec["recall_at_k"].get<double>()).substr(0, 6) +
             ", " + std::to_string(static_cast<long>(std::lround(rec["latency_us_mean"].get<double>()))) +
             " us/query, " + std::to_string(static_cast<long>(std::lround(pm.qps1))) + " qps");
