@@ -286,6 +286,63 @@ def load_vs_build_table(records):
                  "checking the base's and the index state's checksums.")
 
 
+def _times(measured, least):
+    """'measured (×ratio)' against the minimum; the ratio left out where either side is missing or 0."""
+    if not metrics.finite(measured):
+        return "—"
+    if metrics.finite(least) and least > 0:
+        return f"{fmt(measured)} (×{fmt(measured / least, 2)})"
+    return fmt(measured)
+
+
+def roofline_tables(records):
+    """One table per (dataset, query set, k) of records with a cost pass (cost_* fields): per setting its
+    latency and cycles beside its nodes, bounds, exact distances and bytes read per query, each with its
+    ratio to the oracle's minimum for the same queries (oracle_* fields). Empty when no record has them."""
+    out = []
+    plain = [r for r in records if not r.get("scale_of") and metrics.finite(r.get("cost_dists_mean"))]
+    for (ds, qs, k), recs in sorted(metrics.group_by(plain, "dataset", "query_set", "k").items(),
+                                    key=lambda kv: tuple(map(str, kv[0]))):
+        seen, rows, least = set(), [], None
+        for r in sorted(recs, key=lambda r: (r.get("latency_us_mean") or math.inf)):
+            label = metrics.setting_label(r)
+            if label in seen:      # one row per setting (a record per thread count repeats it)
+                continue
+            seen.add(label)
+            if least is None and metrics.finite(r.get("oracle_dists_mean")):
+                least = r
+            o = r if metrics.finite(r.get("oracle_dists_mean")) else {}
+            idx, base = r.get("cost_index_bytes_mean"), r.get("cost_base_bytes_mean")
+            total = idx + base if metrics.finite(idx, base) else None
+            o_total = (o["oracle_index_bytes_mean"] + o["oracle_base_bytes_mean"]
+                       if metrics.finite(o.get("oracle_index_bytes_mean"), o.get("oracle_base_bytes_mean")) else None)
+            rows.append([label, fmt(r.get("latency_us_mean")), fmt(r.get("cost_cycles_mean")),
+                         fmt(r.get("cost_instructions_mean")), fmt(r.get("cost_cache_misses_mean")),
+                         _times(r.get("cost_nodes_mean"), o.get("oracle_nodes_mean")),
+                         _times(r.get("cost_bounds_mean"), o.get("oracle_bounds_mean")),
+                         _times(r.get("cost_dists_mean"), o.get("oracle_dists_mean")),
+                         _times(total / 1024 if total is not None else None,
+                                o_total / 1024 if o_total is not None else None)])
+        if least is not None:
+            lt = least["oracle_index_bytes_mean"] + least["oracle_base_bytes_mean"]
+            rows.append(["minimum (oracle)", "—", "—", "—", "—", fmt(least["oracle_nodes_mean"]),
+                         fmt(least["oracle_bounds_mean"]), fmt(least["oracle_dists_mean"]), fmt(lt / 1024)])
+        src = sorted({str(r.get("cost_cycles_source")) for r in recs if r.get("cost_cycles_source")})
+        out.append(table(
+            f"Roofline: measured cost against the minimum — {ds}, {qs} queries, k = {metrics.k_text(k)}",
+            ["setting", "µs/query", "cycles", "instructions", "cache misses", "nodes", "bounds", "distances",
+             "KiB read"], rows,
+            "Per query, counted in a pass apart from the timed ones (at most 200 evenly spaced queries). "
+            "Nodes: tree nodes, cells or buckets visited; bounds: lower bounds computed (node, cell or block "
+            "bounds and per-point filter bounds); distances: exact distances; KiB read: distinct 64-byte "
+            "lines of index and base read. ×: the ratio to the minimum, what the default kd-tree cannot avoid "
+            "even knowing the true k-th distance r in advance (nodes whose box lies within r, the points whose "
+            "17-coordinate bound lies within r, their lines; docs/search.md, \"Cost counters\"). Cycles: "
+            f"{', '.join(src) or 'not measured'} (perf = core cycles, rdtsc = reference cycles). "
+            "Methods without the counters show —."))
+    return out
+
+
 # p-stable LSH's promise on every query set: recall@k >= 0.9 while re-ranking at most 10% of the base.
 LSH_RECALL, LSH_SHARE = 0.9, 0.10
 

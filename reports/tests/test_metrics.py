@@ -139,3 +139,35 @@ def test_lsh_defaults_table_gives_each_query_set_its_verdict():
     assert rows["bandai, hard"][6] == ("missed: no measured lsh setting reaches 0.9 within 10% of the base "
                                        "(best r=0.8, 1.2× faster than brute)")
     assert tables.lsh_defaults_table([rec("x", "brute", 1.0, 1.0)]) is None
+
+
+def test_roofline_table_sets_each_cost_beside_the_oracles_minimum():
+    from reports import tables
+
+    def rec(method, lat, dists, nodes, idx, base, oracle=True, cycles=1000.0):
+        r = {"dataset": "bandai", "query_set": "xstyle", "k": 10, "method": method, "library": "posebench",
+             "latency_us_mean": lat, "build_params": {}, "query_params": {}, "cost_dists_mean": dists,
+             "cost_nodes_mean": nodes, "cost_bounds_mean": 2.0 * nodes, "cost_index_bytes_mean": idx,
+             "cost_base_bytes_mean": base, "cost_cycles_mean": cycles, "cost_instructions_mean": None,
+             "cost_cache_misses_mean": None, "cost_cycles_source": "rdtsc"}
+        if oracle:
+            r.update({"oracle_dists_mean": 20.0, "oracle_nodes_mean": 50.0, "oracle_bounds_mean": 100.0,
+                      "oracle_index_bytes_mean": 1024.0, "oracle_base_bytes_mean": 1024.0})
+        return r
+
+    recs = [rec("kdtree", 100.0, 60.0, 200.0, 4096.0, 4096.0),
+            rec("kdtree", 100.0, 60.0, 200.0, 4096.0, 4096.0),            # another thread count: one row
+            rec("brute", 900.0, 1000.0, 1000.0, 0.0, 64000.0),
+            rec("peer", 50.0, 30.0, 0.0, None, None, oracle=False),       # no lines, no oracle: no ratio
+            {"dataset": "bandai", "query_set": "xstyle", "k": 10, "method": "old", "latency_us_mean": 1.0}]
+    (t,) = tables.roofline_tables(recs)
+    rows = {r[0]: r for r in t["rows"]}
+    assert set(rows) == {"kdtree", "brute", "peer", "minimum (oracle)"}   # no cost fields: left out
+    assert [r[0] for r in t["rows"]][-1] == "minimum (oracle)"
+    assert rows["kdtree"][5] == "200 (×4)" and rows["kdtree"][7] == "60 (×3)"
+    assert rows["kdtree"][8] == "8 (×4)"                                  # 8 KiB against the minimum's 2
+    assert rows["brute"][7] == "1000 (×50)"
+    assert rows["peer"][7] == "30" and rows["peer"][8] == "—"
+    assert rows["minimum (oracle)"][5:] == ["50", "100", "20", "2"]
+    assert "rdtsc" in t["caption"]
+    assert tables.roofline_tables([recs[-1]]) == []
