@@ -30,7 +30,7 @@ def _json_safe(x):
 
 # What runs each section's input, for the one line that names the sections not run.
 RUN_BY_SECTION = {
-    "accuracy": "make bench", "best": "make bench", "roofline": "make bench", "qps": "make bench", "tradeoff": "make bench",
+    "accuracy": "make bench", "best": "make bench", "qps": "make bench", "tradeoff": "make bench",
     "scaling": "make scaling", "streams": "make streams",
     "saved": "posebench run --index-cache DIR, twice", "transitions": "make bench",
     "pictures": "make bench (posebench transitions --traces N)",
@@ -109,9 +109,9 @@ def _accuracy_sections(r):
     lsh = tables.lsh_defaults_table(r.ok)
     if lsh is not None:
         r.add("lsh", "p-stable LSH at its defaults", [_tab_block(lsh)])
-    roof = tables.roofline_tables(r.ok)
-    r.add("roofline", "Roofline: where each query's work goes, beside the minimum",
-          [_tab_block(t) for t in roof] or [r.missing("cost counters (search records with cost_* fields)")])
+    roof = tables.roofline_tables(r.ok)  # records from before the cost pass have none: no section
+    if roof:
+        r.add("roofline", "Roofline: where each query's work goes, beside the minimum", [_tab_block(t) for t in roof])
 
 
 def _tradeoff_section(r):

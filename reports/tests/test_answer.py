@@ -178,3 +178,18 @@ def test_qps_figure_draws_the_frontier_and_a_tick_at_each_decade(built, fixture_
 def test_qps_frontier_on_hand_made_points():
     pts = [(0.5, 1000), (0.9, 800), (0.8, 500), (1.0, 100), (1.0, 50), (0.95, 900), (None, 5), (0.7, 0)]
     assert qps_frontier(pts) == [(0.5, 1000.0), (0.95, 900.0), (1.0, 100.0)]
+
+
+def test_records_with_a_cost_pass_get_the_roofline_section(fixture_copy, tmp_path):
+    """Records from before the cost pass have no cost_* fields and no roofline section; with them, a table."""
+    p = fixture_copy / "runs" / "cmu__brute.json"
+    doc = json.loads(p.read_text())
+    for r in doc["records"]:
+        r.update({"cost_queries": 5, "cost_nodes_mean": 10.0, "cost_bounds_mean": 0.0, "cost_dists_mean": 100.0,
+                  "cost_index_bytes_mean": 0.0, "cost_base_bytes_mean": 6400.0, "cost_cycles_mean": 5e4,
+                  "cost_cycles_source": "rdtsc", "oracle_dists_mean": 12.0, "oracle_nodes_mean": 3.0,
+                  "oracle_bounds_mean": 40.0, "oracle_index_bytes_mean": 1024.0, "oracle_base_bytes_mean": 768.0})
+    p.write_text(json.dumps(doc))
+    build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
+    html = (tmp_path / "out" / "index.html").read_text()
+    assert 'id="roofline"' in html and "minimum (oracle)" in html and "100 (×8.3)" in html
