@@ -341,6 +341,13 @@ TEST_F(Conventions, SearchReportsRecallAgainstTheQuerySetsGroundTruth) {
   EXPECT_EQ(t.at("recall_at_k").get<double>(), 1.0) << t.dump();
   EXPECT_EQ(t.at("ground_truth"), (qdir / "gt_ids.npy").string());
   EXPECT_TRUE(has(r.stdout_text, "recall@10 1.0000 (against " + (qdir / "gt_ids.npy").string() + ")")) << r.out;
+  // The cost pass (docs/search.md, "Cost counters"): brute measures every row; with ground truth the
+  // oracle's minimum stands beside it, at least the k answers and at most what brute measured.
+  const double n_base = static_cast<double>(t.at("n_base").get<std::int64_t>());
+  EXPECT_DOUBLE_EQ(t.at("cost_dists_mean").get<double>(), n_base) << t.dump();
+  EXPECT_GE(t.at("oracle_dists_mean").get<double>(), 10.0);
+  EXPECT_LE(t.at("oracle_dists_mean").get<double>(), n_base);
+  EXPECT_GT(t.at("cost_base_bytes_mean").get<double>(), 0.0);
 
   // An approximate method: the recall printed is the one computed from its ids here, and below 1.
   r = search("lsh(tables=1,bits=16,probes=1)", "lsh");
@@ -358,6 +365,7 @@ TEST_F(Conventions, SearchReportsRecallAgainstTheQuerySetsGroundTruth) {
                  (root_ / "loose/q.npy").string(), "--out", (root_ / "loose-out").string()});
   ASSERT_EQ(r.code(), 0) << r.out;
   EXPECT_FALSE(json::parse(slurp(root_ / "loose-out/timing.json")).contains("recall_at_k"));
+  EXPECT_TRUE(json::parse(slurp(root_ / "loose-out/timing.json")).at("oracle_dists_mean").is_null());  // no truth
   EXPECT_FALSE(has(r.out, "recall@"));
 
   // --ground-truth names the file for those. The query set's own file, copied: lsh scores what it scored

@@ -77,4 +77,27 @@ TEST(CostPass, CountsAtMostTheCapOfQueries) {
   EXPECT_EQ(c.counted.dist_evals, static_cast<std::uint64_t>(16 * bench::kCostQueries));
 }
 
+// A stream's cost pass counts what its traced queries read: a cold kdtree stream (warm = false) does
+// what search() does, query by query.
+TEST(CostPass, AStreamsCostIsItsQueriesCounters) {
+  const std::vector<Row16> rows = random_rows(300, 6), qrows = random_rows(12, 7);
+  const search::MatrixView base{rows.front().v, 300, 16}, q{qrows.front().v, 12, 16};
+  auto tree = search::make_index("kdtree(leaf=16)");
+  tree->build(base);
+  search::StreamOptions cold;
+  cold.warm = false;
+  const nlohmann::json j = bench::stream_cost_json(*tree, q, {0, 6}, 3, nullptr, cold, base);
+  search::SearchStats st;
+  std::vector<std::int64_t> ids(12 * 3);
+  std::vector<float> d(ids.size());
+  tree->search(q, 3, ids.data(), d.data(), nullptr, &st);
+  EXPECT_EQ(j["cost_queries"], 12);
+  EXPECT_DOUBLE_EQ(j["cost_dists_mean"].get<double>(), static_cast<double>(st.dist_evals) / 12);
+  EXPECT_DOUBLE_EQ(j["cost_nodes_mean"].get<double>(), static_cast<double>(st.nodes_visited) / 12);
+  EXPECT_DOUBLE_EQ(j["cost_bounds_mean"].get<double>(), static_cast<double>(st.bound_evals) / 12);
+  // Every measured row is one line of the base (16 floats, aligned).
+  EXPECT_DOUBLE_EQ(j["cost_base_bytes_mean"].get<double>(), 64.0 * static_cast<double>(st.dist_evals) / 12);
+  EXPECT_GT(j["cost_index_bytes_mean"].get<double>(), 0.0);
+}
+
 }  // namespace

@@ -63,43 +63,41 @@ struct AlignedBase {
   }
 };
 
-TEST(CostCounters, BruteMeasuresEveryRowAndReadsTheWholeBaseOnce) {
-  const Matrix m = random_matrix(10, 16, 3);
-  const AlignedBase base(m);
-  auto brute = make_index("brute");
-  brute->build(base.view);
+// One traced query (seeded, d = 16) of `spec` built over n aligned random rows, k neighbours.
+struct Traced {
+  SearchStats stats;
+  CostTrace::Lines lines;
+};
+Traced traced_query(const std::string& spec, std::int64_t n, int k) {
+  const AlignedBase base(random_matrix(n, 16, 3));
+  auto index = make_index(spec);
+  index->build(base.view);
   const Matrix q = random_matrix(1, 16, 4);
   CostTrace trace(base.view);
-  SearchStats st;
-  st.trace = &trace;
-  std::vector<std::int64_t> ids(3);
-  std::vector<float> d(3);
-  brute->search(q.view(), 3, ids.data(), d.data(), nullptr, &st);
-  EXPECT_EQ(st.dist_evals, 10u);
-  EXPECT_EQ(st.bound_evals, 0u);  // no bounds: every row is measured
-  const CostTrace::Lines l = trace.distinct();
-  EXPECT_EQ(l.base, 10u);  // 10 rows of one line each
-  EXPECT_EQ(l.index, 0u);
+  Traced out;
+  out.stats.trace = &trace;
+  std::vector<std::int64_t> ids(static_cast<std::size_t>(k));
+  std::vector<float> d(ids.size());
+  index->search(q.view(), k, ids.data(), d.data(), nullptr, &out.stats);
+  out.lines = trace.distinct();
+  return out;
+}
+
+TEST(CostCounters, BruteMeasuresEveryRowAndReadsTheWholeBaseOnce) {
+  const Traced t = traced_query("brute", 10, 3);
+  EXPECT_EQ(t.stats.dist_evals, 10u);
+  EXPECT_EQ(t.stats.bound_evals, 0u);  // no bounds: every row is measured
+  EXPECT_EQ(t.lines.base, 10u);        // 10 rows of one line each
+  EXPECT_EQ(t.lines.index, 0u);
 }
 
 TEST(CostCounters, OneLeafKdTreeBoundsEveryPointAndMeasuresAllAtKEqualN) {
-  const Matrix m = random_matrix(20, 16, 5);
-  const AlignedBase base(m);
-  auto tree = make_index("kdtree(leaf=64)");  // 20 points: the root is the only leaf
-  tree->build(base.view);
-  const Matrix q = random_matrix(1, 16, 6);
-  CostTrace trace(base.view);
-  SearchStats st;
-  st.trace = &trace;
-  std::vector<std::int64_t> ids(20);
-  std::vector<float> d(20);
-  tree->search(q.view(), 20, ids.data(), d.data(), nullptr, &st);
-  EXPECT_EQ(st.nodes_visited, 1u);
-  EXPECT_EQ(st.bound_evals, 20u);  // one filter bound per point, no node bounds (no internal node)
-  EXPECT_EQ(st.dist_evals, 20u);   // k = n: every point enters the top k
-  const CostTrace::Lines l = trace.distinct();
-  EXPECT_EQ(l.base, 20u);
-  EXPECT_GT(l.index, 0u);  // the node, the projection, the leaf blocks
+  const Traced t = traced_query("kdtree(leaf=64)", 20, 20);  // 20 points: the root is the only leaf
+  EXPECT_EQ(t.stats.nodes_visited, 1u);
+  EXPECT_EQ(t.stats.bound_evals, 20u);  // one filter bound per point, no node bounds (no internal node)
+  EXPECT_EQ(t.stats.dist_evals, 20u);   // k = n: every point enters the top k
+  EXPECT_EQ(t.lines.base, 20u);
+  EXPECT_GT(t.lines.index, 0u);         // the node, the projection, the leaf blocks
 }
 
 // Every method of ours, traced and untraced: same answers, same counters, lines recorded.
@@ -149,7 +147,7 @@ TEST(CostCounters, TheWarmStreamRecordsItsReads) {
   st.trace = &trace;
   std::vector<std::int64_t> ids(4);
   std::vector<float> d(4);
-  for (std::int64_t i = 0; i < 30; ++i) stream->next(base.row(i), ids.data(), d.data(), &st);
+  for (std::int64_t i = 0; i < 30; ++i) stream->next(base.view().row(i), ids.data(), d.data(), &st);
   EXPECT_GT(st.warm_queries, 0u);
   EXPECT_GT(st.bound_evals, 0u);
   EXPECT_GT(trace.distinct().base, 0u);
@@ -166,7 +164,7 @@ TEST(CostOracle, CountsThePointsWhoseBoundIsWithinTheKthDistance) {
   const detail::Projection proj = detail::Projection::fit(base.view(), 16, true, true);
   ASSERT_EQ(proj.p, 17);
   std::vector<float> pb(static_cast<std::size_t>(base.rows * proj.p)), pq(static_cast<std::size_t>(proj.p));
-  for (std::int64_t i = 0; i < base.rows; ++i) proj.apply(base.row(i), pb.data() + i * proj.p);
+  for (std::int64_t i = 0; i < base.rows; ++i) proj.apply(base.view().row(i), pb.data() + i * proj.p);
   CostOracle oracle(base.view());
   for (std::int64_t i = 0; i < q.rows; ++i) {
     const float r = static_cast<float>(ref[i * k + k - 1]);
@@ -223,12 +221,12 @@ TEST(CostOracle, RefusesABadRadiusNamingIt) {
   CostOracle oracle(base.view());
   SearchStats st;
   try {
-    oracle.count(base.row(0), -1.f, st);
+    oracle.count(base.view().row(0), -1.f, st);
     FAIL() << "a negative radius was accepted";
   } catch (const SearchError& e) {
     EXPECT_NE(std::string(e.what()).find("k-th distance"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(oracle.count(base.row(0), std::nanf(""), st), SearchError);
+  EXPECT_THROW(oracle.count(base.view().row(0), std::nanf(""), st), SearchError);
 }
 
 }  // namespace

@@ -256,8 +256,9 @@ nlohmann::json time_stream_pass(const SearchArgs& a, const posebench::search::In
   using namespace posebench;
   bench::StreamPass cold{pm.ids, pm.dists, pm.latency_us, pm.stats};
   bench::StreamPass warm = bench::time_stream(index, in.query_view(), in.starts, a.k, qp, search::StreamOptions{});
-  const nlohmann::json s = bench::stream_fields(warm, cold, bench::count_mismatches(warm, cold), in.query_view(),
-                                                in.starts, a.k);
+  nlohmann::json s = bench::stream_fields(warm, cold, bench::count_mismatches(warm, cold), in.query_view(),
+                                          in.starts, a.k);
+  s.update(bench::stream_cost_json(index, in.query_view(), in.starts, a.k, qp, search::StreamOptions{}, in.base_view()));
   pm.ids = std::move(warm.ids);
   pm.dists = std::move(warm.dists);
   if (!cli::global_options().quiet)

@@ -84,6 +84,23 @@ std::uint64_t tsc() {
 #endif
 }
 
+// Runs call(stats) with `trace` attached and adds its counters to `sum` and its distinct lines to
+// index_lines / base_lines. Returns whether the call recorded any read.
+template <class Call>
+bool traced(search::CostTrace& trace, Call&& call, search::SearchStats& sum, std::uint64_t& index_lines,
+            std::uint64_t& base_lines) {
+  trace.clear();
+  search::SearchStats st;
+  st.trace = &trace;
+  call(st);
+  st.trace = nullptr;
+  const search::CostTrace::Lines lines = trace.distinct();
+  index_lines += lines.index;
+  base_lines += lines.base;
+  sum += st;
+  return !trace.empty();
+}
+
 }  // namespace
 
 CostMeasurement measure_cost(const search::Index& index, const search::MatrixView& qv, int k,
@@ -122,27 +139,12 @@ CostMeasurement measure_cost(const search::Index& index, const search::MatrixVie
       c.cycles += static_cast<double>(tsc() - t0);
     }
     // Traced call: counters and the lines read.
-    trace.clear();
-    search::SearchStats st;
-    st.trace = &trace;
-    index.search(one, k, ids.data(), dists.data(), qp, &st);
-    st.trace = nullptr;
-    c.traced = c.traced || !trace.empty();
-    const search::CostTrace::Lines lines = trace.distinct();
-    c.index_lines += lines.index;
-    c.base_lines += lines.base;
-    c.counted += st;
-    if (c.has_oracle) {
-      trace.clear();
-      search::SearchStats os;
-      os.trace = &trace;
-      oracle->count(qv.row(i), kth_dist[i], os);
-      os.trace = nullptr;
-      const search::CostTrace::Lines ol = trace.distinct();
-      c.oracle_index_lines += ol.index;
-      c.oracle_base_lines += ol.base;
-      c.oracle += os;
-    }
+    c.traced = traced(trace, [&](search::SearchStats& st) { index.search(one, k, ids.data(), dists.data(), qp, &st); },
+                      c.counted, c.index_lines, c.base_lines) ||
+               c.traced;
+    if (c.has_oracle)
+      traced(trace, [&](search::SearchStats& st) { oracle->count(qv.row(i), kth_dist[i], st); }, c.oracle,
+             c.oracle_index_lines, c.oracle_base_lines);
   }
   c.queries = take;
   if (c.cycles_source.empty()) c.cycles = -1;
@@ -171,6 +173,32 @@ json cost_json(const CostMeasurement& c) {
   j["oracle_bounds_mean"] = opt(c.has_oracle, static_cast<double>(c.oracle.bound_evals));
   j["oracle_index_bytes_mean"] = opt(c.has_oracle, 64.0 * static_cast<double>(c.oracle_index_lines));
   j["oracle_base_bytes_mean"] = opt(c.has_oracle, 64.0 * static_cast<double>(c.oracle_base_lines));
+  return j;
+}
+
+json stream_cost_json(const search::Index& index, const search::MatrixView& qv, const std::vector<std::int64_t>& starts,
+                      int k, const search::QueryParams* qp, const search::StreamOptions& options,
+                      const search::MatrixView& base) {
+  CostMeasurement c;
+  auto stream = index.open_stream(k, qp, options);
+  std::vector<std::int64_t> ids(static_cast<std::size_t>(k));
+  std::vector<float> dists(ids.size());
+  search::CostTrace trace(base);
+  std::size_t next = 0;
+  for (std::int64_t i = 0; i < qv.rows; ++i) {
+    if (next < starts.size() && starts[next] == i) {
+      stream->reset();
+      ++next;
+    }
+    c.traced = traced(trace, [&](search::SearchStats& st) { stream->next(qv.row(i), ids.data(), dists.data(), &st); },
+                      c.counted, c.index_lines, c.base_lines) ||
+               c.traced;
+  }
+  c.queries = qv.rows;
+  json all = cost_json(c), j;
+  for (const char* f : {"cost_queries", "cost_nodes_mean", "cost_bounds_mean", "cost_dists_mean",
+                        "cost_index_bytes_mean", "cost_base_bytes_mean"})
+    j[f] = all[f];
   return j;
 }
 

@@ -46,4 +46,13 @@ CostMeasurement measure_cost(const search::Index& index, const search::MatrixVie
 /// method or the CPU does not report a figure.
 nlohmann::json cost_json(const CostMeasurement& c);
 
+/// The cost pass of a stream (docs/streams.md): the stream opened anew and run once more over
+/// `queries` (reset at each of `starts`), every query traced, after the timed passes. Record fields:
+/// cost_queries, cost_nodes_mean, cost_bounds_mean, cost_dists_mean, cost_index_bytes_mean and
+/// cost_base_bytes_mean (null when nothing was recorded), as cost_json names them. The stream's own
+/// state (keys, marks) counts among the index's lines.
+nlohmann::json stream_cost_json(const search::Index& index, const search::MatrixView& queries,
+                                const std::vector<std::int64_t>& starts, int k, const search::QueryParams* qp,
+                                const search::StreamOptions& options, const search::MatrixView& base);
+
 }  // namespace posebench::bench

@@ -78,7 +78,11 @@ void execute_run(const PlannedRun& r, const Config& c, const std::string& db_fol
       brute->build(in.base);
     }
     partial.update("building the cost oracle", records);
-    oracle = std::make_unique<search::CostOracle>(in.base);
+    try {  // the minimum is a figure beside the results, never a reason to lose them
+      oracle = std::make_unique<search::CostOracle>(in.base);
+    } catch (const std::exception& e) {
+      say(std::string("no cost oracle (oracle_* fields null): ") + e.what());
+    }
   } catch (const std::exception& e) {
     const std::string phase = built.index ? "build" : "setup";
     say(std::string("FAILED during ") + phase + ": " + e.what());

@@ -8,6 +8,7 @@
 #include <iostream>
 #include <map>
 
+#include "bench/harness/cost.h"
 #include "bench/harness/results.h"
 #include "bench/harness/run_steps.h"
 #include "bench/harness/streams.h"
@@ -184,6 +185,7 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
         rec["index_bytes"] = built.index->memory_bytes();
         rec["cold_spec"] = c.streams.baseline;
         rec.update(stream_fields(best_warm, best_cold, mismatches, qv, sq.starts, c.k));
+        rec.update(stream_cost_json(*built.index, qv, sq.starts, c.k, qp.get(), so, base));  // after the timing
         rec["kinetic"] = c.streams.kinetic;
         rec["repeats"] = c.streams.repeats;
         rec["status"] = "ok";
