@@ -24,9 +24,11 @@
 
 #include "tests/cli_testing.h"
 #include "bench/harness/config.h"
+#include "bench/harness/cost.h"
 #include "bench/harness/results.h"
 #include "bench/harness/runner.h"
 #include "bench/harness/streams.h"
+#include "search/registry.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
 #include "datasets_tools/npy.h"
@@ -323,7 +325,8 @@ TEST_F(Faults, SearchStreamOptionsAreCheckedAndStreamsEqualColdSearch) {
   EXPECT_EQ(slurp(root_ / "warm" / "ids.npy"), slurp(root_ / "cold" / "ids.npy")) << "streams are exact";
   EXPECT_EQ(slurp(root_ / "warm" / "dists.npy"), slurp(root_ / "cold" / "dists.npy"));
   // timing.json's stream block reports the stream's work per query beside its latency, under the names
-  // of posebench run's stream records (bench::stream_fields): exactly those fields, no others.
+  // of posebench run's stream records (bench::stream_fields and the cost pass's bench::stream_cost_json):
+  // exactly those fields, no others.
   const json stream = pb::read_json((root_ / "warm" / "timing.json").string()).at("stream");
   EXPECT_EQ(stream.at("n_streams"), 1);
   EXPECT_EQ(stream.at("mismatched_cells"), 0);
@@ -333,7 +336,10 @@ TEST_F(Faults, SearchStreamOptionsAreCheckedAndStreamsEqualColdSearch) {
     EXPECT_TRUE(stream.at(f).is_number() && stream.at(f).get<double>() >= 0.0) << f << ": " << stream.dump();
   pb::StreamPass one{{0}, {0.f}, {1.0}, {}};
   const std::vector<float> row = {0.f};
-  const json harness = pb::stream_fields(one, one, 0, {row.data(), 1, 1}, {0}, 1);
+  json harness = pb::stream_fields(one, one, 0, {row.data(), 1, 1}, {0}, 1);
+  auto tiny = posebench::search::make_index("brute");
+  tiny->build({row.data(), 1, 1});
+  harness.update(pb::stream_cost_json(*tiny, {row.data(), 1, 1}, {0}, 1, nullptr, {}, {row.data(), 1, 1}));
   std::set<std::string> want, got;
   for (const auto& [key, v] : harness.items()) want.insert(key);
   for (const auto& [key, v] : stream.items()) got.insert(key);
@@ -395,7 +401,12 @@ std::map<std::string, std::string> run_records(const fs::path& results) {
     json r = rec;
     for (const char* k : {"latency_us_mean", "latency_us_p50", "latency_us_p99", "latency_us_max", "latency_cpu_us_mean",
                           "single_pass_cpu_share", "qps", "qps_cpu", "qps_all_threads", "qps_by_threads", "build_s",
-                          "build_rss_growth_bytes", "build_peak_rss_growth_bytes", "combine_us_mean", "raw_sha256"})
+                          "build_rss_growth_bytes", "build_peak_rss_growth_bytes", "combine_us_mean", "raw_sha256",
+                          // the cost pass: cycles are timing, and distinct lines depend on where each
+                          // process's allocator put the arrays (a box may straddle one line more)
+                          "cost_cycles_mean", "cost_instructions_mean", "cost_cache_misses_mean",
+                          "cost_index_bytes_mean", "cost_base_bytes_mean", "oracle_index_bytes_mean",
+                          "oracle_base_bytes_mean"})
       r.erase(k);
     const std::string key = rec["_file"].get<std::string>() + " " + rec.value("query_set", "") + " " +
                             rec.value("query_label", "");
