@@ -109,6 +109,9 @@ def _accuracy_sections(r):
     lsh = tables.lsh_defaults_table(r.ok)
     if lsh is not None:
         r.add("lsh", "p-stable LSH at its defaults", [_tab_block(lsh)])
+    roof = tables.roofline_tables(r.ok)  # records from before the cost pass have none: no section
+    if roof:
+        r.add("roofline", "Roofline: where each query's work goes, beside the minimum", [_tab_block(t) for t in roof])
 
 
 def _tradeoff_section(r):
