@@ -209,7 +209,7 @@ void StepController::swing_targets(const Ragdoll& r, double t, PoseTarget& targe
   // The rates: the IK dt later, on the pelvis carried on by its own velocity (the body moves under a
   // foot aimed at a fixed point; rates from a still pelvis would damp the very motion that keeps it there).
   LocalPose now = local_pose_of(sk_, pose), ahead = now;
-  const LinkState& root = r.link_states()[0];
+  const LinkState root = r.link_states()[0];  // a copy: link_states() returns by value
   ahead.root_position += dt * root.linear_velocity;
   const double w = root.angular_velocity.norm();
   if (w > 1e-9) ahead.rotation[0] = (Quaterniond(Eigen::AngleAxisd(w * dt, root.angular_velocity / w)) * ahead.rotation[0]).normalized();
