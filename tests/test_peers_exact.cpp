@@ -69,7 +69,10 @@ std::unique_ptr<Index> built(const std::string& spec, const std::vector<float>& 
 }
 
 // Oracle distances must match to float rounding (the kernels sum in different orders; ANN in double).
-void expect_same_distances(const Answer& got, const Answer& want, const std::string& what) {
+// `rank_slack_sq` > 0: the peer ranks by a formula with a known float error (faiss-flat's batch path,
+// |x|² + |y|² − 2<x,y>, errs by up to a few ulps of |x|² + |y|²), so in a near tie it may return the
+// runner-up, whose exact squared distance then exceeds the nearest's by at most that error.
+void expect_same_distances(const Answer& got, const Answer& want, const std::string& what, double rank_slack_sq = 0) {
   ASSERT_EQ(got.dists.size(), want.dists.size());
   for (std::size_t i = 0; i < want.dists.size(); ++i) {
     if (std::isinf(want.dists[i])) {
@@ -77,6 +80,8 @@ void expect_same_distances(const Answer& got, const Answer& want, const std::str
       EXPECT_EQ(got.ids[i], kNoId) << what << " slot " << i;
       continue;
     }
+    const double g = got.dists[i], w = want.dists[i];
+    if (rank_slack_sq > 0 && g > w && g * g - w * w <= rank_slack_sq) continue;  // a near tie ranked in float
     EXPECT_NEAR(got.dists[i], want.dists[i], 1e-4f * (1.f + want.dists[i])) << what << " slot " << i;
     EXPECT_GE(got.ids[i], 0) << what << " slot " << i;
   }
@@ -88,12 +93,24 @@ TEST(PeersExact, MatchBruteOverSweepsOfNDK) {
       const auto base = gaussian(n, d, static_cast<unsigned>(n * 131 + d));
       const auto queries = gaussian(25, d, static_cast<unsigned>(n + d + 7));
       auto oracle = built("brute", base, d);
+      // faiss-flat's ranking error bound: 8 float epsilons of the largest |x|² + |y|² (see above).
+      auto max_norm_sq = [d](const std::vector<float>& v) {
+        double best = 0;
+        for (std::size_t r = 0; r + static_cast<std::size_t>(d) <= v.size(); r += static_cast<std::size_t>(d)) {
+          double s2 = 0;
+          for (std::int64_t c = 0; c < d; ++c) s2 += double(v[r + c]) * v[r + c];
+          best = std::max(best, s2);
+        }
+        return best;
+      };
+      const double faiss_slack = 8.0 * 1.1920929e-7 * (max_norm_sq(base) + max_norm_sq(queries));
       for (int k : {1, 4, 10, 33}) {
         const Answer want = run(*oracle, queries, d, k, "brute");
         for (const auto& spec : exact_peer_specs()) {
           auto index = built(spec, base, d);
           expect_same_distances(run(*index, queries, d, k, spec), want,
-                                spec + " n=" + std::to_string(n) + " d=" + std::to_string(d) + " k=" + std::to_string(k));
+                                spec + " n=" + std::to_string(n) + " d=" + std::to_string(d) + " k=" + std::to_string(k),
+                                spec.rfind("faiss-flat", 0) == 0 ? faiss_slack : 0.0);
         }
       }
     }
