@@ -129,3 +129,38 @@ TEST(PipelineStepping, NoSteppingOptionAndTheTunablesReachTheController) {
   EXPECT_EQ(cps, static_cast<int>(with.trace.frames.size()) - with.trace.phase_start("simulation"));
   EXPECT_GT(targets, 5);
 }
+
+TEST(PipelineStepping, PushBenchmarkRefusesBadOptionsNamingThem) {
+  EXPECT_EQ(push_direction_deg("left"), 90.0);
+  EXPECT_EQ(push_direction_deg("45"), 45.0);
+  for (const char* bad : {"sideways", "", "45x", "nan", "inf"}) {
+    try {
+      push_direction_deg(bad);
+      ADD_FAILURE() << "accepted direction \"" << bad << "\"";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("direction"), std::string::npos) << e.what();
+    }
+  }
+  auto refused = [](PushOptions o, const std::string& names) {
+    o.walking = false;
+    o.quiet = true;
+    try {
+      run_pushes(tiny_db(), mocap_dir(), TransitionConfig{}, o);
+      ADD_FAILURE() << "accepted bad " << names;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(names), std::string::npos) << e.what();
+    }
+  };
+  PushOptions o;
+  o.starts = 0;
+  refused(o, "--starts");
+  o = PushOptions{};
+  o.min_held = 11;
+  refused(o, "--min-held");
+  o = PushOptions{};
+  o.seconds = 0;
+  refused(o, "--seconds");
+  o = PushOptions{};
+  o.magnitudes = {10, -5};
+  refused(o, "magnitudes");
+}

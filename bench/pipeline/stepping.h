@@ -100,10 +100,9 @@ class StepController {
 
   /// Once per control step, before apply_balance: decides whether to step and, while stepping,
   /// replaces the legs' targets in `target` (and their desired velocities) and fills `gain_scale`
-  /// (per character joint; resized and set to 1 where untouched) for PdController::apply. `held`: the
-  /// reference is an idle pose held still (its legs are re-solved over the new feet after steps);
-  /// `held_pelvis`: that pose's pelvis (world, its feet's midpoint at (0, y, 0) and its own heading).
-  /// `t`: seconds since the impact.
+  /// (per character joint; resized and set to 1 where untouched) for PdController::apply. `moving`:
+  /// the reference is a playing clip (false: an idle pose held still, whose legs are re-solved over the
+  /// new feet after steps, from set_stance's pelvis). `t`: seconds since the impact.
   StepState update(const Ragdoll& ragdoll, const BalanceReference& ref, bool moving, double t, PoseTarget& target,
                    std::vector<double>& gain_scale);
 
