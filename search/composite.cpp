@@ -171,17 +171,15 @@ void GroupComposite::build(MatrixView base) {
   } else {
     groups_ = parse_explicit_groups(groups_text_, joints_, method_);
   }
-  const std::vector<MatrixView> views = prepare_groups(base);
-  for (std::size_t gi = 0; gi < subs_.size(); ++gi) subs_[gi].index->build(views[gi]);
+  prepare_groups(base, [&](std::size_t gi, MatrixView view) { subs_[gi].index->build(view); });
 }
 
-std::vector<MatrixView> GroupComposite::prepare_groups(MatrixView base) {
+void GroupComposite::prepare_groups(MatrixView base, const std::function<void(std::size_t, MatrixView)>& ready) {
   base_ = base;
   joints_ = resolve_joints(joints_text_, base.cols, method_);
   blocks_ = static_cast<int>(base.cols / (3 * joints_));
   subs_.clear();
   subs_.resize(groups_.size());
-  std::vector<MatrixView> views;
   for (std::size_t gi = 0; gi < groups_.size(); ++gi) {
     Group& g = subs_[gi];
     g.columns = columns_of(groups_[gi], joints_, blocks_);
@@ -194,9 +192,8 @@ std::vector<MatrixView> GroupComposite::prepare_groups(MatrixView base) {
       view = MatrixView{g.values.data(), base.rows, c};
     }
     g.index = make_index(sub_spec_);
-    views.push_back(view);
+    ready(gi, view);
   }
-  return views;
 }
 
 void GroupComposite::save_state(IndexWriter& out) const {
@@ -229,8 +226,7 @@ void GroupComposite::load_state(IndexReader& in, MatrixView base) {
       used[j] = true;
     }
   }
-  const std::vector<MatrixView> views = prepare_groups(base);
-  for (std::size_t gi = 0; gi < subs_.size(); ++gi) subs_[gi].index->load_state(in, views[gi]);
+  prepare_groups(base, [&](std::size_t gi, MatrixView view) { subs_[gi].index->load_state(in, view); });
 }
 
 void GroupComposite::search(MatrixView queries, int k, std::int64_t* ids, float* dists, const QueryParams* params,

@@ -21,6 +21,7 @@
 // Threads: search is const and reentrant; the dedup/vote scratch is thread_local and left zeroed.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -68,8 +69,9 @@ class GroupComposite final : public Index {
     std::unique_ptr<Index> index;
   };
   /// Sets base_, joints_, blocks_ and, from groups_, every group's columns, column copy and (unbuilt)
-  /// sub-index; returns the views the sub-indexes are built over.
-  std::vector<MatrixView> prepare_groups(MatrixView base);
+  /// sub-index, calling ready(group index, view it is built over) as soon as each group is prepared, so a
+  /// load that fails on group g has not copied the columns of the groups after it.
+  void prepare_groups(MatrixView base, const std::function<void(std::size_t, MatrixView)>& ready);
 
   std::string method_, groups_text_, joints_text_, sub_spec_;
   CompositeQueryParams defaults_;

@@ -25,10 +25,11 @@
 //       hnswlib's own: hnswlib 0.6.2 saves only to a path of its own (no stream API) and its loadIndex
 //       checks nothing but the file length, while our header checks the spec, the base and a payload
 //       checksum. The state is hnswlib's saveIndex fields without the vectors: per element its level-0
-//       link block and label, its level, and its upper-level link blocks. load_state constructs the index
-//       with the spec's parameters (so every size hnswlib derives from M and d is its own), checks the
-//       saved sizes against those, every neighbour id and label, then refills the vector copies from the
-//       base (checked by the header to be the one built over), so a loaded graph answers bit for bit.
+//       link block and label, its level, and its upper-level link blocks. load_state checks the saved
+//       sizes against those hnswlib derives from the spec's M, every neighbour id, level and label, and
+//       only then constructs the index with the spec's parameters (confirming those sizes are its own) and
+//       refills the vector copies from the base (checked by the header to be the one built over), so a
+//       loaded graph answers bit for bit.
 #if POSEBENCH_SANITIZED
 // hnswlib 0.6.2's SSE prefetches read one element past the end of a neighbour list (hnswalg.h:214,
 // `*(datal + j + 1)` on the last j). Harmless on real hardware, but AddressSanitizer stops there, so the
@@ -37,10 +38,12 @@
 #endif
 #include <hnswlib/hnswlib.h>  // defines non-inline helpers: include in exactly one translation unit
 
+#include <algorithm>
 #include <cstdlib>
 #include <cstring>
 #include <numeric>
 #include <shared_mutex>
+#include <stdexcept>
 
 #include "search/random.h"
 #include "search/saved.h"
@@ -122,20 +125,19 @@ class HnswIndex final : public search::Index {
 
   void load_state(search::IndexReader& in, MatrixView base) override {
     hnsw_.reset();
-    try {
-      make_empty(base);
-    } catch (const std::exception& e) {
-      hnsw_.reset();
-      in.fail(std::string("hnswlib: cannot allocate the index: ") + e.what());
-    }
-    auto& h = *hnsw_;
+    // Everything is read and checked before hnswlib's index is constructed: its constructor allocates
+    // and clears 65,536 update locks plus per-point arrays, so a file refused later would have paid that
+    // for nothing (and a fuzzer feeding mostly bad files runs ten times slower). The sizes below are
+    // hnswlib's own formulas (HierarchicalNSW's constructor); make_empty's index is checked against them.
     const auto n = static_cast<std::size_t>(base.rows);
+    const auto max_m = static_cast<std::size_t>(std::min(M_, 10000));  // hnswlib caps M at 10,000
+    const std::size_t want_link0 = 2 * max_m * sizeof(hnswlib::tableint) + sizeof(hnswlib::linklistsizeint);
+    const std::size_t want_link_up = max_m * sizeof(hnswlib::tableint) + sizeof(hnswlib::linklistsizeint);
     const auto link0 = in.pod<std::uint64_t>("hnswlib level-0 link block size");
     const auto link_up = in.pod<std::uint64_t>("hnswlib upper link block size");
-    in.check(link0 == h.size_links_level0_ && link_up == h.size_links_per_element_,
+    in.check(link0 == want_link0 && link_up == want_link_up,
              "hnswlib link blocks of " + std::to_string(link0) + " / " + std::to_string(link_up) +
-                 " bytes, the spec's M gives " + std::to_string(h.size_links_level0_) + " / " +
-                 std::to_string(h.size_links_per_element_));
+                 " bytes, the spec's M gives " + std::to_string(want_link0) + " / " + std::to_string(want_link_up));
     const auto maxlevel = in.pod<std::int32_t>("hnswlib top level");
     const auto entry = in.pod<std::uint32_t>("hnswlib entry point");
     const auto level0 = in.vec<char>("hnswlib level-0 links");
@@ -168,10 +170,10 @@ class HnswIndex final : public search::Index {
       in.check(levels[i] >= 0 && levels[i] <= maxlevel, "hnswlib level " + std::to_string(levels[i]) + " of point " +
                                                             std::to_string(i) + " outside [0, " +
                                                             std::to_string(maxlevel) + "]");
-      check_list(level0.data() + i * link0, h.maxM0_, 0, "hnswlib level-0 list of point " + std::to_string(i));
+      check_list(level0.data() + i * link0, 2 * max_m, 0, "hnswlib level-0 list of point " + std::to_string(i));
       for (int l = 0; l < levels[i]; ++l) {
         in.check(upper_bytes + link_up <= upper.size(), "hnswlib upper links shorter than the levels announce");
-        check_list(upper.data() + upper_bytes, h.maxM_, l + 1,
+        check_list(upper.data() + upper_bytes, max_m, l + 1,
                    "hnswlib level-" + std::to_string(l + 1) + " list of point " + std::to_string(i));
         upper_bytes += link_up;
       }
@@ -179,6 +181,16 @@ class HnswIndex final : public search::Index {
     in.check(upper_bytes == upper.size(), "hnswlib upper links longer than the levels announce");
     in.check(n > 0 && entry < n && levels[entry] == maxlevel, "hnswlib entry point " + std::to_string(entry) +
                                                                  " is not a point of the top level");
+    try {
+      make_empty(base);
+    } catch (const std::exception& e) {
+      hnsw_.reset();
+      in.fail(std::string("hnswlib: cannot allocate the index: ") + e.what());
+    }
+    auto& h = *hnsw_;
+    if (h.size_links_level0_ != want_link0 || h.size_links_per_element_ != want_link_up || h.maxM_ != max_m ||
+        h.maxM0_ != 2 * max_m)  // this hnswlib derives its sizes otherwise than the checks above assumed
+      throw std::logic_error("hnswlib adapter: link-block sizes disagree with hnswlib's own; update load_state");
     // Checked: fill the graph. Each upper list is assigned as it is allocated, and cur_element_count
     // grows with it, so hnswlib's destructor frees exactly what was allocated if malloc fails midway.
     std::size_t at = 0;
