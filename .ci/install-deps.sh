@@ -44,6 +44,20 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "$want" > "$stamp"
 fi
 
+# The cluster launcher (python -m posebench_cluster, docs/cluster.md): Dask distributed from its pinned
+# requirements, and python/cluster on the virtualenv's path (a .pth file) rather than in the posebench wheel,
+# which holds no binary for the launcher to drive.
+creq="$here/python/cluster/requirements.txt"
+cstamp="$venv/.cluster-requirements.sha256"
+cwant="$(sha256sum "$creq" | cut -d' ' -f1)"
+if [ ! -f "$cstamp" ] || [ "$(cat "$cstamp")" != "$cwant" ]; then
+  echo "install-deps: installing python/cluster/requirements.txt (Dask distributed)"
+  "$venv/bin/pip" install -q --disable-pip-version-check -r "$creq"
+  echo "$cwant" > "$cstamp"
+fi
+site="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+[ "$(cat "$site/posebench-cluster.pth" 2>/dev/null)" = "$here/python/cluster" ] || echo "$here/python/cluster" > "$site/posebench-cluster.pth"
+
 # The posebench Python module (pyproject.toml at the root, python/, docs/python.md): built with the
 # pinned scikit-build-core against Debian's cmake and pybind11 (no build isolation), into build/python
 # (kept, so a rebuild compiles only what changed). Reinstalled only when a source it is built from

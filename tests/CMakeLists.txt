@@ -52,6 +52,18 @@ if(EXISTS ${POSEBENCH_VENV_PYTHON} AND NOT POSEBENCH_SANITIZE)
   set_tests_properties(report_faults PROPERTIES LABELS faults TIMEOUT 600 COST 10000)
 endif()
 
+# Shards that merge exactly and the Dask launcher (python/cluster, docs/cluster.md): pytest driving the
+# real binary (the release build's; the sanitizer build would only run the same processes slower). Each
+# takes a minute or two: a high COST starts them early, so they overlap the C++ suites under -j2.
+if(EXISTS ${POSEBENCH_VENV_PYTHON} AND NOT POSEBENCH_SANITIZE AND TARGET posebench)
+  foreach(suite sharding launcher)
+    add_test(NAME cluster_${suite} COMMAND ${POSEBENCH_VENV_PYTHON} -m pytest -q -p no:cacheprovider
+             python/cluster/tests/test_${suite}.py WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+    set_tests_properties(cluster_${suite} PROPERTIES TIMEOUT 900 COST 5000
+                         ENVIRONMENT "POSEBENCH_BINARY=$<TARGET_FILE:posebench>")
+  endforeach()
+endif()
+
 # `make gate`'s handling of the gate's exit codes (docs/cli.md), with stand-ins for the run and the comparison.
 if(NOT POSEBENCH_SANITIZE)
   add_test(NAME make_gate_retry COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/make_gate_retry.sh ${CMAKE_SOURCE_DIR})

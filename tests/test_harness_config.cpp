@@ -267,6 +267,61 @@ TEST(HarnessConfig, ShardsCoverEveryRunExactlyOnce) {
   EXPECT_THROW(pb::select_shard(runs, 0, 0), std::invalid_argument);
 }
 
+// --shard auto: a Slurm array's or Kubernetes Indexed Job's variables give I and N; whatever cannot tell
+// both refuses to start, naming what it looked for.
+TEST(HarnessConfig, ShardAutoReadsSlurmAndKubernetesAndRefusesWhatCannotTellItsCount) {
+  using Env = std::map<std::string, std::string>;
+  const auto with = [](const Env& env) {
+    return pb::EnvLookup([env](const char* name) -> const char* {
+      const auto it = env.find(name);
+      return it == env.end() ? nullptr : it->second.c_str();
+    });
+  };
+  const auto refused = [&](const std::string& text, int count, const Env& env, const std::string& names) {
+    try {
+      pb::resolve_shard(text, count, with(env));
+      ADD_FAILURE() << "accepted " << text << " with " << env.size() << " variables";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(names), std::string::npos) << e.what();
+    }
+  };
+  // Slurm: --array=3-6 is tasks 3..6, shards 0..3.
+  const Env slurm = {{"SLURM_ARRAY_TASK_ID", "5"}, {"SLURM_ARRAY_TASK_COUNT", "4"}, {"SLURM_ARRAY_TASK_MIN", "3"},
+                     {"SLURM_ARRAY_TASK_MAX", "6"}, {"SLURM_ARRAY_TASK_STEP", "1"}};
+  pb::ShardChoice c = pb::resolve_shard("auto", 0, with(slurm));
+  EXPECT_EQ(c.index, 2);
+  EXPECT_EQ(c.count, 4);
+  EXPECT_EQ(c.source, "slurm");
+  EXPECT_EQ(pb::resolve_shard("auto", 4, with(slurm)).index, 2);  // a --shard-count that agrees
+  Env stepped = slurm;
+  stepped["SLURM_ARRAY_TASK_STEP"] = "2";
+  refused("auto", 0, stepped, "SLURM_ARRAY_TASK_STEP=2");
+  Env gaps = slurm;
+  gaps["SLURM_ARRAY_TASK_MAX"] = "9";  // --array=3,4,5,9
+  refused("auto", 0, gaps, "not 4 consecutive tasks");
+  refused("auto", 0, {{"SLURM_ARRAY_TASK_ID", "1"}, {"SLURM_ARRAY_TASK_MIN", "0"}}, "SLURM_ARRAY_TASK_COUNT");
+  refused("auto", 0, {{"SLURM_ARRAY_TASK_ID", "x"}, {"SLURM_ARRAY_TASK_COUNT", "2"}, {"SLURM_ARRAY_TASK_MIN", "0"}},
+          "SLURM_ARRAY_TASK_ID='x'");
+  refused("auto", 0, {{"SLURM_ARRAY_TASK_ID", "2"}, {"SLURM_ARRAY_TASK_COUNT", "2"}, {"SLURM_ARRAY_TASK_MIN", "0"}},
+          "outside the array's 0..1");
+  refused("auto", 3, slurm, "--shard-count 3 disagrees with SLURM_ARRAY_TASK_COUNT=4");
+  // Kubernetes: the index from the Job, the count from the flag or POSEBENCH_SHARD_COUNT.
+  c = pb::resolve_shard("auto", 5, with({{"JOB_COMPLETION_INDEX", "4"}}));
+  EXPECT_EQ(std::make_pair(c.index, c.count), std::make_pair(4, 5));
+  EXPECT_EQ(c.source, "kubernetes");
+  c = pb::resolve_shard("auto", 0, with({{"JOB_COMPLETION_INDEX", "0"}, {"POSEBENCH_SHARD_COUNT", "3"}}));
+  EXPECT_EQ(std::make_pair(c.index, c.count), std::make_pair(0, 3));
+  refused("auto", 0, {{"JOB_COMPLETION_INDEX", "1"}}, "--shard-count N or set POSEBENCH_SHARD_COUNT");
+  refused("auto", 2, {{"JOB_COMPLETION_INDEX", "2"}}, "JOB_COMPLETION_INDEX=2 is not below the shard count 2");
+  // Neither scheduler: the variables looked for are named.
+  refused("auto", 0, {}, "SLURM_ARRAY_TASK_ID (Slurm job arrays) and JOB_COMPLETION_INDEX");
+  // Explicit I/N: --shard-count must agree; the environment is not read.
+  EXPECT_EQ(pb::resolve_shard("1/3", 0, with(slurm)).index, 1);
+  EXPECT_EQ(pb::resolve_shard("1/3", 0, with(slurm)).source, "explicit");
+  refused("1/3", 4, {}, "--shard-count 4 disagrees with --shard 1/3");
+  refused("3/3", 0, {}, "expected I/N");
+}
+
 TEST(HarnessConfig, CommittedConfigsAndBaselineAreValid) {
   // The run configs in bench/configs (every one but the `posebench transitions` configs) name real
   // datasets, methods and parameters of this build; a renamed method or parameter must fail here, not

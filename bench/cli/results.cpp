@@ -18,6 +18,7 @@
 //   - the same run file in two shards: allowed only when both are byte-identical;
 //   - any other file (raw results, ground truth, markers) present in two shards with different bytes.
 //   An incomplete run file (a killed shard) is merged and named on stderr.
+//   Transitions folders (posebench transitions --shard I/N) are merged by merge_transitions.h instead.
 #include <unistd.h>
 
 #include <algorithm>
@@ -32,6 +33,8 @@
 #include <vector>
 
 #include "bench/cli/command.h"
+#include "bench/cli/merge_transitions.h"
+#include "bench/harness/environment.h"
 #include "bench/harness/results.h"
 #include "datasets_tools/durable.h"
 #include "datasets_tools/sha256.h"
@@ -161,24 +164,17 @@ void check_against(const Seen& first, const std::string& where, const json& run,
     throw std::runtime_error("results merge: " + what + " of " + first.where + " and " + where + " conflict (" + diff +
                              "); these shards do not belong to one sweep");
   };
-  std::vector<std::string> env_keys;
-  // Named: a range-for over items() of a temporary would iterate a destroyed object (C++17/20 lifetime rules).
-  const json env_a = first.run.value("environment", json::object()), env_b = run.value("environment", json::object());
-  for (const auto& [k, v] : env_a.items())
-    if (k != "hostname" && k != "started_utc" && (!allow_mixed_hardware || (k != "cpu_model" && k != "cores"))) env_keys.push_back(k);
-  for (const auto& [k, v] : env_b.items())
-    if (std::find(env_keys.begin(), env_keys.end(), k) == env_keys.end() && k != "hostname" && k != "started_utc" &&
-        (!allow_mixed_hardware || (k != "cpu_model" && k != "cores")))
-      env_keys.push_back(k);
-  std::string d = field_diff(env_a, env_b, env_keys);
-  if (!d.empty())
-    refuse("the environments", "environment." + d +
-                                   (d.rfind("cpu_model", 0) == 0 || d.rfind("cores", 0) == 0
+  const std::string env = posebench::bench::environment_conflict(first.run.value("environment", json::object()),
+                                                                 run.value("environment", json::object()),
+                                                                 allow_mixed_hardware);
+  if (!env.empty())
+    refuse("the environments", "environment." + env +
+                                   (env.rfind("cpu_model", 0) == 0 || env.rfind("cores", 0) == 0
                                         ? "; --allow-mixed-hardware merges runs of different machines anyway"
                                         : ""));
   const json sa = signature_of(first.run), sb = signature_of(run);
   if (sa.value("dataset", "") != sb.value("dataset", "")) return;
-  d = field_diff(first.run.value("dataset", json::object()), run.value("dataset", json::object()),
+  std::string d = field_diff(first.run.value("dataset", json::object()), run.value("dataset", json::object()),
                  {"features_sha256", "n_base", "dim", "rate_hz"});
   if (!d.empty()) refuse("the databases of dataset '" + sa.value("dataset", "") + "'", "dataset." + d);
   d = field_diff(sa, sb, {"k", "build", "max_queries", "threads", "scale_seed", "query_files"});
@@ -196,14 +192,22 @@ struct MergePlan {
 
 // Shards are distinct results folders (one given twice would count its runs twice), and the merged
 // folder lies outside every one of them (inside, it would add files to a shard's folder).
-void check_merge_args(const MergeArgs& a, const fs::path& out) {
+// `transitions`: the folders are transitions shards (merge_transitions.h), else run shards.
+void check_merge_args(const MergeArgs& a, const fs::path& out, bool transitions) {
   if (a.shards.size() < 2) throw std::runtime_error("results merge: give at least two results folders to merge");
   if (fs::exists(out)) throw std::runtime_error("results merge: " + a.out + " already exists; merge into a new folder");
   std::map<fs::path, std::string> canonical;  // the folder itself -> as given
   const fs::path out_full = fs::weakly_canonical(out);
   for (const auto& s : a.shards) {
-    if (!fs::is_regular_file(fs::path(s) / "posebench-results.json"))
-      throw std::runtime_error("results merge: " + s + " is not a results folder (no posebench-results.json)");
+    if (!fs::is_directory(s)) throw std::runtime_error("results merge: " + s + " is not a folder");
+    if (transitions && !posebench::cli::is_transitions_folder(s))
+      throw std::runtime_error("results merge: " + s + " is not a transitions folder, but " + a.shards.front() +
+                               " is; merge folders of one kind (posebench run or posebench transitions)");
+    if (!transitions && !fs::is_regular_file(fs::path(s) / "posebench-results.json"))
+      throw std::runtime_error("results merge: " + s + " is not a results folder (no posebench-results.json)" +
+                               (posebench::cli::is_transitions_folder(s) ? std::string(" but a transitions folder, and ") +
+                                                                               a.shards.front() + " is not"
+                                                                         : std::string()));
     const fs::path c = fs::canonical(s);
     if (const auto it = canonical.find(c); it != canonical.end())
       throw std::runtime_error("results merge: " + s + " and " + it->second + " are the same folder; give each shard once");
@@ -311,7 +315,12 @@ void write_merged(const MergePlan& plan, const fs::path& out) {
 
 void merge_results(const MergeArgs& a) {
   const fs::path out = fs::absolute(a.out);
-  check_merge_args(a, out);
+  const bool transitions = !a.shards.empty() && posebench::cli::is_transitions_folder(a.shards.front());
+  check_merge_args(a, out, transitions);
+  if (transitions) {
+    posebench::cli::merge_transitions(a.shards, a.out, a.allow_mixed_hardware, posebench::cli::global_options().quiet);
+    return;
+  }
   // Check everything first; copy only when no shard conflicts.
   const MergePlan plan = plan_merge(a);
   for (const auto& w : plan.incomplete)
@@ -344,7 +353,9 @@ POSEBENCH_REGISTER_COMMAND(35, [](CLI::App& app) {
       "merge results folders of one sweep's shards into a new folder C. Refuses shards whose environments\n"
       "(commit, build, compiler, libraries, SIMD, CPU), databases or run signatures conflict, and says which.\n"
       "  parallel posebench run --config C --out R{} --shard {}/4 ::: 0 1 2 3\n"
-      "  posebench results merge R0 R1 R2 R3 --out R");
+      "  posebench results merge R0 R1 R2 R3 --out R\n"
+      "Transitions shards (posebench transitions --shard I/N) merge the same way: every shard must be there\n"
+      "and finished; summaries and intervals are computed again from the merged records (docs/cluster.md).");
   m->add_option("shards", mg->shards, "results folders to merge")->required();
   m->add_option("--out", mg->out, "merged results folder (must not exist)")->required();
   m->add_flag("--allow-mixed-hardware", mg->allow_mixed_hardware,

@@ -4,6 +4,7 @@
 #include "bench/cli/command.h"
 #include "bench/harness/config.h"
 #include "bench/harness/runner.h"
+#include "bench/harness/shard.h"
 
 namespace {
 
@@ -11,6 +12,7 @@ struct RunArgs {
   std::string config = "bench/configs/default.json";
   std::string out = "results/default";
   std::string shard = "0/1";
+  int shard_count = 0;
   std::string only;
   std::string index_cache;
   bool resume = false;
@@ -30,13 +32,18 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
       "(ids, distances, per-query latencies) in OUT/raw/.\n"
       "Split a sweep across processes or machines with --shard, then merge the folders:\n"
       "  parallel posebench run --config C --out R{} --shard {}/4 ::: 0 1 2 3     (GNU parallel)\n"
-      "  posebench run --config C --out R$SLURM_ARRAY_TASK_ID --shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\n"
+      "  posebench run --config C --out R$SLURM_ARRAY_TASK_ID --shard auto     (a Slurm array or Kubernetes Indexed Job)\n"
       "  posebench results merge R0 R1 R2 R3 --out R     (refuses shards that do not belong together)\n"
+      "  python -m posebench_cluster ... runs the shards on a Dask cluster, retrying and merging (docs/cluster.md)\n"
       "Runs on one machine share its cores: shard across machines for timing figures you will compare.");
   c->add_option("--config", args->config, "benchmark config (JSON)")->capture_default_str();
   c->add_option("--out", args->out, "results folder")->capture_default_str();
-  c->add_option("--shard", args->shard, "run only shard I of N (0-based): runs whose index % N == I")
+  c->add_option("--shard", args->shard,
+                "run only shard I of N (0-based): runs whose index % N == I; 'auto': I and N from a Slurm array\n"
+                "(SLURM_ARRAY_TASK_ID/COUNT/MIN) or a Kubernetes Indexed Job (JOB_COMPLETION_INDEX, with --shard-count)")
       ->capture_default_str();
+  c->add_option("--shard-count", args->shard_count,
+                "with --shard auto in a Kubernetes Indexed Job: the number of shards (else POSEBENCH_SHARD_COUNT)");
   c->add_flag("--resume", args->resume, "skip runs whose result file is complete (ok or failed) for the same work");
   c->add_flag("--retry-failed", args->retry_failed, "with --resume: run failed runs again");
   c->add_option("--only", args->only, "run only runs whose id '<dataset>__<spec>' matches this regex");
@@ -49,12 +56,14 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
   c->add_flag("--strict", args->strict, "exit with status 1 when any run failed (default: report and exit 0)");
   c->callback([args] {
     using namespace posebench::bench;
-    std::pair<int, int> shard;  // a bad --shard is a usage error, found before the config is read
+    ShardChoice shard;  // a bad --shard is a usage error, found before the config is read
     try {
-      shard = parse_shard(args->shard);
+      shard = resolve_shard(args->shard, args->shard_count);
     } catch (const std::exception& e) {
       throw posebench::cli::UsageError(e.what());
     }
+    if (shard.source != "explicit" && !posebench::cli::global_options().quiet)
+      std::cerr << "posebench run: " << shard.describe() << "\n";
     Config config = load_config(args->config);
     if (args->index_cache == "off")
       config.index_cache.clear();
@@ -62,7 +71,8 @@ POSEBENCH_REGISTER_COMMAND(30, [](CLI::App& app) {
       config.index_cache = args->index_cache;
     RunOptions o;
     o.out_dir = args->out;
-    std::tie(o.shard_index, o.shard_count) = shard;
+    o.shard_index = shard.index;
+    o.shard_count = shard.count;
     o.resume = args->resume;
     o.retry_failed = args->retry_failed;
     o.only = args->only;

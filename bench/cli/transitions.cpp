@@ -11,6 +11,7 @@
 
 #include "bench/cli/command.h"
 #include "bench/harness/environment.h"
+#include "bench/harness/shard.h"
 #include "bench/pipeline/loop_latency.h"
 #include "bench/pipeline/transition_run.h"
 #include "bench/pipeline/tunables.h"
@@ -27,6 +28,8 @@ struct TransitionArgs {
   std::vector<std::string> set;         // --set NAME=VALUE
   std::vector<std::string> latencies;   // --latency-us SPEC=L
   std::string latency_file;             // --latency-file FILE
+  std::string shard = "0/1";            // --shard I/N or auto
+  int shard_count = 0;                  // --shard-count N (Kubernetes)
   pipeline::TransitionRunOptions run;
 };
 
@@ -117,13 +120,14 @@ void check_command_line_numbers(const TransitionArgs& a, const CLI::App& app) {
     if (app.count(option) > 0 && (!std::isfinite(v) || v < 0))
       throw UsageError(std::string("transitions: ") + option + " must be a finite number >= 0 (got " +
                        std::to_string(v) + ")");
-  // --set and --latency-us assignments: checked on scratch copies, so a typo is a usage error too.
+  // --set and --latency-us assignments and the shard: checked on scratch copies, so a typo is a usage error too.
   try {
+    bench::resolve_shard(a.shard, a.shard_count);
     pipeline::TransitionConfig scratch;
     for (const auto& s : a.set) pipeline::set_tunable(scratch, s, "--set");
     std::map<std::string, double> latencies;
     for (const auto& l : a.latencies) pipeline::parse_latency_assignment(l, "--latency-us", latencies);
-  } catch (const std::runtime_error& e) {
+  } catch (const std::exception& e) {
     throw UsageError(e.what());
   }
 }
@@ -152,6 +156,10 @@ void run(TransitionArgs& a) {
   o.blend_velocity = !a.no_blend_velocity;
   o.stepping = !a.no_stepping;
   o.quiet = global_options().quiet;
+  const bench::ShardChoice shard = bench::resolve_shard(a.shard, a.shard_count);  // checked as usage before
+  o.shard_index = shard.index;
+  o.shard_count = shard.count;
+  if (shard.source != "explicit" && !o.quiet) std::fprintf(stderr, "[transitions] %s\n", shard.describe().c_str());
   o.data_dir = data::resolve_data_dir(global_options().data_dir);
   o.environment = posebench::bench::environment_json();
   pipeline::run_transitions(o);
@@ -177,6 +185,15 @@ void add_options(CLI::App* c, TransitionArgs& a) {
                 "cap on every external force (root assistance, docking): sum of |F| over links per step, as a "
                 "multiple of body weight (0: none)")
       ->capture_default_str();
+  c->add_option("--shard", a.shard,
+                "run only the scenarios whose index % N == I (0-based) of the seed's draw; 'auto': I and N from a Slurm\n"
+                "array or a Kubernetes Indexed Job (docs/cluster.md); merge the folders with posebench results merge")
+      ->capture_default_str();
+  c->add_option("--shard-count", a.shard_count,
+                "with --shard auto in a Kubernetes Indexed Job: the number of shards (else POSEBENCH_SHARD_COUNT)");
+  c->add_flag("--latency-only", o.latency_only,
+              "build the methods, measure their search latencies into OUT/latency.json and stop: shards of one\n"
+              "in-loop run charge that file (--latency-file) so their records agree");
   c->add_flag("--resume", o.resume,
               "reuse OUT/records/ of an interrupted run with the same settings; only unrecorded scenarios run");
   c->add_flag("--frozen-blend", a.frozen_blend,

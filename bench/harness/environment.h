@@ -3,6 +3,7 @@
 #pragma once
 
 #include <nlohmann/json.hpp>
+#include <string>
 
 namespace posebench::bench {
 
@@ -11,5 +12,11 @@ namespace posebench::bench {
 ///  CPU runs), "git_commit", "git_dirty", "libraries": {name: version}, "hostname", "started_utc"}.
 ///  Throws search::SearchError if POSEBENCH_SIMD names a path this CPU cannot run.
 nlohmann::json environment_json();
+
+/// "" when two recorded environments (environment_json()) could be one build on one kind of machine,
+/// else the first field that differs, as "KEY: A vs B". hostname and started_utc never count; cpu_model
+/// and cores count unless allow_mixed_hardware (timings of different machines are not comparable).
+/// Used by `posebench results merge` for run and transitions shards alike.
+std::string environment_conflict(const nlohmann::json& a, const nlohmann::json& b, bool allow_mixed_hardware);
 
 }  // namespace posebench::bench

@@ -53,23 +53,6 @@ using detail::expected_points;
 using detail::kRawFiles;
 using detail::signature_json;
 
-std::pair<int, int> parse_shard(const std::string& text) {
-  const auto slash = text.find('/');
-  int i = -1, n = 0;
-  try {
-    if (slash == std::string::npos) throw std::invalid_argument("");
-    std::size_t u1 = 0, u2 = 0;
-    i = std::stoi(text.substr(0, slash), &u1);
-    n = std::stoi(text.substr(slash + 1), &u2);
-    if (u1 != slash || u2 != text.size() - slash - 1) throw std::invalid_argument("");
-  } catch (const std::exception&) {
-    throw std::invalid_argument("--shard '" + text + "': expected I/N with 0 <= I < N, e.g. 0/4");
-  }
-  if (n < 1 || i < 0 || i >= n)
-    throw std::invalid_argument("--shard '" + text + "': expected I/N with 0 <= I < N, e.g. 0/4");
-  return {i, n};
-}
-
 std::vector<PlannedRun> plan_runs(const Config& c) {
   std::vector<PlannedRun> runs;
   for (const auto& d : c.datasets)

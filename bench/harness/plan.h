@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "bench/harness/config.h"
+#include "bench/harness/shard.h"  // parse_shard, resolve_shard
 
 namespace posebench::bench {
 
@@ -43,9 +44,6 @@ std::vector<PlannedRun> plan_runs(const Config& config);
 
 /// Runs with index % count == shard. Throws std::invalid_argument unless 0 <= shard < count.
 std::vector<PlannedRun> select_shard(const std::vector<PlannedRun>& runs, int shard, int count);
-
-/// Parses "I/N" (0 <= I < N). Throws std::invalid_argument with the accepted form.
-std::pair<int, int> parse_shard(const std::string& text);
 
 /// True when `file` is a finished result (see Resume in runner.h). `allow_failed` false: failed ones count
 /// as not done.

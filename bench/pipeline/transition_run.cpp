@@ -40,6 +40,7 @@ struct Totals {
 
 // Everything a run holds while its scenarios go by.
 struct Run {
+  explicit Run(const TransitionRunOptions& options) : o(options) {}
   const TransitionRunOptions& o;
   std::vector<std::string> specs, kind_names;
   std::vector<ScenarioKind> kinds;
@@ -110,6 +111,9 @@ void check_numbers(const TransitionRunOptions& o) {
     throw std::runtime_error("transitions: --handoff must be in-loop or shared (got \"" + o.handoff + "\")");
   if (o.characters < 1 || o.characters > 1000000)
     throw std::runtime_error("transitions: --characters must be in [1, 1000000] (got " + std::to_string(o.characters) + ")");
+  if (o.shard_count < 1 || o.shard_index < 0 || o.shard_index >= o.shard_count)
+    throw std::runtime_error("transitions: shard " + std::to_string(o.shard_index) + "/" + std::to_string(o.shard_count) +
+                             " is not I/N with 0 <= I < N");
   if (!std::isfinite(o.frame_budget_us) || o.frame_budget_us <= 0)
     throw std::runtime_error("transitions: --frame-budget-us must be a finite number > 0 (got " +
                              std::to_string(o.frame_budget_us) + ")");
@@ -308,6 +312,7 @@ void report_progress(const nlohmann::json& rec, std::size_t i, std::size_t n, co
 void run_scenarios(Run& run, const TransitionStore& store, Clock::time_point t0) {
   const TransitionRunOptions& o = run.o;
   for (std::size_t i = 0; i < run.scenarios.size(); ++i) {
+    if (static_cast<int>(i % static_cast<std::size_t>(o.shard_count)) != o.shard_index) continue;  // another shard's
     const auto& sc = run.scenarios[i];
     nlohmann::json rec = o.resume ? store.recorded(sc.id, run.fingerprint, run.methods.size()) : nlohmann::json(nullptr);
     std::vector<float> stream;
@@ -384,6 +389,7 @@ nlohmann::json summary_doc(const Run& run, const nlohmann::json& summaries, doub
                       {"simulation_wall_s", t.sim_wall}, {"simulation_cpu_s", t.sim_cpu},
                       {"realtime_factor", t.sim_wall > 0 ? t.sim_seconds / t.sim_wall : 0.0},
                       {"realtime_factor_cpu", t.sim_cpu > 0 ? t.sim_seconds / t.sim_cpu : 0.0}}},
+          {"shard", {{"index", run.o.shard_index}, {"count", run.o.shard_count}, {"traces", run.o.traces}}},
           {"methods", summaries},
           {"scenarios", t.records}};
 }
@@ -449,10 +455,14 @@ data::DatabaseSpec transition_database_spec(const TransitionRunOptions& a) {
 }
 
 nlohmann::json run_transitions(const TransitionRunOptions& o) {
-  Run run{o};
+  Run run(o);
   prepare(run);
-  const TransitionStore store(o.out, o.resume, o.quiet);
+  const TransitionStore store(o.out, o.resume || o.latency_only, o.quiet);  // latency only: keep any records
   store.write_latencies(run.config["latency_us"]);
+  if (o.latency_only) {
+    if (!o.quiet) std::fprintf(stderr, "[transitions] wrote %s\n", (store.dir() / "latency.json").c_str());
+    return {{"latency_us", run.config["latency_us"]}};
+  }
   const auto t0 = Clock::now();
   run_scenarios(run, store, t0);
   std::vector<bool> exact;

@@ -54,6 +54,13 @@ struct TransitionRunOptions {
   double frame_budget_us = 1000.0;    ///< search budget per 60 Hz frame, shared by the characters (µs)
   std::map<std::string, double> latency_us;  ///< fixed latencies by spec (µs); the others are measured
   std::map<std::string, double> latency_file_us;  ///< an earlier run's (--latency-file): used for the specs it has
+  /// Run only the scenarios whose index (in the seed's full draw of `scenarios`) % shard_count ==
+  /// shard_index; `posebench results merge` puts the shards back together (bench/cli/merge_transitions.h).
+  /// The draw, the traced set and each record do not depend on the shard.
+  int shard_index = 0, shard_count = 1;
+  /// Build the methods, charge (measure) their latencies into OUT/latency.json and stop: one measurement
+  /// for every shard of a sharded run to charge (--latency-file), so their records agree.
+  bool latency_only = false;
   std::string data_dir;               ///< the resolved mocap data directory
   bool quiet = false;
   nlohmann::json environment;         ///< recorded as summary.json's "environment"
