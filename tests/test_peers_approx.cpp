@@ -135,6 +135,58 @@ TEST_F(PeersApprox, FlannAutotunedReachesItsTargetPrecision) {
   EXPECT_GE(r, 0.5);
 }
 
+TEST_F(PeersApprox, UnrealPcaKnnReachesItsFloorMoreCandidatesHelpAndTheFullSettingIsExact) {
+  // 4 components of a 10-d latent manifold in 24-d: the projection loses much, so the candidates decide.
+  const auto r = recalls("ue-pcaknn(pcs=4)", {"ue-pcaknn(candidates=10)", "ue-pcaknn(candidates=200)",
+                                              "ue-pcaknn(candidates=6000)"});
+  EXPECT_GT(r[1], r[0]);   // observed 0.1967 at 10 candidates
+  EXPECT_GE(r[1], 0.80);   // observed 0.9040 at 200
+  EXPECT_GE(r[2], 0.999);  // candidates = n: every row re-scored, exact (observed 1.0000)
+  // pcs = d: the projection is a rotation, so the tree's neighbours are the true ones (observed 1.0000).
+  EXPECT_GE(recalls("ue-pcaknn(pcs=24)", {"ue-pcaknn(candidates=10)"})[0], 0.999);
+  // pcs = d and candidates = n: exact to the last digit, as brute (the re-scoring uses the core's kernel).
+  auto index = make_index("ue-pcaknn(pcs=24)");
+  index->build(base());
+  const Answer a = run(*index, queries(), kK, "ue-pcaknn(candidates=6000)");
+  for (std::size_t i = 0; i < a.dists.size(); ++i) ASSERT_EQ(a.dists[i], truth_->dists[i]) << i;
+  EXPECT_THROW(make_index("ue-pcaknn(pcs=25)")->build(base()), posebench::search::SearchError);  // pcs > d
+  EXPECT_THROW(index->make_query_params({{"candidates", "0"}}), posebench::search::SearchError);
+}
+
+TEST(PeersHolden, AabbBoxesPruneTimeCoherentRowsAndStayExact) {
+  // Exact (the exact-peer sweeps check it against brute on random data, where consecutive rows share
+  // nothing and no box prunes); here on what its boxes are for: clips, runs of consecutive rows that
+  // move smoothly (random walks restarted every 400 rows), queried near frames of those clips.
+  const std::int64_t n = 6000, d = 24, m = 200;
+  const int k = 10;
+  std::mt19937 rng(3);
+  std::normal_distribution<float> g(0.f, 1.f);
+  std::vector<float> base(static_cast<std::size_t>(n * d)), queries(static_cast<std::size_t>(m * d));
+  for (std::int64_t i = 0; i < n; ++i)
+    for (std::int64_t j = 0; j < d; ++j)
+      base[i * d + j] = i % 400 == 0 ? 2.f * g(rng) : base[(i - 1) * d + j] + 0.05f * g(rng);
+  std::uniform_int_distribution<std::int64_t> row(0, n - 1);
+  for (std::int64_t q = 0; q < m; ++q) {
+    const std::int64_t r = row(rng);
+    for (std::int64_t j = 0; j < d; ++j) queries[q * d + j] = base[r * d + j] + 0.1f * g(rng);
+  }
+  const MatrixView b{base.data(), n, d}, qv{queries.data(), m, d};
+  auto brute = make_index("brute");
+  brute->build(b);
+  const Answer truth = run(*brute, qv, k, "brute");
+  auto index = make_index("mm-aabb");
+  index->build(b);
+  posebench::search::SearchStats stats;
+  Answer a{std::vector<std::int64_t>(m * k), std::vector<float>(m * k)};
+  index->search(qv, k, a.ids.data(), a.dists.data(), nullptr, &stats);
+  for (std::size_t i = 0; i < a.dists.size(); ++i) ASSERT_NEAR(a.dists[i], truth.dists[i], 1e-4f * (1 + truth.dists[i])) << i;
+  const double rows_per_query = static_cast<double>(stats.dist_evals) / m;
+  if (std::getenv("POSEBENCH_TEST_VERBOSE")) std::fprintf(stderr, "observed mm-aabb: %.1f rows per query of %lld\n", rows_per_query, static_cast<long long>(n));
+  EXPECT_LT(rows_per_query, 0.25 * n);  // observed 936.9 of 6000 (brute force: all 6000)
+  EXPECT_THROW(make_index("mm-aabb(small=16,large=40)"), posebench::search::SearchError);
+  EXPECT_THROW(make_index("mm-aabb(small=0)"), posebench::search::SearchError);
+}
+
 TEST_F(PeersApprox, EpsApproximateTreesStayAccurate) {
   // eps trades accuracy for speed; at eps = 1 the trees still find most true neighbours here.
   EXPECT_GE(recalls("nanoflann", {"nanoflann(eps=1)"})[0], 0.90);  // observed 1.0000 (bound sqrt(2) on dist)
