@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench pushes scaling scaling-large streams transitions-full transitions-budget transitions-seeds transitions-ladder transitions-load hard test test-asan gate fuzz clean
+.PHONY: deps build bench pushes motion-matching scaling scaling-large streams transitions-full transitions-budget transitions-seeds transitions-ladder transitions-load hard test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -21,6 +21,12 @@ bench: build
 	./$(BUILD)/posebench run --config bench/configs/simulated.json --out $(RESULTS)
 	$(PY) -m reports $(RESULTS) --out reports/out
 	@echo "report: reports/out/index.html"
+
+# Motion matching as a second workload: Holden's 27 feature columns on Bandai at 60 Hz, our exact methods
+# against Holden's box-pruned search (mm-aabb) and Unreal's PCA KNN (ue-pcaknn); docs/benchmarks.md.
+motion-matching: build
+	./$(BUILD)/posebench run --config bench/configs/motion-matching.json --out results/motion-matching
+	$(PY) -m reports $(RESULTS) results/motion-matching --out reports/out
 
 # The scaling sweep (10k .. 1M frames of `all`); not part of `bench`, which must fit in 15 minutes.
 scaling: build

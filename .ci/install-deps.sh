@@ -33,28 +33,26 @@ fi
 venv="${POSEBENCH_VENV:-$here/.venv}"
 req="$here/reports/requirements.txt"
 stamp="$venv/.requirements.sha256"
-want="$(sha256sum "$req" | cut -d' ' -f1)"
 if [ ! -x "$venv/bin/python" ]; then
   echo "install-deps: creating $venv"
   python3 -m venv "$venv"
 fi
-if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-  echo "install-deps: installing Python packages from reports/requirements.txt"
-  "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
-  echo "$want" > "$stamp"
-fi
+# pip_requirements FILE STAMP: installs FILE's pinned packages into the virtualenv unless STAMP holds its sha256.
+pip_requirements() {
+  local file="$1" stamp="$2" want
+  want="$(sha256sum "$file" | cut -d' ' -f1)"
+  if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+    echo "install-deps: installing Python packages from ${file#"$here"/}"
+    "$venv/bin/pip" install -q --disable-pip-version-check -r "$file"
+    echo "$want" > "$stamp"
+  fi
+}
+pip_requirements "$req" "$stamp"
 
 # The cluster launcher (python -m posebench_cluster, docs/cluster.md): Dask distributed from its pinned
 # requirements, and python/cluster on the virtualenv's path (a .pth file) rather than in the posebench wheel,
 # which holds no binary for the launcher to drive.
-creq="$here/python/cluster/requirements.txt"
-cstamp="$venv/.cluster-requirements.sha256"
-cwant="$(sha256sum "$creq" | cut -d' ' -f1)"
-if [ ! -f "$cstamp" ] || [ "$(cat "$cstamp")" != "$cwant" ]; then
-  echo "install-deps: installing python/cluster/requirements.txt (Dask distributed)"
-  "$venv/bin/pip" install -q --disable-pip-version-check -r "$creq"
-  echo "$cwant" > "$cstamp"
-fi
+pip_requirements "$here/python/cluster/requirements.txt" "$venv/.cluster-requirements.sha256"
 site="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
 [ "$(cat "$site/posebench-cluster.pth" 2>/dev/null)" = "$here/python/cluster" ] || echo "$here/python/cluster" > "$site/posebench-cluster.pth"
 
@@ -62,17 +60,10 @@ site="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["pu
 # pinned scikit-build-core against Debian's cmake and pybind11 (no build isolation), into build/python
 # (kept, so a rebuild compiles only what changed). Reinstalled only when a source it is built from
 # changed: the C++ core, the peers' adapters and the one harness header the module reads its k cap from.
-breq="$here/python/requirements-build.txt"
-bstamp="$venv/.posebench-build.sha256"
-bwant="$(cat "$breq" | sha256sum | cut -d' ' -f1)"
-if [ ! -f "$bstamp" ] || [ "$(cat "$bstamp")" != "$bwant" ]; then
-  echo "install-deps: installing python/requirements-build.txt"
-  "$venv/bin/pip" install -q --disable-pip-version-check -r "$breq"
-  echo "$bwant" > "$bstamp"
-fi
+pip_requirements "$here/python/requirements-build.txt" "$venv/.posebench-build.sha256"
 pstamp="$venv/.posebench-module.sha256"
 pwant="$(cd "$here" && find pyproject.toml CMakeLists.txt cmake search datasets_tools bench/peers bench/harness/config.h python -type f \
-           -not -path 'python/tests/*' -not -name '*.pyc' | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -d' ' -f1)"
+           -not -path 'python/tests/*' -not -path 'python/cluster/*' -not -name '*.pyc' | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$pstamp" ] || [ "$(cat "$pstamp")" != "$pwant" ]; then
   echo "install-deps: building and installing the posebench Python module (python/)"
   # At most two compile jobs, like `make build` (ninja would start one per core and two more).

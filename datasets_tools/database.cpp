@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -27,6 +28,7 @@
 #include "datasets_tools/joint_map.h"
 #include "datasets_tools/json_input.h"
 #include "datasets_tools/limits.h"
+#include "datasets_tools/motion_matching.h"
 #include "datasets_tools/pose_track.h"
 #include "datasets_tools/sha256.h"
 #include "search/random.h"
@@ -336,7 +338,7 @@ ClipResult process_clip(const SourceClip& src, const DatabaseSpec& spec) {
     r.source_rate = clip.rate_hz();
     r.skipped_lead_in = std::min(family.tpose_frames, clip.frames);
     const PoseTrack track = resample_track(clip, map, spec.rate_hz, r.skipped_lead_in);
-    r.features = track_features(track, spec.features());
+    r.features = spec.motion_matching() ? motion_matching_raw(track) : track_features(track, spec.features());
     for (float v : r.features.data)
       if (!std::isfinite(v)) throw DataError(src.file + ": non-finite feature value after forward kinematics");
     r.source_frame = track.source_frame;
@@ -395,12 +397,16 @@ json DatabaseSpec::to_json() const {
               {"perturbed_queries", perturbed_queries},
               {"seed", seed}};
   if (!source_dir.empty()) j["source_dir"] = source_dir;
+  if (feature_kind != "pose") j["features"] = feature_kind;
+  if (!mm_weights.empty()) j["mm_weights"] = mm_weights;
   if (!joint_map.empty()) {
     j["joint_map"] = joint_map;
     j["joint_map_sha256"] = sha256_hex(read_file_capped(joint_map, limits::kMaxJointMapBytes, "joint map"));
   }
   return j;
 }
+
+int DatabaseSpec::dim() const { return motion_matching() ? kMotionMatchingDims : feature_dim(features()); }
 
 std::string DatabaseSpec::hash() const {
   json j = to_json();
@@ -588,6 +594,8 @@ Array2D<float> source_clip_features(const json& manifest, const std::string& rel
                                ? (fs::path(cache_dir()) / "bandai_namco_2" / rel.substr(bandai.size())).string()
                                : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
   const json& opt = manifest.at("options");
+  if (opt.value("features", std::string("pose")) != "pose")
+    throw DataError("streams of a motion-matching database are not built from its clips yet (" + rel + ")");
   const FeatureOptions features{opt.value("position_weight", 1.0), opt.value("velocity_weight", 0.0)};
   const std::string text = read_file_bytes(file);
   if (manifest.contains("joint_map")) {
@@ -653,6 +661,17 @@ void check_spec(const DatabaseSpec& spec) {
     if (n > limits::kMaxQuerySetRows)
       throw DataError("database '" + spec.name + "': " + option + " is " + std::to_string(n) + ", over the limit of " +
                       std::to_string(limits::kMaxQuerySetRows) + " queries (each keeps 100 true neighbours; docs/limits.md)");
+  if (spec.feature_kind != "pose" && spec.feature_kind != "motion-matching")
+    throw DataError("database '" + spec.name + "': unknown feature kind '" + spec.feature_kind +
+                    "' (--features): pose or motion-matching");
+  if (spec.motion_matching()) {
+    motion_matching_layout(spec.mm_weights);  // an unknown block or a bad weight: error now
+    if (spec.velocity_weight > 0 || spec.keyframe_tau > 0)
+      throw DataError("database '" + spec.name + "': --velocities and --keyframes apply to pose features; "
+                      "motion-matching features carry their own velocities and keep every frame");
+  } else if (!spec.mm_weights.empty()) {
+    throw DataError("database '" + spec.name + "': --mm-weight needs --features motion-matching");
+  }
   if (!spec.joint_map.empty() && spec.source_dir.empty())
     throw DataError("database '" + spec.name + "': a joint map (--joint-map " + spec.joint_map +
                     ") is for your own mocap and needs its folder (--from DIR); the built-in datasets map themselves");
@@ -748,6 +767,7 @@ struct Assembly {
   json sources = json::array(), skipped = json::array();
   BuildSummary sum;
   std::int64_t base_at = 0, pool_at = 0;  // rows filled so far
+  std::optional<Normalisation> normalisation;  // motion matching: fitted over the base, applied to every row
 };
 
 void record_skipped(Assembly& a, const std::string& rel, const std::string& error, bool clip) {
@@ -833,6 +853,28 @@ void check_rows(const Assembly& a, const DatabaseSpec& spec, const Holdout& h) {
                          : "the " + std::to_string(sum.clips_heldout) + " held-out clips gave no rows"));
 }
 
+// Motion matching: every block normalised by its spread over the base (motion_matching.h), base and pool alike.
+void normalise_rows(Assembly& a, const DatabaseSpec& spec) {
+  a.normalisation = fit_normalisation(a.db.features, motion_matching_layout(spec.mm_weights));
+  for (std::int64_t i = 0; i < a.db.features.rows; ++i) a.normalisation->apply(a.db.features.row(i));
+  for (std::int64_t i = 0; i < a.pool.rows; ++i) a.normalisation->apply(a.pool.row(i));
+}
+
+// Motion matching's perturbed query: a base frame whose desired trajectory a player does not follow exactly,
+// each future position moved by N(0, 0.1 m) per axis and each future direction turned by N(0, 10°)
+// (in raw units, then normalised again).
+void perturb_trajectory(float* row, const Normalisation& z, Rng& rng) {
+  constexpr double kPositionSigma = 0.1, kDirectionSigma = 10.0 * 3.14159265358979323846 / 180.0;
+  const auto raw = [&](int c) { return row[c] / z.factor[c] + z.mean[c]; };
+  const auto set = [&](int c, double v) { row[c] = static_cast<float>((v - z.mean[c]) * z.factor[c]); };
+  for (int c = 15; c < 21; ++c) set(c, raw(c) + kPositionSigma * rng.normal());
+  for (int c = 21; c < 27; c += 2) {
+    const double x = raw(c), y = raw(c + 1), t = kDirectionSigma * rng.normal();
+    set(c, std::cos(t) * x - std::sin(t) * y);
+    set(c + 1, std::sin(t) * x + std::cos(t) * y);
+  }
+}
+
 // A seeded subsample of the held-out pool.
 QuerySet heldout_set(const Assembly& a, const DatabaseSpec& spec, const ExactKnn& knn) {
   const std::int64_t d = a.pool.cols;
@@ -852,7 +894,8 @@ QuerySet heldout_set(const Assembly& a, const DatabaseSpec& spec, const ExactKnn
 }
 
 // Seeded base poses with Gaussian noise on the position columns.
-QuerySet perturbed_set(const PoseDatabase& db, const DatabaseSpec& spec, const ExactKnn& knn) {
+QuerySet perturbed_set(const PoseDatabase& db, const DatabaseSpec& spec, const ExactKnn& knn,
+                       const std::optional<Normalisation>& z) {
   const std::int64_t d = db.dim();
   Rng rng(spec.seed ^ 0x7065727475726bULL);  // "perturb"
   const std::int64_t m = spec.perturbed_queries;
@@ -862,10 +905,18 @@ QuerySet perturbed_set(const PoseDatabase& db, const DatabaseSpec& spec, const E
   for (std::int64_t i = 0; i < m; ++i) {
     const std::int64_t src = static_cast<std::int64_t>(rng.below(static_cast<std::uint64_t>(db.size())));
     std::copy(db.features.row(src), db.features.row(src) + d, q.row(i));
-    for (int c = 0; c < kPositionDims; ++c) q(i, c) += static_cast<float>(sigma * rng.normal());
+    if (z) perturb_trajectory(q.row(i), *z, rng);
+    else
+      for (int c = 0; c < kPositionDims; ++c) q(i, c) += static_cast<float>(sigma * rng.normal());
     f(i, 0) = db.frames(src, 0);
     f(i, 1) = db.frames(src, 1);
   }
+  if (z)
+    return make_query_set("perturbed", std::move(q), std::move(f), db.view(), knn,
+        {{"seed", spec.seed}, {"trajectory_sigma_m", 0.1}, {"direction_sigma_deg", 10.0},
+         {"description", "base frames whose desired trajectory is perturbed as a player's: each future position "
+                         "by N(0, 0.1 m) per axis, each future direction turned by N(0, 10 deg); frames.npy names "
+                         "the base frame"}});
   return make_query_set("perturbed", std::move(q), std::move(f), db.view(), knn,
       {{"seed", spec.seed}, {"sigma", spec.perturb_sigma},
        {"description", "base poses plus Gaussian noise of sigma metres on each position column (velocity columns "
@@ -876,11 +927,11 @@ void add_query_sets(Assembly& a, const DatabaseSpec& spec, const ExactKnn& knn, 
   if (progress)
     progress(fmt("base %.0f rows x %.0f; computing exact ground truth (k = 100)", double(a.sum.base_rows), a.sum.dim));
   if (spec.holdout_every > 0 && spec.heldout_queries > 0) a.db.query_sets.emplace("heldout", heldout_set(a, spec, knn));
-  if (spec.perturbed_queries > 0) a.db.query_sets.emplace("perturbed", perturbed_set(a.db, spec, knn));
+  if (spec.perturbed_queries > 0) a.db.query_sets.emplace("perturbed", perturbed_set(a.db, spec, knn, a.normalisation));
 }
 
 json make_manifest(const DatabaseSpec& spec, const std::string& data_dir, const Inputs& in, const Assembly& a) {
-  const FeatureLayout layout = feature_layout(spec.features());
+  const FeatureLayout layout = spec.motion_matching() ? motion_matching_layout(spec.mm_weights) : feature_layout(spec.features());
   json blocks = json::array();
   for (const auto& b : layout.blocks)
     blocks.push_back({{"name", b.name}, {"offset", b.offset}, {"size", b.size}, {"weight", b.weight}, {"units", b.units}});
@@ -890,7 +941,7 @@ json make_manifest(const DatabaseSpec& spec, const std::string& data_dir, const 
   for (const auto& s : a.sources)
     if (s["role"] == "base") base_resampled += s["frames_resampled"].get<std::int64_t>();
   const BuildSummary& sum = a.sum;
-  return {{"schema_version", kDatabaseSchemaVersion},
+  json m = {{"schema_version", kDatabaseSchemaVersion},
           {"kind", "pose-database"},
           {"dataset", spec.name},
           {"joints", joints},
@@ -916,6 +967,15 @@ json make_manifest(const DatabaseSpec& spec, const std::string& data_dir, const 
            {{"clips_total", sum.clips_total}, {"clips_base", sum.clips_base}, {"clips_heldout", sum.clips_heldout},
             {"clips_skipped", sum.clips_skipped}, {"source_frames", sum.source_frames},
             {"resampled_frames", sum.resampled_frames}}}};
+  if (a.normalisation) {
+    m["feature_kind"] = "motion-matching";
+    m["feature"] = "motion-matching features (Holden's blocks: feet positions and velocities, hip velocity, the "
+                   "root's trajectory and facing 1/3, 2/3 and 1 s ahead), in the body-aligned frame, each block "
+                   "normalised over the base and weighted (datasets_tools/motion_matching.h)";
+    m["normalisation"] = a.normalisation->to_json();
+    m["units"] = {{"features", "normalised (block standard deviations x weight)"}, {"time", "s"}, {"up", "+y"}};
+  }
+  return m;
 }
 
 // A base whose rows are all the same (zero variance in every feature) cannot rank anything: every
@@ -945,9 +1005,10 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
   std::vector<ClipResult> results = read_clips(in, spec, clock, progress);
   const Holdout is_heldout = choose_heldout(results, spec);
   keep_keyframes(results, spec, is_heldout);
-  Assembly a = assemble(in, results, is_heldout, feature_dim(spec.features()));
+  Assembly a = assemble(in, results, is_heldout, spec.dim());
   a.sum.path = out_path;
   check_rows(a, spec, is_heldout);
+  if (spec.motion_matching()) normalise_rows(a, spec);
   check_variance(a.db.features, spec);
   add_query_sets(a, spec, exact_knn, progress);
   a.db.manifest = make_manifest(spec, root, in, a);

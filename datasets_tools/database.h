@@ -66,8 +66,15 @@ struct DatabaseSpec {
   int heldout_queries = 1000;    ///< at most this many heldout frames (seeded subsample)
   int perturbed_queries = 1000;
   std::uint64_t seed = 1;
+  /// "pose" (the seed's 16 joints, features.h) or "motion-matching" (Holden's 27 columns, normalised over
+  /// the base: motion_matching.h); only "pose" is recorded when it is the default, so specs hash as before.
+  std::string feature_kind = "pose";
+  std::map<std::string, double> mm_weights;  ///< motion-matching block weights over Holden's defaults
 
   FeatureOptions features() const { return {position_weight, velocity_weight}; }
+  bool motion_matching() const { return feature_kind == "motion-matching"; }
+  /// Columns per row: feature_dim(features()) for pose features, 27 for motion matching.
+  int dim() const;
   /// source_dir, joint_map and the map's sha256 appear only when set, so built-in specs hash as before.
   /// Reads the joint-map file (DataError naming it when unreadable).
   nlohmann::json to_json() const;

@@ -3,6 +3,7 @@
 // clip reported and skipped, the cache rebuilt only when a source changes, and missing-data errors.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <algorithm>
@@ -267,6 +268,75 @@ TEST(TinyDatabase, DeterministicAndOptionsChangeTheRows) {
   const std::int64_t resampled = dc.manifest["keyframes"]["total_base_resampled"];
   EXPECT_LT(dc.size(), resampled);  // keyframes dropped rows
   EXPECT_GT(resampled, 2 * da.size() - 50);  // 60 Hz has about twice the 30 Hz rows
+}
+
+// Motion-matching features over the tiny data: 27 columns laid out as the manifest says, every block
+// normalised so that its spread over the base (the square root of its columns' mean variance) is its
+// weight, and the queries normalised with the base's statistics (the perturbed set moves only the
+// trajectory blocks of base frames).
+TEST(TinyDatabase, MotionMatchingFeaturesAreNormalisedPerBlockToTheirWeights) {
+  DatabaseSpec spec;
+  spec.name = "tiny";
+  spec.rate_hz = 60;
+  spec.feature_kind = "motion-matching";
+  spec.mm_weights = {{"trajectory_directions", 2.0}};
+  const fs::path out = scratch("mm");
+  build_database(spec, data_dir(), out.string(), search::exact_knn);
+  const PoseDatabase db = load_database(out.string());
+  ASSERT_EQ(db.dim(), 27);
+  const auto& layout = db.manifest.at("feature_layout");
+  ASSERT_EQ(layout.size(), 5u);
+  const std::map<std::string, double> weights = {{"foot_positions", 0.75}, {"foot_velocities", 1.0}, {"hip_velocity", 1.0},
+                                                 {"trajectory_positions", 1.0}, {"trajectory_directions", 2.0}};
+  int offset = 0;
+  for (const auto& b : layout) {
+    EXPECT_EQ(b.at("offset").get<int>(), offset);
+    offset += b.at("size").get<int>();
+    const double w = b.at("weight").get<double>();
+    EXPECT_DOUBLE_EQ(w, weights.at(b.at("name").get<std::string>()));
+    double mean_var = 0;
+    for (int c = b.at("offset").get<int>(); c < offset; ++c) {
+      double m = 0, v = 0;
+      for (std::int64_t i = 0; i < db.size(); ++i) m += db.features(i, c);
+      m /= static_cast<double>(db.size());
+      for (std::int64_t i = 0; i < db.size(); ++i) v += (db.features(i, c) - m) * (db.features(i, c) - m);
+      EXPECT_NEAR(m, 0.0, 1e-3) << b.at("name") << " column " << c;
+      mean_var += v / static_cast<double>(db.size()) / b.at("size").get<int>();
+    }
+    EXPECT_NEAR(std::sqrt(mean_var), w, 1e-3 * w) << b.at("name");
+  }
+  EXPECT_EQ(offset, 27);
+  ASSERT_TRUE(db.manifest.contains("normalisation"));
+  EXPECT_EQ(db.manifest["normalisation"]["mean"].size(), 27u);
+  // A perturbed query is its base frame with the trajectory moved: feet and hip columns unchanged.
+  const QuerySet& p = db.query_set("perturbed");
+  for (std::int64_t i = 0; i < 20; ++i) {
+    // frames.npy names the source frame nearest each row, which several 60 Hz rows of a slower clip share:
+    // the base row is the one of those whose feet and hip columns the query holds exactly.
+    const std::int64_t src = [&] {
+      for (std::int64_t r = 0; r < db.size(); ++r)
+        if (db.frames(r, 0) == p.frames(i, 0) && db.frames(r, 1) == p.frames(i, 1) &&
+            std::equal(db.features.row(r), db.features.row(r) + 15, p.queries.row(i)))
+          return r;
+      return std::int64_t(-1);
+    }();
+    ASSERT_GE(src, 0) << "perturbed query " << i << " changed its feet or hip columns";
+    float moved = 0;
+    for (int c = 15; c < 27; ++c) moved += std::abs(p.queries(i, c) - db.features(src, c));
+    EXPECT_GT(moved, 0.f) << i;
+  }
+  EXPECT_TRUE(db.query_sets.count("heldout"));
+  // Bad options are refused before any work.
+  DatabaseSpec bad = spec;
+  bad.mm_weights = {{"no_such_block", 1.0}};
+  EXPECT_THROW(build_database(bad, data_dir(), scratch("mm_bad").string(), search::exact_knn), DataError);
+  bad = spec;
+  bad.velocity_weight = 0.1;
+  EXPECT_THROW(build_database(bad, data_dir(), scratch("mm_bad").string(), search::exact_knn), DataError);
+  bad = DatabaseSpec{};
+  bad.mm_weights = {{"hip_velocity", 1.0}};
+  EXPECT_THROW(build_database(bad, data_dir(), scratch("mm_bad").string(), search::exact_knn), DataError);
+  EXPECT_NE(spec.hash(), DatabaseSpec{}.hash());
 }
 
 TEST(TinyDatabase, DeepMimicClipsMapWithAHeadAboveTheNeck) {

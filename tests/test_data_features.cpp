@@ -7,6 +7,7 @@
 
 #include "datasets_tools/features.h"
 #include "datasets_tools/joint_map.h"
+#include "datasets_tools/motion_matching.h"
 #include "datasets_tools/pose_track.h"
 
 using namespace posebench::data;
@@ -181,4 +182,79 @@ TEST(Resample, UpsamplingSlerpsAndKeepsBoneLengths) {
     EXPECT_NEAR((t.positions[k][kLWrist] - want).norm(), 0, 1e-12) << k;
   }
   EXPECT_THROW(resample_track(c, identity_map(), 40.0, 4), DataError);  // one frame left after the skip
+}
+
+// A walk along +Z at 1.5 m/s, facing +Z, at 60 Hz for 2 s: root at (0, 1, 1.5 t), hips and shoulders
+// across x (the left side at +x), the ankles swinging 0.2 sin(2 pi t) m ahead of and behind the root.
+namespace {
+PoseTrack walk_track(double yaw = 0.0, const Eigen::Vector3d& offset = Eigen::Vector3d::Zero()) {
+  PoseTrack t;
+  t.dt = 1.0 / 60.0;
+  for (int f = 0; f < 120; ++f) {
+    const double time = f * t.dt, z = 1.5 * time, swing = 0.2 * std::sin(2 * M_PI * time);
+    Pose p;
+    for (auto& j : p) j = Eigen::Vector3d(0, 1, z);
+    p[kLHip] = {0.1, 1, z};
+    p[kRHip] = {-0.1, 1, z};
+    p[kLShoulder] = {0.2, 1.4, z};
+    p[kRShoulder] = {-0.2, 1.4, z};
+    p[kLAnkle] = {0.1, 0.05, z + swing};
+    p[kRAnkle] = {-0.1, 0.05, z - swing};
+    t.positions.push_back(transform(p, yaw, offset));
+  }
+  return t;
+}
+}  // namespace
+
+TEST(MotionMatching, AHandMadeWalkGivesKnownFeaturesInAnyPlacement) {
+  const Array2D<float> f = motion_matching_raw(walk_track());
+  ASSERT_EQ(f.cols, kMotionMatchingDims);
+  ASSERT_EQ(f.rows, 120);
+  const double dt = 1.0 / 60.0;
+  const int t = 10;
+  const double swing = 0.2 * std::sin(2 * M_PI * t * dt), swing_before = 0.2 * std::sin(2 * M_PI * (t - 1) * dt);
+  const double expected[27] = {
+      0.1, 0.05, swing, -0.1, 0.05, -swing,                                       // feet positions
+      0, 0, 1.5 + (swing - swing_before) / dt, 0, 0, 1.5 - (swing - swing_before) / dt,  // feet velocities
+      0, 0, 1.5,                                                                   // hip velocity
+      0, 0.5, 0, 1.0, 0, 1.5,                                                      // 20, 40, 60 frames ahead
+      0, 1, 0, 1, 0, 1};                                                           // facing +Z throughout
+  for (int c = 0; c < 27; ++c) EXPECT_NEAR(f(t, c), expected[c], 1e-4) << "column " << c;
+  // Near the clip's end the future is clamped at its last frame (119): 19, 19 and 19 frames ahead.
+  for (int c : {16, 18, 20}) EXPECT_NEAR(f(100, c), 1.5 * 19 * dt, 1e-4) << "column " << c;
+  // The same walk turned and moved anywhere gives the same features (the body-aligned frame).
+  const Array2D<float> g = motion_matching_raw(walk_track(1.1, {3, 0, -2}));
+  for (std::int64_t i = 0; i < f.rows; ++i)
+    for (int c = 0; c < 27; ++c) ASSERT_NEAR(g(i, c), f(i, c), 1e-4) << i << " " << c;
+}
+
+TEST(MotionMatching, EachBlockIsScaledByItsWeightOverItsMeanVarianceAndBadWeightsAreRefused) {
+  // Three rows; in the foot-positions block only column 0 varies (1, 2, 3): its variance 2/3, the block's
+  // mean variance (2/3) / 6 = 1/9, its standard deviation 1/3, so the factor is 0.75 / (1/3) = 2.25.
+  Array2D<float> raw(3, 27);
+  for (std::int64_t i = 0; i < 3; ++i)
+    for (int c = 0; c < 27; ++c) raw(i, c) = static_cast<float>(c == 0 ? i + 1 : c < 6 ? 0 : (i == 1 ? c + 1 : 0));
+  const FeatureLayout layout = motion_matching_layout({});
+  const Normalisation z = fit_normalisation(raw, layout);
+  EXPECT_FLOAT_EQ(z.mean[0], 2.0f);
+  EXPECT_FLOAT_EQ(z.factor[0], 2.25f);
+  EXPECT_FLOAT_EQ(z.factor[5], 2.25f);  // one factor per block
+  // Hip velocity block (columns 12-14): values (0, c+1, 0), variance 2 (c+1)^2 / 9 each.
+  double mean_var = 0;
+  for (int c = 12; c < 15; ++c) mean_var += 2.0 * (c + 1) * (c + 1) / 9.0 / 3.0;
+  EXPECT_NEAR(z.factor[12], 1.0 / std::sqrt(mean_var), 1e-6);
+  std::vector<float> row(raw.row(0), raw.row(0) + 27);
+  z.apply(row.data());
+  EXPECT_FLOAT_EQ(row[0], -2.25f);
+  EXPECT_EQ(motion_matching_layout({{"hip_velocity", 3.0}}).blocks[2].weight, 3.0);
+  EXPECT_THROW(motion_matching_layout({{"feet", 1.0}}), DataError);
+  EXPECT_THROW(motion_matching_layout({{"hip_velocity", 0.0}}), DataError);
+  EXPECT_THROW(motion_matching_layout({{"hip_velocity", std::nan("")}}), DataError);
+  Array2D<float> still(4, 27);  // no variance anywhere: refused, naming the block
+  try {
+    fit_normalisation(still, layout);
+    ADD_FAILURE() << "a block without variance was normalised";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("foot_positions"), std::string::npos) << e.what();
+  }
 }

@@ -260,12 +260,26 @@ struct BuildArgs {
   std::string joint_map;
   std::string out;
   bool force = false;
+  std::vector<std::string> mm_weights;  // --mm-weight BLOCK=W
   data::DatabaseSpec spec;
 };
 
 void build_command(const BuildArgs& a) {
   data::DatabaseSpec spec = a.spec;
   spec.name = a.name;
+  for (const auto& w : a.mm_weights) {
+    const auto eq = w.find('=');
+    double v = 0;
+    try {
+      if (eq == std::string::npos) throw std::invalid_argument("");
+      std::size_t used = 0;
+      v = std::stod(w.substr(eq + 1), &used);
+      if (used != w.size() - eq - 1) throw std::invalid_argument("");
+    } catch (const std::exception&) {
+      throw cli::UsageError("--mm-weight '" + w + "': expected BLOCK=WEIGHT, e.g. trajectory_directions=1.5");
+    }
+    spec.mm_weights[w.substr(0, eq)] = v;
+  }
   if (!a.from.empty()) spec.source_dir = fs::absolute(a.from).lexically_normal().string();
   if (!a.joint_map.empty()) spec.joint_map = fs::absolute(a.joint_map).lexically_normal().string();
   // Your own mocap needs no data directory.
@@ -354,6 +368,16 @@ POSEBENCH_REGISTER_COMMAND(10, [](CLI::App& app) {
       ->capture_default_str()->check(CLI::NonNegativeNumber);
   build->add_option("--perturbed-queries", args->spec.perturbed_queries, "number of perturbed queries")
       ->capture_default_str()->check(CLI::NonNegativeNumber);
+  build->add_option("--features", args->spec.feature_kind,
+                    "pose: the 16 root-aligned joint positions (d = 48); motion-matching: Holden's 27 columns (feet "
+                    "positions and velocities, hip velocity, trajectory 1/3, 2/3, 1 s ahead), each block normalised "
+                    "over the base and weighted (docs/data.md)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"pose", "motion-matching"}));
+  build->add_option("--mm-weight", args->mm_weights,
+                    "with --features motion-matching: a block's weight (repeatable), e.g. foot_positions=0.75; blocks: "
+                    "foot_positions, foot_velocities, hip_velocity, trajectory_positions, trajectory_directions")
+      ->type_name("BLOCK=W");
   build->add_flag("--force", args->force, "rebuild even if an up-to-date database is in the cache");
   build->callback([args] { build_command(*args); });
 });

@@ -25,9 +25,23 @@ data::DatabaseSpec database_spec(const std::string& name, const nlohmann::json& 
                                          "holdout_every", "perturb_sigma",  "heldout_queries", "perturbed_queries",
                                          "seed"};
   for (const auto& [key, v] : build.items()) {
+    if (key == "features") {  // "pose" or "motion-matching" (datasets_tools/motion_matching.h)
+      if (!v.is_string()) throw ConfigError(where + ".features: expected \"pose\" or \"motion-matching\", got " + v.dump());
+      s.feature_kind = v.get<std::string>();
+      continue;
+    }
+    if (key == "mm_weights") {  // {"block": weight}, over Holden's defaults
+      if (!v.is_object()) throw ConfigError(where + ".mm_weights: expected an object of block weights, got " + v.dump());
+      for (const auto& [block, w] : v.items()) {
+        if (!w.is_number()) throw ConfigError(where + ".mm_weights." + block + ": expected a number, got " + w.dump());
+        s.mm_weights[block] = w.get<double>();
+      }
+      continue;
+    }
     if (std::find(keys.begin(), keys.end(), key) == keys.end()) {
       std::string list;
       for (const auto& k : keys) list += (list.empty() ? "" : ", ") + k;
+      list += ", features, mm_weights";
       throw ConfigError(where + ": unknown database build option '" + key + "'; valid options: " + list);
     }
     const bool integer_key = key == "holdout_every" || key == "heldout_queries" || key == "perturbed_queries" ||
