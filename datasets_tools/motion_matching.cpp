@@ -25,7 +25,8 @@ const std::vector<FeatureBlock>& motion_matching_blocks() {
 FeatureLayout motion_matching_layout(const std::map<std::string, double>& weights) {
   FeatureLayout layout;
   layout.blocks = motion_matching_blocks();
-  for (const auto& [name, w] : weights) {
+  for (const auto& [block_name, w] : weights) {
+    const std::string name = block_name;  // a structured binding cannot be captured before C++20 (clang 14)
     auto it = std::find_if(layout.blocks.begin(), layout.blocks.end(), [&](const FeatureBlock& b) { return b.name == name; });
     if (it == layout.blocks.end()) {
       std::string list;
