@@ -611,13 +611,18 @@ TEST_F(Results, ShardsMergeIntoOneFolderThatReportsAndExportsAsCsv) {
   const fs::path merged = root_ / "merged";
   const Result m = posebench({"results", "merge", (root_ / "s0").string(), (root_ / "s1").string(), "--out", merged.string()});
   ASSERT_TRUE(m.ok()) << m.out;
-  // Every file of both shards, byte for byte.
+  // Every file of both shards, byte for byte, but which shard each was (shards/<config>.json): the merged
+  // folder is one sweep.
   int files = 0;
   for (const char* s : {"s0", "s1"})
     for (const auto& e : fs::recursive_directory_iterator(root_ / s)) {
       if (!e.is_regular_file()) continue;
-      ++files;
       const fs::path rel = fs::relative(e.path(), root_ / s);
+      if (*rel.begin() == "shards") {
+        EXPECT_FALSE(fs::exists(merged / rel)) << rel;
+        continue;
+      }
+      ++files;
       ASSERT_TRUE(fs::exists(merged / rel)) << rel;
       EXPECT_EQ(slurp(merged / rel), slurp(e.path())) << rel;
     }
@@ -701,6 +706,11 @@ TEST_F(Results, MergeRefusesDamagedIncompleteRepeatedAndEnclosingShards) {
   EXPECT_EQ(inside.code(), 1) << inside.out;
   EXPECT_NE(inside.out.find("is inside the shard " + s0), std::string::npos) << inside.out;
   EXPECT_FALSE(fs::exists(root_ / "s0" / "merged"));
+
+  // A copy of shard 0 in place of shard 1: both are shard 0, and shard 1 is missing.
+  fs::copy(root_ / "s0", root_ / "s0copy", fs::copy_options::recursive);
+  expect_refused(merge({s0, (root_ / "s0copy").string(), "--out", (root_ / "m").string()}), "are both shard 0 of config 'shards'");
+  fs::remove_all(root_ / "s0copy");
 
   const fs::path partial = root_ / "s1" / "runs" / "tiny__killed.json.partial";
   spit(partial, R"({"phase": "building", "records": []})");

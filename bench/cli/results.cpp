@@ -184,7 +184,13 @@ void check_against(const Seen& first, const std::string& where, const json& run,
 std::string file_sha(const fs::path& p) { return posebench::data::sha256_file(p.string()); }
 
 // What the merged folder will hold, gathered from every shard before anything is written.
+struct ShardMark {  // a shard folder's shards/<config>.json (runner.cpp)
+  std::string where;
+  int index = 0, count = 0, planned = 0;
+};
+
 struct MergePlan {
+  std::map<std::string, std::vector<ShardMark>> shard_marks;       // by config name
   std::vector<Seen> seen;                                          // every run file taken (first of each name)
   std::map<std::string, std::pair<std::string, fs::path>> files;  // relative path -> (sha, source)
   std::vector<std::string> incomplete;
@@ -252,6 +258,31 @@ json take_run_file(MergePlan& plan, const std::string& where, const MergeArgs& a
   return run;
 }
 
+// The shards of each sharded config: one count, every index 0..N-1 once (a shard never given, or given
+// twice, would merge as a smaller or a doubled sweep without a word).
+void check_shard_marks(const MergePlan& plan) {
+  for (const auto& [config, marks] : plan.shard_marks) {
+    std::map<int, std::string> by_index;
+    for (const auto& m : marks) {
+      if (m.count != marks.front().count || m.planned != marks.front().planned)
+        throw std::runtime_error("results merge: " + m.where + " is shard " + std::to_string(m.index) + " of " +
+                                 std::to_string(m.count) + " (" + std::to_string(m.planned) + " runs planned), " +
+                                 marks.front().where + " one of " + std::to_string(marks.front().count) + " (" +
+                                 std::to_string(marks.front().planned) + "): not shards of one sweep of '" + config + "'");
+      if (const auto it = by_index.find(m.index); it != by_index.end())
+        throw std::runtime_error("results merge: " + m.where + " and " + it->second + " are both shard " +
+                                 std::to_string(m.index) + " of config '" + config + "'; give each shard once");
+      by_index[m.index] = m.where;
+    }
+    std::string missing;
+    for (int i = 0; i < marks.front().count; ++i)
+      if (!by_index.count(i)) missing += (missing.empty() ? "" : ", ") + std::to_string(i);
+    if (!missing.empty())
+      throw std::runtime_error("results merge: shard(s) " + missing + " of " + std::to_string(marks.front().count) +
+                               " of config '" + config + "' are missing; give every shard's folder");
+  }
+}
+
 // Every file of every shard; the same relative path twice must hold the same bytes.
 MergePlan plan_merge(const MergeArgs& a) {
   MergePlan plan;
@@ -269,6 +300,12 @@ MergePlan plan_merge(const MergeArgs& a) {
         if (!fs::exists(root / "runs" / rel.stem())) killed.push_back(where);
         continue;  // a progress file: never part of the merged folder
       }
+      if (rel.parent_path() == "shards" && rel.extension() == ".json") {  // which shard: checked below, not copied
+        const json m = posebench::bench::read_json(where);
+        plan.shard_marks[m.value("config", std::string())].push_back(
+            {where, m.value("index", -1), m.value("count", 0), m.value("planned", 0)});
+        continue;
+      }
       const bool run_file = rel.parent_path() == "runs" && rel.extension() == ".json";
       if (run_file)
         if (json run = take_run_file(plan, where, a); !run.is_null()) runs.emplace_back(where, std::move(run));
@@ -284,6 +321,7 @@ MergePlan plan_merge(const MergeArgs& a) {
     }
     for (const auto& [where, run] : runs) check_raw_files(run, where, root, plan.files);
   }
+  check_shard_marks(plan);
   if (!killed.empty()) {
     std::string list;
     for (const auto& k : killed) list += (list.empty() ? "" : ", ") + k;

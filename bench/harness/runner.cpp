@@ -3,6 +3,7 @@
 // plan.cpp (configs to runs), measure.cpp (timings), record.cpp (JSON), supervisor.cpp (forks).
 #include "bench/harness/runner.h"
 
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -151,6 +152,17 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
   }
   prepare_results_folder(o.out_dir);
   (void)environment_json();  // computed once here (git, dpkg queries) and inherited by every child
+  if (o.shard_count > 1) {
+    // Which shard of which config this folder holds, so that `results merge` can tell a missing shard
+    // (run files alone cannot: a shard may hold no run at all). Not copied into a merged folder.
+    std::string name;
+    for (char ch : c.name.empty() ? std::string("config") : c.name)
+      name += std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_' ? ch : '_';
+    fs::create_directories(fs::path(o.out_dir) / "shards");
+    write_json_atomic((fs::path(o.out_dir) / "shards" / (name + ".json")).string(),
+                      {{"kind", "run-shard"}, {"config", c.name}, {"index", o.shard_index}, {"count", o.shard_count},
+                       {"planned", sum.planned}});
+  }
 
   std::vector<PlannedRun> todo;
   for (const auto& r : runs) {

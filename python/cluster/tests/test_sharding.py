@@ -41,7 +41,10 @@ def test_four_slurm_array_tasks_merge_into_the_unsharded_run(env, run_config):
         assert indexes and all(i % 4 == task - 10 for i in indexes), listed.stdout
         posebench(env, "run", "--config", root / "c.json", "--out", out, "--shard", "auto", "-q", extra_env=slurm)
         shards.append(out)
+    r = posebench(env, "results", "merge", *shards[:3], "--out", root / "merged-3", check=False)
+    assert r.returncode == 1 and "shard(s) 3 of 4 of config 'shards' are missing" in r.stderr, r.stderr
     posebench(env, "results", "merge", *shards, "--out", root / "merged-slurm", "-q")
+    assert not (root / "merged-slurm" / "shards").exists()  # the merged folder is one sweep
     assert_same_runs(root / "merged-slurm", single)
 
 
