@@ -41,18 +41,6 @@ struct Shard {
   int index = 0;
 };
 
-// The first key whose values differ between two JSON objects ("" when none), as "KEY: A vs B".
-std::string first_difference(const json& a, const json& b) {
-  std::set<std::string> keys;
-  for (const json* side : {&a, &b})
-    for (const auto& [k, v] : side->items()) keys.insert(k);
-  for (const auto& k : keys) {
-    const json va = a.contains(k) ? a[k] : json(), vb = b.contains(k) ? b[k] : json();
-    if (va != vb) return k + ": " + va.dump() + " vs " + vb.dump();
-  }
-  return "";
-}
-
 // Every shard's summary.json read and checked against the first's; returned in shard order 0..N-1.
 std::vector<Shard> load_shards(const std::vector<std::string>& dirs, bool allow_mixed_hardware) {
   std::vector<Shard> shards;
@@ -87,7 +75,7 @@ std::vector<Shard> load_shards(const std::vector<std::string>& dirs, bool allow_
         refuse("the " + what + " of " + first.dir.string() + " and " + s.dir.string() + " conflict (" + diff + ")" +
                hint + "; these shards do not belong to one run");
     };
-    const std::string config_diff = first_difference(first.summary["config"], s.summary["config"]);
+    const std::string config_diff = bench::first_difference(first.summary["config"], s.summary["config"]);
     conflict("configs", config_diff.empty() ? "" : "config." + config_diff,
              config_diff.rfind("latency_us", 0) == 0 || config_diff.rfind("delay_frames", 0) == 0
                  ? ": each shard measured its own search latency; measure once with `posebench transitions ... "
@@ -145,11 +133,14 @@ std::map<std::string, std::vector<fs::path>> trace_files(const fs::path& dir, co
   return out;
 }
 
-std::vector<Scenario> load_scenarios(const std::vector<Shard>& shards, std::size_t n_methods) {
-  const json& config = shards.front().summary["config"];
-  std::vector<std::string> kind_names = config.at("kinds").get<std::vector<std::string>>();
-  const std::vector<pipeline::Scenario> drawn = pipeline::make_scenarios(
-      pipeline::scenario_kinds(kind_names), config.at("scenarios").get<int>(), config.at("seed").get<std::uint64_t>());
+// The run's full draw of scenarios, from its config (the same draw every shard made).
+std::vector<pipeline::Scenario> drawn_scenarios(const json& config) {
+  return pipeline::make_scenarios(pipeline::scenario_kinds(config.at("kinds").get<std::vector<std::string>>()),
+                                  config.at("scenarios").get<int>(), config.at("seed").get<std::uint64_t>());
+}
+
+std::vector<Scenario> load_scenarios(const std::vector<Shard>& shards, const std::vector<pipeline::Scenario>& drawn,
+                                     std::size_t n_methods) {
   const std::size_t count = shards.size();
   std::vector<std::vector<std::string>> ids_of(count);
   for (std::size_t i = 0; i < drawn.size(); ++i) ids_of[i % count].push_back(drawn[i].id);
@@ -195,12 +186,9 @@ std::set<std::string> failure_kinds(const json& record) {
 }
 
 // Per scenario: whether the merged run keeps its traces, by the rule an unsharded run applies as it goes.
-std::vector<bool> traced_in_merge(const std::vector<Shard>& shards, const std::vector<Scenario>& scenarios) {
-  const json& config = shards.front().summary["config"];
+std::vector<bool> traced_in_merge(const std::vector<Shard>& shards, const std::vector<pipeline::Scenario>& drawn,
+                                  const std::vector<Scenario>& scenarios) {
   const int n = shards.front().summary["shard"].value("traces", 0);
-  const std::vector<pipeline::Scenario> drawn = pipeline::make_scenarios(
-      pipeline::scenario_kinds(config.at("kinds").get<std::vector<std::string>>()), config.at("scenarios").get<int>(),
-      config.at("seed").get<std::uint64_t>());
   std::vector<bool> traced = pipeline::traced_scenarios(drawn, n);
   std::set<std::string> shown;
   for (std::size_t i = 0; i < scenarios.size(); ++i) {
@@ -260,8 +248,9 @@ void merge_transitions(const std::vector<std::string>& dirs, const std::string& 
   const std::vector<Shard> shards = load_shards(dirs, allow_mixed_hardware);
   const json& first = shards.front().summary;
   const std::vector<std::string> specs = first["config"].at("methods").get<std::vector<std::string>>();
-  const std::vector<Scenario> scenarios = load_scenarios(shards, specs.size());
-  const std::vector<bool> traced = traced_in_merge(shards, scenarios);
+  const std::vector<pipeline::Scenario> drawn = drawn_scenarios(first["config"]);
+  const std::vector<Scenario> scenarios = load_scenarios(shards, drawn, specs.size());
+  const std::vector<bool> traced = traced_in_merge(shards, drawn, scenarios);
   for (std::size_t i = 0; i < scenarios.size(); ++i)
     if (traced[i] && scenarios[i].traces.size() != specs.size())
       refuse(scenarios[i].shard->dir.string() + "/traces holds " + std::to_string(scenarios[i].traces.size()) +

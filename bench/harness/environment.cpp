@@ -95,21 +95,25 @@ nlohmann::json environment_json() {
   return e;
 }
 
-std::string environment_conflict(const nlohmann::json& a, const nlohmann::json& b, bool allow_mixed_hardware) {
-  const auto counts = [&](const std::string& k) {
-    return k != "hostname" && k != "started_utc" && (!allow_mixed_hardware || (k != "cpu_model" && k != "cores"));
-  };
+std::string first_difference(const nlohmann::json& a, const nlohmann::json& b,
+                             const std::function<bool(const std::string&)>& ignored) {
   const nlohmann::json none;
   for (const nlohmann::json* side : {&a, &b}) {
     if (!side->is_object()) continue;
     for (const auto& [k, v] : side->items()) {
-      if (!counts(k)) continue;
+      if (ignored && ignored(k)) continue;
       const nlohmann::json& va = a.is_object() && a.contains(k) ? a[k] : none;
       const nlohmann::json& vb = b.is_object() && b.contains(k) ? b[k] : none;
       if (va != vb) return k + ": " + va.dump() + " vs " + vb.dump();
     }
   }
   return "";
+}
+
+std::string environment_conflict(const nlohmann::json& a, const nlohmann::json& b, bool allow_mixed_hardware) {
+  return first_difference(a, b, [&](const std::string& k) {
+    return k == "hostname" || k == "started_utc" || (allow_mixed_hardware && (k == "cpu_model" || k == "cores"));
+  });
 }
 
 }  // namespace posebench::bench

@@ -2,6 +2,7 @@
 // versions. Read once per process; cheap to copy.
 #pragma once
 
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -18,5 +19,10 @@ nlohmann::json environment_json();
 /// and cores count unless allow_mixed_hardware (timings of different machines are not comparable).
 /// Used by `posebench results merge` for run and transitions shards alike.
 std::string environment_conflict(const nlohmann::json& a, const nlohmann::json& b, bool allow_mixed_hardware);
+
+/// The first key (in key order, over both objects) whose values differ, as "KEY: A vs B"; "" when none.
+/// Keys for which `ignored` returns true do not count. environment_conflict is this with its ignored keys.
+std::string first_difference(const nlohmann::json& a, const nlohmann::json& b,
+                             const std::function<bool(const std::string&)>& ignored = {});
 
 }  // namespace posebench::bench

@@ -101,18 +101,17 @@ class MmAabbIndex final : public search::Index {
   void search_one(const float* q, int k, std::int64_t* ids, float* dists, SearchStats& local) const {
     const std::int64_t n = base_.rows, d = base_.cols;
     search::detail::TopK top(k);  // squared distances; worst() is +inf until k rows are held
-    const auto limit = [&] { return top.worst(); };
     for (std::int64_t lb = 0; lb * large_ < n; ++lb) {
       ++local.nodes_visited;
-      if (box_bound(q, large_lo_.data() + lb * d, large_hi_.data() + lb * d, d, limit()) >= limit()) continue;
+      if (box_bound(q, large_lo_.data() + lb * d, large_hi_.data() + lb * d, d, top.worst()) >= top.worst()) continue;
       const std::int64_t first_small = lb * (large_ / small_);
       for (std::int64_t sb = first_small; sb < first_small + large_ / small_ && sb * small_ < n; ++sb) {
         ++local.nodes_visited;
-        if (box_bound(q, small_lo_.data() + sb * d, small_hi_.data() + sb * d, d, limit()) >= limit()) continue;
+        if (box_bound(q, small_lo_.data() + sb * d, small_hi_.data() + sb * d, d, top.worst()) >= top.worst()) continue;
         for (std::int64_t i = sb * small_; i < std::min(n, (sb + 1) * small_); ++i) {
           ++local.dist_evals;
           const float* x = base_.row(i);
-          const float worst = limit();
+          const float worst = top.worst();
           float s = 0.f;
           std::int64_t j = 0;
           for (; j < d; ++j) {
