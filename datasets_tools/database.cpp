@@ -594,22 +594,33 @@ Array2D<float> source_clip_features(const json& manifest, const std::string& rel
                                ? (fs::path(cache_dir()) / "bandai_namco_2" / rel.substr(bandai.size())).string()
                                : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
   const json& opt = manifest.at("options");
-  if (opt.value("features", std::string("pose")) != "pose")
-    throw DataError("streams of a motion-matching database are not built from its clips yet (" + rel + ")");
-  const FeatureOptions features{opt.value("position_weight", 1.0), opt.value("velocity_weight", 0.0)};
+  const std::string kind = opt.value("features", std::string("pose"));
+  if (kind != "pose" && kind != "motion-matching")
+    throw DataError(file + ": the database's feature kind '" + kind + "' is unknown to this build");
   const std::string text = read_file_bytes(file);
-  if (manifest.contains("joint_map")) {
-    const JointMapFile m = parse_joint_map_file(manifest["joint_map"].at("map").dump(),
-                                                manifest["joint_map"].value("path", std::string("joint map")));
-    Clip clip = parse_bvh(text, file, {m.family.metres_per_unit});
-    rotate_up_axis_to_y(clip, m.up_axis);
-    const JointMap map = make_joint_map(clip.skeleton, m.family, file);
-    return track_features(resample_track(clip, map, rate_hz, std::min(m.family.tpose_frames, clip.frames)), features);
+  const PoseTrack track = [&] {
+    if (manifest.contains("joint_map")) {
+      const JointMapFile m = parse_joint_map_file(manifest["joint_map"].at("map").dump(),
+                                                  manifest["joint_map"].value("path", std::string("joint map")));
+      Clip clip = parse_bvh(text, file, {m.family.metres_per_unit});
+      rotate_up_axis_to_y(clip, m.up_axis);
+      const JointMap map = make_joint_map(clip.skeleton, m.family, file);
+      return resample_track(clip, map, rate_hz, std::min(m.family.tpose_frames, clip.frames));
+    }
+    const Clip clip = parse_bvh(text, file);
+    const JointMap map = make_joint_map(clip.skeleton, "", file);
+    return resample_track(clip, map, rate_hz, std::min(skeleton_family(map.family).tpose_frames, clip.frames));
+  }();
+  if (kind == "motion-matching") {
+    // The builder's raw features, normalised with the base's statistics, as every query of the database is.
+    if (!manifest.contains("normalisation"))
+      throw DataError(file + ": the motion-matching database's manifest has no normalisation");
+    const Normalisation z = Normalisation::from_json(manifest["normalisation"], "manifest of " + rel);
+    Array2D<float> f = motion_matching_raw(track);
+    for (std::int64_t i = 0; i < f.rows; ++i) z.apply(f.row(i));
+    return f;
   }
-  const Clip clip = parse_bvh(text, file);
-  const JointMap map = make_joint_map(clip.skeleton, "", file);
-  const int skip = std::min(skeleton_family(map.family).tpose_frames, clip.frames);
-  return track_features(resample_track(clip, map, rate_hz, skip), features);
+  return track_features(track, FeatureOptions{opt.value("position_weight", 1.0), opt.value("velocity_weight", 0.0)});
 }
 
 std::string database_cache_path(const DatabaseSpec& spec) {
@@ -865,14 +876,10 @@ void normalise_rows(Assembly& a, const DatabaseSpec& spec) {
 // (in raw units, then normalised again).
 void perturb_trajectory(float* row, const Normalisation& z, Rng& rng) {
   constexpr double kPositionSigma = 0.1, kDirectionSigma = 10.0 * 3.14159265358979323846 / 180.0;
-  const auto raw = [&](int c) { return row[c] / z.factor[c] + z.mean[c]; };
-  const auto set = [&](int c, double v) { row[c] = static_cast<float>((v - z.mean[c]) * z.factor[c]); };
-  for (int c = 15; c < 21; ++c) set(c, raw(c) + kPositionSigma * rng.normal());
-  for (int c = 21; c < 27; c += 2) {
-    const double x = raw(c), y = raw(c + 1), t = kDirectionSigma * rng.normal();
-    set(c, std::cos(t) * x - std::sin(t) * y);
-    set(c + 1, std::sin(t) * x + std::cos(t) * y);
-  }
+  double dpos[6], dangle[3];  // drawn in this order: the perturbed sets of existing databases were
+  for (double& v : dpos) v = kPositionSigma * rng.normal();
+  for (double& v : dangle) v = kDirectionSigma * rng.normal();
+  move_trajectory(row, z, dpos, dangle);
 }
 
 // A seeded subsample of the held-out pool.

@@ -19,6 +19,7 @@
 // Threads: pure functions.
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -46,9 +47,41 @@ struct Normalisation {
   std::vector<float> mean, factor;
   void apply(float* row) const;
   nlohmann::json to_json() const;
+  /// The inverse of to_json (a manifest's "normalisation"); a DataError naming `where` unless it holds
+  /// 27 finite means and 27 finite factors > 0.
+  static Normalisation from_json(const nlohmann::json& j, const std::string& where);
 };
 /// Fitted over `raw` (the base rows). A block without variance (e.g. every clip standing still) is a
 /// DataError naming it: its columns would divide by zero.
 Normalisation fit_normalisation(const Array2D<float>& raw, const FeatureLayout& layout);
+
+/// Moves the desired trajectory of one normalised row: each future position (x, z at 1/3, 2/3 and 1 s) by
+/// `dpos_m[0..5]` metres and each future direction turned by `dangle_rad[0..2]` about +y, in raw units
+/// (then normalised again with `z`). The feet and hip columns are untouched.
+void move_trajectory(float* row, const Normalisation& z, const double* dpos_m, const double* dangle_rad);
+
+/// A player who does not follow the data exactly: the desired trajectory of a query stream is the clip's
+/// own future plus noise, stationary N(0, sigma^2) at every frame in each of the 6 position offsets and 3
+/// direction angles, correlated over `tau_s`:
+///   smooth (default): white noise low-passed twice with time constant tau_s (an Ornstein-Uhlenbeck
+///     process through one more first-order stage), rescaled to sigma. Its frame-to-frame change shrinks
+///     with the frame time, as a stick's desired path does once a game's spring has smoothed it (Holden's
+///     controller drives the desired velocity through a critically damped spring);
+///   rough: the Ornstein-Uhlenbeck process itself, whose changes shrink only with the square root of the
+///     frame time (a jittery stick);
+///   tau_s = 0: every frame drawn afresh (the worst case for a warm start).
+struct TrajectoryNoise {
+  double position_m = 0.1;
+  double direction_deg = 10.0;
+  double tau_s = 0.5;
+  bool smooth = true;
+  std::uint64_t seed = 1;
+  nlohmann::json to_json() const;
+};
+/// Adds `noise` to the time-ordered rows of one clip at `rate_hz` (normalised with `z`), drawn from a
+/// generator seeded by noise.seed and `stream_seed` (e.g. a hash of the clip's path, so a clip's noise does
+/// not depend on which other clips are streamed).
+void add_trajectory_noise(Array2D<float>& rows, const Normalisation& z, double rate_hz, const TrajectoryNoise& noise,
+                          std::uint64_t stream_seed);
 
 }  // namespace posebench::data

@@ -79,6 +79,8 @@ static_assert(kEarlyAxes % 8 == 0, "the scan's head is whole registers of axes")
 // Principal axes the stream's own bounds keep (at least the tree's; at most d). Fewer let many more
 // points through to an exact distance; more cost each block scan more than they prune.
 constexpr int kStreamPcs = 24;
+// Bases of at most this many columns keep every axis (motion-matching features, 27).
+constexpr std::int64_t kAllAxesUpTo = 32;
 // Most axes a stream keeps, more than any pose feature needs: a scan's sum of P squared differences on
 // its integer grid must stay in 32 bits with room for the query's grid positions (grid_dist2).
 constexpr std::size_t kMaxAxes = 512;
@@ -125,7 +127,10 @@ struct StreamBounds {
 // copy would, over more coordinates, and measures on the integer grid (grid_dist2). Groups of kGroup
 // blocks and supergroups of kGroup groups keep their boxes.
 StreamBounds::StreamBounds(MatrixView base, int p) {
-  proj = Projection::fit(base, std::min(std::max(p, kStreamPcs), static_cast<int>(kMaxAxes)), true);
+  // A base of few columns keeps all of them (what the residual carries is left out of the bound, and
+  // the padding to whole registers costs the same); a wide one keeps the principal ones.
+  const int axes = base.cols <= kAllAxesUpTo ? static_cast<int>(base.cols) : std::max(p, kStreamPcs);
+  proj = Projection::fit(base, std::min(axes, static_cast<int>(kMaxAxes)), true);
   // Padded to whole registers with axes of zero width (box [0, 0], query 0: they add nothing).
   P = (proj.p + 7) / 8 * 8;
   const std::size_t Pz = static_cast<std::size_t>(P);

@@ -258,3 +258,111 @@ TEST(MotionMatching, EachBlockIsScaledByItsWeightOverItsMeanVarianceAndBadWeight
     EXPECT_NE(std::string(e.what()).find("foot_positions"), std::string::npos) << e.what();
   }
 }
+
+// The manifest's normalisation reads back as written; a short list, a NaN or a factor <= 0 is refused.
+TEST(MotionMatching, NormalisationReadsBackFromTheManifestAndBadOnesAreRefused) {
+  Normalisation z;
+  for (int c = 0; c < 27; ++c) {
+    z.mean.push_back(0.1f * c);
+    z.factor.push_back(1.0f + c);
+  }
+  const Normalisation back = Normalisation::from_json(z.to_json(), "m");
+  EXPECT_EQ(back.mean, z.mean);
+  EXPECT_EQ(back.factor, z.factor);
+  nlohmann::json j = z.to_json();
+  j["factor"][3] = 0.0;
+  EXPECT_THROW(Normalisation::from_json(j, "m"), DataError);
+  j = z.to_json();
+  j["mean"].erase(j["mean"].begin());
+  EXPECT_THROW(Normalisation::from_json(j, "m"), DataError);
+  j = z.to_json();
+  j["mean"][0] = "x";
+  try {
+    Normalisation::from_json(j, "manifest of clip.bvh");
+    ADD_FAILURE() << "a mean that is not a number was read";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("manifest of clip.bvh: normalisation.mean"), std::string::npos) << e.what();
+  }
+}
+
+namespace {
+// `clips` clips of `frames` rows facing +Z, trajectory positions 0, under an identity normalisation with
+// the noise added; returns the raw position offsets (column 15) and direction angles (columns 21, 22),
+// and checks that the feet and hip columns kept their values.
+struct NoiseSample {
+  std::vector<std::vector<double>> pos, angle;  // per clip, per frame
+};
+NoiseSample sample_noise(const TrajectoryNoise& noise, int clips, int frames) {
+  Normalisation z;
+  z.mean.assign(27, 0.f);
+  z.factor.assign(27, 1.f);
+  NoiseSample out;
+  for (int c = 0; c < clips; ++c) {
+    Array2D<float> rows(frames, 27);
+    for (std::int64_t t = 0; t < rows.rows; ++t) {
+      for (int k = 0; k < 15; ++k) rows(t, k) = 0.25f * k + 0.01f * static_cast<float>(t);
+      for (int k = 21; k < 27; k += 2) rows(t, k + 1) = 1.f;  // facing +Z
+    }
+    const Array2D<float> before = rows;
+    add_trajectory_noise(rows, z, 60.0, noise, 1000 + static_cast<std::uint64_t>(c));
+    std::vector<double> p, a;
+    for (std::int64_t t = 0; t < rows.rows; ++t) {
+      for (int k = 0; k < 15; ++k) EXPECT_EQ(rows(t, k), before(t, k)) << "feet or hip column " << k << " moved";
+      p.push_back(rows(t, 15));
+      a.push_back(std::atan2(rows(t, 21), rows(t, 22)));
+    }
+    out.pos.push_back(std::move(p));
+    out.angle.push_back(std::move(a));
+  }
+  return out;
+}
+double pooled_sd(const std::vector<std::vector<double>>& v) {
+  double s = 0, n = 0;
+  for (const auto& c : v)
+    for (double x : c) s += x * x, n += 1;
+  return std::sqrt(s / n);
+}
+double mean_abs_step(const std::vector<std::vector<double>>& v) {
+  double s = 0, n = 0;
+  for (const auto& c : v)
+    for (std::size_t t = 1; t < c.size(); ++t) s += std::abs(c[t] - c[t - 1]), n += 1;
+  return s / n;
+}
+double lag1_correlation(const std::vector<std::vector<double>>& v) {
+  double xy = 0, xx = 0;
+  for (const auto& c : v)
+    for (std::size_t t = 1; t < c.size(); ++t) xy += c[t] * c[t - 1], xx += c[t - 1] * c[t - 1];
+  return xy / xx;
+}
+}  // namespace
+
+// A player's noise on the desired trajectory: every frame N(0, sigma^2) in each position offset and
+// direction angle (60 clips x 1000 frames at 60 Hz, about 2,000 independent draws per process at
+// tau = 0.5 s: the sample sd is within a few percent), smooth noise changing far less per frame than the
+// Ornstein-Uhlenbeck process of the same sigma and tau, tau = 0 uncorrelated, the feet and hip untouched,
+// and the draws fixed by the seeds.
+TEST(MotionMatching, TrajectoryNoiseHasItsSigmaAtEveryFrameAndItsSmoothness) {
+  TrajectoryNoise smooth;  // 0.1 m, 10 degrees, tau 0.5 s, smooth
+  TrajectoryNoise rough = smooth;
+  rough.smooth = false;
+  TrajectoryNoise iid = smooth;
+  iid.tau_s = 0;
+  const NoiseSample s = sample_noise(smooth, 60, 1000), r = sample_noise(rough, 60, 1000), i = sample_noise(iid, 20, 1000);
+  const double deg = 3.14159265358979323846 / 180.0;
+  for (const NoiseSample* n : {&s, &r, &i}) {
+    EXPECT_NEAR(pooled_sd(n->pos), 0.1, 0.012);
+    EXPECT_NEAR(pooled_sd(n->angle), 10 * deg, 1.2 * deg);
+  }
+  // The first frames are as noisy as the rest (the processes start stationary).
+  std::vector<std::vector<double>> first(1);
+  for (const auto& c : s.pos) first[0].push_back(c[0]);
+  EXPECT_NEAR(pooled_sd(first), 0.1, 0.035);
+  EXPECT_LT(mean_abs_step(s.pos), 0.4 * mean_abs_step(r.pos));
+  EXPECT_GT(lag1_correlation(s.pos), 0.99);
+  EXPECT_GT(lag1_correlation(r.pos), 0.9);
+  EXPECT_LT(std::abs(lag1_correlation(i.pos)), 0.05);
+  // Fixed by the seeds: the same call gives the same rows; another clip seed other rows.
+  const NoiseSample again = sample_noise(smooth, 2, 50);
+  EXPECT_EQ(again.pos[0], sample_noise(smooth, 1, 50).pos[0]);
+  EXPECT_NE(again.pos[0], again.pos[1]);
+}

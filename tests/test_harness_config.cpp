@@ -402,7 +402,7 @@ TEST(HarnessConfig, EveryMethodIsInAMakeBenchConfig) {
     const pb::Config c = pb::load_config(configs + name);
     std::vector<pb::MethodConfig> all = c.methods;
     all.insert(all.end(), c.scaling.methods.begin(), c.scaling.methods.end());
-    all.insert(all.end(), c.streams.methods.begin(), c.streams.methods.end());
+    for (const auto& st : c.streams) all.insert(all.end(), st.methods.begin(), st.methods.end());
     for (const auto& m : all) in.emplace(m.method, name);
   }
   // `posebench transitions` config: a list of specs (which may include the pipeline's own rank(r=R)).

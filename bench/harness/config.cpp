@@ -318,17 +318,17 @@ MethodConfig parse_method(const json& j, const std::string& where) {
 
 std::vector<std::string> StreamsConfig::source_names() const {
   std::vector<std::string> out;
-  for (double r : rates_hz) {
+  const auto at = [&](double r, int every) {
     char buf[64];
-    std::snprintf(buf, sizeof buf, "heldout@%ghz", r);
-    out.push_back(buf);
-  }
+    if (every > 1) std::snprintf(buf, sizeof buf, "@%ghz-every%d", r, every);
+    else std::snprintf(buf, sizeof buf, "@%ghz", r);
+    return std::string(buf);
+  };
+  for (double r : rates_hz)
+    for (int n : intervals) out.push_back("heldout" + at(r, n));
   for (const auto& [by, value] : cross)
-    for (double r : rates_hz) {
-      char buf[64];
-      std::snprintf(buf, sizeof buf, "@%ghz", r);
-      out.push_back("cross-" + by + "-" + value + buf);
-    }
+    for (double r : rates_hz)
+      for (int n : intervals) out.push_back("cross-" + by + "-" + value + at(r, n));
   for (const auto& [name, dir] : folders) out.push_back("folder:" + name);
   return out;
 }
@@ -352,10 +352,56 @@ void parse_section_database(const json& s, const std::string& ws, const std::vec
 
 void parse_streams(const json& s, const std::string& ws, const std::vector<std::string>& known_datasets,
                    StreamsConfig& sc) {
-  check_keys(s, ws, {"enabled", "dataset", "build", "path", "rates_hz", "folders", "max_clips", "baseline",
-                     "kinetic", "repeats", "methods", "cross"});
+  check_keys(s, ws, {"enabled", "name", "dataset", "build", "path", "rates_hz", "intervals", "trajectory_noise",
+                     "folders", "max_clips", "baseline", "kinetic", "repeats", "methods", "cross"});
   sc.enabled = s.value("enabled", true);
   parse_section_database(s, ws, known_datasets, sc);
+  if (s.contains("name")) {
+    sc.name = get_string(s, "name", ws);
+    if (sc.name.empty() || sc.name.find_first_of("/\\ ") != std::string::npos || sc.name.find("__") != std::string::npos)
+      fail(ws + ".name", "a dataset label without '/', spaces or '__' (it names result files)");
+  }
+  if (s.contains("intervals")) {
+    if (!s["intervals"].is_array() || s["intervals"].empty())
+      fail(ws + ".intervals", "expected a list of search intervals in frames, such as [1, 5, 10]");
+    sc.intervals.clear();
+    for (const auto& n : s["intervals"]) {
+      if (!n.is_number_integer() || n.get<std::int64_t>() < 1 || n.get<std::int64_t>() > 1000)
+        fail(ws + ".intervals", "intervals are whole frames in [1, 1000], got " + n.dump());
+      if (std::find(sc.intervals.begin(), sc.intervals.end(), n.get<int>()) != sc.intervals.end())
+        fail(ws + ".intervals", "interval " + n.dump() + " is listed twice");
+      sc.intervals.push_back(n.get<int>());
+    }
+  }
+  const bool motion_matching = sc.build.value("features", std::string("pose")) == "motion-matching";
+  if (motion_matching) sc.trajectory_noise = data::TrajectoryNoise{};
+  if (s.contains("trajectory_noise")) {
+    const json& t = s["trajectory_noise"];
+    const std::string wt = ws + ".trajectory_noise";
+    if (!motion_matching && !(t.is_boolean() && !t.get<bool>()))
+      fail(wt, "trajectory noise applies to motion-matching streams (build.features \"motion-matching\")");
+    if (t.is_boolean()) {
+      if (!t.get<bool>()) sc.trajectory_noise.reset();
+    } else if (t.is_object()) {
+      check_keys(t, wt, {"position_m", "direction_deg", "tau_s", "smooth", "seed"});
+      const auto number = [&](const char* key, double hi, double& out) {
+        if (!t.contains(key)) return;
+        if (!t[key].is_number() || !(t[key].get<double>() >= 0) || t[key].get<double>() > hi)
+          fail(wt + "." + key, "expected a number in [0, " + std::to_string(static_cast<int>(hi)) + "], got " + t[key].dump());
+        out = t[key].get<double>();
+      };
+      number("position_m", 10, sc.trajectory_noise->position_m);
+      number("direction_deg", 180, sc.trajectory_noise->direction_deg);
+      number("tau_s", 60, sc.trajectory_noise->tau_s);
+      sc.trajectory_noise->seed = static_cast<std::uint64_t>(get_int(t, "seed", wt, 0, INT64_MAX, 1));
+      if (t.contains("smooth")) {
+        if (!t["smooth"].is_boolean()) fail(wt + ".smooth", "expected true (a spring-smoothed stick) or false (jittery)");
+        sc.trajectory_noise->smooth = t["smooth"].get<bool>();
+      }
+    } else {
+      fail(wt, "expected false or {\"position_m\", \"direction_deg\", \"tau_s\", \"smooth\", \"seed\"}");
+    }
+  }
   if (s.contains("rates_hz")) {
     if (!s["rates_hz"].is_array()) fail(ws + ".rates_hz", "expected a list of frame rates such as [30, 60, 120]");
     for (const auto& r : s["rates_hz"]) {
@@ -488,8 +534,20 @@ Config parse_config(const json& j, const std::string& file, const std::vector<st
       if (sc.cross.set == sc.query_set) fail(ws + ".cross.set", "the cross set needs a name other than query_set's");
     }
   }
-  if (j.contains("streams")) parse_streams(j["streams"], w + ".streams", known_datasets, c.streams);
-  if (c.datasets.empty() && !c.scaling.enabled && !c.streams.enabled)
+  if (j.contains("streams")) {
+    const json& s = j["streams"];
+    if (!s.is_object() && !(s.is_array() && !s.empty()))
+      fail(w + ".streams", "expected a stream section {\"dataset\": ..., \"rates_hz\": ...} or a non-empty list of them");
+    const bool one = s.is_object();
+    for (std::size_t i = 0; i < (one ? 1 : s.size()); ++i) {
+      StreamsConfig sc;
+      parse_streams(one ? s : s[i], w + ".streams" + (one ? std::string() : "[" + std::to_string(i) + "]"),
+                    known_datasets, sc);
+      c.streams.push_back(std::move(sc));
+    }
+  }
+  if (c.datasets.empty() && !c.scaling.enabled &&
+      std::none_of(c.streams.begin(), c.streams.end(), [](const StreamsConfig& s) { return s.enabled; }))
     fail(w, "no datasets, no scaling and no streams section: nothing to run");
   return c;
 }

@@ -9,10 +9,12 @@
 #include <cstdint>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "bench/harness/config_error.h"
+#include "datasets_tools/motion_matching.h"
 #include "search/registry.h"
 
 namespace posebench::bench {
@@ -94,12 +96,20 @@ struct ScalingConfig {
 
 /// Stream runs (docs/streams.md): each method answers time-ordered query streams through
 /// Index::open_stream, timed beside cold `baseline` search() on the same queries in the same run.
+/// A config holds one section ("streams": {...}) or several ("streams": [{...}, ...]), each over its
+/// own database.
 struct StreamsConfig {
   bool enabled = false;
+  std::string name;                    ///< the runs' dataset label ("bandai-mm"); default: `dataset`
   std::string dataset;                 ///< the base database (e.g. "bandai")
   nlohmann::json build = nlohmann::json::object();
   std::string path;
   std::vector<double> rates_hz;        ///< held-out clips streamed at these rates ("heldout@30hz", ...)
+  /// A search every n-th frame at each rate ("heldout@60hz-every5"; 1 = every frame, named as before).
+  std::vector<int> intervals = {1};
+  /// The player's noise on the desired trajectory (streams.h StreamShape); motion-matching databases
+  /// only, where it is on by default (0.1 m, 10 degrees, smooth over 0.5 s); "trajectory_noise": false turns it off.
+  std::optional<data::TrajectoryNoise> trajectory_noise;
   std::map<std::string, std::string> folders;  ///< name -> DIR with streams/{queries,starts}.npy
   /// Cross splits streamed at every rate: (by, value) = ("style", "exhausted") or ("content", "walk"):
   /// Bandai clips with that style/content streamed over a base without them (streams.h cross_split).
@@ -109,9 +119,10 @@ struct StreamsConfig {
   bool kinetic = true;                 ///< StreamOptions::kinetic
   int repeats = 3;                     ///< cold and stream passes alternate this many times; best mean kept
   std::vector<MethodConfig> methods;   ///< default: kdtree and bbd(eps=0)
-  /// Query-set names of the sources, in order: "heldout@<rate>hz", "cross-<by>-<value>@<rate>hz",
-  /// then "folder:<name>".
+  /// Query-set names of the sources, in order: "heldout@<rate>hz[-every<n>]",
+  /// "cross-<by>-<value>@<rate>hz[-every<n>]", then "folder:<name>".
   std::vector<std::string> source_names() const;
+  const std::string& label() const { return name.empty() ? dataset : name; }
 };
 
 struct Config {
@@ -129,7 +140,7 @@ struct Config {
   std::vector<DatasetConfig> datasets;
   std::vector<MethodConfig> methods;
   ScalingConfig scaling;
-  StreamsConfig streams;
+  std::vector<StreamsConfig> streams;  ///< stream sections, in config order (empty: none)
   /// Saved-index cache folder (docs/harness.md, "Index cache"); "" = off (the default). A leading
   /// "{cache}" stands for the posebench cache ($POSEBENCH_CACHE or ~/.cache/posebench). Not part of
   /// any run's signature: a loaded index answers exactly like the built one it was saved from.

@@ -24,11 +24,15 @@ json signature_json(const PlannedRun& r, const Config& c) {
               {"spec", r.method.canonical_build_spec()}, {"query_sets", r.query_sets},
               {"max_queries", r.max_queries}, {"sweep", sweep},         {"k", c.k},
               {"threads", c.threads},     {"scale_size", r.scale_size}, {"scale_seed", r.scale_seed}};
-  if (r.stream)
-    sig["stream"] = {{"folders", c.streams.folders}, {"cross", c.streams.cross}, {"max_clips", c.streams.max_clips},
-                     {"baseline", c.streams.baseline},
-                     {"kinetic", c.streams.kinetic},
-                     {"repeats", c.streams.repeats}};
+  if (r.stream) {
+    const StreamsConfig& s = c.streams.at(static_cast<std::size_t>(r.stream_section));
+    sig["stream"] = {{"folders", s.folders}, {"cross", s.cross}, {"max_clips", s.max_clips},
+                     {"baseline", s.baseline},
+                     {"kinetic", s.kinetic},
+                     {"repeats", s.repeats}};
+    // Only when set: result folders of pose streams from before intervals and noise existed still resume.
+    if (s.trajectory_noise) sig["stream"]["trajectory_noise"] = s.trajectory_noise->to_json();
+  }
   if (r.cross.enabled) sig["cross"] = r.cross.to_json();  // absent otherwise: older result folders still resume
   if (c.interleave_brute && !r.stream) sig["interleave_brute"] = true;  // likewise
   if (r.source_dataset != r.dataset && r.scale_of.empty()) sig["source"] = r.source_dataset;
@@ -102,17 +106,22 @@ std::vector<PlannedRun> plan_runs(const Config& c) {
         runs.push_back(std::move(r));
       }
   }
-  if (c.streams.enabled)
-    for (const auto& m : c.streams.methods) {
+  for (std::size_t si = 0; si < c.streams.size(); ++si) {
+    const StreamsConfig& s = c.streams[si];
+    if (!s.enabled) continue;
+    for (const auto& m : s.methods) {
       PlannedRun r;
-      r.dataset = r.source_dataset = c.streams.dataset;
-      r.build = c.streams.build;
-      r.path = c.streams.path;
-      r.query_sets = c.streams.source_names();
+      r.dataset = s.label();
+      r.source_dataset = s.dataset;
+      r.build = s.build;
+      r.path = s.path;
+      r.query_sets = s.source_names();  // the intervals are in the names, hence in the signature
       r.method = m;
       r.stream = true;
+      r.stream_section = static_cast<int>(si);
       runs.push_back(std::move(r));
     }
+  }
   std::map<std::string, std::string> stems;
   for (std::size_t i = 0; i < runs.size(); ++i) {
     auto& r = runs[i];

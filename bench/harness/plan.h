@@ -34,6 +34,7 @@ struct PlannedRun {
   std::string cross_from_folder;  ///< located by the parent: the "from" database of a cross set
   MethodConfig method;
   bool stream = false;         ///< a stream run (config "streams"): query_sets name its stream sources
+  int stream_section = -1;     ///< which of Config::streams (stream runs only)
   std::string signature;       ///< what resume compares
 };
 

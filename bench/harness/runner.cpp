@@ -212,7 +212,7 @@ RunSummary run_benchmarks(const Config& c, const RunOptions& o) {
         throw std::runtime_error("dataset '" + r.source_dataset + "': query file '" + file + "' of set '" + name +
                                  "' does not exist");
     if (r.stream)
-      for (const auto& [name, dir] : c.streams.folders)
+      for (const auto& [name, dir] : c.streams.at(static_cast<std::size_t>(r.stream_section)).folders)
         for (const char* f : {"queries.npy", "starts.npy"})
           if (!fs::exists(fs::path(dir) / "streams" / f) && !fs::exists(fs::path(dir) / f))
             throw std::runtime_error("stream folder '" + name + "': " + (fs::path(dir) / "streams" / f).string() +

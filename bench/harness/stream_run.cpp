@@ -23,11 +23,12 @@ using nlohmann::json;
 namespace posebench::bench::detail {
 namespace {
 
-// A source name's parts: "heldout@30hz", "cross-style-exhausted@60hz", "folder:ragdoll".
+// A source name's parts: "heldout@30hz", "cross-style-exhausted@60hz-every5", "folder:ragdoll".
 struct SourceName {
   std::string kind;  // heldout | cross | folder
   std::string by, value, folder;
   double rate = 0;
+  int interval = 1;
 };
 
 SourceName parse_source(const std::string& name) {
@@ -39,6 +40,7 @@ SourceName parse_source(const std::string& name) {
   }
   const auto at = name.find('@');
   s.rate = std::stod(name.substr(at + 1));
+  if (const auto every = name.find("-every", at); every != std::string::npos) s.interval = std::stoi(name.substr(every + 6));
   const std::string head = name.substr(0, at);
   if (head == "heldout") {
     s.kind = "heldout";
@@ -61,13 +63,13 @@ struct BuiltBase {
   nlohmann::json meta = nlohmann::json::object();
 };
 
-void build_base(const PlannedRun& r, const Config& c, BuiltBase& b) {
+void build_base(const PlannedRun& r, const StreamsConfig& sc, BuiltBase& b) {
   build_index(r, b.base, b.built);
-  const search::ParsedSpec bp = search::parse_spec(c.streams.baseline);
+  const search::ParsedSpec bp = search::parse_spec(sc.baseline);
   if (search::canonical_spec(bp.method, bp.build) == r.method.canonical_build_spec()) {
     b.baseline = b.built.index.get();
   } else {
-    b.baseline_owned = search::make_index(c.streams.baseline);
+    b.baseline_owned = search::make_index(sc.baseline);
     b.baseline_owned->build(b.base);
     b.baseline = b.baseline_owned.get();
   }
@@ -84,6 +86,7 @@ fs::path write_stream_raw(const PlannedRun& r, const std::string& source, const 
 void execute_stream_run(const PlannedRun& r, const Config& c, const std::string& db_folder, const std::string& out_dir,
                         const std::string& prefix, bool quiet) {
   const auto t_run = Clock::now();
+  const StreamsConfig& sc = c.streams.at(static_cast<std::size_t>(r.stream_section));
   const std::string result_path = (fs::path(out_dir) / "runs" / (r.stem + ".json")).string();
   json records = json::array();
   json dataset = {{"name", r.dataset}};
@@ -109,7 +112,7 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
     finish(failed_records(r, c, std::string("setup failed: ") + e.what(), records));
     return;
   }
-  const search::ParsedSpec baseline_spec = search::parse_spec(c.streams.baseline);
+  const search::ParsedSpec baseline_spec = search::parse_spec(sc.baseline);
 
   for (const std::string& source : r.query_sets)
     for (const auto& qp_map : r.method.query_sweep) {
@@ -120,13 +123,16 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
       try {
         const SourceName sn = parse_source(source);
         const std::string key = sn.kind == "cross" ? sn.by + "=" + sn.value : "";
+        StreamShape shape;
+        shape.interval = sn.interval;
+        if (sn.kind != "folder") shape.trajectory_noise = sc.trajectory_noise;
         StreamQueries sq;
         if (!bases.count(key)) {
           auto b = std::make_unique<BuiltBase>();
           if (key.empty()) {
             b->base = db.view();
           } else {
-            StreamCrossSplit split = cross_split(db, db_folder, sn.by, sn.value, sn.rate, c.streams.max_clips, source, true);
+            StreamCrossSplit split = cross_split(db, db_folder, sn.by, sn.value, sn.rate, sc.max_clips, source, true, shape);
             b->owned = std::move(split.base);
             b->meta = split.meta;
             b->base = {b->owned.data.data(), b->owned.rows, b->owned.cols};
@@ -135,18 +141,18 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
           partial.update("building " + (key.empty() ? std::string("base") : key), records);
           say("building over " + std::to_string(b->base.rows) + " x " + std::to_string(b->base.cols) +
               (key.empty() ? std::string() : " (cross split " + key + ")"));
-          build_base(r, c, *b);
+          build_base(r, sc, *b);
           bases[key] = std::move(b);
         }
         BuiltBase& bb = *bases.at(key);
         const search::MatrixView base = bb.base;
         if (sq.queries.rows == 0) {
           if (sn.kind == "folder")
-            sq = read_stream_folder(c.streams.folders.at(sn.folder), base.cols, source);
+            sq = read_stream_folder(sc.folders.at(sn.folder), base.cols, source);
           else if (sn.kind == "heldout")
-            sq = heldout_clip_streams(db_folder, sn.rate, c.streams.max_clips, source);
+            sq = heldout_clip_streams(db_folder, sn.rate, sc.max_clips, source, shape);
           else
-            sq = cross_split(db, db_folder, sn.by, sn.value, sn.rate, c.streams.max_clips, source, false).streams;
+            sq = cross_split(db, db_folder, sn.by, sn.value, sn.rate, sc.max_clips, source, false, shape).streams;
         }
         if (sq.queries.cols != base.cols)
           throw std::runtime_error(source + ": stream rows have " + std::to_string(sq.queries.cols) +
@@ -158,12 +164,12 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
         const search::MatrixView qv{sq.queries.data.data(), sq.queries.rows, sq.queries.cols};
         const auto qp = built.index->make_query_params(qp_map);
         search::StreamOptions so;
-        so.kinetic = c.streams.kinetic;
+        so.kinetic = sc.kinetic;
         say("source " + label + ": " + std::to_string(qv.rows) + " queries in " + std::to_string(sq.starts.size()) +
             " streams");
         StreamPass best_cold, best_warm;
         std::int64_t mismatches = 0;
-        for (int rep = 0; rep < c.streams.repeats; ++rep) {
+        for (int rep = 0; rep < sc.repeats; ++rep) {
           StreamPass cold = time_cold(*baseline, qv, c.k, baseline_qp.get());
           StreamPass warm = time_stream(*built.index, qv, sq.starts, c.k, qp.get(), so);
           mismatches = std::max(mismatches, count_mismatches(warm, cold));
@@ -181,17 +187,18 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
         rec["n_query"] = m;
         rec["stream_source"] = sq.meta;
         rec["rate_hz"] = sq.meta.contains("rate_hz") ? sq.meta["rate_hz"] : json(nullptr);
+        rec["interval"] = sn.interval;
         rec["build_s"] = built.build_s;
         rec["index_bytes"] = built.index->memory_bytes();
-        rec["cold_spec"] = c.streams.baseline;
+        rec["cold_spec"] = sc.baseline;
         rec.update(stream_fields(best_warm, best_cold, mismatches, qv, sq.starts, c.k));
         rec.update(stream_cost_json(*built.index, qv, sq.starts, c.k, qp.get(), so, base));  // after the timing
-        rec["kinetic"] = c.streams.kinetic;
-        rec["repeats"] = c.streams.repeats;
+        rec["kinetic"] = sc.kinetic;
+        rec["repeats"] = sc.repeats;
         rec["status"] = "ok";
         char line[256];
         std::snprintf(line, sizeof line, "  %.1f us/query (cold %s %.1f: %.2fx), %.0f%% warm, %s", best_warm.mean_us(),
-                      c.streams.baseline.c_str(), best_cold.mean_us(), rec["speedup_vs_cold"].get<double>(),
+                      sc.baseline.c_str(), best_cold.mean_us(), rec["speedup_vs_cold"].get<double>(),
                       100 * rec["warm_fraction"].get<double>(), mismatches == 0 ? "identical" : "MISMATCH");
         say(line);
       } catch (const std::exception& e) {

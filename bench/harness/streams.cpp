@@ -76,9 +76,35 @@ data::Array2D<float> clip_features(const std::string& rel, const json& manifest,
   return data::source_clip_features(manifest, rel, rate_hz);  // also your own mocap's joint map
 }
 
+// FNV-1a of a clip path: its noise seed, whichever other clips are streamed beside it.
+std::uint64_t path_seed(const std::string& rel) {
+  std::uint64_t h = 0xcbf29ce484222325ULL;
+  for (unsigned char ch : rel) h = (h ^ ch) * 0x100000001b3ULL;
+  return h;
+}
+
+// Every `interval`-th row of a clip's stream, from its first.
+data::Array2D<float> every_nth(data::Array2D<float> f, int interval) {
+  if (interval <= 1) return f;
+  const std::int64_t kept = (f.rows + interval - 1) / interval;
+  for (std::int64_t i = 0; i < kept; ++i)
+    std::copy(f.row(i * interval), f.row(i * interval) + f.cols, f.row(i));
+  f.data.resize(static_cast<std::size_t>(kept * f.cols));
+  f.rows = kept;
+  return f;
+}
+
 // Streams of the clips `paths` (spread: at most max_clips, chosen independently of the rate).
 StreamQueries clip_streams(const std::vector<std::string>& paths, const json& manifest, double rate_hz, int max_clips,
-                           const std::string& name, json meta) {
+                           const std::string& name, json meta, const StreamShape& shape) {
+  if (shape.interval < 1) throw std::runtime_error("stream source '" + name + "': the search interval must be >= 1 frame");
+  std::optional<data::Normalisation> z;
+  if (shape.trajectory_noise) {
+    if (manifest.value("feature_kind", std::string("pose")) != "motion-matching" || !manifest.contains("normalisation"))
+      throw std::runtime_error("stream source '" + name + "': trajectory noise applies to motion-matching databases, "
+                               "and this one holds " + manifest.value("feature_kind", std::string("pose")) + " features");
+    z = data::Normalisation::from_json(manifest["normalisation"], "stream source '" + name + "'");
+  }
   std::vector<std::string> picked;
   const std::size_t take = max_clips > 0 ? std::min<std::size_t>(paths.size(), static_cast<std::size_t>(max_clips)) : paths.size();
   for (std::size_t i = 0; i < take; ++i) picked.push_back(paths[i * paths.size() / take]);
@@ -89,8 +115,10 @@ StreamQueries clip_streams(const std::vector<std::string>& paths, const json& ma
   std::vector<std::string> skipped;
   for (const std::string& rel : picked) {
     try {
-      const data::Array2D<float> f = clip_features(rel, manifest, rate_hz);
+      data::Array2D<float> f = clip_features(rel, manifest, rate_hz);
       if (f.rows == 0) continue;
+      if (z) data::add_trajectory_noise(f, *z, rate_hz, *shape.trajectory_noise, path_seed(rel));
+      f = every_nth(std::move(f), shape.interval);
       d = f.cols;
       out.starts.push_back(n);
       rows.insert(rows.end(), f.data.begin(), f.data.end());
@@ -107,6 +135,9 @@ StreamQueries clip_streams(const std::vector<std::string>& paths, const json& ma
   out.queries.data = std::move(rows);
   check_stream_starts(out.starts, n, name);
   meta["rate_hz"] = rate_hz;
+  meta["interval"] = shape.interval;
+  meta["search_hz"] = rate_hz / shape.interval;
+  if (shape.trajectory_noise) meta["trajectory_noise"] = shape.trajectory_noise->to_json();
   meta["clips"] = out.starts.size();
   meta["clips_skipped"] = skipped;
   meta["database_rate_hz"] = manifest.value("rate_hz", 0.0);
@@ -124,7 +155,7 @@ std::string bandai_label(const std::string& path, const std::string& by) {
 
 StreamCrossSplit cross_split(const data::PoseDatabase& db, const std::string& db_folder, const std::string& by,
                        const std::string& value, double rate_hz, int max_clips, const std::string& name,
-                       bool with_base) {
+                       bool with_base, const StreamShape& shape) {
   if (by != "style" && by != "content")
     throw std::runtime_error("stream source '" + name + "': cross sets are by 'style' or 'content', got '" + by + "'");
   const json manifest = read_manifest(db_folder);
@@ -140,7 +171,7 @@ StreamCrossSplit cross_split(const data::PoseDatabase& db, const std::string& db
     throw std::runtime_error("stream source '" + name + "': no Bandai clip has " + by + " '" + value + "'");
   StreamCrossSplit out;
   out.streams = clip_streams(stream_paths, manifest, rate_hz, max_clips, name,
-                             {{"source", "cross-" + by}, {"held_out", value}, {"clips_with_it", stream_paths.size()}});
+                             {{"source", "cross-" + by}, {"held_out", value}, {"clips_with_it", stream_paths.size()}}, shape);
   if (!with_base) return out;
   // Base: every base row whose clip lacks the value, plus the held-out clips that lack it too (re-read
   // at the database rate), so the base keeps (nearly) the database's size.
@@ -172,7 +203,8 @@ StreamCrossSplit cross_split(const data::PoseDatabase& db, const std::string& db
   return out;
 }
 
-StreamQueries heldout_clip_streams(const std::string& db_folder, double rate_hz, int max_clips, const std::string& name) {
+StreamQueries heldout_clip_streams(const std::string& db_folder, double rate_hz, int max_clips, const std::string& name,
+                                   const StreamShape& shape) {
   if (!(rate_hz > 0)) throw std::runtime_error("stream source '" + name + "': rate must be > 0 Hz");
   const json manifest = read_manifest(db_folder);
   std::vector<std::string> held;
@@ -190,7 +222,7 @@ StreamQueries heldout_clip_streams(const std::string& db_folder, double rate_hz,
                              " has no held-out BVH clip to stream (" + std::to_string(unsupported) + " DeepMimic)");
   return clip_streams(held, manifest, rate_hz, max_clips, name,
                       {{"source", "heldout-clips"}, {"clips_heldout", held.size()},
-                       {"clips_deepmimic_not_streamed", unsupported}});
+                       {"clips_deepmimic_not_streamed", unsupported}}, shape);
 }
 
 double StreamPass::mean_us() const {

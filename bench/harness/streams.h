@@ -17,10 +17,12 @@
 
 #include <cstdint>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "datasets_tools/database.h"
+#include "datasets_tools/motion_matching.h"
 #include "datasets_tools/npy.h"
 #include "search/index.h"
 
@@ -42,12 +44,24 @@ struct StreamQueries {
 /// is missing, has the wrong dtype, the wrong dimension `dim`, or bad starts.
 StreamQueries read_stream_folder(const std::string& dir, std::int64_t dim, const std::string& name);
 
+/// How a clip becomes a stream beyond its rate, as a game searches:
+///   interval: a search every `interval`-th frame at the stream rate (1 = every frame; motion matching
+///     searches every few frames), the first at the clip's first frame;
+///   trajectory_noise: motion-matching databases only (a DataError otherwise): the desired trajectory
+///     is the clip's future plus a player's noise (motion_matching.h's TrajectoryNoise), drawn at the
+///     stream rate before the interval is taken, seeded per clip path.
+struct StreamShape {
+  int interval = 1;
+  std::optional<data::TrajectoryNoise> trajectory_noise;
+};
+
 /// The held-out clips of the database in `db_folder` at `rate_hz`, one stream per clip, in manifest
 /// order. At most `max_clips` clips (0 = all), spread evenly over the held-out clips, chosen
 /// independently of the rate (so every rate streams the same motion). Clips the builder cannot
 /// re-read here (DeepMimic motions) are skipped and counted in meta; none usable is an error.
+/// Pose and motion-matching databases alike (the manifest says which; the rows are the builder's).
 StreamQueries heldout_clip_streams(const std::string& db_folder, double rate_hz, int max_clips,
-                                   const std::string& name);
+                                   const std::string& name, const StreamShape& shape = {});
 
 /// A cross split of a Bandai database for streams (whole clips, unlike data_access.h's CrossSplit of
 /// evenly spaced query rows): every clip
@@ -62,7 +76,7 @@ struct StreamCrossSplit {
 };
 StreamCrossSplit cross_split(const data::PoseDatabase& db, const std::string& db_folder, const std::string& by,
                        const std::string& value, double rate_hz, int max_clips, const std::string& name,
-                       bool with_base);
+                       bool with_base, const StreamShape& shape = {});
 /// The style or content field of a Bandai clip path ("" when the name has another form).
 std::string bandai_label(const std::string& path, const std::string& by);
 
