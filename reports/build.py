@@ -11,7 +11,7 @@ import math
 import os
 
 from . import (answer, durable, fig_accuracy, fig_filmstrip, fig_qps, fig_saved, fig_scaling, fig_stepping, fig_streams,
-               fig_tradeoff, fig_transitions, interactive, metrics, tables, transition_answer)
+               fig_tradeoff, fig_transitions, interactive, metrics, motion_matching, tables, transition_answer)
 from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles, series_order
 from .writers import render_html, render_markdown
@@ -31,7 +31,7 @@ def _json_safe(x):
 # What runs each section's input, for the one line that names the sections not run.
 RUN_BY_SECTION = {
     "accuracy": "make bench", "best": "make bench", "qps": "make bench", "tradeoff": "make bench",
-    "scaling": "make scaling", "streams": "make streams",
+    "scaling": "make scaling", "streams": "make streams", "motion-matching": "make motion-matching",
     "saved": "posebench run --index-cache DIR, twice", "transitions": "make bench",
     "pictures": "make bench (posebench transitions --traces N)",
 }
@@ -150,6 +150,33 @@ def _streams_section(r):
     else:
         blocks.append(r.missing("streams (no ok stream records; `make streams`)"))
     r.add("streams", "Streams: warm-started exact search against frame rate", blocks)
+
+
+def _motion_matching_section(r):
+    """The second workload: our exact methods against the searches games ship, cold and as streams."""
+    names = motion_matching.mm_datasets(r.res)
+    if not names:
+        r.add("motion-matching", "Motion matching: ours against the searches games ship",
+              [r.missing("motion matching (no motion-matching dataset in these results; `make motion-matching`)")])
+        return
+    r.log("report: motion-matching figures")
+    streams = [x for x in r.res.streams if x.get("status", "ok") == "ok" and x.get("dataset") in names]
+    blocks = []
+    for ds in names:
+        said = motion_matching.sentences(r.ok, streams, ds)
+        if said:
+            blocks.append({"type": "text", "text": " ".join(said)})
+        fig = motion_matching.frontier_figure(r.ok, ds, r.out_dir, r.styles)
+        if fig:
+            r.figures.append(fig)
+            blocks += [_fig_block(fig), _tab_block(motion_matching.standing_table(r.ok, ds))]
+        sfig = motion_matching.stream_interval_figure(streams, ds, r.out_dir, r.styles)
+        if sfig:
+            r.figures.append(sfig)
+            blocks.append(_fig_block(sfig))
+    if streams:
+        blocks.append(_tab_block(motion_matching.stream_table(streams, names)))
+    r.add("motion-matching", "Motion matching: ours against the searches games ship", blocks)
 
 
 def _saved_section(r):
@@ -338,7 +365,8 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     base = load_results(baseline_dir) if baseline_dir else None
     _clear_out_dir(out_dir)
     r = _Report(res, out_dir, log)
-    for section in (_accuracy_sections, _tradeoff_section, _scaling_section, _streams_section, _saved_section,
+    for section in (_accuracy_sections, _tradeoff_section, _scaling_section, _streams_section,
+                    _motion_matching_section, _saved_section,
                     _transitions_section, _pictures_section):
         section(r)
     _baseline_section(r, base)

@@ -10,6 +10,7 @@ only. Repeated records of one (method, source, rate) are reduced to their median
 
 from __future__ import annotations
 
+import re
 import statistics
 
 from . import metrics
@@ -30,8 +31,19 @@ def source_dashes(sources, dashes=DASHES):
 
 
 def source_kind(query_set: str) -> str:
-    """'cross-style-exhausted@60hz' -> 'cross-style-exhausted'; 'folder:ragdoll' stays."""
-    return str(query_set).split("@", 1)[0]
+    """'cross-style-exhausted@60hz' -> 'cross-style-exhausted'; 'heldout@60hz-every5' -> 'heldout-every5'
+    (a search every 5th frame is another source than every frame); 'folder:ragdoll' stays."""
+    head, _, rest = str(query_set).partition("@")
+    m = re.search(r"-every(\d+)$", rest)
+    return f"{head}-every{m.group(1)}" if m else head
+
+
+def search_interval(rec) -> int:
+    """Frames between searches of a stream record: its "interval", else its source name's -everyN, else 1."""
+    if isinstance(rec.get("interval"), int) and rec["interval"] >= 1:
+        return rec["interval"]
+    m = re.search(r"-every(\d+)$", str(rec.get("query_set", "")))
+    return int(m.group(1)) if m else 1
 
 
 def stream_rows(records):

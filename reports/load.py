@@ -47,6 +47,7 @@ class Results:
     streams: list[dict] = field(default_factory=list)        # stream records (kind "stream"), ok and failed
     environments: list[dict] = field(default_factory=list)   # one per run file, in file order
     datasets: dict[str, dict] = field(default_factory=dict)  # dataset name -> "dataset" block of a run file
+    feature_kinds: dict[str, str] = field(default_factory=dict)  # dataset name -> "motion-matching" (pose: absent)
     transitions: dict | None = None                          # summary.json contents, or None
     transitions_file: str | None = None
     transitions_sweep: list[dict] = field(default_factory=list)  # every transitions summary read (keyframe-τ figure)
@@ -134,6 +135,19 @@ def _run_file_paths(res: Results) -> list[str]:
     return [os.path.join(folder, n) for n in names]
 
 
+def _feature_kind(doc: dict) -> str | None:
+    """The run's feature kind: its dataset block's feature_kind, else what its signature's build options
+    asked for (run files written before the field); None when neither says."""
+    ds = doc.get("dataset")
+    if isinstance(ds, dict) and isinstance(ds.get("feature_kind"), str):
+        return ds["feature_kind"]
+    try:
+        build = json.loads(doc.get("signature") or "{}").get("build")
+    except (TypeError, ValueError, AttributeError):
+        return None
+    return build.get("features") if isinstance(build, dict) and isinstance(build.get("features"), str) else None
+
+
 def load_runs(res: Results) -> None:
     marker = os.path.join(res.root, MARKER)
     if os.path.isfile(marker):
@@ -166,6 +180,9 @@ def load_runs(res: Results) -> None:
         ds = doc.get("dataset")
         if isinstance(ds, dict) and ds.get("name"):
             res.datasets.setdefault(str(ds["name"]), ds)
+        kind = _feature_kind(doc)
+        if kind and kind != "pose" and isinstance(doc.get("run"), dict) and doc["run"].get("dataset"):
+            res.feature_kinds[str(doc["run"]["dataset"])] = kind
         for i, rec in enumerate(records):
             if not isinstance(rec, dict):
                 res.skipped.append(f"{path}: record {i} is not an object; skipped")
@@ -261,6 +278,8 @@ def load_many(roots) -> Results:
         out.environments += p.environments
         for name, ds in p.datasets.items():
             out.datasets.setdefault(name, ds)
+        for name, kind_of in p.feature_kinds.items():
+            out.feature_kinds.setdefault(name, kind_of)
         out.skipped += p.skipped
         if p.transitions is not None:
             out.transitions_sweep.append(p.transitions)

@@ -90,6 +90,8 @@ nlohmann::json dataset_fingerprint(const data::PoseDatabase& db, const std::stri
   f["dim"] = db.dim();
   f["rate_hz"] = db.manifest.value("rate_hz", 0.0);
   f["features_sha256"] = db.manifest.value("features_sha256", "");
+  // Only when not the seed's pose features, so the fingerprints of pose results stay as they were.
+  if (const std::string kind = db.manifest.value("feature_kind", "pose"); kind != "pose") f["feature_kind"] = kind;
   std::string lines;
   std::int64_t n_sources = 0;
   if (db.manifest.contains("sources") && db.manifest["sources"].is_array()) {

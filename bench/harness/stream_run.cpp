@@ -107,6 +107,7 @@ void execute_stream_run(const PlannedRun& r, const Config& c, const std::string&
     dataset = {{"name", r.dataset}, {"path", db_folder}, {"n", db.size()}, {"dim", db.dim()},
                {"rate_hz", db.manifest.value("rate_hz", 0.0)},
                {"features_sha256", db.manifest.value("features_sha256", "")}};
+    if (const std::string kind = db.manifest.value("feature_kind", "pose"); kind != "pose") dataset["feature_kind"] = kind;
   } catch (const std::exception& e) {
     say(std::string("FAILED during setup: ") + e.what());
     finish(failed_records(r, c, std::string("setup failed: ") + e.what(), records));
