@@ -33,6 +33,15 @@ def mm_datasets(res) -> list[str]:
     return sorted(name for name, kind in res.feature_kinds.items() if kind == "motion-matching")
 
 
+def _name(r) -> str:
+    """Ours by method and query parameters (their build parameters are the registry's defaults here),
+    peers with their full setting (the components and candidates are the point)."""
+    if metrics.is_peer(r):
+        return metrics.setting_label(r)
+    q = metrics.param_text(r.get("query_params") or {})
+    return f"{metrics.series_key(r)}({q})" if q else metrics.series_key(r)
+
+
 def _lat(r) -> float:
     return r.get("latency_us_mean", float("nan"))
 
@@ -74,7 +83,7 @@ def sentences(records, streams, dataset) -> list[str]:
         if ours is None:
             out.append(f"{dataset}, {qs} queries: no exact method of ours ran.")
             continue
-        parts = [f"{dataset}, {qs} queries: our fastest exact method is {metrics.setting_label(ours)} at "
+        parts = [f"{dataset}, {qs} queries: our fastest exact method is {_name(ours)} at "
                  f"{fmt(_lat(ours))} µs"]
         for peer, name in PEERS.items():
             p = c[peer]
@@ -84,7 +93,7 @@ def sentences(records, streams, dataset) -> list[str]:
                 continue
             ratio = _lat(p) / _lat(ours)
             verdict = "meets" if ratio >= TARGETS[peer] else "misses"
-            parts.append(f"{ratio:.1f}× faster than {name} ({metrics.setting_label(p)}, {fmt(_lat(p))} µs, "
+            parts.append(f"{ratio:.1f}× faster than {name} ({_name(p)}, {fmt(_lat(p))} µs, "
                          f"recall {fmt(p.get('recall_at_k'))}; {verdict} the ≥ {TARGETS[peer]:g}× target)")
         out.append("; ".join(parts) + ".")
     every = [s for s in streams if s.get("dataset") == dataset and search_interval(s) == 1
@@ -94,7 +103,7 @@ def sentences(records, streams, dataset) -> list[str]:
         rate = best.get("rate_hz")
         verdict = "meets" if best["speedup_vs_cold"] >= STREAM_TARGET else "misses"
         out.append(f"{dataset}, warm exact stream searching every frame at {fmt(rate)} Hz: "
-                   f"{metrics.setting_label(best)} at {fmt(best.get('latency_us_mean'))} µs against cold kdtree's "
+                   f"{_name(best)} at {fmt(best.get('latency_us_mean'))} µs against cold kdtree's "
                    f"{fmt(best.get('cold_latency_us_mean'))}, {best['speedup_vs_cold']:.2f}× "
                    f"({verdict} the ≥ {STREAM_TARGET:g}× target), "
                    f"{'identical answers' if best.get('identical_to_cold') is True else 'ANSWERS DIFFER'}.")
@@ -182,7 +191,7 @@ def stream_interval_figure(streams, dataset, out_dir, styles: Styles):
     series = {}
     by = {}
     for s in recs:
-        by.setdefault((metrics.setting_label(s), s.get("rate_hz")), {}).setdefault(search_interval(s), []).append(s)
+        by.setdefault((_name(s), s.get("rate_hz")), {}).setdefault(search_interval(s), []).append(s)
     for (label, rate), pts in sorted(by.items(), key=lambda kv: (kv[0][0], str(kv[0][1]))):
         xs = sorted(pts)
         ys = [statistics.median(x["speedup_vs_cold"] for x in pts[i]) for i in xs]
@@ -204,7 +213,7 @@ def stream_interval_figure(streams, dataset, out_dir, styles: Styles):
     ax.minorticks_off()
     ax.set_xlabel("search interval (frames between searches, log)")
     ax.set_ylabel("speed-up over cold kdtree (same run, same queries)")
-    ax.legend(loc="upper right", frameon=False)
+    ax.legend(loc="center right", frameon=False)
     ax.set_title(f"Motion-matching streams on {dataset}: warm exact search against the search interval")
     file = save(fig, out_dir, f"motion_matching_streams_{slug(dataset)}.png")
     return {"id": f"motion-matching-streams:{dataset}", "file": file, "kind": "motion-matching-streams",

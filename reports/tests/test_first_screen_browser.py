@@ -101,7 +101,7 @@ def test_first_screen_holds_the_answer_table_of_every_dataset(browser, built, tm
 
 def test_sections_not_run_appear_only_in_the_collapsed_line(browser, bench_only):
     collapsed = bench_only["result"]["collapsed"]
-    assert {c["id"] for c in collapsed} == {"scaling", "streams", "saved"}
+    assert {c["id"] for c in collapsed} == {"scaling", "streams", "motion-matching", "saved"}
     browser.get((bench_only["out"] / "index.html").resolve().as_uri())
     state = browser.execute_script("""
         const line = document.getElementById('notrun');
