@@ -588,33 +588,35 @@ void write_database(const std::string& path, const PoseDatabase& db) {
   }
 }
 
-Array2D<float> source_clip_features(const json& manifest, const std::string& rel, double rate_hz) {
+PoseTrack source_clip_track(const json& manifest, const std::string& rel, double rate_hz) {
   const std::string bandai = "bandai_namco_2.tar.xz/";
   const std::string file = rel.rfind(bandai, 0) == 0
                                ? (fs::path(cache_dir()) / "bandai_namco_2" / rel.substr(bandai.size())).string()
                                : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
+  const std::string text = read_file_bytes(file);
+  if (manifest.contains("joint_map")) {
+    const JointMapFile m = parse_joint_map_file(manifest["joint_map"].at("map").dump(),
+                                                manifest["joint_map"].value("path", std::string("joint map")));
+    Clip clip = parse_bvh(text, file, {m.family.metres_per_unit});
+    rotate_up_axis_to_y(clip, m.up_axis);
+    const JointMap map = make_joint_map(clip.skeleton, m.family, file);
+    return resample_track(clip, map, rate_hz, std::min(m.family.tpose_frames, clip.frames));
+  }
+  const Clip clip = parse_bvh(text, file);
+  const JointMap map = make_joint_map(clip.skeleton, "", file);
+  return resample_track(clip, map, rate_hz, std::min(skeleton_family(map.family).tpose_frames, clip.frames));
+}
+
+Array2D<float> source_clip_features(const json& manifest, const std::string& rel, double rate_hz) {
   const json& opt = manifest.at("options");
   const std::string kind = opt.value("features", std::string("pose"));
   if (kind != "pose" && kind != "motion-matching")
-    throw DataError(file + ": the database's feature kind '" + kind + "' is unknown to this build");
-  const std::string text = read_file_bytes(file);
-  const PoseTrack track = [&] {
-    if (manifest.contains("joint_map")) {
-      const JointMapFile m = parse_joint_map_file(manifest["joint_map"].at("map").dump(),
-                                                  manifest["joint_map"].value("path", std::string("joint map")));
-      Clip clip = parse_bvh(text, file, {m.family.metres_per_unit});
-      rotate_up_axis_to_y(clip, m.up_axis);
-      const JointMap map = make_joint_map(clip.skeleton, m.family, file);
-      return resample_track(clip, map, rate_hz, std::min(m.family.tpose_frames, clip.frames));
-    }
-    const Clip clip = parse_bvh(text, file);
-    const JointMap map = make_joint_map(clip.skeleton, "", file);
-    return resample_track(clip, map, rate_hz, std::min(skeleton_family(map.family).tpose_frames, clip.frames));
-  }();
+    throw DataError(rel + ": the database's feature kind '" + kind + "' is unknown to this build");
+  const PoseTrack track = source_clip_track(manifest, rel, rate_hz);
   if (kind == "motion-matching") {
     // The builder's raw features, normalised with the base's statistics, as every query of the database is.
     if (!manifest.contains("normalisation"))
-      throw DataError(file + ": the motion-matching database's manifest has no normalisation");
+      throw DataError(rel + ": the motion-matching database's manifest has no normalisation");
     const Normalisation z = Normalisation::from_json(manifest["normalisation"], "manifest of " + rel);
     Array2D<float> f = motion_matching_raw(track);
     for (std::int64_t i = 0; i < f.rows; ++i) z.apply(f.row(i));

@@ -41,6 +41,7 @@
 
 #include "datasets_tools/features.h"
 #include "datasets_tools/npy.h"
+#include "datasets_tools/pose_track.h"
 #include "search/index.h"
 
 namespace posebench::data {
@@ -162,6 +163,8 @@ BuildSummary build_database(const DatabaseSpec& spec, const std::string& data_di
 /// `rate_hz` with the same joint map (the detected family, or the manifest's joint-map file), lead-in
 /// skip, up axis and feature options. Throws DataError naming the file when it cannot be read.
 Array2D<float> source_clip_features(const nlohmann::json& manifest, const std::string& rel, double rate_hz);
+/// The same clip's canonical pose track (the positions those rows are computed from).
+PoseTrack source_clip_track(const nlohmann::json& manifest, const std::string& rel, double rate_hz);
 
 /// cache_dir()/db/<name>-<spec.hash()>
 std::string database_cache_path(const DatabaseSpec& spec);

@@ -104,22 +104,42 @@ TEST_F(Cli, GlobalOptionsAreAcceptedAfterTheSubcommand) {
   EXPECT_NE(bogus.out.find("--bogus"), std::string::npos) << bogus.out;
 }
 
-TEST_F(Cli, DataIsOneCommandWithOneDescriptionOverItsFourSubcommands) {
-  // data.cpp, export.cpp and import.cpp each add to `data` (bench/cli/command.h: data_command): one
-  // command, described once, whatever order the files register in.
+TEST_F(Cli, DataIsOneCommandWithOneDescriptionOverItsFiveSubcommands) {
+  // data.cpp, export.cpp, import.cpp and retarget_report.cpp each add to `data` (bench/cli/command.h:
+  // data_command): one command, described once, whatever order the files register in.
   const Result top = posebench({"--help"});
   const std::string description = "pose databases: list the mocap datasets, build pose databases from them, export and "
-                                  "import them (ann-benchmarks HDF5)";
+                                  "import them (ann-benchmarks HDF5), retarget their clips onto the ragdoll";
   EXPECT_NE(top.out.find(description), std::string::npos) << top.out;
   std::size_t data_lines = 0;
   for (std::size_t at = top.out.find("\n  data "); at != std::string::npos; at = top.out.find("\n  data ", at + 1))
     ++data_lines;
   EXPECT_EQ(data_lines, 1u) << top.out;
   const Result data = posebench({"data", "--help"});
-  for (const char* sub : {"list", "build", "export", "import"})
+  for (const char* sub : {"list", "build", "export", "import", "retarget-report"})
     EXPECT_NE(data.out.find(std::string("\n  ") + sub + " "), std::string::npos) << sub << ": " << data.out;
   const Result none = posebench({"data"});
   EXPECT_NE(none.code(), 0) << "one subcommand is required: " << none.out;
+}
+
+// The retarget report over the tiny data: its five BVH clips (the DeepMimic ones are the character's own),
+// the figures on stdout and in --json; an unknown dataset is refused by name.
+TEST_F(Cli, RetargetReportPrintsAndWritesItsFigures) {
+  const fs::path out = root_ / "retarget.json";
+  const Result r = posebench({"data", "retarget-report", "tiny", "--data", data_, "--json", out.string()});
+  ASSERT_TRUE(r.ok()) << r.out;
+  EXPECT_NE(r.out.find("retarget report: tiny at 30 Hz onto the DeepMimic humanoid, 5 clips (0 skipped)"), std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("planted-ankle slip"), std::string::npos) << r.out;
+  const json j = json::parse(slurp(out));
+  EXPECT_EQ(j["clips"], 5);
+  EXPECT_GT(j["frames"].get<int>(), 500);
+  EXPECT_GT(j["error_median_m"].get<double>(), 0.0);
+  EXPECT_LT(j["error_median_m"].get<double>(), 0.05);
+  EXPECT_LE(j["frames_clamped_fraction"].get<double>(), 0.05);
+  const Result bad = posebench({"data", "retarget-report", "nosuch", "--data", data_});
+  EXPECT_FALSE(bad.ok());
+  EXPECT_NE(bad.out.find("nosuch"), std::string::npos) << bad.out;
 }
 
 // ---------------------------------------------------------------- your own mocap

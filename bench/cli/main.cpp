@@ -29,7 +29,8 @@ CLI::App& data_command(CLI::App& app) {
   } catch (const CLI::OptionNotFound&) {  // not made yet: this caller is the first to add to it
   }
   CLI::App* data = app.add_subcommand("data", "pose databases: list the mocap datasets, build pose databases from "
-                                              "them, export and import them (ann-benchmarks HDF5)");
+                                              "them, export and import them (ann-benchmarks HDF5), retarget their "
+                                              "clips onto the ragdoll");
   data->require_subcommand(1);
   return *data;
 }

@@ -1,0 +1,136 @@
+// Rotation retargeting onto the DeepMimic humanoid (datasets_tools/retarget.h): the character's own motions,
+// taken to canonical positions and retargeted back, come back to those positions; real CMU and Bandai clips
+// of the tiny data stay within the accuracy figures; limits hold; bad input is refused by name.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+
+#include "datasets_tools/bvh.h"
+#include "datasets_tools/data_dir.h"
+#include "datasets_tools/deepmimic.h"
+#include "datasets_tools/joint_map.h"
+#include "datasets_tools/retarget.h"
+
+namespace fs = std::filesystem;
+using namespace posebench::data;
+
+namespace {
+std::string tiny() {
+  try {
+    return (fs::path(resolve_data_dir()) / "tiny").string();
+  } catch (const std::exception&) {
+    return "";
+  }
+}
+double quantile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))];
+}
+PoseTrack bvh_track(const std::string& file, double rate) {
+  const Clip clip = read_bvh(file);
+  const JointMap map = make_joint_map(clip.skeleton, "", file);
+  return resample_track(clip, map, rate, std::min(skeleton_family(map.family).tpose_frames, clip.frames));
+}
+}  // namespace
+
+TEST(Retarget, TheCharactersOwnMotionComesBack) {
+  const std::string dir = tiny();
+  if (dir.empty()) GTEST_SKIP() << "no mocap data";
+  const deepmimic::Character ch = deepmimic::read_character((fs::path(dir) / "deepmimic" / "character_humanoid3d.txt").string());
+  const Clip walk = deepmimic::read_motion((fs::path(dir) / "deepmimic" / "humanoid3d_walk.txt").string(), ch);
+  const PoseTrack track = resample_track(walk, make_joint_map(walk.skeleton, "deepmimic", walk.source), 30, 0);
+  const Retargeted r = retarget_to_character(track, ch, "walk");
+  const RetargetAccuracy acc = retarget_accuracy(track, r);
+  std::vector<double> per[16];
+  for (std::size_t i = 0; i < acc.errors_m.size(); ++i) per[1 + i % 15].push_back(acc.errors_m[i]);
+  for (int j = 1; j < 16; ++j)
+    EXPECT_LT(quantile(per[j], 0.95), 0.02) << canonical_joint_names()[j] << " median " << quantile(per[j], 0.5);
+  EXPECT_NEAR(r.stats.scale, 1.0, 0.01);
+}
+
+namespace {
+const deepmimic::Character& character() {
+  static const deepmimic::Character ch =
+      deepmimic::read_character((fs::path(tiny()) / "deepmimic" / "character_humanoid3d.txt").string());
+  return ch;
+}
+const char* kBvh[] = {"cmu/07_12.bvh", "cmu/09_01.bvh", "cmu/16_01.bvh", "bandai_namco/dataset-2_run_normal_001.bvh",
+                      "bandai_namco/dataset-2_walk_normal_001.bvh"};
+}  // namespace
+
+// The tiny data's real clips: Bandai's within the accuracy figures (observed median 2.3-2.8 cm, p95
+// under 4 cm); every clip's planted ankles slip no more than the source's + 1 cm; the character's limits hold
+// in the written clip (read back as the ragdoll reads it); the ankles' low point sits at the character's
+// standing ankle height even for a source whose floor is 0.87 m below y = 0 (07_12).
+TEST(Retarget, RealClipsStayCloseKeepTheirFeetAndTheLimits) {
+  if (tiny().empty()) GTEST_SKIP() << "no mocap data";
+  const deepmimic::Character& ch = character();
+  for (const char* f : kBvh) {
+    const PoseTrack track = bvh_track((fs::path(tiny()) / f).string(), 30);
+    const Retargeted r = retarget_to_character(track, ch, f);
+    ASSERT_EQ(r.clip.frames, track.size());
+    const RetargetAccuracy acc = retarget_accuracy(track, r);
+    if (std::string(f).rfind("bandai", 0) == 0) {
+      EXPECT_LT(quantile(acc.errors_m, 0.5), 0.03) << f;
+      EXPECT_LT(quantile(acc.errors_m, 0.95), 0.08) << f;
+    }
+    EXPECT_LE(acc.retarget_slip_m, acc.source_slip_m + 0.01) << f;
+    EXPECT_GT(acc.slip_frames_retarget, 0) << f << ": no planted frame at all";
+    for (int t = 0; t < r.clip.frames; ++t) {
+      const deepmimic::JointState js = deepmimic::joint_state(r.clip, t, ch);
+      for (int j = 0; j < ch.size(); ++j) {
+        const auto& jd = ch.joints[j];
+        if (jd.type == deepmimic::JointType::Revolute) {
+          EXPECT_GE(js.angle[j], jd.lim_low[0] - 1e-6) << f << " " << jd.name << " frame " << t;
+          EXPECT_LE(js.angle[j], jd.lim_high[0] + 1e-6) << f << " " << jd.name << " frame " << t;
+        } else if (jd.type == deepmimic::JointType::Spherical) {
+          // Intrinsic x-y-z angles, either of the two sets, within the limits.
+          const Eigen::Matrix3d m = js.rotation[j].toRotationMatrix();
+          const double b = std::asin(std::clamp(m(0, 2), -1.0, 1.0));
+          const double a = std::atan2(-m(1, 2), m(2, 2)), c = std::atan2(-m(0, 1), m(0, 0));
+          const double pi = 3.14159265358979323846;
+          const auto in = [&](double x, int k) { return x >= jd.lim_low[k] - 1e-5 && x <= jd.lim_high[k] + 1e-5; };
+          const bool first = in(a, 0) && in(b, 1) && in(c, 2);
+          const bool second = in(std::remainder(a + pi, 2 * pi), 0) && in(std::remainder(pi - b, 2 * pi), 1) &&
+                              in(std::remainder(c + pi, 2 * pi), 2);
+          EXPECT_TRUE(first || second) << f << " " << jd.name << " frame " << t << " angles " << a << " " << b << " " << c;
+        }
+      }
+    }
+    const PoseTrack back = resample_track(r.clip, make_joint_map(r.clip.skeleton, "deepmimic", f), 30, 0);
+    std::vector<double> lows;
+    for (const auto& p : back.positions) lows.push_back(std::min(p[kLAnkle].y(), p[kRAnkle].y()));
+    EXPECT_NEAR(quantile(lows, 0.05), 0.05, 0.02) << f << ": the feet are not on the ground";
+  }
+}
+
+// A source twice as large retargets to the same joint rotations (only its scale differs), and bad input
+// is refused by name.
+TEST(Retarget, SizeDoesNotMatterAndBadInputIsRefused) {
+  if (tiny().empty()) GTEST_SKIP() << "no mocap data";
+  const deepmimic::Character& ch = character();
+  PoseTrack track = bvh_track((fs::path(tiny()) / kBvh[4]).string(), 30);
+  const Retargeted a = retarget_to_character(track, ch, "a");
+  PoseTrack big = track;
+  for (auto& p : big.positions)
+    for (auto& v : p) v *= 2.0;
+  const Retargeted b = retarget_to_character(big, ch, "b");
+  EXPECT_NEAR(b.stats.scale, a.stats.scale / 2, 1e-9);
+  for (std::size_t i = 0; i < a.clip.local_rotation.size(); ++i)
+    ASSERT_LT(a.clip.local_rotation[i].angularDistance(b.clip.local_rotation[i]), 1e-6) << i;
+  PoseTrack one = track;
+  one.positions.resize(1);
+  EXPECT_THROW(retarget_to_character(one, ch, "one"), DataError);
+  PoseTrack nan = track;
+  nan.positions[3][kLWrist].x() = std::nan("");
+  try {
+    retarget_to_character(nan, ch, "clip.bvh");
+    ADD_FAILURE() << "a NaN position was retargeted";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("clip.bvh"), std::string::npos) << e.what();
+  }
+  deepmimic::Character kneeless = ch;
+  kneeless.joints[kneeless.find("left_knee")].name = "left_shin";
+  EXPECT_THROW(retarget_to_character(track, kneeless, "x"), DataError);
+}
