@@ -311,8 +311,9 @@ TEST(HarnessStreams, MotionMatchingStreamsAreTheBuildersRowsWithAPlayersNoiseAnd
       const pb::StreamPass cold = pb::time_cold(*brute, qv, 10, nullptr);
       const pb::StreamPass warm = pb::time_stream(*index, qv, src.starts, 10, qp.get(), {});
       EXPECT_EQ(pb::count_mismatches(warm, cold), 0) << spec_text << " " << src.name;
-      if (&src == &sources[0] || &src == &sources[2])  // every frame: most queries are warm
+      if (&src == &sources[0] || &src == &sources[2]) {  // every frame: most queries are warm
         EXPECT_GT(warm.stats.warm_queries, static_cast<std::uint64_t>(qv.rows / 2)) << spec_text << " " << src.name;
+      }
     }
   }
 
