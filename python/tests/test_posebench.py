@@ -513,3 +513,28 @@ def test_saved_index_errors_name_a_folder_and_a_damaged_spec(db, tmp_path):
     with pytest.raises(posebench.SearchError, match="header's checksum does not match") as err:
         posebench.Index.load(str(path), db.features)
     assert str(path) in str(err.value)
+
+
+def test_motion_matching_normalisation_matches_numpy(tmp_path):
+    """The motion-matching builder's normalisation (datasets_tools/motion_matching.h) recomputed in numpy: the
+    base's raw features are the stored rows un-normalised with the manifest's own mean and factor (an exact
+    inverse whatever those are), and from them every column's mean and every block's factor, weight over the
+    square root of its columns' mean variance, must come out as the manifest says."""
+    if not (DATA / "tiny").is_dir():
+        pytest.skip(f"no mocap data: {DATA / 'tiny'} is missing (set POSEBENCH_DATA)")
+    out = tmp_path / "mm"
+    cli("data", "build", "tiny", "--features", "motion-matching", "--rate", 60, "--mm-weight", "hip_velocity=2.5",
+        "--out", out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    f = np.load(out / "features.npy").astype(np.float64)
+    mean = np.array(manifest["normalisation"]["mean"])
+    factor = np.array(manifest["normalisation"]["factor"])
+    raw = f / factor + mean
+    assert np.allclose(raw.mean(axis=0), mean, atol=1e-4)
+    weights = {"foot_positions": 0.75, "foot_velocities": 1.0, "hip_velocity": 2.5, "trajectory_positions": 1.0,
+               "trajectory_directions": 1.5}
+    for block in manifest["feature_layout"]:
+        cols = slice(block["offset"], block["offset"] + block["size"])
+        assert block["weight"] == weights[block["name"]]
+        sd = np.sqrt(raw[:, cols].var(axis=0).mean())
+        assert np.allclose(factor[cols], weights[block["name"]] / sd, rtol=1e-4), block["name"]
