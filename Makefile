@@ -131,7 +131,7 @@ hard: build
 # Every test: the C++ suites under CTest, then the report's and the Python module's pytest suites.
 test: build
 	ctest --preset $(PRESET) -j2
-	$(PY) -m pytest -q reports/tests --ignore=reports/tests/test_faults.py  # that one ran under ctest (report_faults)
+	$(PY) -m pytest -q -n 2 reports/tests --ignore=reports/tests/test_faults.py  # that one ran under ctest (report_faults)
 	POSEBENCH_BINARY=$(BUILD)/posebench $(PY) -m pytest -q -p no:cacheprovider python/tests
 
 # The same C++ suites under AddressSanitizer + UndefinedBehaviorSanitizer.
