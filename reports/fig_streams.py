@@ -54,7 +54,8 @@ def stream_rows(records):
             continue
         rate = r.get("rate_hz") if metrics.finite(r.get("rate_hz")) else None
         rows.append((str(r.get("dataset")), r.get("k"), metrics.setting_label(r), source_kind(r["query_set"]), rate, r))
-    rows.sort(key=lambda t: (t[0], str(t[1]), t[2], t[3], t[4] if t[4] is not None else -1))
+    # Sources in natural order: heldout, heldout-every5, heldout-every10.
+    rows.sort(key=lambda t: (t[0], str(t[1]), t[2], metrics.natural_key(t[3]), t[4] if t[4] is not None else -1))
     return rows
 
 
