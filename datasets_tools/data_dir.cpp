@@ -102,7 +102,8 @@ std::string why_not_a_file(const std::string& path) {
 }
 
 const std::vector<std::string>& database_names() {
-  static const std::vector<std::string> names = {"cmu", "deepmimic", "bandai", "tiny", "all"};
+  static const std::vector<std::string> names = {"cmu",          "deepmimic",   "bandai",        "tiny", "all",
+                                                 "ragdoll-cmu",  "ragdoll-bandai", "ragdoll-all", "ragdoll-tiny"};
   return names;
 }
 

@@ -29,6 +29,7 @@
 #include "datasets_tools/json_input.h"
 #include "datasets_tools/limits.h"
 #include "datasets_tools/motion_matching.h"
+#include "datasets_tools/retarget.h"
 #include "datasets_tools/pose_track.h"
 #include "datasets_tools/sha256.h"
 #include "search/random.h"
@@ -94,6 +95,7 @@ struct SourceClip {
   bool deepmimic = false;
   const deepmimic::Character* character = nullptr;
   const JointMapFile* joint_map = nullptr;  // your own rig: this map instead of family detection
+  bool retarget = false;   // a ragdoll database's BVH clip: retargeted onto `character` (retarget.h)
 };
 
 // A path discovery could not use (not a file, a symlink that does not resolve, an unusable DeepMimic
@@ -279,13 +281,34 @@ Inputs collect_inputs(const DatabaseSpec& spec, const std::string& data_dir, con
   if (!spec.source_dir.empty()) return collect_own_inputs(spec);
   Inputs in;
   const std::string& n = spec.name;
-  if (n == "cmu" || n == "all") add_bvh_folder(in, data_dir, "cmu", "cmu");
-  if (n == "deepmimic" || n == "all") add_deepmimic_folder(in, data_dir, "deepmimic", "deepmimic");
-  if (n == "bandai" || n == "all") add_bandai(in, data_dir, progress);
-  if (n == "tiny") {
+  // A ragdoll database (ragdoll-cmu, -bandai, -all, -tiny) holds the DeepMimic motions and its BVH clips
+  // retargeted onto the DeepMimic character, so that every row is a pose the ragdoll can take.
+  const bool ragdoll = n.rfind("ragdoll-", 0) == 0;
+  const std::string base = ragdoll ? n.substr(8) : n;
+  if (base == "cmu" || base == "all") add_bvh_folder(in, data_dir, "cmu", "cmu");
+  if (base == "deepmimic" || base == "all" || (ragdoll && base != "tiny"))
+    add_deepmimic_folder(in, data_dir, "deepmimic", "deepmimic");
+  if (base == "bandai" || base == "all") add_bandai(in, data_dir, progress);
+  if (base == "tiny") {
     add_bvh_folder(in, data_dir, "tiny", "tiny/cmu");
     add_bvh_folder(in, data_dir, "tiny", "tiny/bandai_namco");
     add_deepmimic_folder(in, data_dir, "tiny", "tiny/deepmimic");
+  }
+  if (spec.with_misc) {
+    if (!ragdoll)
+      throw DataError("database '" + n + "': --with-misc (with_misc) belongs to the ragdoll databases (ragdoll-cmu, "
+                      "ragdoll-bandai, ragdoll-all, ragdoll-tiny)");
+    add_bvh_folder(in, data_dir, "misc", "misc");
+  }
+  if (ragdoll && (base == "cmu" || base == "bandai" || base == "all" || base == "tiny")) {
+    if (in.characters.empty())
+      throw DataError("database '" + n + "' retargets its clips onto the DeepMimic character, which is unusable here (" +
+                      (in.dropped.empty() ? std::string("not found") : in.dropped.back().error) + ")");
+    for (auto& c : in.clips)
+      if (!c.deepmimic) {
+        c.retarget = true;
+        c.character = in.characters.front().get();
+      }
   }
   if (in.clips.empty() && in.dropped.empty()) {
     std::string valid;
@@ -314,6 +337,7 @@ struct ClipResult {
   std::vector<int> source_frame;      // per resampled row
   std::vector<int> kept;              // keyframes (base clips); all rows (heldout clips)
   double max_error = 0.0;
+  bool retargeted = false;            // onto the DeepMimic character (a ragdoll database's BVH clip)
 };
 
 // Reads, maps, resamples and computes the features of one clip; keyframes come later (finish_clip),
@@ -337,7 +361,13 @@ ClipResult process_clip(const SourceClip& src, const DatabaseSpec& spec) {
     r.source_frames = clip.frames;
     r.source_rate = clip.rate_hz();
     r.skipped_lead_in = std::min(family.tpose_frames, clip.frames);
-    const PoseTrack track = resample_track(clip, map, spec.rate_hz, r.skipped_lead_in);
+    PoseTrack track = resample_track(clip, map, spec.rate_hz, r.skipped_lead_in);
+    if (src.retarget) {
+      const std::vector<int> frames = track.source_frame;
+      track = retargeted_track(retarget_to_character(track, *src.character, src.file));
+      track.source_frame = frames;
+      r.retargeted = true;
+    }
     r.features = spec.motion_matching() ? motion_matching_raw(track) : track_features(track, spec.features());
     for (float v : r.features.data)
       if (!std::isfinite(v)) throw DataError(src.file + ": non-finite feature value after forward kinematics");
@@ -399,6 +429,7 @@ json DatabaseSpec::to_json() const {
   if (!source_dir.empty()) j["source_dir"] = source_dir;
   if (feature_kind != "pose") j["features"] = feature_kind;
   if (!mm_weights.empty()) j["mm_weights"] = mm_weights;
+  if (with_misc) j["with_misc"] = true;
   if (!joint_map.empty()) {
     j["joint_map"] = joint_map;
     j["joint_map_sha256"] = sha256_hex(read_file_capped(joint_map, limits::kMaxJointMapBytes, "joint map"));
@@ -588,12 +619,17 @@ void write_database(const std::string& path, const PoseDatabase& db) {
   }
 }
 
-PoseTrack source_clip_track(const json& manifest, const std::string& rel, double rate_hz) {
-  const std::string bandai = "bandai_namco_2.tar.xz/";
-  const std::string file = rel.rfind(bandai, 0) == 0
-                               ? (fs::path(cache_dir()) / "bandai_namco_2" / rel.substr(bandai.size())).string()
-                               : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
-  const std::string text = read_file_bytes(file);
+namespace {
+// The character a ragdoll database retargeted onto: the character file among its inputs.
+deepmimic::Character ragdoll_character(const json& manifest) {
+  for (const auto& in : manifest.value("inputs", json::array()))
+    if (const std::string p = in.value("path", ""); fs::path(p).filename() == "character_humanoid3d.txt")
+      return deepmimic::read_character((fs::path(manifest.value("data_dir", std::string())) / p).string());
+  throw DataError("database " + manifest.value("dataset", std::string("?")) + ": a ragdoll database without its character among its inputs");
+}
+
+PoseTrack source_track(const json& manifest, const std::string& rel, double rate_hz, const std::string& file,
+                       const std::string& text) {
   if (manifest.contains("joint_map")) {
     const JointMapFile m = parse_joint_map_file(manifest["joint_map"].at("map").dump(),
                                                 manifest["joint_map"].value("path", std::string("joint map")));
@@ -602,9 +638,26 @@ PoseTrack source_clip_track(const json& manifest, const std::string& rel, double
     const JointMap map = make_joint_map(clip.skeleton, m.family, file);
     return resample_track(clip, map, rate_hz, std::min(m.family.tpose_frames, clip.frames));
   }
+  (void)rel;
   const Clip clip = parse_bvh(text, file);
   const JointMap map = make_joint_map(clip.skeleton, "", file);
   return resample_track(clip, map, rate_hz, std::min(skeleton_family(map.family).tpose_frames, clip.frames));
+}
+}  // namespace
+
+PoseTrack source_clip_track(const json& manifest, const std::string& rel, double rate_hz) {
+  const std::string bandai = "bandai_namco_2.tar.xz/";
+  const std::string file = rel.rfind(bandai, 0) == 0
+                               ? (fs::path(cache_dir()) / "bandai_namco_2" / rel.substr(bandai.size())).string()
+                               : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
+  const std::string text = read_file_bytes(file);
+  PoseTrack track = source_track(manifest, rel, rate_hz, file, text);
+  if (manifest.value("dataset", std::string()).rfind("ragdoll-", 0) == 0) {  // as the builder retargeted it
+    const std::vector<int> frames = track.source_frame;
+    track = retargeted_track(retarget_to_character(track, ragdoll_character(manifest), file));
+    track.source_frame = frames;
+  }
+  return track;
 }
 
 Array2D<float> source_clip_features(const json& manifest, const std::string& rel, double rate_hz) {
@@ -807,6 +860,8 @@ void append_clip(Assembly& a, const std::string& rel, const ClipResult& r, bool 
                        {"role", held ? "heldout" : "base"}, {"frames", r.source_frames}, {"rate_hz", r.source_rate},
                        {"lead_in_skipped", r.skipped_lead_in}, {"frames_resampled", r.features.rows},
                        {"frames_kept", r.kept.size()}, {"keyframe_max_error", r.max_error}});
+  if (r.retargeted) a.sources.back()["retargeted"] = "onto the DeepMimic humanoid (datasets_tools/retarget.h)";
+  if (rel.rfind("misc/", 0) == 0) a.sources.back()["origin"] = "undocumented (misc/: see the data README)";
   a.sum.source_frames += r.source_frames;
   a.sum.resampled_frames += r.features.rows;
   a.sum.keyframe_max_error = std::max(a.sum.keyframe_max_error, r.max_error);

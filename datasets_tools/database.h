@@ -71,6 +71,10 @@ struct DatabaseSpec {
   /// the base: motion_matching.h); only "pose" is recorded when it is the default, so specs hash as before.
   std::string feature_kind = "pose";
   std::map<std::string, double> mm_weights;  ///< motion-matching block weights over Holden's defaults
+  /// Ragdoll databases only (ragdoll-cmu, -bandai, -all, -tiny: their BVH clips retargeted onto the DeepMimic
+  /// character, retarget.h): also misc/Boxing_Toes.bvh (hit and going down; its origin is undocumented, and
+  /// the manifest says so). Recorded only when set, so specs hash as before.
+  bool with_misc = false;
 
   FeatureOptions features() const { return {position_weight, velocity_weight}; }
   bool motion_matching() const { return feature_kind == "motion-matching"; }

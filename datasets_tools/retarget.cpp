@@ -329,6 +329,8 @@ Retargeted retarget_to_character(const PoseTrack& track, const Character& charac
   return out;
 }
 
+PoseTrack retargeted_track(const Retargeted& result) { return canonical(result.clip); }
+
 RetargetAccuracy retarget_accuracy(const PoseTrack& source, const Retargeted& result) {
   const PoseTrack ret = canonical(result.clip);
   if (ret.size() != source.size())

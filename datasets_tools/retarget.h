@@ -50,6 +50,10 @@ struct Retargeted {
 Retargeted retarget_to_character(const PoseTrack& track, const deepmimic::Character& character,
                                  const std::string& source);
 
+/// The canonical pose track of a retargeted clip at its own rate (the character's joints through the
+/// deepmimic joint map): what a ragdoll database holds for a retargeted source clip.
+PoseTrack retargeted_track(const Retargeted& result);
+
 /// How close a retargeted clip stays to its source (the retarget report's figures), per joint and frame (root
 /// excluded), both root-aligned (features.h): the retargeted clip's canonical positions against the source
 /// rebuilt with the character's bone lengths along the source's own bone directions, root outwards (its

@@ -5,8 +5,11 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <unistd.h>
 
 #include "datasets_tools/bvh.h"
+#include "datasets_tools/database.h"
+#include "search/brute.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/deepmimic.h"
 #include "datasets_tools/joint_map.h"
@@ -133,4 +136,65 @@ TEST(Retarget, SizeDoesNotMatterAndBadInputIsRefused) {
   deepmimic::Character kneeless = ch;
   kneeless.joints[kneeless.find("left_knee")].name = "left_shin";
   EXPECT_THROW(retarget_to_character(track, kneeless, "x"), DataError);
+}
+
+// ragdoll-tiny: the tiny data's BVH clips retargeted onto the character beside its DeepMimic motions. Every
+// BVH source is marked retargeted, the rows of a retargeted clip are the retargeted clip's own canonical
+// features (re-read the way streams re-read a clip), the DeepMimic rows are those of the plain tiny database,
+// and --with-misc belongs to ragdoll databases only.
+TEST(Retarget, RagdollDatabasesHoldTheRetargetedClips) {
+  if (tiny().empty()) GTEST_SKIP() << "no mocap data";
+  const fs::path root = fs::temp_directory_path() / ("posebench_ragdoll_" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  const auto knn = [](posebench::search::MatrixView base, posebench::search::MatrixView q, int k, std::int64_t* ids,
+                      float* dists) { posebench::search::exact_knn(base, q, k, ids, dists); };
+  DatabaseSpec spec;
+  spec.name = "ragdoll-tiny";
+  spec.holdout_every = 0;
+  build_database(spec, resolve_data_dir(), (root / "ragdoll").string(), knn);
+  DatabaseSpec plain = spec;
+  plain.name = "tiny";
+  build_database(plain, resolve_data_dir(), (root / "plain").string(), knn);
+  const PoseDatabase r = load_database((root / "ragdoll").string(), false);
+  const PoseDatabase p = load_database((root / "plain").string(), false);
+  ASSERT_EQ(r.size(), p.size());
+  int retargeted = 0;
+  for (std::size_t c = 0; c < r.manifest["sources"].size(); ++c) {
+    const auto& src = r.manifest["sources"][c];
+    const bool dm = src.value("family", "") == "deepmimic";
+    EXPECT_EQ(src.contains("retargeted"), !dm) << src.dump();
+    retargeted += !dm;
+    const Array2D<float> again =  // DeepMimic motions are not re-read from the manifest (they need the character)
+        dm ? Array2D<float>() : source_clip_features(r.manifest, src.at("path").get<std::string>(), 30);
+    std::int64_t row = 0, matched = 0;
+    for (std::int64_t i = 0; i < r.size(); ++i) {
+      if (r.frames(i, 0) != static_cast<int>(c)) continue;
+      float worst = 0;
+      for (int j = 0; j < 48; ++j) {
+        worst = std::max(worst, std::abs(r.features(i, j) - (dm ? p.features(i, j) : again(row, j))));
+      }
+      EXPECT_LT(worst, 1e-5f) << src.at("path") << " row " << row;
+      ++row;
+      ++matched;
+    }
+    EXPECT_GT(matched, 0);
+    if (!dm) {
+      // A retargeted row differs from the source's own (other bone lengths): the database is not the plain one.
+      float moved = 0;
+      for (std::int64_t i = 0; i < r.size(); ++i)
+        if (r.frames(i, 0) == static_cast<int>(c))
+          for (int j = 0; j < 48; ++j) moved = std::max(moved, std::abs(r.features(i, j) - p.features(i, j)));
+      EXPECT_GT(moved, 0.01f) << src.at("path");
+    }
+  }
+  EXPECT_EQ(retargeted, 5);
+  DatabaseSpec misc = plain;
+  misc.with_misc = true;
+  try {
+    build_database(misc, resolve_data_dir(), (root / "misc").string(), knn);
+    ADD_FAILURE() << "--with-misc was accepted for a database that retargets nothing";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("ragdoll databases"), std::string::npos) << e.what();
+  }
+  fs::remove_all(root);
 }

@@ -378,6 +378,8 @@ POSEBENCH_REGISTER_COMMAND(10, [](CLI::App& app) {
                     "with --features motion-matching: a block's weight (repeatable), e.g. foot_positions=0.75; blocks: "
                     "foot_positions, foot_velocities, hip_velocity, trajectory_positions, trajectory_directions")
       ->type_name("BLOCK=W");
+  build->add_flag("--with-misc", args->spec.with_misc,
+                  "ragdoll databases: also misc/Boxing_Toes.bvh (boxing, being hit and going down; origin undocumented)");
   build->add_flag("--force", args->force, "rebuild even if an up-to-date database is in the cache");
   build->callback([args] { build_command(*args); });
 });

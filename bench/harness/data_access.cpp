@@ -30,6 +30,11 @@ data::DatabaseSpec database_spec(const std::string& name, const nlohmann::json& 
       s.feature_kind = v.get<std::string>();
       continue;
     }
+    if (key == "with_misc") {  // ragdoll databases: also misc/Boxing_Toes.bvh
+      if (!v.is_boolean()) throw ConfigError(where + ".with_misc: expected true or false, got " + v.dump());
+      s.with_misc = v.get<bool>();
+      continue;
+    }
     if (key == "mm_weights") {  // {"block": weight}, over Holden's defaults
       if (!v.is_object()) throw ConfigError(where + ".mm_weights: expected an object of block weights, got " + v.dump());
       for (const auto& [block, w] : v.items()) {
@@ -41,7 +46,7 @@ data::DatabaseSpec database_spec(const std::string& name, const nlohmann::json& 
     if (std::find(keys.begin(), keys.end(), key) == keys.end()) {
       std::string list;
       for (const auto& k : keys) list += (list.empty() ? "" : ", ") + k;
-      list += ", features, mm_weights";
+      list += ", features, mm_weights, with_misc";
       throw ConfigError(where + ": unknown database build option '" + key + "'; valid options: " + list);
     }
     const bool integer_key = key == "holdout_every" || key == "heldout_queries" || key == "perturbed_queries" ||
