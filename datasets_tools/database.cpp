@@ -55,6 +55,9 @@ struct Rng {
   double normal() { return search::random::normal(g); }
 };
 
+// ragdoll-cmu, ragdoll-bandai, ragdoll-all, ragdoll-tiny (collect_inputs): BVH clips retargeted onto the character.
+bool is_ragdoll_database(const std::string& name) { return name.rfind("ragdoll-", 0) == 0; }
+
 // k distinct indices of [0, n) (all of them if k >= n), ascending.
 std::vector<std::int64_t> sample_without_replacement(std::int64_t n, std::int64_t k, Rng& rng) {
   std::vector<std::int64_t> idx(static_cast<std::size_t>(n));
@@ -283,7 +286,7 @@ Inputs collect_inputs(const DatabaseSpec& spec, const std::string& data_dir, con
   const std::string& n = spec.name;
   // A ragdoll database (ragdoll-cmu, -bandai, -all, -tiny) holds the DeepMimic motions and its BVH clips
   // retargeted onto the DeepMimic character, so that every row is a pose the ragdoll can take.
-  const bool ragdoll = n.rfind("ragdoll-", 0) == 0;
+  const bool ragdoll = is_ragdoll_database(n);
   const std::string base = ragdoll ? n.substr(8) : n;
   if (base == "cmu" || base == "all") add_bvh_folder(in, data_dir, "cmu", "cmu");
   if (base == "deepmimic" || base == "all" || (ragdoll && base != "tiny"))
@@ -294,13 +297,8 @@ Inputs collect_inputs(const DatabaseSpec& spec, const std::string& data_dir, con
     add_bvh_folder(in, data_dir, "tiny", "tiny/bandai_namco");
     add_deepmimic_folder(in, data_dir, "tiny", "tiny/deepmimic");
   }
-  if (spec.with_misc) {
-    if (!ragdoll)
-      throw DataError("database '" + n + "': --with-misc (with_misc) belongs to the ragdoll databases (ragdoll-cmu, "
-                      "ragdoll-bandai, ragdoll-all, ragdoll-tiny)");
-    add_bvh_folder(in, data_dir, "misc", "misc");
-  }
-  if (ragdoll && (base == "cmu" || base == "bandai" || base == "all" || base == "tiny")) {
+  if (spec.with_misc) add_bvh_folder(in, data_dir, "misc", "misc");  // ragdoll databases only (check_spec)
+  if (ragdoll) {
     if (in.characters.empty())
       throw DataError("database '" + n + "' retargets its clips onto the DeepMimic character, which is unusable here (" +
                       (in.dropped.empty() ? std::string("not found") : in.dropped.back().error) + ")");
@@ -362,12 +360,8 @@ ClipResult process_clip(const SourceClip& src, const DatabaseSpec& spec) {
     r.source_rate = clip.rate_hz();
     r.skipped_lead_in = std::min(family.tpose_frames, clip.frames);
     PoseTrack track = resample_track(clip, map, spec.rate_hz, r.skipped_lead_in);
-    if (src.retarget) {
-      const std::vector<int> frames = track.source_frame;
-      track = retargeted_track(retarget_to_character(track, *src.character, src.file));
-      track.source_frame = frames;
-      r.retargeted = true;
-    }
+    if (src.retarget) track = retarget_track(track, *src.character, src.file);
+    r.retargeted = src.retarget;
     r.features = spec.motion_matching() ? motion_matching_raw(track) : track_features(track, spec.features());
     for (float v : r.features.data)
       if (!std::isfinite(v)) throw DataError(src.file + ": non-finite feature value after forward kinematics");
@@ -628,8 +622,7 @@ deepmimic::Character ragdoll_character(const json& manifest) {
   throw DataError("database " + manifest.value("dataset", std::string("?")) + ": a ragdoll database without its character among its inputs");
 }
 
-PoseTrack source_track(const json& manifest, const std::string& rel, double rate_hz, const std::string& file,
-                       const std::string& text) {
+PoseTrack source_track(const json& manifest, double rate_hz, const std::string& file, const std::string& text) {
   if (manifest.contains("joint_map")) {
     const JointMapFile m = parse_joint_map_file(manifest["joint_map"].at("map").dump(),
                                                 manifest["joint_map"].value("path", std::string("joint map")));
@@ -638,7 +631,6 @@ PoseTrack source_track(const json& manifest, const std::string& rel, double rate
     const JointMap map = make_joint_map(clip.skeleton, m.family, file);
     return resample_track(clip, map, rate_hz, std::min(m.family.tpose_frames, clip.frames));
   }
-  (void)rel;
   const Clip clip = parse_bvh(text, file);
   const JointMap map = make_joint_map(clip.skeleton, "", file);
   return resample_track(clip, map, rate_hz, std::min(skeleton_family(map.family).tpose_frames, clip.frames));
@@ -651,12 +643,10 @@ PoseTrack source_clip_track(const json& manifest, const std::string& rel, double
                                ? (fs::path(cache_dir()) / "bandai_namco_2" / rel.substr(bandai.size())).string()
                                : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
   const std::string text = read_file_bytes(file);
-  PoseTrack track = source_track(manifest, rel, rate_hz, file, text);
-  if (manifest.value("dataset", std::string()).rfind("ragdoll-", 0) == 0) {  // as the builder retargeted it
-    const std::vector<int> frames = track.source_frame;
-    track = retargeted_track(retarget_to_character(track, ragdoll_character(manifest), file));
-    track.source_frame = frames;
-  }
+  const PoseTrack track = source_track(manifest, rate_hz, file, text);
+  // A clip the builder retargeted (a ragdoll database's), as it retargeted it.
+  for (const auto& src : manifest.value("sources", json::array()))
+    if (src.value("path", "") == rel && src.contains("retargeted")) return retarget_track(track, ragdoll_character(manifest), file);
   return track;
 }
 
@@ -741,8 +731,15 @@ void check_spec(const DatabaseSpec& spec) {
   if (!spec.joint_map.empty() && spec.source_dir.empty())
     throw DataError("database '" + spec.name + "': a joint map (--joint-map " + spec.joint_map +
                     ") is for your own mocap and needs its folder (--from DIR); the built-in datasets map themselves");
+  const auto& names = database_names();
+  if (is_ragdoll_database(spec.name) && spec.source_dir.empty() &&
+      std::find(names.begin(), names.end(), spec.name) == names.end())
+    throw DataError("unknown database '" + spec.name + "': the ragdoll databases are ragdoll-cmu, ragdoll-bandai, "
+                    "ragdoll-all and ragdoll-tiny");
+  if (spec.with_misc && (!is_ragdoll_database(spec.name) || !spec.source_dir.empty()))
+    throw DataError("database '" + spec.name + "': --with-misc (with_misc) belongs to the ragdoll databases (ragdoll-cmu, "
+                    "ragdoll-bandai, ragdoll-all, ragdoll-tiny)");
   if (!spec.source_dir.empty()) {
-    const auto& names = database_names();
     bool builtin = std::find(names.begin(), names.end(), spec.name) != names.end();
     for (const auto& d : dataset_catalogue()) builtin = builtin || d.name == spec.name;
     if (builtin)

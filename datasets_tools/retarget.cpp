@@ -100,18 +100,18 @@ class Solver {
                         " must be a hinge below a ball joint (humanoid3d)");
     head_offset_ = c.bodies[neck_].attach;
     // Rest world positions (every rotation identity) for the bone lengths and the standing ankle height.
-    rest_.assign(c.joints.size(), Vector3d::Zero());
-    for (int j = 0; j < c.size(); ++j)
-      if (c.joints[j].parent >= 0) rest_[j] = rest_[c.joints[j].parent] + c.joints[j].attach;
-    leg_ = 0.5 * ((rest_[limbs_[0].hinge] - rest_[limbs_[0].upper]).norm() + (rest_[limbs_[0].end] - rest_[limbs_[0].hinge]).norm() +
-                  (rest_[limbs_[1].hinge] - rest_[limbs_[1].upper]).norm() + (rest_[limbs_[1].end] - rest_[limbs_[1].hinge]).norm());
+    // Leg length: hip to knee to ankle, the two legs' mean (the attach offsets are the rest segments).
+    leg_ = 0.0;
+    for (int leg = 0; leg < 2; ++leg)
+      leg_ += 0.5 * (c.joints[limbs_[leg].hinge].attach.norm() + c.joints[limbs_[leg].end].attach.norm());
     // Standing ankle height: the foot body's lowest point below the ankle (a box, level).
     const auto& foot = c.bodies[limbs_[0].end];
     ankle_height_ = foot.shape == deepmimic::Shape::Box ? foot.param[1] / 2 - foot.attach.y() : 0.05;
   }
 
   double leg() const { return leg_; }
-  /// Height of the ankle being solved above the clip's ground, character scale (set per frame and limb).
+  /// The clip's ground (y, character scale) and the source-to-character scale: an ankle's height above it decides
+  /// whether its foot is levelled.
   void set_ground(double ground_y, double scale) {
     ground_y_ = ground_y;
     scale_ = scale;
@@ -192,7 +192,6 @@ class Solver {
                   std::vector<Matrix3d>& local, RetargetStats& st, bool& clamped) {
     const int parent = c_.joints[l.upper].parent;
     const Vector3d u = p[l.ch] - p[l.cu], e = p[l.ce] - p[l.ch];
-    ankle_above_ground_ = scale_ * p[l.ce].y() - ground_y_;
     const Vector3d u0 = c_.joints[l.hinge].attach, e0 = c_.joints[l.end].attach;
     // The hinge axis in the world: the limb's plane normal, oriented so the joint bends its own way
     // (a knee's negative angle swings the shin backwards about +z, an elbow's positive one the forearm
@@ -238,7 +237,7 @@ class Solver {
     if (ed.type == JointType::Spherical) {
       const Matrix3d along = world[l.hinge] * ed.attach_rotation.toRotationMatrix();
       const Matrix3d level = Quaterniond::FromTwoVectors(along * Vector3d::UnitY(), Vector3d::UnitY()).toRotationMatrix() * along;
-      const double w = smoothstep(kLiftedHeight, kPlantedHeight, ankle_above_ground_);
+      const double w = 1.0 - smoothstep(kPlantedHeight, kLiftedHeight, scale_ * p[l.ce].y() - ground_y_);
       const Matrix3d want = Quaterniond(along).slerp(w, Quaterniond(level)).toRotationMatrix();
       set_spherical(l.end, world[l.hinge], want, world, local, st, clamped);
     } else {
@@ -250,10 +249,8 @@ class Solver {
   int root_ = 0, chest_ = 0, neck_ = 0;
   std::vector<Limb> limbs_;
   Vector3d head_offset_ = Vector3d::Zero();
-  std::vector<Vector3d> rest_;
   double leg_ = 0, ankle_height_ = 0.05;
   double ground_y_ = 0, scale_ = 1;           // the clip's ground (ankles' low point less the ankle height), scaled
-  double ankle_above_ground_ = 1.0;           // of the limb being solved
   std::array<Vector3d, 4> axis_{};            // each limb's hinge axis at the previous frame (world)
   std::array<bool, 4> have_axis_{};
 };
@@ -330,6 +327,12 @@ Retargeted retarget_to_character(const PoseTrack& track, const Character& charac
 }
 
 PoseTrack retargeted_track(const Retargeted& result) { return canonical(result.clip); }
+
+PoseTrack retarget_track(const PoseTrack& track, const Character& character, const std::string& source) {
+  PoseTrack out = canonical(retarget_to_character(track, character, source).clip);
+  out.source_frame = track.source_frame;
+  return out;
+}
 
 RetargetAccuracy retarget_accuracy(const PoseTrack& source, const Retargeted& result) {
   const PoseTrack ret = canonical(result.clip);

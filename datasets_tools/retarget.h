@@ -51,8 +51,11 @@ Retargeted retarget_to_character(const PoseTrack& track, const deepmimic::Charac
                                  const std::string& source);
 
 /// The canonical pose track of a retargeted clip at its own rate (the character's joints through the
-/// deepmimic joint map): what a ragdoll database holds for a retargeted source clip.
+/// deepmimic joint map).
 PoseTrack retargeted_track(const Retargeted& result);
+/// `track` retargeted onto `character`, as canonical positions: what a ragdoll database holds for a source
+/// clip (and what its streams re-read). Each frame keeps the track's source_frame.
+PoseTrack retarget_track(const PoseTrack& track, const deepmimic::Character& character, const std::string& source);
 
 /// How close a retargeted clip stays to its source (the retarget report's figures), per joint and frame (root
 /// excluded), both root-aligned (features.h): the retargeted clip's canonical positions against the source

@@ -365,4 +365,14 @@ TEST(MotionMatching, TrajectoryNoiseHasItsSigmaAtEveryFrameAndItsSmoothness) {
   const NoiseSample again = sample_noise(smooth, 2, 50);
   EXPECT_EQ(again.pos[0], sample_noise(smooth, 1, 50).pos[0]);
   EXPECT_NE(again.pos[0], again.pos[1]);
+  // Rows of another width, a rate of 0 or a negative sigma are refused.
+  Normalisation z;
+  z.mean.assign(27, 0.f);
+  z.factor.assign(27, 1.f);
+  Array2D<float> pose(3, 48), mm(3, 27);
+  EXPECT_THROW(add_trajectory_noise(pose, z, 60, smooth, 1), DataError);
+  EXPECT_THROW(add_trajectory_noise(mm, z, 0, smooth, 1), DataError);
+  TrajectoryNoise negative = smooth;
+  negative.position_m = -0.1;
+  EXPECT_THROW(add_trajectory_noise(mm, z, 60, negative, 1), DataError);
 }

@@ -188,6 +188,25 @@ TEST(Retarget, RagdollDatabasesHoldTheRetargetedClips) {
     }
   }
   EXPECT_EQ(retargeted, 5);
+  // A retargeted source re-read without the character among the manifest's inputs: an error naming it.
+  nlohmann::json stripped = r.manifest;
+  stripped["inputs"] = nlohmann::json::array();
+  const std::string bvh = r.manifest["sources"][0].at("path").get<std::string>();
+  try {
+    source_clip_track(stripped, bvh, 30);
+    ADD_FAILURE() << "a retargeted clip was re-read without its character";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("without its character"), std::string::npos) << e.what();
+  }
+  DatabaseSpec unknown = spec;
+  unknown.name = "ragdoll-deepmimic";
+  try {
+    build_database(unknown, resolve_data_dir(), (root / "unknown").string(), knn);
+    ADD_FAILURE() << "an unknown ragdoll database was built";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown database 'ragdoll-deepmimic'"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(root / "unknown"));
   DatabaseSpec misc = plain;
   misc.with_misc = true;
   try {

@@ -276,6 +276,10 @@ TEST(HarnessStreams, MotionMatchingStreamsAreTheBuildersRowsWithAPlayersNoiseAnd
       for (int c = 0; c < 27; ++c) ASSERT_EQ(fifth.queries(expected_rows, c), plain.queries(t, c)) << t;
   }
   EXPECT_EQ(fifth.queries.rows, expected_rows);
+  pb::StreamShape none;
+  none.interval = 0;
+  EXPECT_NE(error_of([&] { pb::heldout_clip_streams(folder, 60, 0, "x", none); }).find("search interval must be >= 1"),
+            std::string::npos);
   EXPECT_EQ(fifth.meta["search_hz"], 12.0);
 
   pb::StreamShape noisy;

@@ -14,6 +14,7 @@
 #include <memory>
 
 #include "bench/cli/command.h"
+#include "bench/harness/metrics.h"
 #include "datasets_tools/data_dir.h"
 #include "datasets_tools/database.h"
 #include "datasets_tools/deepmimic.h"
@@ -43,12 +44,8 @@ struct ClipFigures {
   std::map<std::string, int> clamped_by_joint;
 };
 
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  const std::size_t i = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(i), v.end());
-  return v[i];
-}
+// q in [0, 1], numpy's interpolation (metrics.h); these lists are never empty where it is asked.
+double quantile(std::vector<double> v, double q) { return posebench::bench::percentile(std::move(v), 100 * q); }
 
 void retarget_report(const RetargetReportArgs& a) {
   const std::string data_dir = pd::resolve_data_dir(posebench::cli::global_options().data_dir);
