@@ -127,6 +127,13 @@ CrossConfig parse_cross(const json& j, const std::string& where, const std::vect
   return x;
 }
 
+// A dataset's name in the results (a config dataset's, a stream section's label): it names result files.
+void check_dataset_label(const std::string& name, const std::string& where) {
+  if (name.empty()) fail(where, "empty dataset name");
+  if (name.find_first_of("/\\ ") != std::string::npos || name.find("__") != std::string::npos)
+    fail(where, "dataset names may not contain '/', spaces or '__' (they name result files)");
+}
+
 DatasetConfig parse_dataset(const json& j, const std::string& where, const std::vector<std::string>& known,
                             const std::vector<std::string>& default_sets, std::int64_t default_max) {
   DatasetConfig d;
@@ -164,9 +171,7 @@ DatasetConfig parse_dataset(const json& j, const std::string& where, const std::
   for (const auto& [name, file] : d.query_files)
     if (std::find(d.query_sets.begin(), d.query_sets.end(), name) == d.query_sets.end()) d.query_sets.push_back(name);
   if (j.is_string()) d.max_queries = default_max;
-  if (d.name.empty()) fail(where + ".name", "empty dataset name");
-  if (d.name.find_first_of("/\\ ") != std::string::npos || d.name.find("__") != std::string::npos)
-    fail(where + ".name", "dataset names may not contain '/', spaces or '__' (they name result files)");
+  check_dataset_label(d.name, where + ".name");
   if (d.path.empty() && std::find(known.begin(), known.end(), d.source) == known.end()) {
     std::string names;
     for (const auto& k : known) names += (names.empty() ? "" : ", ") + k;
@@ -358,8 +363,7 @@ void parse_streams(const json& s, const std::string& ws, const std::vector<std::
   parse_section_database(s, ws, known_datasets, sc);
   if (s.contains("name")) {
     sc.name = get_string(s, "name", ws);
-    if (sc.name.empty() || sc.name.find_first_of("/\\ ") != std::string::npos || sc.name.find("__") != std::string::npos)
-      fail(ws + ".name", "a dataset label without '/', spaces or '__' (it names result files)");
+    check_dataset_label(sc.name, ws + ".name");
   }
   if (s.contains("intervals")) {
     if (!s["intervals"].is_array() || s["intervals"].empty())
