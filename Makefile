@@ -5,7 +5,7 @@ PY      := .venv/bin/python
 RESULTS ?= results/default
 CONFIG  ?= bench/configs/default.json
 
-.PHONY: deps build bench pushes motion-matching scaling scaling-large streams transitions-full transitions-budget transitions-seeds transitions-ladder transitions-load hard test test-asan gate fuzz clean
+.PHONY: deps build bench pushes motion-matching scaling scaling-large streams transitions-full transitions-budget transitions-seeds transitions-ladder transitions-load transitions-ragdoll hard test test-asan gate fuzz clean
 
 deps:
 	@bash .ci/install-deps.sh
@@ -82,6 +82,23 @@ transitions-seeds: build
 	for s in $(SEEDS); do ./$(BUILD)/posebench transitions --config bench/configs/transitions.json --seed $$s \
 	  --traces 0 --resume --out results/transitions-seeds/seed$$s/transitions || exit 1; done
 	$(PY) -m reports $(foreach s,$(SEEDS),results/transitions-seeds/seed$(s)) --out reports/out-transitions-seeds
+
+# Transitions over a 400k-row database (docs/transitions.md, "Over a bigger database"):
+# the default run on deepmimic, on ragdoll-all (DeepMimic + CMU + Bandai-2 retargeted onto the character), and on
+# ragdoll-all with the velocity re-rank (W = 0.2 s, chosen on seed 17; the re-ranked run charges the plain run's
+# measured latencies, so the pair differs only in the re-rank), one reporting seed; a few minutes on 2 cores once ragdoll-all is cached.
+RAGDOLL_SEED ?= 1011
+RERANK_W ?= 0.2
+transitions-ragdoll: build
+	./$(BUILD)/posebench transitions --config bench/configs/transitions.json --seed $(RAGDOLL_SEED) --resume \
+	  --out results/transitions-ragdoll/deepmimic/transitions
+	./$(BUILD)/posebench transitions --config bench/configs/transitions-ragdoll.json --seed $(RAGDOLL_SEED) --resume \
+	  --out results/transitions-ragdoll/ragdoll-all/transitions
+	./$(BUILD)/posebench transitions --config bench/configs/transitions-ragdoll.json --seed $(RAGDOLL_SEED) --resume \
+	  --rerank-velocity $(RERANK_W) --latency-file results/transitions-ragdoll/ragdoll-all/transitions/latency.json \
+	  --out results/transitions-ragdoll/ragdoll-all-rerank/transitions
+	$(PY) -m reports results/transitions-ragdoll/ragdoll-all results/transitions-ragdoll/deepmimic \
+	  results/transitions-ragdoll/ragdoll-all-rerank --out reports/out-transitions-ragdoll
 
 # The (1+E) ladder (docs/transitions.md, "The method in the loop"): brute beside ratio(eps=E) for E = 0.05 .. 2,
 # each deciding its own hand-off in the loop with no latency charged, 200 scenarios for each of five reporting

@@ -635,19 +635,37 @@ PoseTrack source_track(const json& manifest, double rate_hz, const std::string& 
   const JointMap map = make_joint_map(clip.skeleton, "", file);
   return resample_track(clip, map, rate_hz, std::min(skeleton_family(map.family).tpose_frames, clip.frames));
 }
+
+// The file a manifest's source path names (Bandai's clips: the unpacked archive in the cache).
+std::string source_file(const json& manifest, const std::string& rel) {
+  const std::string bandai = "bandai_namco_2.tar.xz/";
+  return rel.rfind(bandai, 0) == 0 ? (fs::path(cache_dir()) / "bandai_namco_2" / rel.substr(bandai.size())).string()
+                                   : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
+}
 }  // namespace
 
 PoseTrack source_clip_track(const json& manifest, const std::string& rel, double rate_hz) {
-  const std::string bandai = "bandai_namco_2.tar.xz/";
-  const std::string file = rel.rfind(bandai, 0) == 0
-                               ? (fs::path(cache_dir()) / "bandai_namco_2" / rel.substr(bandai.size())).string()
-                               : (fs::path(manifest.value("data_dir", std::string())) / rel).string();
+  const std::string file = source_file(manifest, rel);
   const std::string text = read_file_bytes(file);
   const PoseTrack track = source_track(manifest, rate_hz, file, text);
   // A clip the builder retargeted (a ragdoll database's), as it retargeted it.
   for (const auto& src : manifest.value("sources", json::array()))
     if (src.value("path", "") == rel && src.contains("retargeted")) return retarget_track(track, ragdoll_character(manifest), file);
   return track;
+}
+
+RetargetedSource source_clip_retargeted(const json& manifest, const std::string& rel) {
+  bool retargeted = false;
+  for (const auto& src : manifest.value("sources", json::array()))
+    if (src.value("path", "") == rel) retargeted = src.contains("retargeted");
+  if (!retargeted)
+    throw DataError(rel + ": not a retargeted clip of database " + manifest.value("dataset", std::string("?")));
+  const std::string file = source_file(manifest, rel);
+  const PoseTrack track = source_track(manifest, manifest.value("rate_hz", 30.0), file, read_file_bytes(file));
+  RetargetedSource out;
+  out.clip = retarget_to_character(track, ragdoll_character(manifest), file).clip;
+  out.source_frame = track.source_frame;
+  return out;
 }
 
 Array2D<float> source_clip_features(const json& manifest, const std::string& rel, double rate_hz) {

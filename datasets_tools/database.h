@@ -170,6 +170,16 @@ Array2D<float> source_clip_features(const nlohmann::json& manifest, const std::s
 /// The same clip's canonical pose track (the positions those rows are computed from).
 PoseTrack source_clip_track(const nlohmann::json& manifest, const std::string& rel, double rate_hz);
 
+/// A ragdoll database's retargeted source clip `rel` (a "sources" path marked "retargeted") as the builder
+/// retargeted it, at the database's rate: a clip in the character's layout (retarget.h) whose frame k is the
+/// resampled row k, and per frame k the source frame (file numbering) that frames.npy records for it.
+struct RetargetedSource {
+  Clip clip;
+  std::vector<int> source_frame;
+};
+/// Throws DataError naming `rel` when it is not a retargeted source of `manifest` or cannot be read.
+RetargetedSource source_clip_retargeted(const nlohmann::json& manifest, const std::string& rel);
+
 /// cache_dir()/db/<name>-<spec.hash()>
 std::string database_cache_path(const DatabaseSpec& spec);
 

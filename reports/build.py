@@ -225,6 +225,12 @@ def _transitions_section(r):
         if budget is not None:
             figures.append(budget)
             blocks.append(_fig_block(budget))
+        databases = fig_transitions.database_comparison(res.transitions_sweep, out_dir)
+        if databases is not None:
+            table = tables.transitions_databases_table(databases)
+            databases.pop("variants")  # the table's input (whole summaries); the figure's numbers are its series
+            figures.append(databases)
+            blocks += [_fig_block(databases), _tab_block(table)]
         seeds = fig_transitions.seed_stability(res.transitions_sweep, out_dir)
         if seeds is not None:
             stats = seeds.pop("stats")  # the table's input; the figure's own numbers are its series

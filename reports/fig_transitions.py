@@ -448,3 +448,91 @@ def budget_curve(docs, out_dir):
                         "links of every external force (root assistance, docking) in a step, as a multiple of "
                         "body weight. Success bought by a larger B is the springs' doing, not the character's."),
             "series": series}
+
+
+def _lying_nearest(doc):
+    """The median exact nearest-frame distance of the hand-off poses of scenarios that fell (brute's records:
+    the pose the database must hold for a fallen body), and how many there were."""
+    ds = sorted(_number(sc.get("handoff_exact_dist")) for sc in (doc.get("scenarios") or [])
+                if sc.get("method") == "brute" and sc.get("fell"))
+    ds = [d for d in ds if math.isfinite(d)]
+    return (float(np.median(ds)) if ds else float("nan")), len(ds)
+
+
+def database_groups(docs):
+    """The transitions summaries that differ only in their database (dataset name) and velocity re-rank
+    (config.rerank_velocity), as a list of {"label", "dataset", "rows", "rerank", "doc"}: the smallest database
+    first, re-ranked variants after their plain run. Latencies and the frames they cost are measured per run
+    and so differ with the database; they do not split a group. None unless two or more variants share a
+    configuration (make transitions-ragdoll)."""
+    groups = {}
+    for d in docs or []:
+        cfg = dict((d or {}).get("config") or {})
+        if not method_list(d):
+            continue
+        rerank = _number(cfg.pop("rerank_velocity", 0.0))
+        rerank = 0.0 if not math.isfinite(rerank) else rerank
+        for k in ("latency_us", "delay_frames"):
+            cfg.pop(k, None)
+        ds = (d.get("dataset") or {})
+        name = str(ds.get("name", "?"))
+        groups.setdefault(json.dumps(cfg, sort_keys=True, default=str), {})[(name, rerank)] = d
+    best = max(groups.values(), key=len, default=None)
+    if not best or len(best) < 2:
+        return None
+    out = []
+    for (name, rerank), d in best.items():
+        rows = _number((d.get("dataset") or {}).get("rows_searched"))
+        label = name + (f", re-rank W={rerank:g} s" if rerank > 0 else "")
+        out.append({"label": label, "dataset": name, "rows": rows, "rerank": rerank, "doc": d})
+    out.sort(key=lambda v: (v["rows"] if math.isfinite(v["rows"]) else math.inf, v["rerank"]))
+    return out
+
+
+def _variant_methods(variants):
+    """Every variant's methods, in the first variant's order by search latency, the others' after them."""
+    return list(dict.fromkeys(m for v in variants for m in method_order(v["doc"])))
+
+
+def database_comparison(docs, out_dir):
+    """Success rate and search latency per method on each database (and velocity re-rank) of one configuration,
+    and the fallen bodies' nearest-frame distance: what a bigger database does to the transitions. None unless
+    database_groups finds two or more variants."""
+    variants = database_groups(docs)
+    if variants is None:
+        return None
+    methods = _variant_methods(variants)
+    fig, axes = plt.subplots(1, 3, layout='constrained', figsize=(16, 4.2))
+    width = 0.8 / len(variants)
+    series = {"variants": [v["label"] for v in variants], "rows": clean([v["rows"] for v in variants]),
+              "success_rate": {}, "latency_us": {}, "lying_nearest_median": []}
+    for i, v in enumerate(variants):
+        rows = {m["method"]: m for m in method_list(v["doc"])}
+        succ = [100 * _number(rows.get(m, {}).get("success_rate")) for m in methods]
+        lat = [_number(rows.get(m, {}).get("latency_us_mean")) for m in methods]
+        series["success_rate"][v["label"]] = clean(succ)
+        series["latency_us"][v["label"]] = clean(lat)
+        xs = [k + (i - (len(variants) - 1) / 2) * width for k in range(len(methods))]
+        rows_txt = f"{int(v['rows']):,} rows" if math.isfinite(v["rows"]) else "? rows"
+        axes[0].bar(xs, succ, width, label=f"{v['label']} ({rows_txt})", color=f"C{i}")
+        axes[1].bar(xs, lat, width, color=f"C{i}")
+        med, n = _lying_nearest(v["doc"])
+        series["lying_nearest_median"].append(med if math.isfinite(med) else None)
+        axes[2].bar([i], [med], 0.6, color=f"C{i}")
+        axes[2].text(i, med if math.isfinite(med) else 0, f"n={n}", ha="center", va="bottom", fontsize=7)
+    for ax in axes[:2]:
+        ax.set_xticks(range(len(methods)), methods, rotation=20, fontsize=8)
+    axes[0].set_ylabel("success rate (%)")
+    axes[1].set_ylabel("search latency (µs, log)")
+    axes[1].set_yscale("log")
+    axes[2].set_xticks(range(len(variants)), [v["label"] for v in variants], rotation=20, fontsize=8)
+    axes[2].set_ylabel("fallen hand-off pose → nearest frame\n(median, feature units)")
+    axes[0].legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1)
+    name = save(fig, out_dir, "transitions_databases.png")
+    n = variants[0]["doc"].get("config", {}).get("scenarios")
+    return {"id": "transitions:databases", "file": name, "kind": "transitions-databases",
+            "title": "Transitions over a bigger database", "series": series, "variants": variants,
+            "caption": (f"The same {n} scenarios on each database, every method deciding its own hand-off with its "
+                        "measured latency charged in frames. The ragdoll databases add the CMU and Bandai clips "
+                        "retargeted onto the character (docs/transitions.md). Right: how far a fallen body's pose is "
+                        "from the nearest frame the database holds, over the scenarios that fell.")}

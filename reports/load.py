@@ -287,7 +287,7 @@ def load_many(roots) -> Results:
                 out.transitions, out.transitions_file, out.traces = p.transitions, p.transitions_file, p.traces
             else:
                 out.skipped.append(f"{p.transitions_file}: transitions already read from "
-                                   f"{out.transitions_file}; used only in the keyframe-τ figure")
+                                   f"{out.transitions_file}; used only in the figures across runs (keyframe τ, budget, seeds, databases)")
         elif p.traces and not out.traces:
             out.traces = p.traces
     def kind(note):           # "transitions (no .../summary.json)" -> "transitions"

@@ -424,3 +424,34 @@ def transitions_seeds_table(stats):
                  f"{stats.get('pooled_scenarios', 0)} distinct scenarios of all seeds (each once), mean [paired "
                  f"bootstrap 95% interval]; an interval that excludes 0 tells the method from brute where one seed "
                  f"cannot.")
+
+
+def transitions_databases_table(fig):
+    """From fig_transitions.database_comparison: per method its success rate and search latency on each
+    database variant, the success's change against the first (smallest) variant in points."""
+    variants = fig["variants"]
+    methods = fig_transitions._variant_methods(variants)
+    base = {m["method"]: m for m in method_list(variants[0]["doc"])}
+    rows = []
+    for name in methods:
+        row = [name]
+        b = _number(base.get(name, {}).get("success_rate"))
+        for i, v in enumerate(variants):
+            m = {x["method"]: x for x in method_list(v["doc"])}.get(name, {})
+            s, lat = _number(m.get("success_rate")), _number(m.get("latency_us_mean"))
+            cell = "—" if not math.isfinite(s) else f"{100 * s:.1f}%"
+            if i > 0 and math.isfinite(s) and math.isfinite(b):
+                cell += f" ({100 * (s - b):+.1f})"
+            cell += "" if not math.isfinite(lat) else f", {lat:,.0f} µs"
+            row.append(cell)
+        rows.append(row)
+    lying = []
+    for v in variants:
+        med, n = fig_transitions._lying_nearest(v["doc"])
+        lying.append("—" if not math.isfinite(med) else f"{med:.3f} (n={n})")
+    rows.append(["fallen hand-off → nearest frame, median"] + lying)
+    return table("Transitions by database",
+                 ["method"] + [v["label"] for v in variants], rows,
+                 "Success rate (its change from the first column, in points) and mean search latency per method. "
+                 "The last row: the median distance from a fallen body's hand-off pose to its nearest frame "
+                 "(brute's records), what a database's lying poses are worth.")

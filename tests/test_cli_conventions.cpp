@@ -122,10 +122,11 @@ TEST_F(Conventions, ExitCodesTellUsageErrorsFromRuntimeErrors) {
   r = posebench({"transitions", "--push-scale", "-1", "--out", (root_ / "t").string()});
   EXPECT_EQ(r.code(), 2) << r.out;
   EXPECT_TRUE(has(r.out, "--push-scale must be a finite number >= 0")) << r.out;
-  for (const std::vector<std::string> bad : {std::vector<std::string>{"--set", "blend_tim=0.3"},
+  for (const std::vector<std::string>& bad : {std::vector<std::string>{"--set", "blend_tim=0.3"},
                                              {"--set", "blend_time=0"}, {"--latency-us", "kdtree=-1"},
                                              {"--handoff", "sometimes"}, {"--characters", "0"},
-                                             {"--frame-budget-us", "0"}}) {
+                                             {"--frame-budget-us", "0"}, {"--rerank-velocity", "-0.1"},
+                                             {"--rerank-velocity", "nan"}}) {
     std::vector<std::string> args = {"transitions", "--out", (root_ / "t").string()};
     args.insert(args.end(), bad.begin(), bad.end());
     r = posebench(args);
@@ -149,6 +150,10 @@ TEST_F(Conventions, ExitCodesTellUsageErrorsFromRuntimeErrors) {
   r = posebench({"transitions", "--config", (root_ / "bad.json").string(), "--out", (root_ / "t").string()});
   EXPECT_EQ(r.code(), 1) << r.out;
   EXPECT_TRUE(has(r.out, "--push-scale must be a finite number >= 0")) << r.out;
+  spit(root_ / "bad-rerank.json", R"({"rerank_velocity": -2})");
+  r = posebench({"transitions", "--config", (root_ / "bad-rerank.json").string(), "--out", (root_ / "t").string()});
+  EXPECT_EQ(r.code(), 1) << r.out;
+  EXPECT_TRUE(has(r.out, "--rerank-velocity must be a finite number >= 0")) << r.out;
   // --latency-file: a missing file, malformed JSON and a bad latency are named with the file.
   spit(root_ / "lat-bad.json", R"({"kdtree": -3})");
   spit(root_ / "lat-broken.json", R"({"kdtree": )");

@@ -63,7 +63,7 @@ POSEBENCH_REGISTER_COMMAND(55, [](CLI::App& app) {
   c->add_option("--seed", p.seed, "seed of the starts' perturbations")->capture_default_str();
   c->add_option("--external-budget", a->external_budget, "cap on every external force, × body weight")->capture_default_str();
   c->add_option("--set", a->set, "NAME=VALUE: a transitions tunable (posebench transitions --help lists them)");
-  c->add_option("--dataset", a->dataset, "pose database the context is built on (its DeepMimic rows)")->capture_default_str();
+  c->add_option("--dataset", a->dataset, "pose database the context is built on (its rows the ragdoll can play)")->capture_default_str();
   c->callback([a] {
     using namespace posebench;
     pipeline::TransitionRunOptions o;

@@ -77,6 +77,7 @@ void apply_config(TransitionArgs& a, const CLI::App& app) {
       {"external_budget", {"--external-budget", [&](const nlohmann::json& v) { o.external_budget = v.get<double>(); }}},
       {"assist", {"--no-assist", [&](const nlohmann::json& v) { a.no_assist = !v.get<bool>(); }}},
       {"window", {"--window", [&](const nlohmann::json& v) { o.window = v.get<int>(); }}},
+      {"rerank_velocity", {"--rerank-velocity", [&](const nlohmann::json& v) { o.rerank_velocity = v.get<double>(); }}},
       {"velocity_weight", {"--velocity-weight", [&](const nlohmann::json& v) { o.velocity_weight = v.get<double>(); }}},
       {"keyframe_tau", {"--keyframe-tau", [&](const nlohmann::json& v) { o.keyframe_tau = v.get<double>(); }}},
       {"offset_blend", {"--frozen-blend", [&](const nlohmann::json& v) { a.frozen_blend = !v.get<bool>(); }}},
@@ -115,7 +116,8 @@ void check_command_line_numbers(const TransitionArgs& a, const CLI::App& app) {
   const std::pair<const char*, double> given[] = {
       {"--push-scale", o.push_scale},     {"--external-budget", o.external_budget},
       {"--handoff-dist", o.handoff_dist.value_or(0)}, {"--handoff-hz", o.handoff_hz},
-      {"--velocity-weight", o.velocity_weight},       {"--keyframe-tau", o.keyframe_tau}};
+      {"--velocity-weight", o.velocity_weight},       {"--keyframe-tau", o.keyframe_tau},
+      {"--rerank-velocity", o.rerank_velocity}};
   for (const auto& [option, v] : given)
     if (app.count(option) > 0 && (!std::isfinite(v) || v < 0))
       throw UsageError(std::string("transitions: ") + option + " must be a finite number >= 0 (got " +
@@ -167,7 +169,8 @@ void run(TransitionArgs& a) {
 
 void add_options(CLI::App* c, TransitionArgs& a) {
   pipeline::TransitionRunOptions& o = a.run;
-  c->add_option("--dataset", o.dataset, "pose database to search (its DeepMimic rows are used)")->capture_default_str();
+  c->add_option("--dataset", o.dataset, "pose database to search: its rows the ragdoll can play (DeepMimic clips; in ragdoll-cmu, ragdoll-bandai, "
+                "ragdoll-all also the BVH clips retargeted onto the character)")->capture_default_str();
   c->add_option("--methods", a.methods,
                 "comma-separated search specs, e.g. brute,kdtree,bbd(eps=0.2) (default: brute,kdtree,bbd(eps=0.2),decoupled,lsh "
                 "as far as registered)");
@@ -208,6 +211,11 @@ void add_options(CLI::App* c, TransitionArgs& a) {
                 "search a keyframe-reduced database (feature-space m; 0: every frame)")->capture_default_str();
   c->add_option("--window", o.window,
                 "windowed search: match the last W simulated poses (at the database rate) against W consecutive frames")
+      ->capture_default_str();
+  c->add_option("--rerank-velocity", o.rerank_velocity,
+                "re-rank the method's 16 nearest frames by pose distance + W x root-velocity mismatch (W in s; "
+                "0: the nearest frame)")
+      ->type_name("W")
       ->capture_default_str();
   c->add_flag("--dock-playing", o.dock_playing, "settle (and dock) toward the matched clip playing on, not a frozen frame");
   char handoff_help[160];

@@ -89,6 +89,8 @@ nlohmann::json record_json(const ScenarioResult& r, const ScoreTable& table) {
                       {"match_ratio", num_or_null(r.match_ratio)},
                       {"matched_clip", r.matched_clip},
                       {"matched_frame", r.matched_frame},
+                      {"root_velocity_mismatch_mps", num_or_null(r.root_velocity_mismatch_mps)},
+                      {"reranked", r.reranked},
                       {"penetration_all_cm", num_or_null(r.penetration_all_cm)},
                       {"handoff_reason", r.handoff_reason},
                       {"handoff_exact_dist", num_or_null(r.handoff_exact_dist)},

@@ -12,37 +12,66 @@ namespace fs = std::filesystem;
 namespace dm = data::deepmimic;
 using Eigen::Vector3d;
 
-const ClipPlayer& ClipCache::get(const std::string& rel) const {
-  for (std::size_t i = 0; i < paths_.size(); ++i)
-    if (paths_[i] == rel) return *players_[i];
-  dm::MotionInfo info;
-  data::Clip clip = dm::read_motion((fs::path(data_dir_) / rel).string(), *character_, &info);
-  players_.push_back(std::make_unique<ClipPlayer>(std::move(clip), info.loop_wrap));
-  paths_.push_back(rel);
-  return *players_.back();
+bool ClipCache::retargeted(const std::string& rel) const {
+  for (const auto& src : manifest_->value("sources", nlohmann::json::array()))
+    if (src.value("path", "") == rel) return src.contains("retargeted");
+  return false;
+}
+
+const ClipCache::Entry& ClipCache::entry(const std::string& rel) const {
+  for (const auto& e : entries_)
+    if (e.path == rel) return e;
+  Entry e;
+  e.path = rel;
+  if (retargeted(rel)) {
+    data::RetargetedSource src = data::source_clip_retargeted(*manifest_, rel);
+    e.player = std::make_unique<ClipPlayer>(std::move(src.clip), false);
+    e.source_frame = std::move(src.source_frame);
+  } else {
+    dm::MotionInfo info;
+    data::Clip clip = dm::read_motion((fs::path(data_dir_) / rel).string(), *character_, &info);
+    e.player = std::make_unique<ClipPlayer>(std::move(clip), info.loop_wrap);
+  }
+  entries_.push_back(std::move(e));
+  return entries_.back();
+}
+
+const ClipPlayer& ClipCache::get(const std::string& rel) const { return *entry(rel).player; }
+
+int ClipCache::frame_of(const std::string& rel, int source_frame) const {
+  const Entry& e = entry(rel);
+  if (e.source_frame.empty()) return source_frame;
+  int best = 0;
+  for (std::size_t k = 0; k < e.source_frame.size(); ++k) {
+    if (e.source_frame[k] == source_frame) return static_cast<int>(k);
+    if (std::abs(e.source_frame[k] - source_frame) < std::abs(e.source_frame[static_cast<std::size_t>(best)] - source_frame))
+      best = static_cast<int>(k);
+  }
+  return best;
 }
 
 namespace {
 
-// The database's rows whose clip is a DeepMimic one, appended to ctx.rows / ctx.row_db.
-void keep_deepmimic_rows(TransitionContext& ctx) {
+// The database's rows whose clip the ragdoll can play (DeepMimic or retargeted), appended to ctx.rows / ctx.row_db.
+void keep_playable_rows(TransitionContext& ctx) {
   const auto& sources = ctx.db.manifest.at("sources");
-  std::vector<bool> deepmimic(sources.size(), false);
+  std::vector<bool> playable(sources.size(), false);
   ctx.clip_paths.resize(sources.size());
   for (std::size_t i = 0; i < sources.size(); ++i) {
     ctx.clip_paths[i] = sources[i].at("path").get<std::string>();
-    deepmimic[i] = sources[i].value("family", "") == "deepmimic";
+    playable[i] = sources[i].value("family", "") == "deepmimic" || sources[i].contains("retargeted");
   }
   const int dim = ctx.dim;
   for (std::int64_t r = 0; r < ctx.db.size(); ++r) {
     const int clip = ctx.db.frames(r, 0);
-    if (clip < 0 || clip >= static_cast<int>(sources.size()) || !deepmimic[static_cast<std::size_t>(clip)]) continue;
+    if (clip < 0 || clip >= static_cast<int>(sources.size()) || !playable[static_cast<std::size_t>(clip)]) continue;
     ctx.row_db.push_back(r);
     ctx.rows.insert(ctx.rows.end(), ctx.db.features.data.begin() + r * dim, ctx.db.features.data.begin() + (r + 1) * dim);
   }
   if (ctx.row_db.empty())
     throw std::runtime_error("transitions: database " + ctx.db.path +
-                             " has no DeepMimic rows (the ragdoll can only play back DeepMimic clips)");
+                             " has no rows the ragdoll can play (DeepMimic clips, or BVH clips a ragdoll database "
+                             "retargeted onto the character: posebench data build ragdoll-all)");
 }
 
 // Each searched row becomes `window` consecutive rows of one clip (TransitionConfig::window).
@@ -76,7 +105,7 @@ void make_windows(TransitionContext& ctx) {
 }  // namespace
 
 TransitionContext::TransitionContext(const data::PoseDatabase& database, const std::string& dir, TransitionConfig cfg)
-    : db(database), data_dir(dir), config(cfg), clips(dir, character) {
+    : db(database), data_dir(dir), config(cfg), clips(dir, character, database.manifest) {
   character = dm::read_character(dm::character_path((fs::path(data_dir) / "deepmimic").string()));
   map = data::make_joint_map(character.skeleton(), "deepmimic", character.source);
   const auto& m = db.manifest;
@@ -90,14 +119,15 @@ TransitionContext::TransitionContext(const data::PoseDatabase& database, const s
   if (dim != data::feature_dim(features))
     throw std::runtime_error("transitions: database " + db.path + " has dim " + std::to_string(dim) +
                              ", its options give " + std::to_string(data::feature_dim(features)));
-  keep_deepmimic_rows(*this);
+  keep_playable_rows(*this);
   feat_dim = dim;
   make_windows(*this);
 }
 
 std::pair<int, int> TransitionContext::row_source(std::int64_t row) const {
   const std::int64_t r = row_db.at(static_cast<std::size_t>(row));
-  return {db.frames(r, 0), db.frames(r, 1)};
+  const int clip = db.frames(r, 0);
+  return {clip, clips.frame_of(clip_paths[static_cast<std::size_t>(clip)], db.frames(r, 1))};
 }
 
 std::vector<int> TransitionContext::row_clips() const {
@@ -110,9 +140,12 @@ std::vector<int> TransitionContext::row_clips() const {
 std::vector<double> TransitionContext::row_times_s() const {
   std::vector<double> out;
   out.reserve(row_db.size());
+  const auto& sources = db.manifest.at("sources");
   for (std::int64_t r : row_db) {
     const int clip = db.frames(r, 0);
-    out.push_back(db.frames(r, 1) * player(clip_paths[clip]).clip().frame_time);
+    const auto& src = sources[static_cast<std::size_t>(clip)];
+    if (src.contains("retargeted")) out.push_back(db.frames(r, 1) / src.at("rate_hz").get<double>());
+    else out.push_back(db.frames(r, 1) * player(clip_paths[clip]).clip().frame_time);
   }
   return out;
 }
@@ -153,6 +186,20 @@ std::vector<float> window_query(const TransitionContext& ctx, const std::vector<
     q.insert(q.end(), stream.begin() + row * feat_dim, stream.begin() + (row + 1) * feat_dim);
   }
   return q;
+}
+
+Vector3d clip_root_velocity(const TransitionContext& ctx, const ClipPlayer& player, int frame) {
+  const data::Clip& clip = player.clip();
+  const int f = std::clamp(frame, 0, clip.frames - 1);
+  const int a = std::max(0, f - 1), b = std::min(clip.frames - 1, f + 1);
+  const data::WorldPose before = data::forward_kinematics(clip, a), after = data::forward_kinematics(clip, b);
+  const Vector3d v = (after.position[0] - before.position[0]) / ((b - a) * clip.frame_time);
+  const CanonPose at = canonical(data::forward_kinematics(clip, f), ctx.map);
+  return data::align_frame(at.data()).rotation * v;
+}
+
+Vector3d ragdoll_root_velocity(const TransitionContext& ctx, const Ragdoll& r) {
+  return data::align_frame(canonical_of(ctx, r).data()).rotation * r.joint_velocities()[0];
 }
 
 namespace {

@@ -107,6 +107,7 @@ void check_numbers(const TransitionRunOptions& o) {
   finite_non_negative(o.handoff_hz, "--handoff-hz");
   finite_non_negative(o.velocity_weight, "--velocity-weight");
   finite_non_negative(o.keyframe_tau, "--keyframe-tau");
+  finite_non_negative(o.rerank_velocity, "--rerank-velocity");
   if (o.handoff != "in-loop" && o.handoff != "shared")
     throw std::runtime_error("transitions: --handoff must be in-loop or shared (got \"" + o.handoff + "\")");
   if (o.characters < 1 || o.characters > 1000000)
@@ -129,7 +130,7 @@ nlohmann::json config_json(const TransitionRunOptions& a, const TransitionConfig
   return {{"seed", a.seed}, {"scenarios", scenarios}, {"time_step", cfg.ragdoll.time_step},
           {"docking", cfg.docking}, {"dock_playing", cfg.dock_playing}, {"offset_blend", cfg.offset_blend},
           {"blend_velocity", cfg.blend_velocity}, {"stepping", cfg.stepping.enabled}, {"window", cfg.window},
-          {"velocity_weight", a.velocity_weight}, {"keyframe_tau", a.keyframe_tau},
+          {"rerank_velocity", cfg.rerank_velocity}, {"velocity_weight", a.velocity_weight}, {"keyframe_tau", a.keyframe_tau},
           {"settle_time", cfg.settle_time}, {"settle_at_best", cfg.settle_at_best}, {"kinds", kind_names}, {"push_scale", cfg.push_scale},
           {"assist", cfg.assist}, {"external_budget", cfg.external_budget},
           {"assist_max_n", cfg.external_budget * 9.81 * body_mass},
@@ -194,7 +195,7 @@ void prepare(Run& run) {
   run.db = data::load_database(run.db_path, false);
   run.runner = std::make_unique<TransitionRunner>(run.db, o.data_dir, cfg);
   if (!o.quiet)
-    std::fprintf(stderr, "[transitions] database %s: %lld DeepMimic rows of %lld, d = %lld\n", run.db_path.c_str(),
+    std::fprintf(stderr, "[transitions] database %s: %lld rows the ragdoll plays of %lld, d = %lld\n", run.db_path.c_str(),
                  static_cast<long long>(run.runner->row_count()), static_cast<long long>(run.db.size()),
                  static_cast<long long>(run.db.dim()));
   for (const auto& s : run.specs) {
@@ -438,6 +439,7 @@ TransitionConfig transition_config(const TransitionRunOptions& a) {
   cfg.blend_velocity = a.blend_velocity;
   cfg.stepping.enabled = a.stepping;
   cfg.window = a.window;
+  cfg.rerank_velocity = a.rerank_velocity;
   for (const auto& [assignment, source] : a.set) set_tunable(cfg, assignment, source);
   if (a.handoff_dist) cfg.handoff_dist = cfg.docking_handoff_dist = *a.handoff_dist;  // a given distance serves both
   cfg.handoff_search_hz = a.handoff_hz;

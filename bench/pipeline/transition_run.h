@@ -21,7 +21,7 @@
 namespace posebench::pipeline {
 
 struct TransitionRunOptions {
-  std::string dataset = "deepmimic";  ///< the pose database searched (its DeepMimic rows)
+  std::string dataset = "deepmimic";  ///< the pose database searched (its rows the ragdoll can play: TransitionContext)
   std::vector<std::string> methods;   ///< search specs or rank(r=R); empty: default_transition_methods()
   int scenarios = 200;                ///< drawn from the grid (<= 0: the whole grid)
   std::uint64_t seed = 1;
@@ -40,6 +40,7 @@ struct TransitionRunOptions {
   bool blend_velocity = true;         ///< TransitionConfig::blend_velocity
   bool stepping = true;               ///< TransitionConfig::stepping.enabled (--no-stepping: false)
   int window = 1;
+  double rerank_velocity = 0.0;       ///< TransitionConfig::rerank_velocity (s)
   double velocity_weight = 0.0;       ///< > 0: the database (and so the query) gets velocity features
   double keyframe_tau = 0.0;          ///< > 0: a keyframe-reduced database (the seed's data reduction)
   std::optional<double> handoff_dist; ///< unset: the config's default (TransitionConfig::handoff_dist_used)

@@ -76,6 +76,11 @@ struct TransitionConfig {
   /// the database rate (handoff_search_hz must equal it), matched against windows of as many consecutive
   /// frames of one clip; the answer is the window's last frame. 1: one pose (the default).
   int window = 1;
+  /// Relevance among near poses (the seed's "motion most relevant to in-game situation"): > 0 takes the
+  /// method's 16 nearest frames and keeps the one of least pose distance + rerank_velocity × |root-velocity
+  /// mismatch| (s: feature metres per m/s), the ragdoll's root velocity against the frame's clip's, both in
+  /// their own heading frames. 0: the nearest frame (the default). The ladders (rank, ratio) are not re-ranked.
+  double rerank_velocity = 0.0;
   double max_fall_time = 3.0;    ///< s after impact: transition even if not at rest
   double landed_com_height = 0.45;  ///< m: a falling body this low has landed (stops reaching) ...
   double max_reach_time = 1.0;      ///< ... as has one falling for this long (s)
@@ -250,7 +255,11 @@ struct ScenarioResult {
   Scenario scenario;
   double latency_us = NAN, match_dist = NAN, match_ratio = NAN;
   std::string matched_clip;
-  int matched_frame = -1;
+  int matched_frame = -1;  ///< frame of the matched clip as played (ClipCache::frame_of)
+  /// |root velocity of the ragdoll at the hand-off − the matched frame's| (m/s, heading frames; NaN: not
+  /// computed, which is when rerank_velocity is 0), and whether the re-rank chose another frame than the nearest.
+  double root_velocity_mismatch_mps = NAN;
+  bool reranked = false;
   double settle_residual_cm = NAN, blend_jump_cm = NAN, jerk_ratio = NAN, foot_skate_cm = NAN;
   double settle_path_m = NAN;
   double penetration_cm = NAN;      ///< deepest penetration in the simulated phases (the scored one)

@@ -12,6 +12,8 @@ namespace posebench::pipeline {
 
 namespace {
 
+constexpr int kRerankCandidates = 16;  // the k: enough near poses to hold a better-moving one
+
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -43,16 +45,44 @@ void record_penetration(ScenarioResult& res, const Penetration& pen) {
   res.penetration_cm = std::max(0.0, -100.0 * pen.lowest_sim);
 }
 
-// The method's timed search (k = 1, latency_repeats times) and the frame it found. False: no answer.
+// rerank_velocity: of the k candidates (ids, dists), the one of least dist + W · |root-velocity mismatch|
+// against the ragdoll's at the hand-off; res gets that mismatch and whether another than the nearest won.
+int rerank_by_velocity(const TransitionContext& ctx, const Handoff& h, const std::int64_t* ids, const float* dists, int k,
+                       ScenarioResult& res) {
+  Ragdoll r(ctx.character, ctx.config.ragdoll);
+  r.set_link_states(h.state);
+  const Eigen::Vector3d v = ragdoll_root_velocity(ctx, r);
+  int best = -1;
+  double best_score = 0, best_mismatch = NAN;
+  for (int i = 0; i < k; ++i) {
+    if (ids[i] < 0) continue;
+    const auto [clip, frame] = ctx.row_source(ids[i]);
+    const ClipPlayer& player = ctx.player(ctx.clip_paths[static_cast<std::size_t>(clip)]);
+    const double mismatch = (clip_root_velocity(ctx, player, frame) - v).norm();
+    const double score = dists[i] + ctx.config.rerank_velocity * mismatch;
+    if (best < 0 || score < best_score) best = i, best_score = score, best_mismatch = mismatch;
+  }
+  res.root_velocity_mismatch_mps = best_mismatch;
+  res.reranked = best > 0;
+  return std::max(best, 0);
+}
+
+// The method's timed search (k = 1, or 16 to re-rank; latency_repeats times) and the frame it found. False:
+// no answer. The re-rank itself is not timed (a game keeps each frame's root velocity beside its features).
 bool search_match(const TransitionContext& ctx, const Handoff& h, const MethodUnderTest& m, ScenarioResult& res) {
   const search::MatrixView q{h.query.data(), 1, ctx.dim};
-  std::int64_t id = -1;
-  float dist = 0;
+  const bool rerank = ctx.config.rerank_velocity > 0 && !is_ladder_spec(m.spec);
+  const int k = rerank ? static_cast<int>(std::min<std::int64_t>(kRerankCandidates, ctx.row_count())) : 1;
+  std::vector<std::int64_t> ids(static_cast<std::size_t>(k), -1);
+  std::vector<float> dists(static_cast<std::size_t>(k), 0.0f);
   const int reps = std::max(1, ctx.config.latency_repeats);
   const auto t0 = std::chrono::steady_clock::now();
-  for (int i = 0; i < reps; ++i) m.index->search(q, 1, &id, &dist, m.params.get(), nullptr);
+  for (int i = 0; i < reps; ++i) m.index->search(q, k, ids.data(), dists.data(), m.params.get(), nullptr);
   res.search_s = seconds_since(t0);
   res.latency_us = 1e6 * res.search_s / reps;
+  const int pick = rerank ? rerank_by_velocity(ctx, h, ids.data(), dists.data(), k, res) : 0;
+  const std::int64_t id = ids[static_cast<std::size_t>(pick)];
+  const float dist = dists[static_cast<std::size_t>(pick)];
   if (id < 0) {
     res.failure_reason = "search returned no result (the method found no candidate)";
     res.failures.push_back(res.failure_reason);
