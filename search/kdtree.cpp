@@ -63,11 +63,12 @@ struct KdQueryParams final : QueryParams {
 
 class KdTree final : public Index, private detail::StreamTree {
  public:
-  KdTree(int leaf, int pcs, bool pca, Split split, bool residual, bool box)
-      : leaf_(leaf), pcs_(pcs), pca_(pca), split_(split), residual_(residual), box_(box) {}
+  KdTree(int leaf, int pcs, bool pca, Split split, bool residual, bool box, bool halves)
+      : leaf_(leaf), pcs_(pcs), pca_(pca), split_(split), residual_(residual), box_(box), halves_(halves) {}
 
   std::string spec() const override {
-    return "kdtree(bounds=" + std::string(box_ ? "box" : "cuts") + ",leaf=" + std::to_string(leaf_) +
+    return "kdtree(bounds=" + std::string(box_ ? "box" : "cuts") + ",codes=" + (halves_ ? "f16" : "f32") +
+           ",leaf=" + std::to_string(leaf_) +
            ",pcs=" + std::to_string(pcs_) + ",residual=" + (residual_ ? "norm" : "none") +
            ",rotate=" + (pca_ ? "pca" : "none") + ",split=" + (split_ == Split::Median ? "median" : "midpoint") + ")";
   }
@@ -89,6 +90,7 @@ class KdTree final : public Index, private detail::StreamTree {
     nodes_.emplace_back();
     if (box_) boxes_.resize(static_cast<std::size_t>(2 * p_));
     build_node(0, 0, n);
+    if (halves_) store_.make_halves();
     boxes_.shrink_to_fit();
     nodes_.shrink_to_fit();
     store_.values.shrink_to_fit();
@@ -134,6 +136,7 @@ class KdTree final : public Index, private detail::StreamTree {
     proj_ = detail::load_projection(in, base.cols);
     p_ = proj_.p;
     store_ = detail::load_block_store(in, p_, base.rows);
+    if (halves_) store_.make_halves();  // derived from the saved floats, so the file format is unchanged
     nodes_ = in.vec<Node>("kdtree nodes");
     const auto nn = static_cast<std::int64_t>(nodes_.size());
     in.check(nn > 0, "kdtree: no nodes");
@@ -348,6 +351,7 @@ class KdTree final : public Index, private detail::StreamTree {
   Split split_;
   bool residual_;
   bool box_;
+  bool halves_;  // codes=f16: leaf scans read the store's half-precision copy (projection.h, BlockStore::halves)
   std::vector<float> boxes_;  // bounds=box: node i's box is lo at [2 p i, 2 p i + p), hi at [2 p i + p, 2 p (i + 1))
   MatrixView base_;
   int p_ = 0;
@@ -393,8 +397,10 @@ std::unique_ptr<Index> make_kdtree(const ParamMap& p) {
   const std::string bounds = param_string(p, "bounds");
   if (bounds != "box" && bounds != "cuts")
     throw SearchError("kdtree: bounds must be 'box' or 'cuts', got '" + bounds + "'");
+  const std::string codes = param_string(p, "codes");
+  if (codes != "f32" && codes != "f16") throw SearchError("kdtree: codes must be 'f32' or 'f16', got '" + codes + "'");
   return std::make_unique<KdTree>(leaf, pcs, rotate == "pca", split == "median" ? Split::Median : Split::Midpoint,
-                                  residual == "norm", bounds == "box");
+                                  residual == "norm", bounds == "box", codes == "f16");
 }
 
 }  // namespace
@@ -404,6 +410,9 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
     "exact kd-tree on principal axes: leaf-aligned median splits, incremental cell bounds, SIMD leaf blocks",
     {ParamInfo{"bounds", "box", ParamInfo::Kind::Build,
                "box: each node's bounding box over every projected coordinate; cuts: the cuts above it only"},
+     ParamInfo{"codes", "f32", ParamInfo::Kind::Build,
+               "leaf scans' projected coordinates: f32, or f16 (half the bytes read; the bound widened by each "
+               "block's rounding error, so still exact)"},
      ParamInfo{"leaf", "64", ParamInfo::Kind::Build, "points per leaf (a multiple of 16 fills SIMD blocks)"},
      ParamInfo{"pcs", "16", ParamInfo::Kind::Build,
                "principal coordinates kept for splits and lower bounds (clamped to d; residual=norm adds one)"},
@@ -417,7 +426,8 @@ POSEBENCH_REGISTER_INDEX(MethodInfo{
     MethodTraits::always_exact({"kdtree", "kdtree(leaf=1)", "kdtree(leaf=40,pcs=3)",
                                 "kdtree(rotate=none,split=midpoint)", "kdtree(pcs=64)", "kdtree(pcs=47,leaf=16)",
                                 "kdtree(bounds=cuts,residual=none,leaf=16)", "kdtree(bounds=cuts,leaf=1)",
-                                "kdtree(residual=none,leaf=16,pcs=3)"})
+                                "kdtree(residual=none,leaf=16,pcs=3)", "kdtree(codes=f16)",
+                                "kdtree(codes=f16,leaf=1,bounds=cuts)"})
         .can_be_saved()});
 
 }  // namespace posebench::search

@@ -1,11 +1,14 @@
 #include "search/projection.h"
 
+#include "search/simd.h"
+
 // GCC 12's own AVX-512 intrinsic headers (_mm512_extractf64x4_pd etc., as Eigen's packet math inlines
 // them under -march=native) raise false -Wmaybe-uninitialized warnings on their `__Y = __Y`
 // placeholders; only that warning is silenced, only in this file.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <Eigen/Dense>
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <numeric>
 #include <string>
@@ -138,7 +141,88 @@ void BlockStore::partial16(std::int64_t b, const float* qr, float* out) const {
   simd::kernels().partial16(values.data() + b * p * kLanes, p, qr, out);
 }
 
+bool BlockStore::make_halves() {
+  halves.clear();
+  half_err.clear();
+  const std::int64_t nblocks = static_cast<std::int64_t>(ids.size()) / kLanes;
+  std::vector<std::uint16_t> h(values.size());
+  std::vector<float> err(static_cast<std::size_t>(nblocks), 0.f);
+  for (std::int64_t b = 0; b < nblocks; ++b) {
+    double worst = 0;
+    for (int l = 0; l < kLanes; ++l) {
+      if (ids[static_cast<std::size_t>(b * kLanes + l)] < 0) {  // padding: never passes a bound
+        for (int j = 0; j < p; ++j) h[static_cast<std::size_t>((b * p + j) * kLanes + l)] = 0x7C00u;
+        continue;
+      }
+      double e2 = 0;
+      for (int j = 0; j < p; ++j) {
+        const std::size_t at = static_cast<std::size_t>((b * p + j) * kLanes + l);
+        if (!(std::abs(values[at]) <= 65504.f)) return false;
+        h[at] = simd::float_to_half(values[at]);
+        const double e = static_cast<double>(simd::half_to_float(h[at])) - values[at];
+        e2 += e * e;
+      }
+      worst = std::max(worst, std::sqrt(e2));
+    }
+    // Rounded up past float's own error in the scan's threshold arithmetic (kPruneSlack covers the partials').
+    err[static_cast<std::size_t>(b)] = static_cast<float>(worst * (1.0 + 1e-5)) + std::numeric_limits<float>::min();
+  }
+  halves = std::move(h);
+  half_err = std::move(err);
+  return true;
+}
+
 namespace {
+// A half partial passes when it is within (sqrt(bound / factor) + err)^2 (see BlockStore::halves).
+inline float half_threshold(float bound, float factor, float err) {
+  if (!(bound < std::numeric_limits<float>::infinity())) return bound;
+  const float r = std::sqrt(bound / factor) + err;
+  return r * r;
+}
+
+// The leaf scan over half-precision coordinates (BlockStore::halves); kTrace as scan_blocks.
+template <bool kTrace>
+void scan_blocks_f16(const BlockStore& s, std::int64_t start, std::int64_t count, const float* qr, const float* q,
+                     MatrixView base, TopK& top, SearchStats& stats, float factor) {
+  alignas(64) float part[kLanes];
+  const simd::Kernels& kern = simd::kernels();
+  const std::int64_t end = start + count;
+  const int p = s.p;
+  for (std::int64_t b = start / kLanes; b * kLanes < end; ++b) {
+    kern.partial16_f16(s.halves.data() + b * p * kLanes, p, qr, part);
+    const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
+    const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
+    const std::int32_t* bid = s.ids.data() + b * kLanes;
+    const float err = s.half_err[static_cast<std::size_t>(b)];
+    if constexpr (kTrace) {
+      stats.trace->touch(s.halves.data() + b * p * kLanes, sizeof(std::uint16_t) * p * kLanes);
+      stats.trace->touch(&s.half_err[static_cast<std::size_t>(b)], sizeof(float));
+      stats.trace->touch(bid + l0, sizeof(std::int32_t) * (l1 - l0));
+    }
+    stats.bound_evals += static_cast<std::uint64_t>(l1 - l0);
+    int pass[kLanes];
+    int np = 0;
+    float threshold = half_threshold(top.worst() * kPruneSlack, factor, err);
+    for (int l = l0; l < l1; ++l)
+      if (part[l] <= threshold) {
+        pass[np++] = l;
+        prefetch_row(base.row(bid[l]), base.cols);
+      }
+    float at_worst = top.worst();
+    for (int i = 0; i < np; ++i) {
+      const int l = pass[i];
+      if (top.worst() != at_worst) {  // the bound tightened: one square root per change, not per point
+        at_worst = top.worst();
+        threshold = half_threshold(at_worst * kPruneSlack, factor, err);
+      }
+      if (part[l] > threshold) continue;
+      top.push(kern.l2sq(q, base.row(bid[l]), base.cols), bid[l]);
+      ++stats.dist_evals;
+      if constexpr (kTrace) stats.trace->touch(base.row(bid[l]), sizeof(float) * base.cols);
+    }
+  }
+}
+
 // The leaf scan; kTrace (the cost pass) records the reads, on an instantiation of its own.
 template <bool kTrace>
 void scan_blocks(const BlockStore& s, std::int64_t start, std::int64_t count, const float* qr, const float* q,
@@ -180,10 +264,16 @@ void scan_blocks(const BlockStore& s, std::int64_t start, std::int64_t count, co
 
 void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, const float* q, MatrixView base,
                       TopK& top, SearchStats& stats, float factor) const {
-  if (stats.trace)
+  if (!halves.empty()) {
+    if (stats.trace)
+      scan_blocks_f16<true>(*this, start, count, qr, q, base, top, stats, factor);
+    else
+      scan_blocks_f16<false>(*this, start, count, qr, q, base, top, stats, factor);
+  } else if (stats.trace) {
     scan_blocks<true>(*this, start, count, qr, q, base, top, stats, factor);
-  else
+  } else {
     scan_blocks<false>(*this, start, count, qr, q, base, top, stats, factor);
+  }
 }
 
 void BlockStore::count_within(std::int64_t start, std::int64_t count, const float* qr, float bound, MatrixView base,

@@ -78,10 +78,22 @@ struct BlockStore {
   std::vector<float> values;
   std::vector<std::int32_t> ids;
 
+  /// Optional half-precision copy of `values` (make_halves), read by scan() instead of them: the same
+  /// layout at 2 bytes a coordinate, so a leaf scan reads half the bytes. half_err[b] bounds, for every
+  /// point of block b, the distance (over the p coordinates) between its decoded halves and its stored
+  /// floats, so that by the triangle inequality sqrt(partial over halves) - half_err[b] is still a lower
+  /// bound of the true distance: the scan keeps a point when its half partial is within
+  /// (sqrt(bound) + half_err[b])^2, and every answer stays exact.
+  std::vector<std::uint16_t> halves;
+  std::vector<float> half_err;
+
   /// Appends the points order[0, count) (ids into `base`); returns the slot of the first one.
   std::int64_t append(const Projection& proj, MatrixView base, const std::int32_t* order, std::int64_t count,
                       std::vector<float>& scratch);
-  std::size_t memory_bytes() const { return bytes_of(values) + bytes_of(ids); }
+  std::size_t memory_bytes() const { return bytes_of(values) + bytes_of(ids) + bytes_of(halves) + bytes_of(half_err); }
+  /// Fills `halves` and `half_err` from `values` (after the last append). Returns false, leaving them
+  /// empty (scans then read the floats), when some stored coordinate is beyond the half range (65504).
+  bool make_halves();
 
   /// Partial squared distances of the 16 slots of block b to the projected query qr, in out[16].
   void partial16(std::int64_t b, const float* qr, float* out) const;

@@ -6,7 +6,10 @@
 // in the same order, so the two are bit-identical and exact methods match brute force bit for bit.
 #include "search/simd.h"
 
+#include <cmath>
 #include <cstdlib>
+#include <cstring>
+#include <limits>
 #include <string>
 
 #include "search/index.h"
@@ -54,6 +57,15 @@ void partial16_scalar(const float* blk, int p, const float* qr, float* out) {
     }
 }
 
+void partial16_f16_scalar(const std::uint16_t* blk, int p, const float* qr, float* out) {
+  for (int l = 0; l < kLanes; ++l) out[l] = 0.f;
+  for (int j = 0; j < p; ++j)
+    for (int l = 0; l < kLanes; ++l) {
+      const float t = half_to_float(blk[j * kLanes + l]) - qr[j];
+      out[l] += t * t;
+    }
+}
+
 void box2_scalar(const float* boxes, int p, const float* qr, float* out) {
   for (int b = 0; b < 2; ++b) {
     const float* lo = boxes + 2 * b * p;
@@ -68,14 +80,14 @@ void box2_scalar(const float* boxes, int p, const float* qr, float* out) {
 }
 
 constexpr Kernels kScalar{Level::Scalar,      l2sq_scalar,      l2sq_rows16_scalar,
-                          l2sq_tile16_scalar, partial16_scalar, box2_scalar};
+                          l2sq_tile16_scalar, partial16_scalar, partial16_f16_scalar, box2_scalar};
 
 #if POSEBENCH_SIMD_X86
 // ---------------------------------------------------------------------------------------------
 // AVX2 + FMA: two 8-lane accumulators over 16-column chunks, one over a last 8-column chunk, a fixed
 // horizontal sum, then the scalar tail.
 
-#define POSEBENCH_TARGET_AVX2 __attribute__((target("avx2,fma")))
+#define POSEBENCH_TARGET_AVX2 __attribute__((target("avx2,fma,f16c")))
 
 POSEBENCH_TARGET_AVX2 float l2sq_avx2(const float* a, const float* b, std::int64_t d) {
   __m256 acc0 = _mm256_setzero_ps(), acc1 = _mm256_setzero_ps();
@@ -125,6 +137,20 @@ POSEBENCH_TARGET_AVX2 void partial16_avx2(const float* blk, int p, const float* 
   _mm256_storeu_ps(out + 8, hi);
 }
 
+POSEBENCH_TARGET_AVX2 void partial16_f16_avx2(const std::uint16_t* blk, int p, const float* qr, float* out) {
+  __m256 lo = _mm256_setzero_ps(), hi = _mm256_setzero_ps();
+  for (int j = 0; j < p; ++j) {
+    const __m256 qj = _mm256_set1_ps(qr[j]);
+    const __m256i h = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(blk + j * kLanes));
+    const __m256 tl = _mm256_sub_ps(_mm256_cvtph_ps(_mm256_castsi256_si128(h)), qj);
+    const __m256 th = _mm256_sub_ps(_mm256_cvtph_ps(_mm256_extracti128_si256(h, 1)), qj);
+    lo = _mm256_fmadd_ps(tl, tl, lo);
+    hi = _mm256_fmadd_ps(th, th, hi);
+  }
+  _mm256_storeu_ps(out, lo);
+  _mm256_storeu_ps(out + 8, hi);
+}
+
 // Eight coordinates at a time, a masked load for the tail (the padding lanes read as 0 - 0: no gap).
 POSEBENCH_TARGET_AVX2 void box2_avx2(const float* boxes, int p, const float* qr, float* out) {
   alignas(32) static const std::int32_t kMask[16] = {-1, -1, -1, -1, -1, -1, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0};
@@ -147,7 +173,8 @@ POSEBENCH_TARGET_AVX2 void box2_avx2(const float* boxes, int p, const float* qr,
   }
 }
 
-constexpr Kernels kAvx2{Level::Avx2, l2sq_avx2, l2sq_rows16_avx2, l2sq_tile16_avx2, partial16_avx2, box2_avx2};
+constexpr Kernels kAvx2{Level::Avx2,      l2sq_avx2,      l2sq_rows16_avx2,   l2sq_tile16_avx2,
+                        partial16_avx2,   partial16_f16_avx2, box2_avx2};
 
 // ---------------------------------------------------------------------------------------------
 // AVX-512: one 16-lane accumulator per row, a masked tail for any d, and in l2sq_rows16 one
@@ -240,6 +267,16 @@ POSEBENCH_TARGET_AVX512 void partial16_avx512(const float* blk, int p, const flo
   _mm512_storeu_ps(out, acc);
 }
 
+POSEBENCH_TARGET_AVX512 void partial16_f16_avx512(const std::uint16_t* blk, int p, const float* qr, float* out) {
+  __m512 acc = _mm512_setzero_ps();
+  for (int j = 0; j < p; ++j) {
+    const __m256i h = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(blk + j * kLanes));
+    const __m512 t = _mm512_sub_ps(_mm512_cvtph_ps(h), _mm512_set1_ps(qr[j]));
+    acc = _mm512_fmadd_ps(t, t, acc);
+  }
+  _mm512_storeu_ps(out, acc);
+}
+
 // Sixteen coordinates at a time with a masked tail.
 POSEBENCH_TARGET_AVX512 void box2_avx512(const float* boxes, int p, const float* qr, float* out) {
   const __m512 zero = _mm512_setzero_ps();
@@ -259,8 +296,8 @@ POSEBENCH_TARGET_AVX512 void box2_avx512(const float* boxes, int p, const float*
   }
 }
 
-constexpr Kernels kAvx512{Level::Avx512,      l2sq_avx512,      l2sq_rows16_avx512,
-                          l2sq_tile16_avx512, partial16_avx512, box2_avx512};
+constexpr Kernels kAvx512{Level::Avx512,      l2sq_avx512,          l2sq_rows16_avx512, l2sq_tile16_avx512,
+                          partial16_avx512, partial16_f16_avx512, box2_avx512};
 #endif  // POSEBENCH_SIMD_X86
 
 const Kernels& table(Level level) {
@@ -283,6 +320,35 @@ std::string supported_list() {
 }
 
 }  // namespace
+
+float half_to_float(std::uint16_t h) {
+  const std::uint32_t sign = static_cast<std::uint32_t>(h & 0x8000u) << 16;
+  const int exp = (h >> 10) & 0x1F;
+  const std::uint32_t man = h & 0x3FFu;
+  float mag;
+  if (exp == 0) mag = std::ldexp(static_cast<float>(man), -24);             // zero and subnormals
+  else if (exp == 31) mag = man ? std::numeric_limits<float>::quiet_NaN() : std::numeric_limits<float>::infinity();
+  else mag = std::ldexp(static_cast<float>(man | 0x400u), exp - 25);       // 1.man × 2^(exp - 15)
+  std::uint32_t bits;
+  std::memcpy(&bits, &mag, sizeof bits);
+  bits |= sign;
+  float out;
+  std::memcpy(&out, &bits, sizeof out);
+  return out;
+}
+
+std::uint16_t float_to_half(float f) {
+  const std::uint16_t sign = std::signbit(f) ? 0x8000u : 0u;
+  const float a = std::fabs(f);
+  if (!(a <= 65504.f)) return sign | 0x7C00u;  // beyond the largest half, infinity or NaN
+  if (a < 0x1p-14f) return sign;               // below the smallest normal half
+  int e = 0;
+  const float m = std::frexp(a, &e);           // a = m × 2^e, m in [0.5, 1)
+  auto man = static_cast<std::uint32_t>(std::lround(std::ldexp(m, 11)));  // 11 significant bits, 1024..2048
+  if (man == 2048u) man = 1024u, ++e;
+  if (e - 1 + 15 > 30) return sign | 0x7C00u;
+  return static_cast<std::uint16_t>(sign | static_cast<std::uint32_t>(e - 1 + 15) << 10 | (man & 0x3FFu));
+}
 
 const char* name(Level level) {
   switch (level) {
@@ -315,7 +381,7 @@ bool supported(Level level) {
 #if POSEBENCH_SIMD_X86
     case Level::Avx2:
       __builtin_cpu_init();  // may run before libgcc's own constructor has filled in the CPU model
-      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && __builtin_cpu_supports("f16c");
     case Level::Avx512:
       __builtin_cpu_init();
       return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&

@@ -56,11 +56,21 @@ struct Kernels {
   /// out[l] = sum_j (blk[j * 16 + l] - qr[j])^2 for l < 16: squared distances of 16 points stored
   /// coordinate-major (a tree leaf block) over p coordinates. A lower bound, not bit-matched to l2sq.
   void (*partial16)(const float* blk, int p, const float* qr, float* out);
+  /// partial16 over coordinates stored as IEEE binary16 (half) values in the same layout, 2 bytes each:
+  /// out[l] = sum_j (half_to_float(blk[j * 16 + l]) - qr[j])^2. The conversion is exact on every path.
+  void (*partial16_f16)(const std::uint16_t* blk, int p, const float* qr, float* out);
   /// Squared distances from qr to two axis-aligned boxes over p coordinates (a tree node's two
   /// children): box b has its lower corner at boxes + 2 b p and its upper corner at boxes + (2 b + 1) p;
   /// out[b] = sum_j max(lo_j - qr_j, qr_j - hi_j, 0)^2. A lower bound, not bit-matched across paths.
   void (*box2)(const float* boxes, int p, const float* qr, float* out);
 };
+
+/// IEEE binary16 <-> float: exact decoding (any correct decoder agrees with the hardware's), and an
+/// encoding that rounds to nearest (ties away), flushes magnitudes below 2^-14 to a signed 0 and maps
+/// magnitudes beyond 65504, infinities and NaN to infinity (sign kept): callers bound the error they
+/// get from the decoded values, not from the rounding rule.
+float half_to_float(std::uint16_t h);
+std::uint16_t float_to_half(float f);
 
 /// The kernels of `level` without switching the active path (micro-benchmarks, kernel tests); throws
 /// SearchError like set_level() if unsupported.

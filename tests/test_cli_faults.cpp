@@ -534,7 +534,7 @@ TEST_F(RunFaults, DamagedRunFilesAndRawFoldersAreRedoneOnResume) {
   j["n_records"] = j["records"].size();
   std::ofstream(bbd, std::ios::trunc) << j.dump(1);
   // 3. A raw folder deleted.
-  fs::remove_all(out / "raw" / "tiny__kdtree_bounds-box_leaf-64_pcs-16_residual-norm_rotate-pca_split-median");
+  fs::remove_all(out / "raw" / "tiny__kdtree_bounds-box_codes-f32_leaf-64_pcs-16_residual-norm_rotate-pca_split-median");
   const Result r = posebench(run_args(out, true), env(cache_));
   ASSERT_TRUE(r.ok()) << r.log;
   EXPECT_NE(r.log.find(brute.string()), std::string::npos) << "the bad file is named: " << r.log;

@@ -120,7 +120,7 @@ TEST(HarnessStreams, StreamRunRecordsSpeedupWarmFractionAndIdentity) {
   const pb::RunSummary s = pb::run_benchmarks(c, o);
   EXPECT_EQ(s.planned, 3);
   EXPECT_EQ(s.ok, 3);
-  for (const std::string stem : {"stream-synth__kdtree_bounds-box_leaf-64_pcs-16_residual-norm_rotate-pca_split-median", "stream-synth__bbd_leaf-32_pcs-16",
+  for (const std::string stem : {"stream-synth__kdtree_bounds-box_codes-f32_leaf-64_pcs-16_residual-norm_rotate-pca_split-median", "stream-synth__bbd_leaf-32_pcs-16",
                                  "stream-synth__brute"}) {
     const json f = pb::read_json((root / "results" / "runs" / (stem + ".json")).string());
     ASSERT_EQ(f["records"].size(), 1u) << stem;

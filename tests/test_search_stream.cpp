@@ -17,7 +17,7 @@ namespace {
 
 // The warm methods and one cold-default method (brute has no warm start: the default must work too).
 const std::vector<std::string> kStreamSpecs = {"kdtree", "bbd(eps=0)", "kdtree(leaf=1)", "bbd(leaf=1,pcs=2,eps=0)",
-                                               "brute"};
+                                               "kdtree(codes=f16)", "brute"};
 
 struct StreamRun {
   Result r;

@@ -329,7 +329,7 @@ def test_cli_save_index_then_load_index_gives_the_same_answers(tiny, db, tmp_pat
     np.testing.assert_array_equal(py.search(db.queries["heldout"]["queries"], k=10)[0],
                                   np.load(tmp_path / "a" / "ids.npy"))
     run = cli(*args, "--index", "kdtree(leaf=16)", "--out", tmp_path / "c", "--load-index", saved, check=False)
-    assert run.returncode != 0 and "holds 'kdtree(bounds=box,leaf=8," in run.stderr and str(saved) in run.stderr
+    assert run.returncode != 0 and "holds 'kdtree(bounds=box,codes=f32,leaf=8," in run.stderr and str(saved) in run.stderr
 
 
 # Streams (Index.open_stream, docs/streams.md): time-ordered queries, warm-started by kdtree and bbd(eps=0).
