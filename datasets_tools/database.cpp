@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <map>
 #include <atomic>
 #include <cctype>
 #include <chrono>
@@ -1009,6 +1010,59 @@ void add_query_sets(Assembly& a, const DatabaseSpec& spec, const ExactKnn& knn, 
   if (spec.perturbed_queries > 0) a.db.query_sets.emplace("perturbed", perturbed_set(a.db, spec, knn, a.normalisation));
 }
 
+// One CSV record's fields (RFC 4180 quoting: a quoted field may hold commas and doubled quotes).
+std::vector<std::string> csv_fields(const std::string& line) {
+  std::vector<std::string> out(1);
+  bool quoted = false;
+  for (std::size_t i = 0; i < line.size(); ++i) {
+    const char c = line[i];
+    if (quoted) {
+      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') out.back() += '"', ++i;
+      else if (c == '"') quoted = false;
+      else out.back() += c;
+    } else if (c == '"') {
+      quoted = true;
+    } else if (c == ',') {
+      out.emplace_back();
+    } else if (c != '\r') {
+      out.back() += c;
+    }
+  }
+  return out;
+}
+
+// The licence of every file the data directory's MANIFEST.csv lists (columns "path" and "license"), by path;
+// empty when there is no such file or it has neither column (a user's own folder).
+std::map<std::string, std::string> data_licences(const std::string& data_dir) {
+  std::map<std::string, std::string> out;
+  std::ifstream f(fs::path(data_dir) / "MANIFEST.csv");
+  std::string line;
+  if (!f || !std::getline(f, line)) return out;
+  const std::vector<std::string> head = csv_fields(line);
+  const auto col = [&](const char* name) { return std::find(head.begin(), head.end(), name) - head.begin(); };
+  const auto path_col = static_cast<std::size_t>(col("path")), licence_col = static_cast<std::size_t>(col("license"));
+  if (path_col >= head.size() || licence_col >= head.size()) return out;
+  while (std::getline(f, line)) {
+    const std::vector<std::string> row = csv_fields(line);
+    if (row.size() > std::max(path_col, licence_col)) out[row[path_col]] = row[licence_col];
+  }
+  return out;
+}
+
+// Each source's licence (a Bandai clip's is its archive's), and per licence how many sources carry it.
+json record_licences(json& sources, const std::string& data_dir) {
+  const std::map<std::string, std::string> known = data_licences(data_dir);
+  json count = json::object();
+  for (auto& src : sources) {
+    std::string rel = src.value("path", ""), licence = "not listed in the data directory's MANIFEST.csv";
+    if (const auto slash = rel.find(".tar.xz/"); slash != std::string::npos) rel = rel.substr(0, slash + 7);
+    if (const auto it = known.find(rel); it != known.end() && !it->second.empty()) licence = it->second;
+    src["licence"] = licence;
+    count[licence] = count.value(licence, 0) + 1;
+  }
+  return count;
+}
+
 json make_manifest(const DatabaseSpec& spec, const std::string& data_dir, const Inputs& in, const Assembly& a) {
   const FeatureLayout layout = spec.motion_matching() ? motion_matching_layout(spec.mm_weights) : feature_layout(spec.features());
   json blocks = json::array();
@@ -1020,6 +1074,8 @@ json make_manifest(const DatabaseSpec& spec, const std::string& data_dir, const 
   for (const auto& s : a.sources)
     if (s["role"] == "base") base_resampled += s["frames_resampled"].get<std::int64_t>();
   const BuildSummary& sum = a.sum;
+  json sources = a.sources;
+  const json licences = record_licences(sources, data_dir);
   json m = {{"schema_version", kDatabaseSchemaVersion},
           {"kind", "pose-database"},
           {"dataset", spec.name},
@@ -1036,7 +1092,8 @@ json make_manifest(const DatabaseSpec& spec, const std::string& data_dir, const 
           {"resampling", "slerp of local joint rotations, lerp of local translations, then forward kinematics"},
           {"frames_columns", {"clip index into sources", "nearest source frame in that file"}},
           {"data_dir", data_dir},
-          {"sources", a.sources},
+          {"sources", sources},
+          {"licences", licences},
           {"inputs", in.inputs},
           {"skipped", a.skipped},
           {"keyframes",

@@ -205,6 +205,15 @@ TEST(TinyDatabase, BuildsWithExactGroundTruthAndHeldoutClipsOutsideTheBase) {
     EXPECT_EQ(src["sha256"], sha256_file(data_dir() + "/" + src["path"].get<std::string>()));
   }
   EXPECT_EQ(families, (std::set<std::string>{"cmu-daz", "cmu-asf", "bandai", "deepmimic"}));
+  // Every source carries the licence the data directory's MANIFEST.csv gives its file, and the manifest counts them.
+  const std::map<std::string, std::string> licence_of_family = {
+      {"cmu-daz", "CMU terms"}, {"cmu-asf", "CMU terms"}, {"bandai", "CC-BY-NC-4.0"}, {"deepmimic", "MIT (DeepMimic repository)"}};
+  int counted = 0;
+  for (const auto& src : sources)
+    EXPECT_EQ(src.value("licence", ""), licence_of_family.at(src["family"].get<std::string>())) << src["path"];
+  for (const auto& [licence, n] : db.manifest.at("licences").items()) counted += n.get<int>();
+  EXPECT_EQ(counted, 7);
+  EXPECT_EQ(db.manifest["licences"].value("CMU terms", 0), 3);
   // Base rows never come from the heldout clip; heldout queries only do.
   std::set<int> heldout_clips;
   for (int i = 0; i < static_cast<int>(sources.size()); ++i)
