@@ -228,6 +228,7 @@ def _transitions_section(r):
         databases = fig_transitions.database_comparison(res.transitions_sweep, out_dir)
         if databases is not None:
             table = tables.transitions_databases_table(databases)
+            blocks += [{"type": "sentence", "text": t} for t in fig_transitions.database_sentences(databases["variants"])]
             databases.pop("variants")  # the table's input (whole summaries); the figure's numbers are its series
             figures.append(databases)
             blocks += [_fig_block(databases), _tab_block(table)]

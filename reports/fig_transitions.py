@@ -536,3 +536,57 @@ def database_comparison(docs, out_dir):
                         "measured latency charged in frames. The ragdoll databases add the CMU and Bandai clips "
                         "retargeted onto the character (docs/transitions.md). Right: how far a fallen body's pose is "
                         "from the nearest frame the database holds, over the scenarios that fell.")}
+
+
+def _paired(a, b, method):
+    """Scenarios where `method` succeeded in run b and not in a (wins), and the reverse (losses), by scenario id."""
+    ra = {x.get("scenario_id"): bool(x.get("success")) for x in a.get("scenarios") or [] if x.get("method") == method}
+    rb = {x.get("scenario_id"): bool(x.get("success")) for x in b.get("scenarios") or [] if x.get("method") == method}
+    both = ra.keys() & rb.keys()
+    return sum(rb[k] and not ra[k] for k in both), sum(ra[k] and not rb[k] for k in both)
+
+
+def database_sentences(variants):
+    """What the bigger database does, in words: per variant after the first, the most successful method there
+    and brute's cost (its latency and the frames it is charged); for a re-ranked variant, the change per method
+    against the same database without it, paired per scenario. `variants` as database_groups returns them."""
+    out = []
+    first = variants[0]
+    plain = {v["dataset"]: v for v in variants if not v["rerank"]}
+    for v in variants[1:]:
+        rows = {m["method"]: m for m in method_list(v["doc"])}
+        base = {m["method"]: m for m in method_list(first["doc"])}
+        succ = {m: _number(r.get("success_rate")) for m, r in rows.items()}
+        if not succ:
+            continue
+        if v["rerank"] > 0 and v["dataset"] in plain:
+            ref = plain[v["dataset"]]
+            ref_rows = {m["method"]: m for m in method_list(ref["doc"])}
+            parts = []
+            for m in method_order(v["doc"]):
+                a, b = _number(ref_rows.get(m, {}).get("success_rate")), succ.get(m, math.nan)
+                if math.isfinite(a) and math.isfinite(b):
+                    w, l = _paired(ref["doc"], v["doc"], m)
+                    parts.append(f"{m} {100 * (b - a):+.1f} points ({w} won, {l} lost)")
+            out.append(f"Re-ranking the 16 nearest frames by root velocity (W = {v['rerank']:g} s) on {v['dataset']}: "
+                       + "; ".join(parts) + ", paired per scenario.")
+            continue
+        rows_txt = f"{int(v['rows']):,} rows" if math.isfinite(v["rows"]) else "its rows"
+        parts = []
+        for m in method_order(v["doc"]):
+            if m == "brute" or not math.isfinite(succ.get(m, math.nan)):
+                continue
+            d = 100 * (succ[m] - _number(base.get(m, {}).get("success_rate")))
+            lat = _number(rows[m].get("latency_us_mean"))
+            parts.append(f"{m} {100 * succ[m]:.1f}% ({d:+.1f}" + (f", {lat:,.0f} µs" if math.isfinite(lat) else "") + ")")
+        text = (f"On {v['label']} ({rows_txt}), against {first['label']}: " + "; ".join(parts) + ".")
+        if "brute" in rows:
+            lat = _number(rows["brute"].get("latency_us_mean"))
+            delay = ((v["doc"].get("config") or {}).get("delay_frames") or {}).get("brute")
+            b0 = _number(base.get("brute", {}).get("success_rate"))
+            text += (f" Exact brute force takes {lat / 1000:.1f} ms a search there"
+                     + (f", answers {delay} frames late" if delay is not None else "")
+                     + f", and succeeds in {100 * succ['brute']:.1f}% ({100 * (succ['brute'] - b0):+.1f} points): "
+                     "the search's speed now changes the transitions.")
+        out.append(text)
+    return out

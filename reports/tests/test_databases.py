@@ -42,3 +42,21 @@ def test_databases_are_grouped_smallest_first_with_the_rerank_after_its_plain_ru
     assert rows["brute"] == ["46.0%, 114 µs", "31.5% (-14.5), 6,490 µs", "30.0% (-16.0), 6,500 µs"]
     assert rows["kdtree"][1] == "44.5% (-1.5), 54 µs"
     assert rows["fallen hand-off → nearest frame, median"] == ["1.000 (n=2)", "1.000 (n=3)", "1.000 (n=1)"]
+
+
+def test_sentences_name_brute_cost_and_the_paired_rerank_change():
+    def scen(method, wins):
+        return [{"method": method, "scenario_id": f"s{i}", "success": i < wins, "fell": False,
+                 "handoff_exact_dist": 0.1} for i in range(4)]
+    small = _doc("deepmimic", 11432, {"brute": 0.5, "kdtree": 0.5}, {"brute": 114.0, "kdtree": 9.9}, [1.0])
+    big = _doc("ragdoll-all", 403053, {"brute": 0.25, "kdtree": 0.5}, {"brute": 5429.0, "kdtree": 42.0}, [1.0], delay=5)
+    rr = _doc("ragdoll-all", 403053, {"brute": 0.25, "kdtree": 0.75}, {"brute": 5528.0, "kdtree": 93.0}, [1.0], rerank=0.2,
+              delay=5)
+    big["scenarios"] = scen("kdtree", 2) + scen("brute", 1)
+    rr["scenarios"] = scen("kdtree", 3) + scen("brute", 1)
+    text = fig_transitions.database_sentences(fig_transitions.database_groups([small, big, rr]))
+    assert text[0] == ("On ragdoll-all (403,053 rows), against deepmimic: kdtree 50.0% (+0.0, 42 µs). Exact brute force "
+                       "takes 5.4 ms a search there, answers 5 frames late, and succeeds in 25.0% (-25.0 points): the "
+                       "search's speed now changes the transitions.")
+    assert text[1] == ("Re-ranking the 16 nearest frames by root velocity (W = 0.2 s) on ragdoll-all: kdtree +25.0 points "
+                       "(1 won, 0 lost); brute +0.0 points (0 won, 0 lost), paired per scenario.")
