@@ -180,51 +180,9 @@ inline float half_threshold(float bound, float factor, float err) {
   return r * r;
 }
 
-// The leaf scan over half-precision coordinates (BlockStore::halves); kTrace as scan_blocks.
-template <bool kTrace>
-void scan_blocks_f16(const BlockStore& s, std::int64_t start, std::int64_t count, const float* qr, const float* q,
-                     MatrixView base, TopK& top, SearchStats& stats, float factor) {
-  alignas(64) float part[kLanes];
-  const simd::Kernels& kern = simd::kernels();
-  const std::int64_t end = start + count;
-  const int p = s.p;
-  for (std::int64_t b = start / kLanes; b * kLanes < end; ++b) {
-    kern.partial16_f16(s.halves.data() + b * p * kLanes, p, qr, part);
-    const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
-    const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
-    const std::int32_t* bid = s.ids.data() + b * kLanes;
-    const float err = s.half_err[static_cast<std::size_t>(b)];
-    if constexpr (kTrace) {
-      stats.trace->touch(s.halves.data() + b * p * kLanes, sizeof(std::uint16_t) * p * kLanes);
-      stats.trace->touch(&s.half_err[static_cast<std::size_t>(b)], sizeof(float));
-      stats.trace->touch(bid + l0, sizeof(std::int32_t) * (l1 - l0));
-    }
-    stats.bound_evals += static_cast<std::uint64_t>(l1 - l0);
-    int pass[kLanes];
-    int np = 0;
-    float threshold = half_threshold(top.worst() * kPruneSlack, factor, err);
-    for (int l = l0; l < l1; ++l)
-      if (part[l] <= threshold) {
-        pass[np++] = l;
-        prefetch_row(base.row(bid[l]), base.cols);
-      }
-    float at_worst = top.worst();
-    for (int i = 0; i < np; ++i) {
-      const int l = pass[i];
-      if (top.worst() != at_worst) {  // the bound tightened: one square root per change, not per point
-        at_worst = top.worst();
-        threshold = half_threshold(at_worst * kPruneSlack, factor, err);
-      }
-      if (part[l] > threshold) continue;
-      top.push(kern.l2sq(q, base.row(bid[l]), base.cols), bid[l]);
-      ++stats.dist_evals;
-      if constexpr (kTrace) stats.trace->touch(base.row(bid[l]), sizeof(float) * base.cols);
-    }
-  }
-}
-
-// The leaf scan; kTrace (the cost pass) records the reads, on an instantiation of its own.
-template <bool kTrace>
+// The leaf scan; kTrace (the cost pass) records the reads, on an instantiation of its own; kHalf reads the
+// half-precision copy (BlockStore::halves) instead of the floats.
+template <bool kTrace, bool kHalf>
 void scan_blocks(const BlockStore& s, std::int64_t start, std::int64_t count, const float* qr, const float* q,
                  MatrixView base, TopK& top, SearchStats& stats, float factor) {
   alignas(64) float part[kLanes];
@@ -232,28 +190,46 @@ void scan_blocks(const BlockStore& s, std::int64_t start, std::int64_t count, co
   const std::int64_t end = start + count;
   const int p = s.p;
   for (std::int64_t b = start / kLanes; b * kLanes < end; ++b) {
-    kern.partial16(s.values.data() + b * p * kLanes, p, qr, part);
+    const std::int64_t at = b * p * kLanes;
+    if constexpr (kHalf) kern.partial16_f16(s.halves.data() + at, p, qr, part);
+    else kern.partial16(s.values.data() + at, p, qr, part);
     const int l0 = static_cast<int>(std::max<std::int64_t>(start - b * kLanes, 0));
     const int l1 = static_cast<int>(std::min<std::int64_t>(end - b * kLanes, kLanes));
     const std::int32_t* bid = s.ids.data() + b * kLanes;
+    const float err = kHalf ? s.half_err[static_cast<std::size_t>(b)] : 0.f;
     if constexpr (kTrace) {
-      stats.trace->touch(s.values.data() + b * p * kLanes, sizeof(float) * p * kLanes);
+      if constexpr (kHalf) {
+        stats.trace->touch(s.halves.data() + at, sizeof(std::uint16_t) * p * kLanes);
+        stats.trace->touch(&s.half_err[static_cast<std::size_t>(b)], sizeof(float));
+      } else {
+        stats.trace->touch(s.values.data() + at, sizeof(float) * p * kLanes);
+      }
       stats.trace->touch(bid + l0, sizeof(std::int32_t) * (l1 - l0));
     }
     stats.bound_evals += static_cast<std::uint64_t>(l1 - l0);
-    // Lanes under the bound first, their base rows prefetched together, then measured (the bound is
-    // re-read per point: it tightens as candidates are accepted).
+    // Whether a lane can still beat the current k-th best (re-read per point: it tightens as candidates are
+    // accepted). Over halves the threshold's square root is taken once per value of the k-th best, not per point.
+    float seen_worst = std::numeric_limits<float>::quiet_NaN(), threshold = 0.f;
+    const auto passes = [&](float partial) {
+      const float worst = top.worst();
+      if constexpr (kHalf) {
+        if (worst != seen_worst) seen_worst = worst, threshold = half_threshold(worst * kPruneSlack, factor, err);
+        return partial <= threshold;
+      } else {
+        return partial * factor <= worst * kPruneSlack;
+      }
+    };
+    // Lanes under the bound first, their base rows prefetched together, then measured.
     int pass[kLanes];
     int np = 0;
-    const float bound = top.worst() * kPruneSlack;
     for (int l = l0; l < l1; ++l)
-      if (part[l] * factor <= bound) {
+      if (passes(part[l])) {
         pass[np++] = l;
         prefetch_row(base.row(bid[l]), base.cols);
       }
     for (int i = 0; i < np; ++i) {
       const int l = pass[i];
-      if (part[l] * factor > top.worst() * kPruneSlack) continue;
+      if (!passes(part[l])) continue;
       top.push(kern.l2sq(q, base.row(bid[l]), base.cols), bid[l]);
       ++stats.dist_evals;
       if constexpr (kTrace) stats.trace->touch(base.row(bid[l]), sizeof(float) * base.cols);
@@ -264,16 +240,11 @@ void scan_blocks(const BlockStore& s, std::int64_t start, std::int64_t count, co
 
 void BlockStore::scan(std::int64_t start, std::int64_t count, const float* qr, const float* q, MatrixView base,
                       TopK& top, SearchStats& stats, float factor) const {
-  if (!halves.empty()) {
-    if (stats.trace)
-      scan_blocks_f16<true>(*this, start, count, qr, q, base, top, stats, factor);
-    else
-      scan_blocks_f16<false>(*this, start, count, qr, q, base, top, stats, factor);
-  } else if (stats.trace) {
-    scan_blocks<true>(*this, start, count, qr, q, base, top, stats, factor);
-  } else {
-    scan_blocks<false>(*this, start, count, qr, q, base, top, stats, factor);
-  }
+  const bool half = !halves.empty();
+  if (stats.trace && half) scan_blocks<true, true>(*this, start, count, qr, q, base, top, stats, factor);
+  else if (stats.trace) scan_blocks<true, false>(*this, start, count, qr, q, base, top, stats, factor);
+  else if (half) scan_blocks<false, true>(*this, start, count, qr, q, base, top, stats, factor);
+  else scan_blocks<false, false>(*this, start, count, qr, q, base, top, stats, factor);
 }
 
 void BlockStore::count_within(std::int64_t start, std::int64_t count, const float* qr, float bound, MatrixView base,
