@@ -16,6 +16,7 @@
 
 #if defined(__x86_64__) || defined(__i386__)
 #define POSEBENCH_SIMD_X86 1
+#include <cpuid.h>
 #include <immintrin.h>
 #else
 #define POSEBENCH_SIMD_X86 0
@@ -373,6 +374,15 @@ std::atomic<int> cpu_cap{static_cast<int>(Level::Avx512)};
 void pretend_cpu_lacks_above(Level highest) { cpu_cap.store(static_cast<int>(highest)); }
 }  // namespace internal
 
+#if POSEBENCH_SIMD_X86
+// The half conversions of the AVX2 kernels (every AVX2 CPU has them); asked of CPUID because clang's
+// __builtin_cpu_supports does not know "f16c".
+static bool has_f16c() {
+  unsigned a = 0, b = 0, c = 0, d = 0;
+  return __get_cpuid(1, &a, &b, &c, &d) && (c & bit_F16C) != 0;
+}
+#endif
+
 bool supported(Level level) {
   if (static_cast<int>(level) > internal::cpu_cap.load()) return false;
   switch (level) {
@@ -381,7 +391,7 @@ bool supported(Level level) {
 #if POSEBENCH_SIMD_X86
     case Level::Avx2:
       __builtin_cpu_init();  // may run before libgcc's own constructor has filled in the CPU model
-      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && __builtin_cpu_supports("f16c");
+      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && has_f16c();
     case Level::Avx512:
       __builtin_cpu_init();
       return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
