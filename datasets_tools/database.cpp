@@ -45,6 +45,8 @@ namespace {
 // cache key, so stale caches are rebuilt rather than silently reused.
 // 2: held-out clips are chosen among the usable clips only (a bad clip no longer shifts the split).
 constexpr int kFeatureVersion = 2;
+// 2: a limb the limits would clamp turns its free twist to the least clamped pose (retarget.cpp).
+constexpr int kRetargetVersion = 2;
 
 // ---- deterministic random numbers (search/random.h), identical on every platform ----
 struct Rng {
@@ -438,6 +440,9 @@ std::string DatabaseSpec::hash() const {
   json j = to_json();
   j["schema_version"] = kDatabaseSchemaVersion;
   j["feature_version"] = kFeatureVersion;
+  // A ragdoll database's rows are the retargeter's output: a retargeter that poses clips differently makes
+  // another database (and its cached copies stale), as a feature change does.
+  if (is_ragdoll_database(name) && source_dir.empty()) j["retarget_version"] = kRetargetVersion;
   return sha256_hex(j.dump()).substr(0, 16);
 }
 

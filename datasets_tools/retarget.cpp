@@ -21,6 +21,8 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kClampReport = 0.1;  // rad: a clamp larger than this counts the frame as clamped
+constexpr double kTwistStep = kPi / 12;  // rad: the twists least_clamped_axis tries, 15 degrees apart
+constexpr double kTwistCost = 0.01;      // m of position error per radian of twist away from the limb plane's axis
 constexpr double kSlipHeight = 0.12;  // m: an ankle below this is taken as planted (the rule)
 // Ankle heights above the clip's ground (m, at the character's scale) between which a foot goes from level
 // (planted) to in line with the shin (lifted).
@@ -68,6 +70,8 @@ Matrix3d from_xyz(const Vector3d& e) {
 double angle_between(const Matrix3d& a, const Matrix3d& b) {
   return Eigen::AngleAxisd(a.transpose() * b).angle();
 }
+
+double angle_between_vectors(const Vector3d& a, const Vector3d& b) { return std::atan2(a.cross(b).norm(), a.dot(b)); }
 double smoothstep(double lo, double hi, double x) {
   const double t = std::clamp((x - lo) / (hi - lo), 0.0, 1.0);
   return t * t * (3 - 2 * t);
@@ -155,8 +159,9 @@ class Solver {
 
  private:
   // Sets joint j's world rotation to `want` within its limits (relative to the parent's world `parent`).
-  void set_spherical(int j, const Matrix3d& parent, const Matrix3d& want, std::vector<Matrix3d>& world,
-                     std::vector<Matrix3d>& local, RetargetStats& st, bool& clamped) const {
+  // Joint j's own rotation that brings it to world rotation `want` under `parent`, within its limits, and
+  // how far (rad) the limits moved it.
+  std::pair<Matrix3d, double> within_limits(int j, const Matrix3d& parent, const Matrix3d& want) const {
     const auto& jd = c_.joints[j];
     const Matrix3d attach = jd.attach_rotation.toRotationMatrix();
     const Matrix3d rel = attach.transpose() * parent.transpose() * want;  // the joint's own rotation
@@ -171,10 +176,57 @@ class Solver {
       return e;
     };
     const Matrix3d k0 = from_xyz(clamp_all(e0)), k1 = from_xyz(clamp_all(e1));
-    const Matrix3d kept = angle_between(rel, k1) < angle_between(rel, k0) ? k1 : k0;
-    note_clamp(jd.name, angle_between(rel, kept), st, clamped);
+    const double a0 = angle_between(rel, k0), a1 = angle_between(rel, k1);
+    return a1 < a0 ? std::make_pair(k1, a1) : std::make_pair(k0, a0);
+  }
+
+  void set_spherical(int j, const Matrix3d& parent, const Matrix3d& want, std::vector<Matrix3d>& world,
+                     std::vector<Matrix3d>& local, RetargetStats& st, bool& clamped) const {
+    const auto& jd = c_.joints[j];
+    const auto [kept, moved] = within_limits(j, parent, want);
+    note_clamp(jd.name, moved, st, clamped);
     local[j] = kept;
-    world[j] = parent * attach * kept;
+    world[j] = parent * jd.attach_rotation.toRotationMatrix() * kept;
+  }
+
+  // A limb's position error (m, at its hinge and end joints) when its hinge axis is `axis` (world, unit, normal
+  // to the upper segment u), after the limits: the upper joint's clamp moves the hinge off u, the hinge's
+  // clamp the end off e. Also the larger of the two clamps (rad).
+  std::pair<double, double> limb_error(const Limb& l, const Matrix3d& parent_w, const Vector3d& u, const Vector3d& e,
+                                       const Vector3d& axis) const {
+    const Vector3d u0 = c_.joints[l.hinge].attach, e0 = c_.joints[l.end].attach;
+    const auto [kept_u, cu] = within_limits(l.upper, parent_w, frame_to_frame(u0, Vector3d::UnitZ(), u, axis));
+    const Matrix3d upper_w = parent_w * c_.joints[l.upper].attach_rotation.toRotationMatrix() * kept_u;
+    const Vector3d el = upper_w.transpose() * e;
+    const double theta = std::atan2(e0.x() * el.y() - e0.y() * el.x(), e0.x() * el.x() + e0.y() * el.y());
+    const auto& hd = c_.joints[l.hinge];
+    const double kept_h = std::clamp(theta, hd.lim_low[0], hd.lim_high[0]);
+    const Matrix3d hinge_w = upper_w * hd.attach_rotation.toRotationMatrix() * Eigen::AngleAxisd(kept_h, Vector3d::UnitZ());
+    const double at_hinge = u0.norm() * angle_between_vectors(upper_w * u0, u);
+    const double at_end = at_hinge + e0.norm() * angle_between_vectors(hinge_w * e0, e);
+    return {at_hinge + at_end, std::max(cu, std::abs(theta - kept_h))};
+  }
+
+  // When the limits would clamp a limb by more than kClampReport, its twist about the upper segment is the one
+  // thing left free to choose: the hinge axis is turned about u, in steps of kTwistStep each way, to the turn
+  // of least position error (limb_error) plus kTwistCost per radian turned, so that a limb the limits do not
+  // bind, or barely, keeps the axis its plane gives, and a straight limb's free twist goes where the shoulder
+  // can take it.
+  Vector3d least_clamped_axis(const Limb& l, const Matrix3d& parent_w, const Vector3d& u, const Vector3d& e,
+                              const Vector3d& axis) const {
+    const auto [err0, clamp0] = limb_error(l, parent_w, u, e, axis);
+    if (clamp0 <= kClampReport) return axis;
+    const Vector3d un = u.normalized();
+    Vector3d best = axis;
+    double best_cost = err0;
+    for (int k = 1; k * kTwistStep < kPi + 1e-9; ++k)
+      for (int sign : {1, -1}) {
+        const double psi = sign * k * kTwistStep;
+        const Vector3d a = Eigen::AngleAxisd(psi, un) * axis;
+        const double cost = limb_error(l, parent_w, u, e, a).first + kTwistCost * std::abs(psi);
+        if (cost < best_cost) best_cost = cost, best = a;
+      }
+    return best;
   }
 
   void note_clamp(const std::string& name, double a, RetargetStats& st, bool& clamped) const {
@@ -218,6 +270,7 @@ class Solver {
       if (axis.norm() < 1e-6) axis = n;
     }
     axis.normalize();
+    axis = least_clamped_axis(l, world[parent], u, e, axis);
     axis_[li] = axis;
     have_axis_[li] = true;
     const Matrix3d upper_w = frame_to_frame(u0, Vector3d::UnitZ(), u, axis);
@@ -316,6 +369,14 @@ Retargeted retarget_to_character(const PoseTrack& track, const Character& charac
           jd.parent < 0 ? Quaterniond(world[j]).normalized() : (jd.attach_rotation * Quaterniond(local[j])).normalized();
     }
     clip.local_translation[base + n] = clip.skeleton.joints[n].offset;
+  }
+  for (int f = 1; f < clip.frames; ++f) {
+    double fastest = 0;
+    for (int j = 0; j < n; ++j)
+      if (character.joints[j].parent >= 0)
+        fastest = std::max(fastest, clip.rotation(f - 1, j).angularDistance(clip.rotation(f, j)) / clip.frame_time);
+    out.stats.frames_popping += fastest > kPopRadPerS;
+    out.stats.max_turn_rad_per_s = std::max(out.stats.max_turn_rad_per_s, fastest);
   }
   // Ground the clip: its ankles' low point at the character's standing ankle height.
   const PoseTrack placed = canonical(clip);

@@ -31,6 +31,9 @@
 
 namespace posebench::data {
 
+/// A joint turning faster than this (rad/s) between two frames counts as a pop (RetargetStats::frames_popping).
+constexpr double kPopRadPerS = 15.0;
+
 struct RetargetStats {
   int frames = 0;
   int frames_clamped = 0;      ///< frames where some joint's clamp exceeded 0.1 rad
@@ -38,6 +41,10 @@ struct RetargetStats {
   std::string worst_joint;     ///< the joint of that largest clamp
   std::map<std::string, int> clamped_by_joint;  ///< frames where that joint's clamp exceeded 0.1 rad
   double scale = 1.0;          ///< character leg length / source leg length
+  /// Frames (after the first) where some non-root joint's local rotation turns faster than kPopRadPerS from
+  /// the frame before, and the fastest such turn (rad/s): pops the retargeting may add.
+  int frames_popping = 0;
+  double max_turn_rad_per_s = 0.0;
 };
 
 struct Retargeted {

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <random>
 #include <unistd.h>
 
 #include "datasets_tools/bvh.h"
@@ -50,6 +51,41 @@ TEST(Retarget, TheCharactersOwnMotionComesBack) {
   for (int j = 1; j < 16; ++j)
     EXPECT_LT(quantile(per[j], 0.95), 0.02) << canonical_joint_names()[j] << " median " << quantile(per[j], 0.5);
   EXPECT_NEAR(r.stats.scale, 1.0, 0.01);
+}
+
+// Straight arms held in directions the shoulders can reach (random rotations within their limits, 0.25 rad
+// inside each, the elbows straight) leave the twist about the arm free: the retargeter turns it to where the
+// limits allow, so no frame needs a clamp over 0.1 rad and the arms come back where they were. (Taking the twist
+// from the previous frame's hinge axis alone clamped most of these frames.)
+TEST(Retarget, AStraightArmTwistsWithinItsLimitsInsteadOfBeingClamped) {
+  const std::string dir = tiny();
+  if (dir.empty()) GTEST_SKIP() << "no mocap data";
+  const deepmimic::Character ch = deepmimic::read_character((fs::path(dir) / "deepmimic" / "character_humanoid3d.txt").string());
+  Clip clip = deepmimic::read_motion((fs::path(dir) / "deepmimic" / "humanoid3d_walk.txt").string(), ch);
+  std::mt19937 rng(7);
+  const int nj = clip.skeleton.size();
+  for (const char* side : {"right", "left"}) {
+    const int sh = ch.find(std::string(side) + "_shoulder"), el = ch.find(std::string(side) + "_elbow");
+    const auto& jd = ch.joints[sh];
+    for (int f = 0; f < clip.frames; ++f) {
+      double a[3];
+      for (int k = 0; k < 3; ++k)
+        a[k] = std::uniform_real_distribution<double>(jd.lim_low[k] + 0.25, jd.lim_high[k] - 0.25)(rng);
+      const Eigen::Quaterniond r = Eigen::AngleAxisd(a[0], Eigen::Vector3d::UnitX()) *
+                                   Eigen::AngleAxisd(a[1], Eigen::Vector3d::UnitY()) *
+                                   Eigen::AngleAxisd(a[2], Eigen::Vector3d::UnitZ());
+      clip.local_rotation[static_cast<std::size_t>(f) * nj + sh] = jd.attach_rotation * r;
+      clip.local_rotation[static_cast<std::size_t>(f) * nj + el] = ch.joints[el].attach_rotation;
+    }
+  }
+  const PoseTrack track = resample_track(clip, make_joint_map(clip.skeleton, "deepmimic", clip.source), clip.rate_hz(), 0);
+  const Retargeted r = retarget_to_character(track, ch, "raised arms");
+  EXPECT_LE(r.stats.frames_clamped, track.size() / 20) << "of " << track.size() << " frames";
+  const RetargetAccuracy acc = retarget_accuracy(track, r);
+  std::vector<double> wrists;
+  for (std::size_t i = 0; i < acc.errors_m.size(); ++i)
+    if (1 + i % 15 == kRWrist || 1 + i % 15 == kLWrist) wrists.push_back(acc.errors_m[i]);
+  EXPECT_LT(quantile(wrists, 0.95), 0.03);
 }
 
 namespace {

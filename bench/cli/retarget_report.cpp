@@ -39,7 +39,8 @@ struct ClipFigures {
   std::string path, error;
   std::vector<double> errors;
   int frames = 0, clamped = 0;
-  double max_clamp = 0, source_slip = 0, retarget_slip = 0;
+  double max_clamp = 0, source_slip = 0, retarget_slip = 0, max_turn = 0;
+  int popping = 0;
   std::string worst_joint, family;
   std::map<std::string, int> clamped_by_joint;
 };
@@ -96,6 +97,8 @@ void retarget_report(const RetargetReportArgs& a) {
       c.max_clamp = r.stats.max_clamp_rad;
       c.worst_joint = r.stats.worst_joint;
       c.clamped_by_joint = r.stats.clamped_by_joint;
+      c.popping = r.stats.frames_popping;
+      c.max_turn = r.stats.max_turn_rad_per_s;
       c.source_slip = acc.source_slip_m;
       c.retarget_slip = acc.retarget_slip_m;
     } catch (const std::exception& e) {
@@ -109,7 +112,8 @@ void retarget_report(const RetargetReportArgs& a) {
     }
   }
   std::vector<double> errors;
-  long long frames = 0, clamped = 0;
+  long long frames = 0, clamped = 0, popping = 0;
+  double max_turn = 0;
   int failed = 0, slip_over = 0;
   double max_clamp = 0;
   std::string worst;
@@ -130,6 +134,8 @@ void retarget_report(const RetargetReportArgs& a) {
     for (const auto& [joint, n] : c.clamped_by_joint) clamps[joint] += n;
     frames += c.frames;
     clamped += c.clamped;
+    popping += c.popping;
+    max_turn = std::max(max_turn, c.max_turn);
     if (c.max_clamp > max_clamp) {
       max_clamp = c.max_clamp;
       worst = c.worst_joint + " in " + c.path;
@@ -150,6 +156,10 @@ void retarget_report(const RetargetReportArgs& a) {
               100 * med, 100 * p95, verdict(med <= 0.03), verdict(p95 <= 0.08));
   std::printf("  frames with a limit clamp over 0.1 rad: %.2f%% (target <= 1%%: %s); largest clamp %.3f rad (%s)\n",
               clamp_pct, verdict(clamp_pct <= 1.0), max_clamp, worst.c_str());
+  std::printf("  frames where a joint turns faster than %.0f rad/s: %.2f%% (fastest %.1f rad/s; the source's own fast "
+              "motions count too)\n",
+              pd::kPopRadPerS, 100.0 * static_cast<double>(popping) / static_cast<double>(std::max<long long>(1, frames)),
+              max_turn);
   std::printf("  planted-ankle slip per frame, median over clips: source %.2f cm, retargeted %.2f cm; clips over the "
               "source's + 1 cm: %d of %d (target 0: %s)\n",
               100 * quantile(slip_src, 0.5), 100 * quantile(slip_ret, 0.5), slip_over, ok, verdict(slip_over == 0));
@@ -164,6 +174,8 @@ void retarget_report(const RetargetReportArgs& a) {
     nlohmann::json j = {{"dataset", a.name}, {"rate_hz", a.rate_hz}, {"clips", ok}, {"skipped", failed},
                         {"frames", frames}, {"error_median_m", med}, {"error_p95_m", p95},
                         {"frames_clamped_fraction", clamp_pct / 100}, {"max_clamp_rad", max_clamp},
+                        {"frames_popping_fraction", static_cast<double>(popping) / static_cast<double>(std::max<long long>(1, frames))},
+                        {"max_turn_rad_per_s", max_turn},
                         {"max_clamp_where", worst}, {"clips_slip_over_source_plus_1cm", slip_over},
                         {"slip_source_median_m", quantile(slip_src, 0.5)},
                         {"slip_retarget_median_m", quantile(slip_ret, 0.5)}, {"database", db}};
