@@ -650,21 +650,23 @@ std::string source_file(const json& manifest, const std::string& rel) {
 }
 }  // namespace
 
+bool is_retargeted_source(const json& manifest, const std::string& rel) {
+  for (const auto& src : manifest.value("sources", json::array()))
+    if (src.value("path", "") == rel) return src.contains("retargeted");
+  return false;
+}
+
 PoseTrack source_clip_track(const json& manifest, const std::string& rel, double rate_hz) {
   const std::string file = source_file(manifest, rel);
   const std::string text = read_file_bytes(file);
   const PoseTrack track = source_track(manifest, rate_hz, file, text);
   // A clip the builder retargeted (a ragdoll database's), as it retargeted it.
-  for (const auto& src : manifest.value("sources", json::array()))
-    if (src.value("path", "") == rel && src.contains("retargeted")) return retarget_track(track, ragdoll_character(manifest), file);
+  if (is_retargeted_source(manifest, rel)) return retarget_track(track, ragdoll_character(manifest), file);
   return track;
 }
 
 RetargetedSource source_clip_retargeted(const json& manifest, const std::string& rel) {
-  bool retargeted = false;
-  for (const auto& src : manifest.value("sources", json::array()))
-    if (src.value("path", "") == rel) retargeted = src.contains("retargeted");
-  if (!retargeted)
+  if (!is_retargeted_source(manifest, rel))
     throw DataError(rel + ": not a retargeted clip of database " + manifest.value("dataset", std::string("?")));
   const std::string file = source_file(manifest, rel);
   const PoseTrack track = source_track(manifest, manifest.value("rate_hz", 30.0), file, read_file_bytes(file));

@@ -170,6 +170,9 @@ Array2D<float> source_clip_features(const nlohmann::json& manifest, const std::s
 /// The same clip's canonical pose track (the positions those rows are computed from).
 PoseTrack source_clip_track(const nlohmann::json& manifest, const std::string& rel, double rate_hz);
 
+/// True when `manifest`'s source at path `rel` is marked retargeted (a ragdoll database's BVH clip).
+bool is_retargeted_source(const nlohmann::json& manifest, const std::string& rel);
+
 /// A ragdoll database's retargeted source clip `rel` (a "sources" path marked "retargeted") as the builder
 /// retargeted it, at the database's rate: a clip in the character's layout (retarget.h) whose frame k is the
 /// resampled row k, and per frame k the source frame (file numbering) that frames.npy records for it.

@@ -210,8 +210,7 @@ void scan_blocks(const BlockStore& s, std::int64_t start, std::int64_t count, co
     // Whether a lane can still beat the current k-th best (re-read per point: it tightens as candidates are
     // accepted). Over halves the threshold's square root is taken once per value of the k-th best, not per point.
     float seen_worst = std::numeric_limits<float>::quiet_NaN(), threshold = 0.f;
-    const auto passes = [&](float partial) {
-      const float worst = top.worst();
+    const auto passes = [&](float partial, float worst) {
       if constexpr (kHalf) {
         if (worst != seen_worst) seen_worst = worst, threshold = half_threshold(worst * kPruneSlack, factor, err);
         return partial <= threshold;
@@ -222,14 +221,15 @@ void scan_blocks(const BlockStore& s, std::int64_t start, std::int64_t count, co
     // Lanes under the bound first, their base rows prefetched together, then measured.
     int pass[kLanes];
     int np = 0;
+    const float worst = top.worst();
     for (int l = l0; l < l1; ++l)
-      if (passes(part[l])) {
+      if (passes(part[l], worst)) {
         pass[np++] = l;
         prefetch_row(base.row(bid[l]), base.cols);
       }
     for (int i = 0; i < np; ++i) {
       const int l = pass[i];
-      if (!passes(part[l])) continue;
+      if (!passes(part[l], top.worst())) continue;
       top.push(kern.l2sq(q, base.row(bid[l]), base.cols), bid[l]);
       ++stats.dist_evals;
       if constexpr (kTrace) stats.trace->touch(base.row(bid[l]), sizeof(float) * base.cols);

@@ -215,6 +215,9 @@ TEST_F(Cli, OwnMocapThroughAJointMapBuildsRunsAndReports) {
   EXPECT_EQ(m.at("sources")[0].at("path"), "deeper/sub/07_12.bvh");  // found recursively, relative to --from
   EXPECT_EQ(m.at("sources")[0].at("family"), "joint-map:rig.json");
   EXPECT_EQ(m.at("sources")[0].at("lead_in_skipped"), 5);
+  // Your own folder has no MANIFEST.csv: its sources say their licence is not listed, and the count says so too.
+  EXPECT_EQ(m.at("sources")[0].at("licence"), "not listed in the data directory's MANIFEST.csv");
+  EXPECT_EQ(m.at("licences").at("not listed in the data directory's MANIFEST.csv"), 2);
 
   // Re-reading a source clip through the manifest (what stream query sets do) gives the database's
   // rows of that clip: the base clip's rows, all kept at keyframes tau = 0.

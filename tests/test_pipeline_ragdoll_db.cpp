@@ -64,7 +64,7 @@ TEST(PipelineRagdollDatabase, EveryRetargetedRowIsPlayedAtThePoseItHolds) {
   int retargeted_rows = 0;
   for (std::int64_t row = 0; row < runner.row_count(); ++row) {
     const auto [clip, frame] = runner.row_source(row);
-    if (!ctx.clips.retargeted(runner.clip_path(clip))) continue;
+    if (!data::is_retargeted_source(db.manifest, runner.clip_path(clip))) continue;
     ++retargeted_rows;
     const ClipPlayer& player = ctx.player(runner.clip_path(clip));
     ASSERT_GE(frame, 0);

@@ -99,3 +99,15 @@ TEST(SearchRegistry, TraitsAreConsistent) {
 }
 
 }  // namespace
+
+// kdtree's leaf codes: f32 (the default, in the canonical spec) or f16; anything else is refused by name.
+TEST(SearchRegistry, KdtreeCodesAreF32OrF16) {
+  EXPECT_EQ(parse_spec("kdtree").build.at("codes"), "f32");
+  EXPECT_NE(make_index("kdtree(codes=f16)")->spec().find("codes=f16"), std::string::npos);
+  try {
+    make_index("kdtree(codes=f8)");
+    ADD_FAILURE() << "codes=f8 was accepted";
+  } catch (const SearchError& e) {
+    EXPECT_NE(std::string(e.what()).find("codes must be 'f32' or 'f16', got 'f8'"), std::string::npos) << e.what();
+  }
+}

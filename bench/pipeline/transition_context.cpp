@@ -12,18 +12,10 @@ namespace fs = std::filesystem;
 namespace dm = data::deepmimic;
 using Eigen::Vector3d;
 
-bool ClipCache::retargeted(const std::string& rel) const {
-  for (const auto& src : manifest_->value("sources", nlohmann::json::array()))
-    if (src.value("path", "") == rel) return src.contains("retargeted");
-  return false;
-}
-
 const ClipCache::Entry& ClipCache::entry(const std::string& rel) const {
-  for (const auto& e : entries_)
-    if (e.path == rel) return e;
+  if (const auto it = entries_.find(rel); it != entries_.end()) return it->second;
   Entry e;
-  e.path = rel;
-  if (retargeted(rel)) {
+  if (data::is_retargeted_source(*manifest_, rel)) {
     data::RetargetedSource src = data::source_clip_retargeted(*manifest_, rel);
     e.player = std::make_unique<ClipPlayer>(std::move(src.clip), false);
     e.source_frame = std::move(src.source_frame);
@@ -32,22 +24,19 @@ const ClipCache::Entry& ClipCache::entry(const std::string& rel) const {
     data::Clip clip = dm::read_motion((fs::path(data_dir_) / rel).string(), *character_, &info);
     e.player = std::make_unique<ClipPlayer>(std::move(clip), info.loop_wrap);
   }
-  entries_.push_back(std::move(e));
-  return entries_.back();
+  return entries_.emplace(rel, std::move(e)).first->second;
 }
 
 const ClipPlayer& ClipCache::get(const std::string& rel) const { return *entry(rel).player; }
 
 int ClipCache::frame_of(const std::string& rel, int source_frame) const {
-  const Entry& e = entry(rel);
-  if (e.source_frame.empty()) return source_frame;
-  int best = 0;
-  for (std::size_t k = 0; k < e.source_frame.size(); ++k) {
-    if (e.source_frame[k] == source_frame) return static_cast<int>(k);
-    if (std::abs(e.source_frame[k] - source_frame) < std::abs(e.source_frame[static_cast<std::size_t>(best)] - source_frame))
-      best = static_cast<int>(k);
-  }
-  return best;
+  const std::vector<int>& s = entry(rel).source_frame;
+  if (s.empty()) return source_frame;
+  // Resampled frames map to non-decreasing source frames: the first equal one, else the nearest (the earlier on a tie).
+  const auto it = std::lower_bound(s.begin(), s.end(), source_frame);
+  if (it == s.end() || (*it != source_frame && it != s.begin() && source_frame - *(it - 1) <= *it - source_frame))
+    return static_cast<int>(std::lower_bound(s.begin(), s.end(), *(it - 1)) - s.begin());
+  return static_cast<int>(it - s.begin());
 }
 
 namespace {

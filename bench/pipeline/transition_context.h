@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 #include <utility>
@@ -38,20 +39,17 @@ class ClipCache {
   /// of the clip at `rel_path`: the same number for a DeepMimic motion; for a retargeted clip the first
   /// frame resampled from it (the nearest when none was). Throws as get() does.
   int frame_of(const std::string& rel_path, int source_frame) const;
-  /// True when the manifest marks the source at `rel_path` retargeted.
-  bool retargeted(const std::string& rel_path) const;
 
  private:
   struct Entry {
-    std::string path;
     std::unique_ptr<ClipPlayer> player;
-    std::vector<int> source_frame;  // retargeted clips: per player frame, its source frame
+    std::vector<int> source_frame;  // retargeted clips: per player frame, its source frame (non-decreasing)
   };
   const Entry& entry(const std::string& rel_path) const;
   std::string data_dir_;
   const data::deepmimic::Character* character_;
   const nlohmann::json* manifest_;
-  mutable std::vector<Entry> entries_;
+  mutable std::map<std::string, Entry> entries_;  // by path
 };
 
 struct TransitionContext {
