@@ -135,9 +135,11 @@ transitions-load: build
 
 # The push benchmark (docs/transitions.md, "Stepping"): the chest pushes the balance layer survives standing
 # (forward, left, right, backward, 10 perturbed starts each) and walking (12 impact times over the gait cycle,
-# by gait phase), capture-point stepping on and off in one run; about 3 minutes on one core.
+# by gait phase), capture-point stepping on and off in one run, and the same walks unpushed with the root
+# assistance and without it; about 4 minutes on one core. Ends in the report (its "Pushes" section).
 pushes: build
 	./$(BUILD)/posebench pushes --out results/pushes
+	$(PY) -m reports $(wildcard $(RESULTS)) results/pushes --out reports/out
 
 # The hard (cross) query sets on Bandai (docs/benchmarks.md, "Hard query sets"); not part of `bench`, which must
 # fit in 15 minutes (this takes about 10 on 2 cores). The gate carries a small cross set of its own.

@@ -10,7 +10,7 @@ import json
 import math
 import os
 
-from . import (answer, durable, fig_accuracy, fig_filmstrip, fig_qps, fig_saved, fig_scaling, fig_stepping, fig_streams,
+from . import (answer, durable, fig_accuracy, fig_filmstrip, fig_qps, fig_pushes, fig_saved, fig_scaling, fig_stepping, fig_streams,
                fig_tradeoff, fig_transitions, interactive, metrics, motion_matching, tables, transition_answer)
 from .load import Results, load_many, load_results  # noqa: F401
 from .plotting import Styles, series_order
@@ -33,7 +33,7 @@ RUN_BY_SECTION = {
     "accuracy": "make bench", "best": "make bench", "qps": "make bench", "tradeoff": "make bench",
     "scaling": "make scaling", "streams": "make streams", "motion-matching": "make motion-matching",
     "saved": "posebench run --index-cache DIR, twice", "transitions": "make bench",
-    "pictures": "make bench (posebench transitions --traces N)",
+    "pictures": "make bench (posebench transitions --traces N)", "pushes": "make pushes",
 }
 
 
@@ -247,6 +247,29 @@ def _transitions_section(r):
     r.add("transitions", "Transition quality vs search latency", blocks)
 
 
+def _pushes_section(r):
+    """The push benchmark: the answer in sentences, the figure, the standing limits and the walks by phase."""
+    doc = r.res.pushes
+    if doc is None:
+        note = next((m for m in r.res.missing if m.startswith("pushes")),
+                    "pushes (pushes.json unreadable; see skipped input)")
+        if note not in r.not_run:
+            r.not_run.append(note)
+        r.add("pushes", "Pushes: what balance and stepping hold", [_missing(note)])
+        return
+    r.log("report: push benchmark")
+    blocks = [{"type": "sentence", "text": t} for t in fig_pushes.sentences(doc)]
+    fig = fig_pushes.pushes_figure(doc, r.out_dir)
+    r.figures.append(fig)
+    blocks += [_fig_block(fig), _tab_block(fig_pushes.limits_table(doc))]
+    if doc.get("walking"):
+        blocks.append(_tab_block(fig_pushes.walking_table(doc)))
+    base = fig_pushes.baseline_table(doc)
+    if base is not None:
+        blocks.append(_tab_block(base))
+    r.add("pushes", "Pushes: what balance and stepping hold", blocks)
+
+
 def _pictures_section(r):
     blocks = []
     if r.res.traces:
@@ -374,7 +397,7 @@ def build_report(results_dir, out_dir: str, baseline_dir: str | None = None, log
     r = _Report(res, out_dir, log)
     for section in (_accuracy_sections, _tradeoff_section, _scaling_section, _streams_section,
                     _motion_matching_section, _saved_section,
-                    _transitions_section, _pictures_section):
+                    _transitions_section, _pushes_section, _pictures_section):
         section(r)
     _baseline_section(r, base)
     failed = _failures_sections(r)

@@ -52,6 +52,8 @@ class Results:
     transitions_file: str | None = None
     transitions_sweep: list[dict] = field(default_factory=list)  # every transitions summary read (keyframe-τ figure)
     traces: list[dict] = field(default_factory=list)         # trace dicts, each with "_file"
+    pushes: dict | None = None                               # pushes.json (`posebench pushes`), or None
+    pushes_file: str | None = None
     skipped: list[str] = field(default_factory=list)         # human-readable notes: file/record + reason
     missing: list[str] = field(default_factory=list)         # inputs that were not there at all
 
@@ -237,6 +239,30 @@ def load_transitions(res: Results) -> None:
         res.traces.append(doc)
 
 
+PUSHES_SCHEMA_VERSION = 1
+
+
+def load_pushes(res: Results) -> None:
+    """The push benchmark's document: ROOT/pushes.json, or ROOT/pushes/pushes.json (`make pushes`)."""
+    paths = [os.path.join(res.root, "pushes.json"), os.path.join(res.root, "pushes", "pushes.json")]
+    path = next((p for p in paths if os.path.isfile(p)), None)
+    if path is None:
+        res.missing.append(f"pushes (no {paths[1]})")
+        return
+    try:
+        doc = _read_json(path)
+    except (OSError, ValueError) as e:
+        res.skipped.append(f"{path}: not readable JSON ({e}); pushes not shown")
+        return
+    doc = check_schema(doc, path, kind="pushes", version=PUSHES_SCHEMA_VERSION)
+    for key in ("standing", "walking", "walking_baseline"):
+        rows = doc.get(key)
+        doc[key] = [r for r in rows if isinstance(r, dict)] if isinstance(rows, list) else []
+    if not isinstance(doc.get("standing_limits"), dict):
+        doc["standing_limits"] = {}
+    res.pushes, res.pushes_file = doc, path
+
+
 def _trace_problem(doc: dict) -> str | None:
     """Why a trace cannot be drawn, or None. Frames must be [[x,y,z] * len(joints)]."""
     joints, frames = doc.get("joints"), doc.get("frames")
@@ -260,6 +286,7 @@ def load_results(root: str) -> Results:
     res = Results(root=os.path.abspath(root))
     load_runs(res)
     load_transitions(res)
+    load_pushes(res)
     return res
 
 
@@ -290,6 +317,11 @@ def load_many(roots) -> Results:
                                    f"{out.transitions_file}; used only in the figures across runs (keyframe τ, budget, seeds, databases)")
         elif p.traces and not out.traces:
             out.traces = p.traces
+        if p.pushes is not None:
+            if out.pushes is None:
+                out.pushes, out.pushes_file = p.pushes, p.pushes_file
+            else:
+                out.skipped.append(f"{p.pushes_file}: pushes already read from {out.pushes_file}; not shown")
     def kind(note):           # "transitions (no .../summary.json)" -> "transitions"
         return note.split(" (", 1)[0]
     for k in dict.fromkeys(kind(m) for p in parts for m in p.missing):

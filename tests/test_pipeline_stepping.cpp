@@ -164,3 +164,32 @@ TEST(PipelineStepping, PushBenchmarkRefusesBadOptionsNamingThem) {
   o.magnitudes = {10, -5};
   refused(o, "magnitudes");
 }
+
+// The walking baseline: the walk clip unpushed at impact times over its gait cycle, with the root
+// assistance and without it. The walker tracks the clip's joint angles with PD alone; what keeps it up
+// is the capped assistance, so without it most unpushed walks fall, and no external force acts at all.
+TEST(PipelineStepping, UnpushedWalksHoldWithTheAssistanceAndMostlyFallWithoutIt) {
+  const std::string walk = "deepmimic/humanoid3d_walk.txt";
+  if (!std::filesystem::exists(std::filesystem::path(mocap_dir()) / walk))
+    GTEST_SKIP() << "no full DeepMimic data (walk clip) under " << mocap_dir();
+  PushOptions o;
+  o.directions = {};
+  o.magnitudes = {};
+  o.walk_clips = {walk};
+  o.walk_directions = {"forward"};
+  o.walk_magnitudes = {};
+  o.walk_times = 8;
+  o.seconds = 2.0;
+  o.quiet = true;
+  const nlohmann::json doc = run_pushes(tiny_db(), mocap_dir(), TransitionConfig{}, o);
+  EXPECT_TRUE(doc.at("walking").empty());
+  ASSERT_EQ(doc.at("walking_baseline").size(), 1u);
+  const nlohmann::json& row = doc.at("walking_baseline").at(0);
+  EXPECT_EQ(row.at("clip"), walk);
+  const int assisted = row.at("assisted").at("held").get<int>(), alone = row.at("unassisted").at("held").get<int>();
+  EXPECT_EQ(row.at("assisted").at("runs").get<int>(), 8);
+  EXPECT_EQ(row.at("unassisted").at("runs").get<int>(), 8);
+  EXPECT_GE(assisted, 6) << row.dump();
+  EXPECT_LE(alone, 3) << row.dump();
+  EXPECT_EQ(row.at("unassisted").at("external_peak_bw_max").get<double>(), 0.0) << row.dump();
+}

@@ -37,6 +37,11 @@ void print_pushes(const nlohmann::json& doc) {
     std::printf("  %-8s %4.0f N·s  %-21s %2d/%-2d  %2d/%-2d\n", row["direction"].get<std::string>().c_str(),
                 row["magnitude_ns"].get<double>(), row["phase"].get<std::string>().c_str(), row["stepping"]["held"].get<int>(),
                 row["stepping"]["runs"].get<int>(), row["no_stepping"]["held"].get<int>(), row["no_stepping"]["runs"].get<int>());
+  if (!doc.contains("walking_baseline") || doc["walking_baseline"].empty()) return;
+  std::printf("unpushed walks held (with the root assistance / without it), stepping on\n");
+  for (const auto& row : doc["walking_baseline"])
+    std::printf("  %-40s %2d/%-2d  %2d/%-2d\n", row["clip"].get<std::string>().c_str(), row["assisted"]["held"].get<int>(),
+                row["assisted"]["runs"].get<int>(), row["unassisted"]["held"].get<int>(), row["unassisted"]["runs"].get<int>());
 }
 
 }  // namespace
@@ -47,7 +52,8 @@ POSEBENCH_REGISTER_COMMAND(55, [](CLI::App& app) {
       "pushes",
       "The push benchmark: chest pushes on the idle stance (forward, left, right, backward; every magnitude from\n"
       "perturbed starts) and on the walk and stealthy_walk clips (impact times over one gait cycle, by gait phase),\n"
-      "with capture-point stepping on and off in the same run; balance alone decides (no hand-off). Writes\n"
+      "with capture-point stepping on and off in the same run; balance alone decides (no hand-off); and the same\n"
+      "walks unpushed, with the root assistance and without it (what a pushed walk is measured against). Writes\n"
       "OUT/pushes.json (docs/transitions.md, \"Stepping\").");
   auto& p = a->push;
   c->add_option("--out", a->out, "output folder")->capture_default_str();

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <optional>
 #include <stdexcept>
 
 #include "bench/pipeline/handoff.h"
@@ -136,6 +137,11 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
   base.stepping.enabled = true;
   off.stepping.enabled = false;
   const TransitionContext with_ctx(db, data_dir, base), without_ctx(db, data_dir, off);
+  // The walking baseline's third context: stepping on, root assistance off (the walker on its own).
+  TransitionConfig alone = base;
+  alone.assist = false;
+  std::optional<TransitionContext> alone_ctx;
+  if (o.walking) alone_ctx.emplace(db, data_dir, alone);
 
   // Every run: (context, scenario), then its outcome.
   struct Job {
@@ -144,6 +150,8 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
     std::string group;  // standing: direction; walking: clip
     std::string phase;
     std::string direction;
+    bool baseline = false;  // an unpushed walk (walking_baseline); `assisted` says which context
+    bool assisted = true;
   };
   std::vector<Job> jobs;
   for (const auto& dir : o.directions) {
@@ -182,12 +190,37 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
             }
       }
     }
+  // The walking baseline: every walk clip's impact times without a push, with the root assistance the
+  // pushed walks get and without it. What a pushed walk can hold is bounded by what the unpushed one does.
+  if (o.walking)
+    for (const auto& clip : o.walk_clips) {
+      const double cycle = with_ctx.player(clip).duration();
+      for (int i = 0; i < o.walk_times; ++i) {
+        const double t = 0.2 + cycle * i / o.walk_times;
+        for (bool assisted : {true, false}) {
+          Scenario s;
+          s.clip = clip;
+          s.impact_time_s = t;
+          s.impact_body = "chest";
+          s.magnitude_ns = 0;
+          s.kind = "walk-baseline";
+          s.id = "walk_" + clip + "_t" + std::to_string(i) + (assisted ? "_assisted" : "_alone");
+          Job j{true, s, clip, phases[{clip, t}], "none"};
+          j.baseline = true;
+          j.assisted = assisted;
+          jobs.push_back(j);
+        }
+      }
+    }
   for (const auto& j : jobs) with_ctx.player(j.s.clip), without_ctx.player(j.s.clip);  // fill the clip caches first
+  if (alone_ctx)
+    for (const auto& j : jobs) alone_ctx->player(j.s.clip);
 
   // One thread: ODE's solver shares process-wide state (its dRand, which every Ragdoll reseeds per step).
   std::vector<Outcome> out(jobs.size());
   for (std::size_t i = 0; i < jobs.size(); ++i) {
-    out[i] = simulate(jobs[i].stepping ? with_ctx : without_ctx, jobs[i].s);
+    const Job& j = jobs[i];
+    out[i] = simulate(j.baseline && !j.assisted ? *alone_ctx : j.stepping ? with_ctx : without_ctx, j.s);
     if (!o.quiet && ((i + 1) % 100 == 0 || i + 1 == jobs.size()))
       std::fprintf(stderr, "[pushes] %zu / %zu runs\n", i + 1, jobs.size());
   }
@@ -230,7 +263,7 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
           for (bool st : {true, false}) {
             std::vector<const Outcome*> g;
             for (std::size_t i = 0; i < jobs.size(); ++i)
-              if (!jobs[i].s.hold && jobs[i].direction == dir && jobs[i].s.magnitude_ns == m && jobs[i].phase == ph &&
+              if (!jobs[i].s.hold && !jobs[i].baseline && jobs[i].direction == dir && jobs[i].s.magnitude_ns == m && jobs[i].phase == ph &&
                   jobs[i].stepping == st)
                 g.push_back(&out[i]);
             any = any || !g.empty();
@@ -239,6 +272,20 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
           if (any) walking.push_back(row);
         }
   doc["walking"] = walking;
+  // Walking baseline: per clip, the unpushed walks held with the assistance and without it.
+  nlohmann::json baseline = nlohmann::json::array();
+  if (o.walking)
+    for (const auto& clip : o.walk_clips) {
+      nlohmann::json row = {{"clip", clip}};
+      for (bool assisted : {true, false}) {
+        std::vector<const Outcome*> g;
+        for (std::size_t i = 0; i < jobs.size(); ++i)
+          if (jobs[i].baseline && jobs[i].group == clip && jobs[i].assisted == assisted) g.push_back(&out[i]);
+        row[assisted ? "assisted" : "unassisted"] = group_json(g);
+      }
+      baseline.push_back(row);
+    }
+  doc["walking_baseline"] = baseline;
   return doc;
 }
 

@@ -4,6 +4,7 @@ on hand-made records and the committed fixture (issue 34)."""
 import glob
 import json
 import math
+import shutil
 
 import pytest
 
@@ -129,9 +130,10 @@ def test_the_report_leads_with_the_answer_and_the_sentences(fixture_copy, tmp_pa
 
 
 def test_sections_not_run_collapse_into_one_line(fixture_copy, tmp_path):
-    """What `make bench` alone leaves empty: scaling, streams, motion matching and saved indexes."""
+    """What `make bench` alone leaves empty: scaling, streams, motion matching, saved indexes and pushes."""
     (fixture_copy / "runs" / "scaling__cmu.json").unlink()
     (fixture_copy / "runs" / "stream-bandai__kdtree_leaf-16.json").unlink()
+    shutil.rmtree(fixture_copy / "pushes")
     p = fixture_copy / "runs" / "cmu__faiss-hnsw_M-16.json"
     doc = json.loads(p.read_text())
     for r in doc["records"]:
@@ -140,7 +142,7 @@ def test_sections_not_run_collapse_into_one_line(fixture_copy, tmp_path):
     result = build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
     assert [(c["id"], c["run"]) for c in result["collapsed"]] == [
         ("scaling", "make scaling"), ("streams", "make streams"), ("motion-matching", "make motion-matching"),
-        ("saved", "posebench run --index-cache DIR, twice")]
+        ("saved", "posebench run --index-cache DIR, twice"), ("pushes", "make pushes")]
     html = (tmp_path / "out" / "index.html").read_text()
     lines = [l for l in html.splitlines() if 'class="notrun"' in l]
     assert len(lines) == 1 and html.index(lines[0]) < html.index("<nav>")

@@ -15,7 +15,7 @@ APPROX = pytest.approx
 
 def test_every_figure_file_exists_and_is_an_image(built):
     figs = built["figures"]
-    assert len(figs) == 20      # 16, and a QPS-vs-recall figure per (dataset, query set)
+    assert len(figs) == 21      # 17, and a QPS-vs-recall figure per (dataset, query set)
     for f in figs.values():
         path = built["out"] / f["file"]
         assert path.is_file(), f["file"]
@@ -131,6 +131,7 @@ def test_missing_inputs_are_named(fixture_copy, tmp_path):
         f.unlink()
     (fixture_copy / "runs" / "cmu__decoupled_sub-kdtree.json").unlink()
     (fixture_copy / "runs" / "stream-bandai__kdtree_leaf-16.json").unlink()
+    shutil.rmtree(fixture_copy / "pushes")
     out = tmp_path / "out"
     result = build_report(str(fixture_copy), str(out), log=lambda *a: None)
     text = " | ".join(result["not_run"])
@@ -142,10 +143,11 @@ def test_missing_inputs_are_named(fixture_copy, tmp_path):
     # The sections with nothing to show are gone, named in one line with what runs each (its notes on hover).
     line = next(l for l in html.splitlines() if 'class="notrun"' in l)
     for title, run in (("Transition quality vs search latency", "make bench"), ("Pictures of transitions", "make bench"),
-                       ("Scaling with database size", "make scaling"), ("Streams", "make streams")):
+                       ("Scaling with database size", "make scaling"), ("Streams", "make streams"),
+                       ("Pushes: what balance and stepping hold", "make pushes")):
         assert title in line and run in line, (title, line)
         assert f"<h2>{title}" not in html
-    for needle in ("not run: transitions", "not run: transition traces", "not run: scaling"):
+    for needle in ("not run: transitions", "not run: transition traces", "not run: scaling", "not run: pushes"):
         assert needle in line
     assert "The seed&#x27;s trade-off" in line     # its section held only its note (HTML-escaped)
     assert 'class="missing"' not in html       # no yellow box is left anywhere
@@ -198,7 +200,7 @@ def test_records_without_k_or_latency_do_not_break_the_build(fixture_copy, tmp_p
     result = build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
     figs = json.loads((tmp_path / "out" / "figures.json").read_text())["figures"]   # strict JSON parses
     assert any(f["id"] == "accuracy:cmu:heldout:k?" for f in figs)
-    assert len(result["figures"]) == 19    # the 11 figures of the fixture (stream and saved-index ones included), 4 QPS
+    assert len(result["figures"]) == 20    # the 12 figures of the fixture (stream, saved-index and push ones included), 4 QPS
     #                                        ones, and brute's k-less group on 2 sets, each with its accuracy and QPS figure
     assert (tmp_path / "out" / "accuracy_cmu_heldout_k-.png").is_file()
 

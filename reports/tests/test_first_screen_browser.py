@@ -50,12 +50,13 @@ def browser(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def bench_only(tmp_path_factory):
-    """The fixture reduced to what `make bench` writes: no scaling, stream or index-cache runs."""
+    """The fixture reduced to what `make bench` writes: no scaling, stream, index-cache or push runs."""
     from reports.tests.conftest import FIXTURE
     root = tmp_path_factory.mktemp("bench-only")
     src = root / "results"
     shutil.copytree(FIXTURE, src)
     (src / "runs" / "scaling__cmu.json").unlink()
+    shutil.rmtree(src / "pushes")
     for p in (src / "runs").glob("stream-*"):
         p.unlink()
     p = src / "runs" / "cmu__faiss-hnsw_M-16.json"
@@ -101,7 +102,7 @@ def test_first_screen_holds_the_answer_table_of_every_dataset(browser, built, tm
 
 def test_sections_not_run_appear_only_in_the_collapsed_line(browser, bench_only):
     collapsed = bench_only["result"]["collapsed"]
-    assert {c["id"] for c in collapsed} == {"scaling", "streams", "motion-matching", "saved"}
+    assert {c["id"] for c in collapsed} == {"scaling", "streams", "motion-matching", "saved", "pushes"}
     browser.get((bench_only["out"] / "index.html").resolve().as_uri())
     state = browser.execute_script("""
         const line = document.getElementById('notrun');

@@ -102,4 +102,4 @@ def test_several_folders_read_as_one(fixture_copy, tmp_path):
     assert res.transitions is not None and len(res.traces) == 2
     assert res.missing == []          # the second folder lacks transitions, the first has them
     res = load_many([str(tmp_path / "scaling"), str(tmp_path / "scaling")])
-    assert [m.split(" (")[0] for m in res.missing] == ["transitions", "transition traces"]
+    assert [m.split(" (")[0] for m in res.missing] == ["transitions", "transition traces", "pushes"]
