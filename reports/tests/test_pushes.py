@@ -95,3 +95,12 @@ def test_the_report_has_the_section_and_without_pushes_names_make_pushes(fixture
     assert not any(s["id"] == "pushes" for s in result["doc"]["sections"])
     gone = next(c for c in result["collapsed"] if c["id"] == "pushes")
     assert gone["run"] == "make pushes" and "pushes/pushes.json" in gone["notes"][0]
+
+
+def test_pushes_come_from_whichever_folder_has_them(fixture_copy, tmp_path):
+    from reports.load import load_many
+    alone = tmp_path / "pushes-only"
+    shutil.move(str(fixture_copy / "pushes"), str(alone))
+    res = load_many([str(fixture_copy), str(alone)])
+    assert res.pushes is not None and res.pushes_file == str(alone / "pushes.json")
+    assert not any(m.startswith("pushes") for m in res.missing)
