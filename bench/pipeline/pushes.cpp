@@ -129,6 +129,15 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
   if (!(o.seconds > 0) || !std::isfinite(o.seconds)) throw std::runtime_error("pushes: --seconds must be > 0");
   for (double m : o.magnitudes)
     if (!std::isfinite(m) || m < 0) throw std::runtime_error("pushes: magnitudes must be finite and >= 0");
+  if (o.walking) {
+    for (double m : o.walk_magnitudes)
+      if (!std::isfinite(m) || m < 0) {
+        char got[32];
+        std::snprintf(got, sizeof got, "%g", m);
+        throw std::runtime_error(std::string("pushes: --walk-magnitudes must be finite and >= 0, got ") + got);
+      }
+    if (o.walk_times < 1) throw std::runtime_error("pushes: --walk-times must be >= 1, got " + std::to_string(o.walk_times));
+  }
   TransitionConfig base = config;
   base.handoff_search_hz = 0;               // no early hand-off: balance alone decides
   base.reaction_time = o.seconds + 1.0;     // ... and no hand-off of a standing body before the end
