@@ -262,6 +262,7 @@ def _pushes_section(r):
     fig = fig_pushes.pushes_figure(doc, r.out_dir)
     r.figures.append(fig)
     blocks += [_fig_block(fig), _tab_block(fig_pushes.limits_table(doc))]
+    blocks.append({"type": "text", "text": fig_pushes.provenance(doc, r.res.pushes_file)})
     if doc.get("walking"):
         blocks.append(_tab_block(fig_pushes.walking_table(doc)))
     base = fig_pushes.baseline_table(doc)
@@ -317,7 +318,8 @@ def _summary_section(r, failed, no_plotly):
     intro = [{"type": "text", "text": (
         f"Results folder: {res.root} — {len(res.run_files)} run file(s), {len(r.ok)} ok and {len(failed)} failed "
         f"search record(s), datasets: {', '.join(sorted({str(x['dataset']) for x in res.records})) or 'none'}; "
-        f"transitions: {'yes' if r.summary else 'no'}; traces: {len(res.traces)}.")}]
+        f"transitions: {'yes' if r.summary else 'no'}; traces: {len(res.traces)}; "
+        f"pushes: {'yes' if res.pushes is not None else 'no'}.")}]
     intro.append({"type": "text", "text": (
         "How to read: latency is the mean single-query search time in µs (log axes); recall@k is "
         "tie-tolerant (a neighbour counts if it is within the true k-th distance plus a small tolerance); "

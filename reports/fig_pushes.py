@@ -173,6 +173,37 @@ def pushes_figure(doc, out_dir):
             "series": series}
 
 
+def provenance(doc, path):
+    """One line: the file, the run's settings, the database and its features' checksum, and the build."""
+    st = doc.get("settings") if isinstance(doc.get("settings"), dict) else {}
+    parts = [f"From {path}"]
+    run = []
+    if st.get("seed") is not None:
+        run.append(f"perturbation seed {st['seed']}")
+    if st.get("starts") is not None:
+        run.append(f"{st['starts']} starts per standing push")
+    if st.get("seconds") is not None:
+        run.append(f"{st['seconds']:g} s simulated after each push")
+    if st.get("external_budget") is not None:
+        run.append(f"external forces capped at {st['external_budget']:g} × body weight")
+    if run:
+        parts.append(", ".join(run))
+    ds = doc.get("dataset") if isinstance(doc.get("dataset"), dict) else None
+    if ds:
+        sha = str(ds.get("features_sha256") or "")
+        parts.append(f"database {ds.get('name', '?')} ({ds.get('n_base', '?')} rows"
+                     + (f", features sha256 {sha[:12]}…" if sha else "") + ")")
+    elif isinstance(doc.get("database"), str):
+        parts.append(f"database {doc['database']} (no checksum recorded)")
+    env = doc.get("environment") if isinstance(doc.get("environment"), dict) else {}
+    if env.get("git_commit"):
+        parts.append(f"built from commit {str(env['git_commit'])[:12]}" + (" with local changes" if env.get("git_dirty") else "")
+                     + (f", {env['compiler']}" if env.get("compiler") else "")
+                     + (f", {env['build_type']}" if env.get("build_type") else "")
+                     + (f", on {env['cpu_model']}" if env.get("cpu_model") else ""))
+    return "; ".join(parts) + "."
+
+
 def limits_table(doc):
     """Standing limits per direction and mode."""
     rows = [[d, _limit_text(lim.get("stepping")), _limit_text(lim.get("no_stepping"))]

@@ -430,4 +430,25 @@ TEST_F(Conventions, SearchReportsRecallAgainstTheQuerySetsGroundTruth) {
   EXPECT_TRUE(has(r.out, "no recall")) << r.out;
 }
 
+// The push benchmark's document records what it stood on, as the transitions summary does: the database
+// (name, path, size, its features' checksum from the manifest) and the build; the standing idle pose
+// comes from the full DeepMimic data (skipped without it).
+TEST_F(Conventions, PushesRecordTheDatabaseChecksumAndTheBuild) {
+  if (!fs::exists(fs::path(data_) / "deepmimic" / "humanoid3d_jump.txt"))
+    GTEST_SKIP() << "no full DeepMimic data (jump clip) under " << data_;
+  const fs::path out = root_ / "pushes";
+  const Result r = posebench({"-q", "pushes", "--dataset", "tiny", "--out", out.string(), "--directions", "forward",
+                              "--magnitudes", "5", "--starts", "1", "--min-held", "1", "--no-walking"});
+  ASSERT_EQ(r.code(), 0) << r.out;
+  const json doc = json::parse(slurp(out / "pushes.json"));
+  const json& ds = doc.at("dataset");
+  EXPECT_EQ(ds.at("name"), "tiny");
+  const json manifest = json::parse(slurp(fs::path(ds.at("path").get<std::string>()) / "manifest.json"));
+  EXPECT_EQ(ds.at("features_sha256"), manifest.at("features_sha256"));
+  EXPECT_EQ(ds.at("features_sha256").get<std::string>().size(), 64u);
+  EXPECT_EQ(ds.at("n_base"), manifest.at("n"));
+  EXPECT_TRUE(doc.at("environment").contains("git_commit")) << doc.at("environment").dump();
+  EXPECT_EQ(doc.at("standing").size(), 1u);
+}
+
 }  // namespace

@@ -90,6 +90,9 @@ POSEBENCH_REGISTER_COMMAND(55, [](CLI::App& app) {
     nlohmann::json doc = pipeline::run_pushes(db, o.data_dir, cfg, push);
     doc["tunables"] = pipeline::tunables_json(cfg);
     doc["database"] = db_path;
+    // What the runs stood on, as the transitions summary records it: the database and its features' checksum.
+    doc["dataset"] = {{"name", o.dataset}, {"path", db_path}, {"n_base", db.size()}, {"dim", db.dim()},
+                      {"features_sha256", db.manifest.value("features_sha256", "")}};
     doc["environment"] = bench::environment_json();
     std::filesystem::create_directories(a->out);
     bench::write_json_atomic((std::filesystem::path(a->out) / "pushes.json").string(), doc);

@@ -76,6 +76,20 @@ def test_tables_hold_the_hand_known_cells(doc):
     assert base["rows"] == [["humanoid3d_walk.txt", "12/12", "1/12"], ["humanoid3d_stealthy_walk.txt", "11/12", "0/12"]]
 
 
+def test_provenance_names_the_settings_the_database_checksum_and_the_build(doc):
+    text = fig_pushes.provenance(doc, "R/pushes/pushes.json")
+    assert text == ("From R/pushes/pushes.json; perturbation seed 2026, 10 starts per standing push, 2 s simulated after "
+                    "each push, external forces capped at 0.1 × body weight; database deepmimic (11432 rows, features "
+                    "sha256 ffffffffffff…); built from commit 0123456789ab, GNU 14.2.0, Release, on Fixture CPU 2.0GHz "
+                    "(made-up test data).")
+    d = copy.deepcopy(doc)
+    del d["dataset"]
+    d["environment"]["git_dirty"] = True
+    text = fig_pushes.provenance(d, "P")
+    assert "database /cache/db/deepmimic-300ffa183f4c3a60 (no checksum recorded)" in text
+    assert "0123456789ab with local changes" in text
+
+
 def test_the_figure_draws_exactly_the_shares(doc, tmp_path):
     fig = fig_pushes.pushes_figure(doc, str(tmp_path))
     assert (tmp_path / fig["file"]).stat().st_size > 0
@@ -89,7 +103,7 @@ def test_the_figure_draws_exactly_the_shares(doc, tmp_path):
 def test_the_report_has_the_section_and_without_pushes_names_make_pushes(fixture_copy, tmp_path):
     result = build_report(str(fixture_copy), str(tmp_path / "with"), log=lambda *a: None)
     sec = next(s for s in result["doc"]["sections"] if s["id"] == "pushes")
-    assert [b["type"] for b in sec["blocks"]] == ["sentence"] * 3 + ["figure", "table", "table", "table"]
+    assert [b["type"] for b in sec["blocks"]] == ["sentence"] * 3 + ["figure", "table", "text", "table", "table"]
     shutil.rmtree(fixture_copy / "pushes")
     result = build_report(str(fixture_copy), str(tmp_path / "without"), log=lambda *a: None)
     assert not any(s["id"] == "pushes" for s in result["doc"]["sections"])
