@@ -141,8 +141,9 @@ TEST(PipelineStepping, PushBenchmarkRefusesBadOptionsNamingThem) {
       EXPECT_NE(std::string(e.what()).find("direction"), std::string::npos) << e.what();
     }
   }
-  auto refused = [](PushOptions o, const std::string& names) {
-    o.walking = false;
+  // Standing options are checked with walking off (an accepted bad option then runs only the standing grid).
+  auto refused = [](PushOptions o, const std::string& names, bool walking = false) {
+    o.walking = walking;
     o.quiet = true;
     try {
       run_pushes(tiny_db(), mocap_dir(), TransitionConfig{}, o);
@@ -163,25 +164,15 @@ TEST(PipelineStepping, PushBenchmarkRefusesBadOptionsNamingThem) {
   o = PushOptions{};
   o.magnitudes = {10, -5};
   refused(o, "magnitudes");
-  // Walking options, checked before any run (the lambda turns walking off, so these call run_pushes directly).
-  auto refused_walking = [](PushOptions o, const std::string& names) {
-    o.quiet = true;
-    try {
-      run_pushes(tiny_db(), mocap_dir(), TransitionConfig{}, o);
-      ADD_FAILURE() << "accepted bad " << names;
-    } catch (const std::runtime_error& e) {
-      EXPECT_NE(std::string(e.what()).find(names), std::string::npos) << e.what();
-    }
-  };
   o = PushOptions{};
   o.walk_magnitudes = {20, std::nan("")};
-  refused_walking(o, "--walk-magnitudes");
+  refused(o, "--walk-magnitudes", true);
   o = PushOptions{};
   o.walk_magnitudes = {-20};
-  refused_walking(o, "--walk-magnitudes");
+  refused(o, "--walk-magnitudes", true);
   o = PushOptions{};
   o.walk_times = 0;
-  refused_walking(o, "--walk-times");
+  refused(o, "--walk-times", true);
 }
 
 // The walking baseline: the walk clip unpushed at impact times over its gait cycle, with the root
