@@ -6,7 +6,9 @@
 // 2 µm per link coordinate (a physics run is chaotic: what is reported is how many of the starts held).
 // Walking: the walk and stealthy_walk clips pushed at the chest forward and sideways at `walk_times`
 // impact times spread over one gait cycle, each labelled with its gait phase at the impact (double
-// support, early or late single support, read off the ragdoll placed on the clip).
+// support, early or late single support, read off the ragdoll placed on the clip); and the same impact
+// times unpushed, with the root assistance and without it (the walking baseline: what the walker holds
+// on its own, which bounds what a pushed walk can hold, since a push releases the assistance).
 // Every run simulates `seconds` after the impact with no hand-off (the early hand-off off, the reaction
 // time past the end), so balance alone decides; "held" = balance never lost (apply_balance's and the
 // stepping rule's tests) and nothing blew up. The external-force budget is the transitions' own
@@ -47,7 +49,8 @@ double push_direction_deg(const std::string& name);
 /// to the facing) with `magnitude_ns`: the standing push of the benchmark, before its perturbation.
 Scenario idle_push_scenario(double direction_deg, double magnitude_ns);
 
-/// Runs the standing and walking grids, stepping on and off (`config` otherwise as given), and returns
+/// Runs the standing and walking grids, stepping on and off, and the walking baseline (`config` otherwise as
+/// given; throws on a bad option, naming it, before any run), and returns
 /// the document `posebench pushes` writes (schema in docs/transitions.md, "Stepping").
 nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_dir, const TransitionConfig& config,
                           const PushOptions& options);
