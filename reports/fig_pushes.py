@@ -47,19 +47,46 @@ def standing_series(doc):
     return {d: {mode: sorted(v) for mode, v in modes.items()} for d, modes in out.items()}
 
 
+def _walking_cells(doc):
+    """({(magnitude, phase): {mode: [held, runs]}} summed over directions, the phases in gait order); a row
+    without a phase name counts under phase None."""
+    cells = defaultdict(lambda: {mode: [0, 0] for mode, _, _ in MODES})
+    phases = []
+    for row in doc.get("walking", []):
+        m, ph = row.get("magnitude_ns"), row.get("phase")
+        if not isinstance(m, (int, float)):
+            continue
+        ph = ph if isinstance(ph, str) else None
+        if ph is not None and ph not in phases:
+            phases.append(ph)
+        for mode, _, _ in MODES:
+            h, n = _held(row.get(mode))
+            cells[(float(m), ph)][mode][0] += h
+            cells[(float(m), ph)][mode][1] += n
+    phases.sort(key=lambda p: PHASES.index(p) if p in PHASES else len(PHASES))
+    return cells, phases
+
+
 def walking_series(doc):
     """{mode: [(magnitude, held, runs)]} pooled over directions and gait phases, in magnitude order."""
     pooled = defaultdict(lambda: defaultdict(lambda: [0, 0]))
-    for row in doc.get("walking", []):
-        m = row.get("magnitude_ns")
-        if not isinstance(m, (int, float)):
-            continue
-        for mode, _, _ in MODES:
-            held, runs = _held(row.get(mode))
-            if runs:
-                pooled[mode][float(m)][0] += held
-                pooled[mode][float(m)][1] += runs
-    return {mode: sorted((m, h, n) for m, (h, n) in by_m.items()) for mode, by_m in pooled.items()}
+    for (m, _), modes in _walking_cells(doc)[0].items():
+        for mode, (h, n) in modes.items():
+            pooled[mode][m][0] += h
+            pooled[mode][m][1] += n
+    return {mode: sorted((m, h, n) for m, (h, n) in by_m.items() if n) for mode, by_m in pooled.items()
+            if any(n for _, n in by_m.values())}
+
+
+def _settings(doc):
+    return doc.get("settings") if isinstance(doc.get("settings"), dict) else {}
+
+
+def _rule(doc):
+    """"at least N of M" (the starts a standing magnitude must hold in), or None when the settings lack it."""
+    st = _settings(doc)
+    need, starts = st.get("min_held"), st.get("starts")
+    return f"at least {need} of {starts}" if isinstance(need, int) and isinstance(starts, int) else None
 
 
 def baseline_totals(doc):
@@ -86,15 +113,12 @@ def sentences(doc):
     and what the unpushed walks hold with and without the assistance."""
     out = []
     limits = doc.get("standing_limits", {})
-    settings = doc.get("settings", {}) if isinstance(doc.get("settings"), dict) else {}
-    need = settings.get("min_held")
-    starts = settings.get("starts")
     parts = []
     for d, lim in limits.items():
         if isinstance(lim, dict):
             parts.append(f"{d} {_limit_text(lim.get('stepping'))} ({_limit_text(lim.get('no_stepping'))})")
     if parts:
-        rule = f" in at least {need} of {starts} starts" if isinstance(need, int) and isinstance(starts, int) else ""
+        rule = f" in {_rule(doc)} starts" if _rule(doc) else ""
         out.append("Standing, stepping holds chest pushes up to (without stepping, in brackets; every magnitude up to "
                    f"it held{rule}): " + "; ".join(parts) + ".")
     walk = walking_series(doc)
@@ -175,7 +199,7 @@ def pushes_figure(doc, out_dir):
 
 def provenance(doc, path):
     """One line: the file, the run's settings, the database and its features' checksum, and the build."""
-    st = doc.get("settings") if isinstance(doc.get("settings"), dict) else {}
+    st = _settings(doc)
     parts = [f"From {path}"]
     run = []
     if st.get("seed") is not None:
@@ -208,30 +232,15 @@ def limits_table(doc):
     """Standing limits per direction and mode."""
     rows = [[d, _limit_text(lim.get("stepping")), _limit_text(lim.get("no_stepping"))]
             for d, lim in doc.get("standing_limits", {}).items() if isinstance(lim, dict)]
-    settings = doc.get("settings", {}) if isinstance(doc.get("settings"), dict) else {}
-    need, starts = settings.get("min_held"), settings.get("starts")
-    rule = (f"held in at least {need} of {starts} perturbed starts" if isinstance(need, int) and isinstance(starts, int)
-            else "held")
+    rule = f"held in {_rule(doc)} perturbed starts" if _rule(doc) else "held"
     return table("Standing pushes: the largest magnitude held", ["direction", "stepping", "no stepping"], rows,
                  f"The largest chest push up to which every magnitude {rule}.")
 
 
 def walking_table(doc):
     """Pushed walks held per magnitude and gait phase (pooled over directions), stepping / no stepping."""
-    cells = defaultdict(lambda: {mode: [0, 0] for mode, _, _ in MODES})
-    mags, phases = set(), []
-    for row in doc.get("walking", []):
-        m, ph = row.get("magnitude_ns"), row.get("phase")
-        if not isinstance(m, (int, float)) or not isinstance(ph, str):
-            continue
-        mags.add(float(m))
-        if ph not in phases:
-            phases.append(ph)
-        for mode, _, _ in MODES:
-            h, n = _held(row.get(mode))
-            cells[(float(m), ph)][mode][0] += h
-            cells[(float(m), ph)][mode][1] += n
-    phases.sort(key=lambda p: PHASES.index(p) if p in PHASES else len(PHASES))
+    cells, phases = _walking_cells(doc)
+    mags = {m for m, ph in cells if ph is not None}
     rows = []
     for m in sorted(mags):
         row = [f"{m:g}"]

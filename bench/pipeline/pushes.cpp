@@ -184,37 +184,27 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
         // Start 0.2 s in (a clip's first frames have one-sided velocities), then evenly over one cycle.
         const double t = 0.2 + cycle * i / o.walk_times;
         phases[{clip, t}] = gait_phase(with_ctx, player, t);
-        for (const auto& dir : o.walk_directions)
-          for (double m : o.walk_magnitudes)
-            for (bool st : {true, false}) {
-              Scenario s;
-              s.clip = clip;
-              s.impact_time_s = t;
-              s.impact_body = "chest";
-              s.direction_deg = push_direction_deg(dir);
-              s.magnitude_ns = m;
-              s.kind = "walk-push";
-              s.id = "walk_" + clip + "_t" + std::to_string(i) + "_" + dir + "_m" + std::to_string(static_cast<int>(m));
-              jobs.push_back({st, s, clip, phases[{clip, t}], dir});
-            }
-      }
-    }
-  // The walking baseline: every walk clip's impact times without a push, with the root assistance the
-  // pushed walks get and without it. What a pushed walk can hold is bounded by what the unpushed one does.
-  if (o.walking)
-    for (const auto& clip : o.walk_clips) {
-      const double cycle = with_ctx.player(clip).duration();
-      for (int i = 0; i < o.walk_times; ++i) {
-        const double t = 0.2 + cycle * i / o.walk_times;
-        for (bool assisted : {true, false}) {
+        const auto walk = [&](double m, const std::string& kind, const std::string& id) {
           Scenario s;
           s.clip = clip;
           s.impact_time_s = t;
           s.impact_body = "chest";
-          s.magnitude_ns = 0;
-          s.kind = "walk-baseline";
-          s.id = "walk_" + clip + "_t" + std::to_string(i) + (assisted ? "_assisted" : "_alone");
-          Job j{true, s, clip, phases[{clip, t}], "none"};
+          s.magnitude_ns = m;
+          s.kind = kind;
+          s.id = "walk_" + clip + "_t" + std::to_string(i) + "_" + id;
+          return s;
+        };
+        for (const auto& dir : o.walk_directions)
+          for (double m : o.walk_magnitudes)
+            for (bool st : {true, false}) {
+              Scenario s = walk(m, "walk-push", dir + "_m" + std::to_string(static_cast<int>(m)));
+              s.direction_deg = push_direction_deg(dir);
+              jobs.push_back({st, s, clip, phases[{clip, t}], dir});
+            }
+        // The walking baseline: the same impact time without a push, with the root assistance the pushed
+        // walks get and without it. What a pushed walk can hold is bounded by what the unpushed one does.
+        for (bool assisted : {true, false}) {
+          Job j{true, walk(0, "walk-baseline", assisted ? "assisted" : "alone"), clip, phases[{clip, t}], "none"};
           j.baseline = true;
           j.assisted = assisted;
           jobs.push_back(j);
@@ -223,7 +213,8 @@ nlohmann::json run_pushes(const data::PoseDatabase& db, const std::string& data_
     }
   for (const auto& j : jobs) with_ctx.player(j.s.clip), without_ctx.player(j.s.clip);  // fill the clip caches first
   if (alone_ctx)
-    for (const auto& j : jobs) alone_ctx->player(j.s.clip);
+    for (const auto& j : jobs)
+      if (j.baseline) alone_ctx->player(j.s.clip);
 
   // One thread: ODE's solver shares process-wide state (its dRand, which every Ragdoll reseeds per step).
   std::vector<Outcome> out(jobs.size());
