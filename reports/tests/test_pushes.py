@@ -118,3 +118,14 @@ def test_pushes_come_from_whichever_folder_has_them(fixture_copy, tmp_path):
     res = load_many([str(fixture_copy), str(alone)])
     assert res.pushes is not None and res.pushes_file == str(alone / "pushes.json")
     assert not any(m.startswith("pushes") for m in res.missing)
+
+
+def test_an_unreadable_pushes_json_is_skipped_by_name_and_the_section_says_so(fixture_copy, tmp_path):
+    p = fixture_copy / "pushes" / "pushes.json"
+    p.write_text('{"schema_version": 1, "kind": "pus')   # truncated
+    res = load_results(str(fixture_copy))
+    assert res.pushes is None
+    assert any(s.startswith(str(p)) and "not readable JSON" in s for s in res.skipped), res.skipped
+    result = build_report(str(fixture_copy), str(tmp_path / "out"), log=lambda *a: None)
+    gone = next(c for c in result["collapsed"] if c["id"] == "pushes")
+    assert gone["notes"] == ["not run: pushes (pushes.json unreadable; see skipped input)"]
